@@ -1,0 +1,76 @@
+"""The toolkit's exceptions: one root class, one subclass per kind of bad input."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+
+class CollidabilityError(Exception):
+    """Root of every error this toolkit raises on purpose."""
+
+
+def _choices(valid: Iterable[str], limit: int = 40) -> str:
+    valid = list(valid)
+    shown = ", ".join(repr(v) for v in valid[:limit])
+    more = f", ... ({len(valid) - limit} more)" if len(valid) > limit else ""
+    return f"valid choices: {shown}{more}" if valid else "there are no valid choices"
+
+
+class RobotLoadError(CollidabilityError):
+    """A robot description could not be found, parsed or loaded."""
+
+
+class InvalidFrame(CollidabilityError):
+    """A frame or link name that the model does not have."""
+
+    def __init__(self, name: str, valid: Iterable[str], what: str = "frame") -> None:
+        self.name = name
+        self.valid = list(valid)
+        super().__init__(f"unknown {what} {name!r}; {_choices(self.valid)}")
+
+
+class InvalidJoint(CollidabilityError):
+    """A joint name that the model does not have, or one the toolkit cannot use."""
+
+    def __init__(self, name: str, valid: Iterable[str], reason: str | None = None) -> None:
+        self.name = name
+        self.valid = list(valid)
+        msg = reason if reason else f"unknown joint {name!r}"
+        super().__init__(f"{msg}; {_choices(self.valid)}")
+
+
+class InvalidState(CollidabilityError):
+    """A joint state with the wrong size or non-finite entries."""
+
+
+class SingularConfiguration(CollidabilityError):
+    """The task Jacobian is rank deficient where an undamped inverse was required."""
+
+
+class ObstacleInsideLink(CollidabilityError):
+    """An obstacle starts inside a link's geometry."""
+
+
+class ConfigError(CollidabilityError):
+    """An experiment configuration that does not validate. The message names the key path."""
+
+
+class SimulationDiverged(CollidabilityError):
+    """The simulation produced NaN or diverged. ``log`` holds every step computed before it."""
+
+    def __init__(self, message: str, log: object = None, step: int | None = None) -> None:
+        self.log = log
+        self.step = step
+        super().__init__(message)
+
+
+def check_finite(name: str, value: object, size: int | None = None) -> None:
+    """Raise :class:`InvalidState` if ``value`` has the wrong size or any non-finite entry."""
+    import numpy as np
+
+    arr = np.asarray(value, dtype=float)
+    if size is not None and arr.shape != (size,):
+        raise InvalidState(f"{name} must have shape ({size},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.flatnonzero(~np.isfinite(arr.ravel())).tolist()
+        raise InvalidState(f"{name} has non-finite entries at indices {bad}: {arr.ravel()[bad]}")

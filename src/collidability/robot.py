@@ -1,0 +1,311 @@
+"""A robot model for torque control: Pinocchio model, collision and visual geometry, task setup."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from .errors import InvalidFrame, InvalidJoint, RobotLoadError
+from .robot_registry import RobotSpec, example_robot_data_share, robot_spec
+
+TaskKind = Literal["position", "pose", "position_xy"]
+# Rows of the 6-D LOCAL_WORLD_ALIGNED frame Jacobian (linear, angular) that each task keeps.
+TASK_ROWS: dict[str, tuple[int, ...]] = {
+    "position": (0, 1, 2),
+    "pose": (0, 1, 2, 3, 4, 5),
+    "position_xy": (0, 1),
+}
+TASK_DIMENSION = {kind: len(rows) for kind, rows in TASK_ROWS.items()}
+
+# Joint types whose single velocity DoF the kinematic Hessian code handles.
+_ONE_DOF_JOINTS = ("JointModelR", "JointModelP")
+
+
+def find_frame_id(model: pin.Model, name: str) -> int:
+    """Frame id of ``name``, preferring a BODY frame when a joint frame has the same name."""
+    matches = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not matches:
+        raise InvalidFrame(name, sorted({f.name for f in model.frames}))
+    for kind in (pin.FrameType.BODY, pin.FrameType.OP_FRAME):
+        for i in matches:
+            if model.frames[i].type == kind:
+                return i
+    return matches[0]
+
+
+def _resolve_package_uri(filename: str, urdf_dir: Path, package_dirs: Sequence[Path]) -> list[Path]:
+    """The candidate files a URDF mesh ``filename`` can denote (package://, file://, relative)."""
+    if filename.startswith("package://"):
+        rel = filename[len("package://") :]
+        return [Path(d) / rel for d in package_dirs]
+    if filename.startswith("file://"):
+        return [Path(filename[len("file://") :])]
+    p = Path(filename)
+    return [p] if p.is_absolute() else [urdf_dir / p]
+
+
+def validate_urdf(urdf: Path, package_dirs: Sequence[Path]):
+    """Parse ``urdf`` with yourdfpy and check every mesh it references exists.
+
+    Returns the ``yourdfpy.URDF`` object. Raises :class:`RobotLoadError` naming the file,
+    the XML line, or the link and mesh at fault.
+    """
+    import lxml.etree
+    import yourdfpy
+
+    if not urdf.is_file():
+        raise RobotLoadError(f"URDF file not found: {urdf}")
+    try:
+        lxml.etree.parse(str(urdf))
+    except lxml.etree.XMLSyntaxError as exc:
+        raise RobotLoadError(f"malformed XML in {urdf}: {exc}") from exc
+    try:
+        description = yourdfpy.URDF.load(
+            str(urdf), build_scene_graph=False, load_meshes=False, build_collision_scene_graph=False,
+            load_collision_meshes=False,
+        )
+    except Exception as exc:  # yourdfpy raises several types; name the file either way
+        raise RobotLoadError(f"invalid URDF {urdf}: {type(exc).__name__}: {exc}") from exc
+    for link in description.robot.links:
+        for kind, elements in (("collision", link.collisions), ("visual", link.visuals)):
+            for element in elements:
+                mesh = element.geometry.mesh if element.geometry is not None else None
+                if mesh is None:
+                    continue
+                candidates = _resolve_package_uri(mesh.filename, urdf.parent, package_dirs)
+                if not any(c.is_file() for c in candidates):
+                    raise RobotLoadError(
+                        f"link {link.name!r} {kind} mesh {mesh.filename!r} not found; looked in: "
+                        + ", ".join(str(c) for c in candidates)
+                    )
+    return description
+
+
+@dataclass(frozen=True)
+class LinkInfo:
+    """A link (URDF body) and the joint that moves it.
+
+    Attributes:
+        name: Link (body frame) name.
+        frame_id: Pinocchio frame id of the link.
+        joint_id: Pinocchio joint that the link is rigidly attached to (0: the fixed base).
+        joint_from_link: Placement of the link frame in the joint frame.
+        geometry_ids: Collision geometry objects attached to this link.
+    """
+
+    name: str
+    frame_id: int
+    joint_id: int
+    joint_from_link: pin.SE3
+    geometry_ids: tuple[int, ...]
+
+
+class Robot:
+    """A Pinocchio model with collision and visual geometry, an end-effector and a task kind.
+
+    Build one with :meth:`load` (a registry name or a URDF path). Locked joints are removed
+    by :func:`pinocchio.buildReducedModel` at the configuration ``locked_q`` (neutral by default).
+
+    Attributes:
+        model: The (reduced) kinematic and dynamic model.
+        collision_model, visual_model: Geometry in the reduced model's joint frames.
+        end_effector: End-effector frame name; ``end_effector_id`` its frame id.
+        task: ``"position"`` (m = 3), ``"pose"`` (m = 6) or ``"position_xy"`` (m = 2, planar arms).
+        torque_limits: |tau_i| bound per velocity DoF in [N m] (URDF effort limits by default).
+        links: Every link with collision geometry, in model order.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        collision_model: pin.GeometryModel,
+        visual_model: pin.GeometryModel,
+        end_effector: str,
+        task: TaskKind = "position",
+        urdf: Path | None = None,
+        name: str | None = None,
+        package_dirs: Sequence[Path] = (),
+        torque_limits: npt.ArrayLike | None = None,
+    ) -> None:
+        if task not in TASK_DIMENSION:
+            raise RobotLoadError(f"unknown task kind {task!r}; valid choices: {sorted(TASK_ROWS)}")
+        self.model = model
+        self.collision_model = collision_model
+        self.visual_model = visual_model
+        self.task: TaskKind = task
+        self.urdf = urdf
+        self.name = name or model.name
+        self.package_dirs = tuple(Path(p) for p in package_dirs)
+        for jid in range(1, model.njoints):
+            shortname = model.joints[jid].shortname()
+            if model.joints[jid].nv != 1 or not shortname.startswith(_ONE_DOF_JOINTS):
+                raise InvalidJoint(
+                    model.names[jid], self.joint_names,
+                    reason=f"joint {model.names[jid]!r} is {shortname}; only 1-DoF revolute, continuous "
+                    "and prismatic joints are supported (lock it with locked_joints)",
+                )
+        if not any(f.name == end_effector for f in model.frames):
+            raise InvalidFrame(end_effector, sorted({f.name for f in model.frames}), what="end-effector frame")
+        self.end_effector = end_effector
+        self.end_effector_id = find_frame_id(model, end_effector)
+        self.end_effector_joint = model.frames[self.end_effector_id].parentJoint
+        if torque_limits is None:
+            torque_limits = np.asarray(model.effortLimit, dtype=float).copy()
+        self.torque_limits = np.asarray(torque_limits, dtype=float).reshape(model.nv)
+        if np.any(self.torque_limits <= 0):
+            bad = [self.joint_names[i] for i in np.flatnonzero(self.torque_limits <= 0)]
+            raise RobotLoadError(f"torque limits must be positive; joints {bad} have {self.torque_limits}")
+        self.joint_support = self._joint_support_masks()
+        self.dof_ancestor = self._dof_ancestor_matrix()
+        self.links = self._collect_links()
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        return self.model.nv
+
+    @property
+    def task_dim(self) -> int:
+        return TASK_DIMENSION[self.task]
+
+    @property
+    def task_rows(self) -> np.ndarray:
+        """Rows of the 6-D frame Jacobian that the task keeps."""
+        return np.asarray(TASK_ROWS[self.task])
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.model.names)[1:]
+
+    @property
+    def link_names(self) -> list[str]:
+        return [link.name for link in self.links]
+
+    @property
+    def moving_links(self) -> list[LinkInfo]:
+        """Links with collision geometry that some joint moves (not the fixed base)."""
+        return [link for link in self.links if link.joint_id != 0]
+
+    def link(self, name: str) -> LinkInfo:
+        """The :class:`LinkInfo` of a link with collision geometry; :class:`InvalidFrame` otherwise."""
+        for link in self.links:
+            if link.name == name:
+                return link
+        raise InvalidFrame(name, self.link_names, what="link with collision geometry")
+
+    def frame_id(self, name: str) -> int:
+        return find_frame_id(self.model, name)
+
+    def joint_id(self, name: str) -> int:
+        if not self.model.existJointName(name):
+            raise InvalidJoint(name, self.joint_names)
+        return self.model.getJointId(name)
+
+    def neutral(self) -> np.ndarray:
+        return pin.neutral(self.model)
+
+    def _joint_support_masks(self) -> np.ndarray:
+        """(njoints, nv) 0/1: column k is 1 iff DoF k moves joint j."""
+        masks = np.zeros((self.model.njoints, self.model.nv))
+        for jid in range(1, self.model.njoints):
+            for sid in self.model.supports[jid]:
+                if sid == 0:
+                    continue
+                j = self.model.joints[sid]
+                masks[jid, j.idx_v : j.idx_v + j.nv] = 1.0
+        return masks
+
+    def _dof_ancestor_matrix(self) -> np.ndarray:
+        """(nv, nv) 0/1: A[k, j] = 1 iff DoF k is DoF j or moves it (k supports j)."""
+        nv = self.model.nv
+        ancestor = np.zeros((nv, nv))
+        for jid in range(1, self.model.njoints):
+            j = self.model.joints[jid]
+            ancestor[:, j.idx_v] = self.joint_support[jid]
+        return ancestor
+
+    def _collect_links(self) -> list[LinkInfo]:
+        by_frame: dict[int, list[int]] = {}
+        for gid, geom in enumerate(self.collision_model.geometryObjects):
+            by_frame.setdefault(int(geom.parentFrame), []).append(gid)
+        links = []
+        for fid in sorted(by_frame, key=lambda f: (self.model.frames[f].parentJoint, f)):
+            frame = self.model.frames[fid]
+            links.append(LinkInfo(frame.name, fid, int(frame.parentJoint), pin.SE3(frame.placement),
+                                  tuple(by_frame[fid])))
+        return links
+
+    @classmethod
+    def load(
+        cls,
+        robot: str | os.PathLike,
+        end_effector: str | None = None,
+        locked_joints: Sequence[str] | None = None,
+        task: TaskKind = "position",
+        locked_q: dict[str, float] | None = None,
+        package_dirs: Sequence[str | os.PathLike] = (),
+        torque_limits: npt.ArrayLike | None = None,
+    ) -> Robot:
+        """Load a robot by registry name (``"panda"``) or URDF path.
+
+        Args:
+            robot: A name from :func:`collidability.robot_registry.registry` or a ``.urdf`` path.
+            end_effector: End-effector frame; the registry default for named robots.
+            locked_joints: Joints to lock; ``None`` takes the registry default (e.g. Panda fingers).
+            task: ``"position"`` or ``"pose"``.
+            locked_q: Values of locked joints [rad or m]; 0 (neutral) when not given.
+            package_dirs: Extra folders for ``package://`` URIs; example-robot-data's is always added.
+            torque_limits: Override of the URDF effort limits [N m], one per kept DoF.
+        """
+        spec: RobotSpec | None = None
+        text = os.fspath(robot)
+        if not text.lower().endswith((".urdf", ".xml")) and os.sep not in text and "/" not in text:
+            spec = robot_spec(text)
+            urdf = spec.urdf
+        else:
+            urdf = Path(text).expanduser().resolve()
+        dirs = [Path(p) for p in package_dirs] + [urdf.parent, example_robot_data_share()]
+        if spec is not None:
+            dirs = list(spec.package_dirs) + dirs
+        validate_urdf(urdf, dirs)
+        try:
+            full_model = pin.buildModelFromUrdf(str(urdf))
+            str_dirs = [str(d) for d in dirs]
+            collision = pin.buildGeomFromUrdf(full_model, str(urdf), pin.COLLISION, package_dirs=str_dirs)
+            visual = pin.buildGeomFromUrdf(full_model, str(urdf), pin.VISUAL, package_dirs=str_dirs)
+        except (RuntimeError, ValueError) as exc:
+            raise RobotLoadError(f"Pinocchio could not load {urdf}: {exc}") from exc
+        if locked_joints is None:
+            locked_joints = spec.locked_joints if spec is not None else ()
+        names = list(full_model.names)[1:]
+        lock_ids = []
+        for jn in locked_joints:
+            if not full_model.existJointName(jn):
+                raise InvalidJoint(jn, names)
+            lock_ids.append(full_model.getJointId(jn))
+        q_ref = pin.neutral(full_model)
+        for jn, value in (locked_q or {}).items():
+            if jn not in locked_joints:
+                raise InvalidJoint(jn, list(locked_joints), reason=f"locked_q names {jn!r}, which is not locked")
+            q_ref[full_model.joints[full_model.getJointId(jn)].idx_q] = value
+        if lock_ids:
+            model, (collision, visual) = pin.buildReducedModel(full_model, [collision, visual], lock_ids, q_ref)
+        else:
+            model = full_model
+        if end_effector is None:
+            if spec is None:
+                end_effector = model.frames[len(model.frames) - 1].name
+            else:
+                end_effector = spec.end_effector
+        return cls(model, collision, visual, end_effector, task=task, urdf=urdf,
+                   name=spec.name if spec else urdf.stem, package_dirs=dirs, torque_limits=torque_limits)

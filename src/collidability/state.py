@@ -1,0 +1,184 @@
+"""Everything computed from (q, v) in one pass of Pinocchio, read by measures and controllers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from .errors import check_finite
+from .robot import Robot
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+def motion_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Spatial motion cross product ``a x b`` on the first axis (size 6: linear, angular).
+
+    ``(v1, w1) x (v2, w2) = (w1 x v2 + v1 x w2, w1 x w2)``; broadcasts over trailing axes.
+    """
+    v1, w1 = a[:3], a[3:]
+    v2, w2 = b[:3], b[3:]
+    lin = np.cross(w1, v2, axis=0) + np.cross(v1, w2, axis=0)
+    ang = np.cross(w1, w2, axis=0)
+    return np.concatenate([lin, ang], axis=0)
+
+
+@dataclass(frozen=True)
+class DampingPolicy:
+    """Damped least-squares pseudo-inverse below a manipulability threshold.
+
+    ``J^+ = J^T (J J^T + lambda^2 I)^{-1}`` with
+    ``lambda^2 = max_damping^2 (1 - (H / threshold)^2)`` when ``H = sqrt(det(J J^T)) < threshold``,
+    else ``lambda = 0`` (the exact pseudo-inverse of Eq. 3). Units of ``max_damping`` follow J
+    (m for a position task).
+    """
+
+    threshold: float = 1e-3
+    max_damping: float = 0.05
+
+
+class RobotState:
+    """Kinematics and dynamics at (q, v), computed once by :meth:`update`.
+
+    After ``update(q, v)`` (all in the world frame unless stated):
+
+    - ``M`` (nv, nv): joint-space inertia from CRBA.
+    - ``N`` (nv,): ``C(q, v) v + G(q)`` from ``nonLinearEffects`` (Eq. 40).
+    - ``J`` (m, nv): task Jacobian of the end-effector in LOCAL_WORLD_ALIGNED (Eq. 2).
+    - ``task_drift`` (m,): ``Jdot v`` in LOCAL_WORLD_ALIGNED (Eq. 35).
+    - ``ee_position`` (3,), ``ee_rotation`` (3, 3): end-effector pose.
+    - ``J_pinv`` (nv, m), ``manipulability`` ``H``, ``damped``: the (damped) pseudo-inverse.
+
+    ``joint_jacobians`` is Pinocchio's WORLD-frame ``data.J``; :meth:`jacobian_hessian` and
+    :meth:`task_jacobian_derivative` give second-order kinematics on demand, cached per update.
+    Arrays are owned by the state and overwritten by the next ``update``: copy what you keep.
+    """
+
+    def __init__(self, robot: Robot, damping: DampingPolicy | None = None) -> None:
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.damping = damping or DampingPolicy()
+        nv, m = robot.nv, robot.task_dim
+        self.q = np.zeros(robot.nq)
+        self.v = np.zeros(nv)
+        self.M = np.zeros((nv, nv))
+        self.N = np.zeros(nv)
+        self.J = np.zeros((m, nv))
+        self.task_drift = np.zeros(m)
+        self.ee_position = np.zeros(3)
+        self.ee_rotation = np.eye(3)
+        self.J_pinv = np.zeros((nv, m))
+        self.JJt_inv = np.zeros((m, m))
+        self.manipulability = 0.0
+        self.damping_lambda2 = 0.0
+        self.damped = False
+        self.joint_jacobians = np.zeros((6, nv))
+        self._ee_mask = robot.joint_support[robot.end_effector_joint]
+        self._task_rows = robot.task_rows
+        self._eye_m = np.eye(m)
+        self._hessian: np.ndarray | None = None
+        self._task_hessian: np.ndarray | None = None
+        self._updated = False
+
+    def update(self, q: npt.ArrayLike, v: npt.ArrayLike) -> RobotState:
+        """Run CRBA, nonLinearEffects and the joint Jacobians with their time variation at (q, v)."""
+        model, data = self.model, self.data
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        check_finite("q", q, model.nq)
+        check_finite("v", v, model.nv)
+        self.q[:] = q
+        self.v[:] = v
+        self.M[:] = pin.crba(model, data, q)
+        self.N[:] = pin.nonLinearEffects(model, data, q, v)
+        pin.computeJointJacobiansTimeVariation(model, data, q, v)
+        oMf = pin.updateFramePlacement(model, data, self.robot.end_effector_id)
+        self.ee_position[:] = oMf.translation
+        self.ee_rotation[:] = oMf.rotation
+        fid = self.robot.end_effector_id
+        rows = self._task_rows
+        self.J[:] = pin.getFrameJacobian(model, data, fid, _LWA)[rows]
+        self.task_drift[:] = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)[rows] @ v
+        self.joint_jacobians[:] = data.J
+        self._update_pseudo_inverse()
+        self._hessian = None
+        self._task_hessian = None
+        self._updated = True
+        return self
+
+    def _update_pseudo_inverse(self) -> None:
+        JJt = self.J @ self.J.T
+        det = float(np.linalg.det(JJt))
+        self.manipulability = float(np.sqrt(max(det, 0.0)))
+        policy = self.damping
+        if self.manipulability < policy.threshold:
+            ratio = self.manipulability / policy.threshold
+            self.damping_lambda2 = policy.max_damping**2 * (1.0 - ratio * ratio)
+            self.damped = True
+        else:
+            self.damping_lambda2 = 0.0
+            self.damped = False
+        self.JJt_inv[:] = np.linalg.inv(JJt + self.damping_lambda2 * self._eye_m)
+        self.J_pinv[:] = self.J.T @ self.JJt_inv
+
+    # ---- placements and Jacobians -------------------------------------------------------
+
+    def joint_placement(self, joint_id: int) -> pin.SE3:
+        return self.data.oMi[joint_id]
+
+    def link_placement(self, link: str) -> pin.SE3:
+        """World placement of any frame (link) of the model."""
+        frame = self.model.frames[self.robot.frame_id(link)]
+        return self.data.oMi[frame.parentJoint] * frame.placement
+
+    def link_jacobians(self, joint_ids: npt.ArrayLike) -> np.ndarray:
+        """(L, 6, nv) WORLD-frame Jacobians (linear at the world origin, angular) of the joints."""
+        masks = self.robot.joint_support[np.asarray(joint_ids, dtype=int)]  # (L, nv)
+        return self.joint_jacobians[None, :, :] * masks[:, None, :]
+
+    def point_jacobians(self, joint_ids: npt.ArrayLike, points_world: npt.ArrayLike) -> np.ndarray:
+        """(L, 3, nv) Jacobians of world points rigidly attached to the given joints.
+
+        Column k is ``v_k + w_k x p`` with ``(v_k, w_k)`` the WORLD-frame column of DoF k.
+        """
+        points = np.asarray(points_world, dtype=float).reshape(-1, 3)
+        jac = self.link_jacobians(joint_ids)
+        return jac[:, :3, :] + np.cross(jac[:, 3:, :], points[:, :, None], axis=1)
+
+    def point_jacobian(self, link: str, point_world: npt.ArrayLike) -> np.ndarray:
+        """(3, nv) Jacobian of a world point fixed to ``link`` (any frame name)."""
+        jid = self.model.frames[self.robot.frame_id(link)].parentJoint
+        return self.point_jacobians([jid], np.asarray(point_world, dtype=float)[None])[0]
+
+    # ---- second order ---------------------------------------------------------------------
+
+    def jacobian_hessian(self) -> np.ndarray:
+        """(6, nv, nv) ``H[:, j, k] = d J[:, j] / d q_k`` of the WORLD joint Jacobian columns.
+
+        For 1-DoF joints, ``dJ_j/dq_k = J_k x J_j`` (motion cross) when DoF k supports DoF j,
+        and 0 otherwise.
+        """
+        if self._hessian is None:
+            J = self.joint_jacobians
+            cross = motion_cross(J[:, None, :], J[:, :, None])  # [:, j, k] = J_k x J_j
+            self._hessian = cross * self.robot.dof_ancestor.T[None, :, :]
+        return self._hessian
+
+    def task_jacobian_derivative(self) -> np.ndarray:
+        """(m, nv, nv) ``d J[:, j] / d q_k`` of the LOCAL_WORLD_ALIGNED task Jacobian ``J``."""
+        if self._task_hessian is None:
+            hess = self.jacobian_hessian() * self._ee_mask[None, :, None]
+            J = self.joint_jacobians * self._ee_mask[None, :]
+            p = self.ee_position
+            jpos = J[:3] + np.cross(J[3:], p[:, None], axis=0)  # (3, nv)
+            dpos = (
+                hess[:3]
+                + np.cross(hess[3:], p[:, None, None], axis=0)
+                + np.cross(J[3:, :, None], jpos[:, None, :], axis=0)
+            )
+            self._task_hessian = np.concatenate([dpos, hess[3:]], axis=0)[self._task_rows]
+        return self._task_hessian
