@@ -1,0 +1,152 @@
+"""The paper's dynamic redundancy controller (Section 3, Eqs. 41-47), for any redundant arm."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from ..errors import check_finite
+from ..measures.base import Measure, SceneSample
+from ..robot import Robot
+from ..state import RobotState
+from .saturation import saturate_nullspace_torque
+from .trajectories import TaskSample
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Feedback gains of Eqs. 41 and 43: scalars or per-row diagonals.
+
+    Attributes:
+        kp: Task position gain ``K_p`` [1/s^2] (m,) or scalar.
+        kv: Task velocity gain ``K_v`` [1/s].
+        kn: Null-space velocity gain ``K_N`` [1/s] (nv,) or scalar.
+    """
+
+    kp: float | Sequence[float] = 100.0
+    kv: float | Sequence[float] = 20.0
+    kn: float | Sequence[float] = 10.0
+
+
+@dataclass(frozen=True)
+class Subtask:
+    """One term ``alpha grad m`` of ``g`` (Section 4: ``g = alpha_1 grad C + alpha_2 grad H``)."""
+
+    measure: Measure
+    gain: float
+
+
+@dataclass
+class StepRecord:
+    """What the controller computed at one step (world frame; torques in [N m]).
+
+    ``tau_N`` is before saturation and ``tau_N_applied = scale * tau_N`` after it.
+    ``measure_values`` maps each subtask measure's name to its value (``C``, ``H``, ...).
+    """
+
+    time: float
+    tau: np.ndarray
+    tau_R: np.ndarray
+    tau_N: np.ndarray
+    tau_N_applied: np.ndarray
+    alpha_tau: float
+    scale: float
+    error: np.ndarray
+    error_rate: np.ndarray
+    edot_N: np.ndarray
+    g: np.ndarray
+    gdot: np.ndarray
+    measure_values: dict[str, float] = field(default_factory=dict)
+    manipulability: float = 0.0
+    saturated: bool = False
+    infeasible: bool = False
+    damped: bool = False
+
+
+def task_error(robot: Robot, state: RobotState, desired: TaskSample) -> np.ndarray:
+    """``e = x_d - x_e`` (Eq. 41): position, and for a pose the SO(3) log ``log(R_d R_e^T)`` (world)."""
+    error6 = np.zeros(6)
+    error6[:3] = desired.position - state.ee_position
+    if desired.rotation is not None:
+        error6[3:] = pin.log3(desired.rotation @ state.ee_rotation.T)
+    return error6[robot.task_rows]
+
+
+class RedundancyController:
+    """``tau = tau_R + Sat(tau_N)`` (Eqs. 41, 43, 45-47), with the reading notes' corrections.
+
+    - ``tau_R = M J^+ (xddot_d + K_v edot + K_p e - Jdot thetadot) + N``.
+    - ``tau_N = M phi_N``, ``phi_N = P {gdot + (J^+J)^T (thetadot_R - g) + K_N edot_N}`` with
+      ``P = I - J^+ J``, ``thetadot_R = J^+J thetadot`` and ``edot_N = P g - P thetadot`` (Eq. 42
+      as corrected). With the exact pseudo-inverse ``P (J^+J) = 0``, so the middle term
+      vanishes; it is kept as written for the damped case.
+    - ``g = sum_k alpha_k grad m_k``; ``gdot`` is the backward difference
+      ``(g_k - g_{k-1}) / (t_k - t_{k-1})`` over the control period (0 at the first step),
+      an O(dt) approximation of the derivative along the motion.
+    - ``J^+`` is the state's pseudo-inverse, damped below the manipulability threshold.
+    """
+
+    def __init__(self, robot: Robot, subtasks: Sequence[Subtask] = (), gains: ControllerGains | None = None,
+                 torque_limits: npt.ArrayLike | None = None) -> None:
+        self.robot = robot
+        self.subtasks = list(subtasks)
+        gains = gains or ControllerGains()
+        m, nv = robot.task_dim, robot.nv
+        self.kp = np.broadcast_to(np.asarray(gains.kp, dtype=float), (m,)).copy()
+        self.kv = np.broadcast_to(np.asarray(gains.kv, dtype=float), (m,)).copy()
+        self.kn = np.broadcast_to(np.asarray(gains.kn, dtype=float), (nv,)).copy()
+        limits = robot.torque_limits if torque_limits is None else torque_limits
+        self.torque_limits = np.broadcast_to(np.asarray(limits, dtype=float), (nv,)).copy()
+        self._eye = np.eye(nv)
+        self.reset()
+
+    def reset(self) -> None:
+        self._g_prev: np.ndarray | None = None
+        self._t_prev = 0.0
+
+    def subtask_gradient(self, state: RobotState, scene: SceneSample) -> tuple[np.ndarray, dict[str, float]]:
+        """``g = sum_k alpha_k grad m_k`` (nv,) and each measure's value."""
+        g = np.zeros(self.robot.nv)
+        values: dict[str, float] = {}
+        for sub in self.subtasks:
+            result = sub.measure.evaluate(state, scene)
+            g += sub.gain * result.gradient
+            values[sub.measure.name] = result.value
+        return g, values
+
+    def compute(self, state: RobotState, time: float, desired: TaskSample, scene: SceneSample) -> StepRecord:
+        """The torque at ``time`` for the state's (theta, thetadot) and the desired task sample."""
+        rows = self.robot.task_rows
+        J, J_pinv, v = state.J, state.J_pinv, state.v
+        e = task_error(self.robot, state, desired)
+        xdot_d = desired.task_velocity(rows)
+        edot = xdot_d - J @ v
+        xddot_ref = desired.task_acceleration(rows) + self.kv * edot + self.kp * e - state.task_drift
+        tau_R = state.M @ (J_pinv @ xddot_ref) + state.N  # Eqs. 41, 45
+
+        g, values = self.subtask_gradient(state, scene)
+        if self._g_prev is None or time <= self._t_prev:
+            gdot = np.zeros_like(g)
+        else:
+            gdot = (g - self._g_prev) / (time - self._t_prev)
+        self._g_prev, self._t_prev = g, time
+
+        range_proj = J_pinv @ J  # J^+ J
+        null_proj = self._eye - range_proj  # I - J^+ J
+        qdot_R = range_proj @ v
+        edot_N = null_proj @ (g - v)  # Eq. 42, corrected
+        phi_N = null_proj @ (gdot + range_proj.T @ (qdot_R - g) + self.kn * edot_N)  # Eq. 43
+        tau_N = state.M @ phi_N  # Eq. 45
+
+        sat = saturate_nullspace_torque(tau_R, tau_N, self.torque_limits)  # Eqs. 46-47
+        check_finite("controller torque", sat.tau)
+        return StepRecord(
+            time=time, tau=sat.tau, tau_R=tau_R, tau_N=tau_N, tau_N_applied=sat.scale * tau_N,
+            alpha_tau=sat.alpha, scale=sat.scale, error=e, error_rate=edot, edot_N=edot_N, g=g, gdot=gdot,
+            measure_values=values, manipulability=state.manipulability, saturated=sat.saturated,
+            infeasible=sat.infeasible, damped=state.damped,
+        )

@@ -1,0 +1,162 @@
+"""Desired end-effector trajectories: each gives x_d, xdot_d and xddot_d at time t.
+
+Positions are in the world frame [m]. Pose trajectories add an orientation ``R_d`` and the
+angular velocity and acceleration in the world frame (LOCAL_WORLD_ALIGNED). After its
+duration a trajectory holds its final value at rest.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from ..errors import CollidabilityError
+
+
+@dataclass
+class TaskSample:
+    """Desired task at one time: position (3,), velocity, acceleration; rotation if a pose."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    rotation: np.ndarray | None = None
+    angular_velocity: np.ndarray | None = None
+    angular_acceleration: np.ndarray | None = None
+
+    def task_velocity(self, rows: np.ndarray) -> np.ndarray:
+        return self._stack(self.velocity, self.angular_velocity)[rows]
+
+    def task_acceleration(self, rows: np.ndarray) -> np.ndarray:
+        return self._stack(self.acceleration, self.angular_acceleration)[rows]
+
+    @staticmethod
+    def _stack(linear, angular) -> np.ndarray:
+        return np.concatenate([linear, angular if angular is not None else np.zeros(3)])
+
+
+class Trajectory(ABC):
+    """A desired position path ``x_d(t)``; ``duration`` [s] after which it rests."""
+
+    duration: float
+
+    @abstractmethod
+    def sample(self, t: float) -> TaskSample: ...
+
+
+def _check_duration(duration: float) -> float:
+    if not (np.isfinite(duration) and duration > 0):
+        raise CollidabilityError(f"trajectory duration must be positive, got {duration}")
+    return float(duration)
+
+
+class _ProfileLine(Trajectory):
+    """``x_d = start + s(t) displacement`` for a scalar profile s: 0 -> 1."""
+
+    def __init__(self, start: npt.ArrayLike, displacement: npt.ArrayLike, duration: float) -> None:
+        self.start = np.asarray(start, dtype=float).reshape(3)
+        self.displacement = np.asarray(displacement, dtype=float).reshape(3)
+        self.duration = _check_duration(duration)
+
+    @abstractmethod
+    def profile(self, t: float) -> tuple[float, float, float]: ...
+
+    def sample(self, t: float) -> TaskSample:
+        s, ds, dds = self.profile(min(max(t, 0.0), self.duration)) if t < self.duration else (1.0, 0.0, 0.0)
+        return TaskSample(self.start + s * self.displacement, ds * self.displacement, dds * self.displacement)
+
+
+class BangBangLine(_ProfileLine):
+    """The paper's straight line (Section 4): constant acceleration, then equal deceleration.
+
+    Starts and ends at rest. Give ``displacement`` [m], or ``acceleration`` [m/s^2]; then
+    ``displacement = acceleration * duration^2 / 4``.
+    """
+
+    def __init__(self, start: npt.ArrayLike, duration: float, displacement: npt.ArrayLike | None = None,
+                 acceleration: npt.ArrayLike | None = None) -> None:
+        if (displacement is None) == (acceleration is None):
+            raise CollidabilityError("BangBangLine takes exactly one of displacement or acceleration")
+        duration = _check_duration(duration)
+        if displacement is None:
+            displacement = np.asarray(acceleration, dtype=float) * duration**2 / 4.0
+        super().__init__(start, displacement, duration)
+
+    @property
+    def acceleration(self) -> np.ndarray:
+        return 4.0 * self.displacement / self.duration**2
+
+    def profile(self, t: float) -> tuple[float, float, float]:
+        T = self.duration
+        a = 4.0 / T**2
+        if t < T / 2:
+            return 0.5 * a * t * t, a * t, a
+        r = T - t
+        return 1.0 - 0.5 * a * r * r, a * r, -a
+
+
+class MinimumJerkLine(_ProfileLine):
+    """Straight line with the minimum-jerk profile ``s = 10 u^3 - 15 u^4 + 6 u^5``, ``u = t / T``."""
+
+    def profile(self, t: float) -> tuple[float, float, float]:
+        T = self.duration
+        u = t / T
+        return (10 * u**3 - 15 * u**4 + 6 * u**5, (30 * u**2 - 60 * u**3 + 30 * u**4) / T,
+                (60 * u - 180 * u**2 + 120 * u**3) / T**2)
+
+
+class WaypointPath(Trajectory):
+    """A C2 path through timed waypoints (clamped cubic spline: at rest at both ends)."""
+
+    def __init__(self, times: npt.ArrayLike, positions: npt.ArrayLike) -> None:
+        from scipy.interpolate import CubicSpline
+
+        self.times = np.asarray(times, dtype=float).reshape(-1)
+        self.positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+        if len(self.times) < 2 or len(self.times) != len(self.positions):
+            raise CollidabilityError(
+                f"a waypoint path needs at least 2 times and as many positions, got {len(self.times)} and "
+                f"{len(self.positions)}")
+        if np.any(np.diff(self.times) <= 0) or self.times[0] < 0:
+            raise CollidabilityError(f"waypoint times must start >= 0 and increase, got {self.times.tolist()}")
+        self.duration = float(self.times[-1])
+        self._spline = CubicSpline(self.times, self.positions, bc_type="clamped")
+
+    def sample(self, t: float) -> TaskSample:
+        tc = min(max(t, self.times[0]), self.times[-1])
+        if t <= self.times[0] or t >= self.times[-1]:
+            return TaskSample(self._spline(tc), np.zeros(3), np.zeros(3))
+        return TaskSample(self._spline(tc), self._spline(tc, 1), self._spline(tc, 2))
+
+
+class PoseTrajectory(Trajectory):
+    """A position trajectory plus an orientation interpolated on SO(3).
+
+    ``R_d(t) = R_0 exp(s(t) log(R_0^T R_1))`` with ``s`` following the position trajectory's
+    own progress (a minimum-jerk profile over its duration). Angular velocity and
+    acceleration are in the world frame.
+    """
+
+    def __init__(self, position: Trajectory, start_rotation: npt.ArrayLike, end_rotation: npt.ArrayLike) -> None:
+        self.position = position
+        self.duration = position.duration
+        self.R0 = np.asarray(start_rotation, dtype=float).reshape(3, 3)
+        R1 = np.asarray(end_rotation, dtype=float).reshape(3, 3)
+        self.axis_angle = pin.log3(self.R0.T @ R1)
+        self._profile = MinimumJerkLine(np.zeros(3), np.zeros(3), self.duration)
+
+    def sample(self, t: float) -> TaskSample:
+        sample = self.position.sample(t)
+        if t >= self.duration:
+            s, ds, dds = 1.0, 0.0, 0.0
+        else:
+            s, ds, dds = self._profile.profile(max(t, 0.0))
+        sample.rotation = self.R0 @ pin.exp3(s * self.axis_angle)
+        axis_world = self.R0 @ self.axis_angle
+        sample.angular_velocity = ds * axis_world
+        sample.angular_acceleration = dds * axis_world
+        return sample

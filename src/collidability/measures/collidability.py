@@ -1,0 +1,342 @@
+"""The collidability measure (Section 2, Eqs. 10-34), vectorised over link-obstacle pairs.
+
+All pair computations happen in the expanded ellipsoid's unit-sphere coordinates (Eq. 10):
+``X = Q x_c`` and ``V = Q v_c`` with ``Q = diag(1 / (r_i + r_j)) R_i^T`` and
+``x_c = x_jc - x_ic`` (Eq. 12). With ``D = r_i + r_j`` (3,), world vectors are ``R_i D X``.
+
+Per pair (conventions and corrections from the reading notes):
+
+- collision branch (Eq. 16): ``b = V.X < 0`` and ``b^2 - |V|^2 (|X|^2 - 1) >= 0``;
+  ``t_p`` by Eq. 18 and ``c_ij = 1 / (t_p |v_c|)`` (Eqs. 19-21 reduce to ``|x_ip - x_jp| =
+  t_p |v_c|``).
+- spline branch (Eqs. 22-32): ``V`` rotated towards ``-X`` in the plane of ``V`` and ``X``
+  until it grazes the unit sphere gives ``V_b``; ``|x_ib - x_jb| = t_b |v_b|`` with
+  ``t_b = sqrt(|X|^2 - 1) / |V|`` (Eq. 25); ``phi`` is the world angle between ``v_c`` and
+  ``v_b`` (Eq. 29). Eq. 31's derivative term is zero, so Eq. 32 is the smoothstep
+  ``g(phi) = g(0) (1 - 3 s^2 + 2 s^3)``, ``s = phi / phi_max``, and ``c_ij = 0`` past ``phi_max``.
+
+Cases the paper leaves open:
+
+- distances below ``distance_floor`` use the tangent line of ``1/d`` (finite, C1);
+- penetration (``|X| <= 1``): ``c_ij = 2 / floor + (1 - |X|) min(D) / floor^2``, which
+  continues the head-on collision branch at ``|X| = 1`` and grows with depth;
+- no relative motion: ``c_ij`` is multiplied by ``w = 3 s^2 - 2 s^3``, ``s = |v_c| / still_speed``,
+  below ``still_speed`` (C1, and 0 at rest);
+- ``v_c`` anti-parallel to ``X`` (moving straight away): any axis perpendicular to ``X``.
+
+Gradients are exact to round-off: the pair function is differentiated by the complex step
+(``f'(x) = Im f(x + i h) / h`` with ``h = 1e-20``, which has no subtraction error), in one
+vectorised complex evaluation of all pairs and all 6 input directions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ..geometry.ellipsoid import Ellipsoid
+from ..robot import Robot
+from ..state import RobotState
+from .base import Measure, MeasureResult, SceneSample, soft_inverse
+
+ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
+BRANCH_NAMES = ("zero", "spline", "collision", "penetration")
+
+DEFAULT_PHI_MAX = np.pi / 2
+DEFAULT_DISTANCE_FLOOR = 0.01
+DEFAULT_STILL_SPEED = 0.01
+_COMPLEX_STEP = 1e-20
+_TINY = 1e-300
+
+
+def _dot(a, b):
+    return np.sum(a * b, axis=-1)
+
+
+def _norm(a):
+    """Euclidean norm that stays analytic for the complex step (no abs)."""
+    return np.sqrt(_dot(a, a))
+
+
+def _cross_norm(a, b):
+    return _norm(np.cross(a, b))
+
+
+def _perpendicular(u_real: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to each (..., 3) unit vector."""
+    helper = np.zeros_like(u_real)
+    idx = np.argmin(np.abs(u_real), axis=-1)
+    np.put_along_axis(helper, idx[..., None], 1.0, axis=-1)
+    w = np.cross(u_real, helper)
+    return w / np.linalg.norm(w, axis=-1, keepdims=True)
+
+
+def classify(X: np.ndarray, V: np.ndarray, D: np.ndarray, phi: np.ndarray | None = None,
+             phi_max: float = DEFAULT_PHI_MAX) -> np.ndarray:
+    """Branch label of each pair (real (..., 3) ``X``, ``V``): ZERO, SPLINE, COLLISION, PENETRATION."""
+    nX2 = _dot(X, X)
+    b = _dot(V, X)
+    disc = b * b - _dot(V, V) * (nX2 - 1.0)
+    labels = np.full(nX2.shape, SPLINE, dtype=np.int8)
+    labels[(b < 0) & (disc >= 0)] = COLLISION
+    if phi is not None:
+        labels[(labels == SPLINE) & (phi >= phi_max)] = ZERO
+    labels[_norm(D * V) <= _TINY] = ZERO
+    labels[nX2 <= 1.0] = PENETRATION
+    return labels
+
+
+def pair_values(X, V, D, phi_max: float, distance_floor: float, still_speed: float):
+    """``c_ij`` from unit-sphere coordinates; (..., 3) ``X``, ``V`` (real or complex), ``D`` real.
+
+    Returns ``(values, labels, phi)``; labels and phi come from the real parts.
+    """
+    Xr, Vr = np.real(X), np.real(V)
+    with np.errstate(all="ignore"):
+        speed = _norm(D * V)  # |v_c| [m/s]
+        still = np.real(speed) <= _TINY
+        # Keep the formulas finite on pairs at rest (their value is 0 through the weight).
+        V = np.where(still[..., None], -X, V)
+        nX2 = _dot(X, X)
+        nX = np.sqrt(nX2)
+        a = _dot(V, V)
+        b = _dot(V, X)
+        c = nX2 - 1.0
+        disc = b * b - a * c
+
+        # Collision branch, Eqs. 16-21.
+        t_p = (-b - np.sqrt(disc)) / a
+        collision_value = soft_inverse(t_p * _norm(D * V), distance_floor)
+
+        # Spline branch, Eqs. 22-32.
+        u = -X / nX[..., None]
+        perp = V - _dot(V, u)[..., None] * u
+        perp_norm = _norm(perp)
+        parallel = np.real(perp_norm) <= 1e-12 * np.real(np.sqrt(a))
+        w_dir = np.where(parallel[..., None], _perpendicular(np.real(u)),
+                         perp / np.where(parallel, 1.0, perp_norm)[..., None])
+        root = np.sqrt(c)
+        grazing_dir = (root / nX)[..., None] * u + (1.0 / nX)[..., None] * w_dir  # unit, V_b / |V|
+        boundary_distance = root * _norm(D * grazing_dir)  # t_b |v_b|, Eq. 25
+        dv, db = D * V, D * grazing_dir
+        cos_part = _dot(dv, db)
+        sin_part = _cross_norm(dv, db)
+        phi = np.where(np.real(cos_part) > 0, np.arctan(sin_part / cos_part),
+                       np.pi / 2 - np.arctan(cos_part / sin_part))
+        s = phi / phi_max
+        spline_value = np.where(np.real(phi) < phi_max,
+                                soft_inverse(boundary_distance, distance_floor) * (1 - 3 * s**2 + 2 * s**3), 0.0)
+
+        labels = classify(Xr, Vr, D, np.real(phi), phi_max)
+        moving = np.where(labels == COLLISION, collision_value, spline_value)
+        ratio = speed / still_speed
+        weight = np.where(np.real(speed) >= still_speed, 1.0, 3 * ratio**2 - 2 * ratio**3)
+        moving = np.where(still, 0.0, moving * weight)
+        penetration_value = 2.0 / distance_floor + (1.0 - nX) * np.min(D, axis=-1) / distance_floor**2
+        values = np.where(labels == PENETRATION, penetration_value, moving)
+    return values, labels, np.real(phi)
+
+
+def _to_unit_sphere(link_rotation, link_radii, obstacle_radius, x_c, v_c):
+    D = np.asarray(link_radii, dtype=float) + np.asarray(obstacle_radius, dtype=float)[..., None]
+    R = np.asarray(link_rotation, dtype=float)
+    X = np.einsum("...ji,...j->...i", R, x_c) / D
+    V = np.einsum("...ji,...j->...i", R, v_c) / D
+    return X, V, D
+
+
+def pair_collidability(
+    link_center: npt.ArrayLike,
+    link_rotation: npt.ArrayLike,
+    link_radii: npt.ArrayLike,
+    obstacle_center: npt.ArrayLike,
+    obstacle_radius: npt.ArrayLike,
+    relative_velocity: npt.ArrayLike,
+    phi_max: float = DEFAULT_PHI_MAX,
+    distance_floor: float = DEFAULT_DISTANCE_FLOOR,
+    still_speed: float = DEFAULT_STILL_SPEED,
+):
+    """Collidability ``c_ij`` of one link ellipsoid and one obstacle sphere (Eqs. 10-33).
+
+    All inputs are in the world frame; a leading batch dimension gives an array.
+
+    Args:
+        link_center: (3,) ellipsoid centre ``x_ic`` [m].
+        link_rotation: (3, 3) rotation from the ellipsoid's axes to the world (``R_i``).
+        link_radii: (3,) semi-axes [m].
+        obstacle_center: (3,) sphere centre ``x_jc`` [m].
+        obstacle_radius: sphere radius ``r_j`` [m].
+        relative_velocity: (3,) ``v_c`` of Eq. 14 (obstacle minus link centre) [m/s].
+        phi_max: Angular spline interval of Eq. 30 [rad].
+        distance_floor: Below this predicted distance [m], ``1/d`` continues as its tangent.
+        still_speed: Below this ``|v_c|`` [m/s] the value fades smoothly to 0.
+    """
+    x_c = np.asarray(obstacle_center, dtype=float) - np.asarray(link_center, dtype=float)
+    X, V, D = _to_unit_sphere(link_rotation, link_radii, obstacle_radius, x_c,
+                              np.asarray(relative_velocity, dtype=float))
+    values, _, _ = pair_values(X, V, D, phi_max, distance_floor, still_speed)
+    return float(values) if np.ndim(values) == 0 else values
+
+
+def pair_values_and_gradients(X, V, D, phi_max, distance_floor, still_speed):
+    """Values (P,), labels, phi, and gradients ``dc/dX``, ``dc/dV`` (P, 3) by the complex step."""
+    P = X.shape[0]
+    steps = np.zeros((7, 6))
+    steps[1:, :] = np.eye(6) * _COMPLEX_STEP
+    Xc = X[:, None, :] + 1j * steps[None, :, :3]  # (P, 7, 3)
+    Vc = V[:, None, :] + 1j * steps[None, :, 3:]
+    values, labels, phi = pair_values(Xc, Vc, D[:, None, :], phi_max, distance_floor, still_speed)
+    grads = np.imag(values[:, 1:]) / _COMPLEX_STEP  # (P, 6)
+    return np.real(values[:, 0]), labels[:, 0], phi[:, 0], grads[:, :3].reshape(P, 3), grads[:, 3:].reshape(P, 3)
+
+
+@dataclass
+class CollidabilityResult:
+    """A :class:`MeasureResult` with the per-pair detail kept for logging.
+
+    Attributes:
+        value, gradient: ``C`` (Eq. 34) and ``dC/dtheta`` (nv,).
+        pair_values: (L, K) ``c_ij``.
+        branches: (L, K) labels, see ``BRANCH_NAMES``.
+        phi: (L, K) spline angle (meaningful on spline pairs).
+    """
+
+    value: float
+    gradient: np.ndarray
+    pair_values: np.ndarray
+    branches: np.ndarray
+    phi: np.ndarray
+
+    def as_result(self) -> MeasureResult:
+        return MeasureResult(self.value, self.gradient)
+
+
+class LinkEllipsoids:
+    """Ellipsoids of the chosen links, in their joints' frames, and their world poses per state."""
+
+    def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], links: list[str] | None = None) -> None:
+        names = [n for n in (links or [link.name for link in robot.moving_links]) if n in ellipsoids]
+        missing = [n for n in (links or []) if n not in ellipsoids]
+        if missing:
+            from ..errors import InvalidFrame
+
+            raise InvalidFrame(missing[0], sorted(ellipsoids), what="link with a fitted ellipsoid")
+        self.robot = robot
+        self.names = names
+        infos = [robot.link(n) for n in names]
+        self.joint_ids = np.array([i.joint_id for i in infos], dtype=int)
+        joint_frame = [ellipsoids[n].transformed(i.joint_from_link.rotation, i.joint_from_link.translation)
+                       for n, i in zip(names, infos)]
+        self.center_joint = np.array([e.center for e in joint_frame]).reshape(-1, 3)  # (L, 3)
+        self.rotation_joint = np.array([e.rotation for e in joint_frame]).reshape(-1, 3, 3)
+        self.radii = np.array([e.radii for e in joint_frame]).reshape(-1, 3)
+        L = len(names)
+        self.centers = np.zeros((L, 3))
+        self.rotations = np.zeros((L, 3, 3))
+        self._joint_rot = np.zeros((L, 3, 3))
+        self._joint_pos = np.zeros((L, 3))
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def update(self, state: RobotState) -> None:
+        """World centres (L, 3) ``x_ic`` and rotations (L, 3, 3) ``R_i`` at the state's q."""
+        oMi = state.data.oMi
+        for k, jid in enumerate(self.joint_ids):
+            placement = oMi[int(jid)]
+            self._joint_rot[k] = placement.rotation
+            self._joint_pos[k] = placement.translation
+        np.einsum("lij,lj->li", self._joint_rot, self.center_joint, out=self.centers)
+        self.centers += self._joint_pos
+        np.matmul(self._joint_rot, self.rotation_joint, out=self.rotations)
+
+
+class CollidabilityMeasure(Measure):
+    """``C(theta) = sum_ij c_ij(theta)`` (Eq. 34) over link ellipsoids and obstacle spheres.
+
+    ``v_c`` uses the link centre's velocity under the primary task's desired joint velocity
+    ``thetadot_d = J^+ xdot_d`` (Eqs. 14-15). The gradient is the full derivative of that same
+    function of theta: through the link poses and through ``J^+(theta)`` and the link
+    Jacobians in ``v_c``, with ``xdot_d`` and the obstacles held fixed. Where the state's
+    pseudo-inverse is damped, the damping factor is held fixed too.
+    """
+
+    name = "collidability"
+
+    def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], links: list[str] | None = None,
+                 phi_max: float = DEFAULT_PHI_MAX, distance_floor: float = DEFAULT_DISTANCE_FLOOR,
+                 still_speed: float = DEFAULT_STILL_SPEED) -> None:
+        if not 0 < phi_max <= np.pi:
+            from ..errors import CollidabilityError
+
+            raise CollidabilityError(f"phi_max must be in (0, pi], got {phi_max}")
+        self.robot = robot
+        self.links = LinkEllipsoids(robot, ellipsoids, links)
+        self.phi_max = float(phi_max)
+        self.distance_floor = float(distance_floor)
+        self.still_speed = float(still_speed)
+        self.last: CollidabilityResult | None = None
+
+    def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
+        return self.evaluate_detailed(state, scene).as_result()
+
+    def evaluate_detailed(self, state: RobotState, scene: SceneSample) -> CollidabilityResult:
+        links = self.links
+        links.update(state)
+        L, K, nv = len(links), len(scene.obstacle_radii), state.robot.nv
+        if L == 0 or K == 0:
+            self.last = CollidabilityResult(0.0, np.zeros(nv), np.zeros((L, K)), np.zeros((L, K), np.int8),
+                                            np.zeros((L, K)))
+            return self.last
+        x_ic = links.centers
+        jac = state.link_jacobians(links.joint_ids)  # (L, 6, nv), WORLD
+        jac_w = jac[:, 3:, :]
+        jac_p = jac[:, :3, :] + np.cross(jac_w, x_ic[:, :, None], axis=1)  # (L, 3, nv)
+        qdot_d = state.J_pinv @ scene.task_velocity  # Eq. 15
+        twist = jac @ qdot_d  # (L, 6)
+        link_velocity = twist[:, :3] + np.cross(twist[:, 3:], x_ic)  # (L, 3)
+
+        x_c = scene.obstacle_positions[None, :, :] - x_ic[:, None, :]  # (L, K, 3), Eq. 12
+        v_c = scene.obstacle_velocities[None, :, :] - link_velocity[:, None, :]  # Eq. 14
+        R = np.broadcast_to(links.rotations[:, None], (L, K, 3, 3))
+        X, V, D = _to_unit_sphere(R, links.radii[:, None, :], scene.obstacle_radii[None, :], x_c, v_c)
+        values, labels, phi, dX, dV = pair_values_and_gradients(
+            X.reshape(-1, 3), V.reshape(-1, 3), D.reshape(-1, 3), self.phi_max, self.distance_floor,
+            self.still_speed)
+        # World-frame gradients: dc/dx_c = R D^-1 dc/dX (likewise for v_c).
+        g_x = np.einsum("lkij,lkj->lki", R, dX.reshape(L, K, 3) / D)
+        g_v = np.einsum("lkij,lkj->lki", R, dV.reshape(L, K, 3) / D)
+        sum_gx = g_x.sum(axis=1)  # (L, 3)
+        sum_gv = g_v.sum(axis=1)
+        sum_rot = (np.cross(x_c, g_x) + np.cross(v_c, g_v)).sum(axis=1)  # rotation of R_i
+
+        d_velocity = self._link_velocity_jacobian(state, jac, jac_p, twist, x_ic, qdot_d, scene)
+        gradient = -(np.einsum("li,lik->k", sum_gx, jac_p) + np.einsum("li,lik->k", sum_rot, jac_w)
+                     + np.einsum("li,lik->k", sum_gv, d_velocity))
+        pairs = values.reshape(L, K)
+        self.last = CollidabilityResult(float(pairs.sum()), gradient, pairs, labels.reshape(L, K),
+                                        phi.reshape(L, K))
+        return self.last
+
+    @staticmethod
+    def _link_velocity_jacobian(state, jac, jac_p, twist, x_ic, qdot_d, scene) -> np.ndarray:
+        """(L, 3, nv) d/dtheta of each link centre's velocity ``J_p(theta) J^+(theta) xdot_d``."""
+        robot = state.robot
+        # d(J_link qdot_d)/dq_k at fixed qdot_d: J_k x S_k, S_k = sum_{j >= k on the chain} J_j qdot_d,j.
+        partial = np.einsum("lij,kj->lik", jac * qdot_d[None, None, :], robot.dof_ancestor)  # (L, 6, nv)
+        J_world = state.joint_jacobians
+        d_twist = np.concatenate([
+            np.cross(J_world[None, 3:, :], partial[:, :3, :], axis=1) + np.cross(J_world[None, :3, :], partial[:, 3:, :], axis=1),
+            np.cross(J_world[None, 3:, :], partial[:, 3:, :], axis=1),
+        ], axis=1)
+        d_point = d_twist[:, :3] + np.cross(d_twist[:, 3:], x_ic[:, :, None], axis=1) \
+            + np.cross(twist[:, 3:, None], jac_p, axis=1)
+        # d qdot_d / dq through J^+ = J^T (J J^T + lambda^2)^-1 at fixed lambda.
+        dJ = state.task_jacobian_derivative()  # (m, nv, nv)
+        y = state.JJt_inv @ scene.task_velocity
+        t1 = np.einsum("rjk,r->jk", dJ, y)
+        u = np.einsum("rjk,j->rk", dJ, qdot_d) + state.J @ t1
+        d_qdot = t1 - state.J_pinv @ u  # (nv, nv)
+        return d_point + jac_p @ d_qdot

@@ -1,0 +1,31 @@
+"""Yoshikawa's manipulability ``H = sqrt(det(J J^T))`` (Section 4's second subtask)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..state import RobotState
+from .base import Measure, MeasureResult, SceneSample
+
+SINGULAR_MANIPULABILITY = 1e-10
+
+
+class ManipulabilityMeasure(Measure):
+    """``H = sqrt(det(J J^T))`` of the task Jacobian and its exact gradient.
+
+    ``dH/dq_k = H tr((J J^T)^{-1} J dJ_k^T)``, with ``dJ_k = dJ/dq_k`` from the kinematic
+    Hessian of :meth:`RobotState.task_jacobian_derivative`. Near a singularity
+    (``H < SINGULAR_MANIPULABILITY``) ``(J J^T)^{-1}`` is replaced by the state's damped
+    inverse, which keeps the gradient finite (it is then a regularised direction, not the
+    exact gradient).
+    """
+
+    name = "manipulability"
+
+    def evaluate(self, state: RobotState, scene: SceneSample | None = None) -> MeasureResult:
+        J = state.J
+        H = state.manipulability
+        JJt_inv = np.linalg.inv(J @ J.T) if H >= SINGULAR_MANIPULABILITY else state.JJt_inv
+        weights = JJt_inv @ J  # (m, nv)
+        gradient = H * np.einsum("rj,rjk->k", weights, state.task_jacobian_derivative())
+        return MeasureResult(H, gradient)

@@ -1,0 +1,129 @@
+"""The conventional measure of the paper's comparison: ``sum_ij 1 / d_ij`` with coal distances."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from ..geometry.ellipsoid import Ellipsoid
+from ..robot import Robot
+from ..state import RobotState
+from .base import Measure, MeasureResult, SceneSample, soft_inverse, soft_inverse_derivative
+from .collidability import DEFAULT_DISTANCE_FLOOR, LinkEllipsoids
+
+
+def distance_request() -> coal.DistanceRequest:
+    """Signed distance with witness points, GJK/EPA tolerances tight enough for 1e-5 gradients."""
+    req = coal.DistanceRequest()
+    req.enable_nearest_points = True
+    req.enable_signed_distance = True
+    req.gjk_tolerance = 1e-10
+    req.epa_tolerance = 1e-10
+    return req
+
+
+def convex_collision_shapes(robot: Robot, link: str) -> list[tuple[coal.CollisionGeometry, pin.SE3]]:
+    """The link's collision geometry as coal shapes with placements in the joint frame.
+
+    Meshes are replaced by their convex hull, for which coal gives signed distances.
+    """
+    shapes = []
+    for gid in robot.link(link).geometry_ids:
+        geom = robot.collision_model.geometryObjects[gid]
+        shape = geom.geometry
+        if isinstance(shape, coal.BVHModelBase):
+            shape.buildConvexHull(True, "Qt")
+            shape = shape.convex
+        shapes.append((shape, pin.SE3(geom.placement)))
+    return shapes
+
+
+class MinDistanceMeasure(Measure):
+    """``sum_ij soft_inverse(d_ij)``, the inverse of the minimum distance (Section 4's baseline).
+
+    ``d_ij`` is coal's signed distance between link i's ellipsoid (``coal.Ellipsoid``, the
+    geometry the collidability measure sees) and obstacle sphere j; ``geometry="collision"``
+    uses the link's real collision geometry instead (meshes as convex hulls, minimum over the
+    link's shapes). Below ``distance_floor`` [m], and through penetration (``d <= 0``),
+    ``1/d`` continues as its tangent line (finite, C1, growing with depth).
+
+    Gradient: ``dd/dtheta = -n^T (J_v + [p]x^T J_w)`` at the link's witness point ``p``, with
+    ``n`` the unit normal from link to obstacle (exact for smooth convex pairs).
+    """
+
+    name = "min_distance"
+
+    def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], links: list[str] | None = None,
+                 geometry: Literal["ellipsoid", "collision"] = "ellipsoid",
+                 distance_floor: float = DEFAULT_DISTANCE_FLOOR) -> None:
+        if geometry not in ("ellipsoid", "collision"):
+            from ..errors import CollidabilityError
+
+            raise CollidabilityError(f"unknown geometry {geometry!r}; valid choices: 'ellipsoid', 'collision'")
+        self.robot = robot
+        self.links = LinkEllipsoids(robot, ellipsoids, links)
+        self.geometry = geometry
+        self.distance_floor = float(distance_floor)
+        self._request = distance_request()
+        self._result = coal.DistanceResult()
+        if geometry == "ellipsoid":
+            self._shapes = [[(coal.Ellipsoid(*r), None)] for r in self.links.radii]
+        else:
+            self._shapes = [convex_collision_shapes(robot, n) for n in self.links.names]
+        self._spheres: dict[float, coal.Sphere] = {}
+        self.distances = np.zeros((0, 0))
+        self.witness_link = np.zeros((0, 0, 3))
+        self.normals = np.zeros((0, 0, 3))
+
+    def _sphere(self, radius: float) -> coal.Sphere:
+        if radius not in self._spheres:
+            self._spheres[radius] = coal.Sphere(radius)
+        return self._spheres[radius]
+
+    def compute_distances(self, state: RobotState, scene: SceneSample) -> np.ndarray:
+        """(L, K) signed distances; fills witness points on the links and normals (world)."""
+        links = self.links
+        links.update(state)
+        L, K = len(links), len(scene.obstacle_radii)
+        if self.distances.shape != (L, K):
+            self.distances = np.zeros((L, K))
+            self.witness_link = np.zeros((L, K, 3))
+            self.normals = np.zeros((L, K, 3))
+        eye = np.eye(3)
+        sphere_tf = [coal.Transform3s(eye, scene.obstacle_positions[k]) for k in range(K)]
+        spheres = [self._sphere(float(r)) for r in scene.obstacle_radii]
+        res, req = self._result, self._request
+        for li in range(L):
+            if self.geometry == "ellipsoid":
+                tfs = [coal.Transform3s(links.rotations[li], links.centers[li])]
+            else:
+                oMi = state.data.oMi[int(links.joint_ids[li])]
+                tfs = [coal.Transform3s((oMi * placement).homogeneous[:3, :3], (oMi * placement).translation)
+                       for _, placement in self._shapes[li]]
+            for k in range(K):
+                best = np.inf
+                for (shape, _), tf in zip(self._shapes[li], tfs):
+                    res.clear()
+                    d = coal.distance(shape, tf, spheres[k], sphere_tf[k], req, res)
+                    if d < best:
+                        best = d
+                        self.witness_link[li, k] = res.getNearestPoint1()
+                        self.normals[li, k] = res.normal
+                self.distances[li, k] = best
+        return self.distances
+
+    def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
+        d = self.compute_distances(state, scene)
+        if d.size == 0:
+            return MeasureResult(0.0, np.zeros(state.robot.nv))
+        jac = state.link_jacobians(self.links.joint_ids)  # (L, 6, nv)
+        weights = soft_inverse_derivative(d, self.distance_floor)  # (L, K) dvalue/dd
+        n = self.normals
+        # dd/dq = -(n . J_v + (p x n) . J_w), summed over obstacles with the weights.
+        lin = np.einsum("lk,lki->li", weights, n)
+        ang = np.einsum("lk,lki->li", weights, np.cross(self.witness_link, n))
+        gradient = -(np.einsum("li,lik->k", lin, jac[:, :3]) + np.einsum("li,lik->k", ang, jac[:, 3:]))
+        return MeasureResult(float(np.sum(soft_inverse(d, self.distance_floor))), gradient)

@@ -1,0 +1,112 @@
+"""Sphere obstacles (Eqs. 8-9) and their motion: static, uniform velocity, timed waypoints."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from .errors import CollidabilityError
+
+
+class Motion(ABC):
+    """Position and velocity of an obstacle centre in the world frame at time t [s]."""
+
+    @abstractmethod
+    def position(self, t: float) -> np.ndarray: ...
+
+    @abstractmethod
+    def velocity(self, t: float) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class StaticMotion(Motion):
+    position_world: np.ndarray
+
+    def position(self, t: float) -> np.ndarray:
+        return np.asarray(self.position_world, dtype=float)
+
+    def velocity(self, t: float) -> np.ndarray:
+        return np.zeros(3)
+
+
+@dataclass(frozen=True)
+class UniformMotion(Motion):
+    """``x(t) = start + velocity (t - t0)``: the paper's obstacles (Section 4)."""
+
+    start_world: np.ndarray
+    velocity_world: np.ndarray
+    t0: float = 0.0
+
+    def position(self, t: float) -> np.ndarray:
+        return np.asarray(self.start_world, dtype=float) + np.asarray(self.velocity_world, dtype=float) * (t - self.t0)
+
+    def velocity(self, t: float) -> np.ndarray:
+        return np.asarray(self.velocity_world, dtype=float)
+
+
+class WaypointMotion(Motion):
+    """Piecewise-linear through timed waypoints; at rest before the first and after the last.
+
+    The velocity on ``[t_i, t_{i+1})`` is that segment's constant velocity.
+    """
+
+    def __init__(self, times: npt.ArrayLike, positions_world: npt.ArrayLike) -> None:
+        self.times = np.asarray(times, dtype=float).reshape(-1)
+        self.positions = np.asarray(positions_world, dtype=float).reshape(-1, 3)
+        if len(self.times) != len(self.positions) or len(self.times) < 2:
+            raise CollidabilityError(
+                f"waypoint motion needs at least 2 times and as many positions, got {len(self.times)} times "
+                f"and {len(self.positions)} positions"
+            )
+        if np.any(np.diff(self.times) <= 0):
+            raise CollidabilityError(f"waypoint times must increase strictly, got {self.times.tolist()}")
+
+    def _segment(self, t: float) -> int:
+        return int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
+
+    def position(self, t: float) -> np.ndarray:
+        return np.array([np.interp(t, self.times, self.positions[:, i]) for i in range(3)])
+
+    def velocity(self, t: float) -> np.ndarray:
+        if t < self.times[0] or t >= self.times[-1]:
+            return np.zeros(3)
+        i = self._segment(t)
+        return (self.positions[i + 1] - self.positions[i]) / (self.times[i + 1] - self.times[i])
+
+
+@dataclass(frozen=True)
+class SphereObstacle:
+    """A sphere of ``radius`` [m] bounding an obstacle (Eq. 8), moving by ``motion``."""
+
+    radius: float
+    motion: Motion
+    name: str = "obstacle"
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.radius) and self.radius > 0):
+            raise CollidabilityError(f"obstacle {self.name!r}: radius must be positive, got {self.radius}")
+
+
+class ObstacleSet:
+    """K sphere obstacles; :meth:`sample` fills preallocated (K, 3) position and velocity arrays."""
+
+    def __init__(self, obstacles: Sequence[SphereObstacle]) -> None:
+        self.obstacles = list(obstacles)
+        self.radii = np.array([o.radius for o in self.obstacles], dtype=float)
+        self.names = [o.name for o in self.obstacles]
+        self.positions = np.zeros((len(self.obstacles), 3))
+        self.velocities = np.zeros((len(self.obstacles), 3))
+
+    def __len__(self) -> int:
+        return len(self.obstacles)
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(K, 3) centres and (K, 3) velocities in the world frame at time t."""
+        for i, obstacle in enumerate(self.obstacles):
+            self.positions[i] = obstacle.motion.position(t)
+            self.velocities[i] = obstacle.motion.velocity(t)
+        return self.positions, self.velocities

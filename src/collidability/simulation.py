@@ -1,0 +1,216 @@
+"""Forward-dynamics simulation of ``M thetaddot + N = tau`` (Eq. 40) under the controller."""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from .control.redundancy import RedundancyController, StepRecord
+from .control.trajectories import Trajectory
+from .errors import CollidabilityError, SimulationDiverged, check_finite
+from .measures.base import SceneSample
+from .obstacles import ObstacleSet
+from .robot import Robot
+from .state import RobotState
+
+INTEGRATORS = ("euler", "rk4")
+DIVERGENCE_SPEED = 1e3  # |thetadot| [rad/s] taken as divergence
+
+
+def forward_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """``thetaddot = M^-1 (tau - N)`` by Pinocchio's ABA."""
+    return pin.aba(model, data, q, v, tau)
+
+
+def integrate_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float,
+                   method: str = "rk4") -> tuple[np.ndarray, np.ndarray]:
+    """One step of ``dt`` [s] with ``tau`` held constant (zero-order hold).
+
+    ``euler``: semi-implicit (symplectic) Euler, ``v' = v + dt a(q, v)``, ``q' = q (+) dt v'``.
+    ``rk4``: classical Runge-Kutta on (q, v), with configuration increments taken in the
+    tangent space by ``pinocchio.integrate`` (exact for the abelian 1-DoF joints supported).
+    """
+    if method == "euler":
+        a = forward_dynamics(model, data, q, v, tau)
+        v_next = v + dt * a
+        return pin.integrate(model, q, dt * v_next), v_next
+    if method == "rk4":
+        k1v, k1a = v, forward_dynamics(model, data, q, v, tau)
+        v2 = v + 0.5 * dt * k1a
+        k2a = forward_dynamics(model, data, pin.integrate(model, q, 0.5 * dt * k1v), v2, tau)
+        v3 = v + 0.5 * dt * k2a
+        k3a = forward_dynamics(model, data, pin.integrate(model, q, 0.5 * dt * v2), v3, tau)
+        v4 = v + dt * k3a
+        k4a = forward_dynamics(model, data, pin.integrate(model, q, dt * v3), v4, tau)
+        dq = dt / 6.0 * (k1v + 2 * v2 + 2 * v3 + v4)
+        return pin.integrate(model, q, dq), v + dt / 6.0 * (k1a + 2 * k2a + 2 * k3a + k4a)
+    raise CollidabilityError(f"unknown integrator {method!r}; valid choices: {list(INTEGRATORS)}")
+
+
+@dataclass
+class SimulationLog:
+    """Every step's data in preallocated arrays; ``steps`` rows are filled.
+
+    Row k holds the state at ``t[k]`` and the torque applied over ``[t[k], t[k] + dt)``.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    tau_R: np.ndarray
+    tau_N: np.ndarray
+    tau_N_applied: np.ndarray
+    x_e: np.ndarray
+    x_d: np.ndarray
+    error: np.ndarray
+    edot_N: np.ndarray
+    g: np.ndarray
+    gdot: np.ndarray
+    alpha_tau: np.ndarray
+    scale: np.ndarray
+    manipulability: np.ndarray
+    obstacle_centers: np.ndarray
+    saturated: np.ndarray
+    infeasible: np.ndarray
+    damped: np.ndarray
+    measure_values: dict[str, np.ndarray] = field(default_factory=dict)
+    joint_limit_events: list[dict] = field(default_factory=list)
+    steps: int = 0
+    dt: float = 0.0
+    wall_time_s: float = 0.0
+    error_message: str | None = None
+
+    @classmethod
+    def allocate(cls, n: int, nq: int, nv: int, m: int, k: int, measure_names: list[str], dt: float) -> SimulationLog:
+        z = np.zeros
+        return cls(
+            t=z(n), q=z((n, nq)), dq=z((n, nv)), tau=z((n, nv)), tau_R=z((n, nv)), tau_N=z((n, nv)),
+            tau_N_applied=z((n, nv)), x_e=z((n, 3)), x_d=z((n, 3)), error=z((n, m)), edot_N=z((n, nv)),
+            g=z((n, nv)), gdot=z((n, nv)), alpha_tau=z(n), scale=z(n), manipulability=z(n),
+            obstacle_centers=z((n, k, 3)), saturated=z(n, bool), infeasible=z(n, bool), damped=z(n, bool),
+            measure_values={name: z(n) for name in measure_names}, dt=dt,
+        )
+
+    def record(self, k: int, state: RobotState, rec: StepRecord, x_d: np.ndarray, obstacles: np.ndarray) -> None:
+        self.t[k] = rec.time
+        self.q[k] = state.q
+        self.dq[k] = state.v
+        self.tau[k] = rec.tau
+        self.tau_R[k] = rec.tau_R
+        self.tau_N[k] = rec.tau_N
+        self.tau_N_applied[k] = rec.tau_N_applied
+        self.x_e[k] = state.ee_position
+        self.x_d[k] = x_d
+        self.error[k] = rec.error
+        self.edot_N[k] = rec.edot_N
+        self.g[k] = rec.g
+        self.gdot[k] = rec.gdot
+        self.alpha_tau[k] = rec.alpha_tau
+        self.scale[k] = rec.scale
+        self.manipulability[k] = rec.manipulability
+        self.obstacle_centers[k] = obstacles
+        self.saturated[k] = rec.saturated
+        self.infeasible[k] = rec.infeasible
+        self.damped[k] = rec.damped
+        for name, value in rec.measure_values.items():
+            self.measure_values[name][k] = value
+        self.steps = k + 1
+
+    def truncated(self) -> SimulationLog:
+        """A copy holding only the filled rows."""
+        n = self.steps
+        out = {}
+        for name, value in self.__dict__.items():
+            if isinstance(value, np.ndarray):
+                out[name] = value[:n].copy()
+            elif name == "measure_values":
+                out[name] = {k: v[:n].copy() for k, v in value.items()}
+            else:
+                out[name] = value
+        return SimulationLog(**out)
+
+
+class Simulator:
+    """Runs the controller in closed loop on Pinocchio's forward dynamics.
+
+    One ``RobotState.update`` per step feeds the controller and all measures; the torque is
+    held over the step (zero-order hold) while ``integrate_step`` advances (q, v).
+    """
+
+    def __init__(self, robot: Robot, controller: RedundancyController, trajectory: Trajectory,
+                 obstacles: ObstacleSet, dt: float = 1e-3, integrator: str = "rk4",
+                 state: RobotState | None = None) -> None:
+        if not (np.isfinite(dt) and dt > 0):
+            raise CollidabilityError(f"dt must be positive, got {dt}")
+        if integrator not in INTEGRATORS:
+            raise CollidabilityError(f"unknown integrator {integrator!r}; valid choices: {list(INTEGRATORS)}")
+        self.robot = robot
+        self.controller = controller
+        self.trajectory = trajectory
+        self.obstacles = obstacles
+        self.dt = float(dt)
+        self.integrator = integrator
+        self.state = state or RobotState(robot)
+        self._dyn_data = robot.model.createData()
+
+    def run(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None, duration: float,
+            progress: Callable[[int, int], None] | None = None) -> SimulationLog:
+        """Simulate ``duration`` [s] from (q0, v0). Raises :class:`SimulationDiverged` with the partial log."""
+        model = self.robot.model
+        q = np.asarray(q0, dtype=float).copy()
+        v = np.zeros(model.nv) if v0 is None else np.asarray(v0, dtype=float).copy()
+        check_finite("q0", q, model.nq)
+        check_finite("v0", v, model.nv)
+        n_steps = int(round(duration / self.dt))
+        if n_steps < 1:
+            raise CollidabilityError(f"duration {duration} s is shorter than one step of dt = {self.dt} s")
+        names = [s.measure.name for s in self.controller.subtasks]
+        log = SimulationLog.allocate(n_steps + 1, model.nq, model.nv, self.robot.task_dim, len(self.obstacles),
+                                     names, self.dt)
+        self.controller.reset()
+        lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+        limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
+        outside = np.zeros(model.nq, bool)
+        start = _time.perf_counter()
+        rows = self.robot.task_rows
+        k = 0
+        try:
+            for k in range(n_steps + 1):
+                t = k * self.dt
+                state = self.state.update(q, v)
+                desired = self.trajectory.sample(t)
+                positions, velocities = self.obstacles.sample(t)
+                scene = SceneSample(t, positions, velocities, self.obstacles.radii, desired.task_velocity(rows))
+                rec = self.controller.compute(state, t, desired, scene)
+                log.record(k, state, rec, desired.position, positions)
+                if np.any(limited):
+                    now = limited & ((q < lower) | (q > upper))
+                    for j in np.flatnonzero(now & ~outside):
+                        log.joint_limit_events.append({"time": t, "joint": self.robot.joint_names[j],
+                                                       "value": float(q[j]), "lower": float(lower[j]),
+                                                       "upper": float(upper[j])})
+                    outside = now
+                if k == n_steps:
+                    break
+                q, v = integrate_step(model, self._dyn_data, q, v, rec.tau, self.dt, self.integrator)
+                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))) or np.max(np.abs(v)) > DIVERGENCE_SPEED:
+                    raise SimulationDiverged(
+                        f"simulation diverged at t = {t + self.dt:.4f} s (step {k + 1}): |thetadot|max = "
+                        f"{np.max(np.abs(v)):.3g} rad/s", step=k + 1)
+                if progress is not None:
+                    progress(k + 1, n_steps)
+        except CollidabilityError as exc:
+            log.wall_time_s = _time.perf_counter() - start
+            log.error_message = str(exc)
+            partial = log.truncated()
+            raise SimulationDiverged(f"{exc} (kept {partial.steps} steps up to t = "
+                                     f"{partial.t[-1] if partial.steps else 0.0:.4f} s)", log=partial,
+                                     step=k) from exc
+        log.wall_time_s = _time.perf_counter() - start
+        return log.truncated()
