@@ -86,12 +86,22 @@ class RedundancyController:
       vanishes; it is kept as written for the damped case.
     - ``g = sum_k alpha_k grad m_k``; ``gdot`` is the backward difference
       ``(g_k - g_{k-1}) / (t_k - t_{k-1})`` over the control period (0 at the first step),
-      an O(dt) approximation of the derivative along the motion.
+      an O(dt) approximation of the derivative along the motion. With
+      ``gdot_filter_time = T > 0`` it is instead the derivative of a first-order low-pass of g,
+      ``gdot = (g_f,k - g_f,k-1) / dt`` with ``g_f,k = g_f,k-1 + dt / (T + dt) (g_k - g_f,k-1)``:
+      on smooth motion this lags ``gdot`` by about T, and it bounds the spikes that a jump
+      of g (the collidability gradient is unbounded at the rim of the collision cone, Eq. 18)
+      would otherwise send through ``gdot``.
     - ``J^+`` is the state's pseudo-inverse, damped below the manipulability threshold.
     """
 
     def __init__(self, robot: Robot, subtasks: Sequence[Subtask] = (), gains: ControllerGains | None = None,
-                 torque_limits: npt.ArrayLike | None = None) -> None:
+                 torque_limits: npt.ArrayLike | None = None, gdot_filter_time: float = 0.0) -> None:
+        if not (np.isfinite(gdot_filter_time) and gdot_filter_time >= 0):
+            from ..errors import CollidabilityError
+
+            raise CollidabilityError(f"gdot_filter_time must be >= 0 s, got {gdot_filter_time}")
+        self.gdot_filter_time = float(gdot_filter_time)
         self.robot = robot
         self.subtasks = list(subtasks)
         gains = gains or ControllerGains()
@@ -131,9 +141,14 @@ class RedundancyController:
         g, values = self.subtask_gradient(state, scene)
         if self._g_prev is None or time <= self._t_prev:
             gdot = np.zeros_like(g)
+            self._g_prev = g.copy()
         else:
-            gdot = (g - self._g_prev) / (time - self._t_prev)
-        self._g_prev, self._t_prev = g, time
+            dt = time - self._t_prev
+            target = g if self.gdot_filter_time == 0.0 else \
+                self._g_prev + dt / (self.gdot_filter_time + dt) * (g - self._g_prev)
+            gdot = (target - self._g_prev) / dt
+            self._g_prev = target.copy()
+        self._t_prev = time
 
         range_proj = J_pinv @ J  # J^+ J
         null_proj = self._eye - range_proj  # I - J^+ J

@@ -54,7 +54,7 @@ def soft_inverse(distance, floor: float):
     (the branch is chosen on the real part).
     """
     d = np.asarray(distance)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         return np.where(d.real >= floor, 1.0 / np.where(d.real >= floor, d, 1.0), 2.0 / floor - d / floor**2)
 
 

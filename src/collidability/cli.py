@@ -1,0 +1,165 @@
+"""The ``collidability`` command: run, compare, fit-ellipsoids, robots, view."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .errors import CollidabilityError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Obstacle avoidance for redundant arms with the collidability measure (Choi & Kim).")
+
+MeasureOpt = typer.Option(None, "--measure", help="collidability, min_distance or none (overrides the config)")
+DurationOpt = typer.Option(None, "--duration", help="simulated time [s] (overrides the config)")
+QuietOpt = typer.Option(False, "--quiet", "-q", help="no progress bars")
+
+
+def _fail(exc: Exception) -> None:
+    typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(code=2)
+
+
+def _out_dir(config, out: Optional[Path], suffix: str = "") -> Path:
+    if out is not None:
+        return out
+    return Path(config.outputs.dir) / (config.name + suffix) if not Path(config.outputs.dir).is_absolute() \
+        else Path(config.outputs.dir) / (config.name + suffix)
+
+
+def _summary(metrics: dict) -> str:
+    keys = ["collided", "min_clearance_m", "peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm",
+            "nullspace_torque_integral", "max_tracking_error_m", "final_tracking_error_m", "torque_bound_violations",
+            "saturated_steps", "infeasible_steps", "real_time_factor"]
+    parts = []
+    for k in keys:
+        v = metrics.get(k)
+        parts.append(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}")
+    return "\n".join(parts)
+
+
+@app.command()
+def run(config: Optional[Path] = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
+        out: Optional[Path] = typer.Option(None, "--out", help="output folder (default: results/<name>)"),
+        measure: Optional[str] = MeasureOpt, duration: Optional[float] = DurationOpt, quiet: bool = QuietOpt,
+        no_playback: bool = typer.Option(False, "--no-playback", help="skip playback.html"),
+        no_plots: bool = typer.Option(False, "--no-plots", help="skip the PNG plots")) -> None:
+    """Run one experiment and write trajectory.npz, metrics.json, plots and playback.html."""
+    from .experiment.config import load_config
+    from .experiment.run import run_experiment
+
+    try:
+        cfg = load_config(config)
+        out_dir = _out_dir(cfg, out)
+        if not quiet:
+            typer.echo(f"running {cfg.name} ({cfg.source}) -> {out_dir}")
+        result = run_experiment(cfg, out_dir, measure, duration, progress=not quiet,
+                                plots=False if no_plots else None, playback=False if no_playback else None)
+    except CollidabilityError as exc:
+        _fail(exc)
+        return
+    typer.echo(f"{cfg.name} [{result.metrics['measure']}]\n{_summary(result.metrics)}")
+    typer.echo(f"wrote {len(result.files)} files to {out_dir}")
+    if result.error:
+        typer.secho(f"error: the run stopped early: {result.error}", fg=typer.colors.RED, err=True)
+        raise typer.Exit(code=1)
+
+
+@app.command()
+def compare(config: Optional[Path] = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
+            out: Optional[Path] = typer.Option(None, "--out", help="output folder (default: results/<name>_compare)"),
+            measures: str = typer.Option("collidability,min_distance,none", "--measures"),
+            duration: Optional[float] = DurationOpt, quiet: bool = QuietOpt,
+            no_playback: bool = typer.Option(False, "--no-playback")) -> None:
+    """Run the same scene under several measures; write comparison.json and comparison.md and Fig. 5."""
+    from .experiment.compare import compare_measures
+    from .experiment.config import load_config
+
+    try:
+        cfg = load_config(config)
+        out_dir = _out_dir(cfg, out, "_compare")
+        names = [m.strip() for m in measures.split(",") if m.strip()]
+        table = compare_measures(cfg, out_dir, names, duration, progress=not quiet,
+                                 playback=False if no_playback else None)
+    except CollidabilityError as exc:
+        _fail(exc)
+        return
+    typer.echo((out_dir / "comparison.md").read_text())
+    typer.echo(f"wrote {out_dir}")
+    if any(row.get("error") for row in table.values()):
+        raise typer.Exit(code=1)
+
+
+@app.command("fit-ellipsoids")
+def fit_ellipsoids(robot: str = typer.Argument(..., help="registry name or URDF path"),
+                   out: Optional[Path] = typer.Option(None, "--out", help="YAML file to write (default: stdout)"),
+                   method: str = typer.Option("mvee", "--method", help="mvee or spheroid"),
+                   locked: Optional[str] = typer.Option(None, "--locked-joints", help="comma-separated joints")) -> None:
+    """Fit one bounding ellipsoid per link and print or save them as YAML."""
+    import yaml
+
+    from .geometry.fitting import fit_link_ellipsoids, save_ellipsoids
+    from .robot import Robot
+
+    try:
+        r = Robot.load(robot, locked_joints=locked.split(",") if locked else None)
+        fitted = fit_link_ellipsoids(r, method)
+    except CollidabilityError as exc:
+        _fail(exc)
+        return
+    if out is None:
+        typer.echo(yaml.safe_dump({"robot": r.name, "frame": "link",
+                                   "links": {k: e.to_dict() for k, e in fitted.items()}}, sort_keys=False))
+    else:
+        save_ellipsoids(out, fitted, r.name)
+        typer.echo(f"wrote {len(fitted)} ellipsoids to {out}")
+
+
+@app.command()
+def robots() -> None:
+    """List the robots known by name (example-robot-data arms and robots/)."""
+    from .robot_registry import registry
+
+    for name, spec in registry().items():
+        typer.echo(f"{name:16s} {spec.source:20s} ee={spec.end_effector:24s} {spec.description}")
+
+
+@app.command()
+def view(result_dir: Path = typer.Argument(..., help="a folder written by 'collidability run'"),
+         no_browser: bool = typer.Option(False, "--no-browser")) -> None:
+    """Replay a result in a live meshcat viewer (Ctrl-C to stop)."""
+    import time
+
+    from .experiment.config import config_from_dict
+    from .experiment.replay import load_result
+
+    try:
+        experiment, log = load_result(result_dir, config_from_dict)
+        from .viz.playback import view_live
+
+        url = view_live(experiment.robot, experiment.ellipsoids, log, experiment.obstacles.radii,
+                        open_browser=not no_browser)
+    except CollidabilityError as exc:
+        _fail(exc)
+        return
+    typer.echo(f"meshcat viewer at {url} (Ctrl-C to stop)")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+
+
+def main() -> None:
+    try:
+        app()
+    except BrokenPipeError:  # pragma: no cover
+        sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,244 @@
+"""The experiment YAML schema, validated into typed objects.
+
+Unknown keys, wrong types and bad values raise one :class:`ConfigError` that lists every
+problem by key path (``obstacles[1].motion.velocity: ...``). Relative paths resolve
+against the config file's folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from ..errors import ConfigError
+from ..robot_registry import bundled_data_dir
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=False)
+
+
+class RobotConfig(_Strict):
+    """``name`` (registry) or ``urdf`` (path); frames, locked joints, initial state, gravity, limits."""
+
+    name: str | None = None
+    urdf: str | None = None
+    end_effector: str | None = None
+    locked_joints: list[str] | None = None
+    initial_q: list[float] | None = None
+    initial_dq: list[float] | None = None
+    gravity: Vec3 = [0.0, 0.0, -9.81]
+    torque_limits: float | list[float] | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RobotConfig:
+        if (self.name is None) == (self.urdf is None):
+            raise ValueError("give exactly one of 'name' (a registry robot) or 'urdf' (a file path)")
+        return self
+
+
+class EllipsoidOverride(_Strict):
+    center: Vec3 = [0.0, 0.0, 0.0]
+    radii: Vec3
+    rpy: Vec3 = [0.0, 0.0, 0.0]
+
+    @field_validator("radii")
+    @classmethod
+    def _positive(cls, v: list[float]) -> list[float]:
+        if any(r <= 0 for r in v):
+            raise ValueError("radii must be positive")
+        return v
+
+
+class EllipsoidsConfig(_Strict):
+    """``method`` (mvee or spheroid) or a ``file``, then per-link ``overrides``; ``links`` to use."""
+
+    method: Literal["mvee", "spheroid"] = "mvee"
+    file: str | None = None
+    overrides: dict[str, EllipsoidOverride] = {}
+    links: list[str] | None = None
+
+
+class BangBangConfig(_Strict):
+    type: Literal["bang_bang"]
+    start: Vec3 | None = None
+    duration: float = Field(gt=0)
+    displacement: Vec3 | None = None
+    acceleration: Vec3 | None = None
+
+    @model_validator(mode="after")
+    def _one_of(self) -> BangBangConfig:
+        if (self.displacement is None) == (self.acceleration is None):
+            raise ValueError("give exactly one of 'displacement' or 'acceleration'")
+        return self
+
+
+class MinimumJerkConfig(_Strict):
+    type: Literal["minimum_jerk"]
+    start: Vec3 | None = None
+    duration: float = Field(gt=0)
+    displacement: Vec3
+
+
+class WaypointsConfig(_Strict):
+    type: Literal["waypoints"]
+    times: list[float] = Field(min_length=2)
+    positions: list[Vec3] = Field(min_length=2)
+    relative: bool = Field(True, description="positions are offsets from the start end-effector position")
+
+
+TrajectoryConfig = Annotated[Union[BangBangConfig, MinimumJerkConfig, WaypointsConfig], Field(discriminator="type")]
+
+
+class TaskConfig(_Strict):
+    kind: Literal["position", "pose", "position_xy"] = "position"
+    trajectory: TrajectoryConfig
+    end_rotation_rpy: Vec3 | None = Field(None, description="pose task: final orientation offset (world rpy)")
+
+
+class StaticMotionConfig(_Strict):
+    type: Literal["static"]
+    position: Vec3
+
+
+class UniformMotionConfig(_Strict):
+    type: Literal["uniform"]
+    start: Vec3
+    velocity: Vec3
+
+
+class WaypointMotionConfig(_Strict):
+    type: Literal["waypoints"]
+    times: list[float] = Field(min_length=2)
+    positions: list[Vec3] = Field(min_length=2)
+
+
+MotionConfig = Annotated[Union[StaticMotionConfig, UniformMotionConfig, WaypointMotionConfig],
+                         Field(discriminator="type")]
+
+
+class ObstacleConfig(_Strict):
+    name: str | None = None
+    radius: float = Field(gt=0)
+    motion: MotionConfig
+
+
+class DampingConfig(_Strict):
+    threshold: float = Field(1e-3, ge=0)
+    max_damping: float = Field(0.05, ge=0)
+
+
+class ControllerConfig(_Strict):
+    """The subtask ``g = alpha_avoid grad(measure) + alpha_manipulability grad H`` and the gains."""
+
+    measure: Literal["collidability", "min_distance", "none"] = "collidability"
+    alpha_avoid: float = -0.292
+    alpha_manipulability: float = 0.1
+    kp: float | list[float] = 100.0
+    kv: float | list[float] = 20.0
+    kn: float | list[float] = 10.0
+    phi_max: float = Field(1.5707963267948966, gt=0, le=3.141592653589793)
+    distance_floor: float = Field(0.01, gt=0)
+    still_speed: float = Field(0.01, gt=0)
+    min_distance_geometry: Literal["ellipsoid", "collision"] = "ellipsoid"
+    gdot_filter_time: float = Field(0.0, ge=0)
+    damping: DampingConfig = DampingConfig()
+
+
+class SimulationConfig(_Strict):
+    dt: float = Field(1e-3, gt=0)
+    duration: float = Field(gt=0)
+    integrator: Literal["euler", "rk4"] = "rk4"
+
+
+class OutputsConfig(_Strict):
+    dir: str = "results"
+    plots: bool = True
+    playback: bool = True
+    playback_fps: float = Field(30.0, gt=0)
+
+
+class ExperimentConfig(_Strict):
+    """A whole experiment; ``source`` is the file it came from (for relative paths)."""
+
+    name: str = "experiment"
+    description: str = ""
+    robot: RobotConfig
+    ellipsoids: EllipsoidsConfig = EllipsoidsConfig()
+    task: TaskConfig
+    obstacles: list[ObstacleConfig] = []
+    controller: ControllerConfig = ControllerConfig()
+    simulation: SimulationConfig
+    outputs: OutputsConfig = OutputsConfig()
+    source: str | None = Field(None, exclude=True)
+
+    def resolve(self, path: str) -> Path:
+        """``path`` relative to the config file's folder (or as given when absolute)."""
+        p = Path(path).expanduser()
+        if p.is_absolute() or self.source is None:
+            return p
+        return (Path(self.source).parent / p).resolve()
+
+
+def _format_location(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("bang_bang", "minimum_jerk", "waypoints", "static", "uniform") and out.endswith(
+                ("trajectory", "motion")):
+            continue  # the discriminator tag pydantic inserts
+        else:
+            out += f".{part}" if out else str(part)
+    return out or "(top level)"
+
+
+def validation_message(exc: ValidationError, source: str) -> str:
+    lines = [f"invalid experiment config {source}:"]
+    for err in exc.errors():
+        loc = _format_location(tuple(err["loc"]))
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif err["type"] == "union_tag_invalid":
+            msg = f"{msg}"
+        lines.append(f"  {loc}: {msg} (got {err.get('input')!r})" if err["type"] != "missing"
+                     else f"  {loc}: required key is missing")
+    return "\n".join(lines)
+
+
+def config_from_dict(data: dict, source: str = "<dict>") -> ExperimentConfig:
+    if not isinstance(data, dict):
+        raise ConfigError(f"invalid experiment config {source}: the top level must be a mapping")
+    try:
+        config = ExperimentConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(validation_message(exc, source)) from None
+    config.source = source
+    return config
+
+
+def load_config(path: str | Path | None = None) -> ExperimentConfig:
+    """Read and validate a YAML experiment; ``None`` loads the bundled paper experiment."""
+    path = Path(path) if path is not None else default_config_path()
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"malformed YAML in {path}: {exc}") from None
+    return config_from_dict(data, str(path.resolve()))
+
+
+def default_config_path() -> Path:
+    """The paper's experiment, ``configs/choi_kim_4link.yaml``, bundled with the package."""
+    return bundled_data_dir("configs") / "choi_kim_4link.yaml"
+
+
+def bundled_configs() -> list[Path]:
+    return sorted(bundled_data_dir("configs").glob("*.yaml"))

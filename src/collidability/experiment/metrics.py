@@ -1,0 +1,74 @@
+"""Metrics of a run: clearance measured with coal, torques, tracking error, step counts."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..measures.base import SceneSample
+from ..measures.min_distance import MinDistanceMeasure
+from ..simulation import SimulationLog
+from ..state import RobotState
+
+MAX_CLEARANCE_SAMPLES = 4000
+
+
+def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: SimulationLog,
+                     max_samples: int = MAX_CLEARANCE_SAMPLES) -> dict[str, np.ndarray]:
+    """Minimum signed distance over links and obstacles at (sub-sampled) logged steps.
+
+    ``collision``: the links' real collision geometry (meshes as convex hulls) against the
+    obstacle spheres; ``ellipsoid``: the fitted ellipsoids. Every link with collision geometry
+    counts, the fixed base included. Returns ``{"index", "t", "collision", "ellipsoid"}``.
+    """
+    index = np.unique(np.linspace(0, log.steps - 1, min(log.steps, max_samples)).astype(int))
+    links = robot.link_names
+    real = MinDistanceMeasure(robot, ellipsoids, links=links, geometry="collision")
+    approx = MinDistanceMeasure(robot, ellipsoids, links=links, geometry="ellipsoid")
+    state = RobotState(robot)
+    out_real = np.full(len(index), np.inf)
+    out_ell = np.full(len(index), np.inf)
+    for n, k in enumerate(index):
+        state.update(log.q[k], log.dq[k])
+        scene = SceneSample(float(log.t[k]), log.obstacle_centers[k], np.zeros_like(log.obstacle_centers[k]),
+                            obstacle_radii, np.zeros(robot.task_dim))
+        if len(obstacle_radii):
+            out_real[n] = real.compute_distances(state, scene).min()
+            out_ell[n] = approx.compute_distances(state, scene).min()
+    return {"index": index, "t": log.t[index], "collision": out_real, "ellipsoid": out_ell}
+
+
+def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, clearance: dict[str, np.ndarray],
+                    wall_time_s: float | None = None) -> dict:
+    """The metrics.json fields (see the README's Outputs section)."""
+    n = log.steps
+    tau = log.tau[:n]
+    inf_norm = np.max(np.abs(tau), axis=1) if n else np.zeros(0)
+    pos_err = np.linalg.norm(log.error[:n, : min(3, log.error.shape[1])], axis=1) if n else np.zeros(0)
+    duration = float(log.t[n - 1]) if n else 0.0
+    wall = log.wall_time_s if wall_time_s is None else wall_time_s
+    min_real = float(np.min(clearance["collision"])) if len(clearance["collision"]) else float("inf")
+    min_ell = float(np.min(clearance["ellipsoid"])) if len(clearance["ellipsoid"]) else float("inf")
+    violations = int(np.sum(np.any(np.abs(tau) > torque_limits[None, :] * (1 + 1e-9), axis=1)))
+    return {
+        "collided": bool(min_real <= 0.0),
+        "min_clearance_m": min_real if np.isfinite(min_real) else None,
+        "min_clearance_ellipsoid_m": min_ell if np.isfinite(min_ell) else None,
+        "max_abs_torque_nm": np.max(np.abs(tau), axis=0).tolist() if n else [],
+        "torque_limit_nm": torque_limits.tolist(),
+        "torque_bound_violations": violations,
+        "peak_torque_inf_norm_nm": float(inf_norm.max()) if n else 0.0,
+        "mean_torque_inf_norm_nm": float(inf_norm.mean()) if n else 0.0,
+        "nullspace_torque_integral": float(np.sum(np.linalg.norm(log.tau_N_applied[:n], axis=1)) * log.dt),
+        "max_tracking_error_m": float(pos_err.max()) if n else 0.0,
+        "rms_tracking_error_m": float(np.sqrt(np.mean(pos_err**2))) if n else 0.0,
+        "final_tracking_error_m": float(pos_err[-1]) if n else 0.0,
+        "saturated_steps": int(log.saturated[:n].sum()),
+        "infeasible_steps": int(log.infeasible[:n].sum()),
+        "damped_steps": int(log.damped[:n].sum()),
+        "steps": int(n),
+        "joint_limit_events": len(log.joint_limit_events),
+        "dt": float(log.dt),
+        "simulated_time_s": duration,
+        "wall_time_s": float(wall),
+        "real_time_factor": float(duration / wall) if wall > 0 else None,
+    }

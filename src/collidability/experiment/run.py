@@ -1,0 +1,266 @@
+"""Build everything from a config, run it, write trajectory.npz, metrics.json, plots, playback."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import yaml
+
+from ..control.redundancy import ControllerGains, RedundancyController, Subtask
+from ..control.trajectories import BangBangLine, MinimumJerkLine, PoseTrajectory, Trajectory, WaypointPath
+from ..errors import ConfigError, ObstacleInsideLink, SimulationDiverged
+from ..geometry.ellipsoid import Ellipsoid
+from ..geometry.fitting import fit_link_ellipsoids, load_ellipsoids
+from ..measures.base import SceneSample
+from ..measures.collidability import CollidabilityMeasure
+from ..measures.manipulability import ManipulabilityMeasure
+from ..measures.min_distance import MinDistanceMeasure
+from ..obstacles import ObstacleSet, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
+from ..robot import Robot
+from ..simulation import SimulationLog, Simulator
+from ..state import DampingPolicy, RobotState
+from .config import ExperimentConfig
+from .metrics import clearance_series, compute_metrics
+
+MEASURES = ("collidability", "min_distance", "none")
+
+
+@dataclass
+class Experiment:
+    """Everything built from one config, ready to :meth:`run`."""
+
+    config: ExperimentConfig
+    robot: Robot
+    ellipsoids: dict[str, Ellipsoid]
+    controller: RedundancyController
+    trajectory: Trajectory
+    obstacles: ObstacleSet
+    simulator: Simulator
+    q0: np.ndarray
+    v0: np.ndarray
+    measure: str
+    duration: float
+
+
+@dataclass
+class RunResult:
+    log: SimulationLog
+    metrics: dict
+    clearance: dict
+    out_dir: Path | None
+    error: str | None = None
+    files: list[Path] = field(default_factory=list)
+
+
+def build_robot(config: ExperimentConfig) -> Robot:
+    rc = config.robot
+    source = rc.name if rc.name is not None else str(config.resolve(rc.urdf))
+    robot = Robot.load(source, end_effector=rc.end_effector, locked_joints=rc.locked_joints,
+                       task=config.task.kind, torque_limits=None)
+    if rc.torque_limits is not None:
+        limits = np.broadcast_to(np.asarray(rc.torque_limits, dtype=float), (robot.nv,)).copy()
+        if np.any(limits <= 0):
+            raise ConfigError(f"robot.torque_limits must be positive, got {limits.tolist()}")
+        robot.torque_limits = limits
+    robot.model.gravity.linear[:] = rc.gravity
+    return robot
+
+
+def build_ellipsoids(config: ExperimentConfig, robot: Robot) -> dict[str, Ellipsoid]:
+    ec = config.ellipsoids
+    if ec.file is not None:
+        fitted = load_ellipsoids(config.resolve(ec.file), robot)
+        missing = [n for n in robot.link_names if n not in fitted]
+        if missing:
+            fitted.update(fit_link_ellipsoids(robot, ec.method, links=missing))
+    else:
+        fitted = fit_link_ellipsoids(robot, ec.method)
+    for name, override in ec.overrides.items():
+        if name not in robot.link_names:
+            raise ConfigError(f"ellipsoids.overrides.{name}: unknown link; valid choices: {robot.link_names}")
+        fitted[name] = Ellipsoid(np.asarray(override.center), pin.rpy.rpyToMatrix(*override.rpy),
+                                 np.asarray(override.radii))
+    return fitted
+
+
+def build_trajectory(config: ExperimentConfig, start_position: np.ndarray, start_rotation: np.ndarray) -> Trajectory:
+    tc = config.task.trajectory
+    start = np.asarray(tc.start if getattr(tc, "start", None) is not None else start_position, dtype=float)
+    if tc.type == "bang_bang":
+        traj: Trajectory = BangBangLine(start, tc.duration, displacement=tc.displacement, acceleration=tc.acceleration)
+    elif tc.type == "minimum_jerk":
+        traj = MinimumJerkLine(start, tc.displacement, tc.duration)
+    else:
+        positions = np.asarray(tc.positions, dtype=float)
+        if len(positions) != len(tc.times):
+            raise ConfigError(f"task.trajectory: {len(tc.times)} times but {len(positions)} positions")
+        traj = WaypointPath(tc.times, positions + start if tc.relative else positions)
+    if config.task.kind == "pose":
+        rpy = config.task.end_rotation_rpy or [0.0, 0.0, 0.0]
+        traj = PoseTrajectory(traj, start_rotation, pin.rpy.rpyToMatrix(*rpy) @ start_rotation)
+    return traj
+
+
+def build_obstacles(config: ExperimentConfig) -> ObstacleSet:
+    obstacles = []
+    for i, oc in enumerate(config.obstacles):
+        m = oc.motion
+        if m.type == "static":
+            motion = StaticMotion(np.asarray(m.position, dtype=float))
+        elif m.type == "uniform":
+            motion = UniformMotion(np.asarray(m.start, dtype=float), np.asarray(m.velocity, dtype=float))
+        else:
+            if len(m.times) != len(m.positions):
+                raise ConfigError(f"obstacles[{i}].motion: {len(m.times)} times but {len(m.positions)} positions")
+            motion = WaypointMotion(m.times, m.positions)
+        obstacles.append(SphereObstacle(oc.radius, motion, oc.name or f"obstacle{i + 1}"))
+    return ObstacleSet(obstacles)
+
+
+def check_start(robot: Robot, ellipsoids, obstacles: ObstacleSet, state: RobotState) -> None:
+    """Refuse an obstacle that starts inside a link's collision geometry."""
+    if not len(obstacles):
+        return
+    positions, _ = obstacles.sample(0.0)
+    measure = MinDistanceMeasure(robot, ellipsoids, links=robot.link_names, geometry="collision")
+    scene = SceneSample(0.0, positions.copy(), np.zeros_like(positions), obstacles.radii, np.zeros(robot.task_dim))
+    d = measure.compute_distances(state, scene)
+    li, k = np.unravel_index(np.argmin(d), d.shape)
+    if d[li, k] <= 0.0:
+        raise ObstacleInsideLink(
+            f"obstacle {obstacles.names[k]!r} (obstacles[{k}]) starts inside link {robot.link_names[li]!r}: "
+            f"signed distance {d[li, k]:.4f} m at t = 0; move its start or shrink its radius")
+
+
+def build_experiment(config: ExperimentConfig, measure: str | None = None,
+                     duration: float | None = None) -> Experiment:
+    """Robot, ellipsoids, measures, controller, trajectory, obstacles and simulator from a config."""
+    measure = measure or config.controller.measure
+    if measure not in MEASURES:
+        raise ConfigError(f"unknown measure {measure!r}; valid choices: {list(MEASURES)}")
+    robot = build_robot(config)
+    ellipsoids = build_ellipsoids(config, robot)
+    cc = config.controller
+    q0 = robot.neutral() if config.robot.initial_q is None else np.asarray(config.robot.initial_q, dtype=float)
+    if q0.shape != (robot.nq,):
+        raise ConfigError(f"robot.initial_q has {q0.size} values; {robot.name} needs nq = {robot.nq} "
+                          f"(joints {robot.joint_names})")
+    v0 = np.zeros(robot.nv) if config.robot.initial_dq is None else np.asarray(config.robot.initial_dq, float)
+    if v0.shape != (robot.nv,):
+        raise ConfigError(f"robot.initial_dq has {v0.size} values; {robot.name} needs nv = {robot.nv}")
+    state = RobotState(robot, DampingPolicy(cc.damping.threshold, cc.damping.max_damping)).update(q0, v0)
+    if state.manipulability < max(cc.damping.threshold, 1e-9):
+        raise ConfigError(
+            f"robot.initial_q {q0.tolist()} is a singular pose for the {robot.task} task "
+            f"(manipulability {state.manipulability:.3g} < {max(cc.damping.threshold, 1e-9):.3g}); choose another")
+    obstacles = build_obstacles(config)
+    check_start(robot, ellipsoids, obstacles, state)
+    links = config.ellipsoids.links
+    subtasks = []
+    if measure == "collidability":
+        subtasks.append(Subtask(CollidabilityMeasure(robot, ellipsoids, links, cc.phi_max, cc.distance_floor,
+                                                     cc.still_speed), cc.alpha_avoid))
+    elif measure == "min_distance":
+        subtasks.append(Subtask(MinDistanceMeasure(robot, ellipsoids, links, cc.min_distance_geometry,
+                                                   cc.distance_floor), cc.alpha_avoid))
+    if cc.alpha_manipulability != 0.0:
+        subtasks.append(Subtask(ManipulabilityMeasure(), cc.alpha_manipulability))
+    try:
+        controller = RedundancyController(robot, subtasks, ControllerGains(cc.kp, cc.kv, cc.kn),
+                                          gdot_filter_time=cc.gdot_filter_time)
+    except ValueError as exc:
+        raise ConfigError(f"controller gains: {exc}") from None
+    trajectory = build_trajectory(config, state.ee_position.copy(), state.ee_rotation.copy())
+    sc = config.simulation
+    simulator = Simulator(robot, controller, trajectory, obstacles, sc.dt, sc.integrator, state=state)
+    return Experiment(config, robot, ellipsoids, controller, trajectory, obstacles, simulator, q0, v0, measure,
+                      float(duration if duration is not None else sc.duration))
+
+
+def save_log(path: Path, log: SimulationLog, experiment: Experiment, clearance: dict) -> None:
+    arrays = {name: value for name, value in log.__dict__.items() if isinstance(value, np.ndarray)}
+    arrays["dq"] = log.dq
+    arrays["obstacle_radii"] = experiment.obstacles.radii
+    arrays["torque_limits"] = experiment.robot.torque_limits
+    arrays["C"] = log.measure_values.get(experiment.measure, np.zeros(log.steps)) \
+        if experiment.measure != "none" else np.zeros(log.steps)
+    arrays["H"] = log.manipulability
+    arrays["clearance_t"] = clearance["t"]
+    arrays["clearance_m"] = clearance["collision"]
+    arrays["clearance_ellipsoid_m"] = clearance["ellipsoid"]
+    for name, value in log.measure_values.items():
+        arrays[f"measure_{name}"] = value
+    np.savez_compressed(path, **arrays)
+
+
+def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, measure: str | None = None,
+                   duration: float | None = None, progress: bool = False, plots: bool | None = None,
+                   playback: bool | None = None) -> RunResult:
+    """Run one experiment and write its outputs to ``out_dir`` (``None``: write nothing).
+
+    A run that fails part-way (divergence, NaN) still writes everything it computed, with
+    ``metrics["error"]`` set, and the :class:`RunResult` carries the error message.
+    """
+    experiment = build_experiment(config, measure, duration)
+    bar = None
+    callback = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=int(round(experiment.duration / experiment.simulator.dt)), unit="step",
+                   desc=f"{config.name} [{experiment.measure}]", leave=False)
+
+        def callback(k: int, n: int) -> None:
+            if k % 50 == 0 or k == n:
+                bar.update(k - bar.n)
+
+    error = None
+    start = time.perf_counter()
+    try:
+        log = experiment.simulator.run(experiment.q0, experiment.v0, experiment.duration, progress=callback)
+    except SimulationDiverged as exc:
+        if exc.log is None:
+            raise
+        log, error = exc.log, str(exc)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - start
+    clearance = clearance_series(experiment.robot, experiment.ellipsoids, experiment.obstacles.radii, log)
+    metrics = compute_metrics(experiment.robot, experiment.controller.torque_limits, log, clearance,
+                              wall_time_s=log.wall_time_s or wall)
+    metrics["measure"] = experiment.measure
+    metrics["robot"] = experiment.robot.name
+    metrics["config"] = config.name
+    metrics["error"] = error
+    result = RunResult(log, metrics, clearance, Path(out_dir) if out_dir is not None else None, error)
+    if out_dir is not None:
+        write_outputs(result, experiment, plots=config.outputs.plots if plots is None else plots,
+                      playback=config.outputs.playback if playback is None else playback)
+    return result
+
+
+def write_outputs(result: RunResult, experiment: Experiment, plots: bool, playback: bool) -> None:
+    out = result.out_dir
+    assert out is not None
+    out.mkdir(parents=True, exist_ok=True)
+    save_log(out / "trajectory.npz", result.log, experiment, result.clearance)
+    (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2))
+    (out / "config.yaml").write_text(yaml.safe_dump(experiment.config.model_dump(mode="json"), sort_keys=False))
+    result.files += [out / "trajectory.npz", out / "metrics.json", out / "config.yaml"]
+    if plots and result.log.steps > 1:
+        from ..viz.plots import plot_run
+
+        result.files += plot_run(out, experiment, result)
+    if playback and result.log.steps > 0:
+        from ..viz.playback import write_playback
+
+        path = out / "playback.html"
+        write_playback(path, experiment.robot, experiment.ellipsoids, result.log, experiment.obstacles.radii,
+                       fps=experiment.config.outputs.playback_fps)
+        result.files.append(path)

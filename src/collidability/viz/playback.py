@@ -1,0 +1,165 @@
+"""A self-contained meshcat playback (``playback.html``) and a live viewer.
+
+The HTML is built without a meshcat server: :class:`RecordingWindow` takes meshcat's
+commands as the server would, keeps its scene tree, and writes the same static HTML the
+server's ``get_scene`` returns (the viewer's JavaScript inlined), so the file opens offline.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+import pinocchio as pin
+import umsgpack
+from meshcat.animation import Animation
+from meshcat.servers.tree import SceneTree, find_node, walk
+from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
+from pinocchio.visualize import MeshcatVisualizer
+
+_HTML = """<!DOCTYPE html>
+<html>
+<head><meta charset=utf-8><title>{title}</title></head>
+<body>
+<div id="meshcat-pane"></div>
+<script>
+window.__playbackErrors = [];
+window.addEventListener("error", function (e) {{ window.__playbackErrors.push(String(e.message)); }});
+</script>
+<script>
+{mainminjs}
+</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+{commands}
+</script>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+</style>
+</body>
+</html>
+"""
+
+
+class RecordingWindow:
+    """Stands in for meshcat's ``ViewerWindow``: records commands into a scene tree."""
+
+    def __init__(self) -> None:
+        self.tree = SceneTree()
+
+    def send(self, command) -> None:
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        path = [p for p in data["path"].split("/") if p] if "path" in data else []
+        kind = data["type"]
+        if kind == "set_animation":
+            find_node(self.tree, []).animation = packed
+            return
+        node = find_node(self.tree, path)
+        if kind == "set_transform":
+            node.transform = packed
+        elif kind == "set_object":
+            node.object = packed
+            node.properties = []
+        elif kind == "set_property":
+            node.properties.append(packed)
+        elif kind == "delete":
+            if path:
+                parent = find_node(self.tree, path[:-1])
+                if path[-1] in parent:
+                    del parent[path[-1]]
+            else:
+                self.tree = SceneTree()
+
+    def static_html(self, title: str = "collidability playback") -> str:
+        commands = []
+        for node in walk(self.tree):
+            if node.object is not None:
+                commands.append(create_command(node.object))
+            for prop in node.properties:
+                commands.append(create_command(prop))
+            if node.transform is not None:
+                commands.append(create_command(node.transform))
+            if node.animation is not None:
+                commands.append(create_command(node.animation))
+        mainminjs = (Path(VIEWER_ROOT) / "main.min.js").read_text()
+        return _HTML.format(title=title, mainminjs=mainminjs, commands="\n".join(commands))
+
+
+def _colour(rgb: tuple[float, float, float]) -> int:
+    return int(rgb[0] * 255) << 16 | int(rgb[1] * 255) << 8 | int(rgb[2] * 255)
+
+
+def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii, fps: float = 30.0) -> Animation:
+    """Robot meshes, ellipsoids (group ``ellipsoids``, hideable), obstacles and paths, animated."""
+    viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
+    viz.initViewer(viewer=vis)
+    viz.loadViewerModel(rootNodeName="robot")
+    visual_data = robot.visual_model.createData()
+    data = robot.model.createData()
+    ell_names = [n for n in robot.link_names if n in ellipsoids]
+    for name in ell_names:
+        e = ellipsoids[name]
+        vis["ellipsoids"][name].set_object(
+            mg.Ellipsoid(e.radii), mg.MeshLambertMaterial(color=0x3388FF, opacity=0.25, transparent=True))
+    palette = [(0.1, 0.7, 0.3), (0.9, 0.4, 0.1), (0.6, 0.2, 0.8), (0.2, 0.6, 0.9), (0.8, 0.8, 0.1)]
+    for k, r in enumerate(obstacle_radii):
+        vis["obstacles"][f"obstacle{k + 1}"].set_object(
+            mg.Sphere(float(r)), mg.MeshLambertMaterial(color=_colour(palette[k % len(palette)]), opacity=0.8,
+                                                        transparent=True))
+    if log.steps > 1:
+        vis["paths"]["end_effector"].set_object(
+            mg.Line(mg.PointsGeometry(log.x_e.T.astype(np.float32)), mg.LineBasicMaterial(color=0xFF2222)))
+        vis["paths"]["desired"].set_object(
+            mg.Line(mg.PointsGeometry(log.x_d.T.astype(np.float32)), mg.LineBasicMaterial(color=0x222222)))
+    duration = float(log.t[log.steps - 1]) if log.steps else 0.0
+    n_frames = max(1, int(duration * fps) + 1)
+    steps = np.clip(np.round(np.linspace(0, max(log.steps - 1, 0), n_frames)).astype(int), 0, max(log.steps - 1, 0))
+    animation = Animation(default_framerate=fps)
+    nodes = [viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in robot.visual_model.geometryObjects]
+    for frame_index, k in enumerate(steps):
+        q = log.q[k]
+        pin.forwardKinematics(robot.model, data, q)
+        pin.updateGeometryPlacements(robot.model, data, robot.visual_model, visual_data)
+        with animation.at_frame(vis, frame_index) as frame:
+            for geom, node, oMg in zip(robot.visual_model.geometryObjects, nodes, visual_data.oMg):
+                # As pinocchio's MeshcatVisualizer.updatePlacements: scale applied on the right.
+                T = oMg.homogeneous @ np.diag(np.append(np.asarray(geom.meshScale, dtype=float), 1.0))
+                frame[node].set_transform(T)
+            for name in ell_names:
+                info = robot.link(name)
+                oMl = data.oMi[info.joint_id] * info.joint_from_link
+                e = ellipsoids[name]
+                T = np.eye(4)
+                T[:3, :3] = oMl.rotation @ e.rotation
+                T[:3, 3] = oMl.act(e.center)
+                frame["ellipsoids"][name].set_transform(T)
+            for j in range(len(obstacle_radii)):
+                T = np.eye(4)
+                T[:3, 3] = log.obstacle_centers[k, j]
+                frame["obstacles"][f"obstacle{j + 1}"].set_transform(T)
+    return animation
+
+
+def write_playback(path: str | Path, robot, ellipsoids, log, obstacle_radii, fps: float = 30.0) -> Path:
+    """Write ``playback.html``: the animated scene, self-contained, opens offline by double-click."""
+    window = RecordingWindow()
+    vis = meshcat.Visualizer(window=window)
+    animation = build_scene(vis, robot, ellipsoids, log, obstacle_radii, fps)
+    vis.set_animation(animation, play=True, repetitions=0)
+    path = Path(path)
+    path.write_text(window.static_html(title=f"collidability: {robot.name}"))
+    return path
+
+
+def view_live(robot, ellipsoids, log, obstacle_radii, fps: float = 30.0, open_browser: bool = True) -> str:
+    """Replay a run in a live meshcat server; returns its URL."""
+    vis = meshcat.Visualizer()
+    animation = build_scene(vis, robot, ellipsoids, log, obstacle_radii, fps)
+    vis.set_animation(animation, play=True, repetitions=0)
+    if open_browser:
+        vis.open()
+    return vis.url()
