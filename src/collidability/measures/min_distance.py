@@ -15,10 +15,42 @@ from .base import Measure, MeasureResult, SceneSample, soft_inverse, soft_invers
 from .collidability import DEFAULT_DISTANCE_FLOOR, LinkEllipsoids
 
 
+NEWTON_ITERATIONS = 40
+
+
+def polish_ellipsoid_sphere(radii: np.ndarray, rotations: np.ndarray, centers: np.ndarray,
+                            sphere_centers: np.ndarray, sphere_radii: np.ndarray):
+    """Exact distance, link witness and normal for ellipsoid-sphere pairs whose centre is outside.
+
+    The closest point of ellipsoid ``(a, R, x)`` to ``p`` is ``y_i = a_i^2 p_i / (a_i^2 + t)`` in
+    its axes, with ``t > 0`` the root of ``sum (a_i p_i / (a_i^2 + t))^2 = 1``; Newton from
+    ``t = 0`` converges monotonically (the function is convex and decreasing). This refines
+    coal's GJK result (accurate to ~1e-6 on curved shapes) to round-off.
+
+    Shapes: radii, centers (L, 3); rotations (L, 3, 3); sphere_centers (K, 3); sphere_radii (K,).
+    Returns ``(outside (L, K) bool, distance (L, K), witness (L, K, 3), normal (L, K, 3))``.
+    """
+    local = np.einsum("lji,lkj->lki", rotations, sphere_centers[None] - centers[:, None])  # (L, K, 3)
+    a2 = (radii**2)[:, None, :]
+    outside = np.sum(local**2 / a2, axis=-1) > 1.0
+    t = np.zeros(local.shape[:2])
+    for _ in range(NEWTON_ITERATIONS):
+        q = local / (a2 + t[..., None])
+        f = np.sum(a2 * q * q, axis=-1) - 1.0
+        df = -2.0 * np.sum(a2 * q * q / (a2 + t[..., None]), axis=-1)
+        t = np.where(outside, t - f / df, 0.0)
+    y = a2 * local / (a2 + t[..., None])
+    gap = local - y
+    norm = np.linalg.norm(gap, axis=-1)
+    normal_local = gap / np.where(norm > 0, norm, 1.0)[..., None]
+    witness = centers[:, None] + np.einsum("lij,lkj->lki", rotations, y)
+    normal = np.einsum("lij,lkj->lki", rotations, normal_local)
+    return outside, norm - sphere_radii[None, :], witness, normal
+
+
 def distance_request() -> coal.DistanceRequest:
     """Signed distance with witness points, GJK/EPA tolerances tight enough for 1e-5 gradients."""
     req = coal.DistanceRequest()
-    req.enable_nearest_points = True
     req.enable_signed_distance = True
     req.gjk_tolerance = 1e-10
     req.epa_tolerance = 1e-10
@@ -45,7 +77,8 @@ class MinDistanceMeasure(Measure):
     """``sum_ij soft_inverse(d_ij)``, the inverse of the minimum distance (Section 4's baseline).
 
     ``d_ij`` is coal's signed distance between link i's ellipsoid (``coal.Ellipsoid``, the
-    geometry the collidability measure sees) and obstacle sphere j; ``geometry="collision"``
+    geometry the collidability measure sees) and obstacle sphere j, polished to round-off by
+    :func:`polish_ellipsoid_sphere` where the sphere's centre is outside the ellipsoid; ``geometry="collision"``
     uses the link's real collision geometry instead (meshes as convex hulls, minimum over the
     link's shapes). Below ``distance_floor`` [m], and through penetration (``d <= 0``),
     ``1/d`` continues as its tangent line (finite, C1, growing with depth).
@@ -113,6 +146,12 @@ class MinDistanceMeasure(Measure):
                         self.witness_link[li, k] = res.getNearestPoint1()
                         self.normals[li, k] = res.normal
                 self.distances[li, k] = best
+        if self.geometry == "ellipsoid" and K:
+            outside, d, witness, normal = polish_ellipsoid_sphere(
+                links.radii, links.rotations, links.centers, scene.obstacle_positions, scene.obstacle_radii)
+            self.distances[outside] = d[outside]
+            self.witness_link[outside] = witness[outside]
+            self.normals[outside] = normal[outside]
         return self.distances
 
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:

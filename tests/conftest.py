@@ -1,0 +1,35 @@
+import numpy as np
+import pytest
+
+from collidability.geometry import fit_link_ellipsoids
+from collidability.robot import Robot
+
+
+@pytest.fixture(scope="session")
+def paper_arm():
+    robot = Robot.load("choi_kim_4link")
+    robot.model.gravity.linear[:] = 0.0
+    return robot
+
+
+@pytest.fixture(scope="session")
+def panda():
+    return Robot.load("panda")
+
+
+@pytest.fixture(scope="session")
+def paper_ellipsoids(paper_arm):
+    return fit_link_ellipsoids(paper_arm)
+
+
+@pytest.fixture(scope="session")
+def panda_ellipsoids(panda):
+    return fit_link_ellipsoids(panda)
+
+
+def random_q(robot, rng, spread=1.5):
+    """A seeded random configuration in [-spread, spread] (continuous joints: random angle)."""
+    import pinocchio as pin
+
+    tangent = rng.uniform(-spread, spread, robot.nv)
+    return pin.integrate(robot.model, pin.neutral(robot.model), tangent)

@@ -1,0 +1,234 @@
+"""The controller's proven properties, the simulator, and trajectories."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from collidability.control import (
+    BangBangLine,
+    ControllerGains,
+    MinimumJerkLine,
+    PoseTrajectory,
+    RedundancyController,
+    Subtask,
+    WaypointPath,
+    saturate_nullspace_torque,
+)
+from collidability.errors import SimulationDiverged
+from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure, SceneSample
+from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
+from collidability.robot import Robot
+from collidability.simulation import Simulator, integrate_step
+from collidability.state import RobotState
+from conftest import random_q
+
+
+def test_saturation_on_random_states():
+    """Proposition 3 on 1000 seeded random states."""
+    rng = np.random.default_rng(20)
+    infeasible_seen = feasible_seen = 0
+    for _ in range(1000):
+        n = rng.integers(3, 8)
+        tau_max = rng.uniform(10, 300, n)
+        tau_R = rng.uniform(-1.2, 1.2, n) * tau_max
+        tau_N = rng.normal(size=n) * tau_max * rng.choice([0.01, 0.5, 3.0])
+        res = saturate_nullspace_torque(tau_R, tau_N, tau_max)
+        assert 0.0 <= res.scale <= 1.0
+        if np.all(np.abs(tau_R) <= tau_max):
+            feasible_seen += 1
+            assert not res.infeasible
+            assert np.all(np.abs(res.tau) <= tau_max * (1 + 1e-12))
+            assert np.allclose(res.tau, tau_R + res.scale * tau_N)
+            if res.scale < 1.0:  # the largest feasible scale: a little more breaks the bound
+                more = tau_R + (res.scale + 1e-6) * tau_N
+                assert np.any(np.abs(more) > tau_max)
+        else:
+            infeasible_seen += 1
+            assert res.infeasible
+            assert np.all(np.abs(res.tau) <= tau_max * (1 + 1e-12))  # last-resort clipping
+    assert infeasible_seen > 50 and feasible_seen > 50
+
+
+def test_zero_nullspace_torque_is_unsaturated():
+    res = saturate_nullspace_torque(np.array([1.0, -2.0]), np.zeros(2), np.array([5.0, 5.0]))
+    assert res.scale == 1.0 and not res.saturated and np.isinf(res.alpha)
+
+
+@pytest.mark.parametrize("name", ["choi_kim_4link", "panda"])
+def test_nullspace_torque_leaves_the_task_acceleration_alone(name, paper_ellipsoids, panda_ellipsoids):
+    robot = Robot.load(name)
+    ell = paper_ellipsoids if name == "choi_kim_4link" else panda_ellipsoids
+    controller = RedundancyController(robot, [Subtask(ManipulabilityMeasure(), 0.1),
+                                              Subtask(CollidabilityMeasure(robot, ell), -0.292)])
+    rng = np.random.default_rng(21)
+    tested = 0
+    for _ in range(30):
+        state = RobotState(robot).update(random_q(robot, rng), rng.normal(size=robot.nv))
+        if state.damped:
+            continue
+        desired = BangBangLine(state.ee_position, 2.0, displacement=[0.1, 0.1, 0]).sample(0.3)
+        scene = SceneSample(0.3, state.ee_position + rng.normal(size=(4, 3)) * 0.5, rng.normal(size=(4, 3)),
+                            np.full(4, 0.1), desired.task_velocity(robot.task_rows))
+        controller.reset()
+        controller.compute(state, 0.299, desired, scene)
+        rec = controller.compute(state, 0.3, desired, scene)
+        task_acc = state.J @ np.linalg.solve(state.M, rec.tau_N)
+        assert np.linalg.norm(task_acc) <= 1e-9 * max(1.0, np.linalg.norm(np.linalg.solve(state.M, rec.tau_N)))
+        tested += 1
+    assert tested >= 10
+
+
+def _simulate(robot, q0, subtasks, duration, displacement, kn=10.0, dt=1e-3, obstacles=(), gdot_filter_time=0.0,
+              start=None):
+    state = RobotState(robot).update(q0, np.zeros(robot.nv))
+    start = state.ee_position.copy() if start is None else start
+    traj = BangBangLine(start, 1.5, displacement=displacement)
+    controller = RedundancyController(robot, subtasks, ControllerGains(kn=kn), gdot_filter_time=gdot_filter_time)
+    sim = Simulator(robot, controller, traj, ObstacleSet(list(obstacles)), dt=dt)
+    return sim.run(q0, None, duration)
+
+
+@pytest.mark.parametrize("name,q0,disp", [
+    ("choi_kim_4link", [0.0, 0.6, 1.2, 0.9], [-0.4, 0.4, 0.0]),
+    ("panda", [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8], [0.1, 0.2, -0.1]),
+])
+def test_tracking_converges_and_nullspace_error_vanishes(name, q0, disp):
+    """Proposition 2 with the manipulability subtask alone."""
+    robot = Robot.load(name)
+    robot.model.gravity.linear[:] = [0, 0, -9.81] if name == "panda" else [0, 0, 0]
+    # Start with a tracking error of 2 cm: the transient decays, then tracking stays below 1 mm.
+    state = RobotState(robot).update(q0, np.zeros(robot.nv))
+    q_offset = pin.integrate(robot.model, np.asarray(q0, float), 0.02 * state.J_pinv @ np.ones(3))
+    log = _simulate(robot, q_offset, [Subtask(ManipulabilityMeasure(), 0.1)], 3.0, disp,
+                    start=state.ee_position.copy())
+    err = np.linalg.norm(log.error, axis=1)
+    assert err[0] > 0.01
+    assert np.all(err[log.t > 1.0] < 1e-3)
+    assert err[-1] < 1e-5
+    edot_N = np.linalg.norm(log.edot_N, axis=1)
+    assert edot_N[-1] < 0.05 * max(edot_N.max(), 1e-9) + 1e-6
+    assert np.all(np.abs(log.tau) <= robot.torque_limits * (1 + 1e-12))
+
+
+def test_gdot_matches_finite_differences_along_the_motion(paper_arm):
+    log = _simulate(paper_arm, [0.0, 0.6, 1.2, 0.9], [Subtask(ManipulabilityMeasure(), 0.1)], 1.0,
+                    [-0.4, 0.4, 0.0], dt=1e-3)
+    central = (log.g[2:] - log.g[:-2]) / (log.t[2:, None] - log.t[:-2, None])
+    recorded = log.gdot[1:-1]
+    scale = np.abs(central).max()
+    # Backward vs central difference: O(dt) apart on smooth motion.
+    assert np.max(np.abs(recorded - central)) < 0.05 * scale
+
+
+def test_gdot_filter_lags_by_its_time_constant(paper_arm):
+    plain = _simulate(paper_arm, [0.0, 0.6, 1.2, 0.9], [Subtask(ManipulabilityMeasure(), 0.1)], 1.0, [-0.4, 0.4, 0])
+    filtered = _simulate(paper_arm, [0.0, 0.6, 1.2, 0.9], [Subtask(ManipulabilityMeasure(), 0.1)], 1.0,
+                         [-0.4, 0.4, 0], gdot_filter_time=0.01)
+    lag = int(round(0.01 / plain.dt))
+    err = np.abs(filtered.gdot[200 + lag:] - plain.gdot[200:-lag]).max()
+    assert err < 0.1 * np.abs(plain.gdot[200:]).max()
+
+
+def test_energy_is_conserved_without_torque_or_gravity(paper_arm):
+    model = paper_arm.model
+    data = model.createData()
+    rng = np.random.default_rng(22)
+    q, v = random_q(paper_arm, rng), rng.normal(size=4)
+
+    def energy(q, v):
+        return 0.5 * v @ pin.crba(model, data, q) @ v
+
+    e0 = energy(q, v)
+    for _ in range(2000):
+        q, v = integrate_step(model, data, q, v, np.zeros(4), 1e-3, "rk4")
+    assert abs(energy(q, v) - e0) < 1e-6 * e0  # stated tolerance: 1e-6 relative over 2 s
+
+
+def test_rk4_converges_at_fourth_order(paper_arm):
+    model = paper_arm.model
+    data = model.createData()
+    rng = np.random.default_rng(23)
+    q0, v0 = random_q(paper_arm, rng), rng.normal(size=4)
+    tau = rng.normal(size=4) * 5
+
+    def run(dt, T=0.5):
+        q, v = q0.copy(), v0.copy()
+        for _ in range(int(round(T / dt))):
+            q, v = integrate_step(model, data, q, v, tau, dt, "rk4")
+        return np.concatenate([q, v])
+
+    ref = run(1e-4)
+    errors = [np.linalg.norm(run(dt) - ref) for dt in (0.02, 0.01, 0.005)]
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(orders > 3.7), orders
+
+
+def test_divergence_keeps_the_partial_log(paper_arm):
+    state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
+    traj = BangBangLine(state.ee_position.copy(), 1.0, displacement=[-0.5, 0.5, 0])
+    controller = RedundancyController(paper_arm, [], ControllerGains(kp=1e7, kv=1e5), torque_limits=1e12)
+    sim = Simulator(paper_arm, controller, traj, ObstacleSet([]), dt=0.01, integrator="euler")
+    with pytest.raises(SimulationDiverged) as info:
+        sim.run([0.0, 0.6, 1.2, 0.9], None, 2.0)
+    log = info.value.log
+    assert 0 < log.steps < 201 and np.all(np.isfinite(log.q))
+
+
+def test_avoidance_subtask_is_what_saves_the_arm(paper_arm, paper_ellipsoids):
+    """An obstacle sweeps across the path: no avoidance collides, the collidability subtask does not."""
+    from collidability.experiment.metrics import clearance_series
+
+    q0 = [0.0, 0.6, 1.2, 0.9]
+    state = RobotState(paper_arm).update(q0, np.zeros(4))
+    elbow = state.link_placement("link3").translation
+    obstacle = SphereObstacle(0.15, UniformMotion(elbow + np.array([0.2, 1.2, 0.1]), np.array([0.0, -0.6, 0.0])))
+    results = {}
+    for label, subtasks in [("none", [Subtask(ManipulabilityMeasure(), 0.1)]),
+                            ("collidability", [Subtask(ManipulabilityMeasure(), 0.1),
+                                               Subtask(CollidabilityMeasure(paper_arm, paper_ellipsoids), -0.292)])]:
+        log = _simulate(paper_arm, q0, subtasks, 4.0, [-0.3, 0.3, 0.0], obstacles=[obstacle], gdot_filter_time=0.02)
+        clearance = clearance_series(paper_arm, paper_ellipsoids, np.array([0.15]), log)
+        results[label] = clearance["collision"].min()
+        assert np.all(np.abs(log.tau) <= 300 * (1 + 1e-12))
+    assert results["none"] < 0.0 < results["collidability"], results
+
+
+def test_trajectories_are_consistent():
+    for traj in (BangBangLine([0, 0, 0], 2.0, acceleration=[-1, 1, 0]),
+                 MinimumJerkLine([0, 0, 0], [1, 2, 3], 2.0),
+                 WaypointPath([0, 1, 2.5], [[0, 0, 0], [1, 0, 0], [1, 1, 0]])):
+        ts = np.linspace(0.01, traj.duration - 0.01, 300)
+        h = 1e-5
+        for t in ts:
+            s, sp, sm = traj.sample(t), traj.sample(t + h), traj.sample(t - h)
+            assert np.allclose(s.velocity, (sp.position - sm.position) / (2 * h), atol=1e-6)
+            if abs(t - traj.duration / 2) > 2 * h or not isinstance(traj, BangBangLine):
+                assert np.allclose(s.acceleration, (sp.velocity - sm.velocity) / (2 * h), atol=1e-4)
+        end = traj.sample(traj.duration + 1)
+        assert np.allclose(end.velocity, 0) and np.allclose(traj.sample(0).velocity, 0)
+    bb = BangBangLine([0, 0, 0], 2.0, acceleration=[-1, 1, 0])
+    assert np.allclose(bb.sample(2.0).position, [-1, 1, 0])
+    assert np.allclose(bb.sample(0.5).acceleration, [-1, 1, 0])
+
+
+def test_pose_trajectory_interpolates_on_so3():
+    R0, R1 = np.eye(3), pin.exp3(np.array([0.0, 0.0, 1.0]))
+    traj = PoseTrajectory(MinimumJerkLine([0, 0, 0], [0.1, 0, 0], 1.0), R0, R1)
+    assert np.allclose(traj.sample(1.0).rotation, R1)
+    h = 1e-6
+    s = traj.sample(0.4)
+    dR = (traj.sample(0.4 + h).rotation - traj.sample(0.4 - h).rotation) / (2 * h)
+    omega = pin.unSkew(dR @ s.rotation.T)
+    assert np.allclose(omega, s.angular_velocity, atol=1e-6)
+
+
+def test_pose_task_tracking_on_panda():
+    robot = Robot.load("panda", task="pose")
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    state = RobotState(robot).update(q0, np.zeros(7))
+    traj = PoseTrajectory(MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0], 1.5), state.ee_rotation.copy(),
+                          pin.exp3(np.array([0, 0, 0.3])) @ state.ee_rotation)
+    sim = Simulator(robot, RedundancyController(robot, [Subtask(ManipulabilityMeasure(), 0.05)]), traj,
+                    ObstacleSet([]), dt=1e-3)
+    log = sim.run(q0, None, 2.5)
+    assert np.linalg.norm(log.error[-1]) < 1e-4
