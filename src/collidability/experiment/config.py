@@ -24,7 +24,11 @@ class _Strict(BaseModel):
 
 
 class RobotConfig(_Strict):
-    """``name`` (registry) or ``urdf`` (path); frames, locked joints, initial state, gravity, limits."""
+    """``name`` (registry) or ``urdf`` (path); frames, locked joints, initial state, gravity, limits.
+
+    ``initial_q`` takes nq configuration values, or nv joint angles (continuous joints as
+    angles); neutral when omitted. ``torque_limits`` default to the URDF effort limits.
+    """
 
     name: str | None = None
     urdf: str | None = None

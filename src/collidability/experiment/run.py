@@ -147,9 +147,11 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     ellipsoids = build_ellipsoids(config, robot)
     cc = config.controller
     q0 = robot.neutral() if config.robot.initial_q is None else np.asarray(config.robot.initial_q, dtype=float)
+    if q0.shape == (robot.nv,) and robot.nv != robot.nq:
+        q0 = pin.integrate(robot.model, robot.neutral(), q0)  # joint angles, continuous joints included
     if q0.shape != (robot.nq,):
         raise ConfigError(f"robot.initial_q has {q0.size} values; {robot.name} needs nq = {robot.nq} "
-                          f"(joints {robot.joint_names})")
+                          f"configuration values or nv = {robot.nv} joint angles (joints {robot.joint_names})")
     v0 = np.zeros(robot.nv) if config.robot.initial_dq is None else np.asarray(config.robot.initial_dq, float)
     if v0.shape != (robot.nv,):
         raise ConfigError(f"robot.initial_dq has {v0.size} values; {robot.name} needs nv = {robot.nv}")

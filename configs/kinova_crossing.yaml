@@ -1,0 +1,39 @@
+# Kinova Jaco2 j2s6s200 (6 DoF), position task, two crossing spheres
+# Moving obstacles cross the arm's path while the end-effector moves; placed from the arm's
+# start pose (obstacle_a crosses j2s6s200_link_3 near t = 1 s, obstacle_b crosses j2s6s200_link_5 near t = 1.5 s).
+name: kinova_crossing
+description: Kinova Jaco2 j2s6s200 (6 DoF), position task, two crossing spheres
+robot:
+  name: kinova
+  initial_q: [0.0, 3.6, 1.0, 0.0, 1.2, 0.0]           # chosen: a non-singular pose inside the joint limits
+  gravity: [0.0, 0.0, -9.81]
+  # torque limits: the URDF effort limits
+ellipsoids:
+  method: mvee                # minimum-volume ellipsoids of the collision meshes
+task:
+  kind: position
+  trajectory:
+    type: minimum_jerk
+    displacement: [0.15, 0.1, 0.1]
+    duration: 2.0
+obstacles:
+  - name: obstacle_a
+    radius: 0.06
+    motion: {type: uniform, start: [-0.002, 0.119, 0.693], velocity: [0.0, -0.3, 0.0]}
+  - name: obstacle_b
+    radius: 0.06
+    motion: {type: uniform, start: [-0.44, -0.342, 0.327], velocity: [0.3, 0.0, 0.0]}
+controller:
+  measure: collidability
+  alpha_avoid: -0.05          # chosen: smaller arms see larger gradients (1/d^2) than the paper's
+  alpha_manipulability: 0.1
+  kp: 100.0
+  kv: 20.0
+  kn: 10.0
+  gdot_filter_time: 0.02
+simulation:
+  dt: 0.001
+  duration: 4.0               # the obstacles have passed by then
+  integrator: rk4
+outputs:
+  dir: results

@@ -1,0 +1,214 @@
+"""Configs, the runner, outputs, the CLI and the browser playback."""
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from collidability.cli import app
+from collidability.errors import ConfigError, ObstacleInsideLink
+from collidability.experiment.config import bundled_configs, config_from_dict, default_config_path, load_config
+from collidability.experiment.run import run_experiment
+
+CONFIGS = bundled_configs()
+runner = CliRunner()
+
+
+def paper_dict():
+    return yaml.safe_load(default_config_path().read_text())
+
+
+def test_configs_are_bundled_and_include_the_paper():
+    names = {p.stem for p in CONFIGS}
+    assert {"choi_kim_4link", "panda_crossing", "kinova_crossing", "xarm7_crossing", "ur5_position"} <= names
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
+def test_every_config_loads(path):
+    cfg = load_config(path)
+    assert cfg.simulation.duration > 0 and cfg.obstacles
+
+
+@pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
+def test_every_config_runs_briefly(path, tmp_path):
+    result = run_experiment(load_config(path), tmp_path, duration=0.2, plots=False, playback=False)
+    assert result.error is None
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["steps"] == 201 and m["torque_bound_violations"] == 0
+    data = np.load(tmp_path / "trajectory.npz")
+    for key in ("t", "q", "dq", "tau", "tau_R", "tau_N", "x_e", "x_d", "obstacle_centers", "C", "H", "saturated",
+                "infeasible", "damped"):
+        assert key in data.files, key
+
+
+def _error_for(mutate) -> str:
+    data = paper_dict()
+    mutate(data)
+    with pytest.raises(ConfigError) as info:
+        cfg = config_from_dict(data, "test.yaml")
+        run_experiment(cfg, None, duration=0.01, plots=False, playback=False)
+    return str(info.value)
+
+
+def test_unknown_key_names_its_path():
+    msg = _error_for(lambda d: d["obstacles"][1]["motion"].update(velocty=[0, 0, 0]))
+    assert "obstacles[1].motion.velocty: unknown key" in msg
+
+
+def test_wrong_type_and_bad_value_are_listed_together():
+    def mutate(d):
+        d["simulation"]["dt"] = "fast"
+        d["obstacles"][0]["radius"] = -1
+    msg = _error_for(mutate)
+    assert "simulation.dt" in msg and "obstacles[0].radius" in msg
+
+
+def test_missing_required_key():
+    assert "task: required key is missing" in _error_for(lambda d: d.pop("task"))
+
+
+def test_wrong_vector_length():
+    msg = _error_for(lambda d: d["obstacles"][1]["motion"].update(velocity=[1.0, 2.0]))
+    assert "obstacles[1].motion.velocity" in msg
+
+
+def test_singular_initial_pose_is_refused():
+    assert "singular" in _error_for(lambda d: d["robot"].update(initial_q=[0, 0, 0, 0]))
+
+
+def test_wrong_initial_q_size():
+    assert "nq = 4" in _error_for(lambda d: d["robot"].update(initial_q=[0, 0.5]))
+
+
+def test_obstacle_starting_inside_a_link_is_refused():
+    data = paper_dict()
+    data["obstacles"][0]["motion"] = {"type": "static", "position": [0.0, 0.0, 0.5]}
+    with pytest.raises(ObstacleInsideLink, match="obstacles\\[0\\].*link1"):
+        run_experiment(config_from_dict(data, "t.yaml"), None, duration=0.01, plots=False, playback=False)
+
+
+def test_relative_paths_resolve_against_the_config(tmp_path):
+    from collidability.geometry import fit_link_ellipsoids, save_ellipsoids
+    from collidability.robot import Robot
+
+    save_ellipsoids(tmp_path / "ell.yaml", fit_link_ellipsoids(Robot.load("choi_kim_4link"), "spheroid"))
+    shutil.copy(Path(default_config_path().parent.parent / "robots" / "choi_kim_4link.urdf")
+                if (default_config_path().parent.parent / "robots").is_dir()
+                else default_config_path().parent.parent / "robots" / "choi_kim_4link.urdf", tmp_path / "arm.urdf")
+    data = paper_dict()
+    data["robot"] = {**data["robot"], "urdf": "arm.urdf"}
+    data["robot"].pop("name")
+    data["ellipsoids"] = {"file": "ell.yaml", "overrides": {"link4": {"radii": [0.6, 0.08, 0.08],
+                                                                       "center": [0, 0, 0.5]}}}
+    (tmp_path / "scene.yaml").write_text(yaml.safe_dump(data))
+    result = run_experiment(load_config(tmp_path / "scene.yaml"), None, duration=0.05, plots=False, playback=False)
+    assert result.metrics["steps"] == 51
+
+
+def test_divergence_writes_what_was_computed(tmp_path):
+    data = paper_dict()
+    data["controller"].update(kp=1e7, kv=1e5, measure="none")
+    data["robot"]["torque_limits"] = 1e12
+    data["simulation"].update(dt=0.01, integrator="euler")
+    result = run_experiment(config_from_dict(data, "t.yaml"), tmp_path, plots=True, playback=False)
+    assert result.error is not None and "diverged" in result.error
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["error"] and 0 < metrics["steps"] < 601
+    assert len(np.load(tmp_path / "trajectory.npz")["t"]) == metrics["steps"]
+
+
+def test_cli_run_from_any_directory_uses_the_bundled_paper_experiment(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, ["run", "--duration", "0.1", "--quiet", "--no-playback"])
+    assert res.exit_code == 0, res.output
+    out = tmp_path / "results" / "choi_kim_4link"
+    assert (out / "metrics.json").is_file() and (out / "torques.png").is_file() and (out / "paths.png").is_file()
+
+
+def test_cli_run_reports_config_errors(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robot: {name: panda}\ntask: {trajectory: {type: circle}}\nsimulation: {duration: 1}\n")
+    res = runner.invoke(app, ["run", str(bad)])
+    assert res.exit_code == 2
+    assert "task.trajectory" in res.output
+
+
+def test_cli_compare_writes_tables(tmp_path):
+    res = runner.invoke(app, ["compare", "--duration", "0.1", "--out", str(tmp_path), "-q", "--no-playback"])
+    assert res.exit_code == 0, res.output
+    table = json.loads((tmp_path / "comparison.json").read_text())
+    assert set(table) == {"collidability", "min_distance", "none"}
+    assert "| peak ||tau||inf [N m] |" in (tmp_path / "comparison.md").read_text()
+    assert (tmp_path / "torque_norm_comparison.png").is_file()
+
+
+def test_cli_robots_and_fit_ellipsoids(tmp_path):
+    res = runner.invoke(app, ["robots"])
+    assert res.exit_code == 0 and "panda" in res.output and "choi_kim_4link" in res.output
+    res = runner.invoke(app, ["fit-ellipsoids", "choi_kim_4link", "--out", str(tmp_path / "e.yaml")])
+    assert res.exit_code == 0, res.output
+    assert set(yaml.safe_load((tmp_path / "e.yaml").read_text())["links"]) == {"link1", "link2", "link3", "link4"}
+    res = runner.invoke(app, ["fit-ellipsoids", "no_such_robot"])
+    assert res.exit_code == 2 and "panda" in res.output
+
+
+def test_replay_loads_a_result(tmp_path):
+    from collidability.experiment.config import config_from_dict
+    from collidability.experiment.replay import load_result
+
+    run_experiment(load_config(), tmp_path, duration=0.1, plots=False, playback=False)
+    experiment, log = load_result(tmp_path, config_from_dict)
+    assert log.steps == 101 and experiment.robot.name == "choi_kim_4link"
+
+
+def _chromium() -> str | None:
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.browser
+def test_playback_draws_in_headless_chromium(tmp_path):
+    browser = _chromium()
+    if browser is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is not installed (.ci/run installs it)")
+        pytest.skip("chromium is not installed")
+    run_experiment(load_config(), tmp_path, duration=0.5, plots=False, playback=True)
+    page = tmp_path / "playback.html"
+    # Report what the page drew into the DOM, so that --dump-dom shows it.
+    probe = tmp_path / "probe.html"
+    probe.write_text(page.read_text().replace("</body>", """<script>
+setTimeout(function () {
+  var c = document.querySelector("canvas");
+  var gl = c && (c.getContext("webgl2") || c.getContext("webgl"));
+  var ok = !!gl;
+  var d = document.createElement("div");
+  d.id = "probe";
+  d.setAttribute("data-canvas", c ? "yes" : "no");
+  d.setAttribute("data-webgl", ok ? "yes" : "no");
+  d.setAttribute("data-errors", JSON.stringify(window.__playbackErrors));
+  document.body.appendChild(d);
+}, 1500);
+</script></body>"""))
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+             "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
+             "--enable-unsafe-swiftshader", f"--user-data-dir={tmp_path / 'profile'}", "--window-size=900,650",
+             "--virtual-time-budget=6000"]
+    dom = subprocess.run([browser, *flags, "--dump-dom", probe.as_uri()], capture_output=True, text=True,
+                         timeout=120).stdout
+    assert 'data-canvas="yes"' in dom and 'data-webgl="yes"' in dom, dom[-2000:]
+    assert 'data-errors="[]"' in dom, dom[-2000:]
+    shot = tmp_path / "shot.png"
+    subprocess.run([browser, *flags, f"--screenshot={shot}", page.as_uri()], capture_output=True, timeout=120)
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+    assert pixels.std(axis=(0, 1)).max() > 10.0  # not blank
+    # The arm is drawn: a good share of pixels differ from the background gradient's rows.
+    row_median = np.median(pixels, axis=1, keepdims=True)
+    assert np.mean(np.abs(pixels - row_median).max(axis=2) > 40) > 0.002
