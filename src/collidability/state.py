@@ -10,6 +10,7 @@ import pinocchio as pin
 
 from .errors import check_finite
 from .robot import Robot
+from .vec3 import cross
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -21,8 +22,8 @@ def motion_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     v1, w1 = a[:3], a[3:]
     v2, w2 = b[:3], b[3:]
-    lin = np.cross(w1, v2, axis=0) + np.cross(v1, w2, axis=0)
-    ang = np.cross(w1, w2, axis=0)
+    lin = cross(w1, v2, axis=0) + cross(v1, w2, axis=0)
+    ang = cross(w1, w2, axis=0)
     return np.concatenate([lin, ang], axis=0)
 
 
@@ -147,7 +148,7 @@ class RobotState:
         """
         points = np.asarray(points_world, dtype=float).reshape(-1, 3)
         jac = self.link_jacobians(joint_ids)
-        return jac[:, :3, :] + np.cross(jac[:, 3:, :], points[:, :, None], axis=1)
+        return jac[:, :3, :] + cross(jac[:, 3:, :], points[:, :, None], axis=1)
 
     def point_jacobian(self, link: str, point_world: npt.ArrayLike) -> np.ndarray:
         """(3, nv) Jacobian of a world point fixed to ``link`` (any frame name)."""
@@ -174,11 +175,11 @@ class RobotState:
             hess = self.jacobian_hessian() * self._ee_mask[None, :, None]
             J = self.joint_jacobians * self._ee_mask[None, :]
             p = self.ee_position
-            jpos = J[:3] + np.cross(J[3:], p[:, None], axis=0)  # (3, nv)
+            jpos = J[:3] + cross(J[3:], p[:, None], axis=0)  # (3, nv)
             dpos = (
                 hess[:3]
-                + np.cross(hess[3:], p[:, None, None], axis=0)
-                + np.cross(J[3:, :, None], jpos[:, None, :], axis=0)
+                + cross(hess[3:], p[:, None, None], axis=0)
+                + cross(J[3:, :, None], jpos[:, None, :], axis=0)
             )
             self._task_hessian = np.concatenate([dpos, hess[3:]], axis=0)[self._task_rows]
         return self._task_hessian

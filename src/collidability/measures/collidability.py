@@ -39,6 +39,7 @@ import numpy.typing as npt
 from ..geometry.ellipsoid import Ellipsoid
 from ..robot import Robot
 from ..state import RobotState
+from ..vec3 import cross
 from .base import Measure, MeasureResult, SceneSample, soft_inverse
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
@@ -52,16 +53,19 @@ _TINY = 1e-300
 
 
 def _dot(a, b):
-    return np.sum(a * b, axis=-1)
+    """Dot product of component tuples ``(x, y, z)``."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _norm(a):
-    """Euclidean norm that stays analytic for the complex step (no abs)."""
-    return np.sqrt(_dot(a, a))
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def _cross_norm(a, b):
-    return _norm(np.cross(a, b))
+def _split(arr):
+    """Contiguous (x, y, z) components of a (..., 3) array; tuples pass through."""
+    if isinstance(arr, tuple):
+        return arr
+    return tuple(arr[..., i].copy() for i in range(3))
 
 
 def _perpendicular(u_real: np.ndarray) -> np.ndarray:
@@ -73,17 +77,12 @@ def _perpendicular(u_real: np.ndarray) -> np.ndarray:
     return w / np.linalg.norm(w, axis=-1, keepdims=True)
 
 
-def classify(X: np.ndarray, V: np.ndarray, D: np.ndarray, phi: np.ndarray | None = None,
-             phi_max: float = DEFAULT_PHI_MAX) -> np.ndarray:
-    """Branch label of each pair (real (..., 3) ``X``, ``V``): ZERO, SPLINE, COLLISION, PENETRATION."""
-    nX2 = _dot(X, X)
-    b = _dot(V, X)
-    disc = b * b - _dot(V, V) * (nX2 - 1.0)
-    labels = np.full(nX2.shape, SPLINE, dtype=np.int8)
+def classify(nX2, b, disc, speed, phi, phi_max: float = DEFAULT_PHI_MAX) -> np.ndarray:
+    """Branch labels from real per-pair scalars: ZERO, SPLINE, COLLISION, PENETRATION."""
+    labels = np.full(np.shape(nX2), SPLINE, dtype=np.int8)
     labels[(b < 0) & (disc >= 0)] = COLLISION
-    if phi is not None:
-        labels[(labels == SPLINE) & (phi >= phi_max)] = ZERO
-    labels[_norm(D * V) <= _TINY] = ZERO
+    labels[(labels == SPLINE) & (phi >= phi_max)] = ZERO
+    labels[speed <= _TINY] = ZERO
     labels[nX2 <= 1.0] = PENETRATION
     return labels
 
@@ -91,52 +90,66 @@ def classify(X: np.ndarray, V: np.ndarray, D: np.ndarray, phi: np.ndarray | None
 def pair_values(X, V, D, phi_max: float, distance_floor: float, still_speed: float):
     """``c_ij`` from unit-sphere coordinates; (..., 3) ``X``, ``V`` (real or complex), ``D`` real.
 
-    Returns ``(values, labels, phi)``; labels and phi come from the real parts.
+    ``X``, ``V``, ``D`` may also be tuples of (x, y, z) component arrays.
+
+    Returns ``(values, labels, phi)``; labels and phi come from the real parts. Vectors are
+    handled as (x, y, z) component arrays, which keeps the number of numpy calls small.
     """
-    Xr, Vr = np.real(X), np.real(V)
     with np.errstate(all="ignore"):
-        speed = _norm(D * V)  # |v_c| [m/s]
+        x, v, d = _split(X), _split(V), _split(D)
+        dv = (d[0] * v[0], d[1] * v[1], d[2] * v[2])
+        speed = np.sqrt(_dot(dv, dv))  # |v_c| [m/s]
         still = np.real(speed) <= _TINY
-        # Keep the formulas finite on pairs at rest (their value is 0 through the weight).
-        V = np.where(still[..., None], -X, V)
-        nX2 = _dot(X, X)
+        if np.any(still):  # keep the formulas finite on pairs at rest (their value is 0)
+            v = tuple(np.where(still, -xi, vi) for xi, vi in zip(x, v))
+            dv = (d[0] * v[0], d[1] * v[1], d[2] * v[2])
+        nX2 = _dot(x, x)
         nX = np.sqrt(nX2)
-        a = _dot(V, V)
-        b = _dot(V, X)
+        a = _dot(v, v)
+        b = _dot(v, x)
         c = nX2 - 1.0
         disc = b * b - a * c
 
         # Collision branch, Eqs. 16-21.
         t_p = (-b - np.sqrt(disc)) / a
-        collision_value = soft_inverse(t_p * _norm(D * V), distance_floor)
+        collision_value = soft_inverse(t_p * np.sqrt(_dot(dv, dv)), distance_floor)
 
         # Spline branch, Eqs. 22-32.
-        u = -X / nX[..., None]
-        perp = V - _dot(V, u)[..., None] * u
-        perp_norm = _norm(perp)
+        inv_nX = 1.0 / nX
+        u = (-x[0] * inv_nX, -x[1] * inv_nX, -x[2] * inv_nX)
+        vu = _dot(v, u)
+        perp = (v[0] - vu * u[0], v[1] - vu * u[1], v[2] - vu * u[2])
+        perp_norm = np.sqrt(_dot(perp, perp))
         parallel = np.real(perp_norm) <= 1e-12 * np.real(np.sqrt(a))
-        w_dir = np.where(parallel[..., None], _perpendicular(np.real(u)),
-                         perp / np.where(parallel, 1.0, perp_norm)[..., None])
+        if np.any(parallel):
+            fallback = _split(_perpendicular(np.real(np.stack(u, axis=-1))))
+            safe = np.where(parallel, 1.0, perp_norm)
+            w = tuple(np.where(parallel, f, p / safe) for f, p in zip(fallback, perp))
+        else:
+            w = (perp[0] / perp_norm, perp[1] / perp_norm, perp[2] / perp_norm)
         root = np.sqrt(c)
-        grazing_dir = (root / nX)[..., None] * u + (1.0 / nX)[..., None] * w_dir  # unit, V_b / |V|
-        boundary_distance = root * _norm(D * grazing_dir)  # t_b |v_b|, Eq. 25
-        dv, db = D * V, D * grazing_dir
+        cu, cw = root * inv_nX, inv_nX  # V_b / |V| = cos(beta) u + sin(beta) w
+        db = tuple(di * (cu * ui + cw * wi) for di, ui, wi in zip(d, u, w))
+        boundary_distance = root * np.sqrt(_dot(db, db))  # t_b |v_b|, Eq. 25
         cos_part = _dot(dv, db)
-        sin_part = _cross_norm(dv, db)
+        cr = _cross(dv, db)
+        sin_part = np.sqrt(_dot(cr, cr))
         phi = np.where(np.real(cos_part) > 0, np.arctan(sin_part / cos_part),
                        np.pi / 2 - np.arctan(cos_part / sin_part))
         s = phi / phi_max
         spline_value = np.where(np.real(phi) < phi_max,
-                                soft_inverse(boundary_distance, distance_floor) * (1 - 3 * s**2 + 2 * s**3), 0.0)
+                                soft_inverse(boundary_distance, distance_floor) * (1 - 3 * s * s + 2 * s * s * s), 0.0)
 
-        labels = classify(Xr, Vr, D, np.real(phi), phi_max)
+        phi_real = np.real(phi)
+        labels = classify(np.real(nX2), np.real(b), np.real(disc), np.real(speed), phi_real, phi_max)
         moving = np.where(labels == COLLISION, collision_value, spline_value)
         ratio = speed / still_speed
-        weight = np.where(np.real(speed) >= still_speed, 1.0, 3 * ratio**2 - 2 * ratio**3)
+        weight = np.where(np.real(speed) >= still_speed, 1.0, ratio * ratio * (3 - 2 * ratio))
         moving = np.where(still, 0.0, moving * weight)
-        penetration_value = 2.0 / distance_floor + (1.0 - nX) * np.min(D, axis=-1) / distance_floor**2
+        d_min = np.minimum(np.minimum(d[0], d[1]), d[2])
+        penetration_value = 2.0 / distance_floor + (1.0 - nX) * d_min / distance_floor**2
         values = np.where(labels == PENETRATION, penetration_value, moving)
-    return values, labels, np.real(phi)
+    return values, labels, phi_real
 
 
 def _to_unit_sphere(link_rotation, link_radii, obstacle_radius, x_c, v_c):
@@ -181,13 +194,22 @@ def pair_collidability(
 
 
 def pair_values_and_gradients(X, V, D, phi_max, distance_floor, still_speed):
-    """Values (P,), labels, phi, and gradients ``dc/dX``, ``dc/dV`` (P, 3) by the complex step."""
+    """Values (P,), labels, phi, and gradients ``dc/dX``, ``dc/dV`` (P, 3) by the complex step.
+
+    Column 0 of the (P, 7) complex evaluation is unperturbed; columns 1-3 perturb X and
+    columns 4-6 perturb V by ``i h`` along each axis.
+    """
     P = X.shape[0]
-    steps = np.zeros((7, 6))
-    steps[1:, :] = np.eye(6) * _COMPLEX_STEP
-    Xc = X[:, None, :] + 1j * steps[None, :, :3]  # (P, 7, 3)
-    Vc = V[:, None, :] + 1j * steps[None, :, 3:]
-    values, labels, phi = pair_values(Xc, Vc, D[:, None, :], phi_max, distance_floor, still_speed)
+    xs, vs, ds = [], [], []
+    for axis in range(3):
+        xc = np.repeat(X[:, axis : axis + 1].astype(complex), 7, axis=1)
+        vc = np.repeat(V[:, axis : axis + 1].astype(complex), 7, axis=1)
+        xc[:, 1 + axis] += 1j * _COMPLEX_STEP
+        vc[:, 4 + axis] += 1j * _COMPLEX_STEP
+        xs.append(xc)
+        vs.append(vc)
+        ds.append(np.ascontiguousarray(D[:, axis : axis + 1]))
+    values, labels, phi = pair_values(tuple(xs), tuple(vs), tuple(ds), phi_max, distance_floor, still_speed)
     grads = np.imag(values[:, 1:]) / _COMPLEX_STEP  # (P, 6)
     return np.real(values[:, 0]), labels[:, 0], phi[:, 0], grads[:, :3].reshape(P, 3), grads[:, 3:].reshape(P, 3)
 
@@ -293,10 +315,10 @@ class CollidabilityMeasure(Measure):
         x_ic = links.centers
         jac = state.link_jacobians(links.joint_ids)  # (L, 6, nv), WORLD
         jac_w = jac[:, 3:, :]
-        jac_p = jac[:, :3, :] + np.cross(jac_w, x_ic[:, :, None], axis=1)  # (L, 3, nv)
+        jac_p = jac[:, :3, :] + cross(jac_w, x_ic[:, :, None], axis=1)  # (L, 3, nv)
         qdot_d = state.J_pinv @ scene.task_velocity  # Eq. 15
         twist = jac @ qdot_d  # (L, 6)
-        link_velocity = twist[:, :3] + np.cross(twist[:, 3:], x_ic)  # (L, 3)
+        link_velocity = twist[:, :3] + cross(twist[:, 3:], x_ic)  # (L, 3)
 
         x_c = scene.obstacle_positions[None, :, :] - x_ic[:, None, :]  # (L, K, 3), Eq. 12
         v_c = scene.obstacle_velocities[None, :, :] - link_velocity[:, None, :]  # Eq. 14
@@ -310,7 +332,7 @@ class CollidabilityMeasure(Measure):
         g_v = np.einsum("lkij,lkj->lki", R, dV.reshape(L, K, 3) / D)
         sum_gx = g_x.sum(axis=1)  # (L, 3)
         sum_gv = g_v.sum(axis=1)
-        sum_rot = (np.cross(x_c, g_x) + np.cross(v_c, g_v)).sum(axis=1)  # rotation of R_i
+        sum_rot = (cross(x_c, g_x) + cross(v_c, g_v)).sum(axis=1)  # rotation of R_i
 
         d_velocity = self._link_velocity_jacobian(state, jac, jac_p, twist, x_ic, qdot_d, scene)
         gradient = -(np.einsum("li,lik->k", sum_gx, jac_p) + np.einsum("li,lik->k", sum_rot, jac_w)
@@ -328,11 +350,11 @@ class CollidabilityMeasure(Measure):
         partial = np.einsum("lij,kj->lik", jac * qdot_d[None, None, :], robot.dof_ancestor)  # (L, 6, nv)
         J_world = state.joint_jacobians
         d_twist = np.concatenate([
-            np.cross(J_world[None, 3:, :], partial[:, :3, :], axis=1) + np.cross(J_world[None, :3, :], partial[:, 3:, :], axis=1),
-            np.cross(J_world[None, 3:, :], partial[:, 3:, :], axis=1),
+            cross(J_world[None, 3:, :], partial[:, :3, :], axis=1) + cross(J_world[None, :3, :], partial[:, 3:, :], axis=1),
+            cross(J_world[None, 3:, :], partial[:, 3:, :], axis=1),
         ], axis=1)
-        d_point = d_twist[:, :3] + np.cross(d_twist[:, 3:], x_ic[:, :, None], axis=1) \
-            + np.cross(twist[:, 3:, None], jac_p, axis=1)
+        d_point = d_twist[:, :3] + cross(d_twist[:, 3:], x_ic[:, :, None], axis=1) \
+            + cross(twist[:, 3:, None], jac_p, axis=1)
         # d qdot_d / dq through J^+ = J^T (J J^T + lambda^2)^-1 at fixed lambda.
         dJ = state.task_jacobian_derivative()  # (m, nv, nv)
         y = state.JJt_inv @ scene.task_velocity

@@ -11,6 +11,7 @@ import pinocchio as pin
 from ..geometry.ellipsoid import Ellipsoid
 from ..robot import Robot
 from ..state import RobotState
+from ..vec3 import cross
 from .base import Measure, MeasureResult, SceneSample, soft_inverse, soft_inverse_derivative
 from .collidability import DEFAULT_DISTANCE_FLOOR, LinkEllipsoids
 
@@ -163,6 +164,6 @@ class MinDistanceMeasure(Measure):
         n = self.normals
         # dd/dq = -(n . J_v + (p x n) . J_w), summed over obstacles with the weights.
         lin = np.einsum("lk,lki->li", weights, n)
-        ang = np.einsum("lk,lki->li", weights, np.cross(self.witness_link, n))
+        ang = np.einsum("lk,lki->li", weights, cross(self.witness_link, n))
         gradient = -(np.einsum("li,lik->k", lin, jac[:, :3]) + np.einsum("li,lik->k", ang, jac[:, 3:]))
         return MeasureResult(float(np.sum(soft_inverse(d, self.distance_floor))), gradient)
