@@ -94,6 +94,42 @@ def compare(config: Optional[Path] = typer.Argument(None, help="experiment YAML 
         raise typer.Exit(code=1)
 
 
+@app.command()
+def sweep(config: Optional[Path] = typer.Argument(None, help="base experiment YAML (default: the paper's)"),
+          scenes: int = typer.Option(20, "--scenes", min=1), seed: int = typer.Option(0, "--seed"),
+          measures: str = typer.Option("collidability,min_distance,none", "--measures"),
+          out: Optional[Path] = typer.Option(None, "--out", help="default: results/<name>_sweep"),
+          workers: Optional[int] = typer.Option(None, "--workers", help="local processes (default: all cores)"),
+          executor: str = typer.Option("local", "--executor", help="local or dask"),
+          dask_scheduler: Optional[str] = typer.Option(None, "--dask-scheduler", help="Dask scheduler address"),
+          quiet: bool = QuietOpt) -> None:
+    """Run many randomised scenes under each measure; write results.csv and report.md."""
+    from .experiment.config import load_config
+    from .experiment.sweep import dask_executor, run_sweep
+
+    client = None
+    try:
+        cfg = load_config(config)
+        out_dir = _out_dir(cfg, out, "_sweep")
+        names = [m.strip() for m in measures.split(",") if m.strip()]
+        pool = None
+        if executor == "dask" or dask_scheduler:
+            client, pool = dask_executor(dask_scheduler)
+        elif executor != "local":
+            raise CollidabilityError(f"unknown executor {executor!r}; valid choices: 'local', 'dask'")
+        rows = run_sweep(cfg, out_dir, scenes, seed, names, executor=pool, workers=workers, progress=not quiet,
+                         log=None if quiet else typer.echo)
+    except CollidabilityError as exc:
+        _fail(exc)
+        return
+    finally:
+        if client is not None:
+            client.close()
+    typer.echo((out_dir / "report.md").read_text())
+    failed = sum(1 for r in rows if r.get("error"))
+    typer.echo(f"wrote {out_dir} ({len(rows)} runs, {failed} failed)")
+
+
 @app.command("fit-ellipsoids")
 def fit_ellipsoids(robot: str = typer.Argument(..., help="registry name or URDF path"),
                    out: Optional[Path] = typer.Option(None, "--out", help="YAML file to write (default: stdout)"),

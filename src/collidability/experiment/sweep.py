@@ -1,0 +1,379 @@
+"""Scenario sweeps: randomised scenes from a base config, run in parallel, aggregated.
+
+Runs go through any ``concurrent.futures.Executor``: a local process pool, or a Dask
+distributed cluster through ``Client.get_executor()``, with no Dask-specific sweep code.
+Each (scene, measure) run writes ``runs/<scene>_<measure>.json``; a re-run skips the runs
+already there, so an interrupted sweep resumes. Tables leave out wall-clock columns, so
+the same seed gives identical tables.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import copy
+import csv
+import json
+import math
+import traceback
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import CollidabilityError
+from .config import ExperimentConfig, config_from_dict
+
+NONDETERMINISTIC = ("wall_time_s", "real_time_factor")
+TABLE_COLUMNS = [
+    "scene", "measure", "robot", "collided", "min_clearance_m", "min_clearance_ellipsoid_m",
+    "peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral", "max_tracking_error_m",
+    "rms_tracking_error_m", "final_tracking_error_m", "torque_bound_violations", "saturated_steps",
+    "infeasible_steps", "damped_steps", "steps", "error",
+]
+
+
+@dataclass
+class SceneDraw:
+    """One randomised scene and the draws rejected before it (with reasons)."""
+
+    index: int
+    config: dict
+    rejected: list[str]
+
+
+def _reach(robot, rng: np.random.Generator, samples: int = 300) -> float:
+    data = robot.model.createData()
+    base = None
+    best = 0.0
+    for _ in range(samples):  # seeded numpy draws: pin.randomConfiguration is not seedable from Python
+        q = _random_q(robot, rng)
+        pin.forwardKinematics(robot.model, data, q)
+        pin.updateFramePlacement(robot.model, data, robot.end_effector_id)
+        base = data.oMi[1].translation if base is None else base
+        best = max(best, float(np.linalg.norm(data.oMf[robot.end_effector_id].translation - base)))
+    return best
+
+
+def _random_q(robot, rng: np.random.Generator) -> np.ndarray:
+    lo = np.clip(robot.model.lowerPositionLimit, -2.8, 2.8)
+    hi = np.clip(robot.model.upperPositionLimit, -2.8, 2.8)
+    if robot.nq != robot.nv:
+        return pin.integrate(robot.model, robot.neutral(), rng.uniform(-2.8, 2.8, robot.nv))
+    return rng.uniform(lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+
+
+def _kinematic_pass(robot, state_cls, q0, displacement, duration, threshold, steps: int = 60):
+    """Follow the straight min-jerk path kinematically (J^+ with feedback); None if out of reach.
+
+    Returns the joint path (steps + 1, nq) on success.
+    """
+    from ..control.trajectories import MinimumJerkLine
+
+    state = state_cls(robot).update(q0, np.zeros(robot.nv))
+    line = MinimumJerkLine(state.ee_position.copy(), displacement, duration)
+    dt = duration / steps
+    q = q0.copy()
+    path = [q.copy()]
+    lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    for k in range(steps):
+        target = line.sample((k + 1) * dt)
+        state.update(q, np.zeros(robot.nv))
+        err = target.position - state.ee_position
+        q = pin.integrate(robot.model, q, state.J_pinv @ (target.velocity[: robot.task_dim] * dt
+                                                          + err[: robot.task_dim]))
+        state.update(q, np.zeros(robot.nv))
+        if state.manipulability < 3 * threshold:
+            return None, "path passes near a singularity"
+        if robot.nq == robot.nv and (np.any(q < lo) or np.any(q > hi)):
+            return None, "path leaves the joint limits"
+        path.append(q.copy())
+    final = line.sample(duration).position - state.ee_position
+    if np.linalg.norm(final[: robot.task_dim]) > 1e-3:
+        return None, "path end is out of reach"
+    return np.array(path), None
+
+
+def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries: int = 200,
+                    log: Callable[[str], None] | None = None) -> list[SceneDraw]:
+    """``n_scenes`` randomised variants of ``base`` (same robot, controller and dt).
+
+    Per scene: a random non-singular start pose; a straight minimum-jerk path of random
+    direction and length (15-35 % of the arm's reach) over the base trajectory's duration,
+    checked reachable by a kinematic pass; and as many obstacles as the base config has
+    (at least 2), each aimed at a random link's ellipsoid centre at a random time in
+    [0.2, 0.9] of the path, from a random direction, with random speed (0.1-0.2 reach/s) and
+    radius (4-8 % of reach). A draw whose start pose is singular or in collision, or whose
+    path is out of reach, is drawn again and logged.
+    """
+    from ..geometry.fitting import fit_link_ellipsoids
+    from ..obstacles import ObstacleSet, SphereObstacle, UniformMotion
+    from ..state import RobotState
+    from .run import build_robot, check_start
+
+    rng = np.random.default_rng(seed)
+    robot = build_robot(base)
+    ellipsoids = fit_link_ellipsoids(robot, base.ellipsoids.method)
+    reach = _reach(robot, np.random.default_rng(seed))
+    duration = getattr(base.task.trajectory, "duration", 2.0)
+    threshold = max(base.controller.damping.threshold, 1e-6)
+    n_obstacles = max(2, len(base.obstacles))
+    links = robot.moving_links
+    base_dict = base.model_dump(mode="json")
+    scenes = []
+    for index in range(n_scenes):
+        rejected: list[str] = []
+        for _ in range(max_tries):
+            q0 = _random_q(robot, rng)
+            state = RobotState(robot).update(q0, np.zeros(robot.nv))
+            if state.manipulability < 3 * threshold:
+                rejected.append("start pose near a singularity")
+                continue
+            direction = rng.normal(size=3)
+            if robot.task == "position_xy":
+                direction[2] = 0.0
+            direction /= np.linalg.norm(direction)
+            displacement = direction * rng.uniform(0.15, 0.35) * reach
+            path, why = _kinematic_pass(robot, RobotState, q0, displacement, duration, threshold)
+            if path is None:
+                rejected.append(why)
+                continue
+            obstacles = []
+            for j in range(n_obstacles):
+                frac = rng.uniform(0.2, 0.9)
+                k = int(round(frac * (len(path) - 1)))
+                link = links[rng.integers(len(links))]
+                state.update(path[k], np.zeros(robot.nv))
+                target = state.link_placement(link.name).act(ellipsoids[link.name].center)
+                speed = rng.uniform(0.1, 0.2) * reach
+                heading = rng.normal(size=3)
+                heading /= np.linalg.norm(heading)
+                radius = rng.uniform(0.04, 0.08) * reach
+                t_cross = frac * duration
+                start = target - heading * speed * t_cross
+                obstacles.append({"name": f"obstacle{j + 1}", "radius": float(radius),
+                                  "motion": {"type": "uniform", "start": [float(x) for x in start],
+                                             "velocity": [float(x) for x in heading * speed]}})
+            state.update(q0, np.zeros(robot.nv))
+            oset = ObstacleSet([SphereObstacle(o["radius"], UniformMotion(np.array(o["motion"]["start"]),
+                                                                          np.array(o["motion"]["velocity"])))
+                                for o in obstacles])
+            try:
+                check_start(robot, ellipsoids, oset, state)
+            except CollidabilityError as exc:
+                rejected.append(f"start in collision ({exc})")
+                continue
+            cfg = copy.deepcopy(base_dict)
+            cfg["name"] = f"{base.name}_scene{index:04d}"
+            cfg["robot"]["initial_q"] = [float(x) for x in q0]
+            cfg["robot"]["initial_dq"] = None
+            cfg["task"]["trajectory"] = {"type": "minimum_jerk", "displacement": [float(x) for x in displacement],
+                                         "duration": float(duration), "start": None}
+            cfg["obstacles"] = obstacles
+            cfg["simulation"]["duration"] = float(duration + 1.0)
+            cfg["outputs"] = {**cfg["outputs"], "plots": False, "playback": False}
+            scenes.append(SceneDraw(index, cfg, rejected))
+            if log is not None:
+                for reason in rejected:
+                    log(f"scene {index}: redrawn: {reason}")
+            break
+        else:
+            raise CollidabilityError(f"could not draw scene {index} in {max_tries} tries: last reasons {rejected[-3:]}")
+    return scenes
+
+
+def run_one(scene_index: int, config: dict, measure: str, source: str | None) -> dict:
+    """One (scene, measure) run; never raises: failures come back as a row with ``error``."""
+    from .run import run_experiment
+
+    row: dict = {"scene": scene_index, "measure": measure}
+    try:
+        cfg = config_from_dict(config, source or f"scene {scene_index}")
+        result = run_experiment(cfg, None, measure, plots=False, playback=False)
+        row.update(result.metrics)
+    except Exception as exc:  # a failed run is data; the sweep goes on
+        row.update({"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=4)})
+        log = getattr(exc, "log", None)
+        if log is not None and getattr(log, "steps", 0):
+            row["steps"] = int(log.steps)
+    row["scene"] = scene_index
+    row["measure"] = measure
+    return row
+
+
+def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, measures: Iterable[str],
+              executor: cf.Executor | None = None, workers: int | None = None,
+              progress: bool = False, log: Callable[[str], None] | None = None) -> list[dict]:
+    """Generate scenes, run every (scene, measure) pair not already done, write the table and report."""
+    out_dir = Path(out_dir)
+    runs_dir = out_dir / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    measures = list(measures)
+    scenes = generate_scenes(base, n_scenes, seed, log=log)
+    (out_dir / "scenes.json").write_text(json.dumps(
+        {"seed": seed, "base": base.source, "scenes": [{"index": s.index, "rejected": s.rejected,
+                                                        "config": s.config} for s in scenes]}, indent=1))
+    todo = [(s, m) for s in scenes for m in measures if not (runs_dir / f"scene{s.index:04d}_{m}.json").is_file()]
+    own = executor is None
+    if own:
+        executor = cf.ProcessPoolExecutor(max_workers=workers)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), unit="run", desc="sweep")
+    try:
+        futures = {executor.submit(run_one, s.index, s.config, m, base.source): (s.index, m) for s, m in todo}
+        for future in cf.as_completed(futures):
+            index, measure = futures[future]
+            try:
+                row = future.result()
+            except Exception as exc:  # the worker itself died
+                row = {"scene": index, "measure": measure, "error": f"worker failed: {type(exc).__name__}: {exc}"}
+            (runs_dir / f"scene{index:04d}_{measure}.json").write_text(json.dumps(row, indent=1))
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+        if own:
+            executor.shutdown()
+    rows = collect_rows(runs_dir, [s.index for s in scenes], measures)
+    write_table(out_dir / "results.csv", rows)
+    write_report(out_dir, rows, measures, base, n_scenes, seed)
+    return rows
+
+
+def collect_rows(runs_dir: Path, scenes: list[int], measures: list[str]) -> list[dict]:
+    rows = []
+    for index in scenes:
+        for measure in measures:
+            path = runs_dir / f"scene{index:04d}_{measure}.json"
+            if path.is_file():
+                rows.append(json.loads(path.read_text()))
+    return rows
+
+
+def write_table(path: Path, rows: list[dict]) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=TABLE_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        for row in sorted(rows, key=lambda r: (r["scene"], r["measure"])):
+            writer.writerow({k: row.get(k) for k in TABLE_COLUMNS})
+
+
+def paired_difference(a: np.ndarray, b: np.ndarray, seed: int = 0, n_boot: int = 5000) -> dict:
+    """Mean of ``a - b`` over paired scenes with a 95 % bootstrap confidence interval."""
+    diff = np.asarray(a, float) - np.asarray(b, float)
+    diff = diff[np.isfinite(diff)]
+    if len(diff) == 0:
+        return {"n": 0, "mean": math.nan, "ci95": [math.nan, math.nan]}
+    rng = np.random.default_rng(seed)
+    boots = rng.choice(diff, size=(n_boot, len(diff)), replace=True).mean(axis=1)
+    return {"n": int(len(diff)), "mean": float(diff.mean()),
+            "ci95": [float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5))],
+            "fraction_negative": float(np.mean(diff < 0))}
+
+
+def _column(rows, measure, key):
+    return np.array([r.get(key) if r.get(key) is not None else np.nan for r in rows
+                     if r["measure"] == measure and not r.get("error")], dtype=float)
+
+
+def summarise(rows: list[dict], measures: list[str]) -> dict:
+    summary: dict = {}
+    for m in measures:
+        mine = [r for r in rows if r["measure"] == m]
+        ok = [r for r in mine if not r.get("error")]
+        clearance = _column(rows, m, "min_clearance_m")
+        summary[m] = {
+            "runs": len(mine), "failed": len(mine) - len(ok),
+            "collision_rate": float(np.mean([bool(r["collided"]) for r in ok])) if ok else math.nan,
+            "clearance_median_m": float(np.nanmedian(clearance)) if len(clearance) else math.nan,
+            "clearance_p05_m": float(np.nanpercentile(clearance, 5)) if len(clearance) else math.nan,
+            "peak_torque_median_nm": float(np.nanmedian(_column(rows, m, "peak_torque_inf_norm_nm"))) if ok else math.nan,
+            "mean_torque_median_nm": float(np.nanmedian(_column(rows, m, "mean_torque_inf_norm_nm"))) if ok else math.nan,
+            "nullspace_integral_median": float(np.nanmedian(_column(rows, m, "nullspace_torque_integral"))) if ok else math.nan,
+            "max_tracking_error_median_m": float(np.nanmedian(_column(rows, m, "max_tracking_error_m"))) if ok else math.nan,
+            "saturated_steps_total": int(np.nansum(_column(rows, m, "saturated_steps"))) if ok else 0,
+            "infeasible_steps_total": int(np.nansum(_column(rows, m, "infeasible_steps"))) if ok else 0,
+        }
+    return summary
+
+
+def paired(rows: list[dict], a: str, b: str, key: str) -> dict:
+    by = {}
+    for r in rows:
+        if not r.get("error") and r.get(key) is not None:
+            by.setdefault(r["scene"], {})[r["measure"]] = float(r[key])
+    scenes = sorted(s for s, v in by.items() if a in v and b in v)
+    return paired_difference(np.array([by[s][a] for s in scenes]), np.array([by[s][b] for s in scenes]))
+
+
+def write_report(out_dir: Path, rows: list[dict], measures: list[str], base: ExperimentConfig, n_scenes: int,
+                 seed: int) -> None:
+    """``report.md`` (+ ``summary.json`` and PNG distributions) for a sweep."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    summary = summarise(rows, measures)
+    comparisons = {}
+    if "collidability" in measures and "min_distance" in measures:
+        for key in ("peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral",
+                    "min_clearance_m", "max_tracking_error_m"):
+            comparisons[key] = paired(rows, "collidability", "min_distance", key)
+    (out_dir / "summary.json").write_text(json.dumps({"summary": summary, "paired": comparisons}, indent=1))
+    plots = []
+    for key, label in (("min_clearance_m", "min clearance [m]"), ("mean_torque_inf_norm_nm", "mean ||tau||inf [N m]"),
+                       ("nullspace_torque_integral", "int ||tau_N|| dt [N m s]"),
+                       ("max_tracking_error_m", "max tracking error [m]")):
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        data = [_column(rows, m, key) for m in measures]
+        ax.boxplot([d[np.isfinite(d)] for d in data], tick_labels=measures)
+        ax.set_ylabel(label)
+        ax.set_title(f"{base.name}: {label}", fontsize=9)
+        if key == "min_clearance_m":
+            ax.axhline(0, color="red", lw=0.8)
+        fig.tight_layout()
+        name = f"sweep_{key}.png"
+        fig.savefig(out_dir / name, dpi=100)
+        plt.close(fig)
+        plots.append(name)
+    lines = [f"# Sweep: {base.name}", "", f"{n_scenes} scenes, seed {seed}, measures {', '.join(measures)}.",
+             f"Regenerate: `collidability sweep {base.source} --scenes {n_scenes} --seed {seed} "
+             f"--measures {','.join(measures)}`", "",
+             "| measure | runs | failed | collision rate | clearance median [m] | clearance p5 [m] | "
+             "peak ||tau||inf median | mean ||tau||inf median | int ||tau_N|| median | max track err median [m] | "
+             "saturated steps | infeasible steps |", "|---|" + "---|" * 11]
+    for m in measures:
+        s = summary[m]
+        lines.append(f"| {m} | {s['runs']} | {s['failed']} | {s['collision_rate']:.3f} | {s['clearance_median_m']:.4f} | "
+                     f"{s['clearance_p05_m']:.4f} | {s['peak_torque_median_nm']:.3g} | {s['mean_torque_median_nm']:.3g} | "
+                     f"{s['nullspace_integral_median']:.3g} | {s['max_tracking_error_median_m']:.2e} | "
+                     f"{s['saturated_steps_total']} | {s['infeasible_steps_total']} |")
+    if comparisons:
+        lines += ["", "Paired per-scene differences, collidability minus min_distance (mean, 95 % bootstrap CI, "
+                  "share of scenes where collidability is lower):", "",
+                  "| metric | scenes | mean difference | 95 % CI | share lower |", "|---|---|---|---|---|"]
+        for key, c in comparisons.items():
+            lines.append(f"| {key} | {c['n']} | {c['mean']:.4g} | [{c['ci95'][0]:.4g}, {c['ci95'][1]:.4g}] | "
+                         f"{c.get('fraction_negative', math.nan):.2f} |")
+    lines += [""] + [f"![{p}]({p})" for p in plots]
+    failed = [r for r in rows if r.get("error")]
+    if failed:
+        lines += ["", "Failed runs:", ""] + [f"- scene {r['scene']} {r['measure']}: {r['error'][:200]}" for r in failed]
+    (out_dir / "report.md").write_text("\n".join(lines) + "\n")
+
+
+def dask_executor(address: str | None):
+    """A concurrent.futures executor on a Dask cluster (``address``) or a new LocalCluster."""
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise CollidabilityError("the dask executor needs dask[distributed]: pip install 'collidability[sweep]'") \
+            from exc
+    client = Client(address) if address else Client(processes=True)
+    return client, client.get_executor()
