@@ -1,4 +1,3 @@
-import numpy as np
 import pytest
 
 from collidability.geometry import fit_link_ellipsoids

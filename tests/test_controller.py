@@ -3,6 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import random_q
 
 from collidability.control import (
     BangBangLine,
@@ -20,7 +21,6 @@ from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
 from collidability.robot import Robot
 from collidability.simulation import Simulator, integrate_step
 from collidability.state import RobotState
-from conftest import random_q
 
 
 def test_saturation_on_random_states():

@@ -13,7 +13,12 @@ from typer.testing import CliRunner
 
 from collidability.cli import app
 from collidability.errors import ConfigError, ObstacleInsideLink
-from collidability.experiment.config import bundled_configs, config_from_dict, default_config_path, load_config
+from collidability.experiment.config import (
+    bundled_configs,
+    config_from_dict,
+    default_config_path,
+    load_config,
+)
 from collidability.experiment.run import run_experiment
 
 CONFIGS = bundled_configs()
@@ -107,8 +112,14 @@ def test_relative_paths_resolve_against_the_config(tmp_path):
     data["ellipsoids"] = {"file": "ell.yaml", "overrides": {"link4": {"radii": [0.6, 0.08, 0.08],
                                                                        "center": [0, 0, 0.5]}}}
     (tmp_path / "scene.yaml").write_text(yaml.safe_dump(data))
-    result = run_experiment(load_config(tmp_path / "scene.yaml"), None, duration=0.05, plots=False, playback=False)
+    result = run_experiment(load_config(tmp_path / "scene.yaml"), tmp_path / "out", duration=0.05, plots=False,
+                            playback=False)
     assert result.metrics["steps"] == 51
+    # The written config.yaml replays from anywhere: its paths are absolute.
+    from collidability.experiment.replay import load_result
+
+    _, log = load_result(tmp_path / "out", config_from_dict)
+    assert log.steps == 51
 
 
 def test_divergence_writes_what_was_computed(tmp_path):
@@ -212,3 +223,18 @@ setTimeout(function () {
     # The arm is drawn: a good share of pixels differ from the background gradient's rows.
     row_median = np.median(pixels, axis=1, keepdims=True)
     assert np.mean(np.abs(pixels - row_median).max(axis=2) > 40) > 0.002
+
+
+@pytest.mark.parametrize("script,args", [
+    ("panda_crossing.py", ["--headless", "--duration", "0.3"]),
+    ("choi_kim_4link_compare.py", ["--headless", "--duration", "0.2"]),
+])
+def test_examples_run_headless(script, args, tmp_path):
+    import sys
+
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    out = tmp_path / ("p.html" if script.startswith("panda") else "cmp")
+    res = subprocess.run([sys.executable, str(examples / script), *args, "--out", str(out)], capture_output=True,
+                         text=True, timeout=300, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert out.exists()

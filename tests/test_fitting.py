@@ -2,12 +2,10 @@
 
 import coal
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from collidability.errors import CollidabilityError
 from collidability.geometry import (
-    Ellipsoid,
     fit_link_ellipsoids,
     link_collision_points,
     load_ellipsoids,

@@ -4,6 +4,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import random_q
 
 from collidability.measures import (
     CollidabilityMeasure,
@@ -13,10 +14,12 @@ from collidability.measures import (
     pair_collidability,
 )
 from collidability.measures.collidability import COLLISION, PENETRATION, SPLINE, ZERO
-from collidability.measures.collidability_reference import boundary_points, reference_pair_collidability
+from collidability.measures.collidability_reference import (
+    boundary_points,
+    reference_pair_collidability,
+)
 from collidability.obstacles import UniformMotion, WaypointMotion
 from collidability.state import RobotState
-from conftest import random_q
 
 I3 = np.eye(3)
 FLOOR = 0.01

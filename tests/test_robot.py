@@ -3,12 +3,12 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import random_q
 
 from collidability.errors import InvalidFrame, InvalidJoint, InvalidState, RobotLoadError
 from collidability.robot import Robot
 from collidability.robot_registry import registry
 from collidability.state import RobotState
-from conftest import random_q
 
 ARMS = ["choi_kim_4link", "panda", "ur5", "kinova", "xarm7", "z1", "talos_left_arm"]
 

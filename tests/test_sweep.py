@@ -5,7 +5,6 @@ import json
 
 import numpy as np
 import pytest
-import yaml
 
 from collidability.experiment.config import config_from_dict, load_config
 from collidability.experiment.sweep import generate_scenes, paired_difference, run_sweep

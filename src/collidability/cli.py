@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -24,11 +22,9 @@ def _fail(exc: Exception) -> None:
     raise typer.Exit(code=2)
 
 
-def _out_dir(config, out: Optional[Path], suffix: str = "") -> Path:
-    if out is not None:
-        return out
-    return Path(config.outputs.dir) / (config.name + suffix) if not Path(config.outputs.dir).is_absolute() \
-        else Path(config.outputs.dir) / (config.name + suffix)
+def _out_dir(config, out: Path | None, suffix: str = "") -> Path:
+    """``--out``, else ``<outputs.dir>/<name><suffix>`` (relative to the working directory)."""
+    return out if out is not None else Path(config.outputs.dir) / (config.name + suffix)
 
 
 def _summary(metrics: dict) -> str:
@@ -43,9 +39,9 @@ def _summary(metrics: dict) -> str:
 
 
 @app.command()
-def run(config: Optional[Path] = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
-        out: Optional[Path] = typer.Option(None, "--out", help="output folder (default: results/<name>)"),
-        measure: Optional[str] = MeasureOpt, duration: Optional[float] = DurationOpt, quiet: bool = QuietOpt,
+def run(config: Path | None = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
+        out: Path | None = typer.Option(None, "--out", help="output folder (default: results/<name>)"),
+        measure: str | None = MeasureOpt, duration: float | None = DurationOpt, quiet: bool = QuietOpt,
         no_playback: bool = typer.Option(False, "--no-playback", help="skip playback.html"),
         no_plots: bool = typer.Option(False, "--no-plots", help="skip the PNG plots")) -> None:
     """Run one experiment and write trajectory.npz, metrics.json, plots and playback.html."""
@@ -70,10 +66,10 @@ def run(config: Optional[Path] = typer.Argument(None, help="experiment YAML (def
 
 
 @app.command()
-def compare(config: Optional[Path] = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
-            out: Optional[Path] = typer.Option(None, "--out", help="output folder (default: results/<name>_compare)"),
+def compare(config: Path | None = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
+            out: Path | None = typer.Option(None, "--out", help="output folder (default: results/<name>_compare)"),
             measures: str = typer.Option("collidability,min_distance,none", "--measures"),
-            duration: Optional[float] = DurationOpt, quiet: bool = QuietOpt,
+            duration: float | None = DurationOpt, quiet: bool = QuietOpt,
             no_playback: bool = typer.Option(False, "--no-playback")) -> None:
     """Run the same scene under several measures; write comparison.json and comparison.md and Fig. 5."""
     from .experiment.compare import compare_measures
@@ -95,13 +91,13 @@ def compare(config: Optional[Path] = typer.Argument(None, help="experiment YAML 
 
 
 @app.command()
-def sweep(config: Optional[Path] = typer.Argument(None, help="base experiment YAML (default: the paper's)"),
+def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML (default: the paper's)"),
           scenes: int = typer.Option(20, "--scenes", min=1), seed: int = typer.Option(0, "--seed"),
           measures: str = typer.Option("collidability,min_distance,none", "--measures"),
-          out: Optional[Path] = typer.Option(None, "--out", help="default: results/<name>_sweep"),
-          workers: Optional[int] = typer.Option(None, "--workers", help="local processes (default: all cores)"),
+          out: Path | None = typer.Option(None, "--out", help="default: results/<name>_sweep"),
+          workers: int | None = typer.Option(None, "--workers", help="local processes (default: all cores)"),
           executor: str = typer.Option("local", "--executor", help="local or dask"),
-          dask_scheduler: Optional[str] = typer.Option(None, "--dask-scheduler", help="Dask scheduler address"),
+          dask_scheduler: str | None = typer.Option(None, "--dask-scheduler", help="Dask scheduler address"),
           quiet: bool = QuietOpt) -> None:
     """Run many randomised scenes under each measure; write results.csv and report.md."""
     from .experiment.config import load_config
@@ -132,9 +128,9 @@ def sweep(config: Optional[Path] = typer.Argument(None, help="base experiment YA
 
 @app.command("fit-ellipsoids")
 def fit_ellipsoids(robot: str = typer.Argument(..., help="registry name or URDF path"),
-                   out: Optional[Path] = typer.Option(None, "--out", help="YAML file to write (default: stdout)"),
+                   out: Path | None = typer.Option(None, "--out", help="YAML file to write (default: stdout)"),
                    method: str = typer.Option("mvee", "--method", help="mvee or spheroid"),
-                   locked: Optional[str] = typer.Option(None, "--locked-joints", help="comma-separated joints")) -> None:
+                   locked: str | None = typer.Option(None, "--locked-joints", help="comma-separated joints")) -> None:
     """Fit one bounding ellipsoid per link and print or save them as YAML."""
     import yaml
 

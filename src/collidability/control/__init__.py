@@ -2,7 +2,14 @@
 
 from .redundancy import ControllerGains, RedundancyController, StepRecord, Subtask
 from .saturation import SaturationResult, saturate_nullspace_torque
-from .trajectories import BangBangLine, MinimumJerkLine, PoseTrajectory, TaskSample, Trajectory, WaypointPath
+from .trajectories import (
+    BangBangLine,
+    MinimumJerkLine,
+    PoseTrajectory,
+    TaskSample,
+    Trajectory,
+    WaypointPath,
+)
 
 __all__ = [
     "BangBangLine",

@@ -1,6 +1,6 @@
 """Experiments: YAML configs, building and running them, metrics."""
 
-from .config import ExperimentConfig, load_config, default_config_path
+from .config import ExperimentConfig, default_config_path, load_config
 from .run import Experiment, RunResult, build_experiment, run_experiment
 
 __all__ = [

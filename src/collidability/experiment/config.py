@@ -8,7 +8,7 @@ against the config file's folder.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -96,7 +96,7 @@ class WaypointsConfig(_Strict):
     relative: bool = Field(True, description="positions are offsets from the start end-effector position")
 
 
-TrajectoryConfig = Annotated[Union[BangBangConfig, MinimumJerkConfig, WaypointsConfig], Field(discriminator="type")]
+TrajectoryConfig = Annotated[BangBangConfig | MinimumJerkConfig | WaypointsConfig, Field(discriminator="type")]
 
 
 class TaskConfig(_Strict):
@@ -122,7 +122,7 @@ class WaypointMotionConfig(_Strict):
     positions: list[Vec3] = Field(min_length=2)
 
 
-MotionConfig = Annotated[Union[StaticMotionConfig, UniformMotionConfig, WaypointMotionConfig],
+MotionConfig = Annotated[StaticMotionConfig | UniformMotionConfig | WaypointMotionConfig,
                          Field(discriminator="type")]
 
 

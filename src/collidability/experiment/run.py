@@ -12,7 +12,13 @@ import pinocchio as pin
 import yaml
 
 from ..control.redundancy import ControllerGains, RedundancyController, Subtask
-from ..control.trajectories import BangBangLine, MinimumJerkLine, PoseTrajectory, Trajectory, WaypointPath
+from ..control.trajectories import (
+    BangBangLine,
+    MinimumJerkLine,
+    PoseTrajectory,
+    Trajectory,
+    WaypointPath,
+)
 from ..errors import ConfigError, ObstacleInsideLink, SimulationDiverged
 from ..geometry.ellipsoid import Ellipsoid
 from ..geometry.fitting import fit_link_ellipsoids, load_ellipsoids
@@ -247,13 +253,26 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     return result
 
 
+def resolved_config_dict(experiment: Experiment) -> dict:
+    """The config as run (measure and duration overrides applied), with absolute paths."""
+    config = experiment.config
+    data = config.model_dump(mode="json")
+    if data["robot"].get("urdf"):
+        data["robot"]["urdf"] = str(config.resolve(data["robot"]["urdf"]))
+    if data["ellipsoids"].get("file"):
+        data["ellipsoids"]["file"] = str(config.resolve(data["ellipsoids"]["file"]))
+    data["controller"]["measure"] = experiment.measure
+    data["simulation"]["duration"] = experiment.duration
+    return data
+
+
 def write_outputs(result: RunResult, experiment: Experiment, plots: bool, playback: bool) -> None:
     out = result.out_dir
     assert out is not None
     out.mkdir(parents=True, exist_ok=True)
     save_log(out / "trajectory.npz", result.log, experiment, result.clearance)
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2))
-    (out / "config.yaml").write_text(yaml.safe_dump(experiment.config.model_dump(mode="json"), sort_keys=False))
+    (out / "config.yaml").write_text(yaml.safe_dump(resolved_config_dict(experiment), sort_keys=False))
     result.files += [out / "trajectory.npz", out / "metrics.json", out / "config.yaml"]
     if plots and result.log.steps > 1:
         from ..viz.plots import plot_run

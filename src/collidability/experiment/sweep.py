@@ -271,7 +271,7 @@ def paired_difference(a: np.ndarray, b: np.ndarray, seed: int = 0, n_boot: int =
         return {"n": 0, "mean": math.nan, "ci95": [math.nan, math.nan]}
     rng = np.random.default_rng(seed)
     boots = rng.choice(diff, size=(n_boot, len(diff)), replace=True).mean(axis=1)
-    return {"n": int(len(diff)), "mean": float(diff.mean()),
+    return {"n": len(diff), "mean": float(diff.mean()),
             "ci95": [float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5))],
             "fraction_negative": float(np.mean(diff < 0))}
 

@@ -15,7 +15,6 @@ from ..vec3 import cross
 from .base import Measure, MeasureResult, SceneSample, soft_inverse, soft_inverse_derivative
 from .collidability import DEFAULT_DISTANCE_FLOOR, LinkEllipsoids
 
-
 NEWTON_ITERATIONS = 40
 
 

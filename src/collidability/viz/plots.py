@@ -7,9 +7,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pinocchio as pin  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pinocchio as pin
 
 
 def link_tip_paths(robot, q: np.ndarray, max_samples: int = 400) -> tuple[np.ndarray, list[str]]:

@@ -1,0 +1,101 @@
+"""One full control step on the Panda with 10 moving obstacles, and real-time factors.
+
+The step: RobotState.update (dynamics, J, Jdot v), collidability and its gradient,
+manipulability and its gradient, gdot, Eqs. 41-47 with saturation. Times are printed in
+microseconds and as ratios to one bare Pinocchio pass measured in the same run. Goals
+(issue 4): step <= 100 us; real-time factor >= 10 for the paper's scene at dt = 1 ms.
+If pin-pink is installed (pip install 'collidability[bench]'), its differential-IK step is
+timed beside ours. Run: python benchmarks/bench_control_step.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import pinocchio as pin
+from _common import PANDA_ARM_LINKS, PANDA_Q, panda_scene, per_call_us, print_table
+
+from collidability.control import MinimumJerkLine, RedundancyController, Subtask
+from collidability.experiment.config import load_config
+from collidability.experiment.run import build_experiment
+from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure
+
+
+def pink_step_us(robot) -> float | None:
+    try:
+        import pink
+        from pink.tasks import FrameTask
+    except ImportError:
+        return None
+    configuration = pink.Configuration(robot.model, robot.model.createData(), PANDA_Q)
+    task = FrameTask(robot.end_effector, position_cost=1.0, orientation_cost=0.0)
+    task.set_target_from_configuration(configuration)
+    try:
+        from pink.barriers import BodySphericalBarrier
+
+        pairs = [(PANDA_ARM_LINKS[i % 7], PANDA_ARM_LINKS[(i + 3) % 7]) for i in range(10)]
+        barriers = [BodySphericalBarrier(p, d_min=0.05) for p in pairs]
+    except Exception:
+        barriers = []
+
+    def step():
+        configuration.update(PANDA_Q)
+        pink.solve_ik(configuration, [task], 1e-3, solver="quadprog" if _has("quadprog") else "daqp",
+                      barriers=barriers)
+
+    try:
+        return per_call_us(step)
+    except Exception as exc:  # solver missing or API drift: report, do not fail the table
+        print(f"pink step not timed: {exc}")
+        return None
+
+
+def _has(module: str) -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec(module) is not None
+
+
+def real_time_factor(measure: str, duration: float = 2.0) -> float:
+    experiment = build_experiment(load_config(), measure=measure, duration=duration)
+    t0 = time.perf_counter()
+    experiment.simulator.run(experiment.q0, experiment.v0, duration)
+    return duration / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    robot, ellipsoids, state, scene = panda_scene(10)
+    controller = RedundancyController(robot, [Subtask(CollidabilityMeasure(robot, ellipsoids, PANDA_ARM_LINKS), -0.05),
+                                              Subtask(ManipulabilityMeasure(), 0.1)], gdot_filter_time=0.02)
+    line = MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0.0], 2.0)
+    desired = line.sample(0.7)
+    v = state.v.copy()
+    clock = {"t": 0.0}
+
+    def step():
+        clock["t"] += 1e-3
+        state.update(PANDA_Q, v)
+        controller.compute(state, clock["t"], desired, scene)
+
+    model, data = robot.model, robot.model.createData()
+    rows = [
+        ("pinocchio: one computeAllTerms pass", per_call_us(lambda: pin.computeAllTerms(model, data, PANDA_Q, v))),
+        ("full control step (Panda, 10 obstacles)", per_call_us(step)),
+    ]
+    pink_us = pink_step_us(robot)
+    if pink_us is not None:
+        rows.append(("pink differential-IK step (10 barriers)", pink_us))
+    print_table("Control step", rows, "pinocchio: one computeAllTerms pass")
+    if pink_us is None:
+        print("(pin-pink not installed: pip install 'collidability[bench]' to time it beside ours)")
+    else:
+        print(f"\nours / pink: {rows[1][1] / pink_us:.2f}")
+    print("\nReal-time factor, paper scene (choi_kim_4link), dt = 1 ms, RK4:")
+    base = real_time_factor("none")
+    for measure in ("none", "min_distance", "collidability"):
+        rtf = base if measure == "none" else real_time_factor(measure)
+        print(f"  {measure:14s} RTF {rtf:6.2f}   x none: {rtf / base:5.2f}   (goal >= 10)")
+
+
+if __name__ == "__main__":
+    main()
