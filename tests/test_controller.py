@@ -232,3 +232,16 @@ def test_pose_task_tracking_on_panda():
                     ObstacleSet([]), dt=1e-3)
     log = sim.run(q0, None, 2.5)
     assert np.linalg.norm(log.error[-1]) < 1e-4
+
+
+def test_joint_limit_crossings_are_reported_not_clipped(paper_arm):
+    state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
+    traj = BangBangLine(state.ee_position.copy(), 1.0, displacement=[0, 0, 0])
+    controller = RedundancyController(paper_arm, [], torque_limits=300.0)
+    sim = Simulator(paper_arm, controller, traj, ObstacleSet([]), dt=1e-3)
+    # Joint 3 starts just inside its upper limit (pi) and moves out: the crossing is logged and q goes past it.
+    q0 = np.array([0.0, 0.6, np.pi - 0.01, 0.9])
+    log = sim.run(q0, np.array([0.0, 0.0, 2.0, 0.0]), 0.05)
+    events = [e for e in log.joint_limit_events if e["joint"] == "joint3"]
+    assert events and events[0]["upper"] == pytest.approx(np.pi)
+    assert log.q[:, 2].max() > np.pi

@@ -238,3 +238,13 @@ def test_examples_run_headless(script, args, tmp_path):
                          text=True, timeout=300, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     assert out.exists()
+
+
+def test_live_viewer_serves_the_replay(tmp_path):
+    from collidability.experiment.replay import load_result
+    from collidability.viz.playback import view_live
+
+    run_experiment(load_config(), tmp_path, duration=0.1, plots=False, playback=False)
+    experiment, log = load_result(tmp_path, config_from_dict)
+    url = view_live(experiment.robot, experiment.ellipsoids, log, experiment.obstacles.radii, open_browser=False)
+    assert url.startswith("http://127.0.0.1:") or url.startswith("http://localhost:")

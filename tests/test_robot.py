@@ -145,3 +145,17 @@ def test_point_jacobian_against_finite_differences(panda):
         pp = other.update(pin.integrate(panda.model, q, dq), np.zeros(7)).link_placement(link).act(local)
         pm = other.update(pin.integrate(panda.model, q, -dq), np.zeros(7)).link_placement(link).act(local)
         assert np.allclose(J[:, k], (pp - pm) / (2 * h), atol=1e-7)
+
+
+def test_yourdfpy_lists_links_and_joints():
+    robot = Robot.load("panda")
+    assert "panda_leftfinger" in robot.urdf_links
+    assert ("panda_finger_joint1", "prismatic") in robot.urdf_joints
+    assert ("panda_joint1", "revolute") in robot.urdf_joints
+
+
+def test_top_level_pair_function():
+    import collidability
+
+    assert collidability.pair_collidability([0, 0, 0], np.eye(3), [0.8] * 3, [3, 0, 0], 0.2, [-1, 0, 0]) == \
+        pytest.approx(0.5)

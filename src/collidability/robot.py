@@ -133,7 +133,9 @@ class Robot:
         name: str | None = None,
         package_dirs: Sequence[Path] = (),
         torque_limits: npt.ArrayLike | None = None,
+        description=None,
     ) -> None:
+        self.description = description  # the yourdfpy.URDF that validated the file, if any
         if task not in TASK_DIMENSION:
             raise RobotLoadError(f"unknown task kind {task!r}; valid choices: {sorted(TASK_ROWS)}")
         self.model = model
@@ -189,7 +191,20 @@ class Robot:
 
     @property
     def link_names(self) -> list[str]:
+        """Links with collision geometry (the ones that get an ellipsoid)."""
         return [link.name for link in self.links]
+
+    @property
+    def urdf_links(self) -> list[str]:
+        """Every link of the URDF, as yourdfpy parsed it (locked ones included)."""
+        return [link.name for link in self.description.robot.links] if self.description is not None else []
+
+    @property
+    def urdf_joints(self) -> list[tuple[str, str]]:
+        """Every joint of the URDF as (name, type), as yourdfpy parsed it."""
+        if self.description is None:
+            return []
+        return [(joint.name, joint.type) for joint in self.description.robot.joints]
 
     @property
     def moving_links(self) -> list[LinkInfo]:
@@ -277,7 +292,7 @@ class Robot:
         dirs = [Path(p) for p in package_dirs] + [urdf.parent, example_robot_data_share()]
         if spec is not None:
             dirs = list(spec.package_dirs) + dirs
-        validate_urdf(urdf, dirs)
+        description = validate_urdf(urdf, dirs)
         try:
             full_model = pin.buildModelFromUrdf(str(urdf))
             str_dirs = [str(d) for d in dirs]
@@ -308,4 +323,5 @@ class Robot:
             else:
                 end_effector = spec.end_effector
         return cls(model, collision, visual, end_effector, task=task, urdf=urdf,
-                   name=spec.name if spec else urdf.stem, package_dirs=dirs, torque_limits=torque_limits)
+                   name=spec.name if spec else urdf.stem, package_dirs=dirs, torque_limits=torque_limits,
+                   description=description)
