@@ -12,6 +12,18 @@ import numpy as np
 import pinocchio as pin
 
 
+def _finish(fig, ax, path: Path, ylabel: str, title: str, **legend) -> Path:
+    """Label a time plot, save it as PNG and close it."""
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(**legend)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def link_tip_paths(robot, q: np.ndarray, max_samples: int = 400) -> tuple[np.ndarray, list[str]]:
     """(S, J, 3) world origins of every joint along the run (the arm's links), sub-sampled."""
     idx = np.unique(np.linspace(0, len(q) - 1, min(len(q), max_samples)).astype(int))
@@ -78,14 +90,7 @@ def plot_torques(path: Path, log, torque_limits, joint_names, title: str) -> Pat
     for lim in np.unique(torque_limits):
         ax.axhline(lim, color="grey", ls="--", lw=0.8)
         ax.axhline(-lim, color="grey", ls="--", lw=0.8)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("tau [N m]")
-    ax.set_title(title)
-    ax.legend(fontsize=8, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, path, "tau [N m]", title, fontsize=8, ncol=2)
 
 
 def plot_torque_norms(path: Path, runs: dict[str, object], title: str = "||tau||_inf (Fig. 5)") -> Path:
@@ -93,14 +98,7 @@ def plot_torque_norms(path: Path, runs: dict[str, object], title: str = "||tau||
     fig, ax = plt.subplots(figsize=(9, 4.5))
     for label, log in runs.items():
         ax.plot(log.t, np.max(np.abs(log.tau), axis=1), lw=1.2, label=label)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("||tau||_inf [N m]")
-    ax.set_title(title)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, path, "||tau||_inf [N m]", title)
 
 
 def plot_clearance(path: Path, clearances: dict[str, dict], title: str = "clearance") -> Path:
@@ -110,14 +108,7 @@ def plot_clearance(path: Path, clearances: dict[str, dict], title: str = "cleara
         ax.plot(c["t"], c["collision"], lw=1.3, label=f"{label}: collision geometry")
         ax.plot(c["t"], c["ellipsoid"], lw=0.9, ls="--", label=f"{label}: ellipsoids")
     ax.axhline(0.0, color="red", lw=0.8)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("min distance [m]")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, path, "min distance [m]", title, fontsize=8)
 
 
 def plot_run(out: Path, experiment, result) -> list[Path]:
