@@ -245,3 +245,21 @@ def test_joint_limit_crossings_are_reported_not_clipped(paper_arm):
     events = [e for e in log.joint_limit_events if e["joint"] == "joint3"]
     assert events and events[0]["upper"] == pytest.approx(np.pi)
     assert log.q[:, 2].max() > np.pi
+
+
+def test_an_error_inside_a_step_keeps_the_partial_log(paper_arm):
+    class Failing(ManipulabilityMeasure):
+        calls = 0
+
+        def evaluate(self, state, scene=None):
+            Failing.calls += 1
+            if Failing.calls > 30:
+                raise np.linalg.LinAlgError("boom")
+            return super().evaluate(state, scene)
+
+    state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
+    traj = BangBangLine(state.ee_position.copy(), 1.0, displacement=[-0.1, 0.1, 0])
+    sim = Simulator(paper_arm, RedundancyController(paper_arm, [Subtask(Failing(), 0.1)]), traj, ObstacleSet([]))
+    with pytest.raises(SimulationDiverged, match="LinAlgError: boom") as info:
+        sim.run([0.0, 0.6, 1.2, 0.9], None, 1.0)
+    assert info.value.log.steps == 30

@@ -161,7 +161,11 @@ class Simulator:
 
     def run(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None, duration: float,
             progress: Callable[[int, int], None] | None = None) -> SimulationLog:
-        """Simulate ``duration`` [s] from (q0, v0). Raises :class:`SimulationDiverged` with the partial log."""
+        """Simulate ``duration`` [s] from (q0, v0).
+
+        On divergence, NaN, any error in a step, or Ctrl-C, raises :class:`SimulationDiverged`
+        whose ``log`` holds every step computed before it.
+        """
         model = self.robot.model
         q = np.asarray(q0, dtype=float).copy()
         v = np.zeros(model.nv) if v0 is None else np.asarray(v0, dtype=float).copy()
@@ -205,11 +209,13 @@ class Simulator:
                         f"{np.max(np.abs(v)):.3g} rad/s", step=k + 1)
                 if progress is not None:
                     progress(k + 1, n_steps)
-        except CollidabilityError as exc:
+        except (Exception, KeyboardInterrupt) as exc:  # any failure, or Ctrl-C: keep what was computed
             log.wall_time_s = _time.perf_counter() - start
-            log.error_message = str(exc)
+            what = str(exc) if isinstance(exc, CollidabilityError) else \
+                ("interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}")
+            log.error_message = what
             partial = log.truncated()
-            raise SimulationDiverged(f"{exc} (kept {partial.steps} steps up to t = "
+            raise SimulationDiverged(f"{what} (kept {partial.steps} steps up to t = "
                                      f"{partial.t[-1] if partial.steps else 0.0:.4f} s)", log=partial,
                                      step=k) from exc
         log.wall_time_s = _time.perf_counter() - start
