@@ -165,6 +165,7 @@ class OutputsConfig(_Strict):
     plots: bool = True
     playback: bool = True
     playback_fps: float = Field(30.0, gt=0)
+    playback_geometry: Literal["auto", "visual", "collision"] = "auto"
 
 
 class ExperimentConfig(_Strict):

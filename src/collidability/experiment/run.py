@@ -283,5 +283,6 @@ def write_outputs(result: RunResult, experiment: Experiment, plots: bool, playba
 
         path = out / "playback.html"
         write_playback(path, experiment.robot, experiment.ellipsoids, result.log, experiment.obstacles.radii,
-                       fps=experiment.config.outputs.playback_fps)
+                       fps=experiment.config.outputs.playback_fps,
+                       geometry=experiment.config.outputs.playback_geometry)
         result.files.append(path)

@@ -93,12 +93,28 @@ def _colour(rgb: tuple[float, float, float]) -> int:
     return int(rgb[0] * 255) << 16 | int(rgb[1] * 255) << 8 | int(rgb[2] * 255)
 
 
-def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii, fps: float = 30.0) -> Animation:
-    """Robot meshes, ellipsoids (group ``ellipsoids``, hideable), obstacles and paths, animated."""
-    viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
+def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii, fps: float = 30.0,
+                geometry: str = "auto") -> Animation:
+    """Robot meshes, ellipsoids (group ``ellipsoids``, hideable), obstacles and paths, animated.
+
+    ``geometry`` picks the robot geometry drawn: ``"visual"``, ``"collision"`` or ``"auto"``
+    (visual, unless a visual mesh is a Collada ``.dae`` file: meshcat 0.3.2's viewer rotates
+    ``Z_UP`` Collada meshes out of place, so those robots are drawn with their collision meshes).
+    """
+    if geometry == "auto":
+        dae = any(g.meshPath.lower().endswith(".dae") for g in robot.visual_model.geometryObjects)
+        geometry = "collision" if dae else "visual"
+    if geometry not in ("visual", "collision"):
+        from ..errors import CollidabilityError
+
+        raise CollidabilityError(f"unknown playback geometry {geometry!r}; valid choices: 'auto', 'visual', 'collision'")
+    geom_model = robot.visual_model if geometry == "visual" else robot.collision_model
+    geom_type = pin.GeometryType.VISUAL if geometry == "visual" else pin.GeometryType.COLLISION
+    # Pinocchio's visualizer loads only the visual model's meshes: hand it the one we draw.
+    viz = MeshcatVisualizer(robot.model, robot.collision_model, geom_model)
     viz.initViewer(viewer=vis)
     viz.loadViewerModel(rootNodeName="robot")
-    visual_data = robot.visual_model.createData()
+    visual_data = geom_model.createData()
     data = robot.model.createData()
     ell_names = [n for n in robot.link_names if n in ellipsoids]
     for name in ell_names:
@@ -115,17 +131,22 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii,
             mg.Line(mg.PointsGeometry(log.x_e.T.astype(np.float32)), mg.LineBasicMaterial(color=0xFF2222)))
         vis["paths"]["desired"].set_object(
             mg.Line(mg.PointsGeometry(log.x_d.T.astype(np.float32)), mg.LineBasicMaterial(color=0x222222)))
+    # Frame the arm: meshcat's camera sits in a y-up frame, (x, y, z)_three = (x, z, -y)_world.
+    extent = max(float(np.max(np.linalg.norm(log.x_e[: log.steps], axis=1))) if log.steps else 1.0, 0.5)
+    camera_world = np.array([1.5, 1.1, 0.9]) * extent
+    vis["/Cameras/default/rotated/<object>"].set_property(
+        "position", [float(camera_world[0]), float(camera_world[2]), float(-camera_world[1])])
     duration = float(log.t[log.steps - 1]) if log.steps else 0.0
     n_frames = max(1, int(duration * fps) + 1)
     steps = np.clip(np.round(np.linspace(0, max(log.steps - 1, 0), n_frames)).astype(int), 0, max(log.steps - 1, 0))
     animation = Animation(default_framerate=fps)
-    nodes = [viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in robot.visual_model.geometryObjects]
+    nodes = [viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in geom_model.geometryObjects]
     for frame_index, k in enumerate(steps):
         q = log.q[k]
         pin.forwardKinematics(robot.model, data, q)
-        pin.updateGeometryPlacements(robot.model, data, robot.visual_model, visual_data)
+        pin.updateGeometryPlacements(robot.model, data, geom_model, visual_data)
         with animation.at_frame(vis, frame_index) as frame:
-            for geom, node, oMg in zip(robot.visual_model.geometryObjects, nodes, visual_data.oMg):
+            for geom, node, oMg in zip(geom_model.geometryObjects, nodes, visual_data.oMg):
                 # As pinocchio's MeshcatVisualizer.updatePlacements: scale applied on the right.
                 T = oMg.homogeneous @ np.diag(np.append(np.asarray(geom.meshScale, dtype=float), 1.0))
                 frame[node].set_transform(T)
@@ -144,21 +165,23 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii,
     return animation
 
 
-def write_playback(path: str | Path, robot, ellipsoids, log, obstacle_radii, fps: float = 30.0) -> Path:
+def write_playback(path: str | Path, robot, ellipsoids, log, obstacle_radii, fps: float = 30.0,
+                   geometry: str = "auto") -> Path:
     """Write ``playback.html``: the animated scene, self-contained, opens offline by double-click."""
     window = RecordingWindow()
     vis = meshcat.Visualizer(window=window)
-    animation = build_scene(vis, robot, ellipsoids, log, obstacle_radii, fps)
+    animation = build_scene(vis, robot, ellipsoids, log, obstacle_radii, fps, geometry)
     vis.set_animation(animation, play=True, repetitions=0)
     path = Path(path)
     path.write_text(window.static_html(title=f"collidability: {robot.name}"))
     return path
 
 
-def view_live(robot, ellipsoids, log, obstacle_radii, fps: float = 30.0, open_browser: bool = True) -> str:
+def view_live(robot, ellipsoids, log, obstacle_radii, fps: float = 30.0, open_browser: bool = True,
+              geometry: str = "auto") -> str:
     """Replay a run in a live meshcat server; returns its URL."""
     vis = meshcat.Visualizer()
-    animation = build_scene(vis, robot, ellipsoids, log, obstacle_radii, fps)
+    animation = build_scene(vis, robot, ellipsoids, log, obstacle_radii, fps, geometry)
     vis.set_animation(animation, play=True, repetitions=0)
     if open_browser:
         vis.open()
