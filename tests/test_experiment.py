@@ -48,7 +48,7 @@ def test_every_config_runs_briefly(path, tmp_path):
     assert m["steps"] == 201 and m["torque_bound_violations"] == 0
     data = np.load(tmp_path / "trajectory.npz")
     for key in ("t", "q", "dq", "tau", "tau_R", "tau_N", "x_e", "x_d", "obstacle_centers", "C", "H", "saturated",
-                "infeasible", "damped"):
+                "infeasible", "damped", "penetration"):
         assert key in data.files, key
 
 

@@ -270,6 +270,18 @@ def test_manipulability_gradient(arm, paper_arm, panda):
     check_gradient(robot, ManipulabilityMeasure(), seed=12)
 
 
+def test_penetration_is_flagged_by_both_measures(paper_arm, paper_ellipsoids):
+    state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
+    inside = state.link_placement("link2").act(np.array([0, 0, 0.5]))
+    for measure in (CollidabilityMeasure(paper_arm, paper_ellipsoids), MinDistanceMeasure(paper_arm, paper_ellipsoids)):
+        scene = SceneSample(0, inside[None], np.zeros((1, 3)), np.array([0.1]), np.zeros(3))
+        measure.evaluate(state, scene)
+        assert measure.penetration
+        far = SceneSample(0, (inside + 5)[None], np.zeros((1, 3)), np.array([0.1]), np.zeros(3))
+        measure.evaluate(state, far)
+        assert not measure.penetration
+
+
 def test_links_moving_away_contribute_less(paper_arm, paper_ellipsoids):
     state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
     measure = CollidabilityMeasure(paper_arm, paper_ellipsoids)

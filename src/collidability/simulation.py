@@ -79,6 +79,7 @@ class SimulationLog:
     saturated: np.ndarray
     infeasible: np.ndarray
     damped: np.ndarray
+    penetration: np.ndarray
     measure_values: dict[str, np.ndarray] = field(default_factory=dict)
     joint_limit_events: list[dict] = field(default_factory=list)
     steps: int = 0
@@ -94,6 +95,7 @@ class SimulationLog:
             tau_N_applied=z((n, nv)), x_e=z((n, 3)), x_d=z((n, 3)), error=z((n, m)), edot_N=z((n, nv)),
             g=z((n, nv)), gdot=z((n, nv)), alpha_tau=z(n), scale=z(n), manipulability=z(n),
             obstacle_centers=z((n, k, 3)), saturated=z(n, bool), infeasible=z(n, bool), damped=z(n, bool),
+            penetration=z(n, bool),
             measure_values={name: z(n) for name in measure_names}, dt=dt,
         )
 
@@ -118,6 +120,7 @@ class SimulationLog:
         self.saturated[k] = rec.saturated
         self.infeasible[k] = rec.infeasible
         self.damped[k] = rec.damped
+        self.penetration[k] = rec.penetration
         for name, value in rec.measure_values.items():
             self.measure_values[name][k] = value
         self.steps = k + 1

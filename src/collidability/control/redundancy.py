@@ -65,6 +65,7 @@ class StepRecord:
     saturated: bool = False
     infeasible: bool = False
     damped: bool = False
+    penetration: bool = False
 
 
 def task_error(robot: Robot, state: RobotState, desired: TaskSample) -> np.ndarray:
@@ -164,4 +165,5 @@ class RedundancyController:
             alpha_tau=sat.alpha, scale=sat.scale, error=e, error_rate=edot, edot_N=edot_N, g=g, gdot=gdot,
             measure_values=values, manipulability=state.manipulability, saturated=sat.saturated,
             infeasible=sat.infeasible, damped=state.damped,
+            penetration=any(sub.measure.penetration for sub in self.subtasks),
         )

@@ -65,6 +65,7 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
         "saturated_steps": int(log.saturated[:n].sum()),
         "infeasible_steps": int(log.infeasible[:n].sum()),
         "damped_steps": int(log.damped[:n].sum()),
+        "penetration_steps": int(log.penetration[:n].sum()),
         "steps": int(n),
         "joint_limit_events": len(log.joint_limit_events),
         "dt": float(log.dt),

@@ -40,6 +40,8 @@ class Measure(ABC):
     """A scalar ``m(theta, t)`` read from a :class:`RobotState`; never recomputes kinematics."""
 
     name: str = "measure"
+    #: Set by :meth:`evaluate`: True when some link penetrates an obstacle (reported per step).
+    penetration: bool = False
 
     @abstractmethod
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:

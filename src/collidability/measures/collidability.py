@@ -338,6 +338,7 @@ class CollidabilityMeasure(Measure):
         gradient = -(np.einsum("li,lik->k", sum_gx, jac_p) + np.einsum("li,lik->k", sum_rot, jac_w)
                      + np.einsum("li,lik->k", sum_gv, d_velocity))
         pairs = values.reshape(L, K)
+        self.penetration = bool(np.any(labels == PENETRATION))
         self.last = CollidabilityResult(float(pairs.sum()), gradient, pairs, labels.reshape(L, K),
                                         phi.reshape(L, K))
         return self.last

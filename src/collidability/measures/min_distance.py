@@ -156,6 +156,7 @@ class MinDistanceMeasure(Measure):
 
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
         d = self.compute_distances(state, scene)
+        self.penetration = bool(np.any(d <= 0.0))
         if d.size == 0:
             return MeasureResult(0.0, np.zeros(state.robot.nv))
         jac = state.link_jacobians(self.links.joint_ids)  # (L, 6, nv)
