@@ -109,7 +109,6 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii,
 
         raise CollidabilityError(f"unknown playback geometry {geometry!r}; valid choices: 'auto', 'visual', 'collision'")
     geom_model = robot.visual_model if geometry == "visual" else robot.collision_model
-    geom_type = pin.GeometryType.VISUAL if geometry == "visual" else pin.GeometryType.COLLISION
     # Pinocchio's visualizer loads only the visual model's meshes: hand it the one we draw.
     viz = MeshcatVisualizer(robot.model, robot.collision_model, geom_model)
     viz.initViewer(viewer=vis)
