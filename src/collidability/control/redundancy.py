@@ -9,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from ..errors import check_finite
+from ..errors import CollidabilityError, check_finite
 from ..measures.base import Measure, SceneSample
 from ..robot import Robot
 from ..state import RobotState
@@ -99,8 +99,6 @@ class RedundancyController:
     def __init__(self, robot: Robot, subtasks: Sequence[Subtask] = (), gains: ControllerGains | None = None,
                  torque_limits: npt.ArrayLike | None = None, gdot_filter_time: float = 0.0) -> None:
         if not (np.isfinite(gdot_filter_time) and gdot_filter_time >= 0):
-            from ..errors import CollidabilityError
-
             raise CollidabilityError(f"gdot_filter_time must be >= 0 s, got {gdot_filter_time}")
         self.gdot_filter_time = float(gdot_filter_time)
         self.robot = robot

@@ -192,7 +192,6 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
 
 def save_log(path: Path, log: SimulationLog, experiment: Experiment, clearance: dict) -> None:
     arrays = {name: value for name, value in log.__dict__.items() if isinstance(value, np.ndarray)}
-    arrays["dq"] = log.dq
     arrays["obstacle_radii"] = experiment.obstacles.radii
     arrays["torque_limits"] = experiment.robot.torque_limits
     arrays["C"] = log.measure_values.get(experiment.measure, np.zeros(log.steps)) \

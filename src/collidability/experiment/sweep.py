@@ -25,7 +25,6 @@ import pinocchio as pin
 from ..errors import CollidabilityError
 from .config import ExperimentConfig, config_from_dict
 
-NONDETERMINISTIC = ("wall_time_s", "real_time_factor")
 TABLE_COLUMNS = [
     "scene", "measure", "robot", "collided", "min_clearance_m", "min_clearance_ellipsoid_m",
     "peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral", "max_tracking_error_m",

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ..errors import CollidabilityError, InvalidFrame
 from ..geometry.ellipsoid import Ellipsoid
 from ..robot import Robot
 from ..state import RobotState
@@ -242,8 +243,6 @@ class LinkEllipsoids:
         names = [n for n in (links or [link.name for link in robot.moving_links]) if n in ellipsoids]
         missing = [n for n in (links or []) if n not in ellipsoids]
         if missing:
-            from ..errors import InvalidFrame
-
             raise InvalidFrame(missing[0], sorted(ellipsoids), what="link with a fitted ellipsoid")
         self.robot = robot
         self.names = names
@@ -291,8 +290,6 @@ class CollidabilityMeasure(Measure):
                  phi_max: float = DEFAULT_PHI_MAX, distance_floor: float = DEFAULT_DISTANCE_FLOOR,
                  still_speed: float = DEFAULT_STILL_SPEED) -> None:
         if not 0 < phi_max <= np.pi:
-            from ..errors import CollidabilityError
-
             raise CollidabilityError(f"phi_max must be in (0, pi], got {phi_max}")
         self.robot = robot
         self.links = LinkEllipsoids(robot, ellipsoids, links)

@@ -8,6 +8,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from ..errors import CollidabilityError
 from ..geometry.ellipsoid import Ellipsoid
 from ..robot import Robot
 from ..state import RobotState
@@ -67,7 +68,8 @@ def convex_collision_shapes(robot: Robot, link: str) -> list[tuple[coal.Collisio
         geom = robot.collision_model.geometryObjects[gid]
         shape = geom.geometry
         if isinstance(shape, coal.BVHModelBase):
-            shape.buildConvexHull(True, "Qt")
+            if shape.convex is None:  # built once per mesh, kept on the robot's geometry
+                shape.buildConvexHull(True, "Qt")
             shape = shape.convex
         shapes.append((shape, pin.SE3(geom.placement)))
     return shapes
@@ -93,8 +95,6 @@ class MinDistanceMeasure(Measure):
                  geometry: Literal["ellipsoid", "collision"] = "ellipsoid",
                  distance_floor: float = DEFAULT_DISTANCE_FLOOR) -> None:
         if geometry not in ("ellipsoid", "collision"):
-            from ..errors import CollidabilityError
-
             raise CollidabilityError(f"unknown geometry {geometry!r}; valid choices: 'ellipsoid', 'collision'")
         self.robot = robot
         self.links = LinkEllipsoids(robot, ellipsoids, links)
@@ -134,8 +134,8 @@ class MinDistanceMeasure(Measure):
                 tfs = [coal.Transform3s(links.rotations[li], links.centers[li])]
             else:
                 oMi = state.data.oMi[int(links.joint_ids[li])]
-                tfs = [coal.Transform3s((oMi * placement).homogeneous[:3, :3], (oMi * placement).translation)
-                       for _, placement in self._shapes[li]]
+                tfs = [coal.Transform3s(oMg.rotation, oMg.translation)
+                       for oMg in (oMi * placement for _, placement in self._shapes[li])]
             for k in range(K):
                 best = np.inf
                 for (shape, _), tf in zip(self._shapes[li], tfs):

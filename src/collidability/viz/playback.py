@@ -19,6 +19,8 @@ from meshcat.servers.tree import SceneTree, find_node, walk
 from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 from pinocchio.visualize import MeshcatVisualizer
 
+from ..errors import CollidabilityError
+
 _HTML = """<!DOCTYPE html>
 <html>
 <head><meta charset=utf-8><title>{title}</title></head>
@@ -105,8 +107,6 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii,
         dae = any(g.meshPath.lower().endswith(".dae") for g in robot.visual_model.geometryObjects)
         geometry = "collision" if dae else "visual"
     if geometry not in ("visual", "collision"):
-        from ..errors import CollidabilityError
-
         raise CollidabilityError(f"unknown playback geometry {geometry!r}; valid choices: 'auto', 'visual', 'collision'")
     geom_model = robot.visual_model if geometry == "visual" else robot.collision_model
     # Pinocchio's visualizer loads only the visual model's meshes: hand it the one we draw.
