@@ -51,10 +51,13 @@ def test_collision_branch_equals_independent_ray_cast():
         for _ in range(200):
             mid = (lo + hi) / 2
             lo, hi = (mid, hi) if (x_jc + mid * u) @ A @ (x_jc + mid * u) > 1 else (lo, mid)
-        c = pair_collidability(np.zeros(3), R, radii, x_jc, r_j, v)
+        c = pair_collidability(np.zeros(3), R, radii, x_jc, r_j, v, rim_smoothing=0.0)  # Eq. 18 as printed
         if lo >= FLOOR:
             assert c == pytest.approx(1 / lo, rel=1e-9)
             tested += 1
+            Qx, Qv = (R.T @ x_jc) / (radii + r_j), (R.T @ v) / (radii + r_j)
+            if 1 - np.linalg.norm(np.cross(Qx, Qv / np.linalg.norm(Qv))) ** 2 >= 0.19:  # outside the rim band
+                assert pair_collidability(np.zeros(3), R, radii, x_jc, r_j, v) == pytest.approx(1 / lo, rel=1e-9)
     assert tested > 30
 
 
@@ -113,7 +116,7 @@ def test_continuity_at_grazing():
     w /= np.linalg.norm(w)
     def value(angle):
         V = np.cos(angle) * u + np.sin(angle) * w  # in unit-sphere coordinates
-        return pair_collidability(np.zeros(3), I3, radii, x, r_j, D * V)
+        return pair_collidability(np.zeros(3), I3, radii, x, r_j, D * V, rim_smoothing=0.0)
 
     # The collision branch approaches the rim like sqrt(eps) (Eq. 18's square root), so the
     # jump across the rim must shrink to 0 at that rate.
@@ -121,6 +124,41 @@ def test_continuity_at_grazing():
     assert all(b < a for a, b in zip(gaps, gaps[1:]))
     assert gaps[-1] < 1e-4 * value(beta + 1e-10)
     assert gaps[-1] < 30 * np.sqrt(1e-10) * value(beta)
+
+
+def _grazing_sweep(rim_smoothing):
+    """c as a function of v_c's angle from -X in unit-sphere coordinates, and the rim angle."""
+    radii, r_j, x = np.array([0.5, 0.3, 0.2]), 0.1, np.array([2.0, 0.3, 0.1])
+    D = radii + r_j
+    X = x / D
+    u = -X / np.linalg.norm(X)
+    w = np.cross(u, [0, 0, 1])
+    w /= np.linalg.norm(w)
+
+    def value(angle):
+        return pair_collidability(np.zeros(3), I3, radii, x, r_j, D * (np.cos(angle) * u + np.sin(angle) * w),
+                                  rim_smoothing=rim_smoothing)
+
+    return value, np.arcsin(1 / np.linalg.norm(X))
+
+
+def test_rim_blend_is_c1_across_the_rim_and_eq18_is_not():
+    value, beta = _grazing_sweep(0.19)
+    h = 1e-7
+
+    def slope(a):
+        return (value(a + h) - value(a - h)) / (2 * h)
+
+    inside = [slope(beta - d) for d in (1e-3, 1e-4, 1e-5)]
+    outside = [slope(beta + d) for d in (1e-3, 1e-4, 1e-5)]
+    assert max(abs(s) for s in inside + outside) < 10 * abs(slope(beta + 0.2)) + 1.0  # bounded
+    assert abs(inside[-1] - outside[-1]) < 1e-2 * (1 + abs(outside[-1]))  # one slope at the rim
+    raw, _ = _grazing_sweep(0.0)
+    raw_slopes = [abs(raw(beta - d + h) - raw(beta - d - h)) / (2 * h) for d in (1e-3, 1e-5)]
+    assert raw_slopes[1] > 5 * raw_slopes[0]  # Eq. 18: the slope grows like 1/sqrt(distance to the rim)
+    # Deep in the cone (miss distance p < 0.9) the blend leaves Eq. 18 unchanged.
+    p_deep = np.sin(beta * 0.8) / np.sin(beta)
+    assert p_deep < 0.9 and value(beta * 0.8) == pytest.approx(raw(beta * 0.8), rel=1e-12)
 
 
 def test_eq31_derivative_term_vanishes():
@@ -178,6 +216,10 @@ def test_vectorised_equals_reference_loop():
         labels.add(label)
         assert fast[k] == pytest.approx(ref, rel=1e-9, abs=1e-12)
     assert labels == {"zero", "spline", "collision", "penetration"}
+    literal = pair_collidability(x_i, R, radii, x_j, r_j, v, rim_smoothing=0.0)
+    for k in range(0, n, 3):
+        ref, _ = reference_pair_collidability(x_i[k], R[k], radii[k], x_j[k], r_j[k], v[k], rim_smoothing=0.0)
+        assert literal[k] == pytest.approx(ref, rel=1e-9, abs=1e-12)
 
 
 def test_min_distance_equals_coal_called_directly(panda, panda_ellipsoids):

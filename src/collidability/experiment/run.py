@@ -172,7 +172,7 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     subtasks = []
     if measure == "collidability":
         subtasks.append(Subtask(CollidabilityMeasure(robot, ellipsoids, links, cc.phi_max, cc.distance_floor,
-                                                     cc.still_speed), cc.alpha_avoid))
+                                                     cc.still_speed, cc.rim_smoothing), cc.alpha_avoid))
     elif measure == "min_distance":
         subtasks.append(Subtask(MinDistanceMeasure(robot, ellipsoids, links, cc.min_distance_geometry,
                                                    cc.distance_floor), cc.alpha_avoid))

@@ -8,7 +8,8 @@ Per pair (conventions and corrections from the reading notes):
 
 - collision branch (Eq. 16): ``b = V.X < 0`` and ``b^2 - |V|^2 (|X|^2 - 1) >= 0``;
   ``t_p`` by Eq. 18 and ``c_ij = 1 / (t_p |v_c|)`` (Eqs. 19-21 reduce to ``|x_ip - x_jp| =
-  t_p |v_c|``).
+  t_p |v_c|``). Near the rim of the collision cone Eq. 18's square root has an unbounded
+  slope, so ``c_ij`` is continuous there but its gradient is not bounded; see ``rim_smoothing``.
 - spline branch (Eqs. 22-32): ``V`` rotated towards ``-X`` in the plane of ``V`` and ``X``
   until it grazes the unit sphere gives ``V_b``; ``|x_ib - x_jb| = t_b |v_b|`` with
   ``t_b = sqrt(|X|^2 - 1) / |V|`` (Eq. 25); ``phi`` is the world angle between ``v_c`` and
@@ -23,6 +24,16 @@ Cases the paper leaves open:
 - no relative motion: ``c_ij`` is multiplied by ``w = 3 s^2 - 2 s^3``, ``s = |v_c| / still_speed``,
   below ``still_speed`` (C1, and 0 at rest);
 - ``v_c`` anti-parallel to ``X`` (moving straight away): any axis perpendicular to ``X``.
+
+Rim blend (our addition, not in the paper): the paper's ``c_ij`` is continuous at the rim of the
+collision cone, but not C1: inside, Eq. 18's square root gives it an unbounded slope. With
+``w = disc / a = 1 - p^2`` in [0, 1], where ``p`` is the ray's miss distance from the centre in
+unit-sphere coordinates (0 on the cone's axis, 1 on its rim), pairs with ``w < eps`` take
+``c = c_rim + beta (c_collision - c_rim)``, ``beta = 3 r^2 - 2 r^3``, ``r = w / eps``, where
+``c_rim = 1 / (t_b |v_b|)`` is the spline branch's value at ``phi = 0`` (the grazing
+direction nearest ``v_c``). At ``w = 0`` value and gradient equal the spline branch's (whose
+Eq. 32 slope is 0 there); at ``w = eps`` they equal the collision branch's. So ``c_ij`` is C1
+across the rim and its gradient is bounded. ``eps = 0`` is the paper's Eq. 18 exactly.
 
 Gradients are exact to round-off: the pair function is differentiated by the complex step
 (``f'(x) = Im f(x + i h) / h`` with ``h = 1e-20``, which has no subtraction error), in one
@@ -49,6 +60,7 @@ BRANCH_NAMES = ("zero", "spline", "collision", "penetration")
 DEFAULT_PHI_MAX = np.pi / 2
 DEFAULT_DISTANCE_FLOOR = 0.01
 DEFAULT_STILL_SPEED = 0.01
+DEFAULT_RIM_SMOOTHING = 0.19  # the band is p > 0.9: rays through the outer tenth of the silhouette
 _COMPLEX_STEP = 1e-20
 _TINY = 1e-300
 
@@ -88,7 +100,8 @@ def classify(nX2, b, disc, speed, phi, phi_max: float = DEFAULT_PHI_MAX) -> np.n
     return labels
 
 
-def pair_values(X, V, D, phi_max: float, distance_floor: float, still_speed: float):
+def pair_values(X, V, D, phi_max: float, distance_floor: float, still_speed: float,
+                rim_smoothing: float = DEFAULT_RIM_SMOOTHING):
     """``c_ij`` from unit-sphere coordinates; (..., 3) ``X``, ``V`` (real or complex), ``D`` real.
 
     ``X``, ``V``, ``D`` may also be tuples of (x, y, z) component arrays.
@@ -141,6 +154,12 @@ def pair_values(X, V, D, phi_max: float, distance_floor: float, still_speed: flo
         spline_value = np.where(np.real(phi) < phi_max,
                                 soft_inverse(boundary_distance, distance_floor) * (1 - 3 * s * s + 2 * s * s * s), 0.0)
 
+        if rim_smoothing > 0.0:  # the rim blend (module doc)
+            r = disc / (a * rim_smoothing)
+            beta = np.where(np.real(r) >= 1.0, 1.0, r * r * (3.0 - 2.0 * r))
+            rim_value = soft_inverse(boundary_distance, distance_floor)
+            collision_value = rim_value + beta * (collision_value - rim_value)
+
         phi_real = np.real(phi)
         labels = classify(np.real(nX2), np.real(b), np.real(disc), np.real(speed), phi_real, phi_max)
         moving = np.where(labels == COLLISION, collision_value, spline_value)
@@ -171,6 +190,7 @@ def pair_collidability(
     phi_max: float = DEFAULT_PHI_MAX,
     distance_floor: float = DEFAULT_DISTANCE_FLOOR,
     still_speed: float = DEFAULT_STILL_SPEED,
+    rim_smoothing: float = DEFAULT_RIM_SMOOTHING,
 ):
     """Collidability ``c_ij`` of one link ellipsoid and one obstacle sphere (Eqs. 10-33).
 
@@ -186,15 +206,19 @@ def pair_collidability(
         phi_max: Angular spline interval of Eq. 30 [rad].
         distance_floor: Below this predicted distance [m], ``1/d`` continues as its tangent.
         still_speed: Below this ``|v_c|`` [m/s] the value fades smoothly to 0.
+        rim_smoothing: Width ``eps`` (in ``w = disc / a = 1 - p^2``, ``p`` the ray's miss
+            distance in unit-sphere coordinates) of the band inside the collision cone's rim
+            where the collision branch is blended into the rim value (0: Eq. 18 exactly).
     """
     x_c = np.asarray(obstacle_center, dtype=float) - np.asarray(link_center, dtype=float)
     X, V, D = _to_unit_sphere(link_rotation, link_radii, obstacle_radius, x_c,
                               np.asarray(relative_velocity, dtype=float))
-    values, _, _ = pair_values(X, V, D, phi_max, distance_floor, still_speed)
+    values, _, _ = pair_values(X, V, D, phi_max, distance_floor, still_speed, rim_smoothing)
     return float(values) if np.ndim(values) == 0 else values
 
 
-def pair_values_and_gradients(X, V, D, phi_max, distance_floor, still_speed):
+def pair_values_and_gradients(X, V, D, phi_max, distance_floor, still_speed,
+                              rim_smoothing: float = DEFAULT_RIM_SMOOTHING):
     """Values (P,), labels, phi, and gradients ``dc/dX``, ``dc/dV`` (P, 3) by the complex step.
 
     Column 0 of the (P, 7) complex evaluation is unperturbed; columns 1-3 perturb X and
@@ -210,7 +234,8 @@ def pair_values_and_gradients(X, V, D, phi_max, distance_floor, still_speed):
         xs.append(xc)
         vs.append(vc)
         ds.append(np.ascontiguousarray(D[:, axis : axis + 1]))
-    values, labels, phi = pair_values(tuple(xs), tuple(vs), tuple(ds), phi_max, distance_floor, still_speed)
+    values, labels, phi = pair_values(tuple(xs), tuple(vs), tuple(ds), phi_max, distance_floor, still_speed,
+                                       rim_smoothing)
     grads = np.imag(values[:, 1:]) / _COMPLEX_STEP  # (P, 6)
     return np.real(values[:, 0]), labels[:, 0], phi[:, 0], grads[:, :3].reshape(P, 3), grads[:, 3:].reshape(P, 3)
 
@@ -288,14 +313,18 @@ class CollidabilityMeasure(Measure):
 
     def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], links: list[str] | None = None,
                  phi_max: float = DEFAULT_PHI_MAX, distance_floor: float = DEFAULT_DISTANCE_FLOOR,
-                 still_speed: float = DEFAULT_STILL_SPEED) -> None:
+                 still_speed: float = DEFAULT_STILL_SPEED,
+                 rim_smoothing: float = DEFAULT_RIM_SMOOTHING) -> None:
         if not 0 < phi_max <= np.pi:
             raise CollidabilityError(f"phi_max must be in (0, pi], got {phi_max}")
+        if not 0 <= rim_smoothing < 1:
+            raise CollidabilityError(f"rim_smoothing must be in [0, 1), got {rim_smoothing}")
         self.robot = robot
         self.links = LinkEllipsoids(robot, ellipsoids, links)
         self.phi_max = float(phi_max)
         self.distance_floor = float(distance_floor)
         self.still_speed = float(still_speed)
+        self.rim_smoothing = float(rim_smoothing)
         self.last: CollidabilityResult | None = None
 
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
@@ -323,7 +352,7 @@ class CollidabilityMeasure(Measure):
         X, V, D = _to_unit_sphere(R, links.radii[:, None, :], scene.obstacle_radii[None, :], x_c, v_c)
         values, labels, phi, dX, dV = pair_values_and_gradients(
             X.reshape(-1, 3), V.reshape(-1, 3), D.reshape(-1, 3), self.phi_max, self.distance_floor,
-            self.still_speed)
+            self.still_speed, self.rim_smoothing)
         # World-frame gradients: dc/dx_c = R D^-1 dc/dX (likewise for v_c).
         g_x = np.einsum("lkij,lkj->lki", R, dX.reshape(L, K, 3) / D)
         g_v = np.einsum("lkij,lkj->lki", R, dV.reshape(L, K, 3) / D)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .collidability import DEFAULT_DISTANCE_FLOOR, DEFAULT_PHI_MAX, DEFAULT_STILL_SPEED
+from .collidability import DEFAULT_DISTANCE_FLOOR, DEFAULT_PHI_MAX, DEFAULT_RIM_SMOOTHING, DEFAULT_STILL_SPEED
 
 
 def _soft_inverse(d: float, floor: float) -> float:
@@ -47,7 +47,8 @@ def boundary_points(x_c, v_c, Q, Qi_inv, R_i, x_ic, x_jc):
 
 def reference_pair_collidability(link_center, link_rotation, link_radii, obstacle_center, obstacle_radius,
                                  relative_velocity, phi_max=DEFAULT_PHI_MAX,
-                                 distance_floor=DEFAULT_DISTANCE_FLOOR, still_speed=DEFAULT_STILL_SPEED):
+                                 distance_floor=DEFAULT_DISTANCE_FLOOR, still_speed=DEFAULT_STILL_SPEED,
+                                 rim_smoothing=DEFAULT_RIM_SMOOTHING):
     """``(c_ij, branch_name)`` for one pair by the paper's equations; world-frame inputs."""
     x_ic = np.asarray(link_center, float)
     R_i = np.asarray(link_rotation, float)
@@ -73,7 +74,14 @@ def reference_pair_collidability(link_center, link_rotation, link_radii, obstacl
         M = R_i @ Qi_inv @ Q
         x_ip = x_ic + M @ x_p  # Eq. 20
         x_jp = x_jc + (M - np.eye(3)) @ x_p  # Eq. 21
-        return weight * _soft_inverse(float(np.linalg.norm(x_ip - x_jp)), distance_floor), "collision"
+        value = _soft_inverse(float(np.linalg.norm(x_ip - x_jp)), distance_floor)
+        p = np.linalg.norm(np.cross(Qx, Qv)) / np.linalg.norm(Qv)  # the ray's miss distance from the centre
+        r = (1 - p * p) / rim_smoothing if rim_smoothing > 0 else 1.0
+        if r < 1.0:  # the rim blend: towards the grazing value, rotating v_c out to the rim
+            _, _, x_ib, x_jb = boundary_points(x_c, v_c, Q, Qi_inv, R_i, x_ic, x_jc)
+            rim = _soft_inverse(float(np.linalg.norm(x_ib - x_jb)), distance_floor)
+            value = rim + r * r * (3 - 2 * r) * (value - rim)
+        return weight * value, "collision"
     _, _, x_ib, x_jb = boundary_points(x_c, v_c, Q, Qi_inv, R_i, x_ic, x_jc)
     gap = x_ib - x_jb
     cos_phi = float(np.dot(v_c, gap) / (np.linalg.norm(v_c) * np.linalg.norm(gap)))
