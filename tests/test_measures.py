@@ -292,10 +292,11 @@ def check_gradient(robot, measure, seed, trials=12, h=1e-6, tol=1e-5, margin=1e-
     return checked, skipped
 
 
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
 @pytest.mark.parametrize("arm", ["paper", "panda"])
-def test_collidability_gradient(arm, paper_arm, paper_ellipsoids, panda, panda_ellipsoids):
+def test_collidability_gradient(arm, backend, paper_arm, paper_ellipsoids, panda, panda_ellipsoids):
     robot, ell = (paper_arm, paper_ellipsoids) if arm == "paper" else (panda, panda_ellipsoids)
-    check_gradient(robot, CollidabilityMeasure(robot, ell), seed=10)
+    check_gradient(robot, CollidabilityMeasure(robot, ell, backend=backend), seed=10)
 
 
 @pytest.mark.parametrize("arm", ["paper", "panda"])

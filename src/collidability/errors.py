@@ -71,6 +71,6 @@ def check_finite(name: str, value: object, size: int | None = None) -> None:
     arr = np.asarray(value, dtype=float)
     if size is not None and arr.shape != (size,):
         raise InvalidState(f"{name} must have shape ({size},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         bad = np.flatnonzero(~np.isfinite(arr.ravel())).tolist()
         raise InvalidState(f"{name} has non-finite entries at indices {bad}: {arr.ravel()[bad]}")

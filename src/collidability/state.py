@@ -8,6 +8,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ._kinematics_kernel import damped_pseudo_inverse, task_jacobian_derivative
 from .errors import check_finite
 from .robot import Robot
 from .vec3 import cross
@@ -80,6 +81,7 @@ class RobotState:
         self.joint_jacobians = np.zeros((6, nv))
         self._ee_mask = robot.joint_support[robot.end_effector_joint]
         self._task_rows = robot.task_rows
+        self._task_rows_array = np.arange(6)[robot.task_rows].astype(np.int64)
         self._eye_m = np.eye(m)
         self._hessian: np.ndarray | None = None
         self._task_hessian: np.ndarray | None = None
@@ -112,6 +114,13 @@ class RobotState:
         return self
 
     def _update_pseudo_inverse(self) -> None:
+        policy = self.damping
+        self.manipulability, self.damping_lambda2 = damped_pseudo_inverse(
+            self.J, policy.threshold, policy.max_damping, self.JJt_inv, self.J_pinv)
+        self.damped = self.damping_lambda2 > 0.0 or self.manipulability < policy.threshold
+
+    def _update_pseudo_inverse_reference(self) -> None:
+        """Numpy reference of :meth:`_update_pseudo_inverse` (the compiled kernel)."""
         JJt = self.J @ self.J.T
         det = float(np.linalg.det(JJt))
         self.manipulability = float(np.sqrt(max(det, 0.0)))
@@ -170,16 +179,27 @@ class RobotState:
         return self._hessian
 
     def task_jacobian_derivative(self) -> np.ndarray:
-        """(m, nv, nv) ``d J[:, j] / d q_k`` of the LOCAL_WORLD_ALIGNED task Jacobian ``J``."""
+        """(m, nv, nv) ``d J[:, j] / d q_k`` of the LOCAL_WORLD_ALIGNED task Jacobian ``J``.
+
+        Computed by the compiled kernel :func:`collidability._kinematics_kernel.task_jacobian_derivative`;
+        :meth:`task_jacobian_derivative_reference` is the numpy version it is tested against.
+        """
         if self._task_hessian is None:
-            hess = self.jacobian_hessian() * self._ee_mask[None, :, None]
-            J = self.joint_jacobians * self._ee_mask[None, :]
-            p = self.ee_position
-            jpos = J[:3] + cross(J[3:], p[:, None], axis=0)  # (3, nv)
-            dpos = (
-                hess[:3]
-                + cross(hess[3:], p[:, None, None], axis=0)
-                + cross(J[3:, :, None], jpos[:, None, :], axis=0)
-            )
-            self._task_hessian = np.concatenate([dpos, hess[3:]], axis=0)[self._task_rows]
+            out = np.empty((len(self._task_rows), self.robot.nv, self.robot.nv))
+            task_jacobian_derivative(self.joint_jacobians, self.robot.dof_ancestor, self._ee_mask, self.ee_position,
+                                     self._task_rows_array, out)
+            self._task_hessian = out
         return self._task_hessian
+
+    def task_jacobian_derivative_reference(self) -> np.ndarray:
+        """Numpy reference of :meth:`task_jacobian_derivative` (motion cross products)."""
+        hess = self.jacobian_hessian() * self._ee_mask[None, :, None]
+        J = self.joint_jacobians * self._ee_mask[None, :]
+        p = self.ee_position
+        jpos = J[:3] + cross(J[3:], p[:, None], axis=0)  # (3, nv)
+        dpos = (
+            hess[:3]
+            + cross(hess[3:], p[:, None, None], axis=0)
+            + cross(J[3:, :, None], jpos[:, None, :], axis=0)
+        )
+        return np.concatenate([dpos, hess[3:]], axis=0)[self._task_rows]

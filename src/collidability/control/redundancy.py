@@ -13,7 +13,7 @@ from ..errors import CollidabilityError, check_finite
 from ..measures.base import Measure, SceneSample
 from ..robot import Robot
 from ..state import RobotState
-from .saturation import saturate_nullspace_torque
+from ._control_kernel import nullspace_torque, saturate
 from .trajectories import TaskSample
 
 
@@ -77,6 +77,16 @@ def task_error(robot: Robot, state: RobotState, desired: TaskSample) -> np.ndarr
     return error6[robot.task_rows]
 
 
+def nullspace_torque_reference(M, J, J_pinv, v, g, gdot, kn):
+    """Numpy reference of the compiled ``nullspace_torque``: ``(edot_N, tau_N)`` (Eqs. 42-43, 45)."""
+    range_proj = J_pinv @ J  # J^+ J
+    null_proj = np.eye(len(v)) - range_proj  # I - J^+ J
+    qdot_R = range_proj @ v
+    edot_N = null_proj @ (g - v)  # Eq. 42, corrected
+    phi_N = null_proj @ (gdot + range_proj.T @ (qdot_R - g) + kn * edot_N)  # Eq. 43
+    return edot_N, M @ phi_N  # Eq. 45
+
+
 class RedundancyController:
     """``tau = tau_R + Sat(tau_N)`` (Eqs. 41, 43, 45-47), with the reading notes' corrections.
 
@@ -110,7 +120,6 @@ class RedundancyController:
         self.kn = np.broadcast_to(np.asarray(gains.kn, dtype=float), (nv,)).copy()
         limits = robot.torque_limits if torque_limits is None else torque_limits
         self.torque_limits = np.broadcast_to(np.asarray(limits, dtype=float), (nv,)).copy()
-        self._eye = np.eye(nv)
         self.reset()
 
     def reset(self) -> None:
@@ -149,19 +158,15 @@ class RedundancyController:
             self._g_prev = target.copy()
         self._t_prev = time
 
-        range_proj = J_pinv @ J  # J^+ J
-        null_proj = self._eye - range_proj  # I - J^+ J
-        qdot_R = range_proj @ v
-        edot_N = null_proj @ (g - v)  # Eq. 42, corrected
-        phi_N = null_proj @ (gdot + range_proj.T @ (qdot_R - g) + self.kn * edot_N)  # Eq. 43
-        tau_N = state.M @ phi_N  # Eq. 45
-
-        sat = saturate_nullspace_torque(tau_R, tau_N, self.torque_limits)  # Eqs. 46-47
-        check_finite("controller torque", sat.tau)
+        nv = self.robot.nv
+        edot_N, tau_N, tau = np.empty(nv), np.empty(nv), np.empty(nv)
+        nullspace_torque(state.M, J, J_pinv, v, g, gdot, self.kn, edot_N, tau_N)  # Eqs. 42-43, 45
+        scale, alpha, infeasible = saturate(tau_R, tau_N, self.torque_limits, tau)  # Eqs. 46-47
+        check_finite("controller torque", tau)
         return StepRecord(
-            time=time, tau=sat.tau, tau_R=tau_R, tau_N=tau_N, tau_N_applied=sat.scale * tau_N,
-            alpha_tau=sat.alpha, scale=sat.scale, error=e, error_rate=edot, edot_N=edot_N, g=g, gdot=gdot,
-            measure_values=values, manipulability=state.manipulability, saturated=sat.saturated,
-            infeasible=sat.infeasible, damped=state.damped,
+            time=time, tau=tau, tau_R=tau_R, tau_N=tau_N, tau_N_applied=scale * tau_N,
+            alpha_tau=alpha, scale=scale, error=e, error_rate=edot, edot_N=edot_N, g=g, gdot=gdot,
+            measure_values=values, manipulability=state.manipulability, saturated=scale < 1.0,
+            infeasible=infeasible, damped=state.damped,
             penetration=any(sub.measure.penetration for sub in self.subtasks),
         )

@@ -26,6 +26,17 @@ class SaturationResult(NamedTuple):
 
 
 def saturate_nullspace_torque(tau_R: np.ndarray, tau_N: np.ndarray, tau_max: np.ndarray) -> SaturationResult:
+    """Eqs. 46-47 by the compiled kernel; :func:`saturate_nullspace_torque_reference` is the numpy version."""
+    from ._control_kernel import saturate
+
+    tau_R = np.ascontiguousarray(tau_R, dtype=float)
+    tau = np.empty_like(tau_R)
+    scale, alpha, infeasible = saturate(tau_R, np.ascontiguousarray(tau_N, dtype=float),
+                                        np.ascontiguousarray(tau_max, dtype=float), tau)
+    return SaturationResult(tau, scale, alpha, scale < 1.0, bool(infeasible))
+
+
+def saturate_nullspace_torque_reference(tau_R: np.ndarray, tau_N: np.ndarray, tau_max: np.ndarray) -> SaturationResult:
     """``tau = tau_R + min(1, alpha_tau) tau_N`` with Eq. 47's ``alpha_tau``.
 
     ``alpha_tau = min_{tau_N,i != 0} (sgn(tau_N,i) tau_max,i - tau_R,i) / tau_N,i``: the largest

@@ -47,11 +47,18 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from .._kinematics_kernel import (
+    desired_velocity_jacobian,
+    link_point_kinematics,
+    place_points,
+    rigid_points_gradient,
+)
 from ..errors import CollidabilityError, InvalidFrame
 from ..geometry.ellipsoid import Ellipsoid
 from ..robot import Robot
 from ..state import RobotState
 from ..vec3 import cross
+from ._collidability_kernel import collidability_pairs
 from .base import Measure, MeasureResult, SceneSample, soft_inverse
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
@@ -273,6 +280,7 @@ class LinkEllipsoids:
         self.names = names
         infos = [robot.link(n) for n in names]
         self.joint_ids = np.array([i.joint_id for i in infos], dtype=int)
+        self.support = np.ascontiguousarray(robot.joint_support[self.joint_ids].reshape(-1, robot.nv))  # (L, nv) 0/1
         joint_frame = [ellipsoids[n].transformed(i.joint_from_link.rotation, i.joint_from_link.translation)
                        for n, i in zip(names, infos)]
         self.center_joint = np.array([e.center for e in joint_frame]).reshape(-1, 3)  # (L, 3)
@@ -281,8 +289,7 @@ class LinkEllipsoids:
         L = len(names)
         self.centers = np.zeros((L, 3))
         self.rotations = np.zeros((L, 3, 3))
-        self._joint_rot = np.zeros((L, 3, 3))
-        self._joint_pos = np.zeros((L, 3))
+        self._joint_id_list = [int(j) for j in self.joint_ids]
 
     def __len__(self) -> int:
         return len(self.names)
@@ -290,13 +297,8 @@ class LinkEllipsoids:
     def update(self, state: RobotState) -> None:
         """World centres (L, 3) ``x_ic`` and rotations (L, 3, 3) ``R_i`` at the state's q."""
         oMi = state.data.oMi
-        for k, jid in enumerate(self.joint_ids):
-            placement = oMi[int(jid)]
-            self._joint_rot[k] = placement.rotation
-            self._joint_pos[k] = placement.translation
-        np.einsum("lij,lj->li", self._joint_rot, self.center_joint, out=self.centers)
-        self.centers += self._joint_pos
-        np.matmul(self._joint_rot, self.rotation_joint, out=self.rotations)
+        poses = np.array([oMi[jid].homogeneous for jid in self._joint_id_list]).reshape(-1, 4, 4)  # world from joint
+        place_points(poses, self.center_joint, self.rotation_joint, self.centers, self.rotations)
 
 
 class CollidabilityMeasure(Measure):
@@ -314,7 +316,9 @@ class CollidabilityMeasure(Measure):
     def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], links: list[str] | None = None,
                  phi_max: float = DEFAULT_PHI_MAX, distance_floor: float = DEFAULT_DISTANCE_FLOOR,
                  still_speed: float = DEFAULT_STILL_SPEED,
-                 rim_smoothing: float = DEFAULT_RIM_SMOOTHING) -> None:
+                 rim_smoothing: float = DEFAULT_RIM_SMOOTHING, backend: str = "numba") -> None:
+        if backend not in ("numba", "numpy"):
+            raise CollidabilityError(f"backend must be 'numba' or 'numpy', got {backend!r}")
         if not 0 < phi_max <= np.pi:
             raise CollidabilityError(f"phi_max must be in (0, pi], got {phi_max}")
         if not 0 <= rim_smoothing < 1:
@@ -325,6 +329,8 @@ class CollidabilityMeasure(Measure):
         self.distance_floor = float(distance_floor)
         self.still_speed = float(still_speed)
         self.rim_smoothing = float(rim_smoothing)
+        self.backend = backend
+        self._buffers: tuple | None = None
         self.last: CollidabilityResult | None = None
 
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
@@ -338,6 +344,8 @@ class CollidabilityMeasure(Measure):
             self.last = CollidabilityResult(0.0, np.zeros(nv), np.zeros((L, K)), np.zeros((L, K), np.int8),
                                             np.zeros((L, K)))
             return self.last
+        if self.backend == "numba":
+            return self._evaluate_compiled(state, scene, L, K)
         x_ic = links.centers
         jac = state.link_jacobians(links.joint_ids)  # (L, 6, nv), WORLD
         jac_w = jac[:, 3:, :]
@@ -345,8 +353,48 @@ class CollidabilityMeasure(Measure):
         qdot_d = state.J_pinv @ scene.task_velocity  # Eq. 15
         twist = jac @ qdot_d  # (L, 6)
         link_velocity = twist[:, :3] + cross(twist[:, 3:], x_ic)  # (L, 3)
+        values, labels, phi, sum_gx, sum_gv, sum_rot = self._pairs_numpy(L, K, link_velocity, scene)
+        d_velocity = self._link_velocity_jacobian(state, jac, jac_p, twist, x_ic, qdot_d, scene)
+        gradient = -(np.einsum("li,lik->k", sum_gx, jac_p) + np.einsum("li,lik->k", sum_rot, jac_w)
+                     + np.einsum("li,lik->k", sum_gv, d_velocity))
+        return self._finish(values, labels, phi, gradient)
 
-        x_c = scene.obstacle_positions[None, :, :] - x_ic[:, None, :]  # (L, K, 3), Eq. 12
+    def _finish(self, values, labels, phi, gradient) -> CollidabilityResult:
+        self.penetration = bool(np.any(labels == PENETRATION))
+        self.last = CollidabilityResult(float(values.sum()), gradient, values.copy(), labels.copy(), phi.copy())
+        return self.last
+
+    def _evaluate_compiled(self, state: RobotState, scene: SceneSample, L: int, K: int) -> CollidabilityResult:
+        """The same gradient as the numpy path, from the compiled kernels (no per-pair arrays)."""
+        links, robot, nv = self.links, state.robot, state.robot.nv
+        if self._buffers is None or self._buffers[0].shape != (L, K):
+            self._buffers = (np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((L, 3)),
+                             np.zeros((L, 3)), np.zeros((L, 3)), np.zeros((L, 3, nv)), np.zeros((L, 3, nv)),
+                             np.zeros((L, 3)), np.zeros(nv), np.zeros((nv, nv)))
+        values, labels, phi, sum_gx, sum_gv, sum_rot, jac_p, jac_w, link_velocity, gradient, d_qdot = self._buffers
+        qdot_d = state.J_pinv @ scene.task_velocity  # Eq. 15
+        J_world = state.joint_jacobians
+        link_point_kinematics(J_world, links.support, links.centers, qdot_d, jac_p, jac_w, link_velocity)
+        penetrating = collidability_pairs(
+            links.centers, links.rotations, links.radii, link_velocity,
+            np.ascontiguousarray(scene.obstacle_positions, dtype=float),
+            np.ascontiguousarray(scene.obstacle_velocities, dtype=float),
+            np.ascontiguousarray(scene.obstacle_radii, dtype=float), self.phi_max, self.distance_floor,
+            self.still_speed, self.rim_smoothing, values, labels, phi, sum_gx, sum_gv, sum_rot)
+        desired_velocity_jacobian(state.task_jacobian_derivative(), state.J, state.J_pinv, state.JJt_inv,
+                                  np.ascontiguousarray(scene.task_velocity, dtype=float), qdot_d, d_qdot)
+        # dC/dtheta: x_c and v_c hold the link centre with a minus sign, hence the negated sums.
+        rigid_points_gradient(J_world, links.support, robot.dof_ancestor, links.centers, qdot_d, jac_p, jac_w,
+                              d_qdot, sum_gx, sum_rot, sum_gv, gradient)
+        gradient *= -1.0
+        self.penetration = penetrating > 0
+        self.last = CollidabilityResult(float(values.sum()), gradient.copy(), values.copy(), labels.copy(), phi.copy())
+        return self.last
+
+    def _pairs_numpy(self, L, K, link_velocity, scene):
+        """The vectorised numpy reference of the compiled pair kernel (same outputs)."""
+        links = self.links
+        x_c = scene.obstacle_positions[None, :, :] - links.centers[:, None, :]  # (L, K, 3), Eq. 12
         v_c = scene.obstacle_velocities[None, :, :] - link_velocity[:, None, :]  # Eq. 14
         R = np.broadcast_to(links.rotations[:, None], (L, K, 3, 3))
         X, V, D = _to_unit_sphere(R, links.radii[:, None, :], scene.obstacle_radii[None, :], x_c, v_c)
@@ -356,18 +404,10 @@ class CollidabilityMeasure(Measure):
         # World-frame gradients: dc/dx_c = R D^-1 dc/dX (likewise for v_c).
         g_x = np.einsum("lkij,lkj->lki", R, dX.reshape(L, K, 3) / D)
         g_v = np.einsum("lkij,lkj->lki", R, dV.reshape(L, K, 3) / D)
-        sum_gx = g_x.sum(axis=1)  # (L, 3)
-        sum_gv = g_v.sum(axis=1)
         sum_rot = (cross(x_c, g_x) + cross(v_c, g_v)).sum(axis=1)  # rotation of R_i
-
-        d_velocity = self._link_velocity_jacobian(state, jac, jac_p, twist, x_ic, qdot_d, scene)
-        gradient = -(np.einsum("li,lik->k", sum_gx, jac_p) + np.einsum("li,lik->k", sum_rot, jac_w)
-                     + np.einsum("li,lik->k", sum_gv, d_velocity))
-        pairs = values.reshape(L, K)
-        self.penetration = bool(np.any(labels == PENETRATION))
-        self.last = CollidabilityResult(float(pairs.sum()), gradient, pairs, labels.reshape(L, K),
-                                        phi.reshape(L, K))
-        return self.last
+        phi = np.where(labels == PENETRATION, 0.0, phi)
+        return (values.reshape(L, K), labels.reshape(L, K), phi.reshape(L, K), g_x.sum(axis=1), g_v.sum(axis=1),
+                sum_rot)
 
     @staticmethod
     def _link_velocity_jacobian(state, jac, jac_p, twist, x_ic, qdot_d, scene) -> np.ndarray:
@@ -382,10 +422,16 @@ class CollidabilityMeasure(Measure):
         ], axis=1)
         d_point = d_twist[:, :3] + cross(d_twist[:, 3:], x_ic[:, :, None], axis=1) \
             + cross(twist[:, 3:, None], jac_p, axis=1)
-        # d qdot_d / dq through J^+ = J^T (J J^T + lambda^2)^-1 at fixed lambda.
-        dJ = state.task_jacobian_derivative()  # (m, nv, nv)
-        y = state.JJt_inv @ scene.task_velocity
-        t1 = np.einsum("rjk,r->jk", dJ, y)
-        u = np.einsum("rjk,j->rk", dJ, qdot_d) + state.J @ t1
-        d_qdot = t1 - state.J_pinv @ u  # (nv, nv)
-        return d_point + jac_p @ d_qdot
+        return d_point + jac_p @ _desired_velocity_jacobian(state, scene.task_velocity, qdot_d)
+
+
+def _desired_velocity_jacobian(state: RobotState, task_velocity: np.ndarray, qdot_d: np.ndarray) -> np.ndarray:
+    """(nv, nv) ``d qdot_d / dq`` of ``qdot_d = J^+ xdot_d`` (Eq. 15) at fixed damping ``lambda``.
+
+    ``J^+ = J^T (J J^T + lambda^2)^-1``, so ``d J^+ y = dJ^T z - J^+ (dJ J^+ y + J dJ^T z)``, ``z = (J J^T + lambda^2)^-1 y``.
+    """
+    dJ = state.task_jacobian_derivative()  # (m, nv, nv)
+    z = state.JJt_inv @ task_velocity
+    t1 = np.einsum("rjk,r->jk", dJ, z)
+    u = np.einsum("rjk,j->rk", dJ, qdot_d) + state.J @ t1
+    return t1 - state.J_pinv @ u

@@ -12,7 +12,12 @@ import math
 
 import numpy as np
 
-from .collidability import DEFAULT_DISTANCE_FLOOR, DEFAULT_PHI_MAX, DEFAULT_RIM_SMOOTHING, DEFAULT_STILL_SPEED
+from .collidability import (
+    DEFAULT_DISTANCE_FLOOR,
+    DEFAULT_PHI_MAX,
+    DEFAULT_RIM_SMOOTHING,
+    DEFAULT_STILL_SPEED,
+)
 
 
 def _soft_inverse(d: float, floor: float) -> float:

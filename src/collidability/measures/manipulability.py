@@ -25,7 +25,10 @@ class ManipulabilityMeasure(Measure):
     def evaluate(self, state: RobotState, scene: SceneSample | None = None) -> MeasureResult:
         J = state.J
         H = state.manipulability
-        JJt_inv = np.linalg.inv(J @ J.T) if H >= SINGULAR_MANIPULABILITY else state.JJt_inv
+        if state.damping_lambda2 == 0.0:
+            JJt_inv = state.JJt_inv  # undamped: the exact (J J^T)^-1, already computed
+        else:
+            JJt_inv = np.linalg.inv(J @ J.T) if H >= SINGULAR_MANIPULABILITY else state.JJt_inv
         weights = JJt_inv @ J  # (m, nv)
         gradient = H * np.einsum("rj,rjk->k", weights, state.task_jacobian_derivative())
         return MeasureResult(H, gradient)

@@ -1,0 +1,123 @@
+"""Each compiled (numba) kernel against the plain numpy reference kept beside it."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import random_q
+
+from collidability.control._control_kernel import nullspace_torque
+from collidability.control.redundancy import nullspace_torque_reference
+from collidability.control.saturation import (
+    saturate_nullspace_torque,
+    saturate_nullspace_torque_reference,
+)
+from collidability.measures import CollidabilityMeasure, SceneSample
+from collidability.measures._collidability_kernel import pair_with_gradient
+from collidability.measures.collidability import (
+    BRANCH_NAMES,
+    PENETRATION,
+    pair_values_and_gradients,
+)
+from collidability.robot import Robot
+from collidability.state import DampingPolicy, RobotState
+
+
+def _random_pairs(rng, n):
+    """Unit-sphere pairs covering every branch, the rim band, the still band and v_c along X."""
+    X = rng.normal(size=(n, 3)) * rng.choice([0.3, 2.0, 6.0], size=(n, 1))
+    V = rng.normal(size=(n, 3))
+    D = rng.uniform(0.05, 0.6, (n, 3))
+    V[: n // 10] *= 1e-3  # below still_speed
+    k = slice(n // 10, n // 5)
+    V[k] = -X[k] * rng.uniform(-1, 1, (n // 10, 1))  # along or against X: the parallel fallback
+    return X, V, D
+
+
+@pytest.mark.parametrize("rim_smoothing", [0.0, 0.19, 0.6])
+def test_pair_kernel_equals_numpy_pairs_and_complex_step_gradients(rim_smoothing):
+    rng = np.random.default_rng(30)
+    X, V, D = _random_pairs(rng, 4000)
+    phi_max, floor, still = np.pi / 2, 0.01, 0.01
+    values, labels, phi, dX, dV = pair_values_and_gradients(X, V, D, phi_max, floor, still, rim_smoothing)
+    S, T3, grad = np.empty((24, 6)), np.empty((8, 3, 6)), np.empty(6)
+    seen = set()
+    for i in range(len(X)):
+        value, label, angle = pair_with_gradient(X[i], V[i], D[i], phi_max, floor, still, rim_smoothing, S, T3, grad)
+        seen.add(BRANCH_NAMES[label])
+        assert label == labels[i]
+        assert value == pytest.approx(values[i], rel=1e-10, abs=1e-12)
+        scale = max(1.0, np.abs(np.r_[dX[i], dV[i]]).max())
+        assert np.allclose(grad, np.r_[dX[i], dV[i]], rtol=1e-7, atol=1e-9 * scale), i
+        if label != PENETRATION:
+            assert angle == pytest.approx(phi[i], abs=1e-10)
+    assert seen == set(BRANCH_NAMES)
+
+
+@pytest.mark.parametrize("name", ["choi_kim_4link", "panda", "ur5"])
+def test_compiled_collidability_equals_numpy_backend(name):
+    robot = Robot.load(name)
+    from collidability.geometry import fit_link_ellipsoids
+
+    ell = fit_link_ellipsoids(robot)
+    fast, slow = (CollidabilityMeasure(robot, ell, backend=b) for b in ("numba", "numpy"))
+    rng = np.random.default_rng(31)
+    for _ in range(20):
+        state = RobotState(robot).update(random_q(robot, rng), rng.normal(size=robot.nv))
+        K = int(rng.integers(1, 12))
+        scene = SceneSample(0.0, state.ee_position + rng.normal(size=(K, 3)) * 0.5, rng.normal(size=(K, 3)),
+                            rng.uniform(0.03, 0.2, K), rng.normal(size=robot.task_dim))
+        a, b = fast.evaluate_detailed(state, scene), slow.evaluate_detailed(state, scene)
+        assert a.value == pytest.approx(b.value, rel=1e-10)
+        assert np.allclose(a.gradient, b.gradient, rtol=1e-8, atol=1e-9 * max(1.0, np.abs(b.gradient).max()))
+        assert np.array_equal(a.branches, b.branches)
+        assert fast.penetration == slow.penetration
+
+
+@pytest.mark.parametrize("name,task", [("choi_kim_4link", "position"), ("panda", "pose"), ("panda", "position_xy")])
+def test_task_jacobian_derivative_kernel_equals_reference(name, task):
+    robot = Robot.load(name, task=task)
+    rng = np.random.default_rng(32)
+    for _ in range(10):
+        state = RobotState(robot).update(random_q(robot, rng), np.zeros(robot.nv))
+        assert np.allclose(state.task_jacobian_derivative(), state.task_jacobian_derivative_reference(), atol=1e-12)
+
+
+def test_damped_pseudo_inverse_kernel_equals_reference(panda):
+    rng = np.random.default_rng(33)
+    policy = DampingPolicy(threshold=0.05, max_damping=0.05)  # damped on many random poses
+    damped = 0
+    for i in range(200):
+        q = random_q(panda, rng) if i % 4 else pin.neutral(panda.model)  # neutral: near singular
+        state = RobotState(panda, policy).update(q, np.zeros(7))
+        fast = (state.J_pinv.copy(), state.JJt_inv.copy(), state.manipulability, state.damping_lambda2, state.damped)
+        state._update_pseudo_inverse_reference()
+        slow = (state.J_pinv, state.JJt_inv, state.manipulability, state.damping_lambda2, state.damped)
+        assert np.allclose(fast[0], slow[0], rtol=1e-9, atol=1e-12) and np.allclose(fast[1], slow[1], rtol=1e-9)
+        assert fast[2] == pytest.approx(slow[2], rel=1e-9, abs=1e-15)
+        assert fast[3] == pytest.approx(slow[3], rel=1e-9, abs=1e-15) and fast[4] == slow[4]
+        damped += fast[4]
+    assert 10 < damped < 190
+
+
+def test_nullspace_torque_kernel_equals_reference(panda):
+    rng = np.random.default_rng(34)
+    edot_N, tau_N = np.empty(7), np.empty(7)
+    for _ in range(100):
+        state = RobotState(panda).update(random_q(panda, rng), rng.normal(size=7))
+        g, gdot, kn = rng.normal(size=7), rng.normal(size=7) * 10, rng.uniform(1, 20, 7)
+        nullspace_torque(state.M, state.J, state.J_pinv, state.v, g, gdot, kn, edot_N, tau_N)
+        ref_edot, ref_tau = nullspace_torque_reference(state.M, state.J, state.J_pinv, state.v, g, gdot, kn)
+        assert np.allclose(edot_N, ref_edot, atol=1e-10) and np.allclose(tau_N, ref_tau, rtol=1e-9, atol=1e-9)
+
+
+def test_saturation_kernel_equals_reference():
+    rng = np.random.default_rng(35)
+    for _ in range(1000):
+        n = int(rng.integers(1, 8))
+        tau_max = rng.uniform(10, 300, n)
+        tau_R = rng.uniform(-1.2, 1.2, n) * tau_max
+        tau_N = rng.normal(size=n) * tau_max * rng.choice([0.0, 0.01, 3.0])
+        a, b = saturate_nullspace_torque(tau_R, tau_N, tau_max), saturate_nullspace_torque_reference(tau_R, tau_N, tau_max)
+        assert np.allclose(a.tau, b.tau, rtol=1e-12, atol=1e-12)
+        assert a.scale == pytest.approx(b.scale) and (a.alpha == b.alpha or a.alpha == pytest.approx(b.alpha))
+        assert (a.saturated, a.infeasible) == (b.saturated, b.infeasible)
