@@ -56,19 +56,21 @@ def _has(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-def real_time_factor(measure: str, duration: float = 2.0) -> float:
-    experiment = build_experiment(load_config(), measure=measure, duration=duration)
+def real_time_factor(measure: str, duration: float = 2.0, integrator: str = "rk4") -> float:
+    config = load_config()
+    config.simulation.integrator = integrator
+    experiment = build_experiment(config, measure=measure, duration=duration)
     t0 = time.perf_counter()
     experiment.simulator.run(experiment.q0, experiment.v0, duration)
     return duration / (time.perf_counter() - t0)
 
 
-def main() -> None:
-    robot, ellipsoids, state, scene = panda_scene(10)
-    controller = RedundancyController(robot, [Subtask(CollidabilityMeasure(robot, ellipsoids, PANDA_ARM_LINKS), -0.05),
-                                              Subtask(ManipulabilityMeasure(), 0.1)], gdot_filter_time=0.02)
-    line = MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0.0], 2.0)
-    desired = line.sample(0.7)
+def control_step(robot, ellipsoids, state, scene, backend: str):
+    """One full step as the simulator runs it: state update, both measures, Eqs. 41-47."""
+    controller = RedundancyController(
+        robot, [Subtask(CollidabilityMeasure(robot, ellipsoids, PANDA_ARM_LINKS, backend=backend), -0.05),
+                Subtask(ManipulabilityMeasure(), 0.1)], gdot_filter_time=0.02)
+    desired = MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0.0], 2.0).sample(0.7)
     v = state.v.copy()
     clock = {"t": 0.0}
 
@@ -77,10 +79,19 @@ def main() -> None:
         state.update(PANDA_Q, v)
         controller.compute(state, clock["t"], desired, scene)
 
+    return step
+
+
+def main() -> None:
+    robot, ellipsoids, state, scene = panda_scene(10)
+    step = control_step(robot, ellipsoids, state, scene, "numba")
+
     model, data = robot.model, robot.model.createData()
+    v = state.v.copy()
     rows = [
         ("pinocchio: one computeAllTerms pass", per_call_us(lambda: pin.computeAllTerms(model, data, PANDA_Q, v))),
         ("full control step (Panda, 10 obstacles)", per_call_us(step)),
+        ("  the same, numpy reference collidability", per_call_us(control_step(robot, ellipsoids, state, scene, "numpy"))),
     ]
     pink_us = pink_step_us(robot)
     if pink_us is not None:
@@ -90,11 +101,16 @@ def main() -> None:
         print("(pin-pink not installed: pip install 'collidability[bench]' to time it beside ours)")
     else:
         print(f"\nours / pink: {rows[1][1] / pink_us:.2f}")
+    print(f"full step: {rows[1][1]:.0f} us (goal <= 100 us)")
     print("\nReal-time factor, paper scene (choi_kim_4link), dt = 1 ms, RK4:")
+    real_time_factor("collidability", 0.05)  # load the compiled kernels before timing
     base = real_time_factor("none")
     for measure in ("none", "min_distance", "collidability"):
         rtf = base if measure == "none" else real_time_factor(measure)
         print(f"  {measure:14s} RTF {rtf:6.2f}   x none: {rtf / base:5.2f}   (goal >= 10)")
+    print("The same with semi-implicit Euler (one ABA call a step instead of RK4's four):")
+    for measure in ("none", "collidability"):
+        print(f"  {measure:14s} RTF {real_time_factor(measure, integrator='euler'):6.2f}")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ def main() -> None:
     robot, ellipsoids, state, scene = panda_scene(10)
     model, data = robot.model, robot.model.createData()
     coll = CollidabilityMeasure(robot, ellipsoids, links=PANDA_ARM_LINKS)
+    coll_numpy = CollidabilityMeasure(robot, ellipsoids, links=PANDA_ARM_LINKS, backend="numpy")
     dist = MinDistanceMeasure(robot, ellipsoids, links=PANDA_ARM_LINKS)
     dist_real = MinDistanceMeasure(robot, ellipsoids, links=PANDA_ARM_LINKS, geometry="collision")
     manip = ManipulabilityMeasure()
@@ -32,14 +33,16 @@ def main() -> None:
         ("pinocchio floor: FK + joint Jacobians", per_call_us(floor)),
         ("RobotState.update (CRBA, NLE, J, dJ, J+)", per_call_us(lambda: state.update(PANDA_Q, state.v))),
         ("collidability value + gradient (70 pairs)", per_call_us(lambda: coll.evaluate(state, scene))),
+        ("  the same, numpy reference backend", per_call_us(lambda: coll_numpy.evaluate(state, scene))),
         ("min-distance (coal, ellipsoids) value + gradient", per_call_us(lambda: dist.evaluate(state, scene))),
         ("min-distance (coal, real geometry) value + gradient", per_call_us(lambda: dist_real.evaluate(state, scene))),
         ("manipulability value + gradient (incl. Hessian)", per_call_us(fresh_manipulability)),
     ]
     print_table("Measures on the Panda, 7 arm links x 10 moving obstacles", rows,
                 "pinocchio floor: FK + joint Jacobians")
-    c, d = rows[2][1], rows[3][1]
-    print(f"\ncollidability / coal baseline (ellipsoids): {c / d:.2f}  (goal <= 2)")
+    c, d = rows[2][1], rows[4][1]
+    print(f"\ncompiled / numpy reference: {c / rows[3][1]:.3f}")
+    print(f"collidability / coal baseline (ellipsoids): {c / d:.2f}  (goal <= 2)")
     print(f"collidability: {c:.0f} us (goal <= 60 us)")
 
 

@@ -41,11 +41,15 @@ class UniformMotion(Motion):
     velocity_world: np.ndarray
     t0: float = 0.0
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start_world", np.asarray(self.start_world, dtype=float).reshape(3))
+        object.__setattr__(self, "velocity_world", np.asarray(self.velocity_world, dtype=float).reshape(3))
+
     def position(self, t: float) -> np.ndarray:
-        return np.asarray(self.start_world, dtype=float) + np.asarray(self.velocity_world, dtype=float) * (t - self.t0)
+        return self.start_world + self.velocity_world * (t - self.t0)
 
     def velocity(self, t: float) -> np.ndarray:
-        return np.asarray(self.velocity_world, dtype=float)
+        return self.velocity_world
 
 
 class WaypointMotion(Motion):

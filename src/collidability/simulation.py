@@ -183,6 +183,7 @@ class Simulator:
         self.controller.reset()
         lower, upper = model.lowerPositionLimit, model.upperPositionLimit
         limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
+        any_limited = bool(np.any(limited))
         outside = np.zeros(model.nq, bool)
         start = _time.perf_counter()
         rows = self.robot.task_rows
@@ -196,7 +197,7 @@ class Simulator:
                 scene = SceneSample(t, positions, velocities, self.obstacles.radii, desired.task_velocity(rows))
                 rec = self.controller.compute(state, t, desired, scene)
                 log.record(k, state, rec, desired.position, positions)
-                if np.any(limited):
+                if any_limited:
                     now = limited & ((q < lower) | (q > upper))
                     for j in np.flatnonzero(now & ~outside):
                         log.joint_limit_events.append({"time": t, "joint": self.robot.joint_names[j],
@@ -206,10 +207,11 @@ class Simulator:
                 if k == n_steps:
                     break
                 q, v = integrate_step(model, self._dyn_data, q, v, rec.tau, self.dt, self.integrator)
-                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))) or np.max(np.abs(v)) > DIVERGENCE_SPEED:
+                speed = np.abs(v).max()
+                if not speed <= DIVERGENCE_SPEED or not np.isfinite(q).all():  # NaN fails the first test
                     raise SimulationDiverged(
                         f"simulation diverged at t = {t + self.dt:.4f} s (step {k + 1}): |thetadot|max = "
-                        f"{np.max(np.abs(v)):.3g} rad/s", step=k + 1)
+                        f"{speed:.3g} rad/s", step=k + 1)
                 if progress is not None:
                     progress(k + 1, n_steps)
         except (Exception, KeyboardInterrupt) as exc:  # any failure, or Ctrl-C: keep what was computed

@@ -2,7 +2,8 @@
 
 - :func:`nullspace_torque`: Eqs. 42, 43 and 45 (reference: ``redundancy.nullspace_torque_reference``).
 - :func:`saturate`: Eqs. 46-47 with the reading notes' last resort (reference:
-  ``saturation.saturate_nullspace_torque``).
+  ``saturation.saturate_nullspace_torque_reference``).
+- :func:`control_torque`: the whole torque of Eq. 41 with both of them.
 """
 
 from __future__ import annotations
@@ -63,3 +64,13 @@ def saturate(tau_R, tau_N, tau_max, tau):
             t = min(tau_max[i], max(-tau_max[i], t))
         tau[i] = t
     return scale, alpha, infeasible
+
+
+@njit(cache=True, error_model="numpy")
+def control_torque(M, N, J, J_pinv, v, xddot_ref, g, gdot, kn, tau_max, tau_R, edot_N, tau_N, tau):
+    """``tau_R = M J^+ xddot_ref + N`` (Eqs. 41, 45), ``tau_N`` as :func:`nullspace_torque`, then
+    :func:`saturate`. Writes ``tau_R``, ``edot_N``, ``tau_N``, ``tau``; returns ``(scale, alpha, infeasible)``.
+    """
+    tau_R[:] = M @ (J_pinv @ xddot_ref) + N
+    nullspace_torque(M, J, J_pinv, v, g, gdot, kn, edot_N, tau_N)
+    return saturate(tau_R, tau_N, tau_max, tau)

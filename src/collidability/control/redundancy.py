@@ -13,7 +13,7 @@ from ..errors import CollidabilityError, check_finite
 from ..measures.base import Measure, SceneSample
 from ..robot import Robot
 from ..state import RobotState
-from ._control_kernel import nullspace_torque, saturate
+from ._control_kernel import control_torque
 from .trajectories import TaskSample
 
 
@@ -70,6 +70,8 @@ class StepRecord:
 
 def task_error(robot: Robot, state: RobotState, desired: TaskSample) -> np.ndarray:
     """``e = x_d - x_e`` (Eq. 41): position, and for a pose the SO(3) log ``log(R_d R_e^T)`` (world)."""
+    if robot.task == "position":
+        return desired.position - state.ee_position
     error6 = np.zeros(6)
     error6[:3] = desired.position - state.ee_position
     if desired.rotation is not None:
@@ -139,12 +141,10 @@ class RedundancyController:
     def compute(self, state: RobotState, time: float, desired: TaskSample, scene: SceneSample) -> StepRecord:
         """The torque at ``time`` for the state's (theta, thetadot) and the desired task sample."""
         rows = self.robot.task_rows
-        J, J_pinv, v = state.J, state.J_pinv, state.v
+        J, v = state.J, state.v
         e = task_error(self.robot, state, desired)
-        xdot_d = desired.task_velocity(rows)
-        edot = xdot_d - J @ v
+        edot = desired.task_velocity(rows) - J @ v
         xddot_ref = desired.task_acceleration(rows) + self.kv * edot + self.kp * e - state.task_drift
-        tau_R = state.M @ (J_pinv @ xddot_ref) + state.N  # Eqs. 41, 45
 
         g, values = self.subtask_gradient(state, scene)
         if self._g_prev is None or time <= self._t_prev:
@@ -159,9 +159,10 @@ class RedundancyController:
         self._t_prev = time
 
         nv = self.robot.nv
-        edot_N, tau_N, tau = np.empty(nv), np.empty(nv), np.empty(nv)
-        nullspace_torque(state.M, J, J_pinv, v, g, gdot, self.kn, edot_N, tau_N)  # Eqs. 42-43, 45
-        scale, alpha, infeasible = saturate(tau_R, tau_N, self.torque_limits, tau)  # Eqs. 46-47
+        tau_R, edot_N, tau_N, tau = np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv)
+        scale, alpha, infeasible = control_torque(  # Eqs. 41-47
+            state.M, state.N, J, state.J_pinv, v, xddot_ref, g, gdot, self.kn, self.torque_limits,
+            tau_R, edot_N, tau_N, tau)
         check_finite("controller torque", tau)
         return StepRecord(
             time=time, tau=tau, tau_R=tau_R, tau_N=tau_N, tau_N_applied=scale * tau_N,

@@ -29,14 +29,16 @@ class TaskSample:
     angular_acceleration: np.ndarray | None = None
 
     def task_velocity(self, rows: np.ndarray) -> np.ndarray:
-        return self._stack(self.velocity, self.angular_velocity)[rows]
+        return self._stack(self.velocity, self.angular_velocity, rows)
 
     def task_acceleration(self, rows: np.ndarray) -> np.ndarray:
-        return self._stack(self.acceleration, self.angular_acceleration)[rows]
+        return self._stack(self.acceleration, self.angular_acceleration, rows)
 
     @staticmethod
-    def _stack(linear, angular) -> np.ndarray:
-        return np.concatenate([linear, angular if angular is not None else np.zeros(3)])
+    def _stack(linear, angular, rows) -> np.ndarray:
+        if angular is None and rows[-1] < 3:  # a position task: linear rows only
+            return linear[rows]
+        return np.concatenate([linear, angular if angular is not None else np.zeros(3)])[rows]
 
 
 class Trajectory(ABC):
