@@ -45,6 +45,10 @@ controller:
   phi_max: 1.5707963267948966   # chosen: pi/2; links moving more than 90 deg off the grazing direction contribute 0
   distance_floor: 0.01          # chosen: below 1 cm, 1/d continues as its tangent line (finite)
   still_speed: 0.01             # chosen: below 1 cm/s relative speed, c_ij fades smoothly to 0
+  # Ours, not the paper's: Eq. 18 has an unbounded slope at the rim of the collision cone. 1.0
+  # blends the collision value into the rim value across the whole cone (exact on its axis and
+  # rim, C1 throughout); 0 is Eq. 18 as printed. docs/reproduction.md compares the two.
+  rim_smoothing: 1.0
   min_distance_geometry: ellipsoid   # the conventional measure sees the same ellipsoids
   gdot_filter_time: 0.02        # chosen: gdot from a 20 ms low-pass of g, the same for every measure
 simulation:

@@ -33,7 +33,7 @@ def _random_pairs(rng, n):
     return X, V, D
 
 
-@pytest.mark.parametrize("rim_smoothing", [0.0, 0.19, 0.6])
+@pytest.mark.parametrize("rim_smoothing", [0.0, 0.19, 0.6, 1.0])
 def test_pair_kernel_equals_numpy_pairs_and_complex_step_gradients(rim_smoothing):
     rng = np.random.default_rng(30)
     X, V, D = _random_pairs(rng, 4000)

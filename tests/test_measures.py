@@ -56,8 +56,9 @@ def test_collision_branch_equals_independent_ray_cast():
             assert c == pytest.approx(1 / lo, rel=1e-9)
             tested += 1
             Qx, Qv = (R.T @ x_jc) / (radii + r_j), (R.T @ v) / (radii + r_j)
-            if 1 - np.linalg.norm(np.cross(Qx, Qv / np.linalg.norm(Qv))) ** 2 >= 0.19:  # outside the rim band
-                assert pair_collidability(np.zeros(3), R, radii, x_jc, r_j, v) == pytest.approx(1 / lo, rel=1e-9)
+            if 1 - np.linalg.norm(np.cross(Qx, Qv / np.linalg.norm(Qv))) ** 2 >= 0.19:  # outside a 0.19 rim band
+                assert pair_collidability(np.zeros(3), R, radii, x_jc, r_j, v, rim_smoothing=0.19) \
+                    == pytest.approx(1 / lo, rel=1e-9)
     assert tested > 30
 
 
@@ -142,8 +143,9 @@ def _grazing_sweep(rim_smoothing):
     return value, np.arcsin(1 / np.linalg.norm(X))
 
 
-def test_rim_blend_is_c1_across_the_rim_and_eq18_is_not():
-    value, beta = _grazing_sweep(0.19)
+@pytest.mark.parametrize("eps", [0.19, 1.0])
+def test_rim_blend_is_c1_across_the_rim_and_eq18_is_not(eps):
+    value, beta = _grazing_sweep(eps)
     h = 1e-7
 
     def slope(a):
@@ -156,9 +158,12 @@ def test_rim_blend_is_c1_across_the_rim_and_eq18_is_not():
     raw, _ = _grazing_sweep(0.0)
     raw_slopes = [abs(raw(beta - d + h) - raw(beta - d - h)) / (2 * h) for d in (1e-3, 1e-5)]
     assert raw_slopes[1] > 5 * raw_slopes[0]  # Eq. 18: the slope grows like 1/sqrt(distance to the rim)
-    # Deep in the cone (miss distance p < 0.9) the blend leaves Eq. 18 unchanged.
+    # Outside the band (miss distance p < sqrt(1 - eps)) the blend leaves Eq. 18 unchanged;
+    # on the cone's axis it always does.
     p_deep = np.sin(beta * 0.8) / np.sin(beta)
-    assert p_deep < 0.9 and value(beta * 0.8) == pytest.approx(raw(beta * 0.8), rel=1e-12)
+    if 1 - p_deep**2 >= eps:
+        assert value(beta * 0.8) == pytest.approx(raw(beta * 0.8), rel=1e-12)
+    assert value(0.0) == pytest.approx(raw(0.0), rel=1e-12)
 
 
 def test_eq31_derivative_term_vanishes():

@@ -11,11 +11,14 @@ collidability, min_distance and none (RK4 at dt = 2 ms, to keep the search short
   by ``miss`` beyond contact, so it passes close without a predicted collision.
 
 Every candidate and its metrics go to ``scene_search.json``. A scene is *admissible* when the
-no-avoidance run collides and neither measure does. The bundled config uses the first
-admissible candidate in draw order; the summary counts how the peak torque compares over
-all admissible ones, so the choice can be checked. Run from the repository root:
+no-avoidance run collides and neither measure does. The summary counts, over all candidates
+that ran, collisions and saturation (peak ||tau||inf at the bound) under each measure, and
+how the two measures' peak, mean ||tau||inf and null-space integral compare. It is a check of
+how much the bundled scenes' outcome depends on the obstacle paths; the bundled configs were
+placed by hand, not drawn here. Run from the repository root:
 
-    python docs/reproduction/scene_search.py --candidates 24 --seed 7
+    python docs/reproduction/scene_search.py --candidates 48 --seed 7
+    python docs/reproduction/scene_search.py --summarise   # the summary of the saved file only
 """
 
 from __future__ import annotations
@@ -100,7 +103,12 @@ def main() -> None:
     parser.add_argument("--candidates", type=int, default=24)
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--out", type=Path, default=Path(__file__).with_name("scene_search.json"))
+    parser.add_argument("--summarise", action="store_true", help="only summarise the saved --out file")
     args = parser.parse_args()
+    if args.summarise:
+        saved = json.loads(args.out.read_text())
+        print(json.dumps(summarise(saved["rows"]), indent=1))
+        return
     base = yaml.safe_load(default_config_path().read_text())
     times = np.linspace(0.0, 2.0, 41)
     joints = joint_positions_along_path(base, times)
@@ -119,16 +127,30 @@ def main() -> None:
             f"{m}: coll={r.get('collided')} peak={r.get('peak_torque_inf_norm_nm', float('nan')):.0f} "
             f"mean={r.get('mean_torque_inf_norm_nm', float('nan')):.1f}" for m, r in (("C", c), ("D", d))
             if "collided" in r))
-    adm = [r for r in rows if r["admissible"]]
-    peaks = [(r["metrics"]["collidability"]["peak_torque_inf_norm_nm"], r["metrics"]["min_distance"]["peak_torque_inf_norm_nm"]) for r in adm]
-    summary = {"candidates": len(rows), "admissible": len(adm),
-               "peak_lower_with_collidability": sum(a < b - 1e-6 for a, b in peaks),
-               "peak_tie": sum(abs(a - b) <= 1e-6 for a, b in peaks),
-               "peak_higher_with_collidability": sum(a > b + 1e-6 for a, b in peaks),
-               "first_admissible": adm[0]["candidate"] if adm else None}
+    summary = summarise(rows)
     print(json.dumps(summary, indent=1))
     args.out.write_text(json.dumps({"seed": args.seed, "summary": summary, "rows": rows}, indent=1))
 
+
+def summarise(rows: list[dict]) -> dict:
+    """Counts over the candidates whose three runs all completed."""
+    ran = [r["metrics"] for r in rows if all(r["metrics"][m].get("error") is None and "collided" in r["metrics"][m]
+                                               for m in MEASURES)]
+
+    def count(pred) -> int:
+        return sum(bool(pred(m)) for m in ran)
+
+    c, d = "collidability", "min_distance"
+    adm = [r["metrics"] for r in rows if r["admissible"]]
+    return {
+        "candidates": len(rows), "ran": len(ran), "admissible": len(adm),
+        "collided": {m: count(lambda x, m=m: x[m]["collided"]) for m in MEASURES},
+        "saturated_peak": {m: count(lambda x, m=m: x[m]["peak_torque_inf_norm_nm"] >= 300 - 1e-6) for m in (c, d)},
+        "collidability_lower": {k: count(lambda x, k=k: x[c][k] < x[d][k] - 1e-6) for k in
+                                ("peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral")},
+        "admissible_peak_tie": sum(abs(x[c]["peak_torque_inf_norm_nm"] - x[d]["peak_torque_inf_norm_nm"]) < 1e-6
+                                   for x in adm),
+    }
 
 if __name__ == "__main__":
     main()

@@ -24,6 +24,7 @@ obstacles:
     radius: 0.06
     motion: {type: uniform, start: [0.282, -0.45, 0.475], velocity: [0.0, 0.3, 0.0]}
 controller:
+  rim_smoothing: 0.0            # the study predates the rim blend: Eq. 18 as printed
   measure: collidability
   alpha_avoid: -0.05          # chosen: smaller arms see larger gradients (1/d^2) than the paper's
   alpha_manipulability: 0.1

@@ -149,7 +149,7 @@ class ControllerConfig(_Strict):
     phi_max: float = Field(1.5707963267948966, gt=0, le=3.141592653589793)
     distance_floor: float = Field(0.01, gt=0)
     still_speed: float = Field(0.01, gt=0)
-    rim_smoothing: float = Field(0.19, ge=0, lt=1)
+    rim_smoothing: float = Field(1.0, ge=0, le=1)
     min_distance_geometry: Literal["ellipsoid", "collision"] = "ellipsoid"
     gdot_filter_time: float = Field(0.0, ge=0)
     damping: DampingConfig = DampingConfig()

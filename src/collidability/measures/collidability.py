@@ -33,7 +33,11 @@ unit-sphere coordinates (0 on the cone's axis, 1 on its rim), pairs with ``w < e
 ``c_rim = 1 / (t_b |v_b|)`` is the spline branch's value at ``phi = 0`` (the grazing
 direction nearest ``v_c``). At ``w = 0`` value and gradient equal the spline branch's (whose
 Eq. 32 slope is 0 there); at ``w = eps`` they equal the collision branch's. So ``c_ij`` is C1
-across the rim and its gradient is bounded. ``eps = 0`` is the paper's Eq. 18 exactly.
+across the rim and its gradient is bounded; its slope in the band scales like ``1/sqrt(eps)``.
+``eps = 0`` is the paper's Eq. 18 exactly; the default ``eps = 1`` blends across the whole
+cone, so Eq. 18 holds exactly on the cone's axis (a head-on approach) and at its rim. A
+narrower band is crossed in a few milliseconds when a link swings across a ray, which sends
+spikes through ``gdot``; docs/reproduction.md compares the widths.
 
 Gradients are exact to round-off: the pair function is differentiated by the complex step
 (``f'(x) = Im f(x + i h) / h`` with ``h = 1e-20``, which has no subtraction error), in one
@@ -67,7 +71,7 @@ BRANCH_NAMES = ("zero", "spline", "collision", "penetration")
 DEFAULT_PHI_MAX = np.pi / 2
 DEFAULT_DISTANCE_FLOOR = 0.01
 DEFAULT_STILL_SPEED = 0.01
-DEFAULT_RIM_SMOOTHING = 0.19  # the band is p > 0.9: rays through the outer tenth of the silhouette
+DEFAULT_RIM_SMOOTHING = 1.0  # blend across the whole cone (docs/reproduction.md: why)
 _COMPLEX_STEP = 1e-20
 _TINY = 1e-300
 
@@ -321,8 +325,8 @@ class CollidabilityMeasure(Measure):
             raise CollidabilityError(f"backend must be 'numba' or 'numpy', got {backend!r}")
         if not 0 < phi_max <= np.pi:
             raise CollidabilityError(f"phi_max must be in (0, pi], got {phi_max}")
-        if not 0 <= rim_smoothing < 1:
-            raise CollidabilityError(f"rim_smoothing must be in [0, 1), got {rim_smoothing}")
+        if not 0 <= rim_smoothing <= 1:
+            raise CollidabilityError(f"rim_smoothing must be in [0, 1], got {rim_smoothing}")
         self.robot = robot
         self.links = LinkEllipsoids(robot, ellipsoids, links)
         self.phi_max = float(phi_max)
