@@ -121,3 +121,41 @@ def test_saturation_kernel_equals_reference():
         assert np.allclose(a.tau, b.tau, rtol=1e-12, atol=1e-12)
         assert a.scale == pytest.approx(b.scale) and (a.alpha == b.alpha or a.alpha == pytest.approx(b.alpha))
         assert (a.saturated, a.infeasible) == (b.saturated, b.infeasible)
+
+
+def test_ellipsoid_sphere_polish_kernel_equals_reference():
+    from collidability.measures.min_distance import polish_ellipsoid_sphere, polish_ellipsoid_sphere_reference
+
+    rng = np.random.default_rng(36)
+    L, K = 9, 13
+    radii = rng.uniform(0.02, 0.4, (L, 3))
+    rotations = np.array([pin.exp3(rng.normal(size=3)) for _ in range(L)])
+    centers, spheres = rng.normal(size=(L, 3)) * 0.3, rng.normal(size=(K, 3)) * 0.5
+    sphere_radii = rng.uniform(0.01, 0.1, K)
+    fast = polish_ellipsoid_sphere(radii, rotations, centers, spheres, sphere_radii)
+    slow = polish_ellipsoid_sphere_reference(radii, rotations, centers, spheres, sphere_radii)
+    assert np.array_equal(fast[0], slow[0]) and 10 < fast[0].sum() < L * K
+    out = fast[0]
+    for a, b in zip(fast[1:], slow[1:]):
+        assert np.allclose(a[out], b[out], rtol=1e-10, atol=1e-12)
+
+
+def test_pair_kernel_is_bitwise_the_same_for_strided_inputs():
+    """Another specialisation (strided arrays) must round exactly alike: sweeps compare tables bit for bit."""
+    from collidability.measures._collidability_kernel import collidability_pairs
+
+    rng = np.random.default_rng(37)
+    L, K = 5, 8
+    args = [rng.normal(size=(L, 3)), np.array([pin.exp3(rng.normal(size=3)) for _ in range(L)]),
+            rng.uniform(0.05, 0.3, (L, 3)), rng.normal(size=(L, 3)), rng.normal(size=(K, 3)) * 0.6,
+            rng.normal(size=(K, 3)), rng.uniform(0.03, 0.1, K)]
+    strided = [np.repeat(a, 2, axis=0)[::2] for a in args]
+    assert not strided[0].flags.c_contiguous
+    outs = []
+    for inputs in (args, strided):
+        out = [np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((L, 3)), np.zeros((L, 3)),
+               np.zeros((L, 3))]
+        collidability_pairs(*inputs, np.pi / 2, 0.01, 0.01, 1.0, *out)
+        outs.append(out)
+    for a, b in zip(*outs):
+        assert np.array_equal(a, b)

@@ -217,3 +217,51 @@ def damped_pseudo_inverse(J, threshold, max_damping, JJt_inv, J_pinv):
     JJt_inv[:, :] = np.linalg.inv(JJt)
     J_pinv[:, :] = J.T @ JJt_inv
     return H, lambda2
+
+
+@njit(cache=True, error_model="numpy")
+def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_radii, iterations,
+                            outside, distance, witness, normal):
+    """Loop form of :func:`collidability.measures.min_distance.polish_ellipsoid_sphere_reference`.
+
+    Newton on ``sum (a_i p_i / (a_i^2 + t))^2 = 1`` from ``t = 0`` per pair (the same
+    iteration), stopping early once the step is below round-off. Fills ``outside`` (L, K),
+    ``distance`` (L, K), ``witness`` (L, K, 3) and ``normal`` (L, K, 3), world frame.
+    """
+    L, K = centers.shape[0], sphere_centers.shape[0]
+    p = np.empty(3)
+    a2 = np.empty(3)
+    y = np.empty(3)
+    for l in range(L):
+        R = rotations[l]
+        for i in range(3):
+            a2[i] = radii[l, i] * radii[l, i]
+        for k in range(K):
+            for i in range(3):  # sphere centre in the ellipsoid's axes
+                p[i] = (R[0, i] * (sphere_centers[k, 0] - centers[l, 0]) + R[1, i] * (sphere_centers[k, 1] - centers[l, 1])
+                        + R[2, i] * (sphere_centers[k, 2] - centers[l, 2]))
+            level = p[0] * p[0] / a2[0] + p[1] * p[1] / a2[1] + p[2] * p[2] / a2[2]
+            outside[l, k] = level > 1.0
+            t = 0.0
+            if level > 1.0:
+                for _ in range(iterations):
+                    f = -1.0
+                    df = 0.0
+                    for i in range(3):
+                        q = p[i] / (a2[i] + t)
+                        f += a2[i] * q * q
+                        df -= 2.0 * a2[i] * q * q / (a2[i] + t)
+                    step = f / df
+                    t -= step
+                    if abs(step) <= 1e-16 * (1.0 + t):
+                        break
+            norm2 = 0.0
+            for i in range(3):
+                y[i] = a2[i] * p[i] / (a2[i] + t)
+                norm2 += (p[i] - y[i]) ** 2
+            norm = math.sqrt(norm2)
+            scale = 1.0 / norm if norm > 0.0 else 1.0
+            for i in range(3):
+                witness[l, k, i] = centers[l, i] + R[i, 0] * y[0] + R[i, 1] * y[1] + R[i, 2] * y[2]
+                normal[l, k, i] = scale * (R[i, 0] * (p[0] - y[0]) + R[i, 1] * (p[1] - y[1]) + R[i, 2] * (p[2] - y[2]))
+            distance[l, k] = norm - sphere_radii[k]

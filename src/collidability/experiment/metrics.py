@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
@@ -28,7 +29,7 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
     out_real = np.full(len(index), np.inf)
     out_ell = np.full(len(index), np.inf)
     for n, k in enumerate(index):
-        state.update(log.q[k], log.dq[k])
+        pin.forwardKinematics(robot.model, state.data, log.q[k])  # distances read only data.oMi
         scene = SceneSample(float(log.t[k]), log.obstacle_centers[k], np.zeros_like(log.obstacle_centers[k]),
                             obstacle_radii, np.zeros(robot.task_dim))
         if len(obstacle_radii):

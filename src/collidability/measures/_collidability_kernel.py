@@ -6,7 +6,9 @@ numpy :func:`collidability.measures.collidability.pair_values` (same branches, c
 rim blend), written per pair in real arithmetic. Its derivatives are exact forward-mode
 derivatives (each intermediate carries its tangent along the six inputs ``X`` and ``V``), not
 the complex step of the numpy reference; tests hold the two, and the literal reference,
-against each other.
+against each other. No fastmath: with reassociation allowed, two specialisations of the
+same kernel (say, for contiguous and strided inputs) may round differently, and a sweep's
+tables must not depend on which process compiled what.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ def _dot_t(a, Ta, b, Tb, out):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract", "arcp", "reassoc", "nsz"})
+@njit(cache=True, error_model="numpy")
 def pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, S, T3, grad):
     """``(c_ij, label, phi)`` and ``grad`` (6,) = ``(dc/dX, dc/dV)`` for one pair (unit-sphere X, V).
 

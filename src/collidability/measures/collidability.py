@@ -345,6 +345,7 @@ class CollidabilityMeasure(Measure):
         links.update(state)
         L, K, nv = len(links), len(scene.obstacle_radii), state.robot.nv
         if L == 0 or K == 0:
+            self.penetration = False
             self.last = CollidabilityResult(0.0, np.zeros(nv), np.zeros((L, K)), np.zeros((L, K), np.int8),
                                             np.zeros((L, K)))
             return self.last

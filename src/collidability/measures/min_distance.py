@@ -8,6 +8,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .._kinematics_kernel import polish_ellipsoid_sphere as _polish_kernel
 from ..errors import CollidabilityError
 from ..geometry.ellipsoid import Ellipsoid
 from ..robot import Robot
@@ -21,6 +22,19 @@ NEWTON_ITERATIONS = 40
 
 def polish_ellipsoid_sphere(radii: np.ndarray, rotations: np.ndarray, centers: np.ndarray,
                             sphere_centers: np.ndarray, sphere_radii: np.ndarray):
+    """:func:`polish_ellipsoid_sphere_reference` by the compiled kernel (same outputs)."""
+    L, K = len(centers), len(sphere_radii)
+    outside, distance = np.zeros((L, K), dtype=np.bool_), np.zeros((L, K))
+    witness, normal = np.zeros((L, K, 3)), np.zeros((L, K, 3))
+    _polish_kernel(np.ascontiguousarray(radii, dtype=float), np.ascontiguousarray(rotations, dtype=float),
+                   np.ascontiguousarray(centers, dtype=float), np.ascontiguousarray(sphere_centers, dtype=float),
+                   np.ascontiguousarray(sphere_radii, dtype=float), NEWTON_ITERATIONS, outside, distance, witness,
+                   normal)
+    return outside, distance, witness, normal
+
+
+def polish_ellipsoid_sphere_reference(radii: np.ndarray, rotations: np.ndarray, centers: np.ndarray,
+                                      sphere_centers: np.ndarray, sphere_radii: np.ndarray):
     """Exact distance, link witness and normal for ellipsoid-sphere pairs whose centre is outside.
 
     The closest point of ellipsoid ``(a, R, x)`` to ``p`` is ``y_i = a_i^2 p_i / (a_i^2 + t)`` in
