@@ -162,6 +162,24 @@ class Simulator:
         self.state = state or RobotState(robot)
         self._dyn_data = robot.model.createData()
 
+    def warm_up(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None = None) -> float:
+        """One untimed control step and integration at (q0, v0), so that :meth:`run`'s wall time
+        and real-time factor exclude the one-off compilation of the numba kernels (a few seconds on
+        the first run; cached on disk afterwards). Leaves the controller reset. Returns seconds.
+        """
+        start = _time.perf_counter()
+        model = self.robot.model
+        q = np.asarray(q0, dtype=float).copy()
+        v = np.zeros(model.nv) if v0 is None else np.asarray(v0, dtype=float).copy()
+        state = self.state.update(q, v)
+        desired = self.trajectory.sample(0.0)
+        positions, velocities = self.obstacles.sample(0.0)
+        scene = SceneSample(0.0, positions, velocities, self.obstacles.radii, desired.task_velocity(self.robot.task_rows))
+        rec = self.controller.compute(state, 0.0, desired, scene)
+        integrate_step(model, self._dyn_data, q, v, rec.tau, self.dt, self.integrator)
+        self.controller.reset()
+        return _time.perf_counter() - start
+
     def run(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None, duration: float,
             progress: Callable[[int, int], None] | None = None) -> SimulationLog:
         """Simulate ``duration`` [s] from (q0, v0).

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -214,6 +215,12 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     ``metrics["error"]`` set, and the :class:`RunResult` carries the error message.
     """
     experiment = build_experiment(config, measure, duration)
+    try:  # compile the kernels outside the timed run, so wall_time_s and the real-time factor are the run's
+        compile_s = experiment.simulator.warm_up(experiment.q0, experiment.v0)
+    except Exception:  # noqa: BLE001 - the run below meets the same failure and keeps its partial log
+        compile_s = 0.0
+    if progress and compile_s > 1.0:
+        print(f"compiled the control kernels in {compile_s:.1f} s (first run only; cached on disk)", file=sys.stderr)
     bar = None
     callback = None
     if progress:
