@@ -14,6 +14,17 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _motion_cross(v1x, v1y, v1z, w1x, w1y, w1z, v2x, v2y, v2z, w2x, w2y, w2z):
+    """Spatial motion cross product ``(v1, w1) x (v2, w2) = (w1 x v2 + v1 x w2, w1 x w2)``, as 6 scalars."""
+    return (w1y * v2z - w1z * v2y + v1y * w2z - v1z * w2y,
+            w1z * v2x - w1x * v2z + v1z * w2x - v1x * w2z,
+            w1x * v2y - w1y * v2x + v1x * w2y - v1y * w2x,
+            w1y * w2z - w1z * w2y,
+            w1z * w2x - w1x * w2z,
+            w1x * w2y - w1y * w2x)
+
+
 @njit(cache=True, error_model="numpy")
 def task_jacobian_derivative(J, ancestor, ee_mask, p, rows, out):
     """``out[r, j, k] = d J_task[rows[r], j] / d q_k`` (LOCAL_WORLD_ALIGNED task Jacobian at ``p``).
@@ -39,13 +50,8 @@ def task_jacobian_derivative(J, ancestor, ee_mask, p, rows, out):
             vj0, vj1, vj2 = J[0, j], J[1, j], J[2, j]
             wj0, wj1, wj2 = J[3, j], J[4, j], J[5, j]
             h0 = h1 = h2 = a0 = a1 = a2 = 0.0
-            if ancestor[k, j] != 0.0:  # J_k x J_j = (w_k x v_j + v_k x w_j, w_k x w_j)
-                h0 = wk1 * vj2 - wk2 * vj1 + vk1 * wj2 - vk2 * wj1
-                h1 = wk2 * vj0 - wk0 * vj2 + vk2 * wj0 - vk0 * wj2
-                h2 = wk0 * vj1 - wk1 * vj0 + vk0 * wj1 - vk1 * wj0
-                a0 = wk1 * wj2 - wk2 * wj1
-                a1 = wk2 * wj0 - wk0 * wj2
-                a2 = wk0 * wj1 - wk1 * wj0
+            if ancestor[k, j] != 0.0:  # J_k x J_j
+                h0, h1, h2, a0, a1, a2 = _motion_cross(vk0, vk1, vk2, wk0, wk1, wk2, vj0, vj1, vj2, wj0, wj1, wj2)
             full[0, j, k] = h0 + a1 * p[2] - a2 * p[1] + wj1 * jp2 - wj2 * jp1
             full[1, j, k] = h1 + a2 * p[0] - a0 * p[2] + wj2 * jp0 - wj0 * jp2
             full[2, j, k] = h2 + a0 * p[1] - a1 * p[0] + wj0 * jp1 - wj1 * jp0
@@ -134,13 +140,8 @@ def rigid_points_gradient(J, support, ancestor, points, qdot, jac_p, jac_w, d_qd
                         sw2 += J[5, j] * qj
                 vk0, vk1, vk2 = J[0, k], J[1, k], J[2, k]
                 wk0, wk1, wk2 = J[3, k], J[4, k], J[5, k]
-                # J_k x S_k
-                dl0 = wk1 * sv2 - wk2 * sv1 + vk1 * sw2 - vk2 * sw1
-                dl1 = wk2 * sv0 - wk0 * sv2 + vk2 * sw0 - vk0 * sw2
-                dl2 = wk0 * sv1 - wk1 * sv0 + vk0 * sw1 - vk1 * sw0
-                da0 = wk1 * sw2 - wk2 * sw1
-                da1 = wk2 * sw0 - wk0 * sw2
-                da2 = wk0 * sw1 - wk1 * sw0
+                dl0, dl1, dl2, da0, da1, da2 = _motion_cross(vk0, vk1, vk2, wk0, wk1, wk2,  # J_k x S_k
+                                                             sv0, sv1, sv2, sw0, sw1, sw2)
                 # d(v + w x x)/dq_k = dl + da x x + omega x jac_p[:, k]
                 p0, p1, p2 = jac_p[l, 0, k], jac_p[l, 1, k], jac_p[l, 2, k]
                 e0 = dl0 + da1 * x2 - da2 * x1 + o1 * p2 - o2 * p1
