@@ -248,3 +248,27 @@ def test_live_viewer_serves_the_replay(tmp_path):
     experiment, log = load_result(tmp_path, config_from_dict)
     url = view_live(experiment.robot, experiment.ellipsoids, log, experiment.obstacles.radii, open_browser=False)
     assert url.startswith("http://127.0.0.1:") or url.startswith("http://localhost:")
+
+
+def test_ellipsoid_fits_are_reused_and_overrides_stay_per_config(monkeypatch):
+    import collidability.experiment.run as run
+
+    calls = []
+    real_fit = run.fit_link_ellipsoids
+
+    def counting_fit(*args, **kwargs):
+        calls.append(args[1:])
+        return real_fit(*args, **kwargs)
+
+    monkeypatch.setattr(run, "fit_link_ellipsoids", counting_fit)
+    monkeypatch.setattr(run, "_FIT_CACHE", {})
+    data = yaml.safe_load(default_config_path().read_text())
+    plain = config_from_dict(data)
+    for measure in ("collidability", "min_distance", "none"):
+        run.build_experiment(plain, measure=measure, duration=0.01)
+    assert len(calls) == 1  # one fit serves the three measures
+    data["ellipsoids"]["overrides"] = {"link2": {"center": [0, 0, 0.5], "radii": [0.6, 0.1, 0.1], "rpy": [0, 0, 0]}}
+    overridden = run.build_experiment(config_from_dict(data), duration=0.01).ellipsoids["link2"]
+    again = run.build_experiment(plain, duration=0.01).ellipsoids["link2"]
+    assert np.allclose(overridden.radii, [0.6, 0.1, 0.1]) and not np.allclose(again.radii, [0.6, 0.1, 0.1])
+    assert len(calls) == 1

@@ -78,15 +78,34 @@ def build_robot(config: ExperimentConfig) -> Robot:
     return robot
 
 
+_FIT_CACHE: dict[tuple, dict[str, Ellipsoid]] = {}
+_FIT_CACHE_SIZE = 8
+
+
+def _fitted(robot: Robot, config: ExperimentConfig, method: str, links: list[str]) -> dict[str, Ellipsoid]:
+    """``fit_link_ellipsoids``, remembered per process for the same robot source, locked joints,
+    method and links: ``compare`` runs one scene under three measures, and a sweep's workers run
+    many scenes of one robot, so each fit is done once."""
+    rc = config.robot
+    source = rc.name if rc.name is not None else str(config.resolve(rc.urdf))
+    stamp = Path(source).stat().st_mtime_ns if rc.urdf is not None else None  # an edited URDF is refitted
+    key = (source, stamp, tuple(rc.locked_joints or ()), method, tuple(links))
+    if key not in _FIT_CACHE:
+        if len(_FIT_CACHE) >= _FIT_CACHE_SIZE:
+            _FIT_CACHE.pop(next(iter(_FIT_CACHE)))
+        _FIT_CACHE[key] = fit_link_ellipsoids(robot, method, links=links)
+    return dict(_FIT_CACHE[key])
+
+
 def build_ellipsoids(config: ExperimentConfig, robot: Robot) -> dict[str, Ellipsoid]:
     ec = config.ellipsoids
     if ec.file is not None:
         fitted = load_ellipsoids(config.resolve(ec.file), robot)
         missing = [n for n in robot.link_names if n not in fitted]
         if missing:
-            fitted.update(fit_link_ellipsoids(robot, ec.method, links=missing))
+            fitted.update(_fitted(robot, config, ec.method, missing))
     else:
-        fitted = fit_link_ellipsoids(robot, ec.method)
+        fitted = _fitted(robot, config, ec.method, list(robot.link_names))
     for name, override in ec.overrides.items():
         if name not in robot.link_names:
             raise ConfigError(f"ellipsoids.overrides.{name}: unknown link; valid choices: {robot.link_names}")

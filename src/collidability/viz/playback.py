@@ -152,10 +152,9 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii,
             for name in ell_names:
                 info = robot.link(name)
                 oMl = data.oMi[info.joint_id] * info.joint_from_link
-                e = ellipsoids[name]
+                world = ellipsoids[name].transformed(oMl.rotation, oMl.translation)
                 T = np.eye(4)
-                T[:3, :3] = oMl.rotation @ e.rotation
-                T[:3, 3] = oMl.act(e.center)
+                T[:3, :3], T[:3, 3] = world.rotation, world.center
                 frame["ellipsoids"][name].set_transform(T)
             for j in range(len(obstacle_radii)):
                 T = np.eye(4)
