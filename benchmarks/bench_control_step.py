@@ -56,13 +56,17 @@ def _has(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-def real_time_factor(measure: str, duration: float = 2.0, integrator: str = "rk4") -> float:
+def real_time_factor(measure: str, duration: float = 2.0, integrator: str = "rk4", repeat: int = 3) -> float:
+    """Simulated over wall time, the best of ``repeat`` runs (this VM's speed swings by ~2x)."""
     config = load_config()
     config.simulation.integrator = integrator
     experiment = build_experiment(config, measure=measure, duration=duration)
-    t0 = time.perf_counter()
-    experiment.simulator.run(experiment.q0, experiment.v0, duration)
-    return duration / (time.perf_counter() - t0)
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        experiment.simulator.run(experiment.q0, experiment.v0, duration)
+        best = min(best, time.perf_counter() - t0)
+    return duration / best
 
 
 def control_step(robot, ellipsoids, state, scene, backend: str):
@@ -102,7 +106,7 @@ def main() -> None:
     else:
         print(f"\nours / pink: {rows[1][1] / pink_us:.2f}")
     print(f"full step: {rows[1][1]:.0f} us (goal <= 100 us)")
-    print("\nReal-time factor, paper scene (choi_kim_4link), dt = 1 ms, RK4:")
+    print("\nReal-time factor, paper scene (choi_kim_4link), dt = 1 ms, RK4, best of 3 runs of 2 s:")
     real_time_factor("collidability", 0.05)  # load the compiled kernels before timing
     base = real_time_factor("none")
     for measure in ("none", "min_distance", "collidability"):
