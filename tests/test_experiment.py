@@ -251,7 +251,7 @@ def test_live_viewer_serves_the_replay(tmp_path):
 
 
 def test_ellipsoid_fits_are_reused_and_overrides_stay_per_config(monkeypatch):
-    import collidability.experiment.run as run
+    from collidability.experiment import run
 
     calls = []
     real_fit = run.fit_link_ellipsoids

@@ -124,7 +124,10 @@ def test_saturation_kernel_equals_reference():
 
 
 def test_ellipsoid_sphere_polish_kernel_equals_reference():
-    from collidability.measures.min_distance import polish_ellipsoid_sphere, polish_ellipsoid_sphere_reference
+    from collidability.measures.min_distance import (
+        polish_ellipsoid_sphere,
+        polish_ellipsoid_sphere_reference,
+    )
 
     rng = np.random.default_rng(36)
     L, K = 9, 13
@@ -159,3 +162,14 @@ def test_pair_kernel_is_bitwise_the_same_for_strided_inputs():
         outs.append(out)
     for a, b in zip(*outs):
         assert np.array_equal(a, b)
+
+
+def test_manipulability_gradient_kernel_equals_reference(panda):
+    from collidability.measures import ManipulabilityMeasure
+
+    rng = np.random.default_rng(38)
+    measure = ManipulabilityMeasure()
+    for _ in range(50):
+        state = RobotState(panda).update(random_q(panda, rng), np.zeros(7))
+        fast = measure.evaluate(state).gradient
+        assert np.allclose(fast, ManipulabilityMeasure.gradient_reference(state, state.JJt_inv), rtol=1e-10, atol=1e-14)

@@ -266,3 +266,16 @@ def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_ra
                 witness[l, k, i] = centers[l, i] + R[i, 0] * y[0] + R[i, 1] * y[1] + R[i, 2] * y[2]
                 normal[l, k, i] = scale * (R[i, 0] * (p[0] - y[0]) + R[i, 1] * (p[1] - y[1]) + R[i, 2] * (p[2] - y[2]))
             distance[l, k] = norm - sphere_radii[k]
+
+
+@njit(cache=True, error_model="numpy")
+def manipulability_gradient(JJt_inv, J, dJ, H, out):
+    """``out[k] = H tr((J J^T)^-1 J dJ_k^T)`` (nv,). Reference: the einsum of ``ManipulabilityMeasure``."""
+    m, nv = J.shape
+    weights = JJt_inv @ J  # (m, nv)
+    for k in range(nv):
+        acc = 0.0
+        for r in range(m):
+            for j in range(nv):
+                acc += weights[r, j] * dJ[r, j, k]
+        out[k] = H * acc

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -40,15 +41,17 @@ def integrate_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarra
         v_next = v + dt * a
         return pin.integrate(model, q, dt * v_next), v_next
     if method == "rk4":
-        k1v, k1a = v, forward_dynamics(model, data, q, v, tau)
-        v2 = v + 0.5 * dt * k1a
-        k2a = forward_dynamics(model, data, pin.integrate(model, q, 0.5 * dt * k1v), v2, tau)
-        v3 = v + 0.5 * dt * k2a
-        k3a = forward_dynamics(model, data, pin.integrate(model, q, 0.5 * dt * v2), v3, tau)
+        half = 0.5 * dt
+        k1a = pin.aba(model, data, q, v, tau)
+        v2 = v + half * k1a
+        k2a = pin.aba(model, data, pin.integrate(model, q, half * v), v2, tau)
+        v3 = v + half * k2a
+        k3a = pin.aba(model, data, pin.integrate(model, q, half * v2), v3, tau)
         v4 = v + dt * k3a
-        k4a = forward_dynamics(model, data, pin.integrate(model, q, dt * v3), v4, tau)
-        dq = dt / 6.0 * (k1v + 2 * v2 + 2 * v3 + v4)
-        return pin.integrate(model, q, dq), v + dt / 6.0 * (k1a + 2 * k2a + 2 * k3a + k4a)
+        k4a = pin.aba(model, data, pin.integrate(model, q, dt * v3), v4, tau)
+        sixth = dt / 6.0
+        q_next = pin.integrate(model, q, sixth * (v + v4 + 2.0 * (v2 + v3)))
+        return q_next, v + sixth * (k1a + k4a + 2.0 * (k2a + k3a))
     raise CollidabilityError(f"unknown integrator {method!r}; valid choices: {list(INTEGRATORS)}")
 
 
@@ -217,16 +220,20 @@ class Simulator:
                 log.record(k, state, rec, desired.position, positions)
                 if any_limited:
                     now = limited & ((q < lower) | (q > upper))
-                    for j in np.flatnonzero(now & ~outside):
-                        log.joint_limit_events.append({"time": t, "joint": self.robot.joint_names[j],
-                                                       "value": float(q[j]), "lower": float(lower[j]),
-                                                       "upper": float(upper[j])})
-                    outside = now
+                    if now.any() or outside.any():  # a crossing, in or out: record the new ones
+                        for j in np.flatnonzero(now & ~outside):
+                            log.joint_limit_events.append({"time": t, "joint": self.robot.joint_names[j],
+                                                           "value": float(q[j]), "lower": float(lower[j]),
+                                                           "upper": float(upper[j])})
+                        outside = now
                 if k == n_steps:
                     break
                 q, v = integrate_step(model, self._dyn_data, q, v, rec.tau, self.dt, self.integrator)
-                speed = np.abs(v).max()
-                if not speed <= DIVERGENCE_SPEED or not np.isfinite(q).all():  # NaN fails the first test
+                if not (v @ v <= DIVERGENCE_SPEED**2 and math.isfinite(q.sum())):  # cheap test first; NaN fails it
+                    speed = np.abs(v).max()
+                else:
+                    speed = 0.0
+                if not speed <= DIVERGENCE_SPEED or not np.isfinite(q).all():
                     raise SimulationDiverged(
                         f"simulation diverged at t = {t + self.dt:.4f} s (step {k + 1}): |thetadot|max = "
                         f"{speed:.3g} rad/s", step=k + 1)

@@ -18,6 +18,12 @@ import math
 import numpy as np
 from numba import njit
 
+from .._kinematics_kernel import (
+    desired_velocity_jacobian,
+    link_point_kinematics,
+    rigid_points_gradient,
+)
+
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
 _TINY = 1e-300
 
@@ -242,3 +248,28 @@ def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_posit
             sum_rot[l, 1] += xc[2] * gx[0] - xc[0] * gx[2] + vc[2] * gv[0] - vc[0] * gv[2]
             sum_rot[l, 2] += xc[0] * gx[1] - xc[1] * gx[0] + vc[0] * gv[1] - vc[1] * gv[0]
     return penetrating
+
+
+@njit(cache=True, error_model="numpy")
+def collidability_and_gradient(centers, rotations, radii, support, ancestor, J_world, J, J_pinv, JJt_inv, dJ,
+                               task_velocity, obstacle_positions, obstacle_velocities, obstacle_radii, params,
+                               values, labels, phis, sums, jac_p, jac_w, link_velocity, d_qdot, gradient):
+    """``C`` (Eq. 34) pair by pair and ``dC/dtheta`` (nv,) in one call; returns ``(C, penetrating pairs)``.
+
+    The chain of :func:`link_point_kinematics` (link centres' velocities under
+    ``qdot_d = J^+ xdot_d``, Eq. 15), :func:`collidability_pairs`, ``d qdot_d / dq`` and
+    :func:`rigid_points_gradient`. ``params = (phi_max, distance_floor, still_speed, rim_smoothing)``;
+    ``sums`` (3, L, 3) receives the per-link sums of ``collidability_pairs``.
+    """
+    qdot_d = J_pinv @ task_velocity
+    link_point_kinematics(J_world, support, centers, qdot_d, jac_p, jac_w, link_velocity)
+    penetrating = collidability_pairs(centers, rotations, radii, link_velocity, obstacle_positions,
+                                      obstacle_velocities, obstacle_radii, params[0], params[1], params[2],
+                                      params[3], values, labels, phis, sums[0], sums[1], sums[2])
+    desired_velocity_jacobian(dJ, J, J_pinv, JJt_inv, task_velocity, qdot_d, d_qdot)
+    # x_c and v_c hold the link centre with a minus sign, hence the negated sums.
+    rigid_points_gradient(J_world, support, ancestor, centers, qdot_d, jac_p, jac_w, d_qdot, sums[0], sums[2],
+                          sums[1], gradient)
+    for k in range(gradient.shape[0]):
+        gradient[k] = -gradient[k]
+    return values.sum(), penetrating

@@ -51,18 +51,13 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from .._kinematics_kernel import (
-    desired_velocity_jacobian,
-    link_point_kinematics,
-    place_points,
-    rigid_points_gradient,
-)
+from .._kinematics_kernel import place_points
 from ..errors import CollidabilityError, InvalidFrame
 from ..geometry.ellipsoid import Ellipsoid
 from ..robot import Robot
 from ..state import RobotState
 from ..vec3 import cross
-from ._collidability_kernel import collidability_pairs
+from ._collidability_kernel import collidability_and_gradient
 from .base import Measure, MeasureResult, SceneSample, soft_inverse
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
@@ -338,11 +333,14 @@ class CollidabilityMeasure(Measure):
         self.last: CollidabilityResult | None = None
 
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
+        if self.backend == "numba" and len(self.links) and len(scene.obstacle_radii):
+            value, gradient = self._evaluate_compiled(state, scene)  # the control loop's path: no per-pair copies
+            return MeasureResult(value, gradient.copy())
         return self.evaluate_detailed(state, scene).as_result()
 
     def evaluate_detailed(self, state: RobotState, scene: SceneSample) -> CollidabilityResult:
+        """Value, gradient and the per-pair detail (values, branches, phi), as copies."""
         links = self.links
-        links.update(state)
         L, K, nv = len(links), len(scene.obstacle_radii), state.robot.nv
         if L == 0 or K == 0:
             self.penetration = False
@@ -350,7 +348,11 @@ class CollidabilityMeasure(Measure):
                                             np.zeros((L, K)))
             return self.last
         if self.backend == "numba":
-            return self._evaluate_compiled(state, scene, L, K)
+            value, gradient = self._evaluate_compiled(state, scene)
+            values, labels, phi = self._buffers[:3]
+            self.last = CollidabilityResult(value, gradient.copy(), values.copy(), labels.copy(), phi.copy())
+            return self.last
+        links.update(state)
         x_ic = links.centers
         jac = state.link_jacobians(links.joint_ids)  # (L, 6, nv), WORLD
         jac_w = jac[:, 3:, :]
@@ -369,32 +371,29 @@ class CollidabilityMeasure(Measure):
         self.last = CollidabilityResult(float(values.sum()), gradient, values.copy(), labels.copy(), phi.copy())
         return self.last
 
-    def _evaluate_compiled(self, state: RobotState, scene: SceneSample, L: int, K: int) -> CollidabilityResult:
-        """The same gradient as the numpy path, from the compiled kernels (no per-pair arrays)."""
+    def _evaluate_compiled(self, state: RobotState, scene: SceneSample) -> tuple[float, np.ndarray]:
+        """``(C, dC/dtheta)`` as the numpy path computes them, from the compiled kernels.
+
+        Per-pair values, branches and phi stay in ``self._buffers``, overwritten by the next call.
+        """
         links, robot, nv = self.links, state.robot, state.robot.nv
+        links.update(state)
+        L, K = len(links), len(scene.obstacle_radii)
         if self._buffers is None or self._buffers[0].shape != (L, K):
-            self._buffers = (np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((L, 3)),
-                             np.zeros((L, 3)), np.zeros((L, 3)), np.zeros((L, 3, nv)), np.zeros((L, 3, nv)),
-                             np.zeros((L, 3)), np.zeros(nv), np.zeros((nv, nv)))
-        values, labels, phi, sum_gx, sum_gv, sum_rot, jac_p, jac_w, link_velocity, gradient, d_qdot = self._buffers
-        qdot_d = state.J_pinv @ scene.task_velocity  # Eq. 15
-        J_world = state.joint_jacobians
-        link_point_kinematics(J_world, links.support, links.centers, qdot_d, jac_p, jac_w, link_velocity)
-        penetrating = collidability_pairs(
-            links.centers, links.rotations, links.radii, link_velocity,
+            self._buffers = (np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((3, L, 3)),
+                             np.zeros((L, 3, nv)), np.zeros((L, 3, nv)), np.zeros((L, 3)), np.zeros((nv, nv)),
+                             np.zeros(nv))
+        params = np.array([self.phi_max, self.distance_floor, self.still_speed, self.rim_smoothing])
+        gradient = self._buffers[-1]
+        total, penetrating = collidability_and_gradient(
+            links.centers, links.rotations, links.radii, links.support, robot.dof_ancestor, state.joint_jacobians,
+            state.J, state.J_pinv, state.JJt_inv, state.task_jacobian_derivative(),
+            np.ascontiguousarray(scene.task_velocity, dtype=float),
             np.ascontiguousarray(scene.obstacle_positions, dtype=float),
             np.ascontiguousarray(scene.obstacle_velocities, dtype=float),
-            np.ascontiguousarray(scene.obstacle_radii, dtype=float), self.phi_max, self.distance_floor,
-            self.still_speed, self.rim_smoothing, values, labels, phi, sum_gx, sum_gv, sum_rot)
-        desired_velocity_jacobian(state.task_jacobian_derivative(), state.J, state.J_pinv, state.JJt_inv,
-                                  np.ascontiguousarray(scene.task_velocity, dtype=float), qdot_d, d_qdot)
-        # dC/dtheta: x_c and v_c hold the link centre with a minus sign, hence the negated sums.
-        rigid_points_gradient(J_world, links.support, robot.dof_ancestor, links.centers, qdot_d, jac_p, jac_w,
-                              d_qdot, sum_gx, sum_rot, sum_gv, gradient)
-        gradient *= -1.0
+            np.ascontiguousarray(scene.obstacle_radii, dtype=float), params, *self._buffers)
         self.penetration = penetrating > 0
-        self.last = CollidabilityResult(float(values.sum()), gradient.copy(), values.copy(), labels.copy(), phi.copy())
-        return self.last
+        return float(total), gradient
 
     def _pairs_numpy(self, L, K, link_velocity, scene):
         """The vectorised numpy reference of the compiled pair kernel (same outputs)."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._kinematics_kernel import manipulability_gradient
 from ..state import RobotState
 from .base import Measure, MeasureResult, SceneSample
 
@@ -29,6 +30,11 @@ class ManipulabilityMeasure(Measure):
             JJt_inv = state.JJt_inv  # undamped: the exact (J J^T)^-1, already computed
         else:
             JJt_inv = np.linalg.inv(J @ J.T) if H >= SINGULAR_MANIPULABILITY else state.JJt_inv
-        weights = JJt_inv @ J  # (m, nv)
-        gradient = H * np.einsum("rj,rjk->k", weights, state.task_jacobian_derivative())
+        gradient = np.empty(state.robot.nv)
+        manipulability_gradient(JJt_inv, J, state.task_jacobian_derivative(), H, gradient)
         return MeasureResult(H, gradient)
+
+    @staticmethod
+    def gradient_reference(state: RobotState, JJt_inv: np.ndarray) -> np.ndarray:
+        """Numpy reference of the compiled gradient contraction."""
+        return state.manipulability * np.einsum("rj,rjk->k", JJt_inv @ state.J, state.task_jacobian_derivative())
