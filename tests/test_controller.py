@@ -263,3 +263,17 @@ def test_an_error_inside_a_step_keeps_the_partial_log(paper_arm):
     with pytest.raises(SimulationDiverged, match="LinAlgError: boom") as info:
         sim.run([0.0, 0.6, 1.2, 0.9], None, 1.0)
     assert info.value.log.steps == 30
+
+
+def test_obstacle_set_samples_every_motion_alike():
+    from collidability.obstacles import StaticMotion, WaypointMotion
+
+    rng = np.random.default_rng(40)
+    uniform = [UniformMotion(rng.normal(size=3), rng.normal(size=3), t0=float(rng.uniform(-1, 1))) for _ in range(4)]
+    mixed = uniform[:2] + [StaticMotion(rng.normal(size=3)), WaypointMotion([0, 1, 2], rng.normal(size=(3, 3)))]
+    for motions in (uniform, mixed):
+        obstacles = ObstacleSet([SphereObstacle(0.1, m, f"o{i}") for i, m in enumerate(motions)])
+        for t in (0.0, 0.37, 1.5, 3.0):
+            positions, velocities = obstacles.sample(t)
+            assert np.allclose(positions, [m.position(t) for m in motions], rtol=1e-15, atol=1e-15)
+            assert np.allclose(velocities, [m.velocity(t) for m in motions], rtol=1e-15, atol=1e-15)

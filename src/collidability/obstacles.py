@@ -104,12 +104,24 @@ class ObstacleSet:
         self.names = [o.name for o in self.obstacles]
         self.positions = np.zeros((len(self.obstacles), 3))
         self.velocities = np.zeros((len(self.obstacles), 3))
+        motions = [o.motion for o in self.obstacles]
+        self._uniform = None
+        if motions and all(type(m) is UniformMotion for m in motions):
+            self.velocities[:] = [m.velocity_world for m in motions]
+            self._uniform = (np.array([m.start_world for m in motions]), self.velocities.copy(),
+                             np.array([m.t0 for m in motions], dtype=float))
 
     def __len__(self) -> int:
         return len(self.obstacles)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(K, 3) centres and (K, 3) velocities in the world frame at time t."""
+        if self._uniform is not None:  # every obstacle in uniform motion: one vector operation
+            start, velocity, t0 = self._uniform
+            np.multiply(velocity, (t - t0)[:, None], out=self.positions)
+            self.positions += start
+            self.velocities[:] = velocity
+            return self.positions, self.velocities
         for i, obstacle in enumerate(self.obstacles):
             self.positions[i] = obstacle.motion.position(t)
             self.velocities[i] = obstacle.motion.velocity(t)
