@@ -119,7 +119,7 @@ class RobotState:
         policy = self.damping
         self.manipulability, self.damping_lambda2 = damped_pseudo_inverse(
             self.J, policy.threshold, policy.max_damping, self.JJt_inv, self.J_pinv)
-        self.damped = self.damping_lambda2 > 0.0 or self.manipulability < policy.threshold
+        self.damped = self.manipulability < policy.threshold
 
     def _update_pseudo_inverse_reference(self) -> None:
         """Numpy reference of :meth:`_update_pseudo_inverse` (the compiled kernel)."""

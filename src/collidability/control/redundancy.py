@@ -103,9 +103,9 @@ class RedundancyController:
       an O(dt) approximation of the derivative along the motion. With
       ``gdot_filter_time = T > 0`` it is instead the derivative of a first-order low-pass of g,
       ``gdot = (g_f,k - g_f,k-1) / dt`` with ``g_f,k = g_f,k-1 + dt / (T + dt) (g_k - g_f,k-1)``:
-      on smooth motion this lags ``gdot`` by about T, and it bounds the spikes that a jump
-      of g (the collidability gradient is unbounded at the rim of the collision cone, Eq. 18)
-      would otherwise send through ``gdot``.
+      on smooth motion this lags ``gdot`` by about T, and it bounds the spikes that a fast
+      change of g would otherwise send through ``gdot`` (with ``rim_smoothing = 0`` the
+      collidability gradient is unbounded at the rim of the collision cone, Eq. 18).
     - ``J^+`` is the state's pseudo-inverse, damped below the manipulability threshold.
     """
 
