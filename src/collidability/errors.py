@@ -66,11 +66,15 @@ class SimulationDiverged(CollidabilityError):
 
 def check_finite(name: str, value: object, size: int | None = None) -> None:
     """Raise :class:`InvalidState` if ``value`` has the wrong size or any non-finite entry."""
+    import math
+
     import numpy as np
 
     arr = np.asarray(value, dtype=float)
     if size is not None and arr.shape != (size,):
         raise InvalidState(f"{name} must have shape ({size},), got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if math.isfinite(arr.sum()):  # the control loop's path: one reduction; NaN and inf fail it
+        return
+    if not np.isfinite(arr).all():  # the sum was NaN or inf: a bad entry, or finite entries near 1e308 overflowing
         bad = np.flatnonzero(~np.isfinite(arr.ravel())).tolist()
         raise InvalidState(f"{name} has non-finite entries at indices {bad}: {arr.ravel()[bad]}")

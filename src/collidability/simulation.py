@@ -42,13 +42,13 @@ def integrate_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarra
         return pin.integrate(model, q, dt * v_next), v_next
     if method == "rk4":
         half = 0.5 * dt
-        k1a = pin.aba(model, data, q, v, tau)
+        k1a = forward_dynamics(model, data, q, v, tau)
         v2 = v + half * k1a
-        k2a = pin.aba(model, data, pin.integrate(model, q, half * v), v2, tau)
+        k2a = forward_dynamics(model, data, pin.integrate(model, q, half * v), v2, tau)
         v3 = v + half * k2a
-        k3a = pin.aba(model, data, pin.integrate(model, q, half * v2), v3, tau)
+        k3a = forward_dynamics(model, data, pin.integrate(model, q, half * v2), v3, tau)
         v4 = v + dt * k3a
-        k4a = pin.aba(model, data, pin.integrate(model, q, dt * v3), v4, tau)
+        k4a = forward_dynamics(model, data, pin.integrate(model, q, dt * v3), v4, tau)
         sixth = dt / 6.0
         q_next = pin.integrate(model, q, sixth * (v + v4 + 2.0 * (v2 + v3)))
         return q_next, v + sixth * (k1a + k4a + 2.0 * (k2a + k3a))
@@ -174,14 +174,18 @@ class Simulator:
         model = self.robot.model
         q = np.asarray(q0, dtype=float).copy()
         v = np.zeros(model.nv) if v0 is None else np.asarray(v0, dtype=float).copy()
-        state = self.state.update(q, v)
-        desired = self.trajectory.sample(0.0)
-        positions, velocities = self.obstacles.sample(0.0)
-        scene = SceneSample(0.0, positions, velocities, self.obstacles.radii, desired.task_velocity(self.robot.task_rows))
-        rec = self.controller.compute(state, 0.0, desired, scene)
+        _, rec, _, _ = self._control_step(q, v, 0.0)
         integrate_step(model, self._dyn_data, q, v, rec.tau, self.dt, self.integrator)
         self.controller.reset()
         return _time.perf_counter() - start
+
+    def _control_step(self, q: np.ndarray, v: np.ndarray, t: float):
+        """One state update, the desired and obstacle samples, and the controller: ``(state, rec, x_d, obstacles)``."""
+        state = self.state.update(q, v)
+        desired = self.trajectory.sample(t)
+        positions, velocities = self.obstacles.sample(t)
+        scene = SceneSample(t, positions, velocities, self.obstacles.radii, desired.task_velocity(self.robot.task_rows))
+        return state, self.controller.compute(state, t, desired, scene), desired.position, positions
 
     def run(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None, duration: float,
             progress: Callable[[int, int], None] | None = None) -> SimulationLog:
@@ -207,17 +211,12 @@ class Simulator:
         any_limited = bool(np.any(limited))
         outside = np.zeros(model.nq, bool)
         start = _time.perf_counter()
-        rows = self.robot.task_rows
         k = 0
         try:
             for k in range(n_steps + 1):
                 t = k * self.dt
-                state = self.state.update(q, v)
-                desired = self.trajectory.sample(t)
-                positions, velocities = self.obstacles.sample(t)
-                scene = SceneSample(t, positions, velocities, self.obstacles.radii, desired.task_velocity(rows))
-                rec = self.controller.compute(state, t, desired, scene)
-                log.record(k, state, rec, desired.position, positions)
+                state, rec, x_d, positions = self._control_step(q, v, t)
+                log.record(k, state, rec, x_d, positions)
                 if any_limited:
                     now = limited & ((q < lower) | (q > upper))
                     if now.any() or outside.any():  # a crossing, in or out: record the new ones
@@ -230,13 +229,11 @@ class Simulator:
                     break
                 q, v = integrate_step(model, self._dyn_data, q, v, rec.tau, self.dt, self.integrator)
                 if not (v @ v <= DIVERGENCE_SPEED**2 and math.isfinite(q.sum())):  # cheap test first; NaN fails it
-                    speed = np.abs(v).max()
-                else:
-                    speed = 0.0
-                if not speed <= DIVERGENCE_SPEED or not np.isfinite(q).all():
-                    raise SimulationDiverged(
-                        f"simulation diverged at t = {t + self.dt:.4f} s (step {k + 1}): |thetadot|max = "
-                        f"{speed:.3g} rad/s", step=k + 1)
+                    speed = np.abs(v).max()  # |v|_2 bounds the max-norm, so only here can it be too fast
+                    if not speed <= DIVERGENCE_SPEED or not np.isfinite(q).all():
+                        raise SimulationDiverged(
+                            f"simulation diverged at t = {t + self.dt:.4f} s (step {k + 1}): |thetadot|max = "
+                            f"{speed:.3g} rad/s", step=k + 1)
                 if progress is not None:
                     progress(k + 1, n_steps)
         except (Exception, KeyboardInterrupt) as exc:  # any failure, or Ctrl-C: keep what was computed

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,9 +92,8 @@ class RobotState:
         model, data = self.model, self.data
         q = np.asarray(q, dtype=float)
         v = np.asarray(v, dtype=float)
-        if not (q.shape == (model.nq,) and v.shape == (model.nv,) and math.isfinite(q.sum() + v.sum())):
-            check_finite("q", q, model.nq)  # the slow checks name what is wrong
-            check_finite("v", v, model.nv)
+        check_finite("q", q, model.nq)
+        check_finite("v", v, model.nv)
         self.q[:] = q
         self.v[:] = v
         self.M[:] = pin.crba(model, data, q)

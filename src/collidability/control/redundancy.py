@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -164,8 +163,7 @@ class RedundancyController:
         scale, alpha, infeasible = control_torque(  # Eqs. 41-47
             state.M, state.N, J, state.J_pinv, v, xddot_ref, g, gdot, self.kn, self.torque_limits,
             tau_R, edot_N, tau_N, tau)
-        if not math.isfinite(tau.sum()):
-            check_finite("controller torque", tau)
+        check_finite("controller torque", tau)
         return StepRecord(
             time=time, tau=tau, tau_R=tau_R, tau_N=tau_N, tau_N_applied=scale * tau_N,
             alpha_tau=alpha, scale=scale, error=e, error_rate=edot, edot_N=edot_N, g=g, gdot=gdot,
