@@ -18,6 +18,7 @@ from collidability.measures.collidability import (
     PENETRATION,
     pair_values_and_gradients,
 )
+from collidability.geometry.ellipsoid import Ellipsoid
 from collidability.robot import Robot
 from collidability.state import DampingPolicy, RobotState
 
@@ -130,17 +131,21 @@ def test_ellipsoid_sphere_polish_kernel_equals_reference():
     )
 
     rng = np.random.default_rng(36)
-    L, K = 9, 13
+    L, K = 9, 40
     radii = rng.uniform(0.02, 0.4, (L, 3))
+    radii[0] = [0.5, 0.06, 0.06]  # a thin spheroid, as the paper's links
     rotations = np.array([pin.exp3(rng.normal(size=3)) for _ in range(L)])
-    centers, spheres = rng.normal(size=(L, 3)) * 0.3, rng.normal(size=(K, 3)) * 0.5
+    centers, spheres = rng.normal(size=(L, 3)) * 0.2, rng.normal(size=(K, 3)) * 0.3
+    spheres[-1] = centers[0] + rotations[0] @ [0.2, 0.0, 0.0]  # on the spheroid's long axis (medial)
     sphere_radii = rng.uniform(0.01, 0.1, K)
     fast = polish_ellipsoid_sphere(radii, rotations, centers, spheres, sphere_radii)
     slow = polish_ellipsoid_sphere_reference(radii, rotations, centers, spheres, sphere_radii)
-    assert np.array_equal(fast[0], slow[0]) and 10 < fast[0].sum() < L * K
-    out = fast[0]
+    inside = np.array([Ellipsoid(c, R, r).contains(spheres) for r, R, c in zip(radii, rotations, centers)])
+    assert 5 < inside.sum() < L * K - 5  # both cases are exercised
+    assert np.array_equal(fast[0], slow[0]) and not fast[0][0, -1] and fast[0].sum() >= L * K - 2
+    solved = fast[0]
     for a, b in zip(fast[1:], slow[1:]):
-        assert np.allclose(a[out], b[out], rtol=1e-10, atol=1e-12)
+        assert np.allclose(a[solved], b[solved], rtol=1e-10, atol=1e-12)
 
 
 def test_pair_kernel_is_bitwise_the_same_for_strided_inputs():

@@ -247,6 +247,69 @@ def test_min_distance_equals_coal_called_directly(panda, panda_ellipsoids):
             assert d[li, k] == pytest.approx(direct, abs=1e-6)
 
 
+
+def test_signed_distance_recovers_when_tight_epa_fails():
+    # A penetrating pair from the paper scene's no-avoidance run (link 4's spheroid, sphere of
+    # 0.2 m): with EPA tolerance 1e-10 coal 3 runs out of iterations and returns -DBL_MAX.
+    from collidability.measures.min_distance import FALLBACK_EPA_TOLERANCE, distance_request, signed_distance
+
+    radii = [0.8660254041470475, 0.06131109545640669, 0.06131109545640669]
+    rotation = pin.exp3(np.array([-1.710947523331543, -0.7261594784915696, -1.776471519532111]))
+    tf = coal.Transform3s(rotation, np.array([0.9528216120713867, 0.9864905512527786, 1.1937084875483888]))
+    sphere_tf = coal.Transform3s(I3, np.array([0.998639, 1.009707, 1.410566]))
+    shape, sphere = coal.Ellipsoid(*radii), coal.Sphere(0.2)
+    loose = distance_request(FALLBACK_EPA_TOLERANCE)
+    expected = coal.distance(shape, tf, sphere, sphere_tf, loose, coal.DistanceResult())
+    assert -0.21 < expected < -0.19  # about the sphere's radius deep: its centre is just inside
+    d = signed_distance(shape, tf, sphere, sphere_tf, distance_request(), coal.DistanceResult(), loose)
+    assert np.isfinite(d) and d == pytest.approx(expected, abs=1e-5)
+
+
+def _spheroid_polish(local_points, radii=(0.5, 0.1, 0.1), sphere_radius=0.05):
+    from collidability.measures.min_distance import polish_ellipsoid_sphere
+
+    rotation = pin.exp3(np.array([0.4, -0.2, 0.9]))
+    centre = np.array([0.3, -0.1, 0.7])
+    points = centre + np.asarray(local_points, float) @ rotation.T
+    solved, d, witness, normal = polish_ellipsoid_sphere(np.array([radii], float), rotation[None], centre[None],
+                                                         points, np.full(len(points), sphere_radius))
+    return solved[0], d[0] + sphere_radius, (witness[0] - centre) @ rotation, normal[0] @ rotation
+
+
+def test_ellipsoid_distance_inside_known_answers():
+    A, B = 0.5, 0.1
+    # On the long axis beyond A - B^2/A the vertex is closest; inside that, the evolute's answer
+    # B sqrt(1 - x^2 / (A^2 - B^2)) at y = A^2 x / (A^2 - B^2) (the near-axis point, x = 0.3, is
+    # 1e-7 m off the axis so that it is not on the medial axis itself).
+    solved, depth, witness, normal = _spheroid_polish([[0.49, 0, 0], [0.3, 1e-7, 0], [0, 0.04, 0], [0, 0, 0.1]])
+    assert solved.all()
+    assert depth[0] == pytest.approx(-(A - 0.49), abs=1e-12) and np.allclose(normal[0], [1, 0, 0])
+    assert depth[1] == pytest.approx(-B * np.sqrt(1 - 0.3**2 / (A**2 - B**2)), abs=1e-6)
+    assert witness[1][0] == pytest.approx(A**2 * 0.3 / (A**2 - B**2), abs=1e-5)
+    assert depth[2] == pytest.approx(-(B - 0.04), abs=1e-12) and np.allclose(normal[2], [0, 1, 0])
+    assert depth[3] == pytest.approx(0.0, abs=1e-12) and np.allclose(normal[3], [0, 0, 1])  # on the surface
+    unsolved, *_ = _spheroid_polish([[0.3, 0, 0]])  # exactly on the medial axis: left to coal
+    assert not unsolved[0]
+
+
+def test_ellipsoid_distance_inside_equals_brute_force():
+    rng = np.random.default_rng(41)
+    radii = (0.45, 0.2, 0.08)
+    u, v = np.meshgrid(np.linspace(0, np.pi, 800), np.linspace(0, 2 * np.pi, 800), indexing="ij")
+    surface = np.stack([radii[0] * np.cos(u), radii[1] * np.sin(u) * np.cos(v), radii[2] * np.sin(u) * np.sin(v)],
+                       -1).reshape(-1, 3)
+    points = rng.uniform(-1, 1, (40, 3)) * radii
+    points = points[np.sum(points**2 / np.square(radii), axis=1) < 1.0]
+    solved, depth, witness, normal = _spheroid_polish(points, radii)
+    assert solved.all() and len(points) > 10
+    for p, d, y, n in zip(points, depth, witness, normal):
+        brute = np.min(np.linalg.norm(surface - p, axis=1))
+        assert d == pytest.approx(-brute, abs=2e-4)  # the grid's resolution
+        assert np.sum(y**2 / np.square(radii)) == pytest.approx(1.0, abs=1e-12)  # on the surface
+        assert np.linalg.norm(y - p) == pytest.approx(-d, abs=1e-12)
+        assert n @ (y - p) > 0 and np.allclose(n, (y / np.square(radii)) / np.linalg.norm(y / np.square(radii)))
+
+
 def _labels(measure, state, scene):
     if isinstance(measure, CollidabilityMeasure):
         return measure.evaluate_detailed(state, scene).branches.copy()
@@ -310,6 +373,31 @@ def test_min_distance_gradient(arm, geometry, paper_arm, paper_ellipsoids, panda
     robot, ell = (paper_arm, paper_ellipsoids) if arm == "paper" else (panda, panda_ellipsoids)
     # coal's GJK on curved shapes is accurate to ~1e-10 m, so a larger step keeps FD noise small.
     check_gradient(robot, MinDistanceMeasure(robot, ell, geometry=geometry), seed=11, trials=8, h=1e-4)
+
+
+def test_min_distance_gradient_with_obstacle_centres_inside_ellipsoids(paper_arm, paper_ellipsoids):
+    rng = np.random.default_rng(12)
+    measure = MinDistanceMeasure(paper_arm, paper_ellipsoids)
+    other = RobotState(paper_arm)
+    for _ in range(4):
+        q = random_q(paper_arm, rng)
+        state = RobotState(paper_arm).update(q, np.zeros(paper_arm.nv))
+        measure.links.update(state)
+        links = measure.links
+        inside = [links.centers[i] + links.rotations[i] @ (rng.uniform(-0.5, 0.5, 3) * links.radii[i])
+                  for i in range(1, len(links))]  # the moving links
+        scene = SceneSample(0.0, np.array(inside), np.zeros((len(inside), 3)), np.full(len(inside), 0.1),
+                            np.zeros(3))
+        d = measure.compute_distances(state, scene)
+        assert np.all(np.diag(d[1:]) < -0.1)  # each centre inside its link's ellipsoid
+        gradient = measure.evaluate(state, scene).gradient
+        h, fd = 1e-6, np.zeros(paper_arm.nv)
+        for k in range(paper_arm.nv):
+            dq = np.eye(paper_arm.nv)[k]
+            vp = measure.evaluate(other.update(pin.integrate(paper_arm.model, q, h * dq), np.zeros(4)), scene).value
+            vm = measure.evaluate(other.update(pin.integrate(paper_arm.model, q, -h * dq), np.zeros(4)), scene).value
+            fd[k] = (vp - vm) / (2 * h)
+        assert np.linalg.norm(fd - gradient) <= 1e-6 * np.linalg.norm(fd)
 
 
 @pytest.mark.parametrize("arm", ["paper", "panda"])

@@ -8,6 +8,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .._kinematics_kernel import MEDIAL_MARGIN
 from .._kinematics_kernel import polish_ellipsoid_sphere as _polish_kernel
 from ..errors import CollidabilityError
 from ..geometry.ellipsoid import Ellipsoid
@@ -24,52 +25,92 @@ def polish_ellipsoid_sphere(radii: np.ndarray, rotations: np.ndarray, centers: n
                             sphere_centers: np.ndarray, sphere_radii: np.ndarray):
     """:func:`polish_ellipsoid_sphere_reference` by the compiled kernel (same outputs)."""
     L, K = len(centers), len(sphere_radii)
-    outside, distance = np.zeros((L, K), dtype=np.bool_), np.zeros((L, K))
+    solved, distance = np.zeros((L, K), dtype=np.bool_), np.zeros((L, K))
     witness, normal = np.zeros((L, K, 3)), np.zeros((L, K, 3))
     _polish_kernel(np.ascontiguousarray(radii, dtype=float), np.ascontiguousarray(rotations, dtype=float),
                    np.ascontiguousarray(centers, dtype=float), np.ascontiguousarray(sphere_centers, dtype=float),
-                   np.ascontiguousarray(sphere_radii, dtype=float), NEWTON_ITERATIONS, outside, distance, witness,
+                   np.ascontiguousarray(sphere_radii, dtype=float), NEWTON_ITERATIONS, solved, distance, witness,
                    normal)
-    return outside, distance, witness, normal
+    return solved, distance, witness, normal
 
 
 def polish_ellipsoid_sphere_reference(radii: np.ndarray, rotations: np.ndarray, centers: np.ndarray,
                                       sphere_centers: np.ndarray, sphere_radii: np.ndarray):
-    """Exact distance, link witness and normal for ellipsoid-sphere pairs whose centre is outside.
+    """Exact signed distance, link witness and normal of ellipsoid-sphere pairs.
 
     The closest point of ellipsoid ``(a, R, x)`` to ``p`` is ``y_i = a_i^2 p_i / (a_i^2 + t)`` in
-    its axes, with ``t > 0`` the root of ``sum (a_i p_i / (a_i^2 + t))^2 = 1``; Newton from
-    ``t = 0`` converges monotonically (the function is convex and decreasing). This refines
-    coal's GJK result (accurate to ~1e-6 on curved shapes) to round-off.
+    its axes, with ``t`` the root of ``f(t) = sum (a_i p_i / (a_i^2 + t))^2 - 1`` on
+    ``(-min a_i^2, inf)``, where ``f`` is convex and decreasing. Outside (``f(0) > 0``) the root
+    is positive and Newton starts at ``t = 0``; inside it is negative and Newton starts at
+    ``t_0 = max_i (a_i |p_i| - a_i^2)``, where the largest term alone equals 1, so
+    ``f(t_0) >= 0``. From a start left of the root, Newton converges monotonically. This
+    refines coal's GJK/EPA result (about 1e-6 on curved shapes, and EPA can fail inside) to
+    round-off. A centre on the medial axis (``t_0`` at the pole ``-min a_i^2``, e.g. exactly on
+    a spheroid's long axis) is left to coal: ``solved`` is False there.
 
     Shapes: radii, centers (L, 3); rotations (L, 3, 3); sphere_centers (K, 3); sphere_radii (K,).
-    Returns ``(outside (L, K) bool, distance (L, K), witness (L, K, 3), normal (L, K, 3))``.
+    Returns ``(solved (L, K) bool, distance (L, K), witness (L, K, 3), normal (L, K, 3))``;
+    ``normal`` is the outward unit normal at the witness (from link towards obstacle when apart).
     """
     local = np.einsum("lji,lkj->lki", rotations, sphere_centers[None] - centers[:, None])  # (L, K, 3)
-    a2 = (radii**2)[:, None, :]
+    a = radii[:, None, :]
+    a2 = a * a
     outside = np.sum(local**2 / a2, axis=-1) > 1.0
-    t = np.zeros(local.shape[:2])
+    t_inside = np.max(a * np.abs(local) - a2, axis=-1)
+    pole = -np.min(a2, axis=-1)
+    solved = outside | (t_inside > pole * (1.0 - MEDIAL_MARGIN))
+    t = np.where(outside, 0.0, np.where(solved, t_inside, 0.0))
     for _ in range(NEWTON_ITERATIONS):
         q = local / (a2 + t[..., None])
         f = np.sum(a2 * q * q, axis=-1) - 1.0
         df = -2.0 * np.sum(a2 * q * q / (a2 + t[..., None]), axis=-1)
-        t = np.where(outside, t - f / df, 0.0)
+        t = np.where(solved & (df < 0.0), t - f / np.where(df < 0.0, df, -1.0), t)
     y = a2 * local / (a2 + t[..., None])
     gap = local - y
     norm = np.linalg.norm(gap, axis=-1)
-    normal_local = gap / np.where(norm > 0, norm, 1.0)[..., None]
+    with np.errstate(invalid="ignore", divide="ignore"):  # unsolved pairs only
+        outward = y / a2  # the level set's gradient at y, for a centre on the surface
+        outward /= np.linalg.norm(outward, axis=-1, keepdims=True)
+    apart = (norm > 0)[..., None]
+    unit_gap = gap / np.where(norm > 0, norm, 1.0)[..., None]  # inside, p - y points inwards
+    normal_local = np.where(apart, np.where(outside[..., None], unit_gap, -unit_gap), outward)
     witness = centers[:, None] + np.einsum("lij,lkj->lki", rotations, y)
     normal = np.einsum("lij,lkj->lki", rotations, normal_local)
-    return outside, norm - sphere_radii[None, :], witness, normal
+    signed = np.where(outside, norm, -norm)
+    return solved, signed - sphere_radii[None, :], witness, normal
 
 
-def distance_request() -> coal.DistanceRequest:
+def distance_request(epa_tolerance: float = 1e-10) -> coal.DistanceRequest:
     """Signed distance with witness points, GJK/EPA tolerances tight enough for 1e-5 gradients."""
     req = coal.DistanceRequest()
     req.enable_signed_distance = True
     req.gjk_tolerance = 1e-10
-    req.epa_tolerance = 1e-10
+    req.epa_tolerance = epa_tolerance
     return req
+
+
+FALLBACK_EPA_TOLERANCE = 1e-6  # coal's default
+_EPA_FAILED = -1e100  # coal reports a failed EPA as -DBL_MAX
+
+
+def signed_distance(shape: coal.CollisionGeometry, tf: coal.Transform3s, sphere: coal.Sphere,
+                    sphere_tf: coal.Transform3s, request: coal.DistanceRequest, result: coal.DistanceResult,
+                    fallback: coal.DistanceRequest) -> float:
+    """coal's signed distance of one shape-sphere pair, witness points and normal in ``result``.
+
+    With the tight EPA tolerance of :func:`distance_request`, EPA can run out of iterations on
+    a penetrating pair and coal then returns ``-DBL_MAX``. Such a pair is computed again with
+    coal's default EPA tolerance (1e-6), which gives the penetration depth to about 1e-6 m.
+    """
+    result.clear()
+    d = coal.distance(shape, tf, sphere, sphere_tf, request, result)
+    if not d > _EPA_FAILED:  # also NaN
+        result.clear()
+        d = coal.distance(shape, tf, sphere, sphere_tf, fallback, result)
+        if not (d > _EPA_FAILED and np.isfinite(d)):
+            raise CollidabilityError(f"coal could not compute the signed distance of a {type(shape).__name__} and "
+                                     f"a sphere of radius {sphere.radius} at {np.asarray(sphere_tf.getTranslation())}")
+    return d
 
 
 def convex_collision_shapes(robot: Robot, link: str) -> list[tuple[coal.CollisionGeometry, pin.SE3]]:
@@ -94,7 +135,8 @@ class MinDistanceMeasure(Measure):
 
     ``d_ij`` is coal's signed distance between link i's ellipsoid (``coal.Ellipsoid``, the
     geometry the collidability measure sees) and obstacle sphere j, polished to round-off by
-    :func:`polish_ellipsoid_sphere` where the sphere's centre is outside the ellipsoid; ``geometry="collision"``
+    :func:`polish_ellipsoid_sphere` (inside and outside; coal's value stands only for a centre on
+    the ellipsoid's medial axis); ``geometry="collision"``
     uses the link's real collision geometry instead (meshes as convex hulls, minimum over the
     link's shapes). Below ``distance_floor`` [m], and through penetration (``d <= 0``),
     ``1/d`` continues as its tangent line (finite, C1, growing with depth).
@@ -115,6 +157,7 @@ class MinDistanceMeasure(Measure):
         self.geometry = geometry
         self.distance_floor = float(distance_floor)
         self._request = distance_request()
+        self._fallback_request = distance_request(FALLBACK_EPA_TOLERANCE)
         self._result = coal.DistanceResult()
         if geometry == "ellipsoid":
             self._shapes = [[(coal.Ellipsoid(*r), None)] for r in self.links.radii]
@@ -142,7 +185,7 @@ class MinDistanceMeasure(Measure):
         eye = np.eye(3)
         sphere_tf = [coal.Transform3s(eye, scene.obstacle_positions[k]) for k in range(K)]
         spheres = [self._sphere(float(r)) for r in scene.obstacle_radii]
-        res, req = self._result, self._request
+        res, req, fallback = self._result, self._request, self._fallback_request
         for li in range(L):
             if self.geometry == "ellipsoid":
                 tfs = [coal.Transform3s(links.rotations[li], links.centers[li])]
@@ -153,19 +196,18 @@ class MinDistanceMeasure(Measure):
             for k in range(K):
                 best = np.inf
                 for (shape, _), tf in zip(self._shapes[li], tfs):
-                    res.clear()
-                    d = coal.distance(shape, tf, spheres[k], sphere_tf[k], req, res)
+                    d = signed_distance(shape, tf, spheres[k], sphere_tf[k], req, res, fallback)
                     if d < best:
                         best = d
                         self.witness_link[li, k] = res.getNearestPoint1()
                         self.normals[li, k] = res.normal
                 self.distances[li, k] = best
         if self.geometry == "ellipsoid" and K:
-            outside, d, witness, normal = polish_ellipsoid_sphere(
+            solved, d, witness, normal = polish_ellipsoid_sphere(
                 links.radii, links.rotations, links.centers, scene.obstacle_positions, scene.obstacle_radii)
-            self.distances[outside] = d[outside]
-            self.witness_link[outside] = witness[outside]
-            self.normals[outside] = normal[outside]
+            self.distances[solved] = d[solved]
+            self.witness_link[solved] = witness[solved]
+            self.normals[solved] = normal[solved]
         return self.distances
 
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
