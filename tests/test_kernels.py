@@ -11,6 +11,7 @@ from collidability.control.saturation import (
     saturate_nullspace_torque,
     saturate_nullspace_torque_reference,
 )
+from collidability.geometry.ellipsoid import Ellipsoid
 from collidability.measures import CollidabilityMeasure, SceneSample
 from collidability.measures._collidability_kernel import pair_with_gradient
 from collidability.measures.collidability import (
@@ -18,7 +19,6 @@ from collidability.measures.collidability import (
     PENETRATION,
     pair_values_and_gradients,
 )
-from collidability.geometry.ellipsoid import Ellipsoid
 from collidability.robot import Robot
 from collidability.state import DampingPolicy, RobotState
 
