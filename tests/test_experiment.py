@@ -134,6 +134,26 @@ def test_divergence_writes_what_was_computed(tmp_path):
     assert len(np.load(tmp_path / "trajectory.npz")["t"]) == metrics["steps"]
 
 
+def test_a_clearance_sample_that_coal_cannot_compute_is_counted_not_fatal(tmp_path, monkeypatch):
+    from collidability.errors import CollidabilityError
+    from collidability.measures.min_distance import MinDistanceMeasure
+
+    original, calls = MinDistanceMeasure.compute_distances, [0]
+
+    def failing_every_third_call(self, state, scene):
+        calls[0] += 1
+        if calls[0] % 3 == 0:
+            raise CollidabilityError("coal could not compute the signed distance (test)")
+        return original(self, state, scene)
+
+    data = paper_dict()
+    data["controller"]["measure"] = "none"  # so that only the clearance series calls it
+    monkeypatch.setattr(MinDistanceMeasure, "compute_distances", failing_every_third_call)
+    result = run_experiment(config_from_dict(data, "t.yaml"), tmp_path, duration=0.1, plots=False, playback=False)
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert result.error is None and metrics["clearance_samples_failed"] == calls[0] // 3 > 0
+    assert np.isfinite(metrics["min_clearance_m"]) and metrics["collided"] is False
+
 def test_cli_run_from_any_directory_uses_the_bundled_paper_experiment(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     res = runner.invoke(app, ["run", "--duration", "0.1", "--quiet", "--no-playback"])

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pinocchio as pin
 
+from ..errors import CollidabilityError
 from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
 from ..simulation import SimulationLog
@@ -19,7 +22,8 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
 
     ``collision``: the links' real collision geometry (meshes as convex hulls) against the
     obstacle spheres; ``ellipsoid``: the fitted ellipsoids. Every link with collision geometry
-    counts, the fixed base included. Returns ``{"index", "t", "collision", "ellipsoid"}``.
+    counts, the fixed base included. A sample where coal fails is NaN. Returns
+    ``{"index", "t", "collision", "ellipsoid"}``.
     """
     index = np.unique(np.linspace(0, log.steps - 1, min(log.steps, max_samples)).astype(int))
     links = robot.link_names
@@ -33,8 +37,11 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
         scene = SceneSample(float(log.t[k]), log.obstacle_centers[k], np.zeros_like(log.obstacle_centers[k]),
                             obstacle_radii, np.zeros(robot.task_dim))
         if len(obstacle_radii):
-            out_real[n] = real.compute_distances(state, scene).min()
-            out_ell[n] = approx.compute_distances(state, scene).min()
+            for measure, out in ((real, out_real), (approx, out_ell)):
+                try:
+                    out[n] = measure.compute_distances(state, scene).min()
+                except CollidabilityError:  # coal failed on this sample: NaN, counted in the metrics
+                    out[n] = np.nan
     return {"index": index, "t": log.t[index], "collision": out_real, "ellipsoid": out_ell}
 
 
@@ -47,13 +54,17 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
     pos_err = np.linalg.norm(log.error[:n, : min(3, log.error.shape[1])], axis=1) if n else np.zeros(0)
     duration = float(log.t[n - 1]) if n else 0.0
     wall = log.wall_time_s if wall_time_s is None else wall_time_s
-    min_real = float(np.min(clearance["collision"])) if len(clearance["collision"]) else float("inf")
-    min_ell = float(np.min(clearance["ellipsoid"])) if len(clearance["ellipsoid"]) else float("inf")
+    failed = int(np.sum(np.isnan(clearance["collision"])) + np.sum(np.isnan(clearance["ellipsoid"])))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN: no valid sample
+        min_real = float(np.nanmin(clearance["collision"])) if len(clearance["collision"]) else float("inf")
+        min_ell = float(np.nanmin(clearance["ellipsoid"])) if len(clearance["ellipsoid"]) else float("inf")
     violations = int(np.sum(np.any(np.abs(tau) > torque_limits[None, :] * (1 + 1e-9), axis=1)))
     return {
-        "collided": bool(min_real <= 0.0),
+        "collided": None if np.isnan(min_real) else bool(min_real <= 0.0),
         "min_clearance_m": min_real if np.isfinite(min_real) else None,
         "min_clearance_ellipsoid_m": min_ell if np.isfinite(min_ell) else None,
+        "clearance_samples_failed": failed,
         "max_abs_torque_nm": np.max(np.abs(tau), axis=0).tolist() if n else [],
         "torque_limit_nm": torque_limits.tolist(),
         "torque_bound_violations": violations,
