@@ -1,4 +1,8 @@
-# The paper's experiment (Choi & Kim, Section 4), as reproduced by `collidability run`.
+# The paper's arm and path with two fast spheres that cross the arm during the motion. Until
+# session 3 this was the bundled scene (configs/choi_kim_4link.yaml); it is kept because the
+# paper's peak-torque claim does NOT hold here: both measures avoid the spheres, but both
+# saturate at the 300 N m bound over t = 1.1-1.4 s (docs/reproduction.md, "head-on scene").
+# Everything but the obstacles is configs/choi_kim_4link.yaml.
 #
 # Given by the paper: 4 links of 1 m and 10 kg, inertia 5/6 kg m^2 (robots/choi_kim_4link.urdf);
 # two spherical obstacles in uniform motion; a straight-line path starting and ending at rest
@@ -6,8 +10,8 @@
 # alpha_2 = 0.1 (ascend H); tau_max = 300 N m per joint.
 #
 # Everything else the paper leaves out is chosen here, with the reason next to it.
-name: choi_kim_4link
-description: Choi & Kim Section 4 - 4-link arm, two moving spheres, bang-bang line.
+name: choi_kim_4link_head_on
+description: Choi & Kim Section 4 arm and path; two fast spheres cross links 3-4 during the motion.
 robot:
   name: choi_kim_4link          # joint 1 yaws about z, joints 2-4 pitch about y (see the URDF header)
   end_effector: end_effector
