@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from collidability.experiment.config import config_from_dict, load_config
-from collidability.experiment.sweep import generate_scenes, paired_difference, run_sweep
+from collidability.experiment.sweep import _shown_path, generate_scenes, paired_difference, run_sweep
 
 PLANAR = """
 name: planar_sweep
@@ -79,6 +79,16 @@ def test_a_failing_run_is_recorded_and_the_sweep_goes_on(base, tmp_path):
     assert all("diverged" in (r.get("error") or "") for r in rows)
     assert all(0 < r["steps"] for r in rows)
     assert "Failed runs" in (tmp_path / "report.md").read_text()
+
+
+def test_report_names_the_config_relative_to_the_working_directory(tmp_path, monkeypatch):
+    config = tmp_path / "docs" / "study.yaml"
+    monkeypatch.chdir(tmp_path)
+    assert _shown_path(config) == "docs/study.yaml"
+    monkeypatch.chdir(tmp_path / "..")
+    assert _shown_path(config) == str(tmp_path.relative_to(tmp_path.parent) / "docs" / "study.yaml")
+    outside = tmp_path.parent.parent / "elsewhere.yaml"
+    assert _shown_path(outside) == str(outside)
 
 
 def test_dask_local_cluster_matches_the_local_run(base, tmp_path):

@@ -275,6 +275,18 @@ def paired_difference(a: np.ndarray, b: np.ndarray, seed: int = 0, n_boot: int =
             "fraction_negative": float(np.mean(diff < 0))}
 
 
+def _shown_path(path: Path | str | None) -> str:
+    """``path`` relative to the working directory when it lies under it, so a report committed
+    from a repository does not name the machine it was written on."""
+    if path is None:
+        return "<config>"
+    path = Path(path)
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def _column(rows, measure, key):
     return np.array([r.get(key) if r.get(key) is not None else np.nan for r in rows
                      if r["measure"] == measure and not r.get("error")], dtype=float)
@@ -342,7 +354,7 @@ def write_report(out_dir: Path, rows: list[dict], measures: list[str], base: Exp
         plt.close(fig)
         plots.append(name)
     lines = [f"# Sweep: {base.name}", "", f"{n_scenes} scenes, seed {seed}, measures {', '.join(measures)}.",
-             f"Regenerate: `collidability sweep {base.source} --scenes {n_scenes} --seed {seed} "
+             f"Regenerate: `collidability sweep {_shown_path(base.source)} --scenes {n_scenes} --seed {seed} "
              f"--measures {','.join(measures)}`", "",
              "| measure | runs | failed | collision rate | clearance median [m] | clearance p5 [m] | "
              "peak ||tau||inf median | mean ||tau||inf median | int ||tau_N|| median | max track err median [m] | "
