@@ -31,6 +31,7 @@ controller:
   kv: 20.0
   kn: 10.0
   gdot_filter_time: 0.02
+  subtask_speed_limit: null   # the paper's law; with urdf (g within the URDF velocity limits) this scene collides (README, "Joint speeds")
 simulation:
   dt: 0.001
   duration: 4.0               # the obstacles have passed by then

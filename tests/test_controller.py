@@ -15,7 +15,7 @@ from collidability.control import (
     WaypointPath,
     saturate_nullspace_torque,
 )
-from collidability.errors import SimulationDiverged
+from collidability.errors import CollidabilityError, SimulationDiverged
 from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure, SceneSample
 from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
 from collidability.robot import Robot
@@ -108,6 +108,50 @@ def test_tracking_converges_and_nullspace_error_vanishes(name, q0, disp):
     edot_N = np.linalg.norm(log.edot_N, axis=1)
     assert edot_N[-1] < 0.05 * max(edot_N.max(), 1e-9) + 1e-6
     assert np.all(np.abs(log.tau) <= robot.torque_limits * (1 + 1e-12))
+
+
+def test_subtask_speed_limit_scales_g_and_keeps_its_direction(paper_arm, paper_ellipsoids):
+    """On seeded random states near an obstacle: |g_i| <= v_max,i, g parallel to the unlimited
+    g with a factor in (0, 1], the flag set exactly when it acts, and gdot formed from the
+    limited g."""
+    from collidability.control.trajectories import TaskSample
+
+    rng = np.random.default_rng(31)
+    limits = np.array([0.5, 1.0, 2.0, 4.0])
+
+    def controllers():
+        subtasks = [Subtask(CollidabilityMeasure(paper_arm, paper_ellipsoids), -0.292),
+                    Subtask(ManipulabilityMeasure(), 0.1)]
+        return (RedundancyController(paper_arm, subtasks),
+                RedundancyController(paper_arm, subtasks, subtask_speed_limits=limits))
+
+    acted = idle = 0
+    for _ in range(60):
+        q, v = random_q(paper_arm, rng), rng.normal(size=4)
+        state = RobotState(paper_arm).update(q, v)
+        link = state.link_placement(f"link{rng.integers(2, 5)}").translation
+        centre = link + rng.normal(size=3) * rng.choice([0.4, 3.0])
+        scene = SceneSample(0.0, centre[None], rng.normal(size=(1, 3)), np.array([0.1]), np.zeros(3))
+        desired = TaskSample(state.ee_position.copy(), np.zeros(3), np.zeros(3))
+        free, limited = controllers()
+        g0 = free.compute(state, 0.0, desired, scene).g
+        rec = limited.compute(state, 0.0, desired, scene)
+        ratio = np.max(np.abs(g0) / limits)
+        assert np.all(np.abs(rec.g) <= limits * (1 + 1e-12))
+        np.testing.assert_allclose(rec.g, g0 / max(1.0, ratio), rtol=1e-12, atol=1e-12)
+        assert rec.speed_limited == (ratio > 1.0)
+        acted += ratio > 1.0
+        idle += ratio <= 1.0
+        rec2 = limited.compute(state, 1e-3, desired, scene)  # same g target: gdot from the limited g
+        np.testing.assert_allclose(rec2.gdot, 0.0, atol=1e-9)
+    assert acted > 5 and idle > 5, (acted, idle)
+
+
+def test_bad_subtask_speed_limits_are_refused(paper_arm):
+    with pytest.raises(CollidabilityError, match="finite and > 0 rad/s for joints"):
+        RedundancyController(paper_arm, [], subtask_speed_limits=[1.0, 0.0, 1.0, 1.0])
+    with pytest.raises(CollidabilityError, match="one per joint .* got 2 values"):
+        RedundancyController(paper_arm, [], subtask_speed_limits=[1.0, 2.0])
 
 
 def test_gdot_matches_finite_differences_along_the_motion(paper_arm):

@@ -48,7 +48,7 @@ def test_every_config_runs_briefly(path, tmp_path):
     assert m["steps"] == 201 and m["torque_bound_violations"] == 0
     data = np.load(tmp_path / "trajectory.npz")
     for key in ("t", "q", "dq", "tau", "tau_R", "tau_N", "x_e", "x_d", "obstacle_centers", "C", "H", "saturated",
-                "infeasible", "damped", "penetration"):
+                "infeasible", "damped", "penetration", "speed_limited"):
         assert key in data.files, key
 
 
@@ -89,6 +89,61 @@ def test_singular_initial_pose_is_refused():
 
 def test_wrong_initial_q_size():
     assert "nq = 4" in _error_for(lambda d: d["robot"].update(initial_q=[0, 0.5]))
+
+
+def test_subtask_speed_limit_length_and_urdf_limits_are_checked(monkeypatch):
+    msg = _error_for(lambda d: d["controller"].update(subtask_speed_limit=[1.0, 2.0]))
+    assert "controller.subtask_speed_limit" in msg and "one per joint" in msg and "got 2 values" in msg
+    assert "controller.subtask_speed_limit" in _error_for(lambda d: d["controller"].update(subtask_speed_limit=-1))
+    from collidability.robot import Robot
+
+    real_load = Robot.load
+
+    def no_velocity_limits(*args, **kwargs):
+        robot = real_load(*args, **kwargs)
+        robot.model.velocityLimit[:] = 0.0
+        return robot
+
+    monkeypatch.setattr(Robot, "load", no_velocity_limits)
+    msg = _error_for(lambda d: d["controller"].update(subtask_speed_limit="urdf"))
+    assert "no positive velocity limit" in msg and "give a number" in msg
+
+
+def test_subtask_speed_limit_keeps_the_xarm7_scene_within_its_velocity_limits():
+    """The bundled xArm7 scene under min_distance: without the limit the self-motion asks for
+    more than the URDF velocity limits; with ``urdf`` every logged |g_i| stays within them, and
+    so do the joint speeds, with a margin for the task motion."""
+    cfg = load_config(next(p for p in CONFIGS if p.name == "xarm7_crossing.yaml"))
+    free = run_experiment(cfg, None, "min_distance", duration=2.0, plots=False, playback=False)
+    cfg.controller.subtask_speed_limit = "urdf"
+    limited = run_experiment(cfg, None, "min_distance", duration=2.0, plots=False, playback=False)
+    v_max = 3.14  # xArm7 URDF, every joint
+    assert np.max(np.abs(free.log.g)) > 2 * v_max and free.metrics["speed_limited_steps"] == 0
+    assert limited.metrics["speed_limited_steps"] > 0 and limited.error is None
+    assert np.all(np.abs(limited.log.g) <= v_max * (1 + 1e-12))
+    assert limited.metrics["max_joint_speed_over_limit"] < 1.5
+    assert free.metrics["max_joint_speed_over_limit"] > limited.metrics["max_joint_speed_over_limit"]
+
+
+def test_joint_speed_metric_is_the_largest_speed_over_its_urdf_limit():
+    result = run_experiment(load_config(default_config_path()), None, duration=1.5, plots=False, playback=False)
+    expected = np.max(np.abs(result.log.dq) / 10.0)  # robots/choi_kim_4link.urdf: velocity="10" on every joint
+    assert expected > 0.05
+    assert result.metrics["max_joint_speed_over_limit"] == pytest.approx(expected, rel=1e-12)
+    assert result.metrics["speed_limited_steps"] == 0  # off by default: the paper's law
+
+
+@pytest.mark.parametrize("name", ["panda_crossing", "kinova_crossing", "xarm7_crossing"])
+def test_bundled_scenes_avoid_only_above_the_velocity_limits(name):
+    """What the README's "Joint speeds" paragraph and the configs' comments state: these scenes
+    avoid their obstacles with some joint above its URDF velocity limit, and collide when g is
+    held within the limits."""
+    cfg = load_config(next(p for p in CONFIGS if p.name == f"{name}.yaml"))
+    free = run_experiment(cfg, None, "collidability", plots=False, playback=False)
+    cfg.controller.subtask_speed_limit = "urdf"
+    limited = run_experiment(cfg, None, "collidability", plots=False, playback=False)
+    assert not free.metrics["collided"] and free.metrics["max_joint_speed_over_limit"] > 1.5
+    assert limited.metrics["collided"] and limited.metrics["max_joint_speed_over_limit"] < 1.0
 
 
 def test_obstacle_starting_inside_a_link_is_refused():

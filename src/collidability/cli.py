@@ -30,7 +30,7 @@ def _out_dir(config, out: Path | None, suffix: str = "") -> Path:
 def _summary(metrics: dict) -> str:
     keys = ["collided", "min_clearance_m", "peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm",
             "nullspace_torque_integral", "max_tracking_error_m", "final_tracking_error_m", "torque_bound_violations",
-            "saturated_steps", "infeasible_steps", "real_time_factor"]
+            "saturated_steps", "infeasible_steps", "max_joint_speed_over_limit", "real_time_factor"]
     parts = []
     for k in keys:
         v = metrics.get(k)

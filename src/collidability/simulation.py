@@ -83,6 +83,7 @@ class SimulationLog:
     infeasible: np.ndarray
     damped: np.ndarray
     penetration: np.ndarray
+    speed_limited: np.ndarray
     measure_values: dict[str, np.ndarray] = field(default_factory=dict)
     joint_limit_events: list[dict] = field(default_factory=list)
     steps: int = 0
@@ -98,7 +99,7 @@ class SimulationLog:
             tau_N_applied=z((n, nv)), x_e=z((n, 3)), x_d=z((n, 3)), error=z((n, m)), edot_N=z((n, nv)),
             g=z((n, nv)), gdot=z((n, nv)), alpha_tau=z(n), scale=z(n), manipulability=z(n),
             obstacle_centers=z((n, k, 3)), saturated=z(n, bool), infeasible=z(n, bool), damped=z(n, bool),
-            penetration=z(n, bool),
+            penetration=z(n, bool), speed_limited=z(n, bool),
             measure_values={name: z(n) for name in measure_names}, dt=dt,
         )
 
@@ -124,6 +125,7 @@ class SimulationLog:
         self.infeasible[k] = rec.infeasible
         self.damped[k] = rec.damped
         self.penetration[k] = rec.penetration
+        self.speed_limited[k] = rec.speed_limited
         for name, value in rec.measure_values.items():
             self.measure_values[name][k] = value
         self.steps = k + 1

@@ -66,6 +66,7 @@ class StepRecord:
     infeasible: bool = False
     damped: bool = False
     penetration: bool = False
+    speed_limited: bool = False
 
 
 def task_error(robot: Robot, state: RobotState, desired: TaskSample) -> np.ndarray:
@@ -89,6 +90,20 @@ def nullspace_torque_reference(M, J, J_pinv, v, g, gdot, kn):
     return edot_N, M @ phi_N  # Eq. 45
 
 
+def speed_limits_per_joint(limits: npt.ArrayLike, robot: Robot) -> np.ndarray:
+    """``limits`` [rad/s] as (nv,): one number for every joint, or one per joint; each finite and > 0."""
+    values = np.asarray(limits, dtype=float)
+    if values.ndim == 0:
+        values = np.full(robot.nv, float(values))
+    if values.shape != (robot.nv,):
+        raise CollidabilityError(f"subtask speed limits: give one number or one per joint {robot.joint_names} "
+                                 f"(nv = {robot.nv}), got {values.size} values")
+    if not np.all(np.isfinite(values) & (values > 0)):
+        raise CollidabilityError(f"subtask speed limits must be finite and > 0 rad/s for joints "
+                                 f"{robot.joint_names}, got {values.tolist()}")
+    return values
+
+
 class RedundancyController:
     """``tau = tau_R + Sat(tau_N)`` (Eqs. 41, 43, 45-47), with the reading notes' corrections.
 
@@ -106,12 +121,21 @@ class RedundancyController:
       change of g would otherwise send through ``gdot`` (with ``rim_smoothing = 0`` the
       collidability gradient is unbounded at the rim of the collision cone, Eq. 18).
     - ``J^+`` is the state's pseudo-inverse, damped below the manipulability threshold.
+    - ``subtask_speed_limits`` (not in the paper; ``None`` keeps the paper's law): ``g`` is the
+      self-motion's reference joint velocity [rad/s], and near an obstacle ``alpha grad C`` can
+      ask for hundreds of rad/s. With limits ``v_max`` (nv,), ``g`` is scaled by
+      ``1 / max(1, max_i |g_i| / v_max,i)`` before ``gdot`` is formed: its direction, so the
+      descent direction of the subtask, is kept, and ``|g_i| <= v_max,i``. Steps where it acts
+      are flagged ``speed_limited``.
     """
 
     def __init__(self, robot: Robot, subtasks: Sequence[Subtask] = (), gains: ControllerGains | None = None,
-                 torque_limits: npt.ArrayLike | None = None, gdot_filter_time: float = 0.0) -> None:
+                 torque_limits: npt.ArrayLike | None = None, gdot_filter_time: float = 0.0,
+                 subtask_speed_limits: npt.ArrayLike | None = None) -> None:
         if not (np.isfinite(gdot_filter_time) and gdot_filter_time >= 0):
             raise CollidabilityError(f"gdot_filter_time must be >= 0 s, got {gdot_filter_time}")
+        self.subtask_speed_limits = None if subtask_speed_limits is None else \
+            speed_limits_per_joint(subtask_speed_limits, robot)
         self.gdot_filter_time = float(gdot_filter_time)
         self.robot = robot
         self.subtasks = list(subtasks)
@@ -147,6 +171,12 @@ class RedundancyController:
         xddot_ref = desired.task_acceleration(rows) + self.kv * edot + self.kp * e - state.task_drift
 
         g, values = self.subtask_gradient(state, scene)
+        speed_limited = False
+        if self.subtask_speed_limits is not None:
+            ratio = float(np.max(np.abs(g) / self.subtask_speed_limits))
+            if ratio > 1.0:
+                g /= ratio
+                speed_limited = True
         if self._g_prev is None or time <= self._t_prev:
             gdot = np.zeros_like(g)
             self._g_prev = g.copy()
@@ -169,5 +199,5 @@ class RedundancyController:
             alpha_tau=alpha, scale=scale, error=e, error_rate=edot, edot_N=edot_N, g=g, gdot=gdot,
             measure_values=values, manipulability=state.manipulability, saturated=scale < 1.0,
             infeasible=infeasible, damped=state.damped,
-            penetration=any(sub.measure.penetration for sub in self.subtasks),
+            penetration=any(sub.measure.penetration for sub in self.subtasks), speed_limited=speed_limited,
         )

@@ -19,6 +19,7 @@ TABLE_KEYS = [
     ("torque_bound_violations", "torque bound violations"),
     ("saturated_steps", "saturated steps"),
     ("infeasible_steps", "infeasible steps"),
+    ("max_joint_speed_over_limit", "max joint speed / URDF velocity limit"),
 ]
 
 

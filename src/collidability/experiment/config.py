@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, field_validator, model_validator
 
 from ..errors import ConfigError
 from ..robot_registry import bundled_data_dir
@@ -152,6 +152,8 @@ class ControllerConfig(_Strict):
     rim_smoothing: float = Field(1.0, ge=0, le=1)
     min_distance_geometry: Literal["ellipsoid", "collision"] = "ellipsoid"
     gdot_filter_time: float = Field(0.0, ge=0)
+    # Not in the paper: |g_i| <= limit_i by scaling g; None keeps the paper's law.
+    subtask_speed_limit: Literal["urdf"] | PositiveFloat | list[PositiveFloat] | None = None
     damping: DampingConfig = DampingConfig()
 
 

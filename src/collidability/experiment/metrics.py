@@ -60,6 +60,11 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
         min_real = float(np.nanmin(clearance["collision"])) if len(clearance["collision"]) else float("inf")
         min_ell = float(np.nanmin(clearance["ellipsoid"])) if len(clearance["ellipsoid"]) else float("inf")
     violations = int(np.sum(np.any(np.abs(tau) > torque_limits[None, :] * (1 + 1e-9), axis=1)))
+    velocity_limits = np.asarray(robot.model.velocityLimit, dtype=float)
+    has_limit = np.isfinite(velocity_limits) & (velocity_limits > 0)
+    speed_ratio = None  # max |dq_i| / v_max,i over the joints whose URDF gives a velocity limit
+    if n and np.any(has_limit):
+        speed_ratio = float(np.max(np.abs(log.dq[:n, has_limit]) / velocity_limits[has_limit]))
     return {
         "collided": None if np.isnan(min_real) else bool(min_real <= 0.0),
         "min_clearance_m": min_real if np.isfinite(min_real) else None,
@@ -78,6 +83,8 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
         "infeasible_steps": int(log.infeasible[:n].sum()),
         "damped_steps": int(log.damped[:n].sum()),
         "penetration_steps": int(log.penetration[:n].sum()),
+        "speed_limited_steps": int(log.speed_limited[:n].sum()),
+        "max_joint_speed_over_limit": speed_ratio,
         "steps": int(n),
         "joint_limit_events": len(log.joint_limit_events),
         "dt": float(log.dt),

@@ -25,7 +25,7 @@ def load_result(result_dir: Path, config_from_dict):
     data = np.load(npz_path)
     fields = {k: data[k] for k in SimulationLog.__dataclass_fields__ if k in data.files}
     n = len(data["t"])
-    for name in ("penetration", "saturated", "infeasible", "damped"):  # files from older versions
+    for name in ("penetration", "saturated", "infeasible", "damped", "speed_limited"):  # files from older versions
         fields.setdefault(name, np.zeros(n, bool))
     log = SimulationLog(**fields, steps=len(data["t"]), dt=float(cfg.simulation.dt))
     return experiment, log

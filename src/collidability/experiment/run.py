@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from ..control.redundancy import ControllerGains, RedundancyController, Subtask
+from ..control.redundancy import ControllerGains, RedundancyController, Subtask, speed_limits_per_joint
 from ..control.trajectories import (
     BangBangLine,
     MinimumJerkLine,
@@ -20,7 +20,7 @@ from ..control.trajectories import (
     Trajectory,
     WaypointPath,
 )
-from ..errors import ConfigError, ObstacleInsideLink, SimulationDiverged
+from ..errors import CollidabilityError, ConfigError, ObstacleInsideLink, SimulationDiverged
 from ..geometry.ellipsoid import Ellipsoid
 from ..geometry.fitting import fit_link_ellipsoids, load_ellipsoids
 from ..measures.base import SceneSample
@@ -163,6 +163,24 @@ def check_start(robot: Robot, ellipsoids, obstacles: ObstacleSet, state: RobotSt
             f"signed distance {d[li, k]:.4f} m at t = 0; move its start or shrink its radius")
 
 
+def subtask_speed_limits(setting: str | float | list[float] | None, robot: Robot) -> np.ndarray | None:
+    """``controller.subtask_speed_limit`` as (nv,) limits [rad/s]: ``urdf`` reads the model's
+    velocity limits; a number applies to every joint; a list gives one per joint."""
+    if setting is None:
+        return None
+    if setting == "urdf":
+        limits = np.asarray(robot.model.velocityLimit, dtype=float)
+        bad = [name for name, v in zip(robot.joint_names, limits) if not (np.isfinite(v) and v > 0)]
+        if bad:
+            raise ConfigError(f"controller.subtask_speed_limit: urdf, but the URDF gives no positive velocity limit "
+                              f"for joints {bad}; give a number [rad/s] or one per joint {robot.joint_names}")
+        return limits.copy()
+    try:
+        return speed_limits_per_joint(setting, robot)
+    except CollidabilityError as exc:
+        raise ConfigError(f"controller.subtask_speed_limit: {exc}; or urdf, or null") from None
+
+
 def build_experiment(config: ExperimentConfig, measure: str | None = None,
                      duration: float | None = None) -> Experiment:
     """Robot, ellipsoids, measures, controller, trajectory, obstacles and simulator from a config."""
@@ -200,7 +218,8 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
         subtasks.append(Subtask(ManipulabilityMeasure(), cc.alpha_manipulability))
     try:
         controller = RedundancyController(robot, subtasks, ControllerGains(cc.kp, cc.kv, cc.kn),
-                                          gdot_filter_time=cc.gdot_filter_time)
+                                          gdot_filter_time=cc.gdot_filter_time,
+                                          subtask_speed_limits=subtask_speed_limits(cc.subtask_speed_limit, robot))
     except ValueError as exc:
         raise ConfigError(f"controller gains: {exc}") from None
     trajectory = build_trajectory(config, state.ee_position.copy(), state.ee_rotation.copy())

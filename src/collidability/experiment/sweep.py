@@ -29,7 +29,8 @@ TABLE_COLUMNS = [
     "scene", "measure", "robot", "collided", "min_clearance_m", "min_clearance_ellipsoid_m",
     "peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral", "max_tracking_error_m",
     "rms_tracking_error_m", "final_tracking_error_m", "torque_bound_violations", "saturated_steps",
-    "infeasible_steps", "damped_steps", "penetration_steps", "steps", "error",
+    "infeasible_steps", "damped_steps", "penetration_steps", "speed_limited_steps", "max_joint_speed_over_limit",
+    "steps", "error",
 ]
 
 
