@@ -229,9 +229,28 @@ def test_cli_compare_writes_tables(tmp_path):
     res = runner.invoke(app, ["compare", "--duration", "0.1", "--out", str(tmp_path), "-q", "--no-playback"])
     assert res.exit_code == 0, res.output
     table = json.loads((tmp_path / "comparison.json").read_text())
-    assert set(table) == {"collidability", "min_distance", "none"}
-    assert "| peak ||tau||inf [N m] |" in (tmp_path / "comparison.md").read_text()
+    assert set(table) == {"collidability", "min_distance", "none", "collidability+safety"}
+    assert [table[m]["safety"] for m in ("collidability", "min_distance", "none", "collidability+safety")] == \
+        [False, False, False, True]
+    md = (tmp_path / "comparison.md").read_text()
+    assert "| peak ||tau||inf [N m] |" in md and "| safety filter: mean ||tau - tau_nom|| [N m] |" in md
     assert (tmp_path / "torque_norm_comparison.png").is_file()
+    res = runner.invoke(app, ["compare", "--duration", "0.05", "--out", str(tmp_path / "plain"), "-q",
+                              "--no-playback", "--no-safety"])
+    assert res.exit_code == 0, res.output
+    assert set(json.loads((tmp_path / "plain" / "comparison.json").read_text())) == \
+        {"collidability", "min_distance", "none"}
+    res = runner.invoke(app, ["compare", "--measures", "collidability+safe", "--out", str(tmp_path / "bad"), "-q"])
+    assert res.exit_code == 2 and "+safety" in res.output and "collidability+safe" in res.output
+
+
+def test_cli_run_safety_flag_overrides_the_config(tmp_path):
+    res = runner.invoke(app, ["run", "--duration", "0.05", "--out", str(tmp_path), "-q", "--no-playback",
+                              "--no-plots", "--safety"])
+    assert res.exit_code == 0, res.output
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["safety"] is True and "safety_active_steps" in metrics
+    assert yaml.safe_load((tmp_path / "config.yaml").read_text())["controller"]["safety"]["enabled"] is True
 
 
 def test_cli_robots_and_fit_ellipsoids(tmp_path):

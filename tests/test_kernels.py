@@ -125,7 +125,7 @@ def test_saturation_kernel_equals_reference():
 
 
 def test_ellipsoid_sphere_polish_kernel_equals_reference():
-    from collidability.measures.min_distance import (
+    from collidability.geometry.distance import (
         polish_ellipsoid_sphere,
         polish_ellipsoid_sphere_reference,
     )

@@ -270,7 +270,7 @@ def test_signed_distance_recovers_when_tight_epa_fails():
 
 
 def _spheroid_polish(local_points, radii=(0.5, 0.1, 0.1), sphere_radius=0.05):
-    from collidability.measures.min_distance import polish_ellipsoid_sphere
+    from collidability.geometry.distance import polish_ellipsoid_sphere
 
     rotation = pin.exp3(np.array([0.4, -0.2, 0.9]))
     centre = np.array([0.3, -0.1, 0.7])

@@ -15,6 +15,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
 MeasureOpt = typer.Option(None, "--measure", help="collidability, min_distance or none (overrides the config)")
 DurationOpt = typer.Option(None, "--duration", help="simulated time [s] (overrides the config)")
 QuietOpt = typer.Option(False, "--quiet", "-q", help="no progress bars")
+SafetyOpt = typer.Option(None, "--safety/--no-safety",
+                         help="switch the safety filter (controller.safety) on or off (default: as the config says)")
 
 
 def _fail(exc: Exception) -> None:
@@ -42,6 +44,7 @@ def _summary(metrics: dict) -> str:
 def run(config: Path | None = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
         out: Path | None = typer.Option(None, "--out", help="output folder (default: results/<name>)"),
         measure: str | None = MeasureOpt, duration: float | None = DurationOpt, quiet: bool = QuietOpt,
+        safety: bool | None = SafetyOpt,
         no_playback: bool = typer.Option(False, "--no-playback", help="skip playback.html"),
         no_plots: bool = typer.Option(False, "--no-plots", help="skip the PNG plots")) -> None:
     """Run one experiment and write trajectory.npz, metrics.json, plots and playback.html."""
@@ -54,7 +57,8 @@ def run(config: Path | None = typer.Argument(None, help="experiment YAML (defaul
         if not quiet:
             typer.echo(f"running {cfg.name} ({cfg.source}) -> {out_dir}")
         result = run_experiment(cfg, out_dir, measure, duration, progress=not quiet,
-                                plots=False if no_plots else None, playback=False if no_playback else None)
+                                plots=False if no_plots else None, playback=False if no_playback else None,
+                                safety=safety)
     except CollidabilityError as exc:
         _fail(exc)
         return
@@ -68,19 +72,27 @@ def run(config: Path | None = typer.Argument(None, help="experiment YAML (defaul
 @app.command()
 def compare(config: Path | None = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
             out: Path | None = typer.Option(None, "--out", help="output folder (default: results/<name>_compare)"),
-            measures: str = typer.Option("collidability,min_distance,none", "--measures"),
+            measures: str | None = typer.Option(
+                None, "--measures", help="comma-separated; a name with +safety runs with the safety filter on "
+                "(default: collidability,min_distance,none and the config's measure +safety)"),
             duration: float | None = DurationOpt, quiet: bool = QuietOpt,
+            safety: bool | None = typer.Option(None, "--safety/--no-safety",
+                                               help="--safety: the filter on in every column; --no-safety: "
+                                               "leave out the +safety columns"),
             no_playback: bool = typer.Option(False, "--no-playback")) -> None:
-    """Run the same scene under several measures; write comparison.json and comparison.md and Fig. 5."""
-    from .experiment.compare import compare_measures
+    """Run the same scene under several measures; write comparison.json and comparison.md and Fig. 5.
+
+    Plain columns run the paper's law alone; the +safety column adds the safety filter.
+    """
+    from .experiment.compare import compare_measures, default_variants
     from .experiment.config import load_config
 
     try:
         cfg = load_config(config)
         out_dir = _out_dir(cfg, out, "_compare")
-        names = [m.strip() for m in measures.split(",") if m.strip()]
+        names = [m.strip() for m in measures.split(",") if m.strip()] if measures else default_variants(cfg)
         table = compare_measures(cfg, out_dir, names, duration, progress=not quiet,
-                                 playback=False if no_playback else None)
+                                 playback=False if no_playback else None, safety=safety)
     except CollidabilityError as exc:
         _fail(exc)
         return
@@ -98,6 +110,9 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
           workers: int | None = typer.Option(None, "--workers", help="local processes (default: all cores)"),
           executor: str = typer.Option("local", "--executor", help="local or dask"),
           dask_scheduler: str | None = typer.Option(None, "--dask-scheduler", help="Dask scheduler address"),
+          safety: bool | None = typer.Option(None, "--safety/--no-safety",
+                                             help="--safety: every measure also with the safety filter "
+                                             "(measure+safety); --no-safety: none with it"),
           quiet: bool = QuietOpt) -> None:
     """Run many randomised scenes under each measure; write results.csv and report.md."""
     from .experiment.config import load_config
@@ -108,6 +123,10 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
         cfg = load_config(config)
         out_dir = _out_dir(cfg, out, "_sweep")
         names = [m.strip() for m in measures.split(",") if m.strip()]
+        if safety is True:
+            names += [n + "+safety" for n in names if not n.endswith("+safety")]
+        elif safety is False:
+            names = [n for n in names if not n.endswith("+safety")]
         pool = None
         if executor == "dask" or dask_scheduler:
             client, pool = dask_executor(dask_scheduler)

@@ -13,13 +13,17 @@ from .errors import CollidabilityError
 
 
 class Motion(ABC):
-    """Position and velocity of an obstacle centre in the world frame at time t [s]."""
+    """Position, velocity and acceleration of an obstacle centre in the world frame at time t [s]."""
 
     @abstractmethod
     def position(self, t: float) -> np.ndarray: ...
 
     @abstractmethod
     def velocity(self, t: float) -> np.ndarray: ...
+
+    def acceleration(self, t: float) -> np.ndarray:
+        """[m/s^2]; zero for the motions here (the waypoints' velocity jumps are impulses, left out)."""
+        return np.zeros(3)
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,8 @@ class SphereObstacle:
 
 
 class ObstacleSet:
-    """K sphere obstacles; :meth:`sample` fills preallocated (K, 3) position and velocity arrays."""
+    """K sphere obstacles; :meth:`sample` fills preallocated (K, 3) position and velocity arrays,
+    :meth:`accelerations` the (K, 3) accelerations that the safety filter's barriers read."""
 
     def __init__(self, obstacles: Sequence[SphereObstacle]) -> None:
         self.obstacles = list(obstacles)
@@ -104,6 +109,7 @@ class ObstacleSet:
         self.names = [o.name for o in self.obstacles]
         self.positions = np.zeros((len(self.obstacles), 3))
         self.velocities = np.zeros((len(self.obstacles), 3))
+        self._accelerations = np.zeros((len(self.obstacles), 3))
         motions = [o.motion for o in self.obstacles]
         self._uniform = None
         if motions and all(type(m) is UniformMotion for m in motions):
@@ -126,3 +132,10 @@ class ObstacleSet:
             self.positions[i] = obstacle.motion.position(t)
             self.velocities[i] = obstacle.motion.velocity(t)
         return self.positions, self.velocities
+
+    def accelerations(self, t: float) -> np.ndarray:
+        """(K, 3) centre accelerations in the world frame at time t [m/s^2] (a preallocated buffer)."""
+        if self._uniform is None:
+            for i, obstacle in enumerate(self.obstacles):
+                self._accelerations[i] = obstacle.motion.acceleration(t)
+        return self._accelerations

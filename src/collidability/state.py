@@ -54,7 +54,8 @@ class RobotState:
     - ``ee_position`` (3,), ``ee_rotation`` (3, 3): end-effector pose.
     - ``J_pinv`` (nv, m), ``manipulability`` ``H``, ``damped``: the (damped) pseudo-inverse.
 
-    ``joint_jacobians`` is Pinocchio's WORLD-frame ``data.J``; :meth:`jacobian_hessian` and
+    ``joint_jacobians`` is Pinocchio's WORLD-frame ``data.J`` and ``joint_jacobians_dot`` its time
+    derivative ``data.dJ`` (so a joint's spatial acceleration is ``J qddot + dJ v``); :meth:`jacobian_hessian` and
     :meth:`task_jacobian_derivative` give second-order kinematics on demand, cached per update.
     Arrays are owned by the state and overwritten by the next ``update``: copy what you keep.
     """
@@ -79,6 +80,7 @@ class RobotState:
         self.damping_lambda2 = 0.0
         self.damped = False
         self.joint_jacobians = np.zeros((6, nv))
+        self.joint_jacobians_dot = np.zeros((6, nv))
         self._ee_mask = robot.joint_support[robot.end_effector_joint]
         self._task_rows = robot.task_rows
         self._task_rows_array = np.arange(6)[robot.task_rows].astype(np.int64)
@@ -107,6 +109,7 @@ class RobotState:
         self.J[:] = pin.getFrameJacobian(model, data, fid, _LWA)[rows]
         self.task_drift[:] = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)[rows] @ v
         self.joint_jacobians[:] = data.J
+        self.joint_jacobians_dot[:] = data.dJ
         self._update_pseudo_inverse()
         self._hessian = None
         self._task_hessian = None

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from .config import ExperimentConfig
-from .run import run_experiment
+from .run import SAFETY_SUFFIX, parse_variant, run_experiment  # noqa: F401
 
 TABLE_KEYS = [
     ("collided", "collided"),
@@ -20,7 +20,20 @@ TABLE_KEYS = [
     ("saturated_steps", "saturated steps"),
     ("infeasible_steps", "infeasible steps"),
     ("max_joint_speed_over_limit", "max joint speed / URDF velocity limit"),
+    ("joint_limit_events", "joint position limit crossings"),
+    ("min_self_clearance_m", "min self-clearance (ellipsoids) [m]"),
+    ("safety_active_steps", "safety filter: steps it changed the torque"),
+    ("safety_infeasible_steps", "safety filter: steps a row gave way"),
+    ("max_safety_slack", "safety filter: max slack"),
+    ("mean_safety_intervention_nm", "safety filter: mean ||tau - tau_nom|| [N m]"),
+    ("qp_solve_time_us_median", "safety filter: median QP time [us]"),
 ]
+
+
+def default_variants(config: ExperimentConfig) -> list[str]:
+    """The paper's three columns and the config's measure with the safety filter on."""
+    measure = config.controller.measure if config.controller.measure != "none" else "collidability"
+    return ["collidability", "min_distance", "none", measure + SAFETY_SUFFIX]
 
 
 def _fmt(v) -> str:
@@ -32,19 +45,31 @@ def _fmt(v) -> str:
 
 
 def compare_measures(config: ExperimentConfig, out_dir: Path, measures: list[str], duration: float | None = None,
-                     progress: bool = False, playback: bool | None = None) -> dict[str, dict]:
-    """Run ``config`` under each measure into ``out_dir/<measure>``; write the tables and Fig. 5."""
+                     progress: bool = False, playback: bool | None = None,
+                     safety: bool | None = None) -> dict[str, dict]:
+    """Run ``config`` under each measure into ``out_dir/<measure>``; write the tables and Fig. 5.
+
+    A name with ``+safety`` (``collidability+safety``) runs with the safety filter on; a plain
+    name runs the paper's law alone, whatever the config's ``controller.safety.enabled`` says, so
+    the columns compare like with like. ``safety=True`` turns the filter on for every column,
+    ``safety=False`` leaves out the ``+safety`` columns.
+    """
     from ..viz.plots import plot_clearance, plot_torque_norms
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    variants = [(name, *parse_variant(name)) for name in measures]
+    if safety is False:
+        variants = [v for v in variants if not v[2]]
+    measures = [name for name, _, _ in variants]
     table: dict[str, dict] = {}
     logs, clearances = {}, {}
-    for measure in measures:
-        result = run_experiment(config, out_dir / measure, measure, duration, progress=progress, playback=playback)
-        table[measure] = result.metrics
-        logs[measure] = result.log
-        clearances[measure] = result.clearance
+    for name, measure, with_safety in variants:
+        result = run_experiment(config, out_dir / name, measure, duration, progress=progress, playback=playback,
+                                safety=bool(with_safety or safety))
+        table[name] = result.metrics
+        logs[name] = result.log
+        clearances[name] = result.clearance
     (out_dir / "comparison.json").write_text(json.dumps(table, indent=2))
     lines = [f"# {config.name}: comparison", "", "| metric | " + " | ".join(measures) + " |",
              "|---|" + "---|" * len(measures)]

@@ -137,6 +137,27 @@ class DampingConfig(_Strict):
     max_damping: float = Field(0.05, ge=0)
 
 
+class SafetyConfig(_Strict):
+    """The safety filter around the paper's law (ours, not the paper's; ``SafetySettings``)."""
+
+    enabled: bool = False
+    priority: Literal["task", "safety"] = "safety"
+    clearance_margin: float = Field(0.02, ge=0)
+    self_collision: bool = True
+    self_clearance_margin: float = Field(0.01, ge=0)
+    joint_limits: bool = True
+    joint_limit_margin: float = Field(0.01, ge=0)
+    speed_limit_scale: float = Field(0.995, gt=0, le=1)
+    activation_distance: PositiveFloat = 0.3
+    horizon: PositiveFloat = 0.5
+    self_activation_distance: PositiveFloat = 0.1
+    barrier_gain: PositiveFloat = 10.0
+    joint_limit_gain: PositiveFloat = 10.0
+    slack_weight: PositiveFloat = 1e4
+    max_pair_rows: int = Field(24, ge=1)
+    solver: Literal["quadprog", "proxsuite"] = "quadprog"
+
+
 class ControllerConfig(_Strict):
     """The subtask ``g = alpha_avoid grad(measure) + alpha_manipulability grad H`` and the gains."""
 
@@ -155,6 +176,7 @@ class ControllerConfig(_Strict):
     # Not in the paper: |g_i| <= limit_i by scaling g; None keeps the paper's law.
     subtask_speed_limit: Literal["urdf"] | PositiveFloat | list[PositiveFloat] | None = None
     damping: DampingConfig = DampingConfig()
+    safety: SafetyConfig = SafetyConfig()
 
 
 class SimulationConfig(_Strict):

@@ -7,6 +7,7 @@ import warnings
 import numpy as np
 import pinocchio as pin
 
+from ..control.self_collision import SelfCollisionPairs
 from ..errors import CollidabilityError
 from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
@@ -14,6 +15,35 @@ from ..simulation import SimulationLog
 from ..state import RobotState
 
 MAX_CLEARANCE_SAMPLES = 4000
+
+
+def min_self_clearance(pairs: SelfCollisionPairs, robot, q_samples: np.ndarray) -> float | None:
+    """The smallest link-link ellipsoid distance [m] over the configurations ``q_samples`` (S, nq)
+    and every pair that ``pairs`` checks; ``None`` with no pair.
+
+    Exact, with few coal calls: the bounding spheres give a lower bound for every (sample, pair),
+    and pairs are solved in increasing order of that bound until it exceeds the best distance.
+    """
+    if not len(pairs) or not len(q_samples):
+        return None
+    data = robot.model.createData()
+    centers = np.zeros((len(q_samples), len(pairs.links), 3))
+    for n, q in enumerate(q_samples):
+        pin.forwardKinematics(robot.model, data, q)
+        pairs.links.update_from_placements(data.oMi)
+        centers[n] = pairs.links.centers
+    radius = pairs.bounding_radii
+    bound = np.linalg.norm(centers[:, pairs.first] - centers[:, pairs.second], axis=-1) \
+        - radius[pairs.first] - radius[pairs.second]  # (S, P)
+    best = np.inf
+    for flat in np.argsort(bound, axis=None):
+        n, p = np.unravel_index(flat, bound.shape)
+        if bound[n, p] >= best:
+            break
+        pin.forwardKinematics(robot.model, data, q_samples[n])
+        pairs.links.update_from_placements(data.oMi)
+        best = min(best, pairs.pair_distance(int(pairs.first[p]), int(pairs.second[p]))[0])
+    return float(best)
 
 
 def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: SimulationLog,
@@ -45,9 +75,30 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
     return {"index": index, "t": log.t[index], "collision": out_real, "ellipsoid": out_ell}
 
 
+def safety_metrics(log: SimulationLog) -> dict:
+    """The safety filter's metrics (all zero, and ``None`` for the solve time, without a filter)."""
+    n = log.steps
+    intervened = log.safety_intervened[:n]
+    times = log.safety_solve_time_us[:n][intervened]
+    return {
+        "safety_active_steps": int(intervened.sum()),
+        "safety_infeasible_steps": int(log.safety_infeasible[:n].sum()),
+        "safety_solver_failures": int(log.safety_solver_failed[:n].sum()),
+        "max_safety_slack": float(log.safety_max_slack[:n].max()) if n else 0.0,
+        "max_task_slack": float(log.safety_task_slack[:n].max()) if n else 0.0,
+        "mean_safety_intervention_nm": float(np.mean(np.linalg.norm(log.tau[:n] - log.tau_nominal[:n], axis=1)))
+        if n else 0.0,
+        "qp_solve_time_us_median": float(np.median(times)) if len(times) else None,
+    }
+
+
 def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, clearance: dict[str, np.ndarray],
-                    wall_time_s: float | None = None) -> dict:
-    """The metrics.json fields (see the README's Outputs section)."""
+                    wall_time_s: float | None = None, self_pairs: SelfCollisionPairs | None = None) -> dict:
+    """The metrics.json fields (see the README's Outputs section).
+
+    ``self_pairs`` gives ``min_self_clearance_m`` (link-link ellipsoid distances at the clearance
+    samples); without it the field is ``None``.
+    """
     n = log.steps
     tau = log.tau[:n]
     inf_norm = np.max(np.abs(tau), axis=1) if n else np.zeros(0)
@@ -65,6 +116,9 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
     speed_ratio = None  # max |dq_i| / v_max,i over the joints whose URDF gives a velocity limit
     if n and np.any(has_limit):
         speed_ratio = float(np.max(np.abs(log.dq[:n, has_limit]) / velocity_limits[has_limit]))
+    self_clearance = None
+    if self_pairs is not None and n:
+        self_clearance = min_self_clearance(self_pairs, robot, log.q[clearance["index"]])
     return {
         "collided": None if np.isnan(min_real) else bool(min_real <= 0.0),
         "min_clearance_m": min_real if np.isfinite(min_real) else None,
@@ -91,4 +145,6 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
         "simulated_time_s": duration,
         "wall_time_s": float(wall),
         "real_time_factor": float(duration / wall) if wall > 0 else None,
+        "min_self_clearance_m": self_clearance,
+        **safety_metrics(log),
     }

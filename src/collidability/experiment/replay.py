@@ -23,9 +23,12 @@ def load_result(result_dir: Path, config_from_dict):
     cfg = config_from_dict(yaml.safe_load(cfg_path.read_text()), str(cfg_path))
     experiment = build_experiment(cfg)
     data = np.load(npz_path)
-    fields = {k: data[k] for k in SimulationLog.__dataclass_fields__ if k in data.files}
     n = len(data["t"])
-    for name in ("penetration", "saturated", "infeasible", "damped", "speed_limited"):  # files from older versions
-        fields.setdefault(name, np.zeros(n, bool))
-    log = SimulationLog(**fields, steps=len(data["t"]), dt=float(cfg.simulation.dt))
+    empty = SimulationLog.allocate(n, experiment.robot.nq, experiment.robot.nv, experiment.robot.task_dim,
+                                   len(experiment.obstacles), [], float(cfg.simulation.dt))
+    fields = {k: data[k] for k in SimulationLog.__dataclass_fields__ if k in data.files}
+    for name, value in empty.__dict__.items():  # files from older versions lack some arrays
+        if isinstance(value, np.ndarray):
+            fields.setdefault(name, data["tau"] if name == "tau_nominal" else value)
+    log = SimulationLog(**fields, steps=n, dt=float(cfg.simulation.dt))
     return experiment, log

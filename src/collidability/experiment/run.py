@@ -13,6 +13,8 @@ import pinocchio as pin
 import yaml
 
 from ..control.redundancy import ControllerGains, RedundancyController, Subtask, speed_limits_per_joint
+from ..control.safety import SafetyFilter, SafetySettings
+from ..control.self_collision import SelfCollisionPairs
 from ..control.trajectories import (
     BangBangLine,
     MinimumJerkLine,
@@ -35,6 +37,17 @@ from .config import ExperimentConfig
 from .metrics import clearance_series, compute_metrics
 
 MEASURES = ("collidability", "min_distance", "none")
+SAFETY_SUFFIX = "+safety"
+
+
+def parse_variant(name: str) -> tuple[str, bool]:
+    """``"collidability+safety"`` -> ``("collidability", True)``; a plain measure -> ``(name, False)``.
+    Raises :class:`ConfigError` on an unknown one."""
+    measure, safety = (name[: -len(SAFETY_SUFFIX)], True) if name.endswith(SAFETY_SUFFIX) else (name, False)
+    if measure not in MEASURES:
+        raise ConfigError(f"unknown measure {name!r}; valid choices: {list(MEASURES)}, each optionally with "
+                          f"{SAFETY_SUFFIX!r} (the safety filter on)")
+    return measure, safety
 
 
 @dataclass
@@ -52,6 +65,7 @@ class Experiment:
     v0: np.ndarray
     measure: str
     duration: float
+    safety: SafetyFilter | None = None
 
 
 @dataclass
@@ -181,9 +195,21 @@ def subtask_speed_limits(setting: str | float | list[float] | None, robot: Robot
         raise ConfigError(f"controller.subtask_speed_limit: {exc}; or urdf, or null") from None
 
 
+def build_safety_filter(config: ExperimentConfig, robot: Robot, ellipsoids: dict[str, Ellipsoid], q0: np.ndarray,
+                        torque_limits: np.ndarray) -> SafetyFilter:
+    """The safety filter of ``controller.safety`` (its ``enabled`` flag aside)."""
+    sc = config.controller.safety
+    settings = SafetySettings(**sc.model_dump(exclude={"enabled"}))
+    return SafetyFilter(robot, ellipsoids, settings, config.simulation.dt, reference_qs=(q0,),
+                        torque_limits=torque_limits)
+
+
 def build_experiment(config: ExperimentConfig, measure: str | None = None,
-                     duration: float | None = None) -> Experiment:
-    """Robot, ellipsoids, measures, controller, trajectory, obstacles and simulator from a config."""
+                     duration: float | None = None, safety: bool | None = None) -> Experiment:
+    """Robot, ellipsoids, measures, controller, trajectory, obstacles and simulator from a config.
+
+    ``safety`` overrides ``controller.safety.enabled`` (``None`` keeps the config's).
+    """
     measure = measure or config.controller.measure
     if measure not in MEASURES:
         raise ConfigError(f"unknown measure {measure!r}; valid choices: {list(MEASURES)}")
@@ -224,9 +250,12 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
         raise ConfigError(f"controller gains: {exc}") from None
     trajectory = build_trajectory(config, state.ee_position.copy(), state.ee_rotation.copy())
     sc = config.simulation
-    simulator = Simulator(robot, controller, trajectory, obstacles, sc.dt, sc.integrator, state=state)
+    enabled = cc.safety.enabled if safety is None else safety
+    safety_filter = build_safety_filter(config, robot, ellipsoids, q0, controller.torque_limits) if enabled else None
+    simulator = Simulator(robot, controller, trajectory, obstacles, sc.dt, sc.integrator, state=state,
+                          safety=safety_filter)
     return Experiment(config, robot, ellipsoids, controller, trajectory, obstacles, simulator, q0, v0, measure,
-                      float(duration if duration is not None else sc.duration))
+                      float(duration if duration is not None else sc.duration), safety_filter)
 
 
 def save_log(path: Path, log: SimulationLog, experiment: Experiment, clearance: dict) -> None:
@@ -244,15 +273,26 @@ def save_log(path: Path, log: SimulationLog, experiment: Experiment, clearance: 
     np.savez_compressed(path, **arrays)
 
 
+def self_collision_pairs(experiment: Experiment) -> SelfCollisionPairs:
+    """The link pairs whose self-clearance the metrics report: the filter's, or the same selection
+    (non-adjacent, apart at the neutral and start poses) when the filter is off."""
+    if experiment.safety is not None:
+        return experiment.safety.self_pairs
+    return SelfCollisionPairs(experiment.robot, experiment.ellipsoids,
+                              experiment.config.controller.safety.self_clearance_margin, (experiment.q0,))
+
+
 def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, measure: str | None = None,
                    duration: float | None = None, progress: bool = False, plots: bool | None = None,
-                   playback: bool | None = None) -> RunResult:
+                   playback: bool | None = None, safety: bool | None = None) -> RunResult:
     """Run one experiment and write its outputs to ``out_dir`` (``None``: write nothing).
+
+    ``safety`` switches the safety filter on or off (``None``: as the config says).
 
     A run that fails part-way (divergence, NaN) still writes everything it computed, with
     ``metrics["error"]`` set, and the :class:`RunResult` carries the error message.
     """
-    experiment = build_experiment(config, measure, duration)
+    experiment = build_experiment(config, measure, duration, safety)
     try:  # compile the kernels outside the timed run, so wall_time_s and the real-time factor are the run's
         compile_s = experiment.simulator.warm_up(experiment.q0, experiment.v0)
     except Exception:  # noqa: BLE001 - the run below meets the same failure and keeps its partial log
@@ -285,8 +325,9 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     wall = time.perf_counter() - start
     clearance = clearance_series(experiment.robot, experiment.ellipsoids, experiment.obstacles.radii, log)
     metrics = compute_metrics(experiment.robot, experiment.controller.torque_limits, log, clearance,
-                              wall_time_s=log.wall_time_s or wall)
+                              wall_time_s=log.wall_time_s or wall, self_pairs=self_collision_pairs(experiment))
     metrics["measure"] = experiment.measure
+    metrics["safety"] = experiment.safety is not None
     metrics["robot"] = experiment.robot.name
     metrics["config"] = config.name
     metrics["error"] = error
@@ -306,6 +347,7 @@ def resolved_config_dict(experiment: Experiment) -> dict:
     if data["ellipsoids"].get("file"):
         data["ellipsoids"]["file"] = str(config.resolve(data["ellipsoids"]["file"]))
     data["controller"]["measure"] = experiment.measure
+    data["controller"]["safety"]["enabled"] = experiment.safety is not None
     data["simulation"]["duration"] = experiment.duration
     return data
 

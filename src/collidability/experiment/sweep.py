@@ -30,7 +30,8 @@ TABLE_COLUMNS = [
     "peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral", "max_tracking_error_m",
     "rms_tracking_error_m", "final_tracking_error_m", "torque_bound_violations", "saturated_steps",
     "infeasible_steps", "damped_steps", "penetration_steps", "speed_limited_steps", "max_joint_speed_over_limit",
-    "steps", "error",
+    "min_self_clearance_m", "joint_limit_events", "safety_active_steps", "safety_infeasible_steps",
+    "max_safety_slack", "mean_safety_intervention_nm", "steps", "error",
 ]
 
 
@@ -184,13 +185,17 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
 
 
 def run_one(scene_index: int, config: dict, measure: str, source: str | None) -> dict:
-    """One (scene, measure) run; never raises: failures come back as a row with ``error``."""
-    from .run import run_experiment
+    """One (scene, measure) run; never raises: failures come back as a row with ``error``.
+
+    ``measure`` may carry ``+safety`` (the safety filter on); a plain name runs the paper's law alone.
+    """
+    from .run import parse_variant, run_experiment
 
     row: dict = {"scene": scene_index, "measure": measure}
     try:
         cfg = config_from_dict(config, source or f"scene {scene_index}")
-        result = run_experiment(cfg, None, measure, plots=False, playback=False)
+        base_measure, safety = parse_variant(measure)
+        result = run_experiment(cfg, None, base_measure, plots=False, playback=False, safety=safety)
         row.update(result.metrics)
     except Exception as exc:  # a failed run is data; the sweep goes on
         row.update({"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=4)})
@@ -209,7 +214,11 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
     out_dir = Path(out_dir)
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
+    from .run import parse_variant
+
     measures = list(measures)
+    for name in measures:
+        parse_variant(name)  # an unknown name fails here, before any run
     scenes = generate_scenes(base, n_scenes, seed, log=log)
     (out_dir / "scenes.json").write_text(json.dumps(
         {"seed": seed, "base": base.source, "scenes": [{"index": s.index, "rejected": s.rejected,
@@ -337,7 +346,13 @@ def write_report(out_dir: Path, rows: list[dict], measures: list[str], base: Exp
         for key in ("peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral",
                     "min_clearance_m", "max_tracking_error_m"):
             comparisons[key] = paired(rows, "collidability", "min_distance", key)
-    (out_dir / "summary.json").write_text(json.dumps({"summary": summary, "paired": comparisons}, indent=1))
+    safety_comparisons = {}
+    if "collidability+safety" in measures and "min_distance+safety" in measures:
+        for key in ("mean_safety_intervention_nm", "safety_active_steps", "peak_torque_inf_norm_nm",
+                    "mean_torque_inf_norm_nm", "max_tracking_error_m"):
+            safety_comparisons[key] = paired(rows, "collidability+safety", "min_distance+safety", key)
+    (out_dir / "summary.json").write_text(json.dumps({"summary": summary, "paired": comparisons,
+                                                      "paired_with_safety": safety_comparisons}, indent=1))
     plots = []
     for key, label in (("min_clearance_m", "min clearance [m]"), ("mean_torque_inf_norm_nm", "mean ||tau||inf [N m]"),
                        ("nullspace_torque_integral", "int ||tau_N|| dt [N m s]"),
@@ -366,11 +381,15 @@ def write_report(out_dir: Path, rows: list[dict], measures: list[str], base: Exp
                      f"{s['clearance_p05_m']:.4f} | {s['peak_torque_median_nm']:.3g} | {s['mean_torque_median_nm']:.3g} | "
                      f"{s['nullspace_integral_median']:.3g} | {s['max_tracking_error_median_m']:.2e} | "
                      f"{s['saturated_steps_total']} | {s['infeasible_steps_total']} |")
-    if comparisons:
-        lines += ["", "Paired per-scene differences, collidability minus min_distance (mean, 95 % bootstrap CI, "
-                  "share of scenes where collidability is lower):", "",
+    for title, table in (("collidability minus min_distance", comparisons),
+                         ("with the safety filter on, collidability+safety minus min_distance+safety",
+                          safety_comparisons)):
+        if not table:
+            continue
+        lines += ["", f"Paired per-scene differences, {title} (mean, 95 % bootstrap CI, "
+                  "share of scenes where the first is lower):", "",
                   "| metric | scenes | mean difference | 95 % CI | share lower |", "|---|---|---|---|---|"]
-        for key, c in comparisons.items():
+        for key, c in table.items():
             lines.append(f"| {key} | {c['n']} | {c['mean']:.4g} | [{c['ci95'][0]:.4g}, {c['ci95'][1]:.4g}] | "
                          f"{c.get('fraction_negative', math.nan):.2f} |")
     lines += [""] + [f"![{p}]({p})" for p in plots]

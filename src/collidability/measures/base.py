@@ -20,6 +20,8 @@ class SceneSample:
         obstacle_velocities: (K, 3) their velocities ``xdot_jc`` [m/s].
         obstacle_radii: (K,) radii ``r_j`` [m].
         task_velocity: (m,) desired task velocity ``xdot_d`` (Eq. 15), LOCAL_WORLD_ALIGNED.
+        obstacle_accelerations: (K, 3) their accelerations [m/s^2], read by the safety filter's
+            barriers; ``None`` means zero.
     """
 
     time: float
@@ -27,6 +29,7 @@ class SceneSample:
     obstacle_velocities: np.ndarray
     obstacle_radii: np.ndarray
     task_velocity: np.ndarray
+    obstacle_accelerations: np.ndarray | None = None
 
 
 class MeasureResult(NamedTuple):

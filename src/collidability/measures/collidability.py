@@ -295,7 +295,10 @@ class LinkEllipsoids:
 
     def update(self, state: RobotState) -> None:
         """World centres (L, 3) ``x_ic`` and rotations (L, 3, 3) ``R_i`` at the state's q."""
-        oMi = state.data.oMi
+        self.update_from_placements(state.data.oMi)
+
+    def update_from_placements(self, oMi) -> None:
+        """World centres and rotations from Pinocchio's joint placements ``data.oMi``."""
         poses = np.array([oMi[jid].homogeneous for jid in self._joint_id_list]).reshape(-1, 4, 4)  # world from joint
         place_points(poses, self.center_joint, self.rotation_joint, self.centers, self.rotations)
 

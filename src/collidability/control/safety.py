@@ -1,0 +1,664 @@
+"""A torque-level safety filter around any nominal torque: one small QP per control step.
+
+Not in the paper. The paper's law (``tau_nom = tau_R + Sat(tau_N)``) avoids obstacles only through
+its null-space subtask and bounds nothing but torque; this layer makes clearance, self-clearance,
+joint positions, joint speeds and torque hard, and stays out of the way when nothing is at risk.
+
+Each step it solves, over the joint accelerations ``qddot`` (nv) and slacks ``s``,
+
+.. math::
+
+    \\min\\ (\\tau - \\tau_{nom})^T M^{-1} (\\tau - \\tau_{nom}) + \\sum w_k s_k^2
+    = (\\ddot q - \\ddot q_{nom})^T M (\\ddot q - \\ddot q_{nom}) + \\sum w_k s_k^2,
+    \\qquad \\tau = M \\ddot q + N,
+
+subject to
+
+- torque bounds, hard: ``-tau_max - N <= M qddot <= tau_max - N``;
+- the task, ``J qddot = J qddot_nom`` (the nominal's own task acceleration, which is the paper's
+  ``xddot_d + K_v edot + K_p e - Jdot v`` whenever its torque was feasible, Eq. 41), as a
+  heavily weighted cost;
+- joint speeds (first order, gain ``1/dt``, so ``v`` reaches the limit in one step at most):
+  ``(-v_max - v) / dt <= qddot <= (v_max - v) / dt``;
+- joint positions (second-order exponential barrier on ``h = q_max - q`` and ``q - q_min``):
+  ``-k^2 (q - q_min) - 2 k v <= qddot <= k^2 (q_max - q) - 2 k v``; one row per joint holds both,
+  and where they conflict the speed row holds alone;
+- clearance, for every link-obstacle and link-link pair near enough to matter (below): the
+  exponential barrier ``hddot + 2 k hdot + k^2 h + s >= 0`` on ``h = d - margin``, with ``d`` the
+  signed distance of the link ellipsoid to the obstacle sphere (or to the other ellipsoid).
+
+Slack weights set the priority (``w = slack_weight``). The slacks of joint-limit and link-link
+rows weigh ``100 w``: the arm's own limits rank first. With ``priority: task`` the task weighs
+``w`` and link-obstacle slacks ``w / 100`` (clearance gives way first); with ``priority:
+safety`` the other way round (the task gives way first). Slack costs are linear (an exact
+penalty: a slack is exactly 0 whenever its row can be kept); the task's cost is quadratic,
+``w_t |J (qddot - qddot_nom)|^2``, so the task equality of the objective above holds up to
+``O(1 / w_t)`` where it competes with a row.
+
+**Barrier derivatives, link-obstacle** (exact: no curvature term is dropped). With ``c`` the
+obstacle centre, ``v_o``, ``a_o`` its velocity and acceleration from its motion model, ``n``
+the ellipsoid's outward unit normal at the witness point, ``(v_0, w)`` the link's spatial
+velocity in the world frame (``v(x) = v_0 + w x x`` for a point x on the link) and
+``u = v_o - v(c)`` (the obstacle's velocity relative to the link point it coincides with):
+
+- ``hdot = n . u``;
+- ``hddot = u^T H u + n . (a_o - a(c) - 2 w x u)``, where ``H`` is the Hessian of the
+  point-ellipsoid distance (:func:`collidability.geometry.distance.point_distance_hessian`; it
+  is the normal's rate of change, ``ndot``) and ``a(c) = J_c qddot + dJ v``-terms is the
+  acceleration of the link point at ``c``.
+
+**Barrier derivatives, link-link** (ellipsoid-ellipsoid distance and witness points ``p_a``,
+``p_b`` from coal's GJK, normal ``n`` from a to b): ``hdot = n . (v_b(p_b) - v_a(p_a))`` is exact,
+and so is ``hddot``'s term in ``qddot``, ``n^T (J_b(p_b) - J_a(p_a)) qddot``. Its part at
+``qddot = 0`` (``ndot . (v_b - v_a)``, the witness points' sliding, and the material points'
+velocity-product accelerations) is not written out: it is a central difference of ``hdot`` along
+the current joint velocity over +-``SELF_DRIFT_STEP`` (O(step^2); tests bound it against a
+finite difference of the distance).
+
+**Which pairs enter.** A link-obstacle pair enters when ``h <= activation_distance`` or when it is
+on a collision course within ``horizon`` (``hdot < 0`` and ``h <= -hdot horizon``); a link-link
+pair when the bounding spheres are within ``self_activation_distance``. At most ``max_pair_rows``
+pairs enter, the most urgent first (smallest ``h + min(hdot, 0) horizon``). A link that no joint
+moves (the fixed base) gets no rows: an obstacle that reaches it cannot be avoided.
+
+**Transparency.** If ``qddot_nom`` already satisfies every row (and ``tau_nom`` the torque bounds),
+the QP is not solved and ``tau = tau_nom`` exactly. Otherwise proxsuite's dense solver runs,
+warm-started from the previous solution. The filter never raises on an infeasible problem: the
+slacks absorb it, and the step is flagged.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from ..errors import CollidabilityError
+from ..geometry.distance import point_distance_hessian, polish_ellipsoid_sphere
+from ..geometry.ellipsoid import Ellipsoid
+from ..measures.base import SceneSample
+from ..robot import Robot
+from ..state import RobotState
+from ..vec3 import cross
+from .self_collision import SelfCollisionPairs
+
+ROW_KINDS = ("obstacle", "self", "position", "velocity", "torque", "task")
+SELF_DRIFT_STEP = 1e-3  # [s] the central difference of link-link hdot
+SLACK_CURVATURE = 1.0  # the slacks' small quadratic cost (their weight is linear)
+_INF = 1e20  # proxsuite's infinite bound
+_ACTIVE_TOL = 1e-7
+SLACK_TOLERANCE = 1e-6  # a safety slack above this [row units] flags the step infeasible
+
+
+@dataclass(frozen=True)
+class SafetySettings:
+    """Parameters of :class:`SafetyFilter` (YAML ``controller.safety``).
+
+    Attributes:
+        priority: ``task`` (the task holds, clearance gives way when both cannot) or ``safety``.
+        clearance_margin: ``h = d - margin`` for link-obstacle pairs [m].
+        self_collision: add link-link barriers between non-adjacent links.
+        self_clearance_margin: the margin of link-link pairs [m].
+        joint_limits: add joint position and speed rows from the URDF.
+        joint_limit_margin: keep this far inside the position limits [rad or m].
+        speed_limit_scale: keep ``|v_i| <= scale * v_max,i``; the default 0.995 leaves room for
+            the integrator (the rows predict one step at first order; RK4 overshot 1.0 by 2e-4).
+        activation_distance: link-obstacle pairs enter the QP within this distance [m] ...
+        horizon: ... or on a collision course reached within this time [s].
+        self_activation_distance: link-link pairs enter when their bounding spheres are
+            within this distance [m] (joint speeds are bounded, so a short one suffices).
+        barrier_gain: ``k`` of the clearance barriers (both poles at ``-k``) [1/s].
+        joint_limit_gain: ``k`` of the joint position barriers [1/s].
+        slack_weight: ``w``, the middle of the three slack weights.
+        max_pair_rows: at most this many pair rows per step.
+        solver: ``quadprog`` (Goldfarb-Idnani dual active set; exact, and 2-5x faster than
+            proxsuite on these 20-40 variable problems, see ``benchmarks/bench_safety_qp.py``) or
+            ``proxsuite`` (dense, warm-started from the previous step).
+        solver_tolerance: proxsuite's absolute tolerance.
+    """
+
+    priority: Literal["task", "safety"] = "safety"
+    clearance_margin: float = 0.02
+    self_collision: bool = True
+    self_clearance_margin: float = 0.01
+    joint_limits: bool = True
+    joint_limit_margin: float = 0.01
+    speed_limit_scale: float = 0.995
+    activation_distance: float = 0.3
+    horizon: float = 0.5
+    self_activation_distance: float = 0.1
+    barrier_gain: float = 10.0
+    joint_limit_gain: float = 10.0
+    slack_weight: float = 1e4
+    max_pair_rows: int = 24
+    solver: Literal["quadprog", "proxsuite"] = "quadprog"
+    solver_tolerance: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if self.priority not in ("task", "safety"):
+            raise CollidabilityError(f"safety.priority must be 'task' or 'safety', got {self.priority!r}")
+        positive = ("activation_distance", "horizon", "self_activation_distance", "barrier_gain", "joint_limit_gain", "slack_weight",
+                    "solver_tolerance")
+        for name in positive:
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise CollidabilityError(f"safety.{name} must be finite and > 0, got {value}")
+        for name in ("clearance_margin", "self_clearance_margin", "joint_limit_margin"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise CollidabilityError(f"safety.{name} must be finite and >= 0, got {value}")
+        if not 0 < self.speed_limit_scale <= 1:
+            raise CollidabilityError(f"safety.speed_limit_scale must be in (0, 1], got {self.speed_limit_scale}")
+        if self.solver not in ("quadprog", "proxsuite"):
+            raise CollidabilityError(f"safety.solver must be 'quadprog' or 'proxsuite', got {self.solver!r}")
+        if self.max_pair_rows < 1:
+            raise CollidabilityError(f"safety.max_pair_rows must be >= 1, got {self.max_pair_rows}")
+
+
+@dataclass
+class SafetyRecord:
+    """What the filter did at one step (torques in [N m]).
+
+    Attributes:
+        tau: (nv,) the filtered torque; ``tau_nominal`` the one it was given.
+        intervened: the nominal broke some row, so the QP ran.
+        active_rows: (6,) rows binding at the solution per kind, in :data:`ROW_KINDS` order
+            (``task``: the task slack is nonzero, the task gave way).
+        max_slack: the largest safety slack (joint and clearance rows) [row units].
+        task_slack: the largest task slack [m/s^2 or rad/s^2].
+        infeasible: ``max_slack > SLACK_TOLERANCE``: some safety row could not be kept.
+        solver_failed: proxsuite did not converge (the torque is its last iterate, clipped).
+        solve_time_us: time of the QP update and solve [us] (0 when it did not run).
+        pair_rows: how many pair rows entered; ``dropped_rows``: candidates over ``max_pair_rows``.
+        min_obstacle_distance: the smallest link-obstacle ellipsoid distance ``d`` seen [m].
+        min_self_distance: the smallest link-link distance of the pairs checked this step [m]
+            (``inf`` if none was near).
+    """
+
+    tau: np.ndarray
+    tau_nominal: np.ndarray
+    intervened: bool = False
+    active_rows: np.ndarray = field(default_factory=lambda: np.zeros(len(ROW_KINDS), dtype=int))
+    max_slack: float = 0.0
+    task_slack: float = 0.0
+    infeasible: bool = False
+    solver_failed: bool = False
+    solve_time_us: float = 0.0
+    pair_rows: int = 0
+    dropped_rows: int = 0
+    min_obstacle_distance: float = np.inf
+    min_self_distance: float = np.inf
+
+
+@dataclass
+class BarrierRows:
+    """Clearance rows ``jacobian qddot >= lower``, with their barrier values (world frame).
+
+    Attributes:
+        jacobian: (P, nv); lower: (P,); h, hdot: (P,) [m], [m/s]; drift: (P,) ``hddot`` at
+        ``qddot = 0`` [m/s^2]; kind: (P,) 0 link-obstacle, 1 link-link; pairs: (P, 2) indices
+        (link, obstacle) or (pair index, -1).
+    """
+
+    jacobian: np.ndarray
+    lower: np.ndarray
+    h: np.ndarray
+    hdot: np.ndarray
+    drift: np.ndarray
+    kind: np.ndarray
+    pairs: np.ndarray
+
+
+class SafetyFilter:
+    """The least, dynamically consistent change of a nominal torque that keeps the arm safe.
+
+    Build it once per robot and control period ``dt`` [s]; call :meth:`filter` every step with
+    the :class:`RobotState` (updated at the step's q, v), the obstacle sample and the nominal
+    torque. State kept between calls: the QP's last solution (its warm start), cleared by
+    :meth:`reset`. See the module docstring for the QP.
+
+    Args:
+        robot: the arm.
+        ellipsoids: one ellipsoid per link, in link frames (:func:`fit_link_ellipsoids`).
+        settings: :class:`SafetySettings`.
+        dt: control period [s] (the joint-speed rows' gain is ``1/dt``).
+        reference_qs: poses at which overlapping link pairs are excluded from self-collision,
+            besides the neutral pose (give the start pose).
+        torque_limits: (nv,) [N m]; the robot's by default.
+    """
+
+    def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], settings: SafetySettings | None = None,
+                 dt: float = 1e-3, reference_qs: tuple = (), torque_limits: npt.ArrayLike | None = None) -> None:
+        if not (np.isfinite(dt) and dt > 0):
+            raise CollidabilityError(f"safety filter: dt must be > 0 s, got {dt}")
+        self.robot = robot
+        self.settings = settings = settings or SafetySettings()
+        self.dt = float(dt)
+        nv, m = robot.nv, robot.task_dim
+        self.torque_limits = np.broadcast_to(np.asarray(
+            robot.torque_limits if torque_limits is None else torque_limits, dtype=float), (nv,)).copy()
+        self.self_pairs = SelfCollisionPairs(robot, ellipsoids, settings.self_clearance_margin, reference_qs)
+        if not settings.self_collision:
+            self.self_pairs.first = self.self_pairs.first[:0]
+            self.self_pairs.second = self.self_pairs.second[:0]
+        links = self.self_pairs.links
+        self.links = links
+        self._moving = np.flatnonzero(links.joint_ids != 0)  # links that can get obstacle rows
+        self._support = np.ascontiguousarray(links.support)  # (L, nv)
+        self._shift_data = robot.model.createData()
+
+        model = robot.model
+        lower, upper = np.asarray(model.lowerPositionLimit, float), np.asarray(model.upperPositionLimit, float)
+        self._position_limited = np.zeros(nv, bool)
+        self._q_min = np.full(nv, -np.inf)
+        self._q_max = np.full(nv, np.inf)
+        speed = np.asarray(model.velocityLimit, float)
+        self._v_max = np.where(np.isfinite(speed) & (speed > 0), speed * settings.speed_limit_scale, np.inf)
+        if settings.joint_limits:
+            for jid in range(1, model.njoints):
+                joint = model.joints[jid]
+                if joint.nq != 1:  # continuous joints (cos, sin): no position limit
+                    continue
+                lo, hi = lower[joint.idx_q], upper[joint.idx_q]
+                if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
+                    self._position_limited[joint.idx_v] = True
+                    self._q_min[joint.idx_v] = lo + settings.joint_limit_margin
+                    self._q_max[joint.idx_v] = hi - settings.joint_limit_margin
+        else:
+            self._v_max[:] = np.inf
+        self._idx_q = np.zeros(nv, dtype=int)
+        for jid in range(1, model.njoints):
+            joint = model.joints[jid]
+            self._idx_q[joint.idx_v] = joint.idx_q
+
+        self.n_rows = settings.max_pair_rows
+        w = settings.slack_weight
+        # linear (exact-penalty) weights of the clearance and joint slacks; the task's is quadratic
+        self._task_weight, self._pair_weight = (w, w / 100.0) if settings.priority == "task" else (w / 100.0, w)
+        self._joint_weight = 100.0 * w
+        self._qps: dict[int, _SlotQP] = {}  # one warm-started QP per number of pair slots
+        self._last: _SlotQP | None = None
+        self._min_obstacle_distance = self._min_self_distance = np.inf
+
+    @property
+    def excluded_self_pairs(self):
+        """The link pairs left out of self-collision, with the reason (:class:`ExcludedPair`)."""
+        return self.self_pairs.excluded
+
+    def reset(self) -> None:
+        """Forget the warm start (new QP objects at the next solve)."""
+        self._qps.clear()
+        self._last = None
+
+    # ---- rows -------------------------------------------------------------------------------
+
+    def _point_kinematics(self, state: RobotState, link_index: np.ndarray, points: np.ndarray):
+        """For links (P,) and world points (P, 3) fixed to them: velocity (P, 3), drift
+        acceleration at ``qddot = 0`` (P, 3), Jacobian (P, 3, nv), angular velocity (P, 3)."""
+        masks = self._support[link_index]  # (P, nv)
+        J = state.joint_jacobians[None, :, :] * masks[:, None, :]  # (P, 6, nv)
+        twist = J @ state.v  # (P, 6)
+        bias = (state.joint_jacobians_dot[None, :, :] * masks[:, None, :]) @ state.v
+        omega = twist[:, 3:]
+        velocity = twist[:, :3] + cross(omega, points)
+        drift = bias[:, :3] + cross(bias[:, 3:], points) + cross(omega, velocity)
+        jac = J[:, :3, :] + cross(J[:, 3:, :], points[:, :, None], axis=1)
+        return velocity, drift, jac, omega
+
+    def obstacle_rows(self, state: RobotState, scene: SceneSample, select: bool = True) -> BarrierRows:
+        """Barrier rows of the link-obstacle pairs that enter (all moving pairs with ``select=False``)."""
+        s = self.settings
+        links = self.links
+        nv = self.robot.nv
+        K = len(scene.obstacle_radii)
+        moving = self._moving
+        links.update(state)
+        self._min_obstacle_distance = np.inf
+        if K == 0 or len(moving) == 0:
+            return _empty_rows(nv)
+        centers, rotations, radii = links.centers[moving], links.rotations[moving], links.radii[moving]
+        solved, distance, witness, normal = polish_ellipsoid_sphere(
+            radii, rotations, centers, scene.obstacle_positions, scene.obstacle_radii)
+        if not solved.all():  # an obstacle centre on the medial axis: deep inside; push straight out
+            bad = ~solved
+            out = scene.obstacle_positions[None] - centers[:, None]
+            length = np.linalg.norm(out, axis=-1, keepdims=True)
+            out = np.where(length > 0, out / np.where(length > 0, length, 1.0), np.array([1.0, 0.0, 0.0]))
+            normal[bad] = out[bad]
+            distance[bad] = -(radii.min(axis=1)[:, None] + scene.obstacle_radii[None])[bad]
+            witness[bad] = centers[:, None].repeat(K, axis=1)[bad]
+        h_all = distance - s.clearance_margin  # (Lm, K)
+        self._min_obstacle_distance = float(distance.min())
+        # hdot for every pair, from each link's spatial velocity
+        twists = (state.joint_jacobians @ (self._support[moving] * state.v).T).T  # (Lm, 6)
+        obs_v = scene.obstacle_velocities
+        point_v = twists[:, None, :3] + cross(np.broadcast_to(twists[:, None, 3:], (len(moving), K, 3)),
+                                              np.broadcast_to(scene.obstacle_positions[None], (len(moving), K, 3)))
+        hdot_all = np.einsum("lki,lki->lk", normal, obs_v[None] - point_v)
+        if select:
+            chosen = (h_all <= s.activation_distance) | ((hdot_all < 0) & (h_all <= -hdot_all * s.horizon))
+            li, ki = np.nonzero(chosen)
+        else:
+            li, ki = np.nonzero(np.ones_like(h_all, dtype=bool))
+        if len(li) == 0:
+            return _empty_rows(nv)
+        link_index = moving[li]
+        c = scene.obstacle_positions[ki]
+        n = normal[li, ki]
+        velocity, drift, jac, omega = self._point_kinematics(state, link_index, c)
+        u = obs_v[ki] - velocity
+        h, hdot = h_all[li, ki], np.einsum("pi,pi->p", n, u)
+        R = rotations[li]
+        local = np.einsum("pji,pj->pi", R, c - centers[li])
+        witness_local = np.einsum("pji,pj->pi", R, witness[li, ki] - centers[li])
+        hess = point_distance_hessian(radii[li], local, witness_local)  # ellipsoid axes
+        u_local = np.einsum("pji,pj->pi", R, u)
+        acc_o = np.zeros_like(c) if scene.obstacle_accelerations is None else scene.obstacle_accelerations[ki]
+        hddot0 = np.einsum("pi,pij,pj->p", u_local, hess, u_local) \
+            + np.einsum("pi,pi->p", n, acc_o - drift - 2.0 * cross(omega, u))
+        jacobian = -np.einsum("pi,pik->pk", n, jac)
+        k = s.barrier_gain
+        lower = -hddot0 - 2.0 * k * hdot - k * k * h
+        return BarrierRows(jacobian, lower, h, hdot, hddot0, np.zeros(len(h), dtype=int),
+                           np.stack([li, ki], axis=1))
+
+    def self_rows(self, state: RobotState, select: bool = True) -> BarrierRows:
+        """Barrier rows of the link-link pairs that enter (every checked pair with ``select=False``).
+
+        ``hddot``'s part at ``qddot = 0`` (every curvature and witness-sliding term included) is
+        the central difference of ``hdot`` along the current joint velocity,
+        ``(hdot(q + v delta, v) - hdot(q - v delta, v)) / (2 delta)`` with ``delta = 1 ms``:
+        an O(delta^2) approximation that costs two forward-kinematics passes per step with link-link rows.
+        """
+        s = self.settings
+        pairs = self.self_pairs
+        nv = self.robot.nv
+        self._min_self_distance = np.inf
+        if not len(pairs):
+            return _empty_rows(nv)
+        self.links.update(state)
+        near = pairs.near_pairs(s.self_activation_distance) if select else np.arange(len(pairs))
+        if len(near) == 0:
+            return _empty_rows(nv)
+        a_idx, b_idx = pairs.first[near], pairs.second[near]
+        d, pa, pb, n = self._pair_witnesses(a_idx, b_idx)
+        self._min_self_distance = float(d.min())
+        va, _, ja, _ = self._point_kinematics(state, a_idx, pa)
+        vb, _, jb, _ = self._point_kinematics(state, b_idx, pb)
+        hdot = np.einsum("pi,pi->p", n, vb - va)
+        rates = []
+        for sign in (1.0, -1.0):  # hdot at q +- v delta, same v
+            q_shift = pin.integrate(self.robot.model, state.q, sign * SELF_DRIFT_STEP * state.v)
+            pin.forwardKinematics(self.robot.model, self._shift_data, q_shift, state.v)
+            self.links.update_from_placements(self._shift_data.oMi)
+            _, qa, qb, m_ = self._pair_witnesses(a_idx, b_idx)
+            twist_a = self._world_twists(a_idx)
+            twist_b = self._world_twists(b_idx)
+            vel_a = twist_a[:, :3] + cross(twist_a[:, 3:], qa)
+            vel_b = twist_b[:, :3] + cross(twist_b[:, 3:], qb)
+            rates.append(np.einsum("pi,pi->p", m_, vel_b - vel_a))
+        self.links.update(state)
+        hddot0 = (rates[0] - rates[1]) / (2.0 * SELF_DRIFT_STEP)
+        h = d - s.self_clearance_margin
+        jacobian = np.einsum("pi,pik->pk", n, jb - ja)
+        k = s.barrier_gain
+        lower = -hddot0 - 2.0 * k * hdot - k * k * h
+        return BarrierRows(jacobian, lower, h, hdot, hddot0, np.ones(len(near), dtype=int),
+                           np.stack([near, np.full(len(near), -1)], axis=1))
+
+    def _pair_witnesses(self, a_idx: np.ndarray, b_idx: np.ndarray):
+        """Distances (P,), witness points on a and on b (P, 3) and normals a -> b (P, 3) at the
+        current link poses."""
+        P = len(a_idx)
+        d = np.zeros(P)
+        pa, pb, n = np.zeros((P, 3)), np.zeros((P, 3)), np.zeros((P, 3))
+        for r in range(P):
+            d[r], pa[r], pb[r], n[r] = self.self_pairs.pair_distance(int(a_idx[r]), int(b_idx[r]))
+        return d, pa, pb, n
+
+    def _world_twists(self, link_index: np.ndarray) -> np.ndarray:
+        """(P, 6) WORLD-frame spatial velocities (linear at the origin, angular) of the links'
+        joints from ``self._shift_data`` (after ``forwardKinematics(q, v)``)."""
+        model, data = self.robot.model, self._shift_data
+        out = np.zeros((len(link_index), 6))
+        for r, li in enumerate(link_index):
+            jid = int(self.links.joint_ids[li])
+            if jid:
+                out[r] = pin.getVelocity(model, data, jid, pin.WORLD).vector
+        return out
+
+    def joint_bounds(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(speed_lo, speed_hi, position_lo, position_hi)`` (nv each) on qddot [rad/s^2 or m/s^2]."""
+        v = state.v
+        with np.errstate(invalid="ignore"):
+            speed_lo = np.where(np.isfinite(self._v_max), (-self._v_max - v) / self.dt, -_INF)
+            speed_hi = np.where(np.isfinite(self._v_max), (self._v_max - v) / self.dt, _INF)
+        k = self.settings.joint_limit_gain
+        q = state.q[self._idx_q]
+        lim = self._position_limited
+        pos_lo = np.where(lim, -k * k * (q - self._q_min) - 2.0 * k * v, -_INF)
+        pos_hi = np.where(lim, k * k * (self._q_max - q) - 2.0 * k * v, _INF)
+        return speed_lo, speed_hi, pos_lo, pos_hi
+
+    # ---- the filter -------------------------------------------------------------------------
+
+    def filter(self, state: RobotState, scene: SceneSample, tau_nominal: npt.ArrayLike,
+               keep_task: bool = True) -> SafetyRecord:
+        """The filtered torque for the state's (q, v), the obstacles of ``scene`` and ``tau_nominal``.
+
+        ``keep_task=False`` drops the task rows (a nominal torque with no task, such as holding
+        still): then only safety and the least change of the nominal count.
+        """
+        s = self.settings
+        nv = self.robot.nv
+        tau_nom = np.asarray(tau_nominal, dtype=float)
+        M, N = state.M, state.N
+        a_nom = np.linalg.solve(M, tau_nom - N)
+        obstacle = self.obstacle_rows(state, scene)
+        own = self.self_rows(state)
+        joint_lo, joint_hi = self.joint_interval(state)
+        record = SafetyRecord(tau_nom.copy(), tau_nom.copy(), min_obstacle_distance=self._min_obstacle_distance,
+                              min_self_distance=self._min_self_distance)
+
+        jac = np.concatenate([obstacle.jacobian, own.jacobian])
+        lower = np.concatenate([obstacle.lower, own.lower])
+        kinds = np.concatenate([obstacle.kind, own.kind])
+        if len(lower) > self.n_rows:  # the most urgent first
+            urgency = np.concatenate([obstacle.h + np.minimum(obstacle.hdot, 0) * s.horizon,
+                                      own.h + np.minimum(own.hdot, 0) * s.horizon])
+            keep = np.argsort(urgency, kind="stable")[: self.n_rows]
+            record.dropped_rows = len(lower) - self.n_rows
+            jac, lower, kinds = jac[keep], lower[keep], kinds[keep]
+        P = len(lower)
+        record.pair_rows = P
+        tol = 1e-12
+        limit = self.torque_limits
+        if (np.all(np.abs(tau_nom) <= limit * (1 + tol)) and np.all(a_nom >= joint_lo - tol)
+                and np.all(a_nom <= joint_hi + tol) and (P == 0 or np.all(jac @ a_nom >= lower - tol))):
+            return record  # transparent: the nominal keeps every row
+        record.intervened = True
+        start = time.perf_counter()
+        slots = next(size for size in _slot_sizes(self.n_rows) if size >= P)
+        qp = self._qps.get(slots)
+        if qp is None:
+            qp = self._qps[slots] = _SlotQP(nv, slots, self._joint_weight, s.solver, s.solver_tolerance)
+        task_jacobian = state.J if keep_task else None
+        weights = np.where(kinds == 1, self._joint_weight, self._pair_weight)  # link-link rows rank with the limits
+        x, failed = qp.solve(M, N, tau_nom, a_nom, task_jacobian, self._task_weight, limit, joint_lo, joint_hi,
+                             jac, lower, weights)
+        self._last = qp
+        record.solve_time_us = (time.perf_counter() - start) * 1e6
+        record.solver_failed = failed
+        qddot = x[:nv]
+        record.tau = np.clip(M @ qddot + N, -limit, limit)  # the bound exactly (the solver's tolerance aside)
+        slack = np.concatenate([x[nv: 2 * nv], x[2 * nv: 2 * nv + P]])
+        record.max_slack = float(np.abs(slack).max()) if slack.size else 0.0
+        if keep_task and state.J.size:
+            record.task_slack = float(np.abs(state.J @ (qddot - a_nom)).max())
+        record.infeasible = record.max_slack > SLACK_TOLERANCE
+        torque_binding, joint_binding, pair_binding = qp.row_values(x)
+        pair_binding = pair_binding[:P]
+        counts = record.active_rows
+        counts[0] = int(np.sum(pair_binding & (kinds == 0)))
+        counts[1] = int(np.sum(pair_binding & (kinds == 1)))
+        at_speed = np.isclose(qddot, self._speed_bound_hit(state, qddot), rtol=0.0, atol=1e-9)
+        counts[2] = int(np.sum(joint_binding & ~at_speed))
+        counts[3] = int(np.sum(joint_binding & at_speed))
+        counts[4] = int(np.sum(torque_binding))
+        counts[5] = int(record.task_slack > SLACK_TOLERANCE)
+        return record
+
+    def _speed_bound_hit(self, state: RobotState, qddot: np.ndarray) -> np.ndarray:
+        """The joint-speed bound on qddot nearest to ``qddot`` (to tell speed from position rows)."""
+        lo, hi, _, _ = self.joint_bounds(state)
+        return np.where(np.abs(qddot - lo) < np.abs(qddot - hi), lo, hi)
+
+    def joint_interval(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        """(nv,) lower and upper bounds on qddot from the speed and position rows together.
+
+        Where the two conflict (the position barrier asks to brake harder than the speed row
+        allows, or the reverse), the speed row alone holds: speed is the hard limit.
+        """
+        speed_lo, speed_hi, pos_lo, pos_hi = self.joint_bounds(state)
+        lo, hi = np.maximum(speed_lo, pos_lo), np.minimum(speed_hi, pos_hi)
+        conflict = lo > hi
+        if conflict.any():
+            lo, hi = np.where(conflict, speed_lo, lo), np.where(conflict, speed_hi, hi)
+        return lo, hi
+
+    def qp_problem(self) -> tuple[np.ndarray, ...]:
+        """``(H, g, C, l, u, x, z)`` of the last solved QP, for KKT checks: ``H x + g + C^T z = 0``,
+        ``z_i > 0`` only where row i is at ``u_i``, ``z_i < 0`` only where it is at ``l_i``."""
+        qp = self._last
+        if qp is None or qp.x is None:
+            raise CollidabilityError("no QP has been solved since the last reset")
+        return qp.H.copy(), qp.g.copy(), qp.C.copy(), qp.l.copy(), qp.u.copy(), qp.x.copy(), qp.z.copy()
+
+
+def _slot_sizes(max_rows: int) -> list[int]:
+    """Pair-slot counts of the QPs kept: 4, 8, 16, ... up to ``max_rows``."""
+    sizes = [4]
+    while sizes[-1] < max_rows:
+        sizes.append(min(2 * sizes[-1], max_rows))
+    return sizes
+
+
+class _SlotQP:
+    """The filter's QP with ``slots`` pair rows, its arrays preallocated.
+
+    Variables ``x = [qddot (nv), s_joint (nv), s_pair (slots)]``, slacks ``>= 0``. Rows, in order:
+    torque ``M qddot`` (nv); joint upper ``qddot - s_joint <= hi`` (nv); joint lower
+    ``qddot + s_joint >= lo`` (nv); pairs ``jacobian qddot + s_pair >= lower`` (slots; unused
+    ones free); slacks ``>= 0`` (nv + slots). Cost:
+    ``1/2 (qddot - a_nom)^T (M + w_t J^T J) (qddot - a_nom) + w_j sum s_joint + w_p sum s_pair
+    + SLACK_CURVATURE / 2 |s|^2``, constants dropped: the task term is ``w_t |J (qddot - a_nom)|^2``
+    (the task's deviation from the nominal's task acceleration). The slacks' cost is linear, an
+    exact penalty: a slack stays exactly 0 whenever its row can be kept at a marginal cost below
+    its weight, so slack means a row truly gave way. The small quadratic term keeps the Hessian
+    positive definite.
+    """
+
+    def __init__(self, nv: int, slots: int, joint_weight: float, solver: str, tolerance: float) -> None:
+        n, n_in = 2 * nv + slots, 4 * nv + 2 * slots
+        self.nv, self.slots = nv, slots
+        self.H = np.zeros((n, n))
+        self.H[np.arange(nv, n), np.arange(nv, n)] = SLACK_CURVATURE
+        self.g = np.zeros(n)
+        self.g[nv:] = joint_weight  # pair slots get their weights per solve
+        self.A, self.b = np.zeros((0, n)), np.zeros(0)
+        self.C = np.zeros((n_in, n))
+        eye = np.arange(nv)
+        self.C[nv + eye, eye] = 1.0
+        self.C[nv + eye, nv + eye] = -1.0
+        self.C[2 * nv + eye, eye] = 1.0
+        self.C[2 * nv + eye, nv + eye] = 1.0
+        self.C[3 * nv + np.arange(slots), 2 * nv + np.arange(slots)] = 1.0
+        self.C[3 * nv + slots + np.arange(nv + slots), nv + np.arange(nv + slots)] = 1.0
+        self.l, self.u = np.full(n_in, -_INF), np.full(n_in, _INF)
+        self.l[3 * nv + slots:] = 0.0
+        self.solver, self.tolerance = solver, tolerance
+        self.qp = None
+        self.x: np.ndarray | None = None
+        self.z = np.zeros(n_in)
+
+    def solve(self, M, N, tau_nom, a_nom, J, task_weight, limit, joint_lo, joint_hi, jac, lower, pair_weights):
+        """Fill the arrays and solve; returns ``(x, failed)``."""
+        nv, H, g, C, slots = self.nv, self.H, self.g, self.C, self.slots
+        P = len(lower)
+        g[2 * nv: 2 * nv + P] = pair_weights
+        H[:nv, :nv] = M
+        if J is not None:
+            H[:nv, :nv] += task_weight * (J.T @ J)
+        g[:nv] = -(H[:nv, :nv] @ a_nom)
+        C[:nv, :nv] = M
+        self.l[:nv], self.u[:nv] = -limit - N, limit - N
+        self.u[nv: 2 * nv] = joint_hi
+        self.l[2 * nv: 3 * nv] = joint_lo
+        rows = slice(3 * nv, 3 * nv + slots)
+        C[rows, :nv] = 0.0
+        C[3 * nv: 3 * nv + P, :nv] = jac
+        self.l[rows] = -_INF
+        self.l[3 * nv: 3 * nv + P] = lower
+        x, failed = self._quadprog() if self.solver == "quadprog" else self._proxsuite()
+        if failed and not np.all(np.isfinite(x)):
+            x = np.concatenate([a_nom, np.zeros(len(g) - nv)])
+        self.x = x
+        return x, failed
+
+    def row_values(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(torque rows, joint rows, pair rows)`` binding at ``x`` (boolean, nv, nv, slots)."""
+        values = self.C @ x
+        lo, up = self.l, self.u
+        binding = (values - lo <= _ACTIVE_TOL * (1 + np.abs(lo))) | (up - values <= _ACTIVE_TOL * (1 + np.abs(up)))
+        nv = self.nv
+        return binding[:nv], binding[nv: 2 * nv] | binding[2 * nv: 3 * nv], binding[3 * nv: 3 * nv + self.slots]
+
+    def _quadprog(self) -> tuple[np.ndarray, bool]:
+        """quadprog on ``C x >= l`` and ``-C x >= -u`` (finite bounds only)."""
+        import quadprog
+
+        lo, hi = self.l > -_INF / 2, self.u < _INF / 2
+        rows = np.concatenate([self.C[lo], -self.C[hi]])
+        bounds = np.concatenate([self.l[lo], -self.u[hi]])
+        try:
+            x, _, _, _, multipliers, _ = quadprog.solve_qp(self.H, -self.g, rows.T, bounds, 0)
+        except ValueError:  # "constraints are inconsistent": cannot happen with the slacks, but never raise
+            return np.full(len(self.g), np.nan), True
+        self.z[:] = 0.0
+        self.z[lo] -= multipliers[: lo.sum()]
+        self.z[hi] += multipliers[lo.sum():]
+        return x, False
+
+    def _proxsuite(self) -> tuple[np.ndarray, bool]:
+        from proxsuite import proxqp
+
+        H, g, C = self.H, self.g, self.C
+        if self.qp is None:
+            qp = proxqp.dense.QP(len(g), 0, len(self.l))
+            qp.settings.eps_abs = self.tolerance
+            qp.settings.eps_rel = 0.0
+            qp.settings.max_iter = 1000
+            qp.init(H, g, self.A, self.b, C, self.l, self.u)
+            qp.solve()
+            # warm-start from the last solution from now on (set only after a first solve:
+            # proxsuite 0.8 crashes when this is set before any result exists)
+            qp.settings.initial_guess = proxqp.WARM_START_WITH_PREVIOUS_RESULT
+            self.qp = qp
+        else:
+            self.qp.update(H, g, self.A, self.b, C, self.l, self.u)
+            self.qp.solve()
+        x = self.qp.results.x.copy()
+        self.z[:] = self.qp.results.z
+        failed = self.qp.results.info.status != proxqp.PROXQP_SOLVED or not np.all(np.isfinite(x))
+        if failed:
+            self.qp = None  # start afresh next time
+        return x, failed
+
+
+def _empty_rows(nv: int) -> BarrierRows:
+    z = np.zeros(0)
+    return BarrierRows(np.zeros((0, nv)), z, z, z, z, np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int))
