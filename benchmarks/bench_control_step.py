@@ -10,6 +10,7 @@ timed beside ours. Run: python benchmarks/bench_control_step.py
 
 from __future__ import annotations
 
+import copy
 import time
 
 import pinocchio as pin
@@ -86,9 +87,36 @@ def control_step(robot, ellipsoids, state, scene, backend: str):
     return step
 
 
+def filtered_step(robot, ellipsoids, state, scene, backend: str = "numba"):
+    """The same step with the safety filter (self-collision on) after the controller."""
+    from collidability.control.safety import SafetyFilter, SafetySettings
+
+    controller = RedundancyController(
+        robot, [Subtask(CollidabilityMeasure(robot, ellipsoids, PANDA_ARM_LINKS), -0.05),
+                Subtask(ManipulabilityMeasure(), 0.1)], gdot_filter_time=0.02)
+    safety = SafetyFilter(robot, ellipsoids, SafetySettings(), 1e-3, reference_qs=(PANDA_Q,), backend=backend)
+    desired = MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0.0], 2.0).sample(0.7)
+    v = state.v.copy()
+    clock = {"t": 0.0}
+    last = {}
+
+    def step():
+        clock["t"] += 1e-3
+        state.update(PANDA_Q, v)
+        rec = controller.compute(state, clock["t"], desired, scene)
+        last["record"] = safety.filter(state, scene, rec.tau)
+
+    step()
+    return step, last
+
+
 def main() -> None:
     robot, ellipsoids, state, scene = panda_scene(10)
     step = control_step(robot, ellipsoids, state, scene, "numba")
+    filtered, last = filtered_step(robot, ellipsoids, state, scene)
+    far_scene = copy.copy(scene)
+    far_scene.obstacle_positions = scene.obstacle_positions + 5.0  # nothing near: the transparent path
+    filtered_far, last_far = filtered_step(robot, ellipsoids, state, far_scene)
 
     model, data = robot.model, robot.model.createData()
     v = state.v.copy()
@@ -96,6 +124,10 @@ def main() -> None:
         ("pinocchio: one computeAllTerms pass", per_call_us(lambda: pin.computeAllTerms(model, data, PANDA_Q, v))),
         ("full control step (Panda, 10 obstacles)", per_call_us(step)),
         ("  the same, numpy reference collidability", per_call_us(control_step(robot, ellipsoids, state, scene, "numpy"))),
+        ("filtered step: QP solved (10 obstacles, self-collision)", per_call_us(filtered)),
+        ("  the same, numpy reference barrier rows",
+         per_call_us(filtered_step(robot, ellipsoids, state, scene, "numpy")[0])),
+        ("filtered step: obstacles 5 m away (no QP)", per_call_us(filtered_far)),
     ]
     pink_us = pink_step_us(robot)
     if pink_us is not None:
@@ -106,6 +138,13 @@ def main() -> None:
     else:
         print(f"\nours / pink: {rows[1][1] / pink_us:.2f}")
     print(f"full step: {rows[1][1]:.0f} us (goal <= 100 us)")
+    rec = last["record"]
+    print(f"filtered step with a QP: {rows[3][1] / rows[1][1]:.2f} x the unfiltered step (goal <= 1.6); "
+          f"{rec.pair_rows} pair rows, QP {rec.solve_time_us:.0f} us, intervened {rec.intervened}")
+    if pink_us is not None:
+        print(f"filtered step / pink's barrier step: {rows[3][1] / pink_us:.2f} (goal <= 0.3)")
+    print(f"filtered step with nothing near: {rows[5][1] / rows[1][1]:.2f} x the unfiltered step "
+          f"(intervened {last_far['record'].intervened})")
     print("\nReal-time factor, paper scene (choi_kim_4link), dt = 1 ms, RK4, best of 3 runs of 2 s:")
     real_time_factor("collidability", 0.05)  # load the compiled kernels before timing
     base = real_time_factor("none")

@@ -58,6 +58,15 @@ controller:
   rim_smoothing: 1.0
   min_distance_geometry: ellipsoid   # the conventional measure sees the same ellipsoids
   gdot_filter_time: 0.02        # chosen: gdot from a 20 ms low-pass of g, the same for every measure
+  # Ours, not the paper's: the torque-level safety filter (README, "The safety filter"). Off here,
+  # so this file runs the paper's law; turn it on with enabled: true or `--safety`. With it on,
+  # this scene avoids its obstacles with every joint within its URDF speed and position limits.
+  safety:
+    enabled: false
+    priority: safety          # clearance and limits before the task; task: the task first
+    clearance_margin: 0.02    # [m] kept between link ellipsoids and obstacle spheres
+    self_collision: true      # link-link barriers between non-adjacent links
+    joint_limits: true        # URDF position and speed limits
 simulation:
   dt: 0.001                     # chosen: 1 ms, RK4
   duration: 6.0                 # chosen: until both obstacles have left the arm's region

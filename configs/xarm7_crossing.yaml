@@ -32,6 +32,15 @@ controller:
   kn: 10.0
   gdot_filter_time: 0.02
   subtask_speed_limit: null   # the paper's law; with urdf (g within the URDF velocity limits) this scene collides (README, "Joint speeds")
+  # Ours, not the paper's: the torque-level safety filter (README, "The safety filter"). Off here,
+  # so this file runs the paper's law; turn it on with enabled: true or `--safety`. With it on,
+  # this scene avoids its obstacles with every joint within its URDF speed and position limits.
+  safety:
+    enabled: false
+    priority: safety          # clearance and limits before the task; task: the task first
+    clearance_margin: 0.02    # [m] kept between link ellipsoids and obstacle spheres
+    self_collision: true      # link-link barriers between non-adjacent links
+    joint_limits: true        # URDF position and speed limits
 simulation:
   dt: 0.001
   duration: 4.0               # the obstacles have passed by then

@@ -324,3 +324,47 @@ def test_safety_config_and_outputs(tmp_path):
     bad["controller"]["safety"]["priorty"] = "task"
     with pytest.raises(CollidabilityError, match=r"controller\.safety\.priorty: unknown key"):
         config_from_dict(bad, "bad.yaml")
+
+
+def test_compiled_rows_equal_their_numpy_reference(panda, panda_ellipsoids):
+    """The obstacle-row and point-kinematics kernels against the numpy references, every pair."""
+    filt = SafetyFilter(panda, panda_ellipsoids)
+    rng = np.random.default_rng(46)
+    for _ in range(20):
+        at, _ = _moving_scene(panda, rng, K=8)
+        state, scene = at(0.0)
+        for select in (True, False):
+            fast, slow = filt.obstacle_rows(state, scene, select), filt.obstacle_rows_reference(state, scene, select)
+            assert np.array_equal(fast.pairs, slow.pairs)
+            for a, b in ((fast.jacobian, slow.jacobian), (fast.lower, slow.lower), (fast.h, slow.h),
+                         (fast.hdot, slow.hdot), (fast.drift, slow.drift)):
+                assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * (1 + np.abs(b).max(initial=0.0)))
+        links = rng.integers(1, len(filt.links), 6)
+        points = rng.normal(size=(6, 3))
+        for a, b in zip(filt._point_kinematics(state, links, points),
+                        filt.point_kinematics_reference(state, links, points)):
+            assert np.allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_variant_names_and_the_escape_check():
+    from collidability.experiment.run import Variant, parse_variant, run_variant
+
+    assert parse_variant("collidability") == Variant("collidability")
+    assert parse_variant("min_distance+safety") == Variant("min_distance", True)
+    assert parse_variant("collidability+safety_task") == Variant("collidability", True, "task")
+    assert parse_variant("escape") == Variant("none", True, "safety", True)
+    with pytest.raises(CollidabilityError, match="escape"):
+        parse_variant("collidability+safe")
+    # the escape check holds still: no task rows, the filter on with priority safety
+    data = _paper_arm_scene(MOVING_ON_COURSE)
+    data["simulation"]["duration"] = 1.5
+    cfg = config_from_dict(data, str(default_config_path()))
+    escape = run_variant(cfg, "escape")
+    m = escape.metrics
+    assert m["escape_check"] and m["safety"] and m["safety_priority"] == "safety" and m["variant"] == "escape"
+    assert not m["collided"] and m["safety_active_steps"] > 0
+    assert np.abs(escape.log.tau_N).max() == 0.0  # no null-space law ran
+    task = run_variant(cfg, "collidability+safety_task")
+    assert task.metrics["safety_priority"] == "task"
+    none = run_variant(cfg, "none")
+    assert none.metrics["collided"] and none.metrics["hit_link"] == "link3"

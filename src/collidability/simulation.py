@@ -11,6 +11,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from .control.hold import HoldController
 from .control.redundancy import RedundancyController, StepRecord
 from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
 from .control.trajectories import Trajectory
@@ -200,7 +201,7 @@ class Simulator:
     advances (q, v).
     """
 
-    def __init__(self, robot: Robot, controller: RedundancyController, trajectory: Trajectory,
+    def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
                  obstacles: ObstacleSet, dt: float = 1e-3, integrator: str = "rk4",
                  state: RobotState | None = None, safety: SafetyFilter | None = None) -> None:
         if not (np.isfinite(dt) and dt > 0):
@@ -242,7 +243,8 @@ class Simulator:
         scene = SceneSample(t, positions, velocities, self.obstacles.radii, desired.task_velocity(self.robot.task_rows),
                             self.obstacles.accelerations(t))
         rec = self.controller.compute(state, t, desired, scene)
-        safety = None if self.safety is None else self.safety.filter(state, scene, rec.tau)
+        safety = None if self.safety is None else \
+            self.safety.filter(state, scene, rec.tau, keep_task=getattr(self.controller, "has_task", True))
         return state, rec, safety, desired.position, positions
 
     def run(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None, duration: float,

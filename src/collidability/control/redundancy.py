@@ -121,6 +121,7 @@ class RedundancyController:
       change of g would otherwise send through ``gdot`` (with ``rim_smoothing = 0`` the
       collidability gradient is unbounded at the rim of the collision cone, Eq. 18).
     - ``J^+`` is the state's pseudo-inverse, damped below the manipulability threshold.
+    - ``has_task = True``: a safety filter after it keeps the task rows.
     - ``subtask_speed_limits`` (not in the paper; ``None`` keeps the paper's law): ``g`` is the
       self-motion's reference joint velocity [rad/s], and near an obstacle ``alpha grad C`` can
       ask for hundreds of rad/s. With limits ``v_max`` (nv,), ``g`` is scaled by
@@ -128,6 +129,8 @@ class RedundancyController:
       descent direction of the subtask, is kept, and ``|g_i| <= v_max,i``. Steps where it acts
       are flagged ``speed_limited``.
     """
+
+    has_task = True
 
     def __init__(self, robot: Robot, subtasks: Sequence[Subtask] = (), gains: ControllerGains | None = None,
                  torque_limits: npt.ArrayLike | None = None, gdot_filter_time: float = 0.0,

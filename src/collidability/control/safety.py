@@ -62,8 +62,8 @@ pairs enter, the most urgent first (smallest ``h + min(hdot, 0) horizon``). A li
 moves (the fixed base) gets no rows: an obstacle that reaches it cannot be avoided.
 
 **Transparency.** If ``qddot_nom`` already satisfies every row (and ``tau_nom`` the torque bounds),
-the QP is not solved and ``tau = tau_nom`` exactly. Otherwise proxsuite's dense solver runs,
-warm-started from the previous solution. The filter never raises on an infeasible problem: the
+the QP is not solved and ``tau = tau_nom`` exactly. Otherwise quadprog solves it (or
+proxsuite's dense solver, warm-started from the previous solution). The filter never raises on an infeasible problem: the
 slacks absorb it, and the step is flagged.
 """
 
@@ -78,12 +78,13 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ..errors import CollidabilityError
-from ..geometry.distance import point_distance_hessian, polish_ellipsoid_sphere
+from ..geometry.distance import NEWTON_ITERATIONS, point_distance_hessian, polish_ellipsoid_sphere
 from ..geometry.ellipsoid import Ellipsoid
 from ..measures.base import SceneSample
 from ..robot import Robot
 from ..state import RobotState
 from ..vec3 import cross
+from ._safety_kernel import obstacle_barrier_rows, pair_rates, point_kinematics
 from .self_collision import SelfCollisionPairs
 
 ROW_KINDS = ("obstacle", "self", "position", "velocity", "torque", "task")
@@ -115,9 +116,10 @@ class SafetySettings:
         joint_limit_gain: ``k`` of the joint position barriers [1/s].
         slack_weight: ``w``, the middle of the three slack weights.
         max_pair_rows: at most this many pair rows per step.
-        solver: ``quadprog`` (Goldfarb-Idnani dual active set; exact, and 2-5x faster than
-            proxsuite on these 20-40 variable problems, see ``benchmarks/bench_safety_qp.py``) or
-            ``proxsuite`` (dense, warm-started from the previous step).
+        solver: ``quadprog`` (Goldfarb-Idnani dual active set: exact, and on the filter's own
+            problems as fast as warm-started proxsuite, ``benchmarks/bench_safety_qp.py``) or
+            ``proxsuite`` (dense, warm-started from the previous step; it can run out of
+            iterations on the problems' LP-like slack terms, and such a step is flagged).
         solver_tolerance: proxsuite's absolute tolerance.
     """
 
@@ -229,10 +231,12 @@ class SafetyFilter:
         reference_qs: poses at which overlapping link pairs are excluded from self-collision,
             besides the neutral pose (give the start pose).
         torque_limits: (nv,) [N m]; the robot's by default.
+        backend: ``numba`` (compiled link-obstacle rows) or ``numpy`` (their reference).
     """
 
     def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], settings: SafetySettings | None = None,
-                 dt: float = 1e-3, reference_qs: tuple = (), torque_limits: npt.ArrayLike | None = None) -> None:
+                 dt: float = 1e-3, reference_qs: tuple = (), torque_limits: npt.ArrayLike | None = None,
+                 backend: str = "numba") -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise CollidabilityError(f"safety filter: dt must be > 0 s, got {dt}")
         self.robot = robot
@@ -249,6 +253,12 @@ class SafetyFilter:
         self.links = links
         self._moving = np.flatnonzero(links.joint_ids != 0)  # links that can get obstacle rows
         self._support = np.ascontiguousarray(links.support)  # (L, nv)
+        self._moving_support = np.ascontiguousarray(self._support[self._moving])
+        self._moving_radii = np.ascontiguousarray(links.radii[self._moving])
+        self._row_buffers: tuple | None = None
+        if backend not in ("numba", "numpy"):
+            raise CollidabilityError(f"safety filter: backend must be 'numba' or 'numpy', got {backend!r}")
+        self.backend = backend
         self._shift_data = robot.model.createData()
 
         model = robot.model
@@ -298,7 +308,21 @@ class SafetyFilter:
 
     def _point_kinematics(self, state: RobotState, link_index: np.ndarray, points: np.ndarray):
         """For links (P,) and world points (P, 3) fixed to them: velocity (P, 3), drift
-        acceleration at ``qddot = 0`` (P, 3), Jacobian (P, 3, nv), angular velocity (P, 3)."""
+        acceleration at ``qddot = 0`` (P, 3), Jacobian (P, 3, nv), angular velocity (P, 3).
+        Compiled (:func:`collidability.control._safety_kernel.point_kinematics`), or with
+        ``backend="numpy"`` :meth:`point_kinematics_reference`."""
+        if self.backend == "numpy":
+            return self.point_kinematics_reference(state, link_index, points)
+        P, nv = len(link_index), self.robot.nv
+        masks = np.ascontiguousarray(self._support[link_index])
+        velocity, drift, jac = np.empty((P, 3)), np.empty((P, 3)), np.empty((P, 3, nv))
+        point_kinematics(state.joint_jacobians, state.joint_jacobians_dot, state.v, masks,
+                         np.ascontiguousarray(points, dtype=float), velocity, drift, jac)
+        omega = (state.joint_jacobians[3:] @ (masks * state.v).T).T
+        return velocity, drift, jac, omega
+
+    def point_kinematics_reference(self, state: RobotState, link_index: np.ndarray, points: np.ndarray):
+        """Numpy reference of :meth:`_point_kinematics`."""
         masks = self._support[link_index]  # (P, nv)
         J = state.joint_jacobians[None, :, :] * masks[:, None, :]  # (P, 6, nv)
         twist = J @ state.v  # (P, 6)
@@ -310,7 +334,46 @@ class SafetyFilter:
         return velocity, drift, jac, omega
 
     def obstacle_rows(self, state: RobotState, scene: SceneSample, select: bool = True) -> BarrierRows:
-        """Barrier rows of the link-obstacle pairs that enter (all moving pairs with ``select=False``)."""
+        """Barrier rows of the link-obstacle pairs that enter (all moving pairs with ``select=False``).
+
+        The compiled kernel (:func:`collidability.control._safety_kernel.obstacle_barrier_rows`);
+        :meth:`obstacle_rows_reference` is the numpy version it is tested against, and what
+        ``backend="numpy"`` runs.
+        """
+        if self.backend == "numpy":
+            return self.obstacle_rows_reference(state, scene, select)
+        s = self.settings
+        links, moving = self.links, self._moving
+        K, Lm, nv = len(scene.obstacle_radii), len(self._moving), self.robot.nv
+        links.update(state)
+        self._min_obstacle_distance = np.inf
+        if K == 0 or Lm == 0:
+            return _empty_rows(nv)
+        buffers = self._row_buffers
+        if buffers is None or buffers[1].shape != (Lm, K):
+            P = Lm * K
+            buffers = self._row_buffers = (
+                np.zeros((Lm, K), dtype=np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
+                np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P),
+                np.zeros(P, dtype=np.int64), np.zeros(P, dtype=np.int64))
+        accelerations = scene.obstacle_accelerations
+        if accelerations is None:
+            accelerations = np.zeros((K, 3))
+        params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, float(select)])
+        count = obstacle_barrier_rows(
+            state.joint_jacobians, state.joint_jacobians_dot, state.v, self._moving_support,
+            np.ascontiguousarray(links.centers[moving]), np.ascontiguousarray(links.rotations[moving]),
+            self._moving_radii, np.ascontiguousarray(scene.obstacle_positions, dtype=float),
+            np.ascontiguousarray(scene.obstacle_velocities, dtype=float),
+            np.ascontiguousarray(accelerations, dtype=float), np.ascontiguousarray(scene.obstacle_radii, dtype=float),
+            params, NEWTON_ITERATIONS, *buffers)
+        self._min_obstacle_distance = float(buffers[1].min())
+        jac, lower, h, hdot, drift, li, ki = (b[:count] for b in buffers[4:])
+        return BarrierRows(jac.copy(), lower.copy(), h.copy(), hdot.copy(), drift.copy(), np.zeros(count, dtype=int),
+                           np.stack([li, ki], axis=1))
+
+    def obstacle_rows_reference(self, state: RobotState, scene: SceneSample, select: bool = True) -> BarrierRows:
+        """Numpy reference of :meth:`obstacle_rows` (the same rows, in the same order)."""
         s = self.settings
         links = self.links
         nv = self.robot.nv
@@ -349,7 +412,7 @@ class SafetyFilter:
         link_index = moving[li]
         c = scene.obstacle_positions[ki]
         n = normal[li, ki]
-        velocity, drift, jac, omega = self._point_kinematics(state, link_index, c)
+        velocity, drift, jac, omega = self.point_kinematics_reference(state, link_index, c)
         u = obs_v[ki] - velocity
         h, hdot = h_all[li, ki], np.einsum("pi,pi->p", n, u)
         R = rotations[li]
@@ -385,50 +448,39 @@ class SafetyFilter:
         if len(near) == 0:
             return _empty_rows(nv)
         a_idx, b_idx = pairs.first[near], pairs.second[near]
-        d, pa, pb, n = self._pair_witnesses(a_idx, b_idx)
+        d, pa, pb, n = pairs.witnesses(near)
         self._min_self_distance = float(d.min())
-        va, _, ja, _ = self._point_kinematics(state, a_idx, pa)
-        vb, _, jb, _ = self._point_kinematics(state, b_idx, pb)
-        hdot = np.einsum("pi,pi->p", n, vb - va)
+        _, _, ja, _ = self._point_kinematics(state, a_idx, pa)
+        _, _, jb, _ = self._point_kinematics(state, b_idx, pb)
+        jacobian = np.einsum("pi,pik->pk", n, jb - ja)
+        hdot = jacobian @ state.v
         rates = []
+        involved = pairs.links_of(near)
+        rate = np.empty(len(near))
         for sign in (1.0, -1.0):  # hdot at q +- v delta, same v
             q_shift = pin.integrate(self.robot.model, state.q, sign * SELF_DRIFT_STEP * state.v)
             pin.forwardKinematics(self.robot.model, self._shift_data, q_shift, state.v)
-            self.links.update_from_placements(self._shift_data.oMi)
-            _, qa, qb, m_ = self._pair_witnesses(a_idx, b_idx)
-            twist_a = self._world_twists(a_idx)
-            twist_b = self._world_twists(b_idx)
-            vel_a = twist_a[:, :3] + cross(twist_a[:, 3:], qa)
-            vel_b = twist_b[:, :3] + cross(twist_b[:, 3:], qb)
-            rates.append(np.einsum("pi,pi->p", m_, vel_b - vel_a))
-        self.links.update(state)
+            centers, rotations = self.links.placed(self._shift_data.oMi, involved)
+            _, qa, qb, m_ = pairs.witnesses(near, centers, rotations)
+            pair_rates(self._world_twists(involved), a_idx, b_idx, qa, qb, m_, rate)
+            rates.append(rate.copy())
         hddot0 = (rates[0] - rates[1]) / (2.0 * SELF_DRIFT_STEP)
         h = d - s.self_clearance_margin
-        jacobian = np.einsum("pi,pik->pk", n, jb - ja)
         k = s.barrier_gain
         lower = -hddot0 - 2.0 * k * hdot - k * k * h
         return BarrierRows(jacobian, lower, h, hdot, hddot0, np.ones(len(near), dtype=int),
                            np.stack([near, np.full(len(near), -1)], axis=1))
 
-    def _pair_witnesses(self, a_idx: np.ndarray, b_idx: np.ndarray):
-        """Distances (P,), witness points on a and on b (P, 3) and normals a -> b (P, 3) at the
-        current link poses."""
-        P = len(a_idx)
-        d = np.zeros(P)
-        pa, pb, n = np.zeros((P, 3)), np.zeros((P, 3)), np.zeros((P, 3))
-        for r in range(P):
-            d[r], pa[r], pb[r], n[r] = self.self_pairs.pair_distance(int(a_idx[r]), int(b_idx[r]))
-        return d, pa, pb, n
-
-    def _world_twists(self, link_index: np.ndarray) -> np.ndarray:
-        """(P, 6) WORLD-frame spatial velocities (linear at the origin, angular) of the links'
-        joints from ``self._shift_data`` (after ``forwardKinematics(q, v)``)."""
+    def _world_twists(self, link_index: list[int]) -> np.ndarray:
+        """(L, 6) WORLD-frame spatial velocities (linear at the origin, angular) of the joints of
+        the links ``link_index`` from ``self._shift_data`` (after ``forwardKinematics(q, v)``);
+        the other rows are zero."""
         model, data = self.robot.model, self._shift_data
-        out = np.zeros((len(link_index), 6))
-        for r, li in enumerate(link_index):
+        out = np.zeros((len(self.links), 6))
+        for li in link_index:
             jid = int(self.links.joint_ids[li])
             if jid:
-                out[r] = pin.getVelocity(model, data, jid, pin.WORLD).vector
+                out[li] = pin.getVelocity(model, data, jid, pin.WORLD).vector
         return out
 
     def joint_bounds(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -482,7 +534,9 @@ class SafetyFilter:
             return record  # transparent: the nominal keeps every row
         record.intervened = True
         start = time.perf_counter()
-        slots = next(size for size in _slot_sizes(self.n_rows) if size >= P)
+        # proxsuite warm-starts, so it keeps one QP per slot count; quadprog solves from scratch, so its
+        # QP has exactly the rows that entered
+        slots = P if s.solver == "quadprog" else next(size for size in _slot_sizes(self.n_rows) if size >= P)
         qp = self._qps.get(slots)
         if qp is None:
             qp = self._qps[slots] = _SlotQP(nv, slots, self._joint_weight, s.solver, s.solver_tolerance)

@@ -81,6 +81,8 @@ class SelfCollisionPairs:
                 kept.append((a, b))
         self.first = np.array([a for a, _ in kept], dtype=int)
         self.second = np.array([b for _, b in kept], dtype=int)
+        self._functors = [coal.ComputeDistance(self._shapes[a], self._shapes[b]) for a, b in kept]
+        self._transforms = [coal.Transform3s() for _ in names]
         self.excluded = excluded
         self.margin = float(margin)
 
@@ -106,6 +108,15 @@ class SelfCollisionPairs:
         return float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()), np.array(res.normal)
 
     def lower_bounds(self) -> np.ndarray:
+        """(P,) :meth:`lower_bounds_reference` by the compiled kernel."""
+        from ._safety_kernel import separating_axis_bounds
+
+        out = np.empty(len(self.first))
+        separating_axis_bounds(self.links.centers, self.links.rotations, self.links.radii, self.first, self.second,
+                               out)
+        return out
+
+    def lower_bounds_reference(self) -> np.ndarray:
         """(P,) a lower bound of each pair's distance at the current :attr:`links` poses [m].
 
         The gap of the two ellipsoids' projections on the line of their centres,
@@ -121,6 +132,37 @@ class SelfCollisionPairs:
         ua = np.einsum("pji,pj->pi", links.rotations[a], u) * links.radii[a]  # axes of a, scaled
         ub = np.einsum("pji,pj->pi", links.rotations[b], u) * links.radii[b]
         return length - np.linalg.norm(ua, axis=1) - np.linalg.norm(ub, axis=1)
+
+    def witnesses(self, pair_indices: np.ndarray, centers: np.ndarray | None = None,
+                  rotations: np.ndarray | None = None):
+        """For checked pairs (indices into :attr:`first`): distances (P,) [m], witness points on the
+        first and second link (P, 3) and unit normals from first to second (P, 3), world frame,
+        at the current :attr:`links` poses (or at the given (L, 3) ``centers`` and (L, 3, 3)
+        ``rotations``)."""
+        P = len(pair_indices)
+        d = np.zeros(P)
+        pa, pb, n = np.zeros((P, 3)), np.zeros((P, 3)), np.zeros((P, 3))
+        links, res, req, tfs = self.links, self._result, self._request, self._transforms
+        centers = links.centers if centers is None else centers
+        rotations = links.rotations if rotations is None else rotations
+        for li in self.links_of(pair_indices):
+            tfs[li].setRotation(rotations[li])
+            tfs[li].setTranslation(centers[li])
+        for r, i in enumerate(pair_indices):
+            res.clear()
+            d[r] = self._functors[i](tfs[self.first[i]], tfs[self.second[i]], req, res)
+            pa[r] = res.getNearestPoint1()
+            pb[r] = res.getNearestPoint2()
+            n[r] = res.normal
+        if not d.min(initial=0.0) > -1e100:  # coal's failure value, or NaN
+            bad = int(pair_indices[np.flatnonzero(~(np.isfinite(d) & (d > -1e100)))[0]])
+            raise CollidabilityError(f"coal could not compute the distance of links "
+                                     f"{links.names[self.first[bad]]!r} and {links.names[self.second[bad]]!r}")
+        return d, pa, pb, n
+
+    def links_of(self, pair_indices: np.ndarray) -> list[int]:
+        """The link indices that the given pairs involve, sorted."""
+        return sorted({int(self.first[i]) for i in pair_indices} | {int(self.second[i]) for i in pair_indices})
 
     def near_pairs(self, distance: float) -> np.ndarray:
         """Indices of the pairs that may be within ``distance`` [m] (:meth:`lower_bounds`)."""

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from .config import ExperimentConfig
-from .run import SAFETY_SUFFIX, parse_variant, run_experiment  # noqa: F401
+from .run import SAFETY_SUFFIX, parse_variant, run_variant
 
 TABLE_KEYS = [
     ("collided", "collided"),
@@ -49,24 +49,27 @@ def compare_measures(config: ExperimentConfig, out_dir: Path, measures: list[str
                      safety: bool | None = None) -> dict[str, dict]:
     """Run ``config`` under each measure into ``out_dir/<measure>``; write the tables and Fig. 5.
 
-    A name with ``+safety`` (``collidability+safety``) runs with the safety filter on; a plain
-    name runs the paper's law alone, whatever the config's ``controller.safety.enabled`` says, so
-    the columns compare like with like. ``safety=True`` turns the filter on for every column,
-    ``safety=False`` leaves out the ``+safety`` columns.
+    A name with ``+safety`` (``collidability+safety``) runs with the safety filter on, with
+    ``+safety_task`` under ``priority: task``, and ``escape`` is the escape check (see
+    :class:`collidability.experiment.run.Variant`); a plain name runs the paper's law alone,
+    whatever the config's ``controller.safety.enabled`` says, so the columns compare like with
+    like. ``safety=True`` turns the filter on for every column, ``safety=False`` leaves out the
+    columns with the filter.
     """
     from ..viz.plots import plot_clearance, plot_torque_norms
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    variants = [(name, *parse_variant(name)) for name in measures]
+    for name in measures:
+        parse_variant(name)  # an unknown name fails before any run
     if safety is False:
-        variants = [v for v in variants if not v[2]]
-    measures = [name for name, _, _ in variants]
+        measures = [name for name in measures if not parse_variant(name).safety]
     table: dict[str, dict] = {}
     logs, clearances = {}, {}
-    for name, measure, with_safety in variants:
-        result = run_experiment(config, out_dir / name, measure, duration, progress=progress, playback=playback,
-                                safety=bool(with_safety or safety))
+    for name in measures:
+        variant = name if safety is not True or parse_variant(name).safety else name + SAFETY_SUFFIX
+        result = run_variant(config, variant, out_dir / name, duration=duration, progress=progress,
+                             playback=playback)
         table[name] = result.metrics
         logs[name] = result.log
         clearances[name] = result.clearance

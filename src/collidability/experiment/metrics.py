@@ -53,7 +53,8 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
     ``collision``: the links' real collision geometry (meshes as convex hulls) against the
     obstacle spheres; ``ellipsoid``: the fitted ellipsoids. Every link with collision geometry
     counts, the fixed base included. A sample where coal fails is NaN. Returns
-    ``{"index", "t", "collision", "ellipsoid"}``.
+    ``{"index", "t", "collision", "ellipsoid", "collision_link"}``, the last the index into
+    ``robot.link_names`` of the link nearest an obstacle on the real geometry (-1 without one).
     """
     index = np.unique(np.linspace(0, log.steps - 1, min(log.steps, max_samples)).astype(int))
     links = robot.link_names
@@ -62,6 +63,7 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
     state = RobotState(robot)
     out_real = np.full(len(index), np.inf)
     out_ell = np.full(len(index), np.inf)
+    nearest = np.full(len(index), -1)
     for n, k in enumerate(index):
         pin.forwardKinematics(robot.model, state.data, log.q[k])  # distances read only data.oMi
         scene = SceneSample(float(log.t[k]), log.obstacle_centers[k], np.zeros_like(log.obstacle_centers[k]),
@@ -69,10 +71,15 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
         if len(obstacle_radii):
             for measure, out in ((real, out_real), (approx, out_ell)):
                 try:
-                    out[n] = measure.compute_distances(state, scene).min()
+                    d = measure.compute_distances(state, scene)
                 except CollidabilityError:  # coal failed on this sample: NaN, counted in the metrics
                     out[n] = np.nan
-    return {"index": index, "t": log.t[index], "collision": out_real, "ellipsoid": out_ell}
+                    continue
+                out[n] = d.min()
+                if measure is real:
+                    nearest[n] = int(np.argmin(d.min(axis=1)))
+    return {"index": index, "t": log.t[index], "collision": out_real, "ellipsoid": out_ell,
+            "collision_link": nearest}
 
 
 def safety_metrics(log: SimulationLog) -> dict:
@@ -116,11 +123,14 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
     speed_ratio = None  # max |dq_i| / v_max,i over the joints whose URDF gives a velocity limit
     if n and np.any(has_limit):
         speed_ratio = float(np.max(np.abs(log.dq[:n, has_limit]) / velocity_limits[has_limit]))
+    hit = np.flatnonzero(clearance["collision"] <= 0.0)
+    hit_link = robot.link_names[int(clearance["collision_link"][hit[0]])] if len(hit) else None
     self_clearance = None
     if self_pairs is not None and n:
         self_clearance = min_self_clearance(self_pairs, robot, log.q[clearance["index"]])
     return {
         "collided": None if np.isnan(min_real) else bool(min_real <= 0.0),
+        "hit_link": hit_link,
         "min_clearance_m": min_real if np.isfinite(min_real) else None,
         "min_clearance_ellipsoid_m": min_ell if np.isfinite(min_ell) else None,
         "clearance_samples_failed": failed,

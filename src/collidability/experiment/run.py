@@ -12,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
+from ..control.hold import HoldController
 from ..control.redundancy import ControllerGains, RedundancyController, Subtask, speed_limits_per_joint
 from ..control.safety import SafetyFilter, SafetySettings
 from ..control.self_collision import SelfCollisionPairs
@@ -38,16 +39,40 @@ from .metrics import clearance_series, compute_metrics
 
 MEASURES = ("collidability", "min_distance", "none")
 SAFETY_SUFFIX = "+safety"
+SAFETY_TASK_SUFFIX = "+safety_task"
+ESCAPE = "escape"
 
 
-def parse_variant(name: str) -> tuple[str, bool]:
-    """``"collidability+safety"`` -> ``("collidability", True)``; a plain measure -> ``(name, False)``.
-    Raises :class:`ConfigError` on an unknown one."""
-    measure, safety = (name[: -len(SAFETY_SUFFIX)], True) if name.endswith(SAFETY_SUFFIX) else (name, False)
-    if measure not in MEASURES:
+@dataclass(frozen=True)
+class Variant:
+    """What one column of ``compare`` or one run of a sweep runs.
+
+    ``<measure>`` is the paper's law alone; ``<measure>+safety`` adds the safety filter (with the
+    config's priority), ``<measure>+safety_task`` with ``priority: task``; ``escape`` is the
+    escape check: no task (hold still), the filter on with ``priority: safety``.
+    """
+
+    measure: str
+    safety: bool = False
+    priority: str | None = None  # overrides controller.safety.priority
+    escape: bool = False
+
+
+def parse_variant(name: str) -> Variant:
+    """The :class:`Variant` a name stands for; :class:`ConfigError` on an unknown one."""
+    if name == ESCAPE:
+        return Variant("none", True, "safety", True)
+    for suffix, priority in ((SAFETY_TASK_SUFFIX, "task"), (SAFETY_SUFFIX, None)):
+        if name.endswith(suffix):
+            variant = Variant(name[: -len(suffix)], True, priority)
+            break
+    else:
+        variant = Variant(name)
+    if variant.measure not in MEASURES:
         raise ConfigError(f"unknown measure {name!r}; valid choices: {list(MEASURES)}, each optionally with "
-                          f"{SAFETY_SUFFIX!r} (the safety filter on)")
-    return measure, safety
+                          f"{SAFETY_SUFFIX!r} (the safety filter on) or {SAFETY_TASK_SUFFIX!r} (on, priority "
+                          f"task), or {ESCAPE!r} (the escape check)")
+    return variant
 
 
 @dataclass
@@ -57,7 +82,7 @@ class Experiment:
     config: ExperimentConfig
     robot: Robot
     ellipsoids: dict[str, Ellipsoid]
-    controller: RedundancyController
+    controller: RedundancyController | HoldController
     trajectory: Trajectory
     obstacles: ObstacleSet
     simulator: Simulator
@@ -205,10 +230,11 @@ def build_safety_filter(config: ExperimentConfig, robot: Robot, ellipsoids: dict
 
 
 def build_experiment(config: ExperimentConfig, measure: str | None = None,
-                     duration: float | None = None, safety: bool | None = None) -> Experiment:
+                     duration: float | None = None, safety: bool | None = None, escape: bool = False) -> Experiment:
     """Robot, ellipsoids, measures, controller, trajectory, obstacles and simulator from a config.
 
-    ``safety`` overrides ``controller.safety.enabled`` (``None`` keeps the config's).
+    ``safety`` overrides ``controller.safety.enabled`` (``None`` keeps the config's). ``escape``
+    replaces the paper's law by :class:`HoldController` (no task) under the safety filter.
     """
     measure = measure or config.controller.measure
     if measure not in MEASURES:
@@ -243,11 +269,13 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     if cc.alpha_manipulability != 0.0:
         subtasks.append(Subtask(ManipulabilityMeasure(), cc.alpha_manipulability))
     try:
-        controller = RedundancyController(robot, subtasks, ControllerGains(cc.kp, cc.kv, cc.kn),
-                                          gdot_filter_time=cc.gdot_filter_time,
-                                          subtask_speed_limits=subtask_speed_limits(cc.subtask_speed_limit, robot))
+        controller: RedundancyController | HoldController = RedundancyController(
+            robot, subtasks, ControllerGains(cc.kp, cc.kv, cc.kn), gdot_filter_time=cc.gdot_filter_time,
+            subtask_speed_limits=subtask_speed_limits(cc.subtask_speed_limit, robot))
     except ValueError as exc:
         raise ConfigError(f"controller gains: {exc}") from None
+    if escape:
+        controller, safety = HoldController(robot), True
     trajectory = build_trajectory(config, state.ee_position.copy(), state.ee_rotation.copy())
     sc = config.simulation
     enabled = cc.safety.enabled if safety is None else safety
@@ -282,17 +310,29 @@ def self_collision_pairs(experiment: Experiment) -> SelfCollisionPairs:
                               experiment.config.controller.safety.self_clearance_margin, (experiment.q0,))
 
 
+def run_variant(config: ExperimentConfig, variant: str, out_dir: str | Path | None = None, **kwargs) -> RunResult:
+    """:func:`run_experiment` for a :class:`Variant` name (``collidability+safety``, ``escape``, ...)."""
+    v = parse_variant(variant)
+    if v.priority is not None:
+        config = config.model_copy(deep=True)
+        config.controller.safety.priority = v.priority  # type: ignore[assignment]
+    result = run_experiment(config, out_dir, v.measure, safety=v.safety, escape=v.escape, **kwargs)
+    result.metrics["variant"] = variant
+    return result
+
+
 def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, measure: str | None = None,
                    duration: float | None = None, progress: bool = False, plots: bool | None = None,
-                   playback: bool | None = None, safety: bool | None = None) -> RunResult:
+                   playback: bool | None = None, safety: bool | None = None, escape: bool = False) -> RunResult:
     """Run one experiment and write its outputs to ``out_dir`` (``None``: write nothing).
 
-    ``safety`` switches the safety filter on or off (``None``: as the config says).
+    ``safety`` switches the safety filter on or off (``None``: as the config says); ``escape``
+    runs the escape check (no task, hold still, the filter on).
 
     A run that fails part-way (divergence, NaN) still writes everything it computed, with
     ``metrics["error"]`` set, and the :class:`RunResult` carries the error message.
     """
-    experiment = build_experiment(config, measure, duration, safety)
+    experiment = build_experiment(config, measure, duration, safety, escape)
     try:  # compile the kernels outside the timed run, so wall_time_s and the real-time factor are the run's
         compile_s = experiment.simulator.warm_up(experiment.q0, experiment.v0)
     except Exception:  # noqa: BLE001 - the run below meets the same failure and keeps its partial log
@@ -328,6 +368,8 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
                               wall_time_s=log.wall_time_s or wall, self_pairs=self_collision_pairs(experiment))
     metrics["measure"] = experiment.measure
     metrics["safety"] = experiment.safety is not None
+    metrics["safety_priority"] = experiment.safety.settings.priority if experiment.safety is not None else None
+    metrics["escape_check"] = escape
     metrics["robot"] = experiment.robot.name
     metrics["config"] = config.name
     metrics["error"] = error

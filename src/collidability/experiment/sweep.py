@@ -26,7 +26,7 @@ from ..errors import CollidabilityError
 from .config import ExperimentConfig, config_from_dict
 
 TABLE_COLUMNS = [
-    "scene", "measure", "robot", "collided", "min_clearance_m", "min_clearance_ellipsoid_m",
+    "scene", "measure", "robot", "collided", "hit_link", "min_clearance_m", "min_clearance_ellipsoid_m",
     "peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral", "max_tracking_error_m",
     "rms_tracking_error_m", "final_tracking_error_m", "torque_bound_violations", "saturated_steps",
     "infeasible_steps", "damped_steps", "penetration_steps", "speed_limited_steps", "max_joint_speed_over_limit",
@@ -187,15 +187,15 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
 def run_one(scene_index: int, config: dict, measure: str, source: str | None) -> dict:
     """One (scene, measure) run; never raises: failures come back as a row with ``error``.
 
-    ``measure`` may carry ``+safety`` (the safety filter on); a plain name runs the paper's law alone.
+    ``measure`` is a variant name (``collidability``, ``collidability+safety``, ``escape``, ...; see
+    :class:`collidability.experiment.run.Variant`); a plain name runs the paper's law alone.
     """
-    from .run import parse_variant, run_experiment
+    from .run import run_variant
 
     row: dict = {"scene": scene_index, "measure": measure}
     try:
         cfg = config_from_dict(config, source or f"scene {scene_index}")
-        base_measure, safety = parse_variant(measure)
-        result = run_experiment(cfg, None, base_measure, plots=False, playback=False, safety=safety)
+        result = run_variant(cfg, measure, None, plots=False, playback=False)
         row.update(result.metrics)
     except Exception as exc:  # a failed run is data; the sweep goes on
         row.update({"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=4)})

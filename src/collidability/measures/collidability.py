@@ -297,6 +297,17 @@ class LinkEllipsoids:
         """World centres (L, 3) ``x_ic`` and rotations (L, 3, 3) ``R_i`` at the state's q."""
         self.update_from_placements(state.data.oMi)
 
+    def placed(self, oMi, indices) -> tuple[np.ndarray, np.ndarray]:
+        """World centres (L, 3) and rotations (L, 3, 3) from ``data.oMi``, filled for the links
+        ``indices`` only (the other rows are zero); the stored poses are left as they are."""
+        indices = np.asarray(indices, dtype=int)
+        poses = np.array([oMi[self._joint_id_list[i]].homogeneous for i in indices]).reshape(-1, 4, 4)
+        centers, rotations = np.zeros_like(self.centers), np.zeros_like(self.rotations)
+        sub_c, sub_r = np.zeros((len(indices), 3)), np.zeros((len(indices), 3, 3))
+        place_points(poses, self.center_joint[indices], self.rotation_joint[indices], sub_c, sub_r)
+        centers[indices], rotations[indices] = sub_c, sub_r
+        return centers, rotations
+
     def update_from_placements(self, oMi) -> None:
         """World centres and rotations from Pinocchio's joint placements ``data.oMi``."""
         poses = np.array([oMi[jid].homogeneous for jid in self._joint_id_list]).reshape(-1, 4, 4)  # world from joint

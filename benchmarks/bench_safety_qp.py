@@ -1,0 +1,72 @@
+"""The safety filter's QP: quadprog against proxsuite on the same problems, in the same run.
+
+The problems are the QPs the filter solved in closed loop on the Panda crossing scene (2 s, the
+safety filter on), captured in order. quadprog solves each from scratch; proxsuite is
+warm-started from the previous solution (as the filter runs it). Printed: median time per
+solve [us], the ratio, and how far proxsuite's joint accelerations are from quadprog's.
+Run: python benchmarks/bench_safety_qp.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+import collidability.control.safety as safety_module
+from collidability.experiment.config import bundled_configs, load_config
+from collidability.experiment.run import build_experiment
+
+
+def captured_problems(duration: float = 2.0) -> list[tuple[np.ndarray, ...]]:
+    problems = []
+    original = safety_module._SlotQP.solve
+
+    def capture(self, *args):
+        out = original(self, *args)
+        problems.append((self.H.copy(), self.g.copy(), self.C.copy(), self.l.copy(), self.u.copy(), self.nv))
+        return out
+
+    safety_module._SlotQP.solve = capture
+    try:
+        config = load_config([p for p in bundled_configs() if p.stem == "panda_crossing"][0])
+        experiment = build_experiment(config, duration=duration, safety=True)
+        experiment.simulator.run(experiment.q0, experiment.v0, duration)
+    finally:
+        safety_module._SlotQP.solve = original
+    return problems
+
+
+def time_solver(problems, solver: str) -> tuple[np.ndarray, list[np.ndarray], int]:
+    qp = safety_module._SlotQP(problems[0][5], 4, 1.0, solver, 1e-9)
+    times, solutions, failures = [], [], 0
+    for H, g, C, lo, up, _ in problems:
+        if qp.H.shape != H.shape:  # another slot count: a new QP, as the filter keeps one per size
+            qp = safety_module._SlotQP(problems[0][5], (H.shape[0] - 2 * problems[0][5]), 1.0, solver, 1e-9)
+        qp.H, qp.g, qp.C, qp.l, qp.u = H, g, C, lo, up
+        qp.z = np.zeros(len(lo))
+        start = time.perf_counter()
+        x, failed = qp._quadprog() if solver == "quadprog" else qp._proxsuite()
+        times.append(time.perf_counter() - start)
+        failures += int(failed)
+        solutions.append(x)
+    return np.array(times) * 1e6, solutions, failures
+
+
+def main() -> None:
+    problems = captured_problems()
+    sizes = sorted({p[0].shape[0] for p in problems})
+    print(f"{len(problems)} QPs from the Panda crossing scene with the safety filter on; variables {sizes}")
+    quad_us, quad_x, quad_failed = time_solver(problems, "quadprog")
+    prox_us, prox_x, prox_failed = time_solver(problems, "proxsuite")
+    nv = problems[0][5]
+    gap = max(np.abs(a[:nv] - b[:nv]).max() for a, b in zip(quad_x, prox_x))
+    print(f"| solver | median [us] | p90 [us] | failures |\n|---|---|---|---|")
+    for name, us, failed in (("quadprog", quad_us, quad_failed), ("proxsuite (warm start)", prox_us, prox_failed)):
+        print(f"| {name} | {np.median(us):.1f} | {np.percentile(us, 90):.1f} | {failed} |")
+    print(f"proxsuite / quadprog (median): {np.median(prox_us) / np.median(quad_us):.2f}")
+    print(f"largest |qddot_proxsuite - qddot_quadprog|: {gap:.2e} rad/s^2")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,197 @@
+"""Compiled (numba) link-obstacle barrier rows: the loop form of ``SafetyFilter.obstacle_rows_reference``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..geometry._distance_kernel import polish_ellipsoid_sphere
+
+
+@njit(cache=True, error_model="numpy")
+def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle_positions, obstacle_velocities,
+                          obstacle_accelerations, obstacle_radii, params, iterations, solved, distance, witness,
+                          normal, jacobian, lower, h_out, hdot_out, drift_out, link_out, obstacle_out):
+    """Every pair's distance, then the rows of the pairs that enter; returns how many entered.
+
+    ``params = (margin, gain k, activation_distance, horizon, select)``. Shapes: J, dJ (6, nv);
+    support (L, nv); centers, radii (L, 3); rotations (L, 3, 3); obstacles (K, 3) and (K,);
+    buffers solved, distance (L, K), witness, normal (L, K, 3); rows jacobian (L K, nv), the
+    rest (L K,). A pair's row: ``jacobian qddot >= lower``, with ``hddot = drift + jacobian qddot``.
+    """
+    margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
+    L, K, nv = centers.shape[0], obstacle_positions.shape[0], J.shape[1]
+    polish_ellipsoid_sphere(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, solved,
+                            distance, witness, normal)
+    twist = np.zeros(6)
+    bias = np.zeros(6)
+    p_local = np.zeros(3)
+    y_local = np.zeros(3)
+    u_local = np.zeros(3)
+    count = 0
+    for l in range(L):
+        for r in range(6):
+            acc_v = 0.0
+            acc_b = 0.0
+            for j in range(nv):
+                s = support[l, j] * v[j]
+                acc_v += J[r, j] * s
+                acc_b += dJ[r, j] * s
+            twist[r] = acc_v
+            bias[r] = acc_b
+        wx, wy, wz = twist[3], twist[4], twist[5]
+        R = rotations[l]
+        for o in range(K):
+            cx, cy, cz = obstacle_positions[o, 0], obstacle_positions[o, 1], obstacle_positions[o, 2]
+            if not solved[l, o]:  # a centre on the medial axis, deep inside: push straight out
+                dx, dy, dz = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
+                length = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if length > 0.0:
+                    normal[l, o, 0], normal[l, o, 1], normal[l, o, 2] = dx / length, dy / length, dz / length
+                else:
+                    normal[l, o, 0], normal[l, o, 1], normal[l, o, 2] = 1.0, 0.0, 0.0
+                distance[l, o] = -(min(radii[l, 0], min(radii[l, 1], radii[l, 2])) + obstacle_radii[o])
+                for i in range(3):
+                    witness[l, o, i] = centers[l, i]
+            nx, ny, nz = normal[l, o, 0], normal[l, o, 1], normal[l, o, 2]
+            # velocity of the link point at c, and u = v_o - v(c)
+            pvx = twist[0] + wy * cz - wz * cy
+            pvy = twist[1] + wz * cx - wx * cz
+            pvz = twist[2] + wx * cy - wy * cx
+            ux, uy, uz = obstacle_velocities[o, 0] - pvx, obstacle_velocities[o, 1] - pvy, obstacle_velocities[o, 2] - pvz
+            h = distance[l, o] - margin
+            hdot = nx * ux + ny * uy + nz * uz
+            if select and not (h <= activation or (hdot < 0.0 and h <= -hdot * horizon)):
+                continue
+            # drift acceleration of the link point at c: A_lin + A_ang x c + w x v(c)
+            dx = bias[0] + bias[4] * cz - bias[5] * cy + wy * pvz - wz * pvy
+            dy = bias[1] + bias[5] * cx - bias[3] * cz + wz * pvx - wx * pvz
+            dz = bias[2] + bias[3] * cy - bias[4] * cx + wx * pvy - wy * pvx
+            # curvature u^T H u in the ellipsoid's axes (geometry.distance.point_distance_hessian)
+            curvature = 0.0
+            if solved[l, o]:
+                for i in range(3):
+                    p_local[i] = (R[0, i] * (cx - centers[l, 0]) + R[1, i] * (cy - centers[l, 1])
+                                  + R[2, i] * (cz - centers[l, 2]))
+                    y_local[i] = (R[0, i] * (witness[l, o, 0] - centers[l, 0]) + R[1, i] * (witness[l, o, 1] - centers[l, 1])
+                                  + R[2, i] * (witness[l, o, 2] - centers[l, 2]))
+                    u_local[i] = R[0, i] * ux + R[1, i] * uy + R[2, i] * uz
+                gs = 0.0
+                ss = 0.0
+                gap2 = 0.0
+                for i in range(3):
+                    a2 = radii[l, i] * radii[l, i]
+                    g = p_local[i] - y_local[i]
+                    gs += g * y_local[i] / a2
+                    ss += (y_local[i] / a2) ** 2
+                    gap2 += g * g
+                t = gs / ss
+                f = math.sqrt(gap2) if t >= 0.0 else -math.sqrt(gap2)
+                if abs(f) > 1e-9:
+                    uu = 0.0
+                    S = 0.0
+                    diag = 0.0
+                    nu = 0.0
+                    for i in range(3):
+                        a2 = radii[l, i] * radii[l, i]
+                        denom = a2 + t
+                        ui = y_local[i] / denom
+                        uu += ui * u_local[i]
+                        S += ui * y_local[i] / a2
+                        diag += (1.0 - a2 / denom) * u_local[i] * u_local[i]
+                        nu += (p_local[i] - y_local[i]) / f * u_local[i]
+                    curvature = (uu * uu / S + diag - nu * nu) / f
+            # n . (a_o - drift - 2 w x u)
+            cwx = wy * uz - wz * uy
+            cwy = wz * ux - wx * uz
+            cwz = wx * uy - wy * ux
+            drift = curvature + (nx * (obstacle_accelerations[o, 0] - dx - 2.0 * cwx)
+                                 + ny * (obstacle_accelerations[o, 1] - dy - 2.0 * cwy)
+                                 + nz * (obstacle_accelerations[o, 2] - dz - 2.0 * cwz))
+            # -n^T J_c: J_lin column plus J_ang column x c, on the link's supporting joints
+            cnx, cny, cnz = cy * nz - cz * ny, cz * nx - cx * nz, cx * ny - cy * nx  # c x n
+            for j in range(nv):
+                if support[l, j] != 0.0:
+                    jacobian[count, j] = -(nx * J[0, j] + ny * J[1, j] + nz * J[2, j]
+                                           + cnx * J[3, j] + cny * J[4, j] + cnz * J[5, j])
+                else:
+                    jacobian[count, j] = 0.0
+            lower[count] = -drift - 2.0 * k * hdot - k * k * h
+            h_out[count] = h
+            hdot_out[count] = hdot
+            drift_out[count] = drift
+            link_out[count] = l
+            obstacle_out[count] = o
+            count += 1
+    return count
+
+
+@njit(cache=True, error_model="numpy")
+def point_kinematics(J, dJ, v, support, points, velocity, drift, jacobian):
+    """For world points (P, 3) fixed to links with DoF masks ``support`` (P, nv): their velocity
+    ``v_0 + w x p``, drift acceleration ``A_0 + A_w x p + w x v(p)`` at ``qddot = 0`` (with
+    ``A = dJ v`` on the masked DoFs) and Jacobian ``J_lin + J_ang x p`` (P, 3, nv), world frame.
+    Reference: ``SafetyFilter.point_kinematics_reference``."""
+    P, nv = points.shape[0], J.shape[1]
+    twist = np.zeros(6)
+    bias = np.zeros(6)
+    for p in range(P):
+        for r in range(6):
+            acc_v = 0.0
+            acc_b = 0.0
+            for j in range(nv):
+                s = support[p, j] * v[j]
+                acc_v += J[r, j] * s
+                acc_b += dJ[r, j] * s
+            twist[r] = acc_v
+            bias[r] = acc_b
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        wx, wy, wz = twist[3], twist[4], twist[5]
+        vx = twist[0] + wy * pz - wz * py
+        vy = twist[1] + wz * px - wx * pz
+        vz = twist[2] + wx * py - wy * px
+        velocity[p, 0], velocity[p, 1], velocity[p, 2] = vx, vy, vz
+        drift[p, 0] = bias[0] + bias[4] * pz - bias[5] * py + wy * vz - wz * vy
+        drift[p, 1] = bias[1] + bias[5] * px - bias[3] * pz + wz * vx - wx * vz
+        drift[p, 2] = bias[2] + bias[3] * py - bias[4] * px + wx * vy - wy * vx
+        for j in range(nv):
+            m = support[p, j]
+            jacobian[p, 0, j] = m * (J[0, j] + J[4, j] * pz - J[5, j] * py)
+            jacobian[p, 1, j] = m * (J[1, j] + J[5, j] * px - J[3, j] * pz)
+            jacobian[p, 2, j] = m * (J[2, j] + J[3, j] * py - J[4, j] * px)
+
+
+@njit(cache=True, error_model="numpy")
+def separating_axis_bounds(centers, rotations, radii, first, second, out):
+    """``out[p]``: the ellipsoids' gap along the line of their centres, a lower bound of their
+    distance (reference: ``SelfCollisionPairs.lower_bounds_reference``)."""
+    for p in range(first.shape[0]):
+        a, b = first[p], second[p]
+        dx, dy, dz = centers[b, 0] - centers[a, 0], centers[b, 1] - centers[a, 1], centers[b, 2] - centers[a, 2]
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if length > 0.0:
+            dx, dy, dz = dx / length, dy / length, dz / length
+        ea = 0.0
+        eb = 0.0
+        for i in range(3):
+            pa = (rotations[a, 0, i] * dx + rotations[a, 1, i] * dy + rotations[a, 2, i] * dz) * radii[a, i]
+            pb = (rotations[b, 0, i] * dx + rotations[b, 1, i] * dy + rotations[b, 2, i] * dz) * radii[b, i]
+            ea += pa * pa
+            eb += pb * pb
+        out[p] = length - math.sqrt(ea) - math.sqrt(eb)
+
+
+@njit(cache=True, error_model="numpy")
+def pair_rates(twists, first, second, witness_a, witness_b, normal, out):
+    """``out[p] = n . (v_b(p_b) - v_a(p_a))`` with ``v(x) = v_0 + w x x`` from (L, 6) world twists."""
+    for p in range(first.shape[0]):
+        a, b = first[p], second[p]
+        acc = 0.0
+        for i in range(3):
+            j, k = (i + 1) % 3, (i + 2) % 3
+            va = twists[a, i] + twists[a, 3 + j] * witness_a[p, k] - twists[a, 3 + k] * witness_a[p, j]
+            vb = twists[b, i] + twists[b, 3 + j] * witness_b[p, k] - twists[b, 3 + k] * witness_b[p, j]
+            acc += normal[p, i] * (vb - va)
+        out[p] = acc
