@@ -68,7 +68,7 @@ def test_nullspace_torque_leaves_the_task_acceleration_alone(name, paper_ellipso
             continue
         desired = BangBangLine(state.ee_position, 2.0, displacement=[0.1, 0.1, 0]).sample(0.3)
         scene = SceneSample(0.3, state.ee_position + rng.normal(size=(4, 3)) * 0.5, rng.normal(size=(4, 3)),
-                            np.full(4, 0.1), desired.task_velocity(robot.task_rows))
+                            np.full(4, 0.1), robot.task.desired_velocity(desired))
         controller.reset()
         controller.compute(state, 0.299, desired, scene)
         rec = controller.compute(state, 0.3, desired, scene)
@@ -321,3 +321,33 @@ def test_obstacle_set_samples_every_motion_alike():
             positions, velocities = obstacles.sample(t)
             assert np.allclose(positions, [m.position(t) for m in motions], rtol=1e-15, atol=1e-15)
             assert np.allclose(velocities, [m.velocity(t) for m in motions], rtol=1e-15, atol=1e-15)
+
+
+def test_tasks_are_objects_with_rows_errors_and_desired_samples(panda):
+    """position, pose and position_xy: rows, error (Eq. 41) and desired velocity and acceleration;
+    with_task changes the task without reloading the model."""
+    from collidability.control.trajectories import TaskSample
+    from collidability.tasks import PlanarPositionTask, PoseTask, PositionTask, make_task
+
+    rng = np.random.default_rng(50)
+    q = random_q(panda, rng)
+    rotation = pin.rpy.rpyToMatrix(0.1, -0.2, 0.3)
+    desired = TaskSample(np.array([0.3, 0.1, 0.5]), np.array([1.0, 2.0, 3.0]), np.array([4.0, 5.0, 6.0]),
+                         rotation, np.array([7.0, 8.0, 9.0]), np.array([10.0, 11.0, 12.0]))
+    for kind, cls, rows in (("position", PositionTask, (0, 1, 2)), ("pose", PoseTask, (0, 1, 2, 3, 4, 5)),
+                            ("position_xy", PlanarPositionTask, (0, 1))):
+        robot = panda.with_task(kind)
+        assert robot.model is panda.model and isinstance(robot.task, cls) and robot.task == make_task(kind)
+        state = RobotState(robot).update(q, np.zeros(robot.nv))
+        frame_jacobian = pin.computeFrameJacobian(robot.model, robot.model.createData(), q, robot.end_effector_id,
+                                                  pin.LOCAL_WORLD_ALIGNED)
+        assert np.allclose(robot.task.jacobian(state), frame_jacobian[list(rows)])
+        error = robot.task.error(state, desired)
+        full = np.concatenate([desired.position - state.ee_position, pin.log3(rotation @ state.ee_rotation.T)])
+        assert np.allclose(error, full[list(rows)])
+        velocity6, acceleration6 = np.array([1.0, 2, 3, 7, 8, 9]), np.array([4.0, 5, 6, 10, 11, 12])
+        assert np.array_equal(robot.task.desired_velocity(desired), velocity6[list(rows)])
+        assert np.array_equal(robot.task.desired_acceleration(desired), acceleration6[list(rows)])
+    assert panda.task.kind == "position"  # the original is untouched
+    with pytest.raises(CollidabilityError, match="position_xy"):
+        make_task("orientation")

@@ -47,7 +47,7 @@ def test_point_distance_hessian_is_the_sphere_answer_and_matches_finite_differen
         radii = rng.uniform(0.05, 0.4, (1, 3))
         point = rng.normal(size=3) * rng.choice([0.05, 0.3, 0.6])
 
-        def dist(x):
+        def dist(x, radii=radii):
             return polish_ellipsoid_sphere(radii, np.eye(3)[None], np.zeros((1, 3)), x[None], np.zeros(1))
 
         solved, _, witness, _ = dist(point)

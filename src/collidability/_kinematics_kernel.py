@@ -14,7 +14,6 @@ import numpy as np
 from numba import njit
 
 
-
 @njit(cache=True, inline="always", error_model="numpy")
 def _motion_cross(v1x, v1y, v1z, w1x, w1y, w1z, v2x, v2y, v2z, w2x, w2y, w2z):
     """Spatial motion cross product ``(v1, w1) x (v2, w2) = (w1 x v2 + v1 x w2, w1 x w2)``, as 6 scalars."""

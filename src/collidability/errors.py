@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .simulation import SimulationLog
 
 
 class CollidabilityError(Exception):
@@ -43,10 +47,6 @@ class InvalidState(CollidabilityError):
     """A joint state with the wrong size or non-finite entries."""
 
 
-class SingularConfiguration(CollidabilityError):
-    """The task Jacobian is rank deficient where an undamped inverse was required."""
-
-
 class ObstacleInsideLink(CollidabilityError):
     """An obstacle starts inside a link's geometry."""
 
@@ -58,7 +58,7 @@ class ConfigError(CollidabilityError):
 class SimulationDiverged(CollidabilityError):
     """The simulation produced NaN or diverged. ``log`` holds every step computed before it."""
 
-    def __init__(self, message: str, log: object = None, step: int | None = None) -> None:
+    def __init__(self, message: str, log: SimulationLog | None = None, step: int | None = None) -> None:
         self.log = log
         self.step = step
         super().__init__(message)

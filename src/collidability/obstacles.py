@@ -110,12 +110,12 @@ class ObstacleSet:
         self.positions = np.zeros((len(self.obstacles), 3))
         self.velocities = np.zeros((len(self.obstacles), 3))
         self._accelerations = np.zeros((len(self.obstacles), 3))
-        motions = [o.motion for o in self.obstacles]
-        self._uniform = None
-        if motions and all(type(m) is UniformMotion for m in motions):
-            self.velocities[:] = [m.velocity_world for m in motions]
-            self._uniform = (np.array([m.start_world for m in motions]), self.velocities.copy(),
-                             np.array([m.t0 for m in motions], dtype=float))
+        uniform = [o.motion for o in self.obstacles if type(o.motion) is UniformMotion]
+        self._uniform: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        if uniform and len(uniform) == len(self.obstacles):
+            self.velocities[:] = [m.velocity_world for m in uniform]
+            self._uniform = (np.array([m.start_world for m in uniform]), self.velocities.copy(),
+                             np.array([m.t0 for m in uniform], dtype=float))
 
     def __len__(self) -> int:
         return len(self.obstacles)

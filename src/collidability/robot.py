@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -14,14 +15,11 @@ import pinocchio as pin
 
 from .errors import InvalidFrame, InvalidJoint, RobotLoadError
 from .robot_registry import RobotSpec, example_robot_data_share, robot_spec
+from .tasks import TASKS, Task, make_task
 
 TaskKind = Literal["position", "pose", "position_xy"]
 # Rows of the 6-D LOCAL_WORLD_ALIGNED frame Jacobian (linear, angular) that each task keeps.
-TASK_ROWS: dict[str, tuple[int, ...]] = {
-    "position": (0, 1, 2),
-    "pose": (0, 1, 2, 3, 4, 5),
-    "position_xy": (0, 1),
-}
+TASK_ROWS: dict[str, tuple[int, ...]] = {kind: cls.rows for kind, cls in TASKS.items()}
 TASK_DIMENSION = {kind: len(rows) for kind, rows in TASK_ROWS.items()}
 
 # Joint types whose single velocity DoF the kinematic Hessian code handles.
@@ -117,7 +115,9 @@ class Robot:
         model: The (reduced) kinematic and dynamic model.
         collision_model, visual_model: Geometry in the reduced model's joint frames.
         end_effector: End-effector frame name; ``end_effector_id`` its frame id.
-        task: ``"position"`` (m = 3), ``"pose"`` (m = 6) or ``"position_xy"`` (m = 2, planar arms).
+        task: the primary :class:`~collidability.tasks.Task` (``position`` m = 3, ``pose`` m = 6,
+            ``position_xy`` m = 2 for planar arms); :meth:`with_task` gives the same robot with
+            another one, without reloading.
         torque_limits: |tau_i| bound per velocity DoF in [N m] (URDF effort limits by default).
         links: Every link with collision geometry, in model order.
     """
@@ -128,7 +128,7 @@ class Robot:
         collision_model: pin.GeometryModel,
         visual_model: pin.GeometryModel,
         end_effector: str,
-        task: TaskKind = "position",
+        task: TaskKind | Task = "position",
         urdf: Path | None = None,
         name: str | None = None,
         package_dirs: Sequence[Path] = (),
@@ -136,12 +136,12 @@ class Robot:
         description=None,
     ) -> None:
         self.description = description  # the yourdfpy.URDF that validated the file, if any
-        if task not in TASK_DIMENSION:
-            raise RobotLoadError(f"unknown task kind {task!r}; valid choices: {sorted(TASK_ROWS)}")
+        if not isinstance(task, Task) and task not in TASKS:
+            raise RobotLoadError(f"unknown task kind {task!r}; valid choices: {sorted(TASKS)}")
         self.model = model
         self.collision_model = collision_model
         self.visual_model = visual_model
-        self.task: TaskKind = task
+        self.task: Task = make_task(task)
         self.urdf = urdf
         self.name = name or model.name
         self.package_dirs = tuple(Path(p) for p in package_dirs)
@@ -178,12 +178,19 @@ class Robot:
 
     @property
     def task_dim(self) -> int:
-        return TASK_DIMENSION[self.task]
+        return self.task.dim
 
     @property
     def task_rows(self) -> np.ndarray:
         """Rows of the 6-D frame Jacobian that the task keeps."""
-        return np.asarray(TASK_ROWS[self.task])
+        return np.asarray(self.task.rows)
+
+    def with_task(self, task: TaskKind | Task) -> Robot:
+        """The same robot (model, geometry and limits shared, not copied) with another primary task.
+        Build a new :class:`RobotState` for it: the state sizes its Jacobian by the task."""
+        other = copy.copy(self)
+        other.task = make_task(task)
+        return other
 
     @property
     def joint_names(self) -> list[str]:
@@ -266,7 +273,7 @@ class Robot:
         robot: str | os.PathLike,
         end_effector: str | None = None,
         locked_joints: Sequence[str] | None = None,
-        task: TaskKind = "position",
+        task: TaskKind | Task = "position",
         locked_q: dict[str, float] | None = None,
         package_dirs: Sequence[str | os.PathLike] = (),
         torque_limits: npt.ArrayLike | None = None,
@@ -277,7 +284,7 @@ class Robot:
             robot: A name from :func:`collidability.robot_registry.registry` or a ``.urdf`` path.
             end_effector: End-effector frame; the registry default for named robots.
             locked_joints: Joints to lock; ``None`` takes the registry default (e.g. Panda fingers).
-            task: ``"position"`` or ``"pose"``.
+            task: ``"position"``, ``"pose"``, ``"position_xy"`` or a :class:`~collidability.tasks.Task`.
             locked_q: Values of locked joints [rad or m]; 0 (neutral) when not given.
             package_dirs: Extra folders for ``package://`` URIs; example-robot-data's is always added.
             torque_limits: Override of the URDF effort limits [N m], one per kept DoF.

@@ -6,6 +6,7 @@ import math
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -57,44 +58,15 @@ def integrate_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarra
     raise CollidabilityError(f"unknown integrator {method!r}; valid choices: {list(INTEGRATORS)}")
 
 
-# Per-step arrays of the log: name -> (trailing shape from (nq, nv, m, k, kinds), dtype).
-_LOG_ARRAYS: dict[str, tuple[Callable[[int, int, int, int, int], tuple[int, ...]], type]] = {
-    "t": (lambda nq, nv, m, k, r: (), float),
-    "q": (lambda nq, nv, m, k, r: (nq,), float),
-    "dq": (lambda nq, nv, m, k, r: (nv,), float),
-    "tau": (lambda nq, nv, m, k, r: (nv,), float),
-    "tau_nominal": (lambda nq, nv, m, k, r: (nv,), float),
-    "tau_R": (lambda nq, nv, m, k, r: (nv,), float),
-    "tau_N": (lambda nq, nv, m, k, r: (nv,), float),
-    "tau_N_applied": (lambda nq, nv, m, k, r: (nv,), float),
-    "x_e": (lambda nq, nv, m, k, r: (3,), float),
-    "x_d": (lambda nq, nv, m, k, r: (3,), float),
-    "error": (lambda nq, nv, m, k, r: (m,), float),
-    "edot_N": (lambda nq, nv, m, k, r: (nv,), float),
-    "g": (lambda nq, nv, m, k, r: (nv,), float),
-    "gdot": (lambda nq, nv, m, k, r: (nv,), float),
-    "alpha_tau": (lambda nq, nv, m, k, r: (), float),
-    "scale": (lambda nq, nv, m, k, r: (), float),
-    "manipulability": (lambda nq, nv, m, k, r: (), float),
-    "obstacle_centers": (lambda nq, nv, m, k, r: (k, 3), float),
-    "saturated": (lambda nq, nv, m, k, r: (), bool),
-    "infeasible": (lambda nq, nv, m, k, r: (), bool),
-    "damped": (lambda nq, nv, m, k, r: (), bool),
-    "penetration": (lambda nq, nv, m, k, r: (), bool),
-    "speed_limited": (lambda nq, nv, m, k, r: (), bool),
-    "safety_intervened": (lambda nq, nv, m, k, r: (), bool),
-    "safety_infeasible": (lambda nq, nv, m, k, r: (), bool),
-    "safety_solver_failed": (lambda nq, nv, m, k, r: (), bool),
-    "safety_max_slack": (lambda nq, nv, m, k, r: (), float),
-    "safety_task_slack": (lambda nq, nv, m, k, r: (), float),
-    "safety_active_rows": (lambda nq, nv, m, k, r: (r,), int),
-    "safety_pair_rows": (lambda nq, nv, m, k, r: (), int),
-    "safety_solve_time_us": (lambda nq, nv, m, k, r: (), float),
-    "safety_min_self_distance": (lambda nq, nv, m, k, r: (), float),
-}
 # Fields of StepRecord copied row by row into the log under the same name.
 _STEP_FIELDS = ("tau_R", "tau_N", "tau_N_applied", "error", "edot_N", "g", "gdot", "alpha_tau", "scale",
                 "manipulability", "saturated", "infeasible", "damped", "penetration", "speed_limited")
+
+
+def _per_step(axes: str = "", dtype: type = float) -> Any:
+    """A per-step array of :class:`SimulationLog`: ``axes`` names its trailing shape (``nq``, ``nv``,
+    ``m`` task rows, ``3``, ``k3`` obstacles x 3, ``kinds`` safety row kinds; empty: one value)."""
+    return field(metadata={"axes": axes, "dtype": dtype})
 
 
 @dataclass
@@ -105,41 +77,41 @@ class SimulationLog:
     is the applied torque, ``tau_nominal`` the controller's (they differ only where the safety
     filter changed it). The ``safety_*`` arrays are :class:`SafetyRecord` fields per step
     (``safety_active_rows`` (n, 6): binding rows per kind in ``ROW_KINDS`` order); all zero
-    without a filter. The per-step arrays are listed once, in ``_LOG_ARRAYS``.
+    without a filter. :meth:`per_step_fields` lists the per-step arrays, from these declarations.
     """
 
-    t: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    tau: np.ndarray
-    tau_nominal: np.ndarray
-    tau_R: np.ndarray
-    tau_N: np.ndarray
-    tau_N_applied: np.ndarray
-    x_e: np.ndarray
-    x_d: np.ndarray
-    error: np.ndarray
-    edot_N: np.ndarray
-    g: np.ndarray
-    gdot: np.ndarray
-    alpha_tau: np.ndarray
-    scale: np.ndarray
-    manipulability: np.ndarray
-    obstacle_centers: np.ndarray
-    saturated: np.ndarray
-    infeasible: np.ndarray
-    damped: np.ndarray
-    penetration: np.ndarray
-    speed_limited: np.ndarray
-    safety_intervened: np.ndarray
-    safety_infeasible: np.ndarray
-    safety_solver_failed: np.ndarray
-    safety_max_slack: np.ndarray
-    safety_task_slack: np.ndarray
-    safety_active_rows: np.ndarray
-    safety_pair_rows: np.ndarray
-    safety_solve_time_us: np.ndarray
-    safety_min_self_distance: np.ndarray
+    t: np.ndarray = _per_step()
+    q: np.ndarray = _per_step("nq")
+    dq: np.ndarray = _per_step("nv")
+    tau: np.ndarray = _per_step("nv")
+    tau_nominal: np.ndarray = _per_step("nv")
+    tau_R: np.ndarray = _per_step("nv")
+    tau_N: np.ndarray = _per_step("nv")
+    tau_N_applied: np.ndarray = _per_step("nv")
+    x_e: np.ndarray = _per_step("3")
+    x_d: np.ndarray = _per_step("3")
+    error: np.ndarray = _per_step("m")
+    edot_N: np.ndarray = _per_step("nv")
+    g: np.ndarray = _per_step("nv")
+    gdot: np.ndarray = _per_step("nv")
+    alpha_tau: np.ndarray = _per_step()
+    scale: np.ndarray = _per_step()
+    manipulability: np.ndarray = _per_step()
+    obstacle_centers: np.ndarray = _per_step("k3")
+    saturated: np.ndarray = _per_step("", bool)
+    infeasible: np.ndarray = _per_step("", bool)
+    damped: np.ndarray = _per_step("", bool)
+    penetration: np.ndarray = _per_step("", bool)
+    speed_limited: np.ndarray = _per_step("", bool)
+    safety_intervened: np.ndarray = _per_step("", bool)
+    safety_infeasible: np.ndarray = _per_step("", bool)
+    safety_solver_failed: np.ndarray = _per_step("", bool)
+    safety_max_slack: np.ndarray = _per_step()
+    safety_task_slack: np.ndarray = _per_step()
+    safety_active_rows: np.ndarray = _per_step("kinds", int)
+    safety_pair_rows: np.ndarray = _per_step("", int)
+    safety_solve_time_us: np.ndarray = _per_step()
+    safety_min_self_distance: np.ndarray = _per_step()
     measure_values: dict[str, np.ndarray] = field(default_factory=dict)
     joint_limit_events: list[dict] = field(default_factory=list)
     steps: int = 0
@@ -148,9 +120,15 @@ class SimulationLog:
     error_message: str | None = None
 
     @classmethod
+    def per_step_fields(cls) -> list[str]:
+        """The names of the per-step arrays, in declaration order."""
+        return [f.name for f in fields(cls) if "axes" in f.metadata]
+
+    @classmethod
     def allocate(cls, n: int, nq: int, nv: int, m: int, k: int, measure_names: list[str], dt: float) -> SimulationLog:
-        arrays = {name: np.zeros((n, *shape(nq, nv, m, k, len(ROW_KINDS))), dtype=dtype)
-                  for name, (shape, dtype) in _LOG_ARRAYS.items()}
+        axes = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,), "3": (3,), "k3": (k, 3), "kinds": (len(ROW_KINDS),)}
+        arrays: dict[str, Any] = {f.name: np.zeros((n, *axes[f.metadata["axes"]]), dtype=f.metadata["dtype"])
+                                  for f in fields(cls) if "axes" in f.metadata}
         arrays["safety_min_self_distance"][:] = np.inf
         return cls(**arrays, measure_values={name: np.zeros(n) for name in measure_names}, dt=dt)
 
@@ -186,7 +164,7 @@ class SimulationLog:
         """A copy holding only the filled rows."""
         n = self.steps
         out: dict = {f.name: getattr(self, f.name) for f in fields(self)}
-        for name in _LOG_ARRAYS:
+        for name in self.per_step_fields():
             out[name] = out[name][:n].copy()
         out["measure_values"] = {k: v[:n].copy() for k, v in self.measure_values.items()}
         out["joint_limit_events"] = list(self.joint_limit_events)
@@ -240,7 +218,7 @@ class Simulator:
         state = self.state.update(q, v)
         desired = self.trajectory.sample(t)
         positions, velocities = self.obstacles.sample(t)
-        scene = SceneSample(t, positions, velocities, self.obstacles.radii, desired.task_velocity(self.robot.task_rows),
+        scene = SceneSample(t, positions, velocities, self.obstacles.radii, self.robot.task.desired_velocity(desired),
                             self.obstacles.accelerations(t))
         rec = self.controller.compute(state, t, desired, scene)
         safety = None if self.safety is None else \

@@ -87,7 +87,6 @@ class RobotState:
         self._eye_m = np.eye(m)
         self._hessian: np.ndarray | None = None
         self._task_hessian: np.ndarray | None = None
-        self._updated = False
 
     def update(self, q: npt.ArrayLike, v: npt.ArrayLike) -> RobotState:
         """Run CRBA, nonLinearEffects and the joint Jacobians with their time variation at (q, v)."""
@@ -113,7 +112,6 @@ class RobotState:
         self._update_pseudo_inverse()
         self._hessian = None
         self._task_hessian = None
-        self._updated = True
         return self
 
     def _update_pseudo_inverse(self) -> None:

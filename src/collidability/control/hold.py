@@ -43,5 +43,5 @@ class HoldController:
         error = np.zeros(m)
         error[: min(3, m)] = (desired.position - state.ee_position)[: min(3, m)]
         return StepRecord(time=time, tau=tau, tau_R=tau.copy(), tau_N=zero, tau_N_applied=zero.copy(), alpha_tau=1.0,
-                          scale=1.0, error=error, error_rate=np.zeros(m), edot_N=zero.copy(), g=zero.copy(),
+                          scale=1.0, error=error, edot_N=zero.copy(), g=zero.copy(),
                           gdot=zero.copy(), manipulability=state.manipulability, damped=state.damped)

@@ -7,7 +7,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from ..errors import CollidabilityError, check_finite
 from ..measures.base import Measure, SceneSample
@@ -56,7 +55,6 @@ class StepRecord:
     alpha_tau: float
     scale: float
     error: np.ndarray
-    error_rate: np.ndarray
     edot_N: np.ndarray
     g: np.ndarray
     gdot: np.ndarray
@@ -67,17 +65,6 @@ class StepRecord:
     damped: bool = False
     penetration: bool = False
     speed_limited: bool = False
-
-
-def task_error(robot: Robot, state: RobotState, desired: TaskSample) -> np.ndarray:
-    """``e = x_d - x_e`` (Eq. 41): position, and for a pose the SO(3) log ``log(R_d R_e^T)`` (world)."""
-    if robot.task == "position":
-        return desired.position - state.ee_position
-    error6 = np.zeros(6)
-    error6[:3] = desired.position - state.ee_position
-    if desired.rotation is not None:
-        error6[3:] = pin.log3(desired.rotation @ state.ee_rotation.T)
-    return error6[robot.task_rows]
 
 
 def nullspace_torque_reference(M, J, J_pinv, v, g, gdot, kn):
@@ -167,11 +154,11 @@ class RedundancyController:
 
     def compute(self, state: RobotState, time: float, desired: TaskSample, scene: SceneSample) -> StepRecord:
         """The torque at ``time`` for the state's (theta, thetadot) and the desired task sample."""
-        rows = self.robot.task_rows
-        J, v = state.J, state.v
-        e = task_error(self.robot, state, desired)
-        edot = desired.task_velocity(rows) - J @ v
-        xddot_ref = desired.task_acceleration(rows) + self.kv * edot + self.kp * e - state.task_drift
+        task = self.robot.task
+        J, v = task.jacobian(state), state.v
+        e = task.error(state, desired)
+        edot = task.desired_velocity(desired) - J @ v
+        xddot_ref = task.desired_acceleration(desired) + self.kv * edot + self.kp * e - task.drift(state)
 
         g, values = self.subtask_gradient(state, scene)
         speed_limited = False
@@ -199,7 +186,7 @@ class RedundancyController:
         check_finite("controller torque", tau)
         return StepRecord(
             time=time, tau=tau, tau_R=tau_R, tau_N=tau_N, tau_N_applied=scale * tau_N,
-            alpha_tau=alpha, scale=scale, error=e, error_rate=edot, edot_N=edot_N, g=g, gdot=gdot,
+            alpha_tau=alpha, scale=scale, error=e, edot_N=edot_N, g=g, gdot=gdot,
             measure_values=values, manipulability=state.manipulability, saturated=scale < 1.0,
             infeasible=infeasible, damped=state.damped,
             penetration=any(sub.measure.penetration for sub in self.subtasks), speed_limited=speed_limited,

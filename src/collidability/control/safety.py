@@ -71,7 +71,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -242,7 +242,7 @@ class SafetyFilter:
         self.robot = robot
         self.settings = settings = settings or SafetySettings()
         self.dt = float(dt)
-        nv, m = robot.nv, robot.task_dim
+        nv = robot.nv
         self.torque_limits = np.broadcast_to(np.asarray(
             robot.torque_limits if torque_limits is None else torque_limits, dtype=float), (nv,)).copy()
         self.self_pairs = SelfCollisionPairs(robot, ellipsoids, settings.self_clearance_margin, reference_qs)
@@ -635,7 +635,7 @@ class _SlotQP:
         self.l, self.u = np.full(n_in, -_INF), np.full(n_in, _INF)
         self.l[3 * nv + slots:] = 0.0
         self.solver, self.tolerance = solver, tolerance
-        self.qp = None
+        self.qp: Any = None  # a proxsuite dense QP, once proxsuite has solved one
         self.x: np.ndarray | None = None
         self.z = np.zeros(n_in)
 
@@ -705,9 +705,10 @@ class _SlotQP:
         else:
             self.qp.update(H, g, self.A, self.b, C, self.l, self.u)
             self.qp.solve()
-        x = self.qp.results.x.copy()
-        self.z[:] = self.qp.results.z
-        failed = self.qp.results.info.status != proxqp.PROXQP_SOLVED or not np.all(np.isfinite(x))
+        results = self.qp.results
+        x = results.x.copy()
+        self.z[:] = results.z
+        failed = results.info.status != proxqp.PROXQP_SOLVED or not np.all(np.isfinite(x))
         if failed:
             self.qp = None  # start afresh next time
         return x, failed

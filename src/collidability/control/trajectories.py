@@ -19,7 +19,10 @@ from ..errors import CollidabilityError
 
 @dataclass
 class TaskSample:
-    """Desired task at one time: position (3,), velocity, acceleration; rotation if a pose."""
+    """Desired task at one time: position (3,), velocity, acceleration; rotation if a pose.
+
+    A :class:`collidability.tasks.Task` picks its rows (``task.desired_velocity(sample)``).
+    """
 
     position: np.ndarray
     velocity: np.ndarray
@@ -27,18 +30,6 @@ class TaskSample:
     rotation: np.ndarray | None = None
     angular_velocity: np.ndarray | None = None
     angular_acceleration: np.ndarray | None = None
-
-    def task_velocity(self, rows: np.ndarray) -> np.ndarray:
-        return self._stack(self.velocity, self.angular_velocity, rows)
-
-    def task_acceleration(self, rows: np.ndarray) -> np.ndarray:
-        return self._stack(self.acceleration, self.angular_acceleration, rows)
-
-    @staticmethod
-    def _stack(linear, angular, rows) -> np.ndarray:
-        if angular is None and rows[-1] < 3:  # a position task: linear rows only
-            return linear[rows]
-        return np.concatenate([linear, angular if angular is not None else np.zeros(3)])[rows]
 
 
 class Trajectory(ABC):

@@ -7,6 +7,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import pinocchio as pin
@@ -30,7 +31,7 @@ from ..measures.base import SceneSample
 from ..measures.collidability import CollidabilityMeasure
 from ..measures.manipulability import ManipulabilityMeasure
 from ..measures.min_distance import MinDistanceMeasure
-from ..obstacles import ObstacleSet, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
+from ..obstacles import Motion, ObstacleSet, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
 from ..state import DampingPolicy, RobotState
@@ -103,9 +104,18 @@ class RunResult:
     files: list[Path] = field(default_factory=list)
 
 
+def robot_source(config: ExperimentConfig) -> str:
+    """The registry name, or the URDF's path resolved against the config's folder."""
+    rc = config.robot
+    if rc.name is not None:
+        return rc.name
+    assert rc.urdf is not None  # the schema asks for exactly one of them
+    return str(config.resolve(rc.urdf))
+
+
 def build_robot(config: ExperimentConfig) -> Robot:
     rc = config.robot
-    source = rc.name if rc.name is not None else str(config.resolve(rc.urdf))
+    source = robot_source(config)
     robot = Robot.load(source, end_effector=rc.end_effector, locked_joints=rc.locked_joints,
                        task=config.task.kind, torque_limits=None)
     if rc.torque_limits is not None:
@@ -126,7 +136,7 @@ def _fitted(robot: Robot, config: ExperimentConfig, method: str, links: list[str
     method and links: ``compare`` runs one scene under three measures, and a sweep's workers run
     many scenes of one robot, so each fit is done once."""
     rc = config.robot
-    source = rc.name if rc.name is not None else str(config.resolve(rc.urdf))
+    source = robot_source(config)
     stamp = Path(source).stat().st_mtime_ns if rc.urdf is not None else None  # an edited URDF is refitted
     key = (source, stamp, tuple(rc.locked_joints or ()), method, tuple(links))
     if key not in _FIT_CACHE:
@@ -155,7 +165,8 @@ def build_ellipsoids(config: ExperimentConfig, robot: Robot) -> dict[str, Ellips
 
 def build_trajectory(config: ExperimentConfig, start_position: np.ndarray, start_rotation: np.ndarray) -> Trajectory:
     tc = config.task.trajectory
-    start = np.asarray(tc.start if getattr(tc, "start", None) is not None else start_position, dtype=float)
+    given = getattr(tc, "start", None)  # waypoint paths have no start: they are relative or absolute
+    start = np.asarray(given if given is not None else start_position, dtype=float)
     if tc.type == "bang_bang":
         traj: Trajectory = BangBangLine(start, tc.duration, displacement=tc.displacement, acceleration=tc.acceleration)
     elif tc.type == "minimum_jerk":
@@ -175,6 +186,7 @@ def build_obstacles(config: ExperimentConfig) -> ObstacleSet:
     obstacles = []
     for i, oc in enumerate(config.obstacles):
         m = oc.motion
+        motion: Motion
         if m.type == "static":
             motion = StaticMotion(np.asarray(m.position, dtype=float))
         elif m.type == "uniform":
@@ -287,11 +299,13 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
 
 
 def save_log(path: Path, log: SimulationLog, experiment: Experiment, clearance: dict) -> None:
-    arrays = {name: value for name, value in log.__dict__.items() if isinstance(value, np.ndarray)}
+    arrays: dict[str, Any] = {name: value for name, value in log.__dict__.items() if isinstance(value, np.ndarray)}
     arrays["obstacle_radii"] = experiment.obstacles.radii
     arrays["torque_limits"] = experiment.robot.torque_limits
+    # C: the value of whichever measure ran (C_measure names it; zeros with none)
     arrays["C"] = log.measure_values.get(experiment.measure, np.zeros(log.steps)) \
         if experiment.measure != "none" else np.zeros(log.steps)
+    arrays["C_measure"] = np.array(experiment.measure)
     arrays["H"] = log.manipulability
     arrays["clearance_t"] = clearance["t"]
     arrays["clearance_m"] = clearance["collision"]
@@ -358,7 +372,7 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     except SimulationDiverged as exc:
         if exc.log is None:
             raise
-        log, error = exc.log, str(exc)
+        log, error = cast(SimulationLog, exc.log), str(exc)
     finally:
         if bar is not None:
             bar.close()

@@ -132,7 +132,7 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
                 rejected.append("start pose near a singularity")
                 continue
             direction = rng.normal(size=3)
-            if robot.task == "position_xy":
+            if robot.task.kind == "position_xy":
                 direction[2] = 0.0
             direction /= np.linalg.norm(direction)
             displacement = direction * rng.uniform(0.15, 0.35) * reach
@@ -140,7 +140,8 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
             if path is None:
                 rejected.append(why)
                 continue
-            obstacles = []
+            obstacles: list[dict] = []
+            spheres: list[SphereObstacle] = []
             for j in range(n_obstacles):
                 frac = rng.uniform(0.2, 0.9)
                 k = int(round(frac * (len(path) - 1)))
@@ -156,10 +157,9 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
                 obstacles.append({"name": f"obstacle{j + 1}", "radius": float(radius),
                                   "motion": {"type": "uniform", "start": [float(x) for x in start],
                                              "velocity": [float(x) for x in heading * speed]}})
+                spheres.append(SphereObstacle(float(radius), UniformMotion(start, heading * speed)))
             state.update(q0, np.zeros(robot.nv))
-            oset = ObstacleSet([SphereObstacle(o["radius"], UniformMotion(np.array(o["motion"]["start"]),
-                                                                          np.array(o["motion"]["velocity"])))
-                                for o in obstacles])
+            oset = ObstacleSet(spheres)
             try:
                 check_start(robot, ellipsoids, oset, state)
             except CollidabilityError as exc:
@@ -200,7 +200,7 @@ def run_one(scene_index: int, config: dict, measure: str, source: str | None) ->
     except Exception as exc:  # a failed run is data; the sweep goes on
         row.update({"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(limit=4)})
         log = getattr(exc, "log", None)
-        if log is not None and getattr(log, "steps", 0):
+        if log is not None and log.steps:
             row["steps"] = int(log.steps)
     row["scene"] = scene_index
     row["measure"] = measure
@@ -225,15 +225,14 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
                                                         "config": s.config} for s in scenes]}, indent=1))
     todo = [(s, m) for s in scenes for m in measures if not (runs_dir / f"scene{s.index:04d}_{m}.json").is_file()]
     own = executor is None
-    if own:
-        executor = cf.ProcessPoolExecutor(max_workers=workers)
+    pool: cf.Executor = cf.ProcessPoolExecutor(max_workers=workers) if executor is None else executor
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(todo), unit="run", desc="sweep")
     try:
-        futures = {executor.submit(run_one, s.index, s.config, m, base.source): (s.index, m) for s, m in todo}
+        futures = {pool.submit(run_one, s.index, s.config, m, base.source): (s.index, m) for s, m in todo}
         for future in cf.as_completed(futures):
             index, measure = futures[future]
             try:
@@ -247,7 +246,7 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
         if bar is not None:
             bar.close()
         if own:
-            executor.shutdown()
+            pool.shutdown()
     rows = collect_rows(runs_dir, [s.index for s in scenes], measures)
     write_table(out_dir / "results.csv", rows)
     write_report(out_dir, rows, measures, base, n_scenes, seed)
@@ -324,7 +323,7 @@ def summarise(rows: list[dict], measures: list[str]) -> dict:
 
 
 def paired(rows: list[dict], a: str, b: str, key: str) -> dict:
-    by = {}
+    by: dict[int, dict[str, float]] = {}
     for r in rows:
         if not r.get("error") and r.get(key) is not None:
             by.setdefault(r["scene"], {})[r["measure"]] = float(r[key])

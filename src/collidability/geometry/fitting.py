@@ -27,8 +27,6 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 import yaml
-from scipy.optimize import minimize_scalar
-from scipy.spatial import ConvexHull, QhullError
 
 from ..errors import CollidabilityError, InvalidFrame
 from .ellipsoid import Ellipsoid
@@ -43,6 +41,7 @@ MIN_THICKNESS = 1e-4
 @lru_cache(maxsize=1)
 def circumscribed_sphere_points() -> np.ndarray:
     """(SPHERE_POINTS, 3) vertices of a polyhedron whose hull contains the unit sphere."""
+    from scipy.spatial import ConvexHull  # scipy loads only when a fit runs
     n = SPHERE_POINTS
     i = np.arange(n) + 0.5
     polar = np.arccos(1.0 - 2.0 * i / n)
@@ -61,6 +60,7 @@ def _circle_points(radius: float, z: float) -> np.ndarray:
 
 def hull_vertices(points: np.ndarray) -> np.ndarray:
     """The vertices of the convex hull of (P, 3) points; all points if the hull is degenerate."""
+    from scipy.spatial import ConvexHull, QhullError
     if len(points) <= 4:
         return points
     try:
@@ -165,6 +165,7 @@ def spheroid_ellipsoid(points: npt.ArrayLike, axis: npt.ArrayLike | None = None,
     chosen to minimise the volume ``r_a r_b^2`` with ``r_b`` the smallest radial semi-axis that
     keeps every point inside; every point is inside.
     """
+    from scipy.optimize import minimize_scalar
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     mvee = minimum_volume_ellipsoid(pts)
     u = mvee.rotation[:, 0] if axis is None else np.asarray(axis, dtype=float)

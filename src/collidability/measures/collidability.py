@@ -363,6 +363,7 @@ class CollidabilityMeasure(Measure):
             return self.last
         if self.backend == "numba":
             value, gradient = self._evaluate_compiled(state, scene)
+            assert self._buffers is not None  # filled by _evaluate_compiled
             values, labels, phi = self._buffers[:3]
             self.last = CollidabilityResult(value, gradient.copy(), values.copy(), labels.copy(), phi.copy())
             return self.last

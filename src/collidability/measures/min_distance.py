@@ -17,6 +17,7 @@ from ..vec3 import cross
 from .base import Measure, MeasureResult, SceneSample, soft_inverse, soft_inverse_derivative
 from .collidability import DEFAULT_DISTANCE_FLOOR, LinkEllipsoids
 
+
 def distance_request(epa_tolerance: float = 1e-10) -> coal.DistanceRequest:
     """Signed distance with witness points, GJK/EPA tolerances tight enough for 1e-5 gradients."""
     req = coal.DistanceRequest()
@@ -68,7 +69,11 @@ def convex_collision_shapes(robot: Robot, link: str) -> list[tuple[coal.Collisio
 
 
 class MinDistanceMeasure(Measure):
-    """``sum_ij soft_inverse(d_ij)``, the inverse of the minimum distance (Section 4's baseline).
+    """A sum of soft inverse distances over every link-obstacle pair, ``sum_ij soft_inverse(d_ij)``.
+
+    This is how the paper's conventional baseline, "the inverse of the minimum distance"
+    (Section 4), is computed here: summed over all pairs, not the inverse of one minimum, so that
+    its gradient is continuous where the nearest pair changes.
 
     ``d_ij`` is coal's signed distance between link i's ellipsoid (``coal.Ellipsoid``, the
     geometry the collidability measure sees) and obstacle sphere j, polished to round-off by

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -10,6 +12,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pinocchio as pin
+
+if TYPE_CHECKING:
+    from ..simulation import SimulationLog
 
 
 def _finish(fig, ax, path: Path, ylabel: str, title: str, **legend) -> Path:
@@ -93,7 +98,7 @@ def plot_torques(path: Path, log, torque_limits, joint_names, title: str) -> Pat
     return _finish(fig, ax, path, "tau [N m]", title, fontsize=8, ncol=2)
 
 
-def plot_torque_norms(path: Path, runs: dict[str, object], title: str = "||tau||_inf (Fig. 5)") -> Path:
+def plot_torque_norms(path: Path, runs: Mapping[str, SimulationLog], title: str = "||tau||_inf (Fig. 5)") -> Path:
     """``||tau||_inf`` over time for several runs (the paper's Fig. 5)."""
     fig, ax = plt.subplots(figsize=(9, 4.5))
     for label, log in runs.items():
