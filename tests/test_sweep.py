@@ -113,3 +113,142 @@ def test_paired_difference_interval_covers_a_known_shift():
     res = paired_difference(a - 0.5, a + rng.normal(scale=0.1, size=400))
     assert res["ci95"][0] < -0.5 < res["ci95"][1] or abs(res["mean"] + 0.5) < 0.03
     assert res["ci95"][1] < 0
+
+
+# ---- reliability: nothing lost, nothing stale, faults injected from here ----------------------
+
+import os  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+
+
+def _children(pid: int) -> list[int]:
+    """Live child processes of ``pid`` (from /proc)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                fields = open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.append(int(entry))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_a_resume_with_another_seed_reruns_instead_of_reusing(base, tmp_path):
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path / "mixed", 2, 7, ["none"], executor=pool)
+    messages = []
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path / "mixed", 2, 8, ["none"], executor=pool, log=messages.append)
+        run_sweep(base, tmp_path / "fresh", 2, 8, ["none"], executor=pool)
+    assert _table(tmp_path / "mixed") == _table(tmp_path / "fresh")
+    assert sum("stored for another scene config" in m for m in messages) == 2
+    assert len(list((tmp_path / "mixed" / "runs" / "stale").iterdir())) == 2
+
+
+def test_a_corrupted_run_file_is_named_moved_aside_and_run_again(base, tmp_path):
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path, 2, 7, ["none"], executor=pool)
+    path = tmp_path / "runs" / "scene0001_none.json"
+    whole = json.loads(path.read_text())
+    path.write_text(path.read_text()[:100])
+    messages = []
+    with cf.ThreadPoolExecutor(2) as pool:
+        rows = run_sweep(base, tmp_path, 2, 7, ["none"], executor=pool, log=messages.append)
+    assert any(str(path) in m and "unreadable" in m for m in messages)
+    assert len(list((tmp_path / "runs" / "corrupt").iterdir())) == 1
+    assert json.loads(path.read_text())["min_clearance_m"] == whole["min_clearance_m"] and len(rows) == 2
+    assert not list((tmp_path / "runs").glob("*.tmp"))  # writes are atomic: no temporary left
+
+
+def test_a_killed_pool_worker_loses_no_run(base, tmp_path):
+    """SIGKILL one worker mid-sweep: its runs are retried on a fresh pool, none stored as failed."""
+    killed = []
+
+    def killer():
+        deadline = time.time() + 60
+        while time.time() < deadline and not killed:
+            if list((tmp_path / "runs").glob("*.json")):
+                for pid in _children(os.getpid()):  # the pool's workers (and its resource tracker)
+                    if "resource_tracker" not in open(f"/proc/{pid}/cmdline").read():
+                        os.kill(pid, signal.SIGKILL)
+                        killed.append(pid)
+                        break
+            time.sleep(0.05)
+
+    (tmp_path / "runs").mkdir(parents=True)
+    thread = threading.Thread(target=killer, daemon=True)
+    thread.start()
+    messages = []
+    rows = run_sweep(base, tmp_path, 6, 5, ["none", "collidability"], workers=2, log=messages.append)
+    thread.join(5)
+    assert killed, "no worker was killed"
+    assert len(rows) == 12
+    assert not any(r.get("error") for r in rows), [r.get("error") for r in rows if r.get("error")]
+    assert any("lost to the infrastructure" in m for m in messages)
+
+
+def _start_cli_sweep(tmp_path, scenes=30):
+    config = tmp_path / "planar.yaml"
+    config.write_text(PLANAR)
+    return subprocess.Popen([sys.executable, "-m", "collidability.cli", "sweep", str(config), "--scenes", str(scenes),
+                             "--seed", "1", "--measures", "none,collidability", "--out", str(tmp_path / "out"),
+                             "--workers", "2", "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_runs(tmp_path, proc, n=2, timeout=120):
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if len(list((tmp_path / "out" / "runs").glob("*.json"))) >= n:
+            return
+        time.sleep(0.1)
+    raise AssertionError("the sweep stored no run in time")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_sweep_quickly_and_keeps_every_finished_run(tmp_path, sig):
+    proc = _start_cli_sweep(tmp_path)
+    try:
+        _wait_for_runs(tmp_path, proc)
+        sent = time.time()
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=20)
+        took = time.time() - sent
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and took < 10
+    assert "run the same command again to resume" in err and signal.Signals(sig).name in err
+    stored = list((tmp_path / "out" / "runs").glob("*.json"))
+    assert stored and all(json.loads(p.read_text())["key"] for p in stored)
+    assert f"{len(stored)} of 60 runs are stored" in err
+
+
+@pytest.mark.slow
+def test_pool_workers_exit_when_the_sweep_is_killed(tmp_path):
+    proc = _start_cli_sweep(tmp_path)
+    try:
+        _wait_for_runs(tmp_path, proc, n=1)
+        workers = _children(proc.pid)
+        assert workers
+        proc.kill()
+        proc.wait(10)
+        deadline = time.time() + 10
+        while time.time() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.1)
+        assert not any(_alive(w) for w in workers), "orphaned pool workers are still alive"
+    finally:
+        proc.kill()

@@ -116,7 +116,7 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
           quiet: bool = QuietOpt) -> None:
     """Run many randomised scenes under each measure; write results.csv and report.md."""
     from .experiment.config import load_config
-    from .experiment.sweep import dask_executor, run_sweep
+    from .experiment.sweep import SweepInterrupted, dask_executor, run_sweep
 
     client = None
     try:
@@ -134,6 +134,9 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
             raise CollidabilityError(f"unknown executor {executor!r}; valid choices: 'local', 'dask'")
         rows = run_sweep(cfg, out_dir, scenes, seed, names, executor=pool, workers=workers, progress=not quiet,
                          log=None if quiet else typer.echo)
+    except SweepInterrupted as exc:
+        typer.secho(str(exc), fg=typer.colors.YELLOW, err=True)
+        raise typer.Exit(code=130) from None
     except CollidabilityError as exc:
         _fail(exc)
         return

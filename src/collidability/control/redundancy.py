@@ -92,7 +92,7 @@ def speed_limits_per_joint(limits: npt.ArrayLike, robot: Robot) -> np.ndarray:
 
 
 class RedundancyController:
-    """``tau = tau_R + Sat(tau_N)`` (Eqs. 41, 43, 45-47), with the reading notes' corrections.
+    """``tau = tau_R + Sat(tau_N)`` (Eqs. 41, 43, 45-47), with the corrections of docs/reading.md.
 
     - ``tau_R = M J^+ (xddot_d + K_v edot + K_p e - Jdot thetadot) + N``.
     - ``tau_N = M phi_N``, ``phi_N = P {gdot + (J^+J)^T (thetadot_R - g) + K_N edot_N}`` with

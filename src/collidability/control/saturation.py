@@ -41,7 +41,7 @@ def saturate_nullspace_torque_reference(tau_R: np.ndarray, tau_N: np.ndarray, ta
 
     ``alpha_tau = min_{tau_N,i != 0} (sgn(tau_N,i) tau_max,i - tau_R,i) / tau_N,i``: the largest
     scale for which every joint stays within its bound. The bound holds whenever
-    ``|tau_R| <= tau_max``. Otherwise (reading notes) the scale is clamped to [0, 1], the step is
+    ``|tau_R| <= tau_max``. Otherwise (docs/reading.md) the scale is clamped to [0, 1], the step is
     flagged infeasible, and the last resort clips each joint to its bound.
     """
     nonzero = tau_N != 0.0

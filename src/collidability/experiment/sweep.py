@@ -12,8 +12,14 @@ from __future__ import annotations
 import concurrent.futures as cf
 import copy
 import csv
+import hashlib
 import json
 import math
+import os
+import signal
+import tempfile
+import threading
+import time
 import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -207,57 +213,204 @@ def run_one(scene_index: int, config: dict, measure: str, source: str | None) ->
     return row
 
 
+# Bump when a change to the simulation or the metrics changes what a stored run would hold: a
+# resume then runs every stored run again instead of mixing old and new results.
+METRICS_VERSION = 2
+INFRASTRUCTURE_RETRIES = 2  # fresh pools for runs lost to a broken pool or a dead worker
+
+
+def run_key(config: dict, measure: str) -> str:
+    """What determines a run: the scene's full config, the variant and :data:`METRICS_VERSION`
+    (a SHA-256 of their canonical JSON)."""
+    text = json.dumps({"config": config, "measure": measure, "metrics_version": METRICS_VERSION},
+                      sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def run_path(runs_dir: Path, index: int, measure: str) -> Path:
+    return runs_dir / f"scene{index:04d}_{measure}.json"
+
+
+def write_json_atomically(path: Path, data: dict) -> None:
+    """Write to a temporary file beside ``path``, then rename: a crash leaves the old file or
+    the new one, never half of one."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=1)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def stored_run(path: Path, key: str, log: Callable[[str], None]) -> dict | None:
+    """The run stored at ``path`` if it is whole and has ``key``; otherwise ``None`` (run it again).
+
+    A file that does not parse is moved aside to ``runs/corrupt/`` and named in ``log``; one
+    stored for another scene config, variant or metrics version is named and run again.
+    """
+    if not path.is_file():
+        return None
+    try:
+        row = json.loads(path.read_text())
+        if not isinstance(row, dict):
+            raise ValueError("not a JSON object")
+    except (ValueError, UnicodeDecodeError) as exc:
+        corrupt = path.parent / "corrupt"
+        corrupt.mkdir(exist_ok=True)
+        target = corrupt / f"{path.name}.{int(time.time() * 1000)}"
+        os.replace(path, target)
+        log(f"{path}: unreadable ({type(exc).__name__}: {exc}); moved to {target}, running it again")
+        return None
+    if row.get("key") != key:
+        stale = path.parent / "stale"
+        stale.mkdir(exist_ok=True)
+        target = stale / f"{path.name}.{int(time.time() * 1000)}"
+        os.replace(path, target)
+        log(f"{path}: stored for another scene config, variant or metrics version (moved to {target}); "
+            "running it again")
+        return None
+    return row
+
+
+def _watch_parent(parent: int) -> None:
+    """Pool worker initializer: exit when the sweep's main process dies, even by SIGKILL."""
+    try:  # Linux: the kernel sends SIGKILL to this worker when its parent dies
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:  # everywhere: poll the parent (a reparented worker sees another ppid)
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+class SweepInterrupted(CollidabilityError):
+    """SIGINT or SIGTERM stopped a sweep; every finished run is stored."""
+
+
 def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, measures: Iterable[str],
               executor: cf.Executor | None = None, workers: int | None = None,
               progress: bool = False, log: Callable[[str], None] | None = None) -> list[dict]:
-    """Generate scenes, run every (scene, measure) pair not already done, write the table and report."""
+    """Generate scenes, run every (scene, measure) pair not already stored, write the table and report.
+
+    Each run is stored in ``runs/`` with its :func:`run_key`, written atomically; a resume reuses
+    only runs whose key matches. A run lost to the infrastructure (a broken pool, a dead worker, a
+    cancelled future) is retried on a fresh local pool up to :data:`INFRASTRUCTURE_RETRIES` times
+    and is never stored as the run's outcome. On SIGINT or SIGTERM the pending runs are cancelled,
+    the finished ones kept, and :class:`SweepInterrupted` says how many are done and how to resume.
+    """
+    from .run import parse_variant
+
+    say = log or (lambda message: None)
     out_dir = Path(out_dir)
     runs_dir = out_dir / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    from .run import parse_variant
-
     measures = list(measures)
     for name in measures:
         parse_variant(name)  # an unknown name fails here, before any run
     scenes = generate_scenes(base, n_scenes, seed, log=log)
-    (out_dir / "scenes.json").write_text(json.dumps(
-        {"seed": seed, "base": base.source, "scenes": [{"index": s.index, "rejected": s.rejected,
-                                                        "config": s.config} for s in scenes]}, indent=1))
-    todo = [(s, m) for s in scenes for m in measures if not (runs_dir / f"scene{s.index:04d}_{m}.json").is_file()]
-    own = executor is None
-    pool: cf.Executor = cf.ProcessPoolExecutor(max_workers=workers) if executor is None else executor
+    write_json_atomically(out_dir / "scenes.json", {"seed": seed, "base": base.source, "scenes": [
+        {"index": s.index, "rejected": s.rejected, "config": s.config} for s in scenes]})
+    keys = {(s.index, m): run_key(s.config, m) for s in scenes for m in measures}
+    todo = [(s, m) for s in scenes for m in measures
+            if stored_run(run_path(runs_dir, s.index, m), keys[s.index, m], say) is None]
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(todo), unit="run", desc="sweep")
+    stop = {"signal": None}
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        def on_signal(signum, frame):
+            stop["signal"] = signum
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, on_signal)
+    done = len(scenes) * len(measures) - len(todo)
+    lost: list[tuple[SceneDraw, str]] = []
     try:
-        futures = {pool.submit(run_one, s.index, s.config, m, base.source): (s.index, m) for s, m in todo}
-        for future in cf.as_completed(futures):
-            index, measure = futures[future]
+        for attempt in range(INFRASTRUCTURE_RETRIES + 1):
+            batch = todo if attempt == 0 else lost
+            if not batch:
+                break
+            if attempt:
+                say(f"{len(batch)} runs were lost to the infrastructure; retrying them on a fresh pool "
+                    f"(attempt {attempt} of {INFRASTRUCTURE_RETRIES})")
+            lost = []
+            own = executor is None or attempt > 0
+            pool: cf.Executor = cf.ProcessPoolExecutor(
+                max_workers=workers, initializer=_watch_parent, initargs=(os.getpid(),)) \
+                if own else executor  # type: ignore[assignment]
             try:
-                row = future.result()
-            except Exception as exc:  # the worker itself died
-                row = {"scene": index, "measure": measure, "error": f"worker failed: {type(exc).__name__}: {exc}"}
-            (runs_dir / f"scene{index:04d}_{measure}.json").write_text(json.dumps(row, indent=1))
-            if bar is not None:
-                bar.update(1)
+                futures = {pool.submit(run_one, s.index, s.config, m, base.source): (s, m) for s, m in batch}
+                pending = set(futures)
+                while pending:
+                    finished, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+                    for future in finished:
+                        scene, measure = futures[future]
+                        try:
+                            row = future.result()
+                        except BaseException as exc:  # noqa: BLE001 - run_one never raises: the pool failed
+                            if isinstance(exc, KeyboardInterrupt):
+                                raise
+                            lost.append((scene, measure))  # not the scene's fault: never stored
+                            say(f"scene {scene.index} {measure}: lost to the infrastructure "
+                                f"({type(exc).__name__}: {exc})")
+                            continue
+                        row["key"] = keys[scene.index, measure]
+                        write_json_atomically(run_path(runs_dir, scene.index, measure), row)
+                        done += 1
+                        if bar is not None:
+                            bar.update(1)
+                    if stop["signal"] is not None:
+                        for future in pending:
+                            future.cancel()
+                        raise SweepInterrupted(
+                            f"sweep stopped by {signal.Signals(stop['signal']).name}: {done} of "
+                            f"{len(scenes) * len(measures)} runs are stored in {runs_dir}; run the same command "
+                            "again to resume")
+            finally:
+                if own:
+                    if stop["signal"] is not None:
+                        _stop_workers(pool)
+                    pool.shutdown(wait=stop["signal"] is None, cancel_futures=True)
+        if lost:
+            say(f"{len(lost)} runs were still lost after {INFRASTRUCTURE_RETRIES} retries; they are not stored, "
+                "and a resume runs them")
     finally:
         if bar is not None:
             bar.close()
-        if own:
-            pool.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     rows = collect_rows(runs_dir, [s.index for s in scenes], measures)
     write_table(out_dir / "results.csv", rows)
     write_report(out_dir, rows, measures, base, n_scenes, seed)
     return rows
 
 
+def _stop_workers(pool: cf.Executor) -> None:
+    """Terminate a process pool's workers now (an interrupted sweep does not wait for them)."""
+    for process in list(getattr(pool, "_processes", {}).values() or []):
+        try:
+            process.terminate()
+        except (OSError, AttributeError):
+            pass
+
+
 def collect_rows(runs_dir: Path, scenes: list[int], measures: list[str]) -> list[dict]:
     rows = []
     for index in scenes:
         for measure in measures:
-            path = runs_dir / f"scene{index:04d}_{measure}.json"
+            path = run_path(runs_dir, index, measure)
             if path.is_file():
                 rows.append(json.loads(path.read_text()))
     return rows

@@ -4,7 +4,7 @@ All pair computations happen in the expanded ellipsoid's unit-sphere coordinates
 ``X = Q x_c`` and ``V = Q v_c`` with ``Q = diag(1 / (r_i + r_j)) R_i^T`` and
 ``x_c = x_jc - x_ic`` (Eq. 12). With ``D = r_i + r_j`` (3,), world vectors are ``R_i D X``.
 
-Per pair (conventions and corrections from the reading notes):
+Per pair (conventions and corrections: docs/reading.md):
 
 - collision branch (Eq. 16): ``b = V.X < 0`` and ``b^2 - |V|^2 (|X|^2 - 1) >= 0``;
   ``t_p`` by Eq. 18 and ``c_ij = 1 / (t_p |v_c|)`` (Eqs. 19-21 reduce to ``|x_ip - x_jp| =
