@@ -18,8 +18,8 @@ subject to
 - the task, ``J qddot = J qddot_nom`` (the nominal's own task acceleration, which is the paper's
   ``xddot_d + K_v edot + K_p e - Jdot v`` whenever its torque was feasible, Eq. 41), as a
   heavily weighted cost;
-- joint speeds (first order, gain ``1/dt``, so ``v`` reaches the limit in one step at most):
-  ``(-v_max - v) / dt <= qddot <= (v_max - v) / dt``;
+- joint speeds (first order, gain ``1 / (2 dt)``: ``v`` closes at most half its gap to the limit
+  per step): ``(-v_max - v) / (2 dt) <= qddot <= (v_max - v) / (2 dt)``;
 - joint positions (second-order exponential barrier on ``h = q_max - q`` and ``q - q_min``):
   ``-k^2 (q - q_min) - 2 k v <= qddot <= k^2 (q_max - q) - 2 k v``; one row per joint holds both,
   and where they conflict the speed row holds alone;
@@ -90,6 +90,9 @@ from .self_collision import SelfCollisionPairs
 ROW_KINDS = ("obstacle", "self", "position", "velocity", "torque", "task")
 SELF_DRIFT_STEP = 1e-3  # [s] the central difference of link-link hdot
 SLACK_CURVATURE = 1.0  # the slacks' small quadratic cost (their weight is linear)
+# The speed rows close at most this share of the gap to the limit per control step: with 1 (reach
+# the limit in one step), RK4 at dt = 2 ms overshot a Panda joint by 8e-4 of its limit.
+SPEED_GAP_PER_STEP = 0.5
 _INF = 1e20  # proxsuite's infinite bound
 _ACTIVE_TOL = 1e-7
 SLACK_TOLERANCE = 1e-6  # a safety slack above this [row units] flags the step infeasible
@@ -227,7 +230,7 @@ class SafetyFilter:
         robot: the arm.
         ellipsoids: one ellipsoid per link, in link frames (:func:`fit_link_ellipsoids`).
         settings: :class:`SafetySettings`.
-        dt: control period [s] (the joint-speed rows' gain is ``1/dt``).
+        dt: control period [s] (the joint-speed rows' gain is ``1 / (2 dt)``).
         reference_qs: poses at which overlapping link pairs are excluded from self-collision,
             besides the neutral pose (give the start pose).
         torque_limits: (nv,) [N m]; the robot's by default.
@@ -487,8 +490,9 @@ class SafetyFilter:
         """``(speed_lo, speed_hi, position_lo, position_hi)`` (nv each) on qddot [rad/s^2 or m/s^2]."""
         v = state.v
         with np.errstate(invalid="ignore"):
-            speed_lo = np.where(np.isfinite(self._v_max), (-self._v_max - v) / self.dt, -_INF)
-            speed_hi = np.where(np.isfinite(self._v_max), (self._v_max - v) / self.dt, _INF)
+            gain = SPEED_GAP_PER_STEP / self.dt
+            speed_lo = np.where(np.isfinite(self._v_max), (-self._v_max - v) * gain, -_INF)
+            speed_hi = np.where(np.isfinite(self._v_max), (self._v_max - v) * gain, _INF)
         k = self.settings.joint_limit_gain
         q = state.q[self._idx_q]
         lim = self._position_limited

@@ -215,7 +215,7 @@ def run_one(scene_index: int, config: dict, measure: str, source: str | None) ->
 
 # Bump when a change to the simulation or the metrics changes what a stored run would hold: a
 # resume then runs every stored run again instead of mixing old and new results.
-METRICS_VERSION = 2
+METRICS_VERSION = 3
 INFRASTRUCTURE_RETRIES = 2  # fresh pools for runs lost to a broken pool or a dead worker
 
 
