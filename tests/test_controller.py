@@ -66,7 +66,7 @@ def test_nullspace_torque_leaves_the_task_acceleration_alone(name, paper_ellipso
         state = RobotState(robot).update(random_q(robot, rng), rng.normal(size=robot.nv))
         if state.damped:
             continue
-        desired = BangBangLine(state.ee_position, 2.0, displacement=[0.1, 0.1, 0]).sample(0.3)
+        desired = BangBangLine(state.ee_position, [0.1, 0.1, 0], 2.0).sample(0.3)
         scene = SceneSample(0.3, state.ee_position + rng.normal(size=(4, 3)) * 0.5, rng.normal(size=(4, 3)),
                             np.full(4, 0.1), robot.task.desired_velocity(desired))
         controller.reset()
@@ -82,7 +82,7 @@ def _simulate(robot, q0, subtasks, duration, displacement, kn=10.0, dt=1e-3, obs
               start=None):
     state = RobotState(robot).update(q0, np.zeros(robot.nv))
     start = state.ee_position.copy() if start is None else start
-    traj = BangBangLine(start, 1.5, displacement=displacement)
+    traj = BangBangLine(start, displacement, 1.5)
     controller = RedundancyController(robot, subtasks, ControllerGains(kn=kn), gdot_filter_time=gdot_filter_time)
     sim = Simulator(robot, controller, traj, ObstacleSet(list(obstacles)), dt=dt)
     return sim.run(q0, None, duration)
@@ -209,7 +209,7 @@ def test_rk4_converges_at_fourth_order(paper_arm):
 
 def test_divergence_keeps_the_partial_log(paper_arm):
     state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
-    traj = BangBangLine(state.ee_position.copy(), 1.0, displacement=[-0.5, 0.5, 0])
+    traj = BangBangLine(state.ee_position.copy(), [-0.5, 0.5, 0], 1.0)
     controller = RedundancyController(paper_arm, [], ControllerGains(kp=1e7, kv=1e5), torque_limits=1e12)
     sim = Simulator(paper_arm, controller, traj, ObstacleSet([]), dt=0.01, integrator="euler")
     with pytest.raises(SimulationDiverged) as info:
@@ -238,7 +238,7 @@ def test_avoidance_subtask_is_what_saves_the_arm(paper_arm, paper_ellipsoids):
 
 
 def test_trajectories_are_consistent():
-    for traj in (BangBangLine([0, 0, 0], 2.0, acceleration=[-1, 1, 0]),
+    for traj in (BangBangLine([0, 0, 0], duration=2.0, acceleration=[-1, 1, 0]),
                  MinimumJerkLine([0, 0, 0], [1, 2, 3], 2.0),
                  WaypointPath([0, 1, 2.5], [[0, 0, 0], [1, 0, 0], [1, 1, 0]])):
         ts = np.linspace(0.01, traj.duration - 0.01, 300)
@@ -250,7 +250,7 @@ def test_trajectories_are_consistent():
                 assert np.allclose(s.acceleration, (sp.velocity - sm.velocity) / (2 * h), atol=1e-4)
         end = traj.sample(traj.duration + 1)
         assert np.allclose(end.velocity, 0) and np.allclose(traj.sample(0).velocity, 0)
-    bb = BangBangLine([0, 0, 0], 2.0, acceleration=[-1, 1, 0])
+    bb = BangBangLine([0, 0, 0], duration=2.0, acceleration=[-1, 1, 0])
     assert np.allclose(bb.sample(2.0).position, [-1, 1, 0])
     assert np.allclose(bb.sample(0.5).acceleration, [-1, 1, 0])
 
@@ -280,7 +280,7 @@ def test_pose_task_tracking_on_panda():
 
 def test_joint_limit_crossings_are_reported_not_clipped(paper_arm):
     state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
-    traj = BangBangLine(state.ee_position.copy(), 1.0, displacement=[0, 0, 0])
+    traj = BangBangLine(state.ee_position.copy(), [0, 0, 0], 1.0)
     controller = RedundancyController(paper_arm, [], torque_limits=300.0)
     sim = Simulator(paper_arm, controller, traj, ObstacleSet([]), dt=1e-3)
     # Joint 3 starts just inside its upper limit (pi) and moves out: the crossing is logged and q goes past it.
@@ -302,7 +302,7 @@ def test_an_error_inside_a_step_keeps_the_partial_log(paper_arm):
             return super().evaluate(state, scene)
 
     state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
-    traj = BangBangLine(state.ee_position.copy(), 1.0, displacement=[-0.1, 0.1, 0])
+    traj = BangBangLine(state.ee_position.copy(), [-0.1, 0.1, 0], 1.0)
     sim = Simulator(paper_arm, RedundancyController(paper_arm, [Subtask(Failing(), 0.1)]), traj, ObstacleSet([]))
     with pytest.raises(SimulationDiverged, match="LinAlgError: boom") as info:
         sim.run([0.0, 0.6, 1.2, 0.9], None, 1.0)

@@ -368,3 +368,55 @@ def test_variant_names_and_the_escape_check():
     assert task.metrics["safety_priority"] == "task"
     none = run_variant(cfg, "none")
     assert none.metrics["collided"] and none.metrics["hit_link"] == "link3"
+
+
+def test_reactive_controller_in_a_users_own_loop_matches_the_simulator():
+    """from_config, then compute(t, q, v) in a hand-written loop, gives the simulator's trajectory
+    step for step (one code path), with and without the filter."""
+    import collidability
+    from collidability.simulation import integrate_step
+
+    source = default_config_path()
+    for safety in (False, True):
+        ctrl = collidability.ReactiveController.from_config(source, safety=safety)
+        cfg = collidability.load_config(source)
+        from collidability.experiment.run import build_experiment
+
+        experiment = build_experiment(cfg, duration=0.3, safety=safety)
+        log = experiment.simulator.run(experiment.q0, experiment.v0, 0.3)
+        q, v = experiment.q0.copy(), experiment.v0.copy()
+        data = ctrl.robot.model.createData()
+        dt = cfg.simulation.dt
+        for k in range(log.steps):
+            tau = ctrl.compute(k * dt, q, v)
+            assert np.array_equal(tau, log.tau[k]), f"step {k}"
+            assert (ctrl.last_safety is not None) == safety and ctrl.last_step is not None
+            tau[:] = 0.0  # the caller owns it: the controller keeps no reference
+            q, v = integrate_step(ctrl.robot.model, data, q, v, log.tau[k], dt, cfg.simulation.integrator)
+        ctrl.reset()
+        assert np.array_equal(ctrl.compute(0.0, experiment.q0, experiment.v0), log.tau[0])
+
+
+def test_reactive_controller_takes_live_obstacles_and_checks_them():
+    import collidability
+
+    ctrl = collidability.ReactiveController.from_config(default_config_path(), safety=True)
+    q = np.asarray(collidability.load_config(default_config_path()).robot.initial_q)
+    v = np.zeros(4)
+    free = ctrl.compute(0.0, q, v)
+    state = ctrl.last_state
+    link = state.link_placement("link3").translation.copy()
+    ctrl.reset()
+    ctrl.set_obstacles([link + [0.0, 0.4, 0.0]], [[0.0, -1.0, 0.0]], 0.15)  # on a collision course
+    dodging = ctrl.compute(0.0, q, v)
+    assert ctrl.last_safety.intervened and not np.allclose(dodging, free)
+    ctrl.set_obstacles(None)  # back to the config's motion models
+    ctrl.reset()
+    assert np.allclose(ctrl.compute(0.0, q, v), free)
+    for bad, match in (([[0.0, 0.0]], r"shape \(K, 3\)"), ([[np.nan, 0.0, 0.0]], "non-finite")):
+        with pytest.raises(CollidabilityError, match=match):
+            ctrl.set_obstacles(bad, radii=0.1)
+    with pytest.raises(CollidabilityError, match=r"velocities must have shape \(2, 3\)"):
+        ctrl.set_obstacles(np.zeros((2, 3)), np.zeros((1, 3)), 0.1)
+    with pytest.raises(CollidabilityError, match="radii must be > 0"):
+        ctrl.set_obstacles(np.zeros((1, 3)), radii=-0.1)

@@ -2,14 +2,53 @@
 
 Choi & Kim, "Obstacle Avoidance Control for Redundant Manipulators Using Collidability
 Measure": the measure (Section 2), the dynamic redundancy controller with torque
-saturation (Section 3) and the paper's comparison with the inverse minimum distance.
+saturation (Section 3) and the paper's comparison with the inverse minimum distance; and, beyond
+the paper, a torque-level safety filter around the law.
+
+The experiment layer (``load_config``, ``run_experiment``, ``compute_metrics``,
+``clearance_series``) loads on first use, so importing the controller stays light.
 """
 
+from .control.hold import HoldController
+from .control.reactive import ReactiveController
+from .control.redundancy import ControllerGains, RedundancyController, StepRecord, Subtask
+from .control.safety import SafetyFilter, SafetyRecord, SafetySettings
+from .control.trajectories import BangBangLine, MinimumJerkLine, PoseTrajectory, TaskSample, Trajectory, WaypointPath
 from .errors import CollidabilityError
+from .geometry import Ellipsoid, fit_link_ellipsoids
+from .measures import CollidabilityMeasure, ManipulabilityMeasure, MinDistanceMeasure, SceneSample
 from .measures.collidability import pair_collidability
+from .obstacles import ObstacleSet, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
 from .robot import Robot
+from .simulation import SimulationLog, Simulator
 from .state import RobotState
+from .tasks import PlanarPositionTask, PoseTask, PositionTask, Task
 
 __version__ = "0.1.0"
 
-__all__ = ["CollidabilityError", "Robot", "RobotState", "__version__", "pair_collidability"]
+_LAZY = {
+    "load_config": ("experiment.config", "load_config"),
+    "run_experiment": ("experiment.run", "run_experiment"),
+    "compute_metrics": ("experiment.metrics", "compute_metrics"),
+    "clearance_series": ("experiment.metrics", "clearance_series"),
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        module, attribute = _LAZY[name]
+        return getattr(importlib.import_module(f".{module}", __name__), attribute)
+    raise AttributeError(f"module 'collidability' has no attribute {name!r}")
+
+
+__all__ = [
+    "BangBangLine", "CollidabilityError", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HoldController",
+    "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "ObstacleSet", "PlanarPositionTask",
+    "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot",
+    "RobotState", "SafetyFilter", "SafetyRecord", "SafetySettings", "SceneSample", "SimulationLog", "Simulator",
+    "SphereObstacle", "StaticMotion", "StepRecord", "Subtask", "Task", "TaskSample", "Trajectory",
+    "UniformMotion", "WaypointMotion", "WaypointPath", "__version__", "clearance_series", "compute_metrics",
+    "fit_link_ellipsoids", "load_config", "pair_collidability", "run_experiment",
+]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from enum import Enum
 from pathlib import Path
 
 import typer
@@ -12,8 +13,24 @@ from .errors import CollidabilityError
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Obstacle avoidance for redundant arms with the collidability measure (Choi & Kim).")
 
-MeasureOpt = typer.Option(None, "--measure", help="collidability, min_distance or none (overrides the config)")
-DurationOpt = typer.Option(None, "--duration", help="simulated time [s] (overrides the config)")
+class MeasureChoice(str, Enum):
+    collidability = "collidability"
+    min_distance = "min_distance"
+    none = "none"
+
+
+class FitMethod(str, Enum):
+    mvee = "mvee"
+    spheroid = "spheroid"
+
+
+class ExecutorChoice(str, Enum):
+    local = "local"
+    dask = "dask"
+
+
+MeasureOpt = typer.Option(None, "--measure", help="the avoidance measure (overrides the config)")
+DurationOpt = typer.Option(None, "--duration", help="simulated time in seconds (overrides the config)")
 QuietOpt = typer.Option(False, "--quiet", "-q", help="no progress bars")
 SafetyOpt = typer.Option(None, "--safety/--no-safety",
                          help="switch the safety filter (controller.safety) on or off (default: as the config says)")
@@ -43,7 +60,7 @@ def _summary(metrics: dict) -> str:
 @app.command()
 def run(config: Path | None = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
         out: Path | None = typer.Option(None, "--out", help="output folder (default: results/<name>)"),
-        measure: str | None = MeasureOpt, duration: float | None = DurationOpt, quiet: bool = QuietOpt,
+        measure: MeasureChoice | None = MeasureOpt, duration: float | None = DurationOpt, quiet: bool = QuietOpt,
         safety: bool | None = SafetyOpt,
         no_playback: bool = typer.Option(False, "--no-playback", help="skip playback.html"),
         no_plots: bool = typer.Option(False, "--no-plots", help="skip the PNG plots")) -> None:
@@ -56,9 +73,9 @@ def run(config: Path | None = typer.Argument(None, help="experiment YAML (defaul
         out_dir = _out_dir(cfg, out)
         if not quiet:
             typer.echo(f"running {cfg.name} ({cfg.source}) -> {out_dir}")
-        result = run_experiment(cfg, out_dir, measure, duration, progress=not quiet,
+        result = run_experiment(cfg, out_dir, measure.value if measure else None, duration, progress=not quiet,
                                 plots=False if no_plots else None, playback=False if no_playback else None,
-                                safety=safety)
+                                safety=safety, notices=True)
     except CollidabilityError as exc:
         _fail(exc)
         return
@@ -108,7 +125,8 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
           measures: str = typer.Option("collidability,min_distance,none", "--measures"),
           out: Path | None = typer.Option(None, "--out", help="default: results/<name>_sweep"),
           workers: int | None = typer.Option(None, "--workers", help="local processes (default: all cores)"),
-          executor: str = typer.Option("local", "--executor", help="local or dask"),
+          executor: ExecutorChoice = typer.Option(ExecutorChoice.local, "--executor",
+                                                  help="where the runs go: local processes or a Dask cluster"),
           dask_scheduler: str | None = typer.Option(None, "--dask-scheduler", help="Dask scheduler address"),
           safety: bool | None = typer.Option(None, "--safety/--no-safety",
                                              help="--safety: every measure also with the safety filter "
@@ -128,10 +146,8 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
         elif safety is False:
             names = [n for n in names if not n.endswith("+safety")]
         pool = None
-        if executor == "dask" or dask_scheduler:
+        if executor == ExecutorChoice.dask or dask_scheduler:
             client, pool = dask_executor(dask_scheduler)
-        elif executor != "local":
-            raise CollidabilityError(f"unknown executor {executor!r}; valid choices: 'local', 'dask'")
         rows = run_sweep(cfg, out_dir, scenes, seed, names, executor=pool, workers=workers, progress=not quiet,
                          log=None if quiet else typer.echo)
     except SweepInterrupted as exc:
@@ -151,7 +167,8 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
 @app.command("fit-ellipsoids")
 def fit_ellipsoids(robot: str = typer.Argument(..., help="registry name or URDF path"),
                    out: Path | None = typer.Option(None, "--out", help="YAML file to write (default: stdout)"),
-                   method: str = typer.Option("mvee", "--method", help="mvee or spheroid"),
+                   method: FitMethod = typer.Option(FitMethod.mvee, "--method",
+                                                    help="minimum-volume ellipsoid, or the paper's spheroid (Eq. 6)"),
                    locked: str | None = typer.Option(None, "--locked-joints", help="comma-separated joints")) -> None:
     """Fit one bounding ellipsoid per link and print or save them as YAML."""
     import yaml
@@ -161,7 +178,7 @@ def fit_ellipsoids(robot: str = typer.Argument(..., help="registry name or URDF 
 
     try:
         r = Robot.load(robot, locked_joints=locked.split(",") if locked else None)
-        fitted = fit_link_ellipsoids(r, method)
+        fitted = fit_link_ellipsoids(r, method.value)
     except CollidabilityError as exc:
         _fail(exc)
         return

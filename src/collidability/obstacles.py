@@ -121,7 +121,11 @@ class ObstacleSet:
         return len(self.obstacles)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(K, 3) centres and (K, 3) velocities in the world frame at time t."""
+        """(K, 3) centres and (K, 3) velocities in the world frame at time t.
+
+        The arrays are this set's buffers (the control loop allocates nothing per step): the next
+        call overwrites them, so copy what you keep.
+        """
         if self._uniform is not None:  # every obstacle in uniform motion: one vector operation
             start, velocity, t0 = self._uniform
             np.multiply(velocity, (t - t0)[:, None], out=self.positions)

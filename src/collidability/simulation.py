@@ -13,11 +13,11 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from .control.hold import HoldController
+from .control.reactive import ReactiveController
 from .control.redundancy import RedundancyController, StepRecord
 from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
 from .control.trajectories import Trajectory
 from .errors import CollidabilityError, SimulationDiverged, check_finite
-from .measures.base import SceneSample
 from .obstacles import ObstacleSet
 from .robot import Robot
 from .state import RobotState
@@ -174,9 +174,10 @@ class SimulationLog:
 class Simulator:
     """Runs the controller in closed loop on Pinocchio's forward dynamics.
 
-    One ``RobotState.update`` per step feeds the controller and all measures, then the optional
-    safety filter; the torque is held over the step (zero-order hold) while ``integrate_step``
-    advances (q, v).
+    Each step is one :meth:`ReactiveController.step` (``self.reactive``, the object a user's own
+    loop would run): one ``RobotState.update`` feeds the controller and all measures, then the
+    optional safety filter; the torque is held over the step (zero-order hold) while
+    ``integrate_step`` advances (q, v).
     """
 
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
@@ -194,6 +195,7 @@ class Simulator:
         self.integrator = integrator
         self.state = state or RobotState(robot)
         self.safety = safety
+        self.reactive = ReactiveController(robot, controller, trajectory, obstacles, safety, self.state)
         self._dyn_data = robot.model.createData()
 
     def warm_up(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None = None) -> float:
@@ -205,33 +207,20 @@ class Simulator:
         model = self.robot.model
         q = np.asarray(q0, dtype=float).copy()
         v = np.zeros(model.nv) if v0 is None else np.asarray(v0, dtype=float).copy()
-        _, rec, safety, _, _ = self._control_step(q, v, 0.0)
+        _, rec, safety = self.reactive.step(0.0, q, v)
         integrate_step(model, self._dyn_data, q, v, rec.tau if safety is None else safety.tau, self.dt, self.integrator)
-        self.controller.reset()
-        if self.safety is not None:
-            self.safety.reset()
+        self.reactive.reset()
         return _time.perf_counter() - start
 
-    def _control_step(self, q: np.ndarray, v: np.ndarray, t: float):
-        """One state update, the desired and obstacle samples, the controller and the filter:
-        ``(state, rec, safety_record or None, x_d, obstacles)``."""
-        state = self.state.update(q, v)
-        desired = self.trajectory.sample(t)
-        positions, velocities = self.obstacles.sample(t)
-        scene = SceneSample(t, positions, velocities, self.obstacles.radii, self.robot.task.desired_velocity(desired),
-                            self.obstacles.accelerations(t))
-        rec = self.controller.compute(state, t, desired, scene)
-        safety = None if self.safety is None else \
-            self.safety.filter(state, scene, rec.tau, keep_task=getattr(self.controller, "has_task", True))
-        return state, rec, safety, desired.position, positions
-
-    def run(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None, duration: float,
+    def run(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None = None, duration: float | None = None,
             progress: Callable[[int, int], None] | None = None) -> SimulationLog:
         """Simulate ``duration`` [s] from (q0, v0).
 
         On divergence, NaN, any error in a step, or Ctrl-C, raises :class:`SimulationDiverged`
         whose ``log`` holds every step computed before it.
         """
+        if duration is None:
+            raise CollidabilityError("Simulator.run: give the duration [s] to simulate")
         model = self.robot.model
         q = np.asarray(q0, dtype=float).copy()
         v = np.zeros(model.nv) if v0 is None else np.asarray(v0, dtype=float).copy()
@@ -243,9 +232,7 @@ class Simulator:
         names = [s.measure.name for s in self.controller.subtasks]
         log = SimulationLog.allocate(n_steps + 1, model.nq, model.nv, self.robot.task_dim, len(self.obstacles),
                                      names, self.dt)
-        self.controller.reset()
-        if self.safety is not None:
-            self.safety.reset()
+        self.reactive.reset()
         lower, upper = model.lowerPositionLimit, model.upperPositionLimit
         limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
         any_limited = bool(np.any(limited))
@@ -255,8 +242,9 @@ class Simulator:
         try:
             for k in range(n_steps + 1):
                 t = k * self.dt
-                state, rec, safety, x_d, positions = self._control_step(q, v, t)
-                log.record(k, state, rec, x_d, positions, safety)
+                state, rec, safety = self.reactive.step(t, q, v)
+                log.record(k, state, rec, self.reactive.last_desired_position, self.reactive.last_obstacle_positions,
+                           safety)
                 if any_limited:
                     now = limited & ((q < lower) | (q > upper))
                     if now.any() or outside.any():  # a crossing, in or out: record the new ones

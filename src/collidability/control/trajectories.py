@@ -67,13 +67,17 @@ class BangBangLine(_ProfileLine):
     """The paper's straight line (Section 4): constant acceleration, then equal deceleration.
 
     Starts and ends at rest. Give ``displacement`` [m], or ``acceleration`` [m/s^2]; then
-    ``displacement = acceleration * duration^2 / 4``.
+    ``displacement = acceleration * duration^2 / 4``. Arguments in the order of
+    :class:`MinimumJerkLine`: ``BangBangLine(start, displacement, duration)`` or
+    ``BangBangLine(start, duration=T, acceleration=a)``.
     """
 
-    def __init__(self, start: npt.ArrayLike, duration: float, displacement: npt.ArrayLike | None = None,
+    def __init__(self, start: npt.ArrayLike, displacement: npt.ArrayLike | None = None, duration: float | None = None,
                  acceleration: npt.ArrayLike | None = None) -> None:
         if (displacement is None) == (acceleration is None):
             raise CollidabilityError("BangBangLine takes exactly one of displacement or acceleration")
+        if duration is None:
+            raise CollidabilityError("BangBangLine needs a duration [s]")
         duration = _check_duration(duration)
         if displacement is None:
             displacement = np.asarray(acceleration, dtype=float) * duration**2 / 4.0

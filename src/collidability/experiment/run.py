@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -168,7 +169,7 @@ def build_trajectory(config: ExperimentConfig, start_position: np.ndarray, start
     given = getattr(tc, "start", None)  # waypoint paths have no start: they are relative or absolute
     start = np.asarray(given if given is not None else start_position, dtype=float)
     if tc.type == "bang_bang":
-        traj: Trajectory = BangBangLine(start, tc.duration, displacement=tc.displacement, acceleration=tc.acceleration)
+        traj: Trajectory = BangBangLine(start, tc.displacement, tc.duration, acceleration=tc.acceleration)
     elif tc.type == "minimum_jerk":
         traj = MinimumJerkLine(start, tc.displacement, tc.duration)
     else:
@@ -337,22 +338,32 @@ def run_variant(config: ExperimentConfig, variant: str, out_dir: str | Path | No
 
 def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, measure: str | None = None,
                    duration: float | None = None, progress: bool = False, plots: bool | None = None,
-                   playback: bool | None = None, safety: bool | None = None, escape: bool = False) -> RunResult:
+                   playback: bool | None = None, safety: bool | None = None, escape: bool = False,
+                   notices: bool | None = None) -> RunResult:
     """Run one experiment and write its outputs to ``out_dir`` (``None``: write nothing).
 
     ``safety`` switches the safety filter on or off (``None``: as the config says); ``escape``
-    runs the escape check (no task, hold still, the filter on).
+    runs the escape check (no task, hold still, the filter on). ``notices`` (default: as
+    ``progress``) prints on stderr that the kernels are compiling when that takes over 2 s.
 
     A run that fails part-way (divergence, NaN) still writes everything it computed, with
     ``metrics["error"]`` set, and the :class:`RunResult` carries the error message.
     """
     experiment = build_experiment(config, measure, duration, safety, escape)
+    notices = progress if notices is None else notices
+    notice = threading.Timer(2.0, lambda: print(
+        "compiling the control kernels (the first run only; cached on disk afterwards) ...", file=sys.stderr,
+        flush=True))
+    if notices:
+        notice.start()
     try:  # compile the kernels outside the timed run, so wall_time_s and the real-time factor are the run's
         compile_s = experiment.simulator.warm_up(experiment.q0, experiment.v0)
     except Exception:  # noqa: BLE001 - the run below meets the same failure and keeps its partial log
         compile_s = 0.0
-    if progress and compile_s > 1.0:
-        print(f"compiled the control kernels in {compile_s:.1f} s (first run only; cached on disk)", file=sys.stderr)
+    finally:
+        notice.cancel()
+    if notices and compile_s > 2.0:
+        print(f"compiled the control kernels in {compile_s:.1f} s", file=sys.stderr)
     bar = None
     callback = None
     if progress:

@@ -380,9 +380,12 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
                             "again to resume")
             finally:
                 if own:
-                    if stop["signal"] is not None:
+                    # a broken pool's shutdown(wait=True) can hang (its manager thread waits on a dead
+                    # worker), so an interrupted or broken pool is terminated without waiting
+                    abandon = stop["signal"] is not None or bool(lost)
+                    if abandon:
                         _stop_workers(pool)
-                    pool.shutdown(wait=stop["signal"] is None, cancel_futures=True)
+                    pool.shutdown(wait=not abandon, cancel_futures=True)
         if lost:
             say(f"{len(lost)} runs were still lost after {INFRASTRUCTURE_RETRIES} retries; they are not stored, "
                 "and a resume runs them")

@@ -1,0 +1,156 @@
+"""The controller for any loop: joint state in, torque out, one step of the law (and the filter).
+
+:class:`ReactiveController` is what :class:`collidability.simulation.Simulator` runs each step, so a
+user's own loop (MuJoCo, a robot driver, ROS 2) and the bundled simulator share one code path:
+state update, desired sample, obstacle sample, the paper's law, then the optional safety filter.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+
+from ..errors import CollidabilityError
+from ..measures.base import SceneSample
+from ..obstacles import ObstacleSet
+from ..robot import Robot
+from ..state import RobotState
+from .hold import HoldController
+from .redundancy import RedundancyController, StepRecord
+from .safety import SafetyFilter, SafetyRecord
+from .trajectories import Trajectory
+
+if TYPE_CHECKING:
+    from ..experiment.config import ExperimentConfig
+
+
+class ReactiveController:
+    """One control step at a time: ``tau = ctrl.compute(t, q, v)``.
+
+    Args:
+        robot: the arm.
+        controller: the paper's law (:class:`RedundancyController`) or :class:`HoldController`.
+        trajectory: the desired end-effector path.
+        obstacles: sphere obstacles with motion models; :meth:`set_obstacles` replaces them by
+            live measurements.
+        safety: an optional :class:`SafetyFilter` applied after the controller.
+        state: the :class:`RobotState` to update (a new one by default).
+
+    State kept between calls, cleared by :meth:`reset`: the controller's ``g`` history (its
+    ``gdot`` is a difference over the control period) and the filter's QP warm start. Live
+    obstacles set by :meth:`set_obstacles` stay until set again or cleared with
+    ``set_obstacles(None)``.
+
+    After each :meth:`compute`: ``last_step`` is the controller's :class:`StepRecord`,
+    ``last_safety`` the filter's :class:`SafetyRecord` (``None`` without a filter), ``last_state``
+    the updated :class:`RobotState`, ``last_desired_position`` and ``last_obstacle_positions``
+    what the step used (owned by this object; copy what you keep).
+    """
+
+    def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
+                 obstacles: ObstacleSet | None = None, safety: SafetyFilter | None = None,
+                 state: RobotState | None = None) -> None:
+        self.robot = robot
+        self.controller = controller
+        self.trajectory = trajectory
+        self.obstacles = obstacles if obstacles is not None else ObstacleSet([])
+        self.safety = safety
+        self.state = state or RobotState(robot)
+        self._live: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.last_step: StepRecord | None = None
+        self.last_safety: SafetyRecord | None = None
+        self.last_state: RobotState | None = None
+        self.last_desired_position = np.zeros(3)
+        self.last_obstacle_positions = np.zeros((len(self.obstacles), 3))
+
+    @classmethod
+    def from_config(cls, config: str | os.PathLike | ExperimentConfig, measure: str | None = None,
+                    safety: bool | None = None) -> ReactiveController:
+        """The controller an experiment config describes (robot, ellipsoids, measure, gains,
+        trajectory from the config's start pose, obstacles, and the filter if enabled or
+        ``safety=True``): the same object the config's simulator runs."""
+        from ..experiment.config import ExperimentConfig, load_config  # the experiment layer builds it
+        from ..experiment.run import build_experiment
+
+        cfg = config if isinstance(config, ExperimentConfig) else load_config(os.fspath(config))
+        return build_experiment(cfg, measure, safety=safety).simulator.reactive
+
+    def reset(self) -> None:
+        """Forget the controller's g history and the filter's warm start."""
+        self.controller.reset()
+        if self.safety is not None:
+            self.safety.reset()
+
+    def set_obstacles(self, positions: npt.ArrayLike | None, velocities: npt.ArrayLike | None = None,
+                      radii: npt.ArrayLike | None = None, accelerations: npt.ArrayLike | None = None) -> None:
+        """Live obstacles, e.g. from perception, used from the next :meth:`compute` on.
+
+        Args:
+            positions: (K, 3) sphere centres in the world frame [m]; ``None`` goes back to the
+                motion models given at construction.
+            velocities: (K, 3) [m/s]; zero when not given.
+            radii: (K,) or one radius [m]; the construction obstacles' radii when K matches.
+            accelerations: (K, 3) [m/s^2] for the filter's barriers; zero when not given.
+        """
+        if positions is None:
+            self._live = None
+            self.last_obstacle_positions = np.zeros((len(self.obstacles), 3))
+            return
+        p = np.asarray(positions, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise CollidabilityError(f"set_obstacles: positions must have shape (K, 3), got {p.shape}")
+        K = len(p)
+
+        def vectors(name: str, value) -> np.ndarray:
+            out = np.zeros((K, 3)) if value is None else np.asarray(value, dtype=float)
+            if out.shape != (K, 3):
+                raise CollidabilityError(f"set_obstacles: {name} must have shape ({K}, 3) like positions, "
+                                         f"got {out.shape}")
+            return out
+
+        v, a = vectors("velocities", velocities), vectors("accelerations", accelerations)
+        if radii is None:
+            if K != len(self.obstacles):
+                raise CollidabilityError(f"set_obstacles: give radii: {K} positions but {len(self.obstacles)} "
+                                         "obstacles were configured")
+            r = self.obstacles.radii.copy()
+        else:
+            r = np.broadcast_to(np.asarray(radii, dtype=float), (K,)).copy() if np.ndim(radii) == 0 \
+                else np.asarray(radii, dtype=float)
+            if r.shape != (K,):
+                raise CollidabilityError(f"set_obstacles: radii must have shape ({K},) or be one number, "
+                                         f"got {r.shape}")
+        for name, value in (("positions", p), ("velocities", v), ("accelerations", a), ("radii", r)):
+            if not np.all(np.isfinite(value)):
+                raise CollidabilityError(f"set_obstacles: {name} has non-finite entries: {value.tolist()}")
+        if np.any(r <= 0):
+            raise CollidabilityError(f"set_obstacles: radii must be > 0 m, got {r.tolist()}")
+        self._live = (p.copy(), v.copy(), r, a.copy())
+        self.last_obstacle_positions = np.zeros((K, 3))
+
+    def step(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[RobotState, StepRecord, SafetyRecord | None]:
+        """One step with its records: ``(state, controller record, filter record or None)``."""
+        state = self.state.update(q, v)
+        desired = self.trajectory.sample(t)
+        if self._live is None:
+            positions, velocities = self.obstacles.sample(t)
+            radii, accelerations = self.obstacles.radii, self.obstacles.accelerations(t)
+        else:
+            positions, velocities, radii, accelerations = self._live
+        scene = SceneSample(t, positions, velocities, radii, self.robot.task.desired_velocity(desired), accelerations)
+        rec = self.controller.compute(state, t, desired, scene)
+        safety = None if self.safety is None else \
+            self.safety.filter(state, scene, rec.tau, keep_task=self.controller.has_task)
+        self.last_state, self.last_step, self.last_safety = state, rec, safety
+        self.last_desired_position = desired.position
+        self.last_obstacle_positions[:] = positions
+        return state, rec, safety
+
+    def compute(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
+        """The joint torque (nv,) [N m] to apply from time ``t`` [s] at joint positions ``q`` (nq,)
+        and velocities ``v`` (nv,); a new array the caller owns."""
+        _, rec, safety = self.step(t, q, v)
+        return (rec.tau if safety is None else safety.tau).copy()
