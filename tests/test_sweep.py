@@ -177,12 +177,13 @@ def test_a_corrupted_run_file_is_named_moved_aside_and_run_again(base, tmp_path)
 def test_a_killed_pool_worker_loses_no_run(base, tmp_path):
     """SIGKILL one worker mid-sweep: its runs are retried on a fresh pool, none stored as failed."""
     killed = []
+    before = set(_children(os.getpid()))  # other tests' helpers (a viewer server, ...) are left alone
 
     def killer():
         deadline = time.time() + 60
         while time.time() < deadline and not killed:
             if list((tmp_path / "runs").glob("*.json")):
-                for pid in _children(os.getpid()):  # the pool's workers (and its resource tracker)
+                for pid in set(_children(os.getpid())) - before:  # the pool's workers and resource tracker
                     if "resource_tracker" not in open(f"/proc/{pid}/cmdline").read():
                         os.kill(pid, signal.SIGKILL)
                         killed.append(pid)
