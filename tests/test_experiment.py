@@ -366,3 +366,73 @@ def test_ellipsoid_fits_are_reused_and_overrides_stay_per_config(monkeypatch):
     again = run.build_experiment(plain, duration=0.01).ellipsoids["link2"]
     assert np.allclose(overridden.radii, [0.6, 0.1, 0.1]) and not np.allclose(again.radii, [0.6, 0.1, 0.1])
     assert len(calls) == 1
+
+
+# ---- #12: setups that make no sense, and bad input, get a named error before any simulation ----
+
+def _cli_error(tmp_path, text: str, *args) -> str:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    res = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out"), "-q", "--no-playback", *args])
+    assert res.exit_code == 2, res.output
+    assert "Traceback" not in res.output
+    return res.output
+
+
+def _paper_config_with(old: str, new: str) -> str:
+    from collidability.experiment.config import default_config_path
+
+    text = default_config_path().read_text()
+    assert old in text
+    return text.replace(old, new)
+
+
+def test_a_model_with_every_joint_locked_is_refused(tmp_path):
+    out = _cli_error(tmp_path, "name: locked\nrobot: {name: choi_kim_4link, locked_joints: [joint1, joint2, joint3, "
+                     "joint4]}\ntask: {trajectory: {type: minimum_jerk, displacement: [0.1, 0, 0], duration: 1}}\n"
+                     "simulation: {duration: 0.1}\n")
+    assert "no moving joint" in out and "joint4" in out
+
+
+def test_no_redundancy_is_refused_unless_there_is_no_measure(tmp_path):
+    from collidability.experiment.config import bundled_configs
+
+    ur5 = [p for p in bundled_configs() if p.stem == "ur5_position"][0].read_text()
+    pose = ur5.replace("  kind: position", "  kind: pose", 1)
+    out = _cli_error(tmp_path, pose)
+    assert "no redundancy" in out and "degree of redundancy 0" in out and "position_xy" in out
+    path = tmp_path / "pose.yaml"
+    path.write_text(pose)
+    res = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "ok"), "-q", "--no-playback", "--no-plots",
+                              "--measure", "none", "--duration", "0.02"])
+    assert res.exit_code == 0, res.output
+
+
+@pytest.mark.parametrize("old,new,message", [
+    ("torque_limits: 300.0", "torque_limits: [300, 300]", "robot.torque_limits has 2 values"),
+    ("  kp: 100.0", "  kp: [100, 100]", "controller.kp has 2 values"),
+    ("velocity: [-0.073, -0.155, 0.058]", "velocity: [.nan, -0.155, 0.058]",
+     "obstacles[0].motion.velocity[0]: Input should be a finite number"),
+])
+def test_bad_lengths_and_non_finite_values_name_the_key(tmp_path, old, new, message):
+    out = _cli_error(tmp_path, _paper_config_with(old, new), "--duration", "0.02")
+    assert message in " ".join(out.split())
+
+
+@pytest.mark.parametrize("out_dir", ["/proc/collidability-test", "FILE/sub"])
+def test_an_unwritable_output_folder_is_refused_before_simulating(tmp_path, out_dir):
+    (tmp_path / "FILE").write_text("")
+    target = out_dir.replace("FILE", str(tmp_path / "FILE"))
+    res = runner.invoke(app, ["run", "--out", target, "-q", "--duration", "5"])
+    assert res.exit_code == 2 and "cannot write the output folder" in res.output and target in res.output
+
+
+def test_a_planar_task_with_a_z_component_is_refused():
+    from collidability.errors import ConfigError
+    from collidability.experiment.config import config_from_dict
+
+    data = {"robot": {"name": "planar_3link"}, "simulation": {"duration": 1.0},
+            "task": {"kind": "position_xy", "trajectory": {"type": "minimum_jerk", "displacement": [0.1, 0.0, 0.05],
+                                                           "duration": 1.0}}}
+    with pytest.raises(ConfigError, match="z component"):
+        config_from_dict(data)

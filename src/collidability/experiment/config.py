@@ -20,7 +20,8 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=False)
+    # allow_inf_nan=False: a NaN or inf anywhere (an obstacle's velocity, a gain) is refused by key path
+    model_config = ConfigDict(extra="forbid", frozen=False, allow_inf_nan=False)
 
 
 class RobotConfig(_Strict):
@@ -103,6 +104,19 @@ class TaskConfig(_Strict):
     kind: Literal["position", "pose", "position_xy"] = "position"
     trajectory: TrajectoryConfig
     end_rotation_rpy: Vec3 | None = Field(None, description="pose task: final orientation offset (world rpy)")
+
+    @model_validator(mode="after")
+    def _planar_has_no_z(self) -> TaskConfig:
+        if self.kind != "position_xy":
+            return self
+        tc = self.trajectory
+        vectors: list[list[float]] = [v for v in (getattr(tc, name, None) for name in ("start", "displacement",
+                                                                                       "acceleration")) if v]
+        vectors += list(getattr(tc, "positions", None) or [])
+        if any(v[2] != 0.0 for v in vectors):
+            raise ValueError("a position_xy task controls x and y only, but the trajectory has a z component; "
+                             "set it to 0, or use kind: position")
+        return self
 
 
 class StaticMotionConfig(_Strict):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 import threading
 import time
@@ -120,7 +121,11 @@ def build_robot(config: ExperimentConfig) -> Robot:
     robot = Robot.load(source, end_effector=rc.end_effector, locked_joints=rc.locked_joints,
                        task=config.task.kind, torque_limits=None)
     if rc.torque_limits is not None:
-        limits = np.broadcast_to(np.asarray(rc.torque_limits, dtype=float), (robot.nv,)).copy()
+        given = np.asarray(rc.torque_limits, dtype=float)
+        if given.ndim == 1 and given.shape != (robot.nv,):
+            raise ConfigError(f"robot.torque_limits has {given.size} values; give one number or one per joint "
+                              f"({robot.nv}: {robot.joint_names})")
+        limits = np.broadcast_to(given, (robot.nv,)).copy()
         if np.any(limits <= 0):
             raise ConfigError(f"robot.torque_limits must be positive, got {limits.tolist()}")
         robot.torque_limits = limits
@@ -233,6 +238,48 @@ def subtask_speed_limits(setting: str | float | list[float] | None, robot: Robot
         raise ConfigError(f"controller.subtask_speed_limit: {exc}; or urdf, or null") from None
 
 
+def check_writable(folder: Path) -> None:
+    """Refuse, before any simulation, an output folder that cannot be created or written."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".write-test-{os.getpid()}"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"cannot write the output folder {folder}: {exc.strerror or exc}; "
+                          "give --out a folder you can write") from None
+
+
+def check_redundancy(robot: Robot, measure: str, escape: bool = False) -> None:
+    """Refuse a model with no moving joint, and a task that leaves no redundancy for avoidance."""
+    if robot.nv == 0:
+        raise ConfigError(f"{robot.name} has no moving joint left (robot.locked_joints locks every joint of "
+                          f"{[name for name, kind in robot.urdf_joints if kind != 'fixed']}); unlock at least one")
+    redundancy = robot.nv - robot.task_dim
+    if robot.nv < robot.task_dim:
+        raise ConfigError(f"task.kind {robot.task.kind} has {robot.task_dim} rows but {robot.name} moves only "
+                          f"{robot.nv} joints ({robot.joint_names}); choose a smaller task "
+                          "(position: 3 rows, position_xy: 2) or unlock joints")
+    if redundancy <= 0 and measure != "none" and not escape:
+        smaller = [kind for kind, rows in (("position", 3), ("position_xy", 2)) if rows < robot.task_dim]
+        raise ConfigError(f"no redundancy: {robot.name} has {robot.nv} joints and task.kind {robot.task.kind} "
+                          f"takes {robot.task_dim} rows (degree of redundancy {redundancy}), so the "
+                          f"{measure} subtask has no null space to act in; choose a smaller task kind "
+                          f"({', '.join(smaller) or 'none smaller'}) or controller.measure: none")
+
+
+def check_gain_lengths(config: ExperimentConfig, robot: Robot) -> None:
+    """controller.kp and kv take one number or one per task row, kn one or one per joint."""
+    rows = {"position": ["x", "y", "z"], "position_xy": ["x", "y"],
+            "pose": ["x", "y", "z", "rx", "ry", "rz"]}[robot.task.kind]
+    for key, names in (("kp", rows), ("kv", rows), ("kn", robot.joint_names)):
+        value = getattr(config.controller, key)
+        if isinstance(value, list) and len(value) != len(names):
+            raise ConfigError(f"controller.{key} has {len(value)} values; give one number or one per "
+                              f"{'task row' if key != 'kn' else 'joint'} ({len(names)}: {names})")
+
+
 def build_safety_filter(config: ExperimentConfig, robot: Robot, ellipsoids: dict[str, Ellipsoid], q0: np.ndarray,
                         torque_limits: np.ndarray) -> SafetyFilter:
     """The safety filter of ``controller.safety`` (its ``enabled`` flag aside)."""
@@ -253,8 +300,10 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     if measure not in MEASURES:
         raise ConfigError(f"unknown measure {measure!r}; valid choices: {list(MEASURES)}")
     robot = build_robot(config)
+    check_redundancy(robot, measure, escape)
     ellipsoids = build_ellipsoids(config, robot)
     cc = config.controller
+    check_gain_lengths(config, robot)
     q0 = robot.neutral() if config.robot.initial_q is None else np.asarray(config.robot.initial_q, dtype=float)
     if q0.shape == (robot.nv,) and robot.nv != robot.nq:
         q0 = pin.integrate(robot.model, robot.neutral(), q0)  # joint angles, continuous joints included
@@ -349,6 +398,8 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     A run that fails part-way (divergence, NaN) still writes everything it computed, with
     ``metrics["error"]`` set, and the :class:`RunResult` carries the error message.
     """
+    if out_dir is not None:
+        check_writable(Path(out_dir))
     experiment = build_experiment(config, measure, duration, safety, escape)
     notices = progress if notices is None else notices
     notice = threading.Timer(2.0, lambda: print(
@@ -391,6 +442,10 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     clearance = clearance_series(experiment.robot, experiment.ellipsoids, experiment.obstacles.radii, log)
     metrics = compute_metrics(experiment.robot, experiment.controller.torque_limits, log, clearance,
                               wall_time_s=log.wall_time_s or wall, self_pairs=self_collision_pairs(experiment))
+    if config.ellipsoids.links is not None and not config.ellipsoids.links:
+        warning = "ellipsoids.links is empty: no link takes part in avoidance (the measure sees nothing)"
+        print(f"warning: {warning}", file=sys.stderr)
+        metrics["warnings"] = [warning]
     metrics["measure"] = experiment.measure
     metrics["safety"] = experiment.safety is not None
     metrics["safety_priority"] = experiment.safety.settings.priority if experiment.safety is not None else None

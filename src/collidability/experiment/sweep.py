@@ -307,12 +307,12 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
     and is never stored as the run's outcome. On SIGINT or SIGTERM the pending runs are cancelled,
     the finished ones kept, and :class:`SweepInterrupted` says how many are done and how to resume.
     """
-    from .run import parse_variant
+    from .run import check_writable, parse_variant
 
     say = log or (lambda message: None)
     out_dir = Path(out_dir)
     runs_dir = out_dir / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    check_writable(runs_dir)
     measures = list(measures)
     for name in measures:
         parse_variant(name)  # an unknown name fails here, before any run
