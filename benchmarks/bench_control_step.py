@@ -110,6 +110,26 @@ def filtered_step(robot, ellipsoids, state, scene, backend: str = "numba"):
     return step, last
 
 
+def reactive_compute(robot, ellipsoids, state, scene):
+    """ReactiveController.compute, the public path (the simulator's step), with the same obstacles
+    given as live obstacles."""
+    from collidability import ReactiveController
+
+    controller = RedundancyController(
+        robot, [Subtask(CollidabilityMeasure(robot, ellipsoids, PANDA_ARM_LINKS), -0.05),
+                Subtask(ManipulabilityMeasure(), 0.1)], gdot_filter_time=0.02)
+    ctrl = ReactiveController(robot, controller, MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0.0], 2.0))
+    ctrl.set_obstacles(scene.obstacle_positions, scene.obstacle_velocities, scene.obstacle_radii)
+    v = state.v.copy()
+    clock = {"t": 0.7}
+
+    def step():
+        clock["t"] += 1e-3
+        ctrl.compute(clock["t"], PANDA_Q, v)
+
+    return step
+
+
 def main() -> None:
     robot, ellipsoids, state, scene = panda_scene(10)
     step = control_step(robot, ellipsoids, state, scene, "numba")
@@ -124,6 +144,8 @@ def main() -> None:
         ("pinocchio: one computeAllTerms pass", per_call_us(lambda: pin.computeAllTerms(model, data, PANDA_Q, v))),
         ("full control step (Panda, 10 obstacles)", per_call_us(step)),
         ("  the same, numpy reference collidability", per_call_us(control_step(robot, ellipsoids, state, scene, "numpy"))),
+        ("ReactiveController.compute (public path, same step)", per_call_us(reactive_compute(robot, ellipsoids, state,
+                                                                                              scene))),
         ("filtered step: QP solved (10 obstacles, self-collision)", per_call_us(filtered)),
         ("  the same, numpy reference barrier rows",
          per_call_us(filtered_step(robot, ellipsoids, state, scene, "numpy")[0])),
@@ -137,13 +159,14 @@ def main() -> None:
         print("(pin-pink not installed: pip install 'collidability[bench]' to time it beside ours)")
     else:
         print(f"\nours / pink: {rows[1][1] / pink_us:.2f}")
-    print(f"full step: {rows[1][1]:.0f} us (goal <= 100 us)")
+    print(f"full step: {rows[1][1]:.0f} us (goal <= 100 us); ReactiveController.compute / step: "
+          f"{rows[3][1] / rows[1][1]:.2f} (goal <= 1)")
     rec = last["record"]
-    print(f"filtered step with a QP: {rows[3][1] / rows[1][1]:.2f} x the unfiltered step (goal <= 1.6); "
+    print(f"filtered step with a QP: {rows[4][1] / rows[1][1]:.2f} x the unfiltered step (goal <= 1.6); "
           f"{rec.pair_rows} pair rows, QP {rec.solve_time_us:.0f} us, intervened {rec.intervened}")
     if pink_us is not None:
-        print(f"filtered step / pink's barrier step: {rows[3][1] / pink_us:.2f} (goal <= 0.3)")
-    print(f"filtered step with nothing near: {rows[5][1] / rows[1][1]:.2f} x the unfiltered step "
+        print(f"filtered step / pink's barrier step: {rows[4][1] / pink_us:.2f} (goal <= 0.3)")
+    print(f"filtered step with nothing near: {rows[6][1] / rows[1][1]:.2f} x the unfiltered step "
           f"(intervened {last_far['record'].intervened})")
     print("\nReal-time factor, paper scene (choi_kim_4link), dt = 1 ms, RK4, best of 3 runs of 2 s:")
     real_time_factor("collidability", 0.05)  # load the compiled kernels before timing

@@ -61,7 +61,7 @@ def main() -> None:
     prox_us, prox_x, prox_failed = time_solver(problems, "proxsuite")
     nv = problems[0][5]
     gap = max(np.abs(a[:nv] - b[:nv]).max() for a, b in zip(quad_x, prox_x))
-    print(f"| solver | median [us] | p90 [us] | failures |\n|---|---|---|---|")
+    print("| solver | median [us] | p90 [us] | failures |\n|---|---|---|---|")
     for name, us, failed in (("quadprog", quad_us, quad_failed), ("proxsuite (warm start)", prox_us, prox_failed)):
         print(f"| {name} | {np.median(us):.1f} | {np.percentile(us, 90):.1f} | {failed} |")
     print(f"proxsuite / quadprog (median): {np.median(prox_us) / np.median(quad_us):.2f}")

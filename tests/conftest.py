@@ -17,6 +17,11 @@ def panda():
 
 
 @pytest.fixture(scope="session")
+def xarm7():
+    return Robot.load("xarm7")
+
+
+@pytest.fixture(scope="session")
 def paper_ellipsoids(paper_arm):
     return fit_link_ellipsoids(paper_arm)
 
@@ -24,6 +29,11 @@ def paper_ellipsoids(paper_arm):
 @pytest.fixture(scope="session")
 def panda_ellipsoids(panda):
     return fit_link_ellipsoids(panda)
+
+
+@pytest.fixture(scope="session")
+def xarm7_ellipsoids(xarm7):
+    return fit_link_ellipsoids(xarm7)
 
 
 def random_q(robot, rng, spread=1.5):

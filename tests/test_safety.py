@@ -13,22 +13,9 @@ from collidability.control.self_collision import SelfCollisionPairs
 from collidability.errors import CollidabilityError
 from collidability.experiment.config import bundled_configs, config_from_dict, default_config_path
 from collidability.experiment.run import run_experiment
-from collidability.geometry import fit_link_ellipsoids
 from collidability.geometry.distance import point_distance_hessian, polish_ellipsoid_sphere
 from collidability.measures.base import SceneSample
-from collidability.robot import Robot
 from collidability.state import RobotState
-
-
-@pytest.fixture(scope="module")
-def xarm7():
-    return Robot.load("xarm7")
-
-
-@pytest.fixture(scope="module")
-def xarm7_ellipsoids(xarm7):
-    return fit_link_ellipsoids(xarm7)
-
 
 # ---- geometry ------------------------------------------------------------------------------
 

@@ -10,6 +10,20 @@ from numba import njit
 from ..geometry._distance_kernel import polish_ellipsoid_sphere
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def masked_twist(J, dJ, v, mask, twist, bias):
+    """A link's WORLD spatial velocity ``J (mask * v)`` and its bias acceleration ``dJ (mask * v)`` (6,)."""
+    for r in range(6):
+        acc_v = 0.0
+        acc_b = 0.0
+        for j in range(J.shape[1]):
+            s = mask[j] * v[j]
+            acc_v += J[r, j] * s
+            acc_b += dJ[r, j] * s
+        twist[r] = acc_v
+        bias[r] = acc_b
+
+
 @njit(cache=True, error_model="numpy")
 def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle_positions, obstacle_velocities,
                           obstacle_accelerations, obstacle_radii, params, iterations, solved, distance, witness,
@@ -32,15 +46,7 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     u_local = np.zeros(3)
     count = 0
     for l in range(L):
-        for r in range(6):
-            acc_v = 0.0
-            acc_b = 0.0
-            for j in range(nv):
-                s = support[l, j] * v[j]
-                acc_v += J[r, j] * s
-                acc_b += dJ[r, j] * s
-            twist[r] = acc_v
-            bias[r] = acc_b
+        masked_twist(J, dJ, v, support[l], twist, bias)
         wx, wy, wz = twist[3], twist[4], twist[5]
         R = rotations[l]
         for o in range(K):
@@ -138,15 +144,7 @@ def point_kinematics(J, dJ, v, support, points, velocity, drift, jacobian):
     twist = np.zeros(6)
     bias = np.zeros(6)
     for p in range(P):
-        for r in range(6):
-            acc_v = 0.0
-            acc_b = 0.0
-            for j in range(nv):
-                s = support[p, j] * v[j]
-                acc_v += J[r, j] * s
-                acc_b += dJ[r, j] * s
-            twist[r] = acc_v
-            bias[r] = acc_b
+        masked_twist(J, dJ, v, support[p], twist, bias)
         px, py, pz = points[p, 0], points[p, 1], points[p, 2]
         wx, wy, wz = twist[3], twist[4], twist[5]
         vx = twist[0] + wy * pz - wz * py

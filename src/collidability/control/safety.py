@@ -109,8 +109,9 @@ class SafetySettings:
         self_clearance_margin: the margin of link-link pairs [m].
         joint_limits: add joint position and speed rows from the URDF.
         joint_limit_margin: keep this far inside the position limits [rad or m].
-        speed_limit_scale: keep ``|v_i| <= scale * v_max,i``; the default 0.995 leaves room for
-            the integrator (the rows predict one step at first order; RK4 overshot 1.0 by 2e-4).
+        speed_limit_scale: keep ``|v_i| <= scale * v_max,i``; the default 0.98 leaves room for
+            the integrator: the rows predict one step at first order, and at dt = 2 ms RK4's
+            stages on the xArm7's fast wrist gave 0.0094 v_max more than predicted.
         activation_distance: link-obstacle pairs enter the QP within this distance [m] ...
         horizon: ... or on a collision course reached within this time [s].
         self_activation_distance: link-link pairs enter when their bounding spheres are
@@ -132,7 +133,7 @@ class SafetySettings:
     self_clearance_margin: float = 0.01
     joint_limits: bool = True
     joint_limit_margin: float = 0.01
-    speed_limit_scale: float = 0.995
+    speed_limit_scale: float = 0.98
     activation_distance: float = 0.3
     horizon: float = 0.5
     self_activation_distance: float = 0.1

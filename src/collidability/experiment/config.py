@@ -13,10 +13,12 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, field_validator, model_validator
 
+from ..control.safety import SafetySettings
 from ..errors import ConfigError
 from ..robot_registry import bundled_data_dir
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+_SAFETY = SafetySettings()  # the safety block's defaults
 
 
 class _Strict(BaseModel):
@@ -152,24 +154,25 @@ class DampingConfig(_Strict):
 
 
 class SafetyConfig(_Strict):
-    """The safety filter around the paper's law (ours, not the paper's; ``SafetySettings``)."""
+    """The safety filter around the paper's law (ours, not the paper's): ``enabled`` and the fields of
+    :class:`collidability.control.safety.SafetySettings`, whose defaults these are."""
 
     enabled: bool = False
-    priority: Literal["task", "safety"] = "safety"
-    clearance_margin: float = Field(0.02, ge=0)
-    self_collision: bool = True
-    self_clearance_margin: float = Field(0.01, ge=0)
-    joint_limits: bool = True
-    joint_limit_margin: float = Field(0.01, ge=0)
-    speed_limit_scale: float = Field(0.995, gt=0, le=1)
-    activation_distance: PositiveFloat = 0.3
-    horizon: PositiveFloat = 0.5
-    self_activation_distance: PositiveFloat = 0.1
-    barrier_gain: PositiveFloat = 10.0
-    joint_limit_gain: PositiveFloat = 10.0
-    slack_weight: PositiveFloat = 1e4
-    max_pair_rows: int = Field(24, ge=1)
-    solver: Literal["quadprog", "proxsuite"] = "quadprog"
+    priority: Literal["task", "safety"] = _SAFETY.priority
+    clearance_margin: float = Field(_SAFETY.clearance_margin, ge=0)
+    self_collision: bool = _SAFETY.self_collision
+    self_clearance_margin: float = Field(_SAFETY.self_clearance_margin, ge=0)
+    joint_limits: bool = _SAFETY.joint_limits
+    joint_limit_margin: float = Field(_SAFETY.joint_limit_margin, ge=0)
+    speed_limit_scale: float = Field(_SAFETY.speed_limit_scale, gt=0, le=1)
+    activation_distance: PositiveFloat = _SAFETY.activation_distance
+    horizon: PositiveFloat = _SAFETY.horizon
+    self_activation_distance: PositiveFloat = _SAFETY.self_activation_distance
+    barrier_gain: PositiveFloat = _SAFETY.barrier_gain
+    joint_limit_gain: PositiveFloat = _SAFETY.joint_limit_gain
+    slack_weight: PositiveFloat = _SAFETY.slack_weight
+    max_pair_rows: int = Field(_SAFETY.max_pair_rows, ge=1)
+    solver: Literal["quadprog", "proxsuite"] = _SAFETY.solver
 
 
 class ControllerConfig(_Strict):
