@@ -31,12 +31,14 @@ controller:
   kv: 20.0
   kn: 10.0
   gdot_filter_time: 0.02
-  subtask_speed_limit: null   # the paper's law; this scene collides either way (README, "Joint speeds"); --safety avoids
-  # Ours, not the paper's: the torque-level safety filter (README, "The safety filter"). Off here,
-  # so this file runs the paper's law; turn it on with enabled: true or `--safety`. With it on,
-  # this scene avoids its obstacles with every joint within its URDF speed and position limits.
+  subtask_speed_limit: null   # the paper's law; alone it collides either way (README, "Joint speeds")
+  # Ours, not the paper's: the torque-level safety filter (README, "The safety filter"). ON here:
+  # the paper's law alone collides in this scene (clearance -0.075 m, joints at 5x their rated
+  # speed), because its spheres cross the forearm faster than the null space can move it; with the
+  # filter the arm avoids them within every URDF limit, the path giving way by up to 4 cm.
+  # `--no-safety` (or enabled: false) shows the paper's law alone.
   safety:
-    enabled: false
+    enabled: true
     priority: safety          # clearance and limits before the task; task: the task first
     clearance_margin: 0.02    # [m] kept between link ellipsoids and obstacle spheres
     self_collision: true      # link-link barriers between non-adjacent links

@@ -407,3 +407,13 @@ def test_reactive_controller_takes_live_obstacles_and_checks_them():
         ctrl.set_obstacles(np.zeros((2, 3)), np.zeros((1, 3)), 0.1)
     with pytest.raises(CollidabilityError, match="radii must be > 0"):
         ctrl.set_obstacles(np.zeros((1, 3)), radii=-0.1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", bundled_configs(), ids=lambda p: p.stem)
+def test_every_bundled_config_avoids_its_obstacles_under_its_own_defaults(path):
+    """A first-time user runs a bundled config as it is: none collides (the UR5's ships with the
+    filter on, because the paper's law alone collides there)."""
+    cfg = config_from_dict(yaml.safe_load(path.read_text()), str(path))
+    m = run_experiment(cfg, None).metrics
+    assert not m["collided"] and m["error"] is None, (m["min_clearance_m"], m["hit_link"])
