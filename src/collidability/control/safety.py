@@ -545,7 +545,7 @@ class SafetyFilter:
         qp = self._qps.get(slots)
         if qp is None:
             qp = self._qps[slots] = _SlotQP(nv, slots, self._joint_weight, s.solver, s.solver_tolerance)
-        task_jacobian = state.J if keep_task else None
+        task_jacobian = self.robot.task.jacobian(state) if keep_task else None
         weights = np.where(kinds == 1, self._joint_weight, self._pair_weight)  # link-link rows rank with the limits
         x, failed = qp.solve(M, N, tau_nom, a_nom, task_jacobian, self._task_weight, limit, joint_lo, joint_hi,
                              jac, lower, weights)
@@ -554,10 +554,10 @@ class SafetyFilter:
         record.solver_failed = failed
         qddot = x[:nv]
         record.tau = np.clip(M @ qddot + N, -limit, limit)  # the bound exactly (the solver's tolerance aside)
-        slack = np.concatenate([x[nv: 2 * nv], x[2 * nv: 2 * nv + P]])
+        slack = x[nv: 2 * nv + P]  # the joint slacks, then the pair rows' in use
         record.max_slack = float(np.abs(slack).max()) if slack.size else 0.0
-        if keep_task and state.J.size:
-            record.task_slack = float(np.abs(state.J @ (qddot - a_nom)).max())
+        if task_jacobian is not None and task_jacobian.size:
+            record.task_slack = float(np.abs(task_jacobian @ (qddot - a_nom)).max())
         record.infeasible = record.max_slack > SLACK_TOLERANCE
         torque_binding, joint_binding, pair_binding = qp.row_values(x)
         pair_binding = pair_binding[:P]
