@@ -337,7 +337,8 @@ class SafetyFilter:
         jac = J[:, :3, :] + cross(J[:, 3:, :], points[:, :, None], axis=1)
         return velocity, drift, jac, omega
 
-    def obstacle_rows(self, state: RobotState, scene: SceneSample, select: bool = True) -> BarrierRows:
+    def obstacle_rows(self, state: RobotState, scene: SceneSample, select: bool = True,
+                      update_links: bool = True) -> BarrierRows:
         """Barrier rows of the link-obstacle pairs that enter (all moving pairs with ``select=False``).
 
         The compiled kernel (:func:`collidability.control._safety_kernel.obstacle_barrier_rows`);
@@ -345,11 +346,12 @@ class SafetyFilter:
         ``backend="numpy"`` runs.
         """
         if self.backend == "numpy":
-            return self.obstacle_rows_reference(state, scene, select)
+            return self.obstacle_rows_reference(state, scene, select, update_links)
         s = self.settings
         links, moving = self.links, self._moving
         K, Lm, nv = len(scene.obstacle_radii), len(self._moving), self.robot.nv
-        links.update(state)
+        if update_links:  # ``filter`` places the links once per step for both kinds of rows
+            links.update(state)
         self._min_obstacle_distance = np.inf
         if K == 0 or Lm == 0:
             return _empty_rows(nv)
@@ -376,14 +378,16 @@ class SafetyFilter:
         return BarrierRows(jac.copy(), lower.copy(), h.copy(), hdot.copy(), drift.copy(), np.zeros(count, dtype=int),
                            np.stack([li, ki], axis=1))
 
-    def obstacle_rows_reference(self, state: RobotState, scene: SceneSample, select: bool = True) -> BarrierRows:
+    def obstacle_rows_reference(self, state: RobotState, scene: SceneSample, select: bool = True,
+                                update_links: bool = True) -> BarrierRows:
         """Numpy reference of :meth:`obstacle_rows` (the same rows, in the same order)."""
         s = self.settings
         links = self.links
         nv = self.robot.nv
         K = len(scene.obstacle_radii)
         moving = self._moving
-        links.update(state)
+        if update_links:  # ``filter`` places the links once per step for both kinds of rows
+            links.update(state)
         self._min_obstacle_distance = np.inf
         if K == 0 or len(moving) == 0:
             return _empty_rows(nv)
@@ -433,7 +437,7 @@ class SafetyFilter:
         return BarrierRows(jacobian, lower, h, hdot, hddot0, np.zeros(len(h), dtype=int),
                            np.stack([li, ki], axis=1))
 
-    def self_rows(self, state: RobotState, select: bool = True) -> BarrierRows:
+    def self_rows(self, state: RobotState, select: bool = True, update_links: bool = True) -> BarrierRows:
         """Barrier rows of the link-link pairs that enter (every checked pair with ``select=False``).
 
         ``hddot``'s part at ``qddot = 0`` (every curvature and witness-sliding term included) is
@@ -447,7 +451,8 @@ class SafetyFilter:
         self._min_self_distance = np.inf
         if not len(pairs):
             return _empty_rows(nv)
-        self.links.update(state)
+        if update_links:
+            self.links.update(state)
         near = pairs.near_pairs(s.self_activation_distance) if select else np.arange(len(pairs))
         if len(near) == 0:
             return _empty_rows(nv)
@@ -515,9 +520,11 @@ class SafetyFilter:
         tau_nom = np.asarray(tau_nominal, dtype=float)
         M, N = state.M, state.N
         a_nom = np.linalg.solve(M, tau_nom - N)
-        obstacle = self.obstacle_rows(state, scene)
-        own = self.self_rows(state)
-        joint_lo, joint_hi = self.joint_interval(state)
+        self.links.update(state)
+        obstacle = self.obstacle_rows(state, scene, update_links=False)
+        own = self.self_rows(state, update_links=False)
+        bounds = self.joint_bounds(state)
+        joint_lo, joint_hi = self.joint_interval(state, bounds)
         record = SafetyRecord(tau_nom.copy(), tau_nom.copy(), min_obstacle_distance=self._min_obstacle_distance,
                               min_self_distance=self._min_self_distance)
 
@@ -564,25 +571,29 @@ class SafetyFilter:
         counts = record.active_rows
         counts[0] = int(np.sum(pair_binding & (kinds == 0)))
         counts[1] = int(np.sum(pair_binding & (kinds == 1)))
-        at_speed = np.isclose(qddot, self._speed_bound_hit(state, qddot), rtol=0.0, atol=1e-9)
+        at_speed = np.isclose(qddot, self._speed_bound_hit(bounds, qddot), rtol=0.0, atol=1e-9)
         counts[2] = int(np.sum(joint_binding & ~at_speed))
         counts[3] = int(np.sum(joint_binding & at_speed))
         counts[4] = int(np.sum(torque_binding))
         counts[5] = int(record.task_slack > SLACK_TOLERANCE)
         return record
 
-    def _speed_bound_hit(self, state: RobotState, qddot: np.ndarray) -> np.ndarray:
-        """The joint-speed bound on qddot nearest to ``qddot`` (to tell speed from position rows)."""
-        lo, hi, _, _ = self.joint_bounds(state)
+    @staticmethod
+    def _speed_bound_hit(bounds: tuple[np.ndarray, ...], qddot: np.ndarray) -> np.ndarray:
+        """The joint-speed bound on qddot nearest to ``qddot`` (to tell speed from position rows),
+        from :meth:`joint_bounds`' output."""
+        lo, hi = bounds[0], bounds[1]
         return np.where(np.abs(qddot - lo) < np.abs(qddot - hi), lo, hi)
 
-    def joint_interval(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
-        """(nv,) lower and upper bounds on qddot from the speed and position rows together.
+    def joint_interval(self, state: RobotState, bounds: tuple[np.ndarray, ...] | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """(nv,) lower and upper bounds on qddot from the speed and position rows together
+        (``bounds``: :meth:`joint_bounds` at ``state``, when already computed).
 
         Where the two conflict (the position barrier asks to brake harder than the speed row
         allows, or the reverse), the speed row alone holds: speed is the hard limit.
         """
-        speed_lo, speed_hi, pos_lo, pos_hi = self.joint_bounds(state)
+        speed_lo, speed_hi, pos_lo, pos_hi = bounds if bounds is not None else self.joint_bounds(state)
         lo, hi = np.maximum(speed_lo, pos_lo), np.minimum(speed_hi, pos_hi)
         conflict = lo > hi
         if conflict.any():
