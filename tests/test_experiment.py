@@ -19,7 +19,7 @@ from collidability.experiment.config import (
     default_config_path,
     load_config,
 )
-from collidability.experiment.run import run_experiment
+from collidability.experiment.run import build_experiment, run_experiment
 
 CONFIGS = bundled_configs()
 runner = CliRunner()
@@ -36,8 +36,29 @@ def test_configs_are_bundled_and_include_the_paper():
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
 def test_every_config_loads(path):
+    """Each bundled config builds a scene that makes sense: a redundant arm for its task, a path
+    that starts at the hand and ends before the run, obstacles that start clear of every link,
+    and torque limits for every joint."""
+    from collidability.measures import MinDistanceMeasure
+    from collidability.measures.base import SceneSample
+    from collidability.state import RobotState
+
     cfg = load_config(path)
-    assert cfg.simulation.duration > 0 and cfg.obstacles
+    experiment = build_experiment(cfg)
+    robot = experiment.robot
+    assert cfg.simulation.duration > 0 and cfg.obstacles and len(experiment.obstacles) == len(cfg.obstacles)
+    assert robot.nv - robot.task_dim >= 1, "no redundancy left for avoidance"
+    assert set(experiment.ellipsoids) == set(robot.link_names)
+    limits = np.asarray(robot.torque_limits)
+    assert limits.shape == (robot.nv,) and np.all(np.isfinite(limits)) and np.all(limits > 0)
+    state = RobotState(robot).update(experiment.q0, experiment.v0)
+    np.testing.assert_allclose(robot.task.error(state, experiment.trajectory.sample(0.0)), 0, atol=1e-9)
+    assert experiment.trajectory.duration <= cfg.simulation.duration
+    positions, velocities = experiment.obstacles.sample(0.0)
+    scene = SceneSample(0.0, positions, velocities, experiment.obstacles.radii, np.zeros(robot.task_dim))
+    for geometry in ("ellipsoid", "collision"):
+        distances = MinDistanceMeasure(robot, experiment.ellipsoids, geometry=geometry).compute_distances(state, scene)
+        assert distances.min() > 0, geometry
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
@@ -309,7 +330,9 @@ setTimeout(function () {
     assert 'data-canvas="yes"' in dom and 'data-webgl="yes"' in dom, dom[-2000:]
     assert 'data-errors="[]"' in dom, dom[-2000:]
     shot = tmp_path / "shot.png"
-    subprocess.run([browser, *flags, f"--screenshot={shot}", page.as_uri()], capture_output=True, timeout=120)
+    taken = subprocess.run([browser, *flags, f"--screenshot={shot}", page.as_uri()], capture_output=True, text=True,
+                           timeout=120)
+    assert taken.returncode == 0 and shot.is_file(), taken.stderr[-2000:]
     from PIL import Image
 
     pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
@@ -332,6 +355,30 @@ def test_examples_run_headless(script, args, tmp_path):
                          text=True, timeout=300, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     assert out.exists()
+    import re
+
+    if script.startswith("panda"):
+        # steps 301, max |tau| 12.3 N m, min clearance 0.1234 m, final tracking error 1.2e-05 m
+        found = re.search(r"steps (\d+), max \|tau\| ([\d.]+) N m, min clearance (-?[\d.]+) m, "
+                          r"final tracking error ([\d.e+-]+) m", res.stdout)
+        assert found, res.stdout
+        steps, tau, clearance, error = int(found[1]), float(found[2]), float(found[3]), float(found[4])
+        assert steps == 301 and 0 < tau <= 87.0 and clearance > 0 and error < 1e-3
+        html = out.read_text()
+        assert len(html) > 100_000 and "meshcat" in html.lower()
+    else:
+        rows = re.findall(r"^(\w+)\s+collided=(True|False)\s+mean \|\|tau\|\|inf=\s*([\d.]+) N m\s+"
+                          r"int \|\|tau_N\|\| dt=\s*([\d.]+)", res.stdout, re.M)
+        assert [r[0] for r in rows] == ["collidability", "min_distance", "none"], res.stdout
+        torque = {r[0]: float(r[2]) for r in rows}
+        nullspace = {r[0]: float(r[3]) for r in rows}
+        # manipulability alone drives the null space under "none"; avoidance adds to it
+        assert 0 < nullspace["none"] < min(nullspace["collidability"], nullspace["min_distance"])
+        assert all(0 < t <= 300.0 for t in torque.values()) and not any(r[1] == "True" for r in rows)
+        table = (out / "comparison.md").read_text()
+        assert all(m in table for m in ("collidability", "min_distance", "none"))
+        for measure in ("collidability", "min_distance", "none"):
+            assert json.loads((out / measure / "metrics.json").read_text())["steps"] == 201
 
 
 def test_live_viewer_serves_the_replay(tmp_path):

@@ -159,3 +159,67 @@ def test_top_level_pair_function():
 
     assert collidability.pair_collidability([0, 0, 0], np.eye(3), [0.8] * 3, [3, 0, 0], 0.2, [-1, 0, 0]) == \
         pytest.approx(0.5)
+
+
+# ---- robots from anywhere ---------------------------------------------------------------------
+
+def _erd_copy(tmp_path, layout):
+    """A second example-robot-data tree (the Panda's description, linked) in ``layout``:
+    'prefix' (prefix/share/example-robot-data/robots), 'share', or 'robots' (the robots folder)."""
+    from collidability.robot_registry import _pip_share
+
+    real = _pip_share() / "example-robot-data" / "robots"
+    prefix = tmp_path / "prefix"
+    robots = prefix / "share" / "example-robot-data" / "robots"
+    robots.mkdir(parents=True)
+    (robots / "panda_description").symlink_to(real / "panda_description", target_is_directory=True)
+    return {"prefix": prefix, "share": prefix / "share", "robots": robots}[layout], prefix / "share"
+
+
+@pytest.mark.parametrize("layout", ["prefix", "share", "robots"])
+def test_the_robot_path_variable_adds_a_search_folder_in_any_layout(tmp_path, monkeypatch, layout):
+    from typer.testing import CliRunner
+
+    from collidability.cli import app
+
+    folder, share = _erd_copy(tmp_path, layout)
+    monkeypatch.setenv("COLLIDABILITY_ROBOT_PATH", str(folder))
+    spec = registry()["panda"]
+    assert spec.found_by == "$COLLIDABILITY_ROBOT_PATH" and spec.package_dirs == (share.resolve(),)
+    assert spec.urdf == share.resolve() / "example-robot-data/robots/panda_description/urdf/panda.urdf"
+    assert registry()["ur5"].found_by == "pip wheel"  # not in the extra folder: the next place has it
+    robot = Robot.load("panda")
+    assert robot.nv == 7 and len(robot.collision_model.geometryObjects) > 0
+    meshes = [g.meshPath for g in robot.collision_model.geometryObjects if g.meshPath not in ("", "BOX")]
+    assert meshes and all(m.startswith(str(share.resolve())) for m in meshes)  # package:// resolved here
+    out = CliRunner().invoke(app, ["robots"]).output
+    assert f"example-robot-data ($COLLIDABILITY_ROBOT_PATH): {spec.urdf}" in out
+
+
+def test_a_conda_layout_is_found_when_the_pip_wheel_is_not(tmp_path, monkeypatch):
+    from collidability import robot_registry
+
+    _, share = _erd_copy(tmp_path, "prefix")
+    monkeypatch.setattr(robot_registry, "_pip_share", lambda: None)
+    monkeypatch.setattr(robot_registry, "_api_share", lambda: None)
+    monkeypatch.setenv("CONDA_PREFIX", str(tmp_path / "prefix"))
+    monkeypatch.delenv("COLLIDABILITY_ROBOT_PATH", raising=False)
+    specs = registry()
+    assert specs["panda"].found_by == "conda ($CONDA_PREFIX)" and specs["panda"].package_dirs == (share.resolve(),)
+    assert Robot.load("panda").nv == 7
+
+
+def test_a_missing_example_robot_data_names_where_it_looked(monkeypatch):
+    from typer.testing import CliRunner
+
+    from collidability import robot_registry
+    from collidability.cli import app
+
+    monkeypatch.setattr(robot_registry, "robot_search_folders", lambda: [])
+    assert set(registry()) == {"choi_kim_4link", "planar_3link"}  # the bundled arms still load
+    with pytest.raises(RobotLoadError, match="example-robot-data.*searched \\$COLLIDABILITY_ROBOT_PATH.*"
+                                             "/opt/openrobots/share"):
+        Robot.load("panda")
+    assert Robot.load("choi_kim_4link").nv == 4
+    res = CliRunner().invoke(app, ["robots"])
+    assert "not found: panda, ur5" in res.output and "found in: nowhere" in res.output

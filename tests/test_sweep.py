@@ -107,12 +107,62 @@ def test_dask_local_cluster_matches_the_local_run(base, tmp_path):
     assert _table(tmp_path / "local") == _table(tmp_path / "dask")
 
 
-def test_paired_difference_interval_covers_a_known_shift():
+def test_paired_difference_interval_covers_a_known_shift_at_its_nominal_rate():
+    """The BCa interval covers a known mean shift in about 95 % of independent samples; a
+    percentile interval that were too narrow, or an interval about the wrong centre, would not."""
     rng = np.random.default_rng(0)
-    a = rng.normal(size=400)
-    res = paired_difference(a - 0.5, a + rng.normal(scale=0.1, size=400))
-    assert res["ci95"][0] < -0.5 < res["ci95"][1] or abs(res["mean"] + 0.5) < 0.03
-    assert res["ci95"][1] < 0
+    trials, covered, widths = 200, 0, []
+    for trial in range(trials):
+        base = rng.normal(size=40)
+        res = paired_difference(base - 0.5 + rng.exponential(0.3, size=40) - 0.3, base, seed=trial, n_boot=2000)
+        low, high = res["ci95"]
+        covered += low < -0.5 < high
+        widths.append(high - low)
+    assert 0.90 <= covered / trials <= 0.99, covered
+    assert 0.1 < np.median(widths) < 0.3  # about 2 * 1.96 * 0.3 / sqrt(40) = 0.19
+    res = paired_difference(rng.normal(size=400) - 0.5, np.zeros(400))
+    assert res["ci95"][1] < 0 and res["ci_method"] == "BCa" and res["share_lower"] > 0.6
+
+
+def test_paired_difference_counts_round_off_as_a_tie_and_real_differences_as_wins():
+    at_bound = np.full(6, 87.00000000000003)
+    a = np.array([87.00000000000001] * 6 + [80.0, 80.0, 95.0, np.nan])
+    b = np.concatenate([at_bound, [87.0, 87.0, 87.0, 87.0]])
+    res = paired_difference(a, b)
+    assert res["n"] == 9  # the NaN pair is left out
+    assert res["share_tie"] == pytest.approx(6 / 9) and res["share_lower"] == pytest.approx(2 / 9)
+    assert res["share_higher"] == pytest.approx(1 / 9)
+    same = paired_difference(np.full(5, 2.0), np.full(5, 1.0))
+    assert same["ci95"] == [1.0, 1.0] and same["share_higher"] == 1.0  # degenerate: no bootstrap
+    assert paired_difference(np.array([]), np.array([]))["n"] == 0
+
+
+def test_report_only_rebuilds_the_report_from_the_results_table(base, tmp_path):
+    from typer.testing import CliRunner
+
+    from collidability.cli import app
+
+    out = tmp_path / "sweep"
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, out, 3, 5, ["collidability", "min_distance"], executor=pool)
+    written = (out / "report.md").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    assert "lower / tie / higher" in written
+    import shutil
+
+    shutil.rmtree(out / "runs")
+    (out / "report.md").unlink()
+    runner = CliRunner()
+    res = runner.invoke(app, ["sweep", str(base.source), "--scenes", "3", "--seed", "5", "--measures",
+                              "collidability,min_distance", "--out", str(out), "--report-only", "--quiet"])
+    assert res.exit_code == 0, res.output
+    assert (out / "report.md").read_text() == written
+    assert json.loads((out / "summary.json").read_text()) == summary
+    assert not (out / "runs").exists()  # nothing was run
+    res = runner.invoke(app, ["sweep", str(base.source), "--measures", "none", "--out", str(out), "--report-only"])
+    assert res.exit_code != 0 and "no runs of none" in res.output
+    res = runner.invoke(app, ["sweep", str(base.source), "--out", str(tmp_path / "empty"), "--report-only"])
+    assert res.exit_code != 0 and "no results table" in res.output
 
 
 # ---- reliability: nothing lost, nothing stale, faults injected from here ----------------------

@@ -2,8 +2,8 @@
 
 Reads ``<arm>/results.csv`` (``rim_smoothing: 0``, Eq. 18 as printed) and ``<arm>_rim/results.csv``
 (``rim_smoothing: 1``, the default), the same 200 scenes (seed 2026), and prints a Markdown
-table of the mean difference (blend minus Eq. 18), its 95 % bootstrap interval and the share of
-scenes where the blend's value is lower. Scenes where either run failed are left out. Run from
+table of the mean difference (blend minus Eq. 18), its 95 % BCa bootstrap interval and the shares
+of scenes where the blend's value is lower, ties (``TIE_RTOL``) or is higher. Scenes where either run failed are left out. Run from
 the repository root: ``python docs/study/rim_blend_effect.py``.
 """
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from collidability.experiment.sweep import paired_difference
+from collidability.experiment.sweep import paired_difference, shares
 
 HERE = Path(__file__).parent
 ARMS = {"choi_kim_4link": "paper arm", "panda_crossing": "Panda", "xarm7_crossing": "xArm7"}
@@ -32,7 +32,7 @@ def value(row: dict, key: str) -> float:
 
 
 def main() -> None:
-    print("| arm | scenes | quantity | Eq. 18 mean | blend mean | difference | 95 % CI | share lower |")
+    print("| arm | scenes | quantity | Eq. 18 mean | blend mean | difference | 95 % CI | lower / tie / higher |")
     print("|---|---|---|---|---|---|---|---|")
     for arm, label in ARMS.items():
         before, after = collidability_rows(HERE / arm / "results.csv"), collidability_rows(HERE / f"{arm}_rim" / "results.csv")
@@ -45,7 +45,7 @@ def main() -> None:
                 continue
             d = paired_difference(y, x)
             print(f"| {label} | {len(scenes)} | {name} | {x.mean():.4g} | {y.mean():.4g} | {d['mean']:+.3g} | "
-                  f"[{d['ci95'][0]:.3g}, {d['ci95'][1]:.3g}] | {d['fraction_negative']:.2f} |")
+                  f"[{d['ci95'][0]:.3g}, {d['ci95'][1]:.3g}] | {shares(d)} |")
 
 
 if __name__ == "__main__":

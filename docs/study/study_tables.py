@@ -13,6 +13,8 @@ import csv
 import json
 from pathlib import Path
 
+from collidability.experiment.sweep import shares
+
 HERE = Path(__file__).parent
 ARMS = {"choi_kim_4link": "paper arm", "panda_crossing": "Panda", "xarm7_crossing": "xArm7"}
 MEASURES = ("collidability", "min_distance", "none")
@@ -34,11 +36,11 @@ def measure_table(summary: dict) -> list[str]:
 
 
 def paired_table(paired: dict) -> list[str]:
-    lines = ["| metric | scenes | mean difference | 95 % CI | share lower |", "|---|---|---|---|---|"]
+    lines = ["| metric | scenes | mean difference | 95 % CI | lower / tie / higher |", "|---|---|---|---|---|"]
     for key in PAIRED:
         c = paired[key]
         lines.append(f"| {key} | {c['n']} | {c['mean']:.4g} | [{c['ci95'][0]:.4g}, {c['ci95'][1]:.4g}] | "
-                     f"{c['fraction_negative']:.2f} |")
+                     f"{shares(c)} |")
     return lines
 
 
@@ -61,8 +63,9 @@ def fmt_ci(c: dict, digits: int = 3) -> str:
 
 def main() -> None:
     compact = ["| set | arm | peak ‖τ‖∞ | mean ‖τ‖∞ | ∫‖τ_N‖ dt | clearance [m] | max tracking error [m] | "
-               "collision rate (coll. / min-dist.) | only one saturates (coll. / min-dist.) |",
-               "|---|---|---|---|---|---|---|---|---|"]
+               "collision rate (coll. / min-dist.) | only one saturates (coll. / min-dist.) | "
+               "peak ‖τ‖∞ lower / tie / higher |",
+               "|---|---|---|---|---|---|---|---|---|---|"]
     for suffix, set_name in (("", "Eq. 18"), ("_rim", "blend")):
         for arm, label in ARMS.items():
             folder = HERE / f"{arm}{suffix}"
@@ -76,7 +79,7 @@ def main() -> None:
                            f"{fmt_ci(p['mean_torque_inf_norm_nm'])} | {fmt_ci(p['nullspace_torque_integral'])} | "
                            f"{fmt_ci(p['min_clearance_m'], 2)} | {fmt_ci(p['max_tracking_error_m'], 2)} | "
                            f"{s['collidability']['collision_rate']:.3f} / {s['min_distance']['collision_rate']:.3f} | "
-                           f"{only_c} / {only_d} |")
+                           f"{only_c} / {only_d} | {shares(p['peak_torque_inf_norm_nm'])} |")
     print("### Paired differences, collidability minus min_distance (mean [95 % CI])\n")
     print("\n".join(compact))
 

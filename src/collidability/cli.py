@@ -131,10 +131,13 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
           safety: bool | None = typer.Option(None, "--safety/--no-safety",
                                              help="--safety: every measure also with the safety filter "
                                              "(measure+safety); --no-safety: none with it"),
+          report_only: bool = typer.Option(False, "--report-only",
+                                           help="run nothing: rebuild report.md and summary.json from the "
+                                           "folder's results.csv"),
           quiet: bool = QuietOpt) -> None:
     """Run many randomised scenes under each measure; write results.csv and report.md."""
     from .experiment.config import load_config
-    from .experiment.sweep import SweepInterrupted, dask_executor, run_sweep
+    from .experiment.sweep import SweepInterrupted, dask_executor, read_table, run_sweep, write_report
 
     client = None
     try:
@@ -145,6 +148,17 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
             names += [n + "+safety" for n in names if not n.endswith("+safety")]
         elif safety is False:
             names = [n for n in names if not n.endswith("+safety")]
+        if report_only:
+            rows = [r for r in read_table(out_dir / "results.csv") if r["measure"] in names]
+            missing = sorted(set(names) - {r["measure"] for r in rows})
+            if missing:
+                raise CollidabilityError(f"{out_dir / 'results.csv'} has no runs of {', '.join(missing)}; "
+                                         "measures there: " + ", ".join(sorted({r['measure'] for r in
+                                                                              read_table(out_dir / 'results.csv')})))
+            write_report(out_dir, rows, names, cfg, scenes, seed)
+            typer.echo((out_dir / "report.md").read_text())
+            typer.echo(f"rebuilt {out_dir / 'report.md'} from {len(rows)} stored runs")
+            return
         pool = None
         if executor == ExecutorChoice.dask or dask_scheduler:
             client, pool = dask_executor(dask_scheduler)
@@ -192,11 +206,20 @@ def fit_ellipsoids(robot: str = typer.Argument(..., help="registry name or URDF 
 
 @app.command()
 def robots() -> None:
-    """List the robots known by name (example-robot-data arms and robots/)."""
-    from .robot_registry import registry
+    """List the robots known by name, and where each was found."""
+    from .robot_registry import _ERD_ARMS, ROBOT_PATH_VARIABLE, registry, robot_search_folders
 
-    for name, spec in registry().items():
-        typer.echo(f"{name:16s} {spec.source:20s} ee={spec.end_effector:24s} {spec.description}")
+    specs = registry()
+    for name, spec in specs.items():
+        typer.echo(f"{name:16s} ee={spec.end_effector:24s} {spec.description}")
+        typer.echo(f"{'':16s} {spec.source} ({spec.found_by}): {spec.urdf}")
+    missing = [n for n in _ERD_ARMS if n not in specs]
+    if missing:
+        typer.secho(f"not found: {', '.join(missing)} (example-robot-data); add its folder to "
+                    f"${ROBOT_PATH_VARIABLE}", fg=typer.colors.YELLOW, err=True)
+    folders = robot_search_folders()
+    typer.echo("example-robot-data found in: " + ("; ".join(f"{share} ({how})" for how, share in folders)
+                                                  if folders else "nowhere"))
 
 
 @app.command()

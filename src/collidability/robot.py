@@ -296,7 +296,8 @@ class Robot:
             urdf = spec.urdf
         else:
             urdf = Path(text).expanduser().resolve()
-        dirs = [Path(p) for p in package_dirs] + [urdf.parent, example_robot_data_share()]
+        share = example_robot_data_share()
+        dirs = [Path(p) for p in package_dirs] + [urdf.parent] + ([share] if share is not None else [])
         if spec is not None:
             dirs = list(spec.package_dirs) + dirs
         description = validate_urdf(urdf, dirs)

@@ -1,18 +1,34 @@
 """Robots the toolkit knows by name: arms shipped by example-robot-data and URDFs in ``robots/``.
 
-example-robot-data (>= 6) ships its URDFs and meshes as installed data under
-``<prefix>/share/example-robot-data/robots``; its ``package://example-robot-data/...``
-URIs resolve against ``<prefix>/share``.
+example-robot-data lays its robots out as ``<share>/example-robot-data/robots/<package>/...``,
+and its ``package://example-robot-data/...`` URIs resolve against ``<share>``. Where ``<share>``
+is depends on how it was installed; :func:`robot_search_folders` tries, in order:
+
+1. the folders in ``$COLLIDABILITY_ROBOT_PATH`` (``os.pathsep``-separated): each a prefix (with
+   ``share/example-robot-data/robots``), a share folder, or the ``robots`` folder itself;
+2. example-robot-data's own Python API (``example_robot_data.getModelPath``, older releases
+   and some distribution builds);
+3. the pip wheel's layout (``<site-packages>/cmeel.prefix/share``);
+4. conda (``$CONDA_PREFIX/share``), the running Python's prefix (``sys.prefix/share``);
+5. ROS and Pinocchio's package paths (``$ROS_PACKAGE_PATH``, ``$AMENT_PREFIX_PATH``) and
+   robotpkg's ``/opt/openrobots/share``.
+
+Each arm is taken from the first place that has its URDF; ``collidability robots`` says where.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
+import os
+import sys
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 
 from .errors import RobotLoadError, _choices
+
+#: Extra folders to search for example-robot-data's robots (``os.pathsep``-separated).
+ROBOT_PATH_VARIABLE = "COLLIDABILITY_ROBOT_PATH"
+_ERD = Path("example-robot-data") / "robots"
 
 
 @dataclass(frozen=True)
@@ -26,6 +42,8 @@ class RobotSpec:
         locked_joints: Joints locked by default (e.g. grippers).
         source: ``"example-robot-data"`` or ``"robots/"``.
         description: One line for ``collidability robots``.
+        package_dirs: Folders that ``package://`` URIs resolve against.
+        found_by: Which search found it (``"pip wheel"``, ``"$COLLIDABILITY_ROBOT_PATH"``, ...).
     """
 
     name: str
@@ -35,19 +53,85 @@ class RobotSpec:
     source: str = "example-robot-data"
     description: str = ""
     package_dirs: tuple[Path, ...] = field(default_factory=tuple)
+    found_by: str = ""
 
 
-@lru_cache(maxsize=1)
-def example_robot_data_share() -> Path:
-    """The ``share`` folder that holds ``example-robot-data/robots``."""
+def _share_of(folder: Path) -> Path | None:
+    """The share folder of ``folder`` (a prefix, a share folder, or ``.../example-robot-data/robots``)
+    that holds ``example-robot-data/robots``, if any."""
+    folder = folder.expanduser()
+    candidates = [folder, folder / "share"]
+    if folder.name == "robots" and folder.parent.name == "example-robot-data":
+        candidates.append(folder.parent.parent)
+    for share in candidates:
+        if (share / _ERD).is_dir():
+            return share.resolve()
+    return None
+
+
+def _api_share() -> Path | None:
+    try:
+        import example_robot_data  # type: ignore[import-not-found]
+    except ImportError:
+        return None
+    get = getattr(example_robot_data, "getModelPath", None)
+    if get is None:
+        return None
+    try:
+        # getModelPath(subpath) returns the folder that holds 'subpath' (its share/robots parent)
+        found = Path(get("panda_description/urdf/panda.urdf"))
+    except Exception:  # noqa: BLE001 - an old API that cannot find its data: try the next place
+        return None
+    for candidate in (found, found.parent):
+        share = _share_of(candidate)
+        if share is not None:
+            return share
+    return None
+
+
+def _pip_share() -> Path | None:
     try:
         dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError as exc:  # pragma: no cover
-        raise RobotLoadError("example-robot-data is not installed: pip install example-robot-data") from exc
-    share = Path(str(dist.locate_file("cmeel.prefix/share")))
-    if not (share / "example-robot-data" / "robots").is_dir():  # pragma: no cover
-        raise RobotLoadError(f"example-robot-data's robots folder was not found under {share}")
-    return share
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    return _share_of(Path(str(dist.locate_file("cmeel.prefix/share"))))
+
+
+def _env_folders(variable: str) -> list[Path]:
+    return [Path(p) for p in os.environ.get(variable, "").split(os.pathsep) if p]
+
+
+def robot_search_folders() -> list[tuple[str, Path]]:
+    """``(how found, share folder)`` for every place that holds example-robot-data's robots,
+    in search order (module docstring), without repeats."""
+    places: list[tuple[str, Path | None]] = []
+    places += [(f"${ROBOT_PATH_VARIABLE}", _share_of(p)) for p in _env_folders(ROBOT_PATH_VARIABLE)]
+    places.append(("example_robot_data Python API", _api_share()))
+    places.append(("pip wheel", _pip_share()))
+    if os.environ.get("CONDA_PREFIX"):
+        places.append(("conda ($CONDA_PREFIX)", _share_of(Path(os.environ["CONDA_PREFIX"]))))
+    places.append(("sys.prefix", _share_of(Path(sys.prefix))))
+    places += [("$ROS_PACKAGE_PATH", _share_of(p)) for p in _env_folders("ROS_PACKAGE_PATH")]
+    places += [("$AMENT_PREFIX_PATH", _share_of(p)) for p in _env_folders("AMENT_PREFIX_PATH")]
+    places.append(("robotpkg", _share_of(Path("/opt/openrobots"))))
+    seen: set[Path] = set()
+    out = []
+    for how, share in places:
+        if share is not None and share not in seen:
+            seen.add(share)
+            out.append((how, share))
+    return out
+
+
+def _searched() -> str:
+    return (f"${ROBOT_PATH_VARIABLE}, example-robot-data's Python API, its pip wheel, $CONDA_PREFIX/share, "
+            f"{sys.prefix}/share, $ROS_PACKAGE_PATH, $AMENT_PREFIX_PATH and /opt/openrobots/share")
+
+
+def example_robot_data_share() -> Path | None:
+    """The first share folder that holds ``example-robot-data/robots``, or ``None``."""
+    folders = robot_search_folders()
+    return folders[0][1] if folders else None
 
 
 def bundled_data_dir(kind: str) -> Path:
@@ -92,22 +176,30 @@ _BUNDLED: dict[str, tuple[str, str, str]] = {
 
 
 def registry() -> dict[str, RobotSpec]:
-    """Every named robot, example-robot-data arms first."""
+    """Every named robot that was found, example-robot-data arms first."""
     specs: dict[str, RobotSpec] = {}
-    share = example_robot_data_share()
+    folders = robot_search_folders()
     for name, (rel, ee, locked, desc) in _ERD_ARMS.items():
-        specs[name] = RobotSpec(
-            name, share / "example-robot-data" / "robots" / rel, ee, locked, "example-robot-data", desc, (share,)
-        )
+        for how, share in folders:
+            urdf = share / _ERD / rel
+            if urdf.is_file():
+                specs[name] = RobotSpec(name, urdf, ee, locked, "example-robot-data", desc, (share,), how)
+                break
     robots_dir = bundled_data_dir("robots")
     for name, (fname, ee, desc) in _BUNDLED.items():
-        specs[name] = RobotSpec(name, robots_dir / fname, ee, (), "robots/", desc, (robots_dir,))
+        specs[name] = RobotSpec(name, robots_dir / fname, ee, (), "robots/", desc, (robots_dir,), "bundled")
     return specs
 
 
 def robot_spec(name: str) -> RobotSpec:
-    """The spec of a named robot, or a :class:`RobotLoadError` listing the names."""
+    """The spec of a named robot, or a :class:`RobotLoadError` that lists the names (and, for an
+    example-robot-data arm that was not found, where it was looked for)."""
     specs = registry()
-    if name not in specs:
-        raise RobotLoadError(f"unknown robot name {name!r}; {_choices(specs)} (or give a path to a .urdf file)")
-    return specs[name]
+    if name in specs:
+        return specs[name]
+    if name in _ERD_ARMS:
+        raise RobotLoadError(
+            f"robot {name!r} comes from example-robot-data, whose {_ERD_ARMS[name][0]} was not found; searched "
+            f"{_searched()}. Install it (pip install example-robot-data, or conda install -c conda-forge "
+            f"example-robot-data), or add the folder that holds example-robot-data/robots to ${ROBOT_PATH_VARIABLE}")
+    raise RobotLoadError(f"unknown robot name {name!r}; {_choices(specs)} (or give a path to a .urdf file)")

@@ -140,7 +140,8 @@ class ReactiveController:
             radii, accelerations = self.obstacles.radii, self.obstacles.accelerations(t)
         else:
             positions, velocities, radii, accelerations = self._live
-        scene = SceneSample(t, positions, velocities, radii, self.robot.task.desired_velocity(desired), accelerations)
+        scene = SceneSample.trusted(t, positions, velocities, radii, self.robot.task.desired_velocity(desired),
+                                    accelerations)  # checked where they entered
         rec = self.controller.compute(state, t, desired, scene)
         safety = None if self.safety is None else \
             self.safety.filter(state, scene, rec.tau, keep_task=self.controller.has_task)

@@ -427,17 +427,67 @@ def write_table(path: Path, rows: list[dict]) -> None:
             writer.writerow({k: row.get(k) for k in TABLE_COLUMNS})
 
 
+#: Paired values within this relative tolerance of each other count as a tie (round-off at a
+#: torque bound: 87.00000000000001 against 87.00000000000003 N m), not as a win.
+TIE_RTOL = 1e-6
+TIE_ATOL = 1e-12
+
+
+def read_table(path: Path) -> list[dict]:
+    """The rows of a ``results.csv`` written by :func:`write_table`, with their types back."""
+    if not path.is_file():
+        raise CollidabilityError(f"no results table at {path}; run the sweep first")
+    text_columns = {"measure", "robot", "hit_link", "error"}
+    rows = []
+    for raw in csv.DictReader(path.open(newline="")):
+        row: dict = {}
+        for key, value in raw.items():
+            if key in text_columns:
+                row[key] = value or None
+            elif key == "collided":
+                row[key] = value == "True"
+            elif key in ("scene", "steps"):
+                row[key] = int(value) if value else None
+            else:
+                row[key] = float(value) if value not in ("", None) else None
+        rows.append(row)
+    return rows
+
+
 def paired_difference(a: np.ndarray, b: np.ndarray, seed: int = 0, n_boot: int = 5000) -> dict:
-    """Mean of ``a - b`` over paired scenes with a 95 % bootstrap confidence interval."""
-    diff = np.asarray(a, float) - np.asarray(b, float)
-    diff = diff[np.isfinite(diff)]
+    """Mean of ``a - b`` over paired scenes, its 95 % BCa bootstrap interval, and the shares of
+    scenes where ``a`` is lower, ties, or is higher.
+
+    The interval is ``scipy.stats.bootstrap`` (bias-corrected and accelerated, ``n_boot``
+    resamples, seeded); when every difference is the same it is that value. A pair ties when
+    ``|a - b| <= TIE_RTOL * max(|a|, |b|) + TIE_ATOL``. Pairs with a non-finite value are left out.
+    """
+    from scipy import stats
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    finite = np.isfinite(a) & np.isfinite(b)
+    a, b = a[finite], b[finite]
+    diff = a - b
+    tie = np.abs(diff) <= TIE_RTOL * np.maximum(np.abs(a), np.abs(b)) + TIE_ATOL
+    out = {"n": len(diff), "mean": math.nan, "ci95": [math.nan, math.nan], "ci_method": "BCa",
+           "share_lower": math.nan, "share_tie": math.nan, "share_higher": math.nan, "tie_rtol": TIE_RTOL}
     if len(diff) == 0:
-        return {"n": 0, "mean": math.nan, "ci95": [math.nan, math.nan]}
-    rng = np.random.default_rng(seed)
-    boots = rng.choice(diff, size=(n_boot, len(diff)), replace=True).mean(axis=1)
-    return {"n": len(diff), "mean": float(diff.mean()),
-            "ci95": [float(np.percentile(boots, 2.5)), float(np.percentile(boots, 97.5))],
-            "fraction_negative": float(np.mean(diff < 0))}
+        return out
+    mean = float(diff.mean())
+    if len(diff) < 2 or np.ptp(diff) == 0:
+        ci = [mean, mean]
+    else:
+        result = stats.bootstrap((diff,), np.mean, n_resamples=n_boot, confidence_level=0.95, method="BCa",
+                                 vectorized=True, rng=np.random.default_rng(seed))
+        ci = [float(result.confidence_interval.low), float(result.confidence_interval.high)]
+    out.update(mean=mean, ci95=ci, share_lower=float(np.mean(~tie & (diff < 0))), share_tie=float(np.mean(tie)),
+               share_higher=float(np.mean(~tie & (diff > 0))))
+    return out
+
+
+def shares(c: dict) -> str:
+    """``lower / tie / higher`` shares of a :func:`paired_difference`, for a table cell."""
+    return f"{c['share_lower']:.2f} / {c['share_tie']:.2f} / {c['share_higher']:.2f}"
 
 
 def _shown_path(path: Path | str | None) -> str:
@@ -526,7 +576,8 @@ def write_report(out_dir: Path, rows: list[dict], measures: list[str], base: Exp
         plots.append(name)
     lines = [f"# Sweep: {base.name}", "", f"{n_scenes} scenes, seed {seed}, measures {', '.join(measures)}.",
              f"Regenerate: `collidability sweep {_shown_path(base.source)} --scenes {n_scenes} --seed {seed} "
-             f"--measures {','.join(measures)}`", "",
+             f"--measures {','.join(measures)} --out {_shown_path(out_dir)}` (add `--report-only` to rebuild "
+             "this page from `results.csv` alone)", "",
              "| measure | runs | failed | collision rate | clearance median [m] | clearance p5 [m] | "
              "peak ||tau||inf median | mean ||tau||inf median | int ||tau_N|| median | max track err median [m] | "
              "saturated steps | infeasible steps |", "|---|" + "---|" * 11]
@@ -541,12 +592,12 @@ def write_report(out_dir: Path, rows: list[dict], measures: list[str], base: Exp
                           safety_comparisons)):
         if not table:
             continue
-        lines += ["", f"Paired per-scene differences, {title} (mean, 95 % bootstrap CI, "
-                  "share of scenes where the first is lower):", "",
-                  "| metric | scenes | mean difference | 95 % CI | share lower |", "|---|---|---|---|---|"]
+        lines += ["", f"Paired per-scene differences, {title} (mean, 95 % BCa bootstrap CI, and the share "
+                  f"of scenes where the first is lower, ties within a relative {TIE_RTOL:g}, or is higher):", "",
+                  "| metric | scenes | mean difference | 95 % CI | lower / tie / higher |", "|---|---|---|---|---|"]
         for key, c in table.items():
             lines.append(f"| {key} | {c['n']} | {c['mean']:.4g} | [{c['ci95'][0]:.4g}, {c['ci95'][1]:.4g}] | "
-                         f"{c.get('fraction_negative', math.nan):.2f} |")
+                         f"{shares(c)} |")
     lines += [""] + [f"![{p}]({p})" for p in plots]
     failed = [r for r in rows if r.get("error")]
     if failed:

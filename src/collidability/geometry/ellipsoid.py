@@ -28,6 +28,10 @@ class Ellipsoid:
         center = np.asarray(self.center, dtype=float).reshape(3)
         rotation = np.asarray(self.rotation, dtype=float).reshape(3, 3)
         radii = np.asarray(self.radii, dtype=float).reshape(3)
+        if not np.all(np.isfinite(center)):
+            raise CollidabilityError(f"ellipsoid center must be finite, got {center}")
+        if not np.all(np.isfinite(rotation)):
+            raise CollidabilityError(f"ellipsoid rotation must be finite, got {rotation}")
         if not (np.all(np.isfinite(radii)) and np.all(radii > 0)):
             raise CollidabilityError(f"ellipsoid radii must be positive and finite, got {radii}")
         if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:

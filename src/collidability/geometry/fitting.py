@@ -28,7 +28,7 @@ import numpy.typing as npt
 import pinocchio as pin
 import yaml
 
-from ..errors import CollidabilityError, InvalidFrame
+from ..errors import CollidabilityError
 from .ellipsoid import Ellipsoid
 
 CIRCLE_POINTS = 64
@@ -245,17 +245,45 @@ def ellipsoid_from_dict(entry: dict, where: str) -> Ellipsoid:
 
 
 def load_ellipsoids(path: str | Path, robot=None) -> dict[str, Ellipsoid]:
-    """Read ellipsoids written by :func:`save_ellipsoids`; checks link names against ``robot``."""
+    """Read ellipsoids written by :func:`save_ellipsoids`; checks them against ``robot``.
+
+    With a ``robot``, a file whose ``robot:`` key names another model is refused, and so is a
+    link that is not one of the robot's links with collision geometry. Every error names the
+    file and the key.
+    """
     path = Path(path)
     if not path.is_file():
         raise CollidabilityError(f"ellipsoid file not found: {path}")
-    doc = yaml.safe_load(path.read_text()) or {}
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise CollidabilityError(f"{path}: not valid YAML ({str(exc).splitlines()[0]}); expected a mapping "
+                                 "with keys robot, frame and links, as written by 'collidability fit'") from exc
+    if doc is None:
+        doc = {}
+    if not isinstance(doc, dict):
+        raise CollidabilityError(f"{path}: the top level is a {type(doc).__name__}; expected a mapping with keys "
+                                 "robot, frame and links, as written by 'collidability fit'")
+    unknown = set(doc) - {"robot", "frame", "links"}
+    if unknown:
+        raise CollidabilityError(f"{path}: unknown keys {sorted(unknown)}; valid keys: robot, frame, links")
+    frame = doc.get("frame", "link")
+    if frame != "link":
+        raise CollidabilityError(f"{path}: frame: {frame!r}; the only valid frame is 'link' (each ellipsoid in "
+                                 "its link's joint frame)")
     links = doc.get("links")
     if not isinstance(links, dict):
         raise CollidabilityError(f"{path}: expected a 'links' mapping of link name to ellipsoid")
+    if robot is not None:
+        written_for = doc.get("robot")
+        if written_for is not None and str(written_for) not in (robot.name, robot.model.name):
+            raise CollidabilityError(f"{path}: robot: {written_for!r}, but the loaded robot is {robot.name!r}; "
+                                     f"fit ellipsoids for it with 'collidability fit', or remove the robot key "
+                                     "if the file does fit this model")
     out = {name: ellipsoid_from_dict(entry, f"{path}: links.{name}") for name, entry in links.items()}
     if robot is not None:
         for name in out:
             if name not in robot.link_names:
-                raise InvalidFrame(name, robot.link_names, what="link with collision geometry")
+                raise CollidabilityError(f"{path}: links.{name}: not a link with collision geometry of "
+                                         f"{robot.name!r}; valid links: {', '.join(robot.link_names)}")
     return out

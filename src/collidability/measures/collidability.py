@@ -186,6 +186,39 @@ def _to_unit_sphere(link_rotation, link_radii, obstacle_radius, x_c, v_c):
     return X, V, D
 
 
+def check_measure_parameters(phi_max: float, distance_floor: float, still_speed: float,
+                             rim_smoothing: float) -> None:
+    """The collidability parameters' valid ranges, as :class:`CollidabilityError` messages."""
+    checks = (("phi_max", phi_max, 0 < phi_max <= np.pi, "in (0, pi] rad"),
+              ("distance_floor", distance_floor, distance_floor > 0, "> 0 m"),
+              ("still_speed", still_speed, still_speed > 0, "> 0 m/s"),
+              ("rim_smoothing", rim_smoothing, 0 <= rim_smoothing <= 1, "in [0, 1]"))
+    for name, value, ok, valid in checks:
+        if not (np.isfinite(value) and ok):
+            raise CollidabilityError(f"{name} must be {valid}, got {value}")
+
+
+def _checked_pairs(**inputs: tuple[npt.ArrayLike, tuple[int, ...]]) -> list[np.ndarray]:
+    """The inputs as float arrays, each of its trailing shape with one common batch shape (or
+    none: shared by every pair); errors name the input, its shape and the valid shapes."""
+    arrays, batch = {}, None
+    for name, (value, tail) in inputs.items():
+        array = np.asarray(value, dtype=float)
+        lead = array.shape[:array.ndim - len(tail)]
+        if array.ndim < len(tail) or array.shape[array.ndim - len(tail):] != tail:
+            raise CollidabilityError(f"pair_collidability: {name} has shape {array.shape}; expected {tail} or "
+                                     f"(P, {', '.join(map(str, tail))}) for P pairs".replace(", )", ")"))
+        if not np.all(np.isfinite(array)):
+            raise CollidabilityError(f"pair_collidability: {name} has non-finite entries")
+        if lead:
+            if batch is not None and lead != batch[1]:
+                raise CollidabilityError(f"pair_collidability: {name} has batch shape {lead} but {batch[0]} has "
+                                         f"{batch[1]}; give every batched input the same leading shape, or none")
+            batch = (name, lead)
+        arrays[name] = array
+    return list(arrays.values())
+
+
 def pair_collidability(
     link_center: npt.ArrayLike,
     link_rotation: npt.ArrayLike,
@@ -216,9 +249,17 @@ def pair_collidability(
             distance in unit-sphere coordinates) of the band inside the collision cone's rim
             where the collision branch is blended into the rim value (0: Eq. 18 exactly).
     """
-    x_c = np.asarray(obstacle_center, dtype=float) - np.asarray(link_center, dtype=float)
-    X, V, D = _to_unit_sphere(link_rotation, link_radii, obstacle_radius, x_c,
-                              np.asarray(relative_velocity, dtype=float))
+    check_measure_parameters(phi_max, distance_floor, still_speed, rim_smoothing)
+    link_center, link_rotation, link_radii, obstacle_center, obstacle_radius, relative_velocity = _checked_pairs(
+        link_center=(link_center, (3,)), link_rotation=(link_rotation, (3, 3)), link_radii=(link_radii, (3,)),
+        obstacle_center=(obstacle_center, (3,)), obstacle_radius=(obstacle_radius, ()),
+        relative_velocity=(relative_velocity, (3,)))
+    if np.any(link_radii <= 0):
+        raise CollidabilityError(f"pair_collidability: link_radii must be > 0 m, got {link_radii.tolist()}")
+    if np.any(obstacle_radius < 0):
+        raise CollidabilityError(f"pair_collidability: obstacle_radius must be >= 0 m, got {obstacle_radius.tolist()}")
+    x_c = obstacle_center - link_center
+    X, V, D = _to_unit_sphere(link_rotation, link_radii, obstacle_radius, x_c, relative_velocity)
     values, _, _ = pair_values(X, V, D, phi_max, distance_floor, still_speed, rim_smoothing)
     return float(values) if np.ndim(values) == 0 else values
 
@@ -332,10 +373,7 @@ class CollidabilityMeasure(Measure):
                  rim_smoothing: float = DEFAULT_RIM_SMOOTHING, backend: str = "numba") -> None:
         if backend not in ("numba", "numpy"):
             raise CollidabilityError(f"backend must be 'numba' or 'numpy', got {backend!r}")
-        if not 0 < phi_max <= np.pi:
-            raise CollidabilityError(f"phi_max must be in (0, pi], got {phi_max}")
-        if not 0 <= rim_smoothing <= 1:
-            raise CollidabilityError(f"rim_smoothing must be in [0, 1], got {rim_smoothing}")
+        check_measure_parameters(phi_max, distance_floor, still_speed, rim_smoothing)
         self.robot = robot
         self.links = LinkEllipsoids(robot, ellipsoids, links)
         self.phi_max = float(phi_max)

@@ -94,6 +94,8 @@ class MinDistanceMeasure(Measure):
                  distance_floor: float = DEFAULT_DISTANCE_FLOOR) -> None:
         if geometry not in ("ellipsoid", "collision"):
             raise CollidabilityError(f"unknown geometry {geometry!r}; valid choices: 'ellipsoid', 'collision'")
+        if not (np.isfinite(distance_floor) and distance_floor > 0):
+            raise CollidabilityError(f"distance_floor must be > 0 m, got {distance_floor}")
         self.robot = robot
         self.links = LinkEllipsoids(robot, ellipsoids, links)
         self.geometry = geometry
