@@ -57,10 +57,12 @@ def _has(module: str) -> bool:
     return importlib.util.find_spec(module) is not None
 
 
-def real_time_factor(measure: str, duration: float = 2.0, integrator: str = "rk4", repeat: int = 3) -> float:
+def real_time_factor(measure: str, duration: float = 2.0, integrator: str = "rk4", repeat: int = 3,
+                     engine: str = "pinocchio") -> float:
     """Simulated over wall time, the best of ``repeat`` runs (this VM's speed swings by ~2x)."""
     config = load_config()
     config.simulation.integrator = integrator
+    config.simulation.engine = engine  # type: ignore[assignment]
     experiment = build_experiment(config, measure=measure, duration=duration)
     best = float("inf")
     for _ in range(repeat):
@@ -177,6 +179,13 @@ def main() -> None:
     print("The same with semi-implicit Euler (one ABA call a step instead of RK4's four):")
     for measure in ("none", "collidability"):
         print(f"  {measure:14s} RTF {real_time_factor(measure, integrator='euler'):6.2f}")
+    if _has("mujoco"):
+        print("\nThe same controller in the loop, MuJoCo (RK4, mocap obstacles) beside Pinocchio, in this run:")
+        for measure in ("none", "collidability"):
+            pin_rtf = real_time_factor(measure)
+            mj_rtf = real_time_factor(measure, engine="mujoco")
+            print(f"  {measure:14s} RTF pinocchio {pin_rtf:6.2f}   mujoco {mj_rtf:6.2f}   "
+                  f"mujoco / pinocchio: {mj_rtf / pin_rtf:5.2f}")
 
 
 if __name__ == "__main__":

@@ -345,17 +345,29 @@ setTimeout(function () {
 @pytest.mark.parametrize("script,args", [
     ("panda_crossing.py", ["--headless", "--duration", "0.3"]),
     ("choi_kim_4link_compare.py", ["--headless", "--duration", "0.2"]),
+    ("mujoco_own_loop.py", ["--duration", "2.5"]),
 ])
 def test_examples_run_headless(script, args, tmp_path):
     import sys
 
     examples = Path(__file__).resolve().parents[1] / "examples"
+    import re
+
+    if script.startswith("mujoco"):
+        pytest.importorskip("mujoco")
+        res = subprocess.run([sys.executable, str(examples / script), *args], capture_output=True, text=True,
+                             timeout=300, cwd=tmp_path)
+        assert res.returncode == 0, res.stderr[-3000:]
+        # the same figures as the Pinocchio engine's run of this scene: no contact, 169.6 N m peak
+        found = re.search(r"steps (\d+), contact steps (\d+), peak \|tau\| ([\d.]+) N m", res.stdout)
+        assert found and int(found[1]) == 2500 and int(found[2]) == 0, res.stdout
+        assert abs(float(found[3]) - 169.6) < 0.05, res.stdout
+        return
     out = tmp_path / ("p.html" if script.startswith("panda") else "cmp")
     res = subprocess.run([sys.executable, str(examples / script), *args, "--out", str(out)], capture_output=True,
                          text=True, timeout=300, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     assert out.exists()
-    import re
 
     if script.startswith("panda"):
         # steps 301, max |tau| 12.3 N m, min clearance 0.1234 m, final tracking error 1.2e-05 m

@@ -29,9 +29,16 @@ class ExecutorChoice(str, Enum):
     dask = "dask"
 
 
+class EngineChoice(str, Enum):
+    pinocchio = "pinocchio"
+    mujoco = "mujoco"
+
+
 MeasureOpt = typer.Option(None, "--measure", help="the avoidance measure (overrides the config)")
 DurationOpt = typer.Option(None, "--duration", help="simulated time in seconds (overrides the config)")
 QuietOpt = typer.Option(False, "--quiet", "-q", help="no progress bars")
+EngineOpt = typer.Option(None, "--engine", help="the physics engine (overrides simulation.engine); mujoco needs "
+                         "pip install 'collidability[mujoco]'")
 SafetyOpt = typer.Option(None, "--safety/--no-safety",
                          help="switch the safety filter (controller.safety) on or off (default: as the config says)")
 
@@ -39,6 +46,15 @@ SafetyOpt = typer.Option(None, "--safety/--no-safety",
 def _fail(exc: Exception) -> None:
     typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
     raise typer.Exit(code=2)
+
+
+def _with_engine(config, engine: EngineChoice | None):
+    """``config`` with ``simulation.engine`` set to ``engine`` (unchanged for ``None``)."""
+    if engine is None:
+        return config
+    config = config.model_copy(deep=True)
+    config.simulation.engine = engine.value
+    return config
 
 
 def _out_dir(config, out: Path | None, suffix: str = "") -> Path:
@@ -61,7 +77,7 @@ def _summary(metrics: dict) -> str:
 def run(config: Path | None = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
         out: Path | None = typer.Option(None, "--out", help="output folder (default: results/<name>)"),
         measure: MeasureChoice | None = MeasureOpt, duration: float | None = DurationOpt, quiet: bool = QuietOpt,
-        safety: bool | None = SafetyOpt,
+        safety: bool | None = SafetyOpt, engine: EngineChoice | None = EngineOpt,
         no_playback: bool = typer.Option(False, "--no-playback", help="skip playback.html"),
         no_plots: bool = typer.Option(False, "--no-plots", help="skip the PNG plots")) -> None:
     """Run one experiment and write trajectory.npz, metrics.json, plots and playback.html."""
@@ -69,7 +85,7 @@ def run(config: Path | None = typer.Argument(None, help="experiment YAML (defaul
     from .experiment.run import run_experiment
 
     try:
-        cfg = load_config(config)
+        cfg = _with_engine(load_config(config), engine)
         out_dir = _out_dir(cfg, out)
         if not quiet:
             typer.echo(f"running {cfg.name} ({cfg.source}) -> {out_dir}")
@@ -96,6 +112,7 @@ def compare(config: Path | None = typer.Argument(None, help="experiment YAML (de
             safety: bool | None = typer.Option(None, "--safety/--no-safety",
                                                help="--safety: the filter on in every column; --no-safety: "
                                                "leave out the +safety columns"),
+            engine: EngineChoice | None = EngineOpt,
             no_playback: bool = typer.Option(False, "--no-playback")) -> None:
     """Run the same scene under several measures; write comparison.json and comparison.md and Fig. 5.
 
@@ -105,7 +122,7 @@ def compare(config: Path | None = typer.Argument(None, help="experiment YAML (de
     from .experiment.config import load_config
 
     try:
-        cfg = load_config(config)
+        cfg = _with_engine(load_config(config), engine)
         out_dir = _out_dir(cfg, out, "_compare")
         names = [m.strip() for m in measures.split(",") if m.strip()] if measures else default_variants(cfg)
         table = compare_measures(cfg, out_dir, names, duration, progress=not quiet,
@@ -131,6 +148,7 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
           safety: bool | None = typer.Option(None, "--safety/--no-safety",
                                              help="--safety: every measure also with the safety filter "
                                              "(measure+safety); --no-safety: none with it"),
+          engine: EngineChoice | None = EngineOpt,
           report_only: bool = typer.Option(False, "--report-only",
                                            help="run nothing: rebuild report.md and summary.json from the "
                                            "folder's results.csv"),
@@ -141,7 +159,7 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
 
     client = None
     try:
-        cfg = load_config(config)
+        cfg = _with_engine(load_config(config), engine)
         out_dir = _out_dir(cfg, out, "_sweep")
         names = [m.strip() for m in measures.split(",") if m.strip()]
         if safety is True:

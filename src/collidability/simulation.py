@@ -17,6 +17,7 @@ from .control.reactive import ReactiveController
 from .control.redundancy import RedundancyController, StepRecord
 from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
 from .control.trajectories import Trajectory
+from .engines import Engine, make_engine
 from .errors import CollidabilityError, SimulationDiverged, check_finite
 from .obstacles import ObstacleSet
 from .robot import Robot
@@ -77,7 +78,10 @@ class SimulationLog:
     is the applied torque, ``tau_nominal`` the controller's (they differ only where the safety
     filter changed it). The ``safety_*`` arrays are :class:`SafetyRecord` fields per step
     (``safety_active_rows`` (n, 6): binding rows per kind in ``ROW_KINDS`` order); all zero
-    without a filter. :meth:`per_step_fields` lists the per-step arrays, from these declarations.
+    without a filter. ``engine_contacts`` and ``engine_penetration_m`` are the link-obstacle
+    contacts the physics engine resolved over the step and their deepest penetration (always 0
+    with the Pinocchio engine, which has no contact). :meth:`per_step_fields` lists the per-step
+    arrays, from these declarations.
     """
 
     t: np.ndarray = _per_step()
@@ -112,12 +116,15 @@ class SimulationLog:
     safety_pair_rows: np.ndarray = _per_step("", int)
     safety_solve_time_us: np.ndarray = _per_step()
     safety_min_self_distance: np.ndarray = _per_step()
+    engine_contacts: np.ndarray = _per_step("", int)
+    engine_penetration_m: np.ndarray = _per_step()
     measure_values: dict[str, np.ndarray] = field(default_factory=dict)
     joint_limit_events: list[dict] = field(default_factory=list)
     steps: int = 0
     dt: float = 0.0
     wall_time_s: float = 0.0
     error_message: str | None = None
+    engine: str = "pinocchio"
 
     @classmethod
     def per_step_fields(cls) -> list[str]:
@@ -176,17 +183,20 @@ class Simulator:
 
     Each step is one :meth:`ReactiveController.step` (``self.reactive``, the object a user's own
     loop would run): one ``RobotState.update`` feeds the controller and all measures, then the
-    optional safety filter; the torque is held over the step (zero-order hold) while
-    ``integrate_step`` advances (q, v).
+    optional safety filter; the torque is held over the step (zero-order hold) while the physics
+    engine (``engine``: ``"pinocchio"``, the reference, ``"mujoco"``, or an :class:`Engine`)
+    advances (q, v).
     """
 
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
                  obstacles: ObstacleSet, dt: float = 1e-3, integrator: str = "rk4",
-                 state: RobotState | None = None, safety: SafetyFilter | None = None) -> None:
+                 state: RobotState | None = None, safety: SafetyFilter | None = None,
+                 engine: Engine | str = "pinocchio") -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise CollidabilityError(f"dt must be positive, got {dt}")
         if integrator not in INTEGRATORS:
             raise CollidabilityError(f"unknown integrator {integrator!r}; valid choices: {list(INTEGRATORS)}")
+        self.engine = make_engine(engine, robot, obstacles, dt, integrator) if isinstance(engine, str) else engine
         self.robot = robot
         self.controller = controller
         self.trajectory = trajectory
@@ -196,7 +206,6 @@ class Simulator:
         self.state = state or RobotState(robot)
         self.safety = safety
         self.reactive = ReactiveController(robot, controller, trajectory, obstacles, safety, self.state)
-        self._dyn_data = robot.model.createData()
 
     def warm_up(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None = None) -> float:
         """One untimed control step and integration at (q0, v0), so that :meth:`run`'s wall time
@@ -208,7 +217,7 @@ class Simulator:
         q = np.asarray(q0, dtype=float).copy()
         v = np.zeros(model.nv) if v0 is None else np.asarray(v0, dtype=float).copy()
         _, rec, safety = self.reactive.step(0.0, q, v)
-        integrate_step(model, self._dyn_data, q, v, rec.tau if safety is None else safety.tau, self.dt, self.integrator)
+        self.engine.step(q, v, rec.tau if safety is None else safety.tau, 0.0)
         self.reactive.reset()
         return _time.perf_counter() - start
 
@@ -232,6 +241,8 @@ class Simulator:
         names = [s.measure.name for s in self.controller.subtasks]
         log = SimulationLog.allocate(n_steps + 1, model.nq, model.nv, self.robot.task_dim, len(self.obstacles),
                                      names, self.dt)
+        engine = self.engine
+        log.engine = engine.name
         self.reactive.reset()
         lower, upper = model.lowerPositionLimit, model.upperPositionLimit
         limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
@@ -256,7 +267,8 @@ class Simulator:
                 if k == n_steps:
                     break
                 tau = rec.tau if safety is None else safety.tau
-                q, v = integrate_step(model, self._dyn_data, q, v, tau, self.dt, self.integrator)
+                q, v = engine.step(q, v, tau, t)
+                log.engine_contacts[k], log.engine_penetration_m[k] = engine.contacts, engine.penetration
                 if not (v @ v <= DIVERGENCE_SPEED**2 and math.isfinite(q.sum())):  # cheap test first; NaN fails it
                     speed = np.abs(v).max()  # |v|_2 bounds the max-norm, so only here can it be too fast
                     if not speed <= DIVERGENCE_SPEED or not np.isfinite(q).all():

@@ -200,6 +200,8 @@ class SimulationConfig(_Strict):
     dt: float = Field(1e-3, gt=0)
     duration: float = Field(gt=0)
     integrator: Literal["euler", "rk4"] = "rk4"
+    #: the physics engine: Pinocchio's ABA (the reference) or MuJoCo (pip install "collidability[mujoco]")
+    engine: Literal["pinocchio", "mujoco"] = "pinocchio"
 
 
 class OutputsConfig(_Strict):

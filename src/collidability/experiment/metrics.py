@@ -157,4 +157,15 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
         "real_time_factor": float(duration / wall) if wall > 0 else None,
         "min_self_clearance_m": self_clearance,
         **safety_metrics(log),
+        **engine_metrics(log),
     }
+
+
+def engine_metrics(log: SimulationLog) -> dict:
+    """``engine``, and with MuJoCo its own contacts: ``contact_steps`` (steps with a link-obstacle
+    contact) and ``max_penetration_m``; ``None`` for an engine without contact (Pinocchio)."""
+    n = log.steps
+    with_contact = log.engine != "pinocchio"
+    return {"engine": log.engine,
+            "contact_steps": int(np.count_nonzero(log.engine_contacts[:n])) if with_contact else None,
+            "max_penetration_m": float(log.engine_penetration_m[:n].max(initial=0.0)) if with_contact else None}

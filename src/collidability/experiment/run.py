@@ -343,7 +343,7 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     enabled = cc.safety.enabled if safety is None else safety
     safety_filter = build_safety_filter(config, robot, ellipsoids, q0, controller.torque_limits) if enabled else None
     simulator = Simulator(robot, controller, trajectory, obstacles, sc.dt, sc.integrator, state=state,
-                          safety=safety_filter)
+                          safety=safety_filter, engine=sc.engine)
     return Experiment(config, robot, ellipsoids, controller, trajectory, obstacles, simulator, q0, v0, measure,
                       float(duration if duration is not None else sc.duration), safety_filter)
 
