@@ -126,6 +126,9 @@ def test_subtask_speed_limit_length_and_urdf_limits_are_checked(monkeypatch):
         return robot
 
     monkeypatch.setattr(Robot, "load", no_velocity_limits)
+    from collidability.experiment import run
+
+    monkeypatch.setattr(run, "_ROBOT_CACHE", {})  # load anew, through the patched loader
     msg = _error_for(lambda d: d["controller"].update(subtask_speed_limit="urdf"))
     assert "no positive velocity limit" in msg and "give a number" in msg
 
@@ -495,3 +498,25 @@ def test_a_planar_task_with_a_z_component_is_refused():
                                                            "duration": 1.0}}}
     with pytest.raises(ConfigError, match="z component"):
         config_from_dict(data)
+
+
+def test_a_cached_robot_is_loaded_once_and_never_shares_what_a_config_sets(monkeypatch):
+    """Sweep workers reuse the loaded robot; gravity and torque limits stay each config's own."""
+    from collidability.experiment import run
+    from collidability.experiment.run import build_robot
+    from collidability.robot import Robot
+
+    monkeypatch.setattr(run, "_ROBOT_CACHE", {})
+    loads = []
+    real_load = Robot.load
+    monkeypatch.setattr(Robot, "load", lambda *a, **k: loads.append(a) or real_load(*a, **k))
+    data = paper_dict()
+    first = config_from_dict({**data, "robot": {**data["robot"], "gravity": [0.0, 0.0, -9.81],
+                                                "torque_limits": 100.0}}, "a.yaml")
+    second = config_from_dict(data, "b.yaml")
+    a, b = build_robot(first), build_robot(second)
+    assert len(loads) == 1 and a.model is not b.model and a.collision_model is b.collision_model
+    np.testing.assert_array_equal(a.model.gravity.linear, [0.0, 0.0, -9.81])
+    np.testing.assert_array_equal(b.model.gravity.linear, second.robot.gravity)
+    assert np.all(a.torque_limits == 100.0) and np.all(b.torque_limits == 300.0)
+    assert build_robot(first).model.gravity.linear[2] == -9.81 and len(loads) == 1

@@ -124,3 +124,20 @@ def test_the_page_says_what_the_tables_show():
     assert re.search(r"peak ‖τ‖∞ is 170 against 300 N m, its mean ‖τ‖∞ 15.4 against 28.7 N m", text)
     assert float(first["peak_torque_inf_norm_nm"]["collidability"]) == pytest.approx(170, abs=0.5)
     assert float(first["mean_torque_inf_norm_nm"]["min_distance"]) == pytest.approx(28.7, abs=0.05)
+
+
+def test_the_manipulability_table_is_reproduced(runs):
+    """The page's table of the paper's second claim: mean and min H per scene and measure."""
+    text = PAGE.read_text().split("## The paper's second claim")[1].split("\n## ")[0]
+    scenes = {"bundled": "choi_kim_4link", "head-on": "choi_kim_4link_head_on", "near miss": "choi_kim_4link_near_miss"}
+    found = 0
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells[0] not in scenes:
+            continue
+        for key, cell in zip(("mean_manipulability", "min_manipulability"), cells[1:]):
+            for measure, printed in zip(MEASURES, (v.strip().strip("*") for v in cell.split("/"))):
+                value = runs[scenes[cells[0]]][measure].metrics[key]
+                assert abs(value - float(printed)) <= half_unit(printed) * (1 + 1e-9), (cells[0], key, measure)
+                found += 1
+    assert found == 18

@@ -29,6 +29,14 @@ class ExecutorChoice(str, Enum):
     dask = "dask"
 
 
+class FamilyChoice(str, Enum):
+    collision_course = "collision_course"
+    near_miss = "near_miss"
+    crossing = "crossing"
+    static_clutter = "static_clutter"
+    hand = "hand"
+
+
 class EngineChoice(str, Enum):
     pinocchio = "pinocchio"
     mujoco = "mujoco"
@@ -139,7 +147,12 @@ def compare(config: Path | None = typer.Argument(None, help="experiment YAML (de
 @app.command()
 def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML (default: the paper's)"),
           scenes: int = typer.Option(20, "--scenes", min=1), seed: int = typer.Option(0, "--seed"),
-          measures: str = typer.Option("collidability,min_distance,none", "--measures"),
+          measures: str = typer.Option(
+              "none,collidability,min_distance,collidability+safety,min_distance+safety,escape", "--controllers",
+              "--measures", help="comma-separated variants: none, collidability, min_distance, any of them with "
+              "+safety or +safety_task, and escape (the escape check, which tells the avoidable scenes)"),
+          family: list[FamilyChoice] = typer.Option([FamilyChoice.collision_course], "--family",
+                                                    help="scene family, repeatable (N scenes each)"),
           out: Path | None = typer.Option(None, "--out", help="default: results/<name>_sweep"),
           workers: int | None = typer.Option(None, "--workers", help="local processes (default: all cores)"),
           executor: ExecutorChoice = typer.Option(ExecutorChoice.local, "--executor",
@@ -181,7 +194,7 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
         if executor == ExecutorChoice.dask or dask_scheduler:
             client, pool = dask_executor(dask_scheduler)
         rows = run_sweep(cfg, out_dir, scenes, seed, names, executor=pool, workers=workers, progress=not quiet,
-                         log=None if quiet else typer.echo)
+                         log=None if quiet else typer.echo, families=[f.value for f in family])
     except SweepInterrupted as exc:
         typer.secho(str(exc), fg=typer.colors.YELLOW, err=True)
         raise typer.Exit(code=130) from None

@@ -21,6 +21,8 @@ TABLE_KEYS = [
     ("infeasible_steps", "infeasible steps"),
     ("max_joint_speed_over_limit", "max joint speed / URDF velocity limit"),
     ("joint_limit_events", "joint position limit crossings"),
+    ("mean_manipulability", "mean manipulability H"),
+    ("min_manipulability", "min manipulability H"),
     ("min_self_clearance_m", "min self-clearance (ellipsoids) [m]"),
     ("safety_active_steps", "safety filter: steps it changed the torque"),
     ("safety_infeasible_steps", "safety filter: steps a row gave way"),

@@ -99,12 +99,22 @@ def safety_metrics(log: SimulationLog) -> dict:
     }
 
 
+#: ``stuck``: the tracking error stays above this [m] ...
+STUCK_ERROR_M = 0.01
+#: ... for longer than this [s] after the path ends, with no collision.
+STUCK_TIME_S = 0.5
+
+
 def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, clearance: dict[str, np.ndarray],
-                    wall_time_s: float | None = None, self_pairs: SelfCollisionPairs | None = None) -> dict:
+                    wall_time_s: float | None = None, self_pairs: SelfCollisionPairs | None = None,
+                    path_end_s: float | None = None) -> dict:
     """The metrics.json fields (see the README's Outputs section).
 
     ``self_pairs`` gives ``min_self_clearance_m`` (link-link ellipsoid distances at the clearance
-    samples); without it the field is ``None``.
+    samples); without it the field is ``None``. ``path_end_s``, the time the desired path comes to
+    rest, gives ``stuck``: no collision, yet the position error is above :data:`STUCK_ERROR_M`
+    for more than :data:`STUCK_TIME_S` of the time after it (``None`` without it, or when the run
+    stopped before the path ended).
     """
     n = log.steps
     tau = log.tau[:n]
@@ -123,14 +133,24 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
     speed_ratio = None  # max |dq_i| / v_max,i over the joints whose URDF gives a velocity limit
     if n and np.any(has_limit):
         speed_ratio = float(np.max(np.abs(log.dq[:n, has_limit]) / velocity_limits[has_limit]))
+    speed_violations = int(np.sum(np.any(np.abs(log.dq[:n, has_limit]) > velocity_limits[has_limit], axis=1))) \
+        if n and np.any(has_limit) else 0
+    collided = None if np.isnan(min_real) else bool(min_real <= 0.0)
+    stuck = None
+    if path_end_s is not None and n and log.t[n - 1] > path_end_s and not log.error_message:
+        after = log.t[:n] > path_end_s
+        stuck = bool(not collided and np.sum(pos_err[after] > STUCK_ERROR_M) * log.dt > STUCK_TIME_S)
+    manipulability = log.manipulability[:n]
     hit = np.flatnonzero(clearance["collision"] <= 0.0)
     hit_link = robot.link_names[int(clearance["collision_link"][hit[0]])] if len(hit) else None
     self_clearance = None
     if self_pairs is not None and n:
         self_clearance = min_self_clearance(self_pairs, robot, log.q[clearance["index"]])
     return {
-        "collided": None if np.isnan(min_real) else bool(min_real <= 0.0),
+        "collided": collided,
         "hit_link": hit_link,
+        "stuck": stuck,
+        "diverged": bool(log.error_message and "diverged" in log.error_message),
         "min_clearance_m": min_real if np.isfinite(min_real) else None,
         "min_clearance_ellipsoid_m": min_ell if np.isfinite(min_ell) else None,
         "clearance_samples_failed": failed,
@@ -149,6 +169,9 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
         "penetration_steps": int(log.penetration[:n].sum()),
         "speed_limited_steps": int(log.speed_limited[:n].sum()),
         "max_joint_speed_over_limit": speed_ratio,
+        "speed_violation_steps": speed_violations,
+        "mean_manipulability": float(manipulability.mean()) if n else None,
+        "min_manipulability": float(manipulability.min()) if n else None,
         "steps": int(n),
         "joint_limit_events": len(log.joint_limit_events),
         "dt": float(log.dt),

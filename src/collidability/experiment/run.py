@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import sys
@@ -37,7 +38,7 @@ from ..obstacles import Motion, ObstacleSet, SphereObstacle, StaticMotion, Unifo
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
 from ..state import DampingPolicy, RobotState
-from .config import ExperimentConfig
+from .config import ExperimentConfig, ObstacleConfig
 from .metrics import clearance_series, compute_metrics
 
 MEASURES = ("collidability", "min_distance", "none")
@@ -115,11 +116,33 @@ def robot_source(config: ExperimentConfig) -> str:
     return str(config.resolve(rc.urdf))
 
 
-def build_robot(config: ExperimentConfig) -> Robot:
+_ROBOT_CACHE: dict[tuple, Robot] = {}
+_ROBOT_CACHE_SIZE = 4
+
+
+def _loaded_robot(config: ExperimentConfig) -> Robot:
+    """``Robot.load`` of the config's robot, remembered per process (a sweep's worker runs many
+    scenes of one arm; loading the Panda's URDF and meshes costs about 0.5 s). Each call returns
+    a copy whose Pinocchio model and torque limits are its own; the geometry is shared, read only."""
     rc = config.robot
     source = robot_source(config)
-    robot = Robot.load(source, end_effector=rc.end_effector, locked_joints=rc.locked_joints,
-                       task=config.task.kind, torque_limits=None)
+    stamp = Path(source).stat().st_mtime_ns if rc.urdf is not None else None  # an edited URDF is reloaded
+    key = (source, stamp, rc.end_effector, tuple(rc.locked_joints) if rc.locked_joints is not None else None,
+           config.task.kind)
+    if key not in _ROBOT_CACHE:
+        if len(_ROBOT_CACHE) >= _ROBOT_CACHE_SIZE:
+            _ROBOT_CACHE.pop(next(iter(_ROBOT_CACHE)))
+        _ROBOT_CACHE[key] = Robot.load(source, end_effector=rc.end_effector, locked_joints=rc.locked_joints,
+                                       task=config.task.kind, torque_limits=None)
+    robot = copy.copy(_ROBOT_CACHE[key])
+    robot.model = robot.model.copy()
+    robot.torque_limits = robot.torque_limits.copy()
+    return robot
+
+
+def build_robot(config: ExperimentConfig) -> Robot:
+    rc = config.robot
+    robot = _loaded_robot(config)
     if rc.torque_limits is not None:
         given = np.asarray(rc.torque_limits, dtype=float)
         if given.ndim == 1 and given.shape != (robot.nv,):
@@ -189,8 +212,13 @@ def build_trajectory(config: ExperimentConfig, start_position: np.ndarray, start
 
 
 def build_obstacles(config: ExperimentConfig) -> ObstacleSet:
+    return build_obstacle_set(config.obstacles)
+
+
+def build_obstacle_set(configs: list[ObstacleConfig]) -> ObstacleSet:
+    """The :class:`ObstacleSet` of a config's ``obstacles`` list."""
     obstacles = []
-    for i, oc in enumerate(config.obstacles):
+    for i, oc in enumerate(configs):
         m = oc.motion
         motion: Motion
         if m.type == "static":
@@ -441,7 +469,8 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     wall = time.perf_counter() - start
     clearance = clearance_series(experiment.robot, experiment.ellipsoids, experiment.obstacles.radii, log)
     metrics = compute_metrics(experiment.robot, experiment.controller.torque_limits, log, clearance,
-                              wall_time_s=log.wall_time_s or wall, self_pairs=self_collision_pairs(experiment))
+                              wall_time_s=log.wall_time_s or wall, self_pairs=self_collision_pairs(experiment),
+                              path_end_s=float(experiment.trajectory.duration))
     if config.ellipsoids.links is not None and not config.ellipsoids.links:
         warning = "ellipsoids.links is empty: no link takes part in avoidance (the measure sees nothing)"
         print(f"warning: {warning}", file=sys.stderr)

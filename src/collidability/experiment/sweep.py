@@ -32,13 +32,16 @@ from ..errors import CollidabilityError
 from .config import ExperimentConfig, config_from_dict
 
 TABLE_COLUMNS = [
-    "scene", "measure", "robot", "collided", "hit_link", "min_clearance_m", "min_clearance_ellipsoid_m",
+    "family", "scene", "measure", "robot", "collided", "hit_link", "avoidable", "stuck", "diverged",
+    "min_clearance_m", "min_clearance_ellipsoid_m",
     "peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral", "max_tracking_error_m",
     "rms_tracking_error_m", "final_tracking_error_m", "torque_bound_violations", "saturated_steps",
     "infeasible_steps", "damped_steps", "penetration_steps", "speed_limited_steps", "max_joint_speed_over_limit",
     "min_self_clearance_m", "joint_limit_events", "safety_active_steps", "safety_infeasible_steps",
-    "max_safety_slack", "mean_safety_intervention_nm", "steps", "error",
+    "max_safety_slack", "mean_safety_intervention_nm", "speed_violation_steps", "mean_manipulability",
+    "min_manipulability", "steps", "error",
 ]
+BOOL_COLUMNS = ("collided", "avoidable", "stuck", "diverged")
 
 
 @dataclass
@@ -48,6 +51,7 @@ class SceneDraw:
     index: int
     config: dict
     rejected: list[str]
+    family: str = "collision_course"
 
 
 def _reach(robot, rng: np.random.Generator, samples: int = 300) -> float:
@@ -102,31 +106,136 @@ def _kinematic_pass(robot, state_cls, q0, displacement, duration, threshold, ste
     return np.array(path), None
 
 
+#: Scene families (``--family``), in a fixed order that seeds each family's own draws.
+FAMILIES = ("collision_course", "near_miss", "crossing", "static_clutter", "hand")
+
+
+def _support(ellipsoid_world_rotation: np.ndarray, radii: np.ndarray, direction: np.ndarray) -> float:
+    """The ellipsoid's extent from its centre along the unit ``direction``: ``sqrt(u^T R D^2 R^T u)``."""
+    local = ellipsoid_world_rotation.T @ direction
+    return float(np.sqrt(np.sum((radii * local) ** 2)))
+
+
+def _unit(rng: np.random.Generator) -> np.ndarray:
+    u = rng.normal(size=3)
+    return u / np.linalg.norm(u)
+
+
+def _perpendicular(rng: np.random.Generator, axis: np.ndarray) -> np.ndarray:
+    u = rng.normal(size=3)
+    u -= axis * (u @ axis)
+    return u / np.linalg.norm(u)
+
+
+def _uniform_obstacle(name: str, radius: float, start: np.ndarray, velocity: np.ndarray) -> dict:
+    return {"name": name, "radius": float(radius),
+            "motion": {"type": "uniform", "start": [float(x) for x in start], "velocity": [float(x) for x in velocity]}}
+
+
+def _draw_obstacles(family: str, rng: np.random.Generator, robot, ellipsoids, state, path: np.ndarray,
+                    duration: float, reach: float, n_obstacles: int) -> list[dict]:
+    """The obstacles of one scene of ``family`` along the joint ``path`` (see :func:`generate_scenes`)."""
+    links = robot.moving_links
+    obstacles: list[dict] = []
+
+    def link_point(k: int, link) -> tuple[np.ndarray, np.ndarray]:
+        state.update(path[k], np.zeros(robot.nv))
+        placement = state.link_placement(link.name)
+        ellipsoid = ellipsoids[link.name]
+        return placement.act(ellipsoid.center), placement.rotation @ ellipsoid.rotation
+
+    if family == "static_clutter":
+        for j in range(int(rng.integers(3, 9))):
+            k = int(rng.integers(len(path)))
+            link = links[rng.integers(len(links))]
+            center, rotation = link_point(k, link)
+            radius = rng.uniform(0.04, 0.08) * reach
+            u = _unit(rng)
+            gap = rng.uniform(0.5, 2.0) * radius
+            position = center + u * (_support(rotation, ellipsoids[link.name].radii, u) + radius + gap)
+            obstacles.append({"name": f"obstacle{j + 1}", "radius": float(radius),
+                              "motion": {"type": "static", "position": [float(x) for x in position]}})
+        return obstacles
+    for j in range(n_obstacles):
+        frac = rng.uniform(0.2, 0.9)
+        k = int(round(frac * (len(path) - 1)))
+        link = links[-1] if family == "hand" else links[rng.integers(len(links))]
+        if family == "hand":
+            rng.integers(len(links))  # keep the draw count of collision_course
+        target, rotation = link_point(k, link)
+        speed = rng.uniform(0.1, 0.2) * reach
+        heading = rng.normal(size=3)
+        heading /= np.linalg.norm(heading)
+        radius = rng.uniform(0.04, 0.08) * reach
+        if family == "near_miss":  # closest approach 1-3 radii off the link's surface
+            side = _perpendicular(rng, heading)
+            miss = rng.uniform(1.0, 3.0) * radius
+            target = target + side * (_support(rotation, ellipsoids[link.name].radii, side) + radius + miss)
+        elif family == "crossing":  # a line through the workspace at a random offset from the link
+            target = target + _perpendicular(rng, heading) * rng.uniform(0.0, 0.25) * reach
+        t_cross = frac * duration
+        obstacles.append(_uniform_obstacle(f"obstacle{j + 1}", radius, target - heading * speed * t_cross,
+                                           heading * speed))
+    return obstacles
+
+
+def _clear_of_the_path(robot, ellipsoids, state, path: np.ndarray, obstacles, duration: float,
+                       rest: float) -> float:
+    """The smallest ellipsoid-sphere distance [m] along the kinematic ``path`` (then at rest for
+    ``rest`` s), the arm as the no-avoidance run would move it."""
+    from ..measures.base import SceneSample
+    from ..measures.min_distance import MinDistanceMeasure
+
+    measure = MinDistanceMeasure(robot, ellipsoids, geometry="ellipsoid")
+    times = np.concatenate([np.linspace(0.0, duration, len(path)), duration + np.linspace(0.1, rest, 10)])
+    closest = np.inf
+    for n, t in enumerate(times):
+        q = path[min(n, len(path) - 1)]
+        state.update(q, np.zeros(robot.nv))
+        positions, velocities = obstacles.sample(float(t))
+        scene = SceneSample.trusted(float(t), positions, velocities, obstacles.radii, np.zeros(robot.task_dim))
+        closest = min(closest, float(measure.compute_distances(state, scene).min()))
+    return closest
+
+
 def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries: int = 200,
-                    log: Callable[[str], None] | None = None) -> list[SceneDraw]:
-    """``n_scenes`` randomised variants of ``base`` (same robot, controller and dt).
+                    log: Callable[[str], None] | None = None, family: str = "collision_course") -> list[SceneDraw]:
+    """``n_scenes`` randomised variants of ``base`` (same robot, controller and dt) of one family.
 
     Per scene: a random non-singular start pose; a straight minimum-jerk path of random
     direction and length (15-35 % of the arm's reach) over the base trajectory's duration,
-    checked reachable by a kinematic pass; and as many obstacles as the base config has
-    (at least 2), each aimed at a random link's ellipsoid centre at a random time in
-    [0.2, 0.9] of the path, from a random direction, with random speed (0.1-0.2 reach/s) and
-    radius (4-8 % of reach). A draw whose start pose is singular or in collision, or whose
-    path is out of reach, is drawn again and logged.
+    checked reachable by a kinematic pass; and obstacles by ``family``:
+
+    - ``collision_course``: as many spheres as the base config has (at least 2), each aimed at a
+      random link's ellipsoid centre at a random time in [0.2, 0.9] of the path, from a random
+      direction, at 0.1-0.2 reach/s, with a radius of 4-8 % of reach. Its draws are seeded by
+      ``seed`` alone, as before families existed, so a seed gives the same scenes.
+    - ``near_miss``: the same draw, each sphere's line shifted sideways so that its closest
+      approach is 1-3 radii off the link's surface; a draw where the no-avoidance motion
+      (the kinematic path) comes within one radius of any link is drawn again.
+    - ``crossing``: the same draw, each line shifted sideways by 0-25 % of reach: some hit, most pass.
+    - ``static_clutter``: 3-8 static spheres beside the swept arm, 0.5-2 radii off a random link
+      at a random point of the path.
+    - ``hand``: the collision-course draw with every sphere aimed at the last moving link.
+
+    The other families' draws are seeded by ``(seed, family's index in FAMILIES)``. A draw whose
+    start pose is singular or in collision, or whose path is out of reach, is drawn again and logged.
     """
     from ..geometry.fitting import fit_link_ellipsoids
-    from ..obstacles import ObstacleSet, SphereObstacle, UniformMotion
+    from ..obstacles import ObstacleSet
     from ..state import RobotState
-    from .run import build_robot, check_start
+    from .config import ObstacleConfig
+    from .run import build_obstacle_set, build_robot, check_start
 
-    rng = np.random.default_rng(seed)
+    if family not in FAMILIES:
+        raise CollidabilityError(f"unknown scene family {family!r}; valid choices: {', '.join(FAMILIES)}")
+    rng = np.random.default_rng(seed if family == "collision_course" else [seed, FAMILIES.index(family)])
     robot = build_robot(base)
     ellipsoids = fit_link_ellipsoids(robot, base.ellipsoids.method)
     reach = _reach(robot, np.random.default_rng(seed))
     duration = getattr(base.task.trajectory, "duration", 2.0)
     threshold = max(base.controller.damping.threshold, 1e-6)
     n_obstacles = max(2, len(base.obstacles))
-    links = robot.moving_links
     base_dict = base.model_dump(mode="json")
     scenes = []
     for index in range(n_scenes):
@@ -146,33 +255,22 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
             if path is None:
                 rejected.append(why)
                 continue
-            obstacles: list[dict] = []
-            spheres: list[SphereObstacle] = []
-            for j in range(n_obstacles):
-                frac = rng.uniform(0.2, 0.9)
-                k = int(round(frac * (len(path) - 1)))
-                link = links[rng.integers(len(links))]
-                state.update(path[k], np.zeros(robot.nv))
-                target = state.link_placement(link.name).act(ellipsoids[link.name].center)
-                speed = rng.uniform(0.1, 0.2) * reach
-                heading = rng.normal(size=3)
-                heading /= np.linalg.norm(heading)
-                radius = rng.uniform(0.04, 0.08) * reach
-                t_cross = frac * duration
-                start = target - heading * speed * t_cross
-                obstacles.append({"name": f"obstacle{j + 1}", "radius": float(radius),
-                                  "motion": {"type": "uniform", "start": [float(x) for x in start],
-                                             "velocity": [float(x) for x in heading * speed]}})
-                spheres.append(SphereObstacle(float(radius), UniformMotion(start, heading * speed)))
+            obstacles = _draw_obstacles(family, rng, robot, ellipsoids, state, path, duration, reach, n_obstacles)
+            oset: ObstacleSet = build_obstacle_set([ObstacleConfig.model_validate(o) for o in obstacles])
             state.update(q0, np.zeros(robot.nv))
-            oset = ObstacleSet(spheres)
             try:
                 check_start(robot, ellipsoids, oset, state)
             except CollidabilityError as exc:
                 rejected.append(f"start in collision ({exc})")
                 continue
+            if family == "near_miss":
+                closest = _clear_of_the_path(robot, ellipsoids, state, path, oset, duration, 1.0)
+                if closest < float(oset.radii.min()):
+                    rejected.append(f"near miss comes within one radius of a link ({closest:.3f} m)")
+                    continue
             cfg = copy.deepcopy(base_dict)
-            cfg["name"] = f"{base.name}_scene{index:04d}"
+            cfg["name"] = f"{base.name}_{family}{index:04d}" if family != "collision_course" \
+                else f"{base.name}_scene{index:04d}"
             cfg["robot"]["initial_q"] = [float(x) for x in q0]
             cfg["robot"]["initial_dq"] = None
             cfg["task"]["trajectory"] = {"type": "minimum_jerk", "displacement": [float(x) for x in displacement],
@@ -180,17 +278,19 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
             cfg["obstacles"] = obstacles
             cfg["simulation"]["duration"] = float(duration + 1.0)
             cfg["outputs"] = {**cfg["outputs"], "plots": False, "playback": False}
-            scenes.append(SceneDraw(index, cfg, rejected))
+            scenes.append(SceneDraw(index, cfg, rejected, family))
             if log is not None:
                 for reason in rejected:
-                    log(f"scene {index}: redrawn: {reason}")
+                    log(f"{family} scene {index}: redrawn: {reason}")
             break
         else:
-            raise CollidabilityError(f"could not draw scene {index} in {max_tries} tries: last reasons {rejected[-3:]}")
+            raise CollidabilityError(f"could not draw {family} scene {index} in {max_tries} tries: last reasons "
+                                     f"{rejected[-3:]}")
     return scenes
 
 
-def run_one(scene_index: int, config: dict, measure: str, source: str | None) -> dict:
+def run_one(scene_index: int, config: dict, measure: str, source: str | None,
+            family: str = "collision_course") -> dict:
     """One (scene, measure) run; never raises: failures come back as a row with ``error``.
 
     ``measure`` is a variant name (``collidability``, ``collidability+safety``, ``escape``, ...; see
@@ -198,7 +298,7 @@ def run_one(scene_index: int, config: dict, measure: str, source: str | None) ->
     """
     from .run import run_variant
 
-    row: dict = {"scene": scene_index, "measure": measure}
+    row: dict = {"scene": scene_index, "measure": measure, "family": family}
     try:
         cfg = config_from_dict(config, source or f"scene {scene_index}")
         result = run_variant(cfg, measure, None, plots=False, playback=False)
@@ -210,12 +310,13 @@ def run_one(scene_index: int, config: dict, measure: str, source: str | None) ->
             row["steps"] = int(log.steps)
     row["scene"] = scene_index
     row["measure"] = measure
+    row["family"] = family
     return row
 
 
 # Bump when a change to the simulation or the metrics changes what a stored run would hold: a
 # resume then runs every stored run again instead of mixing old and new results.
-METRICS_VERSION = 3
+METRICS_VERSION = 4  # 4: families, stuck, diverged, manipulability, speed violation steps
 INFRASTRUCTURE_RETRIES = 2  # fresh pools for runs lost to a broken pool or a dead worker
 
 
@@ -227,8 +328,11 @@ def run_key(config: dict, measure: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def run_path(runs_dir: Path, index: int, measure: str) -> Path:
-    return runs_dir / f"scene{index:04d}_{measure}.json"
+def run_path(runs_dir: Path, index: int, measure: str, family: str = "collision_course") -> Path:
+    """``runs/scene0003_<measure>.json`` for the collision-course family (as before families
+    existed), ``runs/<family>0003_<measure>.json`` for the others."""
+    stem = "scene" if family == "collision_course" else family
+    return runs_dir / f"{stem}{index:04d}_{measure}.json"
 
 
 def write_json_atomically(path: Path, data: dict) -> None:
@@ -298,8 +402,10 @@ class SweepInterrupted(CollidabilityError):
 
 def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, measures: Iterable[str],
               executor: cf.Executor | None = None, workers: int | None = None,
-              progress: bool = False, log: Callable[[str], None] | None = None) -> list[dict]:
-    """Generate scenes, run every (scene, measure) pair not already stored, write the table and report.
+              progress: bool = False, log: Callable[[str], None] | None = None,
+              families: Iterable[str] = ("collision_course",)) -> list[dict]:
+    """Generate ``n_scenes`` scenes per family, run every (scene, measure) pair not already stored,
+    write the table and report.
 
     Each run is stored in ``runs/`` with its :func:`run_key`, written atomically; a resume reuses
     only runs whose key matches. A run lost to the infrastructure (a broken pool, a dead worker, a
@@ -316,12 +422,18 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
     measures = list(measures)
     for name in measures:
         parse_variant(name)  # an unknown name fails here, before any run
-    scenes = generate_scenes(base, n_scenes, seed, log=log)
-    write_json_atomically(out_dir / "scenes.json", {"seed": seed, "base": base.source, "scenes": [
-        {"index": s.index, "rejected": s.rejected, "config": s.config} for s in scenes]})
-    keys = {(s.index, m): run_key(s.config, m) for s in scenes for m in measures}
+    families = list(dict.fromkeys(families))
+    for family in families:
+        if family not in FAMILIES:
+            raise CollidabilityError(f"unknown scene family {family!r}; valid choices: {', '.join(FAMILIES)}")
+    scenes = [s for family in families for s in generate_scenes(base, n_scenes, seed, log=log, family=family)]
+    write_json_atomically(out_dir / "scenes.json", {"seed": seed, "base": base.source, "families": families,
+                                                    "scenes": [{"family": s.family, "index": s.index,
+                                                                "rejected": s.rejected, "config": s.config}
+                                                               for s in scenes]})
+    keys = {(s.family, s.index, m): run_key(s.config, m) for s in scenes for m in measures}
     todo = [(s, m) for s in scenes for m in measures
-            if stored_run(run_path(runs_dir, s.index, m), keys[s.index, m], say) is None]
+            if stored_run(run_path(runs_dir, s.index, m, s.family), keys[s.family, s.index, m], say) is None]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -336,6 +448,7 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, on_signal)
     done = len(scenes) * len(measures) - len(todo)
+    started = time.perf_counter()
     lost: list[tuple[SceneDraw, str]] = []
     try:
         for attempt in range(INFRASTRUCTURE_RETRIES + 1):
@@ -351,7 +464,8 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
                 max_workers=workers, initializer=_watch_parent, initargs=(os.getpid(),)) \
                 if own else executor  # type: ignore[assignment]
             try:
-                futures = {pool.submit(run_one, s.index, s.config, m, base.source): (s, m) for s, m in batch}
+                futures = {pool.submit(run_one, s.index, s.config, m, base.source, s.family): (s, m)
+                           for s, m in batch}
                 pending = set(futures)
                 while pending:
                     finished, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
@@ -366,8 +480,8 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
                             say(f"scene {scene.index} {measure}: lost to the infrastructure "
                                 f"({type(exc).__name__}: {exc})")
                             continue
-                        row["key"] = keys[scene.index, measure]
-                        write_json_atomically(run_path(runs_dir, scene.index, measure), row)
+                        row["key"] = keys[scene.family, scene.index, measure]
+                        write_json_atomically(run_path(runs_dir, scene.index, measure, scene.family), row)
                         done += 1
                         if bar is not None:
                             bar.update(1)
@@ -394,9 +508,13 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
             bar.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    rows = collect_rows(runs_dir, [s.index for s in scenes], measures)
+    rows = collect_rows(runs_dir, scenes, measures)
     write_table(out_dir / "results.csv", rows)
     write_report(out_dir, rows, measures, base, n_scenes, seed)
+    elapsed = time.perf_counter() - started
+    ran = len(todo) - len(lost)
+    if ran:
+        say(f"{ran} runs in {elapsed / 60:.1f} min: {ran / (elapsed / 60):.1f} runs per minute")
     return rows
 
 
@@ -409,13 +527,22 @@ def _stop_workers(pool: cf.Executor) -> None:
             pass
 
 
-def collect_rows(runs_dir: Path, scenes: list[int], measures: list[str]) -> list[dict]:
+def collect_rows(runs_dir: Path, scenes: list[SceneDraw], measures: list[str]) -> list[dict]:
+    """The stored rows of ``scenes`` x ``measures``, each with ``family`` and, where the scene's
+    escape check ran, ``avoidable`` (the escape check did not collide)."""
     rows = []
-    for index in scenes:
+    for scene in scenes:
+        mine = []
         for measure in measures:
-            path = run_path(runs_dir, index, measure)
+            path = run_path(runs_dir, scene.index, measure, scene.family)
             if path.is_file():
-                rows.append(json.loads(path.read_text()))
+                row = json.loads(path.read_text())
+                row.setdefault("family", scene.family)
+                mine.append(row)
+        escape = next((r for r in mine if r["measure"] == "escape" and not r.get("error")), None)
+        for row in mine:
+            row["avoidable"] = None if escape is None or escape.get("collided") is None else not escape["collided"]
+        rows += mine
     return rows
 
 
@@ -423,7 +550,8 @@ def write_table(path: Path, rows: list[dict]) -> None:
     with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=TABLE_COLUMNS, extrasaction="ignore")
         writer.writeheader()
-        for row in sorted(rows, key=lambda r: (r["scene"], r["measure"])):
+        order = {f: i for i, f in enumerate(FAMILIES)}
+        for row in sorted(rows, key=lambda r: (order.get(r.get("family") or "", -1), r["scene"], r["measure"])):
             writer.writerow({k: row.get(k) for k in TABLE_COLUMNS})
 
 
@@ -437,15 +565,15 @@ def read_table(path: Path) -> list[dict]:
     """The rows of a ``results.csv`` written by :func:`write_table`, with their types back."""
     if not path.is_file():
         raise CollidabilityError(f"no results table at {path}; run the sweep first")
-    text_columns = {"measure", "robot", "hit_link", "error"}
+    text_columns = {"family", "measure", "robot", "hit_link", "error"}
     rows = []
     for raw in csv.DictReader(path.open(newline="")):
         row: dict = {}
         for key, value in raw.items():
             if key in text_columns:
                 row[key] = value or None
-            elif key == "collided":
-                row[key] = value == "True"
+            elif key in BOOL_COLUMNS:
+                row[key] = None if value in ("", None) else value == "True"
             elif key in ("scene", "steps"):
                 row[key] = int(value) if value else None
             else:
@@ -529,44 +657,119 @@ def summarise(rows: list[dict], measures: list[str]) -> dict:
 
 
 def paired(rows: list[dict], a: str, b: str, key: str) -> dict:
-    by: dict[int, dict[str, float]] = {}
+    by: dict[tuple, dict[str, float]] = {}
     for r in rows:
         if not r.get("error") and r.get(key) is not None:
-            by.setdefault(r["scene"], {})[r["measure"]] = float(r[key])
-    scenes = sorted(s for s, v in by.items() if a in v and b in v)
+            by.setdefault((r.get("family"), r["scene"]), {})[r["measure"]] = float(r[key])
+    scenes = sorted((s for s, v in by.items() if a in v and b in v), key=str)
     return paired_difference(np.array([by[s][a] for s in scenes]), np.array([by[s][b] for s in scenes]))
+
+
+def _rate(values: list) -> float:
+    return float(np.mean(values)) if values else math.nan
+
+
+def family_summary(rows: list[dict], measures: list[str]) -> dict:
+    """Per controller, over one family's rows: the failure taxonomy and the torque, intervention
+    and tracking figures (``docs/study2.md``'s table)."""
+    out: dict = {}
+    for m in measures:
+        mine = [r for r in rows if r["measure"] == m]
+        ok = [r for r in mine if not r.get("error")]
+        finished = [r for r in ok if r.get("collided") is not None]
+        avoidable = [r for r in finished if r.get("avoidable")]
+        judged = [r for r in finished if r.get("avoidable") is not None]
+
+        def median(key: str, subset: list[dict] = ok) -> float:
+            values = np.array([r[key] for r in subset if r.get(key) is not None], dtype=float)
+            return float(np.nanmedian(values)) if len(values) and np.isfinite(values).any() else math.nan
+
+        limits = [bool((r.get("speed_violation_steps") or 0) > 0 or (r.get("joint_limit_events") or 0) > 0
+                       or (r.get("torque_bound_violations") or 0) > 0) for r in ok]
+        out[m] = {
+            "runs": len(mine), "failed": len(mine) - len(ok),
+            "diverged": sum(bool(r.get("diverged")) or "diverged" in (r.get("error") or "") for r in mine),
+            "collision_rate": _rate([bool(r["collided"]) for r in finished]),
+            "avoidable_scenes": len(avoidable), "judged_scenes": len(judged),
+            "collision_rate_avoidable": _rate([bool(r["collided"]) for r in avoidable]),
+            "stuck_rate": _rate([bool(r["stuck"]) for r in ok if r.get("stuck") is not None]),
+            "peak_torque_median_nm": median("peak_torque_inf_norm_nm"),
+            "mean_torque_median_nm": median("mean_torque_inf_norm_nm"),
+            "intervention_median_nm": median("mean_safety_intervention_nm"),
+            "max_tracking_error_median_m": median("max_tracking_error_m"),
+            "mean_manipulability_median": median("mean_manipulability"),
+            "limit_violation_runs": int(sum(limits)),
+            "speed_violation_runs": sum((r.get("speed_violation_steps") or 0) > 0 for r in ok),
+            "torque_violation_runs": sum((r.get("torque_bound_violations") or 0) > 0 for r in ok),
+            "position_violation_runs": sum((r.get("joint_limit_events") or 0) > 0 for r in ok),
+            "hit_links": dict(sorted(_count(r.get("hit_link") for r in finished if r.get("collided")).items())),
+        }
+    return out
+
+
+def _count(items) -> dict:
+    out: dict = {}
+    for item in items:
+        out[str(item)] = out.get(str(item), 0) + 1
+    return out
+
+
+#: The paired comparisons of a sweep: (title, first, second, metrics).
+COMPARISONS = (
+    ("collidability minus min_distance", "collidability", "min_distance",
+     ("peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral", "min_clearance_m",
+      "max_tracking_error_m", "mean_manipulability", "min_manipulability")),
+    ("with the safety filter on, collidability+safety minus min_distance+safety", "collidability+safety",
+     "min_distance+safety", ("mean_safety_intervention_nm", "safety_active_steps", "peak_torque_inf_norm_nm",
+                             "mean_torque_inf_norm_nm", "max_tracking_error_m", "mean_manipulability")),
+)
+
+
+def _comparisons(rows: list[dict], measures: list[str]) -> dict[str, dict]:
+    out: dict[str, dict] = {}
+    for title, a, b, keys in COMPARISONS:
+        if a in measures and b in measures:
+            out[title] = {key: paired(rows, a, b, key) for key in keys}
+    return out
+
+
+def _fmt(value, spec: str) -> str:
+    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, spec)
 
 
 def write_report(out_dir: Path, rows: list[dict], measures: list[str], base: ExperimentConfig, n_scenes: int,
                  seed: int) -> None:
-    """``report.md`` (+ ``summary.json`` and PNG distributions) for a sweep."""
+    """``report.md`` (+ ``summary.json`` and PNG distributions) for a sweep: per measure over all
+    scenes, then per family and controller (the failure taxonomy), then paired differences."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    order = {f: i for i, f in enumerate(FAMILIES)}
+    families = sorted({r.get("family") or "collision_course" for r in rows}, key=lambda f: order.get(f, 99))
+    for r in rows:
+        r.setdefault("family", "collision_course")
     summary = summarise(rows, measures)
-    comparisons = {}
-    if "collidability" in measures and "min_distance" in measures:
-        for key in ("peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm", "nullspace_torque_integral",
-                    "min_clearance_m", "max_tracking_error_m"):
-            comparisons[key] = paired(rows, "collidability", "min_distance", key)
-    safety_comparisons = {}
-    if "collidability+safety" in measures and "min_distance+safety" in measures:
-        for key in ("mean_safety_intervention_nm", "safety_active_steps", "peak_torque_inf_norm_nm",
-                    "mean_torque_inf_norm_nm", "max_tracking_error_m"):
-            safety_comparisons[key] = paired(rows, "collidability+safety", "min_distance+safety", key)
-    (out_dir / "summary.json").write_text(json.dumps({"summary": summary, "paired": comparisons,
-                                                      "paired_with_safety": safety_comparisons}, indent=1))
+    by_family = {f: family_summary([r for r in rows if r["family"] == f], measures) for f in families}
+    comparisons = _comparisons(rows, measures)
+    comparisons_by_family = {f: _comparisons([r for r in rows if r["family"] == f], measures) for f in families} \
+        if len(families) > 1 else {}
+    first = COMPARISONS[0][0]
+    safety_title = COMPARISONS[1][0]
+    (out_dir / "summary.json").write_text(json.dumps({
+        "summary": summary, "paired": comparisons.get(first, {}), "paired_with_safety": comparisons.get(safety_title, {}),
+        "families": families, "by_family": by_family, "paired_by_family": comparisons_by_family}, indent=1))
     plots = []
     for key, label in (("min_clearance_m", "min clearance [m]"), ("mean_torque_inf_norm_nm", "mean ||tau||inf [N m]"),
                        ("nullspace_torque_integral", "int ||tau_N|| dt [N m s]"),
                        ("max_tracking_error_m", "max tracking error [m]")):
-        fig, ax = plt.subplots(figsize=(6, 3.5))
+        fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(measures)), 3.5))
         data = [_column(rows, m, key) for m in measures]
         ax.boxplot([d[np.isfinite(d)] for d in data], tick_labels=measures)
         ax.set_ylabel(label)
         ax.set_title(f"{base.name}: {label}", fontsize=9)
+        ax.tick_params(axis="x", labelsize=7)
         if key == "min_clearance_m":
             ax.axhline(0, color="red", lw=0.8)
         fig.tight_layout()
@@ -574,9 +777,15 @@ def write_report(out_dir: Path, rows: list[dict], measures: list[str], base: Exp
         fig.savefig(out_dir / name, dpi=100)
         plt.close(fig)
         plots.append(name)
-    lines = [f"# Sweep: {base.name}", "", f"{n_scenes} scenes, seed {seed}, measures {', '.join(measures)}.",
+    if len(families) > 1:
+        plots += _family_plots(out_dir, base.name, rows, families, measures, by_family, plt)
+    lines = [f"# Sweep: {base.name}", "",
+             f"{n_scenes} scenes{' per family' if len(families) > 1 else ''}, seed {seed}, "
+             f"{'families ' + ', '.join(families) + ', ' if families != ['collision_course'] else ''}"
+             f"measures {', '.join(measures)}.",
              f"Regenerate: `collidability sweep {_shown_path(base.source)} --scenes {n_scenes} --seed {seed} "
-             f"--measures {','.join(measures)} --out {_shown_path(out_dir)}` (add `--report-only` to rebuild "
+             + "".join(f"--family {f} " for f in families if families != ["collision_course"])
+             + f"--controllers {','.join(measures)} --out {_shown_path(out_dir)}` (add `--report-only` to rebuild "
              "this page from `results.csv` alone)", "",
              "| measure | runs | failed | collision rate | clearance median [m] | clearance p5 [m] | "
              "peak ||tau||inf median | mean ||tau||inf median | int ||tau_N|| median | max track err median [m] | "
@@ -587,22 +796,72 @@ def write_report(out_dir: Path, rows: list[dict], measures: list[str], base: Exp
                      f"{s['clearance_p05_m']:.4f} | {s['peak_torque_median_nm']:.3g} | {s['mean_torque_median_nm']:.3g} | "
                      f"{s['nullspace_integral_median']:.3g} | {s['max_tracking_error_median_m']:.2e} | "
                      f"{s['saturated_steps_total']} | {s['infeasible_steps_total']} |")
-    for title, table in (("collidability minus min_distance", comparisons),
-                         ("with the safety filter on, collidability+safety minus min_distance+safety",
-                          safety_comparisons)):
-        if not table:
-            continue
-        lines += ["", f"Paired per-scene differences, {title} (mean, 95 % BCa bootstrap CI, and the share "
-                  f"of scenes where the first is lower, ties within a relative {TIE_RTOL:g}, or is higher):", "",
-                  "| metric | scenes | mean difference | 95 % CI | lower / tie / higher |", "|---|---|---|---|---|"]
-        for key, c in table.items():
-            lines.append(f"| {key} | {c['n']} | {c['mean']:.4g} | [{c['ci95'][0]:.4g}, {c['ci95'][1]:.4g}] | "
-                         f"{shares(c)} |")
+    lines += ["", "By family and controller. Collision rate over every finished run and over the scenes the escape "
+              "check could avoid (their count in brackets); stuck: no collision, yet the tracking error is above "
+              "1 cm for over 0.5 s after the path ends; limit violations: runs with any joint over its URDF speed "
+              "or position limit, or any torque over its bound (speed / position / torque).", "",
+              "| family | controller | runs | failed (diverged) | collision rate | avoidable: collision rate | "
+              "stuck rate | peak ||tau||inf median | mean ||tau||inf median | intervention median [N m] | "
+              "max track err median [m] | mean manipulability median | limit violations (speed / position / torque) |",
+              "|---|" + "---|" * 12]
+    for f in families:
+        for m in measures:
+            s = by_family[f][m]
+            lines.append(
+                f"| {f} | {m} | {s['runs']} | {s['failed']} ({s['diverged']}) | {_fmt(s['collision_rate'], '.3f')} | "
+                f"{_fmt(s['collision_rate_avoidable'], '.3f')} ({s['avoidable_scenes']}) | {_fmt(s['stuck_rate'], '.3f')} | "
+                f"{_fmt(s['peak_torque_median_nm'], '.3g')} | {_fmt(s['mean_torque_median_nm'], '.3g')} | "
+                f"{_fmt(s['intervention_median_nm'], '.3g')} | {_fmt(s['max_tracking_error_median_m'], '.2e')} | "
+                f"{_fmt(s['mean_manipulability_median'], '.3g')} | {s['limit_violation_runs']} "
+                f"({s['speed_violation_runs']} / {s['position_violation_runs']} / {s['torque_violation_runs']}) |")
+    sections = [(None, comparisons)] + list(comparisons_by_family.items())
+    for family, tables in sections:
+        for title, table in tables.items():
+            where = f"{family} scenes, " if family else ""
+            lines += ["", f"Paired per-scene differences, {where}{title} (mean, 95 % BCa bootstrap CI, and the share "
+                      f"of scenes where the first is lower, ties within a relative {TIE_RTOL:g}, or is higher):", "",
+                      "| metric | scenes | mean difference | 95 % CI | lower / tie / higher |", "|---|---|---|---|---|"]
+            for key, c in table.items():
+                lines.append(f"| {key} | {c['n']} | {_fmt(c['mean'], '.4g')} | [{_fmt(c['ci95'][0], '.4g')}, "
+                             f"{_fmt(c['ci95'][1], '.4g')}] | {shares(c) if c['n'] else 'n/a'} |")
     lines += [""] + [f"![{p}]({p})" for p in plots]
     failed = [r for r in rows if r.get("error")]
     if failed:
-        lines += ["", "Failed runs:", ""] + [f"- scene {r['scene']} {r['measure']}: {r['error'][:200]}" for r in failed]
+        lines += ["", "Failed runs:", ""] + [f"- {r['family']} scene {r['scene']} {r['measure']}: {r['error'][:200]}"
+                                             for r in failed]
     (out_dir / "report.md").write_text("\n".join(lines) + "\n")
+
+
+def _family_plots(out_dir: Path, name: str, rows, families, measures, by_family, plt) -> list[str]:
+    """Collision rate by family and controller (all scenes and avoidable ones), and clearance
+    distributions per family."""
+    width = 0.8 / len(measures)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
+    for ax, key, title in ((axes[0], "collision_rate", "all scenes"),
+                           (axes[1], "collision_rate_avoidable", "avoidable scenes")):
+        for i, m in enumerate(measures):
+            values = [by_family[f][m][key] for f in families]
+            ax.bar(np.arange(len(families)) + (i - (len(measures) - 1) / 2) * width, values, width, label=m)
+        ax.set_xticks(np.arange(len(families)), families, fontsize=8)
+        ax.set_title(f"{name}: collision rate, {title}", fontsize=9)
+    axes[0].set_ylabel("collision rate")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out_dir / "collision_rate_by_family.png", dpi=100)
+    plt.close(fig)
+    fig, axes = plt.subplots(1, len(families), figsize=(3.2 * len(families), 3.8), sharey=True, squeeze=False)
+    for ax, f in zip(axes[0], families):
+        data = [np.array([r["min_clearance_m"] for r in rows if r["family"] == f and r["measure"] == m
+                          and r.get("min_clearance_m") is not None], dtype=float) for m in measures]
+        ax.boxplot([d[np.isfinite(d)] for d in data], tick_labels=measures)
+        ax.axhline(0, color="red", lw=0.8)
+        ax.set_title(f, fontsize=9)
+        ax.tick_params(axis="x", labelsize=6, rotation=60)
+    axes[0][0].set_ylabel("min clearance [m]")
+    fig.tight_layout()
+    fig.savefig(out_dir / "clearance_by_family.png", dpi=100)
+    plt.close(fig)
+    return ["collision_rate_by_family.png", "clearance_by_family.png"]
 
 
 def dask_executor(address: str | None):

@@ -98,6 +98,19 @@ def plot_torques(path: Path, log, torque_limits, joint_names, title: str) -> Pat
     return _finish(fig, ax, path, "tau [N m]", title, fontsize=8, ncol=2)
 
 
+def plot_joint_velocities(path: Path, log, velocity_limits, joint_names, title: str) -> Path:
+    """Joint velocities over time with their URDF limits (the paper's captions of Figs. 3b and 4b
+    say "joint velocities"; its text says torques: both are drawn)."""
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    for j in range(log.dq.shape[1]):
+        ax.plot(log.t, log.dq[:, j], lw=1.2, label=joint_names[j])
+    limits = np.asarray(velocity_limits, dtype=float)
+    for lim in np.unique(limits[np.isfinite(limits) & (limits > 0)]):
+        ax.axhline(lim, color="grey", ls="--", lw=0.8)
+        ax.axhline(-lim, color="grey", ls="--", lw=0.8)
+    return _finish(fig, ax, path, "dtheta/dt [rad/s]", title, fontsize=8, ncol=2)
+
+
 def plot_torque_norms(path: Path, runs: Mapping[str, SimulationLog], title: str = "||tau||_inf (Fig. 5)") -> Path:
     """``||tau||_inf`` over time for several runs (the paper's Fig. 5)."""
     fig, ax = plt.subplots(figsize=(9, 4.5))
@@ -124,6 +137,8 @@ def plot_run(out: Path, experiment, result) -> list[Path]:
         plot_paths(out / "paths.png", robot, log, experiment.obstacles.radii, f"{label}: paths"),
         plot_torques(out / "torques.png", log, experiment.controller.torque_limits, robot.joint_names,
                      f"{label}: joint torques"),
+        plot_joint_velocities(out / "joint_velocities.png", log, robot.model.velocityLimit, robot.joint_names,
+                              f"{label}: joint velocities"),
         plot_torque_norms(out / "torque_norm.png", {experiment.measure: log}),
         plot_clearance(out / "clearance.png", {experiment.measure: result.clearance}, f"{label}: clearance"),
     ]

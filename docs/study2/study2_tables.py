@@ -1,0 +1,95 @@
+"""The tables of docs/study2.md, from each arm's sweep folder (``summary.json``, ``results.csv``).
+
+For each arm: the family x controller table (collision rate over all and over the avoidable
+scenes, stuck rate, torque, intervention, tracking, manipulability, limit violations), then per
+family the paired comparisons: collidability minus min_distance without the filter (torque and
+manipulability: the paper's two claims), and collidability+safety minus min_distance+safety
+(does the paper's measure need less correction under the filter?). Run from the repository root:
+``python docs/study2/study2_tables.py [FOLDER ...]`` (default: the three arms' folders).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).parent
+ARMS = {"choi_kim_4link": "paper arm", "panda_crossing": "Panda", "xarm7_crossing": "xArm7"}
+PLAIN = "collidability minus min_distance"
+FILTERED = "with the safety filter on, collidability+safety minus min_distance+safety"
+
+
+def fmt(value, spec: str) -> str:
+    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else format(value, spec)
+
+
+def ci(c: dict, digits: int = 3) -> str:
+    if not c or not c.get("n"):
+        return "n/a"
+    return f"{c['mean']:+.{digits}g} [{c['ci95'][0]:.{digits}g}, {c['ci95'][1]:.{digits}g}]"
+
+
+def shares(c: dict) -> str:
+    return f"{c['share_lower']:.2f} / {c['share_tie']:.2f} / {c['share_higher']:.2f}" if c and c.get("n") else "n/a"
+
+
+def family_table(summary: dict) -> list[str]:
+    lines = ["| family | controller | collision rate | avoidable: collision rate (scenes) | stuck rate | "
+             "failed (diverged) | peak ‖τ‖∞ median [N m] | mean ‖τ‖∞ median [N m] | intervention median [N m] | "
+             "max tracking error median [m] | mean H median | limit violations: speed / position / torque |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for family in summary["families"]:
+        for controller, s in summary["by_family"][family].items():
+            lines.append(
+                f"| {family} | {controller} | {fmt(s['collision_rate'], '.3f')} | "
+                f"{fmt(s['collision_rate_avoidable'], '.3f')} ({s['avoidable_scenes']}) | {fmt(s['stuck_rate'], '.3f')} | "
+                f"{s['failed']} ({s['diverged']}) | {fmt(s['peak_torque_median_nm'], '.3g')} | "
+                f"{fmt(s['mean_torque_median_nm'], '.3g')} | {fmt(s['intervention_median_nm'], '.3g')} | "
+                f"{fmt(s['max_tracking_error_median_m'], '.2e')} | {fmt(s['mean_manipulability_median'], '.3g')} | "
+                f"{s['speed_violation_runs']} / {s['position_violation_runs']} / {s['torque_violation_runs']} |")
+    return lines
+
+
+def paired_tables(summary: dict) -> list[str]:
+    by_family = summary["paired_by_family"] or {summary["families"][0]: {PLAIN: summary["paired"],
+                                                                          FILTERED: summary["paired_with_safety"]}}
+    plain = ["Without the filter, collidability minus min_distance (mean [95 % BCa CI]; lower / tie / higher "
+             "shares of the peak):", "",
+             "| family | scenes | peak ‖τ‖∞ | mean ‖τ‖∞ | ∫‖τ_N‖ dt | clearance [m] | mean H | min H | "
+             "peak: lower / tie / higher |", "|---|---|---|---|---|---|---|---|---|"]
+    filtered = ["With the filter, collidability+safety minus min_distance+safety:", "",
+                "| family | scenes | intervention [N m] | active steps | peak ‖τ‖∞ | mean ‖τ‖∞ | max tracking error [m] | "
+                "mean H | intervention: lower / tie / higher |", "|---|---|---|---|---|---|---|---|---|"]
+    for family, tables in by_family.items():
+        p, f = tables.get(PLAIN, {}), tables.get(FILTERED, {})
+        if p:
+            plain.append(f"| {family} | {p['peak_torque_inf_norm_nm']['n']} | {ci(p['peak_torque_inf_norm_nm'])} | "
+                         f"{ci(p['mean_torque_inf_norm_nm'])} | {ci(p['nullspace_torque_integral'])} | "
+                         f"{ci(p['min_clearance_m'], 2)} | {ci(p['mean_manipulability'])} | "
+                         f"{ci(p['min_manipulability'])} | {shares(p['peak_torque_inf_norm_nm'])} |")
+        if f:
+            filtered.append(f"| {family} | {f['mean_safety_intervention_nm']['n']} | "
+                            f"{ci(f['mean_safety_intervention_nm'])} | {ci(f['safety_active_steps'])} | "
+                            f"{ci(f['peak_torque_inf_norm_nm'])} | {ci(f['mean_torque_inf_norm_nm'])} | "
+                            f"{ci(f['max_tracking_error_m'], 2)} | {ci(f['mean_manipulability'])} | "
+                            f"{shares(f['mean_safety_intervention_nm'])} |")
+    return plain + [""] + filtered
+
+
+def main() -> None:
+    folders = [Path(a) for a in sys.argv[1:]] or [HERE / arm for arm in ARMS]
+    for folder in folders:
+        path = folder / "summary.json"
+        if not path.is_file():
+            print(f"### {folder.name}: no summary.json yet (run docs/study2/run_study2.sh)\n")
+            continue
+        summary = json.loads(path.read_text())
+        print(f"### {ARMS.get(folder.name, folder.name)} (`{folder.as_posix()}`)\n")
+        print("\n".join(family_table(summary)) + "\n")
+        print("\n".join(paired_tables(summary)) + "\n")
+
+
+if __name__ == "__main__":
+    main()

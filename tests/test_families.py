@@ -1,0 +1,188 @@
+"""Study 2's scene families and failure taxonomy (docs/study2.md).
+
+Each family's defining property is checked on its own draws; the collision-course family is
+pinned to the draws made before families existed, so a seed still gives the same scenes.
+"""
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+import yaml
+from test_sweep import PLANAR
+
+from collidability.experiment.config import config_from_dict, default_config_path, load_config
+from collidability.experiment.metrics import compute_metrics
+from collidability.experiment.run import build_experiment, build_robot, run_experiment
+from collidability.experiment.sweep import (
+    FAMILIES,
+    SceneDraw,
+    _clear_of_the_path,
+    _kinematic_pass,
+    collect_rows,
+    generate_scenes,
+    run_path,
+    run_sweep,
+    write_json_atomically,
+)
+from collidability.state import RobotState
+
+#: sha256 of the collision-course draws (start pose, path, obstacles; rounded to 1e-9) of the
+#: planar test config, seed 3, 4 scenes, made by the generator before families existed (85730f0).
+COLLISION_COURSE_DRAWS = "00d9b23154ed0058bffc889c3ea58653ea70381c9556c055eebdbd8786eb92f4"
+
+
+def _rounded(x):
+    if isinstance(x, list):
+        return [_rounded(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _rounded(v) for k, v in x.items()}
+    return round(x, 9) if isinstance(x, float) else x
+
+
+@pytest.fixture(scope="module")
+def planar():
+    return config_from_dict(yaml.safe_load(PLANAR), "planar.yaml")
+
+
+@pytest.fixture(scope="module")
+def paper():
+    data = yaml.safe_load(default_config_path().read_text())
+    data["simulation"]["dt"] = 0.002
+    return config_from_dict(data, str(default_config_path()))
+
+
+def test_collision_course_is_the_draw_made_before_families(planar):
+    scenes = generate_scenes(planar, 4, 3)
+    drawn = _rounded([[s.config["robot"]["initial_q"], s.config["task"]["trajectory"], s.config["obstacles"]]
+                      for s in scenes])
+    assert hashlib.sha256(json.dumps(drawn, sort_keys=True).encode()).hexdigest() == COLLISION_COURSE_DRAWS
+    assert generate_scenes(planar, 4, 3, family="collision_course")[0].config == scenes[0].config
+
+
+def _path(base, scene):
+    robot = build_robot(config_from_dict(scene.config, "scene"))
+    cfg = config_from_dict(scene.config, "scene")
+    q0 = np.asarray(cfg.robot.initial_q)
+    threshold = max(base.controller.damping.threshold, 1e-6)
+    path, why = _kinematic_pass(robot, RobotState, q0, np.asarray(cfg.task.trajectory.displacement),
+                                cfg.task.trajectory.duration, threshold)
+    assert why is None
+    return robot, cfg, path
+
+
+def test_near_miss_never_comes_within_a_radius_and_the_paper_law_alone_never_collides(paper):
+    scenes = generate_scenes(paper, 3, 11, family="near_miss")
+    for scene in scenes:
+        robot, cfg, path = _path(paper, scene)
+        experiment = build_experiment(cfg, measure="none")
+        state = RobotState(robot)
+        closest = _clear_of_the_path(robot, experiment.ellipsoids, state, path, experiment.obstacles,
+                                     cfg.task.trajectory.duration, 1.0)
+        assert closest >= experiment.obstacles.radii.min()
+        result = run_experiment(cfg, None, measure="none", plots=False, playback=False)
+        assert result.metrics["collided"] is False, scene.index
+        assert result.metrics["min_clearance_m"] > 0.5 * experiment.obstacles.radii.min()
+
+
+def test_hand_aims_every_sphere_at_the_last_link(paper):
+    scene = generate_scenes(paper, 1, 5, family="hand")[0]
+    robot, cfg, path = _path(paper, scene)
+    experiment = build_experiment(cfg, measure="none")
+    last = robot.moving_links[-1].name
+    state = RobotState(robot)
+    duration = cfg.task.trajectory.duration
+    assert len(cfg.obstacles) >= 2
+    for obstacle in cfg.obstacles:
+        start, velocity = np.asarray(obstacle.motion.start), np.asarray(obstacle.motion.velocity)
+        # the sphere's line passes through the last link's ellipsoid centre at a sample of the
+        # path, within half a sample of when it is there (the collision-course draw's timing)
+        direction = velocity / np.linalg.norm(velocity)
+        misses, late = [], []
+        for k, q in enumerate(path):
+            state.update(q, np.zeros(robot.nv))
+            offset = state.link_placement(last).act(experiment.ellipsoids[last].center) - start
+            misses.append(np.linalg.norm(offset - direction * (offset @ direction)))
+            late.append(abs(offset @ direction / np.linalg.norm(velocity) - k * duration / (len(path) - 1)))
+        k = int(np.argmin(misses))
+        assert misses[k] < 1e-9 and late[k] <= 0.5 * duration / (len(path) - 1) + 1e-9
+
+
+def test_crossing_and_static_clutter_draws(paper):
+    counts = []
+    for scene in generate_scenes(paper, 4, 2, family="static_clutter"):
+        cfg = config_from_dict(scene.config, "scene")
+        assert 3 <= len(cfg.obstacles) <= 8 and all(o.motion.type == "static" for o in cfg.obstacles)
+        counts.append(len(cfg.obstacles))
+    assert len(set(counts)) > 1  # the count is drawn
+    crossing = generate_scenes(paper, 4, 2, family="crossing")
+    assert all(o["motion"]["type"] == "uniform" for s in crossing for o in s.config["obstacles"])
+    # each family's draws are its own, and reproducible
+    again = generate_scenes(paper, 4, 2, family="crossing")
+    assert [s.config for s in crossing] == [s.config for s in again]
+    assert [s.config for s in crossing] != [s.config for s in generate_scenes(paper, 4, 2)]
+    with pytest.raises(Exception, match="unknown scene family 'tunnel'; valid choices: collision_course"):
+        generate_scenes(paper, 1, 2, family="tunnel")
+
+
+def test_stuck_and_diverged_and_manipulability_metrics():
+    config = load_config(default_config_path())
+    experiment = build_experiment(config, measure="none", duration=3.0)
+    log = experiment.simulator.run(experiment.q0, experiment.v0, 3.0)
+    clearance = {"collision": np.array([0.1]), "ellipsoid": np.array([0.1]), "collision_link": np.array([0]),
+                 "index": np.array([0]), "t": np.array([0.0])}
+    limits = experiment.controller.torque_limits
+    m = compute_metrics(experiment.robot, limits, log, clearance, path_end_s=2.0)
+    assert m["stuck"] is False and m["diverged"] is False
+    assert m["mean_manipulability"] == pytest.approx(log.manipulability.mean())
+    assert m["min_manipulability"] == pytest.approx(log.manipulability.min())
+    # an error above 1 cm for 0.6 s after the path's end: stuck
+    after = np.flatnonzero(log.t > 2.0)[:600]  # dt = 1 ms: 0.6 s
+    log.error[after, 0] = 0.02
+    assert compute_metrics(experiment.robot, limits, log, clearance, path_end_s=2.0)["stuck"] is True
+    log.error[after[400:], 0] = 0.0  # 0.4 s only: not stuck
+    assert compute_metrics(experiment.robot, limits, log, clearance, path_end_s=2.0)["stuck"] is False
+    colliding = dict(clearance, collision=np.array([-0.1]))
+    log.error[after, 0] = 0.02
+    assert compute_metrics(experiment.robot, limits, log, colliding, path_end_s=2.0)["stuck"] is False
+    assert compute_metrics(experiment.robot, limits, log, clearance)["stuck"] is None
+    log.error_message = "simulation diverged at t = 1.0 s"
+    assert compute_metrics(experiment.robot, limits, log, clearance, path_end_s=2.0)["diverged"] is True
+
+
+def test_avoidable_comes_from_the_scenes_escape_check(tmp_path):
+    scenes = [SceneDraw(0, {}, [], "hand"), SceneDraw(1, {}, [], "hand"), SceneDraw(0, {}, [], "near_miss")]
+    rows = {(0, "hand", "escape"): False, (0, "hand", "collidability"): True, (1, "hand", "escape"): True,
+            (1, "hand", "collidability"): True, (0, "near_miss", "collidability"): False}
+    for (index, family, measure), collided in rows.items():
+        write_json_atomically(run_path(tmp_path, index, measure, family),
+                              {"scene": index, "measure": measure, "collided": collided})
+    got = {(r["scene"], r["family"], r["measure"]): r["avoidable"]
+           for r in collect_rows(tmp_path, scenes, ["collidability", "escape"])}
+    assert got == {(0, "hand", "escape"): True, (0, "hand", "collidability"): True,
+                   (1, "hand", "escape"): False, (1, "hand", "collidability"): False,
+                   (0, "near_miss", "collidability"): None}  # no escape check: unknown
+    assert run_path(tmp_path, 3, "none").name == "scene0003_none.json"  # as before families
+    assert run_path(tmp_path, 3, "none", "hand").name == "hand0003_none.json"
+
+
+def test_a_sweep_over_two_families_reports_each(planar, tmp_path):
+    import concurrent.futures as cf
+
+    with cf.ThreadPoolExecutor(2) as pool:
+        rows = run_sweep(planar, tmp_path, 2, 4, ["none", "collidability", "escape"], executor=pool,
+                         families=["collision_course", "crossing"])
+    assert len(rows) == 12 and {r["family"] for r in rows} == {"collision_course", "crossing"}
+    assert all(r["avoidable"] is not None for r in rows if not r.get("error"))
+    scenes = json.loads((tmp_path / "scenes.json").read_text())
+    assert scenes["families"] == ["collision_course", "crossing"] and len(scenes["scenes"]) == 4
+    report = (tmp_path / "report.md").read_text()
+    assert "| crossing | collidability |" in report and "| collision_course | escape |" in report
+    assert "--family collision_course --family crossing" in report
+    assert (tmp_path / "collision_rate_by_family.png").is_file()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary["by_family"]) == {"collision_course", "crossing"}
+    table = (tmp_path / "results.csv").read_text().splitlines()
+    assert table[0].startswith("family,scene,measure") and table[1].startswith("collision_course,0,")
+    assert set(FAMILIES) >= {"collision_course", "crossing"}
