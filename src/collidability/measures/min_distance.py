@@ -126,11 +126,24 @@ class MinDistanceMeasure(Measure):
             self.distances = np.zeros((L, K))
             self.witness_link = np.zeros((L, K, 3))
             self.normals = np.zeros((L, K, 3))
+        if not K:
+            return self.distances
+        solved = np.zeros((L, K), dtype=bool)
+        if self.geometry == "ellipsoid":  # the exact solver first; coal only where it leaves a pair
+            solved, d, witness, normal = polish_ellipsoid_sphere(
+                links.radii, links.rotations, links.centers, scene.obstacle_positions, scene.obstacle_radii)
+            self.distances[solved] = d[solved]
+            self.witness_link[solved] = witness[solved]
+            self.normals[solved] = normal[solved]
+            if solved.all():
+                return self.distances
         eye = np.eye(3)
         sphere_tf = [coal.Transform3s(eye, scene.obstacle_positions[k]) for k in range(K)]
         spheres = [self._sphere(float(r)) for r in scene.obstacle_radii]
         res, req, fallback = self._result, self._request, self._fallback_request
         for li in range(L):
+            if solved[li].all():
+                continue
             if self.geometry == "ellipsoid":
                 tfs = [coal.Transform3s(links.rotations[li], links.centers[li])]
             else:
@@ -138,6 +151,8 @@ class MinDistanceMeasure(Measure):
                 tfs = [coal.Transform3s(oMg.rotation, oMg.translation)
                        for oMg in (oMi * placement for _, placement in self._shapes[li])]
             for k in range(K):
+                if solved[li, k]:
+                    continue
                 best = np.inf
                 for (shape, _), tf in zip(self._shapes[li], tfs):
                     d = signed_distance(shape, tf, spheres[k], sphere_tf[k], req, res, fallback)
@@ -146,12 +161,6 @@ class MinDistanceMeasure(Measure):
                         self.witness_link[li, k] = res.getNearestPoint1()
                         self.normals[li, k] = res.normal
                 self.distances[li, k] = best
-        if self.geometry == "ellipsoid" and K:
-            solved, d, witness, normal = polish_ellipsoid_sphere(
-                links.radii, links.rotations, links.centers, scene.obstacle_positions, scene.obstacle_radii)
-            self.distances[solved] = d[solved]
-            self.witness_link[solved] = witness[solved]
-            self.normals[solved] = normal[solved]
         return self.distances
 
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
