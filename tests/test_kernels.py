@@ -6,19 +6,14 @@ import pytest
 from conftest import random_q
 
 from collidability.control._control_kernel import nullspace_torque
-from collidability.control.redundancy import nullspace_torque_reference
-from collidability.control.saturation import (
-    saturate_nullspace_torque,
-    saturate_nullspace_torque_reference,
-)
+from collidability.control.saturation import saturate_nullspace_torque
 from collidability.geometry.ellipsoid import Ellipsoid
 from collidability.measures import CollidabilityMeasure, SceneSample
 from collidability.measures._collidability_kernel import pair_with_gradient
-from collidability.measures.collidability import (
-    BRANCH_NAMES,
-    PENETRATION,
-    pair_values_and_gradients,
-)
+from collidability.measures.collidability import BRANCH_NAMES, PENETRATION
+from collidability.reference import control as reference_control
+from collidability.reference import kinematics as reference_kinematics
+from collidability.reference.collidability import pair_values_and_gradients
 from collidability.robot import Robot
 from collidability.state import DampingPolicy, RobotState
 
@@ -80,7 +75,7 @@ def test_task_jacobian_derivative_kernel_equals_reference(name, task):
     rng = np.random.default_rng(32)
     for _ in range(10):
         state = RobotState(robot).update(random_q(robot, rng), np.zeros(robot.nv))
-        assert np.allclose(state.task_jacobian_derivative(), state.task_jacobian_derivative_reference(), atol=1e-12)
+        assert np.allclose(state.task_jacobian_derivative(), reference_kinematics.task_jacobian_derivative(state), atol=1e-12)
 
 
 def test_damped_pseudo_inverse_kernel_equals_reference(panda):
@@ -91,7 +86,7 @@ def test_damped_pseudo_inverse_kernel_equals_reference(panda):
         q = random_q(panda, rng) if i % 4 else pin.neutral(panda.model)  # neutral: near singular
         state = RobotState(panda, policy).update(q, np.zeros(7))
         fast = (state.J_pinv.copy(), state.JJt_inv.copy(), state.manipulability, state.damping_lambda2, state.damped)
-        state._update_pseudo_inverse_reference()
+        reference_kinematics.update_pseudo_inverse(state)
         slow = (state.J_pinv, state.JJt_inv, state.manipulability, state.damping_lambda2, state.damped)
         assert np.allclose(fast[0], slow[0], rtol=1e-9, atol=1e-12) and np.allclose(fast[1], slow[1], rtol=1e-9)
         assert fast[2] == pytest.approx(slow[2], rel=1e-9, abs=1e-15)
@@ -107,7 +102,7 @@ def test_nullspace_torque_kernel_equals_reference(panda):
         state = RobotState(panda).update(random_q(panda, rng), rng.normal(size=7))
         g, gdot, kn = rng.normal(size=7), rng.normal(size=7) * 10, rng.uniform(1, 20, 7)
         nullspace_torque(state.M, state.J, state.J_pinv, state.v, g, gdot, kn, edot_N, tau_N)
-        ref_edot, ref_tau = nullspace_torque_reference(state.M, state.J, state.J_pinv, state.v, g, gdot, kn)
+        ref_edot, ref_tau = reference_control.nullspace_torque(state.M, state.J, state.J_pinv, state.v, g, gdot, kn)
         assert np.allclose(edot_N, ref_edot, atol=1e-10) and np.allclose(tau_N, ref_tau, rtol=1e-9, atol=1e-9)
 
 
@@ -118,17 +113,15 @@ def test_saturation_kernel_equals_reference():
         tau_max = rng.uniform(10, 300, n)
         tau_R = rng.uniform(-1.2, 1.2, n) * tau_max
         tau_N = rng.normal(size=n) * tau_max * rng.choice([0.0, 0.01, 3.0])
-        a, b = saturate_nullspace_torque(tau_R, tau_N, tau_max), saturate_nullspace_torque_reference(tau_R, tau_N, tau_max)
+        a, b = saturate_nullspace_torque(tau_R, tau_N, tau_max), reference_control.saturate_nullspace_torque(tau_R, tau_N, tau_max)
         assert np.allclose(a.tau, b.tau, rtol=1e-12, atol=1e-12)
         assert a.scale == pytest.approx(b.scale) and (a.alpha == b.alpha or a.alpha == pytest.approx(b.alpha))
         assert (a.saturated, a.infeasible) == (b.saturated, b.infeasible)
 
 
 def test_ellipsoid_sphere_polish_kernel_equals_reference():
-    from collidability.geometry.distance import (
-        polish_ellipsoid_sphere,
-        polish_ellipsoid_sphere_reference,
-    )
+    from collidability.geometry.distance import polish_ellipsoid_sphere
+    from collidability.reference.geometry import polish_ellipsoid_sphere as polish_ellipsoid_sphere_reference
 
     rng = np.random.default_rng(36)
     L, K = 9, 40
@@ -177,4 +170,4 @@ def test_manipulability_gradient_kernel_equals_reference(panda):
     for _ in range(50):
         state = RobotState(panda).update(random_q(panda, rng), np.zeros(7))
         fast = measure.evaluate(state).gradient
-        assert np.allclose(fast, ManipulabilityMeasure.gradient_reference(state, state.JJt_inv), rtol=1e-10, atol=1e-14)
+        assert np.allclose(fast, reference_kinematics.manipulability_gradient(state, state.JJt_inv), rtol=1e-10, atol=1e-14)

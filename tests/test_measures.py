@@ -14,11 +14,11 @@ from collidability.measures import (
     pair_collidability,
 )
 from collidability.measures.collidability import COLLISION, PENETRATION, SPLINE, ZERO
-from collidability.measures.collidability_reference import (
+from collidability.obstacles import UniformMotion, WaypointMotion
+from collidability.reference.paper import (
     boundary_points,
     reference_pair_collidability,
 )
-from collidability.obstacles import UniformMotion, WaypointMotion
 from collidability.state import RobotState
 
 I3 = np.eye(3)

@@ -15,6 +15,7 @@ from collidability.experiment.config import bundled_configs, config_from_dict, d
 from collidability.experiment.run import run_experiment
 from collidability.geometry.distance import point_distance_hessian, polish_ellipsoid_sphere
 from collidability.measures.base import SceneSample
+from collidability.reference import safety as reference_safety
 from collidability.state import RobotState
 
 # ---- geometry ------------------------------------------------------------------------------
@@ -321,7 +322,8 @@ def test_compiled_rows_equal_their_numpy_reference(panda, panda_ellipsoids):
         at, _ = _moving_scene(panda, rng, K=8)
         state, scene = at(0.0)
         for select in (True, False):
-            fast, slow = filt.obstacle_rows(state, scene, select), filt.obstacle_rows_reference(state, scene, select)
+            fast = filt.obstacle_rows(state, scene, select)
+            slow = reference_safety.obstacle_rows(filt, state, scene, select)
             assert np.array_equal(fast.pairs, slow.pairs)
             for a, b in ((fast.jacobian, slow.jacobian), (fast.lower, slow.lower), (fast.h, slow.h),
                          (fast.hdot, slow.hdot), (fast.drift, slow.drift)):
@@ -329,8 +331,22 @@ def test_compiled_rows_equal_their_numpy_reference(panda, panda_ellipsoids):
         links = rng.integers(1, len(filt.links), 6)
         points = rng.normal(size=(6, 3))
         for a, b in zip(filt._point_kinematics(state, links, points),
-                        filt.point_kinematics_reference(state, links, points)):
+                        reference_safety.point_kinematics(filt, state, links, points)):
             assert np.allclose(a, b, rtol=1e-12, atol=1e-12)
+
+
+def test_link_link_lower_bounds_equal_their_reference_and_bound_the_distance(panda, panda_ellipsoids):
+    """The separating-axis kernel against its numpy reference, and below coal's exact distance."""
+    filt = SafetyFilter(panda, panda_ellipsoids)
+    pairs = filt.self_pairs
+    rng = np.random.default_rng(47)
+    for _ in range(20):
+        state = RobotState(panda).update(random_q(panda, rng), np.zeros(panda.nv))
+        pairs.links.update(state)
+        fast, slow = pairs.lower_bounds(), reference_safety.self_collision_lower_bounds(pairs)
+        assert np.allclose(fast, slow, rtol=1e-12, atol=1e-12)
+        exact = np.array([pairs.pair_distance(int(a), int(b))[0] for a, b in zip(pairs.first, pairs.second)])
+        assert np.all(fast <= exact + 1e-9)
 
 
 def test_variant_names_and_the_escape_check():

@@ -204,7 +204,7 @@ def damped_pseudo_inverse(J, threshold, max_damping, JJt_inv, J_pinv):
 
     ``H = sqrt(det(J J^T))``; ``lambda^2 = max_damping^2 (1 - (H / threshold)^2)`` below
     ``threshold``, else 0. Returns ``(H, lambda^2)``. Reference: the numpy lines of
-    :meth:`RobotState._update_pseudo_inverse_reference`.
+    :func:`collidability.reference.kinematics.update_pseudo_inverse`.
     """
     m = J.shape[0]
     JJt = J @ J.T

@@ -120,21 +120,6 @@ class RobotState:
             self.J, policy.threshold, policy.max_damping, self.JJt_inv, self.J_pinv)
         self.damped = self.manipulability < policy.threshold
 
-    def _update_pseudo_inverse_reference(self) -> None:
-        """Numpy reference of :meth:`_update_pseudo_inverse` (the compiled kernel)."""
-        JJt = self.J @ self.J.T
-        det = float(np.linalg.det(JJt))
-        self.manipulability = float(np.sqrt(max(det, 0.0)))
-        policy = self.damping
-        if self.manipulability < policy.threshold:
-            ratio = self.manipulability / policy.threshold
-            self.damping_lambda2 = policy.max_damping**2 * (1.0 - ratio * ratio)
-            self.damped = True
-        else:
-            self.damping_lambda2 = 0.0
-            self.damped = False
-        self.JJt_inv[:] = np.linalg.inv(JJt + self.damping_lambda2 * self._eye_m)
-        self.J_pinv[:] = self.J.T @ self.JJt_inv
 
     # ---- placements and Jacobians -------------------------------------------------------
 
@@ -183,7 +168,8 @@ class RobotState:
         """(m, nv, nv) ``d J[:, j] / d q_k`` of the LOCAL_WORLD_ALIGNED task Jacobian ``J``.
 
         Computed by the compiled kernel :func:`collidability._kinematics_kernel.task_jacobian_derivative`;
-        :meth:`task_jacobian_derivative_reference` is the numpy version it is tested against.
+        :func:`collidability.reference.kinematics.task_jacobian_derivative` is the numpy version it
+        is tested against.
         """
         if self._task_hessian is None:
             out = np.empty((len(self._task_rows), self.robot.nv, self.robot.nv))
@@ -192,15 +178,3 @@ class RobotState:
             self._task_hessian = out
         return self._task_hessian
 
-    def task_jacobian_derivative_reference(self) -> np.ndarray:
-        """Numpy reference of :meth:`task_jacobian_derivative` (motion cross products)."""
-        hess = self.jacobian_hessian() * self._ee_mask[None, :, None]
-        J = self.joint_jacobians * self._ee_mask[None, :]
-        p = self.ee_position
-        jpos = J[:3] + cross(J[3:], p[:, None], axis=0)  # (3, nv)
-        dpos = (
-            hess[:3]
-            + cross(hess[3:], p[:, None, None], axis=0)
-            + cross(J[3:, :, None], jpos[:, None, :], axis=0)
-        )
-        return np.concatenate([dpos, hess[3:]], axis=0)[self._task_rows]

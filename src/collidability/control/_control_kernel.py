@@ -1,8 +1,8 @@
 """Compiled (numba) pieces of the control step, each the loop form of a numpy reference.
 
-- :func:`nullspace_torque`: Eqs. 42, 43 and 45 (reference: ``redundancy.nullspace_torque_reference``).
+- :func:`nullspace_torque`: Eqs. 42, 43 and 45 (reference: ``collidability.reference.control.nullspace_torque``).
 - :func:`saturate`: Eqs. 46-47 with the last resort of docs/reading.md (reference:
-  ``saturation.saturate_nullspace_torque_reference``).
+  ``collidability.reference.control.saturate_nullspace_torque``).
 - :func:`control_torque`: the whole torque of Eq. 41 with both of them.
 """
 

@@ -1,4 +1,4 @@
-"""Compiled (numba) link-obstacle barrier rows: the loop form of ``SafetyFilter.obstacle_rows_reference``."""
+"""Compiled (numba) link-obstacle barrier rows: the loop form of ``collidability.reference.safety.obstacle_rows``."""
 
 from __future__ import annotations
 
@@ -139,7 +139,7 @@ def point_kinematics(J, dJ, v, support, points, velocity, drift, jacobian):
     """For world points (P, 3) fixed to links with DoF masks ``support`` (P, nv): their velocity
     ``v_0 + w x p``, drift acceleration ``A_0 + A_w x p + w x v(p)`` at ``qddot = 0`` (with
     ``A = dJ v`` on the masked DoFs) and Jacobian ``J_lin + J_ang x p`` (P, 3, nv), world frame.
-    Reference: ``SafetyFilter.point_kinematics_reference``."""
+    Reference: ``collidability.reference.safety.point_kinematics``."""
     P, nv = points.shape[0], J.shape[1]
     twist = np.zeros(6)
     bias = np.zeros(6)
@@ -164,7 +164,7 @@ def point_kinematics(J, dJ, v, support, points, velocity, drift, jacobian):
 @njit(cache=True, error_model="numpy")
 def separating_axis_bounds(centers, rotations, radii, first, second, out):
     """``out[p]``: the ellipsoids' gap along the line of their centres, a lower bound of their
-    distance (reference: ``SelfCollisionPairs.lower_bounds_reference``)."""
+    distance (reference: ``collidability.reference.safety.self_collision_lower_bounds``)."""
     for p in range(first.shape[0]):
         a, b = first[p], second[p]
         dx, dy, dz = centers[b, 0] - centers[a, 0], centers[b, 1] - centers[a, 1], centers[b, 2] - centers[a, 2]

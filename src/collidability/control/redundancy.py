@@ -67,16 +67,6 @@ class StepRecord:
     speed_limited: bool = False
 
 
-def nullspace_torque_reference(M, J, J_pinv, v, g, gdot, kn):
-    """Numpy reference of the compiled ``nullspace_torque``: ``(edot_N, tau_N)`` (Eqs. 42-43, 45)."""
-    range_proj = J_pinv @ J  # J^+ J
-    null_proj = np.eye(len(v)) - range_proj  # I - J^+ J
-    qdot_R = range_proj @ v
-    edot_N = null_proj @ (g - v)  # Eq. 42, corrected
-    phi_N = null_proj @ (gdot + range_proj.T @ (qdot_R - g) + kn * edot_N)  # Eq. 43
-    return edot_N, M @ phi_N  # Eq. 45
-
-
 def speed_limits_per_joint(limits: npt.ArrayLike, robot: Robot) -> np.ndarray:
     """``limits`` [rad/s] as (nv,): one number for every joint, or one per joint; each finite and > 0."""
     values = np.asarray(limits, dtype=float)

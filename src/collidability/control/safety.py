@@ -78,12 +78,11 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ..errors import CollidabilityError
-from ..geometry.distance import NEWTON_ITERATIONS, point_distance_hessian, polish_ellipsoid_sphere
+from ..geometry.distance import NEWTON_ITERATIONS
 from ..geometry.ellipsoid import Ellipsoid
 from ..measures.base import SceneSample
 from ..robot import Robot
 from ..state import RobotState
-from ..vec3 import cross
 from ._safety_kernel import obstacle_barrier_rows, pair_rates, point_kinematics
 from .self_collision import SelfCollisionPairs
 
@@ -314,9 +313,11 @@ class SafetyFilter:
         """For links (P,) and world points (P, 3) fixed to them: velocity (P, 3), drift
         acceleration at ``qddot = 0`` (P, 3), Jacobian (P, 3, nv), angular velocity (P, 3).
         Compiled (:func:`collidability.control._safety_kernel.point_kinematics`), or with
-        ``backend="numpy"`` :meth:`point_kinematics_reference`."""
+        ``backend="numpy"`` :func:`collidability.reference.safety.point_kinematics`."""
         if self.backend == "numpy":
-            return self.point_kinematics_reference(state, link_index, points)
+            from ..reference.safety import point_kinematics as reference_point_kinematics
+
+            return reference_point_kinematics(self, state, link_index, points)
         P, nv = len(link_index), self.robot.nv
         masks = np.ascontiguousarray(self._support[link_index])
         velocity, drift, jac = np.empty((P, 3)), np.empty((P, 3)), np.empty((P, 3, nv))
@@ -325,28 +326,19 @@ class SafetyFilter:
         omega = (state.joint_jacobians[3:] @ (masks * state.v).T).T
         return velocity, drift, jac, omega
 
-    def point_kinematics_reference(self, state: RobotState, link_index: np.ndarray, points: np.ndarray):
-        """Numpy reference of :meth:`_point_kinematics`."""
-        masks = self._support[link_index]  # (P, nv)
-        J = state.joint_jacobians[None, :, :] * masks[:, None, :]  # (P, 6, nv)
-        twist = J @ state.v  # (P, 6)
-        bias = (state.joint_jacobians_dot[None, :, :] * masks[:, None, :]) @ state.v
-        omega = twist[:, 3:]
-        velocity = twist[:, :3] + cross(omega, points)
-        drift = bias[:, :3] + cross(bias[:, 3:], points) + cross(omega, velocity)
-        jac = J[:, :3, :] + cross(J[:, 3:, :], points[:, :, None], axis=1)
-        return velocity, drift, jac, omega
 
     def obstacle_rows(self, state: RobotState, scene: SceneSample, select: bool = True,
                       update_links: bool = True) -> BarrierRows:
         """Barrier rows of the link-obstacle pairs that enter (all moving pairs with ``select=False``).
 
         The compiled kernel (:func:`collidability.control._safety_kernel.obstacle_barrier_rows`);
-        :meth:`obstacle_rows_reference` is the numpy version it is tested against, and what
-        ``backend="numpy"`` runs.
+        :func:`collidability.reference.safety.obstacle_rows` is the numpy version it is tested
+        against, and what ``backend="numpy"`` runs.
         """
         if self.backend == "numpy":
-            return self.obstacle_rows_reference(state, scene, select, update_links)
+            from ..reference.safety import obstacle_rows as reference_obstacle_rows
+
+            return reference_obstacle_rows(self, state, scene, select, update_links)
         s = self.settings
         links, moving = self.links, self._moving
         K, Lm, nv = len(scene.obstacle_radii), len(self._moving), self.robot.nv
@@ -378,64 +370,6 @@ class SafetyFilter:
         return BarrierRows(jac.copy(), lower.copy(), h.copy(), hdot.copy(), drift.copy(), np.zeros(count, dtype=int),
                            np.stack([li, ki], axis=1))
 
-    def obstacle_rows_reference(self, state: RobotState, scene: SceneSample, select: bool = True,
-                                update_links: bool = True) -> BarrierRows:
-        """Numpy reference of :meth:`obstacle_rows` (the same rows, in the same order)."""
-        s = self.settings
-        links = self.links
-        nv = self.robot.nv
-        K = len(scene.obstacle_radii)
-        moving = self._moving
-        if update_links:  # ``filter`` places the links once per step for both kinds of rows
-            links.update(state)
-        self._min_obstacle_distance = np.inf
-        if K == 0 or len(moving) == 0:
-            return _empty_rows(nv)
-        centers, rotations, radii = links.centers[moving], links.rotations[moving], links.radii[moving]
-        solved, distance, witness, normal = polish_ellipsoid_sphere(
-            radii, rotations, centers, scene.obstacle_positions, scene.obstacle_radii)
-        if not solved.all():  # an obstacle centre on the medial axis: deep inside; push straight out
-            bad = ~solved
-            out = scene.obstacle_positions[None] - centers[:, None]
-            length = np.linalg.norm(out, axis=-1, keepdims=True)
-            out = np.where(length > 0, out / np.where(length > 0, length, 1.0), np.array([1.0, 0.0, 0.0]))
-            normal[bad] = out[bad]
-            distance[bad] = -(radii.min(axis=1)[:, None] + scene.obstacle_radii[None])[bad]
-            witness[bad] = centers[:, None].repeat(K, axis=1)[bad]
-        h_all = distance - s.clearance_margin  # (Lm, K)
-        self._min_obstacle_distance = float(distance.min())
-        # hdot for every pair, from each link's spatial velocity
-        twists = (state.joint_jacobians @ (self._support[moving] * state.v).T).T  # (Lm, 6)
-        obs_v = scene.obstacle_velocities
-        point_v = twists[:, None, :3] + cross(np.broadcast_to(twists[:, None, 3:], (len(moving), K, 3)),
-                                              np.broadcast_to(scene.obstacle_positions[None], (len(moving), K, 3)))
-        hdot_all = np.einsum("lki,lki->lk", normal, obs_v[None] - point_v)
-        if select:
-            chosen = (h_all <= s.activation_distance) | ((hdot_all < 0) & (h_all <= -hdot_all * s.horizon))
-            li, ki = np.nonzero(chosen)
-        else:
-            li, ki = np.nonzero(np.ones_like(h_all, dtype=bool))
-        if len(li) == 0:
-            return _empty_rows(nv)
-        link_index = moving[li]
-        c = scene.obstacle_positions[ki]
-        n = normal[li, ki]
-        velocity, drift, jac, omega = self.point_kinematics_reference(state, link_index, c)
-        u = obs_v[ki] - velocity
-        h, hdot = h_all[li, ki], np.einsum("pi,pi->p", n, u)
-        R = rotations[li]
-        local = np.einsum("pji,pj->pi", R, c - centers[li])
-        witness_local = np.einsum("pji,pj->pi", R, witness[li, ki] - centers[li])
-        hess = point_distance_hessian(radii[li], local, witness_local)  # ellipsoid axes
-        u_local = np.einsum("pji,pj->pi", R, u)
-        acc_o = np.zeros_like(c) if scene.obstacle_accelerations is None else scene.obstacle_accelerations[ki]
-        hddot0 = np.einsum("pi,pij,pj->p", u_local, hess, u_local) \
-            + np.einsum("pi,pi->p", n, acc_o - drift - 2.0 * cross(omega, u))
-        jacobian = -np.einsum("pi,pik->pk", n, jac)
-        k = s.barrier_gain
-        lower = -hddot0 - 2.0 * k * hdot - k * k * h
-        return BarrierRows(jacobian, lower, h, hdot, hddot0, np.zeros(len(h), dtype=int),
-                           np.stack([li, ki], axis=1))
 
     def self_rows(self, state: RobotState, select: bool = True, update_links: bool = True) -> BarrierRows:
         """Barrier rows of the link-link pairs that enter (every checked pair with ``select=False``).

@@ -108,7 +108,14 @@ class SelfCollisionPairs:
         return float(d), np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()), np.array(res.normal)
 
     def lower_bounds(self) -> np.ndarray:
-        """(P,) :meth:`lower_bounds_reference` by the compiled kernel."""
+        """(P,) a lower bound of each pair's distance at the current :attr:`links` poses [m], by the
+        compiled kernel (reference: :func:`collidability.reference.safety.self_collision_lower_bounds`).
+
+        The gap of the two ellipsoids' projections on the line of their centres,
+        ``|c_b - c_a| - sqrt(u^T S_a u) - sqrt(u^T S_b u)`` with ``S = R diag(a^2) R^T`` (each
+        ellipsoid's support function along ``u``): a separating-axis bound, tight when the
+        closest points lie on that line, and far tighter than bounding spheres for long links.
+        """
         from ._safety_kernel import separating_axis_bounds
 
         out = np.empty(len(self.first))
@@ -116,22 +123,6 @@ class SelfCollisionPairs:
                                out)
         return out
 
-    def lower_bounds_reference(self) -> np.ndarray:
-        """(P,) a lower bound of each pair's distance at the current :attr:`links` poses [m].
-
-        The gap of the two ellipsoids' projections on the line of their centres,
-        ``|c_b - c_a| - sqrt(u^T S_a u) - sqrt(u^T S_b u)`` with ``S = R diag(a^2) R^T`` (each
-        ellipsoid's support function along ``u``): a separating-axis bound, tight when the
-        closest points lie on that line, and far tighter than bounding spheres for long links.
-        """
-        links = self.links
-        a, b = self.first, self.second
-        delta = links.centers[b] - links.centers[a]
-        length = np.linalg.norm(delta, axis=1)
-        u = delta / np.where(length > 0, length, 1.0)[:, None]
-        ua = np.einsum("pji,pj->pi", links.rotations[a], u) * links.radii[a]  # axes of a, scaled
-        ub = np.einsum("pji,pj->pi", links.rotations[b], u) * links.radii[b]
-        return length - np.linalg.norm(ua, axis=1) - np.linalg.norm(ub, axis=1)
 
     def witnesses(self, pair_indices: np.ndarray, centers: np.ndarray | None = None,
                   rotations: np.ndarray | None = None):

@@ -13,7 +13,7 @@ MEDIAL_MARGIN = 1e-9  # inside starts this close (relative) to f's pole are left
 @njit(cache=True, error_model="numpy")
 def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_radii, iterations,
                             solved, distance, witness, normal):
-    """Loop form of :func:`collidability.geometry.distance.polish_ellipsoid_sphere_reference`.
+    """Loop form of :func:`collidability.reference.geometry.polish_ellipsoid_sphere`.
 
     Newton on ``sum (a_i p_i / (a_i^2 + t))^2 = 1`` per pair, from ``t = 0`` outside and from
     ``max_i (a_i |p_i| - a_i^2)`` inside (the same iteration), stopping early once the step is

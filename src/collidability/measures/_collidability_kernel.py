@@ -2,7 +2,7 @@
 
 One loop over link-obstacle pairs computes ``c_ij``, its branch, ``phi`` and the world-frame
 gradient sums per link, with no allocation inside the loop. It is the same function as the
-numpy :func:`collidability.measures.collidability.pair_values` (same branches, conventions and
+numpy :func:`collidability.reference.collidability.pair_values` (same branches, conventions and
 rim blend), written per pair in real arithmetic. Its derivatives are exact forward-mode
 derivatives (each intermediate carries its tangent along the six inputs ``X`` and ``V``), not
 the complex step of the numpy reference; tests hold the two, and the literal reference,

@@ -34,7 +34,3 @@ class ManipulabilityMeasure(Measure):
         manipulability_gradient(JJt_inv, J, state.task_jacobian_derivative(), H, gradient)
         return MeasureResult(H, gradient)
 
-    @staticmethod
-    def gradient_reference(state: RobotState, JJt_inv: np.ndarray) -> np.ndarray:
-        """Numpy reference of the compiled gradient contraction."""
-        return state.manipulability * np.einsum("rj,rjk->k", JJt_inv @ state.J, state.task_jacobian_derivative())

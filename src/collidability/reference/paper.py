@@ -2,8 +2,8 @@
 
 It follows the paper's own construction (the rotation of Eqs. 22-24 by Rodrigues' formula,
 the points ``x_ip, x_jp, x_ib, x_jb`` of Eqs. 20-21 and 27-28, the angle of Eq. 29) and shares
-no code with the vectorised :mod:`collidability.measures.collidability`, so tests can hold the
-fast version against it. The undefined cases follow the same documented conventions.
+no code with the vectorised :mod:`collidability.reference.collidability` or the compiled kernel,
+so tests can hold both against it. The undefined cases follow the same documented conventions.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .collidability import (
+from ..measures.collidability import (
     DEFAULT_DISTANCE_FLOOR,
     DEFAULT_PHI_MAX,
     DEFAULT_RIM_SMOOTHING,

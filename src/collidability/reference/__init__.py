@@ -1,0 +1,15 @@
+"""Plain numpy references of every compiled kernel, kept apart from the product.
+
+The control loop runs compiled (numba) kernels. Each has one reference here, written with numpy
+and no loops where it can be, which the tests hold it against; the ``backend="numpy"`` options
+run them instead of the kernels.
+
+| compiled kernel | reference | ``backend="numpy"`` of |
+|---|---|---|
+| ``measures._collidability_kernel`` (pairs, forward-mode gradients) | :mod:`.collidability` (complex-step gradients) | ``CollidabilityMeasure`` |
+| the same, values only | :mod:`.paper`: Eqs. 10-33 transcribed per pair, sharing no code | tests only |
+| ``geometry._distance_kernel.polish_ellipsoid_sphere`` | :func:`.geometry.polish_ellipsoid_sphere` | tests only |
+| ``_kinematics_kernel`` (pseudo-inverse, ``dJ/dq``, manipulability gradient) | :mod:`.kinematics` | tests only |
+| ``control._control_kernel`` (null-space torque, saturation) | :mod:`.control` | tests only |
+| ``control._safety_kernel`` (barrier rows, point kinematics, link-link bounds) | :mod:`.safety` | ``SafetyFilter`` |
+"""
