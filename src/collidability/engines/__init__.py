@@ -47,16 +47,15 @@ class PinocchioEngine(Engine):
     name = "pinocchio"
 
     def __init__(self, model: pin.Model, dt: float, integrator: str = "rk4") -> None:
-        from ..simulation import INTEGRATORS
+        from ..simulation import INTEGRATORS, integrate_step  # the simulator imports this module
 
         if integrator not in INTEGRATORS:
             raise CollidabilityError(f"unknown integrator {integrator!r}; valid choices: {list(INTEGRATORS)}")
         self.model, self.data, self.dt, self.integrator = model, model.createData(), float(dt), integrator
+        self._integrate = integrate_step
 
     def step(self, q, v, tau, t):
-        from ..simulation import integrate_step
-
-        return integrate_step(self.model, self.data, q, v, tau, self.dt, self.integrator)
+        return self._integrate(self.model, self.data, q, v, tau, self.dt, self.integrator)
 
 
 def make_engine(name: str, robot, obstacles, dt: float, integrator: str = "rk4") -> Engine:
