@@ -167,6 +167,8 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
                                            "folder's results.csv"),
           quiet: bool = QuietOpt) -> None:
     """Run many randomised scenes under each measure; write results.csv and report.md."""
+    import time
+
     from .experiment.config import load_config
     from .experiment.sweep import SweepInterrupted, dask_executor, read_table, run_sweep, write_report
 
@@ -193,8 +195,10 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
         pool = None
         if executor == ExecutorChoice.dask or dask_scheduler:
             client, pool = dask_executor(dask_scheduler)
+        started = time.perf_counter()
         rows = run_sweep(cfg, out_dir, scenes, seed, names, executor=pool, workers=workers, progress=not quiet,
                          log=None if quiet else typer.echo, families=[f.value for f in family])
+        elapsed = time.perf_counter() - started
     except SweepInterrupted as exc:
         typer.secho(str(exc), fg=typer.colors.YELLOW, err=True)
         raise typer.Exit(code=130) from None
@@ -206,7 +210,7 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
             client.close()
     typer.echo((out_dir / "report.md").read_text())
     failed = sum(1 for r in rows if r.get("error"))
-    typer.echo(f"wrote {out_dir} ({len(rows)} runs, {failed} failed)")
+    typer.echo(f"wrote {out_dir} ({len(rows)} runs, {failed} failed) in {elapsed / 60:.1f} min")
 
 
 @app.command("fit-ellipsoids")
