@@ -181,8 +181,8 @@ def _draw_obstacles(family: str, rng: np.random.Generator, robot, ellipsoids, st
 
 def _clear_of_the_path(robot, ellipsoids, state, path: np.ndarray, obstacles, duration: float,
                        rest: float) -> float:
-    """The smallest ellipsoid-sphere distance [m] along the kinematic ``path`` (then at rest for
-    ``rest`` s), the arm as the no-avoidance run would move it."""
+    """The smallest ellipsoid-sphere distance [m] of the moving links along the kinematic ``path``
+    (then at rest for ``rest`` s), the arm as the no-avoidance run would move it."""
     from ..measures.base import SceneSample
     from ..measures.min_distance import MinDistanceMeasure
 
@@ -212,7 +212,8 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
       ``seed`` alone, as before families existed, so a seed gives the same scenes.
     - ``near_miss``: the same draw, each sphere's line shifted sideways so that its closest
       approach is 1-3 radii off the link's surface; a draw where the no-avoidance motion
-      (the kinematic path) comes within one radius of any link is drawn again.
+      (the kinematic path) comes within one radius of any moving link is drawn again. The fixed
+      base is not checked, so a sphere may still hit it (then holding still collides too).
     - ``crossing``: the same draw, each line shifted sideways by 0-25 % of reach: some hit, most pass.
     - ``static_clutter``: 3-8 static spheres beside the swept arm, 0.5-2 radii off a random link
       at a random point of the path.
