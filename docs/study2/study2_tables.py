@@ -86,7 +86,11 @@ def main() -> None:
             print(f"### {folder.name}: no summary.json yet (run docs/study2/run_study2.sh)\n")
             continue
         summary = json.loads(path.read_text())
-        print(f"### {ARMS.get(folder.name, folder.name)} (`{folder.as_posix()}`)\n")
+        try:
+            shown = folder.resolve().relative_to(Path.cwd().resolve()).as_posix()
+        except ValueError:
+            shown = folder.as_posix()
+        print(f"### {ARMS.get(folder.name, folder.name)} (`{shown}`)\n")
         print("\n".join(family_table(summary)) + "\n")
         print("\n".join(paired_tables(summary)) + "\n")
 
