@@ -186,3 +186,9 @@ def test_a_sweep_over_two_families_reports_each(planar, tmp_path):
     table = (tmp_path / "results.csv").read_text().splitlines()
     assert table[0].startswith("family,scene,measure") and table[1].startswith("collision_course,0,")
     assert set(FAMILIES) >= {"collision_course", "crossing"}
+
+
+def test_the_cli_offers_every_family():
+    from collidability.cli import FamilyChoice
+
+    assert tuple(f.value for f in FamilyChoice) == FAMILIES

@@ -182,12 +182,12 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
         elif safety is False:
             names = [n for n in names if not n.endswith("+safety")]
         if report_only:
-            rows = [r for r in read_table(out_dir / "results.csv") if r["measure"] in names]
+            stored = read_table(out_dir / "results.csv")
+            rows = [r for r in stored if r["measure"] in names]
             missing = sorted(set(names) - {r["measure"] for r in rows})
             if missing:
                 raise CollidabilityError(f"{out_dir / 'results.csv'} has no runs of {', '.join(missing)}; "
-                                         "measures there: " + ", ".join(sorted({r['measure'] for r in
-                                                                              read_table(out_dir / 'results.csv')})))
+                                         "measures there: " + ", ".join(sorted({r["measure"] for r in stored})))
             write_report(out_dir, rows, names, cfg, scenes, seed)
             typer.echo((out_dir / "report.md").read_text())
             typer.echo(f"rebuilt {out_dir / 'report.md'} from {len(rows)} stored runs")

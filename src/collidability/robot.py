@@ -296,10 +296,12 @@ class Robot:
             urdf = spec.urdf
         else:
             urdf = Path(text).expanduser().resolve()
-        share = example_robot_data_share()
-        dirs = [Path(p) for p in package_dirs] + [urdf.parent] + ([share] if share is not None else [])
+        dirs = [Path(p) for p in package_dirs] + [urdf.parent]
         if spec is not None:
             dirs = list(spec.package_dirs) + dirs
+        if spec is None or spec.source != "example-robot-data":  # an arm found there brings its share
+            share = example_robot_data_share()
+            dirs += [share] if share is not None else []
         description = validate_urdf(urdf, dirs)
         try:
             full_model = pin.buildModelFromUrdf(str(urdf))

@@ -8,6 +8,7 @@ import os
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -116,6 +117,21 @@ def robot_source(config: ExperimentConfig) -> str:
     return str(config.resolve(rc.urdf))
 
 
+def _robot_file_key(config: ExperimentConfig) -> tuple:
+    """``(robot source, URDF modification time)``: a per-process cache keyed by it reloads an edited URDF."""
+    source = robot_source(config)
+    return source, Path(source).stat().st_mtime_ns if config.robot.urdf is not None else None
+
+
+def _remembered(cache: dict, size: int, key: tuple, make: Callable[[], Any]) -> Any:
+    """``cache[key]``, made by ``make()`` when missing; the oldest entry goes when ``size`` are held."""
+    if key not in cache:
+        if len(cache) >= size:
+            cache.pop(next(iter(cache)))
+        cache[key] = make()
+    return cache[key]
+
+
 _ROBOT_CACHE: dict[tuple, Robot] = {}
 _ROBOT_CACHE_SIZE = 4
 
@@ -125,16 +141,12 @@ def _loaded_robot(config: ExperimentConfig) -> Robot:
     scenes of one arm; loading the Panda's URDF and meshes costs about 0.5 s). Each call returns
     a copy whose Pinocchio model and torque limits are its own; the geometry is shared, read only."""
     rc = config.robot
-    source = robot_source(config)
-    stamp = Path(source).stat().st_mtime_ns if rc.urdf is not None else None  # an edited URDF is reloaded
-    key = (source, stamp, rc.end_effector, tuple(rc.locked_joints) if rc.locked_joints is not None else None,
-           config.task.kind)
-    if key not in _ROBOT_CACHE:
-        if len(_ROBOT_CACHE) >= _ROBOT_CACHE_SIZE:
-            _ROBOT_CACHE.pop(next(iter(_ROBOT_CACHE)))
-        _ROBOT_CACHE[key] = Robot.load(source, end_effector=rc.end_effector, locked_joints=rc.locked_joints,
-                                       task=config.task.kind, torque_limits=None)
-    robot = copy.copy(_ROBOT_CACHE[key])
+    key = (*_robot_file_key(config), rc.end_effector,
+           tuple(rc.locked_joints) if rc.locked_joints is not None else None, config.task.kind)
+    cached = _remembered(_ROBOT_CACHE, _ROBOT_CACHE_SIZE, key, lambda: Robot.load(
+        key[0], end_effector=rc.end_effector, locked_joints=rc.locked_joints, task=config.task.kind,
+        torque_limits=None))
+    robot = copy.copy(cached)
     robot.model = robot.model.copy()
     robot.torque_limits = robot.torque_limits.copy()
     return robot
@@ -164,15 +176,8 @@ def _fitted(robot: Robot, config: ExperimentConfig, method: str, links: list[str
     """``fit_link_ellipsoids``, remembered per process for the same robot source, locked joints,
     method and links: ``compare`` runs one scene under three measures, and a sweep's workers run
     many scenes of one robot, so each fit is done once."""
-    rc = config.robot
-    source = robot_source(config)
-    stamp = Path(source).stat().st_mtime_ns if rc.urdf is not None else None  # an edited URDF is refitted
-    key = (source, stamp, tuple(rc.locked_joints or ()), method, tuple(links))
-    if key not in _FIT_CACHE:
-        if len(_FIT_CACHE) >= _FIT_CACHE_SIZE:
-            _FIT_CACHE.pop(next(iter(_FIT_CACHE)))
-        _FIT_CACHE[key] = fit_link_ellipsoids(robot, method, links=links)
-    return dict(_FIT_CACHE[key])
+    key = (*_robot_file_key(config), tuple(config.robot.locked_joints or ()), method, tuple(links))
+    return dict(_remembered(_FIT_CACHE, _FIT_CACHE_SIZE, key, lambda: fit_link_ellipsoids(robot, method, links=links)))
 
 
 def build_ellipsoids(config: ExperimentConfig, robot: Robot) -> dict[str, Ellipsoid]:
