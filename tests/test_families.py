@@ -26,6 +26,8 @@ from collidability.experiment.sweep import (
     run_sweep,
     write_json_atomically,
 )
+from collidability.measures.base import SceneSample
+from collidability.measures.min_distance import MinDistanceMeasure
 from collidability.state import RobotState
 
 #: sha256 of the collision-course draws (start pose, path, obstacles; rounded to 1e-9) of the
@@ -84,6 +86,35 @@ def test_near_miss_never_comes_within_a_radius_and_the_paper_law_alone_never_col
         result = run_experiment(cfg, None, measure="none", plots=False, playback=False)
         assert result.metrics["collided"] is False, scene.index
         assert result.metrics["min_clearance_m"] > 0.5 * experiment.obstacles.radii.min()
+
+
+def test_the_near_miss_check_counts_the_fixed_base(panda, panda_ellipsoids):
+    """A sphere beside the fixed base only (study 2, version 1, missed it: 5 of 100 Panda near-miss
+    scenes hit the base) comes within its radius of the arm."""
+    from collidability.obstacles import ObstacleSet, SphereObstacle, StaticMotion
+
+    state = RobotState(panda)
+    q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    state.update(q, np.zeros(panda.nv))
+    base = state.link_placement("panda_link0")
+    base_ellipsoid = panda_ellipsoids["panda_link0"]
+    radius = 0.05
+    moving_only = MinDistanceMeasure(panda, panda_ellipsoids, geometry="ellipsoid")
+
+    def beside(axis: int, sign: float) -> np.ndarray:  # 3 cm out along a principal axis: d = 0.03 exactly
+        side = sign * base.rotation @ base_ellipsoid.rotation[:, axis]
+        return base.act(base_ellipsoid.center) + side * (base_ellipsoid.radii[axis] + radius + 0.03)
+
+    def moving_clearance(centre: np.ndarray) -> float:
+        scene = SceneSample(0.0, centre[None], np.zeros((1, 3)), np.array([radius]), np.zeros(3))
+        return float(moving_only.compute_distances(state, scene).min())
+
+    centre = max((beside(axis, sign) for axis in range(3) for sign in (1.0, -1.0)), key=moving_clearance)
+    assert moving_clearance(centre) > radius  # the moving links alone pass the check
+    obstacles = ObstacleSet([SphereObstacle(radius, StaticMotion(centre), "beside_the_base")])
+    path = np.tile(q, (5, 1))
+    closest = _clear_of_the_path(panda, panda_ellipsoids, state, path, obstacles, 1.0, 1.0)
+    assert closest == pytest.approx(0.03, abs=1e-6)
 
 
 def test_hand_aims_every_sphere_at_the_last_link(paper):

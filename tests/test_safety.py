@@ -220,6 +220,39 @@ def test_infeasible_bounds_give_slack_and_flags_not_an_exception(panda, panda_el
     assert np.all(np.abs(rec.tau) <= 0.5 + 1e-12) and np.all(np.isfinite(rec.tau))
 
 
+@pytest.mark.parametrize("name", ["paper_arm", "panda"])
+def test_priority_safety_keeps_every_row_some_torque_can_keep_however_hard_the_task_pushes(name, request):
+    """A nominal at its torque bounds driving a link at a near obstacle: wherever holding no task
+    keeps every clearance row (no slack), the filter with the task keeps them too. Without the
+    lexicographic solve, rows gave way once the task moved some 50 m/s^2 off its nominal (sooner
+    for rows with small Jacobians), in several of these states on both arms."""
+    robot = request.getfixturevalue(name)
+    ellipsoids = request.getfixturevalue("paper_ellipsoids" if name == "paper_arm" else "panda_ellipsoids")
+    filt = SafetyFilter(robot, ellipsoids, SafetySettings(self_collision=False, joint_limits=False))
+    rng = np.random.default_rng(46)
+    links = robot.moving_links
+    kept = tested = 0
+    for _ in range(150):
+        state = RobotState(robot).update(random_q(robot, rng, 1.2), rng.normal(size=robot.nv))
+        link = links[rng.integers(len(links))]
+        ellipsoid = ellipsoids[link.name]
+        placement = state.link_placement(link.name)
+        side = placement.rotation @ ellipsoid.rotation[:, int(rng.integers(3))] * rng.choice([-1.0, 1.0])
+        radius = 0.05
+        centre = placement.act(ellipsoid.center) + side * (ellipsoid.radii.max() + radius + rng.uniform(0.01, 0.05))
+        scene = SceneSample(0.0, centre[None], -side[None] * rng.uniform(0.0, 0.5), np.array([radius]),
+                            np.zeros(robot.task_dim))
+        nominal = robot.torque_limits * rng.choice([-1.0, 1.0], size=robot.nv)
+        alone = filt.filter(state, scene, nominal, keep_task=False)
+        if not alone.intervened or alone.max_slack > 0.0:
+            continue  # nothing binds, or no torque keeps the rows: not this test's case
+        with_task = filt.filter(state, scene, nominal)
+        tested += 1
+        assert with_task.max_slack <= 1e-6, (link.name, with_task.max_slack, with_task.task_slack)
+        kept += with_task.task_slack > 1e-3  # the task gave way instead
+    assert kept >= 10
+
+
 def test_settings_reject_bad_values():
     with pytest.raises(CollidabilityError, match="priority"):
         SafetySettings(priority="fast")

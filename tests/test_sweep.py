@@ -209,6 +209,21 @@ def test_a_resume_with_another_seed_reruns_instead_of_reusing(base, tmp_path):
     assert len(list((tmp_path / "mixed" / "runs" / "stale").iterdir())) == 2
 
 
+def test_a_new_filter_version_reruns_the_filtered_variants_only(base, tmp_path, monkeypatch):
+    from collidability.experiment import sweep
+
+    variants = ["none", "none+safety", "escape"]
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path, 1, 7, variants, executor=pool)
+    monkeypatch.setattr(sweep, "FILTER_VERSION", sweep.FILTER_VERSION + 1)
+    messages: list[str] = []
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path, 1, 7, variants, executor=pool, log=messages.append)
+    rerun = sorted(p.name.split(".")[0] for p in (tmp_path / "runs" / "stale").iterdir())
+    assert rerun == ["scene0000_escape", "scene0000_none+safety"]
+    assert sum("stored for another scene config" in m for m in messages) == 2
+
+
 def test_a_corrupted_run_file_is_named_moved_aside_and_run_again(base, tmp_path):
     with cf.ThreadPoolExecutor(2) as pool:
         run_sweep(base, tmp_path, 2, 7, ["none"], executor=pool)

@@ -27,13 +27,24 @@ subject to
   exponential barrier ``hddot + 2 k hdot + k^2 h + s >= 0`` on ``h = d - margin``, with ``d`` the
   signed distance of the link ellipsoid to the obstacle sphere (or to the other ellipsoid).
 
-Slack weights set the priority (``w = slack_weight``). The slacks of joint-limit and link-link
-rows weigh ``100 w``: the arm's own limits rank first. With ``priority: task`` the task weighs
-``w`` and link-obstacle slacks ``w / 100`` (clearance gives way first); with ``priority:
-safety`` the other way round (the task gives way first). Slack costs are linear (an exact
-penalty: a slack is exactly 0 whenever its row can be kept); the task's cost is quadratic,
-``w_t |J (qddot - qddot_nom)|^2``, so the task equality of the objective above holds up to
-``O(1 / w_t)`` where it competes with a row.
+Slack weights set the priority (``w = slack_weight``, each level :data:`PRIORITY_STEP` = 100
+times the one below): with ``priority: task``, clearance ``w / 100``, task ``w``, joint limits
+and link-link rows ``100 w`` (clearance gives way first); with ``priority: safety``, task
+``w / 100``, clearance ``w``, joint limits and link-link rows ``100 w``. Slack costs are linear,
+an exact penalty: a row's slack stays exactly 0 as long as keeping the row costs less than its
+weight per unit of slack.
+
+**Strict priority for safety.** The task's cost is quadratic, ``w_t |J (qddot - qddot_nom)|^2``,
+so its marginal cost grows with how far the task is pushed off the nominal. A nominal at its
+torque bounds can push hard enough that a clearance row gives way although some torque keeps
+it (on the paper arm at about 50 m/s^2 off the task; for a row near the base, whose Jacobian is
+small, sooner). No finite weight rules that out, so with ``priority: safety`` a step whose rows
+gave way is solved lexicographically: a second QP without the task finds the least slack each
+row needs; if the first solution gave way more than that, a third QP keeps the task's cost with
+every slack capped at the second's. Then a row gives way only as far as no torque within the
+bounds can keep it. The extra QPs run only on steps where some row gave way.
+
+The task equality of the objective above holds up to ``O(1 / w_t)`` where it competes with a row.
 
 **Barrier derivatives, link-obstacle** (exact: no curvature term is dropped). With ``c`` the
 obstacle centre, ``v_o``, ``a_o`` its velocity and acceleration from its motion model, ``n``
@@ -95,6 +106,7 @@ SPEED_GAP_PER_STEP = 0.5
 _INF = 1e20  # proxsuite's infinite bound
 _ACTIVE_TOL = 1e-7
 SLACK_TOLERANCE = 1e-6  # a safety slack above this [row units] flags the step infeasible
+PRIORITY_STEP = 100.0  # each priority level's slack weight over the one below (module docstring)
 
 
 @dataclass(frozen=True)
@@ -117,7 +129,8 @@ class SafetySettings:
             within this distance [m] (joint speeds are bounded, so a short one suffices).
         barrier_gain: ``k`` of the clearance barriers (both poles at ``-k``) [1/s].
         joint_limit_gain: ``k`` of the joint position barriers [1/s].
-        slack_weight: ``w``, the middle of the three slack weights.
+        slack_weight: ``w``, from which the three priority levels' weights follow (module
+            docstring, :func:`priority_weights`).
         max_pair_rows: at most this many pair rows per step.
         solver: ``quadprog`` (Goldfarb-Idnani dual active set: exact, and on the filter's own
             problems as fast as warm-started proxsuite, ``benchmarks/bench_safety_qp.py``) or
@@ -289,10 +302,8 @@ class SafetyFilter:
             self._idx_q[joint.idx_v] = joint.idx_q
 
         self.n_rows = settings.max_pair_rows
-        w = settings.slack_weight
         # linear (exact-penalty) weights of the clearance and joint slacks; the task's is quadratic
-        self._task_weight, self._pair_weight = (w, w / 100.0) if settings.priority == "task" else (w / 100.0, w)
-        self._joint_weight = 100.0 * w
+        self._task_weight, self._pair_weight, self._joint_weight = priority_weights(settings)
         self._qps: dict[int, _SlotQP] = {}  # one warm-started QP per number of pair slots
         self._last: _SlotQP | None = None
         self._min_obstacle_distance = self._min_self_distance = np.inf
@@ -488,8 +499,12 @@ class SafetyFilter:
             qp = self._qps[slots] = _SlotQP(nv, slots, self._joint_weight, s.solver, s.solver_tolerance)
         task_jacobian = self.robot.task.jacobian(state) if keep_task else None
         weights = np.where(kinds == 1, self._joint_weight, self._pair_weight)  # link-link rows rank with the limits
-        x, failed = qp.solve(M, N, tau_nom, a_nom, task_jacobian, self._task_weight, limit, joint_lo, joint_hi,
-                             jac, lower, weights)
+        problem = (M, N, tau_nom, a_nom, task_jacobian, self._task_weight, limit, joint_lo, joint_hi, jac, lower,
+                   weights)
+        x, failed = qp.solve(*problem)
+        if (task_jacobian is not None and s.priority == "safety" and not failed
+                and np.abs(x[nv: 2 * nv + P]).max(initial=0.0) > SLACK_TOLERANCE):
+            x, failed = self._strict_safety(qp, problem, x)
         self._last = qp
         record.solve_time_us = (time.perf_counter() - start) * 1e6
         record.solver_failed = failed
@@ -511,6 +526,24 @@ class SafetyFilter:
         counts[4] = int(np.sum(torque_binding))
         counts[5] = int(record.task_slack > SLACK_TOLERANCE)
         return record
+
+    @staticmethod
+    def _strict_safety(qp: _SlotQP, problem: tuple, x: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The lexicographic solve of a step whose rows gave way (module docstring): the least
+        slack without the task, then the task's cost with every slack capped at it."""
+        nv, P = qp.nv, len(problem[10])
+        least, failed = qp.solve(*problem[:4], None, *problem[5:])
+        if failed:
+            return x, False  # keep the first solution, which solved
+        used = slice(nv, 2 * nv + P)
+        if np.all(x[used] <= least[used] + SLACK_TOLERANCE):
+            return x, False  # the rows gave way only as far as they had to
+        caps = np.full(len(x) - nv, _INF)
+        caps[: nv + P] = np.maximum(least[used], 0.0)
+        strict, failed = qp.solve(*problem, slack_caps=caps)
+        if failed:  # proxsuite on the capped problem: fall back to the least-slack solution, solved again
+            return qp.solve(*problem[:4], None, *problem[5:])
+        return strict, False
 
     @staticmethod
     def _speed_bound_hit(bounds: tuple[np.ndarray, ...], qddot: np.ndarray) -> np.ndarray:
@@ -541,6 +574,14 @@ class SafetyFilter:
         if qp is None or qp.x is None:
             raise CollidabilityError("no QP has been solved since the last reset")
         return qp.H.copy(), qp.g.copy(), qp.C.copy(), qp.l.copy(), qp.u.copy(), qp.x.copy(), qp.z.copy()
+
+
+def priority_weights(settings: SafetySettings) -> tuple[float, float, float]:
+    """``(task, clearance, joint)`` weights: the task's quadratic, the slacks' linear (module docstring)."""
+    w, step = settings.slack_weight, PRIORITY_STEP
+    if settings.priority == "task":
+        return w, w / step, w * step
+    return w / step, w, w * step
 
 
 def _slot_sizes(max_rows: int) -> list[int]:
@@ -589,8 +630,10 @@ class _SlotQP:
         self.x: np.ndarray | None = None
         self.z = np.zeros(n_in)
 
-    def solve(self, M, N, tau_nom, a_nom, J, task_weight, limit, joint_lo, joint_hi, jac, lower, pair_weights):
-        """Fill the arrays and solve; returns ``(x, failed)``."""
+    def solve(self, M, N, tau_nom, a_nom, J, task_weight, limit, joint_lo, joint_hi, jac, lower, pair_weights,
+              slack_caps=None):
+        """Fill the arrays and solve; returns ``(x, failed)``. ``slack_caps``: (nv + slots,) upper
+        bounds on the slacks (none by default)."""
         nv, H, g, C, slots = self.nv, self.H, self.g, self.C, self.slots
         P = len(lower)
         g[2 * nv: 2 * nv + P] = pair_weights
@@ -607,6 +650,7 @@ class _SlotQP:
         C[3 * nv: 3 * nv + P, :nv] = jac
         self.l[rows] = -_INF
         self.l[3 * nv: 3 * nv + P] = lower
+        self.u[3 * nv + slots:] = _INF if slack_caps is None else slack_caps
         x, failed = self._quadprog() if self.solver == "quadprog" else self._proxsuite()
         if failed and not np.all(np.isfinite(x)):
             x = np.concatenate([a_nom, np.zeros(len(g) - nv)])

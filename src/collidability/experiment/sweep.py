@@ -181,12 +181,14 @@ def _draw_obstacles(family: str, rng: np.random.Generator, robot, ellipsoids, st
 
 def _clear_of_the_path(robot, ellipsoids, state, path: np.ndarray, obstacles, duration: float,
                        rest: float) -> float:
-    """The smallest ellipsoid-sphere distance [m] of the moving links along the kinematic ``path``
-    (then at rest for ``rest`` s), the arm as the no-avoidance run would move it."""
+    """The smallest ellipsoid-sphere distance [m] of every link with geometry, the fixed base
+    included, along the kinematic ``path`` (then at rest for ``rest`` s), the arm as the
+    no-avoidance run would move it. The ellipsoids bound the links, so the real clearance is at
+    least this."""
     from ..measures.base import SceneSample
     from ..measures.min_distance import MinDistanceMeasure
 
-    measure = MinDistanceMeasure(robot, ellipsoids, geometry="ellipsoid")
+    measure = MinDistanceMeasure(robot, ellipsoids, links=robot.link_names, geometry="ellipsoid")
     times = np.concatenate([np.linspace(0.0, duration, len(path)), duration + np.linspace(0.1, rest, 10)])
     closest = np.inf
     for n, t in enumerate(times):
@@ -212,8 +214,8 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
       ``seed`` alone, as before families existed, so a seed gives the same scenes.
     - ``near_miss``: the same draw, each sphere's line shifted sideways so that its closest
       approach is 1-3 radii off the link's surface; a draw where the no-avoidance motion
-      (the kinematic path) comes within one radius of any moving link is drawn again. The fixed
-      base is not checked, so a sphere may still hit it (then holding still collides too).
+      (the kinematic path) comes within one radius of any link, the fixed base included, is
+      drawn again.
     - ``crossing``: the same draw, each line shifted sideways by 0-25 % of reach: some hit, most pass.
     - ``static_clutter``: 3-8 static spheres beside the swept arm, 0.5-2 radii off a random link
       at a random point of the path.
@@ -321,11 +323,20 @@ METRICS_VERSION = 4  # 4: families, stuck, diverged, manipulability, speed viola
 INFRASTRUCTURE_RETRIES = 2  # fresh pools for runs lost to a broken pool or a dead worker
 
 
+# Bump when a change to the safety filter changes what it does: a resume then runs the filtered
+# variants (``+safety``, ``+safety_task``, ``escape``) again and keeps the stored runs of the others.
+FILTER_VERSION = 2  # 2: priority "safety" clearance weight 100 x the slack weight (was 1 x)
+
+
 def run_key(config: dict, measure: str) -> str:
-    """What determines a run: the scene's full config, the variant and :data:`METRICS_VERSION`
-    (a SHA-256 of their canonical JSON)."""
-    text = json.dumps({"config": config, "measure": measure, "metrics_version": METRICS_VERSION},
-                      sort_keys=True, separators=(",", ":"))
+    """What determines a run: the scene's full config, the variant, :data:`METRICS_VERSION` and,
+    for a variant with the safety filter, :data:`FILTER_VERSION` (a SHA-256 of their canonical JSON)."""
+    from .run import parse_variant
+
+    what: dict = {"config": config, "measure": measure, "metrics_version": METRICS_VERSION}
+    if parse_variant(measure).safety:
+        what["filter_version"] = FILTER_VERSION
+    text = json.dumps(what, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
