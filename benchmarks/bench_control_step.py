@@ -13,10 +13,12 @@ from __future__ import annotations
 import copy
 import time
 
+import numpy as np
 import pinocchio as pin
 from _common import PANDA_ARM_LINKS, PANDA_Q, panda_scene, per_call_us, print_table
 
 from collidability.control import MinimumJerkLine, RedundancyController, Subtask
+from collidability.engines import PinocchioEngine
 from collidability.experiment.config import load_config
 from collidability.experiment.run import build_experiment
 from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure
@@ -58,16 +60,38 @@ def _has(module: str) -> bool:
 
 
 def real_time_factor(measure: str, duration: float = 2.0, integrator: str = "rk4", repeat: int = 3,
-                     engine: str = "pinocchio") -> float:
-    """Simulated over wall time, the best of ``repeat`` runs (this VM's speed swings by ~2x)."""
+                     engine: str = "pinocchio", safety: bool = False, backend: str = "compiled") -> float:
+    """Simulated over wall time, the best of ``repeat`` runs (this VM's speed swings by ~2x).
+    ``backend``: the Pinocchio engine's (``python``: Pinocchio's own ABA and integrate)."""
     config = load_config()
     config.simulation.integrator = integrator
     config.simulation.engine = engine  # type: ignore[assignment]
-    experiment = build_experiment(config, measure=measure, duration=duration)
+    experiment = build_experiment(config, measure=measure, duration=duration, safety=safety)
+    if engine == "pinocchio" and backend != "compiled":
+        experiment.simulator.engine = PinocchioEngine(experiment.robot.model, config.simulation.dt, integrator, backend)
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
         experiment.simulator.run(experiment.q0, experiment.v0, duration)
+        best = min(best, time.perf_counter() - t0)
+    return duration / best
+
+
+def floor_real_time_factor(duration: float = 2.0, repeat: int = 3, backend: str = "python") -> float:
+    """The floor: the paper arm under a constant torque, a bare loop of RK4 steps at 1 ms with no
+    controller and no logging (``python``: Pinocchio's ABA and integrate; ``compiled``: the
+    compiled engine). Best of ``repeat``."""
+    config = load_config()
+    model = build_experiment(config, measure="none", duration=0.01).robot.model
+    engine = PinocchioEngine(model, 1e-3, "rk4", backend)
+    q0, tau = np.asarray(config.robot.initial_q, dtype=float), np.full(model.nv, 1.0)
+    steps = int(round(duration / 1e-3))
+    best = float("inf")
+    for _ in range(repeat):
+        q, v = q0.copy(), np.zeros(model.nv)
+        t0 = time.perf_counter()
+        for k in range(steps):
+            q, v = engine.step(q, v, tau, k * 1e-3)
         best = min(best, time.perf_counter() - t0)
     return duration / best
 
@@ -172,10 +196,19 @@ def main() -> None:
           f"(intervened {last_far['record'].intervened})")
     print("\nReal-time factor, paper scene (choi_kim_4link), dt = 1 ms, RK4, best of 3 runs of 2 s:")
     real_time_factor("collidability", 0.05)  # load the compiled kernels before timing
+    floor = floor_real_time_factor()
+    print(f"  floor (bare Pinocchio RK4 loop, constant torque) RTF {floor:6.1f}; "
+          f"the compiled engine's bare loop {floor_real_time_factor(backend='compiled'):6.1f}")
     base = real_time_factor("none")
     for measure in ("none", "min_distance", "collidability"):
         rtf = base if measure == "none" else real_time_factor(measure)
-        print(f"  {measure:14s} RTF {rtf:6.2f}   x none: {rtf / base:5.2f}   (goal >= 10)")
+        print(f"  {measure:14s} RTF {rtf:6.2f}   x none: {rtf / base:5.2f}   step / floor step: {floor / rtf:5.2f}   "
+              f"(goals: RTF >= 30, <= 3x the floor)")
+    for measure in ("none", "collidability"):
+        print(f"  {measure:14s} RTF {real_time_factor(measure, backend='python'):6.2f} on Pinocchio's own ABA and "
+              "integrate (the reference engine)")
+    safe = real_time_factor("collidability", safety=True)
+    print(f"  collidability+safety RTF {safe:6.2f}   step / floor step: {floor / safe:5.2f}   (goal: RTF >= 10)")
     print("The same with semi-implicit Euler (one ABA call a step instead of RK4's four):")
     for measure in ("none", "collidability"):
         print(f"  {measure:14s} RTF {real_time_factor(measure, integrator='euler'):6.2f}")

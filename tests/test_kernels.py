@@ -171,3 +171,27 @@ def test_manipulability_gradient_kernel_equals_reference(panda):
         state = RobotState(panda).update(random_q(panda, rng), np.zeros(7))
         fast = measure.evaluate(state).gradient
         assert np.allclose(fast, reference_kinematics.manipulability_gradient(state, state.JJt_inv), rtol=1e-10, atol=1e-14)
+
+
+def test_min_distance_value_and_gradient_equal_their_reference(panda):
+    """The compiled contraction of the baseline's gradient against the numpy one, with distances
+    above and below the floor and through penetration."""
+    from collidability.measures._min_distance_kernel import value_and_gradient
+    from collidability.reference.min_distance import value_and_gradient as reference_value_and_gradient
+
+    rng = np.random.default_rng(21)
+    state = RobotState(panda)
+    joint_ids = np.array([link.joint_id for link in panda.moving_links])
+    support = np.ascontiguousarray(panda.joint_support[joint_ids])
+    for _ in range(20):
+        state.update(random_q(panda, rng), rng.normal(size=panda.nv))
+        L, K = len(joint_ids), 6
+        d = rng.uniform(-0.05, 0.4, size=(L, K))
+        normals = rng.normal(size=(L, K, 3))
+        normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+        witness = rng.normal(size=(L, K, 3)) * 0.5
+        gradient = np.empty(panda.nv)
+        value = value_and_gradient(d, witness, normals, state.joint_jacobians, support, 0.01, gradient)
+        ref_value, ref_gradient = reference_value_and_gradient(d, witness, normals, state.link_jacobians(joint_ids), 0.01)
+        assert value == pytest.approx(ref_value, rel=1e-13)
+        np.testing.assert_allclose(gradient, ref_gradient, rtol=1e-12, atol=1e-12 * np.abs(ref_gradient).max())

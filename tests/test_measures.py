@@ -238,7 +238,7 @@ def test_min_distance_equals_coal_called_directly(panda, panda_ellipsoids):
     for li, name in enumerate(measure.links.names):
         info = panda.link(name)
         e = panda_ellipsoids[name]
-        oMl = state.data.oMi[info.joint_id] * info.joint_from_link
+        oMl = state.joint_placement(info.joint_id) * info.joint_from_link
         tf = coal.Transform3s(oMl.rotation @ e.rotation, oMl.act(e.center))
         for k in range(3):
             res = coal.DistanceResult()

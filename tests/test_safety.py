@@ -410,7 +410,6 @@ def test_reactive_controller_in_a_users_own_loop_matches_the_simulator():
     """from_config, then compute(t, q, v) in a hand-written loop, gives the simulator's trajectory
     step for step (one code path), with and without the filter."""
     import collidability
-    from collidability.simulation import integrate_step
 
     source = default_config_path()
     for safety in (False, True):
@@ -421,14 +420,14 @@ def test_reactive_controller_in_a_users_own_loop_matches_the_simulator():
         experiment = build_experiment(cfg, duration=0.3, safety=safety)
         log = experiment.simulator.run(experiment.q0, experiment.v0, 0.3)
         q, v = experiment.q0.copy(), experiment.v0.copy()
-        data = ctrl.robot.model.createData()
+        engine = experiment.simulator.engine  # the same integrator as the simulator's
         dt = cfg.simulation.dt
         for k in range(log.steps):
             tau = ctrl.compute(k * dt, q, v)
             assert np.array_equal(tau, log.tau[k]), f"step {k}"
             assert (ctrl.last_safety is not None) == safety and ctrl.last_step is not None
             tau[:] = 0.0  # the caller owns it: the controller keeps no reference
-            q, v = integrate_step(ctrl.robot.model, data, q, v, log.tau[k], dt, cfg.simulation.integrator)
+            q, v = engine.step(q, v, log.tau[k], k * dt)
         ctrl.reset()
         assert np.array_equal(ctrl.compute(0.0, experiment.q0, experiment.v0), log.tau[0])
 

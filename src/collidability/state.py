@@ -9,7 +9,8 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ._kinematics_kernel import damped_pseudo_inverse, task_jacobian_derivative
-from .errors import check_finite
+from .engines._chain_kernel import state_terms
+from .errors import CollidabilityError, check_finite
 from .robot import Robot
 from .vec3 import cross
 
@@ -55,21 +56,51 @@ class RobotState:
     - ``J_pinv`` (nv, m), ``manipulability`` ``H``, ``damped``: the (damped) pseudo-inverse.
 
     ``joint_jacobians`` is Pinocchio's WORLD-frame ``data.J`` and ``joint_jacobians_dot`` its time
-    derivative ``data.dJ`` (so a joint's spatial acceleration is ``J qddot + dJ v``); :meth:`jacobian_hessian` and
+    derivative ``data.dJ`` (so a joint's spatial acceleration is ``J qddot + dJ v``); ``joint_poses``
+    (njoints, 4, 4) the joints' WORLD placements ``data.oMi`` as homogeneous matrices
+    (:meth:`joint_placement` as ``pin.SE3``). :meth:`jacobian_hessian` and
     :meth:`task_jacobian_derivative` give second-order kinematics on demand, cached per update.
     Arrays are owned by the state and overwritten by the next ``update``: copy what you keep.
+
+    ``backend="compiled"`` (the default) computes all of it in one compiled pass
+    (:func:`collidability.engines._chain_kernel.state_terms`) when every joint is a 1-DoF revolute
+    or prismatic one; otherwise, or with ``backend="python"``, by six Pinocchio calls (the
+    reference; ``tests/test_engines.py`` holds the two together). ``self.backend`` says which
+    runs. The compiled pass does not fill Pinocchio's ``data``: read placements from
+    ``joint_poses``, not from ``state.data.oMi``.
     """
 
-    def __init__(self, robot: Robot, damping: DampingPolicy | None = None) -> None:
+    def __init__(self, robot: Robot, damping: DampingPolicy | None = None, backend: str = "compiled") -> None:
+        from .engines import BACKENDS
+        from .engines import _chain_kernel as chain_kernel
+        from .engines.chain import ChainDynamics, unsupported_reason
+
+        if backend not in BACKENDS:
+            raise CollidabilityError(f"unknown state backend {backend!r}; valid choices: {list(BACKENDS)}")
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
         self.damping = damping or DampingPolicy()
         nv, m = robot.nv, robot.task_dim
+        n = robot.model.njoints
+        self._chain = ChainDynamics(robot.model) if backend == "compiled" and unsupported_reason(robot.model) is None \
+            else None
+        self.backend = "compiled" if self._chain is not None else "python"
+        offsets = chain_kernel.state_offsets(n, nv)
+        self._terms = np.zeros(offsets[-1])
+        self.joint_poses = self._terms[offsets[0]: offsets[1]].reshape(n, 4, 4)
+        self.joint_poses[0] = np.eye(4)
+        frame = robot.model.frames[robot.end_effector_id]
+        self._frame = np.concatenate([[float(frame.parentJoint)], np.asarray(frame.placement.rotation).ravel(),
+                                      frame.placement.translation])
+        self._frame_pose = self._terms[offsets[5]: offsets[6]].reshape(4, 4)
+        self._frame_jacobian = self._terms[offsets[6]: offsets[7]].reshape(6, nv)
+        self._frame_drift = self._terms[offsets[7]: offsets[8]]
+        self._place_buffer: np.ndarray | None = None
         self.q = np.zeros(robot.nq)
         self.v = np.zeros(nv)
-        self.M = np.zeros((nv, nv))
-        self.N = np.zeros(nv)
+        self.M = self._terms[offsets[1]: offsets[2]].reshape(nv, nv)
+        self.N = self._terms[offsets[2]: offsets[3]]
         self.J = np.zeros((m, nv))
         self.task_drift = np.zeros(m)
         self.ee_position = np.zeros(3)
@@ -79,8 +110,8 @@ class RobotState:
         self.manipulability = 0.0
         self.damping_lambda2 = 0.0
         self.damped = False
-        self.joint_jacobians = np.zeros((6, nv))
-        self.joint_jacobians_dot = np.zeros((6, nv))
+        self.joint_jacobians = self._terms[offsets[3]: offsets[4]].reshape(6, nv)
+        self.joint_jacobians_dot = self._terms[offsets[4]: offsets[5]].reshape(6, nv)
         self._ee_mask = robot.joint_support[robot.end_effector_joint]
         self._task_rows = robot.task_rows
         self._task_rows_array = np.arange(6)[robot.task_rows].astype(np.int64)
@@ -89,7 +120,8 @@ class RobotState:
         self._task_hessian: np.ndarray | None = None
 
     def update(self, q: npt.ArrayLike, v: npt.ArrayLike) -> RobotState:
-        """Run CRBA, nonLinearEffects and the joint Jacobians with their time variation at (q, v)."""
+        """CRBA, the non-linear effects, the joint Jacobians with their time variation and the
+        end-effector's terms at (q, v), compiled or by Pinocchio (see the class docstring)."""
         model, data = self.model, self.data
         q = np.asarray(q, dtype=float)
         v = np.asarray(v, dtype=float)
@@ -97,18 +129,28 @@ class RobotState:
         check_finite("v", v, model.nv)
         self.q[:] = q
         self.v[:] = v
-        self.M[:] = pin.crba(model, data, q)
-        self.N[:] = pin.nonLinearEffects(model, data, q, v)
-        pin.computeJointJacobiansTimeVariation(model, data, q, v)
-        oMf = pin.updateFramePlacement(model, data, self.robot.end_effector_id)
-        self.ee_position[:] = oMf.translation
-        self.ee_rotation[:] = oMf.rotation
-        fid = self.robot.end_effector_id
         rows = self._task_rows
-        self.J[:] = pin.getFrameJacobian(model, data, fid, _LWA)[rows]
-        self.task_drift[:] = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)[rows] @ v
-        self.joint_jacobians[:] = data.J
-        self.joint_jacobians_dot[:] = data.dJ
+        if self._chain is not None:
+            chain = self._chain
+            state_terms(chain.model_int, chain.model_float, chain.work, chain.scratch, self.q, self.v, self._frame,
+                        self._terms)
+            self.ee_position[:] = self._frame_pose[:3, 3]
+            self.ee_rotation[:] = self._frame_pose[:3, :3]
+            self.J[:] = self._frame_jacobian[rows]
+            self.task_drift[:] = self._frame_drift[rows]
+        else:  # Pinocchio's calls, the reference
+            self.M[:] = pin.crba(model, data, q)
+            self.N[:] = pin.nonLinearEffects(model, data, q, v)
+            pin.computeJointJacobiansTimeVariation(model, data, q, v)
+            oMf = pin.updateFramePlacement(model, data, self.robot.end_effector_id)
+            self.ee_position[:] = oMf.translation
+            self.ee_rotation[:] = oMf.rotation
+            fid = self.robot.end_effector_id
+            self.J[:] = pin.getFrameJacobian(model, data, fid, _LWA)[rows]
+            self.task_drift[:] = pin.getFrameJacobianTimeVariation(model, data, fid, _LWA)[rows] @ v
+            self.joint_jacobians[:] = data.J
+            self.joint_jacobians_dot[:] = data.dJ
+            self._copy_joint_poses()
         self._update_pseudo_inverse()
         self._hessian = None
         self._task_hessian = None
@@ -123,13 +165,35 @@ class RobotState:
 
     # ---- placements and Jacobians -------------------------------------------------------
 
+    def _copy_joint_poses(self) -> None:
+        for jid in range(1, self.model.njoints):
+            self.joint_poses[jid] = self.data.oMi[jid].homogeneous
+
+    def place(self, q: npt.ArrayLike) -> RobotState:
+        """Only the joints' placements (``joint_poses``) at ``q``, for distance checks along a
+        logged path: the other quantities are left as they were."""
+        q = np.asarray(q, dtype=float)
+        check_finite("q", q, self.model.nq)
+        if self._chain is not None:
+            chain = self._chain
+            if self._place_buffer is None:  # its own output, so that M, N, ... stay as they were
+                self._place_buffer = np.zeros_like(self._terms)
+            state_terms(chain.model_int, chain.model_float, chain.work, chain.scratch, q, np.zeros(self.model.nv),
+                        self._frame, self._place_buffer)
+            self.joint_poses[:] = self._place_buffer[: self.joint_poses.size].reshape(self.joint_poses.shape)
+        else:
+            pin.forwardKinematics(self.model, self.data, q)
+            self._copy_joint_poses()
+        return self
+
     def joint_placement(self, joint_id: int) -> pin.SE3:
-        return self.data.oMi[joint_id]
+        """World placement ``oMi`` of a joint, from ``joint_poses``."""
+        return pin.SE3(self.joint_poses[joint_id])
 
     def link_placement(self, link: str) -> pin.SE3:
         """World placement of any frame (link) of the model."""
         frame = self.model.frames[self.robot.frame_id(link)]
-        return self.data.oMi[frame.parentJoint] * frame.placement
+        return self.joint_placement(frame.parentJoint) * frame.placement
 
     def link_jacobians(self, joint_ids: npt.ArrayLike) -> np.ndarray:
         """(L, 6, nv) WORLD-frame Jacobians (linear at the world origin, angular) of the joints."""

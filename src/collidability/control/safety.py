@@ -107,6 +107,9 @@ _INF = 1e20  # proxsuite's infinite bound
 _ACTIVE_TOL = 1e-7
 SLACK_TOLERANCE = 1e-6  # a safety slack above this [row units] flags the step infeasible
 PRIORITY_STEP = 100.0  # each priority level's slack weight over the one below (module docstring)
+# quadprog's margin on the lexicographic solve's slack caps [row units]: with caps exactly at the
+# least slack it found them "inconsistent" on some steps; proxsuite takes them exactly
+CAP_MARGIN = 1e-9
 
 
 @dataclass(frozen=True)
@@ -189,7 +192,9 @@ class SafetyRecord:
         max_slack: the largest safety slack (joint and clearance rows) [row units].
         task_slack: the largest task slack [m/s^2 or rad/s^2].
         infeasible: ``max_slack > SLACK_TOLERANCE``: some safety row could not be kept.
-        solver_failed: proxsuite did not converge (the torque is its last iterate, clipped).
+        solver_failed: the solver failed: proxsuite did not converge (the torque is its last
+            iterate, clipped), or the lexicographic solve of ``priority: safety`` could not solve
+            its capped problem (the torque is the least-slack solution without the task).
         solve_time_us: time of the QP update and solve [us] (0 when it did not run).
         pair_rows: how many pair rows entered; ``dropped_rows``: candidates over ``max_pair_rows``.
         min_obstacle_distance: the smallest link-obstacle ellipsoid distance ``d`` seen [m].
@@ -305,6 +310,7 @@ class SafetyFilter:
         # linear (exact-penalty) weights of the clearance and joint slacks; the task's is quadratic
         self._task_weight, self._pair_weight, self._joint_weight = priority_weights(settings)
         self._qps: dict[int, _SlotQP] = {}  # one warm-started QP per number of pair slots
+        self._strict_qps: dict[int, _SlotQP] = {}  # and one for the lexicographic solve's stages
         self._last: _SlotQP | None = None
         self._min_obstacle_distance = self._min_self_distance = np.inf
 
@@ -316,6 +322,7 @@ class SafetyFilter:
     def reset(self) -> None:
         """Forget the warm start (new QP objects at the next solve)."""
         self._qps.clear()
+        self._strict_qps.clear()
         self._last = None
 
     # ---- rows -------------------------------------------------------------------------------
@@ -504,7 +511,13 @@ class SafetyFilter:
         x, failed = qp.solve(*problem)
         if (task_jacobian is not None and s.priority == "safety" and not failed
                 and np.abs(x[nv: 2 * nv + P]).max(initial=0.0) > SLACK_TOLERANCE):
-            x, failed = self._strict_safety(qp, problem, x)
+            strict_qp = self._strict_qps.get(slots)  # its own warm start: its problems differ from the first's
+            if strict_qp is None:
+                strict_qp = self._strict_qps[slots] = _SlotQP(nv, slots, self._joint_weight, s.solver,
+                                                              s.solver_tolerance)
+            x, failed, strict = self._strict_safety(strict_qp, problem, x)
+            if strict:
+                qp = strict_qp  # the QP that solved x (row values and qp_problem read it)
         self._last = qp
         record.solve_time_us = (time.perf_counter() - start) * 1e6
         record.solver_failed = failed
@@ -528,22 +541,32 @@ class SafetyFilter:
         return record
 
     @staticmethod
-    def _strict_safety(qp: _SlotQP, problem: tuple, x: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _strict_safety(qp: _SlotQP, problem: tuple[Any, ...], x: np.ndarray) -> tuple[np.ndarray, bool, bool]:
         """The lexicographic solve of a step whose rows gave way (module docstring): the least
-        slack without the task, then the task's cost with every slack capped at it."""
-        nv, P = qp.nv, len(problem[10])
-        least, failed = qp.solve(*problem[:4], None, *problem[5:])
+        slack without the task, then the task's cost with every slack capped at it.
+
+        Returns ``(x, failed, strict)``: ``strict`` when ``x`` comes from ``qp`` (else it is the
+        first solution, whose rows gave way only as far as they had to); ``failed`` when the solver
+        could not solve the capped problem (then ``x`` is the least-slack solution)."""
+        M, N, tau_nom, a_nom, task_jacobian, task_weight, limit, joint_lo, joint_hi, jac, lower, weights = problem
+        nv, P = qp.nv, len(lower)
+
+        def solve(jacobian, caps=None):
+            return qp.solve(M, N, tau_nom, a_nom, jacobian, task_weight, limit, joint_lo, joint_hi, jac, lower,
+                            weights, slack_caps=caps)
+
+        least, failed = solve(None)
         if failed:
-            return x, False  # keep the first solution, which solved
+            return x, False, False  # keep the first solution, which solved
         used = slice(nv, 2 * nv + P)
         if np.all(x[used] <= least[used] + SLACK_TOLERANCE):
-            return x, False  # the rows gave way only as far as they had to
+            return x, False, False
         caps = np.full(len(x) - nv, _INF)
-        caps[: nv + P] = np.maximum(least[used], 0.0)
-        strict, failed = qp.solve(*problem, slack_caps=caps)
-        if failed:  # proxsuite on the capped problem: fall back to the least-slack solution, solved again
-            return qp.solve(*problem[:4], None, *problem[5:])
-        return strict, False
+        caps[: nv + P] = np.maximum(least[used], 0.0) + (CAP_MARGIN if qp.solver == "quadprog" else 0.0)
+        strict, failed = solve(task_jacobian, caps)
+        if failed:  # the capped problem unsolved: the least-slack solution, solved again, and flagged
+            return solve(None)[0], True, True
+        return strict, False, True
 
     @staticmethod
     def _speed_bound_hit(bounds: tuple[np.ndarray, ...], qddot: np.ndarray) -> np.ndarray:

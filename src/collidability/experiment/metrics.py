@@ -65,7 +65,7 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
     out_ell = np.full(len(index), np.inf)
     nearest = np.full(len(index), -1)
     for n, k in enumerate(index):
-        pin.forwardKinematics(robot.model, state.data, log.q[k])  # distances read only data.oMi
+        state.place(log.q[k])  # distances read only the placements
         scene = SceneSample(float(log.t[k]), log.obstacle_centers[k], np.zeros_like(log.obstacle_centers[k]),
                             obstacle_radii, np.zeros(robot.task_dim))
         if len(obstacle_radii):

@@ -28,6 +28,7 @@ from ..control.trajectories import (
     Trajectory,
     WaypointPath,
 )
+from ..engines import make_engine
 from ..errors import CollidabilityError, ConfigError, ObstacleInsideLink, SimulationDiverged
 from ..geometry.ellipsoid import Ellipsoid
 from ..geometry.fitting import fit_link_ellipsoids, load_ellipsoids
@@ -323,11 +324,14 @@ def build_safety_filter(config: ExperimentConfig, robot: Robot, ellipsoids: dict
 
 
 def build_experiment(config: ExperimentConfig, measure: str | None = None,
-                     duration: float | None = None, safety: bool | None = None, escape: bool = False) -> Experiment:
+                     duration: float | None = None, safety: bool | None = None, escape: bool = False,
+                     backend: str = "compiled") -> Experiment:
     """Robot, ellipsoids, measures, controller, trajectory, obstacles and simulator from a config.
 
     ``safety`` overrides ``controller.safety.enabled`` (``None`` keeps the config's). ``escape``
     replaces the paper's law by :class:`HoldController` (no task) under the safety filter.
+    ``backend="python"`` computes the state and integrates with Pinocchio's own calls (the
+    reference) instead of the compiled kernels (:class:`RobotState`, ``PinocchioEngine``).
     """
     measure = measure or config.controller.measure
     if measure not in MEASURES:
@@ -346,7 +350,7 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     v0 = np.zeros(robot.nv) if config.robot.initial_dq is None else np.asarray(config.robot.initial_dq, float)
     if v0.shape != (robot.nv,):
         raise ConfigError(f"robot.initial_dq has {v0.size} values; {robot.name} needs nv = {robot.nv}")
-    state = RobotState(robot, DampingPolicy(cc.damping.threshold, cc.damping.max_damping)).update(q0, v0)
+    state = RobotState(robot, DampingPolicy(cc.damping.threshold, cc.damping.max_damping), backend).update(q0, v0)
     if state.manipulability < max(cc.damping.threshold, 1e-9):
         raise ConfigError(
             f"robot.initial_q {q0.tolist()} is a singular pose for the {robot.task} task "
@@ -375,8 +379,9 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     sc = config.simulation
     enabled = cc.safety.enabled if safety is None else safety
     safety_filter = build_safety_filter(config, robot, ellipsoids, q0, controller.torque_limits) if enabled else None
+    engine = make_engine(sc.engine, robot, obstacles, sc.dt, sc.integrator, backend)
     simulator = Simulator(robot, controller, trajectory, obstacles, sc.dt, sc.integrator, state=state,
-                          safety=safety_filter, engine=sc.engine)
+                          safety=safety_filter, engine=engine)
     return Experiment(config, robot, ellipsoids, controller, trajectory, obstacles, simulator, q0, v0, measure,
                       float(duration if duration is not None else sc.duration), safety_filter)
 

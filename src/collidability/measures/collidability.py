@@ -204,7 +204,8 @@ class LinkEllipsoids:
 
     def update(self, state: RobotState) -> None:
         """World centres (L, 3) ``x_ic`` and rotations (L, 3, 3) ``R_i`` at the state's q."""
-        self.update_from_placements(state.data.oMi)
+        place_points(state.joint_poses[self.joint_ids], self.center_joint, self.rotation_joint, self.centers,
+                     self.rotations)
 
     def placed(self, oMi, indices) -> tuple[np.ndarray, np.ndarray]:
         """World centres (L, 3) and rotations (L, 3, 3) from ``data.oMi``, filled for the links

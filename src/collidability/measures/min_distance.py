@@ -13,8 +13,8 @@ from ..geometry.distance import polish_ellipsoid_sphere
 from ..geometry.ellipsoid import Ellipsoid
 from ..robot import Robot
 from ..state import RobotState
-from ..vec3 import cross
-from .base import Measure, MeasureResult, SceneSample, soft_inverse, soft_inverse_derivative
+from ._min_distance_kernel import value_and_gradient
+from .base import Measure, MeasureResult, SceneSample
 from .collidability import DEFAULT_DISTANCE_FLOOR, LinkEllipsoids
 
 
@@ -147,7 +147,7 @@ class MinDistanceMeasure(Measure):
             if self.geometry == "ellipsoid":
                 tfs = [coal.Transform3s(links.rotations[li], links.centers[li])]
             else:
-                oMi = state.data.oMi[int(links.joint_ids[li])]
+                oMi = state.joint_placement(int(links.joint_ids[li]))
                 tfs = [coal.Transform3s(oMg.rotation, oMg.translation)
                        for oMg in (oMi * placement for _, placement in self._shapes[li])]
             for k in range(K):
@@ -168,11 +168,9 @@ class MinDistanceMeasure(Measure):
         self.penetration = bool(np.any(d <= 0.0))
         if d.size == 0:
             return MeasureResult(0.0, np.zeros(state.robot.nv))
-        jac = state.link_jacobians(self.links.joint_ids)  # (L, 6, nv)
-        weights = soft_inverse_derivative(d, self.distance_floor)  # (L, K) dvalue/dd
-        n = self.normals
-        # dd/dq = -(n . J_v + (p x n) . J_w), summed over obstacles with the weights.
-        lin = np.einsum("lk,lki->li", weights, n)
-        ang = np.einsum("lk,lki->li", weights, cross(self.witness_link, n))
-        gradient = -(np.einsum("li,lik->k", lin, jac[:, :3]) + np.einsum("li,lik->k", ang, jac[:, 3:]))
-        return MeasureResult(float(np.sum(soft_inverse(d, self.distance_floor))), gradient)
+        # compiled (collidability.measures._min_distance_kernel); its numpy reference is
+        # collidability.reference.min_distance.value_and_gradient
+        gradient = np.empty(state.robot.nv)
+        value = value_and_gradient(d, self.witness_link, self.normals, state.joint_jacobians, self.links.support,
+                                   self.distance_floor, gradient)
+        return MeasureResult(value, gradient)

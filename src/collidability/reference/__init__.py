@@ -12,4 +12,6 @@ run them instead of the kernels.
 | ``_kinematics_kernel`` (pseudo-inverse, ``dJ/dq``, manipulability gradient) | :mod:`.kinematics` | tests only |
 | ``control._control_kernel`` (null-space torque, saturation) | :mod:`.control` | tests only |
 | ``control._safety_kernel`` (barrier rows, point kinematics, link-link bounds) | :mod:`.safety` | ``SafetyFilter`` |
+| ``measures._min_distance_kernel`` (the baseline's value and gradient from its pair distances) | :mod:`.min_distance` | tests only |
+| ``engines._chain_kernel`` (ABA, RK4, and the state update: CRBA, RNEA, Jacobians and their rates) | Pinocchio itself (``aba``, ``integrate``, ``crba``, ``nonLinearEffects``, ``computeJointJacobiansTimeVariation``, frame Jacobians) | ``RobotState``, ``PinocchioEngine``, ``build_experiment`` (``backend="python"``) |
 """

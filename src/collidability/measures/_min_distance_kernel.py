@@ -1,0 +1,49 @@
+"""Compiled value and gradient of the min-distance baseline from its pair distances.
+
+:func:`collidability.reference.min_distance.value_and_gradient` is the numpy version it is
+tested against (``tests/test_measures.py``).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True, error_model="numpy")
+def value_and_gradient(distances, witness, normals, joint_jacobians, support, floor, gradient):
+    """``sum_ij soft_inverse(d_ij)`` and its gradient (nv,) into ``gradient``.
+
+    ``distances`` (L, K) [m]; ``witness`` (L, K, 3) the link's witness points and ``normals``
+    (L, K, 3) the unit normals from link to obstacle, world frame; ``joint_jacobians`` (6, nv) the
+    WORLD-frame joint Jacobian; ``support`` (L, nv) 0/1, the DoFs that move each link.
+    ``dd/dtheta = -(n . J_v + (p x n) . J_w)`` on the link's DoFs; below ``floor`` (and through
+    penetration) ``1/d`` continues as its tangent line (``collidability.measures.base.soft_inverse``).
+    """
+    L, K = distances.shape
+    nv = gradient.shape[0]
+    for j in range(nv):
+        gradient[j] = 0.0
+    value = 0.0
+    for li in range(L):
+        lx = ly = lz = ax = ay = az = 0.0  # sum_k w_k n_k and sum_k w_k (p_k x n_k)
+        for k in range(K):
+            d = distances[li, k]
+            if d >= floor:
+                value += 1.0 / d
+                weight = -1.0 / (d * d)
+            else:
+                value += 2.0 / floor - d / (floor * floor)
+                weight = -1.0 / (floor * floor)
+            nx, ny, nz = normals[li, k, 0], normals[li, k, 1], normals[li, k, 2]
+            px, py, pz = witness[li, k, 0], witness[li, k, 1], witness[li, k, 2]
+            lx += weight * nx
+            ly += weight * ny
+            lz += weight * nz
+            ax += weight * (py * nz - pz * ny)
+            ay += weight * (pz * nx - px * nz)
+            az += weight * (px * ny - py * nx)
+        for j in range(nv):
+            if support[li, j] != 0.0:
+                gradient[j] -= (lx * joint_jacobians[0, j] + ly * joint_jacobians[1, j] + lz * joint_jacobians[2, j]
+                                + ax * joint_jacobians[3, j] + ay * joint_jacobians[4, j] + az * joint_jacobians[5, j])
+    return value
