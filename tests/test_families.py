@@ -63,6 +63,23 @@ def test_collision_course_is_the_draw_made_before_families(planar):
     assert generate_scenes(planar, 4, 3, family="collision_course")[0].config == scenes[0].config
 
 
+def test_the_draws_do_not_depend_on_the_compiled_state_update(planar, monkeypatch):
+    """Scenes are drawn with Pinocchio's own calls, so the compiled kernel's round-off cannot move
+    a draw by one bit (a resumed study would then find none of its stored runs)."""
+    import collidability.state as state_module
+
+    before = generate_scenes(planar, 3, 5, family="crossing")
+    real = state_module.state_terms
+
+    def perturbed(*args):
+        real(*args)
+        args[-1][:] *= 1.0 + 1e-13
+
+    monkeypatch.setattr(state_module, "state_terms", perturbed)
+    after = generate_scenes(planar, 3, 5, family="crossing")
+    assert [s.config for s in after] == [s.config for s in before]
+
+
 def _path(base, scene):
     robot = build_robot(config_from_dict(scene.config, "scene"))
     cfg = config_from_dict(scene.config, "scene")

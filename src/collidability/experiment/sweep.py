@@ -230,6 +230,12 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
     from .config import ObstacleConfig
     from .run import build_obstacle_set, build_robot, check_start
 
+    def draw_state(robot_) -> RobotState:
+        # Pinocchio's own calls, not the compiled state update: the draws then do not depend on
+        # the backend's round-off, so a seed gives the same scenes bit for bit (and a resumed
+        # study finds its stored runs)
+        return RobotState(robot_, backend="python")
+
     if family not in FAMILIES:
         raise CollidabilityError(f"unknown scene family {family!r}; valid choices: {', '.join(FAMILIES)}")
     rng = np.random.default_rng(seed if family == "collision_course" else [seed, FAMILIES.index(family)])
@@ -245,7 +251,7 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
         rejected: list[str] = []
         for _ in range(max_tries):
             q0 = _random_q(robot, rng)
-            state = RobotState(robot).update(q0, np.zeros(robot.nv))
+            state = draw_state(robot).update(q0, np.zeros(robot.nv))
             if state.manipulability < 3 * threshold:
                 rejected.append("start pose near a singularity")
                 continue
@@ -254,7 +260,7 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
                 direction[2] = 0.0
             direction /= np.linalg.norm(direction)
             displacement = direction * rng.uniform(0.15, 0.35) * reach
-            path, why = _kinematic_pass(robot, RobotState, q0, displacement, duration, threshold)
+            path, why = _kinematic_pass(robot, draw_state, q0, displacement, duration, threshold)
             if path is None:
                 rejected.append(why)
                 continue
