@@ -10,4 +10,4 @@ for arm in choi_kim_4link panda_crossing xarm7_crossing; do
     --controllers none,collidability,min_distance,collidability+safety,min_distance+safety,escape \
     --out "docs/study2/${arm}" -q "$@"
 done
-python docs/study2/study2_tables.py > docs/study2/tables.md
+python docs/study2/study2_tables.py --into docs/study2.md > docs/study2/tables.md

@@ -5,7 +5,8 @@ scenes, stuck rate, torque, intervention, tracking, manipulability, limit violat
 family the paired comparisons: collidability minus min_distance without the filter (torque and
 manipulability: the paper's two claims), and collidability+safety minus min_distance+safety
 (does the paper's measure need less correction under the filter?). Run from the repository root:
-``python docs/study2/study2_tables.py [FOLDER ...]`` (default: the three arms' folders).
+``python docs/study2/study2_tables.py [FOLDER ...] [--into docs/study2.md]`` (default: the three
+arms' folders); ``--into`` also replaces that page's result tables, in order, by these.
 """
 
 from __future__ import annotations
@@ -78,21 +79,58 @@ def paired_tables(summary: dict) -> list[str]:
     return plain + [""] + filtered
 
 
+def _table_blocks(lines: list[str]) -> list[tuple[int, int]]:
+    """``(start, end)`` line ranges of the result tables (headed ``| family | controller`` or
+    ``| family | scenes``) in ``lines``."""
+    blocks, start = [], None
+    for i, line in enumerate(lines + [""]):
+        if line.startswith("|") and start is None:
+            start = i
+        elif not line.startswith("|") and start is not None:
+            if lines[start].startswith(("| family | controller", "| family | scenes")):
+                blocks.append((start, i))
+            start = None
+    return blocks
+
+
+def splice(page: Path, generated: list[str]) -> None:
+    """Replace the result tables of ``page`` (docs/study2.md), in order, by the generated ones."""
+    lines = page.read_text().splitlines()
+    new_blocks = [generated[a:b] for a, b in _table_blocks(generated)]
+    old_blocks = _table_blocks(lines)
+    if len(new_blocks) != len(old_blocks):
+        raise SystemExit(f"{page}: {len(old_blocks)} result tables, but {len(new_blocks)} were generated")
+    for (a, b), block in reversed(list(zip(old_blocks, new_blocks))):
+        lines[a:b] = block
+    page.write_text("\n".join(lines) + "\n")
+
+
 def main() -> None:
-    folders = [Path(a) for a in sys.argv[1:]] or [HERE / arm for arm in ARMS]
+    args = sys.argv[1:]
+    page = None
+    if "--into" in args:  # --into docs/study2.md: also write the tables into that page
+        i = args.index("--into")
+        page = Path(args[i + 1])
+        del args[i: i + 2]
+    folders = [Path(a) for a in args] or [HERE / arm for arm in ARMS]
+    out: list[str] = []
     for folder in folders:
         path = folder / "summary.json"
         if not path.is_file():
-            print(f"### {folder.name}: no summary.json yet (run docs/study2/run_study2.sh)\n")
+            out.append(f"### {folder.name}: no summary.json yet (run docs/study2/run_study2.sh)\n")
             continue
         summary = json.loads(path.read_text())
         try:
             shown = folder.resolve().relative_to(Path.cwd().resolve()).as_posix()
         except ValueError:
             shown = folder.as_posix()
-        print(f"### {ARMS.get(folder.name, folder.name)} (`{shown}`)\n")
-        print("\n".join(family_table(summary)) + "\n")
-        print("\n".join(paired_tables(summary)) + "\n")
+        out.append(f"### {ARMS.get(folder.name, folder.name)} (`{shown}`)\n")
+        out.append("\n".join(family_table(summary)) + "\n")
+        out.append("\n".join(paired_tables(summary)) + "\n")
+    text = "\n".join(out)
+    print(text)
+    if page is not None:
+        splice(page, text.splitlines())
 
 
 if __name__ == "__main__":
