@@ -31,6 +31,7 @@ _STAGES = 93
 
 
 def scratch_size(nv: int) -> int:
+    """The length of the ``scratch`` array for ``nv`` DoFs."""
     return _STAGES + 6 * nv
 
 
@@ -327,7 +328,7 @@ def state_terms(model_int, model_float, work, scratch, q, v, frame, out):
         lam, b, a = parents[i], o_pose + 16 * i, o_pose + 16 * parents[i]
         for r in range(3):  # oMi = oM_lam liMi
             for k in range(3):
-                out[b + 4 * r + k] = (out[a + 4 * r] * w[i, 3 * 0 + k] + out[a + 4 * r + 1] * w[i, 3 + k]
+                out[b + 4 * r + k] = (out[a + 4 * r] * w[i, k] + out[a + 4 * r + 1] * w[i, 3 + k]
                                       + out[a + 4 * r + 2] * w[i, 6 + k])
             out[b + 4 * r + 3] = out[a + 4 * r + 3] + (out[a + 4 * r] * w[i, 9] + out[a + 4 * r + 1] * w[i, 10]
                                                        + out[a + 4 * r + 2] * w[i, 11])
