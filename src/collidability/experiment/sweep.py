@@ -331,7 +331,7 @@ INFRASTRUCTURE_RETRIES = 2  # fresh pools for runs lost to a broken pool or a de
 
 # Bump when a change to the safety filter changes what it does: a resume then runs the filtered
 # variants (``+safety``, ``+safety_task``, ``escape``) again and keeps the stored runs of the others.
-FILTER_VERSION = 3  # 2, 3: priority "safety" is lexicographic where rows give way
+FILTER_VERSION = 3  # 2: priority "safety" lexicographic where rows give way; 3: its QPs hardened
 
 
 def run_key(config: dict, measure: str) -> str:

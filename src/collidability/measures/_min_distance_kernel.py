@@ -1,7 +1,7 @@
 """Compiled value and gradient of the min-distance baseline from its pair distances.
 
 :func:`collidability.reference.min_distance.value_and_gradient` is the numpy version it is
-tested against (``tests/test_measures.py``).
+tested against (``tests/test_kernels.py``).
 """
 
 from __future__ import annotations
