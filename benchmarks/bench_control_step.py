@@ -20,7 +20,7 @@ from _common import PANDA_ARM_LINKS, PANDA_Q, panda_scene, per_call_us, print_ta
 from collidability.control import MinimumJerkLine, RedundancyController, Subtask
 from collidability.engines import PinocchioEngine
 from collidability.experiment.config import load_config
-from collidability.experiment.run import build_experiment
+from collidability.experiment.run import build_experiment, build_robot
 from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure
 
 
@@ -82,7 +82,7 @@ def floor_real_time_factor(duration: float = 2.0, repeat: int = 3, backend: str 
     controller and no logging (``python``: Pinocchio's ABA and integrate; ``compiled``: the
     compiled engine). Best of ``repeat``."""
     config = load_config()
-    model = build_experiment(config, measure="none", duration=0.01).robot.model
+    model = build_robot(config).model
     engine = PinocchioEngine(model, 1e-3, "rk4", backend)
     q0, tau = np.asarray(config.robot.initial_q, dtype=float), np.full(model.nv, 1.0)
     steps = int(round(duration / 1e-3))

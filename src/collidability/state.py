@@ -9,7 +9,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from ._kinematics_kernel import damped_pseudo_inverse, task_jacobian_derivative
-from .engines._chain_kernel import state_terms
+from .engines._chain_kernel import joint_placements, state_terms
 from .errors import CollidabilityError, check_finite
 from .robot import Robot
 from .vec3 import cross
@@ -96,7 +96,6 @@ class RobotState:
         self._frame_pose = self._terms[offsets[5]: offsets[6]].reshape(4, 4)
         self._frame_jacobian = self._terms[offsets[6]: offsets[7]].reshape(6, nv)
         self._frame_drift = self._terms[offsets[7]: offsets[8]]
-        self._place_buffer: np.ndarray | None = None
         self.q = np.zeros(robot.nq)
         self.v = np.zeros(nv)
         self.M = self._terms[offsets[1]: offsets[2]].reshape(nv, nv)
@@ -176,11 +175,7 @@ class RobotState:
         check_finite("q", q, self.model.nq)
         if self._chain is not None:
             chain = self._chain
-            if self._place_buffer is None:  # its own output, so that M, N, ... stay as they were
-                self._place_buffer = np.zeros_like(self._terms)
-            state_terms(chain.model_int, chain.model_float, chain.work, chain.scratch, q, np.zeros(self.model.nv),
-                        self._frame, self._place_buffer)
-            self.joint_poses[:] = self._place_buffer[: self.joint_poses.size].reshape(self.joint_poses.shape)
+            joint_placements(chain.model_int, chain.model_float, chain.work, q, self.joint_poses)
         else:
             pin.forwardKinematics(self.model, self.data, q)
             self._copy_joint_poses()

@@ -501,9 +501,7 @@ class SafetyFilter:
         # proxsuite warm-starts, so it keeps one QP per slot count; quadprog solves from scratch, so its
         # QP has exactly the rows that entered
         slots = P if s.solver == "quadprog" else next(size for size in _slot_sizes(self.n_rows) if size >= P)
-        qp = self._qps.get(slots)
-        if qp is None:
-            qp = self._qps[slots] = _SlotQP(nv, slots, self._joint_weight, s.solver, s.solver_tolerance)
+        qp = self._slot_qp(self._qps, slots)
         task_jacobian = self.robot.task.jacobian(state) if keep_task else None
         weights = np.where(kinds == 1, self._joint_weight, self._pair_weight)  # link-link rows rank with the limits
         problem = (M, N, tau_nom, a_nom, task_jacobian, self._task_weight, limit, joint_lo, joint_hi, jac, lower,
@@ -511,10 +509,7 @@ class SafetyFilter:
         x, failed = qp.solve(*problem)
         if (task_jacobian is not None and s.priority == "safety" and not failed
                 and np.abs(x[nv: 2 * nv + P]).max(initial=0.0) > SLACK_TOLERANCE):
-            strict_qp = self._strict_qps.get(slots)  # its own warm start: its problems differ from the first's
-            if strict_qp is None:
-                strict_qp = self._strict_qps[slots] = _SlotQP(nv, slots, self._joint_weight, s.solver,
-                                                              s.solver_tolerance)
+            strict_qp = self._slot_qp(self._strict_qps, slots)  # its own warm start: its problems differ
             x, failed, strict = self._strict_safety(strict_qp, problem, x)
             if strict:
                 qp = strict_qp  # the QP that solved x (row values and qp_problem read it)
@@ -539,6 +534,14 @@ class SafetyFilter:
         counts[4] = int(np.sum(torque_binding))
         counts[5] = int(record.task_slack > SLACK_TOLERANCE)
         return record
+
+    def _slot_qp(self, qps: dict[int, _SlotQP], slots: int) -> _SlotQP:
+        """The QP of ``qps`` with ``slots`` pair rows, made on first use."""
+        qp = qps.get(slots)
+        if qp is None:
+            s = self.settings
+            qp = qps[slots] = _SlotQP(self.robot.nv, slots, self._joint_weight, s.solver, s.solver_tolerance)
+        return qp
 
     @staticmethod
     def _strict_safety(qp: _SlotQP, problem: tuple[Any, ...], x: np.ndarray) -> tuple[np.ndarray, bool, bool]:

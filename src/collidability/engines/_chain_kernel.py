@@ -291,6 +291,38 @@ def integrate_chain(model_int, model_float, work, scratch, q, v, tau, dt, rk4, q
         v_out[j] = v[j] + sixth * (k1[j] + k4[j] + 2.0 * (k2[j] + k3[j]))
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _identity_pose(out, off):
+    for r in range(16):
+        out[off + r] = 1.0 if r % 5 == 0 else 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _world_pose(parents, w, i, out, o_pose):
+    """``oMi = oM_lam liMi`` into ``out[o_pose + 16 i:]`` (homogeneous), ``liMi`` from ``w[i]``."""
+    b, a = o_pose + 16 * i, o_pose + 16 * parents[i]
+    for r in range(3):
+        for k in range(3):
+            out[b + 4 * r + k] = (out[a + 4 * r] * w[i, k] + out[a + 4 * r + 1] * w[i, 3 + k]
+                                  + out[a + 4 * r + 2] * w[i, 6 + k])
+        out[b + 4 * r + 3] = out[a + 4 * r + 3] + (out[a + 4 * r] * w[i, 9] + out[a + 4 * r + 1] * w[i, 10]
+                                                   + out[a + 4 * r + 2] * w[i, 11])
+    out[b + 12], out[b + 13], out[b + 14], out[b + 15] = 0.0, 0.0, 0.0, 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def joint_placements(model_int, model_float, work, q, poses):
+    """The joints' WORLD placements ``oMi`` at ``q`` into ``poses`` (njoints, 4, 4), and nothing else
+    (forward kinematics: :func:`state_terms`'s first pass without the velocities)."""
+    n = model_int.shape[1]
+    parents, kinds = model_int[0], model_int[1]
+    flat = poses.reshape(-1)
+    _identity_pose(flat, 0)
+    for i in range(1, n):
+        _joint_transform(kinds[i], model_float, i, q[i - 1], work)
+        _world_pose(parents, work, i, flat, 0)
+
+
 @njit(cache=True)
 def state_offsets(n, nv):
     """Where :func:`state_terms` writes each output in its flat ``out`` array: joint poses (n, 4, 4),
@@ -321,18 +353,10 @@ def state_terms(model_int, model_float, work, scratch, q, v, frame, out):
     parents, kinds = model_int[0], model_int[1]
     mf, w, sc = model_float, work, scratch
     o_pose, o_M, o_N, o_J, o_dJ, o_fpose, o_fJ, o_fd, _ = state_offsets(n, nv)
-    for r in range(16):
-        out[o_pose + r] = 1.0 if r % 5 == 0 else 0.0
+    _identity_pose(out, o_pose)
     for i in range(1, n):
         _forward_pass(parents, kinds, mf, w, sc, q, v, i)
-        lam, b, a = parents[i], o_pose + 16 * i, o_pose + 16 * parents[i]
-        for r in range(3):  # oMi = oM_lam liMi
-            for k in range(3):
-                out[b + 4 * r + k] = (out[a + 4 * r] * w[i, k] + out[a + 4 * r + 1] * w[i, 3 + k]
-                                      + out[a + 4 * r + 2] * w[i, 6 + k])
-            out[b + 4 * r + 3] = out[a + 4 * r + 3] + (out[a + 4 * r] * w[i, 9] + out[a + 4 * r + 1] * w[i, 10]
-                                                       + out[a + 4 * r + 2] * w[i, 11])
-        out[b + 12], out[b + 13], out[b + 14], out[b + 15] = 0.0, 0.0, 0.0, 1.0
+        _world_pose(parents, w, i, out, o_pose)
     # N: accelerations with qddot = 0 from the universe's upward g, forces f_i = I a_i + pA_i (in U)
     for k in range(3):
         sc[78 + k] = -mf[0, k]
