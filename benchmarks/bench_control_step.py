@@ -1,7 +1,8 @@
 """One full control step on the Panda with 10 moving obstacles, and real-time factors.
 
 The step: RobotState.update (dynamics, J, Jdot v), collidability and its gradient,
-manipulability and its gradient, gdot, Eqs. 41-47 with saturation. Times are printed in
+manipulability and its gradient, gdot, Eqs. 41-47 with saturation; and the simulator's whole loop
+step, compiled and in Python. Times are printed in
 microseconds and as ratios to one bare Pinocchio pass measured in the same run. Goals
 (issue 4): step <= 100 us; real-time factor >= 10 for the paper's scene at dt = 1 ms.
 If pin-pink is installed (pip install 'collidability[bench]'), its differential-IK step is
@@ -60,13 +61,15 @@ def _has(module: str) -> bool:
 
 
 def real_time_factor(measure: str, duration: float = 2.0, integrator: str = "rk4", repeat: int = 3,
-                     engine: str = "pinocchio", safety: bool = False, backend: str = "compiled") -> float:
+                     engine: str = "pinocchio", safety: bool = False, backend: str = "compiled",
+                     loop: str = "auto") -> float:
     """Simulated over wall time, the best of ``repeat`` runs (this VM's speed swings by ~2x).
-    ``backend``: the Pinocchio engine's (``python``: Pinocchio's own ABA and integrate)."""
+    ``backend``: the Pinocchio engine's (``python``: Pinocchio's own ABA and integrate); ``loop``:
+    the simulator's (``python``: the per-step Python loop instead of the compiled one)."""
     config = load_config()
     config.simulation.integrator = integrator
     config.simulation.engine = engine  # type: ignore[assignment]
-    experiment = build_experiment(config, measure=measure, duration=duration, safety=safety)
+    experiment = build_experiment(config, measure=measure, duration=duration, safety=safety, loop=loop)
     if engine == "pinocchio" and backend != "compiled":
         experiment.simulator.engine = PinocchioEngine(experiment.robot.model, config.simulation.dt, integrator, backend)
     best = float("inf")
@@ -94,6 +97,31 @@ def floor_real_time_factor(duration: float = 2.0, repeat: int = 3, backend: str 
             q, v = engine.step(q, v, tau, k * 1e-3)
         best = min(best, time.perf_counter() - t0)
     return duration / best
+
+
+def loop_step_us(robot, ellipsoids, state, scene, loop: str, duration: float = 0.5) -> float:
+    """One step of the simulator's loop on the Panda scene of :func:`control_step` (the obstacles in
+    uniform motion from the scene's positions and velocities): the control step plus the RK4
+    integration and the log row, from the wall time of whole runs (best of 3)."""
+    from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
+    from collidability.simulation import Simulator
+
+    controller = RedundancyController(
+        robot, [Subtask(CollidabilityMeasure(robot, ellipsoids, PANDA_ARM_LINKS), -0.05),
+                Subtask(ManipulabilityMeasure(), 0.1)], gdot_filter_time=0.02)
+    obstacles = ObstacleSet([SphereObstacle(float(r), UniformMotion(p, v)) for p, v, r in
+                             zip(scene.obstacle_positions, scene.obstacle_velocities, scene.obstacle_radii)])
+    state.update(PANDA_Q, np.zeros(robot.nv))
+    trajectory = MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0.0], 2.0)
+    sim = Simulator(robot, controller, trajectory, obstacles, 1e-3, "rk4", loop=loop)
+    sim.warm_up(PANDA_Q)
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        log = sim.run(PANDA_Q, None, duration)
+        best = min(best, (time.perf_counter() - t0) / log.steps)
+    assert log.loop == loop
+    return best * 1e6
 
 
 def control_step(robot, ellipsoids, state, scene, backend: str):
@@ -176,6 +204,9 @@ def main() -> None:
         ("  the same, numpy reference barrier rows",
          per_call_us(filtered_step(robot, ellipsoids, state, scene, "numpy")[0])),
         ("filtered step: obstacles 5 m away (no QP)", per_call_us(filtered_far)),
+        ("compiled loop: one step incl. RK4 and the log row (Panda, 10 obstacles)",
+         loop_step_us(robot, ellipsoids, state, scene, "compiled")),
+        ("  the per-step Python loop, same run", loop_step_us(robot, ellipsoids, state, scene, "python")),
     ]
     pink_us = pink_step_us(robot)
     if pink_us is not None:
@@ -194,6 +225,8 @@ def main() -> None:
         print(f"filtered step / pink's barrier step: {rows[4][1] / pink_us:.2f} (goal <= 0.3)")
     print(f"filtered step with nothing near: {rows[6][1] / rows[1][1]:.2f} x the unfiltered step "
           f"(intervened {last_far['record'].intervened})")
+    print(f"compiled loop step (control step + RK4 + log) / computeAllTerms: {rows[7][1] / rows[0][1]:.1f} "
+          f"(goal for the control step alone: <= 12); Python loop / compiled loop: {rows[8][1] / rows[7][1]:.1f}")
     print("\nReal-time factor, paper scene (choi_kim_4link), dt = 1 ms, RK4, best of 3 runs of 2 s:")
     real_time_factor("collidability", 0.05)  # load the compiled kernels before timing
     floor = floor_real_time_factor()
@@ -205,8 +238,11 @@ def main() -> None:
         print(f"  {measure:14s} RTF {rtf:6.2f}   x none: {rtf / base:5.2f}   step / floor step: {floor / rtf:5.2f}   "
               f"(goals: RTF >= 30, <= 3x the floor)")
     for measure in ("none", "collidability"):
+        print(f"  {measure:14s} RTF {real_time_factor(measure, loop='python'):6.2f} in the per-step Python loop "
+              "(the compiled state update and engine)")
+    for measure in ("none", "collidability"):
         print(f"  {measure:14s} RTF {real_time_factor(measure, backend='python'):6.2f} on Pinocchio's own ABA and "
-              "integrate (the reference engine)")
+              "integrate (the reference engine, the Python loop)")
     safe = real_time_factor("collidability", safety=True)
     print(f"  collidability+safety RTF {safe:6.2f}   step / floor step: {floor / safe:5.2f}   (goal: RTF >= 10)")
     print("The same with semi-implicit Euler (one ABA call a step instead of RK4's four):")

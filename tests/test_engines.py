@@ -95,8 +95,9 @@ def test_other_joints_fall_back_to_pinocchio_and_say_why():
 
 @pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "xarm7_crossing"])
 def test_the_compiled_loop_follows_the_python_reference_step_by_step(stem):
-    """The bundled scene for 0.5 s under the full controller, with the compiled state update and
-    engine and with Pinocchio's own calls: q, v and tau of every step within 1e-10."""
+    """The bundled scene for 0.5 s under the full controller: the compiled loop (compiled state
+    update, engine and law) against Pinocchio's own calls in the per-step Python loop: q, v and tau
+    of every step within 1e-10."""
     path = [p for p in bundled_configs() if p.stem == stem][0]
     logs = {}
     for backend in ("compiled", "python"):
@@ -106,6 +107,7 @@ def test_the_compiled_loop_follows_the_python_reference_step_by_step(stem):
         assert experiment.simulator.engine.backend == backend
         logs[backend] = experiment.simulator.run(experiment.q0, experiment.v0, 0.5)
     a, b = logs["compiled"], logs["python"]
+    assert (a.loop, b.loop) == ("compiled", "python")
     assert a.steps == b.steps > 100
     for field in ("q", "dq", "tau"):
         scale = 1.0 + np.abs(getattr(b, field)).max()

@@ -407,8 +407,9 @@ def test_variant_names_and_the_escape_check():
 
 
 def test_reactive_controller_in_a_users_own_loop_matches_the_simulator():
-    """from_config, then compute(t, q, v) in a hand-written loop, gives the simulator's trajectory
-    step for step (one code path), with and without the filter."""
+    """from_config, then compute(t, q, v) in a hand-written loop, gives the per-step simulator's
+    trajectory step for step, bit for bit (one code path), with and without the filter; and the
+    compiled loop's to 1e-10 (it runs without the filter)."""
     import collidability
 
     source = default_config_path()
@@ -417,8 +418,12 @@ def test_reactive_controller_in_a_users_own_loop_matches_the_simulator():
         cfg = collidability.load_config(source)
         from collidability.experiment.run import build_experiment
 
-        experiment = build_experiment(cfg, duration=0.3, safety=safety)
+        experiment = build_experiment(cfg, duration=0.3, safety=safety, loop="python")
         log = experiment.simulator.run(experiment.q0, experiment.v0, 0.3)
+        if not safety:
+            compiled = build_experiment(cfg, duration=0.3, safety=safety).simulator.run(experiment.q0, experiment.v0, 0.3)
+            assert compiled.loop == "compiled"
+            assert np.abs(compiled.tau - log.tau).max() <= 1e-10 * np.abs(log.tau).max()
         q, v = experiment.q0.copy(), experiment.v0.copy()
         engine = experiment.simulator.engine  # the same integrator as the simulator's
         dt = cfg.simulation.dt

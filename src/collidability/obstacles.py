@@ -137,6 +137,22 @@ class ObstacleSet:
             self.velocities[i] = obstacle.motion.velocity(t)
         return self.positions, self.velocities
 
+    def sample_grid(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """(n, K, 3) centres and velocities at each of ``times`` (n,), as :meth:`sample` gives them
+        one at a time (new arrays; for the compiled loop)."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        K = len(self.obstacles)
+        if self._uniform is not None:
+            start, velocity, t0 = self._uniform
+            positions = velocity[None, :, :] * (times[:, None] - t0[None, :])[:, :, None] + start[None]
+            return positions, np.broadcast_to(velocity, (len(times), K, 3)).copy()
+        positions, velocities = np.zeros((len(times), K, 3)), np.zeros((len(times), K, 3))
+        for i, t in enumerate(times):
+            for j, obstacle in enumerate(self.obstacles):
+                positions[i, j] = obstacle.motion.position(float(t))
+                velocities[i, j] = obstacle.motion.velocity(float(t))
+        return positions, velocities
+
     def accelerations(self, t: float) -> np.ndarray:
         """(K, 3) centre accelerations in the world frame at time t [m/s^2] (a preallocated buffer)."""
         if self._uniform is None:

@@ -81,7 +81,9 @@ class SimulationLog:
     without a filter. ``engine_contacts`` and ``engine_penetration_m`` are the link-obstacle
     contacts the physics engine resolved over the step and their deepest penetration (always 0
     with the Pinocchio engine, which has no contact). :meth:`per_step_fields` lists the per-step
-    arrays, from these declarations.
+    arrays, from these declarations. ``loop`` says which loop ran (``compiled`` or ``python``,
+    :class:`Simulator`), and ``python_steps`` how many steps the compiled loop handed to the
+    Python path (with the safety filter, every step whose QP runs).
     """
 
     t: np.ndarray = _per_step()
@@ -125,6 +127,8 @@ class SimulationLog:
     wall_time_s: float = 0.0
     error_message: str | None = None
     engine: str = "pinocchio"
+    loop: str = "python"
+    python_steps: int = 0
 
     @classmethod
     def per_step_fields(cls) -> list[str]:
@@ -169,12 +173,19 @@ class SimulationLog:
 
     def truncated(self) -> SimulationLog:
         """A copy holding only the filled rows."""
-        n = self.steps
+        return self.truncated_to(self.steps)
+
+    def truncated_to(self, n: int) -> SimulationLog:
+        """A copy holding the first ``n`` rows (at most the filled ones), and the joint-limit
+        events before row ``n``."""
+        n = min(n, self.steps)
         out: dict = {f.name: getattr(self, f.name) for f in fields(self)}
         for name in self.per_step_fields():
             out[name] = out[name][:n].copy()
         out["measure_values"] = {k: v[:n].copy() for k, v in self.measure_values.items()}
-        out["joint_limit_events"] = list(self.joint_limit_events)
+        end = self.t[n - 1] if n else -np.inf
+        out["joint_limit_events"] = [e for e in self.joint_limit_events if e["time"] <= end]
+        out["steps"] = n
         return SimulationLog(**out)
 
 
@@ -186,14 +197,27 @@ class Simulator:
     optional safety filter; the torque is held over the step (zero-order hold) while the physics
     engine (``engine``: ``"pinocchio"``, the reference, ``"mujoco"``, or an :class:`Engine`)
     advances (q, v).
+
+    ``loop="auto"`` (the default) runs the whole loop in compiled code
+    (:class:`collidability.compiled_loop.CompiledLoop`, the same steps, with no Python per step)
+    whenever :func:`collidability.compiled_loop.unsupported_reason` finds nothing it lacks, and
+    the per-step Python path otherwise; ``"compiled"`` insists (an error names what is missing),
+    ``"python"`` runs the Python path, the reference. The log's ``loop`` says which ran. The
+    compiled loop does not update ``self.state`` or ``self.reactive``'s ``last_*`` records.
     """
 
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
                  obstacles: ObstacleSet, dt: float = 1e-3, integrator: str = "rk4",
                  state: RobotState | None = None, safety: SafetyFilter | None = None,
-                 engine: Engine | str = "pinocchio") -> None:
+                 engine: Engine | str = "pinocchio", loop: str = "auto") -> None:
+        from .compiled_loop import LOOPS
+
         if not (np.isfinite(dt) and dt > 0):
             raise CollidabilityError(f"dt must be positive, got {dt}")
+        if loop not in LOOPS:
+            raise CollidabilityError(f"unknown loop {loop!r}; valid choices: {list(LOOPS)}")
+        self.loop = loop
+        self._python_steps_at: set[int] = set()  # tests: steps the compiled loop hands to the Python path
         if integrator not in INTEGRATORS:
             raise CollidabilityError(f"unknown integrator {integrator!r}; valid choices: {list(INTEGRATORS)}")
         self.engine = make_engine(engine, robot, obstacles, dt, integrator) if isinstance(engine, str) else engine
@@ -207,6 +231,44 @@ class Simulator:
         self.safety = safety
         self.reactive = ReactiveController(robot, controller, trajectory, obstacles, safety, self.state)
 
+    def compiled_loop_reason(self) -> str | None:
+        """Why :meth:`run` takes the per-step Python path (``None``: it runs the compiled loop)."""
+        from .compiled_loop import unsupported_reason
+
+        if self.loop == "python":
+            return "loop='python' was asked for"
+        return unsupported_reason(self)
+
+    def _compiled_loop(self):
+        from .compiled_loop import CompiledLoop
+
+        reason = self.compiled_loop_reason()
+        if reason is None:
+            return CompiledLoop(self)
+        if self.loop == "compiled":
+            raise CollidabilityError(f"loop='compiled': {reason}; use loop='auto' or 'python' to run the Python path")
+        return None
+
+    def python_step(self, k: int, q: np.ndarray, v: np.ndarray, log: SimulationLog, n_steps: int
+                    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Step ``k`` of :meth:`run` on the Python path: the controller (and filter) at ``(q, v)``,
+        the log row, then, unless ``k == n_steps``, the engine's step. Returns ``(q, v, done)``
+        with the state at step ``k + 1``. Raises :class:`SimulationDiverged` if the step diverged."""
+        t = k * self.dt
+        state, rec, safety = self.reactive.step(t, q, v)
+        log.record(k, state, rec, self.reactive.last_desired_position, self.reactive.last_obstacle_positions, safety)
+        if k == n_steps:
+            return q, v, True
+        engine = self.engine
+        q, v = engine.step(q, v, rec.tau if safety is None else safety.tau, t)
+        log.engine_contacts[k], log.engine_penetration_m[k] = engine.contacts, engine.penetration
+        if not (v @ v <= DIVERGENCE_SPEED**2 and math.isfinite(q.sum())):  # cheap test first; NaN fails it
+            speed = np.abs(v).max()  # |v|_2 bounds the max-norm, so only here can it be too fast
+            if not speed <= DIVERGENCE_SPEED or not np.isfinite(q).all():
+                raise SimulationDiverged(f"simulation diverged at t = {t + self.dt:.4f} s (step {k + 1}): "
+                                         f"|thetadot|max = {speed:.3g} rad/s", step=k + 1)
+        return q, v, False
+
     def warm_up(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None = None) -> float:
         """One untimed control step and integration at (q0, v0), so that :meth:`run`'s wall time
         and real-time factor exclude the one-off compilation of the numba kernels (a few seconds on
@@ -219,6 +281,16 @@ class Simulator:
         _, rec, safety = self.reactive.step(0.0, q, v)
         self.engine.step(q, v, rec.tau if safety is None else safety.tau, 0.0)
         self.reactive.reset()
+        loop = self._compiled_loop()
+        if loop is not None:  # compile the loop's kernel too, on a one-step run
+            names = [s.measure.name for s in self.controller.subtasks]
+            scratch = SimulationLog.allocate(2, model.nq, model.nv, self.robot.task_dim, len(self.obstacles), names,
+                                             self.dt)
+            try:
+                loop.run(q, v, 1, scratch)
+            except CollidabilityError:
+                pass  # run() meets the same failure and keeps its partial log
+            self.reactive.reset()
         return _time.perf_counter() - start
 
     def run(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None = None, duration: float | None = None,
@@ -241,9 +313,10 @@ class Simulator:
         names = [s.measure.name for s in self.controller.subtasks]
         log = SimulationLog.allocate(n_steps + 1, model.nq, model.nv, self.robot.task_dim, len(self.obstacles),
                                      names, self.dt)
-        engine = self.engine
-        log.engine = engine.name
+        log.engine = self.engine.name
         self.reactive.reset()
+        compiled = self._compiled_loop()
+        log.loop = "python" if compiled is None else "compiled"
         lower, upper = model.lowerPositionLimit, model.upperPositionLimit
         limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
         any_limited = bool(np.any(limited))
@@ -251,30 +324,22 @@ class Simulator:
         start = _time.perf_counter()
         k = 0
         try:
-            for k in range(n_steps + 1):
+            if compiled is not None:
+                compiled.run(q, v, n_steps, log, progress, self._python_steps_at)
+            for k in range(n_steps + 1 if compiled is None else 0):
                 t = k * self.dt
-                state, rec, safety = self.reactive.step(t, q, v)
-                log.record(k, state, rec, self.reactive.last_desired_position, self.reactive.last_obstacle_positions,
-                           safety)
+                q_now = q
+                q, v, done = self.python_step(k, q, v, log, n_steps)
                 if any_limited:
-                    now = limited & ((q < lower) | (q > upper))
+                    now = limited & ((q_now < lower) | (q_now > upper))
                     if now.any() or outside.any():  # a crossing, in or out: record the new ones
                         for j in np.flatnonzero(now & ~outside):
                             log.joint_limit_events.append({"time": t, "joint": self.robot.joint_names[j],
-                                                           "value": float(q[j]), "lower": float(lower[j]),
+                                                           "value": float(q_now[j]), "lower": float(lower[j]),
                                                            "upper": float(upper[j])})
                         outside = now
-                if k == n_steps:
+                if done:
                     break
-                tau = rec.tau if safety is None else safety.tau
-                q, v = engine.step(q, v, tau, t)
-                log.engine_contacts[k], log.engine_penetration_m[k] = engine.contacts, engine.penetration
-                if not (v @ v <= DIVERGENCE_SPEED**2 and math.isfinite(q.sum())):  # cheap test first; NaN fails it
-                    speed = np.abs(v).max()  # |v|_2 bounds the max-norm, so only here can it be too fast
-                    if not speed <= DIVERGENCE_SPEED or not np.isfinite(q).all():
-                        raise SimulationDiverged(
-                            f"simulation diverged at t = {t + self.dt:.4f} s (step {k + 1}): |thetadot|max = "
-                            f"{speed:.3g} rad/s", step=k + 1)
                 if progress is not None:
                     progress(k + 1, n_steps)
         except (Exception, KeyboardInterrupt) as exc:  # any failure, or Ctrl-C: keep what was computed
@@ -285,6 +350,6 @@ class Simulator:
             partial = log.truncated()
             raise SimulationDiverged(f"{what} (kept {partial.steps} steps up to t = "
                                      f"{partial.t[-1] if partial.steps else 0.0:.4f} s)", log=partial,
-                                     step=k) from exc
+                                     step=k if compiled is None else compiled.step) from exc
         log.wall_time_s = _time.perf_counter() - start
         return log.truncated()

@@ -40,6 +40,17 @@ class Trajectory(ABC):
     @abstractmethod
     def sample(self, t: float) -> TaskSample: ...
 
+    def sample_grid(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Positions, velocities and accelerations (n, 3) at each of ``times`` (n,), as
+        :meth:`sample` gives them one at a time (for the compiled loop, which reads a whole run's
+        samples from arrays). This default calls :meth:`sample` per time; subclasses vectorise."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        out = np.zeros((3, len(times), 3))
+        for i, t in enumerate(times):
+            sample = self.sample(float(t))
+            out[0, i], out[1, i], out[2, i] = sample.position, sample.velocity, sample.acceleration
+        return out[0], out[1], out[2]
+
 
 def _check_duration(duration: float) -> float:
     if not (np.isfinite(duration) and duration > 0):
@@ -58,9 +69,21 @@ class _ProfileLine(Trajectory):
     @abstractmethod
     def profile(self, t: float) -> tuple[float, float, float]: ...
 
+    def profile_grid(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`profile` at each of ``t`` (n,) in ``[0, duration]``; by default one call per entry."""
+        return tuple(np.array(column) for column in zip(*(self.profile(float(x)) for x in t)))  # type: ignore[return-value]
+
     def sample(self, t: float) -> TaskSample:
         s, ds, dds = self.profile(min(max(t, 0.0), self.duration)) if t < self.duration else (1.0, 0.0, 0.0)
         return TaskSample(self.start + s * self.displacement, ds * self.displacement, dds * self.displacement)
+
+    def sample_grid(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        times = np.asarray(times, dtype=float).reshape(-1)
+        s, ds, dds = (np.asarray(x, dtype=float).reshape(-1) for x in self.profile_grid(np.clip(times, 0.0, self.duration)))
+        after = times >= self.duration
+        s, ds, dds = np.where(after, 1.0, s), np.where(after, 0.0, ds), np.where(after, 0.0, dds)
+        return (self.start + s[:, None] * self.displacement, ds[:, None] * self.displacement,
+                dds[:, None] * self.displacement)
 
 
 class BangBangLine(_ProfileLine):
@@ -95,6 +118,13 @@ class BangBangLine(_ProfileLine):
         r = T - t
         return 1.0 - 0.5 * a * r * r, a * r, -a
 
+    def profile_grid(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        T = self.duration
+        a = 4.0 / T**2
+        first, r = t < T / 2, T - t
+        return (np.where(first, 0.5 * a * t * t, 1.0 - 0.5 * a * r * r), np.where(first, a * t, a * r),
+                np.where(first, a, -a))
+
 
 class MinimumJerkLine(_ProfileLine):
     """Straight line with the minimum-jerk profile ``s = 10 u^3 - 15 u^4 + 6 u^5``, ``u = t / T``."""
@@ -104,6 +134,9 @@ class MinimumJerkLine(_ProfileLine):
         u = t / T
         return (10 * u**3 - 15 * u**4 + 6 * u**5, (30 * u**2 - 60 * u**3 + 30 * u**4) / T,
                 (60 * u - 180 * u**2 + 120 * u**3) / T**2)
+
+    def profile_grid(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.profile(t)  # type: ignore[arg-type, return-value]  # the same arithmetic, elementwise
 
 
 class WaypointPath(Trajectory):

@@ -325,13 +325,15 @@ def build_safety_filter(config: ExperimentConfig, robot: Robot, ellipsoids: dict
 
 def build_experiment(config: ExperimentConfig, measure: str | None = None,
                      duration: float | None = None, safety: bool | None = None, escape: bool = False,
-                     backend: str = "compiled") -> Experiment:
+                     backend: str = "compiled", loop: str = "auto") -> Experiment:
     """Robot, ellipsoids, measures, controller, trajectory, obstacles and simulator from a config.
 
     ``safety`` overrides ``controller.safety.enabled`` (``None`` keeps the config's). ``escape``
     replaces the paper's law by :class:`HoldController` (no task) under the safety filter.
     ``backend="python"`` computes the state and integrates with Pinocchio's own calls (the
     reference) instead of the compiled kernels (:class:`RobotState`, ``PinocchioEngine``).
+    ``loop`` is the simulator's (:class:`Simulator`: ``auto`` runs the compiled loop where it covers
+    the experiment, ``python`` the per-step path).
     """
     measure = measure or config.controller.measure
     if measure not in MEASURES:
@@ -381,7 +383,7 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     safety_filter = build_safety_filter(config, robot, ellipsoids, q0, controller.torque_limits) if enabled else None
     engine = make_engine(sc.engine, robot, obstacles, sc.dt, sc.integrator, backend)
     simulator = Simulator(robot, controller, trajectory, obstacles, sc.dt, sc.integrator, state=state,
-                          safety=safety_filter, engine=engine)
+                          safety=safety_filter, engine=engine, loop=loop)
     return Experiment(config, robot, ellipsoids, controller, trajectory, obstacles, simulator, q0, v0, measure,
                       float(duration if duration is not None else sc.duration), safety_filter)
 

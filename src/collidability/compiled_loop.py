@@ -1,0 +1,274 @@
+""":meth:`collidability.simulation.Simulator.run`'s loop as compiled calls, a chunk of steps each.
+
+:class:`CompiledLoop` runs the same steps as the per-step Python path (``Simulator(loop="python")``,
+the reference): :class:`~collidability.state.RobotState`'s update, the desired and obstacle samples,
+the subtask gradients, :class:`~collidability.control.redundancy.RedundancyController`'s law and
+the integrator, with each step's record written into the log's arrays from compiled code
+(:func:`collidability._loop_kernel.run_steps`). The trajectory and the obstacles are sampled for
+the whole run before it starts (:meth:`Trajectory.sample_grid`, :meth:`ObstacleSet.sample_grid`),
+and joint-limit crossings are read from the logged ``q`` afterwards, as the Python loop records
+them step by step. ``tests/test_compiled_loop.py`` holds the two paths together step by step.
+
+It covers what a study or a benchmark runs most: Pinocchio's compiled engine and state update, a
+position task, the paper's law with a collidability or min-distance subtask and manipulability
+(or none), and the safety filter's test of whether it would change the torque. A step it does
+not cover runs on the Python path and the loop goes on compiled: a step where the filter solves
+its QP or needs link-link rows (coal), or a min-distance pair only coal solves.
+:func:`unsupported_reason` names what it does not cover at all (a pose task, live obstacles, the
+MuJoCo engine, a hold controller, the min-distance measure on collision meshes); the simulator
+then runs the Python path throughout.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from . import _loop_kernel
+from .control.reactive import ReactiveController
+from .control.redundancy import RedundancyController
+from .control.safety import SPEED_GAP_PER_STEP, SafetyFilter
+from .engines import PinocchioEngine
+from .engines._chain_kernel import state_offsets
+from .errors import CollidabilityError, SimulationDiverged, check_finite
+from .geometry.distance import NEWTON_ITERATIONS
+from .measures.collidability import CollidabilityMeasure
+from .measures.manipulability import SINGULAR_MANIPULABILITY, ManipulabilityMeasure
+from .measures.min_distance import MinDistanceMeasure
+
+if TYPE_CHECKING:
+    from .simulation import SimulationLog, Simulator
+
+CHUNK_STEPS = 250  # steps per compiled call: progress and Ctrl-C are seen between calls
+LOOPS = ("auto", "compiled", "python")
+
+
+def unsupported_reason(simulator: Simulator) -> str | None:
+    """Why ``simulator`` cannot run the compiled loop (``None``: it can)."""
+    engine = simulator.engine
+    if not isinstance(engine, PinocchioEngine):
+        return f"the {engine.name} engine steps in its own library"
+    if engine.backend != "compiled":
+        return f"the Pinocchio engine runs its Python backend ({engine.fallback_reason or 'as asked'})"
+    if engine.dt != simulator.dt:
+        return f"the engine's dt ({engine.dt} s) is not the simulator's ({simulator.dt} s)"
+    if simulator.state.backend != "compiled":
+        return "the robot state runs Pinocchio's Python calls"
+    reactive = simulator.reactive
+    if type(reactive) is not ReactiveController or reactive.state is not simulator.state:
+        return "the simulator's ReactiveController was replaced"
+    safety = reactive.safety
+    if safety is not None and (type(safety) is not SafetyFilter or safety.backend != "numba"):
+        return "the safety filter runs its numpy backend" if type(safety) is SafetyFilter else \
+            f"the safety filter is a {type(safety).__name__}"
+    if reactive._live is not None:
+        return "live obstacles are set (ReactiveController.set_obstacles)"
+    controller = reactive.controller
+    if type(controller) is not RedundancyController:
+        return f"the controller is a {type(controller).__name__}"
+    if max(simulator.robot.task_rows) > 2:
+        return f"the {simulator.robot.task.kind} task has orientation rows"
+    names = [sub.measure.name for sub in controller.subtasks]
+    if len(set(names)) != len(names):
+        return f"two subtasks share a measure name ({names})"
+    for sub in controller.subtasks:
+        measure = sub.measure
+        if type(measure) not in (CollidabilityMeasure, ManipulabilityMeasure, MinDistanceMeasure):
+            return f"the {measure.name} measure has no compiled path"
+        if type(measure) is CollidabilityMeasure and measure.backend != "numba":
+            return "the collidability measure runs its numpy backend"
+        if type(measure) is MinDistanceMeasure and measure.geometry != "ellipsoid":
+            return f"the min_distance measure's {measure.geometry} geometry needs coal"
+    if sum(type(sub.measure) is not ManipulabilityMeasure for sub in controller.subtasks) > 1:
+        return "more than one obstacle measure"
+    return None
+
+
+_KINDS = {CollidabilityMeasure: _loop_kernel.COLLIDABILITY, ManipulabilityMeasure: _loop_kernel.MANIPULABILITY,
+          MinDistanceMeasure: _loop_kernel.MIN_DISTANCE}
+
+
+class CompiledLoop:
+    """One run of ``simulator``'s loop in compiled code (:func:`unsupported_reason` must be ``None``)."""
+
+    def __init__(self, simulator: Simulator) -> None:
+        reason = unsupported_reason(simulator)
+        if reason is not None:
+            raise CollidabilityError(f"the compiled loop cannot run this simulator: {reason}")
+        self.simulator = simulator
+        robot = simulator.robot
+        controller = simulator.reactive.controller
+        assert isinstance(controller, RedundancyController)
+        chain = simulator.engine._chain  # type: ignore[attr-defined]
+        self._chain = chain
+        nv, m, njoints = robot.nv, robot.task_dim, robot.model.njoints
+        self._terms = np.zeros(state_offsets(njoints, nv)[-1])
+        self._task_rows = np.asarray(robot.task_rows, dtype=np.int64)
+        subtasks = controller.subtasks
+        self._kinds = np.array([_KINDS[type(s.measure)] for s in subtasks], dtype=np.int64)
+        self._gains = np.array([s.gain for s in subtasks], dtype=float)
+        self._names = [s.measure.name for s in subtasks]
+        obstacle_measure = next((s.measure for s in subtasks
+                                 if isinstance(s.measure, (CollidabilityMeasure, MinDistanceMeasure))), None)
+        if obstacle_measure is not None:
+            links = obstacle_measure.links
+            self._links = (links.joint_ids.astype(np.int64), np.ascontiguousarray(links.center_joint),
+                           np.ascontiguousarray(links.rotation_joint), np.ascontiguousarray(links.radii),
+                           np.ascontiguousarray(links.support, dtype=float))
+            if isinstance(obstacle_measure, CollidabilityMeasure):
+                self._params = np.array([obstacle_measure.phi_max, obstacle_measure.distance_floor,
+                                         obstacle_measure.still_speed, obstacle_measure.rim_smoothing])
+            else:  # min_distance: its floor in the same slot
+                self._params = np.array([0.0, obstacle_measure.distance_floor, 0.0, 0.0])
+        else:
+            self._links = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)),
+                           np.zeros((0, nv)))
+            self._params = np.zeros(4)
+        L = len(self._links[0])
+        K = len(simulator.obstacles)
+        limits = controller.subtask_speed_limits
+        self._speed_limits = np.zeros(0) if limits is None else np.asarray(limits, dtype=float)
+        self._controller = controller
+        self.step = 0
+        self._buffers = (
+            np.zeros((m, nv)), np.zeros((nv, m)), np.zeros((m, m)), np.zeros((m, nv, nv)), np.zeros(3), np.zeros(m),
+            np.zeros((L, 4, 4)), np.zeros((L, 3)), np.zeros((L, 3, 3)),
+            np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((3, L, 3)), np.zeros((L, 3, nv)),
+            np.zeros((L, 3, nv)), np.zeros((L, 3)), np.zeros((nv, nv)), np.zeros(nv),
+            np.zeros((L, K), np.bool_), np.zeros((L, K, 3)), np.zeros((L, K, 3)),
+            np.zeros(nv), np.zeros(nv), np.zeros(m), np.zeros(nv), np.zeros(nv), np.zeros(nv), np.zeros(nv),
+            np.zeros(nv), np.zeros(nv))
+        self._safety = self._safety_arrays(simulator.reactive.safety, K)
+
+    @staticmethod
+    def _safety_arrays(safety: SafetyFilter | None, K: int) -> tuple:
+        """The filter's constants and buffers for the compiled transparency test (empty without one)."""
+        if safety is None:
+            nv = 0
+            links = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, np.int64),
+                     np.zeros((0, 0)), np.zeros((0, 3)))
+            arrays = (np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0))
+            params, first, second = np.zeros(8), np.zeros(0, np.int64), np.zeros(0, np.int64)
+            Lf = Lm = 0
+        else:
+            s, f_links, nv = safety.settings, safety.links, safety.robot.nv
+            moving = safety._moving.astype(np.int64)
+            links = (f_links.joint_ids.astype(np.int64), np.ascontiguousarray(f_links.center_joint),
+                     np.ascontiguousarray(f_links.rotation_joint), np.ascontiguousarray(f_links.radii), moving,
+                     safety._moving_support, safety._moving_radii)
+            arrays = (safety._position_limited, safety._q_min, safety._q_max, safety._v_max,
+                      safety._idx_q.astype(np.int64), safety.torque_limits)
+            params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, safety.n_rows,
+                               s.self_activation_distance, s.joint_limit_gain, SPEED_GAP_PER_STEP / safety.dt])
+            first = safety.self_pairs.first.astype(np.int64)
+            second = safety.self_pairs.second.astype(np.int64)
+            Lf, Lm = len(f_links), len(moving)
+        P = Lm * K
+        buffers = (np.zeros((Lf, 4, 4)), np.zeros((Lf, 3)), np.zeros((Lf, 3, 3)), np.zeros((Lm, 3)),
+                   np.zeros((Lm, 3, 3)), np.zeros(len(first)))
+        rows = (np.zeros((Lm, K), np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
+                np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, np.int64),
+                np.zeros(P, np.int64))
+        return safety is not None, links, arrays, params, first, second, buffers, rows
+
+    def run(self, q: np.ndarray, v: np.ndarray, n_steps: int, log: SimulationLog,
+            progress: Callable[[int, int], None] | None = None, python_at: set[int] | None = None) -> None:
+        """Steps 0 to ``n_steps`` from ``(q, v)`` into ``log`` (allocated for ``n_steps + 1`` rows).
+
+        A step the compiled code does not cover (the safety filter changes the torque, or needs
+        coal's link-link rows; a min-distance pair that only coal solves; or a step in
+        ``python_at``, a hook for tests) runs on the Python path
+        (:meth:`Simulator.python_step`), with the controller's ``gdot`` history handed over and
+        back; ``log.python_steps`` counts them. Raises as the Python loop does (``InvalidState``
+        for a non-finite torque, :class:`SimulationDiverged` for a diverged integration), with
+        ``log.steps`` and ``log.joint_limit_events`` filled for every step logged before it."""
+        from .simulation import DIVERGENCE_SPEED
+
+        sim, robot, chain = self.simulator, self.simulator.robot, self._chain
+        state = sim.state
+        dt = sim.dt
+        times = np.arange(n_steps + 1) * dt
+        xd, xd_dot, xd_ddot = (np.ascontiguousarray(a, dtype=float) for a in sim.trajectory.sample_grid(times))
+        obstacles = sim.obstacles
+        positions, velocities = (np.ascontiguousarray(a) for a in obstacles.sample_grid(times))
+        accelerations = np.zeros_like(positions)
+        if self._safety[0] and obstacles._uniform is None:  # the barriers read them; uniform motion has none
+            for i, t in enumerate(times):
+                accelerations[i] = obstacles.accelerations(float(t))
+        radii = np.ascontiguousarray(obstacles.radii, dtype=float)
+        ctrl = self._controller
+        measures = np.zeros((len(self._names), n_steps + 1))
+        for s, name in enumerate(self._names):
+            log.measure_values[name] = measures[s]
+        at = np.zeros(n_steps + 1, np.bool_)
+        at[[k for k in (python_at or ()) if 0 <= k <= n_steps]] = True
+        q, v = np.array(q, dtype=float), np.array(v, dtype=float)
+        g_prev, memory = np.zeros(robot.nv), np.zeros(2)
+        g_saved, memory_saved = np.zeros(robot.nv), np.zeros(2)
+        damping = state.damping
+        buffers = self._buffers
+        tau, v_next = buffers[-3], buffers[-1]
+        k, status = 0, _loop_kernel.RUNNING
+        try:
+            while status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP):
+                stop = min((k // CHUNK_STEPS + 1) * CHUNK_STEPS, n_steps + 1)  # a fixed grid: progress per chunk
+                k, status = _loop_kernel.run_steps(  # type: ignore[call-arg]
+                    k, stop, n_steps, dt, sim.integrator == "rk4", DIVERGENCE_SPEED,
+                    chain.model_int, chain.model_float, chain.work, chain.scratch, state._frame, self._terms,
+                    self._task_rows, state._ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
+                    SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
+                    *self._links, self._params, self._kinds, self._gains, ctrl.kp, ctrl.kv, ctrl.kn,
+                    ctrl.torque_limits, ctrl.gdot_filter_time, self._speed_limits, NEWTON_ITERATIONS, at,
+                    self._safety[0], self._safety[1], self._safety[2], accelerations, *self._safety[3:],
+                    q, v, g_prev, memory, g_saved, memory_saved, *buffers,
+                    log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
+                    log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability, measures,
+                    log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited, log.tau_nominal,
+                    log.safety_pair_rows)
+                log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
+                if status == _loop_kernel.PYTHON_STEP:
+                    ctrl._g_prev = g_prev.copy() if memory[0] != 0.0 else None
+                    ctrl._t_prev = float(memory[1])
+                    q_after, v_after, done = sim.python_step(k, q, v, log, n_steps)
+                    log.python_steps += 1
+                    if ctrl._g_prev is not None:
+                        g_prev[:] = ctrl._g_prev
+                        memory[:] = (1.0, ctrl._t_prev)
+                    if done:
+                        status = _loop_kernel.DONE
+                    else:
+                        q[:], v[:] = q_after, v_after
+                        k += 1
+                        if k % CHUNK_STEPS or progress is None:
+                            continue
+                if progress is not None and status != _loop_kernel.BAD_TORQUE:
+                    progress(min(log.steps, n_steps), n_steps)
+            if status == _loop_kernel.BAD_TORQUE:
+                check_finite("controller torque", tau)
+                raise CollidabilityError(f"controller torque not finite at step {k}: {tau.tolist()}")  # not reached
+            if status == _loop_kernel.DIVERGED:
+                speed = np.abs(v_next).max()
+                raise SimulationDiverged(f"simulation diverged at t = {(k + 1) * dt:.4f} s (step {k + 1}): "
+                                         f"|thetadot|max = {speed:.3g} rad/s", step=k + 1)
+        finally:
+            self.step = k  # the step the loop stopped at (as Simulator.run's loop index)
+            steps = log.steps
+            log.obstacle_centers[:steps] = positions[:steps]
+            log.joint_limit_events.extend(joint_limit_events(sim, log.q[:steps], times[:steps]))
+
+
+def joint_limit_events(simulator: Simulator, q: np.ndarray, times: np.ndarray) -> list[dict]:
+    """The crossings of the position limits along a logged ``q`` (steps, nq), as
+    :meth:`Simulator.run`'s Python loop records them: one event per joint and step where the
+    joint goes outside its limits."""
+    model, robot = simulator.robot.model, simulator.robot
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
+    if not limited.any() or not len(q):
+        return []
+    outside = limited & ((q < lower) | (q > upper))
+    before = np.vstack([np.zeros((1, q.shape[1]), bool), outside[:-1]])
+    return [{"time": float(times[k]), "joint": robot.joint_names[j], "value": float(q[k, j]),
+             "lower": float(lower[j]), "upper": float(upper[j])} for k, j in zip(*np.nonzero(outside & ~before))]
