@@ -43,6 +43,8 @@ def _assert_same_log(a: SimulationLog, b: SimulationLog, tol: float = 1e-10) -> 
         assert np.array_equal(finite, np.isfinite(y)), name
         if name in ("alpha_tau", "gdot"):  # a quotient of small numbers, and a difference over dt
             assert np.allclose(x[finite], y[finite], rtol=1e-7, atol=1e-7), name
+        elif name == "safety_min_self_distance":  # coal's GJK, converged to about 1e-10 m
+            assert np.abs(x[finite] - y[finite]).max(initial=0.0) <= 1e-8, name
         else:
             assert np.abs(x[finite] - y[finite]).max(initial=0.0) <= tol * (1.0 + np.abs(x[finite]).max(initial=0.0)), name
     assert a.measure_values.keys() == b.measure_values.keys()
@@ -105,10 +107,10 @@ def test_the_safety_filter_in_the_compiled_loop_matches(stem):
     """With the filter on, the compiled loop tests each step's nominal torque against the rows
     and hands the steps where the filter acts (or needs link-link rows) to the Python path:
     every logged field, the filter's included, equals the Python loop's to 1e-10 up to the first
-    step where a link-link row binds, and to 1e-5 N m after it. That row's drift is a central
-    difference of coal's distances over 1 ms, and it turns a 1e-14 change of q into 1e-8 N m:
-    the Python loop alone does the same from the paper arm's q0 moved by 1e-14 (first at the
-    same step, 6e-7 N m at most)."""
+    step where a link-link row binds. After it the two part as the Python loop parts from
+    itself when q0 moves by 1e-14: that row's drift is a central difference of coal's distances
+    over 1 ms, which turns a 1e-14 change of q into 1e-8 N m (the paper arm: 6e-7 N m at most
+    either way; the xArm7: 0.03 N m)."""
     experiment = build_experiment(_config(stem), safety=True)
     assert experiment.simulator.compiled_loop_reason() is None
     a, b = _both(experiment, experiment.duration)
@@ -119,7 +121,12 @@ def test_the_safety_filter_in_the_compiled_loop_matches(stem):
     first = self_binding[0] if len(self_binding) else a.steps
     assert first > 1000
     _assert_same_log(a.truncated_to(first), b.truncated_to(first))
-    assert np.abs(a.tau - b.tau).max() <= 1e-5 and np.array_equal(a.safety_intervened, b.safety_intervened)
+    sim = experiment.simulator
+    sim.loop = "python"
+    q0 = experiment.q0.copy()
+    q0[0] += 1e-14
+    nudged = sim.run(q0, experiment.v0, experiment.duration)
+    assert np.abs(a.tau - b.tau).max() <= 10.0 * np.abs(a.tau - nudged.tau).max() + 1e-9
 
 
 @pytest.mark.parametrize("change", ["gdot_filter", "speed_limits", "no_measure", "manipulability_only", "euler",

@@ -28,7 +28,8 @@ from .measures._collidability_kernel import collidability_and_gradient
 from .measures._min_distance_kernel import value_and_gradient
 
 COLLIDABILITY, MANIPULABILITY, MIN_DISTANCE = 0, 1, 2  # subtask kinds
-RUNNING, DONE, BAD_TORQUE, DIVERGED, PYTHON_STEP = 0, 1, 2, 3, 4  # what run_steps returns with the step index
+# what run_steps returns with the step index
+RUNNING, DONE, BAD_TORQUE, DIVERGED, PYTHON_STEP, FILTER_STEP = 0, 1, 2, 3, 4, 5
 
 
 @njit(cache=True, error_model="numpy")
@@ -40,7 +41,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
               kinds, gains, kp, kv, kn, tau_max, filter_time, speed_limits, newton_iterations, python_at,
               safety_on, safety_links, safety_arrays, obstacle_accelerations, safety_params, self_first, self_second,
               safety_buffers, row_buffers,
-              q, v, g_prev, memory, g_saved, memory_saved,
+              q, v, g_prev, memory,
               J, J_pinv, JJt_inv, dJ_task, ee_position, task_velocity, link_poses, centers, rotations,
               values, labels, phis, sums, jac_p, jac_w, link_velocity, d_qdot, gradient,
               solved, witness, normals,
@@ -53,8 +54,10 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
 
     Returns ``(k, status)``: :data:`RUNNING` with ``k = k_stop`` (call again from there),
     :data:`PYTHON_STEP` when step k needs the Python path (a min-distance pair that only coal
-    solves, a step where the safety filter is not transparent, or ``python_at[k]``; nothing of
-    step k is logged or kept, and ``g_prev``, ``memory`` are as before it),
+    solves, or ``python_at[k]``; nothing of step k is logged or kept, and ``g_prev``, ``memory``
+    are as before it), :data:`FILTER_STEP` when the safety filter must run at step k (the
+    nominal's row is logged, ``terms`` and the task buffers hold the state; the caller filters,
+    integrates and calls again from k + 1),
     :data:`DONE` once step ``n_steps`` is logged, :data:`BAD_TORQUE` when the torque at step k is
     not finite (rows before k logged; ``tau`` holds it), or :data:`DIVERGED` when the integration
     after step k left ``q`` non-finite or ``|v|`` above ``divergence_speed`` (row k logged; ``q_next``
@@ -153,9 +156,6 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                 for j in range(nv):
                     g[j] /= ratio
                 speed_limited = True
-        for j in range(nv):
-            g_saved[j] = g_prev[j]
-        memory_saved[0], memory_saved[1] = memory[0], memory[1]
         if memory[0] == 0.0 or t <= memory[1]:
             for j in range(nv):
                 gdot[j] = 0.0
@@ -181,11 +181,6 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                 M, N, tau, q, v, J_world, terms[o_dJ: o_fpose].reshape((6, nv)), poses, obstacle_positions[k],
                 obstacle_velocities[k], obstacle_accelerations[k], obstacle_radii, newton_iterations, *safety_links,
                 *safety_arrays, safety_params, self_first, self_second, *safety_buffers, *row_buffers)
-            if pair_rows < 0:  # the filter changes the torque (or needs coal's link-link rows): Python's step
-                for j in range(nv):
-                    g_prev[j] = g_saved[j]
-                memory[0], memory[1] = memory_saved[0], memory_saved[1]
-                return k, PYTHON_STEP
         # the log row (SimulationLog.record)
         log_t[k] = t
         for j in range(nv):
@@ -211,6 +206,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
         log_penetration[k] = penetrating > 0
         log_speed_limited[k] = speed_limited
         log_pair_rows[k] = pair_rows
+        if pair_rows < 0:  # the filter changes the torque, or needs coal's link-link rows: its QP in Python
+            return k, FILTER_STEP
         if k == n_steps:
             return k, DONE
         integrate_chain(model_int, model_float, work, scratch, q, v, tau, dt, rk4, q_next, v_next)

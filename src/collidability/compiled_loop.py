@@ -31,9 +31,9 @@ from .control.reactive import ReactiveController
 from .control.redundancy import RedundancyController
 from .control.safety import SPEED_GAP_PER_STEP, SafetyFilter
 from .engines import PinocchioEngine
-from .engines._chain_kernel import state_offsets
 from .errors import CollidabilityError, SimulationDiverged, check_finite
 from .geometry.distance import NEWTON_ITERATIONS
+from .measures.base import SceneSample
 from .measures.collidability import CollidabilityMeasure
 from .measures.manipulability import SINGULAR_MANIPULABILITY, ManipulabilityMeasure
 from .measures.min_distance import MinDistanceMeasure
@@ -103,8 +103,10 @@ class CompiledLoop:
         assert isinstance(controller, RedundancyController)
         chain = simulator.engine._chain  # type: ignore[attr-defined]
         self._chain = chain
-        nv, m, njoints = robot.nv, robot.task_dim, robot.model.njoints
-        self._terms = np.zeros(state_offsets(njoints, nv)[-1])
+        nv, m = robot.nv, robot.task_dim
+        state = simulator.state  # the kernel writes the pass and the task terms into its buffers
+        self._state = state
+        self._terms = state._terms
         self._task_rows = np.asarray(robot.task_rows, dtype=np.int64)
         subtasks = controller.subtasks
         self._kinds = np.array([_KINDS[type(s.measure)] for s in subtasks], dtype=np.int64)
@@ -133,7 +135,7 @@ class CompiledLoop:
         self._controller = controller
         self.step = 0
         self._buffers = (
-            np.zeros((m, nv)), np.zeros((nv, m)), np.zeros((m, m)), np.zeros((m, nv, nv)), np.zeros(3), np.zeros(m),
+            state.J, state.J_pinv, state.JJt_inv, np.zeros((m, nv, nv)), state.ee_position, np.zeros(m),
             np.zeros((L, 4, 4)), np.zeros((L, 3)), np.zeros((L, 3, 3)),
             np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((3, L, 3)), np.zeros((L, 3, nv)),
             np.zeros((L, 3, nv)), np.zeros((L, 3)), np.zeros((nv, nv)), np.zeros(nv),
@@ -206,13 +208,12 @@ class CompiledLoop:
         at[[k for k in (python_at or ()) if 0 <= k <= n_steps]] = True
         q, v = np.array(q, dtype=float), np.array(v, dtype=float)
         g_prev, memory = np.zeros(robot.nv), np.zeros(2)
-        g_saved, memory_saved = np.zeros(robot.nv), np.zeros(2)
         damping = state.damping
         buffers = self._buffers
         tau, v_next = buffers[-3], buffers[-1]
         k, status = 0, _loop_kernel.RUNNING
         try:
-            while status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP):
+            while status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP):
                 stop = min((k // CHUNK_STEPS + 1) * CHUNK_STEPS, n_steps + 1)  # a fixed grid: progress per chunk
                 k, status = _loop_kernel.run_steps(  # type: ignore[call-arg]
                     k, stop, n_steps, dt, sim.integrator == "rk4", DIVERGENCE_SPEED,
@@ -222,12 +223,29 @@ class CompiledLoop:
                     *self._links, self._params, self._kinds, self._gains, ctrl.kp, ctrl.kv, ctrl.kn,
                     ctrl.torque_limits, ctrl.gdot_filter_time, self._speed_limits, NEWTON_ITERATIONS, at,
                     self._safety[0], self._safety[1], self._safety[2], accelerations, *self._safety[3:],
-                    q, v, g_prev, memory, g_saved, memory_saved, *buffers,
+                    q, v, g_prev, memory, *buffers,
                     log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
                     log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability, measures,
                     log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited, log.tau_nominal,
                     log.safety_pair_rows)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
+                if status == _loop_kernel.FILTER_STEP:  # the nominal's row is logged: filter it here
+                    safety = sim.reactive.safety
+                    assert safety is not None
+                    state.adopt_compiled_step(q, v, log.manipulability[k])
+                    scene = SceneSample.trusted(k * dt, positions[k], velocities[k], radii, xd_dot[k][self._task_rows],
+                                                accelerations[k])
+                    log.record_safety(k, safety.filter(state, scene, log.tau_nominal[k].copy(), keep_task=ctrl.has_task))
+                    log.steps = k + 1
+                    log.python_steps += 1
+                    if k == n_steps:
+                        status = _loop_kernel.DONE
+                    else:
+                        q[:], v[:] = sim.advance(k, q, v, log.tau[k].copy(), log)
+                        k += 1
+                        log.steps = k
+                        if k % CHUNK_STEPS or progress is None:
+                            continue
                 if status == _loop_kernel.PYTHON_STEP:
                     ctrl._g_prev = g_prev.copy() if memory[0] != 0.0 else None
                     ctrl._t_prev = float(memory[1])
@@ -254,6 +272,8 @@ class CompiledLoop:
                                          f"|thetadot|max = {speed:.3g} rad/s", step=k + 1)
         finally:
             self.step = k  # the step the loop stopped at (as Simulator.run's loop index)
+            if status == _loop_kernel.DONE:  # the state at the last step
+                state.adopt_compiled_step(q, v, log.manipulability[n_steps])
             steps = log.steps
             log.obstacle_centers[:steps] = positions[:steps]
             log.joint_limit_events.extend(joint_limit_events(sim, log.q[:steps], times[:steps]))

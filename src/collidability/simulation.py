@@ -157,19 +157,23 @@ class SimulationLog:
         if safety is None:
             self.tau[k] = rec.tau
         else:
-            self.tau[k] = safety.tau
-            self.safety_intervened[k] = safety.intervened
-            self.safety_infeasible[k] = safety.infeasible
-            self.safety_solver_failed[k] = safety.solver_failed
-            self.safety_max_slack[k] = safety.max_slack
-            self.safety_task_slack[k] = safety.task_slack
-            self.safety_active_rows[k] = safety.active_rows
-            self.safety_pair_rows[k] = safety.pair_rows
-            self.safety_solve_time_us[k] = safety.solve_time_us
-            self.safety_min_self_distance[k] = safety.min_self_distance
+            self.record_safety(k, safety)
         for name, value in rec.measure_values.items():
             self.measure_values[name][k] = value
         self.steps = k + 1
+
+    def record_safety(self, k: int, safety: SafetyRecord) -> None:
+        """Row k's applied torque and filter fields from the filter's record."""
+        self.tau[k] = safety.tau
+        self.safety_intervened[k] = safety.intervened
+        self.safety_infeasible[k] = safety.infeasible
+        self.safety_solver_failed[k] = safety.solver_failed
+        self.safety_max_slack[k] = safety.max_slack
+        self.safety_task_slack[k] = safety.task_slack
+        self.safety_active_rows[k] = safety.active_rows
+        self.safety_pair_rows[k] = safety.pair_rows
+        self.safety_solve_time_us[k] = safety.solve_time_us
+        self.safety_min_self_distance[k] = safety.min_self_distance
 
     def truncated(self) -> SimulationLog:
         """A copy holding only the filled rows."""
@@ -203,7 +207,8 @@ class Simulator:
     whenever :func:`collidability.compiled_loop.unsupported_reason` finds nothing it lacks, and
     the per-step Python path otherwise; ``"compiled"`` insists (an error names what is missing),
     ``"python"`` runs the Python path, the reference. The log's ``loop`` says which ran. The
-    compiled loop does not update ``self.state`` or ``self.reactive``'s ``last_*`` records.
+    compiled loop leaves ``self.state`` at the run's last step, as the Python loop does, but not
+    ``self.reactive``'s ``last_*`` records.
     """
 
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
@@ -259,15 +264,23 @@ class Simulator:
         log.record(k, state, rec, self.reactive.last_desired_position, self.reactive.last_obstacle_positions, safety)
         if k == n_steps:
             return q, v, True
+        q, v = self.advance(k, q, v, rec.tau if safety is None else safety.tau, log)
+        return q, v, False
+
+    def advance(self, k: int, q: np.ndarray, v: np.ndarray, tau: np.ndarray, log: SimulationLog
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """The engine's step from step ``k``'s ``(q, v)`` under ``tau``, its contacts into the log;
+        raises :class:`SimulationDiverged` if it diverged."""
+        t = k * self.dt
         engine = self.engine
-        q, v = engine.step(q, v, rec.tau if safety is None else safety.tau, t)
+        q, v = engine.step(q, v, tau, t)
         log.engine_contacts[k], log.engine_penetration_m[k] = engine.contacts, engine.penetration
         if not (v @ v <= DIVERGENCE_SPEED**2 and math.isfinite(q.sum())):  # cheap test first; NaN fails it
             speed = np.abs(v).max()  # |v|_2 bounds the max-norm, so only here can it be too fast
             if not speed <= DIVERGENCE_SPEED or not np.isfinite(q).all():
                 raise SimulationDiverged(f"simulation diverged at t = {t + self.dt:.4f} s (step {k + 1}): "
                                          f"|thetadot|max = {speed:.3g} rad/s", step=k + 1)
-        return q, v, False
+        return q, v
 
     def warm_up(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None = None) -> float:
         """One untimed control step and integration at (q0, v0), so that :meth:`run`'s wall time

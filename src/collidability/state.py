@@ -155,6 +155,24 @@ class RobotState:
         self._task_hessian = None
         return self
 
+    def adopt_compiled_step(self, q: np.ndarray, v: np.ndarray, manipulability: float) -> RobotState:
+        """Complete the state from what the compiled loop wrote into this state's own buffers at
+        (q, v): it fills the pass's outputs, ``J``, ``J_pinv``, ``JJt_inv`` and ``ee_position``
+        directly (:class:`collidability.compiled_loop.CompiledLoop`); this sets the rest as
+        :meth:`update` would (``q``, ``v``, ``ee_rotation``, ``task_drift``, the damping)."""
+        self.q[:] = q
+        self.v[:] = v
+        self.ee_rotation[:] = self._frame_pose[:3, :3]
+        self.task_drift[:] = self._frame_drift[self._task_rows]
+        policy = self.damping
+        self.manipulability = float(manipulability)
+        self.damped = self.manipulability < policy.threshold
+        ratio = self.manipulability / policy.threshold
+        self.damping_lambda2 = policy.max_damping * policy.max_damping * (1.0 - ratio * ratio) if self.damped else 0.0
+        self._hessian = None
+        self._task_hessian = None
+        return self
+
     def _update_pseudo_inverse(self) -> None:
         policy = self.damping
         self.manipulability, self.damping_lambda2 = damped_pseudo_inverse(
