@@ -194,6 +194,8 @@ def main() -> None:
 
     model, data = robot.model, robot.model.createData()
     v = state.v.copy()
+    engine = PinocchioEngine(model, 1e-3, "rk4")
+    tau_hold = pin.rnea(model, data, PANDA_Q, v, np.zeros(model.nv))
     rows = [
         ("pinocchio: one computeAllTerms pass", per_call_us(lambda: pin.computeAllTerms(model, data, PANDA_Q, v))),
         ("full control step (Panda, 10 obstacles)", per_call_us(step)),
@@ -207,6 +209,8 @@ def main() -> None:
         ("compiled loop: one step incl. RK4 and the log row (Panda, 10 obstacles)",
          loop_step_us(robot, ellipsoids, state, scene, "compiled")),
         ("  the per-step Python loop, same run", loop_step_us(robot, ellipsoids, state, scene, "python")),
+        ("  its RK4 step alone (the compiled engine, one call)", per_call_us(
+            lambda: engine.step(PANDA_Q, v, tau_hold, 0.0))),
     ]
     pink_us = pink_step_us(robot)
     if pink_us is not None:
@@ -225,8 +229,9 @@ def main() -> None:
         print(f"filtered step / pink's barrier step: {rows[4][1] / pink_us:.2f} (goal <= 0.3)")
     print(f"filtered step with nothing near: {rows[6][1] / rows[1][1]:.2f} x the unfiltered step "
           f"(intervened {last_far['record'].intervened})")
-    print(f"compiled loop step (control step + RK4 + log) / computeAllTerms: {rows[7][1] / rows[0][1]:.1f} "
-          f"(goal for the control step alone: <= 12); Python loop / compiled loop: {rows[8][1] / rows[7][1]:.1f}")
+    print(f"compiled loop step (control step + RK4 + log) / computeAllTerms: {rows[7][1] / rows[0][1]:.1f}; "
+          f"without the RK4 step: {(rows[7][1] - rows[9][1]) / rows[0][1]:.1f} (goal: <= 12); "
+          f"Python loop / compiled loop: {rows[8][1] / rows[7][1]:.1f}")
     print("\nReal-time factor, paper scene (choi_kim_4link), dt = 1 ms, RK4, best of 3 runs of 2 s:")
     real_time_factor("collidability", 0.05)  # load the compiled kernels before timing
     floor = floor_real_time_factor()
