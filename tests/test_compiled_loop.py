@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from collidability.compiled_loop import CHUNK_STEPS, unsupported_reason
+from collidability.control.redundancy import RedundancyController
 from collidability.control.trajectories import BangBangLine, MinimumJerkLine, WaypointPath
 from collidability.errors import CollidabilityError, SimulationDiverged
 from collidability.experiment.config import bundled_configs, load_config
@@ -100,6 +101,18 @@ def test_steps_handed_to_the_python_path_continue_the_same_run(measure):
     assert b.loop == "compiled" and b.python_steps == 4
     assert len(a.joint_limit_events) >= 2
     _assert_same_log(a, b)
+
+
+def test_the_escape_check_runs_compiled_and_matches():
+    """The escape check (HoldController, no task, the filter on) on the paper arm's head-on scene,
+    where the filter acts on 628 steps."""
+    experiment = build_experiment(_config("choi_kim_4link_head_on"), escape=True)
+    assert experiment.simulator.compiled_loop_reason() is None
+    a, b = _both(experiment, experiment.duration)
+    assert a.safety_intervened.any() and b.python_steps < b.steps
+    self_binding = np.flatnonzero(a.safety_active_rows[:, 1] > 0)
+    first = self_binding[0] if len(self_binding) else a.steps
+    _assert_same_log(a.truncated_to(first), b.truncated_to(first))
 
 
 @pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "xarm7_crossing"])
@@ -199,12 +212,17 @@ def test_a_non_finite_torque_fails_as_in_the_python_loop():
 
 def test_what_the_compiled_loop_does_not_cover_runs_the_python_loop_and_says_why():
     config = _config("choi_kim_4link")
-    escape = build_experiment(config, duration=0.1, escape=True).simulator
-    assert "HoldController" in escape.compiled_loop_reason()
-    assert escape.run(np.asarray(build_experiment(config).q0), None, 0.01).loop == "python"
-    escape.loop = "compiled"
-    with pytest.raises(CollidabilityError, match="loop='compiled': the controller is a HoldController"):
-        escape.run(build_experiment(config).q0, None, 0.01)
+    class OwnLaw(RedundancyController):  # a user's own law: the compiled loop cannot know it
+        pass
+
+    own = build_experiment(config, duration=0.1).simulator
+    law = own.reactive.controller
+    own.reactive.controller = own.controller = OwnLaw(own.robot, law.subtasks)
+    assert "OwnLaw" in own.compiled_loop_reason()
+    assert own.run(np.asarray(build_experiment(config).q0), None, 0.01).loop == "python"
+    own.loop = "compiled"
+    with pytest.raises(CollidabilityError, match="loop='compiled': the controller is a OwnLaw"):
+        own.run(build_experiment(config).q0, None, 0.01)
     config.controller.min_distance_geometry = "collision"
     assert "collision geometry needs coal" in build_experiment(config, measure="min_distance").simulator.compiled_loop_reason()
     config.controller.min_distance_geometry = "ellipsoid"

@@ -520,3 +520,39 @@ def test_a_cached_robot_is_loaded_once_and_never_shares_what_a_config_sets(monke
     np.testing.assert_array_equal(b.model.gravity.linear, second.robot.gravity)
     assert np.all(a.torque_limits == 100.0) and np.all(b.torque_limits == 300.0)
     assert build_robot(first).model.gravity.linear[2] == -9.81 and len(loads) == 1
+
+
+@pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "kinova_crossing"])
+def test_the_pruned_clearance_equals_coal_on_every_pair(stem, monkeypatch):
+    """clearance_series calls coal only on pairs whose ellipsoid distance is below the best real
+    distance found; on the bundled scenes (meshes, primitives, the Kinova's continuous joints)
+    that gives the same series and nearest links, bit for bit, as coal on every pair."""
+    from collidability.experiment import metrics
+    from collidability.experiment.config import bundled_configs, load_config
+    from collidability.experiment.run import build_experiment
+
+    experiment = build_experiment(load_config([p for p in bundled_configs() if p.stem == stem][0]), duration=2.0)
+    log = experiment.simulator.run(experiment.q0, experiment.v0, 2.0)
+    names = experiment.simulator.reactive.controller.subtasks[0].measure.links.names
+    assert metrics.ellipsoids_contain_geometry(experiment.robot, experiment.ellipsoids, list(experiment.ellipsoids))
+    args = (experiment.robot, experiment.ellipsoids, experiment.obstacles.radii, log)
+    pruned = metrics.clearance_series(*args)
+    monkeypatch.setattr(metrics, "ellipsoids_contain_geometry", lambda *a: False)
+    full = metrics.clearance_series(*args)
+    for key in ("collision", "ellipsoid", "collision_link"):
+        assert np.array_equal(pruned[key], full[key]), key
+    assert len(names) and np.isfinite(pruned["collision"]).all()
+
+
+def test_an_ellipsoid_that_leaves_geometry_out_turns_the_pruning_off():
+    from collidability.experiment.metrics import ellipsoids_contain_geometry
+    from collidability.geometry.ellipsoid import Ellipsoid
+    from collidability.geometry.fitting import fit_link_ellipsoids
+    from collidability.robot import Robot
+
+    robot = Robot.load("panda")
+    ellipsoids = fit_link_ellipsoids(robot)
+    assert ellipsoids_contain_geometry(robot, ellipsoids, list(ellipsoids))
+    e = ellipsoids["panda_link4"]
+    ellipsoids["panda_link4"] = Ellipsoid(e.center, e.rotation, e.radii * 0.9)  # an override, 10 % small
+    assert not ellipsoids_contain_geometry(robot, ellipsoids, list(ellipsoids))

@@ -38,7 +38,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
               task_rows, ee_mask, ancestor, threshold, max_damping, singular_manipulability,
               xd, xd_dot, xd_ddot, obstacle_positions, obstacle_velocities, obstacle_radii,
               link_joints, center_joint, rotation_joint, link_radii, link_support, measure_params,
-              kinds, gains, kp, kv, kn, tau_max, filter_time, speed_limits, newton_iterations, python_at,
+              kinds, gains, kp, kv, kn, tau_max, filter_time, speed_limits, hold_damping, newton_iterations, python_at,
               safety_on, safety_links, safety_arrays, obstacle_accelerations, safety_params, self_first, self_second,
               safety_buffers, row_buffers,
               q, v, g_prev, memory,
@@ -63,6 +63,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     after step k left ``q`` non-finite or ``|v|`` above ``divergence_speed`` (row k logged; ``q_next``
     and ``v_next`` hold the state). ``q``, ``v`` are the state at ``k_start`` and are advanced in
     place; ``g_prev`` and ``memory = (has g_prev, t_prev)`` carry ``gdot``'s history across calls.
+    ``hold_damping > 0`` runs :class:`~collidability.control.hold.HoldController`'s law instead of
+    the paper's (no subtasks then).
     """
     n = model_int.shape[1]
     nv = q.shape[0]
@@ -168,8 +170,19 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                 gdot[j] = (target - g_prev[j]) / step
                 g_prev[j] = target
         memory[1] = t
-        scale, alpha, infeasible = control_torque(M, N, J, J_pinv, v, xddot_ref, g, gdot, kn, tau_max, tau_R,
-                                                  edot_N, tau_N, tau)
+        if hold_damping > 0.0:  # HoldController: tau = clip(N - M K_d v), no task, no null space
+            scale, alpha, infeasible = 1.0, 1.0, False
+            for i in range(nv):
+                acc = N[i]
+                for j in range(nv):
+                    acc -= M[i, j] * (hold_damping * v[j])
+                tau[i] = min(tau_max[i], max(-tau_max[i], acc))
+                tau_R[i] = tau[i]
+                tau_N[i] = 0.0
+                edot_N[i] = 0.0
+        else:
+            scale, alpha, infeasible = control_torque(M, N, J, J_pinv, v, xddot_ref, g, gdot, kn, tau_max, tau_R,
+                                                      edot_N, tau_N, tau)
         total = 0.0
         for j in range(nv):
             total += tau[j]

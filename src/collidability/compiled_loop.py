@@ -11,11 +11,11 @@ them step by step. ``tests/test_compiled_loop.py`` holds the two paths together 
 
 It covers what a study or a benchmark runs most: Pinocchio's compiled engine and state update, a
 position task, the paper's law with a collidability or min-distance subtask and manipulability
-(or none), and the safety filter's test of whether it would change the torque. A step it does
+(or none) or the escape check's hold controller, and the safety filter's test of whether it would change the torque. A step it does
 not cover runs on the Python path and the loop goes on compiled: a step where the filter solves
 its QP or needs link-link rows (coal), or a min-distance pair only coal solves.
 :func:`unsupported_reason` names what it does not cover at all (a pose task, live obstacles, the
-MuJoCo engine, a hold controller, the min-distance measure on collision meshes); the simulator
+MuJoCo engine, the min-distance measure on collision meshes); the simulator
 then runs the Python path throughout.
 """
 
@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import _loop_kernel
+from .control.hold import HoldController
 from .control.reactive import ReactiveController
 from .control.redundancy import RedundancyController
 from .control.safety import SPEED_GAP_PER_STEP, SafetyFilter
@@ -66,7 +67,7 @@ def unsupported_reason(simulator: Simulator) -> str | None:
     if reactive._live is not None:
         return "live obstacles are set (ReactiveController.set_obstacles)"
     controller = reactive.controller
-    if type(controller) is not RedundancyController:
+    if type(controller) not in (RedundancyController, HoldController):
         return f"the controller is a {type(controller).__name__}"
     if max(simulator.robot.task_rows) > 2:
         return f"the {simulator.robot.task.kind} task has orientation rows"
@@ -86,7 +87,7 @@ def unsupported_reason(simulator: Simulator) -> str | None:
     return None
 
 
-_KINDS = {CollidabilityMeasure: _loop_kernel.COLLIDABILITY, ManipulabilityMeasure: _loop_kernel.MANIPULABILITY,
+_KINDS: dict[type, int] = {CollidabilityMeasure: _loop_kernel.COLLIDABILITY, ManipulabilityMeasure: _loop_kernel.MANIPULABILITY,
           MinDistanceMeasure: _loop_kernel.MIN_DISTANCE}
 
 
@@ -100,7 +101,6 @@ class CompiledLoop:
         self.simulator = simulator
         robot = simulator.robot
         controller = simulator.reactive.controller
-        assert isinstance(controller, RedundancyController)
         chain = simulator.engine._chain  # type: ignore[attr-defined]
         self._chain = chain
         nv, m = robot.nv, robot.task_dim
@@ -130,9 +130,15 @@ class CompiledLoop:
             self._params = np.zeros(4)
         L = len(self._links[0])
         K = len(simulator.obstacles)
-        limits = controller.subtask_speed_limits
-        self._speed_limits = np.zeros(0) if limits is None else np.asarray(limits, dtype=float)
         self._controller = controller
+        if isinstance(controller, HoldController):  # its law in the kernel: no gains, no subtasks
+            self._gains_and_limits = (np.zeros(m), np.zeros(m), np.zeros(nv), controller.torque_limits, 0.0,
+                                      np.zeros(0), controller.damping)
+        else:
+            limits = controller.subtask_speed_limits
+            self._gains_and_limits = (controller.kp, controller.kv, controller.kn, controller.torque_limits,
+                                      controller.gdot_filter_time,
+                                      np.zeros(0) if limits is None else np.asarray(limits, dtype=float), 0.0)
         self.step = 0
         self._buffers = (
             state.J, state.J_pinv, state.JJt_inv, np.zeros((m, nv, nv)), state.ee_position, np.zeros(m),
@@ -220,8 +226,7 @@ class CompiledLoop:
                     chain.model_int, chain.model_float, chain.work, chain.scratch, state._frame, self._terms,
                     self._task_rows, state._ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
                     SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
-                    *self._links, self._params, self._kinds, self._gains, ctrl.kp, ctrl.kv, ctrl.kn,
-                    ctrl.torque_limits, ctrl.gdot_filter_time, self._speed_limits, NEWTON_ITERATIONS, at,
+                    *self._links, self._params, self._kinds, self._gains, *self._gains_and_limits, NEWTON_ITERATIONS, at,
                     self._safety[0], self._safety[1], self._safety[2], accelerations, *self._safety[3:],
                     q, v, g_prev, memory, *buffers,
                     log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
@@ -247,13 +252,15 @@ class CompiledLoop:
                         if k % CHUNK_STEPS or progress is None:
                             continue
                 if status == _loop_kernel.PYTHON_STEP:
-                    ctrl._g_prev = g_prev.copy() if memory[0] != 0.0 else None
-                    ctrl._t_prev = float(memory[1])
+                    law = ctrl if isinstance(ctrl, RedundancyController) else None  # it keeps a g history
+                    if law is not None:
+                        law._g_prev = g_prev.copy() if memory[0] != 0.0 else None
+                        law._t_prev = float(memory[1])
                     q_after, v_after, done = sim.python_step(k, q, v, log, n_steps)
                     log.python_steps += 1
-                    if ctrl._g_prev is not None:
-                        g_prev[:] = ctrl._g_prev
-                        memory[:] = (1.0, ctrl._t_prev)
+                    if law is not None and law._g_prev is not None:
+                        g_prev[:] = law._g_prev
+                        memory[:] = (1.0, law._t_prev)
                     if done:
                         status = _loop_kernel.DONE
                     else:

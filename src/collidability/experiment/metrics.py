@@ -5,7 +5,6 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-import pinocchio as pin
 
 from ..control.self_collision import SelfCollisionPairs
 from ..errors import CollidabilityError
@@ -26,11 +25,10 @@ def min_self_clearance(pairs: SelfCollisionPairs, robot, q_samples: np.ndarray) 
     """
     if not len(pairs) or not len(q_samples):
         return None
-    data = robot.model.createData()
+    state = RobotState(robot)  # its place(q) is forward kinematics only
     centers = np.zeros((len(q_samples), len(pairs.links), 3))
     for n, q in enumerate(q_samples):
-        pin.forwardKinematics(robot.model, data, q)
-        pairs.links.update_from_placements(data.oMi)
+        pairs.links.update(state.place(q))
         centers[n] = pairs.links.centers
     radius = pairs.bounding_radii
     bound = np.linalg.norm(centers[:, pairs.first] - centers[:, pairs.second], axis=-1) \
@@ -40,10 +38,37 @@ def min_self_clearance(pairs: SelfCollisionPairs, robot, q_samples: np.ndarray) 
         n, p = np.unravel_index(flat, bound.shape)
         if bound[n, p] >= best:
             break
-        pin.forwardKinematics(robot.model, data, q_samples[n])
-        pairs.links.update_from_placements(data.oMi)
+        pairs.links.update(state.place(q_samples[n]))
         best = min(best, pairs.pair_distance(int(pairs.first[p]), int(pairs.second[p]))[0])
     return float(best)
+
+
+#: what a link's collision geometry may poke out of its ellipsoid and still count as inside [m]
+CONTAINMENT_SLACK_M = 1e-6
+
+
+def ellipsoids_contain_geometry(robot, ellipsoids, links: list[str]) -> bool:
+    """Whether each link's ellipsoid contains its whole collision geometry (to 1e-9 of its level
+    set), so that a link's ellipsoid-sphere distance is a lower bound of its geometry-sphere
+    distance (within :data:`CONTAINMENT_SLACK_M`). Fitted ellipsoids do by construction; an
+    override in the config may not. Cached on the robot per (link, ellipsoid)."""
+    from ..geometry.fitting import link_collision_points
+
+    cache = robot.__dict__.setdefault("_containment_cache", {})
+    for name in links:
+        e = ellipsoids[name]
+        key = (name, e.center.tobytes(), e.rotation.tobytes(), e.radii.tobytes())
+        if key not in cache:
+            try:
+                points = link_collision_points(robot, name)  # link frame, their hull holds the geometry
+            except CollidabilityError:
+                cache[key] = False
+            else:
+                local = (points - e.center) @ e.rotation / e.radii
+                cache[key] = bool(np.all(np.einsum("pi,pi->p", local, local) <= 1.0 + 1e-9))
+        if not cache[key]:
+            return False
+    return True
 
 
 def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: SimulationLog,
@@ -55,29 +80,41 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
     counts, the fixed base included. A sample where coal fails is NaN. Returns
     ``{"index", "t", "collision", "ellipsoid", "collision_link"}``, the last the index into
     ``robot.link_names`` of the link nearest an obstacle on the real geometry (-1 without one).
+
+    Where every link's ellipsoid contains its collision geometry (:func:`ellipsoids_contain_geometry`),
+    a sample's ellipsoid distances bound its real ones from below, and coal is called only on
+    the pairs whose bound is below the best real distance found (:meth:`MinDistanceMeasure.nearest`):
+    the same minimum and link, with a coal failure counted only where coal was called.
     """
     index = np.unique(np.linspace(0, log.steps - 1, min(log.steps, max_samples)).astype(int))
     links = robot.link_names
     real = MinDistanceMeasure(robot, ellipsoids, links=links, geometry="collision")
     approx = MinDistanceMeasure(robot, ellipsoids, links=links, geometry="ellipsoid")
+    bounded = ellipsoids_contain_geometry(robot, ellipsoids, approx.links.names)
     state = RobotState(robot)
     out_real = np.full(len(index), np.inf)
     out_ell = np.full(len(index), np.inf)
     nearest = np.full(len(index), -1)
+    zeros, task_velocity = np.zeros((len(obstacle_radii), 3)), np.zeros(robot.task_dim)
     for n, k in enumerate(index):
+        if not len(obstacle_radii):
+            break
         state.place(log.q[k])  # distances read only the placements
-        scene = SceneSample(float(log.t[k]), log.obstacle_centers[k], np.zeros_like(log.obstacle_centers[k]),
-                            obstacle_radii, np.zeros(robot.task_dim))
-        if len(obstacle_radii):
-            for measure, out in ((real, out_real), (approx, out_ell)):
-                try:
-                    d = measure.compute_distances(state, scene)
-                except CollidabilityError:  # coal failed on this sample: NaN, counted in the metrics
-                    out[n] = np.nan
-                    continue
-                out[n] = d.min()
-                if measure is real:
-                    nearest[n] = int(np.argmin(d.min(axis=1)))
+        scene = SceneSample.trusted(float(log.t[k]), log.obstacle_centers[k], zeros, obstacle_radii, task_velocity)
+        try:
+            d_ell = approx.compute_distances(state, scene)
+            out_ell[n] = d_ell.min()
+        except CollidabilityError:  # coal failed on this sample: NaN, counted in the metrics
+            out_ell[n] = np.nan
+            d_ell = None
+        try:
+            if bounded and d_ell is not None:  # the ellipsoid distances bound the real ones from below
+                out_real[n], nearest[n] = real.nearest(state, scene, d_ell - CONTAINMENT_SLACK_M)
+            else:
+                d = real.compute_distances(state, scene)
+                out_real[n], nearest[n] = d.min(), int(np.argmin(d.min(axis=1)))
+        except CollidabilityError:
+            out_real[n] = np.nan
     return {"index": index, "t": log.t[index], "collision": out_real, "ellipsoid": out_ell,
             "collision_link": nearest}
 

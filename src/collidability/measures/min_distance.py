@@ -163,6 +163,43 @@ class MinDistanceMeasure(Measure):
                 self.distances[li, k] = best
         return self.distances
 
+    def nearest(self, state: RobotState, scene: SceneSample, lower_bounds: np.ndarray) -> tuple[float, int]:
+        """The smallest signed distance over every (link, obstacle) pair and its link index, at
+        the state's placements, given ``lower_bounds`` (L, K) of every pair's distance [m].
+
+        Pairs are solved in increasing order of their bound until the bound reaches the best
+        distance found, so the result is :meth:`compute_distances`' minimum (and its link) with
+        fewer coal calls. ``(inf, -1)`` without pairs. ``distances`` is left as it was.
+        """
+        links = self.links
+        L, K = len(links), len(scene.obstacle_radii)
+        if not (L and K):
+            return float("inf"), -1
+        eye = np.eye(3)
+        res, req, fallback = self._result, self._request, self._fallback_request
+        best, best_link = np.inf, -1
+        placed: dict[int, list] = {}
+        for flat in np.argsort(lower_bounds, axis=None):
+            li, k = divmod(int(flat), K)
+            if lower_bounds[li, k] >= best:
+                break
+            tfs = placed.get(li)
+            if tfs is None:
+                if self.geometry == "ellipsoid":
+                    tfs = [coal.Transform3s(links.rotations[li], links.centers[li])]
+                else:
+                    oMi = state.joint_placement(int(links.joint_ids[li]))
+                    tfs = [coal.Transform3s(oMg.rotation, oMg.translation)
+                           for oMg in (oMi * placement for _, placement in self._shapes[li])]
+                placed[li] = tfs
+            sphere_tf = coal.Transform3s(eye, scene.obstacle_positions[k])
+            sphere = self._sphere(float(scene.obstacle_radii[k]))
+            for (shape, _), tf in zip(self._shapes[li], tfs):
+                d = signed_distance(shape, tf, sphere, sphere_tf, req, res, fallback)
+                if d < best:
+                    best, best_link = d, li
+        return float(best), best_link
+
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
         d = self.compute_distances(state, scene)
         self.penetration = bool(np.any(d <= 0.0))
