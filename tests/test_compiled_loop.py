@@ -276,3 +276,23 @@ def test_grid_samples_equal_one_sample_at_a_time():
         for i in range(0, len(times), 7):
             p, v = scene.sample(float(times[i]))
             assert np.array_equal(positions[i], p) and np.array_equal(velocities[i], v)
+
+
+def test_an_interrupt_between_chunks_keeps_every_step_computed():
+    """Ctrl-C reaches the compiled loop between its calls: the run stops with the chunks done so
+    far in the partial log, as the Python loop keeps its steps."""
+    experiment = build_experiment(_config("choi_kim_4link"), duration=2.0)
+    seen = []
+
+    def progress(k, n):
+        seen.append(k)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(SimulationDiverged, match="interrupted") as info:
+        experiment.simulator.run(experiment.q0, experiment.v0, 2.0, progress=progress)
+    log = info.value.log
+    assert log.loop == "compiled" and log.steps == 2 * CHUNK_STEPS
+    full = build_experiment(_config("choi_kim_4link"), duration=2.0, loop="python")
+    reference = full.simulator.run(full.q0, full.v0, 2.0)
+    _assert_same_log(reference.truncated_to(log.steps), log)

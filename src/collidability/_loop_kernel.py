@@ -63,8 +63,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     after step k left ``q`` non-finite or ``|v|`` above ``divergence_speed`` (row k logged; ``q_next``
     and ``v_next`` hold the state). ``q``, ``v`` are the state at ``k_start`` and are advanced in
     place; ``g_prev`` and ``memory = (has g_prev, t_prev)`` carry ``gdot``'s history across calls.
-    ``hold_damping > 0`` runs :class:`~collidability.control.hold.HoldController`'s law instead of
-    the paper's (no subtasks then).
+    ``hold_damping >= 0`` runs :class:`~collidability.control.hold.HoldController`'s law instead of
+    the paper's (no subtasks then); -1 runs the paper's.
     """
     n = model_int.shape[1]
     nv = q.shape[0]
@@ -170,7 +170,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                 gdot[j] = (target - g_prev[j]) / step
                 g_prev[j] = target
         memory[1] = t
-        if hold_damping > 0.0:  # HoldController: tau = clip(N - M K_d v), no task, no null space
+        if hold_damping >= 0.0:  # HoldController: tau = clip(N - M K_d v), no task, no null space
             scale, alpha, infeasible = 1.0, 1.0, False
             for i in range(nv):
                 acc = N[i]

@@ -11,12 +11,12 @@ them step by step. ``tests/test_compiled_loop.py`` holds the two paths together 
 
 It covers what a study or a benchmark runs most: Pinocchio's compiled engine and state update, a
 position task, the paper's law with a collidability or min-distance subtask and manipulability
-(or none) or the escape check's hold controller, and the safety filter's test of whether it would change the torque. A step it does
-not cover runs on the Python path and the loop goes on compiled: a step where the filter solves
-its QP or needs link-link rows (coal), or a min-distance pair only coal solves.
-:func:`unsupported_reason` names what it does not cover at all (a pose task, live obstacles, the
-MuJoCo engine, the min-distance measure on collision meshes); the simulator
-then runs the Python path throughout.
+(or none) or the escape check's hold controller, and the safety filter's test of whether it
+would change the torque. A step it does not cover calls Python and the loop goes on compiled: a
+step where the filter solves its QP or needs link-link rows (coal), or a min-distance pair only
+coal solves. :func:`unsupported_reason` names what it does not cover at all (a pose task, live
+obstacles, the MuJoCo engine, the min-distance measure on collision meshes); the simulator then
+runs the Python path throughout.
 """
 
 from __future__ import annotations
@@ -87,8 +87,9 @@ def unsupported_reason(simulator: Simulator) -> str | None:
     return None
 
 
-_KINDS: dict[type, int] = {CollidabilityMeasure: _loop_kernel.COLLIDABILITY, ManipulabilityMeasure: _loop_kernel.MANIPULABILITY,
-          MinDistanceMeasure: _loop_kernel.MIN_DISTANCE}
+_KINDS: dict[type, int] = {CollidabilityMeasure: _loop_kernel.COLLIDABILITY,
+                           ManipulabilityMeasure: _loop_kernel.MANIPULABILITY,
+                           MinDistanceMeasure: _loop_kernel.MIN_DISTANCE}
 
 
 class CompiledLoop:
@@ -129,7 +130,7 @@ class CompiledLoop:
                            np.zeros((0, nv)))
             self._params = np.zeros(4)
         L = len(self._links[0])
-        K = len(simulator.obstacles)
+        K = len(simulator.reactive.obstacles)
         self._controller = controller
         if isinstance(controller, HoldController):  # its law in the kernel: no gains, no subtasks
             self._gains_and_limits = (np.zeros(m), np.zeros(m), np.zeros(nv), controller.torque_limits, 0.0,
@@ -138,7 +139,7 @@ class CompiledLoop:
             limits = controller.subtask_speed_limits
             self._gains_and_limits = (controller.kp, controller.kv, controller.kn, controller.torque_limits,
                                       controller.gdot_filter_time,
-                                      np.zeros(0) if limits is None else np.asarray(limits, dtype=float), 0.0)
+                                      np.zeros(0) if limits is None else np.asarray(limits, dtype=float), -1.0)
         self.step = 0
         self._buffers = (
             state.J, state.J_pinv, state.JJt_inv, np.zeros((m, nv, nv)), state.ee_position, np.zeros(m),
@@ -185,11 +186,11 @@ class CompiledLoop:
             progress: Callable[[int, int], None] | None = None, python_at: set[int] | None = None) -> None:
         """Steps 0 to ``n_steps`` from ``(q, v)`` into ``log`` (allocated for ``n_steps + 1`` rows).
 
-        A step the compiled code does not cover (the safety filter changes the torque, or needs
-        coal's link-link rows; a min-distance pair that only coal solves; or a step in
-        ``python_at``, a hook for tests) runs on the Python path
-        (:meth:`Simulator.python_step`), with the controller's ``gdot`` history handed over and
-        back; ``log.python_steps`` counts them. Raises as the Python loop does (``InvalidState``
+        Two kinds of step call Python (``log.python_steps`` counts both): where the safety filter
+        changes the torque or needs coal's link-link rows, ``SafetyFilter.filter`` alone, on the
+        state the kernel computed; where a min-distance pair only coal solves, or at a step in
+        ``python_at`` (a hook for tests), the whole step (:meth:`Simulator.python_step`), with
+        the controller's ``gdot`` history handed over and back. Raises as the Python loop does (``InvalidState``
         for a non-finite torque, :class:`SimulationDiverged` for a diverged integration), with
         ``log.steps`` and ``log.joint_limit_events`` filled for every step logged before it."""
         from .simulation import DIVERGENCE_SPEED
@@ -198,8 +199,9 @@ class CompiledLoop:
         state = sim.state
         dt = sim.dt
         times = np.arange(n_steps + 1) * dt
-        xd, xd_dot, xd_ddot = (np.ascontiguousarray(a, dtype=float) for a in sim.trajectory.sample_grid(times))
-        obstacles = sim.obstacles
+        reactive = sim.reactive  # its trajectory and obstacles, as the Python loop's step reads them
+        xd, xd_dot, xd_ddot = (np.ascontiguousarray(a, dtype=float) for a in reactive.trajectory.sample_grid(times))
+        obstacles = reactive.obstacles
         positions, velocities = (np.ascontiguousarray(a) for a in obstacles.sample_grid(times))
         accelerations = np.zeros_like(positions)
         if self._safety[0] and obstacles._uniform is None:  # the barriers read them; uniform motion has none
@@ -235,7 +237,7 @@ class CompiledLoop:
                     log.safety_pair_rows)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
                 if status == _loop_kernel.FILTER_STEP:  # the nominal's row is logged: filter it here
-                    safety = sim.reactive.safety
+                    safety = reactive.safety
                     assert safety is not None
                     state.adopt_compiled_step(q, v, log.manipulability[k])
                     scene = SceneSample.trusted(k * dt, positions[k], velocities[k], radii, xd_dot[k][self._task_rows],

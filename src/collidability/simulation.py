@@ -82,8 +82,8 @@ class SimulationLog:
     contacts the physics engine resolved over the step and their deepest penetration (always 0
     with the Pinocchio engine, which has no contact). :meth:`per_step_fields` lists the per-step
     arrays, from these declarations. ``loop`` says which loop ran (``compiled`` or ``python``,
-    :class:`Simulator`), and ``python_steps`` how many steps the compiled loop handed to the
-    Python path (with the safety filter, every step whose QP runs).
+    :class:`Simulator`), and ``python_steps`` at how many steps the compiled loop called Python
+    (the safety filter where it acts or needs link-link rows, or a whole step).
     """
 
     t: np.ndarray = _per_step()
@@ -203,7 +203,8 @@ class Simulator:
     advances (q, v).
 
     ``loop="auto"`` (the default) runs the whole loop in compiled code
-    (:class:`collidability.compiled_loop.CompiledLoop`, the same steps, with no Python per step)
+    (:class:`collidability.compiled_loop.CompiledLoop`: the same steps, calling Python only
+    where the safety filter acts)
     whenever :func:`collidability.compiled_loop.unsupported_reason` finds nothing it lacks, and
     the per-step Python path otherwise; ``"compiled"`` insists (an error names what is missing),
     ``"python"`` runs the Python path, the reference. The log's ``loop`` says which ran. The
