@@ -195,3 +195,74 @@ def test_min_distance_value_and_gradient_equal_their_reference(panda):
         ref_value, ref_gradient = reference_value_and_gradient(d, witness, normals, state.link_jacobians(joint_ids), 0.01)
         assert value == pytest.approx(ref_value, rel=1e-13)
         np.testing.assert_allclose(gradient, ref_gradient, rtol=1e-12, atol=1e-12 * np.abs(ref_gradient).max())
+
+
+def test_an_edited_kernel_module_clears_every_cached_kernel(tmp_path):
+    """numba's cache checks a kernel against its own file only; refresh_stale_caches clears the
+    package's caches when any kernel module changes, so a caller never runs a stale callee."""
+    from collidability._kernel_cache import refresh_stale_caches
+
+    (tmp_path / "sub" / "__pycache__").mkdir(parents=True)
+    (tmp_path / "__pycache__").mkdir()
+    callee = tmp_path / "sub" / "_callee.py"
+    callee.write_text("from numba import njit\n")
+    (tmp_path / "plain.py").write_text("x = 1\n")
+    caller_cache = tmp_path / "__pycache__" / "_caller.f-1.py311.nbi"
+    callee_cache = tmp_path / "sub" / "__pycache__" / "_callee.g-1.py311.1.nbc"
+    for path in (caller_cache, callee_cache):
+        path.write_text("cached")
+    assert refresh_stale_caches(tmp_path)  # no stamp yet: cleared
+    assert not caller_cache.exists() and not callee_cache.exists()
+    caller_cache.write_text("cached")
+    assert not refresh_stale_caches(tmp_path) and caller_cache.exists()  # nothing changed
+    (tmp_path / "plain.py").write_text("x = 2\n")
+    assert not refresh_stale_caches(tmp_path) and caller_cache.exists()  # not a kernel module
+    callee.write_text("from numba import njit\n# edited\n")
+    assert refresh_stale_caches(tmp_path) and not caller_cache.exists()  # the callee changed: all go
+
+
+def test_the_ellipsoid_pair_distance_has_the_known_answers_and_coals():
+    """Newton on the KKT system of two separated ellipsoids: spheres and axis-aligned ellipsoids
+    have closed forms; random pairs agree with coal's GJK to its accuracy (1e-8 m, witness points
+    4e-6 m) and are KKT points with positive multipliers (so global minima, the problem being convex)."""
+    import coal
+    from scipy.spatial.transform import Rotation
+
+    from collidability.geometry._distance_kernel import ellipsoid_pair_distance
+
+    eye = np.eye(3)
+    z = np.zeros(8)
+    d = ellipsoid_pair_distance(np.zeros(3), eye, np.full(3, 0.1), np.array([0.3, 0.4, 0.0]), eye, np.full(3, 0.2), z, False)
+    assert d == pytest.approx(0.5 - 0.3, abs=1e-14)
+    assert np.allclose(z[:3], [0.06, 0.08, 0.0], atol=1e-14) and np.allclose(z[3:6], [0.18, 0.24, 0.0], atol=1e-14)
+    R = Rotation.from_euler("z", 0.7).as_matrix()  # turned about z, the line of centres: the gap along z stays
+    d = ellipsoid_pair_distance(np.zeros(3), R, np.array([0.3, 0.1, 0.05]), np.array([0.0, 0.0, 0.5]), eye,
+                                np.array([0.1, 0.2, 0.15]), z, False)
+    assert d == pytest.approx(0.5 - 0.05 - 0.15, abs=1e-13)
+    rng = np.random.default_rng(11)
+    request = coal.DistanceRequest()
+    request.enable_signed_distance = True
+    request.gjk_tolerance = 1e-10
+    result = coal.DistanceResult()
+    checked = 0
+    for _ in range(300):
+        ra, rb = rng.uniform(0.02, 0.2, 3), rng.uniform(0.02, 0.2, 3)
+        Ra, Rb = (Rotation.from_rotvec(rng.normal(size=3)).as_matrix() for _ in range(2))
+        direction = rng.normal(size=3)
+        cb = direction / np.linalg.norm(direction) * (ra.max() + rb.max() + rng.uniform(0.0, 0.1))
+        result.clear()
+        d_coal = coal.distance(coal.Ellipsoid(*ra), coal.Transform3s(Ra, np.zeros(3)), coal.Ellipsoid(*rb),
+                               coal.Transform3s(Rb, cb), request, result)
+        d = ellipsoid_pair_distance(np.zeros(3), Ra, ra, cb, Rb, rb, z, False)
+        assert d > 0
+        checked += 1
+        assert d == pytest.approx(d_coal, abs=1e-7)
+        assert np.allclose(z[:3], result.getNearestPoint1(), atol=2e-5)
+        assert np.allclose(z[3:6], result.getNearestPoint2(), atol=2e-5)
+        Aa, Ab = Ra @ np.diag(ra**-2) @ Ra.T, Rb @ np.diag(rb**-2) @ Rb.T
+        x, y = z[:3], z[3:6]
+        assert abs(x @ Aa @ x - 1) < 1e-10 and abs((y - cb) @ Ab @ (y - cb) - 1) < 1e-10
+        assert z[6] > 0 and z[7] > 0 and np.allclose(x - y + 2 * z[6] * Aa @ x, 0, atol=1e-12)
+        warm = z.copy()
+        assert ellipsoid_pair_distance(np.zeros(3), Ra, ra, cb, Rb, rb, warm, True) == pytest.approx(d, abs=1e-14)
+    assert checked == 300

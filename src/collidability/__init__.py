@@ -9,6 +9,7 @@ The experiment layer (``load_config``, ``run_experiment``, ``compute_metrics``,
 ``clearance_series``) loads on first use, so importing the controller stays light.
 """
 
+from ._kernel_cache import refresh_stale_caches
 from .control.hold import HoldController
 from .control.reactive import ReactiveController
 from .control.redundancy import ControllerGains, RedundancyController, StepRecord, Subtask
@@ -25,6 +26,8 @@ from .state import RobotState
 from .tasks import PlanarPositionTask, PoseTask, PositionTask, Task
 
 __version__ = "0.1.0"
+
+refresh_stale_caches()  # before any kernel runs (importing runs none): numba's cache misses cross-module edits
 
 _LAZY = {
     "load_config": ("experiment.config", "load_config"),

@@ -22,8 +22,8 @@ from numba import njit
 from ._kinematics_kernel import damped_pseudo_inverse, manipulability_gradient, place_points, task_jacobian_derivative
 from .control._control_kernel import control_torque
 from .control._safety_kernel import obstacle_barrier_rows, separating_axis_bounds
-from .engines._chain_kernel import integrate_chain, state_offsets, state_terms
-from .geometry._distance_kernel import polish_ellipsoid_sphere
+from .engines._chain_kernel import integrate_chain, joint_placements, state_offsets, state_terms
+from .geometry._distance_kernel import ellipsoid_pair_distance, polish_ellipsoid_sphere
 from .measures._collidability_kernel import collidability_and_gradient
 from .measures._min_distance_kernel import value_and_gradient
 
@@ -49,7 +49,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
               log_t, log_q, log_dq, log_tau, log_tau_R, log_tau_N, log_tau_N_applied, log_x_e, log_x_d,
               log_error, log_edot_N, log_g, log_gdot, log_alpha, log_scale, log_manipulability, log_measures,
               log_saturated, log_infeasible, log_damped, log_penetration, log_speed_limited, log_tau_nominal,
-              log_pair_rows):
+              log_pair_rows, log_min_self_distance):
     """Steps ``k_start`` to ``k_stop - 1`` of :meth:`collidability.simulation.Simulator.run`'s loop.
 
     Returns ``(k, status)``: :data:`RUNNING` with ``k = k_stop`` (call again from there),
@@ -192,8 +192,10 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
         if safety_on:
             pair_rows = filter_is_transparent(
                 M, N, tau, q, v, J_world, terms[o_dJ: o_fpose].reshape((6, nv)), poses, obstacle_positions[k],
-                obstacle_velocities[k], obstacle_accelerations[k], obstacle_radii, newton_iterations, *safety_links,
-                *safety_arrays, safety_params, self_first, self_second, *safety_buffers, *row_buffers)
+                obstacle_velocities[k], obstacle_accelerations[k], obstacle_radii, newton_iterations, model_int,
+                model_float, work, *safety_links, *safety_arrays, safety_params, self_first, self_second,
+                *safety_buffers, *row_buffers)
+            log_min_self_distance[k] = safety_buffers[-1][0]
         # the log row (SimulationLog.record)
         log_t[k] = t
         for j in range(nv):
@@ -248,11 +250,12 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
 
 @njit(cache=True, error_model="numpy")
 def filter_is_transparent(M, N, tau_nom, q, v, J_world, dJ_world, poses, obstacle_positions, obstacle_velocities,
-                          obstacle_accelerations, obstacle_radii, newton_iterations,
-                          joints, center_joint, rotation_joint, radii, moving, moving_support, moving_radii,
+                          obstacle_accelerations, obstacle_radii, newton_iterations, model_int, model_float, work,
+                          joints, center_joint, rotation_joint, radii, support, moving, moving_support, moving_radii,
                           position_limited, q_min, q_max, v_max, idx_q, limit,
                           params, self_first, self_second,
-                          link_poses, centers, rotations, moving_centers, moving_rotations, bounds,
+                          link_poses, centers, rotations, moving_centers, moving_rotations, bounds, shifted_poses,
+                          self_out,
                           solved, distance, witness, normal, jacobian, lower, h, hdot, drift, link_out, obstacle_out):
     """:meth:`SafetyFilter.filter`'s transparency test at one step: the number of pair rows that
     entered if the nominal torque ``tau_nom`` keeps every row (the filter then returns it
@@ -260,8 +263,16 @@ def filter_is_transparent(M, N, tau_nom, q, v, J_world, dJ_world, poses, obstacl
     for its rows (coal's distances), or more rows than ``max_pair_rows`` (the filter's choice).
 
     ``params = (clearance margin, barrier gain, activation distance, horizon, max pair rows,
-    self activation distance, joint-limit gain, speed gain 0.5 / dt)``; the link arrays are the
-    filter's links (all with geometry) and ``moving`` the ones a joint moves.
+    self activation distance, joint-limit gain, speed gain 0.5 / dt, link-link margin, drift
+    step, link-link test margin)``; the link arrays are the filter's links (all with geometry)
+    and ``moving`` the ones a joint moves. ``self_out[0]`` receives the smallest link-link
+    distance of the pairs that entered (inf without one), as the filter's record has it.
+
+    The link-link rows are :meth:`SafetyFilter.self_rows` with :func:`ellipsoid_pair_distance`
+    for coal's distances. The two agree to coal's accuracy (1e-8 m, witness points 4e-6 m), and
+    the rows' drift, a central difference over 1 ms, magnifies that; so a link-link row counts
+    as kept only with ``params[10]`` to spare, and a pair the Newton solve leaves (overlap) goes
+    to Python.
     """
     L, nv = joints.shape[0], q.shape[0]
     for li in range(L):
@@ -277,13 +288,15 @@ def filter_is_transparent(M, N, tau_nom, q, v, J_world, dJ_world, poses, obstacl
                                       moving_radii, obstacle_positions, obstacle_velocities, obstacle_accelerations,
                                       obstacle_radii, row_params, newton_iterations, solved, distance, witness,
                                       normal, jacobian, lower, h, hdot, drift, link_out, obstacle_out)
-    if count > params[4]:
-        return -1
+    near = 0
+    self_out[0] = np.inf
     if self_first.shape[0] > 0:
         separating_axis_bounds(centers, rotations, radii, self_first, self_second, bounds)
         for p in range(self_first.shape[0]):
             if bounds[p] <= params[5]:
-                return -1
+                near += 1
+    if count + near > params[4]:
+        return -1
     tol = 1e-12
     for j in range(nv):
         if not abs(tau_nom[j]) <= limit[j] * (1 + tol):
@@ -308,4 +321,115 @@ def filter_is_transparent(M, N, tau_nom, q, v, J_world, dJ_world, poses, obstacl
             acc += jacobian[r, j] * a_nom[j]
         if not acc >= lower[r] - tol:
             return -1
-    return count
+    if near and not self_rows_kept(q, v, a_nom, J_world, model_int, model_float, work, joints, center_joint,
+                                   rotation_joint, radii, support, self_first, self_second, bounds, params,
+                                   centers, rotations, shifted_poses, self_out):
+        return -1
+    return count + near
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _point_row(J, support, n, p, j):
+    """``n . (J_v + J_w x p)`` of DoF j for a point p on a link with DoF mask ``support``."""
+    if support[j] == 0.0:
+        return 0.0
+    return (n[0] * (J[0, j] + J[4, j] * p[2] - J[5, j] * p[1]) + n[1] * (J[1, j] + J[5, j] * p[0] - J[3, j] * p[2])
+            + n[2] * (J[2, j] + J[3, j] * p[1] - J[4, j] * p[0]))
+
+
+@njit(cache=True, error_model="numpy")
+def self_rows_kept(q, v, a_nom, J_world, model_int, model_float, work, joints, center_joint, rotation_joint, radii,
+                   support, first, second, bounds, params, centers, rotations, shifted_poses, self_out):
+    """Whether ``a_nom`` keeps every link-link row that enters (see :func:`filter_is_transparent`);
+    ``self_out[0]`` gets the pairs' smallest distance. False where a solve fails."""
+    nv = q.shape[0]
+    kinds = model_int[1]
+    margin, k, step, spare = params[8], params[1], params[9], params[10]
+    z = np.empty(8)
+    zs = np.empty(8)
+    q_shift = np.empty(nv)
+    ca, cb = np.empty(3), np.empty(3)
+    Ra, Rb = np.empty((3, 3)), np.empty((3, 3))
+    n = np.empty(3)
+    twist_a, twist_b = np.empty(6), np.empty(6)
+    for p in range(first.shape[0]):
+        if bounds[p] > params[5]:
+            continue
+        a, b = first[p], second[p]
+        d = ellipsoid_pair_distance(centers[a], rotations[a], radii[a], centers[b], rotations[b], radii[b], z, False)
+        if d <= 0.0:
+            return False
+        self_out[0] = min(self_out[0], d)
+        for i in range(3):
+            n[i] = (z[3 + i] - z[i]) / d
+        row_a = 0.0
+        hdot = 0.0
+        for j in range(nv):
+            r = _point_row(J_world, support[b], n, z[3:6], j) - _point_row(J_world, support[a], n, z[:3], j)
+            row_a += r * a_nom[j]
+            hdot += r * v[j]
+        rates = (0.0, 0.0)
+        for side in range(2):  # hdot at q +- v step, the same v (SafetyFilter.self_rows)
+            sign = 1.0 if side == 0 else -1.0
+            for j in range(nv):
+                q_shift[j] = q[j] + sign * step * v[j]
+            joint_placements(model_int, model_float, work, q_shift, shifted_poses)
+            for i in range(3):
+                for c in range(3):
+                    Ra[i, c] = 0.0
+                    Rb[i, c] = 0.0
+                    for m in range(3):
+                        Ra[i, c] += shifted_poses[joints[a], i, m] * rotation_joint[a, m, c]
+                        Rb[i, c] += shifted_poses[joints[b], i, m] * rotation_joint[b, m, c]
+                ca[i] = shifted_poses[joints[a], i, 3]
+                cb[i] = shifted_poses[joints[b], i, 3]
+                for m in range(3):
+                    ca[i] += shifted_poses[joints[a], i, m] * center_joint[a, m]
+                    cb[i] += shifted_poses[joints[b], i, m] * center_joint[b, m]
+            for i in range(8):
+                zs[i] = z[i]
+            ds = ellipsoid_pair_distance(ca, Ra, radii[a], cb, Rb, radii[b], zs, True)
+            if ds <= 0.0:
+                return False
+            _shifted_twist(shifted_poses, kinds, model_float, support[a], v, twist_a)
+            _shifted_twist(shifted_poses, kinds, model_float, support[b], v, twist_b)
+            rate = 0.0
+            for i in range(3):
+                j1, j2 = (i + 1) % 3, (i + 2) % 3
+                va = twist_a[i] + twist_a[3 + j1] * zs[j2] - twist_a[3 + j2] * zs[j1]
+                vb = twist_b[i] + twist_b[3 + j1] * zs[3 + j2] - twist_b[3 + j2] * zs[3 + j1]
+                rate += (zs[3 + i] - zs[i]) / ds * (vb - va)
+            rates = (rate, rates[1]) if side == 0 else (rates[0], rate)
+        hddot0 = (rates[0] - rates[1]) / (2.0 * step)
+        h = d - margin
+        lower = -hddot0 - 2.0 * k * hdot - k * k * h
+        if not row_a >= lower + spare:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shifted_twist(poses, kinds, model_float, support, v, out):
+    """A link's WORLD spatial velocity (linear at the origin, angular) ``sum_j J_j v_j`` over its
+    DoFs, from the joints' placements ``poses`` (DoF j is joint j + 1's, as the chain kernel's)."""
+    for r in range(6):
+        out[r] = 0.0
+    for j in range(v.shape[0]):
+        if support[j] == 0.0:
+            continue
+        i = j + 1
+        ax = poses[i, 0, 0] * model_float[i, 12] + poses[i, 0, 1] * model_float[i, 13] + poses[i, 0, 2] * model_float[i, 14]
+        ay = poses[i, 1, 0] * model_float[i, 12] + poses[i, 1, 1] * model_float[i, 13] + poses[i, 1, 2] * model_float[i, 14]
+        az = poses[i, 2, 0] * model_float[i, 12] + poses[i, 2, 1] * model_float[i, 13] + poses[i, 2, 2] * model_float[i, 14]
+        if kinds[i] == 1:  # prismatic
+            out[0] += ax * v[j]
+            out[1] += ay * v[j]
+            out[2] += az * v[j]
+        else:
+            px, py, pz = poses[i, 0, 3], poses[i, 1, 3], poses[i, 2, 3]
+            out[0] += (py * az - pz * ay) * v[j]
+            out[1] += (pz * ax - px * az) * v[j]
+            out[2] += (px * ay - py * ax) * v[j]
+            out[3] += ax * v[j]
+            out[4] += ay * v[j]
+            out[5] += az * v[j]

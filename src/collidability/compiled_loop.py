@@ -30,7 +30,7 @@ from . import _loop_kernel
 from .control.hold import HoldController
 from .control.reactive import ReactiveController
 from .control.redundancy import RedundancyController
-from .control.safety import SPEED_GAP_PER_STEP, SafetyFilter
+from .control.safety import SELF_DRIFT_STEP, SPEED_GAP_PER_STEP, SafetyFilter
 from .engines import PinocchioEngine
 from .errors import CollidabilityError, SimulationDiverged, check_finite
 from .geometry.distance import NEWTON_ITERATIONS
@@ -43,6 +43,9 @@ if TYPE_CHECKING:
     from .simulation import SimulationLog, Simulator
 
 CHUNK_STEPS = 250  # steps per compiled call: progress and Ctrl-C are seen between calls
+# what a link-link row must clear by for the compiled test to keep it [m/s^2]: coal's witness
+# points (4e-6 m off the exact ones) move the row's 1 ms central difference by about 1e-2
+SELF_ROW_SPARE = 0.05
 LOOPS = ("auto", "compiled", "python")
 
 
@@ -155,28 +158,31 @@ class CompiledLoop:
     def _safety_arrays(safety: SafetyFilter | None, K: int) -> tuple:
         """The filter's constants and buffers for the compiled transparency test (empty without one)."""
         if safety is None:
-            nv = 0
-            links = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, np.int64),
-                     np.zeros((0, 0)), np.zeros((0, 3)))
+            nv = njoints = 0
+            links = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 0)),
+                     np.zeros(0, np.int64), np.zeros((0, 0)), np.zeros((0, 3)))
             arrays = (np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0))
-            params, first, second = np.zeros(8), np.zeros(0, np.int64), np.zeros(0, np.int64)
+            params, first, second = np.zeros(11), np.zeros(0, np.int64), np.zeros(0, np.int64)
             Lf = Lm = 0
         else:
             s, f_links, nv = safety.settings, safety.links, safety.robot.nv
+            njoints = safety.robot.model.njoints
             moving = safety._moving.astype(np.int64)
             links = (f_links.joint_ids.astype(np.int64), np.ascontiguousarray(f_links.center_joint),
-                     np.ascontiguousarray(f_links.rotation_joint), np.ascontiguousarray(f_links.radii), moving,
-                     safety._moving_support, safety._moving_radii)
+                     np.ascontiguousarray(f_links.rotation_joint), np.ascontiguousarray(f_links.radii),
+                     np.ascontiguousarray(safety._support, dtype=float), moving, safety._moving_support,
+                     safety._moving_radii)
             arrays = (safety._position_limited, safety._q_min, safety._q_max, safety._v_max,
                       safety._idx_q.astype(np.int64), safety.torque_limits)
             params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, safety.n_rows,
-                               s.self_activation_distance, s.joint_limit_gain, SPEED_GAP_PER_STEP / safety.dt])
+                               s.self_activation_distance, s.joint_limit_gain, SPEED_GAP_PER_STEP / safety.dt,
+                               s.self_clearance_margin, SELF_DRIFT_STEP, SELF_ROW_SPARE])
             first = safety.self_pairs.first.astype(np.int64)
             second = safety.self_pairs.second.astype(np.int64)
             Lf, Lm = len(f_links), len(moving)
         P = Lm * K
         buffers = (np.zeros((Lf, 4, 4)), np.zeros((Lf, 3)), np.zeros((Lf, 3, 3)), np.zeros((Lm, 3)),
-                   np.zeros((Lm, 3, 3)), np.zeros(len(first)))
+                   np.zeros((Lm, 3, 3)), np.zeros(len(first)), np.zeros((njoints, 4, 4)), np.full(1, np.inf))
         rows = (np.zeros((Lm, K), np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
                 np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, np.int64),
                 np.zeros(P, np.int64))
@@ -234,7 +240,7 @@ class CompiledLoop:
                     log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
                     log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability, measures,
                     log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited, log.tau_nominal,
-                    log.safety_pair_rows)
+                    log.safety_pair_rows, log.safety_min_self_distance)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
                 if status == _loop_kernel.FILTER_STEP:  # the nominal's row is logged: filter it here
                     safety = reactive.safety

@@ -78,3 +78,122 @@ def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_ra
                 witness[l, k, i] = centers[l, i] + R[i, 0] * y[0] + R[i, 1] * y[1] + R[i, 2] * y[2]
                 normal[l, k, i] = R[i, 0] * n[0] + R[i, 1] * n[1] + R[i, 2] * n[2]
             distance[l, k] = (norm if outside else -norm) - sphere_radii[k]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _ellipsoid_matrix(R, radii, out):
+    """``A = R diag(1 / radii^2) R^T`` (3, 3): the ellipsoid is ``(x - c)^T A (x - c) <= 1``."""
+    for i in range(3):
+        for j in range(3):
+            acc = 0.0
+            for k in range(3):
+                acc += R[i, k] * R[j, k] / (radii[k] * radii[k])
+            out[i, j] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_in_place(Mx, rhs, n):
+    """``Mx z = rhs`` by Gaussian elimination with partial pivoting; ``rhs`` becomes z. False if singular."""
+    for col in range(n):
+        pivot = col
+        for r in range(col + 1, n):
+            if abs(Mx[r, col]) > abs(Mx[pivot, col]):
+                pivot = r
+        if Mx[pivot, col] == 0.0:
+            return False
+        if pivot != col:
+            for c in range(n):
+                Mx[col, c], Mx[pivot, c] = Mx[pivot, c], Mx[col, c]
+            rhs[col], rhs[pivot] = rhs[pivot], rhs[col]
+        for r in range(col + 1, n):
+            f = Mx[r, col] / Mx[col, col]
+            if f != 0.0:
+                for c in range(col, n):
+                    Mx[r, c] -= f * Mx[col, c]
+                rhs[r] -= f * rhs[col]
+    for r in range(n - 1, -1, -1):
+        acc = rhs[r]
+        for c in range(r + 1, n):
+            acc -= Mx[r, c] * rhs[c]
+        rhs[r] = acc / Mx[r, r]
+    return True
+
+
+ELLIPSOID_PAIR_ITERATIONS = 40
+
+
+@njit(cache=True, error_model="numpy")
+def ellipsoid_pair_distance(ca, Ra, ra, cb, Rb, rb, z, warm):
+    """Distance of two separated ellipsoids and its witness points, by Newton on the KKT system
+    of ``min |x - y|^2 / 2`` over ``x`` in ellipsoid a and ``y`` in b.
+
+    ``z`` (8,) holds ``(x, y, alpha, beta)`` (the witness points, world frame, and the
+    multipliers of ``g_a(x) = 0``, ``g_b(y) = 0``); with ``warm`` it is the start, else the start
+    is where the line of the centres leaves each ellipsoid. Returns the distance, or -1 when the
+    solve did not converge to a separated pair (the problem is convex, so a converged point
+    with both multipliers positive is the global minimum; anything else is left to coal).
+    """
+    Aa = np.empty((3, 3))
+    Ab = np.empty((3, 3))
+    _ellipsoid_matrix(Ra, ra, Aa)
+    _ellipsoid_matrix(Rb, rb, Ab)
+    ga = np.empty(3)
+    gb = np.empty(3)
+    F = np.empty(8)
+    Jm = np.empty((8, 8))
+    if not warm:
+        u = cb - ca
+        sa = math.sqrt(u @ (Aa @ u))
+        sb = math.sqrt(u @ (Ab @ u))
+        if sa == 0.0 or sb == 0.0:
+            return -1.0
+        for i in range(3):
+            z[i] = ca[i] + u[i] / sa
+            z[3 + i] = cb[i] - u[i] / sb
+        gap = math.sqrt((z[3] - z[0]) ** 2 + (z[4] - z[1]) ** 2 + (z[5] - z[2]) ** 2)
+        ga0 = Aa @ (z[:3] - ca)
+        gb0 = Ab @ (z[3:6] - cb)
+        z[6] = max(gap, 1e-3) / (2.0 * math.sqrt(ga0 @ ga0))
+        z[7] = max(gap, 1e-3) / (2.0 * math.sqrt(gb0 @ gb0))
+    scale = 1.0 + max(ra.max(), rb.max())
+    for _ in range(ELLIPSOID_PAIR_ITERATIONS):
+        for i in range(3):
+            ga[i] = Aa[i, 0] * (z[0] - ca[0]) + Aa[i, 1] * (z[1] - ca[1]) + Aa[i, 2] * (z[2] - ca[2])
+            gb[i] = Ab[i, 0] * (z[3] - cb[0]) + Ab[i, 1] * (z[4] - cb[1]) + Ab[i, 2] * (z[5] - cb[2])
+        norm = 0.0
+        for i in range(3):
+            F[i] = z[i] - z[3 + i] + 2.0 * z[6] * ga[i]
+            F[3 + i] = z[3 + i] - z[i] + 2.0 * z[7] * gb[i]
+        F[6] = (z[0] - ca[0]) * ga[0] + (z[1] - ca[1]) * ga[1] + (z[2] - ca[2]) * ga[2] - 1.0
+        F[7] = (z[3] - cb[0]) * gb[0] + (z[4] - cb[1]) * gb[1] + (z[5] - cb[2]) * gb[2] - 1.0
+        for i in range(8):
+            norm = max(norm, abs(F[i]))
+        if norm <= 1e-12 * scale:  # quadratic convergence: the error in z is then about 1e-24
+            break
+        for i in range(8):
+            for j in range(8):
+                Jm[i, j] = 0.0
+        for i in range(3):
+            for j in range(3):
+                Jm[i, j] = 2.0 * z[6] * Aa[i, j]
+                Jm[3 + i, 3 + j] = 2.0 * z[7] * Ab[i, j]
+            Jm[i, i] += 1.0
+            Jm[3 + i, 3 + i] += 1.0
+            Jm[i, 3 + i] = -1.0
+            Jm[3 + i, i] = -1.0
+            Jm[i, 6] = 2.0 * ga[i]
+            Jm[3 + i, 7] = 2.0 * gb[i]
+            Jm[6, i] = 2.0 * ga[i]
+            Jm[7, 3 + i] = 2.0 * gb[i]
+        for i in range(8):
+            F[i] = -F[i]
+        if not _solve_in_place(Jm, F, 8):
+            return -1.0
+        for i in range(8):
+            z[i] += F[i]
+    else:
+        return -1.0
+    if not (z[6] > 0.0 and z[7] > 0.0):
+        return -1.0
+    d = math.sqrt((z[3] - z[0]) ** 2 + (z[4] - z[1]) ** 2 + (z[5] - z[2]) ** 2)
+    return d if d > 0.0 else -1.0
