@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from collidability.compiled_loop import CHUNK_STEPS, unsupported_reason
+from collidability.compiled_loop import CHUNK_STEPS, SELF_ROW_SPARE, unsupported_reason
 from collidability.control.redundancy import RedundancyController
 from collidability.control.trajectories import BangBangLine, MinimumJerkLine, WaypointPath
 from collidability.errors import CollidabilityError, SimulationDiverged
@@ -11,7 +11,7 @@ from collidability.experiment.config import bundled_configs, load_config
 from collidability.experiment.run import build_experiment
 from collidability.obstacles import ObstacleSet, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
 from collidability.simulation import SimulationLog
-from collidability.state import DampingPolicy
+from collidability.state import DampingPolicy, RobotState
 
 FLAGS = ("saturated", "infeasible", "damped", "penetration", "speed_limited")
 
@@ -128,8 +128,18 @@ def test_the_safety_filter_in_the_compiled_loop_matches(stem):
     assert experiment.simulator.compiled_loop_reason() is None
     a, b = _both(experiment, experiment.duration)
     assert a.safety_intervened.any() and b.python_steps >= a.safety_intervened.sum()
-    if stem == "choi_kim_4link":  # the Panda's and xArm7's start poses keep link pairs near at every step
-        assert b.python_steps < b.steps and (a.safety_pair_rows[~(a.safety_intervened)] > 0).any()
+    # the compiled test keeps the rest, link-link rows included (the Panda's and xArm7's start
+    # poses keep link pairs within their activation distance at every step), but for the steps
+    # whose link-link rows the nominal keeps by less than SELF_ROW_SPARE
+    safety, state = experiment.safety, RobotState(experiment.robot)
+    close = 0
+    for k in np.flatnonzero(~a.safety_intervened):
+        state.update(a.q[k], a.dq[k])
+        rows = safety.self_rows(state)
+        a_nom = np.linalg.solve(state.M, a.tau_nominal[k] - state.N)
+        close += bool(len(rows.lower)) and (rows.jacobian @ a_nom - rows.lower).min() < SELF_ROW_SPARE
+    assert b.python_steps - a.safety_intervened.sum() <= close + 0.01 * a.steps
+    assert (a.safety_pair_rows[~a.safety_intervened] > 0).any()
     self_binding = np.flatnonzero(a.safety_active_rows[:, 1] > 0)
     first = self_binding[0] if len(self_binding) else a.steps
     assert first > 1000
