@@ -191,15 +191,21 @@ def test_each_branch_of_the_law_matches(change):
     _assert_same_log(a, b)
 
 
-def test_a_run_that_diverges_keeps_the_same_steps_and_says_the_same():
-    experiment = build_experiment(_config("choi_kim_4link"), duration=0.2)
-    experiment.v0 = np.full(experiment.robot.nv, 2.0e3)  # above the divergence speed after one step
+def _failures(experiment, duration: float) -> list[SimulationDiverged]:
+    """The error each loop (Python, then compiled) raises on ``experiment``."""
     errors = []
     for loop in ("python", "compiled"):
         experiment.simulator.loop = loop
         with pytest.raises(SimulationDiverged) as info:
-            experiment.simulator.run(experiment.q0, experiment.v0, 0.2)
+            experiment.simulator.run(experiment.q0, experiment.v0, duration)
         errors.append(info.value)
+    return errors
+
+
+def test_a_run_that_diverges_keeps_the_same_steps_and_says_the_same():
+    experiment = build_experiment(_config("choi_kim_4link"), duration=0.2)
+    experiment.v0 = np.full(experiment.robot.nv, 2.0e3)  # above the divergence speed after one step
+    errors = _failures(experiment, 0.2)
     assert str(errors[0]) == str(errors[1])
     assert "diverged" in str(errors[1]) and errors[0].step == errors[1].step
     assert errors[1].log is not None and errors[1].log.steps == errors[0].log.steps == 1
@@ -209,12 +215,7 @@ def test_a_run_that_diverges_keeps_the_same_steps_and_says_the_same():
 def test_a_non_finite_torque_fails_as_in_the_python_loop():
     experiment = build_experiment(_config("choi_kim_4link"), duration=0.2)
     experiment.controller.kp[0] = np.nan
-    errors = []
-    for loop in ("python", "compiled"):
-        experiment.simulator.loop = loop
-        with pytest.raises(SimulationDiverged) as info:
-            experiment.simulator.run(experiment.q0, experiment.v0, 0.2)
-        errors.append(info.value)
+    errors = _failures(experiment, 0.2)
     assert str(errors[0]) == str(errors[1])
     assert "controller torque has non-finite entries" in str(errors[1])
     assert errors[1].log.steps == errors[0].log.steps == 0
@@ -256,8 +257,8 @@ def test_progress_is_reported_per_chunk_up_to_the_last_step():
 
 
 def test_joint_limit_crossings_are_the_python_loops():
-    """A paper-arm run that drives joints through their limits: the events read from the logged q
-    are the ones the Python loop records step by step."""
+    """A paper-arm run that drives joints through their limits: both loops log the same events,
+    and each is a step where a joint goes outside its limits from inside them."""
     config = _config("choi_kim_4link")
     experiment = build_experiment(config, duration=1.0)
     model = experiment.robot.model
@@ -266,6 +267,27 @@ def test_joint_limit_crossings_are_the_python_loops():
     a, b = _both(experiment, 1.0)
     assert len(a.joint_limit_events) >= 2
     _assert_same_events(a.joint_limit_events, b.joint_limit_events)
+    names = experiment.robot.joint_names
+    for event in a.joint_limit_events:
+        k, j = int(round(event["time"] / a.dt)), names.index(event["joint"])
+        inside = (model.lowerPositionLimit[j] <= a.q[:, j]) & (a.q[:, j] <= model.upperPositionLimit[j])
+        assert a.q[k, j] == event["value"] and not inside[k] and (k == 0 or inside[k - 1])
+
+
+def test_joint_limit_events_have_the_known_answer():
+    from collidability.robot import Robot
+    from collidability.simulation import joint_limit_events
+
+    robot = Robot.load("choi_kim_4link")
+    lower, upper = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    q = np.tile((lower + upper) / 2, (6, 1))
+    q[1:3, 0] = upper[0] + 0.1  # out at step 1, still out at 2, back in at 3
+    q[4, 0] = lower[0] - 0.1  # out again at 4
+    q[0, 2] = upper[2] + 0.2  # out from the first step
+    events = joint_limit_events(robot, q, np.arange(6) * 0.5)
+    assert [(e["time"], e["joint"]) for e in events] == [(0.0, robot.joint_names[2]), (0.5, robot.joint_names[0]),
+                                                         (2.0, robot.joint_names[0])]
+    assert events[0]["value"] == q[0, 2] and events[2]["lower"] == lower[0] and events[1]["upper"] == upper[0]
 
 
 def test_grid_samples_equal_one_sample_at_a_time():

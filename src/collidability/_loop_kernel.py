@@ -342,16 +342,26 @@ def self_rows_kept(q, v, a_nom, J_world, model_int, model_float, work, joints, c
                    support, first, second, bounds, params, centers, rotations, shifted_poses, self_out):
     """Whether ``a_nom`` keeps every link-link row that enters (see :func:`filter_is_transparent`);
     ``self_out[0]`` gets the pairs' smallest distance. False where a solve fails."""
-    nv = q.shape[0]
+    nv, L = q.shape[0], joints.shape[0]
     kinds = model_int[1]
     margin, k, step, spare = params[8], params[1], params[9], params[10]
+    # the links at q +- v step, the same v (SafetyFilter.self_rows' drift): placed once per side
+    link_poses = np.empty((L, 4, 4))
+    shifted_centers, shifted_rotations = np.empty((2, L, 3)), np.empty((2, L, 3, 3))
+    twists = np.empty((2, L, 6))
+    q_shift = np.empty(nv)
+    for side in range(2):
+        sign = 1.0 if side == 0 else -1.0
+        for j in range(nv):
+            q_shift[j] = q[j] + sign * step * v[j]
+        joint_placements(model_int, model_float, work, q_shift, shifted_poses)
+        for li in range(L):
+            link_poses[li] = shifted_poses[joints[li]]
+            _shifted_twist(shifted_poses, kinds, model_float, support[li], v, twists[side, li])
+        place_points(link_poses, center_joint, rotation_joint, shifted_centers[side], shifted_rotations[side])
     z = np.empty(8)
     zs = np.empty(8)
-    q_shift = np.empty(nv)
-    ca, cb = np.empty(3), np.empty(3)
-    Ra, Rb = np.empty((3, 3)), np.empty((3, 3))
     n = np.empty(3)
-    twist_a, twist_b = np.empty(6), np.empty(6)
     for p in range(first.shape[0]):
         if bounds[p] > params[5]:
             continue
@@ -368,38 +378,22 @@ def self_rows_kept(q, v, a_nom, J_world, model_int, model_float, work, joints, c
             r = _point_row(J_world, support[b], n, z[3:6], j) - _point_row(J_world, support[a], n, z[:3], j)
             row_a += r * a_nom[j]
             hdot += r * v[j]
-        rates = (0.0, 0.0)
-        for side in range(2):  # hdot at q +- v step, the same v (SafetyFilter.self_rows)
-            sign = 1.0 if side == 0 else -1.0
-            for j in range(nv):
-                q_shift[j] = q[j] + sign * step * v[j]
-            joint_placements(model_int, model_float, work, q_shift, shifted_poses)
-            for i in range(3):
-                for c in range(3):
-                    Ra[i, c] = 0.0
-                    Rb[i, c] = 0.0
-                    for m in range(3):
-                        Ra[i, c] += shifted_poses[joints[a], i, m] * rotation_joint[a, m, c]
-                        Rb[i, c] += shifted_poses[joints[b], i, m] * rotation_joint[b, m, c]
-                ca[i] = shifted_poses[joints[a], i, 3]
-                cb[i] = shifted_poses[joints[b], i, 3]
-                for m in range(3):
-                    ca[i] += shifted_poses[joints[a], i, m] * center_joint[a, m]
-                    cb[i] += shifted_poses[joints[b], i, m] * center_joint[b, m]
+        rates = np.empty(2)
+        for side in range(2):
             for i in range(8):
                 zs[i] = z[i]
-            ds = ellipsoid_pair_distance(ca, Ra, radii[a], cb, Rb, radii[b], zs, True)
+            sc, sr = shifted_centers[side], shifted_rotations[side]
+            ds = ellipsoid_pair_distance(sc[a], sr[a], radii[a], sc[b], sr[b], radii[b], zs, True)
             if ds <= 0.0:
                 return False
-            _shifted_twist(shifted_poses, kinds, model_float, support[a], v, twist_a)
-            _shifted_twist(shifted_poses, kinds, model_float, support[b], v, twist_b)
+            ta, tb = twists[side, a], twists[side, b]
             rate = 0.0
             for i in range(3):
                 j1, j2 = (i + 1) % 3, (i + 2) % 3
-                va = twist_a[i] + twist_a[3 + j1] * zs[j2] - twist_a[3 + j2] * zs[j1]
-                vb = twist_b[i] + twist_b[3 + j1] * zs[3 + j2] - twist_b[3 + j2] * zs[3 + j1]
+                va = ta[i] + ta[3 + j1] * zs[j2] - ta[3 + j2] * zs[j1]
+                vb = tb[i] + tb[3 + j1] * zs[3 + j2] - tb[3 + j2] * zs[3 + j1]
                 rate += (zs[3 + i] - zs[i]) / ds * (vb - va)
-            rates = (rate, rates[1]) if side == 0 else (rates[0], rate)
+            rates[side] = rate
         hddot0 = (rates[0] - rates[1]) / (2.0 * step)
         h = d - margin
         lower = -hddot0 - 2.0 * k * hdot - k * k * h

@@ -5,9 +5,7 @@ the reference): :class:`~collidability.state.RobotState`'s update, the desired a
 the subtask gradients, :class:`~collidability.control.redundancy.RedundancyController`'s law and
 the integrator, with each step's record written into the log's arrays from compiled code
 (:func:`collidability._loop_kernel.run_steps`). The trajectory and the obstacles are sampled for
-the whole run before it starts (:meth:`Trajectory.sample_grid`, :meth:`ObstacleSet.sample_grid`),
-and joint-limit crossings are read from the logged ``q`` afterwards, as the Python loop records
-them step by step. ``tests/test_compiled_loop.py`` holds the two paths together step by step.
+the whole run before it starts (:meth:`Trajectory.sample_grid`, :meth:`ObstacleSet.sample_grid`). ``tests/test_compiled_loop.py`` holds the two paths together step by step.
 
 It covers what a study or a benchmark runs most: Pinocchio's compiled engine and state update, a
 position task, the paper's law with a collidability or min-distance subtask and manipulability
@@ -109,7 +107,6 @@ class CompiledLoop:
         self._chain = chain
         nv, m = robot.nv, robot.task_dim
         state = simulator.state  # the kernel writes the pass and the task terms into its buffers
-        self._state = state
         self._terms = state._terms
         self._task_rows = np.asarray(robot.task_rows, dtype=np.int64)
         subtasks = controller.subtasks
@@ -289,21 +286,5 @@ class CompiledLoop:
             self.step = k  # the step the loop stopped at (as Simulator.run's loop index)
             if status == _loop_kernel.DONE:  # the state at the last step
                 state.adopt_compiled_step(q, v, log.manipulability[n_steps])
-            steps = log.steps
-            log.obstacle_centers[:steps] = positions[:steps]
-            log.joint_limit_events.extend(joint_limit_events(sim, log.q[:steps], times[:steps]))
+            log.obstacle_centers[: log.steps] = positions[: log.steps]
 
-
-def joint_limit_events(simulator: Simulator, q: np.ndarray, times: np.ndarray) -> list[dict]:
-    """The crossings of the position limits along a logged ``q`` (steps, nq), as
-    :meth:`Simulator.run`'s Python loop records them: one event per joint and step where the
-    joint goes outside its limits."""
-    model, robot = simulator.robot.model, simulator.robot
-    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
-    limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
-    if not limited.any() or not len(q):
-        return []
-    outside = limited & ((q < lower) | (q > upper))
-    before = np.vstack([np.zeros((1, q.shape[1]), bool), outside[:-1]])
-    return [{"time": float(times[k]), "joint": robot.joint_names[j], "value": float(q[k, j]),
-             "lower": float(lower[j]), "upper": float(upper[j])} for k, j in zip(*np.nonzero(outside & ~before))]

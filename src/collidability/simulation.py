@@ -331,33 +331,20 @@ class Simulator:
         self.reactive.reset()
         compiled = self._compiled_loop()
         log.loop = "python" if compiled is None else "compiled"
-        lower, upper = model.lowerPositionLimit, model.upperPositionLimit
-        limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
-        any_limited = bool(np.any(limited))
-        outside = np.zeros(model.nq, bool)
         start = _time.perf_counter()
         k = 0
         try:
             if compiled is not None:
                 compiled.run(q, v, n_steps, log, progress, self._python_steps_at)
             for k in range(n_steps + 1 if compiled is None else 0):
-                t = k * self.dt
-                q_now = q
                 q, v, done = self.python_step(k, q, v, log, n_steps)
-                if any_limited:
-                    now = limited & ((q_now < lower) | (q_now > upper))
-                    if now.any() or outside.any():  # a crossing, in or out: record the new ones
-                        for j in np.flatnonzero(now & ~outside):
-                            log.joint_limit_events.append({"time": t, "joint": self.robot.joint_names[j],
-                                                           "value": float(q_now[j]), "lower": float(lower[j]),
-                                                           "upper": float(upper[j])})
-                        outside = now
                 if done:
                     break
                 if progress is not None:
                     progress(k + 1, n_steps)
         except (Exception, KeyboardInterrupt) as exc:  # any failure, or Ctrl-C: keep what was computed
             log.wall_time_s = _time.perf_counter() - start
+            log.joint_limit_events = joint_limit_events(self.robot, log.q[: log.steps], log.t[: log.steps])
             what = str(exc) if isinstance(exc, CollidabilityError) else \
                 ("interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}")
             log.error_message = what
@@ -366,4 +353,19 @@ class Simulator:
                                      f"{partial.t[-1] if partial.steps else 0.0:.4f} s)", log=partial,
                                      step=k if compiled is None else compiled.step) from exc
         log.wall_time_s = _time.perf_counter() - start
+        log.joint_limit_events = joint_limit_events(self.robot, log.q[: log.steps], log.t[: log.steps])
         return log.truncated()
+
+
+def joint_limit_events(robot: Robot, q: np.ndarray, t: np.ndarray) -> list[dict]:
+    """The crossings of the position limits along a logged ``q`` (steps, nq) at times ``t``: one
+    event per joint and step where the joint goes outside its limits."""
+    model = robot.model
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
+    if not limited.any() or not len(q):
+        return []
+    outside = limited & ((q < lower) | (q > upper))
+    before = np.vstack([np.zeros((1, q.shape[1]), bool), outside[:-1]])
+    return [{"time": float(t[k]), "joint": robot.joint_names[j], "value": float(q[k, j]), "lower": float(lower[j]),
+             "upper": float(upper[j])} for k, j in zip(*np.nonzero(outside & ~before))]

@@ -144,12 +144,7 @@ class MinDistanceMeasure(Measure):
         for li in range(L):
             if solved[li].all():
                 continue
-            if self.geometry == "ellipsoid":
-                tfs = [coal.Transform3s(links.rotations[li], links.centers[li])]
-            else:
-                oMi = state.joint_placement(int(links.joint_ids[li]))
-                tfs = [coal.Transform3s(oMg.rotation, oMg.translation)
-                       for oMg in (oMi * placement for _, placement in self._shapes[li])]
+            tfs = self._link_transforms(state, li)
             for k in range(K):
                 if solved[li, k]:
                     continue
@@ -163,6 +158,15 @@ class MinDistanceMeasure(Measure):
                 self.distances[li, k] = best
         return self.distances
 
+    def _link_transforms(self, state: RobotState, li: int) -> list[coal.Transform3s]:
+        """World placements of link ``li``'s shapes (``self._shapes[li]``) at the state's poses."""
+        links = self.links
+        if self.geometry == "ellipsoid":
+            return [coal.Transform3s(links.rotations[li], links.centers[li])]
+        oMi = state.joint_placement(int(links.joint_ids[li]))
+        return [coal.Transform3s(oMg.rotation, oMg.translation)
+                for oMg in (oMi * placement for _, placement in self._shapes[li])]
+
     def nearest(self, state: RobotState, scene: SceneSample, lower_bounds: np.ndarray) -> tuple[float, int]:
         """The smallest signed distance over every (link, obstacle) pair and its link index, at
         the state's placements, given ``lower_bounds`` (L, K) of every pair's distance [m].
@@ -171,8 +175,7 @@ class MinDistanceMeasure(Measure):
         distance found, so the result is :meth:`compute_distances`' minimum (and its link) with
         fewer coal calls. ``(inf, -1)`` without pairs. ``distances`` is left as it was.
         """
-        links = self.links
-        L, K = len(links), len(scene.obstacle_radii)
+        L, K = len(self.links), len(scene.obstacle_radii)
         if not (L and K):
             return float("inf"), -1
         eye = np.eye(3)
@@ -185,13 +188,7 @@ class MinDistanceMeasure(Measure):
                 break
             tfs = placed.get(li)
             if tfs is None:
-                if self.geometry == "ellipsoid":
-                    tfs = [coal.Transform3s(links.rotations[li], links.centers[li])]
-                else:
-                    oMi = state.joint_placement(int(links.joint_ids[li]))
-                    tfs = [coal.Transform3s(oMg.rotation, oMg.translation)
-                           for oMg in (oMi * placement for _, placement in self._shapes[li])]
-                placed[li] = tfs
+                tfs = placed[li] = self._link_transforms(state, li)
             sphere_tf = coal.Transform3s(eye, scene.obstacle_positions[k])
             sphere = self._sphere(float(scene.obstacle_radii[k]))
             for (shape, _), tf in zip(self._shapes[li], tfs):
