@@ -7,10 +7,27 @@ coal baseline. Run: python benchmarks/bench_measures.py
 
 from __future__ import annotations
 
+import numpy as np
 import pinocchio as pin
 from _common import PANDA_ARM_LINKS, PANDA_Q, panda_scene, per_call_us, print_table
 
 from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure, MinDistanceMeasure
+from collidability.measures._collidability_kernel import collidability_pairs
+
+
+def pair_kernel(measure: CollidabilityMeasure, state, scene):
+    """The compiled pair loop alone (values, branches and the per-link gradient sums), on the
+    link placements and link velocities of one ``measure.evaluate`` call."""
+    measure.evaluate(state, scene)
+    L, K = len(measure.links), len(scene.obstacle_radii)
+    link_velocity = measure._buffers[6]
+    args = (measure.links.centers, measure.links.rotations, measure.links.radii, link_velocity,
+            np.ascontiguousarray(scene.obstacle_positions), np.ascontiguousarray(scene.obstacle_velocities),
+            np.ascontiguousarray(scene.obstacle_radii), measure.phi_max, measure.distance_floor, measure.still_speed,
+            measure.rim_smoothing, np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((L, 3)),
+            np.zeros((L, 3)), np.zeros((L, 3)))
+    collidability_pairs(*args)
+    return lambda: collidability_pairs(*args)
 
 
 def main() -> None:
@@ -34,13 +51,14 @@ def main() -> None:
         ("RobotState.update (CRBA, NLE, J, dJ, J+)", per_call_us(lambda: state.update(PANDA_Q, state.v))),
         ("collidability value + gradient (70 pairs)", per_call_us(lambda: coll.evaluate(state, scene))),
         ("  the same, numpy reference backend", per_call_us(lambda: coll_numpy.evaluate(state, scene))),
+        ("  its pair kernel alone (70 pairs)", per_call_us(pair_kernel(coll, state, scene))),
         ("min-distance (coal, ellipsoids) value + gradient", per_call_us(lambda: dist.evaluate(state, scene))),
         ("min-distance (coal, real geometry) value + gradient", per_call_us(lambda: dist_real.evaluate(state, scene))),
         ("manipulability value + gradient (incl. Hessian)", per_call_us(fresh_manipulability)),
     ]
     print_table("Measures on the Panda, 7 arm links x 10 moving obstacles", rows,
                 "pinocchio floor: FK + joint Jacobians")
-    c, d = rows[2][1], rows[4][1]
+    c, d = rows[2][1], rows[5][1]
     print(f"\ncompiled / numpy reference: {c / rows[3][1]:.3f}")
     print(f"collidability / coal baseline (ellipsoids): {c / d:.2f}  (goal <= 2)")
     print(f"collidability: {c:.0f} us (goal <= 60 us)")

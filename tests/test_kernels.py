@@ -35,10 +35,10 @@ def test_pair_kernel_equals_numpy_pairs_and_complex_step_gradients(rim_smoothing
     X, V, D = _random_pairs(rng, 4000)
     phi_max, floor, still = np.pi / 2, 0.01, 0.01
     values, labels, phi, dX, dV = pair_values_and_gradients(X, V, D, phi_max, floor, still, rim_smoothing)
-    S, T3, grad = np.empty((24, 6)), np.empty((8, 3, 6)), np.empty(6)
+    grad = np.empty(6)
     seen = set()
     for i in range(len(X)):
-        value, label, angle = pair_with_gradient(X[i], V[i], D[i], phi_max, floor, still, rim_smoothing, S, T3, grad)
+        value, label, angle = pair_with_gradient(X[i], V[i], D[i], phi_max, floor, still, rim_smoothing, grad)
         seen.add(BRANCH_NAMES[label])
         assert label == labels[i]
         assert value == pytest.approx(values[i], rel=1e-10, abs=1e-12)

@@ -3,10 +3,10 @@
 One loop over link-obstacle pairs computes ``c_ij``, its branch, ``phi`` and the world-frame
 gradient sums per link, with no allocation inside the loop. It is the same function as the
 numpy :func:`collidability.reference.collidability.pair_values` (same branches, conventions and
-rim blend), written per pair in real arithmetic. Its derivatives are exact forward-mode
-derivatives (each intermediate carries its tangent along the six inputs ``X`` and ``V``), not
-the complex step of the numpy reference; tests hold the two, and the literal reference,
-against each other. No fastmath: with reassociation allowed, two specialisations of the
+rim blend), written per pair in real scalars. Its derivatives are exact reverse-mode
+derivatives (a forward pass, then one adjoint sweep back through the branch taken), not the
+complex step of the numpy reference; tests hold the two, and the literal reference, against
+each other. No fastmath: with reassociation allowed, two specialisations of the
 same kernel (say, for contiguous and strided inputs) may round differently, and a sweep's
 tables must not depend on which process compiled what.
 """
@@ -27,10 +27,6 @@ from .._kinematics_kernel import (
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
 _TINY = 1e-300
 
-# Rows of the per-call workspace of scalar tangents (each (6,): d/dX then d/dV).
-(_NX2, _SPEED, _A, _B, _DISC, _NX, _INV, _VU, _PN, _ROOT, _CU, _NB, _BD, _COS, _SIN, _PHI, _SQ, _TP,
- _DIST, _VAL, _R, _RIM, _TMP, _N_ROWS) = range(24)
-
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _soft_inverse(d, floor):
@@ -40,160 +36,175 @@ def _soft_inverse(d, floor):
     return 2.0 / floor - d / (floor * floor), -1.0 / (floor * floor)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _dot_t(a, Ta, b, Tb, out):
-    """``a . b`` for 3-vectors with (3, 6) tangents; writes the tangent to ``out``."""
-    for k in range(6):
-        out[k] = a[0] * Tb[0, k] + a[1] * Tb[1, k] + a[2] * Tb[2, k] + b[0] * Ta[0, k] + b[1] * Ta[1, k] \
-            + b[2] * Ta[2, k]
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
 @njit(cache=True, error_model="numpy")
-def pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, S, T3, grad):
+def pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, grad):
     """``(c_ij, label, phi)`` and ``grad`` (6,) = ``(dc/dX, dc/dV)`` for one pair (unit-sphere X, V).
 
-    ``S`` (_N_ROWS, 6) and ``T3`` (8, 3, 6) are workspaces. Same function as ``pair_values``.
+    Same function as ``pair_values`` (Eqs. 16-32, the rim blend and the fade at rest). The
+    gradient is reverse mode: a forward pass of scalars, then one adjoint sweep back through
+    the branch taken (``*_bar`` is d c_ij / d ``*``); the spline quantities' adjoints are
+    skipped when the value does not depend on them (the collision branch off the rim band).
     """
-    for k in range(6):
-        grad[k] = 0.0
-    Tx, Tv, Tdv, Tu, Tp, Tw, Tdb, Tcr = T3[0], T3[1], T3[2], T3[3], T3[4], T3[5], T3[6], T3[7]
-    for i in range(3):
-        for k in range(6):
-            Tx[i, k] = 0.0
-            Tv[i, k] = 0.0
-        Tx[i, i] = 1.0
-        Tv[i, 3 + i] = 1.0
-        for k in range(6):
-            Tdv[i, k] = D[i] * Tv[i, k]
     x0, x1, x2 = X[0], X[1], X[2]
-    nX2 = _dot_t(X, Tx, X, Tx, S[_NX2])
+    v0, v1, v2 = V[0], V[1], V[2]
+    D0, D1, D2 = D[0], D[1], D[2]
+    nX2 = x0 * x0 + x1 * x1 + x2 * x2
     nX = math.sqrt(nX2)
     if nX2 <= 1.0:  # penetration: continues the head-on collision branch, grows with depth
-        d_min = min(D[0], min(D[1], D[2]))
-        for k in range(6):
-            grad[k] = -d_min / (floor * floor) * S[_NX2, k] / (2.0 * nX)
+        d_min = min(D0, min(D1, D2))
+        coef = -d_min / (floor * floor) / nX
+        grad[0], grad[1], grad[2] = coef * x0, coef * x1, coef * x2
+        grad[3] = grad[4] = grad[5] = 0.0
         return 2.0 / floor + (1.0 - nX) * d_min / (floor * floor), PENETRATION, 0.0
-    dv = (D[0] * V[0], D[1] * V[1], D[2] * V[2])
-    speed = math.sqrt(_dot_t(dv, Tdv, dv, Tdv, S[_SPEED]))
+    dv0, dv1, dv2 = D0 * v0, D1 * v1, D2 * v2
+    speed = math.sqrt(dv0 * dv0 + dv1 * dv1 + dv2 * dv2)
     if speed <= _TINY:
+        for k in range(6):
+            grad[k] = 0.0
         return 0.0, ZERO, 0.0
-    for k in range(6):
-        S[_SPEED, k] /= 2.0 * speed
-    a = _dot_t(V, Tv, V, Tv, S[_A])
-    b = _dot_t(V, Tv, X, Tx, S[_B])
+    a = v0 * v0 + v1 * v1 + v2 * v2
+    b = v0 * x0 + v1 * x1 + v2 * x2
     c = nX2 - 1.0
     disc = b * b - a * c
-    for k in range(6):
-        S[_DISC, k] = 2.0 * b * S[_B, k] - c * S[_A, k] - a * S[_NX2, k]
-        S[_NX, k] = S[_NX2, k] / (2.0 * nX)
     inv = 1.0 / nX
-    for k in range(6):
-        S[_INV, k] = -S[_NX, k] * inv * inv
 
     # Spline quantities, Eqs. 22-29.
-    u = (-x0 * inv, -x1 * inv, -x2 * inv)
-    for i in range(3):
-        for k in range(6):
-            Tu[i, k] = -(Tx[i, k] * inv + X[i] * S[_INV, k])
-    vu = _dot_t(V, Tv, u, Tu, S[_VU])
-    p = (V[0] - vu * u[0], V[1] - vu * u[1], V[2] - vu * u[2])
-    for i in range(3):
-        for k in range(6):
-            Tp[i, k] = Tv[i, k] - S[_VU, k] * u[i] - vu * Tu[i, k]
-    pn = math.sqrt(_dot_t(p, Tp, p, Tp, S[_PN]))
-    if pn <= 1e-12 * math.sqrt(a):  # v_c along X: any axis perpendicular to X (held fixed)
-        ax = (abs(u[0]), abs(u[1]), abs(u[2]))
-        if ax[0] <= ax[1] and ax[0] <= ax[2]:
-            h = (1.0, 0.0, 0.0)
-        elif ax[1] <= ax[2]:
-            h = (0.0, 1.0, 0.0)
+    u0, u1, u2 = -x0 * inv, -x1 * inv, -x2 * inv
+    vu = v0 * u0 + v1 * u1 + v2 * u2
+    p0, p1, p2 = v0 - vu * u0, v1 - vu * u1, v2 - vu * u2
+    pn = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+    degenerate = pn <= 1e-12 * math.sqrt(a)
+    if degenerate:  # v_c along X: any axis perpendicular to X (held fixed)
+        ax0, ax1, ax2 = abs(u0), abs(u1), abs(u2)
+        if ax0 <= ax1 and ax0 <= ax2:
+            h0, h1, h2 = 1.0, 0.0, 0.0
+        elif ax1 <= ax2:
+            h0, h1, h2 = 0.0, 1.0, 0.0
         else:
-            h = (0.0, 0.0, 1.0)
-        q = (u[1] * h[2] - u[2] * h[1], u[2] * h[0] - u[0] * h[2], u[0] * h[1] - u[1] * h[0])
-        qn = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
-        w = (q[0] / qn, q[1] / qn, q[2] / qn)
-        for i in range(3):
-            for k in range(6):
-                Tw[i, k] = 0.0
+            h0, h1, h2 = 0.0, 0.0, 1.0
+        q0, q1, q2 = u1 * h2 - u2 * h1, u2 * h0 - u0 * h2, u0 * h1 - u1 * h0
+        qn = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+        w0, w1, w2 = q0 / qn, q1 / qn, q2 / qn
     else:
-        for k in range(6):
-            S[_PN, k] /= 2.0 * pn
-        w = (p[0] / pn, p[1] / pn, p[2] / pn)
-        for i in range(3):
-            for k in range(6):
-                Tw[i, k] = Tp[i, k] / pn - p[i] * S[_PN, k] / (pn * pn)
+        w0, w1, w2 = p0 / pn, p1 / pn, p2 / pn
     root = math.sqrt(c)
     cu = root * inv
-    for k in range(6):
-        S[_ROOT, k] = S[_NX2, k] / (2.0 * root)
-        S[_CU, k] = S[_ROOT, k] * inv + root * S[_INV, k]
-    db = (D[0] * (cu * u[0] + inv * w[0]), D[1] * (cu * u[1] + inv * w[1]), D[2] * (cu * u[2] + inv * w[2]))
-    for i in range(3):
-        for k in range(6):
-            Tdb[i, k] = D[i] * (S[_CU, k] * u[i] + cu * Tu[i, k] + S[_INV, k] * w[i] + inv * Tw[i, k])
-    nb = math.sqrt(_dot_t(db, Tdb, db, Tdb, S[_NB]))
+    e0, e1, e2 = cu * u0 + inv * w0, cu * u1 + inv * w1, cu * u2 + inv * w2
+    db0, db1, db2 = D0 * e0, D1 * e1, D2 * e2
+    nb = math.sqrt(db0 * db0 + db1 * db1 + db2 * db2)
     bd = root * nb  # t_b |v_b|, Eq. 25
-    for k in range(6):
-        S[_NB, k] /= 2.0 * nb
-        S[_BD, k] = S[_ROOT, k] * nb + root * S[_NB, k]
-    cosp = _dot_t(dv, Tdv, db, Tdb, S[_COS])
-    cr = (dv[1] * db[2] - dv[2] * db[1], dv[2] * db[0] - dv[0] * db[2], dv[0] * db[1] - dv[1] * db[0])
-    for k in range(6):
-        Tcr[0, k] = Tdv[1, k] * db[2] + dv[1] * Tdb[2, k] - Tdv[2, k] * db[1] - dv[2] * Tdb[1, k]
-        Tcr[1, k] = Tdv[2, k] * db[0] + dv[2] * Tdb[0, k] - Tdv[0, k] * db[2] - dv[0] * Tdb[2, k]
-        Tcr[2, k] = Tdv[0, k] * db[1] + dv[0] * Tdb[1, k] - Tdv[1, k] * db[0] - dv[1] * Tdb[0, k]
-    sinp = math.sqrt(_dot_t(cr, Tcr, cr, Tcr, S[_SIN]))
-    if sinp > 0.0:
-        for k in range(6):
-            S[_SIN, k] /= 2.0 * sinp
+    cosp = dv0 * db0 + dv1 * db1 + dv2 * db2
+    cr0, cr1, cr2 = dv1 * db2 - dv2 * db1, dv2 * db0 - dv0 * db2, dv0 * db1 - dv1 * db0
+    sinp = math.sqrt(cr0 * cr0 + cr1 * cr1 + cr2 * cr2)
     phi = math.atan2(sinp, cosp)  # Eq. 29
-    den = sinp * sinp + cosp * cosp
-    for k in range(6):
-        S[_PHI, k] = (cosp * S[_SIN, k] - sinp * S[_COS, k]) / den
 
+    # The value, and the adjoints of the quantities it reads directly.
+    a_bar = b_bar = disc_bar = bd_bar = phi_bar = 0.0
+    sq = tp = dvalue = value_c_bar = 0.0
     if b < 0 and disc >= 0:  # collision branch, Eqs. 16-21
         sq = math.sqrt(disc)
         tp = (-b - sq) / a
-        for k in range(6):
-            S[_SQ, k] = S[_DISC, k] / (2.0 * sq) if sq > 0.0 else 0.0
-            S[_TP, k] = (-S[_B, k] - S[_SQ, k] - tp * S[_A, k]) / a
-        dist = tp * speed
-        value, dvalue = _soft_inverse(dist, floor)
-        for k in range(6):
-            S[_VAL, k] = dvalue * (S[_TP, k] * speed + tp * S[_SPEED, k])
+        value_c, dvalue = _soft_inverse(tp * speed, floor)
+        value, value_c_bar = value_c, 1.0  # value_c_bar, and the others below, are per unit of value
         if eps > 0.0:  # rim blend
             r = disc / (a * eps)
             if r < 1.0:
                 rim, drim = _soft_inverse(bd, floor)
                 beta = r * r * (3.0 - 2.0 * r)
-                for k in range(6):
-                    Tr = S[_DISC, k] / (a * eps) - r * S[_A, k] / a
-                    S[_VAL, k] = drim * S[_BD, k] * (1.0 - beta) + beta * S[_VAL, k] \
-                        + 6.0 * r * (1.0 - r) * Tr * (value - rim)
-                value = rim + beta * (value - rim)
+                value = rim + beta * (value_c - rim)
+                value_c_bar = beta
+                r_bar = (value_c - rim) * 6.0 * r * (1.0 - r)
+                disc_bar += r_bar / (a * eps)
+                a_bar -= r_bar * r / a
+                bd_bar = drim * (1.0 - beta)
         label = COLLISION
     elif phi < phi_max:  # spline branch, Eq. 32 with Eq. 31's term zero
         s = phi / phi_max
         g0, dg0 = _soft_inverse(bd, floor)
         shape = 1.0 - 3.0 * s * s + 2.0 * s * s * s
-        dshape = (6.0 * s * s - 6.0 * s) / phi_max
         value = g0 * shape
-        for k in range(6):
-            S[_VAL, k] = dg0 * S[_BD, k] * shape + g0 * dshape * S[_PHI, k]
+        bd_bar = dg0 * shape
+        phi_bar = g0 * (6.0 * s * s - 6.0 * s) / phi_max
         label = SPLINE
     else:
+        for k in range(6):
+            grad[k] = 0.0
         return 0.0, ZERO, phi
+    weight, speed_bar = 1.0, 0.0
     if speed < still_speed:  # fade to 0 at rest, C1
         ratio = speed / still_speed
         weight = ratio * ratio * (3.0 - 2.0 * ratio)
-        dweight = 6.0 * ratio * (1.0 - ratio) / still_speed
-        for k in range(6):
-            S[_VAL, k] = S[_VAL, k] * weight + value * dweight * S[_SPEED, k]
-        value *= weight
-    for k in range(6):
-        grad[k] = S[_VAL, k]
-    return value, label, phi
+        speed_bar = value * 6.0 * ratio * (1.0 - ratio) / still_speed
+    if label == COLLISION:
+        dist_bar = dvalue * value_c_bar
+        tp_bar = speed * dist_bar
+        speed_bar += weight * tp * dist_bar
+        b_bar -= tp_bar / a
+        a_bar -= tp * tp_bar / a
+        if sq > 0.0:
+            disc_bar -= tp_bar / (a * 2.0 * sq)
+    # every adjoint from here on is scaled by the fade's weight
+    a_bar *= weight
+    b_bar *= weight
+    disc_bar *= weight
+    bd_bar *= weight
+    phi_bar *= weight
+    b_bar += 2.0 * b * disc_bar
+    a_bar -= c * disc_bar
+    c_bar = -a * disc_bar
+    X_bar0 = X_bar1 = X_bar2 = 0.0
+    V_bar0 = V_bar1 = V_bar2 = 0.0
+    dv_bar0 = dv_bar1 = dv_bar2 = 0.0
+    nX_bar = 0.0
+    if bd_bar != 0.0 or phi_bar != 0.0:  # back through the spline quantities
+        den = sinp * sinp + cosp * cosp
+        sinp_bar, cosp_bar = phi_bar * cosp / den, -phi_bar * sinp / den
+        cr_bar0 = cr_bar1 = cr_bar2 = 0.0
+        if sinp > 0.0:
+            cr_bar0, cr_bar1, cr_bar2 = sinp_bar * cr0 / sinp, sinp_bar * cr1 / sinp, sinp_bar * cr2 / sinp
+        # cr = dv x db: dv_bar += db x cr_bar, db_bar += cr_bar x dv; cosp = dv . db
+        dv_bar0 = db1 * cr_bar2 - db2 * cr_bar1 + cosp_bar * db0
+        dv_bar1 = db2 * cr_bar0 - db0 * cr_bar2 + cosp_bar * db1
+        dv_bar2 = db0 * cr_bar1 - db1 * cr_bar0 + cosp_bar * db2
+        nb_bar = root * bd_bar
+        root_bar = nb * bd_bar
+        db_bar0 = cr_bar1 * dv2 - cr_bar2 * dv1 + cosp_bar * dv0 + nb_bar * db0 / nb
+        db_bar1 = cr_bar2 * dv0 - cr_bar0 * dv2 + cosp_bar * dv1 + nb_bar * db1 / nb
+        db_bar2 = cr_bar0 * dv1 - cr_bar1 * dv0 + cosp_bar * dv2 + nb_bar * db2 / nb
+        e_bar0, e_bar1, e_bar2 = D0 * db_bar0, D1 * db_bar1, D2 * db_bar2
+        cu_bar = u0 * e_bar0 + u1 * e_bar1 + u2 * e_bar2
+        inv_bar = w0 * e_bar0 + w1 * e_bar1 + w2 * e_bar2 + root * cu_bar
+        root_bar += inv * cu_bar
+        c_bar += root_bar / (2.0 * root)
+        u_bar0, u_bar1, u_bar2 = cu * e_bar0, cu * e_bar1, cu * e_bar2
+        if not degenerate:  # w = p / |p|
+            w_bar0, w_bar1, w_bar2 = inv * e_bar0, inv * e_bar1, inv * e_bar2
+            ww = w0 * w_bar0 + w1 * w_bar1 + w2 * w_bar2
+            p_bar0, p_bar1, p_bar2 = (w_bar0 - w0 * ww) / pn, (w_bar1 - w1 * ww) / pn, (w_bar2 - w2 * ww) / pn
+            # p = V - vu u, vu = V . u
+            vu_bar = -(u0 * p_bar0 + u1 * p_bar1 + u2 * p_bar2)
+            u_bar0 += vu_bar * v0 - vu * p_bar0
+            u_bar1 += vu_bar * v1 - vu * p_bar1
+            u_bar2 += vu_bar * v2 - vu * p_bar2
+            V_bar0 += p_bar0 + vu_bar * u0
+            V_bar1 += p_bar1 + vu_bar * u1
+            V_bar2 += p_bar2 + vu_bar * u2
+        # u = -X inv
+        X_bar0, X_bar1, X_bar2 = -inv * u_bar0, -inv * u_bar1, -inv * u_bar2
+        inv_bar -= x0 * u_bar0 + x1 * u_bar1 + x2 * u_bar2
+        nX_bar = -inv * inv * inv_bar
+    nX2_bar = nX_bar / (2.0 * nX) + c_bar
+    speed_bar /= speed  # now per unit of dv along dv
+    dv_bar0 += speed_bar * dv0
+    dv_bar1 += speed_bar * dv1
+    dv_bar2 += speed_bar * dv2
+    grad[0] = X_bar0 + b_bar * v0 + 2.0 * nX2_bar * x0
+    grad[1] = X_bar1 + b_bar * v1 + 2.0 * nX2_bar * x1
+    grad[2] = X_bar2 + b_bar * v2 + 2.0 * nX2_bar * x2
+    grad[3] = V_bar0 + b_bar * x0 + 2.0 * a_bar * v0 + D0 * dv_bar0
+    grad[4] = V_bar1 + b_bar * x1 + 2.0 * a_bar * v1 + D1 * dv_bar1
+    grad[5] = V_bar2 + b_bar * x2 + 2.0 * a_bar * v2 + D2 * dv_bar2
+    return value * weight, label, phi
 
 
 @njit(cache=True, error_model="numpy")
@@ -209,8 +220,6 @@ def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_posit
     """
     penetrating = 0
     L, K = centers.shape[0], obstacle_positions.shape[0]
-    S = np.empty((_N_ROWS, 6))
-    T3 = np.empty((8, 3, 6))
     grad = np.empty(6)
     X = np.empty(3)
     V = np.empty(3)
@@ -233,7 +242,7 @@ def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_posit
                 D[i] = radii[l, i] + obstacle_radii[j]
                 X[i] = (R[0, i] * xc[0] + R[1, i] * xc[1] + R[2, i] * xc[2]) / D[i]
                 V[i] = (R[0, i] * vc[0] + R[1, i] * vc[1] + R[2, i] * vc[2]) / D[i]
-            value, label, phi = pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, S, T3, grad)
+            value, label, phi = pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, grad)
             values[l, j] = value
             labels[l, j] = label
             phis[l, j] = phi

@@ -39,7 +39,7 @@ cone, so Eq. 18 holds exactly on the cone's axis (a head-on approach) and at its
 narrower band is crossed in a few milliseconds when a link swings across a ray, which sends
 spikes through ``gdot``; docs/reproduction.md compares the widths.
 
-The control loop runs the compiled kernel (forward-mode gradients). Its plain numpy form,
+The control loop runs the compiled kernel (reverse-mode gradients). Its plain numpy form,
 :mod:`collidability.reference.collidability` (gradients by the complex step), is what
 ``backend="numpy"`` runs; :mod:`collidability.reference.paper` transcribes Eqs. 10-33 literally,
 per pair, for the tests.

@@ -6,7 +6,7 @@ run them instead of the kernels.
 
 | compiled kernel | reference | ``backend="numpy"`` of |
 |---|---|---|
-| ``measures._collidability_kernel`` (pairs, forward-mode gradients) | :mod:`.collidability` (complex-step gradients) | ``CollidabilityMeasure`` |
+| ``measures._collidability_kernel`` (pairs, reverse-mode gradients) | :mod:`.collidability` (complex-step gradients) | ``CollidabilityMeasure`` |
 | the same, values only | :mod:`.paper`: Eqs. 10-33 transcribed per pair, sharing no code | tests only |
 | ``geometry._distance_kernel.polish_ellipsoid_sphere`` | :func:`.geometry.polish_ellipsoid_sphere` | tests only |
 | ``_kinematics_kernel`` (pseudo-inverse, ``dJ/dq``, manipulability gradient) | :mod:`.kinematics` | tests only |
