@@ -62,14 +62,15 @@ def _has(module: str) -> bool:
 
 def real_time_factor(measure: str, duration: float = 2.0, integrator: str = "rk4", repeat: int = 3,
                      engine: str = "pinocchio", safety: bool = False, backend: str = "compiled",
-                     loop: str = "auto") -> float:
+                     loop: str = "auto", lookahead: bool = False) -> float:
     """Simulated over wall time, the best of ``repeat`` runs (this VM's speed swings by ~2x).
     ``backend``: the Pinocchio engine's (``python``: Pinocchio's own ABA and integrate); ``loop``:
     the simulator's (``python``: the per-step Python loop instead of the compiled one)."""
     config = load_config()
     config.simulation.integrator = integrator
     config.simulation.engine = engine  # type: ignore[assignment]
-    experiment = build_experiment(config, measure=measure, duration=duration, safety=safety, loop=loop)
+    experiment = build_experiment(config, measure=measure, duration=duration, safety=safety, loop=loop,
+                                  lookahead=lookahead or None)
     if engine == "pinocchio" and backend != "compiled":
         experiment.simulator.engine = PinocchioEngine(experiment.robot.model, config.simulation.dt, integrator, backend)
     best = float("inf")
@@ -250,6 +251,9 @@ def main() -> None:
               "integrate (the reference engine, the Python loop)")
     safe = real_time_factor("collidability", safety=True)
     print(f"  collidability+safety RTF {safe:6.2f}   step / floor step: {floor / safe:5.2f}   (goal: RTF >= 10)")
+    ahead = real_time_factor("collidability", safety=True, lookahead=True, repeat=1)
+    print(f"  collidability+safety+lookahead RTF {ahead:6.2f}   x collidability+safety: {ahead / safe:5.2f}   "
+          "(its predictions in Python: no goal)")
     print("The same with semi-implicit Euler (one ABA call a step instead of RK4's four):")
     for measure in ("none", "collidability"):
         print(f"  {measure:14s} RTF {real_time_factor(measure, integrator='euler'):6.2f}")

@@ -4,7 +4,8 @@ For each arm: the family x controller table (collision rate over all and over th
 scenes, stuck rate, torque, intervention, tracking, manipulability, limit violations), then per
 family the paired comparisons: collidability minus min_distance without the filter (torque and
 manipulability: the paper's two claims), and collidability+safety minus min_distance+safety
-(does the paper's measure need less correction under the filter?). Run from the repository root:
+(does the paper's measure need less correction under the filter?); then the filter with and
+without its look-ahead supervisor, on the same scenes. Run from the repository root:
 ``python docs/study2/study2_tables.py [FOLDER ...] [--into docs/study2.md]`` (default: the three
 arms' folders); ``--into`` also replaces that page's result tables, in order, by these.
 """
@@ -79,15 +80,66 @@ def paired_tables(summary: dict) -> list[str]:
     return plain + [""] + filtered
 
 
+def _wall_times(folder: Path, family: str, scenes: list[str], variant: str) -> tuple[float, float]:
+    """The mean stored wall time [s] of ``variant``'s runs of ``scenes``, and of it the mean time
+    of the look-ahead's predictions."""
+    prefix = "scene" if family == "collision_course" else family
+    runs = [json.loads(path.read_text()) for path in (folder / "runs" / f"{prefix}{int(k):04d}_{variant}.json"
+                                                      for k in scenes) if path.is_file()]
+    if not runs:
+        return math.nan, math.nan
+    return (sum(r.get("wall_time_s") or math.nan for r in runs) / len(runs),
+            sum(r.get("lookahead_time_s") or 0.0 for r in runs) / len(runs))
+
+
+def _median(values: list[float]) -> float:
+    values = sorted(values)
+    return values[len(values) // 2] if values else math.nan
+
+
+def lookahead_table(folder: Path) -> list[str]:
+    """Per family and measure, ``+safety`` against ``+safety+lookahead`` on the same scenes: the
+    avoidable scenes' collisions, the stuck rate, the median of the max tracking error, the runs
+    where the backup took over, and a ``+lookahead`` run's mean wall time and the share of it
+    spent predicting (from ``runs/*.json``; the ``+safety`` runs' wall times are not comparable:
+    an earlier version of the code computed them)."""
+    import csv
+
+    rows = list(csv.DictReader((folder / "results.csv").open(newline="")))
+    lines = ["| family | measure | avoidable scenes | collided: +safety / +lookahead | stuck rate: +safety / "
+             "+lookahead | max tracking error median [m]: +safety / +lookahead | runs the backup took over | "
+             "+lookahead run: mean wall time [s], of it predictions |", "|---|---|---|---|---|---|---|---|"]
+    for family in dict.fromkeys(r["family"] for r in rows):
+        mine = [r for r in rows if r["family"] == family]
+        avoidable = {r["scene"] for r in mine if r["measure"] == "escape" and r["collided"] == "False"}
+        for measure in ("collidability", "min_distance"):
+            plain = {r["scene"]: r for r in mine if r["measure"] == f"{measure}+safety"}
+            ahead = {r["scene"]: r for r in mine if r["measure"] == f"{measure}+safety+lookahead"}
+            both = sorted(set(plain) & set(ahead), key=int)
+            if not both:
+                continue
+            judged = [k for k in both if k in avoidable]
+            collided = [sum(t[k]["collided"] == "True" for k in judged) for t in (plain, ahead)]
+            stuck = [sum(t[k]["stuck"] == "True" for k in both) / len(both) for t in (plain, ahead)]
+            error = [_median([float(t[k]["max_tracking_error_m"]) for k in both if t[k]["max_tracking_error_m"]])
+                     for t in (plain, ahead)]
+            wall = _wall_times(folder, family, both, f"{measure}+safety+lookahead")
+            took_over = sum(int(float(ahead[k].get("lookahead_backup_steps") or 0)) > 0 for k in both)
+            lines.append(f"| {family} | {measure} | {len(judged)} | {collided[0]} / {collided[1]} | "
+                         f"{stuck[0]:.2f} / {stuck[1]:.2f} | {fmt(error[0], '.3f')} / {fmt(error[1], '.3f')} | "
+                         f"{took_over} of {len(both)} | {fmt(wall[0], '.2f')} / {fmt(wall[1], '.2f')} |")
+    return lines
+
+
 def _table_blocks(lines: list[str]) -> list[tuple[int, int]]:
-    """``(start, end)`` line ranges of the result tables (headed ``| family | controller`` or
-    ``| family | scenes``) in ``lines``."""
+    """``(start, end)`` line ranges of the result tables (headed ``| family | controller``,
+    ``| family | scenes`` or ``| family | measure``) in ``lines``."""
     blocks, start = [], None
     for i, line in enumerate(lines + [""]):
         if line.startswith("|") and start is None:
             start = i
         elif not line.startswith("|") and start is not None:
-            if lines[start].startswith(("| family | controller", "| family | scenes")):
+            if lines[start].startswith(("| family | controller", "| family | scenes", "| family | measure")):
                 blocks.append((start, i))
             start = None
     return blocks
@@ -127,6 +179,9 @@ def main() -> None:
         out.append(f"### {ARMS.get(folder.name, folder.name)} (`{shown}`)\n")
         out.append("\n".join(family_table(summary)) + "\n")
         out.append("\n".join(paired_tables(summary)) + "\n")
+        if (folder / "results.csv").is_file():
+            out.append("The filter's look-ahead, on the same scenes (`+safety` against `+safety+lookahead`):\n")
+            out.append("\n".join(lookahead_table(folder)) + "\n")
     text = "\n".join(out)
     print(text)
     if page is not None:

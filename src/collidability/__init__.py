@@ -11,6 +11,7 @@ The experiment layer (``load_config``, ``run_experiment``, ``compute_metrics``,
 
 from ._kernel_cache import refresh_stale_caches
 from .control.hold import HoldController
+from .control.lookahead import LookaheadSettings, LookaheadSupervisor
 from .control.reactive import ReactiveController
 from .control.redundancy import ControllerGains, RedundancyController, StepRecord, Subtask
 from .control.safety import SafetyFilter, SafetyRecord, SafetySettings
@@ -48,7 +49,7 @@ def __getattr__(name: str):
 
 __all__ = [
     "BangBangLine", "CollidabilityError", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HoldController",
-    "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "ObstacleSet", "PlanarPositionTask",
+    "LookaheadSettings", "LookaheadSupervisor", "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "ObstacleSet", "PlanarPositionTask",
     "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot",
     "RobotState", "SafetyFilter", "SafetyRecord", "SafetySettings", "SceneSample", "SimulationLog", "Simulator",
     "SphereObstacle", "StaticMotion", "StepRecord", "Subtask", "Task", "TaskSample", "Trajectory",

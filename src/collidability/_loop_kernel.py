@@ -101,75 +101,82 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
             edot = task_velocity[r] - jv
             xddot_ref[r] = xd_ddot[k, row] + kv[r] * edot + kp[r] * e - terms[o_fd + row]
             log_error[k, r] = e
-        # g = sum_s alpha_s grad m_s (Section 4)
+        # g = sum_s alpha_s grad m_s (Section 4); the hold law has no subtasks
         for j in range(nv):
             g[j] = 0.0
         penetrating = 0
-        if needs_hessian:
-            task_jacobian_derivative(J_world, ancestor, ee_mask, ee_position, task_rows, dJ_task)
-        for s in range(S):
-            value = 0.0
-            if kinds[s] == COLLIDABILITY:
-                if L > 0 and K > 0:
-                    for li in range(L):
-                        link_poses[li] = poses[link_joints[li]]
-                    place_points(link_poses, center_joint, rotation_joint, centers, rotations)
-                    value, pen = collidability_and_gradient(
-                        centers, rotations, link_radii, link_support, ancestor, J_world, J, J_pinv, JJt_inv, dJ_task,
-                        task_velocity, obstacle_positions[k], obstacle_velocities[k],
-                        obstacle_radii, measure_params, values, labels, phis, sums, jac_p, jac_w, link_velocity,
-                        d_qdot, gradient)
-                    penetrating += pen
-                else:
-                    for j in range(nv):
-                        gradient[j] = 0.0
-            elif kinds[s] == MIN_DISTANCE:  # MinDistanceMeasure.evaluate with its ellipsoid geometry
-                for j in range(nv):
-                    gradient[j] = 0.0
-                if L > 0 and K > 0:
-                    for li in range(L):
-                        link_poses[li] = poses[link_joints[li]]
-                    place_points(link_poses, center_joint, rotation_joint, centers, rotations)
-                    polish_ellipsoid_sphere(link_radii, rotations, centers, obstacle_positions[k], obstacle_radii,
-                                            newton_iterations, solved, values, witness, normals)
-                    for li in range(L):
-                        for o in range(K):
-                            if not solved[li, o]:  # a centre on the medial axis: coal's case, in Python
-                                return k, PYTHON_STEP
-                            if values[li, o] <= 0.0:
-                                penetrating += 1
-                    value = value_and_gradient(values, witness, normals, J_world, link_support, measure_params[1],
-                                               gradient)
-            else:  # MANIPULABILITY, as ManipulabilityMeasure.evaluate
-                value = H
-                if lambda2 == 0.0 or H < singular_manipulability:
-                    manipulability_gradient(JJt_inv, J, dJ_task, H, gradient)
-                else:
-                    manipulability_gradient(np.linalg.inv(J @ J.T), J, dJ_task, H, gradient)
-            for j in range(nv):
-                g[j] += gains[s] * gradient[j]
-            log_measures[s, k] = value
         speed_limited = False
-        if speed_limits.shape[0] > 0:
-            ratio = 0.0
-            for j in range(nv):
-                ratio = max(ratio, abs(g[j]) / speed_limits[j])
-            if ratio > 1.0:
-                for j in range(nv):
-                    g[j] /= ratio
-                speed_limited = True
-        if memory[0] == 0.0 or t <= memory[1]:
+        if hold_damping >= 0.0:  # as HoldController: no g, no gdot; the paper's law resumes afresh
             for j in range(nv):
                 gdot[j] = 0.0
-                g_prev[j] = g[j]
-            memory[0] = 1.0
+            for s in range(S):
+                log_measures[s, k] = 0.0
+            memory[0] = 0.0
         else:
-            step = t - memory[1]
-            for j in range(nv):
-                target = g[j] if filter_time == 0.0 else g_prev[j] + step / (filter_time + step) * (g[j] - g_prev[j])
-                gdot[j] = (target - g_prev[j]) / step
-                g_prev[j] = target
-        memory[1] = t
+            if needs_hessian:
+                task_jacobian_derivative(J_world, ancestor, ee_mask, ee_position, task_rows, dJ_task)
+            for s in range(S):
+                value = 0.0
+                if kinds[s] == COLLIDABILITY:
+                    if L > 0 and K > 0:
+                        for li in range(L):
+                            link_poses[li] = poses[link_joints[li]]
+                        place_points(link_poses, center_joint, rotation_joint, centers, rotations)
+                        value, pen = collidability_and_gradient(
+                            centers, rotations, link_radii, link_support, ancestor, J_world, J, J_pinv, JJt_inv, dJ_task,
+                            task_velocity, obstacle_positions[k], obstacle_velocities[k],
+                            obstacle_radii, measure_params, values, labels, phis, sums, jac_p, jac_w, link_velocity,
+                            d_qdot, gradient)
+                        penetrating += pen
+                    else:
+                        for j in range(nv):
+                            gradient[j] = 0.0
+                elif kinds[s] == MIN_DISTANCE:  # MinDistanceMeasure.evaluate with its ellipsoid geometry
+                    for j in range(nv):
+                        gradient[j] = 0.0
+                    if L > 0 and K > 0:
+                        for li in range(L):
+                            link_poses[li] = poses[link_joints[li]]
+                        place_points(link_poses, center_joint, rotation_joint, centers, rotations)
+                        polish_ellipsoid_sphere(link_radii, rotations, centers, obstacle_positions[k], obstacle_radii,
+                                                newton_iterations, solved, values, witness, normals)
+                        for li in range(L):
+                            for o in range(K):
+                                if not solved[li, o]:  # a centre on the medial axis: coal's case, in Python
+                                    return k, PYTHON_STEP
+                                if values[li, o] <= 0.0:
+                                    penetrating += 1
+                        value = value_and_gradient(values, witness, normals, J_world, link_support, measure_params[1],
+                                                   gradient)
+                else:  # MANIPULABILITY, as ManipulabilityMeasure.evaluate
+                    value = H
+                    if lambda2 == 0.0 or H < singular_manipulability:
+                        manipulability_gradient(JJt_inv, J, dJ_task, H, gradient)
+                    else:
+                        manipulability_gradient(np.linalg.inv(J @ J.T), J, dJ_task, H, gradient)
+                for j in range(nv):
+                    g[j] += gains[s] * gradient[j]
+                log_measures[s, k] = value
+            if speed_limits.shape[0] > 0:
+                ratio = 0.0
+                for j in range(nv):
+                    ratio = max(ratio, abs(g[j]) / speed_limits[j])
+                if ratio > 1.0:
+                    for j in range(nv):
+                        g[j] /= ratio
+                    speed_limited = True
+            if memory[0] == 0.0 or t <= memory[1]:
+                for j in range(nv):
+                    gdot[j] = 0.0
+                    g_prev[j] = g[j]
+                memory[0] = 1.0
+            else:
+                step = t - memory[1]
+                for j in range(nv):
+                    target = g[j] if filter_time == 0.0 else g_prev[j] + step / (filter_time + step) * (g[j] - g_prev[j])
+                    gdot[j] = (target - g_prev[j]) / step
+                    g_prev[j] = target
+            memory[1] = t
         if hold_damping >= 0.0:  # HoldController: tau = clip(N - M K_d v), no task, no null space
             scale, alpha, infeasible = 1.0, 1.0, False
             for i in range(nv):

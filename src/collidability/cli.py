@@ -47,6 +47,9 @@ DurationOpt = typer.Option(None, "--duration", help="simulated time in seconds (
 QuietOpt = typer.Option(False, "--quiet", "-q", help="no progress bars")
 EngineOpt = typer.Option(None, "--engine", help="the physics engine (overrides simulation.engine); mujoco needs "
                          "pip install 'collidability[mujoco]'")
+LookaheadOpt = typer.Option(None, "--lookahead/--no-lookahead",
+                            help="switch the safety filter's look-ahead (controller.safety.lookahead) on or off; "
+                                 "it needs the filter (default: as the config says)")
 SafetyOpt = typer.Option(None, "--safety/--no-safety",
                          help="switch the safety filter (controller.safety) on or off (default: as the config says)")
 
@@ -74,6 +77,8 @@ def _summary(metrics: dict) -> str:
     keys = ["collided", "min_clearance_m", "peak_torque_inf_norm_nm", "mean_torque_inf_norm_nm",
             "nullspace_torque_integral", "max_tracking_error_m", "final_tracking_error_m", "torque_bound_violations",
             "saturated_steps", "infeasible_steps", "max_joint_speed_over_limit", "real_time_factor"]
+    if metrics.get("lookahead_checks"):
+        keys += ["lookahead_backup_steps", "lookahead_switches", "lookahead_checks"]
     parts = []
     for k in keys:
         v = metrics.get(k)
@@ -86,6 +91,7 @@ def run(config: Path | None = typer.Argument(None, help="experiment YAML (defaul
         out: Path | None = typer.Option(None, "--out", help="output folder (default: results/<name>)"),
         measure: MeasureChoice | None = MeasureOpt, duration: float | None = DurationOpt, quiet: bool = QuietOpt,
         safety: bool | None = SafetyOpt, engine: EngineChoice | None = EngineOpt,
+        lookahead: bool | None = LookaheadOpt,
         no_playback: bool = typer.Option(False, "--no-playback", help="skip playback.html"),
         no_plots: bool = typer.Option(False, "--no-plots", help="skip the PNG plots")) -> None:
     """Run one experiment and write trajectory.npz, metrics.json, plots and playback.html."""
@@ -99,7 +105,7 @@ def run(config: Path | None = typer.Argument(None, help="experiment YAML (defaul
             typer.echo(f"running {cfg.name} ({cfg.source}) -> {out_dir}")
         result = run_experiment(cfg, out_dir, measure.value if measure else None, duration, progress=not quiet,
                                 plots=False if no_plots else None, playback=False if no_playback else None,
-                                safety=safety, notices=True)
+                                safety=safety, notices=True, lookahead=lookahead)
     except CollidabilityError as exc:
         _fail(exc)
         return

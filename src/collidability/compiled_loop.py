@@ -19,6 +19,7 @@ runs the Python path throughout.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -26,6 +27,7 @@ import numpy as np
 
 from . import _loop_kernel
 from .control.hold import HoldController
+from .control.lookahead import BACKUP
 from .control.reactive import ReactiveController
 from .control.redundancy import RedundancyController
 from .control.safety import SELF_DRIFT_STEP, SPEED_GAP_PER_STEP, SafetyFilter
@@ -70,6 +72,9 @@ def unsupported_reason(simulator: Simulator) -> str | None:
     controller = reactive.controller
     if type(controller) not in (RedundancyController, HoldController):
         return f"the controller is a {type(controller).__name__}"
+    lookahead = reactive.lookahead
+    if lookahead is not None and not np.array_equal(lookahead.backup.torque_limits, controller.torque_limits):
+        return "the look-ahead's backup has other torque limits than the controller"
     if max(simulator.robot.task_rows) > 2:
         return f"the {simulator.robot.task.kind} task has orientation rows"
     names = [sub.measure.name for sub in controller.subtasks]
@@ -223,15 +228,29 @@ class CompiledLoop:
         buffers = self._buffers
         tau, v_next = buffers[-3], buffers[-1]
         k, status = 0, _loop_kernel.RUNNING
+        lookahead, backup = reactive.lookahead, False
         try:
             while status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP):
                 stop = min((k // CHUNK_STEPS + 1) * CHUNK_STEPS, n_steps + 1)  # a fixed grid: progress per chunk
+                gains = self._gains_and_limits
+                if lookahead is not None:  # its check at this step's start, as ReactiveController.step
+                    if k <= n_steps and lookahead.before_step(
+                            k * dt, q, v, SceneSample.trusted(k * dt, positions[k], velocities[k], radii,
+                                                              xd_dot[k][self._task_rows], accelerations[k])) == "resumed":
+                        memory[0] = 0.0  # the paper's law afresh (the kernel's hold steps left it so too)
+                    pending = lookahead.pending_check_time()
+                    if pending is not None:  # return to Python at the step the next check is due
+                        stop = min(stop, max(k + 1, int(math.ceil(pending / dt - 1e-9))))
+                    backup = lookahead.mode == BACKUP
+                    if backup:
+                        gains = (*gains[:-1], lookahead.backup.damping)
+                first = k
                 k, status = _loop_kernel.run_steps(  # type: ignore[call-arg]
                     k, stop, n_steps, dt, sim.integrator == "rk4", DIVERGENCE_SPEED,
                     chain.model_int, chain.model_float, chain.work, chain.scratch, state._frame, self._terms,
                     self._task_rows, state._ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
                     SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
-                    *self._links, self._params, self._kinds, self._gains, *self._gains_and_limits, NEWTON_ITERATIONS, at,
+                    *self._links, self._params, self._kinds, self._gains, *gains, NEWTON_ITERATIONS, at,
                     self._safety[0], self._safety[1], self._safety[2], accelerations, *self._safety[3:],
                     q, v, g_prev, memory, *buffers,
                     log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
@@ -239,13 +258,19 @@ class CompiledLoop:
                     log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited, log.tau_nominal,
                     log.safety_pair_rows, log.safety_min_self_distance)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
+                if lookahead is not None:
+                    log.lookahead_backup[first: min(k, n_steps) + 1] = backup
                 if status == _loop_kernel.FILTER_STEP:  # the nominal's row is logged: filter it here
                     safety = reactive.safety
                     assert safety is not None
                     state.adopt_compiled_step(q, v, log.manipulability[k])
                     scene = SceneSample.trusted(k * dt, positions[k], velocities[k], radii, xd_dot[k][self._task_rows],
                                                 accelerations[k])
-                    log.record_safety(k, safety.filter(state, scene, log.tau_nominal[k].copy(), keep_task=ctrl.has_task))
+                    record = safety.filter(state, scene, log.tau_nominal[k].copy(),
+                                           keep_task=ctrl.has_task and not backup)
+                    log.record_safety(k, record)
+                    if lookahead is not None:
+                        lookahead.note_filter(record.intervened)
                     log.steps = k + 1
                     log.python_steps += 1
                     if k == n_steps:

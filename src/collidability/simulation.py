@@ -13,6 +13,7 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from .control.hold import HoldController
+from .control.lookahead import BACKUP, LookaheadSupervisor
 from .control.reactive import ReactiveController
 from .control.redundancy import RedundancyController, StepRecord
 from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
@@ -84,6 +85,9 @@ class SimulationLog:
     arrays, from these declarations. ``loop`` says which loop ran (``compiled`` or ``python``,
     :class:`Simulator`), and ``python_steps`` at how many steps the compiled loop called Python
     (the safety filter where it acts or needs link-link rows, or a whole step).
+    ``lookahead_backup`` marks the steps where the look-ahead supervisor ran the backup policy
+    instead of the nominal law (:mod:`collidability.control.lookahead`); ``lookahead_checks`` and
+    ``lookahead_time_s`` count its predictions and their wall time.
     """
 
     t: np.ndarray = _per_step()
@@ -120,6 +124,7 @@ class SimulationLog:
     safety_min_self_distance: np.ndarray = _per_step()
     engine_contacts: np.ndarray = _per_step("", int)
     engine_penetration_m: np.ndarray = _per_step()
+    lookahead_backup: np.ndarray = _per_step("", bool)
     measure_values: dict[str, np.ndarray] = field(default_factory=dict)
     joint_limit_events: list[dict] = field(default_factory=list)
     steps: int = 0
@@ -129,6 +134,8 @@ class SimulationLog:
     engine: str = "pinocchio"
     loop: str = "python"
     python_steps: int = 0
+    lookahead_checks: int = 0
+    lookahead_time_s: float = 0.0
 
     @classmethod
     def per_step_fields(cls) -> list[str]:
@@ -200,7 +207,8 @@ class Simulator:
     loop would run): one ``RobotState.update`` feeds the controller and all measures, then the
     optional safety filter; the torque is held over the step (zero-order hold) while the physics
     engine (``engine``: ``"pinocchio"``, the reference, ``"mujoco"``, or an :class:`Engine`)
-    advances (q, v).
+    advances (q, v). ``lookahead`` (with ``safety``) adds the filter's look-ahead supervisor
+    (:class:`collidability.control.lookahead.LookaheadSupervisor`).
 
     ``loop="auto"`` (the default) runs the whole loop in compiled code
     (:class:`collidability.compiled_loop.CompiledLoop`: the same steps, calling Python only
@@ -215,7 +223,8 @@ class Simulator:
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
                  obstacles: ObstacleSet, dt: float = 1e-3, integrator: str = "rk4",
                  state: RobotState | None = None, safety: SafetyFilter | None = None,
-                 engine: Engine | str = "pinocchio", loop: str = "auto") -> None:
+                 engine: Engine | str = "pinocchio", loop: str = "auto",
+                 lookahead: LookaheadSupervisor | None = None) -> None:
         from .compiled_loop import LOOPS
 
         if not (np.isfinite(dt) and dt > 0):
@@ -235,7 +244,8 @@ class Simulator:
         self.integrator = integrator
         self.state = state or RobotState(robot)
         self.safety = safety
-        self.reactive = ReactiveController(robot, controller, trajectory, obstacles, safety, self.state)
+        self.lookahead = lookahead
+        self.reactive = ReactiveController(robot, controller, trajectory, obstacles, safety, self.state, lookahead)
 
     def compiled_loop_reason(self) -> str | None:
         """Why :meth:`run` takes the per-step Python path (``None``: it runs the compiled loop)."""
@@ -263,6 +273,8 @@ class Simulator:
         t = k * self.dt
         state, rec, safety = self.reactive.step(t, q, v)
         log.record(k, state, rec, self.reactive.last_desired_position, self.reactive.last_obstacle_positions, safety)
+        if self.lookahead is not None:
+            log.lookahead_backup[k] = self.lookahead.mode == BACKUP
         if k == n_steps:
             return q, v, True
         q, v = self.advance(k, q, v, rec.tau if safety is None else safety.tau, log)
@@ -344,6 +356,7 @@ class Simulator:
                     progress(k + 1, n_steps)
         except (Exception, KeyboardInterrupt) as exc:  # any failure, or Ctrl-C: keep what was computed
             log.wall_time_s = _time.perf_counter() - start
+            self._count_lookahead(log)
             log.joint_limit_events = joint_limit_events(self.robot, log.q[: log.steps], log.t[: log.steps])
             what = str(exc) if isinstance(exc, CollidabilityError) else \
                 ("interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}")
@@ -353,8 +366,14 @@ class Simulator:
                                      f"{partial.t[-1] if partial.steps else 0.0:.4f} s)", log=partial,
                                      step=k if compiled is None else compiled.step) from exc
         log.wall_time_s = _time.perf_counter() - start
+        self._count_lookahead(log)
         log.joint_limit_events = joint_limit_events(self.robot, log.q[: log.steps], log.t[: log.steps])
         return log.truncated()
+
+    def _count_lookahead(self, log: SimulationLog) -> None:
+        if self.lookahead is not None:
+            log.lookahead_checks = self.lookahead.checks
+            log.lookahead_time_s = self.lookahead.prediction_time_s
 
 
 def joint_limit_events(robot: Robot, q: np.ndarray, t: np.ndarray) -> list[dict]:

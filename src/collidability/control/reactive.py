@@ -19,6 +19,7 @@ from ..obstacles import ObstacleSet
 from ..robot import Robot
 from ..state import RobotState
 from .hold import HoldController
+from .lookahead import BACKUP, LookaheadSupervisor
 from .redundancy import RedundancyController, StepRecord
 from .safety import SafetyFilter, SafetyRecord
 from .trajectories import Trajectory
@@ -38,9 +39,12 @@ class ReactiveController:
             live measurements.
         safety: an optional :class:`SafetyFilter` applied after the controller.
         state: the :class:`RobotState` to update (a new one by default).
+        lookahead: an optional :class:`LookaheadSupervisor` (with ``safety``): while its mode is
+            ``"backup"``, its hold controller runs under the filter in place of ``controller``.
 
     State kept between calls, cleared by :meth:`reset`: the controller's ``g`` history (its
-    ``gdot`` is a difference over the control period) and the filter's QP warm start. Live
+    ``gdot`` is a difference over the control period), the filter's QP warm start and the
+    look-ahead's mode. Live
     obstacles set by :meth:`set_obstacles` stay until set again or cleared with
     ``set_obstacles(None)``.
 
@@ -52,8 +56,12 @@ class ReactiveController:
 
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
                  obstacles: ObstacleSet | None = None, safety: SafetyFilter | None = None,
-                 state: RobotState | None = None) -> None:
+                 state: RobotState | None = None, lookahead: LookaheadSupervisor | None = None) -> None:
+        if lookahead is not None and safety is None:
+            raise CollidabilityError("ReactiveController: the look-ahead supervisor needs the safety filter "
+                                     "(its backup runs under it); pass safety= too")
         self.robot = robot
+        self.lookahead = lookahead
         self.controller = controller
         self.trajectory = trajectory
         self.obstacles = obstacles if obstacles is not None else ObstacleSet([])
@@ -83,6 +91,8 @@ class ReactiveController:
         self.controller.reset()
         if self.safety is not None:
             self.safety.reset()
+        if self.lookahead is not None:
+            self.lookahead.reset()
 
     def set_obstacles(self, positions: npt.ArrayLike | None, velocities: npt.ArrayLike | None = None,
                       radii: npt.ArrayLike | None = None, accelerations: npt.ArrayLike | None = None) -> None:
@@ -142,9 +152,18 @@ class ReactiveController:
             positions, velocities, radii, accelerations = self._live
         scene = SceneSample.trusted(t, positions, velocities, radii, self.robot.task.desired_velocity(desired),
                                     accelerations)  # checked where they entered
-        rec = self.controller.compute(state, t, desired, scene)
+        controller = self.controller
+        lookahead = self.lookahead
+        if lookahead is not None:
+            if lookahead.before_step(t, state.q, state.v, scene) == "resumed":
+                controller.reset()  # the nominal law starts afresh (its gdot history)
+            if lookahead.mode == BACKUP:
+                controller = lookahead.backup
+        rec = controller.compute(state, t, desired, scene)
         safety = None if self.safety is None else \
-            self.safety.filter(state, scene, rec.tau, keep_task=self.controller.has_task)
+            self.safety.filter(state, scene, rec.tau, keep_task=controller.has_task)
+        if lookahead is not None and safety is not None:
+            lookahead.note_filter(safety.intervened)
         self.last_state, self.last_step, self.last_safety = state, rec, safety
         self.last_desired_position = desired.position
         self.last_obstacle_positions[:] = positions

@@ -29,6 +29,9 @@ TABLE_KEYS = [
     ("max_safety_slack", "safety filter: max slack"),
     ("mean_safety_intervention_nm", "safety filter: mean ||tau - tau_nom|| [N m]"),
     ("qp_solve_time_us_median", "safety filter: median QP time [us]"),
+    ("lookahead_backup_steps", "look-ahead: steps the backup held the arm"),
+    ("lookahead_switches", "look-ahead: hand-overs to the backup"),
+    ("lookahead_checks", "look-ahead: predictions"),
 ]
 
 

@@ -13,12 +13,14 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, field_validator, model_validator
 
+from ..control.lookahead import LookaheadSettings
 from ..control.safety import SafetySettings
 from ..errors import ConfigError
 from ..robot_registry import bundled_data_dir
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 _SAFETY = SafetySettings()  # the safety block's defaults
+_LOOKAHEAD = LookaheadSettings()  # and its look-ahead's
 
 
 class _Strict(BaseModel):
@@ -153,6 +155,27 @@ class DampingConfig(_Strict):
     max_damping: float = Field(0.05, ge=0)
 
 
+class LookaheadConfig(_Strict):
+    """The look-ahead supervisor around the safety filter (ours, not the paper's): the fields of
+    :class:`collidability.control.lookahead.LookaheadSettings`, whose defaults these are."""
+
+    enabled: bool = _LOOKAHEAD.enabled
+    horizon: PositiveFloat = _LOOKAHEAD.horizon
+    check_period: PositiveFloat = _LOOKAHEAD.check_period
+    resume_check_period: PositiveFloat = _LOOKAHEAD.resume_check_period
+    switch_clearance: float = _LOOKAHEAD.switch_clearance
+    resume_clearance: float = _LOOKAHEAD.resume_clearance
+    hold_damping: PositiveFloat = _LOOKAHEAD.hold_damping
+    prediction_dt: PositiveFloat | None = _LOOKAHEAD.prediction_dt
+
+    @model_validator(mode="after")
+    def _ordered(self) -> LookaheadConfig:
+        if self.resume_clearance < self.switch_clearance:
+            raise ValueError(f"resume_clearance ({self.resume_clearance} m) must be >= switch_clearance "
+                             f"({self.switch_clearance} m)")
+        return self
+
+
 class SafetyConfig(_Strict):
     """The safety filter around the paper's law (ours, not the paper's): ``enabled`` and the fields of
     :class:`collidability.control.safety.SafetySettings`, whose defaults these are."""
@@ -173,6 +196,7 @@ class SafetyConfig(_Strict):
     slack_weight: PositiveFloat = _SAFETY.slack_weight
     max_pair_rows: int = Field(_SAFETY.max_pair_rows, ge=1)
     solver: Literal["quadprog", "proxsuite"] = _SAFETY.solver
+    lookahead: LookaheadConfig = LookaheadConfig()
 
 
 class ControllerConfig(_Strict):

@@ -133,6 +133,19 @@ def safety_metrics(log: SimulationLog) -> dict:
         "mean_safety_intervention_nm": float(np.mean(np.linalg.norm(log.tau[:n] - log.tau_nominal[:n], axis=1)))
         if n else 0.0,
         "qp_solve_time_us_median": float(np.median(times)) if len(times) else None,
+        **lookahead_metrics(log),
+    }
+
+
+def lookahead_metrics(log: SimulationLog) -> dict:
+    """The look-ahead supervisor's metrics (zero without one): steps run by the backup, hand-overs
+    to it, predictions and their wall time [s]."""
+    backup = log.lookahead_backup[: log.steps]
+    return {
+        "lookahead_backup_steps": int(backup.sum()),
+        "lookahead_switches": int(np.count_nonzero(backup[1:] & ~backup[:-1]) + (backup[0] if len(backup) else 0)),
+        "lookahead_checks": int(log.lookahead_checks),
+        "lookahead_time_s": float(log.lookahead_time_s),
     }
 
 

@@ -18,6 +18,7 @@ import pinocchio as pin
 import yaml
 
 from ..control.hold import HoldController
+from ..control.lookahead import LookaheadSettings, LookaheadSupervisor
 from ..control.redundancy import ControllerGains, RedundancyController, Subtask, speed_limits_per_joint
 from ..control.safety import SafetyFilter, SafetySettings
 from ..control.self_collision import SelfCollisionPairs
@@ -46,6 +47,7 @@ from .metrics import clearance_series, compute_metrics
 MEASURES = ("collidability", "min_distance", "none")
 SAFETY_SUFFIX = "+safety"
 SAFETY_TASK_SUFFIX = "+safety_task"
+LOOKAHEAD_SUFFIX = "+lookahead"
 ESCAPE = "escape"
 
 
@@ -54,30 +56,34 @@ class Variant:
     """What one column of ``compare`` or one run of a sweep runs.
 
     ``<measure>`` is the paper's law alone; ``<measure>+safety`` adds the safety filter (with the
-    config's priority), ``<measure>+safety_task`` with ``priority: task``; ``escape`` is the
-    escape check: no task (hold still), the filter on with ``priority: safety``.
+    config's priority), ``<measure>+safety_task`` with ``priority: task``; either followed by
+    ``+lookahead`` adds the look-ahead supervisor (:mod:`collidability.control.lookahead`);
+    ``escape`` is the escape check: no task (hold still), the filter on with ``priority: safety``.
     """
 
     measure: str
     safety: bool = False
     priority: str | None = None  # overrides controller.safety.priority
     escape: bool = False
+    lookahead: bool | None = None  # overrides controller.safety.lookahead.enabled
 
 
 def parse_variant(name: str) -> Variant:
     """The :class:`Variant` a name stands for; :class:`ConfigError` on an unknown one."""
     if name == ESCAPE:
         return Variant("none", True, "safety", True)
+    base, lookahead = (name[: -len(LOOKAHEAD_SUFFIX)], True) if name.endswith(LOOKAHEAD_SUFFIX) else (name, None)
     for suffix, priority in ((SAFETY_TASK_SUFFIX, "task"), (SAFETY_SUFFIX, None)):
-        if name.endswith(suffix):
-            variant = Variant(name[: -len(suffix)], True, priority)
+        if base.endswith(suffix):
+            variant = Variant(base[: -len(suffix)], True, priority, lookahead=lookahead)
             break
     else:
-        variant = Variant(name)
-    if variant.measure not in MEASURES:
+        variant = Variant(base, lookahead=lookahead)
+    if variant.measure not in MEASURES or (lookahead and not variant.safety):
         raise ConfigError(f"unknown measure {name!r}; valid choices: {list(MEASURES)}, each optionally with "
                           f"{SAFETY_SUFFIX!r} (the safety filter on) or {SAFETY_TASK_SUFFIX!r} (on, priority "
-                          f"task), or {ESCAPE!r} (the escape check)")
+                          f"task), either of them optionally followed by {LOOKAHEAD_SUFFIX!r} (the look-ahead "
+                          f"supervisor), or {ESCAPE!r} (the escape check)")
     return variant
 
 
@@ -318,17 +324,19 @@ def build_safety_filter(config: ExperimentConfig, robot: Robot, ellipsoids: dict
                         torque_limits: np.ndarray) -> SafetyFilter:
     """The safety filter of ``controller.safety`` (its ``enabled`` flag aside)."""
     sc = config.controller.safety
-    settings = SafetySettings(**sc.model_dump(exclude={"enabled"}))
+    settings = SafetySettings(**sc.model_dump(exclude={"enabled", "lookahead"}))
     return SafetyFilter(robot, ellipsoids, settings, config.simulation.dt, reference_qs=(q0,),
                         torque_limits=torque_limits)
 
 
 def build_experiment(config: ExperimentConfig, measure: str | None = None,
                      duration: float | None = None, safety: bool | None = None, escape: bool = False,
-                     backend: str = "compiled", loop: str = "auto") -> Experiment:
+                     backend: str = "compiled", loop: str = "auto", lookahead: bool | None = None) -> Experiment:
     """Robot, ellipsoids, measures, controller, trajectory, obstacles and simulator from a config.
 
-    ``safety`` overrides ``controller.safety.enabled`` (``None`` keeps the config's). ``escape``
+    ``safety`` overrides ``controller.safety.enabled`` (``None`` keeps the config's), ``lookahead``
+    ``controller.safety.lookahead.enabled`` (it needs the filter; the escape check, the
+    look-ahead's own backup, never runs it). ``escape``
     replaces the paper's law by :class:`HoldController` (no task) under the safety filter.
     ``backend="python"`` computes the state and integrates with Pinocchio's own calls (the
     reference) instead of the compiled kernels (:class:`RobotState`, ``PinocchioEngine``).
@@ -382,8 +390,17 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     enabled = cc.safety.enabled if safety is None else safety
     safety_filter = build_safety_filter(config, robot, ellipsoids, q0, controller.torque_limits) if enabled else None
     engine = make_engine(sc.engine, robot, obstacles, sc.dt, sc.integrator, backend)
+    supervisor = None
+    la = cc.safety.lookahead
+    if lookahead and safety_filter is None:
+        raise ConfigError("the look-ahead needs the safety filter on (controller.safety.enabled, --safety, or a "
+                          "+safety variant)")
+    if safety_filter is not None and (la.enabled if lookahead is None else lookahead) and not escape:
+        supervisor = LookaheadSupervisor(robot, ellipsoids, safety_filter.settings, sc.dt, sc.integrator, trajectory,
+                                        LookaheadSettings(**{**la.model_dump(), "enabled": True}), reference_qs=(q0,),
+                                        torque_limits=controller.torque_limits)
     simulator = Simulator(robot, controller, trajectory, obstacles, sc.dt, sc.integrator, state=state,
-                          safety=safety_filter, engine=engine, loop=loop)
+                          safety=safety_filter, engine=engine, loop=loop, lookahead=supervisor)
     return Experiment(config, robot, ellipsoids, controller, trajectory, obstacles, simulator, q0, v0, measure,
                       float(duration if duration is not None else sc.duration), safety_filter)
 
@@ -420,7 +437,8 @@ def run_variant(config: ExperimentConfig, variant: str, out_dir: str | Path | No
     if v.priority is not None:
         config = config.model_copy(deep=True)
         config.controller.safety.priority = v.priority  # type: ignore[assignment]
-    result = run_experiment(config, out_dir, v.measure, safety=v.safety, escape=v.escape, **kwargs)
+    result = run_experiment(config, out_dir, v.measure, safety=v.safety, escape=v.escape, lookahead=v.lookahead,
+                            **kwargs)
     result.metrics["variant"] = variant
     return result
 
@@ -428,11 +446,11 @@ def run_variant(config: ExperimentConfig, variant: str, out_dir: str | Path | No
 def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, measure: str | None = None,
                    duration: float | None = None, progress: bool = False, plots: bool | None = None,
                    playback: bool | None = None, safety: bool | None = None, escape: bool = False,
-                   notices: bool | None = None) -> RunResult:
+                   notices: bool | None = None, lookahead: bool | None = None) -> RunResult:
     """Run one experiment and write its outputs to ``out_dir`` (``None``: write nothing).
 
-    ``safety`` switches the safety filter on or off (``None``: as the config says); ``escape``
-    runs the escape check (no task, hold still, the filter on). ``notices`` (default: as
+    ``safety`` switches the safety filter on or off (``None``: as the config says), ``lookahead``
+    its look-ahead supervisor; ``escape`` runs the escape check (no task, hold still, the filter on). ``notices`` (default: as
     ``progress``) prints on stderr that the kernels are compiling when that takes over 2 s.
 
     A run that fails part-way (divergence, NaN) still writes everything it computed, with
@@ -440,7 +458,7 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     """
     if out_dir is not None:
         check_writable(Path(out_dir))
-    experiment = build_experiment(config, measure, duration, safety, escape)
+    experiment = build_experiment(config, measure, duration, safety, escape, lookahead=lookahead)
     notices = progress if notices is None else notices
     notice = threading.Timer(2.0, lambda: print(
         "compiling the control kernels (the first run only; cached on disk afterwards) ...", file=sys.stderr,

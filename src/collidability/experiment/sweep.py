@@ -39,7 +39,7 @@ TABLE_COLUMNS = [
     "infeasible_steps", "damped_steps", "penetration_steps", "speed_limited_steps", "max_joint_speed_over_limit",
     "min_self_clearance_m", "joint_limit_events", "safety_active_steps", "safety_infeasible_steps",
     "max_safety_slack", "mean_safety_intervention_nm", "speed_violation_steps", "mean_manipulability",
-    "min_manipulability", "steps", "error",
+    "min_manipulability", "lookahead_backup_steps", "lookahead_switches", "lookahead_checks", "steps", "error",
 ]
 BOOL_COLUMNS = ("collided", "avoidable", "stuck", "diverged")
 
@@ -339,11 +339,25 @@ def run_key(config: dict, measure: str) -> str:
     for a variant with the safety filter, :data:`FILTER_VERSION` (a SHA-256 of their canonical JSON)."""
     from .run import parse_variant
 
-    what: dict = {"config": config, "measure": measure, "metrics_version": METRICS_VERSION}
+    what: dict = {"config": _without_default_lookahead(config), "measure": measure,
+                  "metrics_version": METRICS_VERSION}
     if parse_variant(measure).safety:
         what["filter_version"] = FILTER_VERSION
     text = json.dumps(what, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _without_default_lookahead(config: dict) -> dict:
+    """``config`` without ``controller.safety.lookahead`` when that block holds the defaults: the
+    block came after the first studies, and a config that leaves it alone keeps its run keys."""
+    from .config import LookaheadConfig
+
+    safety = config.get("controller", {}).get("safety", {})
+    if "lookahead" not in safety or safety["lookahead"] != LookaheadConfig().model_dump():
+        return config
+    out = copy.deepcopy(config)
+    del out["controller"]["safety"]["lookahead"]
+    return out
 
 
 def run_path(runs_dir: Path, index: int, measure: str, family: str = "collision_course") -> Path:

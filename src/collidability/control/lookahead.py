@@ -1,0 +1,287 @@
+"""A look-ahead around the safety filter: hand over to the escape policy before a trap closes.
+
+Not in the paper. The safety filter (:mod:`collidability.control.safety`) looks one control step
+ahead: it keeps a clearance row as long as some torque keeps it now. It cannot see a pose from
+which, later, no torque will: in study 2's Panda ``crossing`` scenes the nominal law led the arm,
+within every limit, to states from which even holding still under the filter collided, 0.4 to
+1.8 s before the impact (``docs/study2.md``). The supervisor here looks that far.
+
+**The backup policy** is the escape check's: :class:`HoldController` (gravity and Coriolis
+compensated, joint damping) under the same safety filter with no task rows. While the nominal
+law runs, the supervisor predicts what the backup would do if it took over now: it simulates the
+backup from the current ``(q, v)`` over ``horizon`` seconds, with the arm's own model and
+integrator at ``prediction_dt`` (8 ms by default, coarser than a 1-2 ms control period, so the
+prediction approximates the backup), and the obstacles in uniform motion from their current
+positions and velocities (their accelerations are not extrapolated). The prediction's figure is
+the least signed distance between a moving link's ellipsoid and an obstacle sphere along it (the
+fixed base is left out: no policy moves it), sampled every :data:`SAMPLE_PERIOD`.
+
+**The switch** (hysteresis on that figure):
+
+- nominal -> backup when the predicted clearance is below ``switch_clearance`` but not negative:
+  the backup takes over at the step the prediction started from and, as far as the prediction
+  holds, keeps that clearance over the horizon. A negative prediction means the backup collides
+  too, so it would not help, and the nominal law (under the filter) keeps running;
+- backup -> nominal when it is at least ``resume_clearance``; the nominal law then starts afresh
+  (its ``gdot`` history reset).
+
+A check costs up to one simulated horizon, so checks are rationed: in nominal mode at most one
+per ``check_period``, and only when the filter intervened at some step since the last check
+(where it does not, nothing is near enough to matter); in backup mode one per
+``resume_check_period``. A prediction stops early once its clearance settles the decision (below
+0 in nominal mode, below ``resume_clearance`` in backup mode); once the predicted arm is at rest (every joint below :data:`REST_SPEED`) and every
+link-obstacle distance grew over the last sample (the distance from a fixed convex set to a point
+in uniform motion is convex in time, so it grows from then on; the arm's residual drift below
+that speed is neglected); or once every obstacle is outside the arm's reach and moving away
+from its base (:func:`reach_radius` bounds the reach from above).
+
+What it does not guarantee: the prediction starts from the state of the check, and the nominal
+law runs between checks (at most ``check_period``), so a trap that closes faster than that is
+missed, and one from which even the backup collides is left to the filter alone; obstacles that
+turn, speed up or appear are not foreseen; and the backup holds the arm while its predicted
+clearance stays below ``resume_clearance``, which can last as long as the scene (``stuck`` in
+the study's terms). ``tests/test_lookahead.py`` checks the prediction
+against a run of the escape check and the switch on study-2 scenes.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import CollidabilityError, SimulationDiverged
+from ..geometry.ellipsoid import Ellipsoid
+from ..measures.base import SceneSample
+from ..measures.min_distance import MinDistanceMeasure
+from ..obstacles import ObstacleSet, SphereObstacle, UniformMotion
+from ..robot import Robot
+from ..state import RobotState
+from .hold import HoldController
+from .safety import SafetyFilter, SafetySettings
+from .trajectories import Trajectory
+
+NOMINAL, BACKUP = "nominal", "backup"
+SAMPLE_PERIOD = 0.01  # [s] the prediction's clearance is read at this spacing (and at its last step)
+CHUNK_PERIOD = 0.25  # [s] the prediction runs in pieces of this length, to stop early
+REST_SPEED = 1e-3  # [rad/s] below this on every joint the prediction's arm counts as at rest
+
+
+@dataclass(frozen=True)
+class LookaheadSettings:
+    """Parameters of :class:`LookaheadSupervisor` (YAML ``controller.safety.lookahead``).
+
+    Attributes:
+        enabled: run the supervisor (with the safety filter on).
+        horizon: how far the backup's prediction looks [s].
+        check_period: in nominal mode, at most one prediction per this period [s].
+        resume_check_period: in backup mode, one prediction per this period [s].
+        switch_clearance: hand over to the backup when its predicted clearance is below this [m].
+        resume_clearance: give the task back when it is at least this [m]
+            (``>= switch_clearance``).
+        hold_damping: the backup :class:`HoldController`'s joint damping ``K_d`` [1/s].
+        prediction_dt: the prediction's time step [s] (``None``: the control period). A coarser
+            step is cheaper; the prediction then approximates what the backup does at the control
+            period (``tests/test_lookahead.py`` bounds the difference on study scenes).
+    """
+
+    enabled: bool = False
+    horizon: float = 2.0
+    check_period: float = 0.1
+    resume_check_period: float = 0.2
+    switch_clearance: float = 0.01
+    resume_clearance: float = 0.02
+    hold_damping: float = 10.0
+    prediction_dt: float | None = 0.008
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "check_period", "resume_check_period", "hold_damping"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise CollidabilityError(f"safety.lookahead.{name} must be finite and > 0, got {value}")
+        if self.prediction_dt is not None and not (np.isfinite(self.prediction_dt) and self.prediction_dt > 0):
+            raise CollidabilityError(f"safety.lookahead.prediction_dt must be > 0 s or None, got {self.prediction_dt}")
+        if not (np.isfinite(self.switch_clearance) and np.isfinite(self.resume_clearance)):
+            raise CollidabilityError("safety.lookahead: switch_clearance and resume_clearance must be finite")
+        if self.resume_clearance < self.switch_clearance:
+            raise CollidabilityError(f"safety.lookahead.resume_clearance ({self.resume_clearance} m) must be >= "
+                                     f"switch_clearance ({self.switch_clearance} m)")
+
+
+def reach_radius(robot: Robot, joint_ids: np.ndarray, centers_joint: np.ndarray, radii: np.ndarray) -> float:
+    """An upper bound [m] of how far link ellipsoids reach from the base origin at any
+    configuration: for each link (its joint ``joint_ids``, its ellipsoid's centre ``centers_joint``
+    (L, 3) in that joint's frame and semi-axes ``radii`` (L, 3)), the sum of the joint placements'
+    translations along the chain, plus the centre's offset and the largest semi-axis (the triangle
+    inequality). A prismatic joint adds its largest travel; ``inf`` if that is unbounded."""
+    model = robot.model
+    depth = np.zeros(model.njoints)
+    for jid in range(1, model.njoints):
+        joint = model.joints[jid]
+        travel = 0.0
+        if "JointModelP" in joint.shortname():  # prismatic: its travel
+            idx = joint.idx_q
+            travel = float(max(abs(model.lowerPositionLimit[idx]), abs(model.upperPositionLimit[idx])))
+            if not np.isfinite(travel):
+                return float("inf")
+        depth[jid] = depth[model.parents[jid]] + float(np.linalg.norm(model.jointPlacements[jid].translation)) + travel
+    offsets = np.linalg.norm(np.asarray(centers_joint, dtype=float), axis=1) + np.max(radii, axis=1)
+    return float(np.max(depth[np.asarray(joint_ids, dtype=int)] + offsets)) if len(offsets) else 0.0
+
+
+class LookaheadSupervisor:
+    """Chooses, each control step, between the nominal law and the backup (module docstring).
+
+    Build it once per robot, filter and control period; :class:`ReactiveController` calls
+    :meth:`before_step` and :meth:`note_filter` around each step, and runs the backup while
+    :attr:`mode` is ``"backup"``. State kept between calls, cleared by :meth:`reset`: the mode,
+    whether the filter intervened since the last check, and when the next check is due.
+
+    Args:
+        robot: the arm.
+        ellipsoids: the filter's link ellipsoids.
+        safety_settings: the filter's settings (the backup runs under a filter built from them).
+        dt: control period [s]; integrator: the simulator's (``rk4`` or ``euler``).
+        trajectory: the desired path (the backup ignores it; the prediction's log reads it).
+        settings: :class:`LookaheadSettings`.
+        reference_qs, torque_limits: as :class:`SafetyFilter`'s.
+
+    Attributes:
+        backup: the backup's :class:`HoldController`.
+        checks, switches, resumes: counts since :meth:`reset`; ``prediction_time_s`` their cost;
+        failed_predictions: predictions whose run failed (diverged, NaN); they count as ``-inf``
+            (the backup cannot be trusted: no hand-over to it, no resume from it);
+        last_clearance: the last prediction's least clearance [m] (``inf`` before any).
+    """
+
+    def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], safety_settings: SafetySettings,
+                 dt: float, integrator: str, trajectory: Trajectory, settings: LookaheadSettings | None = None,
+                 reference_qs: tuple = (), torque_limits: np.ndarray | None = None) -> None:
+        from ..simulation import Simulator
+
+        self.settings = settings = settings or LookaheadSettings()
+        self.robot = robot
+        self.prediction_dt = float(dt if settings.prediction_dt is None else max(settings.prediction_dt, dt))
+        limits = robot.torque_limits if torque_limits is None else torque_limits
+        self.backup = HoldController(robot, settings.hold_damping, limits)
+        backup_filter = SafetyFilter(robot, ellipsoids, safety_settings, self.prediction_dt, reference_qs, limits)
+        self._links = [backup_filter.links.names[i] for i in backup_filter._moving]
+        self._distances = MinDistanceMeasure(robot, ellipsoids, links=self._links, geometry="ellipsoid") \
+            if self._links else None
+        moving = backup_filter._moving
+        links = backup_filter.links
+        self._reach = reach_radius(robot, links.joint_ids[moving], links.center_joint[moving], links.radii[moving])
+        self._base = np.zeros(3)  # the base origin: the world frame's (the model's root joint)
+        self._state = RobotState(robot)
+        self._prediction = Simulator(robot, self.backup, trajectory, ObstacleSet([]), self.prediction_dt, integrator,
+                                     safety=backup_filter)
+        self._sample_every = max(1, int(round(SAMPLE_PERIOD / self.prediction_dt)))
+        self._chunk_steps = max(1, int(round(CHUNK_PERIOD / self.prediction_dt)))
+        self._horizon_steps = max(1, int(round(settings.horizon / self.prediction_dt)))
+        self.reset()
+
+    def reset(self) -> None:
+        """Nominal mode, no check pending."""
+        self.mode = NOMINAL
+        self._armed = False
+        self._next_check = -np.inf
+        self.checks = self.switches = self.resumes = self.failed_predictions = 0
+        self.prediction_time_s = 0.0
+        self.last_clearance = np.inf
+
+    def check_due(self, t: float) -> bool:
+        """Whether :meth:`before_step` at time ``t`` [s] runs a prediction."""
+        return (self.mode == BACKUP or self._armed) and t >= self._next_check - 1e-9
+
+    def pending_check_time(self) -> float | None:
+        """When the next prediction will run if steps reach it (``None``: none is pending)."""
+        return max(self._next_check, -1.0) if (self.mode == BACKUP or self._armed) else None
+
+    def note_filter(self, intervened: bool) -> None:
+        """After each step: whether the filter changed the nominal torque (arms the next check)."""
+        self._armed = self._armed or bool(intervened)
+
+    def before_step(self, t: float, q: np.ndarray, v: np.ndarray, scene: SceneSample) -> str | None:
+        """At the start of the step at ``t`` [s] from ``(q, v)``: predict if a check is due, and
+        switch. Returns ``"switched"`` (to the backup), ``"resumed"`` (the nominal law, to be
+        reset) or ``None``. Calling it twice at the same ``t`` checks once."""
+        if not self.check_due(t):
+            return None
+        self._armed = False
+        settled = 0.0 if self.mode == NOMINAL else self.settings.resume_clearance  # below it, the decision is made
+        clearance = self.predicted_clearance(q, v, scene.obstacle_positions, scene.obstacle_velocities,
+                                             scene.obstacle_radii, settled)
+        change = None
+        if self.mode == NOMINAL and 0.0 <= clearance < self.settings.switch_clearance:
+            self.mode, change = BACKUP, "switched"
+            self.switches += 1
+        elif self.mode == BACKUP and clearance >= self.settings.resume_clearance:
+            self.mode, change = NOMINAL, "resumed"
+            self.resumes += 1
+        s = self.settings
+        self._next_check = t + (s.resume_check_period if self.mode == BACKUP else s.check_period)
+        return change
+
+    def predicted_clearance(self, q: np.ndarray, v: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
+                            radii: np.ndarray, stop_below: float = -np.inf) -> float:
+        """The least ellipsoid-sphere distance [m] of the moving links along the backup's run from
+        ``(q, v)`` over the horizon, with the obstacles (K, 3) in uniform motion (module docstring).
+        ``inf`` without moving links or obstacles. Stops early once it is below ``stop_below`` [m]
+        (the value returned is then below it, not the least), or as the module docstring says."""
+        start = time.perf_counter()
+        self.checks += 1
+        positions = np.array(positions, dtype=float)
+        velocities = np.asarray(velocities, dtype=float)
+        radii = np.asarray(radii, dtype=float)
+        least = np.inf
+        if self._distances is None or not len(radii):
+            self.last_clearance = least
+            return least
+        q, v = np.array(q, dtype=float), np.array(v, dtype=float)
+        done = 0
+        while done < self._horizon_steps:
+            steps = min(self._chunk_steps, self._horizon_steps - done)
+            obstacles = ObstacleSet([SphereObstacle(float(r), UniformMotion(p, u)) for p, u, r in
+                                     zip(positions, velocities, radii)])
+            sim = self._prediction
+            sim.obstacles = sim.reactive.obstacles = obstacles
+            try:
+                log = sim.run(q, v, steps * self.prediction_dt)
+            except SimulationDiverged:  # the backup's own run failed: it cannot be trusted
+                self.failed_predictions += 1
+                least = -np.inf
+                break
+            samples = list(range(0, log.steps - 1, self._sample_every)) + [log.steps - 1]
+            previous = last = None
+            for k in samples:
+                previous, last = last, self._pair_distances(log.q[k], log.obstacle_centers[k], radii)
+                least = min(least, float(last.min()))
+            done += steps
+            if least < stop_below:
+                break
+            if previous is not None and last is not None and np.abs(log.dq[-1]).max() < REST_SPEED \
+                    and np.all(last > previous):
+                break  # at rest, every pair receding: the distances only grow from here (module docstring)
+            positions = positions + velocities * (steps * self.prediction_dt)
+            if self._gone(positions, velocities, radii):
+                break
+            q, v = log.q[-1].copy(), log.dq[-1].copy()
+        self.last_clearance = least
+        self.prediction_time_s += time.perf_counter() - start
+        return least
+
+    def _pair_distances(self, q: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """(L, K) moving-link ellipsoid to obstacle-sphere signed distances at ``q`` [m]."""
+        self._state.place(q)
+        zeros = np.zeros_like(centers)
+        scene = SceneSample.trusted(0.0, centers, zeros, radii, np.zeros(self.robot.task_dim))
+        assert self._distances is not None
+        return self._distances.compute_distances(self._state, scene)
+
+    def _gone(self, positions: np.ndarray, velocities: np.ndarray, radii: np.ndarray) -> bool:
+        """Every obstacle outside the reach (with its radius) and not approaching the base."""
+        rel = positions - self._base
+        far = np.linalg.norm(rel, axis=1) > self._reach + radii
+        leaving = np.einsum("ij,ij->i", rel, velocities) >= 0.0
+        return bool(np.all(far & leaving))

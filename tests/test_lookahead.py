@@ -1,0 +1,270 @@
+"""The look-ahead supervisor (control/lookahead.py): its prediction, its switch, and in the loops."""
+
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import random_q
+
+from collidability.control.lookahead import BACKUP, NOMINAL, LookaheadSettings, LookaheadSupervisor, reach_radius
+from collidability.errors import CollidabilityError, ConfigError
+from collidability.experiment.config import bundled_configs, config_from_dict, load_config
+from collidability.experiment.metrics import lookahead_metrics
+from collidability.experiment.run import build_experiment
+from collidability.measures import MinDistanceMeasure, SceneSample
+from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
+from collidability.state import RobotState
+
+STUDY2 = Path(__file__).resolve().parents[1] / "docs" / "study2"
+
+
+def _config(stem: str):
+    return load_config([p for p in bundled_configs() if p.stem == stem][0])
+
+
+def _study_scene(arm: str, family: str, index: int, lookahead: dict | None):
+    scenes = json.loads((STUDY2 / arm / "scenes.json").read_text())["scenes"]
+    config = copy.deepcopy(next(s for s in scenes if s["family"] == family and s["index"] == index)["config"])
+    if lookahead is not None:
+        config.setdefault("controller", {}).setdefault("safety", {})["lookahead"] = lookahead
+    return config_from_dict(config, f"{arm} {family} {index}")
+
+
+@pytest.mark.parametrize("field,value,words", [
+    ("horizon", 0.0, "horizon must be finite and > 0"),
+    ("check_period", -1.0, "check_period must be finite and > 0"),
+    ("prediction_dt", 0.0, "prediction_dt must be > 0 s or None"),
+    ("resume_clearance", 0.001, "resume_clearance (0.001 m) must be >= switch_clearance (0.01 m)"),
+])
+def test_bad_settings_name_the_field(field, value, words):
+    with pytest.raises(CollidabilityError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        LookaheadSettings(**{field: value})
+
+
+def test_a_config_with_bad_lookahead_names_the_key():
+    raw = {"robot": {"name": "choi_kim_4link"}, "controller": {"safety": {"lookahead": {"resume_clearance": 0.0}}}}
+    with pytest.raises(ConfigError, match="lookahead"):
+        config_from_dict(raw, "test")
+    raw["controller"]["safety"]["lookahead"] = {"horizont": 1.0}
+    with pytest.raises(ConfigError, match="horizont"):
+        config_from_dict(raw, "test")
+
+
+def test_the_supervisor_needs_the_filter():
+    from collidability.control.reactive import ReactiveController
+
+    experiment = build_experiment(_config("panda_crossing"), safety=True)
+    supervisor = _supervisor(experiment)
+    with pytest.raises(CollidabilityError, match="needs the safety filter"):
+        ReactiveController(experiment.robot, experiment.controller, experiment.trajectory, experiment.obstacles,
+                           None, lookahead=supervisor)
+
+
+@pytest.mark.parametrize("name", ["panda", "choi_kim_4link", "xarm7"])
+def test_reach_radius_bounds_every_link_ellipsoid_from_the_base(name):
+    from collidability.geometry import fit_link_ellipsoids
+    from collidability.robot import Robot
+
+    robot = Robot.load(name)
+    ellipsoids = fit_link_ellipsoids(robot)
+    experiment_links = MinDistanceMeasure(robot, ellipsoids, links=list(ellipsoids), geometry="ellipsoid").links
+    moving = experiment_links.joint_ids != 0
+    reach = reach_radius(robot, experiment_links.joint_ids[moving], experiment_links.center_joint[moving],
+                         experiment_links.radii[moving])
+    rng = np.random.default_rng(70)
+    state, far = RobotState(robot), 0.0
+    for _ in range(300):
+        state.place(random_q(robot, rng))
+        experiment_links.update(state)
+        far = max(far, float(np.max(np.linalg.norm(experiment_links.centers[moving], axis=1)
+                                    + experiment_links.radii[moving].max(axis=1))))
+    assert far <= reach  # an upper bound ...
+    assert reach <= 2.0 * far  # ... and not a useless one
+
+
+def _supervisor(experiment, **settings) -> LookaheadSupervisor:
+    sim = experiment.simulator
+    return LookaheadSupervisor(experiment.robot, experiment.ellipsoids, experiment.safety.settings, sim.dt,
+                               sim.integrator, experiment.trajectory, LookaheadSettings(enabled=True, **settings),
+                               reference_qs=(experiment.q0,), torque_limits=experiment.controller.torque_limits)
+
+
+def test_the_prediction_is_the_escape_check_run_from_that_state():
+    """With ``prediction_dt=None`` the prediction is the escape check's own run (HoldController
+    under the filter, at the control period) from the same state: the same least ellipsoid
+    clearance, but for its 10 ms sampling. With the default 8 ms step it is an approximation:
+    within 1 mm here (the Panda study scene 49 from its state at 0.7 s, where the backup dodges;
+    over longer horizons with fast dodges it can be off by centimetres, which the hysteresis and
+    the frequent checks absorb)."""
+    config = _study_scene("panda_crossing", "crossing", 49, None)
+    run = build_experiment(config, "min_distance", safety=True)
+    log = run.simulator.run(run.q0, run.v0, 0.7)
+    q, v, t0 = log.q[-1].copy(), log.dq[-1].copy(), float(log.t[-1])
+    positions, velocities = run.obstacles.sample(t0)
+    radii = run.obstacles.radii
+    exact = _supervisor(run, prediction_dt=None, horizon=1.0)
+    predicted = exact.predicted_clearance(q, v, positions, velocities, radii)
+    escape = build_experiment(config, escape=True)
+    moved = ObstacleSet([SphereObstacle(r, UniformMotion(p, u)) for p, u, r in zip(positions, velocities, radii)])
+    escape.simulator.obstacles = escape.simulator.reactive.obstacles = moved
+    held = escape.simulator.run(q, v, 1.0)
+    measure = MinDistanceMeasure(run.robot, run.ellipsoids, links=exact._links, geometry="ellipsoid")
+    state, least = RobotState(run.robot), np.inf
+    for k in range(held.steps):
+        state.place(held.q[k])
+        scene = SceneSample.trusted(0.0, held.obstacle_centers[k], np.zeros((len(radii), 3)), radii, np.zeros(3))
+        least = min(least, float(measure.compute_distances(state, scene).min()))
+    assert 0.0 <= predicted - least <= 1e-4  # sampled every 10 ms against every step
+    coarse = _supervisor(run, horizon=1.0).predicted_clearance(q, v, positions, velocities, radii)
+    assert abs(coarse - least) <= 1e-3
+
+
+class _Scripted(LookaheadSupervisor):
+    """A supervisor whose predictions are read from a list."""
+
+    def __init__(self, experiment, values, **settings):
+        super().__init__(**{k: v for k, v in _supervisor_args(experiment).items()},
+                         settings=LookaheadSettings(enabled=True, **settings))
+        self.values = list(values)
+        self.asked_below: list[float] = []
+
+    def predicted_clearance(self, q, v, positions, velocities, radii, stop_below=-np.inf):
+        self.checks += 1
+        self.asked_below.append(stop_below)
+        self.last_clearance = self.values.pop(0)
+        return self.last_clearance
+
+
+def _supervisor_args(experiment) -> dict:
+    sim = experiment.simulator
+    return {"robot": experiment.robot, "ellipsoids": experiment.ellipsoids, "safety_settings": experiment.safety.settings,
+            "dt": sim.dt, "integrator": sim.integrator, "trajectory": experiment.trajectory,
+            "reference_qs": (experiment.q0,), "torque_limits": experiment.controller.torque_limits}
+
+
+def test_the_switch_rules():
+    experiment = build_experiment(_config("panda_crossing"), safety=True)
+    scene = SceneSample.trusted(0.0, np.zeros((1, 3)), np.zeros((1, 3)), np.ones(1), np.zeros(3))
+    q, v = experiment.q0, np.zeros(experiment.robot.nv)
+    sup = _Scripted(experiment, [0.05, 0.005, 0.015, 0.03, -0.01, 0.004], check_period=0.1, resume_check_period=0.2)
+    assert sup.before_step(0.0, q, v, scene) is None and sup.checks == 0  # not armed: the filter never acted
+    sup.note_filter(True)
+    assert sup.before_step(0.0, q, v, scene) is None and sup.mode == NOMINAL  # 0.05 m ahead: keep the law
+    assert sup.before_step(0.0, q, v, scene) is None and sup.checks == 1  # the same step: one check
+    sup.note_filter(True)
+    assert sup.before_step(0.05, q, v, scene) is None and sup.checks == 1  # within check_period
+    assert sup.before_step(0.1, q, v, scene) == "switched" and sup.mode == BACKUP  # 0.005 in [0, 0.01)
+    assert sup.asked_below == [0.0, 0.0]  # in nominal mode only a negative prediction settles it early
+    assert sup.before_step(0.2, q, v, scene) is None and sup.checks == 2  # backup: every 0.2 s, armed or not
+    assert sup.before_step(0.3, q, v, scene) is None and sup.mode == BACKUP  # 0.015 < resume_clearance 0.02
+    assert sup.before_step(0.5, q, v, scene) == "resumed" and sup.mode == NOMINAL  # 0.03 >= 0.02
+    assert sup.asked_below[2:] == [0.02, 0.02]
+    sup.note_filter(True)
+    assert sup.before_step(0.6, q, v, scene) is None and sup.mode == NOMINAL  # -0.01: the backup collides too
+    sup.note_filter(False)
+    assert sup.before_step(0.7, q, v, scene) is None and sup.checks == 5  # not armed since the last check
+    sup.note_filter(True)
+    assert sup.before_step(0.7, q, v, scene) == "switched"
+    assert (sup.switches, sup.resumes) == (2, 1)
+    sup.reset()
+    assert sup.mode == NOMINAL and sup.checks == 0 and sup.pending_check_time() is None
+
+
+def test_lookahead_metrics_count_the_backup_stretches():
+    from collidability.simulation import SimulationLog
+
+    log = SimulationLog.allocate(8, 1, 1, 3, 0, [], 0.01)
+    log.steps = 7
+    log.lookahead_backup[:7] = [True, True, False, True, False, False, True]
+    log.lookahead_checks, log.lookahead_time_s = 5, 0.25
+    assert lookahead_metrics(log) == {"lookahead_backup_steps": 4, "lookahead_switches": 3, "lookahead_checks": 5,
+                                      "lookahead_time_s": 0.25}
+
+
+@pytest.mark.parametrize("variant", ["min_distance", "collidability"])
+def test_the_study_trap_scene_is_avoided_with_the_lookahead(variant):
+    """Study 2's Panda ``crossing`` scene 49: under the filter alone both measures walk into the
+    trap (docs/study2.md) and collide; with the look-ahead, the backup takes over before it
+    closes and the arm keeps its clearance."""
+    from collidability.experiment.run import run_experiment
+
+    without = run_experiment(_study_scene("panda_crossing", "crossing", 49, None), measure=variant, safety=True,
+                             plots=False, playback=False, notices=False).metrics
+    with_lookahead = run_experiment(_study_scene("panda_crossing", "crossing", 49, {"enabled": True}), measure=variant,
+                                    safety=True, plots=False, playback=False, notices=False).metrics
+    assert without["collided"] and without["lookahead_checks"] == 0
+    assert not with_lookahead["collided"] and with_lookahead["min_clearance_m"] > 0.005
+    assert with_lookahead["lookahead_switches"] >= 1 and with_lookahead["lookahead_backup_steps"] > 0
+
+
+def test_the_compiled_loop_switches_where_the_python_loop_does():
+    """The same scene in both loops: the same checks, the same steps run by the backup, and the
+    trajectories as close as the Python loop is to itself when q0 moves by 1e-14 (the filter's
+    link-link rows make these runs round-off sensitive: docs/engines.md)."""
+    config = _study_scene("panda_crossing", "crossing", 49, {"enabled": True})
+    experiment = build_experiment(config, "min_distance", safety=True)
+    sim = experiment.simulator
+    assert sim.compiled_loop_reason() is None
+    logs = {}
+    for loop in ("python", "compiled"):
+        sim.loop = loop
+        logs[loop] = sim.run(experiment.q0, experiment.v0, experiment.duration)
+    a, b = logs["python"], logs["compiled"]
+    assert (a.loop, b.loop) == ("python", "compiled")
+    assert a.lookahead_backup.any() and np.array_equal(a.lookahead_backup, b.lookahead_backup)
+    assert a.lookahead_checks == b.lookahead_checks > 0
+    sim.loop = "python"
+    q0 = experiment.q0.copy()
+    q0[0] += 1e-14
+    nudged = sim.run(q0, experiment.v0, experiment.duration)
+    assert np.abs(a.q - b.q).max() <= 10.0 * np.abs(a.q - nudged.q).max() + 1e-9
+
+
+def test_a_prediction_that_fails_counts_as_unsafe(monkeypatch):
+    """A backup run that fails (here: made to diverge) is no ground to hand over, nor to resume."""
+    from collidability.errors import SimulationDiverged
+    from collidability.simulation import Simulator
+
+    experiment = build_experiment(_config("panda_crossing"), safety=True)
+    sup = _supervisor(experiment)
+
+    def diverge(self, *args, **kwargs):
+        raise SimulationDiverged("diverged", step=3)
+
+    monkeypatch.setattr(Simulator, "run", diverge)
+    scene = SceneSample.trusted(0.0, np.array([[0.4, 0.0, 0.5]]), np.zeros((1, 3)), np.array([0.05]), np.zeros(3))
+    sup.note_filter(True)
+    assert sup.before_step(0.0, experiment.q0, np.zeros(experiment.robot.nv), scene) is None
+    assert sup.mode == NOMINAL and sup.last_clearance == -np.inf and sup.failed_predictions == 1
+
+
+def test_variant_names_with_the_lookahead():
+    from collidability.experiment.run import parse_variant
+
+    v = parse_variant("collidability+safety+lookahead")
+    assert (v.measure, v.safety, v.priority, v.lookahead) == ("collidability", True, None, True)
+    v = parse_variant("min_distance+safety_task+lookahead")
+    assert (v.measure, v.safety, v.priority, v.lookahead) == ("min_distance", True, "task", True)
+    assert parse_variant("collidability+safety").lookahead is None
+    with pytest.raises(ConfigError, match=r"\+lookahead"):
+        parse_variant("collidability+lookahead")  # the look-ahead needs the filter
+
+
+def test_cli_run_with_the_lookahead(tmp_path):
+    from typer.testing import CliRunner
+
+    from collidability.cli import app
+
+    runner = CliRunner()
+    res = runner.invoke(app, ["run", "--lookahead", "--no-safety", "--duration", "0.05", "--quiet",
+                              "--out", str(tmp_path / "a")])
+    assert res.exit_code == 2 and "needs the safety filter" in res.output
+    config = [p for p in bundled_configs() if p.stem == "panda_crossing"][0]
+    res = runner.invoke(app, ["run", str(config), "--lookahead", "--safety", "--duration", "0.4", "--quiet",
+                              "--no-playback", "--no-plots", "--out", str(tmp_path / "b")])
+    assert res.exit_code == 0, res.output
+    metrics = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert metrics["lookahead_checks"] > 0  # the filter acts from 0.23 s, so the supervisor predicts
+    assert "lookahead_checks" in res.output
