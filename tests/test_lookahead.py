@@ -1,11 +1,11 @@
 """The look-ahead supervisor (control/lookahead.py): its prediction, its switch, and in the loops."""
 
-import copy
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from conftest import random_q
 
 from collidability.control.lookahead import BACKUP, NOMINAL, LookaheadSettings, LookaheadSupervisor, reach_radius
@@ -17,19 +17,19 @@ from collidability.measures import MinDistanceMeasure, SceneSample
 from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
 from collidability.state import RobotState
 
-STUDY2 = Path(__file__).resolve().parents[1] / "docs" / "study2"
+TRAP_SCENE = Path(__file__).resolve().parent / "data" / "study2_panda_crossing_49.yaml"
 
 
 def _config(stem: str):
     return load_config([p for p in bundled_configs() if p.stem == stem][0])
 
 
-def _study_scene(arm: str, family: str, index: int, lookahead: dict | None):
-    scenes = json.loads((STUDY2 / arm / "scenes.json").read_text())["scenes"]
-    config = copy.deepcopy(next(s for s in scenes if s["family"] == family and s["index"] == index)["config"])
+def _trap_scene(lookahead: dict | None):
+    """Study 2's Panda ``crossing`` scene 49 (``tests/data``), with ``controller.safety.lookahead``."""
+    config = yaml.safe_load(TRAP_SCENE.read_text())
     if lookahead is not None:
-        config.setdefault("controller", {}).setdefault("safety", {})["lookahead"] = lookahead
-    return config_from_dict(config, f"{arm} {family} {index}")
+        config["controller"]["safety"]["lookahead"] = lookahead
+    return config_from_dict(config, str(TRAP_SCENE))
 
 
 @pytest.mark.parametrize("field,value,words", [
@@ -98,7 +98,7 @@ def test_the_prediction_is_the_escape_check_run_from_that_state():
     within 1 mm here (the Panda study scene 49 from its state at 0.7 s, where the backup dodges;
     over longer horizons with fast dodges it can be off by centimetres, which the hysteresis and
     the frequent checks absorb)."""
-    config = _study_scene("panda_crossing", "crossing", 49, None)
+    config = _trap_scene(None)
     run = build_experiment(config, "min_distance", safety=True)
     log = run.simulator.run(run.q0, run.v0, 0.7)
     q, v, t0 = log.q[-1].copy(), log.dq[-1].copy(), float(log.t[-1])
@@ -190,9 +190,9 @@ def test_the_study_trap_scene_is_avoided_with_the_lookahead(variant):
     closes and the arm keeps its clearance."""
     from collidability.experiment.run import run_experiment
 
-    without = run_experiment(_study_scene("panda_crossing", "crossing", 49, None), measure=variant, safety=True,
+    without = run_experiment(_trap_scene(None), measure=variant, safety=True,
                              plots=False, playback=False, notices=False).metrics
-    with_lookahead = run_experiment(_study_scene("panda_crossing", "crossing", 49, {"enabled": True}), measure=variant,
+    with_lookahead = run_experiment(_trap_scene({"enabled": True}), measure=variant,
                                     safety=True, plots=False, playback=False, notices=False).metrics
     assert without["collided"] and without["lookahead_checks"] == 0
     assert not with_lookahead["collided"] and with_lookahead["min_clearance_m"] > 0.005
@@ -203,7 +203,7 @@ def test_the_compiled_loop_switches_where_the_python_loop_does():
     """The same scene in both loops: the same checks, the same steps run by the backup, and the
     trajectories as close as the Python loop is to itself when q0 moves by 1e-14 (the filter's
     link-link rows make these runs round-off sensitive: docs/engines.md)."""
-    config = _study_scene("panda_crossing", "crossing", 49, {"enabled": True})
+    config = _trap_scene({"enabled": True})
     experiment = build_experiment(config, "min_distance", safety=True)
     sim = experiment.simulator
     assert sim.compiled_loop_reason() is None

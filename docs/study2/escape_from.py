@@ -8,6 +8,8 @@ time from ``t0`` to the impact could have saved the run.
 
     python docs/study2/escape_from.py panda_crossing crossing 34 min_distance+safety 2.4 2.6
     python docs/study2/escape_from.py panda_crossing crossing 49 min_distance+safety 0.0 0.8
+
+It reads the study's ``scenes.json`` (and runs), which ``docs/study2/run_study2.sh`` writes.
 """
 
 from __future__ import annotations
@@ -42,6 +44,9 @@ def main() -> None:
     parser.add_argument("variant")
     parser.add_argument("times", type=float, nargs="+", help="restart times t0 [s]")
     args = parser.parse_args()
+    if not (HERE / args.arm / "scenes.json").is_file():
+        raise SystemExit(f"no {HERE / args.arm / 'scenes.json'}: run docs/study2/run_study2.sh first (the scenes and "
+                         "runs are not in git)")
     scenes = json.loads((HERE / args.arm / "scenes.json").read_text())["scenes"]
     found = [s for s in scenes if s["family"] == args.family and s["index"] == args.scene]
     if not found:

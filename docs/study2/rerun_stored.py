@@ -6,6 +6,8 @@ and prints, per run, the largest relative change of its peak and mean torque, cl
 tracking error, and whether its collision, hit link or run length changed ("FLIP").
 
     python docs/study2/rerun_stored.py panda_crossing 40
+
+It reads the study's ``scenes.json`` (and runs), which ``docs/study2/run_study2.sh`` writes.
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ def main() -> None:
     parser.add_argument("n", type=int, help="how many stored runs")
     args = parser.parse_args()
     folder = HERE / args.arm
+    if not (folder / "scenes.json").is_file():
+        raise SystemExit(f"no {folder / 'scenes.json'}: run docs/study2/run_study2.sh first (the scenes and "
+                         "runs are not in git)")
     scenes = {(s["family"], s["index"]): s for s in json.loads((folder / "scenes.json").read_text())["scenes"]}
     files = sorted(f for f in (folder / "runs").glob("*.json")
                    if f.name.endswith(("_none.json", "_collidability.json", "_min_distance.json"))
