@@ -268,3 +268,19 @@ def test_cli_run_with_the_lookahead(tmp_path):
     metrics = json.loads((tmp_path / "b" / "metrics.json").read_text())
     assert metrics["lookahead_checks"] > 0  # the filter acts from 0.23 s, so the supervisor predicts
     assert "lookahead_checks" in res.output
+
+
+def test_static_obstacles_are_left_to_the_filter():
+    """Only moving obstacles count: an obstacle at rest touching the held arm gives no prediction
+    (it cannot close in), and beside a moving one it is in the prediction but not its figure."""
+    experiment = build_experiment(_config("panda_crossing"), safety=True)
+    sup = _supervisor(experiment, horizon=0.3)
+    q, v = experiment.q0, np.zeros(experiment.robot.nv)
+    state = RobotState(experiment.robot).update(q, v)
+    hand = state.ee_position.copy()
+    at_rest = sup.predicted_clearance(q, v, hand[None, :], np.zeros((1, 3)), np.array([0.05]))
+    assert at_rest == np.inf and sup.prediction_time_s == 0.0
+    far = hand + np.array([1.5, 0.0, 0.0])
+    both = sup.predicted_clearance(q, v, np.array([hand, far]), np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]]),
+                                   np.array([0.05, 0.05]))
+    assert both > 0.5  # the sphere on the hand is left out; the far one stays far

@@ -13,8 +13,14 @@ backup from the current ``(q, v)`` over ``horizon`` seconds, with the arm's own 
 integrator at ``prediction_dt`` (8 ms by default, coarser than a 1-2 ms control period, so the
 prediction approximates the backup), and the obstacles in uniform motion from their current
 positions and velocities (their accelerations are not extrapolated). The prediction's figure is
-the least signed distance between a moving link's ellipsoid and an obstacle sphere along it (the
-fixed base is left out: no policy moves it), sampled every :data:`SAMPLE_PERIOD`.
+the least signed distance between a moving link's ellipsoid and a moving obstacle's sphere along
+it (the fixed base is left out: no policy moves it), sampled every :data:`SAMPLE_PERIOD`.
+Obstacles slower than :data:`MOVING_SPEED` are in the prediction (its filter avoids them) but not
+in its figure, and with no moving obstacle there is no prediction: a static obstacle cannot
+close in on an arm that holds still, and the filter's barrier already brakes the arm's approach
+to it. Counting them would hold the arm beside static clutter for good (in study 2's
+``static_clutter`` family, the first version of the supervisor, which counted them, doubled the
+Panda's stuck runs and avoided no collision).
 
 **The switch** (hysteresis on that figure):
 
@@ -66,6 +72,7 @@ NOMINAL, BACKUP = "nominal", "backup"
 SAMPLE_PERIOD = 0.01  # [s] the prediction's clearance is read at this spacing (and at its last step)
 CHUNK_PERIOD = 0.25  # [s] the prediction runs in pieces of this length, to stop early
 REST_SPEED = 1e-3  # [rad/s] below this on every joint the prediction's arm counts as at rest
+MOVING_SPEED = 1e-3  # [m/s] obstacles slower than this are left to the filter (module docstring)
 
 
 @dataclass(frozen=True)
@@ -235,7 +242,8 @@ class LookaheadSupervisor:
         velocities = np.asarray(velocities, dtype=float)
         radii = np.asarray(radii, dtype=float)
         least = np.inf
-        if self._distances is None or not len(radii):
+        moving = np.einsum("ij,ij->i", velocities, velocities) > MOVING_SPEED ** 2
+        if self._distances is None or not moving.any():  # nothing can close in on a held arm
             self.last_clearance = least
             return least
         q, v = np.array(q, dtype=float), np.array(v, dtype=float)
@@ -255,7 +263,7 @@ class LookaheadSupervisor:
             samples = list(range(0, log.steps - 1, self._sample_every)) + [log.steps - 1]
             previous = last = None
             for k in samples:
-                previous, last = last, self._pair_distances(log.q[k], log.obstacle_centers[k], radii)
+                previous, last = last, self._pair_distances(log.q[k], log.obstacle_centers[k], radii)[:, moving]
                 least = min(least, float(last.min()))
             done += steps
             if least < stop_below:
