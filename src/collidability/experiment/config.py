@@ -177,8 +177,9 @@ class LookaheadConfig(_Strict):
 
 
 class SafetyConfig(_Strict):
-    """The safety filter around the paper's law (ours, not the paper's): ``enabled`` and the fields of
-    :class:`collidability.control.safety.SafetySettings`, whose defaults these are."""
+    """The safety filter around the paper's law (ours, not the paper's): ``enabled``, the fields of
+    :class:`collidability.control.safety.SafetySettings`, whose defaults these are, and its
+    ``lookahead`` supervisor (:class:`LookaheadConfig`)."""
 
     enabled: bool = False
     priority: Literal["task", "safety"] = _SAFETY.priority

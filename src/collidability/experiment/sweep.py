@@ -332,17 +332,24 @@ INFRASTRUCTURE_RETRIES = 2  # fresh pools for runs lost to a broken pool or a de
 # Bump when a change to the safety filter changes what it does: a resume then runs the filtered
 # variants (``+safety``, ``+safety_task``, ``escape``) again and keeps the stored runs of the others.
 FILTER_VERSION = 3  # 2: priority "safety" lexicographic where rows give way; 3: its QPs hardened
+# Bump when a change to the look-ahead supervisor changes what it does: a resume then runs the
+# ``+lookahead`` variants again.
+LOOKAHEAD_VERSION = 1
 
 
 def run_key(config: dict, measure: str) -> str:
-    """What determines a run: the scene's full config, the variant, :data:`METRICS_VERSION` and,
-    for a variant with the safety filter, :data:`FILTER_VERSION` (a SHA-256 of their canonical JSON)."""
+    """What determines a run: the scene's full config, the variant, :data:`METRICS_VERSION`, for a
+    variant with the safety filter :data:`FILTER_VERSION`, and for a ``+lookahead`` one
+    :data:`LOOKAHEAD_VERSION` (a SHA-256 of their canonical JSON)."""
     from .run import parse_variant
 
     what: dict = {"config": _without_default_lookahead(config), "measure": measure,
                   "metrics_version": METRICS_VERSION}
-    if parse_variant(measure).safety:
+    variant = parse_variant(measure)
+    if variant.safety:
         what["filter_version"] = FILTER_VERSION
+    if variant.lookahead and LOOKAHEAD_VERSION > 1:  # version 1, the first stored runs, adds nothing
+        what["lookahead_version"] = LOOKAHEAD_VERSION
     text = json.dumps(what, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
