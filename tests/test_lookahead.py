@@ -234,7 +234,8 @@ def test_a_prediction_that_fails_counts_as_unsafe(monkeypatch):
         raise SimulationDiverged("diverged", step=3)
 
     monkeypatch.setattr(Simulator, "run", diverge)
-    scene = SceneSample.trusted(0.0, np.array([[0.4, 0.0, 0.5]]), np.zeros((1, 3)), np.array([0.05]), np.zeros(3))
+    scene = SceneSample.trusted(0.0, np.array([[0.4, 0.0, 0.5]]), np.array([[0.0, 0.0, -0.3]]), np.array([0.05]),
+                                np.zeros(3))  # moving: a static sphere gives no prediction at all
     sup.note_filter(True)
     assert sup.before_step(0.0, experiment.q0, np.zeros(experiment.robot.nv), scene) is None
     assert sup.mode == NOMINAL and sup.last_clearance == -np.inf and sup.failed_predictions == 1
