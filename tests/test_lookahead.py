@@ -85,10 +85,7 @@ def test_reach_radius_bounds_every_link_ellipsoid_from_the_base(name):
 
 
 def _supervisor(experiment, **settings) -> LookaheadSupervisor:
-    sim = experiment.simulator
-    return LookaheadSupervisor(experiment.robot, experiment.ellipsoids, experiment.safety.settings, sim.dt,
-                               sim.integrator, experiment.trajectory, LookaheadSettings(enabled=True, **settings),
-                               reference_qs=(experiment.q0,), torque_limits=experiment.controller.torque_limits)
+    return LookaheadSupervisor(**_supervisor_args(experiment), settings=LookaheadSettings(enabled=True, **settings))
 
 
 def test_the_prediction_is_the_escape_check_run_from_that_state():
@@ -125,8 +122,7 @@ class _Scripted(LookaheadSupervisor):
     """A supervisor whose predictions are read from a list."""
 
     def __init__(self, experiment, values, **settings):
-        super().__init__(**{k: v for k, v in _supervisor_args(experiment).items()},
-                         settings=LookaheadSettings(enabled=True, **settings))
+        super().__init__(**_supervisor_args(experiment), settings=LookaheadSettings(enabled=True, **settings))
         self.values = list(values)
         self.asked_below: list[float] = []
 

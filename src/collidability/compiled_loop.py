@@ -234,7 +234,7 @@ class CompiledLoop:
                 stop = min((k // CHUNK_STEPS + 1) * CHUNK_STEPS, n_steps + 1)  # a fixed grid: progress per chunk
                 gains = self._gains_and_limits
                 if lookahead is not None:  # its check at this step's start, as ReactiveController.step
-                    if k <= n_steps and lookahead.before_step(
+                    if k <= n_steps and lookahead.check_due(k * dt) and lookahead.before_step(
                             k * dt, q, v, SceneSample.trusted(k * dt, positions[k], velocities[k], radii,
                                                               xd_dot[k][self._task_rows], accelerations[k])) == "resumed":
                         memory[0] = 0.0  # the paper's law afresh (the kernel's hold steps left it so too)

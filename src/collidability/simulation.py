@@ -244,8 +244,12 @@ class Simulator:
         self.integrator = integrator
         self.state = state or RobotState(robot)
         self.safety = safety
-        self.lookahead = lookahead
         self.reactive = ReactiveController(robot, controller, trajectory, obstacles, safety, self.state, lookahead)
+
+    @property
+    def lookahead(self) -> LookaheadSupervisor | None:
+        """The look-ahead supervisor the step runs (``self.reactive``'s)."""
+        return self.reactive.lookahead
 
     def compiled_loop_reason(self) -> str | None:
         """Why :meth:`run` takes the per-step Python path (``None``: it runs the compiled loop)."""
@@ -355,9 +359,7 @@ class Simulator:
                 if progress is not None:
                     progress(k + 1, n_steps)
         except (Exception, KeyboardInterrupt) as exc:  # any failure, or Ctrl-C: keep what was computed
-            log.wall_time_s = _time.perf_counter() - start
-            self._count_lookahead(log)
-            log.joint_limit_events = joint_limit_events(self.robot, log.q[: log.steps], log.t[: log.steps])
+            self._close(log, start)
             what = str(exc) if isinstance(exc, CollidabilityError) else \
                 ("interrupted" if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}")
             log.error_message = what
@@ -365,15 +367,17 @@ class Simulator:
             raise SimulationDiverged(f"{what} (kept {partial.steps} steps up to t = "
                                      f"{partial.t[-1] if partial.steps else 0.0:.4f} s)", log=partial,
                                      step=k if compiled is None else compiled.step) from exc
-        log.wall_time_s = _time.perf_counter() - start
-        self._count_lookahead(log)
-        log.joint_limit_events = joint_limit_events(self.robot, log.q[: log.steps], log.t[: log.steps])
+        self._close(log, start)
         return log.truncated()
 
-    def _count_lookahead(self, log: SimulationLog) -> None:
+    def _close(self, log: SimulationLog, start: float) -> None:
+        """A run's closing figures, whether it finished or failed: wall time, the look-ahead's
+        counts and the joint-limit crossings of the logged steps."""
+        log.wall_time_s = _time.perf_counter() - start
         if self.lookahead is not None:
             log.lookahead_checks = self.lookahead.checks
             log.lookahead_time_s = self.lookahead.prediction_time_s
+        log.joint_limit_events = joint_limit_events(self.robot, log.q[: log.steps], log.t[: log.steps])
 
 
 def joint_limit_events(robot: Robot, q: np.ndarray, t: np.ndarray) -> list[dict]:

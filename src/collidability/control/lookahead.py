@@ -272,7 +272,7 @@ class LookaheadSupervisor:
                     and np.all(last > previous):
                 break  # at rest, every pair receding: the distances only grow from here (module docstring)
             positions = positions + velocities * (steps * self.prediction_dt)
-            if self._gone(positions, velocities, radii):
+            if self._gone(positions[moving], velocities[moving], radii[moving]):
                 break
             q, v = log.q[-1].copy(), log.dq[-1].copy()
         self.last_clearance = least
@@ -288,7 +288,8 @@ class LookaheadSupervisor:
         return self._distances.compute_distances(self._state, scene)
 
     def _gone(self, positions: np.ndarray, velocities: np.ndarray, radii: np.ndarray) -> bool:
-        """Every obstacle outside the reach (with its radius) and not approaching the base."""
+        """Every obstacle given (the moving ones) outside the reach (with its radius) and not
+        approaching the base."""
         rel = positions - self._base
         far = np.linalg.norm(rel, axis=1) > self._reach + radii
         leaving = np.einsum("ij,ij->i", rel, velocities) >= 0.0
