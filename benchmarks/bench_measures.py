@@ -24,7 +24,7 @@ def pair_kernel(measure: CollidabilityMeasure, state, scene):
     args = (measure.links.centers, measure.links.rotations, measure.links.radii, link_velocity,
             np.ascontiguousarray(scene.obstacle_positions), np.ascontiguousarray(scene.obstacle_velocities),
             np.ascontiguousarray(scene.obstacle_radii), measure.phi_max, measure.distance_floor, measure.still_speed,
-            measure.rim_smoothing, np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((L, 3)),
+            measure.rim_smoothing, measure.influence_distance, np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((L, 3)),
             np.zeros((L, 3)), np.zeros((L, 3)))
     collidability_pairs(*args)
     return lambda: collidability_pairs(*args)

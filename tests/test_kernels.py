@@ -156,7 +156,7 @@ def test_pair_kernel_is_bitwise_the_same_for_strided_inputs():
     for inputs in (args, strided):
         out = [np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((L, 3)), np.zeros((L, 3)),
                np.zeros((L, 3))]
-        collidability_pairs(*inputs, np.pi / 2, 0.01, 0.01, 1.0, *out)
+        collidability_pairs(*inputs, np.pi / 2, 0.01, 0.01, 1.0, np.inf, *out)
         outs.append(out)
     for a, b in zip(*outs):
         assert np.array_equal(a, b)

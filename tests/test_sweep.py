@@ -197,16 +197,17 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
-def test_a_resume_with_another_seed_reruns_instead_of_reusing(base, tmp_path):
+def test_a_rerun_with_another_seed_is_refused_and_leaves_the_first_sweep_whole(base, tmp_path):
+    """Once a rerun with another seed replaced the first seed's table; now a folder belongs to one
+    sweep (tests/test_reliability.py has the base-config case and the stale-run reuse)."""
+    from collidability.errors import CollidabilityError
+
     with cf.ThreadPoolExecutor(2) as pool:
         run_sweep(base, tmp_path / "mixed", 2, 7, ["none"], executor=pool)
-    messages = []
-    with cf.ThreadPoolExecutor(2) as pool:
-        run_sweep(base, tmp_path / "mixed", 2, 8, ["none"], executor=pool, log=messages.append)
-        run_sweep(base, tmp_path / "fresh", 2, 8, ["none"], executor=pool)
-    assert _table(tmp_path / "mixed") == _table(tmp_path / "fresh")
-    assert sum("stored for another scene config" in m for m in messages) == 2
-    assert len(list((tmp_path / "mixed" / "runs" / "stale").iterdir())) == 2
+    before = _table(tmp_path / "mixed")
+    with pytest.raises(CollidabilityError, match="seed 7 there, 8 here"):
+        run_sweep(base, tmp_path / "mixed", 2, 8, ["none"])
+    assert _table(tmp_path / "mixed") == before and not (tmp_path / "mixed" / "runs" / "stale").exists()
 
 
 def test_a_new_filter_version_reruns_the_filtered_variants_only(base, tmp_path, monkeypatch):

@@ -69,8 +69,11 @@ def _with_engine(config, engine: EngineChoice | None):
 
 
 def _out_dir(config, out: Path | None, suffix: str = "") -> Path:
-    """``--out``, else ``<outputs.dir>/<name><suffix>`` (relative to the working directory)."""
-    return out if out is not None else Path(config.outputs.dir) / (config.name + suffix)
+    """``--out``, else ``<outputs.dir>/<name><suffix>`` (relative to the working directory; the name
+    made one safe folder name)."""
+    from .experiment.run import output_folder
+
+    return out if out is not None else output_folder(config, suffix)
 
 
 def _summary(metrics: dict) -> str:
@@ -139,6 +142,9 @@ def compare(config: Path | None = typer.Argument(None, help="experiment YAML (de
         cfg = _with_engine(load_config(config), engine)
         out_dir = _out_dir(cfg, out, "_compare")
         names = [m.strip() for m in measures.split(",") if m.strip()] if measures else default_variants(cfg)
+        if not names:
+            raise CollidabilityError(f"--measures {measures!r} names no measure; give comma-separated names such as "
+                                     "collidability,min_distance,none (each optionally with +safety)")
         table = compare_measures(cfg, out_dir, names, duration, progress=not quiet,
                                  playback=False if no_playback else None, safety=safety)
     except CollidabilityError as exc:
@@ -152,7 +158,7 @@ def compare(config: Path | None = typer.Argument(None, help="experiment YAML (de
 
 @app.command()
 def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML (default: the paper's)"),
-          scenes: int = typer.Option(20, "--scenes", min=1), seed: int = typer.Option(0, "--seed"),
+          scenes: int = typer.Option(20, "--scenes", min=1), seed: int = typer.Option(0, "--seed", min=0),
           measures: str = typer.Option(
               "none,collidability,min_distance,collidability+safety,min_distance+safety,escape", "--controllers",
               "--measures", help="comma-separated variants: none, collidability, min_distance, any of them with "
@@ -160,7 +166,7 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
           family: list[FamilyChoice] = typer.Option([FamilyChoice.collision_course], "--family",
                                                     help="scene family, repeatable (N scenes each)"),
           out: Path | None = typer.Option(None, "--out", help="default: results/<name>_sweep"),
-          workers: int | None = typer.Option(None, "--workers", help="local processes (default: all cores)"),
+          workers: int | None = typer.Option(None, "--workers", min=1, help="local processes (default: all cores)"),
           executor: ExecutorChoice = typer.Option(ExecutorChoice.local, "--executor",
                                                   help="where the runs go: local processes or a Dask cluster"),
           dask_scheduler: str | None = typer.Option(None, "--dask-scheduler", help="Dask scheduler address"),
@@ -183,6 +189,9 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
         cfg = _with_engine(load_config(config), engine)
         out_dir = _out_dir(cfg, out, "_sweep")
         names = [m.strip() for m in measures.split(",") if m.strip()]
+        if not names:
+            raise CollidabilityError(f"--controllers {measures!r} names no variant; give comma-separated names such "
+                                     "as collidability,min_distance+safety,escape")
         if safety is True:
             names += [n + "+safety" for n in names if not n.endswith("+safety")]
         elif safety is False:

@@ -127,13 +127,14 @@ class CompiledLoop:
                            np.ascontiguousarray(links.support, dtype=float))
             if isinstance(obstacle_measure, CollidabilityMeasure):
                 self._params = np.array([obstacle_measure.phi_max, obstacle_measure.distance_floor,
-                                         obstacle_measure.still_speed, obstacle_measure.rim_smoothing])
+                                         obstacle_measure.still_speed, obstacle_measure.rim_smoothing,
+                                         obstacle_measure.influence_distance])
             else:  # min_distance: its floor in the same slot
-                self._params = np.array([0.0, obstacle_measure.distance_floor, 0.0, 0.0])
+                self._params = np.array([0.0, obstacle_measure.distance_floor, 0.0, 0.0, np.inf])
         else:
             self._links = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)),
                            np.zeros((0, nv)))
-            self._params = np.zeros(4)
+            self._params = np.array([0.0, 0.0, 0.0, 0.0, np.inf])
         L = len(self._links[0])
         K = len(simulator.reactive.obstacles)
         self._controller = controller

@@ -24,6 +24,93 @@ TASK_DIMENSION = {kind: len(rows) for kind, rows in TASK_ROWS.items()}
 
 # Joint types whose single velocity DoF the kinematic Hessian code handles.
 _ONE_DOF_JOINTS = ("JointModelR", "JointModelP")
+#: ``locked_joints`` value that locks every joint not on the chain from the root to the end-effector.
+OFF_CHAIN = "off_chain"
+#: A link with neither collision nor visual geometry gets an ellipsoid from its URDF inertia when it
+#: weighs at least this much [kg]; a lighter one is a frame, not a body (tool frames, flanges).
+MIN_BODY_MASS = 0.01
+MIN_INERTIA_SEMI_AXIS = 0.005  # [m] the inertia ellipsoid's thinnest semi-axis
+
+
+def off_chain_joints(model: pin.Model, end_effector: str) -> list[str]:
+    """The moving joints of ``model`` that do not move the frame ``end_effector``."""
+    chain = set(model.supports[model.frames[find_frame_id(model, end_effector)].parentJoint])
+    return [model.names[j] for j in range(1, model.njoints) if j not in chain]
+
+
+def inertia_ellipsoid(mass: float, inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The uniform solid ellipsoid with a body's ``mass`` [kg] and ``inertia`` (3, 3) about its
+    centre of mass [kg m^2]: ``(semi-axes (3,) [m], rotation (3, 3) of its axes in the inertia's
+    frame)``. From ``I_1 = m (b^2 + c^2) / 5`` and its two twins; a semi-axis that the inertia
+    leaves at or below zero (a rod, a plate) gets :data:`MIN_INERTIA_SEMI_AXIS`."""
+    moments, axes = np.linalg.eigh(0.5 * (inertia + inertia.T))
+    total = moments.sum()
+    squared = 5.0 / (2.0 * mass) * (total - 2.0 * moments)
+    semi_axes = np.sqrt(np.maximum(squared, MIN_INERTIA_SEMI_AXIS ** 2))
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] *= -1.0
+    return semi_axes, axes
+
+
+def complete_collision_geometry(model: pin.Model, collision: pin.GeometryModel, visual: pin.GeometryModel,
+                                description) -> list[str]:
+    """Give every moving URDF link (a body frame that some joint of the URDF moves) with no
+    collision geometry the best geometry the URDF has, so that no link is left out of avoidance
+    and clearance without a word.
+
+    - visual geometry only: its visual shapes serve as collision geometry;
+    - no geometry, mass >= :data:`MIN_BODY_MASS`: its inertia ellipsoid
+      (:func:`inertia_ellipsoid`, a ``coal.Ellipsoid`` at the centre of mass);
+    - neither: a frame, not a body; left out.
+
+    Links fixed to the world (a base drawn with visual geometry only, such as the paper arm's) are
+    left as the URDF gives them: no joint can move them away from an obstacle.
+
+    Returns one note per link so treated (the run prints them and keeps them in ``metrics.json``).
+    """
+    import coal
+
+    with_collision = {int(g.parentFrame) for g in collision.geometryObjects}
+    visual_by_frame: dict[int, list] = {}
+    for g in visual.geometryObjects:
+        visual_by_frame.setdefault(int(g.parentFrame), []).append(g)
+    inertials = {} if description is None else {link.name: link.inertial for link in description.robot.links}
+    visual_only, from_inertia = [], []
+    for fid, frame in enumerate(model.frames):
+        if frame.type != pin.FrameType.BODY or fid in with_collision or frame.parentJoint == 0:
+            continue
+        if fid in visual_by_frame:
+            for g in visual_by_frame[fid]:
+                collision.addGeometryObject(pin.GeometryObject(g))
+            visual_only.append(frame.name)
+            continue
+        inertial = inertials.get(frame.name)
+        if inertial is None or inertial.mass is None or inertial.mass < MIN_BODY_MASS:
+            continue
+        inertia = np.asarray(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)), dtype=float)
+        semi_axes, axes = inertia_ellipsoid(float(inertial.mass), inertia)
+        origin = np.asarray(inertial.origin if inertial.origin is not None else np.eye(4), dtype=float)
+        link_from_ellipsoid = pin.SE3(origin[:3, :3] @ axes, origin[:3, 3])
+        collision.addGeometryObject(pin.GeometryObject(
+            f"{frame.name}_inertia_ellipsoid", int(frame.parentJoint), fid, frame.placement * link_from_ellipsoid,
+            coal.Ellipsoid(*semi_axes)))
+        from_inertia.append(f"{frame.name} ({inertial.mass:.3g} kg, semi-axes {np.round(semi_axes, 4).tolist()} m)")
+    notes = []
+    if visual_only:
+        notes.append(f"links with visual geometry only, whose visual shapes serve as their collision geometry: "
+                     f"{', '.join(visual_only)}")
+    if from_inertia:
+        notes.append(f"links with no geometry but a mass >= {MIN_BODY_MASS} kg, whose inertia ellipsoid serves as their "
+                     f"collision geometry (ellipsoids.overrides.<link> changes it): {', '.join(from_inertia)}")
+    return notes
+
+
+def mimic_joints(description) -> dict[str, tuple[str, float, float]]:
+    """``{joint: (the joint it mimics, multiplier, offset)}`` from the URDF's ``<mimic>`` tags."""
+    if description is None:
+        return {}
+    return {j.name: (j.mimic.joint, float(j.mimic.multiplier if j.mimic.multiplier is not None else 1.0),
+                     float(j.mimic.offset or 0.0)) for j in description.robot.joints if j.mimic is not None}
 
 
 def find_frame_id(model: pin.Model, name: str) -> int:
@@ -120,6 +207,8 @@ class Robot:
             another one, without reloading.
         torque_limits: |tau_i| bound per velocity DoF in [N m] (URDF effort limits by default).
         links: Every link with collision geometry, in model order.
+        notes: What :meth:`load` did that a user should know: links given geometry
+            (:func:`complete_collision_geometry`), mimic joints locked.
     """
 
     def __init__(
@@ -136,6 +225,7 @@ class Robot:
         description=None,
     ) -> None:
         self.description = description  # the yourdfpy.URDF that validated the file, if any
+        self.notes: list[str] = []
         if not isinstance(task, Task) and task not in TASKS:
             raise RobotLoadError(f"unknown task kind {task!r}; valid choices: {sorted(TASKS)}")
         self.model = model
@@ -190,6 +280,29 @@ class Robot:
         Build a new :class:`RobotState` for it: the state sizes its Jacobian by the task."""
         other = copy.copy(self)
         other.task = make_task(task)
+        return other
+
+    def with_link_ellipsoid(self, name: str, center: npt.ArrayLike, rotation: npt.ArrayLike,
+                            radii: npt.ArrayLike) -> Robot:
+        """The same robot (model shared) with the link ``name``, a body frame without collision
+        geometry, given a ``coal.Ellipsoid`` of semi-axes ``radii`` [m] at ``center`` [m] with axes
+        ``rotation`` (3, 3), both in the link frame: how ``ellipsoids.overrides`` adds a link that
+        the URDF gives no geometry and too little mass to count as a body."""
+        import coal
+
+        fid = next((i for i, f in enumerate(self.model.frames) if f.name == name and f.type == pin.FrameType.BODY),
+                   None)
+        if fid is None:
+            raise InvalidFrame(name, sorted(f.name for f in self.model.frames if f.type == pin.FrameType.BODY),
+                               what="link")
+        frame = self.model.frames[fid]
+        other = copy.copy(self)
+        other.collision_model = self.collision_model.copy()
+        other.collision_model.addGeometryObject(pin.GeometryObject(
+            f"{name}_override_ellipsoid", int(frame.parentJoint), fid,
+            frame.placement * pin.SE3(np.asarray(rotation, dtype=float), np.asarray(center, dtype=float)),
+            coal.Ellipsoid(*np.asarray(radii, dtype=float))))
+        other.links = other._collect_links()
         return other
 
     @property
@@ -272,7 +385,7 @@ class Robot:
         cls,
         robot: str | os.PathLike,
         end_effector: str | None = None,
-        locked_joints: Sequence[str] | None = None,
+        locked_joints: Sequence[str] | str | None = None,
         task: TaskKind | Task = "position",
         locked_q: dict[str, float] | None = None,
         package_dirs: Sequence[str | os.PathLike] = (),
@@ -283,11 +396,16 @@ class Robot:
         Args:
             robot: A name from :func:`collidability.robot_registry.registry` or a ``.urdf`` path.
             end_effector: End-effector frame; the registry default for named robots.
-            locked_joints: Joints to lock; ``None`` takes the registry default (e.g. Panda fingers).
+            locked_joints: Joints to lock, or ``"off_chain"`` (:data:`OFF_CHAIN`: every joint that does
+                not move the end-effector); ``None`` takes the registry default (e.g. Panda fingers).
             task: ``"position"``, ``"pose"``, ``"position_xy"`` or a :class:`~collidability.tasks.Task`.
             locked_q: Values of locked joints [rad or m]; 0 (neutral) when not given.
             package_dirs: Extra folders for ``package://`` URIs; example-robot-data's is always added.
             torque_limits: Override of the URDF effort limits [N m], one per kept DoF.
+
+        Links without collision geometry get the URDF's visual geometry or their inertia ellipsoid
+        (:func:`complete_collision_geometry`). A ``<mimic>`` joint is locked (at its relation to the
+        joint it follows, evaluated at that joint's locked or neutral value); ``notes`` says so.
         """
         spec: RobotSpec | None = None
         text = os.fspath(robot)
@@ -310,28 +428,68 @@ class Robot:
             visual = pin.buildGeomFromUrdf(full_model, str(urdf), pin.VISUAL, package_dirs=str_dirs)
         except (RuntimeError, ValueError) as exc:
             raise RobotLoadError(f"Pinocchio could not load {urdf}: {exc}") from exc
+        notes = complete_collision_geometry(full_model, collision, visual, description)
+        if end_effector is None:
+            end_effector = spec.end_effector if spec is not None else None
+        if end_effector is not None and not any(f.name == end_effector for f in full_model.frames):
+            raise InvalidFrame(end_effector, sorted({f.name for f in full_model.frames}), what="end-effector frame")
+        names = list(full_model.names)[1:]
         if locked_joints is None:
             locked_joints = spec.locked_joints if spec is not None else ()
-        names = list(full_model.names)[1:]
-        lock_ids = []
+        elif isinstance(locked_joints, str):
+            if locked_joints != OFF_CHAIN:
+                raise InvalidJoint(locked_joints, [OFF_CHAIN], reason=f"locked_joints is the string {locked_joints!r}; "
+                                   f"give a list of joint names ({names}) or {OFF_CHAIN!r}")
+            if end_effector is None:
+                raise RobotLoadError(f"locked_joints: {OFF_CHAIN} needs the end-effector frame; give end_effector")
+            locked_joints = off_chain_joints(full_model, end_effector)
+        locked_joints = list(locked_joints)
         for jn in locked_joints:
             if not full_model.existJointName(jn):
                 raise InvalidJoint(jn, names)
-            lock_ids.append(full_model.getJointId(jn))
         q_ref = pin.neutral(full_model)
         for jn, value in (locked_q or {}).items():
             if jn not in locked_joints:
                 raise InvalidJoint(jn, list(locked_joints), reason=f"locked_q names {jn!r}, which is not locked")
             q_ref[full_model.joints[full_model.getJointId(jn)].idx_q] = value
+        for jn, (leader, multiplier, offset) in mimic_joints(description).items():
+            if jn not in names or jn in (locked_q or {}):
+                continue
+            leader_value = q_ref[full_model.joints[full_model.getJointId(leader)].idx_q] \
+                if full_model.existJointName(leader) else 0.0
+            value = multiplier * leader_value + offset  # a locked mimic joint keeps the relation too
+            q_ref[full_model.joints[full_model.getJointId(jn)].idx_q] = value
+            if jn not in locked_joints:
+                locked_joints.append(jn)
+                notes.append(f"joint {jn!r} mimics {leader!r}; it is locked at {value:.4g} (the mimic relation at "
+                             f"{leader!r} = {leader_value:.4g}; Pinocchio's URDF model would move it freely)")
+        lock_ids = [full_model.getJointId(jn) for jn in locked_joints]
         if lock_ids:
+            _rename_joints_named_like_links(full_model, lock_ids)
             model, (collision, visual) = pin.buildReducedModel(full_model, [collision, visual], lock_ids, q_ref)
         else:
             model = full_model
         if end_effector is None:
-            if spec is None:
-                end_effector = model.frames[len(model.frames) - 1].name
-            else:
-                end_effector = spec.end_effector
-        return cls(model, collision, visual, end_effector, task=task, urdf=urdf,
-                   name=spec.name if spec else urdf.stem, package_dirs=dirs, torque_limits=torque_limits,
-                   description=description)
+            end_effector = model.frames[len(model.frames) - 1].name
+        robot_ = cls(model, collision, visual, end_effector, task=task, urdf=urdf,
+                     name=spec.name if spec else urdf.stem, package_dirs=dirs, torque_limits=torque_limits,
+                     description=description)
+        robot_.notes = notes
+        return robot_
+
+
+def _rename_joints_named_like_links(model: pin.Model, joint_ids: Sequence[int]) -> None:
+    """Rename each of ``joint_ids`` that shares its name with a link to ``"<name> (joint)"``, with
+    its joint frame: ``pin.buildReducedModel`` turns a locked joint into a frame of its name and
+    then finds it by name alone, which fails ("Several frames match") when a link has that name
+    too (SO-100's ``gripper``)."""
+    bodies = {f.name for f in model.frames if f.type == pin.FrameType.BODY}
+    for jid in joint_ids:
+        name = model.names[jid]
+        if name not in bodies:
+            continue
+        model.names[jid] = f"{name} (joint)"
+        for fid, frame in enumerate(model.frames):
+            if frame.name == name and frame.type == pin.FrameType.JOINT:
+                frame.name = f"{name} (joint)"
+                model.frames[fid] = frame

@@ -60,6 +60,11 @@ def integrate_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarra
     raise CollidabilityError(f"unknown integrator {method!r}; valid choices: {list(INTEGRATORS)}")
 
 
+#: The largest log a run may allocate [bytes]: it is allocated whole before the first step (every
+#: row in memory for the metrics, plots and playback), so a run is refused up front rather than
+#: running the machine out of memory. 2 GiB is about 45 min of a 7-joint arm at 1 kHz.
+MAX_LOG_BYTES = 2 * 2**30
+
 # Fields of StepRecord copied row by row into the log under the same name.
 _STEP_FIELDS = ("tau_R", "tau_N", "tau_N_applied", "error", "edot_N", "g", "gdot", "alpha_tau", "scale",
                 "manipulability", "saturated", "infeasible", "damped", "penetration", "speed_limited")
@@ -143,7 +148,27 @@ class SimulationLog:
         return [f.name for f in fields(cls) if "axes" in f.metadata]
 
     @classmethod
+    def nbytes_for(cls, n: int, nq: int, nv: int, m: int, k: int, n_measures: int) -> int:
+        """The bytes :meth:`allocate` takes for ``n`` rows (its arrays, before any is filled)."""
+        axes = {"": 1, "nq": nq, "nv": nv, "m": m, "3": 3, "k3": 3 * k, "kinds": len(ROW_KINDS)}
+        row = sum(axes[f.metadata["axes"]] * np.dtype(f.metadata["dtype"]).itemsize
+                  for f in fields(cls) if "axes" in f.metadata)
+        return n * (row + 8 * n_measures)
+
+    @classmethod
+    def check_size(cls, n: int, nq: int, nv: int, m: int, k: int, n_measures: int, dt: float) -> None:
+        """Refuse a log of ``n`` rows that would take more than :data:`MAX_LOG_BYTES`, naming both."""
+        size = cls.nbytes_for(n, nq, nv, m, k, n_measures)
+        if size > MAX_LOG_BYTES:
+            longest = MAX_LOG_BYTES // max(cls.nbytes_for(1, nq, nv, m, k, n_measures), 1)
+            raise CollidabilityError(
+                f"the run's log would take {size / 2**30:.3g} GiB ({n:,} steps of dt = {dt:g} s), more than the bound of "
+                f"{MAX_LOG_BYTES / 2**30:g} GiB (collidability.simulation.MAX_LOG_BYTES); at this dt at most "
+                f"{longest:,} steps ({longest * dt:.4g} s) fit: shorten simulation.duration or raise simulation.dt")
+
+    @classmethod
     def allocate(cls, n: int, nq: int, nv: int, m: int, k: int, measure_names: list[str], dt: float) -> SimulationLog:
+        cls.check_size(n, nq, nv, m, k, len(measure_names), dt)
         axes = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,), "3": (3,), "k3": (k, 3), "kinds": (len(ROW_KINDS),)}
         arrays: dict[str, Any] = {f.name: np.zeros((n, *axes[f.metadata["axes"]]), dtype=f.metadata["dtype"])
                                   for f in fields(cls) if "axes" in f.metadata}
@@ -337,6 +362,8 @@ class Simulator:
         v = np.zeros(model.nv) if v0 is None else np.asarray(v0, dtype=float).copy()
         check_finite("q0", q, model.nq)
         check_finite("v0", v, model.nv)
+        if not (np.isfinite(duration) and duration > 0):
+            raise CollidabilityError(f"Simulator.run: duration must be a finite number of seconds > 0, got {duration}")
         n_steps = int(round(duration / self.dt))
         if n_steps < 1:
             raise CollidabilityError(f"duration {duration} s is shorter than one step of dt = {self.dt} s")
@@ -382,13 +409,21 @@ class Simulator:
 
 def joint_limit_events(robot: Robot, q: np.ndarray, t: np.ndarray) -> list[dict]:
     """The crossings of the position limits along a logged ``q`` (steps, nq) at times ``t``: one
-    event per joint and step where the joint goes outside its limits."""
+    event per joint and step where the joint goes outside its limits. Every 1-DoF joint with
+    finite limits counts; continuous joints (cos, sin) have none."""
     model = robot.model
     lower, upper = model.lowerPositionLimit, model.upperPositionLimit
-    limited = np.isfinite(lower) & np.isfinite(upper) & (upper > lower) & (model.nq == model.nv)
+    names = [""] * model.nq
+    one_coordinate = np.zeros(model.nq, bool)
+    for jid in range(1, model.njoints):
+        joint = model.joints[jid]
+        if joint.nq == 1:
+            one_coordinate[joint.idx_q] = True
+            names[joint.idx_q] = model.names[jid]
+    limited = one_coordinate & np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
     if not limited.any() or not len(q):
         return []
     outside = limited & ((q < lower) | (q > upper))
     before = np.vstack([np.zeros((1, q.shape[1]), bool), outside[:-1]])
-    return [{"time": float(t[k]), "joint": robot.joint_names[j], "value": float(q[k, j]), "lower": float(lower[j]),
+    return [{"time": float(t[k]), "joint": names[j], "value": float(q[k, j]), "lower": float(lower[j]),
              "upper": float(upper[j])} for k, j in zip(*np.nonzero(outside & ~before))]

@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..geometry._distance_kernel import polish_ellipsoid_sphere
+from ..geometry._distance_kernel import polish_pair
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -30,6 +30,13 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                           normal, jacobian, lower, h_out, hdot_out, drift_out, link_out, obstacle_out):
     """Every pair's distance, then the rows of the pairs that enter; returns how many entered.
 
+    With ``select``, a broad phase first bounds each pair: the centre distance less the largest
+    semi-axis and the sphere's radius is a lower bound of ``d``, and ``|v_o - v(c)|`` one of
+    ``|hdot|``; a pair that these keep out of both entry tests is not solved, and its
+    ``distance`` holds the lower bound. The rows are exact; ``distance.min()`` is exact where it
+    is at most ``activation_distance + margin`` (the nearest pair is then always solved), and
+    beyond that a lower bound of the least distance.
+
     ``params = (margin, gain k, activation_distance, horizon, select)``. Shapes: J, dJ (6, nv);
     support (L, nv); centers, radii (L, 3); rotations (L, 3, 3); obstacles (K, 3) and (K,);
     buffers solved, distance (L, K), witness, normal (L, K, 3); rows jacobian (L K, nv), the
@@ -37,20 +44,33 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     """
     margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
     L, K, nv = centers.shape[0], obstacle_positions.shape[0], J.shape[1]
-    polish_ellipsoid_sphere(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, solved,
-                            distance, witness, normal)
     twist = np.zeros(6)
     bias = np.zeros(6)
     p_local = np.zeros(3)
     y_local = np.zeros(3)
     u_local = np.zeros(3)
+    scratch = np.empty((4, 3))
     count = 0
     for l in range(L):
         masked_twist(J, dJ, v, support[l], twist, bias)
         wx, wy, wz = twist[3], twist[4], twist[5]
         R = rotations[l]
+        reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
         for o in range(K):
             cx, cy, cz = obstacle_positions[o, 0], obstacle_positions[o, 1], obstacle_positions[o, 2]
+            if select:  # broad phase: a pair whose distance bound keeps it out costs no Newton solve
+                ex, ey, ez = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
+                bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - obstacle_radii[o] - margin
+                if bound > activation:
+                    ux = obstacle_velocities[o, 0] - (twist[0] + wy * cz - wz * cy)
+                    uy = obstacle_velocities[o, 1] - (twist[1] + wz * cx - wx * cz)
+                    uz = obstacle_velocities[o, 2] - (twist[2] + wx * cy - wy * cx)
+                    if bound > math.sqrt(ux * ux + uy * uy + uz * uz) * horizon:  # |hdot| <= |u|
+                        solved[l, o] = True
+                        distance[l, o] = bound + margin  # a lower bound of the distance
+                        continue
+            polish_pair(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, l, o, scratch,
+                        solved, distance, witness, normal)
             if not solved[l, o]:  # a centre on the medial axis, deep inside: push straight out
                 dx, dy, dz = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
                 length = math.sqrt(dx * dx + dy * dy + dz * dz)

@@ -114,6 +114,9 @@ class LookaheadSettings:
         if self.resume_clearance < self.switch_clearance:
             raise CollidabilityError(f"safety.lookahead.resume_clearance ({self.resume_clearance} m) must be >= "
                                      f"switch_clearance ({self.switch_clearance} m)")
+        if self.prediction_dt is not None and self.prediction_dt > self.horizon:
+            raise CollidabilityError(f"safety.lookahead.prediction_dt ({self.prediction_dt} s) must be <= horizon "
+                                     f"({self.horizon} s): the prediction would take no step")
 
 
 def reach_radius(robot: Robot, joint_ids: np.ndarray, centers_joint: np.ndarray, radii: np.ndarray) -> float:

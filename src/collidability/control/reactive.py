@@ -7,13 +7,14 @@ state update, desired sample, obstacle sample, the paper's law, then the optiona
 
 from __future__ import annotations
 
+import math
 import os
 from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
-from ..errors import CollidabilityError
+from ..errors import CollidabilityError, InvalidState
 from ..measures.base import SceneSample
 from ..obstacles import ObstacleSet
 from ..robot import Robot
@@ -143,6 +144,8 @@ class ReactiveController:
 
     def step(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[RobotState, StepRecord, SafetyRecord | None]:
         """One step with its records: ``(state, controller record, filter record or None)``."""
+        if not math.isfinite(t):
+            raise InvalidState(f"ReactiveController: the time t must be a finite number of seconds, got {t}")
         state = self.state.update(q, v)
         desired = self.trajectory.sample(t)
         if self._live is None:

@@ -124,6 +124,10 @@ class RedundancyController:
         self.kp = np.broadcast_to(np.asarray(gains.kp, dtype=float), (m,)).copy()
         self.kv = np.broadcast_to(np.asarray(gains.kv, dtype=float), (m,)).copy()
         self.kn = np.broadcast_to(np.asarray(gains.kn, dtype=float), (nv,)).copy()
+        for name, values, positive in (("kp", self.kp, True), ("kv", self.kv, False), ("kn", self.kn, False)):
+            if not np.all(np.isfinite(values)) or np.any(values <= 0 if positive else values < 0):
+                raise CollidabilityError(f"{name} must be finite and {'> 0' if positive else '>= 0'} (a gain of the other sign "
+                                 f"drives the error away instead of to zero), got {values.tolist()}")
         limits = robot.torque_limits if torque_limits is None else torque_limits
         self.torque_limits = np.broadcast_to(np.asarray(limits, dtype=float), (nv,)).copy()
         self.reset()

@@ -197,7 +197,9 @@ class SafetyRecord:
             its capped problem (the torque is the least-slack solution without the task).
         solve_time_us: time of the QP update and solve [us] (0 when it did not run).
         pair_rows: how many pair rows entered; ``dropped_rows``: candidates over ``max_pair_rows``.
-        min_obstacle_distance: the smallest link-obstacle ellipsoid distance ``d`` seen [m].
+        min_obstacle_distance: the smallest link-obstacle ellipsoid distance ``d`` seen [m]; past
+            ``activation_distance + clearance_margin`` a lower bound (the broad phase of
+            :func:`~collidability.control._safety_kernel.obstacle_barrier_rows`).
         min_self_distance: the smallest link-link distance of the pairs checked this step [m]
             (``inf`` if none was near).
     """

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from ..errors import CollidabilityError
 from .config import ExperimentConfig
 from .run import SAFETY_SUFFIX, parse_variant, run_variant
 
@@ -63,10 +64,13 @@ def compare_measures(config: ExperimentConfig, out_dir: Path, measures: list[str
     """
     from ..viz.plots import plot_clearance, plot_torque_norms
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if not measures:
+        raise CollidabilityError("compare: no measures given; name at least one (collidability, min_distance, none, "
+                                 "each optionally with +safety)")
     for name in measures:
         parse_variant(name)  # an unknown name fails before any run
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     if safety is False:
         measures = [name for name in measures if not parse_variant(name).safety]
     table: dict[str, dict] = {}

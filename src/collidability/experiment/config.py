@@ -31,14 +31,18 @@ class _Strict(BaseModel):
 class RobotConfig(_Strict):
     """``name`` (registry) or ``urdf`` (path); frames, locked joints, initial state, gravity, limits.
 
+    ``locked_joints`` lists joints to lock, or is ``off_chain``: every joint that does not move the
+    end-effector. ``locked_q`` gives locked joints' values [rad or m] (0 when not given).
     ``initial_q`` takes nq configuration values, or nv joint angles (continuous joints as
-    angles); neutral when omitted. ``torque_limits`` default to the URDF effort limits.
+    angles); neutral when omitted, and within the URDF's position limits. ``torque_limits``
+    default to the URDF effort limits.
     """
 
     name: str | None = None
     urdf: str | None = None
     end_effector: str | None = None
-    locked_joints: list[str] | None = None
+    locked_joints: list[str] | Literal["off_chain"] | None = None
+    locked_q: dict[str, float] | None = None
     initial_q: list[float] | None = None
     initial_dq: list[float] | None = None
     gravity: Vec3 = [0.0, 0.0, -9.81]
@@ -144,6 +148,14 @@ MotionConfig = Annotated[StaticMotionConfig | UniformMotionConfig | WaypointMoti
                          Field(discriminator="type")]
 
 
+def _check_gain_sign(key: str, value: float | list[float], positive: bool) -> float | list[float]:
+    values = value if isinstance(value, list) else [value]
+    if any((v <= 0) if positive else (v < 0) for v in values):
+        raise ValueError(f"{key} must be {'> 0' if positive else '>= 0'} (a gain of the other sign drives the "
+                         f"error away instead of to zero), got {value}")
+    return value
+
+
 class ObstacleConfig(_Strict):
     name: str | None = None
     radius: float = Field(gt=0)
@@ -173,6 +185,9 @@ class LookaheadConfig(_Strict):
         if self.resume_clearance < self.switch_clearance:
             raise ValueError(f"resume_clearance ({self.resume_clearance} m) must be >= switch_clearance "
                              f"({self.switch_clearance} m)")
+        if self.prediction_dt is not None and self.prediction_dt > self.horizon:
+            raise ValueError(f"prediction_dt ({self.prediction_dt} s) must be <= horizon ({self.horizon} s): "
+                             "the prediction would take no step")
         return self
 
 
@@ -213,12 +228,40 @@ class ControllerConfig(_Strict):
     distance_floor: float = Field(0.01, gt=0)
     still_speed: float = Field(0.01, gt=0)
     rim_smoothing: float = Field(1.0, ge=0, le=1)
+    # Not in the paper: collidability leaves out pairs farther than this [m]; None sums every pair.
+    influence_distance: PositiveFloat | None = None
     min_distance_geometry: Literal["ellipsoid", "collision"] = "ellipsoid"
     gdot_filter_time: float = Field(0.0, ge=0)
     # Not in the paper: |g_i| <= limit_i by scaling g; None keeps the paper's law.
     subtask_speed_limit: Literal["urdf"] | PositiveFloat | list[PositiveFloat] | None = None
     damping: DampingConfig = DampingConfig()
     safety: SafetyConfig = SafetyConfig()
+
+    @field_validator("kp")
+    @classmethod
+    def _kp_positive(cls, v: float | list[float]) -> float | list[float]:
+        return _check_gain_sign("kp", v, positive=True)
+
+    @field_validator("kv", "kn")
+    @classmethod
+    def _damping_gains(cls, v: float | list[float], info) -> float | list[float]:
+        return _check_gain_sign(info.field_name, v, positive=False)
+
+    @field_validator("alpha_avoid")
+    @classmethod
+    def _avoid_descends(cls, v: float) -> float:
+        if v > 0:
+            raise ValueError(f"alpha_avoid must be <= 0: the subtask descends the measure (Section 4's alpha_1 < 0); "
+                             f"{v} > 0 would climb it, toward the obstacles")
+        return v
+
+    @field_validator("alpha_manipulability")
+    @classmethod
+    def _manipulability_ascends(cls, v: float) -> float:
+        if v < 0:
+            raise ValueError(f"alpha_manipulability must be >= 0: the subtask climbs manipulability (Section 4's "
+                             f"alpha_2 > 0); {v} < 0 would drive the arm toward singular poses")
+        return v
 
 
 class SimulationConfig(_Strict):
@@ -250,6 +293,15 @@ class ExperimentConfig(_Strict):
     simulation: SimulationConfig
     outputs: OutputsConfig = OutputsConfig()
     source: str | None = Field(None, exclude=True)
+
+    @model_validator(mode="after")
+    def _unique_obstacle_names(self) -> ExperimentConfig:
+        names = [oc.name or f"obstacle{i + 1}" for i, oc in enumerate(self.obstacles)]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"obstacle names must be unique (the log and the metrics name obstacles by them); "
+                             f"{repeated} repeat in {names}")
+        return self
 
     def resolve(self, path: str) -> Path:
         """``path`` relative to the config file's folder (or as given when absolute)."""
@@ -297,13 +349,32 @@ def config_from_dict(data: dict, source: str = "<dict>") -> ExperimentConfig:
     return config
 
 
+class UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping (plain YAML keeps the last)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen: dict = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                first = seen.get(key)
+                seen[key] = key_node.start_mark
+            except TypeError:  # an unhashable key: SafeLoader says so below
+                continue
+            if first is not None:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} is given twice (first on line {first.line + 1}); give each key once",
+                    key_node.start_mark)
+        return super().construct_mapping(node, deep=deep)
+
+
 def load_config(path: str | Path | None = None) -> ExperimentConfig:
     """Read and validate a YAML experiment; ``None`` loads the bundled paper experiment."""
     path = Path(path) if path is not None else default_config_path()
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=UniqueKeyLoader)  # noqa: S506 - a SafeLoader
     except yaml.YAMLError as exc:
         raise ConfigError(f"malformed YAML in {path}: {exc}") from None
     return config_from_dict(data, str(path.resolve()))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import os
+import re
 import sys
 import threading
 import time
@@ -30,7 +31,7 @@ from ..control.trajectories import (
     WaypointPath,
 )
 from ..engines import make_engine
-from ..errors import CollidabilityError, ConfigError, ObstacleInsideLink, SimulationDiverged
+from ..errors import CollidabilityError, ConfigError, ObstacleInsideLink, RobotLoadError, SimulationDiverged
 from ..geometry.ellipsoid import Ellipsoid
 from ..geometry.fitting import fit_link_ellipsoids, load_ellipsoids
 from ..measures.base import SceneSample
@@ -103,6 +104,9 @@ class Experiment:
     measure: str
     duration: float
     safety: SafetyFilter | None = None
+    #: what the build found that a user should know (links given geometry, mimic joints locked,
+    #: torque limits below gravity at the start); printed by a run and kept in ``metrics.json``
+    warnings: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -127,7 +131,21 @@ def robot_source(config: ExperimentConfig) -> str:
 def _robot_file_key(config: ExperimentConfig) -> tuple:
     """``(robot source, URDF modification time)``: a per-process cache keyed by it reloads an edited URDF."""
     source = robot_source(config)
-    return source, Path(source).stat().st_mtime_ns if config.robot.urdf is not None else None
+    if config.robot.urdf is None:
+        return source, None
+    try:
+        return source, Path(source).stat().st_mtime_ns
+    except OSError as exc:
+        raise RobotLoadError(f"robot.urdf: URDF file not found: {source} ({exc.strerror or exc}); give the path of "
+                             "a URDF, absolute or relative to the config's folder, or robot.name for a registry "
+                             "robot (collidability robots lists them)") from None
+
+
+def _locked_key(rc) -> tuple:
+    """``robot.locked_joints`` and ``robot.locked_q`` as a hashable cache key."""
+    locked = rc.locked_joints if rc.locked_joints is None or isinstance(rc.locked_joints, str) \
+        else tuple(rc.locked_joints)
+    return locked, tuple(sorted((rc.locked_q or {}).items()))
 
 
 def _remembered(cache: dict, size: int, key: tuple, make: Callable[[], Any]) -> Any:
@@ -148,11 +166,10 @@ def _loaded_robot(config: ExperimentConfig) -> Robot:
     scenes of one arm; loading the Panda's URDF and meshes costs about 0.5 s). Each call returns
     a copy whose Pinocchio model and torque limits are its own; the geometry is shared, read only."""
     rc = config.robot
-    key = (*_robot_file_key(config), rc.end_effector,
-           tuple(rc.locked_joints) if rc.locked_joints is not None else None, config.task.kind)
+    key = (*_robot_file_key(config), rc.end_effector, *_locked_key(rc), config.task.kind)
     cached = _remembered(_ROBOT_CACHE, _ROBOT_CACHE_SIZE, key, lambda: Robot.load(
         key[0], end_effector=rc.end_effector, locked_joints=rc.locked_joints, task=config.task.kind,
-        torque_limits=None))
+        locked_q=rc.locked_q, torque_limits=None))
     robot = copy.copy(cached)
     robot.model = robot.model.copy()
     robot.torque_limits = robot.torque_limits.copy()
@@ -172,6 +189,10 @@ def build_robot(config: ExperimentConfig) -> Robot:
             raise ConfigError(f"robot.torque_limits must be positive, got {limits.tolist()}")
         robot.torque_limits = limits
     robot.model.gravity.linear[:] = rc.gravity
+    for name, override in config.ellipsoids.overrides.items():  # a link with no geometry, made a body by its override
+        if name not in robot.link_names and any(f.name == name and f.type == pin.FrameType.BODY
+                                                for f in robot.model.frames):
+            robot = robot.with_link_ellipsoid(name, override.center, pin.rpy.rpyToMatrix(*override.rpy), override.radii)
     return robot
 
 
@@ -183,7 +204,7 @@ def _fitted(robot: Robot, config: ExperimentConfig, method: str, links: list[str
     """``fit_link_ellipsoids``, remembered per process for the same robot source, locked joints,
     method and links: ``compare`` runs one scene under three measures, and a sweep's workers run
     many scenes of one robot, so each fit is done once."""
-    key = (*_robot_file_key(config), tuple(config.robot.locked_joints or ()), method, tuple(links))
+    key = (*_robot_file_key(config), *_locked_key(config.robot), method, tuple(links))
     return dict(_remembered(_FIT_CACHE, _FIT_CACHE_SIZE, key, lambda: fit_link_ellipsoids(robot, method, links=links)))
 
 
@@ -198,7 +219,9 @@ def build_ellipsoids(config: ExperimentConfig, robot: Robot) -> dict[str, Ellips
         fitted = _fitted(robot, config, ec.method, list(robot.link_names))
     for name, override in ec.overrides.items():
         if name not in robot.link_names:
-            raise ConfigError(f"ellipsoids.overrides.{name}: unknown link; valid choices: {robot.link_names}")
+            raise ConfigError(f"ellipsoids.overrides.{name}: unknown link; valid choices: {robot.link_names}, or a "
+                              f"link without geometry: "
+                              f"{sorted(f.name for f in robot.model.frames if f.type == pin.FrameType.BODY)}")
         fitted[name] = Ellipsoid(np.asarray(override.center), pin.rpy.rpyToMatrix(*override.rpy),
                                  np.asarray(override.radii))
     return fitted
@@ -278,6 +301,18 @@ def subtask_speed_limits(setting: str | float | list[float] | None, robot: Robot
         raise ConfigError(f"controller.subtask_speed_limit: {exc}; or urdf, or null") from None
 
 
+def safe_folder_name(name: str) -> str:
+    """``name`` as one folder name: runs of characters other than letters, digits and ``._+-``
+    become ``_``, and leading or trailing dots and underscores go, so a config's ``name``
+    (``../../x``, ``a/b``) can never point outside the output folder."""
+    return re.sub(r"[^A-Za-z0-9._+-]+", "_", name).strip("._") or "experiment"
+
+
+def output_folder(config: ExperimentConfig, suffix: str = "") -> Path:
+    """``<outputs.dir>/<name><suffix>``, with the name made safe (:func:`safe_folder_name`)."""
+    return Path(config.outputs.dir) / safe_folder_name(config.name + suffix)
+
+
 def check_writable(folder: Path) -> None:
     """Refuse, before any simulation, an output folder that cannot be created or written."""
     folder = Path(folder)
@@ -307,6 +342,94 @@ def check_redundancy(robot: Robot, measure: str, escape: bool = False) -> None:
                           f"takes {robot.task_dim} rows (degree of redundancy {redundancy}), so the "
                           f"{measure} subtask has no null space to act in; choose a smaller task kind "
                           f"({', '.join(smaller) or 'none smaller'}) or controller.measure: none")
+
+
+def singular_below(damping: DampingPolicy) -> float:
+    """The manipulability below which a start pose is refused as singular."""
+    return max(damping.threshold, 1e-9)
+
+
+#: Joint offsets [rad or m] tried, smallest first, when the neutral pose cannot start a run.
+START_POSE_STEPS = (0.1, 0.2, 0.4, 0.8)
+START_POSE_DRAWS = 64
+START_POSE_LIMIT_MARGIN = 0.05
+
+
+def default_start_pose(robot: Robot, damping: DampingPolicy, backend: str = "compiled") -> tuple[np.ndarray, str]:
+    """The start pose of a config without ``robot.initial_q``: the neutral pose, moved onto the
+    nearest point within the position limits where it lies outside them, and, where that is
+    singular for the task, the pose with the largest manipulability among seeded random offsets
+    of the smallest size in :data:`START_POSE_STEPS` that gives any pose 2x above the singular
+    bound. Moved poses keep :data:`START_POSE_LIMIT_MARGIN` (or 5 % of the range) off the limits. Returns ``(q0, why)``: ``why`` is empty when the neutral pose was kept."""
+    model = robot.model
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    one = np.zeros(model.nq, bool)
+    for jid in range(1, model.njoints):
+        if model.joints[jid].nq == 1:
+            one[model.joints[jid].idx_q] = True
+    bounded = one & np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
+    margin = np.where(bounded, np.minimum(START_POSE_LIMIT_MARGIN, 0.05 * (upper - lower)), 0.0)
+    inside_lower, inside_upper = lower + margin, upper - margin
+
+    def within(q: np.ndarray) -> np.ndarray:
+        return np.where(bounded, np.clip(q, inside_lower, inside_upper), q)
+
+    q0 = robot.neutral()
+    why = []
+    if not np.array_equal(within(q0), q0):
+        why.append(f"the neutral pose is at or outside the position limits (within {START_POSE_LIMIT_MARGIN} of them)")
+        q0 = within(q0)
+    state = RobotState(robot, damping, backend)
+    bound = singular_below(damping)
+    if state.update(q0, np.zeros(robot.nv)).manipulability >= bound:
+        return q0, " and ".join(why)
+    why.append(f"the {'moved ' if why else 'neutral '}pose is singular for the {robot.task} task")
+    rng = np.random.default_rng(0)
+    for step in START_POSE_STEPS:
+        best, best_value = None, 2.0 * bound
+        for _ in range(START_POSE_DRAWS):
+            offset = np.zeros(robot.nv)
+            offset[:] = rng.uniform(-step, step, robot.nv)
+            q = within(pin.integrate(model, q0, offset))
+            value = state.update(q, np.zeros(robot.nv)).manipulability
+            if value > best_value:
+                best, best_value = q, value
+        if best is not None:
+            return best, " and ".join(why)
+    raise ConfigError(f"robot.initial_q is not given, {' and '.join(why)}, and no pose within "
+                      f"{START_POSE_STEPS[-1]} of it is far from singular; give robot.initial_q")
+
+
+def check_within_limits(robot: Robot, q0: np.ndarray, tolerance: float = 1e-9) -> None:
+    """Refuse a start pose outside the URDF's position limits, naming each joint at fault."""
+    model = robot.model
+    bad = []
+    for jid in range(1, model.njoints):
+        joint = model.joints[jid]
+        if joint.nq != 1:
+            continue  # continuous joints (cos, sin) have no limits
+        i = joint.idx_q
+        lower, upper = model.lowerPositionLimit[i], model.upperPositionLimit[i]
+        if np.isfinite(lower) and np.isfinite(upper) and upper > lower and \
+                not lower - tolerance <= q0[i] <= upper + tolerance:
+            bad.append(f"{model.names[jid]} = {q0[i]:.6g} (limits [{lower:.6g}, {upper:.6g}])")
+    if bad:
+        raise ConfigError(f"robot.initial_q is outside the URDF's position limits: {'; '.join(bad)}; "
+                          "give a start pose within them")
+
+
+def gravity_hold_warnings(robot: Robot, q0: np.ndarray, torque_limits: np.ndarray) -> list[str]:
+    """One warning per joint whose torque limit cannot hold the start pose against gravity
+    (RNEA at rest): every step of such a run saturates or is infeasible."""
+    data = robot.model.createData()
+    hold = pin.computeGeneralizedGravity(robot.model, data, q0)
+    over = np.flatnonzero(np.abs(hold) > torque_limits)
+    if not len(over):
+        return []
+    joints = ", ".join(f"{robot.joint_names[i]} needs {abs(hold[i]):.3g} N m > {torque_limits[i]:.3g}" for i in over)
+    return [f"the torque limits cannot hold the start pose against gravity ({joints}): the arm will sag and every "
+            "step saturate; raise robot.torque_limits (the URDF's effort limits may be per motor, before a gear) "
+            "or start from another pose"]
 
 
 def check_gain_lengths(config: ExperimentConfig, robot: Robot) -> None:
@@ -346,32 +469,47 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     measure = measure or config.controller.measure
     if measure not in MEASURES:
         raise ConfigError(f"unknown measure {measure!r}; valid choices: {list(MEASURES)}")
+    run_duration = float(duration if duration is not None else config.simulation.duration)
+    if not (np.isfinite(run_duration) and run_duration > 0):
+        raise ConfigError(f"the duration must be a finite number of seconds > 0, got {run_duration}")
     robot = build_robot(config)
     check_redundancy(robot, measure, escape)
     ellipsoids = build_ellipsoids(config, robot)
     cc = config.controller
     check_gain_lengths(config, robot)
-    q0 = robot.neutral() if config.robot.initial_q is None else np.asarray(config.robot.initial_q, dtype=float)
+    damping = DampingPolicy(cc.damping.threshold, cc.damping.max_damping)
+    warnings: list[str] = []
+    if config.robot.initial_q is None:
+        q0, why = default_start_pose(robot, damping, backend)
+        if why:
+            warnings.append(f"robot.initial_q is not given and {why}; starting from {np.round(q0, 4).tolist()} "
+                            "(give robot.initial_q to choose the start)")
+    else:
+        q0 = np.asarray(config.robot.initial_q, dtype=float)
     if q0.shape == (robot.nv,) and robot.nv != robot.nq:
         q0 = pin.integrate(robot.model, robot.neutral(), q0)  # joint angles, continuous joints included
     if q0.shape != (robot.nq,):
         raise ConfigError(f"robot.initial_q has {q0.size} values; {robot.name} needs nq = {robot.nq} "
                           f"configuration values or nv = {robot.nv} joint angles (joints {robot.joint_names})")
+    check_within_limits(robot, q0)
     v0 = np.zeros(robot.nv) if config.robot.initial_dq is None else np.asarray(config.robot.initial_dq, float)
     if v0.shape != (robot.nv,):
         raise ConfigError(f"robot.initial_dq has {v0.size} values; {robot.name} needs nv = {robot.nv}")
-    state = RobotState(robot, DampingPolicy(cc.damping.threshold, cc.damping.max_damping), backend).update(q0, v0)
-    if state.manipulability < max(cc.damping.threshold, 1e-9):
+    state = RobotState(robot, damping, backend).update(q0, v0)
+    if state.manipulability < singular_below(damping):
         raise ConfigError(
             f"robot.initial_q {q0.tolist()} is a singular pose for the {robot.task} task "
-            f"(manipulability {state.manipulability:.3g} < {max(cc.damping.threshold, 1e-9):.3g}); choose another")
+            f"(manipulability {state.manipulability:.3g} < {singular_below(damping):.3g}); choose another")
     obstacles = build_obstacles(config)
+    SimulationLog.check_size(int(round(run_duration / config.simulation.dt)) + 1, robot.nq, robot.nv, robot.task_dim,
+                             len(obstacles), 2, config.simulation.dt)
     check_start(robot, ellipsoids, obstacles, state)
     links = config.ellipsoids.links
     subtasks = []
     if measure == "collidability":
         subtasks.append(Subtask(CollidabilityMeasure(robot, ellipsoids, links, cc.phi_max, cc.distance_floor,
-                                                     cc.still_speed, cc.rim_smoothing), cc.alpha_avoid))
+                                                     cc.still_speed, cc.rim_smoothing,
+                                                     influence_distance=cc.influence_distance), cc.alpha_avoid))
     elif measure == "min_distance":
         subtasks.append(Subtask(MinDistanceMeasure(robot, ellipsoids, links, cc.min_distance_geometry,
                                                    cc.distance_floor), cc.alpha_avoid))
@@ -381,7 +519,9 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
         controller: RedundancyController | HoldController = RedundancyController(
             robot, subtasks, ControllerGains(cc.kp, cc.kv, cc.kn), gdot_filter_time=cc.gdot_filter_time,
             subtask_speed_limits=subtask_speed_limits(cc.subtask_speed_limit, robot))
-    except ValueError as exc:
+    except ConfigError:
+        raise
+    except (ValueError, CollidabilityError) as exc:
         raise ConfigError(f"controller gains: {exc}") from None
     if escape:
         controller, safety = HoldController(robot), True
@@ -392,17 +532,21 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     engine = make_engine(sc.engine, robot, obstacles, sc.dt, sc.integrator, backend)
     supervisor = None
     la = cc.safety.lookahead
-    if lookahead and safety_filter is None:
-        raise ConfigError("the look-ahead needs the safety filter on (controller.safety.enabled, --safety, or a "
-                          "+safety variant)")
+    if safety_filter is None and (lookahead or (lookahead is None and safety is None and la.enabled)):
+        raise ConfigError("the look-ahead needs the safety filter on: controller.safety.lookahead.enabled is true "
+                          "(or --lookahead) but the filter is off; set controller.safety.enabled: true, run with "
+                          "--safety or a +safety variant, or set lookahead.enabled: false")
     if safety_filter is not None and (la.enabled if lookahead is None else lookahead) and not escape:
         supervisor = LookaheadSupervisor(robot, ellipsoids, safety_filter.settings, sc.dt, sc.integrator, trajectory,
                                         LookaheadSettings(**{**la.model_dump(), "enabled": True}), reference_qs=(q0,),
                                         torque_limits=controller.torque_limits)
     simulator = Simulator(robot, controller, trajectory, obstacles, sc.dt, sc.integrator, state=state,
                           safety=safety_filter, engine=engine, loop=loop, lookahead=supervisor)
+    warnings = list(robot.notes) + warnings + gravity_hold_warnings(robot, q0, controller.torque_limits)
+    if config.ellipsoids.links is not None and not config.ellipsoids.links:
+        warnings.append("ellipsoids.links is empty: no link takes part in avoidance (the measure sees nothing)")
     return Experiment(config, robot, ellipsoids, controller, trajectory, obstacles, simulator, q0, v0, measure,
-                      float(duration if duration is not None else sc.duration), safety_filter)
+                      run_duration, safety_filter, warnings)
 
 
 def save_log(path: Path, log: SimulationLog, experiment: Experiment, clearance: dict) -> None:
@@ -456,10 +600,13 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     A run that fails part-way (divergence, NaN) still writes everything it computed, with
     ``metrics["error"]`` set, and the :class:`RunResult` carries the error message.
     """
-    if out_dir is not None:
-        check_writable(Path(out_dir))
     experiment = build_experiment(config, measure, duration, safety, escape, lookahead=lookahead)
+    if out_dir is not None:  # after the build: a config that does not build leaves no folder behind
+        check_writable(Path(out_dir))
     notices = progress if notices is None else notices
+    if notices:
+        for warning in experiment.warnings:
+            print(f"warning: {warning}", file=sys.stderr)
     notice = threading.Timer(2.0, lambda: print(
         "compiling the control kernels (the first run only; cached on disk afterwards) ...", file=sys.stderr,
         flush=True))
@@ -501,10 +648,8 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
     metrics = compute_metrics(experiment.robot, experiment.controller.torque_limits, log, clearance,
                               wall_time_s=log.wall_time_s or wall, self_pairs=self_collision_pairs(experiment),
                               path_end_s=float(experiment.trajectory.duration))
-    if config.ellipsoids.links is not None and not config.ellipsoids.links:
-        warning = "ellipsoids.links is empty: no link takes part in avoidance (the measure sees nothing)"
-        print(f"warning: {warning}", file=sys.stderr)
-        metrics["warnings"] = [warning]
+    if experiment.warnings:
+        metrics["warnings"] = list(experiment.warnings)
     metrics["measure"] = experiment.measure
     metrics["safety"] = experiment.safety is not None
     metrics["safety_priority"] = experiment.safety.settings.priority if experiment.safety is not None else None
@@ -533,10 +678,18 @@ def resolved_config_dict(experiment: Experiment) -> dict:
     return data
 
 
+#: Every file :func:`write_outputs` can write. A run into a folder that holds an earlier run's first
+#: removes these, so no plot or playback of another run is left beside its results.
+RUN_OUTPUT_FILES = ("trajectory.npz", "metrics.json", "config.yaml", "paths.png", "torques.png",
+                    "joint_velocities.png", "torque_norm.png", "clearance.png", "playback.html")
+
+
 def write_outputs(result: RunResult, experiment: Experiment, plots: bool, playback: bool) -> None:
     out = result.out_dir
     assert out is not None
     out.mkdir(parents=True, exist_ok=True)
+    for name in RUN_OUTPUT_FILES:
+        (out / name).unlink(missing_ok=True)
     save_log(out / "trajectory.npz", result.log, experiment, result.clearance)
     (out / "metrics.json").write_text(json.dumps(result.metrics, indent=2))
     (out / "config.yaml").write_text(yaml.safe_dump(resolved_config_dict(experiment), sort_keys=False))

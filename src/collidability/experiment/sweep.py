@@ -17,6 +17,7 @@ import json
 import math
 import os
 import signal
+import sys
 import tempfile
 import threading
 import time
@@ -343,7 +344,7 @@ def run_key(config: dict, measure: str) -> str:
     :data:`LOOKAHEAD_VERSION` (a SHA-256 of their canonical JSON)."""
     from .run import parse_variant
 
-    what: dict = {"config": _without_default_lookahead(config), "measure": measure,
+    what: dict = {"config": _without_later_defaults(config), "measure": measure,
                   "metrics_version": METRICS_VERSION}
     variant = parse_variant(measure)
     if variant.safety:
@@ -354,16 +355,30 @@ def run_key(config: dict, measure: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _without_default_lookahead(config: dict) -> dict:
-    """``config`` without ``controller.safety.lookahead`` when that block holds the defaults: the
-    block came after the first studies, and a config that leaves it alone keeps its run keys."""
+def _later_defaults() -> dict[tuple[str, ...], object]:
+    """Config keys added after the first stored studies, each with its default."""
     from .config import LookaheadConfig
 
-    safety = config.get("controller", {}).get("safety", {})
-    if "lookahead" not in safety or safety["lookahead"] != LookaheadConfig().model_dump():
-        return config
-    out = copy.deepcopy(config)
-    del out["controller"]["safety"]["lookahead"]
+    return {("controller", "safety", "lookahead"): LookaheadConfig().model_dump(),
+            ("robot", "locked_q"): None, ("controller", "influence_distance"): None}
+
+
+def _without_later_defaults(config: dict) -> dict:
+    """``config`` without the keys of :func:`_later_defaults` that hold their defaults: a config
+    that leaves them alone keeps the run keys it had before they existed."""
+    out = config
+    for path, default in _later_defaults().items():
+        node = config
+        for key in path[:-1]:
+            node = node.get(key, {}) if isinstance(node, dict) else {}
+        if not isinstance(node, dict) or path[-1] not in node or node[path[-1]] != default:
+            continue
+        if out is config:
+            out = copy.deepcopy(config)
+        parent = out
+        for key in path[:-1]:
+            parent = parent[key]
+        del parent[path[-1]]
     return out
 
 
@@ -387,14 +402,36 @@ def write_json_atomically(path: Path, data: dict) -> None:
         raise
 
 
-def stored_run(path: Path, key: str, log: Callable[[str], None]) -> dict | None:
+def _stale_with_key(path: Path, key: str) -> Path | None:
+    """The newest run in ``runs/stale/`` that was stored at ``path`` with ``key``, if any."""
+    stale = path.parent / "stale"
+    if not stale.is_dir():
+        return None
+    for candidate in sorted(stale.glob(f"{path.name}.*"), reverse=True):
+        try:
+            if json.loads(candidate.read_text()).get("key") == key:
+                return candidate
+        except (ValueError, UnicodeDecodeError, AttributeError, OSError):
+            continue
+    return None
+
+
+def stored_run(path: Path, key: str, log: Callable[[str], None],
+               warn: Callable[[str], None] | None = None) -> dict | None:
     """The run stored at ``path`` if it is whole and has ``key``; otherwise ``None`` (run it again).
 
-    A file that does not parse is moved aside to ``runs/corrupt/`` and named in ``log``; one
-    stored for another scene config, variant or metrics version is named and run again.
+    A file that does not parse is moved aside to ``runs/corrupt/`` and named in ``warn``
+    (default: ``log``); one stored for another scene config, variant or metrics version is moved to
+    ``runs/stale/``, named in ``log`` and run again. A stale run whose key matches again (a
+    sweep back at an earlier config) is moved back and reused.
     """
+    warn = warn or log
     if not path.is_file():
-        return None
+        earlier = _stale_with_key(path, key)
+        if earlier is None:
+            return None
+        os.replace(earlier, path)
+        log(f"{path}: reused from {earlier} (stored with this run's key)")
     try:
         row = json.loads(path.read_text())
         if not isinstance(row, dict):
@@ -404,13 +441,19 @@ def stored_run(path: Path, key: str, log: Callable[[str], None]) -> dict | None:
         corrupt.mkdir(exist_ok=True)
         target = corrupt / f"{path.name}.{int(time.time() * 1000)}"
         os.replace(path, target)
-        log(f"{path}: unreadable ({type(exc).__name__}: {exc}); moved to {target}, running it again")
+        warn(f"{path}: unreadable ({type(exc).__name__}: {exc}); moved to {target}, running it again")
         return None
     if row.get("key") != key:
         stale = path.parent / "stale"
         stale.mkdir(exist_ok=True)
         target = stale / f"{path.name}.{int(time.time() * 1000)}"
         os.replace(path, target)
+        earlier = _stale_with_key(path, key)
+        if earlier is not None:
+            os.replace(earlier, path)
+            log(f"{path}: stored for another scene config, variant or metrics version (moved to {target}); "
+                f"reused {earlier}, stored with this run's key")
+            return json.loads(path.read_text())
         log(f"{path}: stored for another scene config, variant or metrics version (moved to {target}); "
             "running it again")
         return None
@@ -435,6 +478,38 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
+def base_config_key(base: ExperimentConfig) -> str:
+    """A SHA-256 of the base config's content (its file's path aside)."""
+    text = json.dumps(base.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def check_owner(out_dir: Path, base: ExperimentConfig, seed: int) -> None:
+    """Refuse to run into a sweep folder that belongs to another sweep (another seed or base
+    config), naming the difference: its ``results.csv``, ``report.md`` and ``scenes.json``
+    would be replaced. More scenes or other families with the same seed and base are the same
+    sweep, grown."""
+    path = out_dir / "scenes.json"
+    if not path.is_file():
+        return
+    try:
+        stored = json.loads(path.read_text())
+    except (ValueError, UnicodeDecodeError, OSError):
+        return  # unreadable: nothing to protect; it is written anew
+    if not isinstance(stored, dict):
+        return
+    differences = []
+    if stored.get("seed") != seed:
+        differences.append(f"seed {stored.get('seed')} there, {seed} here")
+    if stored.get("base_key") is not None and stored["base_key"] != base_config_key(base):
+        differences.append(f"another base config (there: {stored.get('base')}, here: {base.source})")
+    elif stored.get("base_key") is None and stored.get("base") != base.source:
+        differences.append(f"base config {stored.get('base')} there, {base.source} here")
+    if differences:
+        raise CollidabilityError(f"{out_dir} holds another sweep ({'; '.join(differences)}); its results would be "
+                                 "replaced. Give --out a new folder, or remove that one")
+
+
 class SweepInterrupted(CollidabilityError):
     """SIGINT or SIGTERM stopped a sweep; every finished run is stored."""
 
@@ -455,24 +530,36 @@ def run_sweep(base: ExperimentConfig, out_dir: Path, n_scenes: int, seed: int, m
     from .run import check_writable, parse_variant
 
     say = log or (lambda message: None)
+    warn = log or (lambda message: print(message, file=sys.stderr))  # seen even with --quiet
     out_dir = Path(out_dir)
     runs_dir = out_dir / "runs"
-    check_writable(runs_dir)
     measures = list(measures)
+    if not measures:
+        raise CollidabilityError("no variants to run: give at least one, e.g. --controllers collidability,escape "
+                                 "(valid: none, collidability, min_distance, each with +safety or +safety_task, "
+                                 "and escape)")
+    if n_scenes < 1 or seed < 0:
+        raise CollidabilityError(f"--scenes must be >= 1 and --seed >= 0, got {n_scenes} and {seed}")
+    if workers is not None and workers < 1:
+        raise CollidabilityError(f"--workers must be >= 1 (local processes), got {workers}")
     for name in measures:
         parse_variant(name)  # an unknown name fails here, before any run
+    check_owner(out_dir, base, seed)
+    check_writable(out_dir)
+    check_writable(runs_dir)
     families = list(dict.fromkeys(families))
     for family in families:
         if family not in FAMILIES:
             raise CollidabilityError(f"unknown scene family {family!r}; valid choices: {', '.join(FAMILIES)}")
     scenes = [s for family in families for s in generate_scenes(base, n_scenes, seed, log=log, family=family)]
-    write_json_atomically(out_dir / "scenes.json", {"seed": seed, "base": base.source, "families": families,
+    write_json_atomically(out_dir / "scenes.json", {"seed": seed, "base": base.source,
+                                                    "base_key": base_config_key(base), "families": families,
                                                     "scenes": [{"family": s.family, "index": s.index,
                                                                 "rejected": s.rejected, "config": s.config}
                                                                for s in scenes]})
     keys = {(s.family, s.index, m): run_key(s.config, m) for s in scenes for m in measures}
     todo = [(s, m) for s in scenes for m in measures
-            if stored_run(run_path(runs_dir, s.index, m, s.family), keys[s.family, s.index, m], say) is None]
+            if stored_run(run_path(runs_dir, s.index, m, s.family), keys[s.family, s.index, m], say, warn) is None]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -606,18 +693,27 @@ def read_table(path: Path) -> list[dict]:
         raise CollidabilityError(f"no results table at {path}; run the sweep first")
     text_columns = {"family", "measure", "robot", "hit_link", "error"}
     rows = []
-    for raw in csv.DictReader(path.open(newline="")):
-        row: dict = {}
-        for key, value in raw.items():
-            if key in text_columns:
-                row[key] = value or None
-            elif key in BOOL_COLUMNS:
-                row[key] = None if value in ("", None) else value == "True"
-            elif key in ("scene", "steps"):
-                row[key] = int(value) if value else None
-            else:
-                row[key] = float(value) if value not in ("", None) else None
-        rows.append(row)
+    with path.open(newline="") as f:
+        for line, raw in enumerate(csv.DictReader(f), start=2):
+            row: dict = {}
+            for key, value in raw.items():
+                try:
+                    if key in text_columns:
+                        row[key] = value or None
+                    elif key in BOOL_COLUMNS:
+                        if value not in ("", None, "True", "False"):
+                            raise ValueError(value)
+                        row[key] = None if value in ("", None) else value == "True"
+                    elif key in ("scene", "steps"):
+                        row[key] = int(value) if value else None
+                    else:
+                        row[key] = float(value) if value not in ("", None) else None
+                except (TypeError, ValueError):
+                    kind = "True or False" if key in BOOL_COLUMNS else \
+                        ("an integer" if key in ("scene", "steps") else "a number")
+                    raise CollidabilityError(f"{path}, line {line}, column {key!r}: {value!r} is not {kind} (or "
+                                             "empty); mend the cell, or rerun the sweep without --report-only") from None
+            rows.append(row)
     return rows
 
 
@@ -910,5 +1006,13 @@ def dask_executor(address: str | None):
     except ImportError as exc:
         raise CollidabilityError("the dask executor needs dask[distributed]: pip install 'collidability[sweep]'") \
             from exc
-    client = Client(address) if address else Client(processes=True)
+    try:
+        client = Client(address, timeout=DASK_CONNECT_TIMEOUT) if address else Client(processes=True)
+    except (OSError, TimeoutError) as exc:
+        raise CollidabilityError(f"cannot reach the Dask scheduler at {address!r} within {DASK_CONNECT_TIMEOUT} s "
+                                 f"({type(exc).__name__}: {exc}); check the address (tcp://host:8786) and that the "
+                                 "scheduler runs, or leave out --dask-scheduler for a local cluster") from None
     return client, client.get_executor()
+
+
+DASK_CONNECT_TIMEOUT = 10  # [s] to reach a given scheduler

@@ -209,9 +209,12 @@ def pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, grad):
 
 @njit(cache=True, error_model="numpy")
 def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_positions, obstacle_velocities,
-                        obstacle_radii, phi_max, floor, still_speed, eps,
+                        obstacle_radii, phi_max, floor, still_speed, eps, influence,
                         values, labels, phis, sum_gx, sum_gv, sum_rot):
     """All pairs: fills ``values``, ``labels``, ``phis`` (L, K) and per-link world sums (L, 3).
+
+    A pair whose distance bound (centre distance less the largest semi-axis and the radius)
+    exceeds ``influence`` [m] (``inf``: none) is left out: value 0, branch ``ZERO``.
 
     ``sum_gx[l] = sum_j dc_lj/dx_c``, ``sum_gv[l] = sum_j dc_lj/dv_c`` and
     ``sum_rot[l] = sum_j (x_c x dc/dx_c + v_c x dc/dv_c)`` (the rotation of ``R_l``), with
@@ -234,10 +237,17 @@ def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_posit
             sum_gv[l, i] = 0.0
             sum_rot[l, i] = 0.0
         R = rotations[l]
+        reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
         for j in range(K):
             for i in range(3):
                 xc[i] = obstacle_positions[j, i] - centers[l, i]
                 vc[i] = obstacle_velocities[j, i] - link_velocity[l, i]
+            if influence < math.inf and \
+                    math.sqrt(xc[0] * xc[0] + xc[1] * xc[1] + xc[2] * xc[2]) - reach - obstacle_radii[j] > influence:
+                values[l, j] = 0.0
+                labels[l, j] = ZERO
+                phis[l, j] = 0.0
+                continue
             for i in range(3):  # X = Q x_c, V = Q v_c (Eq. 10), Q = D^-1 R^T
                 D[i] = radii[l, i] + obstacle_radii[j]
                 X[i] = (R[0, i] * xc[0] + R[1, i] * xc[1] + R[2, i] * xc[2]) / D[i]
@@ -267,14 +277,15 @@ def collidability_and_gradient(centers, rotations, radii, support, ancestor, J_w
 
     The chain of :func:`link_point_kinematics` (link centres' velocities under
     ``qdot_d = J^+ xdot_d``, Eq. 15), :func:`collidability_pairs`, ``d qdot_d / dq`` and
-    :func:`rigid_points_gradient`. ``params = (phi_max, distance_floor, still_speed, rim_smoothing)``;
-    ``sums`` (3, L, 3) receives the per-link sums of ``collidability_pairs``.
+    :func:`rigid_points_gradient`. ``params = (phi_max, distance_floor, still_speed, rim_smoothing
+    [, influence_distance])``; ``sums`` (3, L, 3) receives the per-link sums of ``collidability_pairs``.
     """
     qdot_d = J_pinv @ task_velocity
     link_point_kinematics(J_world, support, centers, qdot_d, jac_p, jac_w, link_velocity)
     penetrating = collidability_pairs(centers, rotations, radii, link_velocity, obstacle_positions,
                                       obstacle_velocities, obstacle_radii, params[0], params[1], params[2],
-                                      params[3], values, labels, phis, sums[0], sums[1], sums[2])
+                                      params[3], params[4] if params.shape[0] > 4 else math.inf,
+                                      values, labels, phis, sums[0], sums[1], sums[2])
     desired_velocity_jacobian(dJ, J, J_pinv, JJt_inv, task_velocity, qdot_d, d_qdot)
     # x_c and v_c hold the link centre with a minus sign, hence the negated sums.
     rigid_points_gradient(J_world, support, ancestor, centers, qdot_d, jac_p, jac_w, d_qdot, sums[0], sums[2],

@@ -232,6 +232,13 @@ class CollidabilityMeasure(Measure):
     function of theta: through the link poses and through ``J^+(theta)`` and the link
     Jacobians in ``v_c``, with ``xdot_d`` and the obstacles held fixed. Where the state's
     pseudo-inverse is damped, the damping factor is held fixed too.
+
+    ``influence_distance`` [m] (ours, not the paper's; ``None``, the default, is the paper's sum
+    over every pair) leaves out the pairs whose distance bound, the centre distance less the
+    link's largest semi-axis and the obstacle's radius, exceeds it. That approximates ``C``: a
+    left-out pair's ``c_ij`` is at most ``1 / influence_distance`` (its predicted collision
+    distance is at least its separation) and ``tests/test_reliability.py`` bounds the error. It
+    makes far obstacles (perception's hundreds) cost next to nothing.
     """
 
     name = "collidability"
@@ -239,10 +246,15 @@ class CollidabilityMeasure(Measure):
     def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], links: list[str] | None = None,
                  phi_max: float = DEFAULT_PHI_MAX, distance_floor: float = DEFAULT_DISTANCE_FLOOR,
                  still_speed: float = DEFAULT_STILL_SPEED,
-                 rim_smoothing: float = DEFAULT_RIM_SMOOTHING, backend: str = "numba") -> None:
+                 rim_smoothing: float = DEFAULT_RIM_SMOOTHING, backend: str = "numba",
+                 influence_distance: float | None = None) -> None:
         if backend not in ("numba", "numpy"):
             raise CollidabilityError(f"backend must be 'numba' or 'numpy', got {backend!r}")
         check_measure_parameters(phi_max, distance_floor, still_speed, rim_smoothing)
+        if influence_distance is not None and not (np.isfinite(influence_distance) and influence_distance > 0):
+            raise CollidabilityError(f"influence_distance must be a finite number of metres > 0 or None, got "
+                                     f"{influence_distance}")
+        self.influence_distance = np.inf if influence_distance is None else float(influence_distance)
         self.robot = robot
         self.links = LinkEllipsoids(robot, ellipsoids, links)
         self.phi_max = float(phi_max)
@@ -305,7 +317,8 @@ class CollidabilityMeasure(Measure):
             self._buffers = (np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((3, L, 3)),
                              np.zeros((L, 3, nv)), np.zeros((L, 3, nv)), np.zeros((L, 3)), np.zeros((nv, nv)),
                              np.zeros(nv))
-        params = np.array([self.phi_max, self.distance_floor, self.still_speed, self.rim_smoothing])
+        params = np.array([self.phi_max, self.distance_floor, self.still_speed, self.rim_smoothing,
+                           self.influence_distance])
         gradient = self._buffers[-1]
         total, penetrating = collidability_and_gradient(
             links.centers, links.rotations, links.radii, links.support, robot.dof_ancestor, state.joint_jacobians,
@@ -327,6 +340,11 @@ class CollidabilityMeasure(Measure):
         values, labels, phi, dX, dV = pair_values_and_gradients(
             X.reshape(-1, 3), V.reshape(-1, 3), D.reshape(-1, 3), self.phi_max, self.distance_floor,
             self.still_speed, self.rim_smoothing)
+        if np.isfinite(self.influence_distance):  # the pairs left out (the compiled kernel's test)
+            bound = np.linalg.norm(x_c, axis=2) - links.radii.max(axis=1)[:, None] - scene.obstacle_radii[None, :]
+            far = (bound > self.influence_distance).reshape(-1)
+            values, labels, phi = np.where(far, 0.0, values), np.where(far, ZERO, labels), np.where(far, 0.0, phi)
+            dX, dV = np.where(far[:, None], 0.0, dX), np.where(far[:, None], 0.0, dV)
         # World-frame gradients: dc/dx_c = R D^-1 dc/dX (likewise for v_c).
         g_x = np.einsum("lkij,lkj->lki", R, dX.reshape(L, K, 3) / D)
         g_v = np.einsum("lkij,lkj->lki", R, dV.reshape(L, K, 3) / D)

@@ -51,10 +51,27 @@ def signed_distance(shape: coal.CollisionGeometry, tf: coal.Transform3s, sphere:
     return d
 
 
+def build_convex_hull(mesh: coal.BVHModelBase, what: str) -> None:
+    """``mesh.convex``: its convex hull with triangle faces, or with polygon faces where a hull
+    vertex would have more than coal's 255 triangle neighbours (dense near-convex meshes such as
+    Centauro's pelvis: "Too many neighbors"). Both are the same hull; coal's GJK and EPA read only
+    its support function."""
+    try:
+        mesh.buildConvexHull(True, "Qt")
+    except RuntimeError as exc:
+        try:
+            mesh.buildConvexHull(False, "")
+        except RuntimeError:
+            raise CollidabilityError(f"coal cannot build the convex hull of {what} ({mesh.num_vertices} vertices): "
+                                     f"{str(exc).splitlines()[-1]}; simplify the mesh, or leave the link out "
+                                     "with ellipsoids.links") from None
+
+
 def convex_collision_shapes(robot: Robot, link: str) -> list[tuple[coal.CollisionGeometry, pin.SE3]]:
     """The link's collision geometry as coal shapes with placements in the joint frame.
 
-    Meshes are replaced by their convex hull, for which coal gives signed distances.
+    Meshes are replaced by their convex hull, for which coal gives signed distances
+    (:func:`build_convex_hull`).
     """
     shapes = []
     for gid in robot.link(link).geometry_ids:
@@ -62,7 +79,7 @@ def convex_collision_shapes(robot: Robot, link: str) -> list[tuple[coal.Collisio
         shape = geom.geometry
         if isinstance(shape, coal.BVHModelBase):
             if shape.convex is None:  # built once per mesh, kept on the robot's geometry
-                shape.buildConvexHull(True, "Qt")
+                build_convex_hull(shape, f"link {link!r} mesh {geom.name!r}")
             shape = shape.convex
         shapes.append((shape, pin.SE3(geom.placement)))
     return shapes
