@@ -1,4 +1,4 @@
-"""The ``collidability`` command: run, compare, fit-ellipsoids, robots, view."""
+"""The ``collidability`` command: run, compare, sweep, latency, fit-ellipsoids, robots, view."""
 
 from __future__ import annotations
 
@@ -226,6 +226,32 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
     typer.echo((out_dir / "report.md").read_text())
     failed = sum(1 for r in rows if r.get("error"))
     typer.echo(f"wrote {out_dir} ({len(rows)} runs, {failed} failed) in {elapsed / 60:.1f} min")
+
+
+@app.command()
+def latency(config: Path | None = typer.Argument(None, help="experiment YAML (default: the paper's experiment)"),
+            rate: float | None = typer.Option(None, "--rate", help="control rate [Hz] whose deadline is checked "
+                                              "(default: 1 / simulation.dt)"),
+            safety: bool | None = SafetyOpt, lookahead: bool | None = LookaheadOpt,
+            measure: MeasureChoice | None = MeasureOpt, duration: float | None = DurationOpt,
+            quiet: bool = QuietOpt) -> None:
+    """Time ReactiveController.compute step by step on the config's scene, as your own loop calls it:
+    p50, p99 and max per step, and the deadline misses at --rate. Check a machine before a robot."""
+    from .experiment.config import load_config
+    from .experiment.latency import measure_latency
+
+    try:
+        cfg = load_config(config)
+        if not quiet:
+            typer.echo(f"timing {cfg.name} ({cfg.source}) ...")
+        report = measure_latency(cfg, rate, safety, lookahead, duration, measure.value if measure else None,
+                                 progress=not quiet)
+    except CollidabilityError as exc:
+        _fail(exc)
+        return
+    typer.echo(report.table())
+    for note in report.notes:
+        typer.secho(f"note: {note}", fg=typer.colors.YELLOW, err=True)
 
 
 @app.command("fit-ellipsoids")

@@ -1,0 +1,53 @@
+"""``ReactiveController.compute`` as a user's own loop calls it (issue 23's table): the Panda
+crossing scene, 3 s at 1 kHz, integrated with ``integrate_step``, each call timed alone
+(:func:`collidability.experiment.latency.measure_latency`, what ``collidability latency`` runs).
+Ratios are to one ``computeAllTerms`` pass timed in the same run; with pin-pink installed
+(``pip install 'collidability[bench]'``) its ``solve_ik`` with 10 barriers is timed beside it.
+
+Goals (issue 23): the paper's law p50 <= 10x computeAllTerms; with the filter p50 <= 40x,
+p99 <= 100x and p50 <= 0.2x pink's barrier step; with the look-ahead, the max step <= 1.5x the
+filter's own p99.
+
+Run: python benchmarks/bench_own_loop.py [--duration S]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from _common import panda_scene
+from bench_control_step import pink_step_us
+
+from collidability.experiment.config import load_config
+from collidability.experiment.latency import measure_latency
+from collidability.robot_registry import bundled_data_dir
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--duration", type=float, default=3.0)
+    duration = parser.parse_args().duration
+    config = load_config(bundled_data_dir("configs") / "panda_crossing.yaml")
+    rows = [("compute, the paper's law", measure_latency(config, safety=False, duration=duration)),
+            ("compute, with the filter", measure_latency(config, safety=True, lookahead=False, duration=duration)),
+            ("compute, filter and look-ahead", measure_latency(config, safety=True, lookahead=True,
+                                                                duration=duration))]
+    floor = rows[0][1].floor_us
+    print(f"Panda crossing, {duration:g} s at 1 kHz; computeAllTerms {floor:.1f} us")
+    print("| step | p50 [us] | p99 [us] | max [us] | p50 / computeAllTerms | p99 / computeAllTerms | misses at 1 kHz |")
+    print("|---|---|---|---|---|---|---|")
+    for name, r in rows:
+        p50, p99, top = r.percentile(50), r.percentile(99), float(r.step_us.max())
+        print(f"| {name} | {p50:.0f} | {p99:.0f} | {top:.0f} | {p50 / r.floor_us:.0f} | {p99 / r.floor_us:.0f} | "
+              f"{r.misses} of {len(r.step_us)} |")
+    pink = pink_step_us(panda_scene()[0])
+    filtered = rows[1][1]
+    if pink is not None:
+        print(f"| pink solve_ik, 10 barriers | {pink:.0f} | | | {pink / floor:.0f} | | |")
+        print(f"filter p50 / pink: {filtered.percentile(50) / pink:.2f} (goal <= 0.2)")
+    print(f"look-ahead max / filter p99: {float(rows[2][1].step_us.max()) / filtered.percentile(99):.1f} "
+          "(goal <= 1.5)")
+
+
+if __name__ == "__main__":
+    main()

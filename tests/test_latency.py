@@ -1,0 +1,40 @@
+"""``collidability latency``: the own-loop timing of ReactiveController.compute (never a time
+asserted: only what the report says about the times it measured)."""
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from collidability.cli import app
+from collidability.errors import ConfigError
+from collidability.experiment.config import load_config
+from collidability.experiment.latency import WARM_UP_STEPS, LatencyReport, measure_latency
+
+runner = CliRunner()
+
+
+def test_the_report_counts_the_calls_over_the_deadline_and_orders_its_percentiles():
+    report = LatencyReport(np.array([100.0, 900.0, 1100.0, 2500.0]), 1000.0, 10.0, "x")
+    assert report.deadline_us == 1000.0 and report.misses == 2
+    assert report.percentile(50) <= report.percentile(99) <= report.step_us.max()
+    assert "deadline misses: 2 of 4 (50.00 %)" in report.table()
+
+
+def test_latency_times_every_step_of_the_scene_after_the_warm_up():
+    config = load_config()
+    report = measure_latency(config, rate_hz=500.0, duration=0.1)
+    assert len(report.step_us) == round(0.1 / config.simulation.dt) - WARM_UP_STEPS
+    assert np.all(report.step_us > 0) and report.floor_us > 0 and report.label == "collidability"
+    assert report.misses == int(np.sum(report.step_us > 2000.0))
+    safe = measure_latency(config, safety=True, lookahead=True, duration=0.05)
+    assert safe.label == "collidability+safety+lookahead" and safe.rate_hz == 1.0 / config.simulation.dt
+
+
+def test_the_latency_command_prints_the_table_and_names_bad_options():
+    result = runner.invoke(app, ["latency", "--duration", "0.05", "--rate", "1000", "-q"])
+    assert result.exit_code == 0, result.output
+    assert "ReactiveController.compute at 1000 Hz" in result.output and "| p99 |" in result.output
+    result = runner.invoke(app, ["latency", "--rate", "0", "-q"])
+    assert result.exit_code == 2 and "--rate must be a finite number of Hz > 0" in result.output
+    with pytest.raises(ConfigError, match="give at least"):
+        measure_latency(load_config(), duration=0.005)
