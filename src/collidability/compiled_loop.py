@@ -29,8 +29,8 @@ from . import _loop_kernel
 from .control.hold import HoldController
 from .control.lookahead import BACKUP
 from .control.reactive import ReactiveController
-from .control.redundancy import RedundancyController
-from .control.safety import SELF_DRIFT_STEP, SPEED_GAP_PER_STEP, SafetyFilter
+from .control.redundancy import RedundancyController, StepRecord
+from .control.safety import SELF_DRIFT_STEP, SPEED_GAP_PER_STEP, SafetyFilter, SafetyRecord
 from .engines import PinocchioEngine
 from .errors import CollidabilityError, SimulationDiverged, check_finite
 from .geometry.distance import NEWTON_ITERATIONS
@@ -58,25 +58,31 @@ def unsupported_reason(simulator: Simulator) -> str | None:
         return f"the Pinocchio engine runs its Python backend ({engine.fallback_reason or 'as asked'})"
     if engine.dt != simulator.dt:
         return f"the engine's dt ({engine.dt} s) is not the simulator's ({simulator.dt} s)"
-    if simulator.state.backend != "compiled":
-        return "the robot state runs Pinocchio's Python calls"
     reactive = simulator.reactive
     if type(reactive) is not ReactiveController or reactive.state is not simulator.state:
         return "the simulator's ReactiveController was replaced"
+    if reactive._live is not None:
+        return "live obstacles are set (ReactiveController.set_obstacles)"
+    return step_unsupported_reason(reactive)
+
+
+def step_unsupported_reason(reactive: ReactiveController) -> str | None:
+    """Why ``reactive``'s step cannot run compiled (:class:`StepKernel`; ``None``: it can)."""
+    if reactive.state.backend != "compiled":
+        return "the robot state runs Pinocchio's Python calls"
     safety = reactive.safety
     if safety is not None and (type(safety) is not SafetyFilter or safety.backend != "numba"):
         return "the safety filter runs its numpy backend" if type(safety) is SafetyFilter else \
             f"the safety filter is a {type(safety).__name__}"
-    if reactive._live is not None:
-        return "live obstacles are set (ReactiveController.set_obstacles)"
     controller = reactive.controller
     if type(controller) not in (RedundancyController, HoldController):
         return f"the controller is a {type(controller).__name__}"
     lookahead = reactive.lookahead
     if lookahead is not None and not np.array_equal(lookahead.backup.torque_limits, controller.torque_limits):
         return "the look-ahead's backup has other torque limits than the controller"
-    if max(simulator.robot.task_rows) > 2:
-        return f"the {simulator.robot.task.kind} task has orientation rows"
+    robot = reactive.robot
+    if max(robot.task_rows) > 2:
+        return f"the {robot.task.kind} task has orientation rows"
     names = [sub.measure.name for sub in controller.subtasks]
     if len(set(names)) != len(names):
         return f"two subtasks share a measure name ({names})"
@@ -93,61 +99,77 @@ def unsupported_reason(simulator: Simulator) -> str | None:
     return None
 
 
+def hand_history_to(controller, g_prev: np.ndarray, memory: np.ndarray) -> None:
+    """Give the kernel's ``gdot`` history (``g_prev``, ``memory = (has g_prev, t_prev)``) to the
+    paper's law before a step runs in Python (the hold law keeps none)."""
+    if isinstance(controller, RedundancyController):
+        controller.set_gdot_history(g_prev if memory[0] != 0.0 else None, float(memory[1]))
+
+
+def take_history_from(controller, g_prev: np.ndarray, memory: np.ndarray) -> None:
+    """Take the ``gdot`` history back from the paper's law after a step in Python."""
+    if isinstance(controller, RedundancyController):
+        history = controller.gdot_history()
+        if history[0] is not None:
+            g_prev[:] = history[0]
+            memory[:] = (1.0, history[1])
+
+
 _KINDS: dict[type, int] = {CollidabilityMeasure: _loop_kernel.COLLIDABILITY,
                            ManipulabilityMeasure: _loop_kernel.MANIPULABILITY,
                            MinDistanceMeasure: _loop_kernel.MIN_DISTANCE}
 
 
-class CompiledLoop:
-    """One run of ``simulator``'s loop in compiled code (:func:`unsupported_reason` must be ``None``)."""
+class StepKernel:
+    """What :func:`collidability._loop_kernel.run_steps` reads from a :class:`ReactiveController`'s
+    owners (its state's buffers, the measures' links and parameters, the law's gains, the filter's
+    constants), built once for ``obstacle_count`` obstacles, and the call itself
+    (:meth:`run`). The simulator's :class:`CompiledLoop` and :class:`CompiledStep` (what
+    ``ReactiveController.compute`` runs) both step through it."""
 
-    def __init__(self, simulator: Simulator) -> None:
-        reason = unsupported_reason(simulator)
-        if reason is not None:
-            raise CollidabilityError(f"the compiled loop cannot run this simulator: {reason}")
-        self.simulator = simulator
-        robot = simulator.robot
-        controller = simulator.reactive.controller
-        chain = simulator.engine._chain  # type: ignore[attr-defined]
-        self._chain = chain
+    def __init__(self, reactive: ReactiveController, chain, obstacle_count: int) -> None:
+        robot = reactive.robot
+        controller = reactive.controller
+        self.chain = chain
         nv, m = robot.nv, robot.task_dim
-        state = simulator.state  # the kernel writes the pass and the task terms into its buffers
-        self._terms = state._terms
-        self._task_rows = np.asarray(robot.task_rows, dtype=np.int64)
+        state = reactive.state  # the kernel writes the pass and the task terms into its buffers
+        self.state = state
+        self.robot = robot
+        self.terms = state._terms
+        self.task_rows = np.asarray(robot.task_rows, dtype=np.int64)
         subtasks = controller.subtasks
-        self._kinds = np.array([_KINDS[type(s.measure)] for s in subtasks], dtype=np.int64)
-        self._gains = np.array([s.gain for s in subtasks], dtype=float)
-        self._names = [s.measure.name for s in subtasks]
+        self.kinds = np.array([_KINDS[type(s.measure)] for s in subtasks], dtype=np.int64)
+        self.gains = np.array([s.gain for s in subtasks], dtype=float)
+        self.names = [s.measure.name for s in subtasks]
         obstacle_measure = next((s.measure for s in subtasks
                                  if isinstance(s.measure, (CollidabilityMeasure, MinDistanceMeasure))), None)
         if obstacle_measure is not None:
             links = obstacle_measure.links
-            self._links = (links.joint_ids.astype(np.int64), np.ascontiguousarray(links.center_joint),
-                           np.ascontiguousarray(links.rotation_joint), np.ascontiguousarray(links.radii),
-                           np.ascontiguousarray(links.support, dtype=float))
+            self.links = (links.joint_ids.astype(np.int64), np.ascontiguousarray(links.center_joint),
+                          np.ascontiguousarray(links.rotation_joint), np.ascontiguousarray(links.radii),
+                          np.ascontiguousarray(links.support, dtype=float))
             if isinstance(obstacle_measure, CollidabilityMeasure):
-                self._params = np.array([obstacle_measure.phi_max, obstacle_measure.distance_floor,
-                                         obstacle_measure.still_speed, obstacle_measure.rim_smoothing,
-                                         obstacle_measure.influence_distance])
+                self.params = np.array([obstacle_measure.phi_max, obstacle_measure.distance_floor,
+                                        obstacle_measure.still_speed, obstacle_measure.rim_smoothing,
+                                        obstacle_measure.influence_distance])
             else:  # min_distance: its floor in the same slot
-                self._params = np.array([0.0, obstacle_measure.distance_floor, 0.0, 0.0, np.inf])
+                self.params = np.array([0.0, obstacle_measure.distance_floor, 0.0, 0.0, np.inf])
         else:
-            self._links = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)),
-                           np.zeros((0, nv)))
-            self._params = np.array([0.0, 0.0, 0.0, 0.0, np.inf])
-        L = len(self._links[0])
-        K = len(simulator.reactive.obstacles)
-        self._controller = controller
+            self.links = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)),
+                          np.zeros((0, nv)))
+            self.params = np.array([0.0, 0.0, 0.0, 0.0, np.inf])
+        L = len(self.links[0])
+        K = self.obstacle_count = obstacle_count
+        self.controller = controller
         if isinstance(controller, HoldController):  # its law in the kernel: no gains, no subtasks
-            self._gains_and_limits = (np.zeros(m), np.zeros(m), np.zeros(nv), controller.torque_limits, 0.0,
-                                      np.zeros(0), controller.damping)
+            self.gains_and_limits = (np.zeros(m), np.zeros(m), np.zeros(nv), controller.torque_limits, 0.0,
+                                     np.zeros(0), controller.damping)
         else:
             limits = controller.subtask_speed_limits
-            self._gains_and_limits = (controller.kp, controller.kv, controller.kn, controller.torque_limits,
-                                      controller.gdot_filter_time,
-                                      np.zeros(0) if limits is None else np.asarray(limits, dtype=float), -1.0)
-        self.step = 0
-        self._buffers = (
+            self.gains_and_limits = (controller.kp, controller.kv, controller.kn, controller.torque_limits,
+                                     controller.gdot_filter_time,
+                                     np.zeros(0) if limits is None else np.asarray(limits, dtype=float), -1.0)
+        self.buffers = (
             state.J, state.J_pinv, state.JJt_inv, np.zeros((m, nv, nv)), state.ee_position, np.zeros(m),
             np.zeros((L, 4, 4)), np.zeros((L, 3)), np.zeros((L, 3, 3)),
             np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((3, L, 3)), np.zeros((L, 3, nv)),
@@ -155,7 +177,7 @@ class CompiledLoop:
             np.zeros((L, K), np.bool_), np.zeros((L, K, 3)), np.zeros((L, K, 3)),
             np.zeros(nv), np.zeros(nv), np.zeros(m), np.zeros(nv), np.zeros(nv), np.zeros(nv), np.zeros(nv),
             np.zeros(nv), np.zeros(nv))
-        self._safety = self._safety_arrays(simulator.reactive.safety, K)
+        self.safety = self._safety_arrays(reactive.safety, K)
 
     @staticmethod
     def _safety_arrays(safety: SafetyFilter | None, K: int) -> tuple:
@@ -191,6 +213,59 @@ class CompiledLoop:
                 np.zeros(P, np.int64))
         return safety is not None, links, arrays, params, first, second, buffers, rows
 
+    @property
+    def tau(self) -> np.ndarray:
+        """The step's torque buffer (the kernel's ``tau``)."""
+        return self.buffers[-3]
+
+    @property
+    def v_next(self) -> np.ndarray:
+        return self.buffers[-1]
+
+    def run(self, k_start: int, k_stop: int, n_steps: int, dt: float, rk4: bool, xd, xd_dot, xd_ddot, positions,
+            velocities, radii, accelerations, hold_damping: float | None, at: np.ndarray, q: np.ndarray,
+            v: np.ndarray, g_prev: np.ndarray, memory: np.ndarray, log: SimulationLog,
+            measures: np.ndarray) -> tuple[int, int]:
+        """:func:`collidability._loop_kernel.run_steps` on these arrays (its docstring says what
+        it returns); ``hold_damping`` replaces the hold law's damping (the look-ahead's backup)."""
+        from .simulation import DIVERGENCE_SPEED
+
+        return _loop_kernel.run_steps(  # type: ignore[call-arg]
+            k_start, k_stop, n_steps, dt, rk4, DIVERGENCE_SPEED,
+            *self.arguments(xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, hold_damping, at, q, v,
+                            g_prev, memory, log, measures))
+
+    def arguments(self, xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, hold_damping: float | None,
+                  at: np.ndarray, q: np.ndarray, v: np.ndarray, g_prev: np.ndarray, memory: np.ndarray,
+                  log: SimulationLog, measures: np.ndarray) -> tuple:
+        """``run_steps``'s arguments after its six leading scalars, on these arrays: a caller that
+        steps the same arrays again and again builds them once (:class:`CompiledStep`)."""
+        gains = self.gains_and_limits if hold_damping is None else (*self.gains_and_limits[:-1], hold_damping)
+        chain, state, robot, damping = self.chain, self.state, self.robot, self.state.damping
+        return (chain.model_int, chain.model_float, chain.work, chain.scratch, state._frame, self.terms,
+                self.task_rows, state._ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
+                SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
+                *self.links, self.params, self.kinds, self.gains, *gains, NEWTON_ITERATIONS, at,
+                self.safety[0], self.safety[1], self.safety[2], accelerations, *self.safety[3:],
+                q, v, g_prev, memory, *self.buffers,
+                log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
+                log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability, measures,
+                log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited, log.tau_nominal,
+                log.safety_pair_rows, log.safety_min_self_distance)
+
+
+class CompiledLoop:
+    """One run of ``simulator``'s loop in compiled code (:func:`unsupported_reason` must be ``None``)."""
+
+    def __init__(self, simulator: Simulator) -> None:
+        reason = unsupported_reason(simulator)
+        if reason is not None:
+            raise CollidabilityError(f"the compiled loop cannot run this simulator: {reason}")
+        self.simulator = simulator
+        self.kernel = StepKernel(simulator.reactive, simulator.engine._chain,  # type: ignore[attr-defined]
+                                 len(simulator.reactive.obstacles))
+        self.step = 0
+
     def run(self, q: np.ndarray, v: np.ndarray, n_steps: int, log: SimulationLog,
             progress: Callable[[int, int], None] | None = None, python_at: set[int] | None = None) -> None:
         """Steps 0 to ``n_steps`` from ``(q, v)`` into ``log`` (allocated for ``n_steps + 1`` rows).
@@ -202,9 +277,7 @@ class CompiledLoop:
         the controller's ``gdot`` history handed over and back. Raises as the Python loop does (``InvalidState``
         for a non-finite torque, :class:`SimulationDiverged` for a diverged integration), with
         ``log.steps`` and ``log.joint_limit_events`` filled for every step logged before it."""
-        from .simulation import DIVERGENCE_SPEED
-
-        sim, robot, chain = self.simulator, self.simulator.robot, self._chain
+        sim, robot, kernel = self.simulator, self.simulator.robot, self.kernel
         state = sim.state
         dt = sim.dt
         times = np.arange(n_steps + 1) * dt
@@ -213,51 +286,40 @@ class CompiledLoop:
         obstacles = reactive.obstacles
         positions, velocities = (np.ascontiguousarray(a) for a in obstacles.sample_grid(times))
         accelerations = np.zeros_like(positions)
-        if self._safety[0] and obstacles._uniform is None:  # the barriers read them; uniform motion has none
+        if kernel.safety[0] and obstacles._uniform is None:  # the barriers read them; uniform motion has none
             for i, t in enumerate(times):
                 accelerations[i] = obstacles.accelerations(float(t))
         radii = np.ascontiguousarray(obstacles.radii, dtype=float)
-        ctrl = self._controller
-        measures = np.zeros((len(self._names), n_steps + 1))
-        for s, name in enumerate(self._names):
+        ctrl = kernel.controller
+        measures = np.zeros((len(kernel.names), n_steps + 1))
+        for s, name in enumerate(kernel.names):
             log.measure_values[name] = measures[s]
         at = np.zeros(n_steps + 1, np.bool_)
         at[[k for k in (python_at or ()) if 0 <= k <= n_steps]] = True
         q, v = np.array(q, dtype=float), np.array(v, dtype=float)
         g_prev, memory = np.zeros(robot.nv), np.zeros(2)
-        damping = state.damping
-        buffers = self._buffers
-        tau, v_next = buffers[-3], buffers[-1]
+        tau, v_next = kernel.tau, kernel.v_next
         k, status = 0, _loop_kernel.RUNNING
         lookahead, backup = reactive.lookahead, False
         try:
             while status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP):
                 stop = min((k // CHUNK_STEPS + 1) * CHUNK_STEPS, n_steps + 1)  # a fixed grid: progress per chunk
-                gains = self._gains_and_limits
+                hold_damping = None
                 if lookahead is not None:  # its check at this step's start, as ReactiveController.step
                     if k <= n_steps and lookahead.check_due(k * dt) and lookahead.before_step(
                             k * dt, q, v, SceneSample.trusted(k * dt, positions[k], velocities[k], radii,
-                                                              xd_dot[k][self._task_rows], accelerations[k])) == "resumed":
+                                                              xd_dot[k][kernel.task_rows], accelerations[k])) == "resumed":
                         memory[0] = 0.0  # the paper's law afresh (the kernel's hold steps left it so too)
                     pending = lookahead.pending_check_time()
                     if pending is not None:  # return to Python at the step the next check is due
                         stop = min(stop, max(k + 1, int(math.ceil(pending / dt - 1e-9))))
                     backup = lookahead.mode == BACKUP
                     if backup:
-                        gains = (*gains[:-1], lookahead.backup.damping)
+                        hold_damping = lookahead.backup.damping
                 first = k
-                k, status = _loop_kernel.run_steps(  # type: ignore[call-arg]
-                    k, stop, n_steps, dt, sim.integrator == "rk4", DIVERGENCE_SPEED,
-                    chain.model_int, chain.model_float, chain.work, chain.scratch, state._frame, self._terms,
-                    self._task_rows, state._ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
-                    SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
-                    *self._links, self._params, self._kinds, self._gains, *gains, NEWTON_ITERATIONS, at,
-                    self._safety[0], self._safety[1], self._safety[2], accelerations, *self._safety[3:],
-                    q, v, g_prev, memory, *buffers,
-                    log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
-                    log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability, measures,
-                    log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited, log.tau_nominal,
-                    log.safety_pair_rows, log.safety_min_self_distance)
+                k, status = kernel.run(k, stop, n_steps, dt, sim.integrator == "rk4", xd, xd_dot, xd_ddot, positions,
+                                       velocities, radii, accelerations, hold_damping, at, q, v, g_prev, memory, log,
+                                       measures)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
                 if lookahead is not None:
                     log.lookahead_backup[first: min(k, n_steps) + 1] = backup
@@ -265,7 +327,7 @@ class CompiledLoop:
                     safety = reactive.safety
                     assert safety is not None
                     state.adopt_compiled_step(q, v, log.manipulability[k])
-                    scene = SceneSample.trusted(k * dt, positions[k], velocities[k], radii, xd_dot[k][self._task_rows],
+                    scene = SceneSample.trusted(k * dt, positions[k], velocities[k], radii, xd_dot[k][kernel.task_rows],
                                                 accelerations[k])
                     record = safety.filter(state, scene, log.tau_nominal[k].copy(),
                                            keep_task=ctrl.has_task and not backup)
@@ -283,15 +345,10 @@ class CompiledLoop:
                         if k % CHUNK_STEPS or progress is None:
                             continue
                 if status == _loop_kernel.PYTHON_STEP:
-                    law = ctrl if isinstance(ctrl, RedundancyController) else None  # it keeps a g history
-                    if law is not None:
-                        law._g_prev = g_prev.copy() if memory[0] != 0.0 else None
-                        law._t_prev = float(memory[1])
+                    hand_history_to(ctrl, g_prev, memory)
                     q_after, v_after, done = sim.python_step(k, q, v, log, n_steps)
                     log.python_steps += 1
-                    if law is not None and law._g_prev is not None:
-                        g_prev[:] = law._g_prev
-                        memory[:] = (1.0, law._t_prev)
+                    take_history_from(ctrl, g_prev, memory)
                     if done:
                         status = _loop_kernel.DONE
                     else:
@@ -314,3 +371,134 @@ class CompiledLoop:
                 state.adopt_compiled_step(q, v, log.manipulability[n_steps])
             log.obstacle_centers[: log.steps] = positions[: log.steps]
 
+
+
+class CompiledStep:
+    """:meth:`ReactiveController.compute` in compiled code: the simulator's loop step
+    (:class:`StepKernel`) for one step at time ``t``, without the integration.
+
+    One call of :func:`collidability._loop_kernel.run_steps` computes the state update, the
+    desired and obstacle samples' terms, the subtask gradients, ``gdot``, Eqs. 41-47 and the safety
+    filter's transparency test. Where the filter must change the torque (or needs coal's link-link
+    rows), ``SafetyFilter.filter`` runs in Python on the state the kernel wrote, as in the
+    simulator's loop; where a min-distance pair only coal solves, the whole step runs the Python
+    path (:meth:`ReactiveController.step`). The kernel's row is a two-row log whose row 1 is
+    at ``t`` (``run_steps`` forms ``t = k dt``: ``k = 1``, ``dt = t``; with ``n_steps = 1`` it logs
+    and stops before it integrates). ``tests/test_compiled_loop.py`` holds it to the Python path.
+    """
+
+    def __init__(self, reactive: ReactiveController) -> None:
+        reason = step_unsupported_reason(reactive)
+        if reason is not None:
+            raise CollidabilityError(f"ReactiveController's step cannot run compiled: {reason}")
+        self.reactive = reactive
+        robot = reactive.robot
+        self._kernels: dict[int, tuple] = {}
+        self._g_prev, self._memory = np.zeros(robot.nv), np.zeros(2)
+        self._q, self._v = np.zeros(robot.nq), np.zeros(robot.nv)  # the step's state, advanced by nothing
+        self._desired = np.zeros((3, 2, 3))
+        self._at = np.zeros(2, np.bool_)
+        self._filtered: SafetyRecord | None = None
+        self.python_steps = 0  # steps that ran the Python path whole
+
+    def reset(self) -> None:
+        """Forget the ``gdot`` history."""
+        self._memory[:] = 0.0
+
+    @property
+    def desired_position(self) -> np.ndarray:
+        """The desired end-effector position (3,) of the last :meth:`compute` [m]."""
+        return self._desired[0][1]
+
+    def _kernel_for(self, obstacle_count: int) -> tuple:
+        """``(kernel, its two-row log, measure rows, obstacle grids, radii, run_steps' arguments
+        for the nominal law and the backup)`` for ``obstacle_count`` obstacles (live obstacles may
+        change the count: one set per count, made on first use)."""
+        from .simulation import SimulationLog
+
+        entry = self._kernels.get(obstacle_count)
+        if entry is None:
+            reactive = self.reactive
+            kernel = StepKernel(reactive, reactive.state._chain, obstacle_count)
+            robot = reactive.robot
+            log = SimulationLog.allocate(2, robot.nq, robot.nv, robot.task_dim, obstacle_count, kernel.names, 0.0)
+            measures = np.zeros((len(kernel.names), 2))
+            grid = np.zeros((3, 2, obstacle_count, 3))  # positions, velocities, accelerations; row 1 is the step's
+            radii = np.zeros(obstacle_count)
+            xd, xd_dot, xd_ddot = self._desired
+            hold = reactive.lookahead.backup.damping if reactive.lookahead is not None else None
+            arguments = {backup: kernel.arguments(xd, xd_dot, xd_ddot, grid[0], grid[1], radii, grid[2],
+                                                  hold if backup else None, self._at, self._q, self._v,
+                                                  self._g_prev, self._memory, log, measures)
+                         for backup in ((False, True) if hold is not None else (False,))}
+            entry = self._kernels[obstacle_count] = (kernel, log, measures, grid, radii, arguments)
+        return entry
+
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
+                radii: np.ndarray, accelerations: np.ndarray) -> tuple[np.ndarray, SafetyRecord | None, bool]:
+        """One step at ``t`` [s] from ``(q, v)`` with the obstacles (K, 3) sampled at ``t``:
+        ``(torque (owned here), the filter's record where it ran in Python, ran the Python path)``.
+        Raises :class:`~collidability.errors.InvalidState` for a non-finite torque."""
+        from .simulation import DIVERGENCE_SPEED
+
+        reactive = self.reactive
+        kernel, log, measures, grid, radii_row, arguments = self._kernel_for(len(radii))
+        state = reactive.state
+        check_finite("q", q, reactive.robot.nq)
+        check_finite("v", v, reactive.robot.nv)
+        q_row, v_row = self._q, self._v
+        q_row[:], v_row[:] = q, v
+        xd, xd_dot, xd_ddot = self._desired
+        sample = reactive.trajectory.sample(t)
+        xd[1], xd_dot[1], xd_ddot[1] = sample.position, sample.velocity, sample.acceleration
+        grid[0, 1], grid[1, 1], grid[2, 1] = positions, velocities, accelerations
+        radii_row[:] = radii
+        controller, lookahead = reactive.controller, reactive.lookahead
+        backup = False
+        if lookahead is not None:
+            scene = SceneSample.trusted(t, grid[0, 1], grid[1, 1], radii_row, xd_dot[1][kernel.task_rows], grid[2, 1])
+            if lookahead.before_step(t, q_row, v_row, scene) == "resumed":
+                self._memory[0] = 0.0  # the paper's law afresh
+            backup = lookahead.mode == BACKUP
+        self._filtered = None
+        k, status = _loop_kernel.run_steps(1, 2, 1, float(t), False, DIVERGENCE_SPEED,  # type: ignore[call-arg]
+                                           *arguments[backup])
+        if status == _loop_kernel.BAD_TORQUE:
+            check_finite("controller torque", kernel.tau)
+        if status == _loop_kernel.PYTHON_STEP:  # a pair only coal solves: the Python path, history handed over
+            hand_history_to(controller, self._g_prev, self._memory)
+            _, rec, record = reactive.step(t, q_row.copy(), v_row.copy())
+            take_history_from(controller, self._g_prev, self._memory)
+            self.python_steps += 1
+            return (rec.tau if record is None else record.tau), record, True
+        state.adopt_compiled_step(q_row, v_row, log.manipulability[1])
+        tau = log.tau[1]
+        if status == _loop_kernel.FILTER_STEP:  # the nominal is logged: the filter's QP, in Python
+            safety = reactive.safety
+            assert safety is not None
+            scene = SceneSample.trusted(t, grid[0, 1], grid[1, 1], radii_row, xd_dot[1][kernel.task_rows],
+                                        grid[2, 1])
+            self._filtered = safety.filter(state, scene, log.tau_nominal[1].copy(),
+                                           keep_task=controller.has_task and not backup)
+            log.record_safety(1, self._filtered)
+        if lookahead is not None:
+            lookahead.note_filter(self._filtered is not None and self._filtered.intervened)
+        return tau, self._filtered, False
+
+    def last_records(self, obstacle_count: int) -> tuple[StepRecord, SafetyRecord | None]:
+        """The controller's and the filter's records of the last :meth:`compute`, built from its
+        log row (copies)."""
+        kernel, log, measures = self._kernel_for(obstacle_count)[:3]
+        record = StepRecord(float(log.t[1]), log.tau_nominal[1].copy(), log.tau_R[1].copy(), log.tau_N[1].copy(),
+                            log.tau_N_applied[1].copy(), float(log.alpha_tau[1]), float(log.scale[1]),
+                            log.error[1].copy(), log.edot_N[1].copy(), log.g[1].copy(), log.gdot[1].copy(),
+                            {name: float(measures[s, 1]) for s, name in enumerate(kernel.names)},
+                            float(log.manipulability[1]), bool(log.saturated[1]), bool(log.infeasible[1]),
+                            bool(log.damped[1]), bool(log.penetration[1]), bool(log.speed_limited[1]))
+        if self.reactive.safety is None:
+            return record, None
+        if self._filtered is not None:
+            return record, self._filtered
+        nominal = log.tau_nominal[1].copy()
+        return record, SafetyRecord(nominal, nominal.copy(), pair_rows=int(log.safety_pair_rows[1]),
+                                    min_self_distance=float(log.safety_min_self_distance[1]))

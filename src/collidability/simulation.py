@@ -88,7 +88,8 @@ class SimulationLog:
     contacts the physics engine resolved over the step and their deepest penetration (always 0
     with the Pinocchio engine, which has no contact). :meth:`per_step_fields` lists the per-step
     arrays, from these declarations. ``loop`` says which loop ran (``compiled`` or ``python``,
-    :class:`Simulator`), and ``python_steps`` at how many steps the compiled loop called Python
+    :class:`Simulator`; ``compiled_step``: the per-step loop on ``ReactiveController.compute``'s
+    compiled step, as with MuJoCo), and ``python_steps`` at how many steps the compiled loop called Python
     (the safety filter where it acts or needs link-link rows, or a whole step).
     ``lookahead_backup`` marks the steps where the look-ahead supervisor ran the backup policy
     instead of the nominal law (:mod:`collidability.control.lookahead`); ``lookahead_checks`` and
@@ -294,14 +295,22 @@ class Simulator:
             raise CollidabilityError(f"loop='compiled': {reason}; use loop='auto' or 'python' to run the Python path")
         return None
 
-    def python_step(self, k: int, q: np.ndarray, v: np.ndarray, log: SimulationLog, n_steps: int
-                    ) -> tuple[np.ndarray, np.ndarray, bool]:
+    def python_step(self, k: int, q: np.ndarray, v: np.ndarray, log: SimulationLog, n_steps: int,
+                    compiled: bool = False) -> tuple[np.ndarray, np.ndarray, bool]:
         """Step ``k`` of :meth:`run` on the Python path: the controller (and filter) at ``(q, v)``,
         the log row, then, unless ``k == n_steps``, the engine's step. Returns ``(q, v, done)``
-        with the state at step ``k + 1``. Raises :class:`SimulationDiverged` if the step diverged."""
+        with the state at step ``k + 1``. Raises :class:`SimulationDiverged` if the step diverged.
+        ``compiled=True`` takes the controller's torque from ``ReactiveController.compute`` (its
+        compiled step, where it covers the controller) instead of its Python path ``step``."""
         t = k * self.dt
-        state, rec, safety = self.reactive.step(t, q, v)
-        log.record(k, state, rec, self.reactive.last_desired_position, self.reactive.last_obstacle_positions, safety)
+        reactive = self.reactive
+        if compiled:
+            reactive.compute(t, q, v)
+            state, rec, safety = reactive.last_state, reactive.last_step, reactive.last_safety
+            assert state is not None and rec is not None
+        else:
+            state, rec, safety = reactive.step(t, q, v)
+        log.record(k, state, rec, reactive.last_desired_position, reactive.last_obstacle_positions, safety)
         if self.lookahead is not None:
             log.lookahead_backup[k] = self.lookahead.mode == BACKUP
         if k == n_steps:
@@ -373,14 +382,17 @@ class Simulator:
         log.engine = self.engine.name
         self.reactive.reset()
         compiled = self._compiled_loop()
-        log.loop = "python" if compiled is None else "compiled"
+        # the per-step loop: the controller's compiled step unless the Python path is asked for
+        per_step_compiled = compiled is None and self.loop == "auto" and self.reactive.compiled and \
+            self.reactive.compiled_step() is not None
+        log.loop = "compiled" if compiled is not None else ("compiled_step" if per_step_compiled else "python")
         start = _time.perf_counter()
         k = 0
         try:
             if compiled is not None:
                 compiled.run(q, v, n_steps, log, progress, self._python_steps_at)
             for k in range(n_steps + 1 if compiled is None else 0):
-                q, v, done = self.python_step(k, q, v, log, n_steps)
+                q, v, done = self.python_step(k, q, v, log, n_steps, per_step_compiled)
                 if done:
                     break
                 if progress is not None:

@@ -26,6 +26,7 @@ from .safety import SafetyFilter, SafetyRecord
 from .trajectories import Trajectory
 
 if TYPE_CHECKING:
+    from ..compiled_loop import CompiledStep
     from ..experiment.config import ExperimentConfig
 
 
@@ -53,11 +54,18 @@ class ReactiveController:
     ``last_safety`` the filter's :class:`SafetyRecord` (``None`` without a filter), ``last_state``
     the updated :class:`RobotState`, ``last_desired_position`` and ``last_obstacle_positions``
     what the step used (owned by this object; copy what you keep).
+
+    :meth:`compute` runs the simulator's compiled step
+    (:class:`collidability.compiled_loop.CompiledStep`) wherever it covers this controller, the
+    filter's QP in Python only at the steps where it changes the torque; ``compiled_reason``
+    says why it does not (``None``: it does), and ``compiled=False`` asks for the Python path.
+    :meth:`step` is the per-step Python path, the reference, with its records.
     """
 
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
                  obstacles: ObstacleSet | None = None, safety: SafetyFilter | None = None,
-                 state: RobotState | None = None, lookahead: LookaheadSupervisor | None = None) -> None:
+                 state: RobotState | None = None, lookahead: LookaheadSupervisor | None = None,
+                 compiled: bool = True) -> None:
         if lookahead is not None and safety is None:
             raise CollidabilityError("ReactiveController: the look-ahead supervisor needs the safety filter "
                                      "(its backup runs under it); pass safety= too")
@@ -69,9 +77,13 @@ class ReactiveController:
         self.safety = safety
         self.state = state or RobotState(robot)
         self._live: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.last_step: StepRecord | None = None
-        self.last_safety: SafetyRecord | None = None
+        self._last_step: StepRecord | None = None
+        self._last_safety: SafetyRecord | None = None
         self.last_state: RobotState | None = None
+        self.compiled = compiled
+        self.compiled_reason: str | None = None
+        self._compiled: tuple[tuple, CompiledStep | None] | None = None  # (owners it was built for, the step)
+        self._records_from: CompiledStep | None = None  # records still to read from its log row
         self.last_desired_position = np.zeros(3)
         self.last_obstacle_positions = np.zeros((len(self.obstacles), 3))
 
@@ -87,8 +99,38 @@ class ReactiveController:
         cfg = config if isinstance(config, ExperimentConfig) else load_config(os.fspath(config))
         return build_experiment(cfg, measure, safety=safety).simulator.reactive
 
+    @property
+    def last_step(self) -> StepRecord | None:
+        """The controller's record of the last step (read from the compiled step's row on demand)."""
+        self._read_records()
+        return self._last_step
+
+    @property
+    def last_safety(self) -> SafetyRecord | None:
+        """The filter's record of the last step (``None`` without a filter)."""
+        self._read_records()
+        return self._last_safety
+
+    def _read_records(self) -> None:
+        if self._records_from is not None:
+            self._last_step, self._last_safety = self._records_from.last_records(len(self.last_obstacle_positions))
+            self._records_from = None
+
+    def compiled_step(self) -> CompiledStep | None:
+        """The compiled step for the current owners (made on first use, again when one is replaced),
+        or ``None`` with ``compiled_reason`` set."""
+        owners = (self.controller, self.safety, self.lookahead, self.state, self.trajectory)
+        if self._compiled is None or any(a is not b for a, b in zip(self._compiled[0], owners)):
+            from ..compiled_loop import CompiledStep, step_unsupported_reason  # the kernels' layer
+
+            self.compiled_reason = step_unsupported_reason(self)
+            self._compiled = (owners, CompiledStep(self) if self.compiled_reason is None else None)
+        return self._compiled[1]
+
     def reset(self) -> None:
         """Forget the controller's g history and the filter's warm start."""
+        if self._compiled is not None and self._compiled[1] is not None:
+            self._compiled[1].reset()
         self.controller.reset()
         if self.safety is not None:
             self.safety.reset()
@@ -167,13 +209,32 @@ class ReactiveController:
             self.safety.filter(state, scene, rec.tau, keep_task=controller.has_task)
         if lookahead is not None and safety is not None:
             lookahead.note_filter(safety.intervened)
-        self.last_state, self.last_step, self.last_safety = state, rec, safety
+        self.last_state, self._last_step, self._last_safety = state, rec, safety
+        self._records_from = None
         self.last_desired_position = desired.position
         self.last_obstacle_positions[:] = positions
         return state, rec, safety
 
     def compute(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
         """The joint torque (nv,) [N m] to apply from time ``t`` [s] at joint positions ``q`` (nq,)
-        and velocities ``v`` (nv,); a new array the caller owns."""
-        _, rec, safety = self.step(t, q, v)
-        return (rec.tau if safety is None else safety.tau).copy()
+        and velocities ``v`` (nv,); a new array the caller owns. Compiled where it can be (the
+        class docstring); the same torque as :meth:`step`'s."""
+        compiled = self.compiled_step() if self.compiled else None
+        if compiled is None:
+            _, rec, safety = self.step(t, q, v)
+            return (rec.tau if safety is None else safety.tau).copy()
+        if not math.isfinite(t):
+            raise InvalidState(f"ReactiveController: the time t must be a finite number of seconds, got {t}")
+        if self._live is None:
+            positions, velocities = self.obstacles.sample(t)
+            radii, accelerations = self.obstacles.radii, self.obstacles.accelerations(t)
+        else:
+            positions, velocities, radii, accelerations = self._live
+        tau, _, whole = compiled.compute(t, np.asarray(q, dtype=float), np.asarray(v, dtype=float), positions,
+                                         velocities, radii, accelerations)
+        if not whole:  # the Python path (step) kept its own records
+            self.last_state = self.state
+            self._records_from = compiled
+            self.last_desired_position = compiled.desired_position
+            self.last_obstacle_positions[:] = positions
+        return tau.copy()

@@ -136,6 +136,15 @@ class RedundancyController:
         self._g_prev: np.ndarray | None = None
         self._t_prev = 0.0
 
+    def gdot_history(self) -> tuple[np.ndarray | None, float]:
+        """``(g at the previous step or None, its time [s])``: what ``gdot`` is differenced from."""
+        return self._g_prev, self._t_prev
+
+    def set_gdot_history(self, g_prev: np.ndarray | None, t_prev: float) -> None:
+        """Set the ``gdot`` history (a compiled step hands its own over before a Python step)."""
+        self._g_prev = None if g_prev is None else np.array(g_prev, dtype=float)
+        self._t_prev = float(t_prev)
+
     def subtask_gradient(self, state: RobotState, scene: SceneSample) -> tuple[np.ndarray, dict[str, float]]:
         """``g = sum_k alpha_k grad m_k`` (nv,) and each measure's value."""
         g = np.zeros(self.robot.nv)

@@ -1,0 +1,105 @@
+"""``ReactiveController.compute`` runs the simulator's compiled step; ``step`` (the per-step Python
+path) is its reference. Driven as a user's own loop drives it: ``integrate_step`` between calls,
+the same state sequence fed to both."""
+
+import numpy as np
+import pytest
+
+from collidability.compiled_loop import CompiledStep
+from collidability.control.reactive import ReactiveController
+from collidability.errors import InvalidState
+from collidability.experiment.config import bundled_configs, load_config
+from collidability.experiment.run import build_experiment
+from collidability.simulation import integrate_step
+
+
+def _config(stem: str):
+    return load_config([p for p in bundled_configs() if p.stem == stem][0])
+
+
+def _pair(stem: str, **kwargs):
+    """Two controllers of one config: the compiled one, and the reference (compiled=False)."""
+    out = []
+    for compiled in (True, False):
+        reactive = build_experiment(_config(stem), **kwargs).simulator.reactive
+        reactive.compiled = compiled
+        out.append(reactive)
+    return out
+
+
+def _drive(controllers, experiment_q0, experiment_v0, steps: int, dt: float, live=None):
+    """Feed both controllers the reference's own trajectory; yield each step's two torques."""
+    compiled, reference = controllers
+    model = reference.robot.model
+    data = model.createData()
+    q, v = experiment_q0.copy(), experiment_v0.copy()
+    for k in range(steps):
+        t = k * dt
+        if live is not None:
+            for c in controllers:
+                c.set_obstacles(*live(t))
+        tau_c = compiled.compute(t, q, v)
+        tau_r = reference.compute(t, q, v)
+        yield k, tau_c, tau_r
+        q, v = integrate_step(model, data, q, v, tau_r, dt)
+
+
+@pytest.mark.parametrize("stem, kwargs", [("choi_kim_4link", {}), ("panda_crossing", {}),
+                                          ("panda_crossing", {"measure": "min_distance"}),
+                                          ("panda_crossing", {"safety": True}),
+                                          ("xarm7_crossing", {"safety": True, "lookahead": True}),
+                                          ("choi_kim_4link", {"escape": True})])
+def test_compute_is_the_compiled_step_and_matches_the_python_step(stem, kwargs):
+    experiment = build_experiment(_config(stem), **kwargs)
+    compiled, reference = _pair(stem, **kwargs)
+    steps = 1500
+    worst = 0.0
+    for k, tau_c, tau_r in _drive((compiled, reference), experiment.q0, experiment.v0, steps,
+                                  experiment.config.simulation.dt):
+        worst = max(worst, float(np.abs(tau_c - tau_r).max() / (1.0 + np.abs(tau_r).max())))
+        if k % 300 == 0:  # the records read back from the kernel's row agree with the reference's
+            a, b = compiled.last_step, reference.last_step
+            np.testing.assert_allclose(a.error, b.error, atol=1e-10)
+            np.testing.assert_allclose(a.tau_N_applied, b.tau_N_applied, atol=1e-8 * (1 + np.abs(b.tau).max()))
+            assert a.measure_values.keys() == b.measure_values.keys()
+            assert (compiled.last_safety is None) == (reference.last_safety is None)
+    assert worst <= 1e-9
+    assert compiled.compiled_reason is None and isinstance(compiled.compiled_step(), CompiledStep)
+    assert reference._compiled is None  # the reference never built it
+
+
+def test_live_obstacles_and_a_changing_count_run_compiled_and_match():
+    experiment = build_experiment(_config("panda_crossing"), safety=True)
+    controllers = _pair("panda_crossing", safety=True)
+    rng = np.random.default_rng(1)
+    centre = experiment.simulator.state.update(experiment.q0, experiment.v0).ee_position.copy()
+
+    def live(t):
+        count = 3 if t < 0.3 else 5
+        start = centre + np.array([0.0, 0.5, 0.1]) + np.arange(count)[:, None] * np.array([0.0, 0.0, 0.12])
+        velocity = np.tile([0.0, -0.5, 0.0], (count, 1))
+        return start + velocity * t, velocity, 0.04
+
+    worst = 0.0
+    for _, tau_c, tau_r in _drive(controllers, experiment.q0, experiment.v0, 700, 1e-3, live):
+        worst = max(worst, float(np.abs(tau_c - tau_r).max() / (1.0 + np.abs(tau_r).max())))
+    assert worst <= 1e-9
+    assert set(controllers[0].compiled_step()._kernels) == {3, 5}
+    assert rng is not None
+
+
+def test_what_compute_cannot_compile_runs_the_python_path_and_says_why():
+    reactive = ReactiveController.from_config(_config("panda_crossing"))
+    reactive.state.backend = "python"  # as a state on Pinocchio's own calls reports itself
+    q = build_experiment(_config("panda_crossing")).q0
+    reactive.compute(0.0, q, np.zeros(7))
+    assert reactive.compiled_reason == "the robot state runs Pinocchio's Python calls"
+
+
+def test_compute_refuses_non_finite_inputs_on_the_compiled_path():
+    reactive = ReactiveController.from_config(_config("panda_crossing"))
+    q = build_experiment(_config("panda_crossing")).q0
+    with pytest.raises(InvalidState, match="the time t"):
+        reactive.compute(float("inf"), q, np.zeros(7))
+    with pytest.raises(InvalidState, match="v has non-finite entries"):
+        reactive.compute(0.0, q, np.full(7, np.nan))
