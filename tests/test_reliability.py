@@ -1,8 +1,6 @@
 """Reliability, round 2: each bad input or fault that once ran out of memory, wrote outside its
 folder, was silently half-used or gave a traceback, fed here and held to a named outcome."""
 
-import concurrent.futures as cf
-import json
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +22,7 @@ from collidability.experiment.run import (
     run_experiment,
     safe_folder_name,
 )
-from collidability.experiment.sweep import read_table, run_sweep
+from collidability.experiment.sweep import read_table
 from collidability.robot import Robot, inertia_ellipsoid
 from collidability.simulation import MAX_LOG_BYTES, joint_limit_events
 
@@ -318,73 +316,6 @@ def test_a_yaml_key_given_twice_is_refused_naming_the_key_and_both_lines(tmp_pat
     path.write_text(text)
     with pytest.raises(ConfigError, match=r"malformed YAML .* key 'dt' is given twice \(first on line \d+\)"):
         load_config(path)
-
-
-# ---- 7, 10. a sweep folder belongs to one sweep ----------------------------------------------
-
-PLANAR = """
-name: planar_sweep
-robot: {name: planar_3link, initial_q: [0.3, 0.8, 0.6], gravity: [0, 0, 0]}
-task:
-  kind: position_xy
-  trajectory: {type: minimum_jerk, displacement: [0.0, 0.2, 0.0], duration: 0.6}
-obstacles:
-  - {radius: 0.05, motion: {type: uniform, start: [1.5, 1.0, 0.0], velocity: [-0.1, 0, 0]}}
-controller: {measure: collidability, alpha_avoid: -0.01, gdot_filter_time: 0.02}
-simulation: {dt: 0.004, duration: 0.4}
-"""
-
-
-@pytest.fixture(scope="module")
-def planar(tmp_path_factory):
-    path = tmp_path_factory.mktemp("sweep") / "planar.yaml"
-    path.write_text(PLANAR)
-    return load_config(path)
-
-
-def test_a_sweep_with_another_seed_or_base_is_refused_naming_the_difference(planar, tmp_path):
-    with cf.ThreadPoolExecutor(2) as pool:
-        run_sweep(planar, tmp_path, 1, 7, ["none"], executor=pool)
-    before = (tmp_path / "results.csv").read_text()
-    with pytest.raises(CollidabilityError, match=r"holds another sweep \(seed 7 there, 8 here\).*--out a new folder"):
-        run_sweep(planar, tmp_path, 1, 8, ["none"])
-    other = planar.model_copy(deep=True)
-    other.controller.kp = 50.0
-    with pytest.raises(CollidabilityError, match="another base config"):
-        run_sweep(other, tmp_path, 1, 7, ["none"])
-    assert (tmp_path / "results.csv").read_text() == before
-    with cf.ThreadPoolExecutor(2) as pool:  # the same sweep, grown, is welcome
-        rows = run_sweep(planar, tmp_path, 2, 7, ["none"], executor=pool)
-    assert len(rows) == 2
-
-
-def test_stale_runs_whose_key_matches_again_are_reused(planar, tmp_path, monkeypatch):
-    from collidability.experiment import sweep
-
-    with cf.ThreadPoolExecutor(2) as pool:
-        run_sweep(planar, tmp_path, 1, 7, ["none+safety"], executor=pool)
-    first = json.loads((tmp_path / "runs" / "scene0000_none+safety.json").read_text())
-    monkeypatch.setattr(sweep, "FILTER_VERSION", sweep.FILTER_VERSION + 1)
-    with cf.ThreadPoolExecutor(2) as pool:
-        run_sweep(planar, tmp_path, 1, 7, ["none+safety"], executor=pool)
-    monkeypatch.undo()
-    messages: list[str] = []
-    calls = []
-    monkeypatch.setattr(sweep, "run_one", lambda *a, **k: calls.append(a))
-    run_sweep(planar, tmp_path, 1, 7, ["none+safety"], log=messages.append)
-    assert not calls and any("reused" in m for m in messages)
-    again = json.loads((tmp_path / "runs" / "scene0000_none+safety.json").read_text())
-    assert again == first
-
-
-def test_the_corrupt_run_notice_is_shown_with_quiet(planar, tmp_path, capsys):
-    with cf.ThreadPoolExecutor(2) as pool:
-        run_sweep(planar, tmp_path, 1, 7, ["none"], executor=pool)
-    path = tmp_path / "runs" / "scene0000_none.json"
-    path.write_text(path.read_text()[:50])
-    with cf.ThreadPoolExecutor(2) as pool:
-        run_sweep(planar, tmp_path, 1, 7, ["none"], executor=pool, log=None)  # what --quiet passes
-    assert "unreadable" in capsys.readouterr().err
 
 
 # ---- 12. joint-limit events with continuous joints -------------------------------------------

@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from collidability.errors import CollidabilityError
 from collidability.experiment.config import config_from_dict, load_config
 from collidability.experiment.sweep import _shown_path, generate_scenes, paired_difference, run_sweep
 
@@ -199,9 +200,7 @@ def _alive(pid: int) -> bool:
 
 def test_a_rerun_with_another_seed_is_refused_and_leaves_the_first_sweep_whole(base, tmp_path):
     """Once a rerun with another seed replaced the first seed's table; now a folder belongs to one
-    sweep (tests/test_reliability.py has the base-config case and the stale-run reuse)."""
-    from collidability.errors import CollidabilityError
-
+    sweep (the base-config case and the stale-run reuse are below)."""
     with cf.ThreadPoolExecutor(2) as pool:
         run_sweep(base, tmp_path / "mixed", 2, 7, ["none"], executor=pool)
     before = _table(tmp_path / "mixed")
@@ -319,3 +318,50 @@ def test_pool_workers_exit_when_the_sweep_is_killed(tmp_path):
         assert not any(_alive(w) for w in workers), "orphaned pool workers are still alive"
     finally:
         proc.kill()
+
+
+# ---- a sweep folder belongs to one sweep (reliability, round 2) ------------------------------
+
+def test_a_sweep_with_another_seed_or_base_is_refused_naming_the_difference(base, tmp_path):
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path, 1, 7, ["none"], executor=pool)
+    before = (tmp_path / "results.csv").read_text()
+    with pytest.raises(CollidabilityError, match=r"holds another sweep \(seed 7 there, 8 here\).*--out a new folder"):
+        run_sweep(base, tmp_path, 1, 8, ["none"])
+    other = base.model_copy(deep=True)
+    other.controller.kp = 50.0
+    with pytest.raises(CollidabilityError, match="another base config"):
+        run_sweep(other, tmp_path, 1, 7, ["none"])
+    assert (tmp_path / "results.csv").read_text() == before
+    with cf.ThreadPoolExecutor(2) as pool:  # the same sweep, grown, is welcome
+        rows = run_sweep(base, tmp_path, 2, 7, ["none"], executor=pool)
+    assert len(rows) == 2
+
+
+def test_stale_runs_whose_key_matches_again_are_reused(base, tmp_path, monkeypatch):
+    from collidability.experiment import sweep
+
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path, 1, 7, ["none+safety"], executor=pool)
+    first = json.loads((tmp_path / "runs" / "scene0000_none+safety.json").read_text())
+    monkeypatch.setattr(sweep, "FILTER_VERSION", sweep.FILTER_VERSION + 1)
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path, 1, 7, ["none+safety"], executor=pool)
+    monkeypatch.undo()
+    messages: list[str] = []
+    calls = []
+    monkeypatch.setattr(sweep, "run_one", lambda *a, **k: calls.append(a))
+    run_sweep(base, tmp_path, 1, 7, ["none+safety"], log=messages.append)
+    assert not calls and any("reused" in m for m in messages)
+    again = json.loads((tmp_path / "runs" / "scene0000_none+safety.json").read_text())
+    assert again == first
+
+
+def test_the_corrupt_run_notice_is_shown_with_quiet(base, tmp_path, capsys):
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path, 1, 7, ["none"], executor=pool)
+    path = tmp_path / "runs" / "scene0000_none.json"
+    path.write_text(path.read_text()[:50])
+    with cf.ThreadPoolExecutor(2) as pool:
+        run_sweep(base, tmp_path, 1, 7, ["none"], executor=pool, log=None)  # what --quiet passes
+    assert "unreadable" in capsys.readouterr().err
