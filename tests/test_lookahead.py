@@ -281,3 +281,38 @@ def test_static_obstacles_are_left_to_the_filter():
     both = sup.predicted_clearance(q, v, np.array([hand, far]), np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]]),
                                    np.array([0.05, 0.05]))
     assert both > 0.5  # the sphere on the hand is left out; the far one stays far
+
+
+def test_a_spread_prediction_never_runs_more_than_its_slice_in_a_step_and_still_avoids_the_trap(monkeypatch):
+    """``spread_steps``: each control step runs at most that many prediction steps, and the trap
+    scene is still escaped, in both loops (the compiled one returns to Python at every step of a
+    spread prediction)."""
+    from collidability.control.hold import HoldController
+    from collidability.experiment.run import run_experiment
+    from collidability.simulation import Simulator
+
+    spread = 4
+    requested: list[int] = []
+    real_run = Simulator.run
+
+    def counting(self, q0, v0=None, duration=None, progress=None):
+        if isinstance(self.controller, HoldController):  # the prediction's runs
+            requested.append(int(round(duration / self.dt)))
+        return real_run(self, q0, v0, duration, progress)
+
+    monkeypatch.setattr(Simulator, "run", counting)
+    config = _trap_scene({"enabled": True, "spread_steps": spread})
+    metrics = run_experiment(config, measure="min_distance", safety=True, plots=False, playback=False,
+                             notices=False).metrics
+    assert requested and max(requested) <= spread  # no control step carries more than its slice
+    assert not metrics["collided"] and metrics["lookahead_switches"] >= 1
+    requested.clear()
+    experiment = build_experiment(config, "min_distance", safety=True)
+    experiment.simulator.loop = "python"
+    log = experiment.simulator.run(experiment.q0, experiment.v0, experiment.duration)
+    assert requested and max(requested) <= spread and log.lookahead_backup.any()
+
+
+def test_spread_steps_must_be_a_positive_integer():
+    with pytest.raises(CollidabilityError, match="spread_steps must be an integer >= 1"):
+        LookaheadSettings(spread_steps=0)

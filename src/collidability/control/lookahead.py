@@ -53,6 +53,7 @@ against a run of the escape check and the switch on study-2 scenes.
 from __future__ import annotations
 
 import time
+from collections.abc import Generator
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +70,15 @@ from .safety import SafetyFilter, SafetySettings
 from .trajectories import Trajectory
 
 NOMINAL, BACKUP = "nominal", "backup"
+
+
+def _finish(prediction: Generator[None, None, float]) -> float:
+    """Run a prediction generator to its end; its clearance [m]."""
+    while True:
+        try:
+            next(prediction)
+        except StopIteration as ended:
+            return float(ended.value)
 SAMPLE_PERIOD = 0.01  # [s] the prediction's clearance is read at this spacing (and at its last step)
 CHUNK_PERIOD = 0.25  # [s] the prediction runs in pieces of this length, to stop early
 REST_SPEED = 1e-3  # [rad/s] below this on every joint the prediction's arm counts as at rest
@@ -91,6 +101,15 @@ class LookaheadSettings:
         prediction_dt: the prediction's time step [s] (``None``: the control period). A coarser
             step is cheaper; the prediction then approximates what the backup does at the control
             period (``tests/test_lookahead.py`` bounds the difference on study scenes).
+        spread_steps: ``None`` (the default, as the studies ran): a due prediction runs whole in
+            the control step where it is due, which then takes as long as the prediction
+            (hundreds of ms with the filter acting). A number: the prediction advances by that
+            many of its steps per control step, from the state of the step where it was due,
+            and its decision applies at the step where it ends, so no control step carries
+            more than that slice. The decision is then late by up to the prediction's steps over
+            ``spread_steps`` control steps: with the defaults and ``spread_steps: 4``, 63 steps,
+            63 ms at 1 kHz, within one check period (choose ``spread_steps`` so that it is at
+            your rate). A robot's loop wants this.
     """
 
     enabled: bool = False
@@ -101,8 +120,12 @@ class LookaheadSettings:
     resume_clearance: float = 0.02
     hold_damping: float = 10.0
     prediction_dt: float | None = 0.008
+    spread_steps: int | None = None
 
     def __post_init__(self) -> None:
+        if self.spread_steps is not None and not (isinstance(self.spread_steps, int) and self.spread_steps >= 1):
+            raise CollidabilityError(f"safety.lookahead.spread_steps must be an integer >= 1 or None, got "
+                                     f"{self.spread_steps!r}")
         for name in ("horizon", "check_period", "resume_check_period", "hold_damping"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
@@ -184,8 +207,8 @@ class LookaheadSupervisor:
         self._reach = reach_radius(robot, links.joint_ids[moving], links.center_joint[moving], links.radii[moving])
         self._base = np.zeros(3)  # the base origin: the world frame's (the model's root joint)
         self._state = RobotState(robot)
-        self._prediction = Simulator(robot, self.backup, trajectory, ObstacleSet([]), self.prediction_dt, integrator,
-                                     safety=backup_filter)
+        self._prediction_simulator = Simulator(robot, self.backup, trajectory, ObstacleSet([]), self.prediction_dt,
+                                               integrator, safety=backup_filter)
         self._sample_every = max(1, int(round(SAMPLE_PERIOD / self.prediction_dt)))
         self._chunk_steps = max(1, int(round(CHUNK_PERIOD / self.prediction_dt)))
         self._horizon_steps = max(1, int(round(settings.horizon / self.prediction_dt)))
@@ -196,16 +219,21 @@ class LookaheadSupervisor:
         self.mode = NOMINAL
         self._armed = False
         self._next_check = -np.inf
+        self._pending: Generator[None, None, float] | None = None  # a spread prediction under way
+        self._last_call: float | None = None  # the time before_step last ran a check or a slice at
         self.checks = self.switches = self.resumes = self.failed_predictions = 0
         self.prediction_time_s = 0.0
         self.last_clearance = np.inf
 
     def check_due(self, t: float) -> bool:
-        """Whether :meth:`before_step` at time ``t`` [s] runs a prediction."""
-        return (self.mode == BACKUP or self._armed) and t >= self._next_check - 1e-9
+        """Whether :meth:`before_step` at time ``t`` [s] runs (part of) a prediction."""
+        return self._pending is not None or ((self.mode == BACKUP or self._armed) and t >= self._next_check - 1e-9)
 
     def pending_check_time(self) -> float | None:
-        """When the next prediction will run if steps reach it (``None``: none is pending)."""
+        """When the next prediction will run if steps reach it (``None``: none is pending; a
+        time already reached while a spread prediction is under way: it advances every step)."""
+        if self._pending is not None:
+            return -1.0
         return max(self._next_check, -1.0) if (self.mode == BACKUP or self._armed) else None
 
     def note_filter(self, intervened: bool) -> None:
@@ -213,15 +241,32 @@ class LookaheadSupervisor:
         self._armed = self._armed or bool(intervened)
 
     def before_step(self, t: float, q: np.ndarray, v: np.ndarray, scene: SceneSample) -> str | None:
-        """At the start of the step at ``t`` [s] from ``(q, v)``: predict if a check is due, and
-        switch. Returns ``"switched"`` (to the backup), ``"resumed"`` (the nominal law, to be
-        reset) or ``None``. Calling it twice at the same ``t`` checks once."""
-        if not self.check_due(t):
+        """At the start of the step at ``t`` [s] from ``(q, v)``: predict if a check is due (or
+        advance a spread prediction), and switch where a prediction ends. Returns ``"switched"``
+        (to the backup), ``"resumed"`` (the nominal law, to be reset) or ``None``. Calling it
+        twice at the same ``t`` checks once."""
+        if not self.check_due(t) or t == self._last_call:
             return None
-        self._armed = False
-        settled = 0.0 if self.mode == NOMINAL else self.settings.resume_clearance  # below it, the decision is made
-        clearance = self.predicted_clearance(q, v, scene.obstacle_positions, scene.obstacle_velocities,
-                                             scene.obstacle_radii, settled)
+        self._last_call = t
+        if self._pending is None:
+            self._armed = False
+            settled = 0.0 if self.mode == NOMINAL else self.settings.resume_clearance  # below it, the decision is made
+            spread = self.settings.spread_steps
+            if spread is None:
+                return self._decide(t, self.predicted_clearance(q, v, scene.obstacle_positions,
+                                                                scene.obstacle_velocities, scene.obstacle_radii,
+                                                                settled))
+            self._pending = self._prediction(q, v, scene.obstacle_positions, scene.obstacle_velocities,
+                                             scene.obstacle_radii, settled, spread)
+        try:
+            next(self._pending)
+            return None
+        except StopIteration as ended:
+            self._pending = None
+            return self._decide(t, float(ended.value))
+
+    def _decide(self, t: float, clearance: float) -> str | None:
+        """The switch on a prediction's ``clearance`` [m] at time ``t`` (module docstring)."""
         change = None
         if self.mode == NOMINAL and 0.0 <= clearance < self.settings.switch_clearance:
             self.mode, change = BACKUP, "switched"
@@ -239,11 +284,16 @@ class LookaheadSupervisor:
         ``(q, v)`` over the horizon, with the obstacles (K, 3) in uniform motion (module docstring).
         ``inf`` without moving links or obstacles. Stops early once it is below ``stop_below`` [m]
         (the value returned is then below it, not the least), or as the module docstring says."""
-        start = time.perf_counter()
+        return _finish(self._prediction(q, v, positions, velocities, radii, stop_below, self._chunk_steps))
+
+    def _prediction(self, q: np.ndarray, v: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
+                    radii: np.ndarray, stop_below: float, chunk_steps: int) -> Generator[None, None, float]:
+        """:meth:`predicted_clearance` as a generator that yields after each ``chunk_steps`` of the
+        prediction's steps and returns the clearance."""
         self.checks += 1
         positions = np.array(positions, dtype=float)
-        velocities = np.asarray(velocities, dtype=float)
-        radii = np.asarray(radii, dtype=float)
+        velocities = np.array(velocities, dtype=float)
+        radii = np.array(radii, dtype=float)
         least = np.inf
         moving = np.einsum("ij,ij->i", velocities, velocities) > MOVING_SPEED ** 2
         if self._distances is None or not moving.any():  # nothing can close in on a held arm
@@ -252,16 +302,18 @@ class LookaheadSupervisor:
         q, v = np.array(q, dtype=float), np.array(v, dtype=float)
         done = 0
         while done < self._horizon_steps:
-            steps = min(self._chunk_steps, self._horizon_steps - done)
+            start = time.perf_counter()
+            steps = min(chunk_steps, self._horizon_steps - done)
             obstacles = ObstacleSet([SphereObstacle(float(r), UniformMotion(p, u)) for p, u, r in
                                      zip(positions, velocities, radii)])
-            sim = self._prediction
+            sim = self._prediction_simulator
             sim.obstacles = sim.reactive.obstacles = obstacles
             try:
                 log = sim.run(q, v, steps * self.prediction_dt)
             except SimulationDiverged:  # the backup's own run failed: it cannot be trusted
                 self.failed_predictions += 1
                 least = -np.inf
+                self.prediction_time_s += time.perf_counter() - start
                 break
             samples = list(range(0, log.steps - 1, self._sample_every)) + [log.steps - 1]
             previous = last = None
@@ -269,6 +321,7 @@ class LookaheadSupervisor:
                 previous, last = last, self._pair_distances(log.q[k], log.obstacle_centers[k], radii)[:, moving]
                 least = min(least, float(last.min()))
             done += steps
+            self.prediction_time_s += time.perf_counter() - start
             if least < stop_below:
                 break
             if previous is not None and last is not None and np.abs(log.dq[-1]).max() < REST_SPEED \
@@ -278,8 +331,9 @@ class LookaheadSupervisor:
             if self._gone(positions[moving], velocities[moving], radii[moving]):
                 break
             q, v = log.q[-1].copy(), log.dq[-1].copy()
+            if done < self._horizon_steps:
+                yield
         self.last_clearance = least
-        self.prediction_time_s += time.perf_counter() - start
         return least
 
     def _pair_distances(self, q: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
