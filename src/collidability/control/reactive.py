@@ -184,17 +184,21 @@ class ReactiveController:
         self._live = (p.copy(), v.copy(), r, a.copy())
         self.last_obstacle_positions = np.zeros((K, 3))
 
-    def step(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[RobotState, StepRecord, SafetyRecord | None]:
-        """One step with its records: ``(state, controller record, filter record or None)``."""
+    def _obstacles_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(positions, velocities, radii, accelerations)`` at ``t`` [s]: the live obstacles, or the
+        motion models'. Refuses a non-finite ``t``."""
         if not math.isfinite(t):
             raise InvalidState(f"ReactiveController: the time t must be a finite number of seconds, got {t}")
+        if self._live is not None:
+            return self._live
+        positions, velocities = self.obstacles.sample(t)
+        return positions, velocities, self.obstacles.radii, self.obstacles.accelerations(t)
+
+    def step(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[RobotState, StepRecord, SafetyRecord | None]:
+        """One step with its records: ``(state, controller record, filter record or None)``."""
+        positions, velocities, radii, accelerations = self._obstacles_at(t)
         state = self.state.update(q, v)
         desired = self.trajectory.sample(t)
-        if self._live is None:
-            positions, velocities = self.obstacles.sample(t)
-            radii, accelerations = self.obstacles.radii, self.obstacles.accelerations(t)
-        else:
-            positions, velocities, radii, accelerations = self._live
         scene = SceneSample.trusted(t, positions, velocities, radii, self.robot.task.desired_velocity(desired),
                                     accelerations)  # checked where they entered
         controller = self.controller
@@ -223,13 +227,7 @@ class ReactiveController:
         if compiled is None:
             _, rec, safety = self.step(t, q, v)
             return (rec.tau if safety is None else safety.tau).copy()
-        if not math.isfinite(t):
-            raise InvalidState(f"ReactiveController: the time t must be a finite number of seconds, got {t}")
-        if self._live is None:
-            positions, velocities = self.obstacles.sample(t)
-            radii, accelerations = self.obstacles.radii, self.obstacles.accelerations(t)
-        else:
-            positions, velocities, radii, accelerations = self._live
+        positions, velocities, radii, accelerations = self._obstacles_at(t)
         tau, _, whole = compiled.compute(t, np.asarray(q, dtype=float), np.asarray(v, dtype=float), positions,
                                          velocities, radii, accelerations)
         if not whole:  # the Python path (step) kept its own records
