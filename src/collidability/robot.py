@@ -349,6 +349,20 @@ class Robot:
     def neutral(self) -> np.ndarray:
         return pin.neutral(self.model)
 
+    def limited_coordinates(self) -> tuple[np.ndarray, list[str]]:
+        """``(mask (nq,), joint name per q index)``: the configuration coordinates of 1-DoF joints
+        with finite position limits (``upper > lower``); continuous joints' (cos, sin) have none."""
+        model = self.model
+        names = [""] * model.nq
+        one = np.zeros(model.nq, bool)
+        for jid in range(1, model.njoints):
+            joint = model.joints[jid]
+            if joint.nq == 1:
+                one[joint.idx_q] = True
+                names[joint.idx_q] = model.names[jid]
+        lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+        return one & np.isfinite(lower) & np.isfinite(upper) & (upper > lower), names
+
     def _joint_support_masks(self) -> np.ndarray:
         """(njoints, nv) 0/1: column k is 1 iff DoF k moves joint j."""
         masks = np.zeros((self.model.njoints, self.model.nv))

@@ -423,16 +423,8 @@ def joint_limit_events(robot: Robot, q: np.ndarray, t: np.ndarray) -> list[dict]
     """The crossings of the position limits along a logged ``q`` (steps, nq) at times ``t``: one
     event per joint and step where the joint goes outside its limits. Every 1-DoF joint with
     finite limits counts; continuous joints (cos, sin) have none."""
-    model = robot.model
-    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
-    names = [""] * model.nq
-    one_coordinate = np.zeros(model.nq, bool)
-    for jid in range(1, model.njoints):
-        joint = model.joints[jid]
-        if joint.nq == 1:
-            one_coordinate[joint.idx_q] = True
-            names[joint.idx_q] = model.names[jid]
-    limited = one_coordinate & np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
+    lower, upper = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    limited, names = robot.limited_coordinates()
     if not limited.any() or not len(q):
         return []
     outside = limited & ((q < lower) | (q > upper))

@@ -363,11 +363,7 @@ def default_start_pose(robot: Robot, damping: DampingPolicy, backend: str = "com
     bound. Moved poses keep :data:`START_POSE_LIMIT_MARGIN` (or 5 % of the range) off the limits. Returns ``(q0, why)``: ``why`` is empty when the neutral pose was kept."""
     model = robot.model
     lower, upper = model.lowerPositionLimit, model.upperPositionLimit
-    one = np.zeros(model.nq, bool)
-    for jid in range(1, model.njoints):
-        if model.joints[jid].nq == 1:
-            one[model.joints[jid].idx_q] = True
-    bounded = one & np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
+    bounded, _ = robot.limited_coordinates()
     margin = np.where(bounded, np.minimum(START_POSE_LIMIT_MARGIN, 0.05 * (upper - lower)), 0.0)
     inside_lower, inside_upper = lower + margin, upper - margin
 
@@ -388,9 +384,7 @@ def default_start_pose(robot: Robot, damping: DampingPolicy, backend: str = "com
     for step in START_POSE_STEPS:
         best, best_value = None, 2.0 * bound
         for _ in range(START_POSE_DRAWS):
-            offset = np.zeros(robot.nv)
-            offset[:] = rng.uniform(-step, step, robot.nv)
-            q = within(pin.integrate(model, q0, offset))
+            q = within(pin.integrate(model, q0, rng.uniform(-step, step, robot.nv)))
             value = state.update(q, np.zeros(robot.nv)).manipulability
             if value > best_value:
                 best, best_value = q, value
@@ -402,25 +396,18 @@ def default_start_pose(robot: Robot, damping: DampingPolicy, backend: str = "com
 
 def check_within_limits(robot: Robot, q0: np.ndarray, tolerance: float = 1e-9) -> None:
     """Refuse a start pose outside the URDF's position limits, naming each joint at fault."""
-    model = robot.model
-    bad = []
-    for jid in range(1, model.njoints):
-        joint = model.joints[jid]
-        if joint.nq != 1:
-            continue  # continuous joints (cos, sin) have no limits
-        i = joint.idx_q
-        lower, upper = model.lowerPositionLimit[i], model.upperPositionLimit[i]
-        if np.isfinite(lower) and np.isfinite(upper) and upper > lower and \
-                not lower - tolerance <= q0[i] <= upper + tolerance:
-            bad.append(f"{model.names[jid]} = {q0[i]:.6g} (limits [{lower:.6g}, {upper:.6g}])")
+    lower, upper = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    limited, names = robot.limited_coordinates()
+    bad = [f"{names[i]} = {q0[i]:.6g} (limits [{lower[i]:.6g}, {upper[i]:.6g}])" for i in np.flatnonzero(limited)
+           if not lower[i] - tolerance <= q0[i] <= upper[i] + tolerance]
     if bad:
         raise ConfigError(f"robot.initial_q is outside the URDF's position limits: {'; '.join(bad)}; "
                           "give a start pose within them")
 
 
 def gravity_hold_warnings(robot: Robot, q0: np.ndarray, torque_limits: np.ndarray) -> list[str]:
-    """One warning per joint whose torque limit cannot hold the start pose against gravity
-    (RNEA at rest): every step of such a run saturates or is infeasible."""
+    """A warning naming the joints whose torque limits cannot hold the start pose against gravity
+    (RNEA at rest), where there are any: every step of such a run saturates or is infeasible."""
     data = robot.model.createData()
     hold = pin.computeGeneralizedGravity(robot.model, data, q0)
     over = np.flatnonzero(np.abs(hold) > torque_limits)
