@@ -13,36 +13,36 @@ import time
 
 import numpy as np
 
-import collidability.control.safety as safety_module
+import collidability.control.safety_qp as safety_qp
 from collidability.experiment.config import bundled_configs, load_config
 from collidability.experiment.run import build_experiment
 
 
 def captured_problems(duration: float = 2.0) -> list[tuple[np.ndarray, ...]]:
     problems = []
-    original = safety_module._SlotQP.solve
+    original = safety_qp.SlotQP.solve
 
     def capture(self, *args):
         out = original(self, *args)
         problems.append((self.H.copy(), self.g.copy(), self.C.copy(), self.l.copy(), self.u.copy(), self.nv))
         return out
 
-    safety_module._SlotQP.solve = capture
+    safety_qp.SlotQP.solve = capture
     try:
         config = load_config([p for p in bundled_configs() if p.stem == "panda_crossing"][0])
         experiment = build_experiment(config, duration=duration, safety=True)
         experiment.simulator.run(experiment.q0, experiment.v0, duration)
     finally:
-        safety_module._SlotQP.solve = original
+        safety_qp.SlotQP.solve = original
     return problems
 
 
 def time_solver(problems, solver: str) -> tuple[np.ndarray, list[np.ndarray], int]:
-    qp = safety_module._SlotQP(problems[0][5], 4, 1.0, solver, 1e-9)
+    qp = safety_qp.SlotQP(problems[0][5], 4, 1.0, solver, 1e-9)
     times, solutions, failures = [], [], 0
     for H, g, C, lo, up, _ in problems:
         if qp.H.shape != H.shape:  # another slot count: a new QP, as the filter keeps one per size
-            qp = safety_module._SlotQP(problems[0][5], (H.shape[0] - 2 * problems[0][5]), 1.0, solver, 1e-9)
+            qp = safety_qp.SlotQP(problems[0][5], (H.shape[0] - 2 * problems[0][5]), 1.0, solver, 1e-9)
         qp.H, qp.g, qp.C, qp.l, qp.u = H, g, C, lo, up
         qp.z = np.zeros(len(lo))
         start = time.perf_counter()

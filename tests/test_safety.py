@@ -418,12 +418,15 @@ def test_reactive_controller_in_a_users_own_loop_matches_the_simulator():
         cfg = collidability.load_config(source)
         from collidability.experiment.run import build_experiment
 
-        experiment = build_experiment(cfg, duration=0.3, safety=safety, loop="python")
+        # compute runs the simulator's compiled step, so the compiled loop is what it matches bit for
+        # bit; the Python loop (the reference) within 1e-10
+        experiment = build_experiment(cfg, duration=0.3, safety=safety)
         log = experiment.simulator.run(experiment.q0, experiment.v0, 0.3)
-        if not safety:
-            compiled = build_experiment(cfg, duration=0.3, safety=safety).simulator.run(experiment.q0, experiment.v0, 0.3)
-            assert compiled.loop == "compiled"
-            assert np.abs(compiled.tau - log.tau).max() <= 1e-10 * np.abs(log.tau).max()
+        assert log.loop == "compiled"
+        python = build_experiment(cfg, duration=0.3, safety=safety, loop="python").simulator.run(
+            experiment.q0, experiment.v0, 0.3)
+        assert python.loop == "python"
+        assert np.abs(python.tau - log.tau).max() <= 1e-10 * np.abs(log.tau).max()
         q, v = experiment.q0.copy(), experiment.v0.copy()
         engine = experiment.simulator.engine  # the same integrator as the simulator's
         dt = cfg.simulation.dt

@@ -81,8 +81,6 @@ slacks absorb it, and the step is flagged.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -95,147 +93,22 @@ from ..measures.base import SceneSample
 from ..robot import Robot
 from ..state import RobotState
 from ._safety_kernel import obstacle_barrier_rows, pair_rates, point_kinematics
+from .barrier_rows import BarrierRows, empty_rows
+from .safety_qp import INFINITE_BOUND, SlotQP, slot_sizes, strict_safety
+from .safety_settings import (  # noqa: F401 - ROW_KINDS, PRIORITY_STEP: this module's interface too
+    PRIORITY_STEP,
+    ROW_KINDS,
+    SLACK_TOLERANCE,
+    SafetyRecord,
+    SafetySettings,
+    priority_weights,
+)
 from .self_collision import SelfCollisionPairs
 
-ROW_KINDS = ("obstacle", "self", "position", "velocity", "torque", "task")
 SELF_DRIFT_STEP = 1e-3  # [s] the central difference of link-link hdot
-SLACK_CURVATURE = 1.0  # the slacks' small quadratic cost (their weight is linear)
 # The speed rows close at most this share of the gap to the limit per control step: with 1 (reach
 # the limit in one step), RK4 at dt = 2 ms overshot a Panda joint by 8e-4 of its limit.
 SPEED_GAP_PER_STEP = 0.5
-_INF = 1e20  # proxsuite's infinite bound
-_ACTIVE_TOL = 1e-7
-SLACK_TOLERANCE = 1e-6  # a safety slack above this [row units] flags the step infeasible
-PRIORITY_STEP = 100.0  # each priority level's slack weight over the one below (module docstring)
-# quadprog's margin on the lexicographic solve's slack caps [row units]: with caps exactly at the
-# least slack it found them "inconsistent" on some steps; proxsuite takes them exactly
-CAP_MARGIN = 1e-9
-
-
-@dataclass(frozen=True)
-class SafetySettings:
-    """Parameters of :class:`SafetyFilter` (YAML ``controller.safety``).
-
-    Attributes:
-        priority: ``task`` (the task holds, clearance gives way when both cannot) or ``safety``.
-        clearance_margin: ``h = d - margin`` for link-obstacle pairs [m].
-        self_collision: add link-link barriers between non-adjacent links.
-        self_clearance_margin: the margin of link-link pairs [m].
-        joint_limits: add joint position and speed rows from the URDF.
-        joint_limit_margin: keep this far inside the position limits [rad or m].
-        speed_limit_scale: keep ``|v_i| <= scale * v_max,i``; the default 0.98 leaves room for
-            the integrator: the rows predict one step at first order, and at dt = 2 ms RK4's
-            stages on the xArm7's fast wrist gave 0.0094 v_max more than predicted.
-        activation_distance: link-obstacle pairs enter the QP within this distance [m] ...
-        horizon: ... or on a collision course reached within this time [s].
-        self_activation_distance: link-link pairs enter when their bounding spheres are
-            within this distance [m] (joint speeds are bounded, so a short one suffices).
-        barrier_gain: ``k`` of the clearance barriers (both poles at ``-k``) [1/s].
-        joint_limit_gain: ``k`` of the joint position barriers [1/s].
-        slack_weight: ``w``, from which the three priority levels' weights follow (module
-            docstring, :func:`priority_weights`).
-        max_pair_rows: at most this many pair rows per step.
-        solver: ``quadprog`` (Goldfarb-Idnani dual active set: exact, and on the filter's own
-            problems as fast as warm-started proxsuite, ``benchmarks/bench_safety_qp.py``) or
-            ``proxsuite`` (dense, warm-started from the previous step; it can run out of
-            iterations on the problems' LP-like slack terms, and such a step is flagged).
-        solver_tolerance: proxsuite's absolute tolerance.
-    """
-
-    priority: Literal["task", "safety"] = "safety"
-    clearance_margin: float = 0.02
-    self_collision: bool = True
-    self_clearance_margin: float = 0.01
-    joint_limits: bool = True
-    joint_limit_margin: float = 0.01
-    speed_limit_scale: float = 0.98
-    activation_distance: float = 0.3
-    horizon: float = 0.5
-    self_activation_distance: float = 0.1
-    barrier_gain: float = 10.0
-    joint_limit_gain: float = 10.0
-    slack_weight: float = 1e4
-    max_pair_rows: int = 24
-    solver: Literal["quadprog", "proxsuite"] = "quadprog"
-    solver_tolerance: float = 1e-9
-
-    def __post_init__(self) -> None:
-        if self.priority not in ("task", "safety"):
-            raise CollidabilityError(f"safety.priority must be 'task' or 'safety', got {self.priority!r}")
-        positive = ("activation_distance", "horizon", "self_activation_distance", "barrier_gain", "joint_limit_gain", "slack_weight",
-                    "solver_tolerance")
-        for name in positive:
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise CollidabilityError(f"safety.{name} must be finite and > 0, got {value}")
-        for name in ("clearance_margin", "self_clearance_margin", "joint_limit_margin"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise CollidabilityError(f"safety.{name} must be finite and >= 0, got {value}")
-        if not 0 < self.speed_limit_scale <= 1:
-            raise CollidabilityError(f"safety.speed_limit_scale must be in (0, 1], got {self.speed_limit_scale}")
-        if self.solver not in ("quadprog", "proxsuite"):
-            raise CollidabilityError(f"safety.solver must be 'quadprog' or 'proxsuite', got {self.solver!r}")
-        if self.max_pair_rows < 1:
-            raise CollidabilityError(f"safety.max_pair_rows must be >= 1, got {self.max_pair_rows}")
-
-
-@dataclass
-class SafetyRecord:
-    """What the filter did at one step (torques in [N m]).
-
-    Attributes:
-        tau: (nv,) the filtered torque; ``tau_nominal`` the one it was given.
-        intervened: the nominal broke some row, so the QP ran.
-        active_rows: (6,) rows binding at the solution per kind, in :data:`ROW_KINDS` order
-            (``task``: the task slack is nonzero, the task gave way).
-        max_slack: the largest safety slack (joint and clearance rows) [row units].
-        task_slack: the largest task slack [m/s^2 or rad/s^2].
-        infeasible: ``max_slack > SLACK_TOLERANCE``: some safety row could not be kept.
-        solver_failed: the solver failed: proxsuite did not converge (the torque is its last
-            iterate, clipped), or the lexicographic solve of ``priority: safety`` could not solve
-            its capped problem (the torque is the least-slack solution without the task).
-        solve_time_us: time of the QP update and solve [us] (0 when it did not run).
-        pair_rows: how many pair rows entered; ``dropped_rows``: candidates over ``max_pair_rows``.
-        min_obstacle_distance: the smallest link-obstacle ellipsoid distance ``d`` seen [m]; past
-            ``activation_distance + clearance_margin`` a lower bound (the broad phase of
-            :func:`~collidability.control._safety_kernel.obstacle_barrier_rows`).
-        min_self_distance: the smallest link-link distance of the pairs checked this step [m]
-            (``inf`` if none was near).
-    """
-
-    tau: np.ndarray
-    tau_nominal: np.ndarray
-    intervened: bool = False
-    active_rows: np.ndarray = field(default_factory=lambda: np.zeros(len(ROW_KINDS), dtype=int))
-    max_slack: float = 0.0
-    task_slack: float = 0.0
-    infeasible: bool = False
-    solver_failed: bool = False
-    solve_time_us: float = 0.0
-    pair_rows: int = 0
-    dropped_rows: int = 0
-    min_obstacle_distance: float = np.inf
-    min_self_distance: float = np.inf
-
-
-@dataclass
-class BarrierRows:
-    """Clearance rows ``jacobian qddot >= lower``, with their barrier values (world frame).
-
-    Attributes:
-        jacobian: (P, nv); lower: (P,); h, hdot: (P,) [m], [m/s]; drift: (P,) ``hddot`` at
-        ``qddot = 0`` [m/s^2]; kind: (P,) 0 link-obstacle, 1 link-link; pairs: (P, 2) indices
-        (link, obstacle) or (pair index, -1).
-    """
-
-    jacobian: np.ndarray
-    lower: np.ndarray
-    h: np.ndarray
-    hdot: np.ndarray
-    drift: np.ndarray
-    kind: np.ndarray
-    pairs: np.ndarray
 
 
 class SafetyFilter:
@@ -311,9 +184,9 @@ class SafetyFilter:
         self.n_rows = settings.max_pair_rows
         # linear (exact-penalty) weights of the clearance and joint slacks; the task's is quadratic
         self._task_weight, self._pair_weight, self._joint_weight = priority_weights(settings)
-        self._qps: dict[int, _SlotQP] = {}  # one warm-started QP per number of pair slots
-        self._strict_qps: dict[int, _SlotQP] = {}  # and one for the lexicographic solve's stages
-        self._last: _SlotQP | None = None
+        self._qps: dict[int, SlotQP] = {}  # one warm-started QP per number of pair slots
+        self._strict_qps: dict[int, SlotQP] = {}  # and one for the lexicographic solve's stages
+        self._last: SlotQP | None = None
         self._min_obstacle_distance = self._min_self_distance = np.inf
 
     @property
@@ -366,7 +239,7 @@ class SafetyFilter:
             links.update(state)
         self._min_obstacle_distance = np.inf
         if K == 0 or Lm == 0:
-            return _empty_rows(nv)
+            return empty_rows(nv)
         buffers = self._row_buffers
         if buffers is None or buffers[1].shape != (Lm, K):
             P = Lm * K
@@ -404,12 +277,12 @@ class SafetyFilter:
         nv = self.robot.nv
         self._min_self_distance = np.inf
         if not len(pairs):
-            return _empty_rows(nv)
+            return empty_rows(nv)
         if update_links:
             self.links.update(state)
         near = pairs.near_pairs(s.self_activation_distance) if select else np.arange(len(pairs))
         if len(near) == 0:
-            return _empty_rows(nv)
+            return empty_rows(nv)
         a_idx, b_idx = pairs.first[near], pairs.second[near]
         d, pa, pb, n = pairs.witnesses(near)
         self._min_self_distance = float(d.min())
@@ -451,13 +324,13 @@ class SafetyFilter:
         v = state.v
         with np.errstate(invalid="ignore"):
             gain = SPEED_GAP_PER_STEP / self.dt
-            speed_lo = np.where(np.isfinite(self._v_max), (-self._v_max - v) * gain, -_INF)
-            speed_hi = np.where(np.isfinite(self._v_max), (self._v_max - v) * gain, _INF)
+            speed_lo = np.where(np.isfinite(self._v_max), (-self._v_max - v) * gain, -INFINITE_BOUND)
+            speed_hi = np.where(np.isfinite(self._v_max), (self._v_max - v) * gain, INFINITE_BOUND)
         k = self.settings.joint_limit_gain
         q = state.q[self._idx_q]
         lim = self._position_limited
-        pos_lo = np.where(lim, -k * k * (q - self._q_min) - 2.0 * k * v, -_INF)
-        pos_hi = np.where(lim, k * k * (self._q_max - q) - 2.0 * k * v, _INF)
+        pos_lo = np.where(lim, -k * k * (q - self._q_min) - 2.0 * k * v, -INFINITE_BOUND)
+        pos_hi = np.where(lim, k * k * (self._q_max - q) - 2.0 * k * v, INFINITE_BOUND)
         return speed_lo, speed_hi, pos_lo, pos_hi
 
     # ---- the filter -------------------------------------------------------------------------
@@ -502,7 +375,7 @@ class SafetyFilter:
         start = time.perf_counter()
         # proxsuite warm-starts, so it keeps one QP per slot count; quadprog solves from scratch, so its
         # QP has exactly the rows that entered
-        slots = P if s.solver == "quadprog" else next(size for size in _slot_sizes(self.n_rows) if size >= P)
+        slots = P if s.solver == "quadprog" else next(size for size in slot_sizes(self.n_rows) if size >= P)
         qp = self._slot_qp(self._qps, slots)
         task_jacobian = self.robot.task.jacobian(state) if keep_task else None
         weights = np.where(kinds == 1, self._joint_weight, self._pair_weight)  # link-link rows rank with the limits
@@ -512,7 +385,7 @@ class SafetyFilter:
         if (task_jacobian is not None and s.priority == "safety" and not failed
                 and np.abs(x[nv: 2 * nv + P]).max(initial=0.0) > SLACK_TOLERANCE):
             strict_qp = self._slot_qp(self._strict_qps, slots)  # its own warm start: its problems differ
-            x, failed, strict = self._strict_safety(strict_qp, problem, x)
+            x, failed, strict = strict_safety(strict_qp, problem, x)
             if strict:
                 qp = strict_qp  # the QP that solved x (row values and qp_problem read it)
         self._last = qp
@@ -537,41 +410,13 @@ class SafetyFilter:
         counts[5] = int(record.task_slack > SLACK_TOLERANCE)
         return record
 
-    def _slot_qp(self, qps: dict[int, _SlotQP], slots: int) -> _SlotQP:
+    def _slot_qp(self, qps: dict[int, SlotQP], slots: int) -> SlotQP:
         """The QP of ``qps`` with ``slots`` pair rows, made on first use."""
         qp = qps.get(slots)
         if qp is None:
             s = self.settings
-            qp = qps[slots] = _SlotQP(self.robot.nv, slots, self._joint_weight, s.solver, s.solver_tolerance)
+            qp = qps[slots] = SlotQP(self.robot.nv, slots, self._joint_weight, s.solver, s.solver_tolerance)
         return qp
-
-    @staticmethod
-    def _strict_safety(qp: _SlotQP, problem: tuple[Any, ...], x: np.ndarray) -> tuple[np.ndarray, bool, bool]:
-        """The lexicographic solve of a step whose rows gave way (module docstring): the least
-        slack without the task, then the task's cost with every slack capped at it.
-
-        Returns ``(x, failed, strict)``: ``strict`` when ``x`` comes from ``qp`` (else it is the
-        first solution, whose rows gave way only as far as they had to); ``failed`` when the solver
-        could not solve the capped problem (then ``x`` is the least-slack solution)."""
-        M, N, tau_nom, a_nom, task_jacobian, task_weight, limit, joint_lo, joint_hi, jac, lower, weights = problem
-        nv, P = qp.nv, len(lower)
-
-        def solve(jacobian, caps=None):
-            return qp.solve(M, N, tau_nom, a_nom, jacobian, task_weight, limit, joint_lo, joint_hi, jac, lower,
-                            weights, slack_caps=caps)
-
-        least, failed = solve(None)
-        if failed:
-            return x, False, False  # keep the first solution, which solved
-        used = slice(nv, 2 * nv + P)
-        if np.all(x[used] <= least[used] + SLACK_TOLERANCE):
-            return x, False, False
-        caps = np.full(len(x) - nv, _INF)
-        caps[: nv + P] = np.maximum(least[used], 0.0) + (CAP_MARGIN if qp.solver == "quadprog" else 0.0)
-        strict, failed = solve(task_jacobian, caps)
-        if failed:  # the capped problem unsolved: the least-slack solution, solved again, and flagged
-            return solve(None)[0], True, True
-        return strict, False, True
 
     @staticmethod
     def _speed_bound_hit(bounds: tuple[np.ndarray, ...], qddot: np.ndarray) -> np.ndarray:
@@ -602,140 +447,3 @@ class SafetyFilter:
         if qp is None or qp.x is None:
             raise CollidabilityError("no QP has been solved since the last reset")
         return qp.H.copy(), qp.g.copy(), qp.C.copy(), qp.l.copy(), qp.u.copy(), qp.x.copy(), qp.z.copy()
-
-
-def priority_weights(settings: SafetySettings) -> tuple[float, float, float]:
-    """``(task, clearance, joint)`` weights: the task's quadratic, the slacks' linear (module docstring)."""
-    w, step = settings.slack_weight, PRIORITY_STEP
-    if settings.priority == "task":
-        return w, w / step, w * step
-    return w / step, w, w * step
-
-
-def _slot_sizes(max_rows: int) -> list[int]:
-    """Pair-slot counts of the QPs kept: 4, 8, 16, ... up to ``max_rows``."""
-    sizes = [4]
-    while sizes[-1] < max_rows:
-        sizes.append(min(2 * sizes[-1], max_rows))
-    return sizes
-
-
-class _SlotQP:
-    """The filter's QP with ``slots`` pair rows, its arrays preallocated.
-
-    Variables ``x = [qddot (nv), s_joint (nv), s_pair (slots)]``, slacks ``>= 0``. Rows, in order:
-    torque ``M qddot`` (nv); joint upper ``qddot - s_joint <= hi`` (nv); joint lower
-    ``qddot + s_joint >= lo`` (nv); pairs ``jacobian qddot + s_pair >= lower`` (slots; unused
-    ones free); slacks ``>= 0`` (nv + slots). Cost:
-    ``1/2 (qddot - a_nom)^T (M + w_t J^T J) (qddot - a_nom) + w_j sum s_joint + w_p sum s_pair
-    + SLACK_CURVATURE / 2 |s|^2``, constants dropped: the task term is ``w_t |J (qddot - a_nom)|^2``
-    (the task's deviation from the nominal's task acceleration). The slacks' cost is linear, an
-    exact penalty: a slack stays exactly 0 whenever its row can be kept at a marginal cost below
-    its weight, so slack means a row truly gave way. The small quadratic term keeps the Hessian
-    positive definite.
-    """
-
-    def __init__(self, nv: int, slots: int, joint_weight: float, solver: str, tolerance: float) -> None:
-        n, n_in = 2 * nv + slots, 4 * nv + 2 * slots
-        self.nv, self.slots = nv, slots
-        self.H = np.zeros((n, n))
-        self.H[np.arange(nv, n), np.arange(nv, n)] = SLACK_CURVATURE
-        self.g = np.zeros(n)
-        self.g[nv:] = joint_weight  # pair slots get their weights per solve
-        self.A, self.b = np.zeros((0, n)), np.zeros(0)
-        self.C = np.zeros((n_in, n))
-        eye = np.arange(nv)
-        self.C[nv + eye, eye] = 1.0
-        self.C[nv + eye, nv + eye] = -1.0
-        self.C[2 * nv + eye, eye] = 1.0
-        self.C[2 * nv + eye, nv + eye] = 1.0
-        self.C[3 * nv + np.arange(slots), 2 * nv + np.arange(slots)] = 1.0
-        self.C[3 * nv + slots + np.arange(nv + slots), nv + np.arange(nv + slots)] = 1.0
-        self.l, self.u = np.full(n_in, -_INF), np.full(n_in, _INF)
-        self.l[3 * nv + slots:] = 0.0
-        self.solver, self.tolerance = solver, tolerance
-        self.qp: Any = None  # a proxsuite dense QP, once proxsuite has solved one
-        self.x: np.ndarray | None = None
-        self.z = np.zeros(n_in)
-
-    def solve(self, M, N, tau_nom, a_nom, J, task_weight, limit, joint_lo, joint_hi, jac, lower, pair_weights,
-              slack_caps=None):
-        """Fill the arrays and solve; returns ``(x, failed)``. ``slack_caps``: (nv + slots,) upper
-        bounds on the slacks (none by default)."""
-        nv, H, g, C, slots = self.nv, self.H, self.g, self.C, self.slots
-        P = len(lower)
-        g[2 * nv: 2 * nv + P] = pair_weights
-        H[:nv, :nv] = M
-        if J is not None:
-            H[:nv, :nv] += task_weight * (J.T @ J)
-        g[:nv] = -(H[:nv, :nv] @ a_nom)
-        C[:nv, :nv] = M
-        self.l[:nv], self.u[:nv] = -limit - N, limit - N
-        self.u[nv: 2 * nv] = joint_hi
-        self.l[2 * nv: 3 * nv] = joint_lo
-        rows = slice(3 * nv, 3 * nv + slots)
-        C[rows, :nv] = 0.0
-        C[3 * nv: 3 * nv + P, :nv] = jac
-        self.l[rows] = -_INF
-        self.l[3 * nv: 3 * nv + P] = lower
-        self.u[3 * nv + slots:] = _INF if slack_caps is None else slack_caps
-        x, failed = self._quadprog() if self.solver == "quadprog" else self._proxsuite()
-        if failed and not np.all(np.isfinite(x)):
-            x = np.concatenate([a_nom, np.zeros(len(g) - nv)])
-        self.x = x
-        return x, failed
-
-    def row_values(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(torque rows, joint rows, pair rows)`` binding at ``x`` (boolean, nv, nv, slots)."""
-        values = self.C @ x
-        lo, up = self.l, self.u
-        binding = (values - lo <= _ACTIVE_TOL * (1 + np.abs(lo))) | (up - values <= _ACTIVE_TOL * (1 + np.abs(up)))
-        nv = self.nv
-        return binding[:nv], binding[nv: 2 * nv] | binding[2 * nv: 3 * nv], binding[3 * nv: 3 * nv + self.slots]
-
-    def _quadprog(self) -> tuple[np.ndarray, bool]:
-        """quadprog on ``C x >= l`` and ``-C x >= -u`` (finite bounds only)."""
-        import quadprog
-
-        lo, hi = self.l > -_INF / 2, self.u < _INF / 2
-        rows = np.concatenate([self.C[lo], -self.C[hi]])
-        bounds = np.concatenate([self.l[lo], -self.u[hi]])
-        try:
-            x, _, _, _, multipliers, _ = quadprog.solve_qp(self.H, -self.g, rows.T, bounds, 0)
-        except ValueError:  # "constraints are inconsistent": cannot happen with the slacks, but never raise
-            return np.full(len(self.g), np.nan), True
-        self.z[:] = 0.0
-        self.z[lo] -= multipliers[: lo.sum()]
-        self.z[hi] += multipliers[lo.sum():]
-        return x, False
-
-    def _proxsuite(self) -> tuple[np.ndarray, bool]:
-        from proxsuite import proxqp
-
-        H, g, C = self.H, self.g, self.C
-        if self.qp is None:
-            qp = proxqp.dense.QP(len(g), 0, len(self.l))
-            qp.settings.eps_abs = self.tolerance
-            qp.settings.eps_rel = 0.0
-            qp.settings.max_iter = 1000
-            qp.init(H, g, self.A, self.b, C, self.l, self.u)
-            qp.solve()
-            # warm-start from the last solution from now on (set only after a first solve:
-            # proxsuite 0.8 crashes when this is set before any result exists)
-            qp.settings.initial_guess = proxqp.WARM_START_WITH_PREVIOUS_RESULT
-            self.qp = qp
-        else:
-            self.qp.update(H, g, self.A, self.b, C, self.l, self.u)
-            self.qp.solve()
-        results = self.qp.results
-        x = results.x.copy()
-        self.z[:] = results.z
-        failed = results.info.status != proxqp.PROXQP_SOLVED or not np.all(np.isfinite(x))
-        if failed:
-            self.qp = None  # start afresh next time
-        return x, failed
-
-
-def _empty_rows(nv: int) -> BarrierRows:
-    z = np.zeros(0)
-    return BarrierRows(np.zeros((0, nv)), z, z, z, z, np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int))

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..control.safety import BarrierRows, _empty_rows
+from ..control.barrier_rows import BarrierRows, empty_rows
 from ..geometry.distance import point_distance_hessian, polish_ellipsoid_sphere
 from ..vec3 import cross
 
@@ -66,7 +66,7 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
         links.update(state)
     filt._min_obstacle_distance = np.inf
     if K == 0 or len(moving) == 0:
-        return _empty_rows(nv)
+        return empty_rows(nv)
     centers, rotations, radii = links.centers[moving], links.rotations[moving], links.radii[moving]
     solved, distance, witness, normal = polish_ellipsoid_sphere(
         radii, rotations, centers, scene.obstacle_positions, scene.obstacle_radii)
@@ -92,7 +92,7 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
     else:
         li, ki = np.nonzero(np.ones_like(h_all, dtype=bool))
     if len(li) == 0:
-        return _empty_rows(nv)
+        return empty_rows(nv)
     link_index = moving[li]
     c = scene.obstacle_positions[ki]
     n = normal[li, ki]

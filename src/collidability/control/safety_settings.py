@@ -1,0 +1,133 @@
+"""The safety filter's settings and what it records per step (:mod:`collidability.control.safety`).
+
+:class:`SafetySettings` is YAML's ``controller.safety``; :class:`SafetyRecord` is one step's
+outcome; :func:`priority_weights` turns ``priority`` into the QP's weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ..errors import CollidabilityError
+
+ROW_KINDS = ("obstacle", "self", "position", "velocity", "torque", "task")
+SLACK_TOLERANCE = 1e-6  # a safety slack above this [row units] flags the step infeasible
+PRIORITY_STEP = 100.0  # each priority level's slack weight over the one below (the filter's docstring)
+
+
+@dataclass(frozen=True)
+class SafetySettings:
+    """Parameters of :class:`SafetyFilter` (YAML ``controller.safety``).
+
+    Attributes:
+        priority: ``task`` (the task holds, clearance gives way when both cannot) or ``safety``.
+        clearance_margin: ``h = d - margin`` for link-obstacle pairs [m].
+        self_collision: add link-link barriers between non-adjacent links.
+        self_clearance_margin: the margin of link-link pairs [m].
+        joint_limits: add joint position and speed rows from the URDF.
+        joint_limit_margin: keep this far inside the position limits [rad or m].
+        speed_limit_scale: keep ``|v_i| <= scale * v_max,i``; the default 0.98 leaves room for
+            the integrator: the rows predict one step at first order, and at dt = 2 ms RK4's
+            stages on the xArm7's fast wrist gave 0.0094 v_max more than predicted.
+        activation_distance: link-obstacle pairs enter the QP within this distance [m] ...
+        horizon: ... or on a collision course reached within this time [s].
+        self_activation_distance: link-link pairs enter when their bounding spheres are
+            within this distance [m] (joint speeds are bounded, so a short one suffices).
+        barrier_gain: ``k`` of the clearance barriers (both poles at ``-k``) [1/s].
+        joint_limit_gain: ``k`` of the joint position barriers [1/s].
+        slack_weight: ``w``, from which the three priority levels' weights follow (module
+            docstring, :func:`priority_weights`).
+        max_pair_rows: at most this many pair rows per step.
+        solver: ``quadprog`` (Goldfarb-Idnani dual active set: exact, and on the filter's own
+            problems as fast as warm-started proxsuite, ``benchmarks/bench_safety_qp.py``) or
+            ``proxsuite`` (dense, warm-started from the previous step; it can run out of
+            iterations on the problems' LP-like slack terms, and such a step is flagged).
+        solver_tolerance: proxsuite's absolute tolerance.
+    """
+
+    priority: Literal["task", "safety"] = "safety"
+    clearance_margin: float = 0.02
+    self_collision: bool = True
+    self_clearance_margin: float = 0.01
+    joint_limits: bool = True
+    joint_limit_margin: float = 0.01
+    speed_limit_scale: float = 0.98
+    activation_distance: float = 0.3
+    horizon: float = 0.5
+    self_activation_distance: float = 0.1
+    barrier_gain: float = 10.0
+    joint_limit_gain: float = 10.0
+    slack_weight: float = 1e4
+    max_pair_rows: int = 24
+    solver: Literal["quadprog", "proxsuite"] = "quadprog"
+    solver_tolerance: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if self.priority not in ("task", "safety"):
+            raise CollidabilityError(f"safety.priority must be 'task' or 'safety', got {self.priority!r}")
+        positive = ("activation_distance", "horizon", "self_activation_distance", "barrier_gain", "joint_limit_gain", "slack_weight",
+                    "solver_tolerance")
+        for name in positive:
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise CollidabilityError(f"safety.{name} must be finite and > 0, got {value}")
+        for name in ("clearance_margin", "self_clearance_margin", "joint_limit_margin"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise CollidabilityError(f"safety.{name} must be finite and >= 0, got {value}")
+        if not 0 < self.speed_limit_scale <= 1:
+            raise CollidabilityError(f"safety.speed_limit_scale must be in (0, 1], got {self.speed_limit_scale}")
+        if self.solver not in ("quadprog", "proxsuite"):
+            raise CollidabilityError(f"safety.solver must be 'quadprog' or 'proxsuite', got {self.solver!r}")
+        if self.max_pair_rows < 1:
+            raise CollidabilityError(f"safety.max_pair_rows must be >= 1, got {self.max_pair_rows}")
+
+
+@dataclass
+class SafetyRecord:
+    """What the filter did at one step (torques in [N m]).
+
+    Attributes:
+        tau: (nv,) the filtered torque; ``tau_nominal`` the one it was given.
+        intervened: the nominal broke some row, so the QP ran.
+        active_rows: (6,) rows binding at the solution per kind, in :data:`ROW_KINDS` order
+            (``task``: the task slack is nonzero, the task gave way).
+        max_slack: the largest safety slack (joint and clearance rows) [row units].
+        task_slack: the largest task slack [m/s^2 or rad/s^2].
+        infeasible: ``max_slack > SLACK_TOLERANCE``: some safety row could not be kept.
+        solver_failed: the solver failed: proxsuite did not converge (the torque is its last
+            iterate, clipped), or the lexicographic solve of ``priority: safety`` could not solve
+            its capped problem (the torque is the least-slack solution without the task).
+        solve_time_us: time of the QP update and solve [us] (0 when it did not run).
+        pair_rows: how many pair rows entered; ``dropped_rows``: candidates over ``max_pair_rows``.
+        min_obstacle_distance: the smallest link-obstacle ellipsoid distance ``d`` seen [m]; past
+            ``activation_distance + clearance_margin`` a lower bound (the broad phase of
+            :func:`~collidability.control._safety_kernel.obstacle_barrier_rows`).
+        min_self_distance: the smallest link-link distance of the pairs checked this step [m]
+            (``inf`` if none was near).
+    """
+
+    tau: np.ndarray
+    tau_nominal: np.ndarray
+    intervened: bool = False
+    active_rows: np.ndarray = field(default_factory=lambda: np.zeros(len(ROW_KINDS), dtype=int))
+    max_slack: float = 0.0
+    task_slack: float = 0.0
+    infeasible: bool = False
+    solver_failed: bool = False
+    solve_time_us: float = 0.0
+    pair_rows: int = 0
+    dropped_rows: int = 0
+    min_obstacle_distance: float = np.inf
+    min_self_distance: float = np.inf
+
+
+def priority_weights(settings: SafetySettings) -> tuple[float, float, float]:
+    """``(task, clearance, joint)`` weights: the task's quadratic, the slacks' linear (module docstring)."""
+    w, step = settings.slack_weight, PRIORITY_STEP
+    if settings.priority == "task":
+        return w, w / step, w * step
+    return w / step, w, w * step
