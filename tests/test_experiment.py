@@ -300,6 +300,17 @@ def _chromium() -> str | None:
     return shutil.which("chromium") or shutil.which("chromium-browser")
 
 
+def _run_chromium(command: list[str], profile: Path) -> subprocess.CompletedProcess:
+    """Headless Chromium, once more on a fresh profile if it hangs: its ``--screenshot`` with a
+    virtual time budget now and then never returns (seen once in two CI runs on this machine,
+    then not in the next reruns); a second hang fails the test."""
+    try:
+        return subprocess.run([*command, f"--user-data-dir={profile}"], capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        return subprocess.run([*command, f"--user-data-dir={profile}-again"], capture_output=True, text=True,
+                              timeout=120)
+
+
 @pytest.mark.browser
 def test_playback_draws_in_headless_chromium(tmp_path):
     browser = _chromium()
@@ -326,15 +337,12 @@ setTimeout(function () {
 </script></body>"""))
     flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
              "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
-             "--enable-unsafe-swiftshader", f"--user-data-dir={tmp_path / 'profile'}", "--window-size=900,650",
-             "--virtual-time-budget=6000"]
-    dom = subprocess.run([browser, *flags, "--dump-dom", probe.as_uri()], capture_output=True, text=True,
-                         timeout=120).stdout
+             "--enable-unsafe-swiftshader", "--window-size=900,650", "--virtual-time-budget=6000"]
+    dom = _run_chromium([browser, *flags, "--dump-dom", probe.as_uri()], tmp_path / "profile").stdout
     assert 'data-canvas="yes"' in dom and 'data-webgl="yes"' in dom, dom[-2000:]
     assert 'data-errors="[]"' in dom, dom[-2000:]
     shot = tmp_path / "shot.png"
-    taken = subprocess.run([browser, *flags, f"--screenshot={shot}", page.as_uri()], capture_output=True, text=True,
-                           timeout=120)
+    taken = _run_chromium([browser, *flags, f"--screenshot={shot}", page.as_uri()], tmp_path / "profile")
     assert taken.returncode == 0 and shot.is_file(), taken.stderr[-2000:]
     from PIL import Image
 
