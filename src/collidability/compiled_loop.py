@@ -455,6 +455,7 @@ class CompiledStep:
         radii_row[:] = radii
         controller, lookahead = reactive.controller, reactive.lookahead
         backup = False
+        scene = None  # built once, for whichever of the look-ahead and the filter reads it
         if lookahead is not None:
             scene = SceneSample.trusted(t, grid[0, 1], grid[1, 1], radii_row, xd_dot[1][kernel.task_rows], grid[2, 1])
             if lookahead.before_step(t, q_row, v_row, scene) == "resumed":
@@ -476,8 +477,9 @@ class CompiledStep:
         if status == _loop_kernel.FILTER_STEP:  # the nominal is logged: the filter's QP, in Python
             safety = reactive.safety
             assert safety is not None
-            scene = SceneSample.trusted(t, grid[0, 1], grid[1, 1], radii_row, xd_dot[1][kernel.task_rows],
-                                        grid[2, 1])
+            if scene is None:
+                scene = SceneSample.trusted(t, grid[0, 1], grid[1, 1], radii_row, xd_dot[1][kernel.task_rows],
+                                            grid[2, 1])
             self._filtered = safety.filter(state, scene, log.tau_nominal[1].copy(),
                                            keep_task=controller.has_task and not backup)
             log.record_safety(1, self._filtered)
