@@ -55,7 +55,7 @@ controller:
   rim_smoothing: 1.0
   min_distance_geometry: ellipsoid   # the conventional measure sees the same ellipsoids
   gdot_filter_time: 0.02        # chosen: gdot from a 20 ms low-pass of g, the same for every measure
-  # Ours, not the paper's: the torque-level safety filter (README, "The safety filter"). Off here,
+  # Ours, not the paper's: the torque-level safety filter (docs/safety.md). Off here,
   # so this file runs the paper's law; turn it on with enabled: true or `--safety`. With it on,
   # this scene avoids its obstacles with every joint within its URDF speed and position limits.
   safety:

@@ -31,8 +31,8 @@ controller:
   kv: 20.0
   kn: 10.0
   gdot_filter_time: 0.02
-  subtask_speed_limit: null   # the paper's law; alone it collides either way (README, "Joint speeds")
-  # Ours, not the paper's: the torque-level safety filter (README, "The safety filter"). ON here:
+  subtask_speed_limit: null   # the paper's law; alone it collides either way (docs/reading.md, "Joint speeds")
+  # Ours, not the paper's: the torque-level safety filter (docs/safety.md). ON here:
   # the paper's law alone collides in this scene (clearance -0.075 m, joints at 5x their rated
   # speed), because its spheres cross the forearm faster than the null space can move it; with the
   # filter the arm avoids them within every URDF limit, the path giving way by up to 4 cm.

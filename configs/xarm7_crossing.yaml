@@ -31,8 +31,8 @@ controller:
   kv: 20.0
   kn: 10.0
   gdot_filter_time: 0.02
-  subtask_speed_limit: null   # the paper's law; with urdf (g within the URDF velocity limits) this scene collides (README, "Joint speeds")
-  # Ours, not the paper's: the torque-level safety filter (README, "The safety filter"). Off here,
+  subtask_speed_limit: null   # the paper's law; with urdf (g within the URDF velocity limits) this scene collides (docs/reading.md, "Joint speeds")
+  # Ours, not the paper's: the torque-level safety filter (docs/safety.md). Off here,
   # so this file runs the paper's law; turn it on with enabled: true or `--safety`. With it on,
   # this scene avoids its obstacles with every joint within its URDF speed and position limits.
   safety:

@@ -2,6 +2,7 @@
 
     python examples/panda_crossing.py            # 3 s, writes panda_playback.html and opens it
     python examples/panda_crossing.py --headless --duration 0.5   # what CI runs
+    python examples/panda_crossing.py --headless --figure docs/examples/panda_crossing.png   # the gallery's figure
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from collidability.robot import Robot
 from collidability.simulation import Simulator
 from collidability.state import RobotState
 from collidability.viz.playback import write_playback
+from collidability.viz.plots import plot_clearance
 
 
 def main() -> None:
@@ -28,6 +30,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=3.0)
     parser.add_argument("--headless", action="store_true", help="do not open a browser")
     parser.add_argument("--out", type=Path, default=Path("panda_playback.html"))
+    parser.add_argument("--figure", type=Path, default=None, help="also write the clearance plot (PNG) here")
     args = parser.parse_args()
 
     robot = Robot.load("panda")  # fingers locked, end-effector panda_hand_tcp
@@ -51,6 +54,9 @@ def main() -> None:
     print(f"steps {log.steps}, max |tau| {np.abs(log.tau).max():.1f} N m, "
           f"min clearance {clearance['collision'].min():.4f} m, "
           f"final tracking error {np.linalg.norm(log.error[-1]):.2e} m")
+    if args.figure is not None:
+        plot_clearance(args.figure, {"collidability": clearance}, "Panda crossing: clearance to the sphere")
+        print(f"wrote {args.figure}")
     write_playback(args.out, robot, ellipsoids, log, obstacles.radii)
     print(f"wrote {args.out}")
     if not args.headless:

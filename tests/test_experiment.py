@@ -159,7 +159,7 @@ def test_joint_speed_metric_is_the_largest_speed_over_its_urdf_limit():
 
 @pytest.mark.parametrize("name", ["panda_crossing", "kinova_crossing", "xarm7_crossing"])
 def test_bundled_scenes_avoid_only_above_the_velocity_limits(name):
-    """What the README's "Joint speeds" paragraph and the configs' comments state: these scenes
+    """What docs/reading.md's "Joint speeds" section and the configs' comments state: these scenes
     avoid their obstacles with some joint above its URDF velocity limit, and collide when g is
     held within the limits."""
     cfg = load_config(next(p for p in CONFIGS if p.name == f"{name}.yaml"))
@@ -364,21 +364,25 @@ def test_examples_run_headless(script, args, tmp_path):
     examples = Path(__file__).resolve().parents[1] / "examples"
     import re
 
+    figure = tmp_path / "figure.png"  # the gallery's figure (docs/examples/)
     if script.startswith("mujoco"):
         pytest.importorskip("mujoco")
-        res = subprocess.run([sys.executable, str(examples / script), *args], capture_output=True, text=True,
-                             timeout=300, cwd=tmp_path)
+        res = subprocess.run([sys.executable, str(examples / script), *args, "--figure", str(figure)],
+                             capture_output=True, text=True, timeout=300, cwd=tmp_path)
         assert res.returncode == 0, res.stderr[-3000:]
+        assert figure.stat().st_size > 10_000
         # the same figures as the Pinocchio engine's run of this scene: no contact, 169.6 N m peak
         found = re.search(r"steps (\d+), contact steps (\d+), peak \|tau\| ([\d.]+) N m", res.stdout)
         assert found and int(found[1]) == 2500 and int(found[2]) == 0, res.stdout
         assert abs(float(found[3]) - 169.6) < 0.05, res.stdout
         return
     out = tmp_path / ("p.html" if script.startswith("panda") else "cmp")
-    res = subprocess.run([sys.executable, str(examples / script), *args, "--out", str(out)], capture_output=True,
-                         text=True, timeout=300, cwd=tmp_path)
+    extra = ["--figure", str(figure)] if script.startswith("panda") else []
+    res = subprocess.run([sys.executable, str(examples / script), *args, "--out", str(out), *extra],
+                         capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert res.returncode == 0, res.stderr[-3000:]
     assert out.exists()
+    assert figure.stat().st_size > 10_000 if extra else (out / "torque_norm_comparison.png").exists()
 
     if script.startswith("panda"):
         # steps 301, max |tau| 12.3 N m, min clearance 0.1234 m, final tracking error 1.2e-05 m

@@ -175,10 +175,12 @@ class LookaheadSupervisor:
         robot: the arm.
         ellipsoids: the filter's link ellipsoids.
         safety_settings: the filter's settings (the backup runs under a filter built from them).
-        dt: control period [s]; integrator: the simulator's (``rk4`` or ``euler``).
+        dt: control period [s].
+        integrator: the simulator's (``rk4`` or ``euler``).
         trajectory: the desired path (the backup ignores it; the prediction's log reads it).
         settings: :class:`LookaheadSettings`.
-        reference_qs, torque_limits: as :class:`SafetyFilter`'s.
+        reference_qs: as :class:`SafetyFilter`'s.
+        torque_limits: as :class:`SafetyFilter`'s.
 
     Attributes:
         backup: the backup's :class:`HoldController`.

@@ -25,7 +25,7 @@ _LOOKAHEAD = LookaheadSettings()  # and its look-ahead's
 
 class _Strict(BaseModel):
     # allow_inf_nan=False: a NaN or inf anywhere (an obstacle's velocity, a gain) is refused by key path
-    model_config = ConfigDict(extra="forbid", frozen=False, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=False, allow_inf_nan=False, use_attribute_docstrings=True)
 
 
 class RobotConfig(_Strict):
@@ -39,14 +39,23 @@ class RobotConfig(_Strict):
     """
 
     name: str | None = None
+    """An arm known by name: example-robot-data's or `robots/` (`collidability robots` lists them). Give this or `urdf`."""
     urdf: str | None = None
+    """A URDF file, relative to the config file. Give this or `name`."""
     end_effector: str | None = None
+    """The frame whose position (or pose) the task controls; default: the registry's, or the URDF's last frame."""
     locked_joints: list[str] | Literal["off_chain"] | None = None
+    """Joints held fixed (a gripper's fingers), or `off_chain`: every joint that does not move the end-effector; default: the registry's."""
     locked_q: dict[str, float] | None = None
+    """Values of the locked joints [rad or m]; a joint not named is locked at 0."""
     initial_q: list[float] | None = None
+    """The start configuration: nq values, or nv angles (continuous joints as angles), within the URDF limits; default: neutral, moved into the limits or off a singular pose (and said)."""
     initial_dq: list[float] | None = None
+    """The start joint velocities [rad/s or m/s]; default zero."""
     gravity: Vec3 = [0.0, 0.0, -9.81]
+    """Gravity in the world frame [m/s^2]."""
     torque_limits: float | list[float] | None = None
+    """One bound for every joint or one per joint [N m or N]; default: the URDF effort limits."""
 
     @model_validator(mode="after")
     def _one_source(self) -> RobotConfig:
@@ -57,8 +66,11 @@ class RobotConfig(_Strict):
 
 class EllipsoidOverride(_Strict):
     center: Vec3 = [0.0, 0.0, 0.0]
+    """The ellipsoid's centre in the link frame [m]."""
     radii: Vec3
+    """Its semi-axes [m], all positive."""
     rpy: Vec3 = [0.0, 0.0, 0.0]
+    """Its axes' orientation in the link frame, roll-pitch-yaw [rad]."""
 
     @field_validator("radii")
     @classmethod
@@ -72,17 +84,26 @@ class EllipsoidsConfig(_Strict):
     """``method`` (mvee or spheroid) or a ``file``, then per-link ``overrides``; ``links`` to use."""
 
     method: Literal["mvee", "spheroid"] = "mvee"
+    """How each link's bounding ellipsoid is fitted to its collision geometry: `mvee` (the minimum-volume enclosing ellipsoid) or `spheroid` (the paper's Eq. 6)."""
     file: str | None = None
+    """A YAML of ellipsoids from `collidability fit-ellipsoids`; links it does not name are fitted."""
     overrides: dict[str, EllipsoidOverride] = {}
+    """Per link (or frame) ellipsoids that replace the fitted ones; naming a massless frame makes it a link."""
     links: list[str] | None = None
+    """The links that take part in avoidance; default: every moving link."""
 
 
 class BangBangConfig(_Strict):
     type: Literal["bang_bang"]
+    """`bang_bang`: constant acceleration, then its opposite (the paper's Section 4 path)."""
     start: Vec3 | None = None
+    """The start position, world frame [m]; default: the end-effector's at the start pose."""
     duration: float = Field(gt=0)
+    """The path's duration [s]."""
     displacement: Vec3 | None = None
+    """The straight-line displacement [m], world frame. Give this or `acceleration`."""
     acceleration: Vec3 | None = None
+    """The first half's acceleration [m/s^2], world frame. Give this or `displacement`."""
 
     @model_validator(mode="after")
     def _one_of(self) -> BangBangConfig:
@@ -93,16 +114,24 @@ class BangBangConfig(_Strict):
 
 class MinimumJerkConfig(_Strict):
     type: Literal["minimum_jerk"]
+    """`minimum_jerk`: a straight line with a minimum-jerk time law."""
     start: Vec3 | None = None
+    """The start position, world frame [m]; default: the end-effector's at the start pose."""
     duration: float = Field(gt=0)
+    """The path's duration [s]."""
     displacement: Vec3
+    """The displacement [m], world frame."""
 
 
 class WaypointsConfig(_Strict):
     type: Literal["waypoints"]
+    """`waypoints`: a piecewise path through positions at given times."""
     times: list[float] = Field(min_length=2)
+    """Increasing times [s], at least two."""
     positions: list[Vec3] = Field(min_length=2)
-    relative: bool = Field(True, description="positions are offsets from the start end-effector position")
+    """One position per time [m], world frame."""
+    relative: bool = Field(True)
+    """Positions are offsets from the end-effector's start position."""
 
 
 TrajectoryConfig = Annotated[BangBangConfig | MinimumJerkConfig | WaypointsConfig, Field(discriminator="type")]
@@ -110,8 +139,11 @@ TrajectoryConfig = Annotated[BangBangConfig | MinimumJerkConfig | WaypointsConfi
 
 class TaskConfig(_Strict):
     kind: Literal["position", "pose", "position_xy"] = "position"
+    """The primary task: `position` (m = 3), `pose` (m = 6) or `position_xy` (m = 2)."""
     trajectory: TrajectoryConfig
-    end_rotation_rpy: Vec3 | None = Field(None, description="pose task: final orientation offset (world rpy)")
+    """The desired end-effector path (`bang_bang`, `minimum_jerk` or `waypoints`)."""
+    end_rotation_rpy: Vec3 | None = None
+    """Pose task: the final orientation offset, world roll-pitch-yaw [rad]."""
 
     @model_validator(mode="after")
     def _planar_has_no_z(self) -> TaskConfig:
@@ -129,19 +161,27 @@ class TaskConfig(_Strict):
 
 class StaticMotionConfig(_Strict):
     type: Literal["static"]
+    """`static`: the obstacle stays put."""
     position: Vec3
+    """Its centre, world frame [m]."""
 
 
 class UniformMotionConfig(_Strict):
     type: Literal["uniform"]
+    """`uniform`: constant velocity."""
     start: Vec3
+    """The centre at t = 0, world frame [m]."""
     velocity: Vec3
+    """The velocity, world frame [m/s]."""
 
 
 class WaypointMotionConfig(_Strict):
     type: Literal["waypoints"]
+    """`waypoints`: piecewise through positions at given times."""
     times: list[float] = Field(min_length=2)
+    """Increasing times [s], at least two."""
     positions: list[Vec3] = Field(min_length=2)
+    """One centre per time, world frame [m]."""
 
 
 MotionConfig = Annotated[StaticMotionConfig | UniformMotionConfig | WaypointMotionConfig,
@@ -158,13 +198,18 @@ def _check_gain_sign(key: str, value: float | list[float], positive: bool) -> fl
 
 class ObstacleConfig(_Strict):
     name: str | None = None
+    """A unique name; default `obstacle<i>`."""
     radius: float = Field(gt=0)
+    """The sphere's radius [m]."""
     motion: MotionConfig
+    """How the centre moves: `static`, `uniform` or `waypoints`."""
 
 
 class DampingConfig(_Strict):
     threshold: float = Field(1e-3, ge=0)
+    """Below this manipulability H the pseudo-inverse is damped."""
     max_damping: float = Field(0.05, ge=0)
+    """The damping at H = 0."""
 
 
 class LookaheadConfig(_Strict):
@@ -220,23 +265,37 @@ class ControllerConfig(_Strict):
     """The subtask ``g = alpha_avoid grad(measure) + alpha_manipulability grad H`` and the gains."""
 
     measure: Literal["collidability", "min_distance", "none"] = "collidability"
+    """The avoidance measure of the subtask: `collidability` (the paper's), `min_distance` (the baseline: the inverse minimum distance) or `none`."""
     alpha_avoid: float = -0.292
+    """The gain on grad(measure), the paper's alpha_1; <= 0, so the subtask descends the measure."""
     alpha_manipulability: float = 0.1
+    """The gain on grad H, the paper's alpha_2; >= 0."""
     kp: float | list[float] = 100.0
+    """The task's position gain K_P (Eq. 41), one number or one per task row [1/s^2]; > 0."""
     kv: float | list[float] = 20.0
+    """The task's velocity gain K_V, one number or one per task row [1/s]; >= 0."""
     kn: float | list[float] = 10.0
+    """The null-space gain K_N (Eq. 41), one number or one per joint [1/s]; >= 0."""
     phi_max: float = Field(1.5707963267948966, gt=0, le=3.141592653589793)
+    """The spline interval of Eq. 30 [rad]."""
     distance_floor: float = Field(0.01, gt=0)
+    """Below this distance 1/d continues as its tangent [m]."""
     still_speed: float = Field(0.01, gt=0)
+    """Below this relative speed c_ij fades smoothly to 0 [m/s]."""
     rim_smoothing: float = Field(1.0, ge=0, le=1)
-    # Not in the paper: collidability leaves out pairs farther than this [m]; None sums every pair.
+    """The rim blend's width in [0, 1] (ours): 1 blends across the whole cone (the default), 0 is Eq. 18 as printed."""
     influence_distance: PositiveFloat | None = None
+    """Ours: collidability leaves out pairs farther than this [m]; null sums every pair (the paper)."""
     min_distance_geometry: Literal["ellipsoid", "collision"] = "ellipsoid"
+    """The baseline's distances: between `ellipsoid`s and spheres, or the real `collision` geometry."""
     gdot_filter_time: float = Field(0.0, ge=0)
-    # Not in the paper: |g_i| <= limit_i by scaling g; None keeps the paper's law.
+    """> 0: gdot from a first-order low-pass of g with this time constant [s]; 0 differences g."""
     subtask_speed_limit: Literal["urdf"] | PositiveFloat | list[PositiveFloat] | None = None
+    """Ours: scale g so that |g_i| <= limit_i; null keeps the paper's law, `urdf` takes the URDF velocity limits, or one number or one per joint [rad/s]."""
     damping: DampingConfig = DampingConfig()
+    """The damped pseudo-inverse near singular poses."""
     safety: SafetyConfig = SafetyConfig()
+    """The torque-level safety filter (ours, not the paper's)."""
 
     @field_validator("kp")
     @classmethod
@@ -267,33 +326,51 @@ class ControllerConfig(_Strict):
 
 class SimulationConfig(_Strict):
     dt: float = Field(1e-3, gt=0)
+    """The control and integration period [s]."""
     duration: float = Field(gt=0)
+    """The simulated time [s]."""
     integrator: Literal["euler", "rk4"] = "rk4"
-    #: the physics engine: Pinocchio's ABA (the reference) or MuJoCo (pip install "collidability[mujoco]")
+    """`rk4` or `euler` (semi-implicit)."""
     engine: Literal["pinocchio", "mujoco"] = "pinocchio"
+    """The physics engine: `pinocchio` (its articulated-body algorithm, the reference) or `mujoco` (`pip install "collidability[mujoco]"`)."""
 
 
 class OutputsConfig(_Strict):
     dir: str = "results"
+    """The folder the run's folder goes in."""
     plots: bool = True
+    """Write the PNG plots."""
     playback: bool = True
+    """Write playback.html."""
     playback_fps: float = Field(30.0, gt=0)
+    """The playback's frame rate [1/s]."""
     playback_geometry: Literal["auto", "visual", "collision"] = "auto"
+    """What playback draws: `auto` (visual meshes, or collision meshes where a visual mesh is Collada), `visual` or `collision`."""
 
 
 class ExperimentConfig(_Strict):
     """A whole experiment; ``source`` is the file it came from (for relative paths)."""
 
     name: str = "experiment"
+    """The experiment's name; its run folder's name, made safe."""
     description: str = ""
+    """Free text."""
     robot: RobotConfig
+    """The arm."""
     ellipsoids: EllipsoidsConfig = EllipsoidsConfig()
+    """The links' bounding ellipsoids."""
     task: TaskConfig
+    """The end-effector's task and path."""
     obstacles: list[ObstacleConfig] = []
+    """The moving spheres."""
     controller: ControllerConfig = ControllerConfig()
+    """The paper's law, its measure and gains, and the safety filter."""
     simulation: SimulationConfig
+    """Time step, duration, integrator and engine."""
     outputs: OutputsConfig = OutputsConfig()
+    """What the run writes."""
     source: str | None = Field(None, exclude=True)
+    """The file the config came from (set by load_config; not a YAML key)."""
 
     @model_validator(mode="after")
     def _unique_obstacle_names(self) -> ExperimentConfig:

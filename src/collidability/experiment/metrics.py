@@ -158,7 +158,7 @@ STUCK_TIME_S = 0.5
 def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, clearance: dict[str, np.ndarray],
                     wall_time_s: float | None = None, self_pairs: SelfCollisionPairs | None = None,
                     path_end_s: float | None = None) -> dict:
-    """The metrics.json fields (see the README's Outputs section).
+    """The metrics.json fields (each declared, with its unit, in :mod:`collidability.experiment.outputs`).
 
     ``self_pairs`` gives ``min_self_clearance_m`` (link-link ellipsoid distances at the clearance
     samples); without it the field is ``None``. ``path_end_s``, the time the desired path comes to

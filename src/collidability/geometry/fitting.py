@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import coal
 import numpy as np
@@ -30,6 +31,9 @@ import yaml
 
 from ..errors import CollidabilityError
 from .ellipsoid import Ellipsoid
+
+if TYPE_CHECKING:
+    from ..robot import Robot
 
 CIRCLE_POINTS = 64
 SPHERE_POINTS = 400
@@ -191,7 +195,7 @@ def spheroid_ellipsoid(points: npt.ArrayLike, axis: npt.ArrayLike | None = None,
     return Ellipsoid(c, rotation, np.array([r_a, r_b, r_b]))
 
 
-def fit_link_ellipsoids(robot, method: str = "mvee", links: list[str] | None = None,
+def fit_link_ellipsoids(robot: Robot, method: str = "mvee", links: list[str] | None = None,
                         tol: float = DEFAULT_TOLERANCE) -> dict[str, Ellipsoid]:
     """One ellipsoid per link, in the link frame, keyed by link name.
 

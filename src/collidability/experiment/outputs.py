@@ -1,0 +1,170 @@
+"""What a run writes: every field of ``metrics.json`` and every array of ``trajectory.npz``,
+each with its unit and meaning, declared once.
+
+The documentation's metrics reference is generated from :data:`METRICS` and
+:data:`TRAJECTORY_ARRAYS`, and a test holds both to what a run really writes, so neither can
+drift from the code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Output:
+    """One field of a run's output.
+
+    Attributes:
+        name: the key in ``metrics.json`` or ``trajectory.npz``; ``measure_<name>`` stands for one
+            array per measure that ran.
+        unit: SI unit, or ``""`` for counts, flags and names.
+        meaning: what it is, in one or two sentences.
+        when: ``""`` when every run writes it; otherwise the condition under which it is written.
+        shape: for arrays, the shape in terms of ``T`` (logged steps), ``nq``, ``nv``, ``m`` (task
+            rows), ``K`` (obstacles), ``S`` (clearance samples) and ``R`` (row kinds).
+    """
+
+    name: str
+    unit: str
+    meaning: str
+    when: str = ""
+    shape: str = ""
+
+
+#: Every field of ``metrics.json`` (:func:`collidability.experiment.metrics.compute_metrics` and
+#: :func:`collidability.experiment.run.run_experiment`).
+METRICS: tuple[Output, ...] = (
+    Output("collided", "", "Whether any link's real collision geometry touched an obstacle (coal "
+           "distance <= 0 at some clearance sample); null when every sample failed."),
+    Output("hit_link", "", "The first link that collided, or null."),
+    Output("stuck", "", "No collision, yet the position error stays above 1 cm for over 0.5 s after "
+           "the path ends; null when the run stopped before the path ended."),
+    Output("diverged", "", "The run stopped because the state diverged (NaN, or ||dq|| above 1e3 rad/s)."),
+    Output("min_clearance_m", "m", "The smallest distance between a link's real collision geometry and "
+           "an obstacle over the run (coal; negative: penetration)."),
+    Output("min_clearance_ellipsoid_m", "m", "The same, between the link ellipsoids and the obstacles."),
+    Output("clearance_samples_failed", "", "Clearance samples where coal failed; left out of the minima."),
+    Output("max_abs_torque_nm", "N m", "Per joint, the largest applied |tau_i|."),
+    Output("torque_limit_nm", "N m", "Per joint, the torque bound the controller kept."),
+    Output("torque_bound_violations", "", "Steps where some |tau_i| passed its bound (by more than 1e-9 relative)."),
+    Output("peak_torque_inf_norm_nm", "N m", "The largest ||tau||_inf over the run."),
+    Output("mean_torque_inf_norm_nm", "N m", "The mean of ||tau||_inf over the run (the paper's Fig. 5 quantity)."),
+    Output("nullspace_torque_integral", "N m s", "The integral of the norm of the applied null-space torque, "
+           "int ||tau_N|| dt."),
+    Output("max_tracking_error_m", "m", "The largest end-effector position error."),
+    Output("rms_tracking_error_m", "m", "The root mean square of the position error."),
+    Output("final_tracking_error_m", "m", "The position error at the last step."),
+    Output("saturated_steps", "", "Steps where the torque saturation of Eq. 41 scaled the null-space torque."),
+    Output("infeasible_steps", "", "Steps where the primary task alone broke a torque bound, so torques were clipped."),
+    Output("damped_steps", "", "Steps where the damped pseudo-inverse acted (manipulability below its threshold)."),
+    Output("penetration_steps", "", "Steps where the avoidance measure saw a link ellipsoid inside an obstacle."),
+    Output("speed_limited_steps", "", "Steps where controller.subtask_speed_limit scaled the subtask velocity g."),
+    Output("max_joint_speed_over_limit", "", "The largest |dq_i| over its URDF velocity limit; null when the "
+           "URDF gives none."),
+    Output("speed_violation_steps", "", "Steps with some joint over its URDF velocity limit."),
+    Output("mean_manipulability", "", "The mean of the manipulability H over the run."),
+    Output("min_manipulability", "", "The smallest H over the run."),
+    Output("steps", "", "Logged control steps."),
+    Output("joint_limit_events", "", "Times a joint crossed one of its URDF position limits."),
+    Output("dt", "s", "The control period."),
+    Output("simulated_time_s", "s", "The simulated time covered."),
+    Output("wall_time_s", "s", "The wall-clock time of the simulation loop."),
+    Output("real_time_factor", "", "simulated_time_s / wall_time_s."),
+    Output("min_self_clearance_m", "m", "The smallest link-link ellipsoid distance over the pairs the filter "
+           "checks; null with no pair."),
+    Output("safety_active_steps", "", "Steps where the safety filter changed the torque."),
+    Output("safety_infeasible_steps", "", "Steps where some filter row had to give way (non-zero slack)."),
+    Output("safety_solver_failures", "", "Steps where the filter's QP solver reported a failure (its last iterate, clipped to the torque bounds, was applied)."),
+    Output("max_safety_slack", "", "The largest slack of a safety row over the run."),
+    Output("max_task_slack", "", "The largest slack of the task row (how far the task gave way)."),
+    Output("mean_safety_intervention_nm", "N m", "The mean of ||tau - tau_nominal|| over the run."),
+    Output("qp_solve_time_us_median", "us", "The median time of the filter's QP solves; null when none ran."),
+    Output("lookahead_backup_steps", "", "Steps where the look-ahead's hold-still backup drove the arm."),
+    Output("lookahead_switches", "", "Times the look-ahead handed the arm to the backup."),
+    Output("lookahead_checks", "", "Look-ahead predictions made."),
+    Output("lookahead_time_s", "s", "Wall-clock time spent in look-ahead predictions."),
+    Output("engine", "", "The physics engine: pinocchio or mujoco."),
+    Output("contact_steps", "", "Steps with a link-obstacle contact in MuJoCo; null with Pinocchio."),
+    Output("max_penetration_m", "m", "The deepest link-obstacle contact in MuJoCo; null with Pinocchio."),
+    Output("measure", "", "The avoidance measure that ran: collidability, min_distance or none."),
+    Output("safety", "", "Whether the safety filter ran."),
+    Output("safety_priority", "", "The filter's priority (safety or task); null without the filter."),
+    Output("escape_check", "", "Whether this run is the escape check (hold still, filter on)."),
+    Output("robot", "", "The robot's name."),
+    Output("config", "", "The config's name."),
+    Output("error", "", "Why the run stopped early; null when it finished. Everything up to then is still written."),
+    Output("warnings", "", "What the run changed or doubted in its inputs (start pose moved, links given "
+           "geometry, gravity the bounds cannot hold, ...).", when="the run has warnings"),
+    Output("variant", "", "The variant name, such as collidability+safety+lookahead.",
+           when="run by compare or sweep"),
+)
+
+#: Every array of ``trajectory.npz`` (:func:`collidability.experiment.run.save_log`).
+TRAJECTORY_ARRAYS: tuple[Output, ...] = (
+    Output("t", "s", "The time of each logged step.", shape="T"),
+    Output("q", "rad or m", "Joint positions.", shape="T x nq"),
+    Output("dq", "rad/s or m/s", "Joint velocities.", shape="T x nv"),
+    Output("tau", "N m or N", "The applied torque (after the safety filter).", shape="T x nv"),
+    Output("tau_nominal", "N m or N", "The paper's law's torque, before the filter; equal to tau where "
+           "the filter did not act.", shape="T x nv"),
+    Output("tau_R", "N m or N", "The primary task's torque (Eq. 41's tau_R).", shape="T x nv"),
+    Output("tau_N", "N m or N", "The null-space torque before saturation.", shape="T x nv"),
+    Output("tau_N_applied", "N m or N", "The null-space torque after saturation (alpha_tau tau_N).", shape="T x nv"),
+    Output("x_e", "m", "The end-effector position, world frame.", shape="T x 3"),
+    Output("x_d", "m", "The desired end-effector position, world frame.", shape="T x 3"),
+    Output("error", "m (and rad for a pose task)", "The task error x_d - x_e (world frame).", shape="T x m"),
+    Output("edot_N", "rad/s", "The null-space velocity error P g - P dq (Eq. 42).", shape="T x nv"),
+    Output("g", "rad/s", "The subtask's reference joint velocity (the weighted measure gradients).", shape="T x nv"),
+    Output("gdot", "rad/s^2", "Its time derivative.", shape="T x nv"),
+    Output("alpha_tau", "", "The saturation scale of the null-space torque (Eq. 41), in [0, 1].", shape="T"),
+    Output("scale", "", "The subtask speed-limit scale of g (1 when unlimited).", shape="T"),
+    Output("manipulability", "", "The manipulability H.", shape="T"),
+    Output("H", "", "The same as manipulability (the paper's name).", shape="T"),
+    Output("obstacle_centers", "m", "Obstacle centres, world frame.", shape="T x K x 3"),
+    Output("obstacle_radii", "m", "Obstacle radii.", shape="K"),
+    Output("torque_limits", "N m or N", "The per-joint torque bounds.", shape="nv"),
+    Output("saturated", "", "Saturation scaled tau_N at this step.", shape="T"),
+    Output("infeasible", "", "The primary task alone broke a bound at this step.", shape="T"),
+    Output("damped", "", "The damped pseudo-inverse acted at this step.", shape="T"),
+    Output("penetration", "", "The measure saw a link inside an obstacle at this step.", shape="T"),
+    Output("speed_limited", "", "subtask_speed_limit scaled g at this step.", shape="T"),
+    Output("safety_intervened", "", "The safety filter changed the torque.", shape="T"),
+    Output("safety_infeasible", "", "Some filter row gave way.", shape="T"),
+    Output("safety_solver_failed", "", "The filter's QP solver failed.", shape="T"),
+    Output("safety_max_slack", "", "The largest safety-row slack.", shape="T"),
+    Output("safety_task_slack", "", "The task row's slack.", shape="T"),
+    Output("safety_active_rows", "", "Binding filter rows per kind: obstacle, self, position, velocity, "
+           "torque, task.", shape="T x R"),
+    Output("safety_pair_rows", "", "Link-obstacle rows in the filter's QP.", shape="T"),
+    Output("safety_solve_time_us", "us", "The QP's solve time (0 where no QP ran).", shape="T"),
+    Output("safety_min_self_distance", "m", "The smallest link-link ellipsoid distance the filter saw "
+           "(inf where it checked none).", shape="T"),
+    Output("engine_contacts", "", "Link-obstacle contacts in MuJoCo (0 with Pinocchio).", shape="T"),
+    Output("engine_penetration_m", "m", "The deepest contact in MuJoCo (0 with Pinocchio).", shape="T"),
+    Output("lookahead_backup", "", "The look-ahead's backup drove the arm at this step.", shape="T"),
+    Output("C", "", "The value of the avoidance measure that ran (zeros with none).", shape="T"),
+    Output("C_measure", "", "The name of that measure.", shape="scalar string"),
+    Output("clearance_t", "s", "The times of the clearance samples.", shape="S"),
+    Output("clearance_m", "m", "Real-geometry clearance at each sample (coal; NaN where it failed).", shape="S"),
+    Output("clearance_ellipsoid_m", "m", "Ellipsoid clearance at each sample.", shape="S"),
+    Output("measure_<name>", "", "Each measure's value at every step, named by the measure "
+           "(measure_collidability, measure_manipulability, ...).", shape="T"),
+)
+
+
+def declared(outputs: tuple[Output, ...], name: str) -> bool:
+    """Whether ``name`` is one of ``outputs``, a ``measure_<name>`` entry standing for every
+    ``measure_...`` key."""
+    return any(o.name == name or (o.name.endswith("<name>") and name.startswith(o.name[:-6])) for o in outputs)
+
+
+def markdown_table(outputs: tuple[Output, ...]) -> str:
+    """``outputs`` as a Markdown table (name, unit, shape for arrays, meaning, when written)."""
+    arrays = any(o.shape for o in outputs)
+    head = "| name | unit |" + (" shape |" if arrays else "") + " meaning |"
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for o in outputs:
+        meaning = (o.meaning + (f" Written when {o.when}." if o.when else "")).replace("|", "\\|")
+        lines.append(f"| `{o.name}` | {o.unit or '-'} |" + (f" {o.shape} |" if arrays else "") + f" {meaning} |")
+    return "\n".join(lines) + "\n"

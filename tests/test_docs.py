@@ -1,0 +1,152 @@
+"""The documentation site's promises: every public name documented and in the API reference, every
+config key with a meaning, the metrics declaration true to what a run writes, and an example page for
+every script. ``.ci/run`` builds the site itself with ``mkdocs build --strict``."""
+
+from __future__ import annotations
+
+import inspect
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import collidability
+from collidability.experiment.config import ExperimentConfig, load_config
+from collidability.experiment.config_reference import config_keys, config_reference
+from collidability.experiment.outputs import METRICS, TRAJECTORY_ARRAYS, declared
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+
+
+def _api_directives() -> set[str]:
+    return {m for page in (DOCS / "api").glob("*.md") for m in re.findall(r"^::: ([\w.]+)", page.read_text(), re.M)}
+
+
+@pytest.mark.parametrize("name", [n for n in collidability.__all__ if n != "__version__"])
+def test_every_public_name_has_a_docstring_and_a_reference_entry(name):
+    obj = getattr(collidability, name)
+    assert inspect.getdoc(obj), f"collidability.{name} has no docstring"
+    where = {f"collidability.{name}", f"{obj.__module__}.{obj.__qualname__}"}
+    assert where & _api_directives(), f"collidability.{name} is on no page of docs/api/ (add '::: collidability.{name}')"
+
+
+def test_every_config_key_has_a_meaning():
+    missing = [k.path for k in config_keys() if not k.meaning.strip()]
+    assert not missing, f"schema keys without a docstring: {missing}"
+
+
+def _dumped_paths(value, prefix: str = "") -> set[str]:
+    """Key paths of a dumped config, in the reference's notation without the ``{type: x}`` tags."""
+    if isinstance(value, dict):
+        out = set()
+        for key, item in value.items():
+            path = f"{prefix}.{key}" if prefix else key
+            out |= {path} | _dumped_paths(item, path)
+        return out
+    if isinstance(value, list) and value and isinstance(value[0], dict):
+        return set().union(*(_dumped_paths(item, prefix + "[]") for item in value))
+    return set()
+
+
+@pytest.mark.parametrize("config", sorted(p.name for p in (ROOT / "configs").glob("*.yaml")))
+def test_the_config_reference_lists_every_key_a_bundled_config_holds(config):
+    """Every key of a bundled config, defaults filled in, is a row of the reference (so a key added to
+    the schema cannot be missed by the generator)."""
+    dumped = load_config(ROOT / "configs" / config).model_dump(exclude={"source"})
+    overrides = dumped["ellipsoids"].pop("overrides", {})  # a mapping: its keys are link names
+    listed = {re.sub(r"\{type: \w+\}", "", k.path) for k in config_keys()}
+    paths = _dumped_paths(dumped) | {f"ellipsoids.overrides.<name>.{k}" for o in overrides.values() for k in o}
+    assert paths - listed == set()
+    assert "controller.safety.lookahead.spread_steps" in listed and "obstacles[].motion.velocity" in listed
+
+
+def test_config_reference_rows_name_types_and_defaults():
+    text = config_reference()
+    assert "| `simulation.dt` | float | `0.001` |" in text
+    assert "| `robot.gravity` | [x, y, z] | `[0.0, 0.0, -9.81]` |" in text
+    assert "| `simulation.duration` | float | required |" in text
+    # every model field, walked independently from the JSON schema's property names
+    properties = set()
+
+    def walk(schema, defs):
+        for name, sub in schema.get("properties", {}).items():
+            properties.add(name)
+            for ref in re.findall(r'"\$ref": "#/\$defs/(\w+)"', json.dumps(sub)):
+                if ref not in seen:
+                    seen.add(ref)
+                    walk(defs[ref], defs)
+
+    seen: set[str] = set()
+    schema = ExperimentConfig.model_json_schema()
+    walk(schema, schema["$defs"])
+    leaves = {k.path.rsplit(".", 1)[-1].split("{")[0] for k in config_keys()}
+    assert properties - {"source"} <= leaves
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    """The paper's scene for a few steps, with the filter and its look-ahead on."""
+    from collidability.experiment.run import run_experiment
+
+    out = tmp_path_factory.mktemp("run")
+    config = load_config()
+    config.simulation.duration = 0.02
+    config.controller.safety.enabled = True
+    config.controller.safety.lookahead.enabled = True
+    config.outputs.plots = config.outputs.playback = False
+    run_experiment(config, out)
+    return json.loads((out / "metrics.json").read_text()), dict(np.load(out / "trajectory.npz"))
+
+
+def test_metrics_declaration_is_what_a_run_writes(short_run):
+    metrics, _ = short_run
+    undeclared = [k for k in metrics if not declared(METRICS, k)]
+    assert not undeclared, f"metrics.json fields missing from collidability.experiment.outputs.METRICS: {undeclared}"
+    unwritten = [o.name for o in METRICS if not o.when and o.name not in metrics]
+    assert not unwritten, f"declared as always written, but not in metrics.json: {unwritten}"
+
+
+def test_trajectory_declaration_is_what_a_run_writes(short_run):
+    _, arrays = short_run
+    undeclared = [k for k in arrays if not declared(TRAJECTORY_ARRAYS, k)]
+    assert not undeclared, f"trajectory.npz arrays missing from TRAJECTORY_ARRAYS: {undeclared}"
+    unwritten = [o.name for o in TRAJECTORY_ARRAYS if not o.when and "<" not in o.name and o.name not in arrays]
+    assert not unwritten, f"declared, but not in trajectory.npz: {unwritten}"
+    assert any(k.startswith("measure_") for k in arrays)
+    assert not declared(TRAJECTORY_ARRAYS, "not_an_array")
+
+
+def test_every_output_has_a_unit_column_and_a_meaning():
+    for output in METRICS + TRAJECTORY_ARRAYS:
+        assert output.meaning.strip().endswith((".", ")")), output.name
+    assert all(o.shape for o in TRAJECTORY_ARRAYS)
+    assert len({o.name for o in METRICS}) == len(METRICS)
+    assert len({o.name for o in TRAJECTORY_ARRAYS}) == len(TRAJECTORY_ARRAYS)
+
+
+def test_generated_pages_script_writes_both_references(tmp_path):
+    result = subprocess.run([sys.executable, str(DOCS / "gen_pages.py"), str(tmp_path)], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
+    metrics = (tmp_path / "reference" / "metrics.md").read_text()
+    assert "`nullspace_torque_integral` | N m s |" in metrics
+    assert "`obstacle_centers` | m | T x K x 3 |" in metrics
+    assert (tmp_path / "reference" / "config.md").read_text() == config_reference()
+
+
+def test_every_example_has_a_gallery_page_with_its_figure_and_is_in_the_nav():
+    nav = yaml.safe_load((ROOT / "mkdocs.yml").read_text().replace("!!python", "#"))["nav"]
+    flat = json.dumps(nav)
+    for script in sorted((ROOT / "examples").glob("*.py")):
+        page = DOCS / "examples" / f"{script.stem}.md"
+        assert page.exists(), f"{script.name} has no page in docs/examples/"
+        text = page.read_text()
+        assert f'--8<-- "examples/{script.name}"' in text  # the page shows the tested script itself
+        figures = re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", text)
+        assert figures and all((page.parent / f).exists() for f in figures), script.name
+        assert f"examples/{script.stem}.md" in flat
