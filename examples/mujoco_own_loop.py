@@ -31,7 +31,7 @@ def main() -> None:
     args = parser.parse_args()
 
     config = collidability.load_config()  # the bundled paper scene
-    ctrl = collidability.ReactiveController.from_config(config, safety=args.safety or None)
+    ctrl = collidability.load_controller(config, safety=args.safety or None)
     dt, obstacles = config.simulation.dt, ctrl.obstacles
     model = build_model(ctrl.robot, obstacles.radii, obstacles.sample(0.0)[0], dt)
     data = mujoco.MjData(model)

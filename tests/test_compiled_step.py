@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 
 from collidability.compiled_loop import CompiledStep
-from collidability.control.reactive import ReactiveController
 from collidability.errors import InvalidState
 from collidability.experiment.config import bundled_configs, load_config
-from collidability.experiment.run import build_experiment
+from collidability.experiment.run import build_experiment, load_controller
 from collidability.simulation import integrate_step
 
 
@@ -89,7 +88,7 @@ def test_live_obstacles_and_a_changing_count_run_compiled_and_match():
 
 
 def test_what_compute_cannot_compile_runs_the_python_path_and_says_why():
-    reactive = ReactiveController.from_config(_config("panda_crossing"))
+    reactive = load_controller(_config("panda_crossing"))
     reactive.state.backend = "python"  # as a state on Pinocchio's own calls reports itself
     q = build_experiment(_config("panda_crossing")).q0
     reactive.compute(0.0, q, np.zeros(7))
@@ -97,7 +96,7 @@ def test_what_compute_cannot_compile_runs_the_python_path_and_says_why():
 
 
 def test_compute_refuses_non_finite_inputs_on_the_compiled_path():
-    reactive = ReactiveController.from_config(_config("panda_crossing"))
+    reactive = load_controller(_config("panda_crossing"))
     q = build_experiment(_config("panda_crossing")).q0
     with pytest.raises(InvalidState, match="the time t"):
         reactive.compute(float("inf"), q, np.zeros(7))

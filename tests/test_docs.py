@@ -31,7 +31,9 @@ def _api_directives() -> set[str]:
 @pytest.mark.parametrize("name", [n for n in collidability.__all__ if n != "__version__"])
 def test_every_public_name_has_a_docstring_and_a_reference_entry(name):
     obj = getattr(collidability, name)
-    assert inspect.getdoc(obj), f"collidability.{name} has no docstring"
+    doc = inspect.getdoc(obj)
+    assert doc, f"collidability.{name} has no docstring"
+    assert not doc.startswith(f"{name}("), f"collidability.{name} has only the dataclass's generated signature"
     where = {f"collidability.{name}", f"{obj.__module__}.{obj.__qualname__}"}
     assert where & _api_directives(), f"collidability.{name} is on no page of docs/api/ (add '::: collidability.{name}')"
 

@@ -11,13 +11,13 @@ from typer.testing import CliRunner
 
 from collidability.cli import app
 from collidability.control.lookahead import LookaheadSettings
-from collidability.control.reactive import ReactiveController
 from collidability.control.redundancy import ControllerGains, RedundancyController
 from collidability.errors import CollidabilityError, ConfigError, InvalidState, RobotLoadError
 from collidability.experiment.config import config_from_dict, default_config_path, load_config
 from collidability.experiment.run import (
     RUN_OUTPUT_FILES,
     build_experiment,
+    load_controller,
     output_folder,
     run_experiment,
     safe_folder_name,
@@ -277,7 +277,7 @@ def test_report_only_on_a_bad_cell_names_the_file_line_and_column(tmp_path):
 
 
 def test_compute_with_a_non_finite_time_blames_the_time():
-    controller = ReactiveController.from_config(paper_config())
+    controller = load_controller(paper_config())
     q = controller.state.q.copy()
     with pytest.raises(InvalidState, match="the time t must be a finite number"):
         controller.compute(float("nan"), q, np.zeros(4))

@@ -407,14 +407,14 @@ def test_variant_names_and_the_escape_check():
 
 
 def test_reactive_controller_in_a_users_own_loop_matches_the_simulator():
-    """from_config, then compute(t, q, v) in a hand-written loop, gives the per-step simulator's
+    """load_controller, then compute(t, q, v) in a hand-written loop, gives the per-step simulator's
     trajectory step for step, bit for bit (one code path), with and without the filter; and the
     compiled loop's to 1e-10 (it runs without the filter)."""
     import collidability
 
     source = default_config_path()
     for safety in (False, True):
-        ctrl = collidability.ReactiveController.from_config(source, safety=safety)
+        ctrl = collidability.load_controller(source, safety=safety)
         cfg = collidability.load_config(source)
         from collidability.experiment.run import build_experiment
 
@@ -443,7 +443,7 @@ def test_reactive_controller_in_a_users_own_loop_matches_the_simulator():
 def test_reactive_controller_takes_live_obstacles_and_checks_them():
     import collidability
 
-    ctrl = collidability.ReactiveController.from_config(default_config_path(), safety=True)
+    ctrl = collidability.load_controller(default_config_path(), safety=True)
     q = np.asarray(collidability.load_config(default_config_path()).robot.initial_q)
     v = np.zeros(4)
     free = ctrl.compute(0.0, q, v)

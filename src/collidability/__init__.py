@@ -5,13 +5,14 @@ Measure": the measure (Section 2), the dynamic redundancy controller with torque
 saturation (Section 3) and the paper's comparison with the inverse minimum distance; and, beyond
 the paper, a torque-level safety filter around the law.
 
-The experiment layer (``load_config``, ``run_experiment``, ``compute_metrics``,
+The experiment layer (``load_config``, ``load_controller``, ``run_experiment``, ``compute_metrics``,
 ``clearance_series``) loads on first use, so importing the controller stays light.
 """
 
 from ._kernel_cache import refresh_stale_caches
 from .control.hold import HoldController
-from .control.lookahead import LookaheadSettings, LookaheadSupervisor
+from .control.lookahead import LookaheadSupervisor
+from .control.lookahead_settings import LookaheadSettings
 from .control.reactive import ReactiveController
 from .control.redundancy import ControllerGains, RedundancyController, StepRecord, Subtask
 from .control.safety import SafetyFilter, SafetyRecord, SafetySettings
@@ -33,6 +34,7 @@ refresh_stale_caches()  # before any kernel runs (importing runs none): numba's 
 _LAZY = {
     "load_config": ("experiment.config", "load_config"),
     "run_experiment": ("experiment.run", "run_experiment"),
+    "load_controller": ("experiment.run", "load_controller"),
     "compute_metrics": ("experiment.metrics", "compute_metrics"),
     "clearance_series": ("experiment.metrics", "clearance_series"),
 }
@@ -54,5 +56,5 @@ __all__ = [
     "RobotState", "SafetyFilter", "SafetyRecord", "SafetySettings", "SceneSample", "SimulationLog", "Simulator",
     "SphereObstacle", "StaticMotion", "StepRecord", "Subtask", "Task", "TaskSample", "Trajectory",
     "UniformMotion", "WaypointMotion", "WaypointPath", "__version__", "clearance_series", "compute_metrics",
-    "fit_link_ellipsoids", "load_config", "pair_collidability", "run_experiment",
+    "fit_link_ellipsoids", "load_config", "load_controller", "pair_collidability", "run_experiment",
 ]

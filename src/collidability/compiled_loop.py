@@ -27,20 +27,21 @@ import numpy as np
 
 from . import _loop_kernel
 from .control.hold import HoldController
-from .control.lookahead import BACKUP
-from .control.reactive import ReactiveController
+from .control.lookahead_settings import BACKUP
 from .control.redundancy import RedundancyController, StepRecord
 from .control.safety import SELF_DRIFT_STEP, SPEED_GAP_PER_STEP, SafetyFilter, SafetyRecord
 from .engines import PinocchioEngine
-from .errors import CollidabilityError, SimulationDiverged, check_finite
+from .errors import DIVERGENCE_SPEED, CollidabilityError, SimulationDiverged, check_finite
 from .geometry.distance import NEWTON_ITERATIONS
 from .measures.base import SceneSample
 from .measures.collidability import CollidabilityMeasure
 from .measures.manipulability import SINGULAR_MANIPULABILITY, ManipulabilityMeasure
 from .measures.min_distance import MinDistanceMeasure
+from .simulation_log import SimulationLog
 
 if TYPE_CHECKING:
-    from .simulation import SimulationLog, Simulator
+    from .control.reactive import ReactiveController
+    from .simulation import Simulator
 
 CHUNK_STEPS = 250  # steps per compiled call: progress and Ctrl-C are seen between calls
 # what a link-link row must clear by for the compiled test to keep it [m/s^2]: coal's witness
@@ -59,9 +60,9 @@ def unsupported_reason(simulator: Simulator) -> str | None:
     if engine.dt != simulator.dt:
         return f"the engine's dt ({engine.dt} s) is not the simulator's ({simulator.dt} s)"
     reactive = simulator.reactive
-    if type(reactive) is not ReactiveController or reactive.state is not simulator.state:
-        return "the simulator's ReactiveController was replaced"
-    if reactive._live is not None:
+    if reactive.state is not simulator.state:
+        return "the simulator's ReactiveController has a state of its own"
+    if reactive.live_obstacles is not None:
         return "live obstacles are set (ReactiveController.set_obstacles)"
     return step_unsupported_reason(reactive)
 
@@ -228,7 +229,6 @@ class StepKernel:
             measures: np.ndarray) -> tuple[int, int]:
         """:func:`collidability._loop_kernel.run_steps` on these arrays (its docstring says what
         it returns); ``hold_damping`` replaces the hold law's damping (the look-ahead's backup)."""
-        from .simulation import DIVERGENCE_SPEED
 
         return _loop_kernel.run_steps(  # type: ignore[call-arg]
             k_start, k_stop, n_steps, dt, rk4, DIVERGENCE_SPEED,
@@ -414,7 +414,6 @@ class CompiledStep:
         """``(kernel, its two-row log, measure rows, obstacle grids, radii, run_steps' arguments
         for the nominal law and the backup)`` for ``obstacle_count`` obstacles (live obstacles may
         change the count: one set per count, made on first use)."""
-        from .simulation import SimulationLog
 
         entry = self._kernels.get(obstacle_count)
         if entry is None:
@@ -439,7 +438,6 @@ class CompiledStep:
         """One step at ``t`` [s] from ``(q, v)`` with the obstacles (K, 3) sampled at ``t``:
         ``(torque (owned here), the filter's record where it ran in Python, ran the Python path)``.
         Raises :class:`~collidability.errors.InvalidState` for a non-finite torque."""
-        from .simulation import DIVERGENCE_SPEED
 
         reactive = self.reactive
         kernel, log, measures, grid, radii_row, arguments = self._kernel_for(len(radii))

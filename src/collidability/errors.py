@@ -55,6 +55,10 @@ class ConfigError(CollidabilityError):
     """An experiment configuration that does not validate. The message names the key path."""
 
 
+#: A joint-velocity norm ``|thetadot|`` above this [rad/s] is taken as divergence (every loop's check).
+DIVERGENCE_SPEED = 1e3
+
+
 class SimulationDiverged(CollidabilityError):
     """The simulation produced NaN or diverged. ``log`` holds every step computed before it."""
 

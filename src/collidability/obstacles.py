@@ -28,6 +28,12 @@ class Motion(ABC):
 
 @dataclass(frozen=True)
 class StaticMotion(Motion):
+    """An obstacle at rest.
+
+    Attributes:
+        position_world: (3,) its centre in the world frame [m].
+    """
+
     position_world: np.ndarray
 
     def position(self, t: float) -> np.ndarray:
@@ -39,7 +45,13 @@ class StaticMotion(Motion):
 
 @dataclass(frozen=True)
 class UniformMotion(Motion):
-    """``x(t) = start + velocity (t - t0)``: the paper's obstacles (Section 4)."""
+    """``x(t) = start + velocity (t - t0)``: the paper's obstacles (Section 4).
+
+    Attributes:
+        start_world: (3,) the centre at ``t0``, world frame [m].
+        velocity_world: (3,) the constant velocity, world frame [m/s].
+        t0: the time of ``start_world`` [s].
+    """
 
     start_world: np.ndarray
     velocity_world: np.ndarray
@@ -60,6 +72,10 @@ class WaypointMotion(Motion):
     """Piecewise-linear through timed waypoints; at rest before the first and after the last.
 
     The velocity on ``[t_i, t_{i+1})`` is that segment's constant velocity.
+
+    Args:
+        times: (n,) strictly increasing times [s], n >= 2.
+        positions_world: (n, 3) the centre at each time, world frame [m].
     """
 
     def __init__(self, times: npt.ArrayLike, positions_world: npt.ArrayLike) -> None:
@@ -88,7 +104,14 @@ class WaypointMotion(Motion):
 
 @dataclass(frozen=True)
 class SphereObstacle:
-    """A sphere of ``radius`` [m] bounding an obstacle (Eq. 8), moving by ``motion``."""
+    """A sphere bounding an obstacle (Eq. 8).
+
+    Attributes:
+        radius: the sphere's radius ``r_j`` [m], > 0.
+        motion: how its centre moves (:class:`StaticMotion`, :class:`UniformMotion`,
+            :class:`WaypointMotion`, or any :class:`Motion`).
+        name: a name for messages, logs and the playback.
+    """
 
     radius: float
     motion: Motion
@@ -101,7 +124,14 @@ class SphereObstacle:
 
 class ObstacleSet:
     """K sphere obstacles; :meth:`sample` fills preallocated (K, 3) position and velocity arrays,
-    :meth:`accelerations` the (K, 3) accelerations that the safety filter's barriers read."""
+    :meth:`accelerations` the (K, 3) accelerations that the safety filter's barriers read.
+
+    Args:
+        obstacles: the :class:`SphereObstacle` s, in the order every (K, ...) array follows.
+
+    Attributes:
+        radii: (K,) radii [m]; ``names``: their names.
+    """
 
     def __init__(self, obstacles: Sequence[SphereObstacle]) -> None:
         self.obstacles = list(obstacles)

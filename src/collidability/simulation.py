@@ -5,225 +5,30 @@ from __future__ import annotations
 import math
 import time as _time
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from .control.hold import HoldController
-from .control.lookahead import BACKUP, LookaheadSupervisor
+from .control.lookahead_settings import BACKUP
 from .control.reactive import ReactiveController
-from .control.redundancy import RedundancyController, StepRecord
-from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
+from .control.redundancy import RedundancyController
+from .control.safety import SafetyFilter
 from .control.trajectories import Trajectory
 from .engines import Engine, make_engine
-from .errors import CollidabilityError, SimulationDiverged, check_finite
+from .engines.integration import INTEGRATORS, forward_dynamics, integrate_step
+from .errors import DIVERGENCE_SPEED, CollidabilityError, SimulationDiverged, check_finite
 from .obstacles import ObstacleSet
 from .robot import Robot
+from .simulation_log import MAX_LOG_BYTES, SimulationLog
 from .state import RobotState
 
-INTEGRATORS = ("euler", "rk4")
-DIVERGENCE_SPEED = 1e3  # |thetadot| [rad/s] taken as divergence
+if TYPE_CHECKING:
+    from .control.lookahead import LookaheadSupervisor
 
-
-def forward_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """``thetaddot = M^-1 (tau - N)`` by Pinocchio's ABA."""
-    return pin.aba(model, data, q, v, tau)
-
-
-def integrate_step(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray, dt: float,
-                   method: str = "rk4") -> tuple[np.ndarray, np.ndarray]:
-    """One step of ``dt`` [s] with ``tau`` held constant (zero-order hold).
-
-    ``euler``: semi-implicit (symplectic) Euler, ``v' = v + dt a(q, v)``, ``q' = q (+) dt v'``.
-    ``rk4``: classical Runge-Kutta on (q, v), with configuration increments taken in the
-    tangent space by ``pinocchio.integrate`` (exact for the abelian 1-DoF joints supported).
-    """
-    if method == "euler":
-        a = forward_dynamics(model, data, q, v, tau)
-        v_next = v + dt * a
-        return pin.integrate(model, q, dt * v_next), v_next
-    if method == "rk4":
-        half = 0.5 * dt
-        k1a = forward_dynamics(model, data, q, v, tau)
-        v2 = v + half * k1a
-        k2a = forward_dynamics(model, data, pin.integrate(model, q, half * v), v2, tau)
-        v3 = v + half * k2a
-        k3a = forward_dynamics(model, data, pin.integrate(model, q, half * v2), v3, tau)
-        v4 = v + dt * k3a
-        k4a = forward_dynamics(model, data, pin.integrate(model, q, dt * v3), v4, tau)
-        sixth = dt / 6.0
-        q_next = pin.integrate(model, q, sixth * (v + v4 + 2.0 * (v2 + v3)))
-        return q_next, v + sixth * (k1a + k4a + 2.0 * (k2a + k3a))
-    raise CollidabilityError(f"unknown integrator {method!r}; valid choices: {list(INTEGRATORS)}")
-
-
-#: The largest log a run may allocate [bytes]: it is allocated whole before the first step (every
-#: row in memory for the metrics, plots and playback), so a run is refused up front rather than
-#: running the machine out of memory. 2 GiB is about 45 min of a 7-joint arm at 1 kHz.
-MAX_LOG_BYTES = 2 * 2**30
-
-# Fields of StepRecord copied row by row into the log under the same name.
-_STEP_FIELDS = ("tau_R", "tau_N", "tau_N_applied", "error", "edot_N", "g", "gdot", "alpha_tau", "scale",
-                "manipulability", "saturated", "infeasible", "damped", "penetration", "speed_limited")
-
-
-def _per_step(axes: str = "", dtype: type = float) -> Any:
-    """A per-step array of :class:`SimulationLog`: ``axes`` names its trailing shape (``nq``, ``nv``,
-    ``m`` task rows, ``3``, ``k3`` obstacles x 3, ``kinds`` safety row kinds; empty: one value)."""
-    return field(metadata={"axes": axes, "dtype": dtype})
-
-
-@dataclass
-class SimulationLog:
-    """Every step's data in preallocated arrays; ``steps`` rows are filled.
-
-    Row k holds the state at ``t[k]`` and the torque applied over ``[t[k], t[k] + dt)``: ``tau``
-    is the applied torque, ``tau_nominal`` the controller's (they differ only where the safety
-    filter changed it). The ``safety_*`` arrays are :class:`SafetyRecord` fields per step
-    (``safety_active_rows`` (n, 6): binding rows per kind in ``ROW_KINDS`` order); all zero
-    without a filter. ``engine_contacts`` and ``engine_penetration_m`` are the link-obstacle
-    contacts the physics engine resolved over the step and their deepest penetration (always 0
-    with the Pinocchio engine, which has no contact). :meth:`per_step_fields` lists the per-step
-    arrays, from these declarations. ``loop`` says which loop ran (``compiled`` or ``python``,
-    :class:`Simulator`; ``compiled_step``: the per-step loop on ``ReactiveController.compute``'s
-    compiled step, as with MuJoCo), and ``python_steps`` at how many steps the compiled loop called Python
-    (the safety filter where it acts or needs link-link rows, or a whole step).
-    ``lookahead_backup`` marks the steps where the look-ahead supervisor ran the backup policy
-    instead of the nominal law (:mod:`collidability.control.lookahead`); ``lookahead_checks`` and
-    ``lookahead_time_s`` count its predictions and their wall time.
-    """
-
-    t: np.ndarray = _per_step()
-    q: np.ndarray = _per_step("nq")
-    dq: np.ndarray = _per_step("nv")
-    tau: np.ndarray = _per_step("nv")
-    tau_nominal: np.ndarray = _per_step("nv")
-    tau_R: np.ndarray = _per_step("nv")
-    tau_N: np.ndarray = _per_step("nv")
-    tau_N_applied: np.ndarray = _per_step("nv")
-    x_e: np.ndarray = _per_step("3")
-    x_d: np.ndarray = _per_step("3")
-    error: np.ndarray = _per_step("m")
-    edot_N: np.ndarray = _per_step("nv")
-    g: np.ndarray = _per_step("nv")
-    gdot: np.ndarray = _per_step("nv")
-    alpha_tau: np.ndarray = _per_step()
-    scale: np.ndarray = _per_step()
-    manipulability: np.ndarray = _per_step()
-    obstacle_centers: np.ndarray = _per_step("k3")
-    saturated: np.ndarray = _per_step("", bool)
-    infeasible: np.ndarray = _per_step("", bool)
-    damped: np.ndarray = _per_step("", bool)
-    penetration: np.ndarray = _per_step("", bool)
-    speed_limited: np.ndarray = _per_step("", bool)
-    safety_intervened: np.ndarray = _per_step("", bool)
-    safety_infeasible: np.ndarray = _per_step("", bool)
-    safety_solver_failed: np.ndarray = _per_step("", bool)
-    safety_max_slack: np.ndarray = _per_step()
-    safety_task_slack: np.ndarray = _per_step()
-    safety_active_rows: np.ndarray = _per_step("kinds", int)
-    safety_pair_rows: np.ndarray = _per_step("", int)
-    safety_solve_time_us: np.ndarray = _per_step()
-    safety_min_self_distance: np.ndarray = _per_step()
-    engine_contacts: np.ndarray = _per_step("", int)
-    engine_penetration_m: np.ndarray = _per_step()
-    lookahead_backup: np.ndarray = _per_step("", bool)
-    measure_values: dict[str, np.ndarray] = field(default_factory=dict)
-    joint_limit_events: list[dict] = field(default_factory=list)
-    steps: int = 0
-    dt: float = 0.0
-    wall_time_s: float = 0.0
-    error_message: str | None = None
-    engine: str = "pinocchio"
-    loop: str = "python"
-    python_steps: int = 0
-    lookahead_checks: int = 0
-    lookahead_time_s: float = 0.0
-
-    @classmethod
-    def per_step_fields(cls) -> list[str]:
-        """The names of the per-step arrays, in declaration order."""
-        return [f.name for f in fields(cls) if "axes" in f.metadata]
-
-    @classmethod
-    def nbytes_for(cls, n: int, nq: int, nv: int, m: int, k: int, n_measures: int) -> int:
-        """The bytes :meth:`allocate` takes for ``n`` rows (its arrays, before any is filled)."""
-        axes = {"": 1, "nq": nq, "nv": nv, "m": m, "3": 3, "k3": 3 * k, "kinds": len(ROW_KINDS)}
-        row = sum(axes[f.metadata["axes"]] * np.dtype(f.metadata["dtype"]).itemsize
-                  for f in fields(cls) if "axes" in f.metadata)
-        return n * (row + 8 * n_measures)
-
-    @classmethod
-    def check_size(cls, n: int, nq: int, nv: int, m: int, k: int, n_measures: int, dt: float) -> None:
-        """Refuse a log of ``n`` rows that would take more than :data:`MAX_LOG_BYTES`, naming both."""
-        size = cls.nbytes_for(n, nq, nv, m, k, n_measures)
-        if size > MAX_LOG_BYTES:
-            longest = MAX_LOG_BYTES // max(cls.nbytes_for(1, nq, nv, m, k, n_measures), 1)
-            raise CollidabilityError(
-                f"the run's log would take {size / 2**30:.3g} GiB ({n:,} steps of dt = {dt:g} s), more than the bound of "
-                f"{MAX_LOG_BYTES / 2**30:g} GiB (collidability.simulation.MAX_LOG_BYTES); at this dt at most "
-                f"{longest:,} steps ({longest * dt:.4g} s) fit: shorten simulation.duration or raise simulation.dt")
-
-    @classmethod
-    def allocate(cls, n: int, nq: int, nv: int, m: int, k: int, measure_names: list[str], dt: float) -> SimulationLog:
-        cls.check_size(n, nq, nv, m, k, len(measure_names), dt)
-        axes = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,), "3": (3,), "k3": (k, 3), "kinds": (len(ROW_KINDS),)}
-        arrays: dict[str, Any] = {f.name: np.zeros((n, *axes[f.metadata["axes"]]), dtype=f.metadata["dtype"])
-                                  for f in fields(cls) if "axes" in f.metadata}
-        arrays["safety_min_self_distance"][:] = np.inf
-        return cls(**arrays, measure_values={name: np.zeros(n) for name in measure_names}, dt=dt)
-
-    def record(self, k: int, state: RobotState, rec: StepRecord, x_d: np.ndarray, obstacles: np.ndarray,
-               safety: SafetyRecord | None = None) -> None:
-        self.t[k] = rec.time
-        self.q[k] = state.q
-        self.dq[k] = state.v
-        self.x_e[k] = state.ee_position
-        self.x_d[k] = x_d
-        self.obstacle_centers[k] = obstacles
-        for name in _STEP_FIELDS:
-            getattr(self, name)[k] = getattr(rec, name)
-        self.tau_nominal[k] = rec.tau
-        if safety is None:
-            self.tau[k] = rec.tau
-        else:
-            self.record_safety(k, safety)
-        for name, value in rec.measure_values.items():
-            self.measure_values[name][k] = value
-        self.steps = k + 1
-
-    def record_safety(self, k: int, safety: SafetyRecord) -> None:
-        """Row k's applied torque and filter fields from the filter's record."""
-        self.tau[k] = safety.tau
-        self.safety_intervened[k] = safety.intervened
-        self.safety_infeasible[k] = safety.infeasible
-        self.safety_solver_failed[k] = safety.solver_failed
-        self.safety_max_slack[k] = safety.max_slack
-        self.safety_task_slack[k] = safety.task_slack
-        self.safety_active_rows[k] = safety.active_rows
-        self.safety_pair_rows[k] = safety.pair_rows
-        self.safety_solve_time_us[k] = safety.solve_time_us
-        self.safety_min_self_distance[k] = safety.min_self_distance
-
-    def truncated(self) -> SimulationLog:
-        """A copy holding only the filled rows."""
-        return self.truncated_to(self.steps)
-
-    def truncated_to(self, n: int) -> SimulationLog:
-        """A copy holding the first ``n`` rows (at most the filled ones), and the joint-limit
-        events before row ``n``."""
-        n = min(n, self.steps)
-        out: dict = {f.name: getattr(self, f.name) for f in fields(self)}
-        for name in self.per_step_fields():
-            out[name] = out[name][:n].copy()
-        out["measure_values"] = {k: v[:n].copy() for k, v in self.measure_values.items()}
-        end = self.t[n - 1] if n else -np.inf
-        out["joint_limit_events"] = [e for e in self.joint_limit_events if e["time"] <= end]
-        out["steps"] = n
-        return SimulationLog(**out)
+__all__ = ["DIVERGENCE_SPEED", "INTEGRATORS", "MAX_LOG_BYTES", "SimulationLog", "Simulator", "forward_dynamics",
+           "integrate_step", "joint_limit_events"]
 
 
 class Simulator:
@@ -283,6 +88,8 @@ class Simulator:
 
         if self.loop == "python":
             return "loop='python' was asked for"
+        if type(self.reactive) is not ReactiveController:  # a subclass's step would be skipped
+            return "the simulator's ReactiveController was replaced"
         return unsupported_reason(self)
 
     def _compiled_loop(self):

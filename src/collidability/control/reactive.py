@@ -8,7 +8,6 @@ state update, desired sample, obstacle sample, the paper's law, then the optiona
 from __future__ import annotations
 
 import math
-import os
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,14 +19,14 @@ from ..obstacles import ObstacleSet
 from ..robot import Robot
 from ..state import RobotState
 from .hold import HoldController
-from .lookahead import BACKUP, LookaheadSupervisor
+from .lookahead_settings import BACKUP
 from .redundancy import RedundancyController, StepRecord
 from .safety import SafetyFilter, SafetyRecord
 from .trajectories import Trajectory
 
 if TYPE_CHECKING:
     from ..compiled_loop import CompiledStep
-    from ..experiment.config import ExperimentConfig
+    from .lookahead import LookaheadSupervisor
 
 
 class ReactiveController:
@@ -87,18 +86,6 @@ class ReactiveController:
         self.last_desired_position = np.zeros(3)
         self.last_obstacle_positions = np.zeros((len(self.obstacles), 3))
 
-    @classmethod
-    def from_config(cls, config: str | os.PathLike | ExperimentConfig, measure: str | None = None,
-                    safety: bool | None = None) -> ReactiveController:
-        """The controller an experiment config describes (robot, ellipsoids, measure, gains,
-        trajectory from the config's start pose, obstacles, and the filter if enabled or
-        ``safety=True``): the same object the config's simulator runs."""
-        from ..experiment.config import ExperimentConfig, load_config  # the experiment layer builds it
-        from ..experiment.run import build_experiment
-
-        cfg = config if isinstance(config, ExperimentConfig) else load_config(os.fspath(config))
-        return build_experiment(cfg, measure, safety=safety).simulator.reactive
-
     @property
     def last_step(self) -> StepRecord | None:
         """The controller's record of the last step (read from the compiled step's row on demand)."""
@@ -136,6 +123,12 @@ class ReactiveController:
             self.safety.reset()
         if self.lookahead is not None:
             self.lookahead.reset()
+
+    @property
+    def live_obstacles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The live obstacles of :meth:`set_obstacles` as ``(positions, velocities, radii,
+        accelerations)``, world frame; ``None`` while the construction's motion models run."""
+        return self._live
 
     def set_obstacles(self, positions: npt.ArrayLike | None, velocities: npt.ArrayLike | None = None,
                       radii: npt.ArrayLike | None = None, accelerations: npt.ArrayLike | None = None) -> None:

@@ -33,7 +33,16 @@ class ControllerGains:
 
 @dataclass(frozen=True)
 class Subtask:
-    """One term ``alpha grad m`` of ``g`` (Section 4: ``g = alpha_1 grad C + alpha_2 grad H``)."""
+    """One term ``alpha grad m`` of ``g`` (Section 4: ``g = alpha_1 grad C + alpha_2 grad H``).
+
+    Attributes:
+        measure: the measure ``m`` (:class:`~collidability.measures.CollidabilityMeasure`,
+            :class:`~collidability.measures.MinDistanceMeasure`,
+            :class:`~collidability.measures.ManipulabilityMeasure`, or your own
+            :class:`~collidability.measures.base.Measure`).
+        gain: ``alpha``: negative to descend the measure (avoidance), positive to climb it
+            (manipulability) [rad/s per unit of the measure's gradient].
+    """
 
     measure: Measure
     gain: float

@@ -206,9 +206,9 @@ class SafetyFilter:
         """For links (P,) and world points (P, 3) fixed to them: velocity (P, 3), drift
         acceleration at ``qddot = 0`` (P, 3), Jacobian (P, 3, nv), angular velocity (P, 3).
         Compiled (:func:`collidability.control._safety_kernel.point_kinematics`), or with
-        ``backend="numpy"`` :func:`collidability.reference.safety.point_kinematics`."""
+        ``backend="numpy"`` :func:`collidability.control._safety_numpy.point_kinematics`."""
         if self.backend == "numpy":
-            from ..reference.safety import point_kinematics as reference_point_kinematics
+            from ._safety_numpy import point_kinematics as reference_point_kinematics
 
             return reference_point_kinematics(self, state, link_index, points)
         P, nv = len(link_index), self.robot.nv
@@ -225,11 +225,11 @@ class SafetyFilter:
         """Barrier rows of the link-obstacle pairs that enter (all moving pairs with ``select=False``).
 
         The compiled kernel (:func:`collidability.control._safety_kernel.obstacle_barrier_rows`);
-        :func:`collidability.reference.safety.obstacle_rows` is the numpy version it is tested
+        :func:`collidability.control._safety_numpy.obstacle_rows` is the numpy version it is tested
         against, and what ``backend="numpy"`` runs.
         """
         if self.backend == "numpy":
-            from ..reference.safety import obstacle_rows as reference_obstacle_rows
+            from ._safety_numpy import obstacle_rows as reference_obstacle_rows
 
             return reference_obstacle_rows(self, state, scene, select, update_links)
         s = self.settings

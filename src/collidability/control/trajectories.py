@@ -127,7 +127,13 @@ class BangBangLine(_ProfileLine):
 
 
 class MinimumJerkLine(_ProfileLine):
-    """Straight line with the minimum-jerk profile ``s = 10 u^3 - 15 u^4 + 6 u^5``, ``u = t / T``."""
+    """Straight line with the minimum-jerk profile ``s = 10 u^3 - 15 u^4 + 6 u^5``, ``u = t / T``.
+
+    Args:
+        start: (3,) the start position, world frame [m].
+        displacement: (3,) the line's displacement, world frame [m].
+        duration: ``T`` [s]; the path rests at ``start + displacement`` after it.
+    """
 
     def profile(self, t: float) -> tuple[float, float, float]:
         T = self.duration
@@ -140,7 +146,12 @@ class MinimumJerkLine(_ProfileLine):
 
 
 class WaypointPath(Trajectory):
-    """A C2 path through timed waypoints (clamped cubic spline: at rest at both ends)."""
+    """A C2 path through timed waypoints (clamped cubic spline: at rest at both ends).
+
+    Args:
+        times: (n,) strictly increasing times [s] from 0, n >= 2.
+        positions: (n, 3) the positions at those times, world frame [m].
+    """
 
     def __init__(self, times: npt.ArrayLike, positions: npt.ArrayLike) -> None:
         from scipy.interpolate import CubicSpline

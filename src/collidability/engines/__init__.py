@@ -9,33 +9,12 @@ really collide with the links.
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
-
-import numpy as np
 import pinocchio as pin
 
 from ..errors import CollidabilityError
-
-ENGINES = ("pinocchio", "mujoco")
-BACKENDS = ("compiled", "python")  # PinocchioEngine's
-
-
-class Engine(ABC):
-    """One step of ``dt`` [s] from ``(q, v)`` under ``tau`` held constant (zero-order hold).
-
-    Attributes:
-        name: ``"pinocchio"`` or ``"mujoco"``.
-        contacts: Link-obstacle contacts the last step resolved (0 for an engine without contact).
-        penetration: Their deepest penetration in the last step [m] (0 without contact).
-    """
-
-    name: str = "engine"
-    contacts: int = 0
-    penetration: float = 0.0
-
-    @abstractmethod
-    def step(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(q, v)`` at ``t + dt``; ``q`` in Pinocchio's configuration space."""
+from .base import BACKENDS, ENGINES, Engine
+from .chain import ChainDynamics, unsupported_reason
+from .integration import INTEGRATORS, integrate_step
 
 
 class PinocchioEngine(Engine):
@@ -45,7 +24,7 @@ class PinocchioEngine(Engine):
     ``backend="compiled"`` (the default) integrates a step in one compiled call
     (:class:`collidability.engines.chain.ChainDynamics`) when every joint is a 1-DoF revolute or
     prismatic one, and otherwise, or with ``backend="python"``, by Pinocchio's ``aba`` and
-    ``integrate`` (:func:`collidability.simulation.integrate_step`, the reference; the two agree
+    ``integrate`` (:func:`collidability.engines.integration.integrate_step`, the reference; the two agree
     to 1e-10 over hundreds of steps). ``self.backend`` says which runs, and ``fallback_reason`` why
     the compiled one does not.
 
@@ -56,9 +35,6 @@ class PinocchioEngine(Engine):
     name = "pinocchio"
 
     def __init__(self, model: pin.Model, dt: float, integrator: str = "rk4", backend: str = "compiled") -> None:
-        from ..simulation import INTEGRATORS, integrate_step  # the simulator imports this module
-        from .chain import ChainDynamics, unsupported_reason
-
         if integrator not in INTEGRATORS:
             raise CollidabilityError(f"unknown integrator {integrator!r}; valid choices: {list(INTEGRATORS)}")
         if backend not in BACKENDS:

@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import CollidabilityError
-from . import Engine
+from .base import Engine
 
 try:
     import mujoco

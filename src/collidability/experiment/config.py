@@ -13,8 +13,8 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, field_validator, model_validator
 
-from ..control.lookahead import LookaheadSettings
-from ..control.safety import SafetySettings
+from ..control.lookahead_settings import LookaheadSettings
+from ..control.safety_settings import SafetySettings
 from ..errors import ConfigError
 from ..robot_registry import bundled_data_dir
 

@@ -20,7 +20,7 @@ from typing import Any, Literal
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
-from ..control.lookahead import LookaheadSettings
+from ..control.lookahead_settings import LookaheadSettings
 from ..control.safety_settings import SafetySettings
 from .config import ExperimentConfig, LookaheadConfig, SafetyConfig
 

@@ -19,7 +19,9 @@ import pinocchio as pin
 import yaml
 
 from ..control.hold import HoldController
-from ..control.lookahead import LookaheadSettings, LookaheadSupervisor
+from ..control.lookahead import LookaheadSupervisor
+from ..control.lookahead_settings import LookaheadSettings
+from ..control.reactive import ReactiveController
 from ..control.redundancy import ControllerGains, RedundancyController, Subtask, speed_limits_per_joint
 from ..control.safety import SafetyFilter, SafetySettings
 from ..control.self_collision import SelfCollisionPairs
@@ -42,7 +44,7 @@ from ..obstacles import Motion, ObstacleSet, SphereObstacle, StaticMotion, Unifo
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
 from ..state import DampingPolicy, RobotState
-from .config import ExperimentConfig, ObstacleConfig
+from .config import ExperimentConfig, ObstacleConfig, load_config
 from .metrics import clearance_series, compute_metrics
 
 MEASURES = ("collidability", "min_distance", "none")
@@ -572,6 +574,21 @@ def run_variant(config: ExperimentConfig, variant: str, out_dir: str | Path | No
                             **kwargs)
     result.metrics["variant"] = variant
     return result
+
+
+def load_controller(config: str | os.PathLike | ExperimentConfig | None = None, measure: str | None = None,
+                    safety: bool | None = None) -> ReactiveController:
+    """The controller a config describes, for your own loop: robot, ellipsoids, measure, gains, the
+    trajectory from the config's start pose, the obstacles, and the safety filter if the config
+    enables it or ``safety=True``. It is the object the config's simulator runs each step.
+
+    Args:
+        config: a YAML path, a loaded :class:`ExperimentConfig`, or ``None`` for the paper's scene.
+        measure: ``collidability``, ``min_distance`` or ``none``; default: the config's.
+        safety: switch the filter on or off; default: as the config says.
+    """
+    cfg = config if isinstance(config, ExperimentConfig) else load_config(None if config is None else os.fspath(config))
+    return build_experiment(cfg, measure, safety=safety).simulator.reactive
 
 
 def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, measure: str | None = None,

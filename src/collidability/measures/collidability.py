@@ -55,7 +55,11 @@ import numpy.typing as npt
 from .._kinematics_kernel import place_points
 from ..errors import CollidabilityError, InvalidFrame
 from ..geometry.ellipsoid import Ellipsoid
-from ..reference.collidability import (  # the numpy form of the pair function: backend="numpy"
+from ..robot import Robot
+from ..state import RobotState
+from ..vec3 import cross
+from ._collidability_kernel import collidability_and_gradient
+from ._collidability_numpy import (  # the numpy form of the pair function: backend="numpy"
     BRANCH_NAMES,  # noqa: F401 - the branch labels are part of this module's interface
     COLLISION,  # noqa: F401
     PENETRATION,
@@ -65,10 +69,6 @@ from ..reference.collidability import (  # the numpy form of the pair function: 
     pair_values,
     pair_values_and_gradients,
 )
-from ..robot import Robot
-from ..state import RobotState
-from ..vec3 import cross
-from ._collidability_kernel import collidability_and_gradient
 from .base import Measure, MeasureResult, SceneSample
 
 DEFAULT_PHI_MAX = np.pi / 2

@@ -1,8 +1,9 @@
 """Plain numpy references of every compiled kernel, kept apart from the product.
 
 The control loop runs compiled (numba) kernels. Each has one reference here, written with numpy
-and no loops where it can be, which the tests hold it against; the ``backend="numpy"`` options
-run them instead of the kernels.
+and no loops where it can be, which the tests hold it against. The product never imports this
+package: the two references that a ``backend="numpy"`` option runs live beside their kernels
+(``measures/_collidability_numpy.py``, ``control/_safety_numpy.py``) and are named here.
 
 | compiled kernel | reference | ``backend="numpy"`` of |
 |---|---|---|
