@@ -15,17 +15,15 @@ from test_sweep import PLANAR
 from collidability.experiment.config import config_from_dict, default_config_path, load_config
 from collidability.experiment.metrics import compute_metrics
 from collidability.experiment.run import build_experiment, build_robot, run_experiment
-from collidability.experiment.sweep import (
+from collidability.experiment.run_store import collect_rows, run_path, write_json_atomically
+from collidability.experiment.scene_families import (
     FAMILIES,
     SceneDraw,
     _clear_of_the_path,
     _kinematic_pass,
-    collect_rows,
     generate_scenes,
-    run_path,
-    run_sweep,
-    write_json_atomically,
 )
+from collidability.experiment.sweep import run_sweep
 from collidability.measures.base import SceneSample
 from collidability.measures.min_distance import MinDistanceMeasure
 from collidability.state import RobotState

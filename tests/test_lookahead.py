@@ -238,7 +238,7 @@ def test_a_prediction_that_fails_counts_as_unsafe(monkeypatch):
 
 
 def test_variant_names_with_the_lookahead():
-    from collidability.experiment.run import parse_variant
+    from collidability.experiment.variants import parse_variant
 
     v = parse_variant("collidability+safety+lookahead")
     assert (v.measure, v.safety, v.priority, v.lookahead) == ("collidability", True, None, True)

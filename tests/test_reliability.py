@@ -22,7 +22,7 @@ from collidability.experiment.run import (
     run_experiment,
     safe_folder_name,
 )
-from collidability.experiment.sweep import read_table
+from collidability.experiment.run_store import read_table
 from collidability.robot import Robot, inertia_ellipsoid
 from collidability.simulation import MAX_LOG_BYTES, joint_limit_events
 

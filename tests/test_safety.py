@@ -383,7 +383,8 @@ def test_link_link_lower_bounds_equal_their_reference_and_bound_the_distance(pan
 
 
 def test_variant_names_and_the_escape_check():
-    from collidability.experiment.run import Variant, parse_variant, run_variant
+    from collidability.experiment.run import run_variant
+    from collidability.experiment.variants import Variant, parse_variant
 
     assert parse_variant("collidability") == Variant("collidability")
     assert parse_variant("min_distance+safety") == Variant("min_distance", True)

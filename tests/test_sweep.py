@@ -8,7 +8,9 @@ import pytest
 
 from collidability.errors import CollidabilityError
 from collidability.experiment.config import config_from_dict, load_config
-from collidability.experiment.sweep import _shown_path, generate_scenes, paired_difference, run_sweep
+from collidability.experiment.scene_families import generate_scenes
+from collidability.experiment.sweep import run_sweep
+from collidability.experiment.sweep_report import _shown_path, paired_difference
 
 PLANAR = """
 name: planar_sweep
@@ -210,12 +212,12 @@ def test_a_rerun_with_another_seed_is_refused_and_leaves_the_first_sweep_whole(b
 
 
 def test_a_new_filter_version_reruns_the_filtered_variants_only(base, tmp_path, monkeypatch):
-    from collidability.experiment import sweep
+    from collidability.experiment import run_store
 
     variants = ["none", "none+safety", "escape"]
     with cf.ThreadPoolExecutor(2) as pool:
         run_sweep(base, tmp_path, 1, 7, variants, executor=pool)
-    monkeypatch.setattr(sweep, "FILTER_VERSION", sweep.FILTER_VERSION + 1)
+    monkeypatch.setattr(run_store, "FILTER_VERSION", run_store.FILTER_VERSION + 1)
     messages: list[str] = []
     with cf.ThreadPoolExecutor(2) as pool:
         run_sweep(base, tmp_path, 1, 7, variants, executor=pool, log=messages.append)
@@ -339,12 +341,12 @@ def test_a_sweep_with_another_seed_or_base_is_refused_naming_the_difference(base
 
 
 def test_stale_runs_whose_key_matches_again_are_reused(base, tmp_path, monkeypatch):
-    from collidability.experiment import sweep
+    from collidability.experiment import run_store, sweep
 
     with cf.ThreadPoolExecutor(2) as pool:
         run_sweep(base, tmp_path, 1, 7, ["none+safety"], executor=pool)
     first = json.loads((tmp_path / "runs" / "scene0000_none+safety.json").read_text())
-    monkeypatch.setattr(sweep, "FILTER_VERSION", sweep.FILTER_VERSION + 1)
+    monkeypatch.setattr(run_store, "FILTER_VERSION", run_store.FILTER_VERSION + 1)
     with cf.ThreadPoolExecutor(2) as pool:
         run_sweep(base, tmp_path, 1, 7, ["none+safety"], executor=pool)
     monkeypatch.undo()

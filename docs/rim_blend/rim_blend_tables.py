@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from collidability.experiment.sweep import paired_difference, shares
+from collidability.experiment.sweep_report import paired_difference, shares
 
 HERE = Path(__file__).parent
 ARMS = {"choi_kim_4link": "paper arm", "panda_crossing": "Panda", "xarm7_crossing": "xArm7"}

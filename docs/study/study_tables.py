@@ -13,7 +13,7 @@ import csv
 import json
 from pathlib import Path
 
-from collidability.experiment.sweep import shares
+from collidability.experiment.sweep_report import shares
 
 HERE = Path(__file__).parent
 ARMS = {"choi_kim_4link": "paper arm", "panda_crossing": "Panda", "xarm7_crossing": "xArm7"}

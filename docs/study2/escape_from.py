@@ -22,7 +22,8 @@ import numpy as np
 
 from collidability.experiment.config import config_from_dict
 from collidability.experiment.metrics import clearance_series
-from collidability.experiment.run import build_experiment, parse_variant
+from collidability.experiment.run import build_experiment
+from collidability.experiment.variants import parse_variant
 from collidability.obstacles import ObstacleSet, SphereObstacle, StaticMotion, UniformMotion
 
 HERE = Path(__file__).resolve().parent

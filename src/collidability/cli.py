@@ -182,7 +182,9 @@ def sweep(config: Path | None = typer.Argument(None, help="base experiment YAML 
     import time
 
     from .experiment.config import load_config
-    from .experiment.sweep import SweepInterrupted, dask_executor, read_table, run_sweep, write_report
+    from .experiment.run_store import read_table
+    from .experiment.sweep import SweepInterrupted, dask_executor, run_sweep
+    from .experiment.sweep_report import write_report
 
     client = None
     try:

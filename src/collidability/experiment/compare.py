@@ -7,7 +7,8 @@ from pathlib import Path
 
 from ..errors import CollidabilityError
 from .config import ExperimentConfig
-from .run import SAFETY_SUFFIX, parse_variant, run_variant
+from .run import run_variant
+from .variants import SAFETY_SUFFIX, parse_variant
 
 TABLE_KEYS = [
     ("collided", "collided"),
@@ -57,7 +58,7 @@ def compare_measures(config: ExperimentConfig, out_dir: Path, measures: list[str
 
     A name with ``+safety`` (``collidability+safety``) runs with the safety filter on, with
     ``+safety_task`` under ``priority: task``, and ``escape`` is the escape check (see
-    :class:`collidability.experiment.run.Variant`); a plain name runs the paper's law alone,
+    :class:`collidability.experiment.variants.Variant`); a plain name runs the paper's law alone,
     whatever the config's ``controller.safety.enabled`` says, so the columns compare like with
     like. ``safety=True`` turns the filter on for every column, ``safety=False`` leaves out the
     columns with the filter.
