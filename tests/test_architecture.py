@@ -105,3 +105,34 @@ def test_the_product_never_imports_the_references():
     product = [m for m in graph if not m.startswith("collidability.reference")]
     offenders = {m: sorted(t for t in graph[m] if t.startswith("collidability.reference")) for m in product}
     assert {m: t for m, t in offenders.items() if t} == {}
+
+
+#: reads of another object's private attribute that are allowed: the same class's (a copy being
+#: built), and the standard library's process pool, whose workers an interrupted sweep must stop
+ALLOWED_PRIVATE_READS = {("robot.py", "other._collect_links"), ("experiment/sweep.py", "pool._processes")}
+
+
+def test_no_private_attribute_is_read_across_classes():
+    """Owners hand what others need through public names (``RobotState.kernel_buffers``,
+    ``SafetyFilter.constants``, ...), not their underscored attributes."""
+    found = set()
+    modules = {p.stem for p in PACKAGE.rglob("*.py")}
+    for path in PACKAGE.rglob("*.py"):
+        if "reference" in path.parts:
+            continue
+        tree = ast.parse(path.read_text())
+        imported = {a.asname or a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
+                    for a in n.names}
+        for node in ast.walk(tree):
+            name = None
+            if isinstance(node, ast.Attribute):
+                base, name = ast.unparse(node.value), node.attr
+            elif isinstance(node, ast.Call) and ast.unparse(node.func) == "getattr" and len(node.args) >= 2 \
+                    and isinstance(node.args[1], ast.Constant) and isinstance(node.args[1].value, str):
+                base, name = ast.unparse(node.args[0]), node.args[1].value
+            if not name or not name.startswith("_") or name.startswith("__"):
+                continue
+            if base in ("self", "cls") or base in imported or name in modules:
+                continue
+            found.add((str(path.relative_to(PACKAGE)), f"{base}.{name}"))
+    assert found - ALLOWED_PRIVATE_READS == set()

@@ -152,3 +152,23 @@ def test_every_example_has_a_gallery_page_with_its_figure_and_is_in_the_nav():
         figures = re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", text)
         assert figures and all((page.parent / f).exists() for f in figures), script.name
         assert f"examples/{script.stem}.md" in flat
+
+
+@pytest.mark.parametrize("name", [n for n in collidability.__all__ if inspect.isclass(getattr(collidability, n))])
+def test_every_public_class_documents_its_arguments_and_public_members(name):
+    """Each constructor argument is named in the class's (or ``__init__``'s) docstring, and each
+    public method and property has a docstring of its own, so the API reference shows them."""
+    cls = getattr(collidability, name)
+    if issubclass(cls, BaseException):
+        return
+    text = (inspect.getdoc(cls) or "") + (inspect.getdoc(cls.__init__) if "__init__" in cls.__dict__ else "")
+    parameters = [p for p in inspect.signature(cls).parameters if p not in ("self", "args", "kwargs")]
+    if cls is collidability.SimulationLog:  # its arrays are trajectory.npz's, declared with their units
+        assert all(declared(TRAJECTORY_ARRAYS, p) for p in cls.per_step_fields())
+        parameters = [p for p in parameters if p not in cls.per_step_fields()]
+    undocumented = [p for p in parameters if not re.search(rf"(^|[\s`,(]){p}(:|`|,)", text, re.M)]
+    assert not undocumented, f"{name}'s docstring does not name its arguments {undocumented}"
+    members = [m for m, value in vars(cls).items() if not m.startswith("_")
+               and (inspect.isfunction(value) or isinstance(value, (property, classmethod, staticmethod)))]
+    bare = [m for m in members if not inspect.getdoc(getattr(cls, m))]
+    assert not bare, f"{name}'s public members without a docstring: {bare}"

@@ -356,7 +356,9 @@ def test_compiled_rows_equal_their_numpy_reference(panda, panda_ellipsoids):
         state, scene = at(0.0)
         for select in (True, False):
             fast = filt.obstacle_rows(state, scene, select)
-            slow = reference_safety.obstacle_rows(filt, state, scene, select)
+            fast_distance = filt._min_obstacle_distance
+            slow, slow_distance = reference_safety.obstacle_rows(filt, state, scene, select)
+            assert np.isclose(fast_distance, slow_distance, rtol=1e-12, atol=1e-12)
             assert np.array_equal(fast.pairs, slow.pairs)
             for a, b in ((fast.jacobian, slow.jacobian), (fast.lower, slow.lower), (fast.h, slow.h),
                          (fast.hdot, slow.hdot), (fast.drift, slow.drift)):

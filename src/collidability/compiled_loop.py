@@ -136,7 +136,7 @@ class StepKernel:
         state = reactive.state  # the kernel writes the pass and the task terms into its buffers
         self.state = state
         self.robot = robot
-        self.terms = state._terms
+        self.state_buffers = state.kernel_buffers
         self.task_rows = np.asarray(robot.task_rows, dtype=np.int64)
         subtasks = controller.subtasks
         self.kinds = np.array([_KINDS[type(s.measure)] for s in subtasks], dtype=np.int64)
@@ -193,13 +193,12 @@ class StepKernel:
         else:
             s, f_links, nv = safety.settings, safety.links, safety.robot.nv
             njoints = safety.robot.model.njoints
-            moving = safety._moving.astype(np.int64)
+            c = safety.constants
+            moving = c.moving.astype(np.int64)
             links = (f_links.joint_ids.astype(np.int64), np.ascontiguousarray(f_links.center_joint),
                      np.ascontiguousarray(f_links.rotation_joint), np.ascontiguousarray(f_links.radii),
-                     np.ascontiguousarray(safety._support, dtype=float), moving, safety._moving_support,
-                     safety._moving_radii)
-            arrays = (safety._position_limited, safety._q_min, safety._q_max, safety._v_max,
-                      safety._idx_q.astype(np.int64), safety.torque_limits)
+                     np.ascontiguousarray(c.support, dtype=float), moving, c.moving_support, c.moving_radii)
+            arrays = (c.position_limited, c.q_min, c.q_max, c.v_max, c.idx_q.astype(np.int64), safety.torque_limits)
             params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, safety.n_rows,
                                s.self_activation_distance, s.joint_limit_gain, SPEED_GAP_PER_STEP / safety.dt,
                                s.self_clearance_margin, SELF_DRIFT_STEP, SELF_ROW_SPARE])
@@ -241,9 +240,9 @@ class StepKernel:
         """``run_steps``'s arguments after its six leading scalars, on these arrays: a caller that
         steps the same arrays again and again builds them once (:class:`CompiledStep`)."""
         gains = self.gains_and_limits if hold_damping is None else (*self.gains_and_limits[:-1], hold_damping)
-        chain, state, robot, damping = self.chain, self.state, self.robot, self.state.damping
-        return (chain.model_int, chain.model_float, chain.work, chain.scratch, state._frame, self.terms,
-                self.task_rows, state._ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
+        chain, robot, damping, buffers = self.chain, self.robot, self.state.damping, self.state_buffers
+        return (chain.model_int, chain.model_float, chain.work, chain.scratch, buffers.frame, buffers.terms,
+                self.task_rows, buffers.ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
                 SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
                 *self.links, self.params, self.kinds, self.gains, *gains, NEWTON_ITERATIONS, at,
                 self.safety[0], self.safety[1], self.safety[2], accelerations, *self.safety[3:],
@@ -262,7 +261,7 @@ class CompiledLoop:
         if reason is not None:
             raise CollidabilityError(f"the compiled loop cannot run this simulator: {reason}")
         self.simulator = simulator
-        self.kernel = StepKernel(simulator.reactive, simulator.engine._chain,  # type: ignore[attr-defined]
+        self.kernel = StepKernel(simulator.reactive, simulator.engine.chain,  # type: ignore[attr-defined]
                                  len(simulator.reactive.obstacles))
         self.step = 0
 
@@ -286,7 +285,7 @@ class CompiledLoop:
         obstacles = reactive.obstacles
         positions, velocities = (np.ascontiguousarray(a) for a in obstacles.sample_grid(times))
         accelerations = np.zeros_like(positions)
-        if kernel.safety[0] and obstacles._uniform is None:  # the barriers read them; uniform motion has none
+        if kernel.safety[0] and obstacles.uniform_motion is None:  # the barriers read them; uniform motion has none
             for i, t in enumerate(times):
                 accelerations[i] = obstacles.accelerations(float(t))
         radii = np.ascontiguousarray(obstacles.radii, dtype=float)
@@ -418,7 +417,7 @@ class CompiledStep:
         entry = self._kernels.get(obstacle_count)
         if entry is None:
             reactive = self.reactive
-            kernel = StepKernel(reactive, reactive.state._chain, obstacle_count)
+            kernel = StepKernel(reactive, reactive.state.chain, obstacle_count)
             robot = reactive.robot
             log = SimulationLog.allocate(2, robot.nq, robot.nv, robot.task_dim, obstacle_count, kernel.names, 0.0)
             measures = np.zeros((len(kernel.names), 2))

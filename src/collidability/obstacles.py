@@ -16,10 +16,12 @@ class Motion(ABC):
     """Position, velocity and acceleration of an obstacle centre in the world frame at time t [s]."""
 
     @abstractmethod
-    def position(self, t: float) -> np.ndarray: ...
+    def position(self, t: float) -> np.ndarray:
+        """(3,) the centre at ``t`` [s], world frame [m]."""
 
     @abstractmethod
-    def velocity(self, t: float) -> np.ndarray: ...
+    def velocity(self, t: float) -> np.ndarray:
+        """(3,) its velocity at ``t``, world frame [m/s]."""
 
     def acceleration(self, t: float) -> np.ndarray:
         """[m/s^2]; zero for the motions here (the waypoints' velocity jumps are impulses, left out)."""
@@ -37,9 +39,11 @@ class StaticMotion(Motion):
     position_world: np.ndarray
 
     def position(self, t: float) -> np.ndarray:
+        """(3,) the centre at ``t`` [s], world frame [m]."""
         return np.asarray(self.position_world, dtype=float)
 
     def velocity(self, t: float) -> np.ndarray:
+        """(3,) its velocity at ``t``, world frame [m/s]."""
         return np.zeros(3)
 
 
@@ -62,9 +66,11 @@ class UniformMotion(Motion):
         object.__setattr__(self, "velocity_world", np.asarray(self.velocity_world, dtype=float).reshape(3))
 
     def position(self, t: float) -> np.ndarray:
+        """(3,) the centre at ``t`` [s], world frame [m]."""
         return self.start_world + self.velocity_world * (t - self.t0)
 
     def velocity(self, t: float) -> np.ndarray:
+        """(3,) its velocity at ``t``, world frame [m/s]."""
         return self.velocity_world
 
 
@@ -93,9 +99,11 @@ class WaypointMotion(Motion):
         return int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))
 
     def position(self, t: float) -> np.ndarray:
+        """(3,) the centre at ``t`` [s], world frame [m]."""
         return np.array([np.interp(t, self.times, self.positions[:, i]) for i in range(3)])
 
     def velocity(self, t: float) -> np.ndarray:
+        """(3,) its velocity at ``t``, world frame [m/s]."""
         if t < self.times[0] or t >= self.times[-1]:
             return np.zeros(3)
         i = self._segment(t)
@@ -149,6 +157,12 @@ class ObstacleSet:
 
     def __len__(self) -> int:
         return len(self.obstacles)
+
+    @property
+    def uniform_motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(starts (K, 3) [m], velocities (K, 3) [m/s], t0 (K,) [s])`` when every obstacle moves
+        uniformly (then none accelerates), world frame; ``None`` otherwise."""
+        return self._uniform
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(K, 3) centres and (K, 3) velocities in the world frame at time t.

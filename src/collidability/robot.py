@@ -209,6 +209,10 @@ class Robot:
         links: Every link with collision geometry, in model order.
         notes: What :meth:`load` did that a user should know: links given geometry
             (:func:`complete_collision_geometry`), mimic joints locked.
+        urdf: The URDF file it came from (``None`` when built in code); ``name`` the robot's name;
+            ``package_dirs`` the folders ``package://`` URIs resolve in; ``description`` the
+            ``yourdfpy.URDF`` that validated the file, if any. The constructor takes all of these
+            as they are; :meth:`load` fills them from a file.
     """
 
     def __init__(
@@ -260,14 +264,17 @@ class Robot:
 
     @property
     def nq(self) -> int:
+        """The configuration's size (continuous joints take two: cos, sin)."""
         return self.model.nq
 
     @property
     def nv(self) -> int:
+        """The number of velocity DoFs (torques, ``dq``)."""
         return self.model.nv
 
     @property
     def task_dim(self) -> int:
+        """The primary task's rows ``m`` (3 position, 6 pose, 2 planar position)."""
         return self.task.dim
 
     @property
@@ -307,6 +314,7 @@ class Robot:
 
     @property
     def joint_names(self) -> list[str]:
+        """The kept joints' names, in model order (the universe left out)."""
         return list(self.model.names)[1:]
 
     @property
@@ -339,14 +347,17 @@ class Robot:
         raise InvalidFrame(name, self.link_names, what="link with collision geometry")
 
     def frame_id(self, name: str) -> int:
+        """The Pinocchio frame id of ``name``; :class:`InvalidFrame` names the valid ones."""
         return find_frame_id(self.model, name)
 
     def joint_id(self, name: str) -> int:
+        """The Pinocchio joint id of ``name``; :class:`InvalidJoint` names the valid ones."""
         if not self.model.existJointName(name):
             raise InvalidJoint(name, self.joint_names)
         return self.model.getJointId(name)
 
     def neutral(self) -> np.ndarray:
+        """Pinocchio's neutral configuration (nq,): zero angles and offsets."""
         return pin.neutral(self.model)
 
     def limited_coordinates(self) -> tuple[np.ndarray, list[str]]:

@@ -49,6 +49,19 @@ class Simulator:
     ``"python"`` runs the Python path, the reference. The log's ``loop`` says which ran. The
     compiled loop leaves ``self.state`` at the run's last step, as the Python loop does, but not
     ``self.reactive``'s ``last_*`` records.
+
+    Args:
+        robot: the arm.
+        controller: the paper's law (:class:`RedundancyController`) or :class:`HoldController`.
+        trajectory: the desired end-effector path (world frame).
+        obstacles: the obstacles and their motion.
+        dt: the control and integration period [s].
+        integrator: ``rk4`` or ``euler`` (semi-implicit).
+        state: the :class:`RobotState` to update (a new one when ``None``).
+        safety: the safety filter around the law, or ``None`` for the law alone.
+        engine: ``pinocchio``, ``mujoco``, or an :class:`~collidability.engines.Engine`.
+        loop: ``auto``, ``compiled`` or ``python`` (above).
+        lookahead: the look-ahead supervisor (needs ``safety``), or ``None``.
     """
 
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,

@@ -51,6 +51,16 @@ class SimulationLog:
     ``lookahead_backup`` marks the steps where the look-ahead supervisor ran the backup policy
     instead of the nominal law (:mod:`collidability.control.lookahead`); ``lookahead_checks`` and
     ``lookahead_time_s`` count its predictions and their wall time.
+
+    The per-step arrays are those of ``trajectory.npz``: :data:`collidability.experiment.outputs.TRAJECTORY_ARRAYS`
+    gives each one's shape, unit and meaning (a test holds the two together). Besides them:
+
+    Attributes:
+        measure_values: each subtask measure's name -> its value per step.
+        joint_limit_events: the crossings of the URDF position limits (time, joint, value, limits).
+        dt: the control period [s]; ``wall_time_s`` the loop's wall time [s].
+        error_message: why the run stopped early, or ``None``.
+        engine: ``pinocchio`` or ``mujoco``.
     """
 
     t: np.ndarray = _per_step()
@@ -126,6 +136,8 @@ class SimulationLog:
 
     @classmethod
     def allocate(cls, n: int, nq: int, nv: int, m: int, k: int, measure_names: list[str], dt: float) -> SimulationLog:
+        """A log of ``n`` zeroed rows for an arm of ``nq``, ``nv``, ``m`` task rows and ``k`` obstacles,
+        with one value array per measure name; refused past :data:`MAX_LOG_BYTES`."""
         cls.check_size(n, nq, nv, m, k, len(measure_names), dt)
         axes = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,), "3": (3,), "k3": (k, 3), "kinds": (len(ROW_KINDS),)}
         arrays: dict[str, Any] = {f.name: np.zeros((n, *axes[f.metadata["axes"]]), dtype=f.metadata["dtype"])
@@ -135,6 +147,8 @@ class SimulationLog:
 
     def record(self, k: int, state: RobotState, rec: StepRecord, x_d: np.ndarray, obstacles: np.ndarray,
                safety: SafetyRecord | None = None) -> None:
+        """Row ``k`` from the step's state, the controller's record, the desired position, the
+        obstacle centres (K, 3) and the filter's record (``None``: the law's torque is applied)."""
         self.t[k] = rec.time
         self.q[k] = state.q
         self.dq[k] = state.v

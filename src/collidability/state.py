@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -13,6 +14,9 @@ from .engines._chain_kernel import joint_placements, state_terms
 from .errors import CollidabilityError, check_finite
 from .robot import Robot
 from .vec3 import cross
+
+if TYPE_CHECKING:
+    from .engines.chain import ChainDynamics
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -27,6 +31,23 @@ def motion_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     lin = cross(w1, v2, axis=0) + cross(v1, w2, axis=0)
     ang = cross(w1, w2, axis=0)
     return np.concatenate([lin, ang], axis=0)
+
+
+class KernelBuffers(NamedTuple):
+    """What the compiled step reads and writes of a :class:`RobotState` (its owner's bundle).
+
+    Attributes:
+        frame: (13,) the end-effector frame: its parent joint, then its placement in that joint's
+            frame (rotation row-major, translation [m]).
+        terms: the flat buffer the compiled pass writes: joint poses, ``M``, ``N``, the joint
+            Jacobians and their rates, the frame's pose, Jacobian and drift (views of it are the
+            state's arrays).
+        ee_mask: (nv,) the joints that move the end-effector.
+    """
+
+    frame: np.ndarray
+    terms: np.ndarray
+    ee_mask: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -68,6 +89,12 @@ class RobotState:
     reference; ``tests/test_engines.py`` holds the two together). ``self.backend`` says which
     runs. The compiled pass does not fill Pinocchio's ``data``: read placements from
     ``joint_poses``, not from ``state.data.oMi``.
+
+    Args:
+        robot: the arm.
+        damping: when and how much the pseudo-inverse is damped near singular poses
+            (:class:`DampingPolicy`; its defaults when ``None``).
+        backend: ``compiled`` or ``python`` (above).
     """
 
     def __init__(self, robot: Robot, damping: DampingPolicy | None = None, backend: str = "compiled") -> None:
@@ -117,6 +144,16 @@ class RobotState:
         self._eye_m = np.eye(m)
         self._hessian: np.ndarray | None = None
         self._task_hessian: np.ndarray | None = None
+
+    @property
+    def chain(self) -> ChainDynamics | None:
+        """The compiled chain that updates this state (``None`` on the Python backend)."""
+        return self._chain
+
+    @property
+    def kernel_buffers(self) -> KernelBuffers:
+        """The buffers the compiled step reads and writes (:class:`KernelBuffers`)."""
+        return KernelBuffers(self._frame, self._terms, self._ee_mask)
 
     def update(self, q: npt.ArrayLike, v: npt.ArrayLike) -> RobotState:
         """CRBA, the non-linear effects, the joint Jacobians with their time variation and the

@@ -31,6 +31,7 @@ class Task(ABC):
 
     @property
     def dim(self) -> int:
+        """The task's rows ``m``."""
         return len(self.rows)
 
     @abstractmethod

@@ -43,7 +43,7 @@ def self_collision_lower_bounds(pairs: SelfCollisionPairs) -> np.ndarray:
 
 def point_kinematics(filt: SafetyFilter, state: RobotState, link_index: np.ndarray, points: np.ndarray):
     """Numpy reference of ``SafetyFilter._point_kinematics``."""
-    masks = filt._support[link_index]  # (P, nv)
+    masks = filt.constants.support[link_index]  # (P, nv)
     J = state.joint_jacobians[None, :, :] * masks[:, None, :]  # (P, 6, nv)
     twist = J @ state.v  # (P, 6)
     bias = (state.joint_jacobians_dot[None, :, :] * masks[:, None, :]) @ state.v
@@ -55,18 +55,18 @@ def point_kinematics(filt: SafetyFilter, state: RobotState, link_index: np.ndarr
 
 
 def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, select: bool = True,
-                            update_links: bool = True) -> BarrierRows:
-    """Numpy reference of ``SafetyFilter.obstacle_rows`` (the same rows, in the same order)."""
+                  update_links: bool = True) -> tuple[BarrierRows, float]:
+    """Numpy reference of ``SafetyFilter.obstacle_rows`` (the same rows, in the same order), and
+    the least link-obstacle distance ``d`` it saw [m] (``inf`` with no pair)."""
     s = filt.settings
     links = filt.links
     nv = filt.robot.nv
     K = len(scene.obstacle_radii)
-    moving = filt._moving
+    moving, support = filt.constants.moving, filt.constants.support
     if update_links:  # ``filter`` places the links once per step for both kinds of rows
         links.update(state)
-    filt._min_obstacle_distance = np.inf
     if K == 0 or len(moving) == 0:
-        return empty_rows(nv)
+        return empty_rows(nv), np.inf
     centers, rotations, radii = links.centers[moving], links.rotations[moving], links.radii[moving]
     solved, distance, witness, normal = polish_ellipsoid_sphere(
         radii, rotations, centers, scene.obstacle_positions, scene.obstacle_radii)
@@ -79,9 +79,9 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
         distance[bad] = -(radii.min(axis=1)[:, None] + scene.obstacle_radii[None])[bad]
         witness[bad] = centers[:, None].repeat(K, axis=1)[bad]
     h_all = distance - s.clearance_margin  # (Lm, K)
-    filt._min_obstacle_distance = float(distance.min())
+    min_distance = float(distance.min())
     # hdot for every pair, from each link's spatial velocity
-    twists = (state.joint_jacobians @ (filt._support[moving] * state.v).T).T  # (Lm, 6)
+    twists = (state.joint_jacobians @ (support[moving] * state.v).T).T  # (Lm, 6)
     obs_v = scene.obstacle_velocities
     point_v = twists[:, None, :3] + cross(np.broadcast_to(twists[:, None, 3:], (len(moving), K, 3)),
                                           np.broadcast_to(scene.obstacle_positions[None], (len(moving), K, 3)))
@@ -92,7 +92,7 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
     else:
         li, ki = np.nonzero(np.ones_like(h_all, dtype=bool))
     if len(li) == 0:
-        return empty_rows(nv)
+        return empty_rows(nv), min_distance
     link_index = moving[li]
     c = scene.obstacle_positions[ki]
     n = normal[li, ki]
@@ -111,4 +111,4 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
     k = s.barrier_gain
     lower = -hddot0 - 2.0 * k * hdot - k * k * h
     return BarrierRows(jacobian, lower, h, hdot, hddot0, np.zeros(len(h), dtype=int),
-                       np.stack([li, ki], axis=1))
+                       np.stack([li, ki], axis=1)), min_distance

@@ -22,6 +22,11 @@ class HoldController:
     ``exp(-K_d t)`` (computed-torque damping with gravity and Coriolis compensated).
 
     It has no task (``has_task = False``), so a safety filter after it keeps no task rows.
+
+    Args:
+        robot: the arm.
+        damping: ``K_d`` [1/s].
+        torque_limits: ``|tau_i|`` bounds [N m]; the robot's by default.
     """
 
     has_task = False
@@ -37,6 +42,7 @@ class HoldController:
         """No state is kept between calls."""
 
     def compute(self, state: RobotState, time: float, desired: TaskSample, scene: SceneSample) -> StepRecord:
+        """The hold torque at ``state`` (``desired`` and ``scene`` are not read), as a :class:`StepRecord`."""
         tau = np.clip(state.N - state.M @ (self.damping * state.v), -self.torque_limits, self.torque_limits)
         nv, m = self.robot.nv, self.robot.task_dim
         zero = np.zeros(nv)

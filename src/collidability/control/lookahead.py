@@ -142,10 +142,10 @@ class LookaheadSupervisor:
         limits = robot.torque_limits if torque_limits is None else torque_limits
         self.backup = HoldController(robot, settings.hold_damping, limits)
         backup_filter = SafetyFilter(robot, ellipsoids, safety_settings, self.prediction_dt, reference_qs, limits)
-        self._links = [backup_filter.links.names[i] for i in backup_filter._moving]
+        self._links = [backup_filter.links.names[i] for i in backup_filter.constants.moving]
         self._distances = MinDistanceMeasure(robot, ellipsoids, links=self._links, geometry="ellipsoid") \
             if self._links else None
-        moving = backup_filter._moving
+        moving = backup_filter.constants.moving
         links = backup_filter.links
         self._reach = reach_radius(robot, links.joint_ids[moving], links.center_joint[moving], links.radii[moving])
         self._base = np.zeros(3)  # the base origin: the world frame's (the model's root joint)

@@ -42,6 +42,7 @@ class ReactiveController:
         state: the :class:`RobotState` to update (a new one by default).
         lookahead: an optional :class:`LookaheadSupervisor` (with ``safety``): while its mode is
             ``"backup"``, its hold controller runs under the filter in place of ``controller``.
+        compiled: ``False`` makes :meth:`compute` take the Python path (below).
 
     State kept between calls, cleared by :meth:`reset`: the controller's ``g`` history (its
     ``gdot`` is a difference over the control period), the filter's QP warm start and the

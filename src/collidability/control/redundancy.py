@@ -54,6 +54,20 @@ class StepRecord:
 
     ``tau_N`` is before saturation and ``tau_N_applied = scale * tau_N`` after it.
     ``measure_values`` maps each subtask measure's name to its value (``C``, ``H``, ...).
+
+    Attributes:
+        time: the step's time [s].
+        tau: (nv,) the law's torque (Eq. 41, saturated); ``tau_R`` the primary task's, ``tau_N``
+            the null-space torque, ``tau_N_applied`` the part applied.
+        alpha_tau: the saturation scale of Eq. 41, in [0, 1]; ``scale`` the subtask speed-limit
+            scale of ``g`` (1 when unlimited).
+        error: (m,) the task error ``x_d - x_e`` [m, and rad for a pose]; ``edot_N`` (nv,) the
+            null-space velocity error of Eq. 42 [rad/s].
+        g: (nv,) the subtask's reference joint velocity [rad/s]; ``gdot`` its rate [rad/s^2].
+        manipulability: ``H`` at the step.
+        saturated, infeasible, damped, penetration, speed_limited: what the step met: saturation
+            scaled ``tau_N``; the task alone broke a bound; the pseudo-inverse was damped; a link
+            was inside an obstacle; the speed limit scaled ``g``.
     """
 
     time: float
@@ -114,6 +128,15 @@ class RedundancyController:
       ``1 / max(1, max_i |g_i| / v_max,i)`` before ``gdot`` is formed: its direction, so the
       descent direction of the subtask, is kept, and ``|g_i| <= v_max,i``. Steps where it acts
       are flagged ``speed_limited``.
+
+    Args:
+        robot: the arm, with its task.
+        subtasks: the terms of ``g`` (:class:`Subtask`: a measure and its gain).
+        gains: ``K_P``, ``K_V``, ``K_N`` (:class:`ControllerGains`; its defaults when ``None``).
+        torque_limits: ``|tau_i|`` bounds [N m], one per DoF or one for all; the robot's by default.
+        gdot_filter_time: > 0: ``gdot`` from a first-order low-pass of ``g`` with this time
+            constant [s]; 0 differences ``g`` between steps.
+        subtask_speed_limits: (nv,) ``v_max`` [rad/s] that ``g`` is scaled within, or ``None``.
     """
 
     has_task = True
@@ -142,6 +165,7 @@ class RedundancyController:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the ``g`` history that ``gdot`` is formed from (the next step starts afresh)."""
         self._g_prev: np.ndarray | None = None
         self._t_prev = 0.0
 

@@ -81,6 +81,7 @@ slacks absorb it, and the step is flagged.
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -109,6 +110,31 @@ SELF_DRIFT_STEP = 1e-3  # [s] the central difference of link-link hdot
 # The speed rows close at most this share of the gap to the limit per control step: with 1 (reach
 # the limit in one step), RK4 at dt = 2 ms overshot a Panda joint by 8e-4 of its limit.
 SPEED_GAP_PER_STEP = 0.5
+
+
+class FilterConstants(NamedTuple):
+    """What the compiled transparency test reads of a :class:`SafetyFilter` (its owner's bundle).
+
+    Attributes:
+        moving: (Lm,) indices, into ``links``, of the links that move (they get obstacle rows).
+        support: (L, nv) which joints move each link (1.0 or 0.0).
+        moving_support: (Lm, nv) the same rows for the moving links.
+        moving_radii: (Lm, 3) their ellipsoids' semi-axes [m].
+        position_limited: (nv,) joints with a position row.
+        q_min, q_max: (nv,) the position rows' bounds, the margin taken in [rad or m].
+        v_max: (nv,) the speed rows' bounds, ``speed_limit_scale`` taken [rad/s or m/s]; inf without one.
+        idx_q: (nv,) each velocity coordinate's configuration index.
+    """
+
+    moving: np.ndarray
+    support: np.ndarray
+    moving_support: np.ndarray
+    moving_radii: np.ndarray
+    position_limited: np.ndarray
+    q_min: np.ndarray
+    q_max: np.ndarray
+    v_max: np.ndarray
+    idx_q: np.ndarray
 
 
 class SafetyFilter:
@@ -202,6 +228,12 @@ class SafetyFilter:
 
     # ---- rows -------------------------------------------------------------------------------
 
+    @property
+    def constants(self) -> FilterConstants:
+        """The filter's per-link and per-joint constants (:class:`FilterConstants`)."""
+        return FilterConstants(self._moving, self._support, self._moving_support, self._moving_radii,
+                               self._position_limited, self._q_min, self._q_max, self._v_max, self._idx_q)
+
     def _point_kinematics(self, state: RobotState, link_index: np.ndarray, points: np.ndarray):
         """For links (P,) and world points (P, 3) fixed to them: velocity (P, 3), drift
         acceleration at ``qddot = 0`` (P, 3), Jacobian (P, 3, nv), angular velocity (P, 3).
@@ -231,7 +263,8 @@ class SafetyFilter:
         if self.backend == "numpy":
             from ._safety_numpy import obstacle_rows as reference_obstacle_rows
 
-            return reference_obstacle_rows(self, state, scene, select, update_links)
+            rows, self._min_obstacle_distance = reference_obstacle_rows(self, state, scene, select, update_links)
+            return rows
         s = self.settings
         links, moving = self.links, self._moving
         K, Lm, nv = len(scene.obstacle_radii), len(self._moving), self.robot.nv

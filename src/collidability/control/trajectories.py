@@ -22,6 +22,12 @@ class TaskSample:
     """Desired task at one time: position (3,), velocity, acceleration; rotation if a pose.
 
     A :class:`collidability.tasks.Task` picks its rows (``task.desired_velocity(sample)``).
+
+    Attributes:
+        position: (3,) ``x_d``, world frame [m]; ``velocity`` [m/s] and ``acceleration`` [m/s^2]
+            its rates.
+        rotation: (3, 3) the desired orientation ``R_d`` (world frame), or ``None`` for a position task;
+            ``angular_velocity`` [rad/s] and ``angular_acceleration`` [rad/s^2] its rates, world frame.
     """
 
     position: np.ndarray
@@ -38,7 +44,9 @@ class Trajectory(ABC):
     duration: float
 
     @abstractmethod
-    def sample(self, t: float) -> TaskSample: ...
+    def sample(self, t: float) -> TaskSample:
+        """The desired position, velocity and acceleration at ``t`` [s] (world frame); at rest after
+        ``duration``."""
 
     def sample_grid(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities and accelerations (n, 3) at each of ``times`` (n,), as
@@ -67,13 +75,15 @@ class _ProfileLine(Trajectory):
         self.duration = _check_duration(duration)
 
     @abstractmethod
-    def profile(self, t: float) -> tuple[float, float, float]: ...
+    def profile(self, t: float) -> tuple[float, float, float]:
+        """``(s, ds/dt, d2s/dt2)`` of the progress ``s: 0 -> 1`` at ``t`` in ``[0, duration]``."""
 
     def profile_grid(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`profile` at each of ``t`` (n,) in ``[0, duration]``; by default one call per entry."""
         return tuple(np.array(column) for column in zip(*(self.profile(float(x)) for x in t)))  # type: ignore[return-value]
 
     def sample(self, t: float) -> TaskSample:
+        """The desired sample at ``t`` [s] (world frame); at rest after ``duration``."""
         s, ds, dds = self.profile(min(max(t, 0.0), self.duration)) if t < self.duration else (1.0, 0.0, 0.0)
         return TaskSample(self.start + s * self.displacement, ds * self.displacement, dds * self.displacement)
 
@@ -93,6 +103,12 @@ class BangBangLine(_ProfileLine):
     ``displacement = acceleration * duration^2 / 4``. Arguments in the order of
     :class:`MinimumJerkLine`: ``BangBangLine(start, displacement, duration)`` or
     ``BangBangLine(start, duration=T, acceleration=a)``.
+
+    Args:
+        start: (3,) the start position, world frame [m].
+        displacement: (3,) the line's displacement, world frame [m].
+        duration: ``T`` [s].
+        acceleration: (3,) the first half's acceleration, world frame [m/s^2].
     """
 
     def __init__(self, start: npt.ArrayLike, displacement: npt.ArrayLike | None = None, duration: float | None = None,
@@ -108,9 +124,11 @@ class BangBangLine(_ProfileLine):
 
     @property
     def acceleration(self) -> np.ndarray:
+        """(3,) the first half's acceleration, world frame [m/s^2]."""
         return 4.0 * self.displacement / self.duration**2
 
     def profile(self, t: float) -> tuple[float, float, float]:
+        """``(s, ds/dt, d2s/dt2)`` of the progress at ``t`` [s]."""
         T = self.duration
         a = 4.0 / T**2
         if t < T / 2:
@@ -136,6 +154,7 @@ class MinimumJerkLine(_ProfileLine):
     """
 
     def profile(self, t: float) -> tuple[float, float, float]:
+        """``(s, ds/dt, d2s/dt2)`` of the progress at ``t`` [s]."""
         T = self.duration
         u = t / T
         return (10 * u**3 - 15 * u**4 + 6 * u**5, (30 * u**2 - 60 * u**3 + 30 * u**4) / T,
@@ -168,6 +187,7 @@ class WaypointPath(Trajectory):
         self._spline = CubicSpline(self.times, self.positions, bc_type="clamped")
 
     def sample(self, t: float) -> TaskSample:
+        """The desired sample at ``t`` [s] (world frame); at rest after ``duration``."""
         tc = min(max(t, self.times[0]), self.times[-1])
         if t <= self.times[0] or t >= self.times[-1]:
             return TaskSample(self._spline(tc), np.zeros(3), np.zeros(3))
@@ -180,6 +200,11 @@ class PoseTrajectory(Trajectory):
     ``R_d(t) = R_0 exp(s(t) log(R_0^T R_1))`` with ``s`` following the position trajectory's
     own progress (a minimum-jerk profile over its duration). Angular velocity and
     acceleration are in the world frame.
+
+    Args:
+        position: the position's :class:`Trajectory`.
+        start_rotation: (3, 3) ``R_0``, the end-effector's orientation at the start (world frame).
+        end_rotation: (3, 3) ``R_1``, the orientation at the end.
     """
 
     def __init__(self, position: Trajectory, start_rotation: npt.ArrayLike, end_rotation: npt.ArrayLike) -> None:
@@ -191,6 +216,7 @@ class PoseTrajectory(Trajectory):
         self._profile = MinimumJerkLine(np.zeros(3), np.zeros(3), self.duration)
 
     def sample(self, t: float) -> TaskSample:
+        """The desired sample at ``t`` [s] (world frame); at rest after ``duration``."""
         sample = self.position.sample(t)
         if t >= self.duration:
             s, ds, dds = 1.0, 0.0, 0.0

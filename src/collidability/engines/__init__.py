@@ -45,6 +45,11 @@ class PinocchioEngine(Engine):
         self._chain = ChainDynamics(model) if backend == "compiled" and self.fallback_reason is None else None
         self.backend = "compiled" if self._chain is not None else "python"
 
+    @property
+    def chain(self) -> ChainDynamics | None:
+        """The compiled chain that steps the arm (``None`` on the Python backend)."""
+        return self._chain
+
     def step(self, q, v, tau, t):
         if self._chain is not None:
             return self._chain.step(q, v, tau, self.dt, self.integrator)

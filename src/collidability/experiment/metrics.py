@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+import weakref
 
 import numpy as np
 
@@ -47,14 +48,18 @@ def min_self_clearance(pairs: SelfCollisionPairs, robot, q_samples: np.ndarray) 
 CONTAINMENT_SLACK_M = 1e-6
 
 
+#: per robot, (link, ellipsoid) -> whether the ellipsoid holds the link's geometry; dropped with the robot
+_CONTAINMENT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def ellipsoids_contain_geometry(robot, ellipsoids, links: list[str]) -> bool:
     """Whether each link's ellipsoid contains its whole collision geometry (to 1e-9 of its level
     set), so that a link's ellipsoid-sphere distance is a lower bound of its geometry-sphere
     distance (within :data:`CONTAINMENT_SLACK_M`). Fitted ellipsoids do by construction; an
-    override in the config may not. Cached on the robot per (link, ellipsoid)."""
+    override in the config may not. Cached per robot and (link, ellipsoid)."""
     from ..geometry.fitting import link_collision_points
 
-    cache = robot.__dict__.setdefault("_containment_cache", {})
+    cache = _CONTAINMENT.setdefault(robot, {})
     for name in links:
         e = ellipsoids[name]
         key = (name, e.center.tobytes(), e.rotation.tobytes(), e.radii.tobytes())

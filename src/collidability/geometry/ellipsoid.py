@@ -42,6 +42,7 @@ class Ellipsoid:
 
     @classmethod
     def sphere(cls, center: npt.ArrayLike, radius: float) -> Ellipsoid:
+        """A sphere of ``radius`` [m] about ``center`` (3,), as an ellipsoid."""
         return cls(np.asarray(center, dtype=float), np.eye(3), np.full(3, float(radius)))
 
     @property
@@ -51,6 +52,7 @@ class Ellipsoid:
 
     @property
     def volume(self) -> float:
+        """``4/3 pi a b c`` [m^3]."""
         return float(4.0 / 3.0 * np.pi * np.prod(self.radii))
 
     def level(self, points: npt.ArrayLike) -> np.ndarray:
@@ -59,6 +61,7 @@ class Ellipsoid:
         return np.sum((local / self.radii) ** 2, axis=1)
 
     def contains(self, points: npt.ArrayLike, tol: float = 1e-9) -> np.ndarray:
+        """Whether each of ``points`` (N, 3), in the ellipsoid's frame, lies inside (level <= 1 + ``tol``)."""
         return self.level(points) <= 1.0 + tol
 
     def transformed(self, rotation: npt.ArrayLike, translation: npt.ArrayLike) -> Ellipsoid:
@@ -67,6 +70,7 @@ class Ellipsoid:
         return Ellipsoid(rot @ self.center + np.asarray(translation, dtype=float), rot @ self.rotation, self.radii)
 
     def to_dict(self) -> dict:
+        """``center``, ``radii`` and ``rpy`` as plain lists (the YAML of ``fit-ellipsoids``)."""
         return {
             "center": [float(x) for x in self.center],
             "rotation": [[float(x) for x in row] for row in self.rotation],

@@ -239,6 +239,17 @@ class CollidabilityMeasure(Measure):
     left-out pair's ``c_ij`` is at most ``1 / influence_distance`` (its predicted collision
     distance is at least its separation) and ``tests/test_reliability.py`` bounds the error. It
     makes far obstacles (perception's hundreds) cost next to nothing.
+
+    Args:
+        robot: the arm.
+        ellipsoids: link name -> :class:`~collidability.geometry.Ellipsoid` in the link frame.
+        links: the links that take part; every link of ``ellipsoids`` by default.
+        phi_max: the spline interval of Eq. 30 [rad].
+        distance_floor: below it, ``1/d`` continues as its tangent [m].
+        still_speed: below this relative speed ``c_ij`` fades smoothly to 0 [m/s].
+        rim_smoothing: the rim blend's width in [0, 1]; 0 is Eq. 18 as printed.
+        backend: ``numba`` (the compiled kernel) or ``numpy`` (its reference).
+        influence_distance: above [m], or ``None``.
     """
 
     name = "collidability"

@@ -102,6 +102,13 @@ class MinDistanceMeasure(Measure):
 
     Gradient: ``dd/dtheta = -n^T (J_v + [p]x^T J_w)`` at the link's witness point ``p``, with
     ``n`` the unit normal from link to obstacle (exact for smooth convex pairs).
+
+    Args:
+        robot: the arm.
+        ellipsoids: link name -> :class:`~collidability.geometry.Ellipsoid` in the link frame.
+        links: the links that take part; every link of ``ellipsoids`` by default.
+        geometry: ``ellipsoid`` or ``collision`` (above).
+        distance_floor: below it, ``1/d`` continues as its tangent [m].
     """
 
     name = "min_distance"
