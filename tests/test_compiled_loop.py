@@ -61,10 +61,10 @@ def _assert_same_events(a: list[dict], b: list[dict]) -> None:
     assert all(abs(x["value"] - y["value"]) <= 1e-10 for x, y in zip(a, b))
 
 
-@pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "xarm7_crossing"])
+@pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "xarm7_crossing", "kinova_crossing"])
 def test_the_compiled_loop_logs_what_the_python_loop_logs_step_by_step(stem):
     """The bundled scenes, whole: q, v and tau of every step within 1e-10 (the speed issue's bar),
-    and every other logged field with them."""
+    and every other logged field with them. The Kinova's continuous joints take (cos, sin) in q."""
     experiment = build_experiment(_config(stem))
     assert experiment.simulator.compiled_loop_reason() is None
     a, b = _both(experiment, experiment.duration)
@@ -115,7 +115,7 @@ def test_the_escape_check_runs_compiled_and_matches():
     _assert_same_log(a.truncated_to(first), b.truncated_to(first))
 
 
-@pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "xarm7_crossing"])
+@pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "xarm7_crossing", "kinova_crossing"])
 def test_the_safety_filter_in_the_compiled_loop_matches(stem):
     """With the filter on, the compiled loop tests each step's nominal torque against the rows
     and hands the steps where the filter acts (or needs link-link rows) to the Python path:

@@ -13,12 +13,13 @@ from collidability.robot import Robot
 from collidability.simulation import integrate_step
 from collidability.state import RobotState
 
-ARMS = ["choi_kim_4link", "panda", "xarm7", "ur5"]
+ARMS = ["choi_kim_4link", "panda", "xarm7", "ur5", "kinova"]  # the Kinova's three joints are continuous
 
 
 def _mixed_model() -> pin.Model:
     """A tree with every joint kind the kernel takes: RX, PY, an unaligned revolute, an unaligned
-    prismatic and a branch, with offsets, rotated placements and off-centre inertias."""
+    prismatic, continuous joints (RUBY, and an unaligned one, whose axis Pinocchio's Python API
+    fixes to x) and a branch, with offsets, rotated placements and off-centre inertias."""
     model = pin.Model()
     rng = np.random.default_rng(3)
 
@@ -36,10 +37,22 @@ def _mixed_model() -> pin.Model:
     j3 = model.addJoint(j2, pin.JointModelRevoluteUnaligned(axis), placement(), "r_unaligned")
     j4 = model.addJoint(j1, pin.JointModelPrismaticUnaligned(axis[::-1].copy() / np.linalg.norm(axis)), placement(),
                         "p_unaligned")  # a second branch from joint 1
-    for jid in (j1, j2, j3, j4):
+    j5 = model.addJoint(j3, pin.JointModelRUBY(), placement(), "continuous_y")
+    j6 = model.addJoint(j4, pin.JointModelRevoluteUnboundedUnaligned(), placement(), "continuous_unaligned")
+    for jid in (j1, j2, j3, j4, j5, j6):
         model.appendBodyToJoint(jid, inertia(), pin.SE3.Identity())
     model.gravity.linear[:] = [0.3, -0.2, -9.81]
     return model
+
+
+def _configuration(model: pin.Model, angles: np.ndarray) -> np.ndarray:
+    """The configuration of one angle (or offset) per DoF: a continuous joint's as (cos, sin), the
+    only configurations that are rigid motions (Pinocchio, and so the kernel, take q as given)."""
+    q = np.zeros(model.nq)
+    for jid in range(1, model.njoints):
+        joint, angle = model.joints[jid], angles[model.joints[jid].idx_v]
+        q[joint.idx_q: joint.idx_q + joint.nq] = [np.cos(angle), np.sin(angle)] if joint.nq == 2 else [angle]
+    return q
 
 
 def _models():
@@ -80,20 +93,24 @@ def test_each_step_and_whole_trajectories_equal_integrate_step(name, model, meth
 
 
 def test_other_joints_fall_back_to_pinocchio_and_say_why():
-    kinova = Robot.load("kinova").model  # continuous joints (nq = 2 each)
-    reason = unsupported_reason(kinova)
-    assert reason is not None and "JointModelRUBZ" in reason and "revolute and prismatic" in reason
+    free = pin.Model()  # a free-flying base: not a chain joint the kernel takes
+    free.appendBodyToJoint(free.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base"),
+                           pin.Inertia.Random(), pin.SE3.Identity())
+    reason = unsupported_reason(free)
+    assert reason is not None and "JointModelFreeFlyer" in reason and "revolute, prismatic and continuous" in reason
     with pytest.raises(CollidabilityError, match="compiled dynamics: joint"):
-        ChainDynamics(kinova)
-    engine = PinocchioEngine(kinova, 1e-3)
+        ChainDynamics(free)
+    engine = PinocchioEngine(free, 1e-3)
     assert engine.backend == "python" and engine.fallback_reason == reason
+    kinova = Robot.load("kinova").model  # continuous joints (nq = 2 each) run compiled
+    assert unsupported_reason(kinova) is None and PinocchioEngine(kinova, 1e-3).backend == "compiled"
     assert PinocchioEngine(Robot.load("panda").model, 1e-3).backend == "compiled"
     assert PinocchioEngine(Robot.load("panda").model, 1e-3, backend="python").backend == "python"
     with pytest.raises(CollidabilityError, match="valid choices"):
         PinocchioEngine(kinova, 1e-3, backend="fortran")
 
 
-@pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "xarm7_crossing"])
+@pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "xarm7_crossing", "kinova_crossing"])
 def test_the_compiled_loop_follows_the_python_reference_step_by_step(stem):
     """The bundled scene for 0.5 s under the full controller: the compiled loop (compiled state
     update, engine and law) against Pinocchio's own calls in the per-step Python loop: q, v and tau
@@ -121,7 +138,7 @@ def test_the_compiled_state_update_equals_pinocchios_on_random_states(name):
     assert compiled.backend == "compiled" and python.backend == "python"
     rng = np.random.default_rng(8)
     for _ in range(20):
-        q, v = rng.uniform(-2.5, 2.5, robot.nq), rng.normal(size=robot.nv) * 2.0
+        q, v = _configuration(robot.model, rng.uniform(-2.5, 2.5, robot.nv)), rng.normal(size=robot.nv) * 2.0
         compiled.update(q, v)
         python.update(q, v)
         for attr in ("M", "N", "J", "task_drift", "joint_jacobians", "joint_jacobians_dot", "joint_poses",
@@ -133,14 +150,15 @@ def test_the_compiled_state_update_equals_pinocchios_on_random_states(name):
         assert np.allclose(compiled.link_placement(link).homogeneous, python.link_placement(link).homogeneous,
                            atol=1e-13)
         M = compiled.M.copy()  # place() moves the placements only
-        compiled.place(q + 0.1)
-        python.place(q + 0.1)
+        shifted = pin.integrate(robot.model, q, np.full(robot.nv, 0.1))
+        compiled.place(shifted)
+        python.place(shifted)
         assert np.abs(compiled.joint_poses - python.joint_poses).max() <= 1e-13
         assert np.array_equal(compiled.M, M)
 
 
-def test_a_state_with_continuous_joints_runs_on_pinocchio():
+def test_a_state_with_continuous_joints_runs_compiled():
     robot = Robot.load("kinova")
-    assert RobotState(robot).backend == "python"
+    assert RobotState(robot).backend == "compiled" and RobotState(robot, backend="python").backend == "python"
     with pytest.raises(CollidabilityError, match="valid choices"):
         RobotState(robot, backend="c++")

@@ -58,3 +58,11 @@ def test_own_loop_page_whole_run_prints_what_the_page_says():
     assert 0.02 <= clearance <= 0.03 and 0.1 <= tracking <= 0.2
     unfiltered = _run(block.replace("safety=safety)", "safety=None)"))
     assert "'collided': True" in unfiltered.stdout, unfiltered.stderr[-2000:]
+
+
+def test_the_readmes_links_point_at_files_in_the_repository():
+    """The front page is read on the forge too, where the site's generated pages do not exist."""
+    targets = re.findall(r"\]\((?!https?://|#)([^)#]+)", README.read_text())
+    assert targets
+    missing = [t for t in targets if not (ROOT / t).exists()]
+    assert not missing, missing

@@ -22,7 +22,13 @@ from numba import njit
 from ._kinematics_kernel import damped_pseudo_inverse, manipulability_gradient, place_points, task_jacobian_derivative
 from .control._control_kernel import control_torque
 from .control._safety_kernel import obstacle_barrier_rows, separating_axis_bounds
-from .engines._chain_kernel import integrate_chain, joint_placements, state_offsets, state_terms
+from .engines._chain_kernel import (
+    integrate_chain,
+    integrate_configuration,
+    joint_placements,
+    state_offsets,
+    state_terms,
+)
 from .geometry._distance_kernel import ellipsoid_pair_distance, polish_ellipsoid_sphere
 from .measures._collidability_kernel import collidability_and_gradient
 from .measures._min_distance_kernel import value_and_gradient
@@ -67,7 +73,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     the paper's (no subtasks then); -1 runs the paper's.
     """
     n = model_int.shape[1]
-    nv = q.shape[0]
+    nq, nv = q.shape[0], v.shape[0]
     m = task_rows.shape[0]
     L = link_joints.shape[0]
     K = obstacle_radii.shape[0]
@@ -205,8 +211,9 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
             log_min_self_distance[k] = safety_buffers[-1][0]
         # the log row (SimulationLog.record)
         log_t[k] = t
-        for j in range(nv):
+        for j in range(nq):
             log_q[k, j] = q[j]
+        for j in range(nv):
             log_dq[k, j] = v[j]
             log_tau[k, j] = tau[j]
             log_tau_nominal[k, j] = tau[j]
@@ -237,6 +244,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
         qsum = 0.0
         for j in range(nv):
             speed2 += v_next[j] * v_next[j]
+        for j in range(nq):
             qsum += q_next[j]
         if not (speed2 <= divergence_speed * divergence_speed and math.isfinite(qsum)):
             fast = False
@@ -244,12 +252,14 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
             for j in range(nv):
                 if not abs(v_next[j]) <= divergence_speed:
                     fast = True
+            for j in range(nq):
                 if not math.isfinite(q_next[j]):
                     finite = False
             if fast or not finite:
                 return k, DIVERGED
-        for j in range(nv):
+        for j in range(nq):
             q[j] = q_next[j]
+        for j in range(nv):
             v[j] = v_next[j]
     return k_stop, RUNNING
 
@@ -281,7 +291,7 @@ def filter_is_transparent(M, N, tau_nom, q, v, J_world, dJ_world, poses, obstacl
     as kept only with ``params[10]`` to spare, and a pair the Newton solve leaves (overlap) goes
     to Python.
     """
-    L, nv = joints.shape[0], q.shape[0]
+    L, nv = joints.shape[0], v.shape[0]
     for li in range(L):
         link_poses[li] = poses[joints[li]]
     place_points(link_poses, center_joint, rotation_joint, centers, rotations)
@@ -349,18 +359,19 @@ def self_rows_kept(q, v, a_nom, J_world, model_int, model_float, work, joints, c
                    support, first, second, bounds, params, centers, rotations, shifted_poses, self_out):
     """Whether ``a_nom`` keeps every link-link row that enters (see :func:`filter_is_transparent`);
     ``self_out[0]`` gets the pairs' smallest distance. False where a solve fails."""
-    nv, L = q.shape[0], joints.shape[0]
+    nv, L = v.shape[0], joints.shape[0]
     kinds = model_int[1]
     margin, k, step, spare = params[8], params[1], params[9], params[10]
     # the links at q +- v step, the same v (SafetyFilter.self_rows' drift): placed once per side
     link_poses = np.empty((L, 4, 4))
     shifted_centers, shifted_rotations = np.empty((2, L, 3)), np.empty((2, L, 3, 3))
     twists = np.empty((2, L, 6))
-    q_shift = np.empty(nv)
+    q_shift, dq = np.empty(q.shape[0]), np.empty(nv)
     for side in range(2):
         sign = 1.0 if side == 0 else -1.0
         for j in range(nv):
-            q_shift[j] = q[j] + sign * step * v[j]
+            dq[j] = sign * step * v[j]
+        integrate_configuration(kinds, model_int[2], q, dq, q_shift)  # pin.integrate, as the filter
         joint_placements(model_int, model_float, work, q_shift, shifted_poses)
         for li in range(L):
             link_poses[li] = shifted_poses[joints[li]]

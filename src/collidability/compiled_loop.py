@@ -177,7 +177,7 @@ class StepKernel:
             np.zeros((L, 3, nv)), np.zeros((L, 3)), np.zeros((nv, nv)), np.zeros(nv),
             np.zeros((L, K), np.bool_), np.zeros((L, K, 3)), np.zeros((L, K, 3)),
             np.zeros(nv), np.zeros(nv), np.zeros(m), np.zeros(nv), np.zeros(nv), np.zeros(nv), np.zeros(nv),
-            np.zeros(nv), np.zeros(nv))
+            np.zeros(robot.nq), np.zeros(nv))  # ..., tau, q_next (nq: a continuous joint takes two), v_next
         self.safety = self._safety_arrays(reactive.safety, K)
 
     @staticmethod

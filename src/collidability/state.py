@@ -84,8 +84,8 @@ class RobotState:
     Arrays are owned by the state and overwritten by the next ``update``: copy what you keep.
 
     ``backend="compiled"`` (the default) computes all of it in one compiled pass
-    (:func:`collidability.engines._chain_kernel.state_terms`) when every joint is a 1-DoF revolute
-    or prismatic one; otherwise, or with ``backend="python"``, by six Pinocchio calls (the
+    (:func:`collidability.engines._chain_kernel.state_terms`) when every joint is a revolute,
+    prismatic or continuous one; otherwise, or with ``backend="python"``, by six Pinocchio calls (the
     reference; ``tests/test_engines.py`` holds the two together). ``self.backend`` says which
     runs. The compiled pass does not fill Pinocchio's ``data``: read placements from
     ``joint_poses``, not from ``state.data.oMi``.

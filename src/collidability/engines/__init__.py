@@ -22,8 +22,8 @@ class PinocchioEngine(Engine):
     semi-implicit Euler.
 
     ``backend="compiled"`` (the default) integrates a step in one compiled call
-    (:class:`collidability.engines.chain.ChainDynamics`) when every joint is a 1-DoF revolute or
-    prismatic one, and otherwise, or with ``backend="python"``, by Pinocchio's ``aba`` and
+    (:class:`collidability.engines.chain.ChainDynamics`) when every joint is a revolute, prismatic
+    or continuous one, and otherwise, or with ``backend="python"``, by Pinocchio's ``aba`` and
     ``integrate`` (:func:`collidability.engines.integration.integrate_step`, the reference; the two agree
     to 1e-10 over hundreds of steps). ``self.backend`` says which runs, and ``fallback_reason`` why
     the compiled one does not.

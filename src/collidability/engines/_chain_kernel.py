@@ -9,7 +9,9 @@ child coordinates to the parent's, ``x_parent = R x_child + p``. Pinocchio's ``a
 The arrays are packed so that a call unboxes few of them (numba's dispatch costs about 0.3 us
 per array). Joint 0 is the universe; DoF ``i - 1`` belongs to joint ``i``.
 
-- ``model_int`` (2, n): parents, kind (0 revolute, 1 prismatic).
+- ``model_int`` (3, n): parents, kind (0 revolute, 1 prismatic, 2 continuous: a revolute joint
+  whose configuration is ``(cos, sin)``, Pinocchio's ``RevoluteUnbounded``), and the joint's first
+  index into ``q`` (``nq >= nv``: a continuous joint takes two).
 - ``model_float`` (n, 51): per joint, the joint placement's rotation (9, row-major) and
   translation (3), the axis in the joint frame (3), the spatial inertia in the joint frame
   (36, row-major, Pinocchio's ``Inertia.matrix()``); row 0 holds the world-frame gravity in 0:3.
@@ -31,16 +33,21 @@ _STAGES = 93
 
 
 def scratch_size(nv: int) -> int:
-    """The length of the ``scratch`` array for ``nv`` DoFs."""
-    return _STAGES + 6 * nv
+    """The length of the ``scratch`` array for ``nv`` DoFs (RK4's stages: four accelerations, a
+    configuration of up to ``2 nv``, and three velocities)."""
+    return _STAGES + 9 * nv
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _joint_transform(kind, mf, i, q, w):
-    """``liMi(q) = jointPlacement * jointMotion(q)`` into ``w[i, 0:9]`` (R) and ``w[i, 9:12]`` (p)."""
+def _joint_transform(kind, mf, i, q, iq, w):
+    """``liMi(q) = jointPlacement * jointMotion(q)`` into ``w[i, 0:9]`` (R) and ``w[i, 9:12]`` (p);
+    the joint's configuration starts at ``q[iq]``."""
     x, y, z = mf[i, 12], mf[i, 13], mf[i, 14]
-    if kind == 0:  # revolute: Rodrigues' formula of angle q about the unit axis
-        c, s = math.cos(q), math.sin(q)
+    if kind != 1:  # revolute: Rodrigues' formula about the unit axis, of an angle or of (cos, sin)
+        if kind == 0:
+            c, s = math.cos(q[iq]), math.sin(q[iq])
+        else:  # continuous: Pinocchio takes (cos, sin) as they are, unnormalised
+            c, s = q[iq], q[iq + 1]
         C = 1.0 - c
         J00, J01, J02 = c + x * x * C, x * y * C - z * s, x * z * C + y * s
         J10, J11, J12 = y * x * C + z * s, c + y * y * C, y * z * C - x * s
@@ -55,7 +62,7 @@ def _joint_transform(kind, mf, i, q, w):
         for r in range(3):
             for k in range(3):
                 w[i, 3 * r + k] = mf[i, 3 * r + k]
-            w[i, 9 + r] = mf[i, 9 + r] + q * (mf[i, 3 * r] * x + mf[i, 3 * r + 1] * y + mf[i, 3 * r + 2] * z)
+            w[i, 9 + r] = mf[i, 9 + r] + q[iq] * (mf[i, 3 * r] * x + mf[i, 3 * r + 1] * y + mf[i, 3 * r + 2] * z)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -73,12 +80,12 @@ def _motion_to_child(w, i, m, m_off, out, out_off):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _forward_pass(parents, kinds, mf, w, sc, q, v, i):
+def _forward_pass(parents, kinds, idx_q, mf, w, sc, q, v, i):
     """Joint ``i``'s ``liMi``, its spatial velocity ``v_i``, the velocity-product acceleration
     ``c_i = v_i x (S qd_i)``, ``IA_i = I_i`` and ``pA_i = v_i x* (I_i v_i)``, into ``w[i]``."""
     dof = i - 1
     kind = kinds[i]
-    _joint_transform(kind, mf, i, q[dof], w)
+    _joint_transform(kind, mf, i, q, idx_q[i], w)
     lam = parents[i]
     if lam > 0:
         _motion_to_child(w, i, w[lam], _VEL, w[i], _VEL)
@@ -119,10 +126,10 @@ def _forward_pass(parents, kinds, mf, w, sc, q, v, i):
 def aba(model_int, model_float, work, scratch, q, v, tau, qddot):
     """``qddot = M(q)^-1 (tau - C(q, v) v - G(q))`` (nv,) by the articulated-body algorithm."""
     n = model_int.shape[1]
-    parents, kinds = model_int[0], model_int[1]
+    parents, kinds, idx_q = model_int[0], model_int[1], model_int[2]
     mf, w, sc = model_float, work, scratch
     for i in range(1, n):
-        _forward_pass(parents, kinds, mf, w, sc, q, v, i)
+        _forward_pass(parents, kinds, idx_q, mf, w, sc, q, v, i)
     for i in range(n - 1, 0, -1):
         dof = i - 1
         off = 0 if kinds[i] == 1 else 3
@@ -251,44 +258,68 @@ def _cross_times_left(sc, block, r, k, px, py, pz):
     return -py * c0 + px * c1
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def integrate_configuration(kinds, idx_q, q, dq, out):
+    """``out = q (+) dq`` (Pinocchio's ``integrate``): ``q + dq`` for 1-DoF joints; a continuous
+    joint's ``(cos, sin)`` turned by ``dq``, then first-order renormalised as Pinocchio does."""
+    for i in range(1, kinds.shape[0]):
+        iq, d = idx_q[i], dq[i - 1]
+        if kinds[i] == 2:
+            c, s = math.cos(d), math.sin(d)
+            a, b = c * q[iq] - s * q[iq + 1], s * q[iq] + c * q[iq + 1]
+            scale = 0.5 * (3.0 - (a * a + b * b))
+            out[iq], out[iq + 1] = a * scale, b * scale
+        else:
+            out[iq] = q[iq] + d
+
+
 @njit(cache=True, error_model="numpy")
 def integrate_chain(model_int, model_float, work, scratch, q, v, tau, dt, rk4, q_out, v_out):
     """One step of ``dt`` [s] under ``tau``: RK4 (``rk4``) or semi-implicit Euler, as
-    :func:`collidability.simulation.integrate_step` (``q (+) dq = q + dq`` for 1-DoF joints)."""
-    nv = q.shape[0]
+    :func:`collidability.engines.integration.integrate_step` (configuration increments by
+    :func:`integrate_configuration`, Pinocchio's ``integrate``)."""
+    nv = v.shape[0]
+    kinds, idx_q = model_int[1], model_int[2]
     base = _STAGES
     k1 = scratch[base: base + nv]
     k2 = scratch[base + nv: base + 2 * nv]
     k3 = scratch[base + 2 * nv: base + 3 * nv]
     k4 = scratch[base + 3 * nv: base + 4 * nv]
-    qs = scratch[base + 4 * nv: base + 5 * nv]
-    vs = scratch[base + 5 * nv: base + 6 * nv]
+    qs = scratch[base + 4 * nv: base + 4 * nv + q.shape[0]]
+    vs = scratch[base + 6 * nv: base + 7 * nv]
+    v2 = scratch[base + 7 * nv: base + 8 * nv]
+    dq = scratch[base + 8 * nv: base + 9 * nv]
     aba(model_int, model_float, work, scratch, q, v, tau, k1)
     if not rk4:
         for j in range(nv):
             v_out[j] = v[j] + dt * k1[j]
-            q_out[j] = q[j] + dt * v_out[j]
+            dq[j] = dt * v_out[j]
+        integrate_configuration(kinds, idx_q, q, dq, q_out)
         return
     half = 0.5 * dt
-    for j in range(nv):  # stage 2 at (q + h/2 v, v2 = v + h/2 k1)
-        qs[j] = q[j] + half * v[j]
+    for j in range(nv):  # stage 2 at (q (+) h/2 v, v2 = v + h/2 k1)
+        dq[j] = half * v[j]
         vs[j] = v[j] + half * k1[j]
+    integrate_configuration(kinds, idx_q, q, dq, qs)
     aba(model_int, model_float, work, scratch, qs, vs, tau, k2)
-    for j in range(nv):  # stage 3 at (q + h/2 v2, v3 = v + h/2 k2); keep v2 in q_out
-        qs[j] = q[j] + half * vs[j]
-        q_out[j] = vs[j]
+    for j in range(nv):  # stage 3 at (q (+) h/2 v2, v3 = v + h/2 k2); keep v2
+        dq[j] = half * vs[j]
+        v2[j] = vs[j]
         vs[j] = v[j] + half * k2[j]
+    integrate_configuration(kinds, idx_q, q, dq, qs)
     aba(model_int, model_float, work, scratch, qs, vs, tau, k3)
-    for j in range(nv):  # stage 4 at (q + h v3, v4 = v + h k3); keep v3 in v_out
-        qs[j] = q[j] + dt * vs[j]
+    for j in range(nv):  # stage 4 at (q (+) h v3, v4 = v + h k3); keep v3 in v_out
+        dq[j] = dt * vs[j]
         v_out[j] = vs[j]
         vs[j] = v[j] + dt * k3[j]
+    integrate_configuration(kinds, idx_q, q, dq, qs)
     aba(model_int, model_float, work, scratch, qs, vs, tau, k4)
     sixth = dt / 6.0
     for j in range(nv):
-        v2, v3, v4 = q_out[j], v_out[j], vs[j]
-        q_out[j] = q[j] + sixth * (v[j] + v4 + 2.0 * (v2 + v3))
+        v3, v4 = v_out[j], vs[j]
+        dq[j] = sixth * (v[j] + v4 + 2.0 * (v2[j] + v3))
         v_out[j] = v[j] + sixth * (k1[j] + k4[j] + 2.0 * (k2[j] + k3[j]))
+    integrate_configuration(kinds, idx_q, q, dq, q_out)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -315,11 +346,11 @@ def joint_placements(model_int, model_float, work, q, poses):
     """The joints' WORLD placements ``oMi`` at ``q`` into ``poses`` (njoints, 4, 4), and nothing else
     (forward kinematics: :func:`state_terms`'s first pass without the velocities)."""
     n = model_int.shape[1]
-    parents, kinds = model_int[0], model_int[1]
+    parents, kinds, idx_q = model_int[0], model_int[1], model_int[2]
     flat = poses.reshape(-1)
     _identity_pose(flat, 0)
     for i in range(1, n):
-        _joint_transform(kinds[i], model_float, i, q[i - 1], work)
+        _joint_transform(kinds[i], model_float, i, q, idx_q[i], work)
         _world_pose(parents, work, i, flat, 0)
 
 
@@ -349,13 +380,13 @@ def state_terms(model_int, model_float, work, scratch, q, v, frame, out):
     p (3))`` its WORLD pose, its LOCAL_WORLD_ALIGNED Jacobian and drift ``Jdot v`` (Eq. 35).
     """
     n = model_int.shape[1]
-    nv = q.shape[0]
-    parents, kinds = model_int[0], model_int[1]
+    nv = v.shape[0]
+    parents, kinds, idx_q = model_int[0], model_int[1], model_int[2]
     mf, w, sc = model_float, work, scratch
     o_pose, o_M, o_N, o_J, o_dJ, o_fpose, o_fJ, o_fd, _ = state_offsets(n, nv)
     _identity_pose(out, o_pose)
     for i in range(1, n):
-        _forward_pass(parents, kinds, mf, w, sc, q, v, i)
+        _forward_pass(parents, kinds, idx_q, mf, w, sc, q, v, i)
         _world_pose(parents, w, i, out, o_pose)
     # N: accelerations with qddot = 0 from the universe's upward g, forces f_i = I a_i + pA_i (in U)
     for k in range(3):
