@@ -47,7 +47,8 @@ def _drive(controllers, experiment_q0, experiment_v0, steps: int, dt: float, liv
                                           ("panda_crossing", {"measure": "min_distance"}),
                                           ("panda_crossing", {"safety": True}),
                                           ("xarm7_crossing", {"safety": True, "lookahead": True}),
-                                          ("choi_kim_4link", {"escape": True})])
+                                          ("choi_kim_4link", {"escape": True}),
+                                          ("kinova_crossing", {"safety": True})])  # continuous joints
 def test_compute_is_the_compiled_step_and_matches_the_python_step(stem, kwargs):
     experiment = build_experiment(_config(stem), **kwargs)
     compiled, reference = _pair(stem, **kwargs)
