@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from collidability.compiled_loop import CompiledStep
-from collidability.errors import InvalidState
+from collidability.control.reactive import ReactiveController
+from collidability.errors import CollidabilityError, InvalidState
 from collidability.experiment.config import bundled_configs, load_config
 from collidability.experiment.run import build_experiment, load_controller
 from collidability.simulation import integrate_step
@@ -103,3 +104,8 @@ def test_compute_refuses_non_finite_inputs_on_the_compiled_path():
         reactive.compute(float("inf"), q, np.zeros(7))
     with pytest.raises(InvalidState, match="v has non-finite entries"):
         reactive.compute(0.0, q, np.full(7, np.nan))
+
+
+def test_the_old_config_constructor_names_its_replacement():
+    with pytest.raises(CollidabilityError, match=r"moved to collidability.load_controller\(config"):
+        ReactiveController.from_config("configs/panda_crossing.yaml", safety=True)

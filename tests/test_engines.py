@@ -3,6 +3,7 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import random_q
 
 from collidability.engines import PinocchioEngine
 from collidability.engines.chain import ChainDynamics, unsupported_reason
@@ -43,16 +44,6 @@ def _mixed_model() -> pin.Model:
         model.appendBodyToJoint(jid, inertia(), pin.SE3.Identity())
     model.gravity.linear[:] = [0.3, -0.2, -9.81]
     return model
-
-
-def _configuration(model: pin.Model, angles: np.ndarray) -> np.ndarray:
-    """The configuration of one angle (or offset) per DoF: a continuous joint's as (cos, sin), the
-    only configurations that are rigid motions (Pinocchio, and so the kernel, take q as given)."""
-    q = np.zeros(model.nq)
-    for jid in range(1, model.njoints):
-        joint, angle = model.joints[jid], angles[model.joints[jid].idx_v]
-        q[joint.idx_q: joint.idx_q + joint.nq] = [np.cos(angle), np.sin(angle)] if joint.nq == 2 else [angle]
-    return q
 
 
 def _models():
@@ -138,7 +129,7 @@ def test_the_compiled_state_update_equals_pinocchios_on_random_states(name):
     assert compiled.backend == "compiled" and python.backend == "python"
     rng = np.random.default_rng(8)
     for _ in range(20):
-        q, v = _configuration(robot.model, rng.uniform(-2.5, 2.5, robot.nv)), rng.normal(size=robot.nv) * 2.0
+        q, v = random_q(robot, rng, 2.5), rng.normal(size=robot.nv) * 2.0  # continuous joints: (cos, sin)
         compiled.update(q, v)
         python.update(q, v)
         for attr in ("M", "N", "J", "task_drift", "joint_jacobians", "joint_jacobians_dot", "joint_poses",

@@ -87,6 +87,14 @@ class ReactiveController:
         self.last_desired_position = np.zeros(3)
         self.last_obstacle_positions = np.zeros((len(self.obstacles), 3))
 
+    @classmethod
+    def from_config(cls, *args, **kwargs) -> ReactiveController:
+        """Moved: ``collidability.load_controller(config, measure=None, safety=None)`` builds the
+        controller a config describes (the experiment layer builds it; the control layer does not
+        import it). Raises :class:`CollidabilityError` saying so."""
+        raise CollidabilityError("ReactiveController.from_config moved to collidability.load_controller(config, "
+                                 "measure=None, safety=None), with the same arguments")
+
     @property
     def last_step(self) -> StepRecord | None:
         """The controller's record of the last step (read from the compiled step's row on demand)."""
