@@ -23,6 +23,7 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions: [docs/griffe_roles.py:ReSTRoles]
             docstring_style: google
             show_source: false
             show_root_heading: true
@@ -44,6 +45,7 @@ exclude_docs: |
   /safety/*.py
   /reproduction/*.py
   gen_pages.py
+  griffe_roles.py
   **/runs/
 nav:
   - Home: index.md

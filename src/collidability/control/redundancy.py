@@ -134,8 +134,8 @@ class RedundancyController:
         subtasks: the terms of ``g`` (:class:`Subtask`: a measure and its gain).
         gains: ``K_P``, ``K_V``, ``K_N`` (:class:`ControllerGains`; its defaults when ``None``).
         torque_limits: ``|tau_i|`` bounds [N m], one per DoF or one for all; the robot's by default.
-        gdot_filter_time: > 0: ``gdot`` from a first-order low-pass of ``g`` with this time
-            constant [s]; 0 differences ``g`` between steps.
+        gdot_filter_time: the time constant [s] of a first-order low-pass of ``g`` that ``gdot``
+            is taken from; 0 differences ``g`` between steps.
         subtask_speed_limits: (nv,) ``v_max`` [rad/s] that ``g`` is scaled within, or ``None``.
     """
 
