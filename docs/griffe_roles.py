@@ -1,25 +1,17 @@
 """A griffe extension for the API reference: the docstrings' reST markup, read as Markdown.
 
-The docstrings are written for ``help()`` and Sphinx-style readers: ``:class:`~a.B```, ``:func:``,
-``:meth:``, ``:attr:``, ``:data:``, ``:mod:`` roles and double backticks. mkdocstrings renders
-Markdown, where those show as written; this turns each role into a code span of the name (the
-last dotted part under ``~``) and double backticks into single ones.
+The docstrings are written for ``help()`` and Sphinx-style readers (``:class:`~a.B``` roles, double
+backticks); mkdocstrings renders Markdown, where those show as written. Each docstring goes
+through :func:`collidability.experiment.outputs.markdown`, as the generated pages' text does.
 """
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 import griffe
 
-ROLE = re.compile(r":(?:class|func|meth|attr|data|mod|exc|obj):`(~?)([^`]+)`")
-
-
-def markdown(text: str) -> str:
-    """``text`` with reST roles and double backticks as Markdown code spans."""
-    text = ROLE.sub(lambda m: f"`{m.group(2).rsplit('.', 1)[-1] if m.group(1) else m.group(2)}`", text)
-    return text.replace("``", "`")
+from collidability.experiment.outputs import markdown
 
 
 class ReSTRoles(griffe.Extension):

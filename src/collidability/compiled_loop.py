@@ -228,7 +228,6 @@ class StepKernel:
             measures: np.ndarray) -> tuple[int, int]:
         """:func:`collidability._loop_kernel.run_steps` on these arrays (its docstring says what
         it returns); ``hold_damping`` replaces the hold law's damping (the look-ahead's backup)."""
-
         return _loop_kernel.run_steps(  # type: ignore[call-arg]
             k_start, k_stop, n_steps, dt, rk4, DIVERGENCE_SPEED,
             *self.arguments(xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, hold_damping, at, q, v,
@@ -413,7 +412,6 @@ class CompiledStep:
         """``(kernel, its two-row log, measure rows, obstacle grids, radii, run_steps' arguments
         for the nominal law and the backup)`` for ``obstacle_count`` obstacles (live obstacles may
         change the count: one set per count, made on first use)."""
-
         entry = self._kernels.get(obstacle_count)
         if entry is None:
             reactive = self.reactive
@@ -437,7 +435,6 @@ class CompiledStep:
         """One step at ``t`` [s] from ``(q, v)`` with the obstacles (K, 3) sampled at ``t``:
         ``(torque (owned here), the filter's record where it ran in Python, ran the Python path)``.
         Raises :class:`~collidability.errors.InvalidState` for a non-finite torque."""
-
         reactive = self.reactive
         kernel, log, measures, grid, radii_row, arguments = self._kernel_for(len(radii))
         state = reactive.state

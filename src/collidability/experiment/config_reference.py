@@ -23,6 +23,7 @@ from pydantic_core import PydanticUndefined
 from ..control.lookahead_settings import LookaheadSettings
 from ..control.safety_settings import SafetySettings
 from .config import ExperimentConfig, LookaheadConfig, SafetyConfig
+from .outputs import table_cell
 
 #: the schema models whose keys are documented by a settings dataclass
 _SETTINGS_DOCS: dict[type, type] = {SafetyConfig: SafetySettings, LookaheadConfig: LookaheadSettings}
@@ -73,13 +74,6 @@ def _is_vec3(metadata: Any) -> bool:
     return {getattr(c, "min_length", None) for c in flat} >= {3} and {getattr(c, "max_length", None) for c in flat} >= {3}
 
 
-def cell(text: str) -> str:
-    """Docstring text made fit for a Markdown table cell: reST roles and double backticks
-    become code spans, and pipes are escaped."""
-    text = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", text).replace("``", "`")
-    return text.replace("|", "\\|")
-
-
 def type_name(annotation: Any) -> str:
     """A short, readable name of a field's type."""
     origin = typing.get_origin(annotation)
@@ -127,7 +121,7 @@ def config_keys(model: type[BaseModel] = ExperimentConfig, prefix: str = "") -> 
         path = f"{prefix}{name}"
         meaning = field.description or _OWN_KEYS.get((model, name)) or settings_docs.get(name, "")
         shown = "[x, y, z]" if _is_vec3(field.metadata) else type_name(field.annotation)
-        rows.append(ConfigKey(path, shown, _default(field), cell(meaning)))
+        rows.append(ConfigKey(path, shown, _default(field), table_cell(meaning)))
         models = _models_in(field.annotation)
         origin = typing.get_origin(field.annotation)
         item = "[]" if origin is list else ".<name>" if origin is dict else ""

@@ -8,6 +8,7 @@ drift from the code.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 
@@ -153,6 +154,21 @@ TRAJECTORY_ARRAYS: tuple[Output, ...] = (
 )
 
 
+_ROLE = re.compile(r":(?:class|func|meth|attr|data|mod|exc|obj):`(~?)([^`]+)`")
+
+
+def markdown(text: str) -> str:
+    """Docstring text as Markdown: reST roles become code spans of the name (its last dotted part
+    under ``~``), and double backticks single ones (the docs' generated pages and API reference)."""
+    text = _ROLE.sub(lambda m: f"`{m.group(2).rsplit('.', 1)[-1] if m.group(1) else m.group(2)}`", text)
+    return text.replace("``", "`")
+
+
+def table_cell(text: str) -> str:
+    """:func:`markdown` of ``text`` with its pipes escaped, for a Markdown table cell."""
+    return markdown(text).replace("|", "\\|")
+
+
 def declared(outputs: tuple[Output, ...], name: str) -> bool:
     """Whether ``name`` is one of ``outputs``, a ``measure_<name>`` entry standing for every
     ``measure_...`` key."""
@@ -165,6 +181,6 @@ def markdown_table(outputs: tuple[Output, ...]) -> str:
     head = "| name | unit |" + (" shape |" if arrays else "") + " meaning |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for o in outputs:
-        meaning = (o.meaning + (f" Written when {o.when}." if o.when else "")).replace("|", "\\|")
+        meaning = table_cell(o.meaning + (f" Written when {o.when}." if o.when else ""))
         lines.append(f"| `{o.name}` | {o.unit or '-'} |" + (f" {o.shape} |" if arrays else "") + f" {meaning} |")
     return "\n".join(lines) + "\n"
