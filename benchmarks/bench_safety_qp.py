@@ -1,9 +1,10 @@
-"""The safety filter's QP: quadprog against proxsuite on the same problems, in the same run.
+"""The safety filter's QP: quadprog, the compiled active-set solver and proxsuite on the same problems.
 
 The problems are the QPs the filter solved in closed loop on the Panda crossing scene (2 s, the
-safety filter on), captured in order. quadprog solves each from scratch; proxsuite is
-warm-started from the previous solution (as the filter runs it). Printed: median time per
-solve [us], the ratio, and how far proxsuite's joint accelerations are from quadprog's.
+safety filter on), captured in order. quadprog and ``active_set`` (the compiled Goldfarb-Idnani,
+:mod:`collidability.control._qp_kernel`) solve each from scratch; proxsuite is warm-started from
+the previous solution (as the filter runs it). Printed: median time per solve [us], the ratio to
+quadprog in the same run, and how far each solver's joint accelerations are from quadprog's.
 Run: python benchmarks/bench_safety_qp.py
 """
 
@@ -46,7 +47,7 @@ def time_solver(problems, solver: str) -> tuple[np.ndarray, list[np.ndarray], in
         qp.H, qp.g, qp.C, qp.l, qp.u = H, g, C, lo, up
         qp.z = np.zeros(len(lo))
         start = time.perf_counter()
-        x, failed = qp._quadprog() if solver == "quadprog" else qp._proxsuite()
+        x, failed = qp.solve_filled()
         times.append(time.perf_counter() - start)
         failures += int(failed)
         solutions.append(x)
@@ -57,15 +58,16 @@ def main() -> None:
     problems = captured_problems()
     sizes = sorted({p[0].shape[0] for p in problems})
     print(f"{len(problems)} QPs from the Panda crossing scene with the safety filter on; variables {sizes}")
-    quad_us, quad_x, quad_failed = time_solver(problems, "quadprog")
-    prox_us, prox_x, prox_failed = time_solver(problems, "proxsuite")
+    time_solver(problems[:5], "active_set")  # its first call compiles
     nv = problems[0][5]
-    gap = max(np.abs(a[:nv] - b[:nv]).max() for a, b in zip(quad_x, prox_x))
-    print("| solver | median [us] | p90 [us] | failures |\n|---|---|---|---|")
-    for name, us, failed in (("quadprog", quad_us, quad_failed), ("proxsuite (warm start)", prox_us, prox_failed)):
-        print(f"| {name} | {np.median(us):.1f} | {np.percentile(us, 90):.1f} | {failed} |")
-    print(f"proxsuite / quadprog (median): {np.median(prox_us) / np.median(quad_us):.2f}")
-    print(f"largest |qddot_proxsuite - qddot_quadprog|: {gap:.2e} rad/s^2")
+    results = {solver: time_solver(problems, solver) for solver in ("quadprog", "active_set", "proxsuite")}
+    quad_us, quad_x, _ = results["quadprog"]
+    print("| solver | median [us] | p90 [us] | / quadprog (median) | failures | largest qddot gap to quadprog [rad/s^2] |")
+    print("|---|---|---|---|---|---|")
+    for name, (us, xs, failed) in results.items():
+        gap = max(np.abs(a[:nv] - b[:nv]).max() for a, b in zip(quad_x, xs))
+        print(f"| {name} | {np.median(us):.1f} | {np.percentile(us, 90):.1f} | {np.median(us) / np.median(quad_us):.2f} "
+              f"| {failed} | {gap:.1e} |")
 
 
 if __name__ == "__main__":

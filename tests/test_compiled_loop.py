@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from collidability.compiled_loop import CHUNK_STEPS, SELF_ROW_SPARE, unsupported_reason
+from collidability.compiled_loop import CHUNK_STEPS, unsupported_reason
 from collidability.control.redundancy import RedundancyController
 from collidability.control.trajectories import BangBangLine, MinimumJerkLine, WaypointPath
 from collidability.errors import CollidabilityError, SimulationDiverged
@@ -44,8 +44,6 @@ def _assert_same_log(a: SimulationLog, b: SimulationLog, tol: float = 1e-10) -> 
         assert np.array_equal(finite, np.isfinite(y)), name
         if name in ("alpha_tau", "gdot"):  # a quotient of small numbers, and a difference over dt
             assert np.allclose(x[finite], y[finite], rtol=1e-7, atol=1e-7), name
-        elif name == "safety_min_self_distance":  # coal's GJK (the Python filter) is good to about 1e-8 m
-            assert np.abs(x[finite] - y[finite]).max(initial=0.0) <= 1e-7, name
         else:
             assert np.abs(x[finite] - y[finite]).max(initial=0.0) <= tol * (1.0 + np.abs(x[finite]).max(initial=0.0)), name
     assert a.measure_values.keys() == b.measure_values.keys()
@@ -109,47 +107,39 @@ def test_the_escape_check_runs_compiled_and_matches():
     experiment = build_experiment(_config("choi_kim_4link_head_on"), escape=True)
     assert experiment.simulator.compiled_loop_reason() is None
     a, b = _both(experiment, experiment.duration)
-    assert a.safety_intervened.any() and b.python_steps < b.steps
-    self_binding = np.flatnonzero(a.safety_active_rows[:, 1] > 0)
-    first = self_binding[0] if len(self_binding) else a.steps
-    _assert_same_log(a.truncated_to(first), b.truncated_to(first))
+    assert a.safety_intervened.any() and b.python_steps == 0
+    _assert_same_log(a, b)
 
 
 @pytest.mark.parametrize("stem", ["choi_kim_4link", "panda_crossing", "xarm7_crossing", "kinova_crossing"])
 def test_the_safety_filter_in_the_compiled_loop_matches(stem):
-    """With the filter on, the compiled loop tests each step's nominal torque against the rows
-    and hands the steps where the filter acts (or needs link-link rows) to the Python path:
-    every logged field, the filter's included, equals the Python loop's to 1e-10 up to the first
-    step where a link-link row binds. After it the two part as the Python loop parts from
-    itself when q0 moves by 1e-14: that row's drift is a central difference of coal's distances
-    over 1 ms, which turns a 1e-14 change of q into 1e-8 N m (the paper arm: 6e-7 N m at most
-    either way; the xArm7: 0.03 N m)."""
+    """With the filter on, the compiled loop runs the filter's compiled step, as the Python loop's
+    ``SafetyFilter.filter`` does: every logged field, the filter's included, equals the Python
+    loop's to 1e-10 over the whole run, the steps where link-link rows bind included, and no step
+    goes to Python (no link pair overlaps in these scenes)."""
     experiment = build_experiment(_config(stem), safety=True)
-    assert experiment.simulator.compiled_loop_reason() is None
+    assert experiment.simulator.compiled_loop_reason() is None and experiment.safety.compiled
     a, b = _both(experiment, experiment.duration)
-    assert a.safety_intervened.any() and b.python_steps >= a.safety_intervened.sum()
-    # the compiled test keeps the rest, link-link rows included (the Panda's and xArm7's start
-    # poses keep link pairs within their activation distance at every step), but for the steps
-    # whose link-link rows the nominal keeps by less than SELF_ROW_SPARE
-    safety, state = experiment.safety, RobotState(experiment.robot)
-    close = 0
-    for k in np.flatnonzero(~a.safety_intervened):
-        state.update(a.q[k], a.dq[k])
-        rows = safety.self_rows(state)
-        a_nom = np.linalg.solve(state.M, a.tau_nominal[k] - state.N)
-        close += bool(len(rows.lower)) and (rows.jacobian @ a_nom - rows.lower).min() < SELF_ROW_SPARE
-    assert b.python_steps - a.safety_intervened.sum() <= close + 0.01 * a.steps
+    assert a.safety_intervened.any() and b.python_steps == 0
     assert (a.safety_pair_rows[~a.safety_intervened] > 0).any()
+    _assert_same_log(a, b)
+
+
+@pytest.mark.parametrize("solver", ["quadprog", "proxsuite"])
+def test_a_python_solver_runs_its_qp_in_python(solver):
+    """With a reference solver the kernel only tests transparency: the steps where the QP runs
+    or a link-link row enters go to the Python filter (coal's distances, the solver asked for; the
+    Panda's start pose keeps link pairs near, so here that is every step), and the two loops log the same to 1e-10 up to the first step where a link-link row binds."""
+    config = _config("panda_crossing")
+    safety = config.controller.safety.model_copy(update={"solver": solver})
+    config = config.model_copy(update={"controller": config.controller.model_copy(update={"safety": safety})})
+    experiment = build_experiment(config, duration=0.6, safety=True)
+    assert not experiment.safety.compiled and experiment.simulator.compiled_loop_reason() is None
+    a, b = _both(experiment, 0.6)
+    assert a.safety_intervened.any() and a.safety_intervened.sum() <= b.python_steps <= b.steps
     self_binding = np.flatnonzero(a.safety_active_rows[:, 1] > 0)
     first = self_binding[0] if len(self_binding) else a.steps
-    assert first > 1000
     _assert_same_log(a.truncated_to(first), b.truncated_to(first))
-    sim = experiment.simulator
-    sim.loop = "python"
-    q0 = experiment.q0.copy()
-    q0[0] += 1e-14
-    nudged = sim.run(q0, experiment.v0, experiment.duration)
-    assert np.abs(a.tau - b.tau).max() <= 10.0 * np.abs(a.tau - nudged.tau).max() + 1e-9
 
 
 @pytest.mark.parametrize("change", ["gdot_filter", "speed_limits", "no_measure", "manipulability_only", "euler",

@@ -137,7 +137,7 @@ def test_self_barrier_derivatives_match_finite_differences(panda, panda_ellipsoi
 
 # ---- the QP ----------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("solver", ["quadprog", "proxsuite"])
+@pytest.mark.parametrize("solver", ["active_set", "quadprog", "proxsuite"])
 def test_qp_kkt_conditions_on_random_states(solver, panda, panda_ellipsoids):
     """Stationarity, primal feasibility, dual signs and complementarity of every solved QP."""
     filt = SafetyFilter(panda, panda_ellipsoids, SafetySettings(solver=solver))
@@ -157,7 +157,7 @@ def test_qp_kkt_conditions_on_random_states(solver, panda, panda_ellipsoids):
             continue
         solved += 1
         H, g, C, lo, up, x, z = filt.qp_problem()
-        tol = 1e-6 if solver == "quadprog" else 1e-4
+        tol = 1e-6 if solver != "proxsuite" else 1e-4
         scale = 1.0 + np.abs(g).max()
         assert np.abs(H @ x + g + C.T @ z).max() <= tol * scale
         values = C @ x
@@ -166,21 +166,27 @@ def test_qp_kkt_conditions_on_random_states(solver, panda, panda_ellipsoids):
         at_lower = np.abs(values - lo) <= 1e-5 * (1 + np.abs(lo))
         assert np.all(z[~at_upper] <= tol * scale) and np.all(z[~at_lower] >= -tol * scale)
     assert solved >= 15
-    assert failures == 0 if solver == "quadprog" else failures <= 3
+    assert failures == 0 if solver != "proxsuite" else failures <= 3
 
 
-def test_the_two_solvers_agree(panda, panda_ellipsoids):
+def test_the_solvers_agree(panda, panda_ellipsoids):
+    """The compiled active-set solver gives quadprog's torque to rounding; proxsuite to its tolerance."""
     rng = np.random.default_rng(45)
-    quad = SafetyFilter(panda, panda_ellipsoids, SafetySettings(solver="quadprog"))
-    prox = SafetyFilter(panda, panda_ellipsoids, SafetySettings(solver="proxsuite"))
+    filters = {solver: SafetyFilter(panda, panda_ellipsoids, SafetySettings(solver=solver))
+               for solver in ("active_set", "quadprog", "proxsuite")}
     compared = 0
     for _ in range(30):
         at, _ = _moving_scene(panda, rng, K=6)
         state, scene = at(0.0)
         nominal = np.clip(state.N + rng.normal(size=panda.nv) * 20.0, -panda.torque_limits, panda.torque_limits)
-        a, b = quad.filter(state, scene, nominal), prox.filter(state, scene, nominal)
-        if a.intervened and not b.solver_failed:
-            assert np.allclose(a.tau, b.tau, atol=1e-5 * (1 + np.abs(a.tau).max()))
+        records = {solver: f.filter(state, scene, nominal) for solver, f in filters.items()}
+        a, b, c = records["quadprog"], records["active_set"], records["proxsuite"]
+        if a.intervened:
+            scale = 1 + np.abs(a.tau).max()
+            assert np.allclose(a.tau, b.tau, rtol=0.0, atol=1e-9 * scale)
+            assert np.array_equal(a.active_rows, b.active_rows) and a.infeasible == b.infeasible
+            if not c.solver_failed:
+                assert np.allclose(a.tau, c.tau, atol=1e-5 * scale)
             compared += 1
     assert compared >= 10
 

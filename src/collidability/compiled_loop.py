@@ -29,7 +29,8 @@ from . import _loop_kernel
 from .control.hold import HoldController
 from .control.lookahead_settings import BACKUP
 from .control.redundancy import RedundancyController, StepRecord
-from .control.safety import SELF_DRIFT_STEP, SPEED_GAP_PER_STEP, SafetyFilter, SafetyRecord
+from .control import _filter_kernel
+from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
 from .engines import PinocchioEngine
 from .errors import DIVERGENCE_SPEED, CollidabilityError, SimulationDiverged, check_finite
 from .geometry.distance import NEWTON_ITERATIONS
@@ -44,9 +45,6 @@ if TYPE_CHECKING:
     from .simulation import Simulator
 
 CHUNK_STEPS = 250  # steps per compiled call: progress and Ctrl-C are seen between calls
-# what a link-link row must clear by for the compiled test to keep it [m/s^2]: coal's witness
-# points (4e-6 m off the exact ones) move the row's 1 ms central difference by about 1e-2
-SELF_ROW_SPARE = 0.05
 LOOPS = ("auto", "compiled", "python")
 
 
@@ -182,36 +180,26 @@ class StepKernel:
 
     @staticmethod
     def _safety_arrays(safety: SafetyFilter | None, K: int) -> tuple:
-        """The filter's constants and buffers for the compiled transparency test (empty without one)."""
+        """``(mode, bundles)``: how the kernel runs the filter (:data:`_loop_kernel.NO_FILTER`,
+        ``SOLVE_FILTER``: the whole compiled step; ``TEST_FILTER``: its transparency test, the QP
+        in Python) and the filter's bundles for ``K`` obstacles (:meth:`SafetyFilter.kernel_bundles`,
+        then the filtered torque's buffer)."""
         if safety is None:
-            nv = njoints = 0
-            links = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 0)),
+            empty = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 0)),
                      np.zeros(0, np.int64), np.zeros((0, 0)), np.zeros((0, 3)))
-            arrays = (np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0))
-            params, first, second = np.zeros(11), np.zeros(0, np.int64), np.zeros(0, np.int64)
-            Lf = Lm = 0
-        else:
-            s, f_links, nv = safety.settings, safety.links, safety.robot.nv
-            njoints = safety.robot.model.njoints
-            c = safety.constants
-            moving = c.moving.astype(np.int64)
-            links = (f_links.joint_ids.astype(np.int64), np.ascontiguousarray(f_links.center_joint),
-                     np.ascontiguousarray(f_links.rotation_joint), np.ascontiguousarray(f_links.radii),
-                     np.ascontiguousarray(c.support, dtype=float), moving, c.moving_support, c.moving_radii)
-            arrays = (c.position_limited, c.q_min, c.q_max, c.v_max, c.idx_q.astype(np.int64), safety.torque_limits)
-            params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, safety.n_rows,
-                               s.self_activation_distance, s.joint_limit_gain, SPEED_GAP_PER_STEP / safety.dt,
-                               s.self_clearance_margin, SELF_DRIFT_STEP, SELF_ROW_SPARE])
-            first = safety.self_pairs.first.astype(np.int64)
-            second = safety.self_pairs.second.astype(np.int64)
-            Lf, Lm = len(f_links), len(moving)
-        P = Lm * K
-        buffers = (np.zeros((Lf, 4, 4)), np.zeros((Lf, 3)), np.zeros((Lf, 3, 3)), np.zeros((Lm, 3)),
-                   np.zeros((Lm, 3, 3)), np.zeros(len(first)), np.zeros((njoints, 4, 4)), np.full(1, np.inf))
-        rows = (np.zeros((Lm, K), np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
-                np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, np.int64),
-                np.zeros(P, np.int64))
-        return safety is not None, links, arrays, params, first, second, buffers, rows
+            joints = (np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0))
+            chain = (np.zeros((3, 0), np.int64), np.zeros((0, 0)), np.zeros((0, 0)))
+            rows = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 0), np.bool_),
+                    np.zeros((0, 0)), np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), np.zeros((0, 0)), np.zeros(0),
+                    np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
+                    np.zeros(0, np.int64))
+            qp = (np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
+                  np.zeros(2, np.int64))
+            bundles = (empty, joints, (np.zeros(0, np.int64), np.zeros(0, np.int64)), chain, np.zeros(16), rows, qp,
+                       np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64), np.zeros(0))
+            return _loop_kernel.NO_FILTER, bundles
+        mode = _loop_kernel.SOLVE_FILTER if safety.compiled else _loop_kernel.TEST_FILTER
+        return mode, (*safety.kernel_bundles(K), np.zeros(safety.robot.nv))
 
     @property
     def tau(self) -> np.ndarray:
@@ -244,12 +232,14 @@ class StepKernel:
                 self.task_rows, buffers.ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
                 SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
                 *self.links, self.params, self.kinds, self.gains, *gains, NEWTON_ITERATIONS, at,
-                self.safety[0], self.safety[1], self.safety[2], accelerations, *self.safety[3:],
+                self.safety[0], self.safety[1], accelerations, self.controller.has_task,
                 q, v, g_prev, memory, *self.buffers,
                 log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
                 log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability, measures,
                 log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited, log.tau_nominal,
-                log.safety_pair_rows, log.safety_min_self_distance)
+                (log.safety_intervened, log.safety_infeasible, log.safety_solver_failed, log.safety_max_slack,
+                 log.safety_task_slack, log.safety_active_rows, log.safety_pair_rows, log.safety_solve_time_us,
+                 log.safety_min_self_distance))
 
 
 class CompiledLoop:
@@ -284,7 +274,7 @@ class CompiledLoop:
         obstacles = reactive.obstacles
         positions, velocities = (np.ascontiguousarray(a) for a in obstacles.sample_grid(times))
         accelerations = np.zeros_like(positions)
-        if kernel.safety[0] and obstacles.uniform_motion is None:  # the barriers read them; uniform motion has none
+        if kernel.safety[0] != _loop_kernel.NO_FILTER and obstacles.uniform_motion is None:  # the barriers read them; uniform motion has none
             for i, t in enumerate(times):
                 accelerations[i] = obstacles.accelerations(float(t))
         radii = np.ascontiguousarray(obstacles.radii, dtype=float)
@@ -321,6 +311,8 @@ class CompiledLoop:
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
                 if lookahead is not None:
                     log.lookahead_backup[first: min(k, n_steps) + 1] = backup
+                    # the steps the kernel filtered arm the next check (it is due at the chunk's end at the earliest)
+                    lookahead.note_filter(bool(log.safety_intervened[first: log.steps].any()))
                 if status == _loop_kernel.FILTER_STEP:  # the nominal's row is logged: filter it here
                     safety = reactive.safety
                     assert safety is not None
@@ -478,7 +470,7 @@ class CompiledStep:
                                            keep_task=controller.has_task and not backup)
             log.record_safety(1, self._filtered)
         if lookahead is not None:
-            lookahead.note_filter(self._filtered is not None and self._filtered.intervened)
+            lookahead.note_filter(bool(log.safety_intervened[1]) if self._filtered is None else self._filtered.intervened)
         return tau, self._filtered, False
 
     def last_records(self, obstacle_count: int) -> tuple[StepRecord, SafetyRecord | None]:
@@ -495,6 +487,9 @@ class CompiledStep:
             return record, None
         if self._filtered is not None:
             return record, self._filtered
-        nominal = log.tau_nominal[1].copy()
-        return record, SafetyRecord(nominal, nominal.copy(), pair_rows=int(log.safety_pair_rows[1]),
+        return record, SafetyRecord(log.tau[1].copy(), log.tau_nominal[1].copy(), bool(log.safety_intervened[1]),
+                                    log.safety_active_rows[1].copy(), float(log.safety_max_slack[1]),
+                                    float(log.safety_task_slack[1]), bool(log.safety_infeasible[1]),
+                                    bool(log.safety_solver_failed[1]), float(log.safety_solve_time_us[1]),
+                                    int(log.safety_pair_rows[1]), 0,
                                     min_self_distance=float(log.safety_min_self_distance[1]))

@@ -87,12 +87,14 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
+from ..engines.chain import ChainDynamics, unsupported_reason
 from ..errors import CollidabilityError
 from ..geometry.distance import NEWTON_ITERATIONS
 from ..geometry.ellipsoid import Ellipsoid
 from ..measures.base import SceneSample
 from ..robot import Robot
 from ..state import RobotState
+from . import _filter_kernel
 from ._safety_kernel import obstacle_barrier_rows, pair_rates, point_kinematics
 from .barrier_rows import BarrierRows, empty_rows
 from .safety_qp import INFINITE_BOUND, SlotQP, slot_sizes, strict_safety
@@ -210,6 +212,10 @@ class SafetyFilter:
         self.n_rows = settings.max_pair_rows
         # linear (exact-penalty) weights of the clearance and joint slacks; the task's is quadratic
         self._task_weight, self._pair_weight, self._joint_weight = priority_weights(settings)
+        # the compiled step (_filter_kernel.filter_step): the chain for the link-link rows' drift
+        self._chain = ChainDynamics(model) if unsupported_reason(model) is None else None
+        self._kernel_arrays: dict[int, tuple] = {}  # per obstacle count
+        self._kernel_qp: tuple | None = None
         self._qps: dict[int, SlotQP] = {}  # one warm-started QP per number of pair slots
         self._strict_qps: dict[int, SlotQP] = {}  # and one for the lexicographic solve's stages
         self._last: SlotQP | None = None
@@ -225,6 +231,58 @@ class SafetyFilter:
         self._qps.clear()
         self._strict_qps.clear()
         self._last = None
+        self._kernel_qp = None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`filter` runs the compiled step (:func:`collidability.control._filter_kernel.filter_step`):
+        the numba backend, the ``active_set`` solver and a chain the kernels take (revolute,
+        prismatic and continuous joints). Otherwise it runs the Python step (coal's link-link
+        distances, :class:`SlotQP`)."""
+        return self.backend == "numba" and self.settings.solver == "active_set" and self._chain is not None
+
+    @property
+    def kernel_params(self) -> np.ndarray:
+        """The settings as the compiled step reads them: ``(clearance margin, barrier gain,
+        activation distance, horizon, max pair rows, self activation distance, joint-limit gain,
+        speed gain SPEED_GAP_PER_STEP / dt, link-link margin, drift step, unused, task weight,
+        clearance weight, joint weight, safety first, Newton iterations)``."""
+        s = self.settings
+        return np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, self.n_rows,
+                         s.self_activation_distance, s.joint_limit_gain, SPEED_GAP_PER_STEP / self.dt,
+                         s.self_clearance_margin, SELF_DRIFT_STEP, 0.0, self._task_weight, self._pair_weight,
+                         self._joint_weight, float(s.priority == "safety"), float(NEWTON_ITERATIONS)])
+
+    def kernel_bundles(self, obstacle_count: int) -> tuple:
+        """``(links, joints, pairs, chain, params, rows, qp, record, active_rows)``: the compiled
+        step's bundles and buffers for ``obstacle_count`` obstacles (made once per count; see
+        :func:`collidability.control._filter_kernel.filter_step`)."""
+        entry = self._kernel_arrays.get(obstacle_count)
+        if entry is None:
+            if self._chain is None:
+                raise CollidabilityError(f"the compiled safety filter needs a chain of revolute, prismatic or "
+                                         f"continuous joints: {unsupported_reason(self.robot.model)}")
+            links, c, nv, K = self.links, self.constants, self.robot.nv, obstacle_count
+            L, Lm = len(links), len(c.moving)
+            link_arrays = (links.joint_ids.astype(np.int64), np.ascontiguousarray(links.center_joint),
+                           np.ascontiguousarray(links.rotation_joint), np.ascontiguousarray(links.radii),
+                           np.ascontiguousarray(c.support, dtype=float), c.moving.astype(np.int64), c.moving_support,
+                           c.moving_radii)
+            joints = (c.position_limited, c.q_min, c.q_max, c.v_max, c.idx_q.astype(np.int64), self.torque_limits)
+            pairs = (self.self_pairs.first.astype(np.int64), self.self_pairs.second.astype(np.int64))
+            chain = (self._chain.model_int, self._chain.model_float, self._chain.work)
+            P = Lm * K + len(pairs[0])
+            rows = (np.zeros((L, 3)), np.zeros((L, 3, 3)), np.zeros((Lm, 3)), np.zeros((Lm, 3, 3)),
+                    np.zeros((Lm, K), np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
+                    np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, np.int64),
+                    np.zeros(P, np.int64), np.zeros(P, np.int64))
+            n, n_in = 2 * nv + self.n_rows, 4 * nv + 2 * self.n_rows
+            qp = (np.zeros((n, n)), np.zeros(n), np.zeros((n_in, n)), np.zeros(n_in), np.zeros(n_in), np.zeros(n),
+                  np.zeros(n_in), np.zeros(2, np.int64))
+            entry = self._kernel_arrays[obstacle_count] = (
+                link_arrays, joints, pairs, chain, self.kernel_params, rows, qp,
+                np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64))
+        return entry
 
     # ---- rows -------------------------------------------------------------------------------
 
@@ -375,9 +433,13 @@ class SafetyFilter:
         ``keep_task=False`` drops the task rows (a nominal torque with no task, such as holding
         still): then only safety and the least change of the nominal count.
         """
+        tau_nom = np.asarray(tau_nominal, dtype=float)
+        if self.compiled:
+            record = self._filter_compiled(state, scene, tau_nom, keep_task)
+            if record is not None:
+                return record
         s = self.settings
         nv = self.robot.nv
-        tau_nom = np.asarray(tau_nominal, dtype=float)
         M, N = state.M, state.N
         a_nom = np.linalg.solve(M, tau_nom - N)
         self.links.update(state)
@@ -406,9 +468,9 @@ class SafetyFilter:
             return record  # transparent: the nominal keeps every row
         record.intervened = True
         start = time.perf_counter()
-        # proxsuite warm-starts, so it keeps one QP per slot count; quadprog solves from scratch, so its
-        # QP has exactly the rows that entered
-        slots = P if s.solver == "quadprog" else next(size for size in slot_sizes(self.n_rows) if size >= P)
+        # proxsuite warm-starts, so it keeps one QP per slot count; the active-set solvers solve from
+        # scratch, so their QP has exactly the rows that entered
+        slots = P if s.solver != "proxsuite" else next(size for size in slot_sizes(self.n_rows) if size >= P)
         qp = self._slot_qp(self._qps, slots)
         task_jacobian = self.robot.task.jacobian(state) if keep_task else None
         weights = np.where(kinds == 1, self._joint_weight, self._pair_weight)  # link-link rows rank with the limits
@@ -422,6 +484,7 @@ class SafetyFilter:
             if strict:
                 qp = strict_qp  # the QP that solved x (row values and qp_problem read it)
         self._last = qp
+        self._kernel_qp = None
         record.solve_time_us = (time.perf_counter() - start) * 1e6
         record.solver_failed = failed
         qddot = x[:nv]
@@ -442,6 +505,30 @@ class SafetyFilter:
         counts[4] = int(np.sum(torque_binding))
         counts[5] = int(record.task_slack > SLACK_TOLERANCE)
         return record
+
+    def _filter_compiled(self, state: RobotState, scene: SceneSample, tau_nom: np.ndarray,
+                         keep_task: bool) -> SafetyRecord | None:
+        """:meth:`filter` by the compiled step; ``None`` where a link-link pair overlaps (coal's case)."""
+        K = len(scene.obstacle_radii)
+        links, joints, pairs, chain, params, rows, qp, out, active = self.kernel_bundles(K)
+        accelerations = scene.obstacle_accelerations
+        scene_arrays = (np.ascontiguousarray(scene.obstacle_positions, dtype=float),
+                        np.ascontiguousarray(scene.obstacle_velocities, dtype=float),
+                        np.zeros((K, 3)) if accelerations is None else np.ascontiguousarray(accelerations, dtype=float),
+                        np.ascontiguousarray(scene.obstacle_radii, dtype=float))
+        state_arrays = (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot,
+                        state.joint_poses, np.ascontiguousarray(self.robot.task.jacobian(state)))
+        tau = np.empty(self.robot.nv)
+        status = _filter_kernel.filter_step(state_arrays, scene_arrays, links, joints, pairs, chain, params, tau_nom,
+                                            keep_task, True, rows, qp, tau, out, active)
+        self._min_obstacle_distance = float(out[_filter_kernel.MIN_OBSTACLE_DISTANCE])
+        self._min_self_distance = float(out[_filter_kernel.MIN_SELF_DISTANCE])
+        if status == _filter_kernel.NEEDS_PYTHON:
+            return None
+        if status == _filter_kernel.FILTERED:
+            self._kernel_qp = qp
+            self._last = None
+        return record_from_kernel(tau_nom, tau, out, active)
 
     def _slot_qp(self, qps: dict[int, SlotQP], slots: int) -> SlotQP:
         """The QP of ``qps`` with ``slots`` pair rows, made on first use."""
@@ -476,7 +563,24 @@ class SafetyFilter:
     def qp_problem(self) -> tuple[np.ndarray, ...]:
         """``(H, g, C, l, u, x, z)`` of the last solved QP, for KKT checks: ``H x + g + C^T z = 0``,
         ``z_i > 0`` only where row i is at ``u_i``, ``z_i < 0`` only where it is at ``l_i``."""
+        if self._kernel_qp is not None and self._last is None:
+            H, g, C, lower, upper, x, z, sizes = self._kernel_qp
+            n, n_in = int(sizes[0]), int(sizes[1])
+            return (H[:n, :n].copy(), g[:n].copy(), C[:n_in, :n].copy(), lower[:n_in].copy(), upper[:n_in].copy(),
+                    x[:n].copy(), z[:n_in].copy())
         qp = self._last
         if qp is None or qp.x is None:
             raise CollidabilityError("no QP has been solved since the last reset")
         return qp.H.copy(), qp.g.copy(), qp.C.copy(), qp.l.copy(), qp.u.copy(), qp.x.copy(), qp.z.copy()
+
+
+def record_from_kernel(tau_nominal: np.ndarray, tau: np.ndarray, out: np.ndarray, active: np.ndarray) -> SafetyRecord:
+    """The :class:`SafetyRecord` of the compiled step's outputs (its ``record`` and ``active_rows``)."""
+    k = _filter_kernel
+    return SafetyRecord(tau.copy(), tau_nominal.copy(), intervened=bool(out[k.INTERVENED]),
+                        active_rows=active.astype(int), max_slack=float(out[k.MAX_SLACK]),
+                        task_slack=float(out[k.TASK_SLACK]), infeasible=bool(out[k.INFEASIBLE]),
+                        solver_failed=bool(out[k.SOLVER_FAILED]), solve_time_us=float(out[k.SOLVE_TIME_US]),
+                        pair_rows=int(out[k.PAIR_ROWS]), dropped_rows=int(out[k.DROPPED_ROWS]),
+                        min_obstacle_distance=float(out[k.MIN_OBSTACLE_DISTANCE]),
+                        min_self_distance=float(out[k.MIN_SELF_DISTANCE]))

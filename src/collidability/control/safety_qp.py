@@ -8,13 +8,14 @@ from typing import Any
 
 import numpy as np
 
+from ._qp_kernel import SOLVED, solve_qp
 from .safety_settings import SLACK_TOLERANCE
 
 SLACK_CURVATURE = 1.0  # the slacks' small quadratic cost (their weight is linear)
 INFINITE_BOUND = 1e20  # proxsuite's infinite bound
 _ACTIVE_TOL = 1e-7
-# quadprog's margin on the lexicographic solve's slack caps [row units]: with caps exactly at the
-# least slack it found them "inconsistent" on some steps; proxsuite takes them exactly
+# the active-set solvers' margin on the lexicographic solve's slack caps [row units]: with caps exactly
+# at the least slack quadprog found them "inconsistent" on some steps; proxsuite takes them exactly
 CAP_MARGIN = 1e-9
 
 
@@ -85,7 +86,7 @@ class SlotQP:
         self.l[rows] = -INFINITE_BOUND
         self.l[3 * nv: 3 * nv + P] = lower
         self.u[3 * nv + slots:] = INFINITE_BOUND if slack_caps is None else slack_caps
-        x, failed = self._quadprog() if self.solver == "quadprog" else self._proxsuite()
+        x, failed = self.solve_filled()
         if failed and not np.all(np.isfinite(x)):
             x = np.concatenate([a_nom, np.zeros(len(g) - nv)])
         self.x = x
@@ -98,6 +99,20 @@ class SlotQP:
         binding = (values - lo <= _ACTIVE_TOL * (1 + np.abs(lo))) | (up - values <= _ACTIVE_TOL * (1 + np.abs(up)))
         nv = self.nv
         return binding[:nv], binding[nv: 2 * nv] | binding[2 * nv: 3 * nv], binding[3 * nv: 3 * nv + self.slots]
+
+    def solve_filled(self) -> tuple[np.ndarray, bool]:
+        """Solve the QP as its arrays stand, with the solver asked for: ``(x, failed)``."""
+        if self.solver == "proxsuite":
+            return self._proxsuite()
+        if self.solver == "quadprog":
+            return self._quadprog()
+        return self._active_set()
+
+    def _active_set(self) -> tuple[np.ndarray, bool]:
+        """The compiled Goldfarb-Idnani solver (:func:`collidability.control._qp_kernel.solve_qp`)."""
+        x = np.empty(len(self.g))
+        status = solve_qp(self.H, self.g, self.C, self.l, self.u, x, self.z)
+        return x, status != SOLVED
 
     def _quadprog(self) -> tuple[np.ndarray, bool]:
         """quadprog on ``C x >= l`` and ``-C x >= -u`` (finite bounds only)."""
@@ -163,7 +178,7 @@ def strict_safety(qp: SlotQP, problem: tuple[Any, ...], x: np.ndarray) -> tuple[
     if np.all(x[used] <= least[used] + SLACK_TOLERANCE):
         return x, False, False
     caps = np.full(len(x) - nv, INFINITE_BOUND)
-    caps[: nv + P] = np.maximum(least[used], 0.0) + (CAP_MARGIN if qp.solver == "quadprog" else 0.0)
+    caps[: nv + P] = np.maximum(least[used], 0.0) + (CAP_MARGIN if qp.solver != "proxsuite" else 0.0)
     strict, failed = solve(task_jacobian, caps)
     if failed:  # the capped problem unsolved: the least-slack solution, solved again, and flagged
         return solve(None)[0], True, True

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import CollidabilityError
 
+SOLVERS = ("active_set", "quadprog", "proxsuite")
 ROW_KINDS = ("obstacle", "self", "position", "velocity", "torque", "task")
 SLACK_TOLERANCE = 1e-6  # a safety slack above this [row units] flags the step infeasible
 PRIORITY_STEP = 100.0  # each priority level's slack weight over the one below (the filter's docstring)
@@ -62,7 +63,7 @@ class SafetySettings:
     joint_limit_gain: float = 10.0
     slack_weight: float = 1e4
     max_pair_rows: int = 24
-    solver: Literal["quadprog", "proxsuite"] = "quadprog"
+    solver: Literal["active_set", "quadprog", "proxsuite"] = "active_set"
     solver_tolerance: float = 1e-9
 
     def __post_init__(self) -> None:
@@ -80,8 +81,8 @@ class SafetySettings:
                 raise CollidabilityError(f"safety.{name} must be finite and >= 0, got {value}")
         if not 0 < self.speed_limit_scale <= 1:
             raise CollidabilityError(f"safety.speed_limit_scale must be in (0, 1], got {self.speed_limit_scale}")
-        if self.solver not in ("quadprog", "proxsuite"):
-            raise CollidabilityError(f"safety.solver must be 'quadprog' or 'proxsuite', got {self.solver!r}")
+        if self.solver not in SOLVERS:
+            raise CollidabilityError(f"safety.solver must be one of {', '.join(map(repr, SOLVERS))}, got {self.solver!r}")
         if self.max_pair_rows < 1:
             raise CollidabilityError(f"safety.max_pair_rows must be >= 1, got {self.max_pair_rows}")
 

@@ -257,7 +257,7 @@ class SafetyConfig(_Strict):
     joint_limit_gain: PositiveFloat = _SAFETY.joint_limit_gain
     slack_weight: PositiveFloat = _SAFETY.slack_weight
     max_pair_rows: int = Field(_SAFETY.max_pair_rows, ge=1)
-    solver: Literal["quadprog", "proxsuite"] = _SAFETY.solver
+    solver: Literal["active_set", "quadprog", "proxsuite"] = _SAFETY.solver
     lookahead: LookaheadConfig = LookaheadConfig()
 
 
