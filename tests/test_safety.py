@@ -170,23 +170,26 @@ def test_qp_kkt_conditions_on_random_states(solver, panda, panda_ellipsoids):
 
 
 def test_the_solvers_agree(panda, panda_ellipsoids):
-    """The compiled active-set solver gives quadprog's torque to rounding; proxsuite to its tolerance."""
+    """The compiled active-set solver gives quadprog's torque to rounding (without link-link rows,
+    whose distances differ between the compiled step and the Python one:
+    ``tests/test_filter_kernel.py``); proxsuite gives quadprog's to its tolerance."""
     rng = np.random.default_rng(45)
-    filters = {solver: SafetyFilter(panda, panda_ellipsoids, SafetySettings(solver=solver))
-               for solver in ("active_set", "quadprog", "proxsuite")}
+    plain = {solver: SafetyFilter(panda, panda_ellipsoids, SafetySettings(solver=solver, self_collision=False))
+             for solver in ("active_set", "quadprog")}
+    quad = SafetyFilter(panda, panda_ellipsoids, SafetySettings(solver="quadprog"))
+    prox = SafetyFilter(panda, panda_ellipsoids, SafetySettings(solver="proxsuite"))
     compared = 0
     for _ in range(30):
         at, _ = _moving_scene(panda, rng, K=6)
         state, scene = at(0.0)
         nominal = np.clip(state.N + rng.normal(size=panda.nv) * 20.0, -panda.torque_limits, panda.torque_limits)
-        records = {solver: f.filter(state, scene, nominal) for solver, f in filters.items()}
-        a, b, c = records["quadprog"], records["active_set"], records["proxsuite"]
+        a, b = plain["quadprog"].filter(state, scene, nominal), plain["active_set"].filter(state, scene, nominal)
         if a.intervened:
-            scale = 1 + np.abs(a.tau).max()
-            assert np.allclose(a.tau, b.tau, rtol=0.0, atol=1e-9 * scale)
+            assert np.allclose(a.tau, b.tau, rtol=0.0, atol=1e-9 * (1 + np.abs(a.tau).max()))
             assert np.array_equal(a.active_rows, b.active_rows) and a.infeasible == b.infeasible
-            if not c.solver_failed:
-                assert np.allclose(a.tau, c.tau, atol=1e-5 * scale)
+        c, d = quad.filter(state, scene, nominal), prox.filter(state, scene, nominal)
+        if c.intervened and not d.solver_failed:
+            assert np.allclose(c.tau, d.tau, atol=1e-5 * (1 + np.abs(c.tau).max()))
             compared += 1
     assert compared >= 10
 

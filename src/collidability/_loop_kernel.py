@@ -6,7 +6,8 @@ on the same arrays: :func:`~collidability.engines._chain_kernel.state_terms` (CR
 Jacobians and their time variation), :func:`~collidability._kinematics_kernel.damped_pseudo_inverse`,
 the subtask gradients (:func:`~collidability.measures._collidability_kernel.collidability_and_gradient`,
 Eqs. 10-34; :func:`~collidability._kinematics_kernel.manipulability_gradient`), ``gdot``,
-:func:`~collidability.control._control_kernel.control_torque` (Eqs. 41-47) and
+:func:`~collidability.control._control_kernel.control_torque` (Eqs. 41-47), the safety filter's step
+(:func:`~collidability.control._filter_kernel.filter_step`) and
 :func:`~collidability.engines._chain_kernel.integrate_chain`. Each step's record goes straight
 into the log's preallocated arrays. :mod:`collidability.compiled_loop` drives it and
 ``tests/test_compiled_loop.py`` holds it to the Python path (``Simulator(loop="python")``).
@@ -55,8 +56,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     Returns ``(k, status)``: :data:`RUNNING` with ``k = k_stop`` (call again from there),
     :data:`PYTHON_STEP` when step k needs the Python path (a min-distance pair that only coal
     solves, or ``python_at[k]``; nothing of step k is logged or kept, and ``g_prev``, ``memory``
-    are as before it), :data:`FILTER_STEP` when the safety filter must run at step k (the
-    nominal's row is logged, ``terms`` and the task buffers hold the state; the caller filters,
+    are as before it), :data:`FILTER_STEP` when the safety filter must run at step k in Python
+    (``filter_step`` returned ``NEEDS_PYTHON``; the nominal's row is logged, ``terms`` and the task buffers hold the state; the caller filters,
     integrates and calls again from k + 1),
     :data:`DONE` once step ``n_steps`` is logged, :data:`BAD_TORQUE` when the torque at step k is
     not finite (rows before k logged; ``tau`` holds it), or :data:`DIVERGED` when the integration
@@ -64,7 +65,11 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     and ``v_next`` hold the state). ``q``, ``v`` are the state at ``k_start`` and are advanced in
     place; ``g_prev`` and ``memory = (has g_prev, t_prev)`` carry ``gdot``'s history across calls.
     ``hold_damping >= 0`` runs :class:`~collidability.control.hold.HoldController`'s law instead of
-    the paper's (no subtasks then); -1 runs the paper's.
+    the paper's (no subtasks then); -1 runs the paper's. ``safety_mode``: :data:`NO_FILTER`,
+    :data:`SOLVE_FILTER` (the filter's whole step here) or :data:`TEST_FILTER` (its QP in Python);
+    ``safety``: :meth:`SafetyFilter.kernel_bundles` and the filtered torque's buffer;
+    ``keep_task``: the controller has a task (the hold law keeps none); ``safety_log``: the log's
+    ``safety_*`` arrays.
     """
     n = model_int.shape[1]
     nq, nv = q.shape[0], v.shape[0]

@@ -9,10 +9,11 @@ the whole run before it starts (:meth:`Trajectory.sample_grid`, :meth:`ObstacleS
 
 It covers what a study or a benchmark runs most: Pinocchio's compiled engine and state update, a
 position task, the paper's law with a collidability or min-distance subtask and manipulability
-(or none) or the escape check's hold controller, and the safety filter's test of whether it
-would change the torque. A step it does not cover calls Python and the loop goes on compiled: a
-step where the filter solves its QP or needs link-link rows (coal), or a min-distance pair only
-coal solves. :func:`unsupported_reason` names what it does not cover at all (a pose task, live
+(or none) or the escape check's hold controller, and the safety filter's whole step
+(:func:`collidability.control._filter_kernel.filter_step`, the call ``SafetyFilter.filter`` makes).
+A step it does not cover calls Python and the loop goes on compiled: a step where two link
+ellipsoids overlap (coal's distance), where a filter with a reference solver (``quadprog``,
+``proxsuite``) solves its QP or has link-link rows, or where a min-distance pair only coal solves. :func:`unsupported_reason` names what it does not cover at all (a pose task, live
 obstacles, the MuJoCo engine, the min-distance measure on collision meshes); the simulator then
 runs the Python path throughout.
 """
@@ -258,9 +259,9 @@ class CompiledLoop:
             progress: Callable[[int, int], None] | None = None, python_at: set[int] | None = None) -> None:
         """Steps 0 to ``n_steps`` from ``(q, v)`` into ``log`` (allocated for ``n_steps + 1`` rows).
 
-        Two kinds of step call Python (``log.python_steps`` counts both): where the safety filter
-        changes the torque or needs coal's link-link rows, ``SafetyFilter.filter`` alone, on the
-        state the kernel computed; where a min-distance pair only coal solves, or at a step in
+        Two kinds of step call Python (``log.python_steps`` counts both): where the safety filter's
+        compiled step cannot finish it (two link ellipsoids overlap, or a reference solver's QP or
+        link-link rows), ``SafetyFilter.filter`` alone, on the state the kernel computed; where a min-distance pair only coal solves, or at a step in
         ``python_at`` (a hook for tests), the whole step (:meth:`Simulator.python_step`), with
         the controller's ``gdot`` history handed over and back. Raises as the Python loop does (``InvalidState``
         for a non-finite torque, :class:`SimulationDiverged` for a diverged integration), with
@@ -369,9 +370,9 @@ class CompiledStep:
 
     One call of :func:`collidability._loop_kernel.run_steps` computes the state update, the
     desired and obstacle samples' terms, the subtask gradients, ``gdot``, Eqs. 41-47 and the safety
-    filter's transparency test. Where the filter must change the torque (or needs coal's link-link
-    rows), ``SafetyFilter.filter`` runs in Python on the state the kernel wrote, as in the
-    simulator's loop; where a min-distance pair only coal solves, the whole step runs the Python
+    filter's step. Where the filter's compiled step cannot finish (two link ellipsoids overlap, or
+    a reference solver), ``SafetyFilter.filter`` runs in Python on the state the kernel wrote, as
+    in the simulator's loop; where a min-distance pair only coal solves, the whole step runs the Python
     path (:meth:`ReactiveController.step`). The kernel's row is a two-row log whose row 1 is
     at ``t`` (``run_steps`` forms ``t = k dt``: ``k = 1``, ``dt = t``; with ``n_steps = 1`` it logs
     and stops before it integrates). ``tests/test_compiled_loop.py`` holds it to the Python path.

@@ -57,7 +57,9 @@ class ReactiveController:
 
     :meth:`compute` runs the simulator's compiled step
     (:class:`collidability.compiled_loop.CompiledStep`) wherever it covers this controller, the
-    filter's QP in Python only at the steps where it changes the torque; ``compiled_reason``
+    safety filter's whole step included (its rows, QP and record,
+    :func:`collidability.control._filter_kernel.filter_step`; in Python only with a reference
+    solver, ``quadprog`` or ``proxsuite``, or where two link ellipsoids overlap); ``compiled_reason``
     says why it does not (``None``: it does), and ``compiled=False`` asks for the Python path.
     :meth:`step` is the per-step Python path, the reference, with its records.
     """

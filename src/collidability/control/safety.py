@@ -59,7 +59,8 @@ velocity in the world frame (``v(x) = v_0 + w x x`` for a point x on the link) a
   acceleration of the link point at ``c``.
 
 **Barrier derivatives, link-link** (ellipsoid-ellipsoid distance and witness points ``p_a``,
-``p_b`` from coal's GJK, normal ``n`` from a to b): ``hdot = n . (v_b(p_b) - v_a(p_a))`` is exact,
+``p_b`` from the compiled solver :func:`collidability.geometry._distance_kernel.ellipsoid_pair_distance`
+in every driver, from coal's GJK in the Python reference; normal ``n`` from a to b): ``hdot = n . (v_b(p_b) - v_a(p_a))`` is exact,
 and so is ``hddot``'s term in ``qddot``, ``n^T (J_b(p_b) - J_a(p_a)) qddot``. Its part at
 ``qddot = 0`` (``ndot . (v_b - v_a)``, the witness points' sliding, and the material points'
 velocity-product accelerations) is not written out: it is a central difference of ``hdot`` along
@@ -73,9 +74,21 @@ pairs enter, the most urgent first (smallest ``h + min(hdot, 0) horizon``). A li
 moves (the fixed base) gets no rows: an obstacle that reaches it cannot be avoided.
 
 **Transparency.** If ``qddot_nom`` already satisfies every row (and ``tau_nom`` the torque bounds),
-the QP is not solved and ``tau = tau_nom`` exactly. Otherwise quadprog solves it (or
-proxsuite's dense solver, warm-started from the previous solution). The filter never raises on an infeasible problem: the
-slacks absorb it, and the step is flagged.
+the QP is not solved and ``tau = tau_nom`` exactly. Otherwise the ``active_set`` solver (the
+default) solves it: Goldfarb and Idnani's dual active-set method compiled
+(:mod:`collidability.control._qp_kernel`), started with the slacks at zero. Reference solvers:
+quadprog (the same method) and proxsuite's dense solver (warm-started from the previous
+solution). The filter never raises on an infeasible problem: the slacks absorb it, and the step
+is flagged.
+
+**One compiled step.** With the ``active_set`` solver and an arm of revolute, prismatic or
+continuous joints, :meth:`SafetyFilter.filter` is one compiled call
+(:func:`collidability.control._filter_kernel.filter_step`: rows, selection, transparency, the QP
+and its lexicographic solve, the record), the same call the simulator's compiled loop and
+``ReactiveController.compute`` make. The Python step (this module's methods, coal's link-link
+distances, :class:`~collidability.control.safety_qp.SlotQP`) is its reference
+(``backend="numpy"``, or a reference solver), and where two link ellipsoids overlap (whose
+distance the compiled solver leaves to coal) the filter takes it for that step.
 """
 
 from __future__ import annotations

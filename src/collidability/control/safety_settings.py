@@ -42,10 +42,13 @@ class SafetySettings:
         slack_weight: ``w``, from which the three priority levels' weights follow (module
             docstring, :func:`priority_weights`).
         max_pair_rows: at most this many pair rows per step.
-        solver: ``quadprog`` (Goldfarb-Idnani dual active set: exact, and on the filter's own
-            problems as fast as warm-started proxsuite, ``benchmarks/bench_safety_qp.py``) or
-            ``proxsuite`` (dense, warm-started from the previous step; it can run out of
-            iterations on the problems' LP-like slack terms, and such a step is flagged).
+        solver: ``active_set`` (Goldfarb and Idnani's dual active-set method, compiled and
+            started with the slacks at zero: the filter's whole step runs compiled; quadprog's
+            solutions to rounding and 4-5x faster on the filter's own problems,
+            ``benchmarks/bench_safety_qp.py``), ``quadprog`` (the same method, from Python; the
+            reference) or ``proxsuite`` (dense, warm-started from the previous step; it can run
+            out of iterations on the problems' LP-like slack terms, and such a step is flagged).
+            With either reference solver the filter's QP runs in Python.
         solver_tolerance: proxsuite's absolute tolerance.
     """
 

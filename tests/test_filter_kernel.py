@@ -1,0 +1,133 @@
+"""The safety filter's compiled step (collidability.control._filter_kernel.filter_step) against its
+Python reference (coal's link-link distances, SlotQP with quadprog), state by state."""
+
+import numpy as np
+import pytest
+from conftest import random_q
+from test_safety import _moving_scene
+
+from collidability.control import _filter_kernel
+from collidability.control.safety import SafetyFilter, SafetySettings
+from collidability.state import RobotState
+
+
+def _nominal(state, robot, rng, spread=20.0):
+    return np.clip(state.N + rng.normal(size=robot.nv) * spread, -robot.torque_limits, robot.torque_limits)
+
+
+@pytest.mark.parametrize("name", ["panda", "xarm7"])
+def test_the_compiled_step_is_the_reference_without_link_link_rows(name, request):
+    """Link-obstacle, joint and torque rows: the same rows, the same QP, quadprog's solution to
+    rounding, the same record."""
+    robot, ellipsoids = request.getfixturevalue(name), request.getfixturevalue(f"{name}_ellipsoids")
+    compiled = SafetyFilter(robot, ellipsoids, SafetySettings(self_collision=False))
+    reference = SafetyFilter(robot, ellipsoids, SafetySettings(self_collision=False, solver="quadprog"))
+    assert compiled.compiled and not reference.compiled
+    rng = np.random.default_rng(50)
+    solved = strict = 0
+    for _ in range(40):
+        at, _ = _moving_scene(robot, rng, K=8)
+        state, scene = at(0.0)
+        nominal = _nominal(state, robot, rng)
+        for keep_task in (True, False):
+            a, b = compiled.filter(state, scene, nominal, keep_task), reference.filter(state, scene, nominal, keep_task)
+            scale = 1.0 + np.abs(b.tau).max()
+            assert np.abs(a.tau - b.tau).max() <= 1e-9 * scale
+            assert (a.intervened, a.infeasible, a.solver_failed, a.pair_rows, a.dropped_rows) == \
+                   (b.intervened, b.infeasible, b.solver_failed, b.pair_rows, b.dropped_rows)
+            assert np.array_equal(a.active_rows, b.active_rows)
+            assert a.min_obstacle_distance == pytest.approx(b.min_obstacle_distance, abs=1e-12)
+            assert abs(a.max_slack - b.max_slack) <= 1e-9 * (1 + b.max_slack)
+            assert abs(a.task_slack - b.task_slack) <= 1e-9 * (1 + b.task_slack)
+            solved += a.intervened
+            strict += a.intervened and a.max_slack > 1e-6 and keep_task
+    assert solved >= 30 and strict >= 3  # the lexicographic solve is exercised
+
+
+def test_the_compiled_link_link_rows_match_coal_and_finite_differences(panda, panda_ellipsoids):
+    """:func:`self_barrier_rows` (the compiled distance) against the Python rows (coal's GJK):
+    distances to 1e-7 m, rows' Jacobians to 1e-5 and hdot to 5e-5 (coal's witness points are about
+    4e-6 m off, times joint speeds of a few rad/s); its hdot against a finite difference of its h,
+    its hddot against a second difference."""
+    filt = SafetyFilter(panda, panda_ellipsoids)
+    rng = np.random.default_rng(51)
+    eps = 1e-3
+    compared = worst_dot = worst_ddot = 0.0
+
+    def kernel_rows(state):
+        links, _, pairs, chain, params = filt.kernel_bundles(0)[:5]
+        filt.links.update(state)
+        P = len(pairs[0])
+        jac, lower, h, hdot, drift = np.zeros((P, panda.nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P)
+        index, out = np.zeros(P, np.int64), np.zeros(1)
+        count = _filter_kernel.self_barrier_rows(
+            state.q, state.v, state.joint_jacobians, chain, links[:5], pairs[0], pairs[1], params[8], params[1],
+            params[9], params[5], False, np.ascontiguousarray(filt.links.centers),
+            np.ascontiguousarray(filt.links.rotations), jac, lower, h, hdot, drift, index, 0, out)
+        return count, jac, lower, h, hdot, drift
+
+    for _ in range(12):
+        at, a = _moving_scene(panda, rng)
+        state = at(0.0)[0]
+        count, jac, lower, h, hdot, drift = kernel_rows(state)
+        if count < 0:  # some pair overlaps: the filter hands this step to coal
+            continue
+        rows = filt.self_rows(state, select=False)
+        assert np.allclose(h, rows.h, atol=1e-7)
+        assert np.allclose(jac, rows.jacobian, atol=1e-5)
+        assert np.allclose(hdot, rows.hdot, rtol=0.0, atol=5e-5)  # coal's witness points are ~4e-6 m off
+        hs = [kernel_rows(at(t)[0])[3] for t in (-eps, eps)]
+        hdot_fd = (hs[1] - hs[0]) / (2 * eps)
+        hddot_fd = (hs[1] - 2 * h + hs[0]) / eps**2
+        worst_dot = max(worst_dot, np.abs(hdot - hdot_fd).max() / (1 + np.abs(hdot_fd).max()))
+        worst_ddot = max(worst_ddot, np.abs(drift + jac @ a - hddot_fd).max() / (1 + np.abs(hddot_fd).max()))
+        compared += 1
+    assert compared >= 4
+    assert worst_dot < 1e-4 and worst_ddot < 2e-2
+
+
+def test_with_link_link_rows_the_compiled_step_keeps_what_the_reference_keeps(panda, panda_ellipsoids):
+    """With link-link rows the two steps differ by coal's accuracy only: the torques within
+    2e-2 N m relative to the largest (the rows' drift is a central difference of the distances
+    over 1 ms, which magnifies coal's 4e-6 m on the witness points), the same decision."""
+    compiled = SafetyFilter(panda, panda_ellipsoids)
+    reference = SafetyFilter(panda, panda_ellipsoids, SafetySettings(solver="quadprog"))
+    rng = np.random.default_rng(52)
+    compared = 0
+    for _ in range(40):
+        at, _ = _moving_scene(panda, rng, K=4)
+        state, scene = at(0.0)
+        nominal = _nominal(state, panda, rng)
+        a, b = compiled.filter(state, scene, nominal), reference.filter(state, scene, nominal)
+        assert a.intervened == b.intervened and a.pair_rows == b.pair_rows
+        assert np.abs(a.tau - b.tau).max() <= 2e-2 * (1 + np.abs(b.tau).max())
+        compared += int(a.min_self_distance < np.inf)
+    assert compared >= 10
+
+
+def test_an_overlapping_link_pair_takes_the_python_step(panda, panda_ellipsoids):
+    """Where two link ellipsoids overlap the compiled solver has no distance: the filter takes
+    coal's step for it, and its record says so by its negative distance."""
+    filt = SafetyFilter(panda, panda_ellipsoids)
+    rng = np.random.default_rng(53)
+    for _ in range(200):
+        q = random_q(panda, rng, 1.5)
+        state = RobotState(panda).update(q, rng.normal(size=panda.nv))
+        filt.links.update(state)
+        d = np.array([filt.self_pairs.pair_distance(int(a), int(b))[0]
+                      for a, b in zip(filt.self_pairs.first, filt.self_pairs.second)])
+        if d.min() < -1e-3:
+            break
+    else:
+        pytest.fail("no overlapping pose found")
+    from collidability.measures.base import SceneSample
+
+    far = SceneSample(0.0, np.array([[3.0, 3.0, 3.0]]), np.zeros((1, 3)), np.array([0.1]), np.zeros(3))
+    record = filt.filter(state, far, state.N.copy())
+    assert record.min_self_distance == pytest.approx(d.min(), abs=1e-6)  # coal's, negative
+    links, joints, pairs, chain, params, rows, qp, out, active = filt.kernel_bundles(1)
+    status = _filter_kernel.filter_step(
+        (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot, state.joint_poses,
+         state.J), (far.obstacle_positions, far.obstacle_velocities, np.zeros((1, 3)), far.obstacle_radii), links,
+        joints, pairs, chain, params, state.N.copy(), True, True, rows, qp, np.zeros(panda.nv), out, active)
+    assert status == _filter_kernel.NEEDS_PYTHON
