@@ -197,8 +197,9 @@ def test_the_study_trap_scene_is_avoided_with_the_lookahead(variant):
 
 def test_the_compiled_loop_switches_where_the_python_loop_does():
     """The same scene in both loops: the same checks, the same steps run by the backup, and the
-    trajectories as close as the Python loop is to itself when q0 moves by 1e-14 (the filter's
-    link-link rows make these runs round-off sensitive: docs/engines.md)."""
+    same trajectory to 1e-9 (both run the filter's compiled step; the compiled loop returns to
+    Python at the filter's first intervention, which arms the next check, as the Python loop's
+    step does)."""
     config = _trap_scene({"enabled": True})
     experiment = build_experiment(config, "min_distance", safety=True)
     sim = experiment.simulator
@@ -211,11 +212,7 @@ def test_the_compiled_loop_switches_where_the_python_loop_does():
     assert (a.loop, b.loop) == ("python", "compiled")
     assert a.lookahead_backup.any() and np.array_equal(a.lookahead_backup, b.lookahead_backup)
     assert a.lookahead_checks == b.lookahead_checks > 0
-    sim.loop = "python"
-    q0 = experiment.q0.copy()
-    q0[0] += 1e-14
-    nudged = sim.run(q0, experiment.v0, experiment.duration)
-    assert np.abs(a.q - b.q).max() <= 10.0 * np.abs(a.q - nudged.q).max() + 1e-9
+    assert np.abs(a.q - b.q).max() <= 1e-9 and np.abs(a.tau - b.tau).max() <= 1e-7
 
 
 def test_a_prediction_that_fails_counts_as_unsafe(monkeypatch):

@@ -41,7 +41,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
               xd, xd_dot, xd_ddot, obstacle_positions, obstacle_velocities, obstacle_radii,
               link_joints, center_joint, rotation_joint, link_radii, link_support, measure_params,
               kinds, gains, kp, kv, kn, tau_max, filter_time, speed_limits, hold_damping, newton_iterations, python_at,
-              safety_mode, safety, obstacle_accelerations, keep_task,
+              safety_mode, safety, obstacle_accelerations, keep_task, stop_when_filtered,
               q, v, g_prev, memory,
               J, J_pinv, JJt_inv, dJ_task, ee_position, task_velocity, link_poses, centers, rotations,
               values, labels, phis, sums, jac_p, jac_w, link_velocity, d_qdot, gradient,
@@ -68,8 +68,9 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     the paper's (no subtasks then); -1 runs the paper's. ``safety_mode``: :data:`NO_FILTER`,
     :data:`SOLVE_FILTER` (the filter's whole step here) or :data:`TEST_FILTER` (its QP in Python);
     ``safety``: :meth:`SafetyFilter.kernel_bundles` and the filtered torque's buffer;
-    ``keep_task``: the controller has a task (the hold law keeps none); ``safety_log``: the log's
-    ``safety_*`` arrays.
+    ``keep_task``: the controller has a task (the hold law keeps none); ``stop_when_filtered``:
+    return :data:`RUNNING` after the first step where the filter changed the torque (integrated;
+    the look-ahead's check is armed by it); ``safety_log``: the log's ``safety_*`` arrays.
     """
     n = model_int.shape[1]
     nq, nv = q.shape[0], v.shape[0]
@@ -266,6 +267,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
             q[j] = q_next[j]
         for j in range(nv):
             v[j] = v_next[j]
+        if stop_when_filtered and filter_status == _filter_kernel.FILTERED:
+            return k + 1, RUNNING
     return k_stop, RUNNING
 
 

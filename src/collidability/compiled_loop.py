@@ -214,17 +214,17 @@ class StepKernel:
     def run(self, k_start: int, k_stop: int, n_steps: int, dt: float, rk4: bool, xd, xd_dot, xd_ddot, positions,
             velocities, radii, accelerations, hold_damping: float | None, at: np.ndarray, q: np.ndarray,
             v: np.ndarray, g_prev: np.ndarray, memory: np.ndarray, log: SimulationLog,
-            measures: np.ndarray) -> tuple[int, int]:
+            measures: np.ndarray, stop_when_filtered: bool = False) -> tuple[int, int]:
         """:func:`collidability._loop_kernel.run_steps` on these arrays (its docstring says what
         it returns); ``hold_damping`` replaces the hold law's damping (the look-ahead's backup)."""
         return _loop_kernel.run_steps(  # type: ignore[call-arg]
             k_start, k_stop, n_steps, dt, rk4, DIVERGENCE_SPEED,
             *self.arguments(xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, hold_damping, at, q, v,
-                            g_prev, memory, log, measures))
+                            g_prev, memory, log, measures, stop_when_filtered))
 
     def arguments(self, xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, hold_damping: float | None,
                   at: np.ndarray, q: np.ndarray, v: np.ndarray, g_prev: np.ndarray, memory: np.ndarray,
-                  log: SimulationLog, measures: np.ndarray) -> tuple:
+                  log: SimulationLog, measures: np.ndarray, stop_when_filtered: bool = False) -> tuple:
         """``run_steps``'s arguments after its six leading scalars, on these arrays: a caller that
         steps the same arrays again and again builds them once (:class:`CompiledStep`)."""
         gains = self.gains_and_limits if hold_damping is None else (*self.gains_and_limits[:-1], hold_damping)
@@ -233,7 +233,7 @@ class StepKernel:
                 self.task_rows, buffers.ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
                 SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
                 *self.links, self.params, self.kinds, self.gains, *gains, NEWTON_ITERATIONS, at,
-                self.safety[0], self.safety[1], accelerations, self.controller.has_task,
+                self.safety[0], self.safety[1], accelerations, self.controller.has_task, stop_when_filtered,
                 q, v, g_prev, memory, *self.buffers,
                 log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
                 log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability, measures,
@@ -306,9 +306,11 @@ class CompiledLoop:
                     if backup:
                         hold_damping = lookahead.backup.damping
                 first = k
+                # unarmed, the look-ahead learns of the filter's first intervention at once (its check may follow)
+                unarmed = lookahead is not None and lookahead.pending_check_time() is None
                 k, status = kernel.run(k, stop, n_steps, dt, sim.integrator == "rk4", xd, xd_dot, xd_ddot, positions,
                                        velocities, radii, accelerations, hold_damping, at, q, v, g_prev, memory, log,
-                                       measures)
+                                       measures, unarmed)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
                 if lookahead is not None:
                     log.lookahead_backup[first: min(k, n_steps) + 1] = backup
