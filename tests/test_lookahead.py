@@ -195,15 +195,20 @@ def test_the_study_trap_scene_is_avoided_with_the_lookahead(variant):
     assert with_lookahead["lookahead_switches"] >= 1 and with_lookahead["lookahead_backup_steps"] > 0
 
 
-def test_the_compiled_loop_switches_where_the_python_loop_does():
-    """The same scene in both loops: the same checks, the same steps run by the backup, and the
-    same trajectory to 1e-9 (both run the filter's compiled step; the compiled loop returns to
-    Python at the filter's first intervention, which arms the next check, as the Python loop's
-    step does)."""
+@pytest.mark.parametrize("solver", ["active_set", "quadprog"])
+def test_the_compiled_loop_switches_where_the_python_loop_does(solver):
+    """The same scene in both loops: the same checks, the same steps run by the backup. With the
+    compiled filter the same trajectory to 1e-9 (both run the filter's compiled step; the
+    compiled loop returns to Python at the filter's first intervention, which arms the next
+    check, as the Python loop's step does). With quadprog, the scene's stored solver (its QP and
+    link-link rows in Python, coal's distances), the trajectories are as close as the Python loop
+    is to itself when q0 moves by 1e-14 (coal's link-link rows make such runs round-off
+    sensitive: docs/engines.md)."""
     config = _trap_scene({"enabled": True})
+    config.controller.safety.solver = solver
     experiment = build_experiment(config, "min_distance", safety=True)
     sim = experiment.simulator
-    assert sim.compiled_loop_reason() is None
+    assert sim.compiled_loop_reason() is None and experiment.safety.compiled == (solver == "active_set")
     logs = {}
     for loop in ("python", "compiled"):
         sim.loop = loop
@@ -212,7 +217,15 @@ def test_the_compiled_loop_switches_where_the_python_loop_does():
     assert (a.loop, b.loop) == ("python", "compiled")
     assert a.lookahead_backup.any() and np.array_equal(a.lookahead_backup, b.lookahead_backup)
     assert a.lookahead_checks == b.lookahead_checks > 0
-    assert np.abs(a.q - b.q).max() <= 1e-9 and np.abs(a.tau - b.tau).max() <= 1e-7
+    if solver == "active_set":
+        assert b.python_steps == 0
+        assert np.abs(a.q - b.q).max() <= 1e-9 and np.abs(a.tau - b.tau).max() <= 1e-7
+        return
+    sim.loop = "python"
+    q0 = experiment.q0.copy()
+    q0[0] += 1e-14
+    nudged = sim.run(q0, experiment.v0, experiment.duration)
+    assert np.abs(a.q - b.q).max() <= 10.0 * np.abs(a.q - nudged.q).max() + 1e-9
 
 
 def test_a_prediction_that_fails_counts_as_unsafe(monkeypatch):
