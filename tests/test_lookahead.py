@@ -236,10 +236,11 @@ def test_a_prediction_that_fails_counts_as_unsafe(monkeypatch):
     experiment = build_experiment(_config("panda_crossing"), safety=True)
     sup = _supervisor(experiment)
 
-    def diverge(self, *args, **kwargs):
+    def diverge(self, *args, **kwargs):  # the prediction's run, failing at its first slice
         raise SimulationDiverged("diverged", step=3)
+        yield
 
-    monkeypatch.setattr(Simulator, "run", diverge)
+    monkeypatch.setattr(Simulator, "run_slices", diverge)
     scene = SceneSample.trusted(0.0, np.array([[0.4, 0.0, 0.5]]), np.array([[0.0, 0.0, -0.3]]), np.array([0.05]),
                                 np.zeros(3))  # moving: a static sphere gives no prediction at all
     sup.note_filter(True)
@@ -293,36 +294,54 @@ def test_static_obstacles_are_left_to_the_filter():
     assert both > 0.5  # the sphere on the hand is left out; the far one stays far
 
 
-def test_a_spread_prediction_never_runs_more_than_its_slice_in_a_step_and_still_avoids_the_trap(monkeypatch):
-    """``spread_steps``: each control step runs at most that many prediction steps, and the trap
-    scene is still escaped, in both loops (the compiled one returns to Python at every step of a
-    spread prediction)."""
+@pytest.mark.parametrize("spread", [4, "auto"])
+def test_a_spread_prediction_never_runs_more_than_its_slice_in_a_step_and_still_avoids_the_trap(monkeypatch, spread):
+    """``spread_steps``: each control step advances the prediction's one run by at most that many
+    steps (``auto``: 3 here, which ends a 250-step prediction within the 100 ms check period at
+    2 ms: ``auto_spread_steps``), and the trap scene is still escaped, in both loops."""
     from collidability.control.hold import HoldController
+    from collidability.control.lookahead import auto_spread_steps
     from collidability.experiment.run import run_experiment
     from collidability.simulation import Simulator
 
-    spread = 4
-    requested: list[int] = []
-    real_run = Simulator.run
+    slices: list[int] = []
+    real_slices = Simulator.run_slices
 
-    def counting(self, q0, v0=None, duration=None, progress=None):
-        if isinstance(self.controller, HoldController):  # the prediction's runs
-            requested.append(int(round(duration / self.dt)))
-        return real_run(self, q0, v0, duration, progress)
+    def counting(self, *args, **kwargs):
+        run = real_slices(self, *args, **kwargs)
+        if not isinstance(self.controller, HoldController):  # not the prediction's run
+            return run
 
-    monkeypatch.setattr(Simulator, "run", counting)
+        def counted():
+            before = 0
+            try:
+                while True:
+                    log = next(run)
+                    slices.append(log.steps - before)
+                    before = log.steps
+                    yield log
+            except StopIteration as ended:
+                slices.append(ended.value.steps - before)
+                return ended.value
+        return counted()
+
+    monkeypatch.setattr(Simulator, "run_slices", counting)
     config = _trap_scene({"enabled": True, "spread_steps": spread})
+    limit = spread if spread != "auto" else auto_spread_steps(250, 0.1, config.simulation.dt)
+    assert spread != "auto" or limit == int(np.ceil(250 / round(0.1 / config.simulation.dt)))
     metrics = run_experiment(config, measure="min_distance", safety=True, plots=False, playback=False,
                              notices=False).metrics
-    assert requested and max(requested) <= spread  # no control step carries more than its slice
+    assert slices and max(slices) <= limit  # no control step carries more than its slice
     assert not metrics["collided"] and metrics["lookahead_switches"] >= 1
-    requested.clear()
+    slices.clear()
     experiment = build_experiment(config, "min_distance", safety=True)
     experiment.simulator.loop = "python"
     log = experiment.simulator.run(experiment.q0, experiment.v0, experiment.duration)
-    assert requested and max(requested) <= spread and log.lookahead_backup.any()
+    assert slices and max(slices) <= limit and log.lookahead_backup.any()
 
 
 def test_spread_steps_must_be_a_positive_integer():
-    with pytest.raises(CollidabilityError, match="spread_steps must be an integer >= 1"):
+    with pytest.raises(CollidabilityError, match="spread_steps must be an integer >= 1, 'auto' or None"):
         LookaheadSettings(spread_steps=0)
+    with pytest.raises(CollidabilityError, match="spread_steps must be"):
+        LookaheadSettings(spread_steps="soon")

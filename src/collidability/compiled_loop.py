@@ -21,7 +21,7 @@ runs the Python path throughout.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -257,7 +257,18 @@ class CompiledLoop:
 
     def run(self, q: np.ndarray, v: np.ndarray, n_steps: int, log: SimulationLog,
             progress: Callable[[int, int], None] | None = None, python_at: set[int] | None = None) -> None:
-        """Steps 0 to ``n_steps`` from ``(q, v)`` into ``log`` (allocated for ``n_steps + 1`` rows).
+        """Steps 0 to ``n_steps`` from ``(q, v)`` into ``log`` (allocated for ``n_steps + 1`` rows):
+        :meth:`run_slices` to its end."""
+        for _ in self.run_slices(q, v, n_steps, log, progress, python_at):
+            pass
+
+    def run_slices(self, q: np.ndarray, v: np.ndarray, n_steps: int, log: SimulationLog,
+                   progress: Callable[[int, int], None] | None = None, python_at: set[int] | None = None,
+                   slice_steps: int = CHUNK_STEPS) -> Generator[None, None, None]:
+        """:meth:`run` as a generator that yields after each call into the kernel, which runs at most
+        up to the next multiple of ``slice_steps`` (fewer where a step goes to Python or the
+        look-ahead is due), so a caller can spread a run over its own steps; ``log.steps`` counts
+        the steps logged so far.
 
         Two kinds of step call Python (``log.python_steps`` counts both): where the safety filter's
         compiled step cannot finish it (two link ellipsoids overlap, or a reference solver's QP or
@@ -292,7 +303,7 @@ class CompiledLoop:
         lookahead, backup = reactive.lookahead, False
         try:
             while status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP):
-                stop = min((k // CHUNK_STEPS + 1) * CHUNK_STEPS, n_steps + 1)  # a fixed grid: progress per chunk
+                stop = min((k // slice_steps + 1) * slice_steps, n_steps + 1)  # a fixed grid: progress per chunk
                 hold_damping = None
                 if lookahead is not None:  # its check at this step's start, as ReactiveController.step
                     if k <= n_steps and lookahead.check_due(k * dt) and lookahead.before_step(
@@ -335,7 +346,7 @@ class CompiledLoop:
                         q[:], v[:] = sim.advance(k, q, v, log.tau[k].copy(), log)
                         k += 1
                         log.steps = k
-                        if k % CHUNK_STEPS or progress is None:
+                        if k % slice_steps:
                             continue
                 if status == _loop_kernel.PYTHON_STEP:
                     hand_history_to(ctrl, g_prev, memory)
@@ -347,10 +358,12 @@ class CompiledLoop:
                     else:
                         q[:], v[:] = q_after, v_after
                         k += 1
-                        if k % CHUNK_STEPS or progress is None:
+                        if k % slice_steps:
                             continue
                 if progress is not None and status != _loop_kernel.BAD_TORQUE:
                     progress(min(log.steps, n_steps), n_steps)
+                if status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP):
+                    yield
             if status == _loop_kernel.BAD_TORQUE:
                 check_finite("controller torque", tau)
                 raise CollidabilityError(f"controller torque not finite at step {k}: {tau.tolist()}")  # not reached

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -184,6 +184,24 @@ class Simulator:
         On divergence, NaN, any error in a step, or Ctrl-C, raises :class:`SimulationDiverged`
         whose ``log`` holds every step computed before it.
         """
+        run = self.run_slices(q0, v0, duration, progress)
+        while True:
+            try:
+                next(run)
+            except StopIteration as finished:
+                return finished.value
+
+    def run_slices(self, q0: npt.ArrayLike, v0: npt.ArrayLike | None = None, duration: float | None = None,
+                   progress: Callable[[int, int], None] | None = None, slice_steps: int | None = None
+                   ) -> Generator[SimulationLog, None, SimulationLog]:
+        """:meth:`run` as a generator: it yields the log (its ``steps`` rows so far are filled)
+        at least once every ``slice_steps`` steps, and returns the finished log (truncated), so
+        a caller can spread one run over its own steps (the look-ahead's prediction); ``None``:
+        the compiled loop's chunk (:data:`collidability.compiled_loop.CHUNK_STEPS`). Closing it
+        early leaves the rows logged so far."""
+        from .compiled_loop import CHUNK_STEPS
+
+        slice_steps = CHUNK_STEPS if slice_steps is None else max(1, int(slice_steps))
         if duration is None:
             raise CollidabilityError("Simulator.run: give the duration [s] to simulate")
         model = self.robot.model
@@ -210,13 +228,16 @@ class Simulator:
         k = 0
         try:
             if compiled is not None:
-                compiled.run(q, v, n_steps, log, progress, self._python_steps_at)
+                for _ in compiled.run_slices(q, v, n_steps, log, progress, self._python_steps_at, slice_steps):
+                    yield log
             for k in range(n_steps + 1 if compiled is None else 0):
                 q, v, done = self.python_step(k, q, v, log, n_steps, per_step_compiled)
                 if done:
                     break
                 if progress is not None:
                     progress(k + 1, n_steps)
+                if (k + 1) % slice_steps == 0:
+                    yield log
         except (Exception, KeyboardInterrupt) as exc:  # any failure, or Ctrl-C: keep what was computed
             self._close(log, start)
             what = str(exc) if isinstance(exc, CollidabilityError) else \

@@ -52,6 +52,7 @@ against a run of the escape check and the switch on study-2 scenes.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Generator
 
@@ -104,6 +105,13 @@ def reach_radius(robot: Robot, joint_ids: np.ndarray, centers_joint: np.ndarray,
     return float(np.max(depth[np.asarray(joint_ids, dtype=int)] + offsets)) if len(offsets) else 0.0
 
 
+def auto_spread_steps(horizon_steps: int, check_period: float, dt: float) -> int:
+    """``spread_steps: auto``: the fewest prediction steps per control step that finish a whole
+    prediction (``horizon_steps``) within one check period of control steps."""
+    period_steps = max(1, int(math.floor(check_period / dt + 1e-9)))
+    return max(1, int(math.ceil(horizon_steps / period_steps)))
+
+
 class LookaheadSupervisor:
     """Chooses, each control step, between the nominal law and the backup (module docstring).
 
@@ -125,6 +133,8 @@ class LookaheadSupervisor:
 
     Attributes:
         backup: the backup's :class:`HoldController`.
+        spread_steps: the prediction's steps per control step (``settings.spread_steps``, with
+            ``auto`` resolved by :func:`auto_spread_steps`), or ``None``: a prediction runs whole.
         checks, switches, resumes: counts since :meth:`reset`; ``prediction_time_s`` their cost;
         failed_predictions: predictions whose run failed (diverged, NaN); they count as ``-inf``
             (the backup cannot be trusted: no hand-over to it, no resume from it);
@@ -155,6 +165,8 @@ class LookaheadSupervisor:
         self._sample_every = max(1, int(round(SAMPLE_PERIOD / self.prediction_dt)))
         self._chunk_steps = max(1, int(round(CHUNK_PERIOD / self.prediction_dt)))
         self._horizon_steps = max(1, int(round(settings.horizon / self.prediction_dt)))
+        self.spread_steps = settings.spread_steps if settings.spread_steps != "auto" else \
+            auto_spread_steps(self._horizon_steps, settings.check_period, dt)
         self.reset()
 
     def reset(self) -> None:
@@ -194,7 +206,7 @@ class LookaheadSupervisor:
         if self._pending is None:
             self._armed = False
             settled = 0.0 if self.mode == NOMINAL else self.settings.resume_clearance  # below it, the decision is made
-            spread = self.settings.spread_steps
+            spread = self.spread_steps
             if spread is None:
                 return self._decide(t, self.predicted_clearance(q, v, scene.obstacle_positions,
                                                                 scene.obstacle_velocities, scene.obstacle_radii,
@@ -242,40 +254,46 @@ class LookaheadSupervisor:
         if self._distances is None or not moving.any():  # nothing can close in on a held arm
             self.last_clearance = least
             return least
-        q, v = np.array(q, dtype=float), np.array(v, dtype=float)
-        done = 0
-        while done < self._horizon_steps:
-            start = time.perf_counter()
-            steps = min(chunk_steps, self._horizon_steps - done)
-            obstacles = ObstacleSet([SphereObstacle(float(r), UniformMotion(p, u)) for p, u, r in
-                                     zip(positions, velocities, radii)])
-            sim = self._prediction_simulator
-            sim.obstacles = sim.reactive.obstacles = obstacles
-            try:
-                log = sim.run(q, v, steps * self.prediction_dt)
-            except SimulationDiverged:  # the backup's own run failed: it cannot be trusted
-                self.failed_predictions += 1
-                least = -np.inf
+        start = time.perf_counter()
+        sim = self._prediction_simulator
+        sim.obstacles = sim.reactive.obstacles = ObstacleSet(
+            [SphereObstacle(float(r), UniformMotion(p, u)) for p, u, r in zip(positions, velocities, radii)])
+        run = sim.run_slices(q, v, self._horizon_steps * self.prediction_dt, slice_steps=chunk_steps)
+        read = 0  # the log's rows read so far
+        previous = last = None  # the last two samples' distances
+        try:
+            while True:
+                try:
+                    log = next(run)
+                    finished = False
+                except StopIteration as ended:
+                    log, finished = ended.value, True
+                rows = log.steps
+                samples = [k for k in range(read, rows) if k % self._sample_every == 0]
+                if finished and rows - 1 not in samples:
+                    samples.append(rows - 1)
+                for k in samples:  # the obstacles in uniform motion, as the run samples them
+                    centers = positions + velocities * (k * self.prediction_dt)
+                    previous, last = last, self._pair_distances(log.q[k], centers, radii)[:, moving]
+                    least = min(least, float(last.min()))
+                read = rows
+                if finished or least < stop_below:
+                    break
+                if previous is not None and last is not None and np.abs(log.dq[rows - 1]).max() < REST_SPEED \
+                        and np.all(last > previous):
+                    break  # at rest, every pair receding: the distances only grow from here (module docstring)
+                t_now = (rows - 1) * self.prediction_dt
+                if self._gone(positions[moving] + velocities[moving] * t_now, velocities[moving], radii[moving]):
+                    break
                 self.prediction_time_s += time.perf_counter() - start
-                break
-            samples = list(range(0, log.steps - 1, self._sample_every)) + [log.steps - 1]
-            previous = last = None
-            for k in samples:
-                previous, last = last, self._pair_distances(log.q[k], log.obstacle_centers[k], radii)[:, moving]
-                least = min(least, float(last.min()))
-            done += steps
-            self.prediction_time_s += time.perf_counter() - start
-            if least < stop_below:
-                break
-            if previous is not None and last is not None and np.abs(log.dq[-1]).max() < REST_SPEED \
-                    and np.all(last > previous):
-                break  # at rest, every pair receding: the distances only grow from here (module docstring)
-            positions = positions + velocities * (steps * self.prediction_dt)
-            if self._gone(positions[moving], velocities[moving], radii[moving]):
-                break
-            q, v = log.q[-1].copy(), log.dq[-1].copy()
-            if done < self._horizon_steps:
                 yield
+                start = time.perf_counter()
+        except SimulationDiverged:  # the backup's own run failed: it cannot be trusted
+            self.failed_predictions += 1
+            least = -np.inf
+        finally:
+            run.close()
+        self.prediction_time_s += time.perf_counter() - start
         self.last_clearance = least
         return least
 

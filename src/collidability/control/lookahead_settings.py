@@ -7,6 +7,7 @@ read from a supervisor: ``NOMINAL`` runs the paper's law, ``BACKUP`` the hold-st
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -39,7 +40,9 @@ class LookaheadSettings:
             more than that slice. The decision is then late by up to the prediction's steps over
             ``spread_steps`` control steps: with the defaults and ``spread_steps: 4``, 63 steps,
             63 ms at 1 kHz, within one check period (choose ``spread_steps`` so that it is at
-            your rate). A robot's loop wants this.
+            your rate). ``auto``: the fewest steps per control step that finish a prediction
+            within one check period (``ceil(horizon / prediction_dt / (check_period / dt))``: 3
+            with the defaults at 1 kHz, a decision at most 84 ms late). A robot's loop wants this.
     """
 
     enabled: bool = False
@@ -50,11 +53,12 @@ class LookaheadSettings:
     resume_clearance: float = 0.02
     hold_damping: float = 10.0
     prediction_dt: float | None = 0.008
-    spread_steps: int | None = None
+    spread_steps: int | Literal["auto"] | None = None
 
     def __post_init__(self) -> None:
-        if self.spread_steps is not None and not (isinstance(self.spread_steps, int) and self.spread_steps >= 1):
-            raise CollidabilityError(f"safety.lookahead.spread_steps must be an integer >= 1 or None, got "
+        if self.spread_steps is not None and self.spread_steps != "auto" and not (
+                isinstance(self.spread_steps, int) and not isinstance(self.spread_steps, bool) and self.spread_steps >= 1):
+            raise CollidabilityError(f"safety.lookahead.spread_steps must be an integer >= 1, 'auto' or None, got "
                                      f"{self.spread_steps!r}")
         for name in ("horizon", "check_period", "resume_check_period", "hold_damping"):
             value = getattr(self, name)

@@ -224,7 +224,7 @@ class LookaheadConfig(_Strict):
     resume_clearance: float = _LOOKAHEAD.resume_clearance
     hold_damping: PositiveFloat = _LOOKAHEAD.hold_damping
     prediction_dt: PositiveFloat | None = _LOOKAHEAD.prediction_dt
-    spread_steps: Annotated[int, Field(ge=1)] | None = _LOOKAHEAD.spread_steps
+    spread_steps: Annotated[int, Field(ge=1)] | Literal["auto"] | None = _LOOKAHEAD.spread_steps
 
     @model_validator(mode="after")
     def _ordered(self) -> LookaheadConfig:
