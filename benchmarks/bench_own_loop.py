@@ -6,7 +6,7 @@ Ratios are to one ``computeAllTerms`` pass timed in the same run; with pin-pink 
 
 Goals (issue 23): the paper's law p50 <= 10x computeAllTerms; with the filter p50 <= 40x,
 p99 <= 100x and p50 <= 0.2x pink's barrier step; with the look-ahead, the max step <= 1.5x the
-filter's own p99 (the spread look-ahead's row: ``lookahead.spread_steps: 4``).
+filter's own p99 (the spread look-ahead's rows: ``lookahead.spread_steps: 4`` and ``auto``).
 
 Run: python benchmarks/bench_own_loop.py [--duration S]
 """
@@ -32,10 +32,11 @@ def main() -> None:
             ("compute, with the filter", measure_latency(config, safety=True, lookahead=False, duration=duration)),
             ("compute, filter and look-ahead", measure_latency(config, safety=True, lookahead=True,
                                                                 duration=duration))]
-    spread = config.model_copy(deep=True)
-    spread.controller.safety.lookahead.spread_steps = 4
-    rows.append(("compute, look-ahead with spread_steps 4", measure_latency(spread, safety=True, lookahead=True,
-                                                                         duration=duration)))
+    for steps in (4, "auto"):
+        spread = config.model_copy(deep=True)
+        spread.controller.safety.lookahead.spread_steps = steps
+        rows.append((f"compute, look-ahead with spread_steps {steps}",
+                     measure_latency(spread, safety=True, lookahead=True, duration=duration)))
     floor = rows[0][1].floor_us
     print(f"Panda crossing, {duration:g} s at 1 kHz; computeAllTerms {floor:.1f} us")
     print("| step | p50 [us] | p99 [us] | max [us] | p50 / computeAllTerms | p99 / computeAllTerms | misses at 1 kHz |")
@@ -49,7 +50,7 @@ def main() -> None:
     if pink is not None:
         print(f"| pink solve_ik, 10 barriers | {pink:.0f} | | | {pink / floor:.0f} | | |")
         print(f"filter p50 / pink: {filtered.percentile(50) / pink:.2f} (goal <= 0.2)")
-    for row in (2, 3):
+    for row in (2, 3, 4):
         print(f"{rows[row][0]}: max / filter p99: {float(rows[row][1].step_us.max()) / filtered.percentile(99):.1f} "
               "(goal <= 1.5)")
 
