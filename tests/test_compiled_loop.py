@@ -44,6 +44,8 @@ def _assert_same_log(a: SimulationLog, b: SimulationLog, tol: float = 1e-10) -> 
         assert np.array_equal(finite, np.isfinite(y)), name
         if name in ("alpha_tau", "gdot"):  # a quotient of small numbers, and a difference over dt
             assert np.allclose(x[finite], y[finite], rtol=1e-7, atol=1e-7), name
+        elif name == "safety_min_self_distance":  # coal's GJK (a reference solver's filter) is good to ~1e-8 m
+            assert np.abs(x[finite] - y[finite]).max(initial=0.0) <= 1e-7, name
         else:
             assert np.abs(x[finite] - y[finite]).max(initial=0.0) <= tol * (1.0 + np.abs(x[finite]).max(initial=0.0)), name
     assert a.measure_values.keys() == b.measure_values.keys()

@@ -345,3 +345,19 @@ def test_spread_steps_must_be_a_positive_integer():
         LookaheadSettings(spread_steps=0)
     with pytest.raises(CollidabilityError, match="spread_steps must be"):
         LookaheadSettings(spread_steps="soon")
+
+
+def test_the_sampled_distances_are_the_measures():
+    """The prediction's distances at many poses in one compiled call equal the min-distance
+    measure's at each pose (what the prediction read before), and the fallback path is that."""
+    experiment = build_experiment(_config("panda_crossing"), safety=True)
+    sup = _supervisor(experiment)
+    rng = np.random.default_rng(60)
+    robot = experiment.robot
+    qs = np.array([experiment.q0 + rng.normal(size=robot.nq) * 0.3 for _ in range(6)])
+    centers = rng.normal(size=(6, 3, 3)) * 0.4 + np.array([0.3, 0.0, 0.5])
+    radii = np.array([0.05, 0.08, 0.1])
+    batch = sup._sampled_distances(qs, centers, radii)
+    one_by_one = np.array([sup._pair_distances(q, c, radii).copy() for q, c in zip(qs, centers)])
+    assert batch.shape == one_by_one.shape == (6, len(sup._links), 3)
+    assert np.allclose(batch, one_by_one, rtol=0.0, atol=1e-12)

@@ -59,8 +59,10 @@ from collections.abc import Generator
 import numpy as np
 
 from ..errors import SimulationDiverged
+from ..geometry.distance import NEWTON_ITERATIONS
 from ..geometry.ellipsoid import Ellipsoid
 from ..measures.base import SceneSample
+from ..measures._min_distance_kernel import distances_along
 from ..measures.min_distance import MinDistanceMeasure
 from ..obstacles import ObstacleSet, SphereObstacle, UniformMotion
 from ..robot import Robot
@@ -155,6 +157,8 @@ class LookaheadSupervisor:
         self._links = [backup_filter.links.names[i] for i in backup_filter.constants.moving]
         self._distances = MinDistanceMeasure(robot, ellipsoids, links=self._links, geometry="ellipsoid") \
             if self._links else None
+        self._link_joints = self._distances.links.joint_ids.astype(np.int64) if self._distances is not None \
+            else np.zeros(0, np.int64)
         moving = backup_filter.constants.moving
         links = backup_filter.links
         self._reach = reach_radius(robot, links.joint_ids[moving], links.center_joint[moving], links.radii[moving])
@@ -272,10 +276,12 @@ class LookaheadSupervisor:
                 samples = [k for k in range(read, rows) if k % self._sample_every == 0]
                 if finished and rows - 1 not in samples:
                     samples.append(rows - 1)
-                for k in samples:  # the obstacles in uniform motion, as the run samples them
-                    centers = positions + velocities * (k * self.prediction_dt)
-                    previous, last = last, self._pair_distances(log.q[k], centers, radii)[:, moving]
-                    least = min(least, float(last.min()))
+                if samples:  # the obstacles in uniform motion, as the run samples them
+                    times = np.array(samples) * self.prediction_dt
+                    centers = positions[None] + velocities[None] * times[:, None, None]
+                    for pairs in self._sampled_distances(log.q[samples], centers, radii):
+                        previous, last = last, pairs[:, moving]
+                        least = min(least, float(last.min()))
                 read = rows
                 if finished or least < stop_below:
                     break
@@ -296,6 +302,24 @@ class LookaheadSupervisor:
         self.prediction_time_s += time.perf_counter() - start
         self.last_clearance = least
         return least
+
+    def _sampled_distances(self, qs: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """(S, L, K) moving-link ellipsoid to obstacle-sphere distances at the configurations ``qs``
+        (S, nq) with the spheres at ``centers`` (S, K, 3) [m]: one compiled call
+        (:func:`collidability.measures._min_distance_kernel.distances_along`), or
+        :meth:`_pair_distances` per pose where it leaves a pair to coal (or without a chain)."""
+        assert self._distances is not None
+        links, chain = self._distances.links, self._state.chain
+        out = np.empty((len(qs), len(links), len(radii)))
+        if chain is not None and distances_along(
+                chain.model_int, chain.model_float, chain.work, np.ascontiguousarray(qs, dtype=float),
+                self._link_joints, links.center_joint, links.rotation_joint, links.radii,
+                np.ascontiguousarray(centers, dtype=float), np.ascontiguousarray(radii, dtype=float),
+                NEWTON_ITERATIONS, out):
+            return out
+        for s in range(len(qs)):
+            out[s] = self._pair_distances(qs[s], centers[s], radii)
+        return out
 
     def _pair_distances(self, q: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """(L, K) moving-link ellipsoid to obstacle-sphere signed distances at ``q`` [m]."""

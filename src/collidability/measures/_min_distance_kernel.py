@@ -6,7 +6,12 @@ tested against (``tests/test_kernels.py``).
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
+
+from .._kinematics_kernel import place_points
+from ..engines._chain_kernel import joint_placements
+from ..geometry._distance_kernel import polish_ellipsoid_sphere
 
 
 @njit(cache=True, error_model="numpy")
@@ -47,3 +52,33 @@ def value_and_gradient(distances, witness, normals, joint_jacobians, support, fl
                 gradient[j] -= (lx * joint_jacobians[0, j] + ly * joint_jacobians[1, j] + lz * joint_jacobians[2, j]
                                 + ax * joint_jacobians[3, j] + ay * joint_jacobians[4, j] + az * joint_jacobians[5, j])
     return value
+
+
+@njit(cache=True, error_model="numpy")
+def distances_along(model_int, model_float, work, qs, joints, center_joint, rotation_joint, radii, sphere_centers,
+                    sphere_radii, iterations, distances):
+    """The link-ellipsoid to obstacle-sphere signed distances at each configuration of ``qs``
+    (S, nq), with the spheres at ``sphere_centers`` (S, K, 3), into ``distances`` (S, L, K):
+    :meth:`MinDistanceMeasure.compute_distances` (its ellipsoid geometry) at S poses in one call
+    (the chain kernel's forward kinematics, then the exact ellipsoid-sphere solve). Returns False
+    where the solve leaves a pair (a centre on an ellipsoid's medial axis: coal's case), and the
+    caller then computes those poses in Python."""
+    n, L = model_int.shape[1], joints.shape[0]
+    K = sphere_radii.shape[0]
+    poses = np.empty((n, 4, 4))
+    link_poses = np.empty((L, 4, 4))
+    centers, rotations = np.empty((L, 3)), np.empty((L, 3, 3))
+    solved = np.empty((L, K), np.bool_)
+    witness, normal = np.empty((L, K, 3)), np.empty((L, K, 3))
+    for s in range(qs.shape[0]):
+        joint_placements(model_int, model_float, work, qs[s], poses)
+        for li in range(L):
+            link_poses[li] = poses[joints[li]]
+        place_points(link_poses, center_joint, rotation_joint, centers, rotations)
+        polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers[s], sphere_radii, iterations, solved,
+                                distances[s], witness, normal)
+        for li in range(L):
+            for k in range(K):
+                if not solved[li, k]:
+                    return False
+    return True
