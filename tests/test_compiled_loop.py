@@ -11,7 +11,7 @@ from collidability.experiment.config import bundled_configs, load_config
 from collidability.experiment.run import build_experiment
 from collidability.obstacles import ObstacleSet, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
 from collidability.simulation import SimulationLog
-from collidability.state import DampingPolicy, RobotState
+from collidability.state import DampingPolicy
 
 FLAGS = ("saturated", "infeasible", "damped", "penetration", "speed_limited")
 

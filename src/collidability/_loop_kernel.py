@@ -21,8 +21,8 @@ import numpy as np
 from numba import njit
 
 from ._kinematics_kernel import damped_pseudo_inverse, manipulability_gradient, place_points, task_jacobian_derivative
-from .control._control_kernel import control_torque
 from .control import _filter_kernel
+from .control._control_kernel import control_torque
 from .engines._chain_kernel import integrate_chain, state_offsets, state_terms
 from .geometry._distance_kernel import polish_ellipsoid_sphere
 from .measures._collidability_kernel import collidability_and_gradient

@@ -27,10 +27,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import _loop_kernel
+from .control import _filter_kernel
 from .control.hold import HoldController
 from .control.lookahead_settings import BACKUP
 from .control.redundancy import RedundancyController, StepRecord
-from .control import _filter_kernel
 from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
 from .engines import PinocchioEngine
 from .errors import DIVERGENCE_SPEED, CollidabilityError, SimulationDiverged, check_finite

@@ -61,8 +61,8 @@ import numpy as np
 from ..errors import SimulationDiverged
 from ..geometry.distance import NEWTON_ITERATIONS
 from ..geometry.ellipsoid import Ellipsoid
-from ..measures.base import SceneSample
 from ..measures._min_distance_kernel import distances_along
+from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
 from ..obstacles import ObstacleSet, SphereObstacle, UniformMotion
 from ..robot import Robot

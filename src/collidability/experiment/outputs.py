@@ -138,7 +138,8 @@ TRAJECTORY_ARRAYS: tuple[Output, ...] = (
     Output("safety_active_rows", "", "Binding filter rows per kind: obstacle, self, position, velocity, "
            "torque, task.", shape="T x R"),
     Output("safety_pair_rows", "", "Link-obstacle rows in the filter's QP.", shape="T"),
-    Output("safety_solve_time_us", "us", "The QP's solve time (0 where no QP ran).", shape="T"),
+    Output("safety_solve_time_us", "us", "The QP's solve time (0 where no QP ran): the process's CPU time in "
+           "the compiled step, the wall time in the Python one.", shape="T"),
     Output("safety_min_self_distance", "m", "The smallest link-link ellipsoid distance the filter saw "
            "(inf where it checked none).", shape="T"),
     Output("engine_contacts", "", "Link-obstacle contacts in MuJoCo (0 with Pinocchio).", shape="T"),
