@@ -1,7 +1,7 @@
 """The safety filter's QP: quadprog, the compiled active-set solver and proxsuite on the same problems.
 
 The problems are the QPs the filter solved in closed loop on the Panda crossing scene (2 s, the
-safety filter on), captured in order. quadprog and ``active_set`` (the compiled Goldfarb-Idnani,
+safety filter on, its Python step with quadprog, whose :class:`SlotQP` is captured), in order. quadprog and ``active_set`` (the compiled Goldfarb-Idnani,
 :mod:`collidability.control._qp_kernel`) solve each from scratch; proxsuite is warm-started from
 the previous solution (as the filter runs it). Printed: median time per solve [us], the ratio to
 quadprog in the same run, and how far each solver's joint accelerations are from quadprog's.
@@ -31,6 +31,7 @@ def captured_problems(duration: float = 2.0) -> list[tuple[np.ndarray, ...]]:
     safety_qp.SlotQP.solve = capture
     try:
         config = load_config([p for p in bundled_configs() if p.stem == "panda_crossing"][0])
+        config.controller.safety.solver = "quadprog"  # the Python filter, whose SlotQP is captured
         experiment = build_experiment(config, duration=duration, safety=True)
         experiment.simulator.run(experiment.q0, experiment.v0, duration)
     finally:

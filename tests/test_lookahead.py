@@ -361,3 +361,10 @@ def test_the_sampled_distances_are_the_measures():
     one_by_one = np.array([sup._pair_distances(q, c, radii).copy() for q, c in zip(qs, centers)])
     assert batch.shape == one_by_one.shape == (6, len(sup._links), 3)
     assert np.allclose(batch, one_by_one, rtol=0.0, atol=1e-12)
+
+
+def test_warm_up_leaves_the_supervisor_as_new():
+    experiment = build_experiment(_config("panda_crossing"), safety=True)
+    sup = _supervisor(experiment)
+    sup.warm_up(experiment.q0, experiment.v0)
+    assert sup.checks == 0 and sup.mode == NOMINAL and sup.last_clearance == np.inf and not sup.check_due(0.0)

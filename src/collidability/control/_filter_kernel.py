@@ -29,7 +29,7 @@ from .._kinematics_kernel import place_points
 from ..engines._chain_kernel import integrate_configuration, joint_placements
 from ..geometry._distance_kernel import ellipsoid_pair_distance
 from ._qp_kernel import SOLVED, solve_qp
-from ._safety_kernel import obstacle_barrier_rows, separating_axis_bounds
+from ._safety_kernel import obstacle_barrier_rows, separating_axis_bounds, write_barrier_row
 
 TRANSPARENT, FILTERED, NEEDS_PYTHON = 0, 1, 2  # what filter_step returns
 # the record's slots (SafetyRecord's fields)
@@ -170,11 +170,7 @@ def self_barrier_rows(q, v, J_world, chain, links, first, second, margin, gain, 
                 rate += (zs[3 + i] - zs[i]) / ds * (vb - va)
             rates[side] = rate
         drift = (rates[0] - rates[1]) / (2.0 * drift_step)
-        h = d - margin
-        lower[row] = -drift - 2.0 * gain * hdot - gain * gain * h
-        h_out[row] = h
-        hdot_out[row] = hdot
-        drift_out[row] = drift
+        write_barrier_row(row, d - margin, hdot, drift, gain, lower, h_out, hdot_out, drift_out)
         pair_out[row] = p
         count += 1
     return count

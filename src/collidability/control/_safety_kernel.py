@@ -144,14 +144,21 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                                            + cnx * J[3, j] + cny * J[4, j] + cnz * J[5, j])
                 else:
                     jacobian[count, j] = 0.0
-            lower[count] = -drift - 2.0 * k * hdot - k * k * h
-            h_out[count] = h
-            hdot_out[count] = hdot
-            drift_out[count] = drift
+            write_barrier_row(count, h, hdot, drift, k, lower, h_out, hdot_out, drift_out)
             link_out[count] = l
             obstacle_out[count] = o
             count += 1
     return count
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def write_barrier_row(row, h, hdot, drift, gain, lower, h_out, hdot_out, drift_out):
+    """Row ``row`` of the exponential barrier ``hddot + 2 k hdot + k^2 h >= 0`` with
+    ``hddot = drift + jacobian qddot``: its bound ``jacobian qddot >= lower`` and its terms."""
+    lower[row] = -drift - 2.0 * gain * hdot - gain * gain * h
+    h_out[row] = h
+    hdot_out[row] = hdot
+    drift_out[row] = drift
 
 
 @njit(cache=True, error_model="numpy")

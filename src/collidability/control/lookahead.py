@@ -184,6 +184,17 @@ class LookaheadSupervisor:
         self.prediction_time_s = 0.0
         self.last_clearance = np.inf
 
+    def warm_up(self, q: np.ndarray, v: np.ndarray) -> None:
+        """Compile (or load from numba's disk cache) what a prediction runs, by a one-step
+        prediction from ``(q, v)`` with a far sphere, so that the first real check does not pay
+        for it inside a control step; then :meth:`reset`. ``load_controller`` calls it."""
+        far = np.array([[1e3, 1e3, 1e3]])
+        _finish(self._prediction(np.asarray(q, dtype=float), np.asarray(v, dtype=float), far,
+                                 np.array([[0.0, 0.0, 1.0]]), np.array([0.05]), -np.inf, 1))
+        if self._distances is not None:
+            self._sampled_distances(np.asarray(q, dtype=float)[None], far[None], np.array([0.05]))
+        self.reset()
+
     def check_due(self, t: float) -> bool:
         """Whether :meth:`before_step` at time ``t`` [s] runs (part of) a prediction."""
         return self._pending is not None or ((self.mode == BACKUP or self._armed) and t >= self._next_check - 1e-9)

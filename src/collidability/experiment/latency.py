@@ -97,6 +97,8 @@ def measure_latency(config: ExperimentConfig, rate_hz: float | None = None, safe
                           f"{(WARM_UP_STEPS + 1) * dt:.3g} s (the first {WARM_UP_STEPS} steps are not timed)")
     data = robot.model.createData()
     q, v = experiment.q0.copy(), experiment.v0.copy()
+    if controller.lookahead is not None:  # as load_controller: the prediction compiled before the loop
+        controller.lookahead.warm_up(q, v)
     controller.reset()
     times = np.zeros(steps)
     notes = []

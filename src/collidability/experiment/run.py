@@ -547,7 +547,11 @@ def load_controller(config: str | os.PathLike | ExperimentConfig | None = None, 
         safety: switch the filter on or off; default: as the config says.
     """
     cfg = config if isinstance(config, ExperimentConfig) else load_config(None if config is None else os.fspath(config))
-    return build_experiment(cfg, measure, safety=safety).simulator.reactive
+    experiment = build_experiment(cfg, measure, safety=safety)
+    controller = experiment.simulator.reactive
+    if controller.lookahead is not None:  # its prediction compiled now, not in the first check's step
+        controller.lookahead.warm_up(experiment.q0, experiment.v0)
+    return controller
 
 
 def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, measure: str | None = None,
