@@ -13,6 +13,10 @@ filter with ``solver: quadprog`` or ``proxsuite`` (coal's link-link distances an
 :class:`~collidability.control.safety_qp.SlotQP`); ``tests/test_filter_kernel.py`` holds the two
 together.
 
+Per call it allocates its small work arrays (the selected rows, the joint interval, the slack
+caps, the second QP of the lexicographic solve); the rows' and the QP's own buffers are the
+caller's (:meth:`SafetyFilter.kernel_bundles`).
+
 The QP's time is the process's CPU time around the solves (libc's ``clock``, whose unit is
 1 us on POSIX; numba has no wall clock): on the one thread that runs it, its wall time but for
 preemption.
