@@ -53,12 +53,13 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
               safety_log):
     """Steps ``k_start`` to ``k_stop - 1`` of :meth:`collidability.simulation.Simulator.run`'s loop.
 
-    Returns ``(k, status)``: :data:`RUNNING` with ``k = k_stop`` (call again from there),
+    Returns ``(k, status)``: :data:`RUNNING` with ``k = k_stop``, or earlier with
+    ``stop_when_filtered`` (call again from there),
     :data:`PYTHON_STEP` when step k needs the Python path (a min-distance pair that only coal
     solves, or ``python_at[k]``; nothing of step k is logged or kept, and ``g_prev``, ``memory``
     are as before it), :data:`FILTER_STEP` when the safety filter must run at step k in Python
-    (``filter_step`` returned ``NEEDS_PYTHON``; the nominal's row is logged, ``terms`` and the task buffers hold the state; the caller filters,
-    integrates and calls again from k + 1),
+    (``filter_step`` returned ``NEEDS_PYTHON``; the nominal's row is logged, ``terms`` and the
+    task buffers hold the state; the caller filters, integrates and calls again from k + 1),
     :data:`DONE` once step ``n_steps`` is logged, :data:`BAD_TORQUE` when the torque at step k is
     not finite (rows before k logged; ``tau`` holds it), or :data:`DIVERGED` when the integration
     after step k left ``q`` non-finite or ``|v|`` above ``divergence_speed`` (row k logged; ``q_next``

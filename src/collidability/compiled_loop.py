@@ -13,7 +13,8 @@ position task, the paper's law with a collidability or min-distance subtask and 
 (:func:`collidability.control._filter_kernel.filter_step`, the call ``SafetyFilter.filter`` makes).
 A step it does not cover calls Python and the loop goes on compiled: a step where two link
 ellipsoids overlap (coal's distance), where a filter with a reference solver (``quadprog``,
-``proxsuite``) solves its QP or has link-link rows, or where a min-distance pair only coal solves. :func:`unsupported_reason` names what it does not cover at all (a pose task, live
+``proxsuite``) solves its QP or has link-link rows, or where a min-distance pair only coal solves.
+:func:`unsupported_reason` names what it does not cover at all (a pose task, live
 obstacles, the MuJoCo engine, the min-distance measure on collision meshes); the simulator then
 runs the Python path throughout.
 """
@@ -190,8 +191,8 @@ class StepKernel:
                      np.zeros(0, np.int64), np.zeros((0, 0)), np.zeros((0, 3)))
             joints = (np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0))
             chain = (np.zeros((3, 0), np.int64), np.zeros((0, 0)), np.zeros((0, 0)))
-            rows = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 0), np.bool_),
-                    np.zeros((0, 0)), np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), np.zeros((0, 0)), np.zeros(0),
+            rows = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)),
+                    np.zeros((0, 0), np.bool_), np.zeros((0, 0)), np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), np.zeros((0, 0)), np.zeros(0),
                     np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
                     np.zeros(0, np.int64))
             qp = (np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
@@ -272,7 +273,8 @@ class CompiledLoop:
 
         Two kinds of step call Python (``log.python_steps`` counts both): where the safety filter's
         compiled step cannot finish it (two link ellipsoids overlap, or a reference solver's QP or
-        link-link rows), ``SafetyFilter.filter`` alone, on the state the kernel computed; where a min-distance pair only coal solves, or at a step in
+        link-link rows), ``SafetyFilter.filter`` alone, on the state the kernel computed; where a
+        min-distance pair only coal solves, or at a step in
         ``python_at`` (a hook for tests), the whole step (:meth:`Simulator.python_step`), with
         the controller's ``gdot`` history handed over and back. Raises as the Python loop does (``InvalidState``
         for a non-finite torque, :class:`SimulationDiverged` for a diverged integration), with
@@ -286,7 +288,8 @@ class CompiledLoop:
         obstacles = reactive.obstacles
         positions, velocities = (np.ascontiguousarray(a) for a in obstacles.sample_grid(times))
         accelerations = np.zeros_like(positions)
-        if kernel.safety[0] != _loop_kernel.NO_FILTER and obstacles.uniform_motion is None:  # the barriers read them; uniform motion has none
+        # the barriers read the accelerations; uniform motion has none
+        if kernel.safety[0] != _loop_kernel.NO_FILTER and obstacles.uniform_motion is None:
             for i, t in enumerate(times):
                 accelerations[i] = obstacles.accelerations(float(t))
         radii = np.ascontiguousarray(obstacles.radii, dtype=float)
