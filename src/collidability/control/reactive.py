@@ -126,7 +126,8 @@ class ReactiveController:
         return self._compiled[1]
 
     def reset(self) -> None:
-        """Forget the controller's g history and the filter's warm start."""
+        """Forget the controller's g history, the filter's warm start (proxsuite's) and the
+        look-ahead's mode and pending prediction."""
         if self._compiled is not None and self._compiled[1] is not None:
             self._compiled[1].reset()
         self.controller.reset()
