@@ -34,18 +34,15 @@ from ..engines._chain_kernel import integrate_configuration, joint_placements
 from ..geometry._distance_kernel import ellipsoid_pair_distance
 from ._qp_kernel import SOLVED, solve_qp
 from ._safety_kernel import obstacle_barrier_rows, separating_axis_bounds, write_barrier_row
+from .safety_qp import ACTIVE_TOLERANCE, CAP_MARGIN, INFINITE_BOUND, SLACK_CURVATURE
+from .safety_settings import SLACK_TOLERANCE
 
 TRANSPARENT, FILTERED, NEEDS_PYTHON = 0, 1, 2  # what filter_step returns
 # the record's slots (SafetyRecord's fields)
 INTERVENED, INFEASIBLE, SOLVER_FAILED, MAX_SLACK, TASK_SLACK, PAIR_ROWS, DROPPED_ROWS, MIN_OBSTACLE_DISTANCE, \
     MIN_SELF_DISTANCE, SOLVE_TIME_US = range(10)
 RECORD_SIZE = 10
-# the settings' slots: see FilterParams in safety.py
-INFINITE_BOUND = 1e20
-SLACK_CURVATURE = 1.0
-ACTIVE_TOLERANCE = 1e-7
-CAP_MARGIN = 1e-9
-SLACK_TOLERANCE = 1e-6
+# params: SafetyFilter.kernel_params; the QP's constants are the Python QP's (safety_qp)
 
 
 _clock = types.ExternalFunction("clock", types.int64())  # libc; CLOCKS_PER_SEC is 1e6 on POSIX

@@ -13,7 +13,7 @@ from .safety_settings import SLACK_TOLERANCE
 
 SLACK_CURVATURE = 1.0  # the slacks' small quadratic cost (their weight is linear)
 INFINITE_BOUND = 1e20  # proxsuite's infinite bound
-_ACTIVE_TOL = 1e-7
+ACTIVE_TOLERANCE = 1e-7  # a row binds within this (relative) of its bound (row_values)
 # the active-set solvers' margin on the lexicographic solve's slack caps [row units]: with caps exactly
 # at the least slack quadprog found them "inconsistent" on some steps; proxsuite takes them exactly
 CAP_MARGIN = 1e-9
@@ -96,7 +96,7 @@ class SlotQP:
         """``(torque rows, joint rows, pair rows)`` binding at ``x`` (boolean, nv, nv, slots)."""
         values = self.C @ x
         lo, up = self.l, self.u
-        binding = (values - lo <= _ACTIVE_TOL * (1 + np.abs(lo))) | (up - values <= _ACTIVE_TOL * (1 + np.abs(up)))
+        binding = (values - lo <= ACTIVE_TOLERANCE * (1 + np.abs(lo))) | (up - values <= ACTIVE_TOLERANCE * (1 + np.abs(up)))
         nv = self.nv
         return binding[:nv], binding[nv: 2 * nv] | binding[2 * nv: 3 * nv], binding[3 * nv: 3 * nv + self.slots]
 
