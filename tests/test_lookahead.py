@@ -349,7 +349,8 @@ def test_spread_steps_must_be_a_positive_integer():
 
 def test_the_sampled_distances_are_the_measures():
     """The prediction's distances at many poses in one compiled call equal the min-distance
-    measure's at each pose (what the prediction read before), and the fallback path is that."""
+    measure's at each pose (what the prediction read before, and what it falls back to where the
+    compiled solve leaves a pair to coal)."""
     experiment = build_experiment(_config("panda_crossing"), safety=True)
     sup = _supervisor(experiment)
     rng = np.random.default_rng(60)
