@@ -11,7 +11,6 @@ timed beside ours. Run: python benchmarks/bench_control_step.py
 
 from __future__ import annotations
 
-import copy
 import time
 
 import numpy as np
@@ -22,7 +21,7 @@ from collidability.control import MinimumJerkLine, RedundancyController, Subtask
 from collidability.engines import PinocchioEngine
 from collidability.experiment.config import load_config
 from collidability.experiment.run import build_experiment, build_robot
-from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure
+from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure, SceneSample
 
 
 def pink_step_us(robot) -> float | None:
@@ -104,14 +103,14 @@ def loop_step_us(robot, ellipsoids, state, scene, loop: str, duration: float = 0
     """One step of the simulator's loop on the Panda scene of :func:`control_step` (the obstacles in
     uniform motion from the scene's positions and velocities): the control step plus the RK4
     integration and the log row, from the wall time of whole runs (best of 3)."""
-    from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
+    from collidability.obstacles import Scene, SphereObstacle, UniformMotion
     from collidability.simulation import Simulator
 
     controller = RedundancyController(
         robot, [Subtask(CollidabilityMeasure(robot, ellipsoids, PANDA_ARM_LINKS), -0.05),
                 Subtask(ManipulabilityMeasure(), 0.1)], gdot_filter_time=0.02)
-    obstacles = ObstacleSet([SphereObstacle(float(r), UniformMotion(p, v)) for p, v, r in
-                             zip(scene.obstacle_positions, scene.obstacle_velocities, scene.obstacle_radii)])
+    obstacles = Scene([SphereObstacle(float(r), UniformMotion(p, v)) for p, v, r in
+                             zip(scene.spheres.positions, scene.spheres.velocities, scene.spheres.radii)])
     state.update(PANDA_Q, np.zeros(robot.nv))
     trajectory = MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0.0], 2.0)
     sim = Simulator(robot, controller, trajectory, obstacles, 1e-3, "rk4", loop=loop)
@@ -174,7 +173,7 @@ def reactive_compute(robot, ellipsoids, state, scene):
         robot, [Subtask(CollidabilityMeasure(robot, ellipsoids, PANDA_ARM_LINKS), -0.05),
                 Subtask(ManipulabilityMeasure(), 0.1)], gdot_filter_time=0.02)
     ctrl = ReactiveController(robot, controller, MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0.0], 2.0))
-    ctrl.set_obstacles(scene.obstacle_positions, scene.obstacle_velocities, scene.obstacle_radii)
+    ctrl.set_obstacles(scene.spheres.positions, scene.spheres.velocities, scene.spheres.radii)
     v = state.v.copy()
     clock = {"t": 0.7}
 
@@ -189,8 +188,8 @@ def main() -> None:
     robot, ellipsoids, state, scene = panda_scene(10)
     step = control_step(robot, ellipsoids, state, scene, "numba")
     filtered, last = filtered_step(robot, ellipsoids, state, scene)
-    far_scene = copy.copy(scene)
-    far_scene.obstacle_positions = scene.obstacle_positions + 5.0  # nothing near: the transparent path
+    far_scene = SceneSample(scene.time, scene.spheres.positions + 5.0, scene.spheres.velocities,  # nothing near:
+                            scene.spheres.radii, scene.task_velocity)  # the transparent path
     filtered_far, last_far = filtered_step(robot, ellipsoids, state, far_scene)
 
     model, data = robot.model, robot.model.createData()

@@ -19,11 +19,11 @@ def pair_kernel(measure: CollidabilityMeasure, state, scene):
     """The compiled pair loop alone (values, branches and the per-link gradient sums), on the
     link placements and link velocities of one ``measure.evaluate`` call."""
     measure.evaluate(state, scene)
-    L, K = len(measure.links), len(scene.obstacle_radii)
+    L, K = len(measure.links), len(scene.spheres.radii)
     link_velocity = measure._buffers[6]
     args = (measure.links.centers, measure.links.rotations, measure.links.radii, link_velocity,
-            np.ascontiguousarray(scene.obstacle_positions), np.ascontiguousarray(scene.obstacle_velocities),
-            np.ascontiguousarray(scene.obstacle_radii), measure.phi_max, measure.distance_floor, measure.still_speed,
+            np.ascontiguousarray(scene.spheres.positions), np.ascontiguousarray(scene.spheres.velocities),
+            np.ascontiguousarray(scene.spheres.radii), measure.phi_max, measure.distance_floor, measure.still_speed,
             measure.rim_smoothing, measure.influence_distance, np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((L, 3)),
             np.zeros((L, 3)), np.zeros((L, 3)))
     collidability_pairs(*args)

@@ -33,14 +33,14 @@ def main() -> None:
     config = collidability.load_config()  # the bundled paper scene
     ctrl = collidability.load_controller(config, safety=args.safety or None)
     dt, obstacles = config.simulation.dt, ctrl.obstacles
-    model = build_model(ctrl.robot, obstacles.radii, obstacles.sample(0.0)[0], dt)
+    model = build_model(ctrl.robot, obstacles.radii, obstacles.sample(0.0).spheres.positions, dt)
     data = mujoco.MjData(model)
     data.qpos[:] = config.robot.initial_q
 
     contact_steps, peak_torque, torque_norms = 0, 0.0, []
     for k in range(int(round(args.duration / dt))):
         t = k * dt
-        positions, velocities = obstacles.sample(t)  # your perception goes here
+        positions, velocities = obstacles.sample(t).spheres[:2]  # your perception goes here
         data.mocap_pos[:] = positions
         ctrl.set_obstacles(positions, velocities)
         tau = ctrl.compute(t, data.qpos.copy(), data.qvel.copy())

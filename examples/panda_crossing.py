@@ -17,7 +17,7 @@ from collidability.control import MinimumJerkLine, RedundancyController, Subtask
 from collidability.experiment.metrics import clearance_series
 from collidability.geometry import fit_link_ellipsoids
 from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure
-from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
+from collidability.obstacles import Scene, SphereObstacle, UniformMotion
 from collidability.robot import Robot
 from collidability.simulation import Simulator
 from collidability.state import RobotState
@@ -39,7 +39,7 @@ def main() -> None:
     start = RobotState(robot).update(q0, np.zeros(robot.nv)).ee_position.copy()
 
     path = MinimumJerkLine(start, displacement=[0.0, 0.25, 0.1], duration=2.0)
-    obstacles = ObstacleSet([
+    obstacles = Scene([
         SphereObstacle(0.06, UniformMotion(np.array([-0.015, 0.3, 0.709]), np.array([0.0, -0.3, 0.0])), "a"),
     ])
     controller = RedundancyController(

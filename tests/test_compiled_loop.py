@@ -9,7 +9,7 @@ from collidability.control.trajectories import BangBangLine, MinimumJerkLine, Wa
 from collidability.errors import CollidabilityError, SimulationDiverged
 from collidability.experiment.config import bundled_configs, load_config
 from collidability.experiment.run import build_experiment
-from collidability.obstacles import ObstacleSet, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
+from collidability.obstacles import Scene, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
 from collidability.simulation import SimulationLog
 from collidability.state import DampingPolicy
 
@@ -294,12 +294,16 @@ def test_grid_samples_equal_one_sample_at_a_time():
                 assert np.abs(got[i] - want).max() <= 1e-14, type(trajectory).__name__
     obstacles = [SphereObstacle(0.1, UniformMotion([1, 2, 3], [0.1, -0.2, 0.3], 0.5)),
                  SphereObstacle(0.1, UniformMotion([0, 0, 1], [0.3, 0.0, -0.1]))]
-    for scene in (ObstacleSet(obstacles), ObstacleSet(obstacles + [
-            SphereObstacle(0.1, WaypointMotion([0, 1], [[0, 0, 0], [1, 1, 1]])), SphereObstacle(0.1, StaticMotion(np.ones(3)))])):
-        positions, velocities = scene.sample_grid(times)
+    turning = SphereObstacle(0.1, UniformMotion([0, 1, 0], [0.1, 0, 0], angular_velocity_world=[0.0, 0.5, 2.0]))
+    for scene in (Scene(obstacles), Scene(obstacles + [
+            SphereObstacle(0.1, WaypointMotion([0, 1], [[0, 0, 0], [1, 1, 1]])), SphereObstacle(0.1, StaticMotion(np.ones(3)))]),
+            Scene(obstacles + [turning])):
+        grid = scene.sample_grid(times)
         for i in range(0, len(times), 7):
-            p, v = scene.sample(float(times[i]))
-            assert np.array_equal(positions[i], p) and np.array_equal(velocities[i], v)
+            one = scene.sample(float(times[i]))
+            for got, want in zip((*grid.spheres[:3], grid.poses, grid.twists), (*one.spheres[:3], one.poses, one.twists)):
+                assert np.array_equal(got[i], want)
+            assert np.array_equal(grid.row(i).poses, one.poses)
 
 
 def test_an_interrupt_between_chunks_keeps_every_step_computed():

@@ -17,7 +17,7 @@ from collidability.control import (
 )
 from collidability.errors import CollidabilityError, SimulationDiverged
 from collidability.measures import CollidabilityMeasure, ManipulabilityMeasure, SceneSample
-from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
+from collidability.obstacles import Scene, SphereObstacle, UniformMotion
 from collidability.robot import Robot
 from collidability.simulation import Simulator, integrate_step
 from collidability.state import RobotState
@@ -84,7 +84,7 @@ def _simulate(robot, q0, subtasks, duration, displacement, kn=10.0, dt=1e-3, obs
     start = state.ee_position.copy() if start is None else start
     traj = BangBangLine(start, displacement, 1.5)
     controller = RedundancyController(robot, subtasks, ControllerGains(kn=kn), gdot_filter_time=gdot_filter_time)
-    sim = Simulator(robot, controller, traj, ObstacleSet(list(obstacles)), dt=dt)
+    sim = Simulator(robot, controller, traj, Scene(list(obstacles)), dt=dt)
     return sim.run(q0, None, duration)
 
 
@@ -211,7 +211,7 @@ def test_divergence_keeps_the_partial_log(paper_arm):
     state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
     traj = BangBangLine(state.ee_position.copy(), [-0.5, 0.5, 0], 1.0)
     controller = RedundancyController(paper_arm, [], ControllerGains(kp=1e7, kv=1e5), torque_limits=1e12)
-    sim = Simulator(paper_arm, controller, traj, ObstacleSet([]), dt=0.01, integrator="euler")
+    sim = Simulator(paper_arm, controller, traj, Scene([]), dt=0.01, integrator="euler")
     with pytest.raises(SimulationDiverged) as info:
         sim.run([0.0, 0.6, 1.2, 0.9], None, 2.0)
     log = info.value.log
@@ -273,7 +273,7 @@ def test_pose_task_tracking_on_panda():
     traj = PoseTrajectory(MinimumJerkLine(state.ee_position.copy(), [0.1, 0.1, 0], 1.5), state.ee_rotation.copy(),
                           pin.exp3(np.array([0, 0, 0.3])) @ state.ee_rotation)
     sim = Simulator(robot, RedundancyController(robot, [Subtask(ManipulabilityMeasure(), 0.05)]), traj,
-                    ObstacleSet([]), dt=1e-3)
+                    Scene([]), dt=1e-3)
     log = sim.run(q0, None, 2.5)
     assert np.linalg.norm(log.error[-1]) < 1e-4
 
@@ -282,7 +282,7 @@ def test_joint_limit_crossings_are_reported_not_clipped(paper_arm):
     state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
     traj = BangBangLine(state.ee_position.copy(), [0, 0, 0], 1.0)
     controller = RedundancyController(paper_arm, [], torque_limits=300.0)
-    sim = Simulator(paper_arm, controller, traj, ObstacleSet([]), dt=1e-3)
+    sim = Simulator(paper_arm, controller, traj, Scene([]), dt=1e-3)
     # Joint 3 starts just inside its upper limit (pi) and moves out: the crossing is logged and q goes past it.
     q0 = np.array([0.0, 0.6, np.pi - 0.01, 0.9])
     log = sim.run(q0, np.array([0.0, 0.0, 2.0, 0.0]), 0.05)
@@ -303,24 +303,67 @@ def test_an_error_inside_a_step_keeps_the_partial_log(paper_arm):
 
     state = RobotState(paper_arm).update([0.0, 0.6, 1.2, 0.9], np.zeros(4))
     traj = BangBangLine(state.ee_position.copy(), [-0.1, 0.1, 0], 1.0)
-    sim = Simulator(paper_arm, RedundancyController(paper_arm, [Subtask(Failing(), 0.1)]), traj, ObstacleSet([]))
+    sim = Simulator(paper_arm, RedundancyController(paper_arm, [Subtask(Failing(), 0.1)]), traj, Scene([]))
     with pytest.raises(SimulationDiverged, match="LinAlgError: boom") as info:
         sim.run([0.0, 0.6, 1.2, 0.9], None, 1.0)
     assert info.value.log.steps == 30
 
 
-def test_obstacle_set_samples_every_motion_alike():
-    from collidability.obstacles import StaticMotion, WaypointMotion
+def test_scene_samples_every_motion_alike():
+    """The scene's packed sample (sphere block, poses, twists) is each motion's own values, on the
+    vectorised uniform path and the per-obstacle path, turning obstacles included."""
+    from collidability.obstacles import StaticMotion, WaypointMotion, quaternion_xyzw
 
     rng = np.random.default_rng(40)
     uniform = [UniformMotion(rng.normal(size=3), rng.normal(size=3), t0=float(rng.uniform(-1, 1))) for _ in range(4)]
-    mixed = uniform[:2] + [StaticMotion(rng.normal(size=3)), WaypointMotion([0, 1, 2], rng.normal(size=(3, 3)))]
-    for motions in (uniform, mixed):
-        obstacles = ObstacleSet([SphereObstacle(0.1, m, f"o{i}") for i, m in enumerate(motions)])
+    turning = [UniformMotion(rng.normal(size=3), rng.normal(size=3), angular_velocity_world=rng.normal(size=3),
+                             start_rotation_world=pin.rpy.rpyToMatrix(*rng.normal(size=3)))]
+    mixed = uniform[:2] + [StaticMotion(rng.normal(size=3), pin.rpy.rpyToMatrix(0.3, -0.2, 1.0)),
+                           WaypointMotion([0, 1, 2], rng.normal(size=(3, 3)))]
+    for motions in (uniform, mixed, uniform + turning):
+        obstacles = Scene([SphereObstacle(0.1, m, f"o{i}") for i, m in enumerate(motions)])
         for t in (0.0, 0.37, 1.5, 3.0):
-            positions, velocities = obstacles.sample(t)
-            assert np.allclose(positions, [m.position(t) for m in motions], rtol=1e-15, atol=1e-15)
-            assert np.allclose(velocities, [m.velocity(t) for m in motions], rtol=1e-15, atol=1e-15)
+            sample = obstacles.sample(t)
+            assert np.allclose(sample.spheres.positions, [m.position(t) for m in motions], rtol=1e-15, atol=1e-15)
+            assert np.allclose(sample.spheres.velocities, [m.velocity(t) for m in motions], rtol=1e-15, atol=1e-15)
+            assert np.array_equal(sample.spheres.accelerations, np.zeros((len(motions), 3)))
+            assert np.array_equal(sample.spheres.indices, np.arange(len(motions)))
+            assert np.allclose(sample.poses, [m.pose(t) for m in motions], rtol=1e-15, atol=1e-15)
+            assert np.allclose(sample.twists, [m.twist(t) for m in motions], rtol=1e-15, atol=1e-15)
+            for pose, m in zip(sample.poses, motions):  # the quaternion is the rotation's, x y z w
+                assert np.allclose(pin.Quaternion(pose[6], *pose[3:6]).matrix(), m.rotation(t), atol=1e-14)
+                assert pose[6] >= 0.0 and np.allclose(quaternion_xyzw(m.rotation(t)), pose[3:])
+
+
+def test_a_turning_motion_rotates_at_its_angular_velocity():
+    """dR/dt R^T = [w] (world axes) by central differences, and R(t0) is the start rotation."""
+    rng = np.random.default_rng(41)
+    w, start = rng.normal(size=3), pin.rpy.rpyToMatrix(*rng.normal(size=3))
+    motion = UniformMotion(rng.normal(size=3), rng.normal(size=3), t0=0.4, angular_velocity_world=w,
+                           start_rotation_world=start)
+    assert np.allclose(motion.rotation(0.4), start, atol=1e-15)
+    h = 1e-6
+    for t in (0.0, 0.4, 2.3):
+        R = motion.rotation(t)
+        assert np.allclose(R.T @ R, np.eye(3), atol=1e-12)
+        dR = (motion.rotation(t + h) - motion.rotation(t - h)) / (2 * h)
+        assert np.allclose(pin.unSkew(dR @ R.T), w, atol=1e-7)
+        assert np.allclose(motion.twist(t), np.concatenate([motion.velocity_world, w]))
+    with pytest.raises(CollidabilityError, match="rotation matrix"):
+        UniformMotion(np.zeros(3), np.zeros(3), start_rotation_world=2 * np.eye(3))
+
+
+def test_obstacles_are_shapes_with_motions_and_refuse_what_is_not():
+    from collidability.obstacles import Obstacle, Sphere, StaticMotion
+
+    obstacle = SphereObstacle(0.2, StaticMotion(np.zeros(3)), "ball")
+    assert obstacle == Obstacle(Sphere(0.2), obstacle.motion, "ball") and obstacle.shape.bounding_radius == 0.2
+    with pytest.raises(CollidabilityError, match="obstacle 'ball': radius must be positive, got -1"):
+        SphereObstacle(-1, StaticMotion(np.zeros(3)), "ball")
+    with pytest.raises(CollidabilityError, match="shape must be a collidability.obstacles Shape"):
+        Obstacle(0.2, StaticMotion(np.zeros(3)), "ball")  # type: ignore[arg-type]
+    with pytest.raises(CollidabilityError, match=r"obstacles\[1\] must be an Obstacle"):
+        Scene([obstacle, 0.3])  # type: ignore[list-item]
 
 
 def test_tasks_are_objects_with_rows_errors_and_desired_samples(panda):

@@ -106,7 +106,7 @@ def test_near_miss_never_comes_within_a_radius_and_the_paper_law_alone_never_col
 def test_the_near_miss_check_counts_the_fixed_base(panda, panda_ellipsoids):
     """A sphere beside the fixed base only (study 2, version 1, missed it: 5 of 100 Panda near-miss
     scenes hit the base) comes within its radius of the arm."""
-    from collidability.obstacles import ObstacleSet, SphereObstacle, StaticMotion
+    from collidability.obstacles import Scene, SphereObstacle, StaticMotion
 
     state = RobotState(panda)
     q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
@@ -126,7 +126,7 @@ def test_the_near_miss_check_counts_the_fixed_base(panda, panda_ellipsoids):
 
     centre = max((beside(axis, sign) for axis in range(3) for sign in (1.0, -1.0)), key=moving_clearance)
     assert moving_clearance(centre) > radius  # the moving links alone pass the check
-    obstacles = ObstacleSet([SphereObstacle(radius, StaticMotion(centre), "beside_the_base")])
+    obstacles = Scene([SphereObstacle(radius, StaticMotion(centre), "beside_the_base")])
     path = np.tile(q, (5, 1))
     closest = _clear_of_the_path(panda, panda_ellipsoids, state, path, obstacles, 1.0, 1.0)
     assert closest == pytest.approx(0.03, abs=1e-6)

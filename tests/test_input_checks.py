@@ -143,7 +143,7 @@ def test_measure_evaluate_on_a_checked_scene_matches_the_pair_function(arm, elli
     links = measure.links
     links.update(state)
     # the desired task velocity is zero, so v_c is the obstacle's velocity
-    expected = sum(pair_collidability(links.centers[i], links.rotations[i], links.radii[i], scene.obstacle_positions[0],
-                                      0.1, scene.obstacle_velocities[0], rim_smoothing=0.0) for i in range(len(links)))
+    expected = sum(pair_collidability(links.centers[i], links.rotations[i], links.radii[i], scene.spheres.positions[0],
+                                      0.1, scene.spheres.velocities[0], rim_smoothing=0.0) for i in range(len(links)))
     assert value == pytest.approx(expected, rel=1e-12)
     assert value > 0

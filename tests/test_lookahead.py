@@ -14,7 +14,7 @@ from collidability.experiment.config import bundled_configs, config_from_dict, l
 from collidability.experiment.metrics import lookahead_metrics
 from collidability.experiment.run import build_experiment
 from collidability.measures import MinDistanceMeasure, SceneSample
-from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion
+from collidability.obstacles import Scene, SphereObstacle, UniformMotion
 from collidability.state import RobotState
 
 TRAP_SCENE = Path(__file__).resolve().parent / "data" / "study2_panda_crossing_49.yaml"
@@ -99,19 +99,19 @@ def test_the_prediction_is_the_escape_check_run_from_that_state():
     run = build_experiment(config, "min_distance", safety=True)
     log = run.simulator.run(run.q0, run.v0, 0.7)
     q, v, t0 = log.q[-1].copy(), log.dq[-1].copy(), float(log.t[-1])
-    positions, velocities = run.obstacles.sample(t0)
+    positions, velocities = run.obstacles.sample(t0).spheres[:2]
     radii = run.obstacles.radii
     exact = _supervisor(run, prediction_dt=None, horizon=1.0)
     predicted = exact.predicted_clearance(q, v, positions, velocities, radii)
     escape = build_experiment(config, escape=True)
-    moved = ObstacleSet([SphereObstacle(r, UniformMotion(p, u)) for p, u, r in zip(positions, velocities, radii)])
+    moved = Scene([SphereObstacle(r, UniformMotion(p, u)) for p, u, r in zip(positions, velocities, radii)])
     escape.simulator.obstacles = escape.simulator.reactive.obstacles = moved
     held = escape.simulator.run(q, v, 1.0)
     measure = MinDistanceMeasure(run.robot, run.ellipsoids, links=exact._links, geometry="ellipsoid")
     state, least = RobotState(run.robot), np.inf
     for k in range(held.steps):
         state.place(held.q[k])
-        scene = SceneSample.trusted(0.0, held.obstacle_centers[k], np.zeros((len(radii), 3)), radii, np.zeros(3))
+        scene = SceneSample.of_spheres(0.0, held.obstacle_centers[k], np.zeros((len(radii), 3)), radii, np.zeros(3))
         least = min(least, float(measure.compute_distances(state, scene).min()))
     assert 0.0 <= predicted - least <= 1e-4  # sampled every 10 ms against every step
     coarse = _supervisor(run, horizon=1.0).predicted_clearance(q, v, positions, velocities, radii)
@@ -142,7 +142,7 @@ def _supervisor_args(experiment) -> dict:
 
 def test_the_switch_rules():
     experiment = build_experiment(_config("panda_crossing"), safety=True)
-    scene = SceneSample.trusted(0.0, np.zeros((1, 3)), np.zeros((1, 3)), np.ones(1), np.zeros(3))
+    scene = SceneSample.of_spheres(0.0, np.zeros((1, 3)), np.zeros((1, 3)), np.ones(1), np.zeros(3))
     q, v = experiment.q0, np.zeros(experiment.robot.nv)
     sup = _Scripted(experiment, [0.05, 0.005, 0.015, 0.03, -0.01, 0.004], check_period=0.1, resume_check_period=0.2)
     assert sup.before_step(0.0, q, v, scene) is None and sup.checks == 0  # not armed: the filter never acted
@@ -241,7 +241,7 @@ def test_a_prediction_that_fails_counts_as_unsafe(monkeypatch):
         yield
 
     monkeypatch.setattr(Simulator, "run_slices", diverge)
-    scene = SceneSample.trusted(0.0, np.array([[0.4, 0.0, 0.5]]), np.array([[0.0, 0.0, -0.3]]), np.array([0.05]),
+    scene = SceneSample.of_spheres(0.0, np.array([[0.4, 0.0, 0.5]]), np.array([[0.0, 0.0, -0.3]]), np.array([0.05]),
                                 np.zeros(3))  # moving: a static sphere gives no prediction at all
     sup.note_filter(True)
     assert sup.before_step(0.0, experiment.q0, np.zeros(experiment.robot.nv), scene) is None

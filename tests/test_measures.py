@@ -242,8 +242,8 @@ def test_min_distance_equals_coal_called_directly(panda, panda_ellipsoids):
         tf = coal.Transform3s(oMl.rotation @ e.rotation, oMl.act(e.center))
         for k in range(3):
             res = coal.DistanceResult()
-            direct = coal.distance(coal.Ellipsoid(*e.radii), tf, coal.Sphere(scene.obstacle_radii[k]),
-                                   coal.Transform3s(I3, scene.obstacle_positions[k]), req, res)
+            direct = coal.distance(coal.Ellipsoid(*e.radii), tf, coal.Sphere(scene.spheres.radii[k]),
+                                   coal.Transform3s(I3, scene.spheres.positions[k]), req, res)
             assert d[li, k] == pytest.approx(direct, abs=1e-6)
 
 

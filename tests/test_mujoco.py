@@ -21,7 +21,7 @@ from collidability.engines.mujoco_engine import MujocoEngine  # noqa: E402
 from collidability.errors import CollidabilityError  # noqa: E402
 from collidability.experiment.config import default_config_path, load_config  # noqa: E402
 from collidability.experiment.run import build_experiment, run_experiment  # noqa: E402
-from collidability.obstacles import ObstacleSet, SphereObstacle, UniformMotion  # noqa: E402
+from collidability.obstacles import Scene, SphereObstacle, UniformMotion  # noqa: E402
 from collidability.robot import Robot  # noqa: E402
 from collidability.robot_registry import registry  # noqa: E402
 
@@ -38,7 +38,7 @@ def _with_engine(config, engine):
 def test_the_mujoco_model_has_pinocchios_mass_matrix_and_bias_forces(name):
     """Placements, axes, masses, centres of mass, inertias and gravity all carry over."""
     robot = Robot.load(name)
-    engine = MujocoEngine(robot, ObstacleSet([]), 1e-3)
+    engine = MujocoEngine(robot, Scene([]), 1e-3)
     m, d = engine.mj_model, engine.mj_data
     data = robot.model.createData()
     rng = np.random.default_rng(3)
@@ -63,7 +63,7 @@ def test_one_free_step_matches_pinocchio_rk4():
     q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
     v, tau = np.linspace(-0.5, 0.5, 7), np.linspace(-3, 3, 7)
     for integrator in ("rk4", "euler"):
-        a = MujocoEngine(robot, ObstacleSet([]), 1e-3, integrator).step(q, v, tau, 0.0)
+        a = MujocoEngine(robot, Scene([]), 1e-3, integrator).step(q, v, tau, 0.0)
         b = PinocchioEngine(robot.model, 1e-3, integrator).step(q, v, tau, 0.0)
         np.testing.assert_allclose(a[0], b[0], atol=1e-13)
         np.testing.assert_allclose(a[1], b[1], atol=1e-11)
@@ -123,7 +123,7 @@ def test_without_avoidance_the_obstacle_really_pushes_the_arm(paper_runs):
 
 def test_mocap_obstacles_follow_their_paths():
     robot = Robot.load("choi_kim_4link")
-    obstacles = ObstacleSet([SphereObstacle(0.1, UniformMotion(np.array([2.0, 1.0, 1.0]), np.array([0.1, -0.2, 0.0])))])
+    obstacles = Scene([SphereObstacle(0.1, UniformMotion(np.array([2.0, 1.0, 1.0]), np.array([0.1, -0.2, 0.0])))])
     engine = MujocoEngine(robot, obstacles, 1e-3)
     q, v = np.array([0.0, 0.6, 1.2, 0.9]), np.zeros(4)
     for k in range(5):
@@ -149,7 +149,7 @@ def test_engine_choice_errors_and_the_cli_option(tmp_path, monkeypatch):
 
     robot = Robot.load("planar_3link")
     with pytest.raises(CollidabilityError, match="unknown engine 'bullet'; valid choices: \\['pinocchio', 'mujoco'\\]"):
-        make_engine("bullet", robot, ObstacleSet([]), 1e-3)
+        make_engine("bullet", robot, Scene([]), 1e-3)
     runner = CliRunner()
     assert "pinocchio|mujoco" in runner.invoke(app, ["run", "--help"]).output.replace(" ", "")
     res = runner.invoke(app, ["run", "--engine", "mujoco", "--duration", "0.05", "--out", str(tmp_path / "r"),

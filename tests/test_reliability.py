@@ -393,7 +393,7 @@ def test_the_filters_broad_phase_keeps_every_row_of_the_full_pass():
         positions = np.vstack([near, far])
         velocities = rng.normal(size=(len(positions), 3)) * 0.5
         radii = np.full(len(positions), 0.05)
-        scene = SceneSample.trusted(0.0, positions, velocities, radii, np.zeros(3), np.zeros_like(positions))
+        scene = SceneSample.of_spheres(0.0, positions, velocities, radii, np.zeros(3), np.zeros_like(positions))
         safety.links.update(state)
         rows = safety.obstacle_rows(state, scene, update_links=False)
         everything = safety.obstacle_rows(state, scene, select=False, update_links=False)
@@ -402,7 +402,7 @@ def test_the_filters_broad_phase_keeps_every_row_of_the_full_pass():
         assert rows.pairs.tolist() == everything.pairs[enter].tolist()
         np.testing.assert_array_equal(rows.jacobian, everything.jacobian[enter])
         np.testing.assert_array_equal(rows.lower, everything.lower[enter])
-        near_only = SceneSample.trusted(0.0, near, velocities[:4], radii[:4], np.zeros(3), np.zeros((4, 3)))
+        near_only = SceneSample.of_spheres(0.0, near, velocities[:4], radii[:4], np.zeros(3), np.zeros((4, 3)))
         tau = experiment.controller.torque_limits * rng.uniform(-0.5, 0.5, experiment.robot.nv)
         np.testing.assert_array_equal(safety.filter(state, scene, tau).tau, safety.filter(state, near_only, tau).tau)
 

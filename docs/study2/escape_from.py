@@ -24,7 +24,7 @@ from collidability.experiment.config import config_from_dict
 from collidability.experiment.metrics import clearance_series
 from collidability.experiment.run import build_experiment
 from collidability.experiment.variants import parse_variant
-from collidability.obstacles import ObstacleSet, SphereObstacle, StaticMotion, UniformMotion
+from collidability.obstacles import Obstacle, Scene, StaticMotion, UniformMotion
 
 HERE = Path(__file__).resolve().parent
 
@@ -71,10 +71,10 @@ def main() -> None:
                 continue
             if not isinstance(obstacle.motion, UniformMotion):
                 raise SystemExit("escape_from.py restarts static and uniform obstacle motion only (the study's)")
-            moved.append(SphereObstacle(obstacle.radius, UniformMotion(obstacle.motion.position(log.t[k]),
-                                                                       obstacle.motion.velocity_world),
-                                        obstacle.name))
-        held.simulator.obstacles = held.simulator.reactive.obstacles = ObstacleSet(moved)
+            moved.append(Obstacle(obstacle.shape, UniformMotion(obstacle.motion.position(log.t[k]),
+                                                                obstacle.motion.velocity_world),
+                                  obstacle.name))
+        held.simulator.obstacles = held.simulator.reactive.obstacles = Scene(moved)
         rest = held.simulator.run(log.q[k].copy(), log.dq[k].copy(), run.duration - log.t[k])
         print(f"escape from t0 = {log.t[k]:.3f} s: {_first_contact(held, rest, float(log.t[k]))}")
 

@@ -21,7 +21,7 @@ from .errors import CollidabilityError
 from .geometry import Ellipsoid, fit_link_ellipsoids
 from .measures import CollidabilityMeasure, ManipulabilityMeasure, MinDistanceMeasure, SceneSample
 from .measures.collidability import pair_collidability
-from .obstacles import ObstacleSet, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
+from .obstacles import Obstacle, ObstacleSet, Scene, Sphere, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
 from .robot import Robot
 from .simulation import SimulationLog, Simulator
 from .state import RobotState
@@ -51,10 +51,11 @@ def __getattr__(name: str):
 
 __all__ = [
     "BangBangLine", "CollidabilityError", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HoldController",
-    "LookaheadSettings", "LookaheadSupervisor", "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "ObstacleSet", "PlanarPositionTask",
+    "LookaheadSettings", "LookaheadSupervisor", "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "Obstacle", "ObstacleSet",
+    "PlanarPositionTask",
     "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot",
-    "RobotState", "SafetyFilter", "SafetyRecord", "SafetySettings", "SceneSample", "SimulationLog", "Simulator",
-    "SphereObstacle", "StaticMotion", "StepRecord", "Subtask", "Task", "TaskSample", "Trajectory",
+    "RobotState", "SafetyFilter", "SafetyRecord", "SafetySettings", "Scene", "SceneSample", "SimulationLog", "Simulator",
+    "Sphere", "SphereObstacle", "StaticMotion", "StepRecord", "Subtask", "Task", "TaskSample", "Trajectory",
     "UniformMotion", "WaypointMotion", "WaypointPath", "__version__", "clearance_series", "compute_metrics",
     "fit_link_ellipsoids", "load_config", "load_controller", "pair_collidability", "run_experiment",
 ]

@@ -5,7 +5,7 @@ the reference): :class:`~collidability.state.RobotState`'s update, the desired a
 the subtask gradients, :class:`~collidability.control.redundancy.RedundancyController`'s law and
 the integrator, with each step's record written into the log's arrays from compiled code
 (:func:`collidability._loop_kernel.run_steps`). The trajectory and the obstacles are sampled for
-the whole run before it starts (:meth:`Trajectory.sample_grid`, :meth:`ObstacleSet.sample_grid`). ``tests/test_compiled_loop.py`` holds the two paths together step by step.
+the whole run before it starts (:meth:`Trajectory.sample_grid`, :meth:`Scene.sample_grid`). ``tests/test_compiled_loop.py`` holds the two paths together step by step.
 
 It covers what a study or a benchmark runs most: Pinocchio's compiled engine and state update, a
 position task, the paper's law with a collidability or min-distance subtask and manipulability
@@ -40,6 +40,7 @@ from .measures.base import SceneSample
 from .measures.collidability import CollidabilityMeasure
 from .measures.manipulability import SINGULAR_MANIPULABILITY, ManipulabilityMeasure
 from .measures.min_distance import MinDistanceMeasure
+from .obstacles import ObstacleSample
 from .simulation_log import SimulationLog
 
 if TYPE_CHECKING:
@@ -285,14 +286,8 @@ class CompiledLoop:
         times = np.arange(n_steps + 1) * dt
         reactive = sim.reactive  # its trajectory and obstacles, as the Python loop's step reads them
         xd, xd_dot, xd_ddot = (np.ascontiguousarray(a, dtype=float) for a in reactive.trajectory.sample_grid(times))
-        obstacles = reactive.obstacles
-        positions, velocities = (np.ascontiguousarray(a) for a in obstacles.sample_grid(times))
-        accelerations = np.zeros_like(positions)
-        # the barriers read the accelerations; uniform motion has none
-        if kernel.safety[0] != _loop_kernel.NO_FILTER and obstacles.uniform_motion is None:
-            for i, t in enumerate(times):
-                accelerations[i] = obstacles.accelerations(float(t))
-        radii = np.ascontiguousarray(obstacles.radii, dtype=float)
+        grid = reactive.obstacles.sample_grid(times)
+        positions, velocities, accelerations, radii, _ = grid.spheres
         ctrl = kernel.controller
         measures = np.zeros((len(kernel.names), n_steps + 1))
         for s, name in enumerate(kernel.names):
@@ -310,8 +305,8 @@ class CompiledLoop:
                 hold_damping = None
                 if lookahead is not None:  # its check at this step's start, as ReactiveController.step
                     if k <= n_steps and lookahead.check_due(k * dt) and lookahead.before_step(
-                            k * dt, q, v, SceneSample.trusted(k * dt, positions[k], velocities[k], radii,
-                                                              xd_dot[k][kernel.task_rows], accelerations[k])) == "resumed":
+                            k * dt, q, v, SceneSample.trusted(k * dt, grid.row(k), xd_dot[k][kernel.task_rows])) \
+                            == "resumed":
                         memory[0] = 0.0  # the paper's law afresh (the kernel's hold steps left it so too)
                     pending = lookahead.pending_check_time()
                     if pending is not None:  # return to Python at the step the next check is due
@@ -334,8 +329,7 @@ class CompiledLoop:
                     safety = reactive.safety
                     assert safety is not None
                     state.adopt_compiled_step(q, v, log.manipulability[k])
-                    scene = SceneSample.trusted(k * dt, positions[k], velocities[k], radii, xd_dot[k][kernel.task_rows],
-                                                accelerations[k])
+                    scene = SceneSample.trusted(k * dt, grid.row(k), xd_dot[k][kernel.task_rows])
                     record = safety.filter(state, scene, log.tau_nominal[k].copy(),
                                            keep_task=ctrl.has_task and not backup)
                     log.record_safety(k, record)
@@ -378,7 +372,7 @@ class CompiledLoop:
             self.step = k  # the step the loop stopped at (as Simulator.run's loop index)
             if status == _loop_kernel.DONE:  # the state at the last step
                 state.adopt_compiled_step(q, v, log.manipulability[n_steps])
-            log.obstacle_centers[: log.steps] = positions[: log.steps]
+            log.record_obstacles(slice(0, log.steps), grid.poses[: log.steps])
 
 
 
@@ -441,13 +435,14 @@ class CompiledStep:
             entry = self._kernels[obstacle_count] = (kernel, log, measures, grid, radii, arguments)
         return entry
 
-    def compute(self, t: float, q: np.ndarray, v: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
-                radii: np.ndarray, accelerations: np.ndarray) -> tuple[np.ndarray, SafetyRecord | None, bool]:
-        """One step at ``t`` [s] from ``(q, v)`` with the obstacles (K, 3) sampled at ``t``:
+    def compute(self, t: float, q: np.ndarray, v: np.ndarray,
+                obstacles: ObstacleSample) -> tuple[np.ndarray, SafetyRecord | None, bool]:
+        """One step at ``t`` [s] from ``(q, v)`` with the obstacles sampled at ``t``:
         ``(torque (owned here), the filter's record where it ran in Python, ran the Python path)``.
         Raises :class:`~collidability.errors.InvalidState` for a non-finite torque."""
         reactive = self.reactive
-        kernel, log, measures, grid, radii_row, arguments = self._kernel_for(len(radii))
+        spheres = obstacles.spheres
+        kernel, log, measures, grid, radii_row, arguments = self._kernel_for(len(spheres.radii))
         state = reactive.state
         check_finite("q", q, reactive.robot.nq)
         check_finite("v", v, reactive.robot.nv)
@@ -456,13 +451,13 @@ class CompiledStep:
         xd, xd_dot, xd_ddot = self._desired
         sample = reactive.trajectory.sample(t)
         xd[1], xd_dot[1], xd_ddot[1] = sample.position, sample.velocity, sample.acceleration
-        grid[0, 1], grid[1, 1], grid[2, 1] = positions, velocities, accelerations
-        radii_row[:] = radii
+        grid[0, 1], grid[1, 1], grid[2, 1] = spheres.positions, spheres.velocities, spheres.accelerations
+        radii_row[:] = spheres.radii
         controller, lookahead = reactive.controller, reactive.lookahead
         backup = False
         scene = None  # built once, for whichever of the look-ahead and the filter reads it
         if lookahead is not None:
-            scene = SceneSample.trusted(t, grid[0, 1], grid[1, 1], radii_row, xd_dot[1][kernel.task_rows], grid[2, 1])
+            scene = SceneSample.trusted(t, obstacles, xd_dot[1][kernel.task_rows])
             if lookahead.before_step(t, q_row, v_row, scene) == "resumed":
                 self._memory[0] = 0.0  # the paper's law afresh
             backup = lookahead.mode == BACKUP
@@ -483,8 +478,7 @@ class CompiledStep:
             safety = reactive.safety
             assert safety is not None
             if scene is None:
-                scene = SceneSample.trusted(t, grid[0, 1], grid[1, 1], radii_row, xd_dot[1][kernel.task_rows],
-                                            grid[2, 1])
+                scene = SceneSample.trusted(t, obstacles, xd_dot[1][kernel.task_rows])
             self._filtered = safety.filter(state, scene, log.tau_nominal[1].copy(),
                                            keep_task=controller.has_task and not backup)
             log.record_safety(1, self._filtered)

@@ -19,7 +19,7 @@ from .control.trajectories import Trajectory
 from .engines import Engine, make_engine
 from .engines.integration import INTEGRATORS, forward_dynamics, integrate_step
 from .errors import DIVERGENCE_SPEED, CollidabilityError, SimulationDiverged, check_finite
-from .obstacles import ObstacleSet
+from .obstacles import Scene
 from .robot import Robot
 from .simulation_log import MAX_LOG_BYTES, SimulationLog
 from .state import RobotState
@@ -65,7 +65,7 @@ class Simulator:
     """
 
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
-                 obstacles: ObstacleSet, dt: float = 1e-3, integrator: str = "rk4",
+                 obstacles: Scene, dt: float = 1e-3, integrator: str = "rk4",
                  state: RobotState | None = None, safety: SafetyFilter | None = None,
                  engine: Engine | str = "pinocchio", loop: str = "auto",
                  lookahead: LookaheadSupervisor | None = None) -> None:
@@ -130,7 +130,7 @@ class Simulator:
             assert state is not None and rec is not None
         else:
             state, rec, safety = reactive.step(t, q, v)
-        log.record(k, state, rec, reactive.last_desired_position, reactive.last_obstacle_positions, safety)
+        log.record(k, state, rec, reactive.last_desired_position, reactive.last_obstacle_poses, safety)
         if self.lookahead is not None:
             log.lookahead_backup[k] = self.lookahead.mode == BACKUP
         if k == n_steps:

@@ -29,7 +29,8 @@ _STEP_FIELDS = ("tau_R", "tau_N", "tau_N_applied", "error", "edot_N", "g", "gdot
 
 def _per_step(axes: str = "", dtype: type = float) -> Any:
     """A per-step array of :class:`SimulationLog`: ``axes`` names its trailing shape (``nq``, ``nv``,
-    ``m`` task rows, ``3``, ``k3`` obstacles x 3, ``kinds`` safety row kinds; empty: one value)."""
+    ``m`` task rows, ``3``, ``k3`` obstacles x 3, ``k4`` obstacles x 4, ``kinds`` safety row kinds;
+    empty: one value)."""
     return field(metadata={"axes": axes, "dtype": dtype})
 
 
@@ -81,6 +82,7 @@ class SimulationLog:
     scale: np.ndarray = _per_step()
     manipulability: np.ndarray = _per_step()
     obstacle_centers: np.ndarray = _per_step("k3")
+    obstacle_quaternions: np.ndarray = _per_step("k4")
     saturated: np.ndarray = _per_step("", bool)
     infeasible: np.ndarray = _per_step("", bool)
     damped: np.ndarray = _per_step("", bool)
@@ -118,7 +120,7 @@ class SimulationLog:
     @classmethod
     def nbytes_for(cls, n: int, nq: int, nv: int, m: int, k: int, n_measures: int) -> int:
         """The bytes :meth:`allocate` takes for ``n`` rows (its arrays, before any is filled)."""
-        axes = {"": 1, "nq": nq, "nv": nv, "m": m, "3": 3, "k3": 3 * k, "kinds": len(ROW_KINDS)}
+        axes = {"": 1, "nq": nq, "nv": nv, "m": m, "3": 3, "k3": 3 * k, "k4": 4 * k, "kinds": len(ROW_KINDS)}
         row = sum(axes[f.metadata["axes"]] * np.dtype(f.metadata["dtype"]).itemsize
                   for f in fields(cls) if "axes" in f.metadata)
         return n * (row + 8 * n_measures)
@@ -139,22 +141,25 @@ class SimulationLog:
         """A log of ``n`` zeroed rows for an arm of ``nq``, ``nv``, ``m`` task rows and ``k`` obstacles,
         with one value array per measure name; refused past :data:`MAX_LOG_BYTES`."""
         cls.check_size(n, nq, nv, m, k, len(measure_names), dt)
-        axes = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,), "3": (3,), "k3": (k, 3), "kinds": (len(ROW_KINDS),)}
+        axes = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,), "3": (3,), "k3": (k, 3), "k4": (k, 4),
+                "kinds": (len(ROW_KINDS),)}
         arrays: dict[str, Any] = {f.name: np.zeros((n, *axes[f.metadata["axes"]]), dtype=f.metadata["dtype"])
                                   for f in fields(cls) if "axes" in f.metadata}
         arrays["safety_min_self_distance"][:] = np.inf
+        arrays["obstacle_quaternions"][..., 3] = 1.0
         return cls(**arrays, measure_values={name: np.zeros(n) for name in measure_names}, dt=dt)
 
-    def record(self, k: int, state: RobotState, rec: StepRecord, x_d: np.ndarray, obstacles: np.ndarray,
+    def record(self, k: int, state: RobotState, rec: StepRecord, x_d: np.ndarray, obstacle_poses: np.ndarray,
                safety: SafetyRecord | None = None) -> None:
         """Row ``k`` from the step's state, the controller's record, the desired position, the
-        obstacle centres (K, 3) and the filter's record (``None``: the law's torque is applied)."""
+        obstacle poses (K, 7) ``[x, y, z, qx, qy, qz, qw]`` and the filter's record (``None``: the
+        law's torque is applied)."""
         self.t[k] = rec.time
         self.q[k] = state.q
         self.dq[k] = state.v
         self.x_e[k] = state.ee_position
         self.x_d[k] = x_d
-        self.obstacle_centers[k] = obstacles
+        self.record_obstacles(k, obstacle_poses)
         for name in _STEP_FIELDS:
             getattr(self, name)[k] = getattr(rec, name)
         self.tau_nominal[k] = rec.tau
@@ -165,6 +170,11 @@ class SimulationLog:
         for name, value in rec.measure_values.items():
             self.measure_values[name][k] = value
         self.steps = k + 1
+
+    def record_obstacles(self, rows: int | slice, poses: np.ndarray) -> None:
+        """``obstacle_centers`` and ``obstacle_quaternions`` at ``rows`` from the poses (..., K, 7)."""
+        self.obstacle_centers[rows] = poses[..., :3]
+        self.obstacle_quaternions[rows] = poses[..., 3:]
 
     def record_safety(self, k: int, safety: SafetyRecord) -> None:
         """Row k's applied torque and filter fields from the filter's record."""

@@ -61,7 +61,7 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
     s = filt.settings
     links = filt.links
     nv = filt.robot.nv
-    K = len(scene.obstacle_radii)
+    K = len(scene.spheres.radii)
     moving, support = filt.constants.moving, filt.constants.support
     if update_links:  # ``filter`` places the links once per step for both kinds of rows
         links.update(state)
@@ -69,22 +69,22 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
         return empty_rows(nv), np.inf
     centers, rotations, radii = links.centers[moving], links.rotations[moving], links.radii[moving]
     solved, distance, witness, normal = polish_ellipsoid_sphere(
-        radii, rotations, centers, scene.obstacle_positions, scene.obstacle_radii)
+        radii, rotations, centers, scene.spheres.positions, scene.spheres.radii)
     if not solved.all():  # an obstacle centre on the medial axis: deep inside; push straight out
         bad = ~solved
-        out = scene.obstacle_positions[None] - centers[:, None]
+        out = scene.spheres.positions[None] - centers[:, None]
         length = np.linalg.norm(out, axis=-1, keepdims=True)
         out = np.where(length > 0, out / np.where(length > 0, length, 1.0), np.array([1.0, 0.0, 0.0]))
         normal[bad] = out[bad]
-        distance[bad] = -(radii.min(axis=1)[:, None] + scene.obstacle_radii[None])[bad]
+        distance[bad] = -(radii.min(axis=1)[:, None] + scene.spheres.radii[None])[bad]
         witness[bad] = centers[:, None].repeat(K, axis=1)[bad]
     h_all = distance - s.clearance_margin  # (Lm, K)
     min_distance = float(distance.min())
     # hdot for every pair, from each link's spatial velocity
     twists = (state.joint_jacobians @ (support[moving] * state.v).T).T  # (Lm, 6)
-    obs_v = scene.obstacle_velocities
+    obs_v = scene.spheres.velocities
     point_v = twists[:, None, :3] + cross(np.broadcast_to(twists[:, None, 3:], (len(moving), K, 3)),
-                                          np.broadcast_to(scene.obstacle_positions[None], (len(moving), K, 3)))
+                                          np.broadcast_to(scene.spheres.positions[None], (len(moving), K, 3)))
     hdot_all = np.einsum("lki,lki->lk", normal, obs_v[None] - point_v)
     if select:
         chosen = (h_all <= s.activation_distance) | ((hdot_all < 0) & (h_all <= -hdot_all * s.horizon))
@@ -94,7 +94,7 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
     if len(li) == 0:
         return empty_rows(nv), min_distance
     link_index = moving[li]
-    c = scene.obstacle_positions[ki]
+    c = scene.spheres.positions[ki]
     n = normal[li, ki]
     velocity, drift, jac, omega = point_kinematics(filt, state, link_index, c)
     u = obs_v[ki] - velocity
@@ -104,7 +104,7 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
     witness_local = np.einsum("pji,pj->pi", R, witness[li, ki] - centers[li])
     hess = point_distance_hessian(radii[li], local, witness_local)  # ellipsoid axes
     u_local = np.einsum("pji,pj->pi", R, u)
-    acc_o = np.zeros_like(c) if scene.obstacle_accelerations is None else scene.obstacle_accelerations[ki]
+    acc_o = scene.spheres.accelerations[ki]
     hddot0 = np.einsum("pi,pij,pj->p", u_local, hess, u_local) \
         + np.einsum("pi,pi->p", n, acc_o - drift - 2.0 * cross(omega, u))
     jacobian = -np.einsum("pi,pik->pk", n, jac)

@@ -64,7 +64,7 @@ from ..geometry.ellipsoid import Ellipsoid
 from ..measures._min_distance_kernel import distances_along
 from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
-from ..obstacles import ObstacleSet, SphereObstacle, UniformMotion
+from ..obstacles import Scene, SphereObstacle, UniformMotion
 from ..robot import Robot
 from ..state import RobotState
 from .hold import HoldController
@@ -164,7 +164,7 @@ class LookaheadSupervisor:
         self._reach = reach_radius(robot, links.joint_ids[moving], links.center_joint[moving], links.radii[moving])
         self._base = np.zeros(3)  # the base origin: the world frame's (the model's root joint)
         self._state = RobotState(robot)
-        self._prediction_simulator = Simulator(robot, self.backup, trajectory, ObstacleSet([]), self.prediction_dt,
+        self._prediction_simulator = Simulator(robot, self.backup, trajectory, Scene([]), self.prediction_dt,
                                                integrator, safety=backup_filter)
         self._sample_every = max(1, int(round(SAMPLE_PERIOD / self.prediction_dt)))
         self._chunk_steps = max(1, int(round(CHUNK_PERIOD / self.prediction_dt)))
@@ -223,11 +223,11 @@ class LookaheadSupervisor:
             settled = 0.0 if self.mode == NOMINAL else self.settings.resume_clearance  # below it, the decision is made
             spread = self.spread_steps
             if spread is None:
-                return self._decide(t, self.predicted_clearance(q, v, scene.obstacle_positions,
-                                                                scene.obstacle_velocities, scene.obstacle_radii,
+                return self._decide(t, self.predicted_clearance(q, v, scene.spheres.positions,
+                                                                scene.spheres.velocities, scene.spheres.radii,
                                                                 settled))
-            self._pending = self._prediction(q, v, scene.obstacle_positions, scene.obstacle_velocities,
-                                             scene.obstacle_radii, settled, spread)
+            self._pending = self._prediction(q, v, scene.spheres.positions, scene.spheres.velocities,
+                                             scene.spheres.radii, settled, spread)
         try:
             next(self._pending)
             return None
@@ -271,7 +271,7 @@ class LookaheadSupervisor:
             return least
         start = time.perf_counter()
         sim = self._prediction_simulator
-        sim.obstacles = sim.reactive.obstacles = ObstacleSet(
+        sim.obstacles = sim.reactive.obstacles = Scene(
             [SphereObstacle(float(r), UniformMotion(p, u)) for p, u, r in zip(positions, velocities, radii)])
         run = sim.run_slices(q, v, self._horizon_steps * self.prediction_dt, slice_steps=chunk_steps)
         read = 0  # the log's rows read so far
@@ -336,7 +336,7 @@ class LookaheadSupervisor:
         """(L, K) moving-link ellipsoid to obstacle-sphere signed distances at ``q`` [m]."""
         self._state.place(q)
         zeros = np.zeros_like(centers)
-        scene = SceneSample.trusted(0.0, centers, zeros, radii, np.zeros(self.robot.task_dim))
+        scene = SceneSample.of_spheres(0.0, centers, zeros, radii, np.zeros(self.robot.task_dim))
         assert self._distances is not None
         return self._distances.compute_distances(self._state, scene)
 

@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from ..errors import CollidabilityError, InvalidState
 from ..measures.base import SceneSample
-from ..obstacles import ObstacleSet
+from ..obstacles import ObstacleSample, Scene
 from ..robot import Robot
 from ..state import RobotState
 from .hold import HoldController
@@ -36,8 +36,8 @@ class ReactiveController:
         robot: the arm.
         controller: the paper's law (:class:`RedundancyController`) or :class:`HoldController`.
         trajectory: the desired end-effector path.
-        obstacles: sphere obstacles with motion models; :meth:`set_obstacles` replaces them by
-            live measurements.
+        obstacles: the :class:`~collidability.obstacles.Scene` (obstacles with motion models);
+            :meth:`set_obstacles` replaces its sample by live measurements.
         safety: an optional :class:`SafetyFilter` applied after the controller.
         state: the :class:`RobotState` to update (a new one by default).
         lookahead: an optional :class:`LookaheadSupervisor` (with ``safety``): while its mode is
@@ -52,8 +52,8 @@ class ReactiveController:
 
     After each :meth:`compute`: ``last_step`` is the controller's :class:`StepRecord`,
     ``last_safety`` the filter's :class:`SafetyRecord` (``None`` without a filter), ``last_state``
-    the updated :class:`RobotState`, ``last_desired_position`` and ``last_obstacle_positions``
-    what the step used (owned by this object; copy what you keep).
+    the updated :class:`RobotState`, ``last_desired_position`` and ``last_obstacle_poses``
+    ((K, 7) ``[x, y, z, qx, qy, qz, qw]``) what the step used (owned by this object; copy what you keep).
 
     :meth:`compute` runs the simulator's compiled step
     (:class:`collidability.compiled_loop.CompiledStep`) wherever it covers this controller, the
@@ -65,7 +65,7 @@ class ReactiveController:
     """
 
     def __init__(self, robot: Robot, controller: RedundancyController | HoldController, trajectory: Trajectory,
-                 obstacles: ObstacleSet | None = None, safety: SafetyFilter | None = None,
+                 obstacles: Scene | None = None, safety: SafetyFilter | None = None,
                  state: RobotState | None = None, lookahead: LookaheadSupervisor | None = None,
                  compiled: bool = True) -> None:
         if lookahead is not None and safety is None:
@@ -75,10 +75,10 @@ class ReactiveController:
         self.lookahead = lookahead
         self.controller = controller
         self.trajectory = trajectory
-        self.obstacles = obstacles if obstacles is not None else ObstacleSet([])
+        self.obstacles = obstacles if obstacles is not None else Scene([])
         self.safety = safety
         self.state = state or RobotState(robot)
-        self._live: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._live: ObstacleSample | None = None
         self._last_step: StepRecord | None = None
         self._last_safety: SafetyRecord | None = None
         self.last_state: RobotState | None = None
@@ -87,7 +87,7 @@ class ReactiveController:
         self._compiled: tuple[tuple, CompiledStep | None] | None = None  # (owners it was built for, the step)
         self._records_from: CompiledStep | None = None  # records still to read from its log row
         self.last_desired_position = np.zeros(3)
-        self.last_obstacle_positions = np.zeros((len(self.obstacles), 3))
+        self.last_obstacle_poses = np.zeros((len(self.obstacles), 7))
 
     @classmethod
     def from_config(cls, *args, **kwargs) -> ReactiveController:
@@ -111,7 +111,7 @@ class ReactiveController:
 
     def _read_records(self) -> None:
         if self._records_from is not None:
-            self._last_step, self._last_safety = self._records_from.last_records(len(self.last_obstacle_positions))
+            self._last_step, self._last_safety = self._records_from.last_records(len(self.last_obstacle_poses))
             self._records_from = None
 
     def compiled_step(self) -> CompiledStep | None:
@@ -137,9 +137,9 @@ class ReactiveController:
             self.lookahead.reset()
 
     @property
-    def live_obstacles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-        """The live obstacles of :meth:`set_obstacles` as ``(positions, velocities, radii,
-        accelerations)``, world frame; ``None`` while the construction's motion models run."""
+    def live_obstacles(self) -> ObstacleSample | None:
+        """The live obstacles of :meth:`set_obstacles`, as the scene's sample form (world frame);
+        ``None`` while the construction's motion models run."""
         return self._live
 
     def set_obstacles(self, positions: npt.ArrayLike | None, velocities: npt.ArrayLike | None = None,
@@ -155,7 +155,7 @@ class ReactiveController:
         """
         if positions is None:
             self._live = None
-            self.last_obstacle_positions = np.zeros((len(self.obstacles), 3))
+            self.last_obstacle_poses = np.zeros((len(self.obstacles), 7))
             return
         p = np.asarray(positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 3:
@@ -186,26 +186,24 @@ class ReactiveController:
                 raise CollidabilityError(f"set_obstacles: {name} has non-finite entries: {value.tolist()}")
         if np.any(r <= 0):
             raise CollidabilityError(f"set_obstacles: radii must be > 0 m, got {r.tolist()}")
-        self._live = (p.copy(), v.copy(), r, a.copy())
-        self.last_obstacle_positions = np.zeros((K, 3))
+        self._live = ObstacleSample.spheres_only(p.copy(), v.copy(), r, a.copy())
+        self.last_obstacle_poses = np.zeros((K, 7))
 
-    def _obstacles_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(positions, velocities, radii, accelerations)`` at ``t`` [s]: the live obstacles, or the
-        motion models'. Refuses a non-finite ``t``."""
+    def _obstacles_at(self, t: float) -> ObstacleSample:
+        """Every obstacle at ``t`` [s]: the live obstacles, or the scene's sample. Refuses a
+        non-finite ``t``."""
         if not math.isfinite(t):
             raise InvalidState(f"ReactiveController: the time t must be a finite number of seconds, got {t}")
         if self._live is not None:
             return self._live
-        positions, velocities = self.obstacles.sample(t)
-        return positions, velocities, self.obstacles.radii, self.obstacles.accelerations(t)
+        return self.obstacles.sample(t)
 
     def step(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[RobotState, StepRecord, SafetyRecord | None]:
         """One step with its records: ``(state, controller record, filter record or None)``."""
-        positions, velocities, radii, accelerations = self._obstacles_at(t)
+        obstacles = self._obstacles_at(t)
         state = self.state.update(q, v)
         desired = self.trajectory.sample(t)
-        scene = SceneSample.trusted(t, positions, velocities, radii, self.robot.task.desired_velocity(desired),
-                                    accelerations)  # checked where they entered
+        scene = SceneSample.trusted(t, obstacles, self.robot.task.desired_velocity(desired))  # checked where they entered
         controller = self.controller
         lookahead = self.lookahead
         if lookahead is not None:
@@ -221,7 +219,7 @@ class ReactiveController:
         self.last_state, self._last_step, self._last_safety = state, rec, safety
         self._records_from = None
         self.last_desired_position = desired.position
-        self.last_obstacle_positions[:] = positions
+        self.last_obstacle_poses[:] = obstacles.poses
         return state, rec, safety
 
     def compute(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> np.ndarray:
@@ -232,12 +230,11 @@ class ReactiveController:
         if compiled is None:
             _, rec, safety = self.step(t, q, v)
             return (rec.tau if safety is None else safety.tau).copy()
-        positions, velocities, radii, accelerations = self._obstacles_at(t)
-        tau, _, whole = compiled.compute(t, np.asarray(q, dtype=float), np.asarray(v, dtype=float), positions,
-                                         velocities, radii, accelerations)
+        obstacles = self._obstacles_at(t)
+        tau, _, whole = compiled.compute(t, np.asarray(q, dtype=float), np.asarray(v, dtype=float), obstacles)
         if not whole:  # the Python path (step) kept its own records
             self.last_state = self.state
             self._records_from = compiled
             self.last_desired_position = compiled.desired_position
-            self.last_obstacle_positions[:] = positions
+            self.last_obstacle_poses[:] = obstacles.poses
         return tau.copy()

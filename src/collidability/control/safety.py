@@ -338,7 +338,7 @@ class SafetyFilter:
             return rows
         s = self.settings
         links, moving = self.links, self._moving
-        K, Lm, nv = len(scene.obstacle_radii), len(self._moving), self.robot.nv
+        K, Lm, nv = len(scene.spheres.radii), len(self._moving), self.robot.nv
         if update_links:  # ``filter`` places the links once per step for both kinds of rows
             links.update(state)
         self._min_obstacle_distance = np.inf
@@ -351,16 +351,14 @@ class SafetyFilter:
                 np.zeros((Lm, K), dtype=np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
                 np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P),
                 np.zeros(P, dtype=np.int64), np.zeros(P, dtype=np.int64))
-        accelerations = scene.obstacle_accelerations
-        if accelerations is None:
-            accelerations = np.zeros((K, 3))
+        accelerations = scene.spheres.accelerations
         params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, float(select)])
         count = obstacle_barrier_rows(
             state.joint_jacobians, state.joint_jacobians_dot, state.v, self._moving_support,
             np.ascontiguousarray(links.centers[moving]), np.ascontiguousarray(links.rotations[moving]),
-            self._moving_radii, np.ascontiguousarray(scene.obstacle_positions, dtype=float),
-            np.ascontiguousarray(scene.obstacle_velocities, dtype=float),
-            np.ascontiguousarray(accelerations, dtype=float), np.ascontiguousarray(scene.obstacle_radii, dtype=float),
+            self._moving_radii, np.ascontiguousarray(scene.spheres.positions, dtype=float),
+            np.ascontiguousarray(scene.spheres.velocities, dtype=float),
+            np.ascontiguousarray(accelerations, dtype=float), np.ascontiguousarray(scene.spheres.radii, dtype=float),
             params, NEWTON_ITERATIONS, *buffers)
         self._min_obstacle_distance = float(buffers[1].min())
         jac, lower, h, hdot, drift, li, ki = (b[:count] for b in buffers[4:])
@@ -522,13 +520,13 @@ class SafetyFilter:
     def _filter_compiled(self, state: RobotState, scene: SceneSample, tau_nom: np.ndarray,
                          keep_task: bool) -> SafetyRecord | None:
         """:meth:`filter` by the compiled step; ``None`` where a link-link pair overlaps (coal's case)."""
-        K = len(scene.obstacle_radii)
+        K = len(scene.spheres.radii)
         links, joints, pairs, chain, params, rows, qp, out, active = self.kernel_bundles(K)
-        accelerations = scene.obstacle_accelerations
-        scene_arrays = (np.ascontiguousarray(scene.obstacle_positions, dtype=float),
-                        np.ascontiguousarray(scene.obstacle_velocities, dtype=float),
-                        np.zeros((K, 3)) if accelerations is None else np.ascontiguousarray(accelerations, dtype=float),
-                        np.ascontiguousarray(scene.obstacle_radii, dtype=float))
+        accelerations = scene.spheres.accelerations
+        scene_arrays = (np.ascontiguousarray(scene.spheres.positions, dtype=float),
+                        np.ascontiguousarray(scene.spheres.velocities, dtype=float),
+                        np.ascontiguousarray(accelerations, dtype=float),
+                        np.ascontiguousarray(scene.spheres.radii, dtype=float))
         state_arrays = (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot,
                         state.joint_poses, np.ascontiguousarray(self.robot.task.jacobian(state)))
         tau = np.empty(self.robot.nv)

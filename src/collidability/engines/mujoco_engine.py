@@ -160,8 +160,7 @@ class MujocoEngine(Engine):
 
     def __init__(self, robot, obstacles, dt: float, integrator: str = "rk4") -> None:
         self.robot, self.obstacles, self.dt = robot, obstacles, float(dt)
-        positions, _ = obstacles.sample(0.0)
-        self.mj_model = build_model(robot, obstacles.radii, positions, dt, integrator)
+        self.mj_model = build_model(robot, obstacles.radii, obstacles.sample(0.0).spheres.positions, dt, integrator)
         self.mj_data = mujoco.MjData(self.mj_model)
         model = robot.model
         self._continuous = [(model.joints[j].idx_q, model.joints[j].idx_v) for j in range(1, model.njoints)
@@ -194,7 +193,7 @@ class MujocoEngine(Engine):
         data.qvel[:] = v
         data.qfrc_applied[:] = tau
         if len(self.obstacles):
-            data.mocap_pos[:] = self.obstacles.sample(t)[0]
+            data.mocap_pos[:] = self.obstacles.sample(t).spheres.positions
         mujoco.mj_step(self.mj_model, data)
         ncon = int(data.ncon)
         self.contacts = ncon

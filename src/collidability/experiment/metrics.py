@@ -105,7 +105,7 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
         if not len(obstacle_radii):
             break
         state.place(log.q[k])  # distances read only the placements
-        scene = SceneSample.trusted(float(log.t[k]), log.obstacle_centers[k], zeros, obstacle_radii, task_velocity)
+        scene = SceneSample.of_spheres(float(log.t[k]), log.obstacle_centers[k], zeros, obstacle_radii, task_velocity)
         try:
             d_ell = approx.compute_distances(state, scene)
             out_ell[n] = d_ell.min()

@@ -40,7 +40,7 @@ from ..measures.base import SceneSample
 from ..measures.collidability import CollidabilityMeasure
 from ..measures.manipulability import ManipulabilityMeasure
 from ..measures.min_distance import MinDistanceMeasure
-from ..obstacles import Motion, ObstacleSet, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
+from ..obstacles import Motion, Scene, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
 from ..state import DampingPolicy, RobotState
@@ -58,7 +58,7 @@ class Experiment:
     ellipsoids: dict[str, Ellipsoid]
     controller: RedundancyController | HoldController
     trajectory: Trajectory
-    obstacles: ObstacleSet
+    obstacles: Scene
     simulator: Simulator
     q0: np.ndarray
     v0: np.ndarray
@@ -207,12 +207,13 @@ def build_trajectory(config: ExperimentConfig, start_position: np.ndarray, start
     return traj
 
 
-def build_obstacles(config: ExperimentConfig) -> ObstacleSet:
+def build_obstacles(config: ExperimentConfig) -> Scene:
+    """The :class:`~collidability.obstacles.Scene` of a config."""
     return build_obstacle_set(config.obstacles)
 
 
-def build_obstacle_set(configs: list[ObstacleConfig]) -> ObstacleSet:
-    """The :class:`ObstacleSet` of a config's ``obstacles`` list."""
+def build_obstacle_set(configs: list[ObstacleConfig]) -> Scene:
+    """The :class:`~collidability.obstacles.Scene` of a config's ``obstacles`` list."""
     obstacles = []
     for i, oc in enumerate(configs):
         m = oc.motion
@@ -226,16 +227,15 @@ def build_obstacle_set(configs: list[ObstacleConfig]) -> ObstacleSet:
                 raise ConfigError(f"obstacles[{i}].motion: {len(m.times)} times but {len(m.positions)} positions")
             motion = WaypointMotion(m.times, m.positions)
         obstacles.append(SphereObstacle(oc.radius, motion, oc.name or f"obstacle{i + 1}"))
-    return ObstacleSet(obstacles)
+    return Scene(obstacles)
 
 
-def check_start(robot: Robot, ellipsoids, obstacles: ObstacleSet, state: RobotState) -> None:
+def check_start(robot: Robot, ellipsoids, obstacles: Scene, state: RobotState) -> None:
     """Refuse an obstacle that starts inside a link's collision geometry."""
     if not len(obstacles):
         return
-    positions, _ = obstacles.sample(0.0)
     measure = MinDistanceMeasure(robot, ellipsoids, links=robot.link_names, geometry="collision")
-    scene = SceneSample(0.0, positions.copy(), np.zeros_like(positions), obstacles.radii, np.zeros(robot.task_dim))
+    scene = SceneSample.trusted(0.0, obstacles.sample(0.0), np.zeros(robot.task_dim))
     d = measure.compute_distances(state, scene)
     li, k = np.unravel_index(np.argmin(d), d.shape)
     if d[li, k] <= 0.0:

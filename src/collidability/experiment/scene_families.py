@@ -165,8 +165,7 @@ def _clear_of_the_path(robot, ellipsoids, state, path: np.ndarray, obstacles, du
     for n, t in enumerate(times):
         q = path[min(n, len(path) - 1)]
         state.update(q, np.zeros(robot.nv))
-        positions, velocities = obstacles.sample(float(t))
-        scene = SceneSample.trusted(float(t), positions, velocities, obstacles.radii, np.zeros(robot.task_dim))
+        scene = SceneSample.trusted(float(t), obstacles.sample(float(t)), np.zeros(robot.task_dim))
         closest = min(closest, float(measure.compute_distances(state, scene).min()))
     return closest
 
@@ -196,7 +195,7 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
     start pose is singular or in collision, or whose path is out of reach, is drawn again and logged.
     """
     from ..geometry.fitting import fit_link_ellipsoids
-    from ..obstacles import ObstacleSet
+    from ..obstacles import Scene
     from ..state import RobotState
     from .config import ObstacleConfig
     from .run import build_obstacle_set, build_robot, check_start
@@ -236,7 +235,7 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
                 rejected.append(why)
                 continue
             obstacles = _draw_obstacles(family, rng, robot, ellipsoids, state, path, duration, reach, n_obstacles)
-            oset: ObstacleSet = build_obstacle_set([ObstacleConfig.model_validate(o) for o in obstacles])
+            oset: Scene = build_obstacle_set([ObstacleConfig.model_validate(o) for o in obstacles])
             state.update(q0, np.zeros(robot.nv))
             try:
                 check_start(robot, ellipsoids, oset, state)

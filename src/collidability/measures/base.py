@@ -3,72 +3,84 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import CollidabilityError
+from ..obstacles import ObstacleSample
 from ..state import RobotState
 
 
-@dataclass
 class SceneSample:
-    """What a measure sees of the world at time ``time`` [s], all in the world frame.
+    """What a measure sees of the world at time ``time`` [s], all in the world frame: the scene's
+    :class:`~collidability.obstacles.ObstacleSample` and the task's desired velocity.
 
-    Attributes:
+    The constructor is the checked sphere shorthand, for data that enters from a caller: K sphere
+    centres, velocities and radii (and accelerations); a :class:`CollidabilityError` names a bad
+    field. The control loops build theirs with :meth:`trusted` from a scene's sample.
+
+    Args:
+        time: [s], finite.
         obstacle_positions: (K, 3) sphere centres ``x_jc`` [m].
         obstacle_velocities: (K, 3) their velocities ``xdot_jc`` [m/s].
-        obstacle_radii: (K,) radii ``r_j`` [m].
+        obstacle_radii: (K,) radii ``r_j`` [m], >= 0.
         task_velocity: (m,) desired task velocity ``xdot_d`` (Eq. 15), LOCAL_WORLD_ALIGNED.
         obstacle_accelerations: (K, 3) their accelerations [m/s^2], read by the safety filter's
             barriers; ``None`` means zero.
+
+    Attributes:
+        time: [s]; ``obstacles``: the :class:`~collidability.obstacles.ObstacleSample`;
+        ``task_velocity``: (m,) as above; ``spheres``: the sample's sphere block.
     """
 
-    time: float
-    obstacle_positions: np.ndarray
-    obstacle_velocities: np.ndarray
-    obstacle_radii: np.ndarray
-    task_velocity: np.ndarray
-    obstacle_accelerations: np.ndarray | None = None
+    __slots__ = ("obstacles", "spheres", "task_velocity", "time")
 
-    def __post_init__(self) -> None:
-        """Checks shapes, finiteness and signs once, where a caller's data enters (a
-        :class:`CollidabilityError` names the field); :meth:`trusted` skips this."""
-        K = np.shape(self.obstacle_positions)[0] if np.ndim(self.obstacle_positions) == 2 else -1
-        fields = {"obstacle_positions": (K, 3), "obstacle_velocities": (K, 3), "obstacle_radii": (K,)}
-        if self.obstacle_accelerations is not None:
-            fields["obstacle_accelerations"] = (K, 3)
-        for name, shape in fields.items():
-            value = np.asarray(getattr(self, name), dtype=float)
+    def __init__(self, time: float, obstacle_positions: np.ndarray, obstacle_velocities: np.ndarray,
+                 obstacle_radii: np.ndarray, task_velocity: np.ndarray,
+                 obstacle_accelerations: np.ndarray | None = None) -> None:
+        K = np.shape(obstacle_positions)[0] if np.ndim(obstacle_positions) == 2 else -1
+        given = {"obstacle_positions": (obstacle_positions, (K, 3)), "obstacle_velocities": (obstacle_velocities, (K, 3)),
+                 "obstacle_radii": (obstacle_radii, (K,))}
+        if obstacle_accelerations is not None:
+            given["obstacle_accelerations"] = (obstacle_accelerations, (K, 3))
+        checked = {}
+        for name, (raw, shape) in given.items():
+            value = np.asarray(raw, dtype=float)
             if K < 0 or value.shape != shape:
                 raise CollidabilityError(f"SceneSample.{name}: shape {value.shape}; expected "
                                          f"{'(K, 3)' if K < 0 else shape} for K = {max(K, 0)} obstacles "
                                          "(obstacle_positions sets K)")
             if not np.all(np.isfinite(value)):
                 raise CollidabilityError(f"SceneSample.{name}: non-finite entries {value.tolist()}")
-            setattr(self, name, value)
-        if np.any(self.obstacle_radii < 0):
-            raise CollidabilityError(f"SceneSample.obstacle_radii: must be >= 0 m, got {self.obstacle_radii.tolist()}")
-        task_velocity = np.asarray(self.task_velocity, dtype=float)
+            checked[name] = value
+        if np.any(checked["obstacle_radii"] < 0):
+            raise CollidabilityError(f"SceneSample.obstacle_radii: must be >= 0 m, got "
+                                     f"{checked['obstacle_radii'].tolist()}")
+        task_velocity = np.asarray(task_velocity, dtype=float)
         if task_velocity.ndim != 1 or not np.all(np.isfinite(task_velocity)):
             raise CollidabilityError(f"SceneSample.task_velocity: expected a finite vector of the task's rows, "
                                      f"got {task_velocity.tolist()}")
-        self.task_velocity = task_velocity
-        if not np.isfinite(self.time):
-            raise CollidabilityError(f"SceneSample.time: must be finite, got {self.time}")
+        if not np.isfinite(time):
+            raise CollidabilityError(f"SceneSample.time: must be finite, got {time}")
+        obstacles = ObstacleSample.spheres_only(checked["obstacle_positions"], checked["obstacle_velocities"],
+                                                checked["obstacle_radii"], checked.get("obstacle_accelerations"))
+        self.time, self.obstacles, self.spheres, self.task_velocity = float(time), obstacles, obstacles.spheres, task_velocity
 
     @classmethod
-    def trusted(cls, time: float, obstacle_positions: np.ndarray, obstacle_velocities: np.ndarray,
-                obstacle_radii: np.ndarray, task_velocity: np.ndarray,
-                obstacle_accelerations: np.ndarray | None = None) -> SceneSample:
-        """The control loop's constructor: no checks, for arrays checked where they entered
-        (the obstacle set's construction, ``ReactiveController.set_obstacles``)."""
+    def trusted(cls, time: float, obstacles: ObstacleSample, task_velocity: np.ndarray) -> SceneSample:
+        """The control loop's constructor: no checks, for a scene's sample (checked where its
+        obstacles entered: the scene's construction, ``ReactiveController.set_obstacles``)."""
         scene = cls.__new__(cls)
-        scene.time, scene.obstacle_positions, scene.obstacle_velocities = time, obstacle_positions, obstacle_velocities
-        scene.obstacle_radii, scene.task_velocity = obstacle_radii, task_velocity
-        scene.obstacle_accelerations = obstacle_accelerations
+        scene.time, scene.obstacles, scene.spheres, scene.task_velocity = time, obstacles, obstacles.spheres, task_velocity
         return scene
+
+    @classmethod
+    def of_spheres(cls, time: float, positions: np.ndarray, velocities: np.ndarray, radii: np.ndarray,
+                   task_velocity: np.ndarray, accelerations: np.ndarray | None = None) -> SceneSample:
+        """:meth:`trusted` for K spheres given as arrays (kept, not copied; unchecked)."""
+        return cls.trusted(time, ObstacleSample.spheres_only(positions, velocities, radii, accelerations),
+                           task_velocity)
 
 
 class MeasureResult(NamedTuple):

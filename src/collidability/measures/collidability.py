@@ -277,7 +277,7 @@ class CollidabilityMeasure(Measure):
         self.last: CollidabilityResult | None = None
 
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
-        if self.backend == "numba" and len(self.links) and len(scene.obstacle_radii):
+        if self.backend == "numba" and len(self.links) and len(scene.spheres.radii):
             value, gradient = self._evaluate_compiled(state, scene)  # the control loop's path: no per-pair copies
             return MeasureResult(value, gradient.copy())
         return self.evaluate_detailed(state, scene).as_result()
@@ -285,7 +285,7 @@ class CollidabilityMeasure(Measure):
     def evaluate_detailed(self, state: RobotState, scene: SceneSample) -> CollidabilityResult:
         """Value, gradient and the per-pair detail (values, branches, phi), as copies."""
         links = self.links
-        L, K, nv = len(links), len(scene.obstacle_radii), state.robot.nv
+        L, K, nv = len(links), len(scene.spheres.radii), state.robot.nv
         if L == 0 or K == 0:
             self.penetration = False
             self.last = CollidabilityResult(0.0, np.zeros(nv), np.zeros((L, K)), np.zeros((L, K), np.int8),
@@ -323,7 +323,7 @@ class CollidabilityMeasure(Measure):
         """
         links, robot, nv = self.links, state.robot, state.robot.nv
         links.update(state)
-        L, K = len(links), len(scene.obstacle_radii)
+        L, K = len(links), len(scene.spheres.radii)
         if self._buffers is None or self._buffers[0].shape != (L, K):
             self._buffers = (np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((3, L, 3)),
                              np.zeros((L, 3, nv)), np.zeros((L, 3, nv)), np.zeros((L, 3)), np.zeros((nv, nv)),
@@ -335,24 +335,24 @@ class CollidabilityMeasure(Measure):
             links.centers, links.rotations, links.radii, links.support, robot.dof_ancestor, state.joint_jacobians,
             state.J, state.J_pinv, state.JJt_inv, state.task_jacobian_derivative(),
             np.ascontiguousarray(scene.task_velocity, dtype=float),
-            np.ascontiguousarray(scene.obstacle_positions, dtype=float),
-            np.ascontiguousarray(scene.obstacle_velocities, dtype=float),
-            np.ascontiguousarray(scene.obstacle_radii, dtype=float), params, *self._buffers)
+            np.ascontiguousarray(scene.spheres.positions, dtype=float),
+            np.ascontiguousarray(scene.spheres.velocities, dtype=float),
+            np.ascontiguousarray(scene.spheres.radii, dtype=float), params, *self._buffers)
         self.penetration = penetrating > 0
         return float(total), gradient
 
     def _pairs_numpy(self, L, K, link_velocity, scene):
         """The vectorised numpy reference of the compiled pair kernel (same outputs)."""
         links = self.links
-        x_c = scene.obstacle_positions[None, :, :] - links.centers[:, None, :]  # (L, K, 3), Eq. 12
-        v_c = scene.obstacle_velocities[None, :, :] - link_velocity[:, None, :]  # Eq. 14
+        x_c = scene.spheres.positions[None, :, :] - links.centers[:, None, :]  # (L, K, 3), Eq. 12
+        v_c = scene.spheres.velocities[None, :, :] - link_velocity[:, None, :]  # Eq. 14
         R = np.broadcast_to(links.rotations[:, None], (L, K, 3, 3))
-        X, V, D = _to_unit_sphere(R, links.radii[:, None, :], scene.obstacle_radii[None, :], x_c, v_c)
+        X, V, D = _to_unit_sphere(R, links.radii[:, None, :], scene.spheres.radii[None, :], x_c, v_c)
         values, labels, phi, dX, dV = pair_values_and_gradients(
             X.reshape(-1, 3), V.reshape(-1, 3), D.reshape(-1, 3), self.phi_max, self.distance_floor,
             self.still_speed, self.rim_smoothing)
         if np.isfinite(self.influence_distance):  # the pairs left out (the compiled kernel's test)
-            bound = np.linalg.norm(x_c, axis=2) - links.radii.max(axis=1)[:, None] - scene.obstacle_radii[None, :]
+            bound = np.linalg.norm(x_c, axis=2) - links.radii.max(axis=1)[:, None] - scene.spheres.radii[None, :]
             far = (bound > self.influence_distance).reshape(-1)
             values, labels, phi = np.where(far, 0.0, values), np.where(far, ZERO, labels), np.where(far, 0.0, phi)
             dX, dV = np.where(far[:, None], 0.0, dX), np.where(far[:, None], 0.0, dV)

@@ -145,7 +145,7 @@ class MinDistanceMeasure(Measure):
         """(L, K) signed distances; fills witness points on the links and normals (world)."""
         links = self.links
         links.update(state)
-        L, K = len(links), len(scene.obstacle_radii)
+        L, K = len(links), len(scene.spheres.radii)
         if self.distances.shape != (L, K):
             self.distances = np.zeros((L, K))
             self.witness_link = np.zeros((L, K, 3))
@@ -155,15 +155,15 @@ class MinDistanceMeasure(Measure):
         solved = np.zeros((L, K), dtype=bool)
         if self.geometry == "ellipsoid":  # the exact solver first; coal only where it leaves a pair
             solved, d, witness, normal = polish_ellipsoid_sphere(
-                links.radii, links.rotations, links.centers, scene.obstacle_positions, scene.obstacle_radii)
+                links.radii, links.rotations, links.centers, scene.spheres.positions, scene.spheres.radii)
             self.distances[solved] = d[solved]
             self.witness_link[solved] = witness[solved]
             self.normals[solved] = normal[solved]
             if solved.all():
                 return self.distances
         eye = np.eye(3)
-        sphere_tf = [coal.Transform3s(eye, scene.obstacle_positions[k]) for k in range(K)]
-        spheres = [self._sphere(float(r)) for r in scene.obstacle_radii]
+        sphere_tf = [coal.Transform3s(eye, scene.spheres.positions[k]) for k in range(K)]
+        spheres = [self._sphere(float(r)) for r in scene.spheres.radii]
         res, req, fallback = self._result, self._request, self._fallback_request
         for li in range(L):
             if solved[li].all():
@@ -199,7 +199,7 @@ class MinDistanceMeasure(Measure):
         distance found, so the result is :meth:`compute_distances`' minimum (and its link) with
         fewer coal calls. ``(inf, -1)`` without pairs. ``distances`` is left as it was.
         """
-        L, K = len(self.links), len(scene.obstacle_radii)
+        L, K = len(self.links), len(scene.spheres.radii)
         if not (L and K):
             return float("inf"), -1
         eye = np.eye(3)
@@ -213,8 +213,8 @@ class MinDistanceMeasure(Measure):
             tfs = placed.get(li)
             if tfs is None:
                 tfs = placed[li] = self._link_transforms(state, li)
-            sphere_tf = coal.Transform3s(eye, scene.obstacle_positions[k])
-            sphere = self._sphere(float(scene.obstacle_radii[k]))
+            sphere_tf = coal.Transform3s(eye, scene.spheres.positions[k])
+            sphere = self._sphere(float(scene.spheres.radii[k]))
             for (shape, _), tf in zip(self._shapes[li], tfs):
                 d = signed_distance(shape, tf, sphere, sphere_tf, req, res, fallback)
                 if d < best:

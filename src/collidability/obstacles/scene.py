@@ -1,0 +1,237 @@
+"""Obstacles as objects, and the scene that samples them into packed arrays.
+
+An :class:`Obstacle` is a shape, a motion and a name. A :class:`Scene` holds them and samples
+them all at a time t, or on a time grid, into an :class:`ObstacleSample`: one packed block per
+shape kind (today :class:`SphereBlock`) and every obstacle's pose and twist, in the scene's
+order. Every consumer (the measures, the filter, the look-ahead, the compiled loop, the log, the
+metrics, the playback, MuJoCo) reads that form; live obstacles
+(:meth:`~collidability.control.reactive.ReactiveController.set_obstacles`) build the same one
+with :meth:`ObstacleSample.spheres_only`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from ..errors import CollidabilityError
+from .motion import Motion, UniformMotion, quaternion_xyzw
+from .shapes import Shape, Sphere
+
+_IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """An obstacle: a shape in its own frame, the motion of that frame, and a name.
+
+    Attributes:
+        shape: the :class:`~collidability.obstacles.shapes.Shape` (today a
+            :class:`~collidability.obstacles.shapes.Sphere`).
+        motion: how its frame moves (:class:`~collidability.obstacles.motion.StaticMotion`,
+            :class:`~collidability.obstacles.motion.UniformMotion`,
+            :class:`~collidability.obstacles.motion.WaypointMotion`, or any
+            :class:`~collidability.obstacles.motion.Motion`).
+        name: a name for messages, logs and the playback.
+    """
+
+    shape: Shape
+    motion: Motion
+    name: str = "obstacle"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.shape, Shape):
+            raise CollidabilityError(f"obstacle {self.name!r}: shape must be a collidability.obstacles Shape "
+                                     f"(e.g. Sphere(radius)), got {type(self.shape).__name__}")
+        if not isinstance(self.motion, Motion):
+            raise CollidabilityError(f"obstacle {self.name!r}: motion must be a collidability.obstacles Motion "
+                                     f"(StaticMotion, UniformMotion, WaypointMotion), got {type(self.motion).__name__}")
+
+
+def SphereObstacle(radius: float, motion: Motion, name: str = "obstacle") -> Obstacle:  # noqa: N802 (a constructor)
+    """The sphere obstacle of Eq. 8: ``Obstacle(Sphere(radius), motion, name)``.
+
+    Args:
+        radius: the sphere's radius ``r_j`` [m], > 0.
+        motion: how its centre moves.
+        name: a name for messages, logs and the playback.
+    """
+    try:
+        shape = Sphere(radius)
+    except CollidabilityError as error:
+        raise CollidabilityError(f"obstacle {name!r}: radius must be positive, got {radius}") from error
+    return Obstacle(shape, motion, name)
+
+
+class SphereBlock(NamedTuple):
+    """The scene's spheres, packed: ``(K_s, ...)`` arrays at one time (a grid sample puts an
+    ``(n,)`` time axis first on the motion arrays), world frame.
+
+    Attributes:
+        positions: (K_s, 3) centres ``x_jc`` [m] (Eq. 8).
+        velocities: (K_s, 3) their velocities ``xdot_jc`` [m/s].
+        accelerations: (K_s, 3) their accelerations [m/s^2] (the filter's barriers read them).
+        radii: (K_s,) radii ``r_j`` [m].
+        indices: (K_s,) each sphere's place in the scene's obstacle list.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    radii: np.ndarray
+    indices: np.ndarray
+
+
+class ObstacleSample(NamedTuple):
+    """Every obstacle of a scene at one time (or on a grid: an ``(n,)`` axis first on the motion
+    arrays), world frame.
+
+    Attributes:
+        spheres: the :class:`SphereBlock`.
+        poses: (K, 7) ``[x, y, z, qx, qy, qz, qw]`` per obstacle, the scene's order (quaternion
+            x, y, z, w; :mod:`collidability.obstacles.motion`).
+        twists: (K, 6) ``[v, w]`` per obstacle [m/s, rad/s], world axes.
+    """
+
+    spheres: SphereBlock
+    poses: np.ndarray
+    twists: np.ndarray
+
+    def row(self, k: int) -> ObstacleSample:
+        """Time ``k`` of a grid sample (:meth:`Scene.sample_grid`), as :meth:`Scene.sample` gives
+        it (views, not copies)."""
+        s = self.spheres
+        return ObstacleSample(SphereBlock(s.positions[k], s.velocities[k], s.accelerations[k], s.radii, s.indices),
+                              self.poses[k], self.twists[k])
+
+    @classmethod
+    def spheres_only(cls, positions: np.ndarray, velocities: np.ndarray, radii: np.ndarray,
+                     accelerations: np.ndarray | None = None) -> ObstacleSample:
+        """The sample of K spheres at one time from their (K, 3) centres [m], velocities [m/s],
+        (K,) radii [m] and (K, 3) accelerations [m/s^2] (``None``: zero), unchecked (check where
+        the data enters; ``ReactiveController.set_obstacles`` does). The arrays are kept, not copied."""
+        K = len(positions)
+        accelerations = np.zeros((K, 3)) if accelerations is None else accelerations
+        poses = np.empty((K, 7))
+        poses[:, :3], poses[:, 3:] = positions, _IDENTITY_XYZW
+        twists = np.zeros((K, 6))
+        twists[:, :3] = velocities
+        return cls(SphereBlock(positions, velocities, accelerations, radii, np.arange(K)), poses, twists)
+
+
+class Scene:
+    """K obstacles and their sampling; :meth:`sample` fills preallocated arrays.
+
+    Args:
+        obstacles: the :class:`Obstacle` s, in the order every (K, ...) array follows.
+
+    Attributes:
+        obstacles: the list; ``names``: their names.
+        radii: (K_s,) the spheres' radii [m] (the sphere block's).
+    """
+
+    def __init__(self, obstacles: Sequence[Obstacle] = ()) -> None:
+        self.obstacles = list(obstacles)
+        for i, obstacle in enumerate(self.obstacles):
+            if not isinstance(obstacle, Obstacle):
+                raise CollidabilityError(f"Scene: obstacles[{i}] must be an Obstacle (or SphereObstacle(radius, "
+                                         f"motion, name)), got {type(obstacle).__name__}")
+        self.names = [o.name for o in self.obstacles]
+        kinds = {o.shape.kind for o in self.obstacles}
+        if kinds - {Sphere.kind}:
+            raise CollidabilityError(f"Scene: shape kinds {sorted(kinds - {Sphere.kind})} have no packed block; "
+                                     f"known: [{Sphere.kind!r}]")
+        K = len(self.obstacles)
+        self._sphere_indices = np.array([i for i, o in enumerate(self.obstacles) if isinstance(o.shape, Sphere)],
+                                        dtype=np.int64)
+        self.radii = np.array([self.obstacles[i].shape.radius for i in self._sphere_indices], dtype=float)  # type: ignore[attr-defined]
+        K_s = len(self._sphere_indices)
+        self._sample = ObstacleSample(
+            SphereBlock(np.zeros((K_s, 3)), np.zeros((K_s, 3)), np.zeros((K_s, 3)), self.radii, self._sphere_indices),
+            np.tile(np.concatenate([np.zeros(3), _IDENTITY_XYZW]), (K, 1)), np.zeros((K, 6)))
+        motions = [o.motion for o in self.obstacles]
+        self._uniform: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._turns = any(isinstance(m, UniformMotion) and m.turns for m in motions)
+        if motions and all(type(m) is UniformMotion for m in motions):
+            velocities = np.array([m.velocity_world for m in motions])  # type: ignore[attr-defined]
+            self._uniform = (np.array([m.start_world for m in motions]), velocities,  # type: ignore[attr-defined]
+                             np.array([m.t0 for m in motions], dtype=float))  # type: ignore[attr-defined]
+        if not self._turns:  # fixed orientations: set once
+            for i, motion in enumerate(motions):
+                self._sample.poses[i, 3:] = quaternion_xyzw(motion.rotation(0.0))
+
+    def __len__(self) -> int:
+        return len(self.obstacles)
+
+    @property
+    def uniform_motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(starts (K, 3) [m], velocities (K, 3) [m/s], t0 (K,) [s])`` when every obstacle moves
+        uniformly (then none accelerates), world frame; ``None`` otherwise."""
+        return self._uniform
+
+    def sample(self, t: float) -> ObstacleSample:
+        """Every obstacle at time ``t`` [s]: the sphere block, poses and twists.
+
+        The arrays are this scene's buffers (the control loop allocates nothing per step): the
+        next call overwrites them, so copy what you keep.
+        """
+        sample = self._sample
+        spheres, poses, twists = sample
+        if self._uniform is not None:  # every obstacle in uniform motion: vector operations
+            start, velocity, t0 = self._uniform
+            positions = poses[:, :3]
+            np.multiply(velocity, (t - t0)[:, None], out=positions)
+            positions += start
+            twists[:, :3] = velocity
+        else:
+            for i, obstacle in enumerate(self.obstacles):
+                poses[i, :3] = obstacle.motion.position(t)
+                twists[i, :3] = obstacle.motion.velocity(t)
+        if self._turns:
+            for i, obstacle in enumerate(self.obstacles):
+                poses[i, 3:] = quaternion_xyzw(obstacle.motion.rotation(t))
+                twists[i, 3:] = obstacle.motion.angular_velocity(t)
+        index = self._sphere_indices
+        spheres.positions[:] = poses[index, :3]
+        spheres.velocities[:] = twists[index, :3]
+        if self._uniform is None:
+            for row, i in enumerate(index):
+                spheres.accelerations[row] = self.obstacles[i].motion.acceleration(t)
+        return sample
+
+    def sample_grid(self, times: npt.ArrayLike) -> ObstacleSample:
+        """Every obstacle at each of ``times`` (n,), as :meth:`sample` gives them one at a time:
+        motion arrays with a leading (n,) axis (new arrays; for the compiled loop and the playback)."""
+        times = np.asarray(times, dtype=float).reshape(-1)
+        n, K = len(times), len(self.obstacles)
+        poses, twists = np.zeros((n, K, 7)), np.zeros((n, K, 6))
+        accelerations = np.zeros((n, K, 3))
+        if self._uniform is not None:
+            start, velocity, t0 = self._uniform
+            poses[:, :, :3] = velocity[None, :, :] * (times[:, None] - t0[None, :])[:, :, None] + start[None]
+            twists[:, :, :3] = velocity[None]
+        else:
+            for k, t in enumerate(times):
+                for i, obstacle in enumerate(self.obstacles):
+                    poses[k, i, :3] = obstacle.motion.position(float(t))
+                    twists[k, i, :3] = obstacle.motion.velocity(float(t))
+                    accelerations[k, i] = obstacle.motion.acceleration(float(t))
+        if self._turns:
+            for k, t in enumerate(times):
+                for i, obstacle in enumerate(self.obstacles):
+                    poses[k, i, 3:] = quaternion_xyzw(obstacle.motion.rotation(float(t)))
+                    twists[k, i, 3:] = obstacle.motion.angular_velocity(float(t))
+        else:
+            poses[:, :, 3:] = self._sample.poses[None, :, 3:]
+        index = self._sphere_indices
+        spheres = SphereBlock(np.ascontiguousarray(poses[:, index, :3]), np.ascontiguousarray(twists[:, index, :3]),
+                              np.ascontiguousarray(accelerations[:, index]), self.radii, index)
+        return ObstacleSample(spheres, poses, twists)
+
+
+#: The earlier name of :class:`Scene` (a set of sphere obstacles), kept for existing scripts.
+ObstacleSet = Scene
