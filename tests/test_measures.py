@@ -251,11 +251,7 @@ def test_min_distance_equals_coal_called_directly(panda, panda_ellipsoids):
 def test_signed_distance_recovers_when_tight_epa_fails():
     # A penetrating pair from the paper scene's no-avoidance run (link 4's spheroid, sphere of
     # 0.2 m): with EPA tolerance 1e-10 coal 3 runs out of iterations and returns -DBL_MAX.
-    from collidability.measures.min_distance import (
-        FALLBACK_EPA_TOLERANCE,
-        distance_request,
-        signed_distance,
-    )
+    from collidability.proximity import FALLBACK_EPA_TOLERANCE, distance_request, signed_distance
 
     radii = [0.8660254041470475, 0.06131109545640669, 0.06131109545640669]
     rotation = pin.exp3(np.array([-1.710947523331543, -0.7261594784915696, -1.776471519532111]))

@@ -11,7 +11,7 @@ import pinocchio as pin
 
 from ..errors import CollidabilityError
 from ..geometry.ellipsoid import Ellipsoid
-from ..measures.collidability import LinkEllipsoids
+from ..proximity import LinkEllipsoids
 from ..robot import Robot
 
 

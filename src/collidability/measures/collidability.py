@@ -53,8 +53,9 @@ import numpy as np
 import numpy.typing as npt
 
 from .._kinematics_kernel import place_points
-from ..errors import CollidabilityError, InvalidFrame
+from ..errors import CollidabilityError
 from ..geometry.ellipsoid import Ellipsoid
+from ..proximity import LinkEllipsoids
 from ..robot import Robot
 from ..state import RobotState
 from ..vec3 import cross
@@ -174,54 +175,6 @@ class CollidabilityResult:
 
     def as_result(self) -> MeasureResult:
         return MeasureResult(self.value, self.gradient)
-
-
-class LinkEllipsoids:
-    """Ellipsoids of the chosen links, in their joints' frames, and their world poses per state."""
-
-    def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], links: list[str] | None = None) -> None:
-        names = [n for n in (links or [link.name for link in robot.moving_links]) if n in ellipsoids]
-        missing = [n for n in (links or []) if n not in ellipsoids]
-        if missing:
-            raise InvalidFrame(missing[0], sorted(ellipsoids), what="link with a fitted ellipsoid")
-        self.robot = robot
-        self.names = names
-        infos = [robot.link(n) for n in names]
-        self.joint_ids = np.array([i.joint_id for i in infos], dtype=int)
-        self.support = np.ascontiguousarray(robot.joint_support[self.joint_ids].reshape(-1, robot.nv))  # (L, nv) 0/1
-        joint_frame = [ellipsoids[n].transformed(i.joint_from_link.rotation, i.joint_from_link.translation)
-                       for n, i in zip(names, infos)]
-        self.center_joint = np.array([e.center for e in joint_frame]).reshape(-1, 3)  # (L, 3)
-        self.rotation_joint = np.array([e.rotation for e in joint_frame]).reshape(-1, 3, 3)
-        self.radii = np.array([e.radii for e in joint_frame]).reshape(-1, 3)
-        L = len(names)
-        self.centers = np.zeros((L, 3))
-        self.rotations = np.zeros((L, 3, 3))
-        self._joint_id_list = [int(j) for j in self.joint_ids]
-
-    def __len__(self) -> int:
-        return len(self.names)
-
-    def update(self, state: RobotState) -> None:
-        """World centres (L, 3) ``x_ic`` and rotations (L, 3, 3) ``R_i`` at the state's q."""
-        place_points(state.joint_poses[self.joint_ids], self.center_joint, self.rotation_joint, self.centers,
-                     self.rotations)
-
-    def placed(self, oMi, indices) -> tuple[np.ndarray, np.ndarray]:
-        """World centres (L, 3) and rotations (L, 3, 3) from ``data.oMi``, filled for the links
-        ``indices`` only (the other rows are zero); the stored poses are left as they are."""
-        indices = np.asarray(indices, dtype=int)
-        poses = np.array([oMi[self._joint_id_list[i]].homogeneous for i in indices]).reshape(-1, 4, 4)
-        centers, rotations = np.zeros_like(self.centers), np.zeros_like(self.rotations)
-        sub_c, sub_r = np.zeros((len(indices), 3)), np.zeros((len(indices), 3, 3))
-        place_points(poses, self.center_joint[indices], self.rotation_joint[indices], sub_c, sub_r)
-        centers[indices], rotations[indices] = sub_c, sub_r
-        return centers, rotations
-
-    def update_from_placements(self, oMi) -> None:
-        """World centres and rotations from Pinocchio's joint placements ``data.oMi``."""
-        poses = np.array([oMi[jid].homogeneous for jid in self._joint_id_list]).reshape(-1, 4, 4)  # world from joint
-        place_points(poses, self.center_joint, self.rotation_joint, self.centers, self.rotations)
 
 
 class CollidabilityMeasure(Measure):

@@ -1,0 +1,328 @@
+"""The proximity stage of a step: link geometry placed once from the state, and one pass over
+every link-obstacle pair.
+
+Second in a step's data flow (state, proximity, measures, controller, filter, engine,
+recorder). :class:`LinkEllipsoids` places the chosen links' ellipsoids from a
+:class:`~collidability.state.RobotState`; :class:`ProximityPass` gives, for every link and every
+obstacle of a scene's sample (:class:`~collidability.obstacles.ObstacleSample`), the signed
+distance, the witness points on both and the unit normal from link to obstacle, as one
+:class:`Proximity`. The min-distance baseline, the safety filter's Python rows, the look-ahead's
+fallback and the clearance metrics read it.
+
+Per shape kind: an ellipsoid-sphere pair is solved exactly by the compiled Newton iteration
+(:func:`collidability.geometry.distance.polish_ellipsoid_sphere`); the rare pair it leaves (a
+sphere centre on the ellipsoid's medial axis, deep inside) goes to coal, or is pushed straight
+out (the safety filter's choice, as its compiled kernel does). The links' real collision
+geometry (meshes as convex hulls) is always coal's. The compiled loop and the filter kernel call
+the same per-pair solver (:func:`collidability.geometry._distance_kernel.polish_pair`).
+"""
+
+from __future__ import annotations
+
+from typing import Literal, NamedTuple
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from ._kinematics_kernel import place_points
+from .errors import CollidabilityError, InvalidFrame
+from .geometry.distance import polish_ellipsoid_sphere
+from .geometry.ellipsoid import Ellipsoid
+from .obstacles import ObstacleSample
+from .robot import Robot
+from .state import RobotState
+
+#: What a pair the exact solver leaves gets: ``coal``'s signed distance, or ``push_out``: the
+#: centre-to-centre direction and a depth of the link's smallest semi-axis plus the radius.
+MEDIAL_AXIS_CHOICES = ("coal", "push_out")
+FALLBACK_EPA_TOLERANCE = 1e-6  # coal's default
+_EPA_FAILED = -1e100  # coal reports a failed EPA as -DBL_MAX
+
+
+class LinkEllipsoids:
+    """Ellipsoids of the chosen links, in their joints' frames, and their world poses per state.
+
+    Args:
+        robot: the arm.
+        ellipsoids: link name -> :class:`~collidability.geometry.Ellipsoid` in the link frame.
+        links: the links that take part (each must have an ellipsoid); by default every moving
+            link with one.
+
+    Attributes:
+        names: the links, in the order of every (L, ...) array; ``joint_ids`` (L,) their joints;
+        support: (L, nv) 0/1, the DoFs that move each link; ``radii`` (L, 3) semi-axes [m];
+        centers: (L, 3) world centres ``x_ic`` and ``rotations`` (L, 3, 3) world from
+            ellipsoid axes, as the last :meth:`update` placed them.
+    """
+
+    def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], links: list[str] | None = None) -> None:
+        names = [n for n in (links or [link.name for link in robot.moving_links]) if n in ellipsoids]
+        missing = [n for n in (links or []) if n not in ellipsoids]
+        if missing:
+            raise InvalidFrame(missing[0], sorted(ellipsoids), what="link with a fitted ellipsoid")
+        self.robot = robot
+        self.names = names
+        infos = [robot.link(n) for n in names]
+        self.joint_ids = np.array([i.joint_id for i in infos], dtype=int)
+        self.support = np.ascontiguousarray(robot.joint_support[self.joint_ids].reshape(-1, robot.nv))  # (L, nv) 0/1
+        joint_frame = [ellipsoids[n].transformed(i.joint_from_link.rotation, i.joint_from_link.translation)
+                       for n, i in zip(names, infos)]
+        self.center_joint = np.array([e.center for e in joint_frame]).reshape(-1, 3)  # (L, 3)
+        self.rotation_joint = np.array([e.rotation for e in joint_frame]).reshape(-1, 3, 3)
+        self.radii = np.array([e.radii for e in joint_frame]).reshape(-1, 3)
+        L = len(names)
+        self.centers = np.zeros((L, 3))
+        self.rotations = np.zeros((L, 3, 3))
+        self._joint_id_list = [int(j) for j in self.joint_ids]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def update(self, state: RobotState) -> None:
+        """World centres (L, 3) ``x_ic`` and rotations (L, 3, 3) ``R_i`` at the state's q."""
+        place_points(state.joint_poses[self.joint_ids], self.center_joint, self.rotation_joint, self.centers,
+                     self.rotations)
+
+    def placed(self, oMi, indices) -> tuple[np.ndarray, np.ndarray]:
+        """World centres (L, 3) and rotations (L, 3, 3) from ``data.oMi``, filled for the links
+        ``indices`` only (the other rows are zero); the stored poses are left as they are."""
+        indices = np.asarray(indices, dtype=int)
+        poses = np.array([oMi[self._joint_id_list[i]].homogeneous for i in indices]).reshape(-1, 4, 4)
+        centers, rotations = np.zeros_like(self.centers), np.zeros_like(self.rotations)
+        sub_c, sub_r = np.zeros((len(indices), 3)), np.zeros((len(indices), 3, 3))
+        place_points(poses, self.center_joint[indices], self.rotation_joint[indices], sub_c, sub_r)
+        centers[indices], rotations[indices] = sub_c, sub_r
+        return centers, rotations
+
+    def update_from_placements(self, oMi) -> None:
+        """World centres and rotations from Pinocchio's joint placements ``data.oMi``."""
+        poses = np.array([oMi[jid].homogeneous for jid in self._joint_id_list]).reshape(-1, 4, 4)  # world from joint
+        place_points(poses, self.center_joint, self.rotation_joint, self.centers, self.rotations)
+
+
+def distance_request(epa_tolerance: float = 1e-10) -> coal.DistanceRequest:
+    """Signed distance with witness points, GJK/EPA tolerances tight enough for 1e-5 gradients."""
+    req = coal.DistanceRequest()
+    req.enable_signed_distance = True
+    req.gjk_tolerance = 1e-10
+    req.epa_tolerance = epa_tolerance
+    return req
+
+
+def signed_distance(shape: coal.CollisionGeometry, tf: coal.Transform3s, sphere: coal.Sphere,
+                    sphere_tf: coal.Transform3s, request: coal.DistanceRequest, result: coal.DistanceResult,
+                    fallback: coal.DistanceRequest) -> float:
+    """coal's signed distance of one shape-sphere pair, witness points and normal in ``result``.
+
+    With the tight EPA tolerance of :func:`distance_request`, EPA can run out of iterations on
+    a penetrating pair and coal then returns ``-DBL_MAX``. Such a pair is computed again with
+    coal's default EPA tolerance (1e-6), which gives the penetration depth to about 1e-6 m.
+    """
+    result.clear()
+    d = coal.distance(shape, tf, sphere, sphere_tf, request, result)
+    if not d > _EPA_FAILED:  # also NaN
+        result.clear()
+        d = coal.distance(shape, tf, sphere, sphere_tf, fallback, result)
+        if not (d > _EPA_FAILED and np.isfinite(d)):
+            raise CollidabilityError(f"coal could not compute the signed distance of a {type(shape).__name__} and "
+                                     f"a sphere of radius {sphere.radius} at {np.asarray(sphere_tf.getTranslation())}")
+    return d
+
+
+def build_convex_hull(mesh: coal.BVHModelBase, what: str) -> None:
+    """``mesh.convex``: its convex hull with triangle faces, or with polygon faces where a hull
+    vertex would have more than coal's 255 triangle neighbours (dense near-convex meshes such as
+    Centauro's pelvis: "Too many neighbors"). Both are the same hull; coal's GJK and EPA read only
+    its support function."""
+    try:
+        mesh.buildConvexHull(True, "Qt")
+    except RuntimeError as exc:
+        try:
+            mesh.buildConvexHull(False, "")
+        except RuntimeError:
+            raise CollidabilityError(f"coal cannot build the convex hull of {what} ({mesh.num_vertices} vertices): "
+                                     f"{str(exc).splitlines()[-1]}; simplify the mesh, or leave the link out "
+                                     "with ellipsoids.links") from None
+
+
+def convex_collision_shapes(robot: Robot, link: str) -> list[tuple[coal.CollisionGeometry, pin.SE3]]:
+    """The link's collision geometry as coal shapes with placements in the joint frame.
+
+    Meshes are replaced by their convex hull, for which coal gives signed distances
+    (:func:`build_convex_hull`).
+    """
+    shapes = []
+    for gid in robot.link(link).geometry_ids:
+        geom = robot.collision_model.geometryObjects[gid]
+        shape = geom.geometry
+        if isinstance(shape, coal.BVHModelBase):
+            if shape.convex is None:  # built once per mesh, kept on the robot's geometry
+                build_convex_hull(shape, f"link {link!r} mesh {geom.name!r}")
+            shape = shape.convex
+        shapes.append((shape, pin.SE3(geom.placement)))
+    return shapes
+
+
+class Proximity(NamedTuple):
+    """Every (link, obstacle) pair of one pass, world frame; obstacles in the scene's order.
+
+    Attributes:
+        distance: (L, K) signed distances [m] (negative: penetration depth).
+        witness_link: (L, K, 3) the link's nearest point [m].
+        witness_obstacle: (L, K, 3) the obstacle's nearest point [m].
+        normal: (L, K, 3) the unit normal from link to obstacle (the distance's gradient in the
+            obstacle's position).
+        exact: (L, K) True where the exact compiled solver gave the pair (False: the medial-axis
+            choice, or the collision geometry's coal).
+    """
+
+    distance: np.ndarray
+    witness_link: np.ndarray
+    witness_obstacle: np.ndarray
+    normal: np.ndarray
+    exact: np.ndarray
+
+
+class ProximityPass:
+    """One pass of signed distances, witness points and normals from links to obstacles.
+
+    Args:
+        robot: the arm.
+        links: the :class:`LinkEllipsoids` whose links take part (their ellipsoids, or with
+            ``geometry="collision"`` their real collision geometry).
+        geometry: ``ellipsoid`` (the fitted ellipsoids, exact compiled solver) or ``collision``
+            (the URDF's collision shapes, meshes as convex hulls, coal; the minimum over a
+            link's shapes).
+        medial_axis: what a pair the exact solver leaves gets (:data:`MEDIAL_AXIS_CHOICES`).
+
+    :meth:`compute` fills this object's buffers (the next call overwrites them).
+    """
+
+    def __init__(self, robot: Robot, links: LinkEllipsoids, geometry: Literal["ellipsoid", "collision"] = "ellipsoid",
+                 medial_axis: Literal["coal", "push_out"] = "coal") -> None:
+        if geometry not in ("ellipsoid", "collision"):
+            raise CollidabilityError(f"unknown geometry {geometry!r}; valid choices: 'ellipsoid', 'collision'")
+        if medial_axis not in MEDIAL_AXIS_CHOICES:
+            raise CollidabilityError(f"unknown medial_axis {medial_axis!r}; valid choices: {list(MEDIAL_AXIS_CHOICES)}")
+        self.robot, self.links, self.geometry, self.medial_axis = robot, links, geometry, medial_axis
+        self._request = distance_request()
+        self._fallback_request = distance_request(FALLBACK_EPA_TOLERANCE)
+        self._result = coal.DistanceResult()
+        if geometry == "ellipsoid":
+            self._shapes = [[(coal.Ellipsoid(*r), None)] for r in links.radii]
+        else:
+            self._shapes = [convex_collision_shapes(robot, n) for n in links.names]
+        self._spheres: dict[float, coal.Sphere] = {}
+        self.result = self._allocate(0)
+
+    def _allocate(self, K: int) -> Proximity:
+        L = len(self.links)
+        return Proximity(np.zeros((L, K)), np.zeros((L, K, 3)), np.zeros((L, K, 3)), np.zeros((L, K, 3)),
+                         np.zeros((L, K), dtype=bool))
+
+    def _sphere(self, radius: float) -> coal.Sphere:
+        if radius not in self._spheres:
+            self._spheres[radius] = coal.Sphere(radius)
+        return self._spheres[radius]
+
+    def link_transforms(self, state: RobotState, li: int) -> list[coal.Transform3s]:
+        """World placements of link ``li``'s shapes at the state's poses."""
+        links = self.links
+        if self.geometry == "ellipsoid":
+            return [coal.Transform3s(links.rotations[li], links.centers[li])]
+        oMi = state.joint_placement(int(links.joint_ids[li]))
+        return [coal.Transform3s(oMg.rotation, oMg.translation)
+                for oMg in (oMi * placement for _, placement in self._shapes[li])]
+
+    def compute(self, state: RobotState, obstacles: ObstacleSample, update_links: bool = True) -> Proximity:
+        """Every pair at the state's placements (``update_links=False``: the links as last placed).
+
+        Raises :class:`CollidabilityError` where coal cannot compute a pair it is asked for.
+        """
+        links = self.links
+        if update_links:
+            links.update(state)
+        spheres = obstacles.spheres
+        K = len(obstacles.poses)
+        out = self.result
+        if out.distance.shape != (len(links), K):
+            out = self.result = self._allocate(K)
+        if not (len(links) and K):
+            return out
+        index = spheres.indices
+        exact = np.zeros((len(links), len(index)), dtype=bool)
+        if self.geometry == "ellipsoid":
+            exact, d, witness, normal = polish_ellipsoid_sphere(links.radii, links.rotations, links.centers,
+                                                                spheres.positions, spheres.radii)
+            out.distance[:, index], out.witness_link[:, index], out.normal[:, index] = d, witness, normal
+        out.exact[:, index] = exact
+        if not exact.all():
+            if self.medial_axis == "push_out" and self.geometry == "ellipsoid":
+                self._push_out(spheres.positions, spheres.radii, index, ~exact)
+            else:
+                self._coal_pairs(state, spheres.positions, spheres.radii, index, ~exact)
+        out.witness_obstacle[:, index] = spheres.positions[None] - spheres.radii[None, :, None] * out.normal[:, index]
+        return out
+
+    def _push_out(self, positions: np.ndarray, radii: np.ndarray, index: np.ndarray, left: np.ndarray) -> None:
+        """The medial-axis pairs ``left`` (L, K_s): the centre-to-centre normal and a depth of
+        the link's smallest semi-axis plus the radius (the filter's compiled kernel does the same)."""
+        links, out = self.links, self.result
+        for li, ks in zip(*np.nonzero(left)):
+            k = index[ks]
+            direction = positions[ks] - links.centers[li]
+            length = np.linalg.norm(direction)
+            out.normal[li, k] = direction / length if length > 0 else np.array([1.0, 0.0, 0.0])
+            out.distance[li, k] = -(links.radii[li].min() + radii[ks])
+            out.witness_link[li, k] = links.centers[li]
+
+    def _coal_pairs(self, state: RobotState, positions: np.ndarray, radii: np.ndarray, index: np.ndarray,
+                    left: np.ndarray) -> None:
+        """coal's signed distance for the pairs ``left`` (L, K_s): the minimum over each link's shapes."""
+        out, eye = self.result, np.eye(3)
+        res, req, fallback = self._result, self._request, self._fallback_request
+        for li in np.nonzero(left.any(axis=1))[0]:
+            tfs = self.link_transforms(state, li)
+            for ks in np.nonzero(left[li])[0]:
+                k = index[ks]
+                sphere, sphere_tf = self._sphere(float(radii[ks])), coal.Transform3s(eye, positions[ks])
+                best = np.inf
+                for (shape, _), tf in zip(self._shapes[li], tfs):
+                    d = signed_distance(shape, tf, sphere, sphere_tf, req, res, fallback)
+                    if d < best:
+                        best = d
+                        out.witness_link[li, k] = res.getNearestPoint1()
+                        out.normal[li, k] = res.normal
+                out.distance[li, k] = best
+
+    def nearest(self, state: RobotState, obstacles: ObstacleSample, lower_bounds: np.ndarray) -> tuple[float, int]:
+        """The smallest signed distance over every (link, obstacle) pair and its link index, at
+        the state's placements, given ``lower_bounds`` (L, K) of every pair's distance [m].
+
+        Pairs are solved in increasing order of their bound until the bound reaches the best
+        distance found, so the result is :meth:`compute`'s minimum (and its link) with fewer
+        coal calls. ``(inf, -1)`` without pairs. The buffers are left as they were.
+        """
+        spheres = obstacles.spheres
+        L, K = len(self.links), len(spheres.radii)
+        if not (L and K):
+            return float("inf"), -1
+        eye = np.eye(3)
+        res, req, fallback = self._result, self._request, self._fallback_request
+        best, best_link = np.inf, -1
+        placed: dict[int, list] = {}
+        for flat in np.argsort(lower_bounds, axis=None):
+            li, k = divmod(int(flat), K)
+            if lower_bounds[li, k] >= best:
+                break
+            tfs = placed.get(li)
+            if tfs is None:
+                tfs = placed[li] = self.link_transforms(state, li)
+            sphere_tf = coal.Transform3s(eye, spheres.positions[k])
+            sphere = self._sphere(float(spheres.radii[k]))
+            for (shape, _), tf in zip(self._shapes[li], tfs):
+                d = signed_distance(shape, tf, sphere, sphere_tf, req, res, fallback)
+                if d < best:
+                    best, best_link = d, li
+        return float(best), best_link
