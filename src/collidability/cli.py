@@ -313,7 +313,7 @@ def view(result_dir: Path = typer.Argument(..., help="a folder written by 'colli
         experiment, log = load_result(result_dir, config_from_dict)
         from .viz.playback import view_live
 
-        url = view_live(experiment.robot, experiment.ellipsoids, log, experiment.obstacles.radii,
+        url = view_live(experiment.robot, experiment.ellipsoids, log, experiment.obstacles,
                         open_browser=not no_browser)
     except CollidabilityError as exc:
         _fail(exc)

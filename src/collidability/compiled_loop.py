@@ -72,6 +72,8 @@ def step_unsupported_reason(reactive: ReactiveController) -> str | None:
     """Why ``reactive``'s step cannot run compiled (:class:`StepKernel`; ``None``: it can)."""
     if reactive.state.backend != "compiled":
         return "the robot state runs Pinocchio's Python calls"
+    if reactive.obstacles.kinds - {"sphere"}:
+        return "the scene has half-space obstacles (the compiled step reads spheres only so far)"
     safety = reactive.safety
     if safety is not None and (type(safety) is not SafetyFilter or safety.backend != "numba"):
         return "the safety filter runs its numpy backend" if type(safety) is SafetyFilter else \

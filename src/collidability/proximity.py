@@ -110,23 +110,26 @@ def distance_request(epa_tolerance: float = 1e-10) -> coal.DistanceRequest:
     return req
 
 
-def signed_distance(shape: coal.CollisionGeometry, tf: coal.Transform3s, sphere: coal.Sphere,
-                    sphere_tf: coal.Transform3s, request: coal.DistanceRequest, result: coal.DistanceResult,
+def signed_distance(shape: coal.CollisionGeometry, tf: coal.Transform3s, obstacle: coal.CollisionGeometry,
+                    obstacle_tf: coal.Transform3s, request: coal.DistanceRequest, result: coal.DistanceResult,
                     fallback: coal.DistanceRequest) -> float:
-    """coal's signed distance of one shape-sphere pair, witness points and normal in ``result``.
+    """coal's signed distance of a link shape and an obstacle shape (a sphere, a half-space),
+    witness points and normal (link to obstacle) in ``result``.
 
     With the tight EPA tolerance of :func:`distance_request`, EPA can run out of iterations on
     a penetrating pair and coal then returns ``-DBL_MAX``. Such a pair is computed again with
     coal's default EPA tolerance (1e-6), which gives the penetration depth to about 1e-6 m.
     """
     result.clear()
-    d = coal.distance(shape, tf, sphere, sphere_tf, request, result)
+    d = coal.distance(shape, tf, obstacle, obstacle_tf, request, result)
     if not d > _EPA_FAILED:  # also NaN
         result.clear()
-        d = coal.distance(shape, tf, sphere, sphere_tf, fallback, result)
+        d = coal.distance(shape, tf, obstacle, obstacle_tf, fallback, result)
         if not (d > _EPA_FAILED and np.isfinite(d)):
+            what = f"a sphere of radius {obstacle.radius}" if isinstance(obstacle, coal.Sphere) else \
+                f"a {type(obstacle).__name__}"
             raise CollidabilityError(f"coal could not compute the signed distance of a {type(shape).__name__} and "
-                                     f"a sphere of radius {sphere.radius} at {np.asarray(sphere_tf.getTranslation())}")
+                                     f"{what} at {np.asarray(obstacle_tf.getTranslation())}")
     return d
 
 
@@ -196,7 +199,9 @@ class ProximityPass:
             link's shapes).
         medial_axis: what a pair the exact solver leaves gets (:data:`MEDIAL_AXIS_CHOICES`).
 
-    :meth:`compute` fills this object's buffers (the next call overwrites them).
+    :meth:`compute` fills this object's buffers (the next call overwrites them). A link fixed
+    to the world (the base) and a half-space are the robot's mount: their pair is left out
+    (distance ``inf``), so a base standing on its table is not a collision.
     """
 
     def __init__(self, robot: Robot, links: LinkEllipsoids, geometry: Literal["ellipsoid", "collision"] = "ellipsoid",
@@ -243,27 +248,67 @@ class ProximityPass:
         links = self.links
         if update_links:
             links.update(state)
-        spheres = obstacles.spheres
+        spheres, planes = obstacles.spheres, obstacles.half_spaces
         K = len(obstacles.poses)
         out = self.result
         if out.distance.shape != (len(links), K):
             out = self.result = self._allocate(K)
         if not (len(links) and K):
             return out
+        mount = self._mount(planes.indices, K)
+        if self.geometry == "collision":
+            out.exact[:] = False
+            self._coal_pairs(state, obstacles, ~mount)
+            self._leave_out(mount)
+            return out
         index = spheres.indices
-        exact = np.zeros((len(links), len(index)), dtype=bool)
-        if self.geometry == "ellipsoid":
+        if len(index):
             exact, d, witness, normal = polish_ellipsoid_sphere(links.radii, links.rotations, links.centers,
                                                                 spheres.positions, spheres.radii)
             out.distance[:, index], out.witness_link[:, index], out.normal[:, index] = d, witness, normal
-        out.exact[:, index] = exact
-        if not exact.all():
-            if self.medial_axis == "push_out" and self.geometry == "ellipsoid":
-                self._push_out(spheres.positions, spheres.radii, index, ~exact)
-            else:
-                self._coal_pairs(state, spheres.positions, spheres.radii, index, ~exact)
-        out.witness_obstacle[:, index] = spheres.positions[None] - spheres.radii[None, :, None] * out.normal[:, index]
+            out.exact[:, index] = exact
+            if not exact.all():
+                left = np.zeros((len(links), K), dtype=bool)
+                left[:, index] = ~exact
+                if self.medial_axis == "push_out":
+                    self._push_out(spheres.positions, spheres.radii, index, ~exact)
+                else:
+                    self._coal_pairs(state, obstacles, left)
+            out.witness_obstacle[:, index] = (spheres.positions[None]
+                                              - spheres.radii[None, :, None] * out.normal[:, index])
+        if len(planes.indices):
+            self._half_space_pairs(planes)
+            self._leave_out(mount)
         return out
+
+    def _mount(self, plane_indices: np.ndarray, K: int) -> np.ndarray:
+        """(L, K) the pairs of a link fixed to the world and a half-space: the robot's mount (a
+        base on its table, beside its wall), which no motion of the arm changes; left out."""
+        mount = np.zeros((len(self.links), K), dtype=bool)
+        mount[np.ix_(self.links.joint_ids == 0, plane_indices)] = True
+        return mount
+
+    def _leave_out(self, mount: np.ndarray) -> None:
+        out = self.result
+        out.distance[mount] = np.inf
+        out.exact[mount] = True
+
+    def _half_space_pairs(self, planes) -> None:
+        """Ellipsoid to half-space, closed form: with ``Sigma = R diag(a^2) R^T`` and
+        ``s = sqrt(n^T Sigma n)``, the link's deepest point is ``p = c - Sigma n / s`` and
+        ``d = n . c - s - b`` (signed: negative is the depth below the plane)."""
+        links, out, index = self.links, self.result, planes.indices
+        n = planes.normals  # (K_h, 3)
+        local = np.einsum("lji,kj->lki", links.rotations, n)  # R^T n, (L, K_h, 3)
+        scaled = links.radii[:, None, :] ** 2 * local
+        s = np.sqrt(np.einsum("lki,lki->lk", local, scaled))
+        witness = links.centers[:, None, :] - np.einsum("lij,lkj->lki", links.rotations, scaled) / s[..., None]
+        d = np.einsum("ki,lki->lk", n, witness) - planes.offsets[None, :]
+        out.distance[:, index] = d
+        out.witness_link[:, index] = witness
+        out.witness_obstacle[:, index] = witness - d[..., None] * n[None]
+        out.normal[:, index] = -n[None]
+        out.exact[:, index] = True
 
     def _push_out(self, positions: np.ndarray, radii: np.ndarray, index: np.ndarray, left: np.ndarray) -> None:
         """The medial-axis pairs ``left`` (L, K_s): the centre-to-centre normal and a depth of
@@ -277,40 +322,53 @@ class ProximityPass:
             out.distance[li, k] = -(links.radii[li].min() + radii[ks])
             out.witness_link[li, k] = links.centers[li]
 
-    def _coal_pairs(self, state: RobotState, positions: np.ndarray, radii: np.ndarray, index: np.ndarray,
-                    left: np.ndarray) -> None:
-        """coal's signed distance for the pairs ``left`` (L, K_s): the minimum over each link's shapes."""
-        out, eye = self.result, np.eye(3)
+    def _coal_obstacles(self, obstacles: ObstacleSample) -> list:
+        """``(coal shape, its world transform)`` per obstacle, the scene's order."""
+        eye = np.eye(3)
+        placed: list = [None] * len(obstacles.poses)
+        spheres, planes = obstacles.spheres, obstacles.half_spaces
+        for row, k in enumerate(spheres.indices):
+            placed[k] = (self._sphere(float(spheres.radii[row])), coal.Transform3s(eye, spheres.positions[row]))
+        for row, k in enumerate(planes.indices):
+            placed[k] = (coal.Halfspace(planes.normals[row], float(planes.offsets[row])), coal.Transform3s())
+        return placed
+
+    def _coal_pairs(self, state: RobotState, obstacles: ObstacleSample, left: np.ndarray) -> None:
+        """coal's signed distance for the pairs ``left`` (L, K): the minimum over each link's shapes."""
+        out = self.result
         res, req, fallback = self._result, self._request, self._fallback_request
+        placed = self._coal_obstacles(obstacles)
         for li in np.nonzero(left.any(axis=1))[0]:
             tfs = self.link_transforms(state, li)
-            for ks in np.nonzero(left[li])[0]:
-                k = index[ks]
-                sphere, sphere_tf = self._sphere(float(radii[ks])), coal.Transform3s(eye, positions[ks])
+            for k in np.nonzero(left[li])[0]:
+                shape_o, tf_o = placed[k]
                 best = np.inf
                 for (shape, _), tf in zip(self._shapes[li], tfs):
-                    d = signed_distance(shape, tf, sphere, sphere_tf, req, res, fallback)
+                    d = signed_distance(shape, tf, shape_o, tf_o, req, res, fallback)
                     if d < best:
                         best = d
                         out.witness_link[li, k] = res.getNearestPoint1()
+                        out.witness_obstacle[li, k] = res.getNearestPoint2()
                         out.normal[li, k] = res.normal
                 out.distance[li, k] = best
 
-    def nearest(self, state: RobotState, obstacles: ObstacleSample, lower_bounds: np.ndarray) -> tuple[float, int]:
-        """The smallest signed distance over every (link, obstacle) pair and its link index, at
+    def nearest(self, state: RobotState, obstacles: ObstacleSample,
+                lower_bounds: np.ndarray) -> tuple[float, int, int]:
+        """The smallest signed distance over every (link, obstacle) pair, its link and its obstacle index, at
         the state's placements, given ``lower_bounds`` (L, K) of every pair's distance [m].
 
         Pairs are solved in increasing order of their bound until the bound reaches the best
         distance found, so the result is :meth:`compute`'s minimum (and its link) with fewer
-        coal calls. ``(inf, -1)`` without pairs. The buffers are left as they were.
+        coal calls. ``(inf, -1, -1)`` without pairs. The buffers are left as they were. The mount's
+        pairs are left out, as :meth:`compute` leaves them.
         """
-        spheres = obstacles.spheres
-        L, K = len(self.links), len(spheres.radii)
+        L, K = len(self.links), len(obstacles.poses)
         if not (L and K):
-            return float("inf"), -1
-        eye = np.eye(3)
+            return float("inf"), -1, -1
         res, req, fallback = self._result, self._request, self._fallback_request
-        best, best_link = np.inf, -1
+        placed_obstacles = self._coal_obstacles(obstacles)
+        lower_bounds = np.where(self._mount(obstacles.half_spaces.indices, K), np.inf, lower_bounds)
+        best, best_link, best_obstacle = np.inf, -1, -1
         placed: dict[int, list] = {}
         for flat in np.argsort(lower_bounds, axis=None):
             li, k = divmod(int(flat), K)
@@ -319,10 +377,9 @@ class ProximityPass:
             tfs = placed.get(li)
             if tfs is None:
                 tfs = placed[li] = self.link_transforms(state, li)
-            sphere_tf = coal.Transform3s(eye, spheres.positions[k])
-            sphere = self._sphere(float(spheres.radii[k]))
+            shape_o, tf_o = placed_obstacles[k]
             for (shape, _), tf in zip(self._shapes[li], tfs):
-                d = signed_distance(shape, tf, sphere, sphere_tf, req, res, fallback)
+                d = signed_distance(shape, tf, shape_o, tf_o, req, res, fallback)
                 if d < best:
-                    best, best_link = d, li
-        return float(best), best_link
+                    best, best_link, best_obstacle = d, li, k
+        return float(best), best_link, best_obstacle

@@ -30,3 +30,9 @@ def empty_rows(nv: int) -> BarrierRows:
     """No rows, for ``nv`` joints."""
     z = np.zeros(0)
     return BarrierRows(np.zeros((0, nv)), z, z, z, z, np.zeros(0, dtype=int), np.zeros((0, 2), dtype=int))
+
+
+def stack_rows(*blocks: BarrierRows) -> BarrierRows:
+    """The rows of ``blocks``, one after the other."""
+    return BarrierRows(*(np.concatenate([getattr(b, name) for b in blocks])
+                         for name in ("jacobian", "lower", "h", "hdot", "drift", "kind", "pairs")))

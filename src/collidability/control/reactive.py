@@ -16,6 +16,7 @@ import numpy.typing as npt
 from ..errors import CollidabilityError, InvalidState
 from ..measures.base import SceneSample
 from ..obstacles import ObstacleSample, Scene
+from ..obstacles.scene import with_spheres
 from ..robot import Robot
 from ..state import RobotState
 from .hold import HoldController
@@ -144,13 +145,14 @@ class ReactiveController:
 
     def set_obstacles(self, positions: npt.ArrayLike | None, velocities: npt.ArrayLike | None = None,
                       radii: npt.ArrayLike | None = None, accelerations: npt.ArrayLike | None = None) -> None:
-        """Live obstacles, e.g. from perception, used from the next :meth:`compute` on.
+        """Live sphere obstacles, e.g. from perception, used from the next :meth:`compute` on. They
+        replace the scene's spheres; its other shapes (floors, walls) stay, under their motions.
 
         Args:
             positions: (K, 3) sphere centres in the world frame [m]; ``None`` goes back to the
                 motion models given at construction.
             velocities: (K, 3) [m/s]; zero when not given.
-            radii: (K,) or one radius [m]; the construction obstacles' radii when K matches.
+            radii: (K,) or one radius [m]; the construction spheres' radii when K matches.
             accelerations: (K, 3) [m/s^2] for the filter's barriers; zero when not given.
         """
         if positions is None:
@@ -171,9 +173,9 @@ class ReactiveController:
 
         v, a = vectors("velocities", velocities), vectors("accelerations", accelerations)
         if radii is None:
-            if K != len(self.obstacles):
-                raise CollidabilityError(f"set_obstacles: give radii: {K} positions but {len(self.obstacles)} "
-                                         "obstacles were configured")
+            if K != len(self.obstacles.radii):
+                raise CollidabilityError(f"set_obstacles: give radii: {K} positions but {len(self.obstacles.radii)} "
+                                         "sphere obstacles were configured")
             r = self.obstacles.radii.copy()
         else:
             r = np.broadcast_to(np.asarray(radii, dtype=float), (K,)).copy() if np.ndim(radii) == 0 \
@@ -187,16 +189,18 @@ class ReactiveController:
         if np.any(r <= 0):
             raise CollidabilityError(f"set_obstacles: radii must be > 0 m, got {r.tolist()}")
         self._live = ObstacleSample.spheres_only(p.copy(), v.copy(), r, a.copy())
-        self.last_obstacle_poses = np.zeros((K, 7))
+        self.last_obstacle_poses = np.zeros((K + len(self.obstacles) - len(self.obstacles.radii), 7))
 
     def _obstacles_at(self, t: float) -> ObstacleSample:
         """Every obstacle at ``t`` [s]: the live obstacles, or the scene's sample. Refuses a
         non-finite ``t``."""
         if not math.isfinite(t):
             raise InvalidState(f"ReactiveController: the time t must be a finite number of seconds, got {t}")
-        if self._live is not None:
-            return self._live
-        return self.obstacles.sample(t)
+        if self._live is None:
+            return self.obstacles.sample(t)
+        if self.obstacles.kinds - {"sphere"}:  # the live spheres, and the scene's other shapes
+            return with_spheres(self.obstacles.sample(t), self._live)
+        return self._live
 
     def step(self, t: float, q: npt.ArrayLike, v: npt.ArrayLike) -> tuple[RobotState, StepRecord, SafetyRecord | None]:
         """One step with its records: ``(state, controller record, filter record or None)``."""

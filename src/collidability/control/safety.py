@@ -109,7 +109,8 @@ from ..robot import Robot
 from ..state import RobotState
 from . import _filter_kernel
 from ._safety_kernel import obstacle_barrier_rows, pair_rates, point_kinematics
-from .barrier_rows import BarrierRows, empty_rows
+from .barrier_rows import BarrierRows, empty_rows, stack_rows
+from .half_space_barrier import half_space_rows
 from .safety_qp import INFINITE_BOUND, SlotQP, slot_sizes, strict_safety
 from .safety_settings import (  # noqa: F401 - ROW_KINDS, PRIORITY_STEP: this module's interface too
     PRIORITY_STEP,
@@ -363,7 +364,7 @@ class SafetyFilter:
         self._min_obstacle_distance = float(buffers[1].min())
         jac, lower, h, hdot, drift, li, ki = (b[:count] for b in buffers[4:])
         return BarrierRows(jac.copy(), lower.copy(), h.copy(), hdot.copy(), drift.copy(), np.zeros(count, dtype=int),
-                           np.stack([li, ki], axis=1))
+                           np.stack([li, scene.spheres.indices[ki]], axis=1))
 
 
     def self_rows(self, state: RobotState, select: bool = True, update_links: bool = True) -> BarrierRows:
@@ -445,7 +446,7 @@ class SafetyFilter:
         still): then only safety and the least change of the nominal count.
         """
         tau_nom = np.asarray(tau_nominal, dtype=float)
-        if self.compiled:
+        if self.compiled and not len(scene.half_spaces.indices):  # the kernel reads spheres only so far
             record = self._filter_compiled(state, scene, tau_nom, keep_task)
             if record is not None:
                 return record
@@ -455,6 +456,10 @@ class SafetyFilter:
         a_nom = np.linalg.solve(M, tau_nom - N)
         self.links.update(state)
         obstacle = self.obstacle_rows(state, scene, update_links=False)
+        if len(scene.half_spaces.indices):  # their rows are link-obstacle rows too
+            planes, least = half_space_rows(self, state, scene)
+            obstacle = stack_rows(obstacle, planes)
+            self._min_obstacle_distance = min(self._min_obstacle_distance, least)
         own = self.self_rows(state, update_links=False)
         bounds = self.joint_bounds(state)
         joint_lo, joint_hi = self.joint_interval(state, bounds)

@@ -40,6 +40,11 @@ except ImportError as exc:  # pragma: no cover - the extra is missing
 LINK_CONTYPE, OBSTACLE_CONAFFINITY = 1, 1  # links touch obstacles only (module docstring)
 
 
+def _rotation_from_z(normal: np.ndarray) -> np.ndarray:
+    """(3, 3) a rotation taking +z to the unit vector ``normal``."""
+    return np.asarray(pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), normal).matrix())
+
+
 def _quat_wxyz(rotation: np.ndarray) -> list[float]:
     x, y, z, w = pin.Quaternion(rotation).coeffs()
     return [float(w), float(x), float(y), float(z)]
@@ -95,8 +100,11 @@ def _add_geom(spec, body, geometry_object, index: int) -> None:
 
 
 def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarray, dt: float,
-                integrator: str = "rk4") -> mujoco.MjModel:
-    """The MuJoCo model of ``robot`` (module docstring) with one mocap sphere per obstacle."""
+                integrator: str = "rk4", half_spaces: tuple[np.ndarray, np.ndarray] | None = None) -> mujoco.MjModel:
+    """The MuJoCo model of ``robot`` (module docstring) with one mocap sphere per sphere obstacle
+    (radii (K_s,) [m] at positions (K_s, 3)), then one mocap plane per half-space of
+    ``half_spaces = (normals (K_h, 3), points on each plane (K_h, 3))``, world frame (MuJoCo's
+    planes are one-sided half-spaces, their normal the geom's +z)."""
     model = robot.model
     spec = mujoco.MjSpec()
     spec.modelname = robot.name
@@ -142,6 +150,14 @@ def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarra
         geom.name = f"obstacle_geom_{k}"
         geom.type, geom.size = mujoco.mjtGeom.mjGEOM_SPHERE, [float(radius), 0.0, 0.0]
         geom.contype, geom.conaffinity = 0, OBSTACLE_CONAFFINITY
+    for k, (normal, point) in enumerate(zip(*(half_spaces or (np.zeros((0, 3)), np.zeros((0, 3)))))):
+        body = spec.worldbody.add_body()
+        body.name, body.mocap, body.pos = f"half_space_{k}", True, np.asarray(point, float).tolist()
+        body.quat = _quat_wxyz(_rotation_from_z(np.asarray(normal, float)))
+        geom = body.add_geom()
+        geom.name = f"half_space_geom_{k}"
+        geom.type, geom.size = mujoco.mjtGeom.mjGEOM_PLANE, [0.0, 0.0, 1.0]  # infinite for collision
+        geom.contype, geom.conaffinity = 0, OBSTACLE_CONAFFINITY
     try:
         return spec.compile()
     except ValueError as exc:
@@ -160,7 +176,10 @@ class MujocoEngine(Engine):
 
     def __init__(self, robot, obstacles, dt: float, integrator: str = "rk4") -> None:
         self.robot, self.obstacles, self.dt = robot, obstacles, float(dt)
-        self.mj_model = build_model(robot, obstacles.radii, obstacles.sample(0.0).spheres.positions, dt, integrator)
+        sample = obstacles.sample(0.0)
+        self._planes = sample.half_spaces.indices.copy()
+        self.mj_model = build_model(robot, obstacles.radii, sample.spheres.positions, dt, integrator,
+                                    (sample.half_spaces.normals, sample.poses[self._planes, :3]))
         self.mj_data = mujoco.MjData(self.mj_model)
         model = robot.model
         self._continuous = [(model.joints[j].idx_q, model.joints[j].idx_v) for j in range(1, model.njoints)
@@ -193,7 +212,10 @@ class MujocoEngine(Engine):
         data.qvel[:] = v
         data.qfrc_applied[:] = tau
         if len(self.obstacles):
-            data.mocap_pos[:] = self.obstacles.sample(t).spheres.positions
+            sample = self.obstacles.sample(t)
+            K_s = len(sample.spheres.indices)
+            data.mocap_pos[:K_s] = sample.spheres.positions
+            data.mocap_pos[K_s:] = sample.poses[self._planes, :3]
         mujoco.mj_step(self.mj_model, data)
         ncon = int(data.ncon)
         self.contacts = ncon

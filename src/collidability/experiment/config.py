@@ -196,13 +196,71 @@ def _check_gain_sign(key: str, value: float | list[float], positive: bool) -> fl
     return value
 
 
+class SphereShapeConfig(_Strict):
+    type: Literal["sphere"]
+    """`sphere`: the paper's obstacle, centred on the obstacle frame's origin."""
+    radius: float = Field(gt=0)
+    """Its radius [m]."""
+
+
+class HalfSpaceShapeConfig(_Strict):
+    type: Literal["half_space"]
+    """`half_space`: a floor, a wall or a table top: the solid side of a plane through the frame's origin."""
+    normal: Vec3 = [0.0, 0.0, 1.0]
+    """The outward normal (into free space) in the obstacle frame; +z: a floor. Normalised."""
+
+    @field_validator("normal")
+    @classmethod
+    def _nonzero(cls, value: list[float]) -> list[float]:
+        if sum(x * x for x in value) < 1e-18:
+            raise ValueError(f"the normal must be a nonzero vector, got {value}")
+        return value
+
+
+ShapeConfig = Annotated[SphereShapeConfig | HalfSpaceShapeConfig, Field(discriminator="type")]
+
+
+class PoseConfig(_Strict):
+    position: Vec3
+    """The obstacle frame's origin, world frame [m]."""
+    rpy: Vec3 | None = None
+    """Its orientation as roll, pitch, yaw about the world's fixed x, y, z axes [rad] (Pinocchio's `rpyToMatrix`)."""
+    quaternion: Annotated[list[float], Field(min_length=4, max_length=4)] | None = None
+    """Or as a unit quaternion in x, y, z, w order (ROS's and Pinocchio's); normalised. Give rpy or quaternion, not both."""
+
+    @model_validator(mode="after")
+    def _one_orientation(self) -> PoseConfig:
+        if self.rpy is not None and self.quaternion is not None:
+            raise ValueError("give the orientation as rpy or as quaternion, not both")
+        if self.quaternion is not None and sum(x * x for x in self.quaternion) < 1e-18:
+            raise ValueError(f"the quaternion must be nonzero, got {self.quaternion}")
+        return self
+
+
 class ObstacleConfig(_Strict):
+    """An obstacle: a sphere in the short form (``radius`` and ``motion``), or any ``shape`` with a
+    ``pose`` (static) or a ``motion`` (its frame's origin moves; the orientation stays the identity)."""
+
     name: str | None = None
     """A unique name; default `obstacle<i>`."""
-    radius: float = Field(gt=0)
-    """The sphere's radius [m]."""
-    motion: MotionConfig
-    """How the centre moves: `static`, `uniform` or `waypoints`."""
+    radius: float | None = Field(None, gt=0)
+    """The short form of a sphere: its radius [m] (instead of `shape`)."""
+    shape: ShapeConfig | None = None
+    """The shape: `{type: sphere, radius}` or `{type: half_space, normal}` (instead of `radius`)."""
+    pose: PoseConfig | None = None
+    """A static obstacle's pose: `position` and `rpy` or `quaternion` (instead of `motion`)."""
+    motion: MotionConfig | None = None
+    """How the frame's origin moves: `static`, `uniform` or `waypoints` (instead of `pose`)."""
+
+    @model_validator(mode="after")
+    def _one_shape_one_placement(self) -> ObstacleConfig:
+        if (self.radius is None) == (self.shape is None):
+            raise ValueError("give the sphere's radius (the short form) or a shape, exactly one of them"
+                             if self.radius is None else "give radius or shape, not both")
+        if (self.pose is None) == (self.motion is None):
+            raise ValueError("give a motion (static, uniform or waypoints) or a pose (a static obstacle), exactly one"
+                             if self.pose is None else "give motion or pose, not both")
+        return self
 
 
 class DampingConfig(_Strict):

@@ -11,6 +11,7 @@ from ..control.self_collision import SelfCollisionPairs
 from ..errors import CollidabilityError
 from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
+from ..obstacles import Scene, as_scene
 from ..simulation import SimulationLog
 from ..state import RobotState
 
@@ -76,15 +77,18 @@ def ellipsoids_contain_geometry(robot, ellipsoids, links: list[str]) -> bool:
     return True
 
 
-def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: SimulationLog,
+def clearance_series(robot, ellipsoids, obstacles: Scene | np.ndarray, log: SimulationLog,
                      max_samples: int = MAX_CLEARANCE_SAMPLES) -> dict[str, np.ndarray]:
     """Minimum signed distance over links and obstacles at (sub-sampled) logged steps.
 
+    ``obstacles`` is the run's :class:`~collidability.obstacles.Scene` (every shape, placed at
+    the log's poses), or the (K,) radii of sphere obstacles at the log's centres.
     ``collision``: the links' real collision geometry (meshes as convex hulls) against the
-    obstacle spheres; ``ellipsoid``: the fitted ellipsoids. Every link with collision geometry
+    obstacles' shapes; ``ellipsoid``: the fitted ellipsoids. Every link with collision geometry
     counts, the fixed base included. A sample where coal fails is NaN. Returns
-    ``{"index", "t", "collision", "ellipsoid", "collision_link"}``, the last the index into
-    ``robot.link_names`` of the link nearest an obstacle on the real geometry (-1 without one).
+    ``{"index", "t", "collision", "ellipsoid", "collision_link", "collision_obstacle"}``, the
+    last two the index into ``robot.link_names`` of the link nearest an obstacle on the real
+    geometry and the index of that obstacle (-1 without one).
 
     Where every link's ellipsoid contains its collision geometry (:func:`ellipsoids_contain_geometry`),
     a sample's ellipsoid distances bound its real ones from below, and coal is called only on
@@ -100,12 +104,15 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
     out_real = np.full(len(index), np.inf)
     out_ell = np.full(len(index), np.inf)
     nearest = np.full(len(index), -1)
-    zeros, task_velocity = np.zeros((len(obstacle_radii), 3)), np.zeros(robot.task_dim)
+    nearest_obstacle = np.full(len(index), -1)
+    obstacles = as_scene(obstacles)
+    poses = np.concatenate([log.obstacle_centers, log.obstacle_quaternions], axis=-1)
+    task_velocity = np.zeros(robot.task_dim)
     for n, k in enumerate(index):
-        if not len(obstacle_radii):
+        if not len(obstacles):
             break
         state.place(log.q[k])  # distances read only the placements
-        scene = SceneSample.of_spheres(float(log.t[k]), log.obstacle_centers[k], zeros, obstacle_radii, task_velocity)
+        scene = SceneSample.trusted(float(log.t[k]), obstacles.at_poses(poses[k]), task_velocity)
         try:
             d_ell = approx.compute_distances(state, scene)
             out_ell[n] = d_ell.min()
@@ -114,14 +121,15 @@ def clearance_series(robot, ellipsoids, obstacle_radii: np.ndarray, log: Simulat
             d_ell = None
         try:
             if bounded and d_ell is not None:  # the ellipsoid distances bound the real ones from below
-                out_real[n], nearest[n] = real.nearest(state, scene, d_ell - CONTAINMENT_SLACK_M)
+                out_real[n], nearest[n], nearest_obstacle[n] = real.nearest(state, scene, d_ell - CONTAINMENT_SLACK_M)
             else:
                 d = real.compute_distances(state, scene)
-                out_real[n], nearest[n] = d.min(), int(np.argmin(d.min(axis=1)))
+                li, ko = np.unravel_index(np.argmin(d), d.shape)
+                out_real[n], nearest[n], nearest_obstacle[n] = d[li, ko], li, ko
         except CollidabilityError:
             out_real[n] = np.nan
     return {"index": index, "t": log.t[index], "collision": out_real, "ellipsoid": out_ell,
-            "collision_link": nearest}
+            "collision_link": nearest, "collision_obstacle": nearest_obstacle}
 
 
 def safety_metrics(log: SimulationLog) -> dict:
@@ -162,14 +170,15 @@ STUCK_TIME_S = 0.5
 
 def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, clearance: dict[str, np.ndarray],
                     wall_time_s: float | None = None, self_pairs: SelfCollisionPairs | None = None,
-                    path_end_s: float | None = None) -> dict:
+                    path_end_s: float | None = None, obstacle_names: list[str] | None = None) -> dict:
     """The metrics.json fields (each declared, with its unit, in :mod:`collidability.experiment.outputs`).
 
     ``self_pairs`` gives ``min_self_clearance_m`` (link-link ellipsoid distances at the clearance
     samples); without it the field is ``None``. ``path_end_s``, the time the desired path comes to
     rest, gives ``stuck``: no collision, yet the position error is above :data:`STUCK_ERROR_M`
     for more than :data:`STUCK_TIME_S` of the time after it (``None`` without it, or when the run
-    stopped before the path ended).
+    stopped before the path ended). ``obstacle_names`` name ``hit_obstacle`` (default
+    ``obstacle<k+1>``).
     """
     n = log.steps
     tau = log.tau[:n]
@@ -198,12 +207,17 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
     manipulability = log.manipulability[:n]
     hit = np.flatnonzero(clearance["collision"] <= 0.0)
     hit_link = robot.link_names[int(clearance["collision_link"][hit[0]])] if len(hit) else None
+    hit_obstacle = None
+    if len(hit) and "collision_obstacle" in clearance and clearance["collision_obstacle"][hit[0]] >= 0:
+        k = int(clearance["collision_obstacle"][hit[0]])
+        hit_obstacle = obstacle_names[k] if obstacle_names is not None else f"obstacle{k + 1}"
     self_clearance = None
     if self_pairs is not None and n:
         self_clearance = min_self_clearance(self_pairs, robot, log.q[clearance["index"]])
     return {
         "collided": collided,
         "hit_link": hit_link,
+        "hit_obstacle": hit_obstacle,
         "stuck": stuck,
         "diverged": bool(log.error_message and "diverged" in log.error_message),
         "min_clearance_m": min_real if np.isfinite(min_real) else None,

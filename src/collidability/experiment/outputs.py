@@ -39,6 +39,7 @@ METRICS: tuple[Output, ...] = (
     Output("collided", "", "Whether any link's real collision geometry touched an obstacle (coal "
            "distance <= 0 at some clearance sample); null when every sample failed."),
     Output("hit_link", "", "The first link that collided, or null."),
+    Output("hit_obstacle", "", "The obstacle it collided with, or null."),
     Output("stuck", "", "No collision, yet the position error stays above 1 cm for over 0.5 s after "
            "the path ends; null when the run stopped before the path ended."),
     Output("diverged", "", "The run stopped because the state diverged (NaN, or ||dq|| above 1e3 rad/s)."),
@@ -125,7 +126,7 @@ TRAJECTORY_ARRAYS: tuple[Output, ...] = (
     Output("obstacle_centers", "m", "Obstacle frame origins (sphere centres), world frame.", shape="T x K x 3"),
     Output("obstacle_quaternions", "", "Obstacle orientations as unit quaternions [qx, qy, qz, qw], world frame.",
            shape="T x K x 4"),
-    Output("obstacle_radii", "m", "Obstacle radii.", shape="K"),
+    Output("obstacle_radii", "m", "Obstacle radii (NaN: not a sphere).", shape="K"),
     Output("torque_limits", "N m or N", "The per-joint torque bounds.", shape="nv"),
     Output("saturated", "", "Saturation scaled tau_N at this step.", shape="T"),
     Output("infeasible", "", "The primary task alone broke a bound at this step.", shape="T"),

@@ -40,7 +40,18 @@ from ..measures.base import SceneSample
 from ..measures.collidability import CollidabilityMeasure
 from ..measures.manipulability import ManipulabilityMeasure
 from ..measures.min_distance import MinDistanceMeasure
-from ..obstacles import Motion, Scene, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
+from ..obstacles import (
+    HalfSpace,
+    Motion,
+    Obstacle,
+    Scene,
+    Shape,
+    Sphere,
+    SphereObstacle,
+    StaticMotion,
+    UniformMotion,
+    WaypointMotion,
+)
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
 from ..state import DampingPolicy, RobotState
@@ -218,7 +229,15 @@ def build_obstacle_set(configs: list[ObstacleConfig]) -> Scene:
     for i, oc in enumerate(configs):
         m = oc.motion
         motion: Motion
-        if m.type == "static":
+        if m is None:
+            pose = oc.pose
+            assert pose is not None  # the config allows one of motion and pose
+            rotation = pin.rpy.rpyToMatrix(*pose.rpy) if pose.rpy is not None else None
+            if pose.quaternion is not None:
+                x, y, z, w = np.asarray(pose.quaternion, dtype=float) / np.linalg.norm(pose.quaternion)
+                rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
+            motion = StaticMotion(np.asarray(pose.position, dtype=float), rotation)
+        elif m.type == "static":
             motion = StaticMotion(np.asarray(m.position, dtype=float))
         elif m.type == "uniform":
             motion = UniformMotion(np.asarray(m.start, dtype=float), np.asarray(m.velocity, dtype=float))
@@ -226,7 +245,13 @@ def build_obstacle_set(configs: list[ObstacleConfig]) -> Scene:
             if len(m.times) != len(m.positions):
                 raise ConfigError(f"obstacles[{i}].motion: {len(m.times)} times but {len(m.positions)} positions")
             motion = WaypointMotion(m.times, m.positions)
-        obstacles.append(SphereObstacle(oc.radius, motion, oc.name or f"obstacle{i + 1}"))
+        name = oc.name or f"obstacle{i + 1}"
+        if oc.shape is None:
+            assert oc.radius is not None  # the config allows one of radius and shape
+            obstacles.append(SphereObstacle(oc.radius, motion, name))
+        else:
+            shape: Shape = Sphere(oc.shape.radius) if oc.shape.type == "sphere" else HalfSpace(tuple(oc.shape.normal))
+            obstacles.append(Obstacle(shape, motion, name))
     return Scene(obstacles)
 
 
@@ -241,7 +266,9 @@ def check_start(robot: Robot, ellipsoids, obstacles: Scene, state: RobotState) -
     if d[li, k] <= 0.0:
         raise ObstacleInsideLink(
             f"obstacle {obstacles.names[k]!r} (obstacles[{k}]) starts inside link {robot.link_names[li]!r}: "
-            f"signed distance {d[li, k]:.4f} m at t = 0; move its start or shrink its radius")
+            f"signed distance {d[li, k]:.4f} m at t = 0; "
+            + ("move its start or shrink its radius" if obstacles.obstacles[k].shape.kind == "sphere" else
+               "move its plane below the arm (a base on the plane is its mount and allowed)"))
 
 
 def subtask_speed_limits(setting: str | float | list[float] | None, robot: Robot) -> np.ndarray | None:
@@ -497,9 +524,16 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
                       run_duration, safety_filter, warnings)
 
 
+def obstacle_radii(obstacles: Scene) -> np.ndarray:
+    """(K,) each obstacle's sphere radius [m], NaN for a shape that is not a sphere."""
+    radii = np.full(len(obstacles), np.nan)
+    radii[obstacles.sample(0.0).spheres.indices] = obstacles.radii
+    return radii
+
+
 def save_log(path: Path, log: SimulationLog, experiment: Experiment, clearance: dict) -> None:
     arrays: dict[str, Any] = {name: value for name, value in log.__dict__.items() if isinstance(value, np.ndarray)}
-    arrays["obstacle_radii"] = experiment.obstacles.radii
+    arrays["obstacle_radii"] = obstacle_radii(experiment.obstacles)
     arrays["torque_limits"] = experiment.robot.torque_limits
     # C: the value of whichever measure ran (C_measure names it; zeros with none)
     arrays["C"] = log.measure_values.get(experiment.measure, np.zeros(log.steps)) \
@@ -611,10 +645,10 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, 
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - start
-    clearance = clearance_series(experiment.robot, experiment.ellipsoids, experiment.obstacles.radii, log)
+    clearance = clearance_series(experiment.robot, experiment.ellipsoids, experiment.obstacles, log)
     metrics = compute_metrics(experiment.robot, experiment.controller.torque_limits, log, clearance,
                               wall_time_s=log.wall_time_s or wall, self_pairs=self_collision_pairs(experiment),
-                              path_end_s=float(experiment.trajectory.duration))
+                              path_end_s=float(experiment.trajectory.duration), obstacle_names=experiment.obstacles.names)
     if experiment.warnings:
         metrics["warnings"] = list(experiment.warnings)
     metrics["measure"] = experiment.measure
@@ -669,7 +703,7 @@ def write_outputs(result: RunResult, experiment: Experiment, plots: bool, playba
         from ..viz.playback import write_playback
 
         path = out / "playback.html"
-        write_playback(path, experiment.robot, experiment.ellipsoids, result.log, experiment.obstacles.radii,
+        write_playback(path, experiment.robot, experiment.ellipsoids, result.log, experiment.obstacles,
                        fps=experiment.config.outputs.playback_fps,
                        geometry=experiment.config.outputs.playback_geometry)
         result.files.append(path)

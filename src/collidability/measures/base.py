@@ -31,10 +31,10 @@ class SceneSample:
 
     Attributes:
         time: [s]; ``obstacles``: the :class:`~collidability.obstacles.ObstacleSample`;
-        ``task_velocity``: (m,) as above; ``spheres``: the sample's sphere block.
+        ``task_velocity``: (m,) as above; ``spheres`` and ``half_spaces``: the sample's blocks.
     """
 
-    __slots__ = ("obstacles", "spheres", "task_velocity", "time")
+    __slots__ = ("half_spaces", "obstacles", "spheres", "task_velocity", "time")
 
     def __init__(self, time: float, obstacle_positions: np.ndarray, obstacle_velocities: np.ndarray,
                  obstacle_radii: np.ndarray, task_velocity: np.ndarray,
@@ -65,14 +65,16 @@ class SceneSample:
             raise CollidabilityError(f"SceneSample.time: must be finite, got {time}")
         obstacles = ObstacleSample.spheres_only(checked["obstacle_positions"], checked["obstacle_velocities"],
                                                 checked["obstacle_radii"], checked.get("obstacle_accelerations"))
-        self.time, self.obstacles, self.spheres, self.task_velocity = float(time), obstacles, obstacles.spheres, task_velocity
+        self.time, self.obstacles, self.task_velocity = float(time), obstacles, task_velocity
+        self.spheres, self.half_spaces = obstacles.spheres, obstacles.half_spaces
 
     @classmethod
     def trusted(cls, time: float, obstacles: ObstacleSample, task_velocity: np.ndarray) -> SceneSample:
         """The control loop's constructor: no checks, for a scene's sample (checked where its
         obstacles entered: the scene's construction, ``ReactiveController.set_obstacles``)."""
         scene = cls.__new__(cls)
-        scene.time, scene.obstacles, scene.spheres, scene.task_velocity = time, obstacles, obstacles.spheres, task_velocity
+        scene.time, scene.obstacles, scene.task_velocity = time, obstacles, task_velocity
+        scene.spheres, scene.half_spaces = obstacles.spheres, obstacles.half_spaces
         return scene
 
     @classmethod

@@ -77,9 +77,9 @@ class MinDistanceMeasure(Measure):
         fills witness points on the links and normals (world)."""
         return self.proximity.compute(state, scene.obstacles).distance
 
-    def nearest(self, state: RobotState, scene: SceneSample, lower_bounds: np.ndarray) -> tuple[float, int]:
+    def nearest(self, state: RobotState, scene: SceneSample, lower_bounds: np.ndarray) -> tuple[float, int, int]:
         """:meth:`ProximityPass.nearest <collidability.proximity.ProximityPass.nearest>`: the
-        smallest signed distance and its link index, solving pairs in the order of their
+        smallest signed distance, its link and its obstacle index, solving pairs in the order of their
         ``lower_bounds`` (L, K) [m] until a bound passes the best found."""
         return self.proximity.nearest(state, scene.obstacles, lower_bounds)
 

@@ -1,10 +1,10 @@
 """Obstacles: shapes, motions, and the scene that samples them (:mod:`.scene`)."""
 
 from .motion import Motion, StaticMotion, UniformMotion, WaypointMotion, quaternion_xyzw
-from .scene import Obstacle, ObstacleSample, ObstacleSet, Scene, SphereBlock, SphereObstacle
-from .shapes import SHAPE_KINDS, Shape, Sphere
+from .scene import HalfSpaceBlock, as_scene, Obstacle, ObstacleSample, ObstacleSet, Scene, SphereBlock, SphereObstacle
+from .shapes import SHAPE_KINDS, HalfSpace, Shape, Sphere
 
 __all__ = [
-    "SHAPE_KINDS", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "Sphere", "SphereBlock",
-    "SphereObstacle", "StaticMotion", "UniformMotion", "WaypointMotion", "quaternion_xyzw",
+    "SHAPE_KINDS", "HalfSpace", "HalfSpaceBlock", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "Sphere", "SphereBlock",
+    "SphereObstacle", "StaticMotion", "UniformMotion", "WaypointMotion", "as_scene", "quaternion_xyzw",
 ]

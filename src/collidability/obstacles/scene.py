@@ -2,7 +2,7 @@
 
 An :class:`Obstacle` is a shape, a motion and a name. A :class:`Scene` holds them and samples
 them all at a time t, or on a time grid, into an :class:`ObstacleSample`: one packed block per
-shape kind (today :class:`SphereBlock`) and every obstacle's pose and twist, in the scene's
+shape kind (:class:`SphereBlock`, :class:`HalfSpaceBlock`) and every obstacle's pose and twist, in the scene's
 order. Every consumer (the measures, the filter, the look-ahead, the compiled loop, the log, the
 metrics, the playback, MuJoCo) reads that form; live obstacles
 (:meth:`~collidability.control.reactive.ReactiveController.set_obstacles`) build the same one
@@ -19,8 +19,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import CollidabilityError
-from .motion import Motion, UniformMotion, quaternion_xyzw
-from .shapes import Shape, Sphere
+from .motion import Motion, StaticMotion, UniformMotion, quaternion_xyzw
+from .shapes import HalfSpace, Shape, Sphere
 
 _IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -86,26 +86,53 @@ class SphereBlock(NamedTuple):
     indices: np.ndarray
 
 
+class HalfSpaceBlock(NamedTuple):
+    """The scene's half-spaces, packed like :class:`SphereBlock`: the solid of each is
+    ``{x : normals[k] . x <= offsets[k]}``, world frame.
+
+    Attributes:
+        normals: (K_h, 3) outward unit normals (constant: a half-space may translate, not turn).
+        offsets: (K_h,) ``n . origin`` [m].
+        velocities: (K_h, 3) the frame origin's velocity [m/s] (the plane moves at ``n . v``).
+        accelerations: (K_h, 3) its acceleration [m/s^2].
+        indices: (K_h,) each half-space's place in the scene's obstacle list.
+    """
+
+    normals: np.ndarray
+    offsets: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    indices: np.ndarray
+
+    @classmethod
+    def empty(cls) -> HalfSpaceBlock:
+        """No half-spaces."""
+        return cls(np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64))
+
+
 class ObstacleSample(NamedTuple):
     """Every obstacle of a scene at one time (or on a grid: an ``(n,)`` axis first on the motion
     arrays), world frame.
 
     Attributes:
         spheres: the :class:`SphereBlock`.
+        half_spaces: the :class:`HalfSpaceBlock`.
         poses: (K, 7) ``[x, y, z, qx, qy, qz, qw]`` per obstacle, the scene's order (quaternion
             x, y, z, w; :mod:`collidability.obstacles.motion`).
         twists: (K, 6) ``[v, w]`` per obstacle [m/s, rad/s], world axes.
     """
 
     spheres: SphereBlock
+    half_spaces: HalfSpaceBlock
     poses: np.ndarray
     twists: np.ndarray
 
     def row(self, k: int) -> ObstacleSample:
         """Time ``k`` of a grid sample (:meth:`Scene.sample_grid`), as :meth:`Scene.sample` gives
         it (views, not copies)."""
-        s = self.spheres
+        s, h = self.spheres, self.half_spaces
         return ObstacleSample(SphereBlock(s.positions[k], s.velocities[k], s.accelerations[k], s.radii, s.indices),
+                              HalfSpaceBlock(h.normals, h.offsets[k], h.velocities[k], h.accelerations[k], h.indices),
                               self.poses[k], self.twists[k])
 
     @classmethod
@@ -120,7 +147,20 @@ class ObstacleSample(NamedTuple):
         poses[:, :3], poses[:, 3:] = positions, _IDENTITY_XYZW
         twists = np.zeros((K, 6))
         twists[:, :3] = velocities
-        return cls(SphereBlock(positions, velocities, accelerations, radii, np.arange(K)), poses, twists)
+        return cls(SphereBlock(positions, velocities, accelerations, radii, np.arange(K)), HalfSpaceBlock.empty(),
+                   poses, twists)
+
+
+def with_spheres(sample: ObstacleSample, spheres: ObstacleSample) -> ObstacleSample:
+    """``sample``'s shapes other than spheres, with the spheres of ``spheres`` in place of its own
+    (live spheres over a scene's floors and walls): the spheres first, then the rest (new arrays)."""
+    planes = sample.half_spaces
+    K_s = len(spheres.spheres.indices)
+    others = planes.indices
+    block = spheres.spheres._replace(indices=np.arange(K_s))
+    moved = planes._replace(indices=K_s + np.arange(len(others)))
+    return ObstacleSample(block, moved, np.concatenate([spheres.poses, sample.poses[others]]),
+                          np.concatenate([spheres.twists, sample.twists[others]]))
 
 
 class Scene:
@@ -141,17 +181,27 @@ class Scene:
                 raise CollidabilityError(f"Scene: obstacles[{i}] must be an Obstacle (or SphereObstacle(radius, "
                                          f"motion, name)), got {type(obstacle).__name__}")
         self.names = [o.name for o in self.obstacles]
-        kinds = {o.shape.kind for o in self.obstacles}
-        if kinds - {Sphere.kind}:
-            raise CollidabilityError(f"Scene: shape kinds {sorted(kinds - {Sphere.kind})} have no packed block; "
-                                     f"known: [{Sphere.kind!r}]")
+        known = (Sphere, HalfSpace)
+        for o in self.obstacles:
+            if not isinstance(o.shape, known):
+                raise CollidabilityError(f"Scene: obstacle {o.name!r} has shape kind {o.shape.kind!r}, which has no "
+                                         f"packed block; known: {[k.kind for k in known]}")
+            if isinstance(o.shape, HalfSpace) and isinstance(o.motion, UniformMotion) and o.motion.turns:
+                raise CollidabilityError(f"Scene: half-space obstacle {o.name!r} turns (angular velocity "
+                                         f"{o.motion.angular_velocity_world.tolist()} rad/s); a half-space may "
+                                         "translate, not turn")
         K = len(self.obstacles)
         self._sphere_indices = np.array([i for i, o in enumerate(self.obstacles) if isinstance(o.shape, Sphere)],
                                         dtype=np.int64)
+        self._half_space_indices = np.array([i for i, o in enumerate(self.obstacles)
+                                             if isinstance(o.shape, HalfSpace)], dtype=np.int64)
         self.radii = np.array([self.obstacles[i].shape.radius for i in self._sphere_indices], dtype=float)  # type: ignore[attr-defined]
-        K_s = len(self._sphere_indices)
+        normals = np.array([self.obstacles[i].motion.rotation(0.0) @ np.array(self.obstacles[i].shape.normal)  # type: ignore[attr-defined]
+                            for i in self._half_space_indices], dtype=float).reshape(-1, 3)
+        K_s, K_h = len(self._sphere_indices), len(self._half_space_indices)
         self._sample = ObstacleSample(
             SphereBlock(np.zeros((K_s, 3)), np.zeros((K_s, 3)), np.zeros((K_s, 3)), self.radii, self._sphere_indices),
+            HalfSpaceBlock(normals, np.zeros(K_h), np.zeros((K_h, 3)), np.zeros((K_h, 3)), self._half_space_indices),
             np.tile(np.concatenate([np.zeros(3), _IDENTITY_XYZW]), (K, 1)), np.zeros((K, 6)))
         motions = [o.motion for o in self.obstacles]
         self._uniform: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -168,19 +218,24 @@ class Scene:
         return len(self.obstacles)
 
     @property
+    def kinds(self) -> set[str]:
+        """The shape kinds present."""
+        return {o.shape.kind for o in self.obstacles}
+
+    @property
     def uniform_motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """``(starts (K, 3) [m], velocities (K, 3) [m/s], t0 (K,) [s])`` when every obstacle moves
         uniformly (then none accelerates), world frame; ``None`` otherwise."""
         return self._uniform
 
     def sample(self, t: float) -> ObstacleSample:
-        """Every obstacle at time ``t`` [s]: the sphere block, poses and twists.
+        """Every obstacle at time ``t`` [s]: the shape blocks, poses and twists.
 
         The arrays are this scene's buffers (the control loop allocates nothing per step): the
         next call overwrites them, so copy what you keep.
         """
         sample = self._sample
-        spheres, poses, twists = sample
+        spheres, half_spaces, poses, twists = sample
         if self._uniform is not None:  # every obstacle in uniform motion: vector operations
             start, velocity, t0 = self._uniform
             positions = poses[:, :3]
@@ -198,9 +253,14 @@ class Scene:
         index = self._sphere_indices
         spheres.positions[:] = poses[index, :3]
         spheres.velocities[:] = twists[index, :3]
+        planes = self._half_space_indices
+        if len(planes):
+            np.einsum("ki,ki->k", half_spaces.normals, poses[planes, :3], out=half_spaces.offsets)
+            half_spaces.velocities[:] = twists[planes, :3]
         if self._uniform is None:
-            for row, i in enumerate(index):
-                spheres.accelerations[row] = self.obstacles[i].motion.acceleration(t)
+            for block in (spheres, half_spaces):
+                for row, i in enumerate(block.indices):
+                    block.accelerations[row] = self.obstacles[i].motion.acceleration(t)
         return sample
 
     def sample_grid(self, times: npt.ArrayLike) -> ObstacleSample:
@@ -227,10 +287,33 @@ class Scene:
                     twists[k, i, 3:] = obstacle.motion.angular_velocity(float(t))
         else:
             poses[:, :, 3:] = self._sample.poses[None, :, 3:]
-        index = self._sphere_indices
-        spheres = SphereBlock(np.ascontiguousarray(poses[:, index, :3]), np.ascontiguousarray(twists[:, index, :3]),
-                              np.ascontiguousarray(accelerations[:, index]), self.radii, index)
-        return ObstacleSample(spheres, poses, twists)
+        return self._packed(poses, twists, accelerations)
+
+    def at_poses(self, poses: np.ndarray) -> ObstacleSample:
+        """The obstacles at the given poses (..., K, 7) and at rest (a logged row's sample: the
+        metrics and the playback read the log's poses; new arrays)."""
+        poses = np.asarray(poses, dtype=float)
+        return self._packed(poses, np.zeros((*poses.shape[:-1], 6)), np.zeros((*poses.shape[:-1], 3)))
+
+    def _packed(self, poses: np.ndarray, twists: np.ndarray, accelerations: np.ndarray) -> ObstacleSample:
+        """The shape blocks of poses (..., K, 7), twists (..., K, 6) and accelerations (..., K, 3)."""
+        index, planes = self._sphere_indices, self._half_space_indices
+        spheres = SphereBlock(np.ascontiguousarray(poses[..., index, :3]), np.ascontiguousarray(twists[..., index, :3]),
+                              np.ascontiguousarray(accelerations[..., index, :]), self.radii, index)
+        normals = self._sample.half_spaces.normals
+        half_spaces = HalfSpaceBlock(normals, np.einsum("ki,...ki->...k", normals, poses[..., planes, :3]),
+                                     np.ascontiguousarray(twists[..., planes, :3]),
+                                     np.ascontiguousarray(accelerations[..., planes, :]), planes)
+        return ObstacleSample(spheres, half_spaces, poses, twists)
+
+
+def as_scene(obstacles: Scene | npt.ArrayLike) -> Scene:
+    """``obstacles`` if it is a :class:`Scene`; else the (K,) radii of sphere obstacles (static at
+    the origin: the log's poses place them), the form the metrics and playback took before scenes."""
+    if isinstance(obstacles, Scene):
+        return obstacles
+    return Scene([SphereObstacle(float(r), StaticMotion(np.zeros(3)), f"obstacle{k + 1}")
+                  for k, r in enumerate(np.asarray(obstacles, dtype=float).reshape(-1))])
 
 
 #: The earlier name of :class:`Scene` (a set of sphere obstacles), kept for existing scripts.

@@ -2,7 +2,9 @@
 
 A shape has a ``kind`` (the name of its packed block in a scene sample,
 :class:`~collidability.obstacles.scene.ObstacleSample`) and a bounding radius about its frame's
-origin. The sphere is the paper's obstacle (Eq. 8): its centre is the frame's origin.
+origin (infinite for a half-space). The sphere is the paper's obstacle (Eq. 8): its centre is
+the frame's origin. A half-space is a floor, a wall or a table top: the solid side of a plane
+through the frame's origin.
 """
 
 from __future__ import annotations
@@ -50,5 +52,34 @@ class Sphere(Shape):
         return self.radius
 
 
+@dataclass(frozen=True)
+class HalfSpace(Shape):
+    """The solid ``{x : normal . x <= 0}`` of the obstacle frame: a floor, a wall, a table top.
+
+    The boundary plane passes through the frame's origin; ``normal`` points out of the solid,
+    into free space. A floor at height z0 is ``HalfSpace()`` at position ``[0, 0, z0]``; a wall
+    facing -x at x = 1 m is ``HalfSpace([-1, 0, 0])`` at ``[1, 0, 0]``. It is one-sided: a link
+    below the plane is inside the solid (coal's ``Halfspace``, not its two-sided ``Plane``).
+
+    Attributes:
+        normal: (3,) the outward normal in the obstacle frame (normalised here); +z by default.
+    """
+
+    kind: ClassVar[str] = "half_space"
+    normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+    def __post_init__(self) -> None:
+        normal = np.asarray(self.normal, dtype=float).reshape(-1)
+        length = float(np.linalg.norm(normal)) if normal.shape == (3,) and np.all(np.isfinite(normal)) else 0.0
+        if length < 1e-9:
+            raise CollidabilityError(f"HalfSpace: normal must be a nonzero finite 3-vector, got {self.normal}")
+        object.__setattr__(self, "normal", tuple(float(x) for x in normal / length))
+
+    @property
+    def bounding_radius(self) -> float:
+        """Infinite: a half-space is unbounded."""
+        return float("inf")
+
+
 #: The shape kinds a scene packs, in the order of :class:`~collidability.obstacles.scene.ObstacleSample`'s blocks.
-SHAPE_KINDS: tuple[str, ...] = (Sphere.kind,)
+SHAPE_KINDS: tuple[str, ...] = (Sphere.kind, HalfSpace.kind)

@@ -20,6 +20,9 @@ from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 from pinocchio.visualize import MeshcatVisualizer
 
 from ..errors import CollidabilityError
+from ..obstacles import HalfSpace, Shape, Sphere, as_scene
+
+HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
 
 _HTML = """<!DOCTYPE html>
 <html>
@@ -95,9 +98,13 @@ def _colour(rgb: tuple[float, float, float]) -> int:
     return int(rgb[0] * 255) << 16 | int(rgb[1] * 255) << 8 | int(rgb[2] * 255)
 
 
-def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii, fps: float = 30.0,
+def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps: float = 30.0,
                 geometry: str = "auto") -> Animation:
     """Robot meshes, ellipsoids (group ``ellipsoids``, hideable), obstacles and paths, animated.
+
+    ``obstacles`` is the run's :class:`~collidability.obstacles.Scene` (or the radii of sphere
+    obstacles): each obstacle is a node moved by the log's poses, its shape drawn in its frame
+    (a sphere; a half-space as a 2 m square slab whose top face is the plane).
 
     ``geometry`` picks the robot geometry drawn: ``"visual"``, ``"collision"`` or ``"auto"``
     (visual, unless a visual mesh is a Collada ``.dae`` file: meshcat 0.3.2's viewer rotates
@@ -121,10 +128,9 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii,
         vis["ellipsoids"][name].set_object(
             mg.Ellipsoid(e.radii), mg.MeshLambertMaterial(color=0x3388FF, opacity=0.25, transparent=True))
     palette = [(0.1, 0.7, 0.3), (0.9, 0.4, 0.1), (0.6, 0.2, 0.8), (0.2, 0.6, 0.9), (0.8, 0.8, 0.1)]
-    for k, r in enumerate(obstacle_radii):
-        vis["obstacles"][f"obstacle{k + 1}"].set_object(
-            mg.Sphere(float(r)), mg.MeshLambertMaterial(color=_colour(palette[k % len(palette)]), opacity=0.8,
-                                                        transparent=True))
+    scene = as_scene(obstacles)
+    for k, obstacle in enumerate(scene.obstacles):
+        _draw_shape(vis["obstacles"][f"obstacle{k + 1}"], obstacle.shape, palette[k % len(palette)])
     if log.steps > 1:
         vis["paths"]["end_effector"].set_object(
             mg.Line(mg.PointsGeometry(log.x_e.T.astype(np.float32)), mg.LineBasicMaterial(color=0xFF2222)))
@@ -156,30 +162,47 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacle_radii,
                 T = np.eye(4)
                 T[:3, :3], T[:3, 3] = world.rotation, world.center
                 frame["ellipsoids"][name].set_transform(T)
-            for j in range(len(obstacle_radii)):
+            for j in range(len(scene)):
+                x, y, z, w = log.obstacle_quaternions[k, j]
                 T = np.eye(4)
-                T[:3, 3] = log.obstacle_centers[k, j]
+                T[:3, :3], T[:3, 3] = pin.Quaternion(w, x, y, z).toRotationMatrix(), log.obstacle_centers[k, j]
                 frame["obstacles"][f"obstacle{j + 1}"].set_transform(T)
     return animation
 
 
-def write_playback(path: str | Path, robot, ellipsoids, log, obstacle_radii, fps: float = 30.0,
+def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float]) -> None:
+    """``shape`` under ``node`` (its frame), in the colour ``rgb``."""
+    if isinstance(shape, Sphere):
+        node["shape"].set_object(mg.Sphere(shape.radius), mg.MeshLambertMaterial(color=_colour(rgb), opacity=0.8,
+                                                                                  transparent=True))
+        return
+    assert isinstance(shape, HalfSpace)
+    side, thickness = HALF_SPACE_DRAWN_SIDE, 0.01
+    node["shape"].set_object(mg.Box([side, side, thickness]),
+                             mg.MeshLambertMaterial(color=0x999999, opacity=0.35, transparent=True))
+    T = np.eye(4)  # the slab's +z along the normal, its top face on the plane
+    T[:3, :3] = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), np.array(shape.normal)).matrix()
+    T[:3, 3] = -0.5 * thickness * np.array(shape.normal)
+    node["shape"].set_transform(T)
+
+
+def write_playback(path: str | Path, robot, ellipsoids, log, obstacles, fps: float = 30.0,
                    geometry: str = "auto") -> Path:
     """Write ``playback.html``: the animated scene, self-contained, opens offline by double-click."""
     window = RecordingWindow()
     vis = meshcat.Visualizer(window=window)
-    animation = build_scene(vis, robot, ellipsoids, log, obstacle_radii, fps, geometry)
+    animation = build_scene(vis, robot, ellipsoids, log, obstacles, fps, geometry)
     vis.set_animation(animation, play=True, repetitions=0)
     path = Path(path)
     path.write_text(window.static_html(title=f"collidability: {robot.name}"))
     return path
 
 
-def view_live(robot, ellipsoids, log, obstacle_radii, fps: float = 30.0, open_browser: bool = True,
+def view_live(robot, ellipsoids, log, obstacles, fps: float = 30.0, open_browser: bool = True,
               geometry: str = "auto") -> str:
     """Replay a run in a live meshcat server; returns its URL."""
     vis = meshcat.Visualizer()
-    animation = build_scene(vis, robot, ellipsoids, log, obstacle_radii, fps, geometry)
+    animation = build_scene(vis, robot, ellipsoids, log, obstacles, fps, geometry)
     vis.set_animation(animation, play=True, repetitions=0)
     if open_browser:
         vis.open()

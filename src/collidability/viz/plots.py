@@ -13,6 +13,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pinocchio as pin
 
+from ..obstacles import as_scene
+
 if TYPE_CHECKING:
     from ..simulation import SimulationLog
 
@@ -41,7 +43,7 @@ def link_tip_paths(robot, q: np.ndarray, max_samples: int = 400) -> tuple[np.nda
     return out, robot.joint_names
 
 
-def plot_paths(path: Path, robot, log, obstacle_radii, title: str) -> Path:
+def plot_paths(path: Path, robot, log, obstacles, title: str) -> Path:
     """End-effector and link paths with the obstacles (Figs. 3a, 4a): 3-D view and top view."""
     joints, _ = link_tip_paths(robot, log.q)
     fig = plt.figure(figsize=(12, 5.5))
@@ -63,7 +65,8 @@ def plot_paths(path: Path, robot, log, obstacle_radii, title: str) -> Path:
     ax2.plot(log.x_d[:, 0], log.x_d[:, 1], "k--", lw=1)
     ax2.plot(log.x_e[:, 0], log.x_e[:, 1], "r-", lw=1.5)
     u, v = np.mgrid[0 : 2 * np.pi : 16j, 0 : np.pi : 8j]
-    for k, r in enumerate(obstacle_radii):
+    scene = as_scene(obstacles)  # the spheres are drawn (a half-space has no centre to draw)
+    for k, r in zip(scene.sample(0.0).spheres.indices, scene.radii):
         centres = log.obstacle_centers[:, k]
         ax3.plot(*centres.T, ":", color="tab:green", lw=1)
         ax2.plot(centres[:, 0], centres[:, 1], ":", color="tab:green", lw=1)
@@ -134,7 +137,7 @@ def plot_run(out: Path, experiment, result) -> list[Path]:
     log, robot = result.log, experiment.robot
     label = f"{experiment.config.name}: {experiment.measure}"
     return [
-        plot_paths(out / "paths.png", robot, log, experiment.obstacles.radii, f"{label}: paths"),
+        plot_paths(out / "paths.png", robot, log, experiment.obstacles, f"{label}: paths"),
         plot_torques(out / "torques.png", log, experiment.controller.torque_limits, robot.joint_names,
                      f"{label}: joint torques"),
         plot_joint_velocities(out / "joint_velocities.png", log, robot.model.velocityLimit, robot.joint_names,

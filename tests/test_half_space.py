@@ -1,0 +1,318 @@
+"""Half-space obstacles (floors, walls, table tops): the shape, its distances against coal and
+by hand, its barrier rows against central differences, and a run that keeps off a table."""
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import random_q
+
+from collidability.control.half_space_barrier import half_space_rows
+from collidability.control.safety import SafetyFilter
+from collidability.errors import CollidabilityError
+from collidability.geometry import Ellipsoid
+from collidability.measures import SceneSample
+from collidability.obstacles import HalfSpace, Obstacle, Scene, SphereObstacle, StaticMotion, UniformMotion
+from collidability.proximity import LinkEllipsoids, ProximityPass, distance_request
+from collidability.state import RobotState
+
+I3 = np.eye(3)
+
+
+def test_a_half_space_normalises_its_normal_and_refuses_a_zero_one():
+    assert HalfSpace((0.0, 0.0, 2.0)).normal == (0.0, 0.0, 1.0)
+    assert HalfSpace((3.0, 0.0, 4.0)).normal == pytest.approx((0.6, 0.0, 0.8), abs=1e-15)
+    assert HalfSpace().bounding_radius == np.inf
+    with pytest.raises(CollidabilityError, match="normal must be a nonzero finite 3-vector"):
+        HalfSpace((0.0, 0.0, 0.0))
+    with pytest.raises(CollidabilityError, match="a half-space may translate, not turn"):
+        Scene([Obstacle(HalfSpace(), UniformMotion(np.zeros(3), np.zeros(3), angular_velocity_world=[0, 0, 1.0]),
+                        "spinning")])
+
+
+def test_the_scene_packs_half_spaces_with_their_world_normal_and_offset():
+    """A wall facing -x at x = 1 (normal (-1, 0, 0) in its frame), and one given by a rotated
+    frame: n = R n_local, b = n . origin; a translating floor's offset moves at n . v."""
+    wall = Obstacle(HalfSpace((-1.0, 0.0, 0.0)), StaticMotion([1.0, 0.3, 0.0]), "wall")
+    tilted = Obstacle(HalfSpace(), StaticMotion([0.0, 0.0, 0.2], pin.rpy.rpyToMatrix(0.0, np.pi / 2, 0.0)), "tilted")
+    rising = Obstacle(HalfSpace(), UniformMotion([0.0, 0.0, 0.1], [0.5, 0.0, 0.2]), "rising")
+    scene = Scene([SphereObstacle(0.1, StaticMotion(np.zeros(3))), wall, tilted, rising])
+    assert scene.kinds == {"sphere", "half_space"}
+    sample = scene.sample(2.0)
+    planes = sample.half_spaces
+    assert np.array_equal(planes.indices, [1, 2, 3]) and np.array_equal(sample.spheres.indices, [0])
+    assert np.allclose(planes.normals, [[-1, 0, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15)
+    assert np.allclose(planes.offsets, [-1.0, 0.0, 0.1 + 0.2 * 2.0], atol=1e-15)
+    assert np.allclose(planes.velocities[2], [0.5, 0.0, 0.2])
+    grid = scene.sample_grid([0.0, 2.0])
+    assert np.allclose(grid.half_spaces.offsets[1], planes.offsets, atol=1e-15)
+
+
+def _link_set(robot, ellipsoids):
+    return LinkEllipsoids(robot, ellipsoids)
+
+
+def test_a_ball_above_a_floor_is_its_height_less_its_radius(panda):
+    """A ball link of 0.1 m at height z over the floor z = 0.05: d = z - 0.15, the deepest point
+    straight below the centre, its projection on the floor the obstacle's witness."""
+    names = [link.name for link in panda.moving_links]
+    links = LinkEllipsoids(panda, {n: Ellipsoid(np.zeros(3), I3, np.full(3, 0.1)) for n in names}, names)
+    state = RobotState(panda).update(random_q(panda, np.random.default_rng(70)), np.zeros(panda.nv))
+    scene = Scene([Obstacle(HalfSpace(), StaticMotion([0.0, 0.0, 0.05]), "floor")])
+    out = ProximityPass(panda, links).compute(state, scene.sample(0.0))
+    z = links.centers[:, 2]
+    assert np.allclose(out.distance[:, 0], z - 0.15, atol=1e-14)
+    assert np.allclose(out.witness_link[:, 0], links.centers - [0.0, 0.0, 0.1], atol=1e-14)
+    assert np.allclose(out.witness_obstacle[:, 0, 2], 0.05, atol=1e-14)
+    assert np.allclose(out.normal[:, 0], [0.0, 0.0, -1.0])
+
+
+@pytest.mark.parametrize("geometry", ["ellipsoid", "collision"])
+def test_half_space_distances_equal_coal_separated_and_penetrating(geometry, panda, panda_ellipsoids):
+    """Random poses and random planes through the arm's workspace: every link's signed distance
+    to each half-space as coal's one-sided Halfspace gives it, within 1e-6 m."""
+    rng = np.random.default_rng(71)
+    links = _link_set(panda, panda_ellipsoids)
+    proximity = ProximityPass(panda, links, geometry)
+    request, result = distance_request(), coal.DistanceResult()
+    inside = outside = 0
+    for _ in range(20):
+        state = RobotState(panda).update(random_q(panda, rng), np.zeros(panda.nv))
+        normals = rng.normal(size=(3, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        points = state.ee_position + rng.normal(size=(3, 3)) * 0.3
+        scene = Scene([Obstacle(HalfSpace(tuple(n)), StaticMotion(p), f"plane{i}")
+                       for i, (n, p) in enumerate(zip(normals, points))])
+        out = proximity.compute(state, scene.sample(0.0))
+        for li, name in enumerate(links.names):
+            if geometry == "ellipsoid":
+                placed = [(coal.Ellipsoid(*links.radii[li]), coal.Transform3s(links.rotations[li], links.centers[li]))]
+            else:
+                from collidability.proximity import convex_collision_shapes
+
+                oMi = state.joint_placement(int(links.joint_ids[li]))
+                placed = [(shape, coal.Transform3s((oMi * pl).rotation, (oMi * pl).translation))
+                          for shape, pl in convex_collision_shapes(panda, name)]
+            for k in range(3):
+                plane = coal.Halfspace(normals[k], float(normals[k] @ points[k]))
+                best = np.inf
+                for shape, tf in placed:
+                    result.clear()
+                    best = min(best, coal.distance(shape, tf, plane, coal.Transform3s(), request, result))
+                assert out.distance[li, k] == pytest.approx(best, abs=1e-6)
+                inside += best < 0
+                outside += best > 0
+    assert inside > 20 and outside > 20
+
+
+def _moving_floor_scene(robot, rng):
+    """q(t) = q0 (+) (v t + a t^2 / 2) and two half-spaces translating with constant acceleration."""
+    q0, v, a = random_q(robot, rng, 1.2), rng.normal(size=robot.nv), rng.normal(size=robot.nv) * 3.0
+    state = RobotState(robot).update(q0, v)
+    normals = rng.normal(size=(2, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    p0 = state.ee_position + rng.normal(size=(2, 3)) * 0.3
+    vo, ao = rng.normal(size=(2, 3)), rng.normal(size=(2, 3))
+
+    def at(t):  # a fresh Data each time
+        q = pin.integrate(robot.model, q0, v * t + 0.5 * a * t * t)
+        st = RobotState(robot).update(q, v + a * t)
+        scene = Scene([Obstacle(HalfSpace(tuple(n)), UniformMotion(p + (vk + 0.5 * ak * t) * t, vk + ak * t, t0=t),
+                                f"p{i}")
+                       for i, (n, p, vk, ak) in enumerate(zip(normals, p0, vo, ao))])
+        sample = scene.sample(t)
+        sample.half_spaces.accelerations[:] = ao  # the uniform motion's snapshot, with its acceleration
+        return st, SceneSample.trusted(t, sample, np.zeros(robot.task_dim))
+
+    return at, a
+
+
+@pytest.mark.parametrize("name", ["panda", "xarm7"])
+def test_half_space_barrier_derivatives_match_central_differences(name, panda, panda_ellipsoids, xarm7,
+                                                                  xarm7_ellipsoids):
+    """hdot and hddot = drift + jacobian qddot against central differences of h, separated and
+    penetrating (the closed form is smooth everywhere)."""
+    robot, ell = (panda, panda_ellipsoids) if name == "panda" else (xarm7, xarm7_ellipsoids)
+    filt = SafetyFilter(robot, ell)
+    rng = np.random.default_rng(72)
+    eps = 1e-4
+    checked = 0
+    for _ in range(8):
+        at, a = _moving_floor_scene(robot, rng)
+
+        def rows_at(t):
+            state, scene = at(t)
+            filt.links.update(state)
+            return half_space_rows(filt, state, scene, select=False)[0]
+
+        rows = rows_at(0.0)
+        h = [rows_at(t).h for t in (-eps, 0.0, eps)]
+        hdot_fd = (h[2] - h[0]) / (2 * eps)
+        hddot_fd = (h[2] - 2 * h[1] + h[0]) / eps**2
+        scale = 1.0 + np.abs(hddot_fd)
+        assert np.allclose(rows.hdot, hdot_fd, rtol=1e-6, atol=1e-6)
+        assert np.all(np.abs(rows.drift + rows.jacobian @ a - hddot_fd) <= 1e-4 * scale)
+        checked += len(rows.h)
+    assert checked >= 8 * 2 * 6
+
+
+def test_the_filter_keeps_a_link_off_a_floor_it_would_hit(panda, panda_ellipsoids):
+    """Hand down (a ready pose), at rest 3 cm above a floor: a nominal torque that drives the hand
+    down at 5 m/s^2 breaks the floor's rows; the filter acts, a link-obstacle row binds, and every
+    floor row holds."""
+    filt = SafetyFilter(panda, panda_ellipsoids)
+    ready = np.array([0.0, 0.6, 0.0, -2.0, 0.0, 2.6, 0.785])
+    state = RobotState(panda).update(ready, np.zeros(panda.nv))
+    at_zero = Scene([Obstacle(HalfSpace(), StaticMotion(np.zeros(3)), "floor")])
+    filt.links.update(state)
+    moving = filt.constants.moving
+    lowest = float(ProximityPass(panda, filt.links).compute(state, at_zero.sample(0.0)).distance[moving].min())
+    floor = Scene([Obstacle(HalfSpace(), StaticMotion([0.0, 0.0, lowest - 0.03]), "floor")])
+    scene = SceneSample.trusted(0.0, floor.sample(0.0), np.zeros(panda.task_dim))
+    J = panda.task.jacobian(state)
+    tau_down = state.N + state.M @ (np.linalg.pinv(J) @ np.array([0.0, 0.0, -5.0]))
+    record = filt.filter(state, scene, tau_down, keep_task=False)
+    assert record.intervened and record.active_rows[0] >= 1
+    assert record.min_obstacle_distance == pytest.approx(0.03, abs=1e-12)
+    qddot = np.linalg.solve(state.M, record.tau - state.N)
+    filt.links.update(state)
+    rows, _ = half_space_rows(filt, state, scene, select=False)
+    assert np.all(rows.jacobian @ qddot >= rows.lower - 1e-6 * (1 + np.abs(rows.lower)))
+    unfiltered = np.linalg.solve(state.M, tau_down - state.N)
+    assert np.any(rows.jacobian @ unfiltered < rows.lower - 1e-3)
+
+
+def _table_config(**changes):
+    import yaml
+
+    from collidability.experiment.config import bundled_configs, config_from_dict
+
+    path = next(p for p in bundled_configs() if p.stem == "panda_table")
+    data = yaml.safe_load(path.read_text())
+    for key, value in changes.items():
+        section, name = key.split("__")
+        data[section][name] = value
+    return data, config_from_dict
+
+
+def test_the_yaml_takes_shapes_with_poses_and_keeps_the_sphere_short_form():
+    from collidability.errors import ConfigError
+    from collidability.experiment.run import build_obstacles
+
+    data, parse = _table_config()
+    data["obstacles"] += [
+        {"name": "ramp", "shape": {"type": "half_space"}, "pose": {"position": [0, 0, -0.5], "rpy": [0.3, 0, 0]}},
+        {"name": "side", "shape": {"type": "half_space", "normal": [0, 0, 2]},
+         "pose": {"position": [0, -1, 0], "quaternion": [0.7071067811865476, 0, 0, 0.7071067811865476]}},
+        {"name": "ball", "shape": {"type": "sphere", "radius": 0.05}, "motion": {"type": "static", "position": [2, 2, 2]}},
+    ]
+    scene = build_obstacles(parse(data, "t.yaml"))
+    assert scene.names == ["obstacle_a", "obstacle_b", "table", "wall", "ramp", "side", "ball"]
+    planes = scene.sample(0.0).half_spaces
+    assert np.array_equal(planes.indices, [2, 3, 4, 5])
+    assert np.allclose(planes.normals[:2], [[0, 0, 1], [-1, 0, 0]], atol=1e-15)
+    assert np.allclose(planes.normals[2], pin.rpy.rpyToMatrix(0.3, 0, 0) @ [0, 0, 1], atol=1e-15)
+    assert np.allclose(planes.normals[3], [0, -1, 0], atol=1e-12)  # +z turned 90 deg about x
+    assert np.allclose(planes.offsets[3], 1.0, atol=1e-12)
+    assert np.allclose(scene.radii, [0.06, 0.06, 0.05])
+    bad = [({"radius": 0.1, "shape": {"type": "sphere", "radius": 0.1}, "motion": {"type": "static", "position": [0, 0, 1]}},
+            "give radius or shape, not both"),
+           ({"motion": {"type": "static", "position": [0, 0, 1]}}, "give the sphere's radius"),
+           ({"shape": {"type": "half_space"}}, "give a motion"),
+           ({"shape": {"type": "half_space"}, "pose": {"position": [0, 0, 0]},
+             "motion": {"type": "static", "position": [0, 0, 0]}}, "give motion or pose, not both"),
+           ({"shape": {"type": "half_space"}, "pose": {"position": [0, 0, 0], "rpy": [0, 0, 0],
+                                                        "quaternion": [0, 0, 0, 1]}}, "rpy or as quaternion"),
+           ({"shape": {"type": "half_space", "normal": [0, 0, 0]}, "pose": {"position": [0, 0, 0]}}, "nonzero vector"),
+           ({"shape": {"type": "box", "size": [1, 1, 1]}, "pose": {"position": [0, 0, 0]}}, "half_space")]
+    for obstacle, message in bad:
+        data, parse = _table_config()
+        data["obstacles"] = [{"name": "x", **obstacle}]
+        with pytest.raises(ConfigError, match=message):
+            parse(data, "t.yaml")
+
+
+def test_a_table_the_arm_stands_on_is_its_mount_and_one_it_starts_in_is_refused():
+    from collidability.errors import ObstacleInsideLink
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _table_config()
+    build_experiment(parse(data, "t.yaml"))  # the base on the table top: its mount, allowed
+    data["obstacles"][2]["pose"]["position"] = [0.0, 0.0, 0.3]  # through the arm
+    with pytest.raises(ObstacleInsideLink, match="obstacle 'table'.*move its plane below the arm"):
+        build_experiment(parse(data, "t.yaml"))
+
+
+def test_live_spheres_keep_the_scenes_half_spaces(panda, panda_ellipsoids):
+    """set_obstacles replaces the spheres; the table stays in the step's sample and the filter
+    still keeps the arm off it."""
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _table_config()
+    experiment = build_experiment(parse(data, "t.yaml"))
+    reactive = experiment.simulator.reactive
+    reactive.set_obstacles([[2.0, 2.0, 2.0]], radii=0.05)
+    sample = reactive._obstacles_at(0.0)
+    assert np.array_equal(sample.spheres.indices, [0]) and np.array_equal(sample.half_spaces.indices, [1, 2])
+    assert np.allclose(sample.poses[0, :3], [2, 2, 2]) and np.allclose(sample.half_spaces.normals[0], [0, 0, 1])
+    assert reactive.compiled_step() is None and "half-space" in reactive.compiled_reason
+    tau = reactive.compute(0.0, experiment.q0, experiment.v0)
+    assert np.all(np.isfinite(tau)) and reactive.last_obstacle_poses.shape == (3, 7)
+
+
+def test_the_playback_draws_each_shape_in_its_frame():
+    from collidability.experiment.run import build_experiment
+    from collidability.simulation_log import SimulationLog
+    from collidability.viz.playback import RecordingWindow, build_scene
+
+    import meshcat
+
+    data, parse = _table_config()
+    experiment = build_experiment(parse(data, "t.yaml"))
+    robot = experiment.robot
+    log = SimulationLog.allocate(3, robot.nq, robot.nv, robot.task_dim, len(experiment.obstacles), [], 0.01)
+    log.q[:] = experiment.q0
+    log.record_obstacles(slice(0, 3), experiment.obstacles.sample_grid([0.0, 0.01, 0.02]).poses)
+    log.steps = 3
+    window = RecordingWindow()
+    build_scene(meshcat.Visualizer(window=window), robot, experiment.ellipsoids, log, experiment.obstacles)
+    obstacles = window.tree["meshcat"]["obstacles"]
+    drawn = {name: obstacles[name]["shape"].object is not None for name in ("obstacle1", "obstacle2", "obstacle3",
+                                                                            "obstacle4")}
+    assert all(drawn.values()), drawn
+    assert b"BoxGeometry" in obstacles["obstacle3"]["shape"].object
+    assert b"SphereGeometry" in obstacles["obstacle1"]["shape"].object
+
+
+def test_mujoco_gets_the_half_spaces_as_planes():
+    mujoco = pytest.importorskip("mujoco")
+    from collidability.engines.mujoco_engine import MujocoEngine
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _table_config()
+    experiment = build_experiment(parse(data, "t.yaml"))
+    engine = MujocoEngine(experiment.robot, experiment.obstacles, 1e-3)
+    model = engine.mj_model
+    planes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+    assert len(planes) == 2
+    data_mj = mujoco.MjData(model)
+    mujoco.mj_forward(model, data_mj)
+    normals = np.array([data_mj.geom_xmat[g].reshape(3, 3)[:, 2] for g in planes])
+    assert np.allclose(normals, [[0, 0, 1], [-1, 0, 0]], atol=1e-12)
+    assert np.allclose(data_mj.geom_xpos[planes[1]], [0.75, 0.0, 0.0])
+
+
+@pytest.mark.slow
+def test_on_the_table_the_law_touches_it_and_the_filter_keeps_clear(tmp_path):
+    """The bundled table scene: the paper's law alone takes a link into the table (hit_obstacle
+    names it); with the filter every link keeps clear, within every limit."""
+    from collidability.experiment.run import run_experiment
+
+    data, parse = _table_config(simulation__duration=2.5)
+    law = run_experiment(parse(data, "t.yaml"), None, None, safety=False).metrics
+    assert law["collided"] and law["hit_obstacle"] == "table", (law["min_clearance_m"], law["hit_obstacle"])
+    filtered = run_experiment(parse(data, "t.yaml"), None, None, safety=True)
+    m = filtered.metrics
+    assert not m["collided"] and m["min_clearance_m"] > 0.01 and m["torque_bound_violations"] == 0
+    assert m["final_tracking_error_m"] < 1e-3
+    assert filtered.log.loop == "python"  # the compiled step reads spheres only so far
