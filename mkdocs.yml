@@ -55,6 +55,7 @@ nav:
   - Outputs and metrics: outputs.md
   - Your own loop: own-loop.md
   - Safety filter and look-ahead: safety.md
+  - Obstacle shapes: shapes.md
   - Sweeps and studies: sweeps.md
   - Engines: engines.md
   - Bad inputs: inputs.md

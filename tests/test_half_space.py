@@ -140,7 +140,7 @@ def test_half_space_barrier_derivatives_match_central_differences(name, panda, p
     for _ in range(8):
         at, a = _moving_floor_scene(robot, rng)
 
-        def rows_at(t):
+        def rows_at(t, at=at):
             state, scene = at(t)
             filt.links.update(state)
             return half_space_rows(filt, state, scene, select=False)[0]
@@ -261,11 +261,11 @@ def test_live_spheres_keep_the_scenes_half_spaces(panda, panda_ellipsoids):
 
 
 def test_the_playback_draws_each_shape_in_its_frame():
+    import meshcat
+
     from collidability.experiment.run import build_experiment
     from collidability.simulation_log import SimulationLog
     from collidability.viz.playback import RecordingWindow, build_scene
-
-    import meshcat
 
     data, parse = _table_config()
     experiment = build_experiment(parse(data, "t.yaml"))

@@ -21,7 +21,17 @@ from .errors import CollidabilityError
 from .geometry import Ellipsoid, fit_link_ellipsoids
 from .measures import CollidabilityMeasure, ManipulabilityMeasure, MinDistanceMeasure, SceneSample
 from .measures.collidability import pair_collidability
-from .obstacles import Obstacle, ObstacleSet, Scene, Sphere, SphereObstacle, StaticMotion, UniformMotion, WaypointMotion
+from .obstacles import (
+    HalfSpace,
+    Obstacle,
+    ObstacleSet,
+    Scene,
+    Sphere,
+    SphereObstacle,
+    StaticMotion,
+    UniformMotion,
+    WaypointMotion,
+)
 from .robot import Robot
 from .simulation import SimulationLog, Simulator
 from .state import RobotState
@@ -50,7 +60,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "BangBangLine", "CollidabilityError", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HoldController",
+    "BangBangLine", "CollidabilityError", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HalfSpace", "HoldController",
     "LookaheadSettings", "LookaheadSupervisor", "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "Obstacle", "ObstacleSet",
     "PlanarPositionTask",
     "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot",

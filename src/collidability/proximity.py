@@ -339,7 +339,7 @@ class ProximityPass:
         res, req, fallback = self._result, self._request, self._fallback_request
         placed = self._coal_obstacles(obstacles)
         for li in np.nonzero(left.any(axis=1))[0]:
-            tfs = self.link_transforms(state, li)
+            tfs = self.link_transforms(state, int(li))
             for k in np.nonzero(left[li])[0]:
                 shape_o, tf_o = placed[k]
                 best = np.inf

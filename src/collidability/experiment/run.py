@@ -250,7 +250,7 @@ def build_obstacle_set(configs: list[ObstacleConfig]) -> Scene:
             assert oc.radius is not None  # the config allows one of radius and shape
             obstacles.append(SphereObstacle(oc.radius, motion, name))
         else:
-            shape: Shape = Sphere(oc.shape.radius) if oc.shape.type == "sphere" else HalfSpace(tuple(oc.shape.normal))
+            shape: Shape = Sphere(oc.shape.radius) if oc.shape.type == "sphere" else HalfSpace((oc.shape.normal[0], oc.shape.normal[1], oc.shape.normal[2]))
             obstacles.append(Obstacle(shape, motion, name))
     return Scene(obstacles)
 

@@ -52,7 +52,6 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from .._kinematics_kernel import place_points
 from ..errors import CollidabilityError
 from ..geometry.ellipsoid import Ellipsoid
 from ..proximity import LinkEllipsoids

@@ -1,7 +1,7 @@
 """Obstacles: shapes, motions, and the scene that samples them (:mod:`.scene`)."""
 
 from .motion import Motion, StaticMotion, UniformMotion, WaypointMotion, quaternion_xyzw
-from .scene import HalfSpaceBlock, as_scene, Obstacle, ObstacleSample, ObstacleSet, Scene, SphereBlock, SphereObstacle
+from .scene import HalfSpaceBlock, Obstacle, ObstacleSample, ObstacleSet, Scene, SphereBlock, SphereObstacle, as_scene
 from .shapes import SHAPE_KINDS, HalfSpace, Shape, Sphere
 
 __all__ = [

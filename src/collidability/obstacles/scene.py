@@ -157,8 +157,10 @@ def with_spheres(sample: ObstacleSample, spheres: ObstacleSample) -> ObstacleSam
     planes = sample.half_spaces
     K_s = len(spheres.spheres.indices)
     others = planes.indices
-    block = spheres.spheres._replace(indices=np.arange(K_s))
-    moved = planes._replace(indices=K_s + np.arange(len(others)))
+    live = spheres.spheres
+    block = SphereBlock(live.positions, live.velocities, live.accelerations, live.radii, np.arange(K_s))
+    moved = HalfSpaceBlock(planes.normals, planes.offsets, planes.velocities, planes.accelerations,
+                           K_s + np.arange(len(others)))
     return ObstacleSample(block, moved, np.concatenate([spheres.poses, sample.poses[others]]),
                           np.concatenate([spheres.twists, sample.twists[others]]))
 
