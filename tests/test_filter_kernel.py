@@ -128,6 +128,7 @@ def test_an_overlapping_link_pair_takes_the_python_step(panda, panda_ellipsoids)
     links, joints, pairs, chain, params, rows, qp, out, active = filt.kernel_bundles(1)
     status = _filter_kernel.filter_step(
         (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot, state.joint_poses,
-         state.J), (far.spheres.positions, far.spheres.velocities, np.zeros((1, 3)), far.spheres.radii), links,
+         state.J), (far.spheres.positions, far.spheres.velocities, np.zeros((1, 3)), far.spheres.radii,
+                    np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))), links,
         joints, pairs, chain, params, state.N.copy(), True, True, rows, qp, np.zeros(panda.nv), out, active)
     assert status == _filter_kernel.NEEDS_PYTHON

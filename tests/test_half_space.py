@@ -255,9 +255,13 @@ def test_live_spheres_keep_the_scenes_half_spaces(panda, panda_ellipsoids):
     sample = reactive._obstacles_at(0.0)
     assert np.array_equal(sample.spheres.indices, [0]) and np.array_equal(sample.half_spaces.indices, [1, 2])
     assert np.allclose(sample.poses[0, :3], [2, 2, 2]) and np.allclose(sample.half_spaces.normals[0], [0, 0, 1])
-    assert reactive.compiled_step() is None and "half-space" in reactive.compiled_reason
+    assert reactive.compiled_step() is not None, reactive.compiled_reason
     tau = reactive.compute(0.0, experiment.q0, experiment.v0)
-    assert np.all(np.isfinite(tau)) and reactive.last_obstacle_poses.shape == (3, 7)
+    assert reactive.last_obstacle_poses.shape == (3, 7) and reactive.last_safety is not None
+    reference = build_experiment(parse(data, "t.yaml")).simulator.reactive
+    reference.compiled = False  # the per-step Python path
+    reference.set_obstacles([[2.0, 2.0, 2.0]], radii=0.05)
+    assert np.abs(reference.compute(0.0, experiment.q0, experiment.v0) - tau).max() <= 1e-9 * (1 + np.abs(tau).max())
 
 
 def test_the_playback_draws_each_shape_in_its_frame():
@@ -315,4 +319,69 @@ def test_on_the_table_the_law_touches_it_and_the_filter_keeps_clear(tmp_path):
     m = filtered.metrics
     assert not m["collided"] and m["min_clearance_m"] > 0.01 and m["torque_bound_violations"] == 0
     assert m["final_tracking_error_m"] < 1e-3
-    assert filtered.log.loop == "python"  # the compiled step reads spheres only so far
+    assert filtered.log.loop == "compiled" and filtered.log.python_steps == 0
+
+
+def test_the_compiled_distances_equal_their_numpy_reference(panda, panda_ellipsoids):
+    from collidability.geometry._distance_kernel import half_space_pairs
+    from collidability.reference.geometry import half_space_pairs as reference_pairs
+
+    rng = np.random.default_rng(74)
+    links = LinkEllipsoids(panda, panda_ellipsoids, [link.name for link in panda.moving_links] + ["panda_link0"])
+    fixed = links.joint_ids == 0
+    assert fixed.sum() == 1
+    for _ in range(10):
+        links.update(RobotState(panda).update(random_q(panda, rng), np.zeros(panda.nv)))
+        normals = rng.normal(size=(4, 3))
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        offsets = rng.normal(size=4) * 0.3
+        L = len(links)
+        d, w, n = np.zeros((L, 6)), np.zeros((L, 6, 3)), np.zeros((L, 6, 3))
+        half_space_pairs(links.centers, links.rotations, links.radii, fixed, normals, offsets, 2, d, w, n)
+        rd, rw, rn = reference_pairs(links.centers, links.rotations, links.radii, fixed, normals, offsets)
+        assert np.array_equal(d[:, :2], np.zeros((L, 2)))  # the columns before start are left alone
+        assert np.allclose(d[~fixed, 2:], rd[~fixed], rtol=0, atol=1e-14) and np.all(np.isinf(d[fixed, 2:]))
+        assert np.allclose(w[:, 2:], rw, atol=1e-14) and np.array_equal(n[:, 2:], rn)
+
+
+def test_the_compiled_filter_step_keeps_the_references_half_space_rows(panda, panda_ellipsoids):
+    """With spheres and half-spaces, the compiled filter step (its rows, QP and record) against the
+    Python reference (numpy rows, quadprog), state by state."""
+    from collidability.control.safety import SafetySettings
+
+    compiled = SafetyFilter(panda, panda_ellipsoids, SafetySettings(self_collision=False))
+    reference = SafetyFilter(panda, panda_ellipsoids, SafetySettings(self_collision=False, solver="quadprog"))
+    rng = np.random.default_rng(75)
+    solved = 0
+    for _ in range(30):
+        at, _ = _moving_floor_scene(panda, rng)
+        state, planes = at(0.0)
+        spheres = rng.normal(size=(2, 3)) * 0.3 + state.ee_position
+        scene_obstacles = Scene([SphereObstacle(0.05, UniformMotion(c, rng.normal(size=3)), f"s{i}")
+                                 for i, c in enumerate(spheres)]
+                                + [Obstacle(HalfSpace(tuple(n)), StaticMotion(n * b), f"p{i}") for i, (n, b) in
+                                   enumerate(zip(planes.half_spaces.normals, planes.half_spaces.offsets))])
+        scene = SceneSample.trusted(0.0, scene_obstacles.sample(0.0), np.zeros(panda.task_dim))
+        nominal = np.clip(state.N + rng.normal(size=panda.nv) * 20.0, -panda.torque_limits, panda.torque_limits)
+        a, b = compiled.filter(state, scene, nominal), reference.filter(state, scene, nominal)
+        assert np.abs(a.tau - b.tau).max() <= 1e-9 * (1.0 + np.abs(b.tau).max())
+        assert (a.intervened, a.infeasible, a.pair_rows) == (b.intervened, b.infeasible, b.pair_rows)
+        assert np.array_equal(a.active_rows, b.active_rows)
+        assert a.min_obstacle_distance == pytest.approx(b.min_obstacle_distance, abs=1e-12)
+        solved += a.intervened
+    assert solved >= 10
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("measure", ["collidability", "min_distance"])
+def test_the_compiled_loop_logs_what_the_python_loop_logs_on_the_table(measure):
+    """The table scene with the filter: the compiled loop against the per-step Python loop, every
+    logged field step by step (the min-distance measure reads the half-spaces too)."""
+    from test_compiled_loop import _assert_same_log, _both
+
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _table_config()
+    python, compiled = _both(build_experiment(parse(data, "t.yaml"), measure=measure, duration=1.2), 1.2)
+    assert compiled.python_steps == 0 and compiled.safety_intervened.any()
+    _assert_same_log(python, compiled, tol=1e-9)

@@ -24,7 +24,7 @@ from ._kinematics_kernel import damped_pseudo_inverse, manipulability_gradient, 
 from .control import _filter_kernel
 from .control._control_kernel import control_torque
 from .engines._chain_kernel import integrate_chain, state_offsets, state_terms
-from .geometry._distance_kernel import polish_ellipsoid_sphere
+from .geometry._distance_kernel import half_space_pairs, polish_ellipsoid_sphere
 from .measures._collidability_kernel import collidability_and_gradient
 from .measures._min_distance_kernel import value_and_gradient
 
@@ -41,11 +41,11 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
               xd, xd_dot, xd_ddot, obstacle_positions, obstacle_velocities, obstacle_radii,
               link_joints, center_joint, rotation_joint, link_radii, link_support, measure_params,
               kinds, gains, kp, kv, kn, tau_max, filter_time, speed_limits, hold_damping, newton_iterations, python_at,
-              safety_mode, safety, obstacle_accelerations, keep_task, stop_when_filtered,
+              safety_mode, safety, obstacle_accelerations, half_spaces, keep_task, stop_when_filtered,
               q, v, g_prev, memory,
               J, J_pinv, JJt_inv, dJ_task, ee_position, task_velocity, link_poses, centers, rotations,
               values, labels, phis, sums, jac_p, jac_w, link_velocity, d_qdot, gradient,
-              solved, witness, normals,
+              solved, witness, normals, distances,
               g, gdot, xddot_ref, tau_R, edot_N, tau_N, tau, q_next, v_next,
               log_t, log_q, log_dq, log_tau, log_tau_R, log_tau_N, log_tau_N_applied, log_x_e, log_x_d,
               log_error, log_edot_N, log_g, log_gdot, log_alpha, log_scale, log_manipulability, log_measures,
@@ -69,6 +69,10 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     the paper's (no subtasks then); -1 runs the paper's. ``safety_mode``: :data:`NO_FILTER`,
     :data:`SOLVE_FILTER` (the filter's whole step here) or :data:`TEST_FILTER` (its QP in Python);
     ``safety``: :meth:`SafetyFilter.kernel_bundles` and the filtered torque's buffer;
+    ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities (n, K_h, 3), accelerations
+    (n, K_h, 3))``: the scene's half-spaces on the grid (the min-distance measure and the filter
+    read them; the collidability measure reads the spheres); ``distances`` (L, K + K_h): the
+    min-distance measure's pair distances, spheres then half-spaces;
     ``keep_task``: the controller has a task (the hold law keeps none); ``stop_when_filtered``:
     return :data:`RUNNING` after the first step where the filter changed the torque (integrated;
     the look-ahead's check is armed by it); ``safety_log``: the log's ``safety_*`` arrays.
@@ -86,6 +90,11 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     frame_J = terms[o_fJ: o_fd].reshape((6, nv))
     S = kinds.shape[0]
     needs_hessian = S > 0
+    plane_normals, plane_offsets, plane_velocities, plane_accelerations = half_spaces
+    K_h = plane_offsets.shape[1]
+    fixed_links = np.empty(L, np.bool_)
+    for li in range(L):
+        fixed_links[li] = link_joints[li] == 0  # on the world: with a half-space, the mount (left out)
     for k in range(k_start, k_stop):
         t = k * dt
         if python_at[k]:
@@ -146,15 +155,25 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                             link_poses[li] = poses[link_joints[li]]
                         place_points(link_poses, center_joint, rotation_joint, centers, rotations)
                         polish_ellipsoid_sphere(link_radii, rotations, centers, obstacle_positions[k], obstacle_radii,
-                                                newton_iterations, solved, values, witness, normals)
+                                                newton_iterations, solved, distances, witness, normals)
                         for li in range(L):
                             for o in range(K):
                                 if not solved[li, o]:  # a centre on the medial axis: coal's case, in Python
                                     return k, PYTHON_STEP
-                                if values[li, o] <= 0.0:
+                    if L > 0 and K_h > 0:
+                        if K == 0:
+                            for li in range(L):
+                                link_poses[li] = poses[link_joints[li]]
+                            place_points(link_poses, center_joint, rotation_joint, centers, rotations)
+                        half_space_pairs(centers, rotations, link_radii, fixed_links, plane_normals, plane_offsets[k], K,
+                                         distances, witness, normals)
+                    if L > 0 and K + K_h > 0:
+                        for li in range(L):
+                            for o in range(K + K_h):
+                                if distances[li, o] <= 0.0:
                                     penetrating += 1
-                        value = value_and_gradient(values, witness, normals, J_world, link_support, measure_params[1],
-                                                   gradient)
+                        value = value_and_gradient(distances, witness, normals, J_world, link_support,
+                                                   measure_params[1], gradient)
                 else:  # MANIPULABILITY, as ManipulabilityMeasure.evaluate
                     value = H
                     if lambda2 == 0.0 or H < singular_manipulability:
@@ -209,7 +228,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                 log_tau_nominal[k, j] = tau[j]
             filter_status = _filter_kernel.filter_step(
                 (M, N, q, v, J_world, terms[o_dJ: o_fpose].reshape((6, nv)), poses, J),
-                (obstacle_positions[k], obstacle_velocities[k], obstacle_accelerations[k], obstacle_radii), links,
+                (obstacle_positions[k], obstacle_velocities[k], obstacle_accelerations[k], obstacle_radii,
+                 plane_normals, plane_offsets[k], plane_velocities[k], plane_accelerations[k]), links,
                 joints, pairs, chain, params, log_tau_nominal[k], keep_task and hold_damping < 0.0,
                 safety_mode == SOLVE_FILTER, rows, qp, filtered, out, active)
             _log_filter(safety_log, k, filter_status, out, active)

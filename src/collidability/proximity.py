@@ -27,6 +27,7 @@ import pinocchio as pin
 
 from ._kinematics_kernel import place_points
 from .errors import CollidabilityError, InvalidFrame
+from .geometry._distance_kernel import half_space_pairs
 from .geometry.distance import polish_ellipsoid_sphere
 from .geometry.ellipsoid import Ellipsoid
 from .obstacles import ObstacleSample
@@ -219,6 +220,7 @@ class ProximityPass:
         else:
             self._shapes = [convex_collision_shapes(robot, n) for n in links.names]
         self._spheres: dict[float, coal.Sphere] = {}
+        self._fixed = np.ascontiguousarray(links.joint_ids == 0)  # links on the world: the mount's
         self.result = self._allocate(0)
 
     def _allocate(self, K: int) -> Proximity:
@@ -285,7 +287,7 @@ class ProximityPass:
         """(L, K) the pairs of a link fixed to the world and a half-space: the robot's mount (a
         base on its table, beside its wall), which no motion of the arm changes; left out."""
         mount = np.zeros((len(self.links), K), dtype=bool)
-        mount[np.ix_(self.links.joint_ids == 0, plane_indices)] = True
+        mount[np.ix_(self._fixed, plane_indices)] = True
         return mount
 
     def _leave_out(self, mount: np.ndarray) -> None:
@@ -294,20 +296,21 @@ class ProximityPass:
         out.exact[mount] = True
 
     def _half_space_pairs(self, planes) -> None:
-        """Ellipsoid to half-space, closed form: with ``Sigma = R diag(a^2) R^T`` and
-        ``s = sqrt(n^T Sigma n)``, the link's deepest point is ``p = c - Sigma n / s`` and
-        ``d = n . c - s - b`` (signed: negative is the depth below the plane)."""
+        """Ellipsoid to half-space in closed form, compiled
+        (:func:`collidability.geometry._distance_kernel.half_space_pairs`; numpy reference:
+        :func:`collidability.reference.geometry.half_space_pairs`): the link's deepest point
+        ``p = c - Sigma n / s`` with ``Sigma = R diag(a^2) R^T``, ``s = sqrt(n^T Sigma n)``, and
+        ``d = n . c - s - b`` (signed: negative is the depth below the plane); the mount's pairs
+        ``inf``."""
         links, out, index = self.links, self.result, planes.indices
-        n = planes.normals  # (K_h, 3)
-        local = np.einsum("lji,kj->lki", links.rotations, n)  # R^T n, (L, K_h, 3)
-        scaled = links.radii[:, None, :] ** 2 * local
-        s = np.sqrt(np.einsum("lki,lki->lk", local, scaled))
-        witness = links.centers[:, None, :] - np.einsum("lij,lkj->lki", links.rotations, scaled) / s[..., None]
-        d = np.einsum("ki,lki->lk", n, witness) - planes.offsets[None, :]
-        out.distance[:, index] = d
-        out.witness_link[:, index] = witness
-        out.witness_obstacle[:, index] = witness - d[..., None] * n[None]
-        out.normal[:, index] = -n[None]
+        L, K_h = len(links), len(index)
+        distance, witness, normal = np.empty((L, K_h)), np.empty((L, K_h, 3)), np.empty((L, K_h, 3))
+        half_space_pairs(links.centers, links.rotations, links.radii, self._fixed,
+                         np.ascontiguousarray(planes.normals, dtype=float),
+                         np.ascontiguousarray(planes.offsets, dtype=float), 0, distance, witness, normal)
+        out.distance[:, index], out.witness_link[:, index], out.normal[:, index] = distance, witness, normal
+        depth = np.where(np.isfinite(distance), distance, 0.0)
+        out.witness_obstacle[:, index] = witness - depth[..., None] * planes.normals[None]
         out.exact[:, index] = True
 
     def _push_out(self, positions: np.ndarray, radii: np.ndarray, index: np.ndarray, left: np.ndarray) -> None:

@@ -220,3 +220,78 @@ def pair_rates(twists, first, second, witness_a, witness_b, normal, out):
             vb = twists[b, i] + twists[b, 3 + j] * witness_b[p, k] - twists[b, 3 + k] * witness_b[p, j]
             acc += normal[p, i] * (vb - va)
         out[p] = acc
+
+
+@njit(cache=True, error_model="numpy")
+def half_space_barrier_rows(J, dJ, v, support, centers, rotations, radii, normals, offsets, plane_velocities,
+                            plane_accelerations, params, start, jacobian, lower, h_out, hdot_out, drift_out, link_out,
+                            obstacle_out, least):
+    """The rows of the (moving link, half-space) pairs that enter, written from row ``start``;
+    returns the row count after them, and ``least[0]`` the least such distance [m].
+
+    The loop form of :func:`collidability.control.half_space_barrier.half_space_rows` (its
+    docstring has the derivation): ``h = n . p - b - margin`` at the deepest point ``p``,
+    ``hdot = n . (v(p) - v_o)``, ``hddot = n . a(p) - kappa - n . a_o``. ``params`` as
+    :func:`obstacle_barrier_rows`'; ``obstacle_out`` gets the half-space's index in its block."""
+    margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
+    L, K, nv = centers.shape[0], offsets.shape[0], J.shape[1]
+    twist = np.zeros(6)
+    bias = np.zeros(6)
+    local = np.zeros(3)
+    count = start
+    least[0] = math.inf
+    for l in range(L):
+        masked_twist(J, dJ, v, support[l], twist, bias)
+        wx, wy, wz = twist[3], twist[4], twist[5]
+        R = rotations[l]
+        for o in range(K):
+            nx, ny, nz = normals[o, 0], normals[o, 1], normals[o, 2]
+            s2 = 0.0
+            r0 = r1 = r2 = 0.0
+            for i in range(3):
+                local[i] = R[0, i] * nx + R[1, i] * ny + R[2, i] * nz  # R^T n
+                scaled = radii[l, i] * radii[l, i] * local[i]
+                s2 += local[i] * scaled
+                r0 += R[0, i] * scaled
+                r1 += R[1, i] * scaled
+                r2 += R[2, i] * scaled
+            s = math.sqrt(s2)
+            px, py, pz = centers[l, 0] - r0 / s, centers[l, 1] - r1 / s, centers[l, 2] - r2 / s
+            d = nx * px + ny * py + nz * pz - offsets[o]
+            least[0] = min(least[0], d)
+            h = d - margin
+            pvx = twist[0] + wy * pz - wz * py
+            pvy = twist[1] + wz * px - wx * pz
+            pvz = twist[2] + wx * py - wy * px
+            hdot = (nx * (pvx - plane_velocities[o, 0]) + ny * (pvy - plane_velocities[o, 1])
+                    + nz * (pvz - plane_velocities[o, 2]))
+            if select and not (h <= activation or (hdot < 0.0 and h <= -hdot * horizon)):
+                continue
+            # the drift acceleration of the link point at p: A_lin + A_ang x p + w x v(p)
+            ax = bias[0] + bias[4] * pz - bias[5] * py + wy * pvz - wz * pvy
+            ay = bias[1] + bias[5] * px - bias[3] * pz + wz * pvx - wx * pvz
+            az = bias[2] + bias[3] * py - bias[4] * px + wx * pvy - wy * pvx
+            # kappa = (u^T Sigma u - (n^T Sigma u)^2 / s^2) / s with u = n x w, in the ellipsoid's axes
+            ux, uy, uz = ny * wz - nz * wy, nz * wx - nx * wz, nx * wy - ny * wx
+            usu = 0.0
+            nsu = 0.0
+            for i in range(3):
+                ui = R[0, i] * ux + R[1, i] * uy + R[2, i] * uz
+                a2 = radii[l, i] * radii[l, i]
+                usu += a2 * ui * ui
+                nsu += a2 * local[i] * ui
+            kappa = (usu - nsu * nsu / s2) / s
+            drift = (nx * (ax - plane_accelerations[o, 0]) + ny * (ay - plane_accelerations[o, 1])
+                     + nz * (az - plane_accelerations[o, 2])) - kappa
+            pnx, pny, pnz = py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx  # p x n
+            for j in range(nv):
+                if support[l, j] != 0.0:
+                    jacobian[count, j] = (nx * J[0, j] + ny * J[1, j] + nz * J[2, j]
+                                          + pnx * J[3, j] + pny * J[4, j] + pnz * J[5, j])
+                else:
+                    jacobian[count, j] = 0.0
+            write_barrier_row(count, h, hdot, drift, k, lower, h_out, hdot_out, drift_out)
+            link_out[count] = l
+            obstacle_out[count] = o
+            count += 1
+    return count

@@ -112,7 +112,7 @@ class ReactiveController:
 
     def _read_records(self) -> None:
         if self._records_from is not None:
-            self._last_step, self._last_safety = self._records_from.last_records(len(self.last_obstacle_poses))
+            self._last_step, self._last_safety = self._records_from.last_records()
             self._records_from = None
 
     def compiled_step(self) -> CompiledStep | None:

@@ -228,7 +228,7 @@ class SafetyFilter:
         self._task_weight, self._pair_weight, self._joint_weight = priority_weights(settings)
         # the compiled step (_filter_kernel.filter_step): the chain for the link-link rows' drift
         self._chain = ChainDynamics(model) if unsupported_reason(model) is None else None
-        self._kernel_arrays: dict[int, tuple] = {}  # per obstacle count
+        self._kernel_arrays: dict[tuple[int, int], tuple] = {}  # per (sphere, half-space) count
         self._kernel_qp: tuple | None = None
         self._qps: dict[int, SlotQP] = {}  # one warm-started QP per number of pair slots
         self._strict_qps: dict[int, SlotQP] = {}  # and one for the lexicographic solve's stages
@@ -267,11 +267,12 @@ class SafetyFilter:
                          s.self_clearance_margin, SELF_DRIFT_STEP, 0.0, self._task_weight, self._pair_weight,
                          self._joint_weight, float(s.priority == "safety"), float(NEWTON_ITERATIONS)])
 
-    def kernel_bundles(self, obstacle_count: int) -> tuple:
+    def kernel_bundles(self, obstacle_count: int, half_space_count: int = 0) -> tuple:
         """``(links, joints, pairs, chain, params, rows, qp, record, active_rows)``: the compiled
-        step's bundles and buffers for ``obstacle_count`` obstacles (made once per count; see
+        step's bundles and buffers for ``obstacle_count`` spheres and ``half_space_count``
+        half-spaces (made once per pair of counts; see
         :func:`collidability.control._filter_kernel.filter_step`)."""
-        entry = self._kernel_arrays.get(obstacle_count)
+        entry = self._kernel_arrays.get((obstacle_count, half_space_count))
         if entry is None:
             if self._chain is None:
                 raise CollidabilityError(f"the compiled safety filter needs a chain of revolute, prismatic or "
@@ -285,7 +286,7 @@ class SafetyFilter:
             joints = (c.position_limited, c.q_min, c.q_max, c.v_max, c.idx_q.astype(np.int64), self.torque_limits)
             pairs = (self.self_pairs.first.astype(np.int64), self.self_pairs.second.astype(np.int64))
             chain = (self._chain.model_int, self._chain.model_float, self._chain.work)
-            P = Lm * K + len(pairs[0])
+            P = Lm * (K + half_space_count) + len(pairs[0])
             rows = (np.zeros((L, 3)), np.zeros((L, 3, 3)), np.zeros((Lm, 3)), np.zeros((Lm, 3, 3)),
                     np.zeros((Lm, K), np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
                     np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, np.int64),
@@ -293,7 +294,7 @@ class SafetyFilter:
             n, n_in = 2 * nv + self.n_rows, 4 * nv + 2 * self.n_rows
             qp = (np.zeros((n, n)), np.zeros(n), np.zeros((n_in, n)), np.zeros(n_in), np.zeros(n_in), np.zeros(n),
                   np.zeros(n_in), np.zeros(2, np.int64))
-            entry = self._kernel_arrays[obstacle_count] = (
+            entry = self._kernel_arrays[(obstacle_count, half_space_count)] = (
                 link_arrays, joints, pairs, chain, self.kernel_params, rows, qp,
                 np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64))
         return entry
@@ -446,7 +447,7 @@ class SafetyFilter:
         still): then only safety and the least change of the nominal count.
         """
         tau_nom = np.asarray(tau_nominal, dtype=float)
-        if self.compiled and not len(scene.half_spaces.indices):  # the kernel reads spheres only so far
+        if self.compiled:
             record = self._filter_compiled(state, scene, tau_nom, keep_task)
             if record is not None:
                 return record
@@ -525,13 +526,16 @@ class SafetyFilter:
     def _filter_compiled(self, state: RobotState, scene: SceneSample, tau_nom: np.ndarray,
                          keep_task: bool) -> SafetyRecord | None:
         """:meth:`filter` by the compiled step; ``None`` where a link-link pair overlaps (coal's case)."""
-        K = len(scene.spheres.radii)
-        links, joints, pairs, chain, params, rows, qp, out, active = self.kernel_bundles(K)
-        accelerations = scene.spheres.accelerations
-        scene_arrays = (np.ascontiguousarray(scene.spheres.positions, dtype=float),
-                        np.ascontiguousarray(scene.spheres.velocities, dtype=float),
-                        np.ascontiguousarray(accelerations, dtype=float),
-                        np.ascontiguousarray(scene.spheres.radii, dtype=float))
+        spheres, planes = scene.spheres, scene.half_spaces
+        links, joints, pairs, chain, params, rows, qp, out, active = self.kernel_bundles(len(spheres.radii),
+                                                                                         len(planes.offsets))
+        scene_arrays = (np.ascontiguousarray(spheres.positions, dtype=float),
+                        np.ascontiguousarray(spheres.velocities, dtype=float),
+                        np.ascontiguousarray(spheres.accelerations, dtype=float),
+                        np.ascontiguousarray(spheres.radii, dtype=float),
+                        np.ascontiguousarray(planes.normals, dtype=float), np.ascontiguousarray(planes.offsets, dtype=float),
+                        np.ascontiguousarray(planes.velocities, dtype=float),
+                        np.ascontiguousarray(planes.accelerations, dtype=float))
         state_arrays = (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot,
                         state.joint_poses, np.ascontiguousarray(self.robot.task.jacobian(state)))
         tau = np.empty(self.robot.nv)

@@ -203,3 +203,39 @@ def ellipsoid_pair_distance(ca, Ra, ra, cb, Rb, rb, z, warm):
         return -1.0
     d = math.sqrt((z[3] - z[0]) ** 2 + (z[4] - z[1]) ** 2 + (z[5] - z[2]) ** 2)
     return d if d > 0.0 else -1.0
+
+
+@njit(cache=True, error_model="numpy")
+def half_space_pairs(centers, rotations, radii, fixed, normals, offsets, start, distance, witness, normal):
+    """Link ellipsoids to half-spaces ``n . x <= b``, closed form, into columns ``start`` to
+    ``start + K_h`` of ``distance`` (L, .), ``witness`` and ``normal`` (L, ., 3), world frame.
+
+    With ``Sigma = R diag(a^2) R^T`` and ``s = sqrt(n^T Sigma n)``: the deepest point
+    ``p = c - Sigma n / s``, ``d = n . c - s - b``, the normal from link to obstacle ``-n``. A
+    ``fixed`` link (on the world) and a half-space are the robot's mount: ``d = inf`` (left out).
+    The loop form of :meth:`collidability.proximity.ProximityPass.compute` for half-spaces."""
+    L, K = centers.shape[0], offsets.shape[0]
+    for l in range(L):
+        R = rotations[l]
+        for k in range(K):
+            col = start + k
+            nx, ny, nz = normals[k, 0], normals[k, 1], normals[k, 2]
+            normal[l, col, 0], normal[l, col, 1], normal[l, col, 2] = -nx, -ny, -nz
+            if fixed[l]:
+                distance[l, col] = math.inf
+                for i in range(3):
+                    witness[l, col, i] = centers[l, i]
+                continue
+            s2 = 0.0
+            r0 = r1 = r2 = 0.0
+            for i in range(3):
+                m = R[0, i] * nx + R[1, i] * ny + R[2, i] * nz  # R^T n
+                scaled = radii[l, i] * radii[l, i] * m
+                s2 += m * scaled
+                r0 += R[0, i] * scaled
+                r1 += R[1, i] * scaled
+                r2 += R[2, i] * scaled
+            s = math.sqrt(s2)
+            px, py, pz = centers[l, 0] - r0 / s, centers[l, 1] - r1 / s, centers[l, 2] - r2 / s
+            witness[l, col, 0], witness[l, col, 1], witness[l, col, 2] = px, py, pz
+            distance[l, col] = nx * px + ny * py + nz * pz - offsets[k]

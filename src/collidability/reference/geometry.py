@@ -1,5 +1,5 @@
-"""Numpy reference of the compiled ellipsoid-sphere distance solver
-(:mod:`collidability.geometry._distance_kernel`)."""
+"""Numpy references of the compiled distance solvers (:mod:`collidability.geometry._distance_kernel`):
+ellipsoid-sphere and ellipsoid-half-space."""
 
 from __future__ import annotations
 
@@ -53,3 +53,23 @@ def polish_ellipsoid_sphere(radii: np.ndarray, rotations: np.ndarray, centers: n
     normal = np.einsum("lij,lkj->lki", rotations, normal_local)
     signed = np.where(outside, norm, -norm)
     return solved, signed - sphere_radii[None, :], witness, normal
+
+
+def half_space_pairs(centers: np.ndarray, rotations: np.ndarray, radii: np.ndarray, fixed: np.ndarray,
+                     normals: np.ndarray, offsets: np.ndarray):
+    """Signed distance, link witness and normal of link ellipsoids (L) to half-spaces
+    ``n . x <= b`` (K): ``(distance (L, K), witness (L, K, 3), normal (L, K, 3))``, world frame.
+
+    With ``Sigma = R diag(a^2) R^T`` and ``s = sqrt(n^T Sigma n)`` (the support of the ellipsoid
+    along ``n``), the deepest point is ``p = c - Sigma n / s`` and ``d = n . p - b``; the normal
+    from link to obstacle is ``-n``. ``fixed`` links (on the world) get ``d = inf``: the mount.
+    """
+    local = np.einsum("lji,kj->lki", rotations, normals)  # R^T n
+    scaled = radii[:, None, :] ** 2 * local
+    s = np.sqrt(np.einsum("lki,lki->lk", local, scaled))
+    witness = centers[:, None, :] - np.einsum("lij,lkj->lki", rotations, scaled) / s[..., None]
+    distance = np.einsum("ki,lki->lk", normals, witness) - offsets[None, :]
+    witness[fixed] = centers[fixed][:, None, :]
+    distance[fixed] = np.inf
+    normal = np.broadcast_to(-normals[None], witness.shape).copy()
+    return distance, witness, normal
