@@ -385,3 +385,22 @@ def test_the_compiled_loop_logs_what_the_python_loop_logs_on_the_table(measure):
     python, compiled = _both(build_experiment(parse(data, "t.yaml"), measure=measure, duration=1.2), 1.2)
     assert compiled.python_steps == 0 and compiled.safety_intervened.any()
     _assert_same_log(python, compiled, tol=1e-9)
+
+
+def test_the_look_ahead_predicts_the_backup_with_the_half_spaces():
+    """The prediction's backup runs among the scene's half-spaces: its scene holds the spheres,
+    then each half-space where it is now (a point on the plane, its normal, its velocity)."""
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _table_config()
+    experiment = build_experiment(parse(data, "t.yaml"), lookahead=True)
+    reactive = experiment.simulator.reactive
+    supervisor = reactive.lookahead
+    sample = experiment.obstacles.sample(0.5)
+    spheres = sample.spheres
+    clearance = supervisor.predicted_clearance(experiment.q0, experiment.v0, spheres.positions, spheres.velocities,
+                                               spheres.radii, half_spaces=sample.half_spaces)
+    predicted = supervisor._prediction_simulator.obstacles.sample(0.0)
+    assert np.isfinite(clearance) and np.array_equal(predicted.half_spaces.indices, [2, 3])
+    assert np.allclose(predicted.half_spaces.normals, sample.half_spaces.normals)
+    assert np.allclose(predicted.half_spaces.offsets, sample.half_spaces.offsets, atol=1e-15)
