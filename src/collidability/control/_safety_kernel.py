@@ -43,7 +43,7 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     rest (L K,). A pair's row: ``jacobian qddot >= lower``, with ``hddot = drift + jacobian qddot``.
     """
     margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
-    L, K, nv = centers.shape[0], obstacle_positions.shape[0], J.shape[1]
+    L, K = centers.shape[0], obstacle_positions.shape[0]
     twist = np.zeros(6)
     bias = np.zeros(6)
     p_local = np.zeros(3)
@@ -137,18 +137,28 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                                  + ny * (obstacle_accelerations[o, 1] - dy - 2.0 * cwy)
                                  + nz * (obstacle_accelerations[o, 2] - dz - 2.0 * cwz))
             # -n^T J_c: J_lin column plus J_ang column x c, on the link's supporting joints
-            cnx, cny, cnz = cy * nz - cz * ny, cz * nx - cx * nz, cx * ny - cy * nx  # c x n
-            for j in range(nv):
-                if support[l, j] != 0.0:
-                    jacobian[count, j] = -(nx * J[0, j] + ny * J[1, j] + nz * J[2, j]
-                                           + cnx * J[3, j] + cny * J[4, j] + cnz * J[5, j])
-                else:
-                    jacobian[count, j] = 0.0
-            write_barrier_row(count, h, hdot, drift, k, lower, h_out, hdot_out, drift_out)
-            link_out[count] = l
-            obstacle_out[count] = o
+            write_pair_row(J, support, l, o, count, nx, ny, nz, cx, cy, cz, h, hdot, drift, k, jacobian, lower,
+                           h_out, hdot_out, drift_out, link_out, obstacle_out)
             count += 1
     return count
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def write_pair_row(J, support, link, obstacle, row, nx, ny, nz, px, py, pz, h, hdot, drift, gain, jacobian, lower,
+                   h_out, hdot_out, drift_out, link_out, obstacle_out):
+    """Row ``row`` of a link-obstacle pair: its Jacobian ``-n^T J_p`` at the link point ``p`` (the
+    linear column plus the angular column x p, on the link's DoFs ``support[link]``) for the unit
+    normal ``n`` from link to obstacle, its barrier bound (:func:`write_barrier_row`) and its pair."""
+    pnx, pny, pnz = py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx  # p x n
+    for j in range(J.shape[1]):
+        if support[link, j] != 0.0:
+            jacobian[row, j] = -(nx * J[0, j] + ny * J[1, j] + nz * J[2, j]
+                                 + pnx * J[3, j] + pny * J[4, j] + pnz * J[5, j])
+        else:
+            jacobian[row, j] = 0.0
+    write_barrier_row(row, h, hdot, drift, gain, lower, h_out, hdot_out, drift_out)
+    link_out[row] = link
+    obstacle_out[row] = obstacle
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -234,7 +244,7 @@ def half_space_barrier_rows(J, dJ, v, support, centers, rotations, radii, normal
     ``hdot = n . (v(p) - v_o)``, ``hddot = n . a(p) - kappa - n . a_o``. ``params`` as
     :func:`obstacle_barrier_rows`'; ``obstacle_out`` gets the half-space's index in its block."""
     margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
-    L, K, nv = centers.shape[0], offsets.shape[0], J.shape[1]
+    L, K = centers.shape[0], offsets.shape[0]
     twist = np.zeros(6)
     bias = np.zeros(6)
     local = np.zeros(3)
@@ -283,15 +293,7 @@ def half_space_barrier_rows(J, dJ, v, support, centers, rotations, radii, normal
             kappa = (usu - nsu * nsu / s2) / s
             drift = (nx * (ax - plane_accelerations[o, 0]) + ny * (ay - plane_accelerations[o, 1])
                      + nz * (az - plane_accelerations[o, 2])) - kappa
-            pnx, pny, pnz = py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx  # p x n
-            for j in range(nv):
-                if support[l, j] != 0.0:
-                    jacobian[count, j] = (nx * J[0, j] + ny * J[1, j] + nz * J[2, j]
-                                          + pnx * J[3, j] + pny * J[4, j] + pnz * J[5, j])
-                else:
-                    jacobian[count, j] = 0.0
-            write_barrier_row(count, h, hdot, drift, k, lower, h_out, hdot_out, drift_out)
-            link_out[count] = l
-            obstacle_out[count] = o
+            write_pair_row(J, support, l, o, count, -nx, -ny, -nz, px, py, pz, h, hdot, drift, k, jacobian, lower,
+                           h_out, hdot_out, drift_out, link_out, obstacle_out)  # from link to obstacle: -n
             count += 1
     return count
