@@ -404,3 +404,17 @@ def test_the_look_ahead_predicts_the_backup_with_the_half_spaces():
     assert np.isfinite(clearance) and np.array_equal(predicted.half_spaces.indices, [2, 3])
     assert np.allclose(predicted.half_spaces.normals, sample.half_spaces.normals)
     assert np.allclose(predicted.half_spaces.offsets, sample.half_spaces.offsets, atol=1e-15)
+
+
+def test_the_own_loop_pages_table_and_wall_build_as_written():
+    import re
+    from pathlib import Path
+
+    import collidability as co
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "own-loop.md").read_text()
+    (block,) = [b for b in re.findall(r"```python\n(.*?)```", page, re.S) if "co.HalfSpace" in b]
+    namespace = {"co": co}
+    exec(block, namespace)
+    planes = namespace["scene"].sample(0.0).half_spaces
+    assert np.allclose(planes.normals, [[0, 0, 1], [-1, 0, 0]]) and np.allclose(planes.offsets, [0.0, -0.75])
