@@ -418,3 +418,11 @@ def test_the_own_loop_pages_table_and_wall_build_as_written():
     exec(block, namespace)
     planes = namespace["scene"].sample(0.0).half_spaces
     assert np.allclose(planes.normals, [[0, 0, 1], [-1, 0, 0]]) and np.allclose(planes.offsets, [0.0, -0.75])
+
+
+def test_the_scene_families_refuse_a_base_with_half_spaces():
+    from collidability.experiment.scene_families import generate_scenes
+
+    data, parse = _table_config()
+    with pytest.raises(CollidabilityError, match=r"sphere obstacles only.*\['table', 'wall'\]"):
+        generate_scenes(parse(data, "t.yaml"), 1, seed=0)

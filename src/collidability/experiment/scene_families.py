@@ -208,6 +208,12 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
 
     if family not in FAMILIES:
         raise CollidabilityError(f"unknown scene family {family!r}; valid choices: {', '.join(FAMILIES)}")
+    shaped = [oc.name or f"obstacle{i + 1}" for i, oc in enumerate(base.obstacles)
+              if oc.shape is not None and oc.shape.type != "sphere"]
+    if shaped:
+        raise CollidabilityError(f"the scene families draw sphere obstacles only, and their start poses and paths "
+                                 f"do not know other shapes yet; the base config {base.name!r} has {shaped}: give a "
+                                 "base without them, or run the config itself")
     rng = np.random.default_rng(seed if family == "collision_course" else [seed, FAMILIES.index(family)])
     robot = build_robot(base)
     ellipsoids = fit_link_ellipsoids(robot, base.ellipsoids.method)
