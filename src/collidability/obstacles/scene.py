@@ -30,8 +30,9 @@ class Obstacle:
     """An obstacle: a shape in its own frame, the motion of that frame, and a name.
 
     Attributes:
-        shape: the :class:`~collidability.obstacles.shapes.Shape` (today a
-            :class:`~collidability.obstacles.shapes.Sphere`).
+        shape: the :class:`~collidability.obstacles.shapes.Shape` (a
+            :class:`~collidability.obstacles.shapes.Sphere` or a
+            :class:`~collidability.obstacles.shapes.HalfSpace`).
         motion: how its frame moves (:class:`~collidability.obstacles.motion.StaticMotion`,
             :class:`~collidability.obstacles.motion.UniformMotion`,
             :class:`~collidability.obstacles.motion.WaypointMotion`, or any
