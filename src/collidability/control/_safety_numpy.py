@@ -111,4 +111,4 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
     k = s.barrier_gain
     lower = -hddot0 - 2.0 * k * hdot - k * k * h
     return BarrierRows(jacobian, lower, h, hdot, hddot0, np.zeros(len(h), dtype=int),
-                       np.stack([li, ki], axis=1)), min_distance
+                       np.stack([li, scene.spheres.indices[ki]], axis=1)), min_distance
