@@ -286,6 +286,13 @@ def test_the_playback_draws_each_shape_in_its_frame():
     assert all(drawn.values()), drawn
     assert b"BoxGeometry" in obstacles["obstacle3"]["shape"].object
     assert b"SphereGeometry" in obstacles["obstacle1"]["shape"].object
+    import umsgpack
+
+    (command,) = [umsgpack.unpackb(c) for c in window.tree["Cameras"]["default"]["rotated"]["<object>"].properties]
+    x, z, minus_y = command["value"]  # meshcat's y-up frame
+    camera = np.array([x, -minus_y, z])
+    assert camera[0] <= 0.75 - 0.3 + 1e-9 and camera[2] >= 0.3  # on the free side of the wall and the table
+    assert camera[0] < 0.0  # the default view's mirror image across x, not a view pushed against the arm
 
 
 def test_mujoco_gets_the_half_spaces_as_planes():

@@ -23,6 +23,7 @@ from ..errors import CollidabilityError
 from ..obstacles import HalfSpace, Shape, Sphere, as_scene
 
 HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
+HALF_SPACE_CAMERA_GAP = 0.3  # [m]: the camera starts at least this far on a half-space's free side
 
 _HTML = """<!DOCTYPE html>
 <html>
@@ -138,7 +139,12 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
             mg.Line(mg.PointsGeometry(log.x_d.T.astype(np.float32)), mg.LineBasicMaterial(color=0x222222)))
     # Frame the arm: meshcat's camera sits in a y-up frame, (x, y, z)_three = (x, z, -y)_world.
     extent = max(float(np.max(np.linalg.norm(log.x_e[: log.steps], axis=1))) if log.steps else 1.0, 0.5)
-    camera_world = np.array([1.5, 1.1, 0.9]) * extent
+    planes = scene.sample(0.0).half_spaces
+    corners = [np.array([sx * 1.5, sy * 1.1, 0.9]) * extent for sx, sy in ((1, 1), (-1, 1), (1, -1), (-1, -1))]
+    free = [c for c in corners if np.all(planes.normals @ c >= planes.offsets + HALF_SPACE_CAMERA_GAP)]
+    camera_world = free[0] if free else corners[0]  # the first view from the free side of every wall and floor
+    for normal, offset in zip(planes.normals, planes.offsets):  # none: pushed onto the free sides
+        camera_world = camera_world + max(0.0, offset + HALF_SPACE_CAMERA_GAP - float(normal @ camera_world)) * normal
     vis["/Cameras/default/rotated/<object>"].set_property(
         "position", [float(camera_world[0]), float(camera_world[2]), float(-camera_world[1])])
     duration = float(log.t[log.steps - 1]) if log.steps else 0.0
