@@ -344,7 +344,8 @@ def test_the_compiled_distances_equal_their_numpy_reference(panda, panda_ellipso
         offsets = rng.normal(size=4) * 0.3
         L = len(links)
         d, w, n = np.zeros((L, 6)), np.zeros((L, 6, 3)), np.zeros((L, 6, 3))
-        half_space_pairs(links.centers, links.rotations, links.radii, fixed, normals, offsets, 2, d, w, n)
+        half_space_pairs(links.centers, links.rotations, links.radii, links.joint_ids.astype(np.int64), normals,
+                         offsets, 2, d, w, n)
         rd, rw, rn = reference_pairs(links.centers, links.rotations, links.radii, fixed, normals, offsets)
         assert np.array_equal(d[:, :2], np.zeros((L, 2)))  # the columns before start are left alone
         assert np.allclose(d[~fixed, 2:], rd[~fixed], rtol=0, atol=1e-14) and np.all(np.isinf(d[fixed, 2:]))

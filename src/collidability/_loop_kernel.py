@@ -92,9 +92,6 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     needs_hessian = S > 0
     plane_normals, plane_offsets, plane_velocities, plane_accelerations = half_spaces
     K_h = plane_offsets.shape[1]
-    fixed_links = np.empty(L, np.bool_)
-    for li in range(L):
-        fixed_links[li] = link_joints[li] == 0  # on the world: with a half-space, the mount (left out)
     for k in range(k_start, k_stop):
         t = k * dt
         if python_at[k]:
@@ -165,7 +162,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                             for li in range(L):
                                 link_poses[li] = poses[link_joints[li]]
                             place_points(link_poses, center_joint, rotation_joint, centers, rotations)
-                        half_space_pairs(centers, rotations, link_radii, fixed_links, plane_normals, plane_offsets[k], K,
+                        half_space_pairs(centers, rotations, link_radii, link_joints, plane_normals, plane_offsets[k], K,
                                          distances, witness, normals)
                     if L > 0 and K + K_h > 0:
                         for li in range(L):

@@ -220,7 +220,8 @@ class ProximityPass:
         else:
             self._shapes = [convex_collision_shapes(robot, n) for n in links.names]
         self._spheres: dict[float, coal.Sphere] = {}
-        self._fixed = np.ascontiguousarray(links.joint_ids == 0)  # links on the world: the mount's
+        self._joint_ids = np.ascontiguousarray(links.joint_ids, dtype=np.int64)
+        self._fixed = self._joint_ids == 0  # links on the world: the mount's
         self.result = self._allocate(0)
 
     def _allocate(self, K: int) -> Proximity:
@@ -305,7 +306,7 @@ class ProximityPass:
         links, out, index = self.links, self.result, planes.indices
         L, K_h = len(links), len(index)
         distance, witness, normal = np.empty((L, K_h)), np.empty((L, K_h, 3)), np.empty((L, K_h, 3))
-        half_space_pairs(links.centers, links.rotations, links.radii, self._fixed,
+        half_space_pairs(links.centers, links.rotations, links.radii, self._joint_ids,
                          np.ascontiguousarray(planes.normals, dtype=float),
                          np.ascontiguousarray(planes.offsets, dtype=float), 0, distance, witness, normal)
         out.distance[:, index], out.witness_link[:, index], out.normal[:, index] = distance, witness, normal

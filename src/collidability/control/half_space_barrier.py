@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..geometry.distance import half_space_deepest
 from ._safety_numpy import point_kinematics
 from .barrier_rows import BarrierRows, empty_rows
 
@@ -48,11 +49,7 @@ def half_space_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
     links = filt.links
     n = planes.normals  # (K, 3)
     centers, rotations, radii = links.centers[moving], links.rotations[moving], links.radii[moving]
-    local = np.einsum("lji,kj->lki", rotations, n)  # R^T n
-    scaled = radii[:, None, :] ** 2 * local
-    spread = np.sqrt(np.einsum("lki,lki->lk", local, scaled))  # s = sqrt(n^T Sigma n)
-    r = np.einsum("lij,lkj->lki", rotations, scaled) / spread[..., None]  # c - p = Sigma n / s
-    deepest = centers[:, None, :] - r
+    spread, deepest = half_space_deepest(centers, rotations, radii, n)  # s = sqrt(n^T Sigma n), p = c - Sigma n / s
     distance = np.einsum("ki,lki->lk", n, deepest) - planes.offsets[None, :]
     h_all = distance - s.clearance_margin
     twists = (state.joint_jacobians @ (filt.constants.support[moving] * state.v).T).T  # (Lm, 6) WORLD

@@ -206,13 +206,14 @@ def ellipsoid_pair_distance(ca, Ra, ra, cb, Rb, rb, z, warm):
 
 
 @njit(cache=True, error_model="numpy")
-def half_space_pairs(centers, rotations, radii, fixed, normals, offsets, start, distance, witness, normal):
+def half_space_pairs(centers, rotations, radii, joint_ids, normals, offsets, start, distance, witness, normal):
     """Link ellipsoids to half-spaces ``n . x <= b``, closed form, into columns ``start`` to
-    ``start + K_h`` of ``distance`` (L, .), ``witness`` and ``normal`` (L, ., 3), world frame.
+    ``start + K_h`` of ``distance`` (L, .), ``witness`` and ``normal`` (L, ., 3), world frame;
+    ``joint_ids`` (L,) the links' joints.
 
     With ``Sigma = R diag(a^2) R^T`` and ``s = sqrt(n^T Sigma n)``: the deepest point
     ``p = c - Sigma n / s``, ``d = n . c - s - b``, the normal from link to obstacle ``-n``. A
-    ``fixed`` link (on the world) and a half-space are the robot's mount: ``d = inf`` (left out).
+    link on the world (joint 0) and a half-space are the robot's mount: ``d = inf`` (left out).
     The loop form of :meth:`collidability.proximity.ProximityPass.compute` for half-spaces."""
     L, K = centers.shape[0], offsets.shape[0]
     for l in range(L):
@@ -221,7 +222,7 @@ def half_space_pairs(centers, rotations, radii, fixed, normals, offsets, start, 
             col = start + k
             nx, ny, nz = normals[k, 0], normals[k, 1], normals[k, 2]
             normal[l, col, 0], normal[l, col, 1], normal[l, col, 2] = -nx, -ny, -nz
-            if fixed[l]:
+            if joint_ids[l] == 0:
                 distance[l, col] = math.inf
                 for i in range(3):
                     witness[l, col, i] = centers[l, i]

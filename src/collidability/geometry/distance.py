@@ -62,3 +62,18 @@ def point_distance_hessian(radii: np.ndarray, point_local: np.ndarray, witness_l
     hessian /= safe_f[:, None, None]
     hessian[~ok] = 0.0
     return hessian
+
+
+def half_space_deepest(centers: np.ndarray, rotations: np.ndarray, radii: np.ndarray,
+                       normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each link ellipsoid's (L) deepest point along each unit normal (K): ``(s (L, K), p (L, K, 3))``.
+
+    With ``Sigma = R diag(a^2) R^T``, the ellipsoid's support along ``-n`` is ``p = c - Sigma n / s``,
+    ``s = sqrt(n^T Sigma n)``; its signed distance to the half-space ``n . x <= b`` is ``n . p - b``
+    (the half-space rows and the numpy reference of the compiled distance read it).
+    """
+    local = np.einsum("lji,kj->lki", rotations, normals)  # R^T n
+    scaled = radii[:, None, :] ** 2 * local
+    spread = np.sqrt(np.einsum("lki,lki->lk", local, scaled))
+    deepest = centers[:, None, :] - np.einsum("lij,lkj->lki", rotations, scaled) / spread[..., None]
+    return spread, deepest

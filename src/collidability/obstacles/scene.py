@@ -254,8 +254,8 @@ class Scene:
                 poses[i, 3:] = quaternion_xyzw(obstacle.motion.rotation(t))
                 twists[i, 3:] = obstacle.motion.angular_velocity(t)
         index = self._sphere_indices
-        spheres.positions[:] = poses[index, :3]
-        spheres.velocities[:] = twists[index, :3]
+        np.take(poses[:, :3], index, axis=0, out=spheres.positions)  # no temporary per step
+        np.take(twists[:, :3], index, axis=0, out=spheres.velocities)
         planes = self._half_space_indices
         if len(planes):
             np.einsum("ki,ki->k", half_spaces.normals, poses[planes, :3], out=half_spaces.offsets)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry._distance_kernel import MEDIAL_MARGIN
-from ..geometry.distance import NEWTON_ITERATIONS
+from ..geometry.distance import NEWTON_ITERATIONS, half_space_deepest
 
 
 def polish_ellipsoid_sphere(radii: np.ndarray, rotations: np.ndarray, centers: np.ndarray,
@@ -64,10 +64,7 @@ def half_space_pairs(centers: np.ndarray, rotations: np.ndarray, radii: np.ndarr
     along ``n``), the deepest point is ``p = c - Sigma n / s`` and ``d = n . p - b``; the normal
     from link to obstacle is ``-n``. ``fixed`` links (on the world) get ``d = inf``: the mount.
     """
-    local = np.einsum("lji,kj->lki", rotations, normals)  # R^T n
-    scaled = radii[:, None, :] ** 2 * local
-    s = np.sqrt(np.einsum("lki,lki->lk", local, scaled))
-    witness = centers[:, None, :] - np.einsum("lij,lkj->lki", rotations, scaled) / s[..., None]
+    _, witness = half_space_deepest(centers, rotations, radii, normals)
     distance = np.einsum("ki,lki->lk", normals, witness) - offsets[None, :]
     witness[fixed] = centers[fixed][:, None, :]
     distance[fixed] = np.inf
