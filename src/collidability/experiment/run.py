@@ -527,7 +527,7 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
 def obstacle_radii(obstacles: Scene) -> np.ndarray:
     """(K,) each obstacle's sphere radius [m], NaN for a shape that is not a sphere."""
     radii = np.full(len(obstacles), np.nan)
-    radii[obstacles.sample(0.0).spheres.indices] = obstacles.radii
+    radii[obstacles.sphere_indices] = obstacles.radii
     return radii
 
 

@@ -221,6 +221,11 @@ class Scene:
         return len(self.obstacles)
 
     @property
+    def sphere_indices(self) -> np.ndarray:
+        """(K_s,) the spheres' places in the obstacle list (``radii`` follows them)."""
+        return self._sphere_indices
+
+    @property
     def kinds(self) -> set[str]:
         """The shape kinds present."""
         return {o.shape.kind for o in self.obstacles}

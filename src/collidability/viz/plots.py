@@ -66,7 +66,7 @@ def plot_paths(path: Path, robot, log, obstacles, title: str) -> Path:
     ax2.plot(log.x_e[:, 0], log.x_e[:, 1], "r-", lw=1.5)
     u, v = np.mgrid[0 : 2 * np.pi : 16j, 0 : np.pi : 8j]
     scene = as_scene(obstacles)  # the spheres are drawn (a half-space has no centre to draw)
-    for k, r in zip(scene.sample(0.0).spheres.indices, scene.radii):
+    for k, r in zip(scene.sphere_indices, scene.radii):
         centres = log.obstacle_centers[:, k]
         ax3.plot(*centres.T, ":", color="tab:green", lw=1)
         ax2.plot(centres[:, 0], centres[:, 1], ":", color="tab:green", lw=1)
