@@ -6,6 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import random_q
+from test_proximity import coal_link_shapes
+from test_safety import central_differences
 
 from collidability.control.half_space_barrier import half_space_rows
 from collidability.control.safety import SafetyFilter
@@ -84,15 +86,8 @@ def test_half_space_distances_equal_coal_separated_and_penetrating(geometry, pan
         scene = Scene([Obstacle(HalfSpace(tuple(n)), StaticMotion(p), f"plane{i}")
                        for i, (n, p) in enumerate(zip(normals, points))])
         out = proximity.compute(state, scene.sample(0.0))
-        for li, name in enumerate(links.names):
-            if geometry == "ellipsoid":
-                placed = [(coal.Ellipsoid(*links.radii[li]), coal.Transform3s(links.rotations[li], links.centers[li]))]
-            else:
-                from collidability.proximity import convex_collision_shapes
-
-                oMi = state.joint_placement(int(links.joint_ids[li]))
-                placed = [(shape, coal.Transform3s((oMi * pl).rotation, (oMi * pl).translation))
-                          for shape, pl in convex_collision_shapes(panda, name)]
+        for li in range(len(links)):
+            placed = coal_link_shapes(panda, links, state, li, geometry)
             for k in range(3):
                 plane = coal.Halfspace(normals[k], float(normals[k] @ points[k]))
                 best = np.inf
@@ -146,9 +141,7 @@ def test_half_space_barrier_derivatives_match_central_differences(name, panda, p
             return half_space_rows(filt, state, scene, select=False)[0]
 
         rows = rows_at(0.0)
-        h = [rows_at(t).h for t in (-eps, 0.0, eps)]
-        hdot_fd = (h[2] - h[0]) / (2 * eps)
-        hddot_fd = (h[2] - 2 * h[1] + h[0]) / eps**2
+        _, hdot_fd, hddot_fd = central_differences(lambda t, rows_at=rows_at: rows_at(t).h, eps)
         scale = 1.0 + np.abs(hddot_fd)
         assert np.allclose(rows.hdot, hdot_fd, rtol=1e-6, atol=1e-6)
         assert np.all(np.abs(rows.drift + rows.jacobian @ a - hddot_fd) <= 1e-4 * scale)

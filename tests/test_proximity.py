@@ -14,6 +14,16 @@ from collidability.state import RobotState
 I3 = np.eye(3)
 
 
+def coal_link_shapes(robot, links, state, li, geometry):
+    """Link ``li``'s coal shapes placed in the world, built independently of the pass: its fitted
+    ellipsoid, or its URDF collision shapes (meshes as convex hulls)."""
+    if geometry == "ellipsoid":
+        return [(coal.Ellipsoid(*links.radii[li]), coal.Transform3s(links.rotations[li], links.centers[li]))]
+    oMi = state.joint_placement(int(links.joint_ids[li]))
+    return [(shape, coal.Transform3s((oMi * placement).rotation, (oMi * placement).translation))
+            for shape, placement in convex_collision_shapes(robot, links.names[li])]
+
+
 def _ball_links(robot, radius):
     """Every moving link wrapped in a ball of ``radius`` about its frame's origin."""
     names = [link.name for link in robot.moving_links]
@@ -58,13 +68,8 @@ def test_the_pass_equals_coal_on_every_pair(geometry, panda, panda_ellipsoids):
         positions = state.ee_position + rng.normal(size=(5, 3)) * 0.3
         radii = rng.uniform(0.02, 0.12, 5)
         out = proximity.compute(state, ObstacleSample.spheres_only(positions, np.zeros((5, 3)), radii))
-        for li, name in enumerate(links.names):
-            if geometry == "ellipsoid":
-                placed = [(coal.Ellipsoid(*links.radii[li]), coal.Transform3s(links.rotations[li], links.centers[li]))]
-            else:
-                oMi = state.joint_placement(int(links.joint_ids[li]))
-                placed = [(shape, coal.Transform3s((oMi * placement).rotation, (oMi * placement).translation))
-                          for shape, placement in convex_collision_shapes(panda, name)]
+        for li in range(len(links)):
+            placed = coal_link_shapes(panda, links, state, li, geometry)
             for k in range(5):
                 best, normal = np.inf, None
                 for shape, tf in placed:

@@ -92,6 +92,12 @@ def _moving_scene(robot, rng, K=5):
     return at, a
 
 
+def central_differences(h_of_t, eps):
+    """``(h(0), dh/dt, d2h/dt2)`` by central differences of ``h_of_t`` with step ``eps`` [s]."""
+    h = [h_of_t(t) for t in (-eps, 0.0, eps)]
+    return h[1], (h[2] - h[0]) / (2 * eps), (h[2] - 2 * h[1] + h[0]) / eps**2
+
+
 @pytest.mark.parametrize("name", ["panda", "xarm7"])
 def test_obstacle_barrier_derivatives_match_finite_differences(name, panda, panda_ellipsoids, xarm7,
                                                                xarm7_ellipsoids):
@@ -104,10 +110,8 @@ def test_obstacle_barrier_derivatives_match_finite_differences(name, panda, pand
     for _ in range(8):
         at, a = _moving_scene(robot, rng)
         rows = filt.obstacle_rows(*at(0.0), select=False)
-        h = [filt.obstacle_rows(*at(t), select=False).h for t in (-eps, 0.0, eps)]
-        hdot_fd = (h[2] - h[0]) / (2 * eps)
-        hddot_fd = (h[2] - 2 * h[1] + h[0]) / eps**2
-        apart = h[1] > -0.01  # pairs well inside an ellipsoid have a kinked distance
+        h0, hdot_fd, hddot_fd = central_differences(lambda t, at=at: filt.obstacle_rows(*at(t), select=False).h, eps)
+        apart = h0 > -0.01  # pairs well inside an ellipsoid have a kinked distance
         scale = 1.0 + np.abs(hddot_fd[apart])
         assert np.allclose(rows.hdot[apart], hdot_fd[apart], rtol=1e-5, atol=1e-5)  # the FD's own error: 3e-6
         assert np.all(np.abs(rows.drift + rows.jacobian @ a - hddot_fd)[apart] <= 2e-4 * scale)
