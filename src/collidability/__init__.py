@@ -22,6 +22,8 @@ from .geometry import Ellipsoid, fit_link_ellipsoids
 from .measures import CollidabilityMeasure, ManipulabilityMeasure, MinDistanceMeasure, SceneSample
 from .measures.collidability import pair_collidability
 from .obstacles import (
+    Box,
+    Capsule,
     HalfSpace,
     Obstacle,
     ObstacleSet,
@@ -60,7 +62,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "BangBangLine", "CollidabilityError", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HalfSpace", "HoldController",
+    "BangBangLine", "Box", "Capsule", "CollidabilityError", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HalfSpace", "HoldController",
     "LookaheadSettings", "LookaheadSupervisor", "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "Obstacle", "ObstacleSet",
     "PlanarPositionTask",
     "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot",

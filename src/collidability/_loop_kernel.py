@@ -25,6 +25,7 @@ from .control import _filter_kernel
 from .control._control_kernel import control_torque
 from .engines._chain_kernel import integrate_chain, state_offsets, state_terms
 from .geometry._distance_kernel import half_space_pairs, polish_ellipsoid_sphere
+from .geometry._primitive_kernel import DISTANCE, EXACT, NORMAL, WITNESS, primitive_pairs
 from .measures._collidability_kernel import collidability_and_gradient
 from .measures._min_distance_kernel import value_and_gradient
 
@@ -41,7 +42,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
               xd, xd_dot, xd_ddot, obstacle_positions, obstacle_velocities, obstacle_radii,
               link_joints, center_joint, rotation_joint, link_radii, link_support, measure_params,
               kinds, gains, kp, kv, kn, tau_max, filter_time, speed_limits, hold_damping, newton_iterations, python_at,
-              safety_mode, safety, obstacle_accelerations, half_spaces, keep_task, stop_when_filtered,
+              safety_mode, safety, obstacle_accelerations, half_spaces, primitives, keep_task, stop_when_filtered,
               q, v, g_prev, memory,
               J, J_pinv, JJt_inv, dJ_task, ee_position, task_velocity, link_poses, centers, rotations,
               values, labels, phis, sums, jac_p, jac_w, link_velocity, d_qdot, gradient,
@@ -71,8 +72,12 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     ``safety``: :meth:`SafetyFilter.kernel_bundles` and the filtered torque's buffer;
     ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities (n, K_h, 3), accelerations
     (n, K_h, 3))``: the scene's half-spaces on the grid (the min-distance measure and the filter
-    read them; the collidability measure reads the spheres); ``distances`` (L, K + K_h): the
-    min-distance measure's pair distances, spheres then half-spaces;
+    read them; the collidability measure reads the spheres); ``primitives = (kinds (K_p,), sizes
+    (K_p, 3), positions (n, K_p, 3), frames (K_p, 3, 3), velocities (n, K_p, 3), accelerations
+    (n, K_p, 3), bounding (K_p,), records (L, K_p, PAIR_SIZE))``: the boxes and capsules on the
+    grid (:class:`~collidability.obstacles.PrimitiveBlock`) and the min-distance measure's pair
+    records; ``distances`` (L, K + K_h + K_p): the min-distance measure's pair distances,
+    spheres, then half-spaces, then primitives;
     ``keep_task``: the controller has a task (the hold law keeps none); ``stop_when_filtered``:
     return :data:`RUNNING` after the first step where the filter changed the torque (integrated;
     the look-ahead's check is armed by it); ``safety_log``: the log's ``safety_*`` arrays.
@@ -92,6 +97,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     needs_hessian = S > 0
     plane_normals, plane_offsets, plane_velocities, plane_accelerations = half_spaces
     K_h = plane_offsets.shape[1]
+    box_kinds, box_sizes, box_positions, box_frames, box_velocities, box_accelerations, box_bounding, records = primitives
+    K_p = box_kinds.shape[0]
     for k in range(k_start, k_stop):
         t = k * dt
         if python_at[k]:
@@ -157,16 +164,28 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                             for o in range(K):
                                 if not solved[li, o]:  # a centre on the medial axis: coal's case, in Python
                                     return k, PYTHON_STEP
+                    if L > 0 and K == 0 and K_h + K_p > 0:
+                        for li in range(L):
+                            link_poses[li] = poses[link_joints[li]]
+                        place_points(link_poses, center_joint, rotation_joint, centers, rotations)
                     if L > 0 and K_h > 0:
-                        if K == 0:
-                            for li in range(L):
-                                link_poses[li] = poses[link_joints[li]]
-                            place_points(link_poses, center_joint, rotation_joint, centers, rotations)
                         half_space_pairs(centers, rotations, link_radii, link_joints, plane_normals, plane_offsets[k], K,
                                          distances, witness, normals)
-                    if L > 0 and K + K_h > 0:
+                    if L > 0 and K_p > 0:
+                        primitive_pairs(centers, rotations, link_radii, link_joints, box_kinds, box_sizes,
+                                        box_positions[k], box_frames, newton_iterations, records)
                         for li in range(L):
-                            for o in range(K + K_h):
+                            for o in range(K_p):
+                                if records[li, o, EXACT] < 0.5:  # not certified (penetration): coal's, in Python
+                                    return k, PYTHON_STEP
+                                col = K + K_h + o
+                                distances[li, col] = records[li, o, DISTANCE]
+                                for i in range(3):
+                                    witness[li, col, i] = records[li, o, WITNESS + i]
+                                    normals[li, col, i] = records[li, o, NORMAL + i]
+                    if L > 0 and K + K_h + K_p > 0:
+                        for li in range(L):
+                            for o in range(K + K_h + K_p):
                                 if distances[li, o] <= 0.0:
                                     penetrating += 1
                         value = value_and_gradient(distances, witness, normals, J_world, link_support,
@@ -225,8 +244,10 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                 log_tau_nominal[k, j] = tau[j]
             filter_status = _filter_kernel.filter_step(
                 (M, N, q, v, J_world, terms[o_dJ: o_fpose].reshape((6, nv)), poses, J),
-                (obstacle_positions[k], obstacle_velocities[k], obstacle_accelerations[k], obstacle_radii,
-                 plane_normals, plane_offsets[k], plane_velocities[k], plane_accelerations[k]), links,
+                ((obstacle_positions[k], obstacle_velocities[k], obstacle_accelerations[k], obstacle_radii),
+                 (plane_normals, plane_offsets[k], plane_velocities[k], plane_accelerations[k]),
+                 (box_kinds, box_sizes, box_positions[k], box_frames, box_velocities[k], box_accelerations[k],
+                  box_bounding)), links,
                 joints, pairs, chain, params, log_tau_nominal[k], keep_task and hold_damping < 0.0,
                 safety_mode == SOLVE_FILTER, rows, qp, filtered, out, active)
             _log_filter(safety_log, k, filter_status, out, active)

@@ -35,12 +35,13 @@ from .control.redundancy import RedundancyController, StepRecord
 from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
 from .engines import PinocchioEngine
 from .errors import DIVERGENCE_SPEED, CollidabilityError, SimulationDiverged, check_finite
+from .geometry._primitive_kernel import PAIR_SIZE
 from .geometry.distance import NEWTON_ITERATIONS
 from .measures.base import SceneSample
 from .measures.collidability import CollidabilityMeasure
 from .measures.manipulability import SINGULAR_MANIPULABILITY, ManipulabilityMeasure
 from .measures.min_distance import MinDistanceMeasure
-from .obstacles import ObstacleSample
+from .obstacles import ObstacleSample, PrimitiveBlock
 from .simulation_log import SimulationLog
 
 if TYPE_CHECKING:
@@ -125,11 +126,13 @@ _KINDS: dict[type, int] = {CollidabilityMeasure: _loop_kernel.COLLIDABILITY,
 class StepKernel:
     """What :func:`collidability._loop_kernel.run_steps` reads from a :class:`ReactiveController`'s
     owners (its state's buffers, the measures' links and parameters, the law's gains, the filter's
-    constants), built once for ``obstacle_count`` spheres and ``half_space_count`` half-spaces, and the call itself
+    constants), built once for ``obstacle_count`` spheres, ``half_space_count`` half-spaces and
+    ``primitive_count`` boxes and capsules, and the call itself
     (:meth:`run`). The simulator's :class:`CompiledLoop` and :class:`CompiledStep` (what
     ``ReactiveController.compute`` runs) both step through it."""
 
-    def __init__(self, reactive: ReactiveController, chain, obstacle_count: int, half_space_count: int = 0) -> None:
+    def __init__(self, reactive: ReactiveController, chain, obstacle_count: int, half_space_count: int = 0,
+                 primitive_count: int = 0) -> None:
         robot = reactive.robot
         controller = reactive.controller
         self.chain = chain
@@ -163,6 +166,9 @@ class StepKernel:
         L = len(self.links[0])
         K = self.obstacle_count = obstacle_count
         K_h = self.half_space_count = half_space_count
+        K_p = self.primitive_count = primitive_count
+        self.primitive_records = np.zeros((L, K_p, PAIR_SIZE))  # the min-distance measure's pair records
+        K_all = K + K_h + K_p
         self.controller = controller
         if isinstance(controller, HoldController):  # its law in the kernel: no gains, no subtasks
             self.gains_and_limits = (np.zeros(m), np.zeros(m), np.zeros(nv), controller.torque_limits, 0.0,
@@ -177,14 +183,14 @@ class StepKernel:
             np.zeros((L, 4, 4)), np.zeros((L, 3)), np.zeros((L, 3, 3)),
             np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((3, L, 3)), np.zeros((L, 3, nv)),
             np.zeros((L, 3, nv)), np.zeros((L, 3)), np.zeros((nv, nv)), np.zeros(nv),
-            np.zeros((L, K + K_h), np.bool_), np.zeros((L, K + K_h, 3)), np.zeros((L, K + K_h, 3)),
-            np.zeros((L, K + K_h)),  # the min-distance measure's distances, spheres then half-spaces
+            np.zeros((L, K_all), np.bool_), np.zeros((L, K_all, 3)), np.zeros((L, K_all, 3)),
+            np.zeros((L, K_all)),  # the min-distance measure's distances: spheres, half-spaces, primitives
             np.zeros(nv), np.zeros(nv), np.zeros(m), np.zeros(nv), np.zeros(nv), np.zeros(nv), np.zeros(nv),
             np.zeros(robot.nq), np.zeros(nv))  # ..., tau, q_next (nq: a continuous joint takes two), v_next
-        self.safety = self._safety_arrays(reactive.safety, K, K_h)
+        self.safety = self._safety_arrays(reactive.safety, K, K_h, K_p)
 
     @staticmethod
-    def _safety_arrays(safety: SafetyFilter | None, K: int, K_h: int) -> tuple:
+    def _safety_arrays(safety: SafetyFilter | None, K: int, K_h: int, K_p: int) -> tuple:
         """``(mode, bundles)``: how the kernel runs the filter (:data:`_loop_kernel.NO_FILTER`,
         ``SOLVE_FILTER``: the whole compiled step; ``TEST_FILTER``: its transparency test, the QP
         in Python) and the filter's bundles for ``K`` obstacles (:meth:`SafetyFilter.kernel_bundles`,
@@ -204,7 +210,7 @@ class StepKernel:
                        np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64), np.zeros(0))
             return _loop_kernel.NO_FILTER, bundles
         mode = _loop_kernel.SOLVE_FILTER if safety.compiled else _loop_kernel.TEST_FILTER
-        return mode, (*safety.kernel_bundles(K, K_h), np.zeros(safety.robot.nv))
+        return mode, (*safety.kernel_bundles(K, K_h, K_p), np.zeros(safety.robot.nv))
 
     @property
     def tau(self) -> np.ndarray:
@@ -216,7 +222,8 @@ class StepKernel:
         return self.buffers[-1]
 
     def run(self, k_start: int, k_stop: int, n_steps: int, dt: float, rk4: bool, xd, xd_dot, xd_ddot, positions,
-            velocities, radii, accelerations, half_spaces: tuple, hold_damping: float | None, at: np.ndarray,
+            velocities, radii, accelerations, half_spaces: tuple, primitives: tuple, hold_damping: float | None,
+            at: np.ndarray,
             q: np.ndarray, v: np.ndarray, g_prev: np.ndarray, memory: np.ndarray, log: SimulationLog,
             measures: np.ndarray, stop_when_filtered: bool = False) -> tuple[int, int]:
         """:func:`collidability._loop_kernel.run_steps` on these arrays (its docstring says what
@@ -224,23 +231,25 @@ class StepKernel:
         return _loop_kernel.run_steps(  # type: ignore[call-arg]
             k_start, k_stop, n_steps, dt, rk4, DIVERGENCE_SPEED,
             *self.arguments(xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, half_spaces,
-                            hold_damping, at, q, v, g_prev, memory, log, measures, stop_when_filtered))
+                            primitives, hold_damping, at, q, v, g_prev, memory, log, measures, stop_when_filtered))
 
     def arguments(self, xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, half_spaces: tuple,
-                  hold_damping: float | None, at: np.ndarray, q: np.ndarray, v: np.ndarray, g_prev: np.ndarray,
+                  primitives: tuple, hold_damping: float | None, at: np.ndarray, q: np.ndarray, v: np.ndarray,
+                  g_prev: np.ndarray,
                   memory: np.ndarray, log: SimulationLog, measures: np.ndarray,
                   stop_when_filtered: bool = False) -> tuple:
         """``run_steps``'s arguments after its six leading scalars, on these arrays: a caller that
         steps the same arrays again and again builds them once (:class:`CompiledStep`).
         ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities (n, K_h, 3), accelerations
-        (n, K_h, 3))`` on the same grid as the spheres'."""
+        (n, K_h, 3))`` and ``primitives`` (:func:`primitive_grid`) on the same grid as the spheres'."""
         gains = self.gains_and_limits if hold_damping is None else (*self.gains_and_limits[:-1], hold_damping)
         chain, robot, damping, buffers = self.chain, self.robot, self.state.damping, self.state_buffers
         return (chain.model_int, chain.model_float, chain.work, chain.scratch, buffers.frame, buffers.terms,
                 self.task_rows, buffers.ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
                 SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
                 *self.links, self.params, self.kinds, self.gains, *gains, NEWTON_ITERATIONS, at,
-                self.safety[0], self.safety[1], accelerations, half_spaces, self.controller.has_task,
+                self.safety[0], self.safety[1], accelerations, half_spaces, (*primitives, self.primitive_records),
+                self.controller.has_task,
                 stop_when_filtered,
                 q, v, g_prev, memory, *self.buffers,
                 log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
@@ -249,6 +258,14 @@ class StepKernel:
                 (log.safety_intervened, log.safety_infeasible, log.safety_solver_failed, log.safety_max_slack,
                  log.safety_task_slack, log.safety_active_rows, log.safety_pair_rows, log.safety_solve_time_us,
                  log.safety_min_self_distance))
+
+
+def primitive_grid(block: PrimitiveBlock) -> tuple:
+    """``run_steps``' ``primitives`` bundle but its records buffer: ``(kinds, sizes, positions,
+    frames, velocities, accelerations, bounding)``, contiguous, of a grid sample's block."""
+    return (np.ascontiguousarray(block.kinds, dtype=np.int64),
+            *(np.ascontiguousarray(a, dtype=float) for a in (block.sizes, block.positions, block.frames,
+                                                              block.velocities, block.accelerations, block.bounding)))
 
 
 class CompiledLoop:
@@ -261,7 +278,7 @@ class CompiledLoop:
         self.simulator = simulator
         scene = simulator.reactive.obstacles
         self.kernel = StepKernel(simulator.reactive, simulator.engine.chain,  # type: ignore[attr-defined]
-                                 len(scene.radii), len(scene) - len(scene.radii))
+                                 *scene.block_counts)
         self.step = 0
 
     def run(self, q: np.ndarray, v: np.ndarray, n_steps: int, log: SimulationLog,
@@ -298,6 +315,7 @@ class CompiledLoop:
         planes = grid.half_spaces
         half_spaces = (np.ascontiguousarray(planes.normals), np.ascontiguousarray(planes.offsets),
                        planes.velocities, planes.accelerations)
+        primitives = primitive_grid(grid.primitives)
         ctrl = kernel.controller
         measures = np.zeros((len(kernel.names), n_steps + 1))
         for s, name in enumerate(kernel.names):
@@ -328,8 +346,8 @@ class CompiledLoop:
                 # unarmed, the look-ahead learns of the filter's first intervention at once (its check may follow)
                 unarmed = lookahead is not None and lookahead.pending_check_time() is None
                 k, status = kernel.run(k, stop, n_steps, dt, sim.integrator == "rk4", xd, xd_dot, xd_ddot, positions,
-                                       velocities, radii, accelerations, half_spaces, hold_damping, at, q, v, g_prev,
-                                       memory, log, measures, unarmed)
+                                       velocities, radii, accelerations, half_spaces, primitives, hold_damping, at, q,
+                                       v, g_prev, memory, log, measures, unarmed)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
                 if lookahead is not None:
                     log.lookahead_backup[first: min(k, n_steps) + 1] = backup
@@ -406,8 +424,8 @@ class CompiledStep:
             raise CollidabilityError(f"ReactiveController's step cannot run compiled: {reason}")
         self.reactive = reactive
         robot = reactive.robot
-        self._kernels: dict[tuple[int, int], tuple] = {}
-        self._last_counts = (0, 0)
+        self._kernels: dict[tuple[int, int, int], tuple] = {}
+        self._last_counts = (0, 0, 0)
         self._g_prev, self._memory = np.zeros(robot.nv), np.zeros(2)
         self._q, self._v = np.zeros(robot.nq), np.zeros(robot.nv)  # the step's state, advanced by nothing
         self._desired = np.zeros((3, 2, 3))
@@ -424,30 +442,32 @@ class CompiledStep:
         """The desired end-effector position (3,) of the last :meth:`compute` [m]."""
         return self._desired[0][1]
 
-    def _kernel_for(self, sphere_count: int, half_space_count: int) -> tuple:
+    def _kernel_for(self, sphere_count: int, half_space_count: int, primitive_count: int) -> tuple:
         """``(kernel, its two-row log, measure rows, sphere grids, radii, half-space grids,
-        run_steps' arguments for the nominal law and the backup)`` for these counts (live
-        obstacles may change them: one set per pair of counts, made on first use)."""
-        counts = (sphere_count, half_space_count)
+        primitive grids, run_steps' arguments for the nominal law and the backup)`` for these
+        counts (live obstacles may change them: one set per set of counts, made on first use)."""
+        counts = (sphere_count, half_space_count, primitive_count)
         entry = self._kernels.get(counts)
         if entry is None:
             reactive = self.reactive
-            kernel = StepKernel(reactive, reactive.state.chain, sphere_count, half_space_count)
+            kernel = StepKernel(reactive, reactive.state.chain, *counts)
             robot = reactive.robot
-            log = SimulationLog.allocate(2, robot.nq, robot.nv, robot.task_dim, sphere_count + half_space_count,
-                                         kernel.names, 0.0)
+            log = SimulationLog.allocate(2, robot.nq, robot.nv, robot.task_dim, sum(counts), kernel.names, 0.0)
             measures = np.zeros((len(kernel.names), 2))
             grid = np.zeros((3, 2, sphere_count, 3))  # positions, velocities, accelerations; row 1 is the step's
             radii = np.zeros(sphere_count)
             planes = (np.zeros((half_space_count, 3)), np.zeros((2, half_space_count)),
                       np.zeros((2, half_space_count, 3)), np.zeros((2, half_space_count, 3)))
+            K_p = primitive_count
+            boxes = (np.zeros(K_p, np.int64), np.zeros((K_p, 3)), np.zeros((2, K_p, 3)), np.zeros((K_p, 3, 3)),
+                     np.zeros((2, K_p, 3)), np.zeros((2, K_p, 3)), np.zeros(K_p))
             xd, xd_dot, xd_ddot = self._desired
             hold = reactive.lookahead.backup.damping if reactive.lookahead is not None else None
             arguments = {backup: kernel.arguments(xd, xd_dot, xd_ddot, grid[0], grid[1], radii, grid[2], planes,
-                                                  hold if backup else None, self._at, self._q, self._v,
+                                                  boxes, hold if backup else None, self._at, self._q, self._v,
                                                   self._g_prev, self._memory, log, measures)
                          for backup in ((False, True) if hold is not None else (False,))}
-            entry = self._kernels[counts] = (kernel, log, measures, grid, radii, planes, arguments)
+            entry = self._kernels[counts] = (kernel, log, measures, grid, radii, planes, boxes, arguments)
         return entry
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray,
@@ -456,9 +476,9 @@ class CompiledStep:
         ``(torque (owned here), the filter's record where it ran in Python, ran the Python path)``.
         Raises :class:`~collidability.errors.InvalidState` for a non-finite torque."""
         reactive = self.reactive
-        spheres, half_spaces = obstacles.spheres, obstacles.half_spaces
-        self._last_counts = (len(spheres.radii), len(half_spaces.offsets))
-        kernel, log, measures, grid, radii_row, planes, arguments = self._kernel_for(*self._last_counts)
+        spheres, half_spaces, primitives = obstacles.spheres, obstacles.half_spaces, obstacles.primitives
+        self._last_counts = (len(spheres.radii), len(half_spaces.offsets), len(primitives.indices))
+        kernel, log, measures, grid, radii_row, planes, boxes, arguments = self._kernel_for(*self._last_counts)
         state = reactive.state
         check_finite("q", q, reactive.robot.nq)
         check_finite("v", v, reactive.robot.nv)
@@ -472,6 +492,10 @@ class CompiledStep:
         if len(half_spaces.offsets):
             planes[0][:], planes[1][1], planes[2][1], planes[3][1] = (half_spaces.normals, half_spaces.offsets,
                                                                       half_spaces.velocities, half_spaces.accelerations)
+        if len(primitives.indices):
+            boxes[0][:], boxes[1][:], boxes[2][1], boxes[3][:] = (primitives.kinds, primitives.sizes,
+                                                                  primitives.positions, primitives.frames)
+            boxes[4][1], boxes[5][1], boxes[6][:] = primitives.velocities, primitives.accelerations, primitives.bounding
         controller, lookahead = reactive.controller, reactive.lookahead
         backup = False
         scene = None  # built once, for whichever of the look-ahead and the filter reads it

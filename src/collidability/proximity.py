@@ -12,8 +12,12 @@ fallback and the clearance metrics read it.
 Per shape kind: an ellipsoid-sphere pair is solved exactly by the compiled Newton iteration
 (:func:`collidability.geometry.distance.polish_ellipsoid_sphere`); the rare pair it leaves (a
 sphere centre on the ellipsoid's medial axis, deep inside) goes to coal, or is pushed straight
-out (the safety filter's choice, as its compiled kernel does). The links' real collision
-geometry (meshes as convex hulls) is always coal's. The compiled loop and the filter kernel call
+out (the safety filter's choice, as its compiled kernel does). A half-space is closed form. A
+box or a capsule is solved by the compiled active-set iteration with a duality certificate
+(:mod:`collidability.geometry._primitive_kernel`); a pair it does not certify (penetration)
+goes to coal, at coal's default EPA tolerance (the tight one returns wrong depths for boxes
+without failing), or keeps the kernel's conservative plane bound with ``push_out``. The links'
+real collision geometry (meshes as convex hulls) is always coal's. The compiled loop and the filter kernel call
 the same per-pair solver (:func:`collidability.geometry._distance_kernel.polish_pair`).
 """
 
@@ -28,6 +32,16 @@ import pinocchio as pin
 from ._kinematics_kernel import place_points
 from .errors import CollidabilityError, InvalidFrame
 from .geometry._distance_kernel import half_space_pairs
+from .geometry._primitive_kernel import (
+    BOX,
+    DISTANCE,
+    EXACT,
+    NORMAL,
+    PAIR_SIZE,
+    PRIMITIVE_ITERATIONS,
+    WITNESS,
+    primitive_pairs,
+)
 from .geometry.distance import polish_ellipsoid_sphere
 from .geometry.ellipsoid import Ellipsoid
 from .obstacles import ObstacleSample
@@ -179,6 +193,9 @@ class Proximity(NamedTuple):
             obstacle's position).
         exact: (L, K) True where the exact compiled solver gave the pair (False: the medial-axis
             choice, or the collision geometry's coal).
+        primitive_records: (L, K_p, ``PAIR_SIZE``) the boxes' and capsules' pair records with
+            their witness features (:mod:`collidability.geometry._primitive_kernel`), the
+            primitive block's order; the filter's rows read them.
     """
 
     distance: np.ndarray
@@ -186,6 +203,7 @@ class Proximity(NamedTuple):
     witness_obstacle: np.ndarray
     normal: np.ndarray
     exact: np.ndarray
+    primitive_records: np.ndarray
 
 
 class ProximityPass:
@@ -201,8 +219,9 @@ class ProximityPass:
         medial_axis: what a pair the exact solver leaves gets (:data:`MEDIAL_AXIS_CHOICES`).
 
     :meth:`compute` fills this object's buffers (the next call overwrites them). A link fixed
-    to the world (the base) and a half-space are the robot's mount: their pair is left out
-    (distance ``inf``), so a base standing on its table is not a collision.
+    to the world (the base) and an obstacle other than a sphere (a half-space, a box, a capsule)
+    are the robot's mount: their pair is left out (distance ``inf``), so a base standing on its
+    table is not a collision.
     """
 
     def __init__(self, robot: Robot, links: LinkEllipsoids, geometry: Literal["ellipsoid", "collision"] = "ellipsoid",
@@ -224,10 +243,10 @@ class ProximityPass:
         self._fixed = self._joint_ids == 0  # links on the world: the mount's
         self.result = self._allocate(0)
 
-    def _allocate(self, K: int) -> Proximity:
+    def _allocate(self, K: int, K_p: int = 0) -> Proximity:
         L = len(self.links)
         return Proximity(np.zeros((L, K)), np.zeros((L, K, 3)), np.zeros((L, K, 3)), np.zeros((L, K, 3)),
-                         np.zeros((L, K), dtype=bool))
+                         np.zeros((L, K), dtype=bool), np.zeros((L, K_p, PAIR_SIZE)))
 
     def _sphere(self, radius: float) -> coal.Sphere:
         if radius not in self._spheres:
@@ -251,14 +270,14 @@ class ProximityPass:
         links = self.links
         if update_links:
             links.update(state)
-        spheres, planes = obstacles.spheres, obstacles.half_spaces
-        K = len(obstacles.poses)
+        spheres, planes, boxes = obstacles.spheres, obstacles.half_spaces, obstacles.primitives
+        K, K_p = len(obstacles.poses), len(boxes.indices)
         out = self.result
-        if out.distance.shape != (len(links), K):
-            out = self.result = self._allocate(K)
+        if out.distance.shape != (len(links), K) or out.primitive_records.shape[1] != K_p:
+            out = self.result = self._allocate(K, K_p)
         if not (len(links) and K):
             return out
-        mount = self._mount(planes.indices, K)
+        mount = self._mount(obstacles, K)
         if self.geometry == "collision":
             out.exact[:] = False
             self._coal_pairs(state, obstacles, ~mount)
@@ -281,14 +300,19 @@ class ProximityPass:
                                               - spheres.radii[None, :, None] * out.normal[:, index])
         if len(planes.indices):
             self._half_space_pairs(planes)
+        if K_p:
+            self._primitive_pairs(state, obstacles)
+        if len(planes.indices) or K_p:
             self._leave_out(mount)
         return out
 
-    def _mount(self, plane_indices: np.ndarray, K: int) -> np.ndarray:
-        """(L, K) the pairs of a link fixed to the world and a half-space: the robot's mount (a
-        base on its table, beside its wall), which no motion of the arm changes; left out."""
+    def _mount(self, obstacles: ObstacleSample, K: int) -> np.ndarray:
+        """(L, K) the pairs of a link fixed to the world and an obstacle other than a sphere: the
+        robot's mount (a base on its table, beside its wall), which no motion of the arm
+        changes; left out."""
         mount = np.zeros((len(self.links), K), dtype=bool)
-        mount[np.ix_(self._fixed, plane_indices)] = True
+        mount[np.ix_(self._fixed, obstacles.half_spaces.indices)] = True
+        mount[np.ix_(self._fixed, obstacles.primitives.indices)] = True
         return mount
 
     def _leave_out(self, mount: np.ndarray) -> None:
@@ -314,6 +338,28 @@ class ProximityPass:
         out.witness_obstacle[:, index] = witness - depth[..., None] * planes.normals[None]
         out.exact[:, index] = True
 
+    def _primitive_pairs(self, state: RobotState, obstacles: ObstacleSample) -> None:
+        """Boxes and capsules: the compiled active set with its certificate
+        (:func:`collidability.geometry._primitive_kernel.primitive_pairs`; coal is the reference),
+        and coal, or the kernel's plane bound with ``push_out``, where it does not certify."""
+        links, out, boxes = self.links, self.result, obstacles.primitives
+        records = out.primitive_records
+        primitive_pairs(links.centers, links.rotations, links.radii, self._joint_ids, boxes.kinds,
+                        np.ascontiguousarray(boxes.sizes, dtype=float), np.ascontiguousarray(boxes.positions, dtype=float),
+                        np.ascontiguousarray(boxes.frames, dtype=float), PRIMITIVE_ITERATIONS, records)
+        index = boxes.indices
+        out.distance[:, index] = records[..., DISTANCE]
+        out.witness_link[:, index] = records[..., WITNESS:WITNESS + 3]
+        out.normal[:, index] = records[..., NORMAL:NORMAL + 3]
+        exact = records[..., EXACT] > 0.5
+        out.exact[:, index] = exact
+        depth = np.where(np.isfinite(records[..., DISTANCE]), records[..., DISTANCE], 0.0)
+        out.witness_obstacle[:, index] = out.witness_link[:, index] + depth[..., None] * out.normal[:, index]
+        if not exact.all() and self.medial_axis == "coal":
+            left = np.zeros(out.distance.shape, dtype=bool)
+            left[:, index] = ~exact
+            self._coal_pairs(state, obstacles, left)
+
     def _push_out(self, positions: np.ndarray, radii: np.ndarray, index: np.ndarray, left: np.ndarray) -> None:
         """The medial-axis pairs ``left`` (L, K_s): the centre-to-centre normal and a depth of
         the link's smallest semi-axis plus the radius (the filter's compiled kernel does the same)."""
@@ -335,17 +381,23 @@ class ProximityPass:
             placed[k] = (self._sphere(float(spheres.radii[row])), coal.Transform3s(eye, spheres.positions[row]))
         for row, k in enumerate(planes.indices):
             placed[k] = (coal.Halfspace(planes.normals[row], float(planes.offsets[row])), coal.Transform3s())
+        boxes = obstacles.primitives
+        for row, k in enumerate(boxes.indices):
+            size = boxes.sizes[row]
+            shape = coal.Box(*(2.0 * size)) if boxes.kinds[row] == BOX else coal.Capsule(size[0], 2.0 * size[1])
+            placed[k] = (shape, coal.Transform3s(boxes.frames[row], boxes.positions[row]))
         return placed
 
     def _coal_pairs(self, state: RobotState, obstacles: ObstacleSample, left: np.ndarray) -> None:
         """coal's signed distance for the pairs ``left`` (L, K): the minimum over each link's shapes."""
         out = self.result
-        res, req, fallback = self._result, self._request, self._fallback_request
+        res, fallback = self._result, self._fallback_request
         placed = self._coal_obstacles(obstacles)
         for li in np.nonzero(left.any(axis=1))[0]:
             tfs = self.link_transforms(state, int(li))
             for k in np.nonzero(left[li])[0]:
                 shape_o, tf_o = placed[k]
+                req = self._request_for(shape_o)
                 best = np.inf
                 for (shape, _), tf in zip(self._shapes[li], tfs):
                     d = signed_distance(shape, tf, shape_o, tf_o, req, res, fallback)
@@ -355,6 +407,11 @@ class ProximityPass:
                         out.witness_obstacle[li, k] = res.getNearestPoint2()
                         out.normal[li, k] = res.normal
                 out.distance[li, k] = best
+
+    def _request_for(self, shape: coal.CollisionGeometry) -> coal.DistanceRequest:
+        """The tight request, or for a box or a capsule coal's default EPA tolerance: the tight
+        one returns wrong penetration depths for them without failing (``tests/test_primitives.py``)."""
+        return self._fallback_request if isinstance(shape, (coal.Box, coal.Capsule)) else self._request
 
     def nearest(self, state: RobotState, obstacles: ObstacleSample,
                 lower_bounds: np.ndarray) -> tuple[float, int, int]:
@@ -369,9 +426,9 @@ class ProximityPass:
         L, K = len(self.links), len(obstacles.poses)
         if not (L and K):
             return float("inf"), -1, -1
-        res, req, fallback = self._result, self._request, self._fallback_request
+        res, fallback = self._result, self._fallback_request
         placed_obstacles = self._coal_obstacles(obstacles)
-        lower_bounds = np.where(self._mount(obstacles.half_spaces.indices, K), np.inf, lower_bounds)
+        lower_bounds = np.where(self._mount(obstacles, K), np.inf, lower_bounds)
         best, best_link, best_obstacle = np.inf, -1, -1
         placed: dict[int, list] = {}
         for flat in np.argsort(lower_bounds, axis=None):
@@ -383,7 +440,7 @@ class ProximityPass:
                 tfs = placed[li] = self.link_transforms(state, li)
             shape_o, tf_o = placed_obstacles[k]
             for (shape, _), tf in zip(self._shapes[li], tfs):
-                d = signed_distance(shape, tf, shape_o, tf_o, req, res, fallback)
+                d = signed_distance(shape, tf, shape_o, tf_o, self._request_for(shape_o), res, fallback)
                 if d < best:
                     best, best_link, best_obstacle = d, li, k
         return float(best), best_link, best_obstacle

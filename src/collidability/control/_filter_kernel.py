@@ -33,7 +33,13 @@ from .._kinematics_kernel import place_points
 from ..engines._chain_kernel import integrate_configuration, joint_placements
 from ..geometry._distance_kernel import ellipsoid_pair_distance
 from ._qp_kernel import SOLVED, solve_qp
-from ._safety_kernel import half_space_barrier_rows, obstacle_barrier_rows, separating_axis_bounds, write_barrier_row
+from ._safety_kernel import (
+    half_space_barrier_rows,
+    obstacle_barrier_rows,
+    primitive_barrier_rows,
+    separating_axis_bounds,
+    write_barrier_row,
+)
 from .safety_qp import ACTIVE_TOLERANCE, CAP_MARGIN, INFINITE_BOUND, SLACK_CURVATURE
 from .safety_settings import SLACK_TOLERANCE
 
@@ -285,8 +291,11 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
     - ``state = (M, N, q, v, J_world, dJ_world, joint_poses, J_task)``: :class:`RobotState`'s
       arrays at (q, v) (joint Jacobians (6, nv) and their rates, joint poses (njoints, 4, 4),
       the task Jacobian (m, nv));
-    - ``scene = (positions, velocities, accelerations, radii, normals, offsets, plane_velocities,
-      plane_accelerations)``: the spheres (K, 3), (K,), then the half-spaces (K_h, 3), (K_h,);
+    - ``scene = (spheres, half_spaces, primitives)`` (:func:`collidability.control.safety.kernel_scene`):
+      ``(positions, velocities, accelerations, radii)`` of the spheres (K, 3), (K,);
+      ``(normals, offsets, velocities, accelerations)`` of the half-spaces (K_h, 3), (K_h,);
+      ``(kinds, sizes, positions, frames, velocities, accelerations, bounding)`` of the boxes and
+      capsules (:class:`collidability.obstacles.PrimitiveBlock`);
     - ``links = (joints, center_joint, rotation_joint, radii, support, moving, moving_support,
       moving_radii)``: the filter's links (:class:`FilterConstants`);
     - ``joints = (position_limited, q_min, q_max, v_max, idx_q, torque limits)``;
@@ -295,8 +304,9 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
     - ``params``: :meth:`SafetyFilter.kernel_params`;
     - ``rows = (centers, rotations, moving_centers, moving_rotations, solved, distance, witness,
       normal, jacobian, lower, h, hdot, drift, link, obstacle, kind)``: work arrays for the
-      link-sphere pairs (Lm, K) and the stacked rows (Lm K + Lm K_h + pairs): the spheres', the
-      half-spaces' (:func:`collidability.control._safety_kernel.half_space_barrier_rows`), the
+      link-sphere pairs (Lm, K) and the stacked rows (Lm (K + K_h + K_p) + pairs): the spheres',
+      the half-spaces' (:func:`collidability.control._safety_kernel.half_space_barrier_rows`),
+      the primitives' (:func:`collidability.control._safety_kernel.primitive_barrier_rows`), the
       link-link rows;
     - ``qp = (H, g, C, l, u, x, z, sizes)``: the last QP solved (sizes: n, rows) for
       :meth:`SafetyFilter.qp_problem`.
@@ -305,7 +315,9 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
     ...; ``active_rows`` (6,) the binding rows per kind (``ROW_KINDS``).
     """
     M, N, q, v, J_world, dJ_world, poses, J_task = state
-    positions, velocities, accelerations, obstacle_radii, normals, offsets, plane_velocities, plane_accelerations = scene
+    (positions, velocities, accelerations, obstacle_radii), planes, primitives = scene
+    normals, offsets, plane_velocities, plane_accelerations = planes
+    box_kinds, box_sizes, box_positions, frames, box_velocities, box_accelerations, bounding = primitives
     joint_ids, center_joint, rotation_joint, radii, support, moving, moving_support, moving_radii = links
     position_limited, q_min, q_max, v_max, idx_q, limit = joints
     first, second = pairs
@@ -349,6 +361,13 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
                                         moving_radii, normals, offsets, plane_velocities, plane_accelerations,
                                         row_params, count, jacobian, lower, h, hdot, drift, link_out, obstacle_out,
                                         least)
+        record[MIN_OBSTACLE_DISTANCE] = min(record[MIN_OBSTACLE_DISTANCE], least[0])
+    if box_kinds.shape[0] > 0 and Lm > 0:
+        least = np.empty(1)
+        count = primitive_barrier_rows(J_world, dJ_world, v, moving_support, moving_centers, moving_rotations,
+                                       moving_radii, box_kinds, box_sizes, box_positions, frames, box_velocities,
+                                       box_accelerations, bounding, row_params, int(params[15]), count, jacobian,
+                                       lower, h, hdot, drift, link_out, obstacle_out, least)
         record[MIN_OBSTACLE_DISTANCE] = min(record[MIN_OBSTACLE_DISTANCE], least[0])
     for r in range(count):
         kind[r] = 0

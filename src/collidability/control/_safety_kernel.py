@@ -8,6 +8,19 @@ import numpy as np
 from numba import njit
 
 from ..geometry._distance_kernel import polish_pair
+from ..geometry._primitive_kernel import (
+    DISTANCE,
+    FEATURE,
+    FEATURE_AXIS,
+    FEATURE_POINT,
+    FEATURE_RADIUS,
+    LINE,
+    NORMAL,
+    PAIR_SIZE,
+    POINT,
+    WITNESS,
+    primitive_pair,
+)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -98,37 +111,8 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
             # curvature u^T H u in the ellipsoid's axes (geometry.distance.point_distance_hessian)
             curvature = 0.0
             if solved[l, o]:
-                for i in range(3):
-                    p_local[i] = (R[0, i] * (cx - centers[l, 0]) + R[1, i] * (cy - centers[l, 1])
-                                  + R[2, i] * (cz - centers[l, 2]))
-                    y_local[i] = (R[0, i] * (witness[l, o, 0] - centers[l, 0]) + R[1, i] * (witness[l, o, 1] - centers[l, 1])
-                                  + R[2, i] * (witness[l, o, 2] - centers[l, 2]))
-                    u_local[i] = R[0, i] * ux + R[1, i] * uy + R[2, i] * uz
-                gs = 0.0
-                ss = 0.0
-                gap2 = 0.0
-                for i in range(3):
-                    a2 = radii[l, i] * radii[l, i]
-                    g = p_local[i] - y_local[i]
-                    gs += g * y_local[i] / a2
-                    ss += (y_local[i] / a2) ** 2
-                    gap2 += g * g
-                t = gs / ss
-                f = math.sqrt(gap2) if t >= 0.0 else -math.sqrt(gap2)
-                if abs(f) > 1e-9:
-                    uu = 0.0
-                    S = 0.0
-                    diag = 0.0
-                    nu = 0.0
-                    for i in range(3):
-                        a2 = radii[l, i] * radii[l, i]
-                        denom = a2 + t
-                        ui = y_local[i] / denom
-                        uu += ui * u_local[i]
-                        S += ui * y_local[i] / a2
-                        diag += (1.0 - a2 / denom) * u_local[i] * u_local[i]
-                        nu += (p_local[i] - y_local[i]) / f * u_local[i]
-                    curvature = (uu * uu / S + diag - nu * nu) / f
+                curvature = point_curvature(R, radii[l], centers[l], cx, cy, cz, witness[l, o], ux, uy, uz, p_local,
+                                            y_local, u_local)
             # n . (a_o - drift - 2 w x u)
             cwx = wy * uz - wz * uy
             cwy = wz * ux - wx * uz
@@ -141,6 +125,65 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                            h_out, hdot_out, drift_out, link_out, obstacle_out)
             count += 1
     return count
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def point_curvature(R, radii, center, cx, cy, cz, witness, ux, uy, uz, p_local, y_local, u_local):
+    """``u^T H u``: the point ``c``'s distance Hessian to the ellipsoid (semi-axes ``radii``,
+    world from axes ``R``, centre ``center``; nearest point ``witness``) along the relative
+    velocity ``u``, in the ellipsoid's axes (:func:`collidability.geometry.distance.point_distance_hessian`);
+    0 for a point within 1e-9 m of the surface. Work: ``p_local``, ``y_local``, ``u_local`` (3,)."""
+    for i in range(3):
+        p_local[i] = R[0, i] * (cx - center[0]) + R[1, i] * (cy - center[1]) + R[2, i] * (cz - center[2])
+        y_local[i] = (R[0, i] * (witness[0] - center[0]) + R[1, i] * (witness[1] - center[1])
+                      + R[2, i] * (witness[2] - center[2]))
+        u_local[i] = R[0, i] * ux + R[1, i] * uy + R[2, i] * uz
+    gs = 0.0
+    ss = 0.0
+    gap2 = 0.0
+    for i in range(3):
+        a2 = radii[i] * radii[i]
+        g = p_local[i] - y_local[i]
+        gs += g * y_local[i] / a2
+        ss += (y_local[i] / a2) ** 2
+        gap2 += g * g
+    t = gs / ss
+    f = math.sqrt(gap2) if t >= 0.0 else -math.sqrt(gap2)
+    if not abs(f) > 1e-9:
+        return 0.0
+    uu = 0.0
+    S = 0.0
+    diag = 0.0
+    nu = 0.0
+    for i in range(3):
+        a2 = radii[i] * radii[i]
+        denom = a2 + t
+        ui = y_local[i] / denom
+        uu += ui * u_local[i]
+        S += ui * y_local[i] / a2
+        diag += (1.0 - a2 / denom) * u_local[i] * u_local[i]
+        nu += (p_local[i] - y_local[i]) / f * u_local[i]
+    return (uu * uu / S + diag - nu * nu) / f
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def plane_kappa(R, radii, nx, ny, nz, wx, wy, wz):
+    """``kappa = (u^T Sigma u - (n^T Sigma u)^2 / s^2) / s`` with ``u = n x w``, ``s^2 = n^T Sigma n``:
+    the rate at which the ellipsoid's deepest point along the unit ``n`` slides as it turns at
+    ``w`` (:mod:`collidability.control.half_space_barrier`); even in ``n``."""
+    ux, uy, uz = ny * wz - nz * wy, nz * wx - nx * wz, nx * wy - ny * wx
+    usu = 0.0
+    nsu = 0.0
+    s2 = 0.0
+    for i in range(3):
+        local = R[0, i] * nx + R[1, i] * ny + R[2, i] * nz
+        ui = R[0, i] * ux + R[1, i] * uy + R[2, i] * uz
+        a2 = radii[i] * radii[i]
+        scaled = a2 * local
+        s2 += local * scaled
+        usu += a2 * ui * ui
+        nsu += a2 * local * ui
+    return (usu - nsu * nsu / s2) / math.sqrt(s2)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -281,19 +324,127 @@ def half_space_barrier_rows(J, dJ, v, support, centers, rotations, radii, normal
             ax = bias[0] + bias[4] * pz - bias[5] * py + wy * pvz - wz * pvy
             ay = bias[1] + bias[5] * px - bias[3] * pz + wz * pvx - wx * pvz
             az = bias[2] + bias[3] * py - bias[4] * px + wx * pvy - wy * pvx
-            # kappa = (u^T Sigma u - (n^T Sigma u)^2 / s^2) / s with u = n x w, in the ellipsoid's axes
-            ux, uy, uz = ny * wz - nz * wy, nz * wx - nx * wz, nx * wy - ny * wx
-            usu = 0.0
-            nsu = 0.0
-            for i in range(3):
-                ui = R[0, i] * ux + R[1, i] * uy + R[2, i] * uz
-                a2 = radii[l, i] * radii[l, i]
-                usu += a2 * ui * ui
-                nsu += a2 * local[i] * ui
-            kappa = (usu - nsu * nsu / s2) / s
+            kappa = plane_kappa(R, radii[l], nx, ny, nz, wx, wy, wz)
             drift = (nx * (ax - plane_accelerations[o, 0]) + ny * (ay - plane_accelerations[o, 1])
                      + nz * (az - plane_accelerations[o, 2])) - kappa
             write_pair_row(J, support, l, o, count, -nx, -ny, -nz, px, py, pz, h, hdot, drift, k, jacobian, lower,
                            h_out, hdot_out, drift_out, link_out, obstacle_out)  # from link to obstacle: -n
+            count += 1
+    return count
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _sigma_times(R, radii, x0, x1, x2):
+    """``Sigma x = R diag(a^2) R^T x`` (world)."""
+    l0 = radii[0] * radii[0] * (R[0, 0] * x0 + R[1, 0] * x1 + R[2, 0] * x2)
+    l1 = radii[1] * radii[1] * (R[0, 1] * x0 + R[1, 1] * x1 + R[2, 1] * x2)
+    l2 = radii[2] * radii[2] * (R[0, 2] * x0 + R[1, 2] * x1 + R[2, 2] * x2)
+    return (R[0, 0] * l0 + R[0, 1] * l1 + R[0, 2] * l2, R[1, 0] * l0 + R[1, 1] * l1 + R[1, 2] * l2,
+            R[2, 0] * l0 + R[2, 1] * l1 + R[2, 2] * l2)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def line_turning(R, radii, nx, ny, nz, ex, ey, ez, rx, ry, rz, wx, wy, wz, line_distance):
+    """The line feature's extra curvature ``g_theta_t^2 / (d_line + rho)`` (>= 0), world frame:
+    :func:`collidability.control.primitive_barrier.primitive_rows` derives it. ``n`` the unit
+    normal from ellipsoid to line, ``e`` the line's direction, ``r = v_o - v(c)`` the line's
+    velocity relative to the link point at the ellipsoid's centre, ``w`` the link's angular
+    velocity, ``line_distance`` the line's distance (before a capsule's radius)."""
+    mx, my, mz = ey * nz - ez * ny, ez * nx - ex * nz, ex * ny - ey * nx  # e x n: dn/dtheta
+    snx, sny, snz = _sigma_times(R, radii, nx, ny, nz)
+    smx, smy, smz = _sigma_times(R, radii, mx, my, mz)
+    s2 = nx * snx + ny * sny + nz * snz
+    s = math.sqrt(s2)
+    msn = mx * snx + my * sny + mz * snz
+    rho = (mx * smx + my * smy + mz * smz - msn * msn / s2) / s
+    ax, ay, az = wy * snz - wz * sny, wz * snx - wx * snz, wx * sny - wy * snx  # w x Sigma n
+    bx, by, bz = wy * nz - wz * ny, wz * nx - wx * nz, wx * ny - wy * nx  # w x n
+    g = (mx * rx + my * ry + mz * rz - (mx * ax + my * ay + mz * az - (smx * bx + smy * by + smz * bz)) / s
+         + msn * (nx * ax + ny * ay + nz * az) / (s2 * s))
+    return g * g / (line_distance + rho)
+
+
+@njit(cache=True, error_model="numpy")
+def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, sizes, positions, frames, velocities,
+                           accelerations, bounding, params, iterations, start, jacobian, lower, h_out, hdot_out,
+                           drift_out, link_out, obstacle_out, least):
+    """The rows of the (moving link, box or capsule) pairs that enter, written from row
+    ``start``; returns the row count after them, and ``least[0]`` the least distance [m] (a
+    pair the broad phase keeps out counts with its lower bound).
+
+    The loop form of :func:`collidability.control.primitive_barrier.primitive_rows` (its
+    docstring has the derivation). Each pair is solved by
+    :func:`collidability.geometry._primitive_kernel.primitive_pair`; its witness feature picks
+    the row: a plane's as the half-space rows, a point's as the sphere rows, a line's with its
+    turning term. With ``select``, a broad phase first bounds each pair: the centre distance
+    less the link's largest semi-axis and the shape's bounding radius bounds ``d``, and
+    ``|v_o - v(c)| + |w| a_max`` bounds ``|hdot|``. ``params`` as :func:`obstacle_barrier_rows`';
+    ``obstacle_out`` gets the primitive's index in its block."""
+    margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
+    L, K = centers.shape[0], kinds.shape[0]
+    twist = np.zeros(6)
+    bias = np.zeros(6)
+    Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((9, 3))
+    rec = np.empty(PAIR_SIZE)
+    p_local, y_local, u_local, witness = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    count = start
+    least[0] = math.inf
+    for l in range(L):
+        masked_twist(J, dJ, v, support[l], twist, bias)
+        wx, wy, wz = twist[3], twist[4], twist[5]
+        R = rotations[l]
+        reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
+        cx, cy, cz = centers[l, 0], centers[l, 1], centers[l, 2]
+        vcx = twist[0] + wy * cz - wz * cy  # the link point at the centre
+        vcy = twist[1] + wz * cx - wx * cz
+        vcz = twist[2] + wx * cy - wy * cx
+        spin = math.sqrt(wx * wx + wy * wy + wz * wz)
+        for o in range(K):
+            if select:
+                ex, ey, ez = positions[o, 0] - cx, positions[o, 1] - cy, positions[o, 2] - cz
+                bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - bounding[o] - margin
+                if bound > activation:
+                    ux, uy, uz = velocities[o, 0] - vcx, velocities[o, 1] - vcy, velocities[o, 2] - vcz
+                    if bound > (math.sqrt(ux * ux + uy * uy + uz * uz) + spin * reach) * horizon:
+                        least[0] = min(least[0], bound + margin)
+                        continue
+            primitive_pair(centers[l], R, radii[l], kinds[o], sizes[o], positions[o], frames[o], iterations, Q, sigma,
+                           vec, rec)
+            d = rec[DISTANCE]
+            least[0] = min(least[0], d)
+            feature = int(rec[FEATURE])
+            nx, ny, nz = rec[NORMAL], rec[NORMAL + 1], rec[NORMAL + 2]
+            if feature == POINT:  # the rows of a sphere at the feature point: the link point there
+                px, py, pz = rec[FEATURE_POINT], rec[FEATURE_POINT + 1], rec[FEATURE_POINT + 2]
+            else:
+                px, py, pz = rec[WITNESS], rec[WITNESS + 1], rec[WITNESS + 2]
+            pvx = twist[0] + wy * pz - wz * py
+            pvy = twist[1] + wz * px - wx * pz
+            pvz = twist[2] + wx * py - wy * px
+            ux, uy, uz = velocities[o, 0] - pvx, velocities[o, 1] - pvy, velocities[o, 2] - pvz
+            h = d - margin
+            hdot = nx * ux + ny * uy + nz * uz
+            if select and not (h <= activation or (hdot < 0.0 and h <= -hdot * horizon)):
+                continue
+            # the drift acceleration of the link point at p: A_lin + A_ang x p + w x v(p)
+            ax = bias[0] + bias[4] * pz - bias[5] * py + wy * pvz - wz * pvy
+            ay = bias[1] + bias[5] * px - bias[3] * pz + wz * pvx - wx * pvz
+            az = bias[2] + bias[3] * py - bias[4] * px + wx * pvy - wy * pvx
+            ox, oy, oz = accelerations[o, 0] - ax, accelerations[o, 1] - ay, accelerations[o, 2] - az
+            if feature == POINT:
+                for i in range(3):
+                    witness[i] = rec[WITNESS + i]
+                cwx, cwy, cwz = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux
+                drift = (point_curvature(R, radii[l], centers[l], px, py, pz, witness, ux, uy, uz, p_local, y_local,
+                                         u_local)
+                         + nx * (ox - 2.0 * cwx) + ny * (oy - 2.0 * cwy) + nz * (oz - 2.0 * cwz))
+            else:
+                drift = nx * ox + ny * oy + nz * oz - plane_kappa(R, radii[l], nx, ny, nz, wx, wy, wz)
+                if feature == LINE:
+                    drift += line_turning(R, radii[l], nx, ny, nz, rec[FEATURE_AXIS], rec[FEATURE_AXIS + 1],
+                                          rec[FEATURE_AXIS + 2], velocities[o, 0] - vcx, velocities[o, 1] - vcy,
+                                          velocities[o, 2] - vcz, wx, wy, wz, d + rec[FEATURE_RADIUS])
+            write_pair_row(J, support, l, o, count, nx, ny, nz, px, py, pz, h, hdot, drift, k, jacobian, lower,
+                           h_out, hdot_out, drift_out, link_out, obstacle_out)
             count += 1
     return count

@@ -64,7 +64,8 @@ from ..geometry.ellipsoid import Ellipsoid
 from ..measures._min_distance_kernel import distances_along
 from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
-from ..obstacles import HalfSpace, HalfSpaceBlock, Obstacle, Scene, SphereObstacle, UniformMotion
+from ..obstacles import HalfSpace, HalfSpaceBlock, Obstacle, PrimitiveBlock, Scene, SphereObstacle, UniformMotion
+from ..obstacles.scene import primitive_obstacles
 from ..robot import Robot
 from ..state import RobotState
 from .hold import HoldController
@@ -225,9 +226,10 @@ class LookaheadSupervisor:
             if spread is None:
                 return self._decide(t, self.predicted_clearance(q, v, scene.spheres.positions,
                                                                 scene.spheres.velocities, scene.spheres.radii,
-                                                                settled, scene.half_spaces))
+                                                                settled, scene.half_spaces, scene.primitives))
             self._pending = self._prediction(q, v, scene.spheres.positions, scene.spheres.velocities,
-                                             scene.spheres.radii, settled, spread, scene.half_spaces)
+                                             scene.spheres.radii, settled, spread, scene.half_spaces,
+                                             scene.primitives)
         try:
             next(self._pending)
             return None
@@ -250,19 +252,22 @@ class LookaheadSupervisor:
 
     def predicted_clearance(self, q: np.ndarray, v: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
                             radii: np.ndarray, stop_below: float = -np.inf,
-                            half_spaces: HalfSpaceBlock | None = None) -> float:
+                            half_spaces: HalfSpaceBlock | None = None,
+                            primitives: PrimitiveBlock | None = None) -> float:
         """The least ellipsoid-sphere distance [m] of the moving links along the backup's run from
         ``(q, v)`` over the horizon, with the obstacles (K, 3) in uniform motion (module docstring).
         ``inf`` without moving links or obstacles. Stops early once it is below ``stop_below`` [m]
         (the value returned is then below it, not the least), or as the module docstring says.
-        ``half_spaces`` (a floor, a wall) are in the backup's run, translating as they do now:
-        its filter keeps the arm off them; the clearance is the spheres'."""
+        ``half_spaces`` (a floor, a wall) and ``primitives`` (boxes, capsules) are in the backup's
+        run, translating as they do now: its filter keeps the arm off them; the clearance is the
+        spheres'."""
         return _finish(self._prediction(q, v, positions, velocities, radii, stop_below, self._chunk_steps,
-                                        half_spaces))
+                                        half_spaces, primitives))
 
     def _prediction(self, q: np.ndarray, v: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
                     radii: np.ndarray, stop_below: float, chunk_steps: int,
-                    half_spaces: HalfSpaceBlock | None = None) -> Generator[None, None, float]:
+                    half_spaces: HalfSpaceBlock | None = None,
+                    primitives: PrimitiveBlock | None = None) -> Generator[None, None, float]:
         """:meth:`predicted_clearance` as a generator that yields after each ``chunk_steps`` of the
         prediction's steps and returns the clearance."""
         self.checks += 1
@@ -279,6 +284,7 @@ class LookaheadSupervisor:
         planes = [] if half_spaces is None else [
             Obstacle(HalfSpace((n[0], n[1], n[2])), UniformMotion(n * b, u), f"half_space{k + 1}")
             for k, (n, b, u) in enumerate(zip(half_spaces.normals, half_spaces.offsets, half_spaces.velocities))]
+        planes += [] if primitives is None else primitive_obstacles(primitives)
         sim.obstacles = sim.reactive.obstacles = Scene(
             [SphereObstacle(float(r), UniformMotion(p, u)) for p, u, r in zip(positions, velocities, radii)] + planes)
         run = sim.run_slices(q, v, self._horizon_steps * self.prediction_dt, slice_steps=chunk_steps)

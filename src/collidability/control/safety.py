@@ -105,12 +105,14 @@ from ..errors import CollidabilityError
 from ..geometry.distance import NEWTON_ITERATIONS
 from ..geometry.ellipsoid import Ellipsoid
 from ..measures.base import SceneSample
+from ..obstacles import ObstacleSample
 from ..robot import Robot
 from ..state import RobotState
 from . import _filter_kernel
 from ._safety_kernel import obstacle_barrier_rows, pair_rates, point_kinematics
 from .barrier_rows import BarrierRows, empty_rows, stack_rows
 from .half_space_barrier import half_space_rows
+from .primitive_barrier import primitive_rows
 from .safety_qp import INFINITE_BOUND, SlotQP, slot_sizes, strict_safety
 from .safety_settings import (  # noqa: F401 - ROW_KINDS, PRIORITY_STEP: this module's interface too
     PRIORITY_STEP,
@@ -228,7 +230,7 @@ class SafetyFilter:
         self._task_weight, self._pair_weight, self._joint_weight = priority_weights(settings)
         # the compiled step (_filter_kernel.filter_step): the chain for the link-link rows' drift
         self._chain = ChainDynamics(model) if unsupported_reason(model) is None else None
-        self._kernel_arrays: dict[tuple[int, int], tuple] = {}  # per (sphere, half-space) count
+        self._kernel_arrays: dict[tuple[int, int, int], tuple] = {}  # per (sphere, half-space, primitive) count
         self._kernel_qp: tuple | None = None
         self._qps: dict[int, SlotQP] = {}  # one warm-started QP per number of pair slots
         self._strict_qps: dict[int, SlotQP] = {}  # and one for the lexicographic solve's stages
@@ -267,12 +269,13 @@ class SafetyFilter:
                          s.self_clearance_margin, SELF_DRIFT_STEP, 0.0, self._task_weight, self._pair_weight,
                          self._joint_weight, float(s.priority == "safety"), float(NEWTON_ITERATIONS)])
 
-    def kernel_bundles(self, obstacle_count: int, half_space_count: int = 0) -> tuple:
+    def kernel_bundles(self, obstacle_count: int, half_space_count: int = 0, primitive_count: int = 0) -> tuple:
         """``(links, joints, pairs, chain, params, rows, qp, record, active_rows)``: the compiled
-        step's bundles and buffers for ``obstacle_count`` spheres and ``half_space_count``
-        half-spaces (made once per pair of counts; see
+        step's bundles and buffers for ``obstacle_count`` spheres, ``half_space_count``
+        half-spaces and ``primitive_count`` boxes and capsules (made once per set of counts; see
         :func:`collidability.control._filter_kernel.filter_step`)."""
-        entry = self._kernel_arrays.get((obstacle_count, half_space_count))
+        counts = (obstacle_count, half_space_count, primitive_count)
+        entry = self._kernel_arrays.get(counts)
         if entry is None:
             if self._chain is None:
                 raise CollidabilityError(f"the compiled safety filter needs a chain of revolute, prismatic or "
@@ -286,7 +289,7 @@ class SafetyFilter:
             joints = (c.position_limited, c.q_min, c.q_max, c.v_max, c.idx_q.astype(np.int64), self.torque_limits)
             pairs = (self.self_pairs.first.astype(np.int64), self.self_pairs.second.astype(np.int64))
             chain = (self._chain.model_int, self._chain.model_float, self._chain.work)
-            P = Lm * (K + half_space_count) + len(pairs[0])
+            P = Lm * (K + half_space_count + primitive_count) + len(pairs[0])
             rows = (np.zeros((L, 3)), np.zeros((L, 3, 3)), np.zeros((Lm, 3)), np.zeros((Lm, 3, 3)),
                     np.zeros((Lm, K), np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
                     np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, np.int64),
@@ -294,7 +297,7 @@ class SafetyFilter:
             n, n_in = 2 * nv + self.n_rows, 4 * nv + 2 * self.n_rows
             qp = (np.zeros((n, n)), np.zeros(n), np.zeros((n_in, n)), np.zeros(n_in), np.zeros(n_in), np.zeros(n),
                   np.zeros(n_in), np.zeros(2, np.int64))
-            entry = self._kernel_arrays[(obstacle_count, half_space_count)] = (
+            entry = self._kernel_arrays[counts] = (
                 link_arrays, joints, pairs, chain, self.kernel_params, rows, qp,
                 np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64))
         return entry
@@ -457,10 +460,11 @@ class SafetyFilter:
         a_nom = np.linalg.solve(M, tau_nom - N)
         self.links.update(state)
         obstacle = self.obstacle_rows(state, scene, update_links=False)
-        if len(scene.half_spaces.indices):  # their rows are link-obstacle rows too
-            planes, least = half_space_rows(self, state, scene)
-            obstacle = stack_rows(obstacle, planes)
-            self._min_obstacle_distance = min(self._min_obstacle_distance, least)
+        for shape_rows, block in ((half_space_rows, scene.half_spaces), (primitive_rows, scene.primitives)):
+            if len(block.indices):  # their rows are link-obstacle rows too
+                more, least = shape_rows(self, state, scene)
+                obstacle = stack_rows(obstacle, more)
+                self._min_obstacle_distance = min(self._min_obstacle_distance, least)
         own = self.self_rows(state, update_links=False)
         bounds = self.joint_bounds(state)
         joint_lo, joint_hi = self.joint_interval(state, bounds)
@@ -526,16 +530,9 @@ class SafetyFilter:
     def _filter_compiled(self, state: RobotState, scene: SceneSample, tau_nom: np.ndarray,
                          keep_task: bool) -> SafetyRecord | None:
         """:meth:`filter` by the compiled step; ``None`` where a link-link pair overlaps (coal's case)."""
-        spheres, planes = scene.spheres, scene.half_spaces
-        links, joints, pairs, chain, params, rows, qp, out, active = self.kernel_bundles(len(spheres.radii),
-                                                                                         len(planes.offsets))
-        scene_arrays = (np.ascontiguousarray(spheres.positions, dtype=float),
-                        np.ascontiguousarray(spheres.velocities, dtype=float),
-                        np.ascontiguousarray(spheres.accelerations, dtype=float),
-                        np.ascontiguousarray(spheres.radii, dtype=float),
-                        np.ascontiguousarray(planes.normals, dtype=float), np.ascontiguousarray(planes.offsets, dtype=float),
-                        np.ascontiguousarray(planes.velocities, dtype=float),
-                        np.ascontiguousarray(planes.accelerations, dtype=float))
+        links, joints, pairs, chain, params, rows, qp, out, active = self.kernel_bundles(
+            len(scene.spheres.radii), len(scene.half_spaces.offsets), len(scene.primitives.indices))
+        scene_arrays = kernel_scene(scene.obstacles)
         state_arrays = (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot,
                         state.joint_poses, np.ascontiguousarray(self.robot.task.jacobian(state)))
         tau = np.empty(self.robot.nv)
@@ -592,6 +589,21 @@ class SafetyFilter:
         if qp is None or qp.x is None:
             raise CollidabilityError("no QP has been solved since the last reset")
         return qp.H.copy(), qp.g.copy(), qp.C.copy(), qp.l.copy(), qp.u.copy(), qp.x.copy(), qp.z.copy()
+
+
+def kernel_scene(obstacles: ObstacleSample) -> tuple:
+    """The compiled step's scene bundle of a sample: ``(spheres, half_spaces, primitives)``, each
+    a tuple of contiguous arrays (:func:`collidability.control._filter_kernel.filter_step`)."""
+    spheres, planes, boxes = obstacles.spheres, obstacles.half_spaces, obstacles.primitives
+
+    def packed(*arrays):
+        return tuple(np.ascontiguousarray(a, dtype=float) for a in arrays)
+
+    return (packed(spheres.positions, spheres.velocities, spheres.accelerations, spheres.radii),
+            packed(planes.normals, planes.offsets, planes.velocities, planes.accelerations),
+            (np.ascontiguousarray(boxes.kinds, dtype=np.int64),
+             *packed(boxes.sizes, boxes.positions, boxes.frames, boxes.velocities, boxes.accelerations,
+                     boxes.bounding)))
 
 
 def record_from_kernel(tau_nominal: np.ndarray, tau: np.ndarray, out: np.ndarray, active: np.ndarray) -> SafetyRecord:

@@ -18,7 +18,7 @@ What does not carry over, or differs:
   none and only records crossings.
 - **URDF damping and friction** act in neither engine: Eq. 40 has none, and the MuJoCo joints
   get zero damping and friction loss so that both integrate the same plant.
-- **Obstacles** are mocap spheres: MuJoCo moves them along their paths, and they push the links
+- **Obstacles** are mocap bodies (spheres, planes for half-spaces, boxes, capsules): MuJoCo moves them along their paths, and they push the links
   through contact, but as kinematic bodies they do not yield. Links do not collide with each
   other (Pinocchio's engine has no self-contact either; the safety filter keeps links apart).
 - Joints must be 1-DoF revolute or prismatic (continuous joints map to unlimited hinges).
@@ -30,6 +30,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import CollidabilityError
+from ..geometry._primitive_kernel import BOX
+from ..obstacles import PrimitiveBlock
 from .base import Engine
 
 try:
@@ -100,11 +102,14 @@ def _add_geom(spec, body, geometry_object, index: int) -> None:
 
 
 def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarray, dt: float,
-                integrator: str = "rk4", half_spaces: tuple[np.ndarray, np.ndarray] | None = None) -> mujoco.MjModel:
+                integrator: str = "rk4", half_spaces: tuple[np.ndarray, np.ndarray] | None = None,
+                primitives: PrimitiveBlock | None = None) -> mujoco.MjModel:
     """The MuJoCo model of ``robot`` (module docstring) with one mocap sphere per sphere obstacle
     (radii (K_s,) [m] at positions (K_s, 3)), then one mocap plane per half-space of
     ``half_spaces = (normals (K_h, 3), points on each plane (K_h, 3))``, world frame (MuJoCo's
-    planes are one-sided half-spaces, their normal the geom's +z)."""
+    planes are one-sided half-spaces, their normal the geom's +z), then one mocap box or capsule
+    per entry of ``primitives`` (a scene sample's block: MuJoCo's sizes are half extents, and a
+    capsule's ``[radius, half length]`` along the geom's z, as ours)."""
     model = robot.model
     spec = mujoco.MjSpec()
     spec.modelname = robot.name
@@ -158,6 +163,18 @@ def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarra
         geom.name = f"half_space_geom_{k}"
         geom.type, geom.size = mujoco.mjtGeom.mjGEOM_PLANE, [0.0, 0.0, 1.0]  # infinite for collision
         geom.contype, geom.conaffinity = 0, OBSTACLE_CONAFFINITY
+    blocks = primitives if primitives is not None else PrimitiveBlock.empty()
+    for k, (kind, size, position, frame) in enumerate(zip(blocks.kinds, blocks.sizes, blocks.positions, blocks.frames)):
+        body = spec.worldbody.add_body()
+        body.name, body.mocap, body.pos = f"primitive_{k}", True, np.asarray(position, float).tolist()
+        body.quat = _quat_wxyz(np.asarray(frame, float))
+        geom = body.add_geom()
+        geom.name = f"primitive_geom_{k}"
+        if kind == BOX:
+            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_BOX, np.asarray(size, float).tolist()
+        else:
+            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_CAPSULE, [float(size[0]), float(size[1]), 0.0]
+        geom.contype, geom.conaffinity = 0, OBSTACLE_CONAFFINITY
     try:
         return spec.compile()
     except ValueError as exc:
@@ -178,8 +195,9 @@ class MujocoEngine(Engine):
         self.robot, self.obstacles, self.dt = robot, obstacles, float(dt)
         sample = obstacles.sample(0.0)
         self._planes = sample.half_spaces.indices.copy()
+        self._others = np.concatenate([self._planes, sample.primitives.indices]).astype(int)  # the mocaps after the spheres
         self.mj_model = build_model(robot, obstacles.radii, sample.spheres.positions, dt, integrator,
-                                    (sample.half_spaces.normals, sample.poses[self._planes, :3]))
+                                    (sample.half_spaces.normals, sample.poses[self._planes, :3]), sample.primitives)
         self.mj_data = mujoco.MjData(self.mj_model)
         model = robot.model
         self._continuous = [(model.joints[j].idx_q, model.joints[j].idx_v) for j in range(1, model.njoints)
@@ -215,7 +233,7 @@ class MujocoEngine(Engine):
             sample = self.obstacles.sample(t)
             K_s = len(sample.spheres.indices)
             data.mocap_pos[:K_s] = sample.spheres.positions
-            data.mocap_pos[K_s:] = sample.poses[self._planes, :3]
+            data.mocap_pos[K_s:] = sample.poses[self._others, :3]
         mujoco.mj_step(self.mj_model, data)
         ncon = int(data.ncon)
         self.contacts = ncon

@@ -217,7 +217,24 @@ class HalfSpaceShapeConfig(_Strict):
         return value
 
 
-ShapeConfig = Annotated[SphereShapeConfig | HalfSpaceShapeConfig, Field(discriminator="type")]
+class BoxShapeConfig(_Strict):
+    type: Literal["box"]
+    """`box`: a shelf board, a crate, a table, centred on the obstacle frame's origin."""
+    size: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)]
+    """Its full edge lengths along the frame's x, y, z [m] (MoveIt's and coal's; MuJoCo's half sizes are half these)."""
+
+
+class CapsuleShapeConfig(_Strict):
+    type: Literal["capsule"]
+    """`capsule`: the points within `radius` of a segment on the obstacle frame's z axis, centred on its origin."""
+    radius: float = Field(gt=0)
+    """Its radius [m]."""
+    length: float = Field(ge=0)
+    """The segment's length, between the end caps' centres [m]."""
+
+
+ShapeConfig = Annotated[SphereShapeConfig | HalfSpaceShapeConfig | BoxShapeConfig | CapsuleShapeConfig,
+                        Field(discriminator="type")]
 
 
 class PoseConfig(_Strict):
@@ -246,7 +263,8 @@ class ObstacleConfig(_Strict):
     radius: float | None = Field(None, gt=0)
     """The short form of a sphere: its radius [m] (instead of `shape`)."""
     shape: ShapeConfig | None = None
-    """The shape: `{type: sphere, radius}` or `{type: half_space, normal}` (instead of `radius`)."""
+    """The shape: `{type: sphere, radius}`, `{type: half_space, normal}`, `{type: box, size}` or
+    `{type: capsule, radius, length}` (instead of `radius`)."""
     pose: PoseConfig | None = None
     """A static obstacle's pose: `position` and `rpy` or `quaternion` (instead of `motion`)."""
     motion: MotionConfig | None = None

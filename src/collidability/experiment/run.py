@@ -41,6 +41,8 @@ from ..measures.collidability import CollidabilityMeasure
 from ..measures.manipulability import ManipulabilityMeasure
 from ..measures.min_distance import MinDistanceMeasure
 from ..obstacles import (
+    Box,
+    Capsule,
     HalfSpace,
     Motion,
     Obstacle,
@@ -55,7 +57,7 @@ from ..obstacles import (
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
 from ..state import DampingPolicy, RobotState
-from .config import ExperimentConfig, ObstacleConfig, load_config
+from .config import ExperimentConfig, ObstacleConfig, ShapeConfig, load_config
 from .metrics import clearance_series, compute_metrics
 from .variants import MEASURES, parse_variant
 
@@ -250,9 +252,20 @@ def build_obstacle_set(configs: list[ObstacleConfig]) -> Scene:
             assert oc.radius is not None  # the config allows one of radius and shape
             obstacles.append(SphereObstacle(oc.radius, motion, name))
         else:
-            shape: Shape = Sphere(oc.shape.radius) if oc.shape.type == "sphere" else HalfSpace((oc.shape.normal[0], oc.shape.normal[1], oc.shape.normal[2]))
+            shape = shape_of(oc.shape)
             obstacles.append(Obstacle(shape, motion, name))
     return Scene(obstacles)
+
+
+def shape_of(config: ShapeConfig) -> Shape:
+    """The :class:`~collidability.obstacles.Shape` of a config's ``shape``."""
+    if config.type == "sphere":
+        return Sphere(config.radius)
+    if config.type == "half_space":
+        return HalfSpace((config.normal[0], config.normal[1], config.normal[2]))
+    if config.type == "box":
+        return Box((config.size[0], config.size[1], config.size[2]))
+    return Capsule(config.radius, config.length)
 
 
 def check_start(robot: Robot, ellipsoids, obstacles: Scene, state: RobotState) -> None:
@@ -267,8 +280,16 @@ def check_start(robot: Robot, ellipsoids, obstacles: Scene, state: RobotState) -
         raise ObstacleInsideLink(
             f"obstacle {obstacles.names[k]!r} (obstacles[{k}]) starts inside link {robot.link_names[li]!r}: "
             f"signed distance {d[li, k]:.4f} m at t = 0; "
-            + ("move its start or shrink its radius" if obstacles.obstacles[k].shape.kind == "sphere" else
-               "move its plane below the arm (a base on the plane is its mount and allowed)"))
+            + _inside_hint(obstacles.obstacles[k].shape))
+
+
+def _inside_hint(shape: Shape) -> str:
+    """What to change about an obstacle that starts inside a link."""
+    if isinstance(shape, Sphere):
+        return "move its start or shrink its radius"
+    if isinstance(shape, HalfSpace):
+        return "move its plane below the arm (a base on the plane is its mount and allowed)"
+    return "move it or shrink it (a base standing on it is its mount and allowed)"
 
 
 def subtask_speed_limits(setting: str | float | list[float] | None, robot: Robot) -> np.ndarray | None:

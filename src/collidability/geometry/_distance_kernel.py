@@ -36,21 +36,36 @@ def polish_pair(radii, rotations, centers, sphere_centers, sphere_radii, iterati
     R = rotations[l]
     for i in range(3):
         a2[i] = radii[l, i] * radii[l, i]
-    pole = -min(a2[0], min(a2[1], a2[2]))  # f's pole nearest the inside roots
     for i in range(3):  # sphere centre in the ellipsoid's axes
         p[i] = (R[0, i] * (sphere_centers[k, 0] - centers[l, 0]) + R[1, i] * (sphere_centers[k, 1] - centers[l, 1])
                 + R[2, i] * (sphere_centers[k, 2] - centers[l, 2]))
+    ok, signed = point_in_axes(radii[l], a2, p, iterations, y, n)
+    solved[l, k] = ok
+    if not ok:
+        return
+    for i in range(3):
+        witness[l, k, i] = centers[l, i] + R[i, 0] * y[0] + R[i, 1] * y[1] + R[i, 2] * y[2]
+        normal[l, k, i] = R[i, 0] * n[0] + R[i, 1] * n[1] + R[i, 2] * n[2]
+    distance[l, k] = signed - sphere_radii[k]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def point_in_axes(radii, a2, p, iterations, y, n):
+    """The point ``p`` (3,) against the ellipsoid of semi-axes ``radii`` (``a2`` their squares),
+    in its axes: ``(solved, signed distance)``, with ``y`` the nearest surface point and ``n``
+    the outward unit normal there (3,); the method of :func:`polish_ellipsoid_sphere`. Unsolved
+    (a point deep inside, on the medial axis): ``y`` and ``n`` are not written."""
+    pole = -min(a2[0], min(a2[1], a2[2]))  # f's pole nearest the inside roots
     level = p[0] * p[0] / a2[0] + p[1] * p[1] / a2[1] + p[2] * p[2] / a2[2]
     outside = level > 1.0
     t = 0.0
     if not outside:
-        t = radii[l, 0] * abs(p[0]) - a2[0]
+        t = radii[0] * abs(p[0]) - a2[0]
         for i in range(1, 3):
-            t = max(t, radii[l, i] * abs(p[i]) - a2[i])
+            t = max(t, radii[i] * abs(p[i]) - a2[i])
     ok = outside or t > pole * (1.0 - MEDIAL_MARGIN)
-    solved[l, k] = ok
     if not ok:
-        return
+        return False, 0.0
     for _ in range(iterations):
         f = -1.0
         df = 0.0
@@ -80,10 +95,7 @@ def polish_pair(radii, rotations, centers, sphere_centers, sphere_radii, iterati
             g2 += n[i] * n[i]
         for i in range(3):
             n[i] /= math.sqrt(g2)
-    for i in range(3):
-        witness[l, k, i] = centers[l, i] + R[i, 0] * y[0] + R[i, 1] * y[1] + R[i, 2] * y[2]
-        normal[l, k, i] = R[i, 0] * n[0] + R[i, 1] * n[1] + R[i, 2] * n[2]
-    distance[l, k] = (norm if outside else -norm) - sphere_radii[k]
+    return True, (norm if outside else -norm)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -31,10 +31,10 @@ class SceneSample:
 
     Attributes:
         time: [s]; ``obstacles``: the :class:`~collidability.obstacles.ObstacleSample`;
-        ``task_velocity``: (m,) as above; ``spheres`` and ``half_spaces``: the sample's blocks.
+        ``task_velocity``: (m,) as above; ``spheres``, ``half_spaces`` and ``primitives``: the sample's blocks.
     """
 
-    __slots__ = ("half_spaces", "obstacles", "spheres", "task_velocity", "time")
+    __slots__ = ("half_spaces", "obstacles", "primitives", "spheres", "task_velocity", "time")
 
     def __init__(self, time: float, obstacle_positions: np.ndarray, obstacle_velocities: np.ndarray,
                  obstacle_radii: np.ndarray, task_velocity: np.ndarray,
@@ -66,7 +66,7 @@ class SceneSample:
         obstacles = ObstacleSample.spheres_only(checked["obstacle_positions"], checked["obstacle_velocities"],
                                                 checked["obstacle_radii"], checked.get("obstacle_accelerations"))
         self.time, self.obstacles, self.task_velocity = float(time), obstacles, task_velocity
-        self.spheres, self.half_spaces = obstacles.spheres, obstacles.half_spaces
+        self.spheres, self.half_spaces, self.primitives = obstacles.spheres, obstacles.half_spaces, obstacles.primitives
 
     @classmethod
     def trusted(cls, time: float, obstacles: ObstacleSample, task_velocity: np.ndarray) -> SceneSample:
@@ -74,7 +74,7 @@ class SceneSample:
         obstacles entered: the scene's construction, ``ReactiveController.set_obstacles``)."""
         scene = cls.__new__(cls)
         scene.time, scene.obstacles, scene.task_velocity = time, obstacles, task_velocity
-        scene.spheres, scene.half_spaces = obstacles.spheres, obstacles.half_spaces
+        scene.spheres, scene.half_spaces, scene.primitives = obstacles.spheres, obstacles.half_spaces, obstacles.primitives
         return scene
 
     @classmethod

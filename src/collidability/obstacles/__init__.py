@@ -1,10 +1,20 @@
 """Obstacles: shapes, motions, and the scene that samples them (:mod:`.scene`)."""
 
 from .motion import Motion, StaticMotion, UniformMotion, WaypointMotion, quaternion_xyzw
-from .scene import HalfSpaceBlock, Obstacle, ObstacleSample, ObstacleSet, Scene, SphereBlock, SphereObstacle, as_scene
-from .shapes import SHAPE_KINDS, HalfSpace, Shape, Sphere
+from .scene import (
+    HalfSpaceBlock,
+    Obstacle,
+    ObstacleSample,
+    ObstacleSet,
+    PrimitiveBlock,
+    Scene,
+    SphereBlock,
+    SphereObstacle,
+    as_scene,
+)
+from .shapes import SHAPE_KINDS, Box, Capsule, HalfSpace, Shape, Sphere
 
 __all__ = [
-    "SHAPE_KINDS", "HalfSpace", "HalfSpaceBlock", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "Sphere", "SphereBlock",
+    "SHAPE_KINDS", "Box", "Capsule", "HalfSpace", "HalfSpaceBlock", "PrimitiveBlock", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "Sphere", "SphereBlock",
     "SphereObstacle", "StaticMotion", "UniformMotion", "WaypointMotion", "as_scene", "quaternion_xyzw",
 ]

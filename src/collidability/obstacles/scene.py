@@ -2,8 +2,8 @@
 
 An :class:`Obstacle` is a shape, a motion and a name. A :class:`Scene` holds them and samples
 them all at a time t, or on a time grid, into an :class:`ObstacleSample`: one packed block per
-shape kind (:class:`SphereBlock`, :class:`HalfSpaceBlock`) and every obstacle's pose and twist, in the scene's
-order. Every consumer (the measures, the filter, the look-ahead, the compiled loop, the log, the
+shape kind (:class:`SphereBlock`, :class:`HalfSpaceBlock`, :class:`PrimitiveBlock` for boxes and
+capsules) and every obstacle's pose and twist, in the scene's order. Every consumer (the measures, the filter, the look-ahead, the compiled loop, the log, the
 metrics, the playback, MuJoCo) reads that form; live obstacles
 (:meth:`~collidability.control.reactive.ReactiveController.set_obstacles`) build the same one
 with :meth:`ObstacleSample.spheres_only`.
@@ -19,8 +19,9 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import CollidabilityError
+from ..geometry._primitive_kernel import BOX, CAPSULE
 from .motion import Motion, StaticMotion, UniformMotion, quaternion_xyzw
-from .shapes import HalfSpace, Shape, Sphere
+from .shapes import Box, Capsule, HalfSpace, Shape, Sphere
 
 _IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -31,8 +32,10 @@ class Obstacle:
 
     Attributes:
         shape: the :class:`~collidability.obstacles.shapes.Shape` (a
-            :class:`~collidability.obstacles.shapes.Sphere` or a
-            :class:`~collidability.obstacles.shapes.HalfSpace`).
+            :class:`~collidability.obstacles.shapes.Sphere`, a
+            :class:`~collidability.obstacles.shapes.HalfSpace`, a
+            :class:`~collidability.obstacles.shapes.Box` or a
+            :class:`~collidability.obstacles.shapes.Capsule`).
         motion: how its frame moves (:class:`~collidability.obstacles.motion.StaticMotion`,
             :class:`~collidability.obstacles.motion.UniformMotion`,
             :class:`~collidability.obstacles.motion.WaypointMotion`, or any
@@ -111,6 +114,61 @@ class HalfSpaceBlock(NamedTuple):
         return cls(np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, dtype=np.int64))
 
 
+class PrimitiveBlock(NamedTuple):
+    """The scene's boxes and capsules, packed like :class:`SphereBlock`, world frame.
+
+    Attributes:
+        kinds: (K_p,) ``BOX`` or ``CAPSULE`` (:mod:`collidability.geometry._primitive_kernel`).
+        sizes: (K_p, 3) a box's half extents; a capsule's ``(radius, length / 2, 0)`` [m].
+        positions: (K_p, 3) the shape frames' origins (the centres) [m].
+        frames: (K_p, 3, 3) world from shape frame (constant: a primitive may translate, not turn).
+        velocities: (K_p, 3) [m/s]; ``accelerations``: (K_p, 3) [m/s^2].
+        bounding: (K_p,) each shape's bounding radius about its centre [m] (the broad phase's).
+        indices: (K_p,) each primitive's place in the scene's obstacle list.
+    """
+
+    kinds: np.ndarray
+    sizes: np.ndarray
+    positions: np.ndarray
+    frames: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    bounding: np.ndarray
+    indices: np.ndarray
+
+    @classmethod
+    def empty(cls) -> PrimitiveBlock:
+        """No boxes or capsules."""
+        return cls(np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)),
+                   np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
+
+    def moved(self, indices: np.ndarray) -> PrimitiveBlock:
+        """The block with new places in the obstacle list."""
+        return PrimitiveBlock(self.kinds, self.sizes, self.positions, self.frames, self.velocities,
+                              self.accelerations, self.bounding, indices)
+
+
+def primitive_code(shape: Shape) -> tuple[int, np.ndarray]:
+    """A box's or capsule's kind code and sizes (:class:`PrimitiveBlock`)."""
+    if isinstance(shape, Box):
+        return BOX, shape.half_extents
+    if isinstance(shape, Capsule):
+        return CAPSULE, np.array([shape.radius, 0.5 * shape.length, 0.0])
+    raise CollidabilityError(f"{type(shape).__name__} is not a primitive; primitives: Box, Capsule")
+
+
+def primitive_obstacles(block: PrimitiveBlock) -> list[Obstacle]:
+    """The block's boxes and capsules as obstacles in uniform motion from their sampled poses
+    at t = 0, at their sampled velocities (the look-ahead's prediction scene)."""
+    obstacles = []
+    for row, (kind, size, position, frame, velocity) in enumerate(zip(block.kinds, block.sizes, block.positions,
+                                                                      block.frames, block.velocities)):
+        shape: Shape = Box(tuple(2.0 * size)) if kind == BOX else Capsule(float(size[0]), 2.0 * float(size[1]))
+        obstacles.append(Obstacle(shape, UniformMotion(position, velocity, start_rotation_world=frame),
+                                  f"primitive{row + 1}"))
+    return obstacles
+
+
 class ObstacleSample(NamedTuple):
     """Every obstacle of a scene at one time (or on a grid: an ``(n,)`` axis first on the motion
     arrays), world frame.
@@ -118,6 +176,7 @@ class ObstacleSample(NamedTuple):
     Attributes:
         spheres: the :class:`SphereBlock`.
         half_spaces: the :class:`HalfSpaceBlock`.
+        primitives: the :class:`PrimitiveBlock` (boxes, capsules).
         poses: (K, 7) ``[x, y, z, qx, qy, qz, qw]`` per obstacle, the scene's order (quaternion
             x, y, z, w; :mod:`collidability.obstacles.motion`).
         twists: (K, 6) ``[v, w]`` per obstacle [m/s, rad/s], world axes.
@@ -125,15 +184,18 @@ class ObstacleSample(NamedTuple):
 
     spheres: SphereBlock
     half_spaces: HalfSpaceBlock
+    primitives: PrimitiveBlock
     poses: np.ndarray
     twists: np.ndarray
 
     def row(self, k: int) -> ObstacleSample:
         """Time ``k`` of a grid sample (:meth:`Scene.sample_grid`), as :meth:`Scene.sample` gives
         it (views, not copies)."""
-        s, h = self.spheres, self.half_spaces
+        s, h, b = self.spheres, self.half_spaces, self.primitives
         return ObstacleSample(SphereBlock(s.positions[k], s.velocities[k], s.accelerations[k], s.radii, s.indices),
                               HalfSpaceBlock(h.normals, h.offsets[k], h.velocities[k], h.accelerations[k], h.indices),
+                              PrimitiveBlock(b.kinds, b.sizes, b.positions[k], b.frames, b.velocities[k],
+                                             b.accelerations[k], b.bounding, b.indices),
                               self.poses[k], self.twists[k])
 
     @classmethod
@@ -149,20 +211,22 @@ class ObstacleSample(NamedTuple):
         twists = np.zeros((K, 6))
         twists[:, :3] = velocities
         return cls(SphereBlock(positions, velocities, accelerations, radii, np.arange(K)), HalfSpaceBlock.empty(),
-                   poses, twists)
+                   PrimitiveBlock.empty(), poses, twists)
 
 
 def with_spheres(sample: ObstacleSample, spheres: ObstacleSample) -> ObstacleSample:
     """``sample``'s shapes other than spheres, with the spheres of ``spheres`` in place of its own
-    (live spheres over a scene's floors and walls): the spheres first, then the rest (new arrays)."""
-    planes = sample.half_spaces
-    K_s = len(spheres.spheres.indices)
-    others = planes.indices
+    (live spheres over a scene's floors, walls and boxes): the spheres first, then the
+    half-spaces, then the primitives (new arrays)."""
+    planes, boxes = sample.half_spaces, sample.primitives
+    K_s, K_h = len(spheres.spheres.indices), len(planes.indices)
+    others = np.concatenate([planes.indices, boxes.indices]).astype(np.int64)
     live = spheres.spheres
     block = SphereBlock(live.positions, live.velocities, live.accelerations, live.radii, np.arange(K_s))
     moved = HalfSpaceBlock(planes.normals, planes.offsets, planes.velocities, planes.accelerations,
-                           K_s + np.arange(len(others)))
-    return ObstacleSample(block, moved, np.concatenate([spheres.poses, sample.poses[others]]),
+                           K_s + np.arange(K_h))
+    return ObstacleSample(block, moved, boxes.moved(K_s + K_h + np.arange(len(boxes.indices))),
+                          np.concatenate([spheres.poses, sample.poses[others]]),
                           np.concatenate([spheres.twists, sample.twists[others]]))
 
 
@@ -184,15 +248,15 @@ class Scene:
                 raise CollidabilityError(f"Scene: obstacles[{i}] must be an Obstacle (or SphereObstacle(radius, "
                                          f"motion, name)), got {type(obstacle).__name__}")
         self.names = [o.name for o in self.obstacles]
-        known = (Sphere, HalfSpace)
+        known = (Sphere, HalfSpace, Box, Capsule)
         for o in self.obstacles:
             if not isinstance(o.shape, known):
-                raise CollidabilityError(f"Scene: obstacle {o.name!r} has shape kind {o.shape.kind!r}, which has no "
-                                         f"packed block; known: {[k.kind for k in known]}")
-            if isinstance(o.shape, HalfSpace) and isinstance(o.motion, UniformMotion) and o.motion.turns:
-                raise CollidabilityError(f"Scene: half-space obstacle {o.name!r} turns (angular velocity "
-                                         f"{o.motion.angular_velocity_world.tolist()} rad/s); a half-space may "
-                                         "translate, not turn")
+                raise CollidabilityError(f"Scene: obstacle {o.name!r} has shape {type(o.shape).__name__}, which has "
+                                         f"no packed block; known: {[k.__name__ for k in known]}")
+            if not isinstance(o.shape, Sphere) and isinstance(o.motion, UniformMotion) and o.motion.turns:
+                raise CollidabilityError(f"Scene: {type(o.shape).__name__} obstacle {o.name!r} turns (angular "
+                                         f"velocity {o.motion.angular_velocity_world.tolist()} rad/s); only a "
+                                         "sphere may turn, the other shapes translate")
         K = len(self.obstacles)
         self._sphere_indices = np.array([i for i, o in enumerate(self.obstacles) if isinstance(o.shape, Sphere)],
                                         dtype=np.int64)
@@ -201,10 +265,20 @@ class Scene:
         self.radii = np.array([self.obstacles[i].shape.radius for i in self._sphere_indices], dtype=float)  # type: ignore[attr-defined]
         normals = np.array([self.obstacles[i].motion.rotation(0.0) @ np.array(self.obstacles[i].shape.normal)  # type: ignore[attr-defined]
                             for i in self._half_space_indices], dtype=float).reshape(-1, 3)
-        K_s, K_h = len(self._sphere_indices), len(self._half_space_indices)
+        self._primitive_indices = np.array([i for i, o in enumerate(self.obstacles)
+                                            if isinstance(o.shape, (Box, Capsule))], dtype=np.int64)
+        codes = [primitive_code(self.obstacles[i].shape) for i in self._primitive_indices]
+        K_s, K_h, K_p = len(self._sphere_indices), len(self._half_space_indices), len(self._primitive_indices)
+        self._primitive_constants = (
+            np.array([c for c, _ in codes], dtype=np.int64), np.array([size for _, size in codes]).reshape(-1, 3),
+            np.array([self.obstacles[i].motion.rotation(0.0) for i in self._primitive_indices]).reshape(-1, 3, 3),
+            np.array([self.obstacles[i].shape.bounding_radius for i in self._primitive_indices], dtype=float))
+        kinds, sizes, frames, bounding = self._primitive_constants
         self._sample = ObstacleSample(
             SphereBlock(np.zeros((K_s, 3)), np.zeros((K_s, 3)), np.zeros((K_s, 3)), self.radii, self._sphere_indices),
             HalfSpaceBlock(normals, np.zeros(K_h), np.zeros((K_h, 3)), np.zeros((K_h, 3)), self._half_space_indices),
+            PrimitiveBlock(kinds, sizes, np.zeros((K_p, 3)), frames, np.zeros((K_p, 3)), np.zeros((K_p, 3)), bounding,
+                           self._primitive_indices),
             np.tile(np.concatenate([np.zeros(3), _IDENTITY_XYZW]), (K, 1)), np.zeros((K, 6)))
         motions = [o.motion for o in self.obstacles]
         self._uniform: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -219,6 +293,11 @@ class Scene:
 
     def __len__(self) -> int:
         return len(self.obstacles)
+
+    @property
+    def block_counts(self) -> tuple[int, int, int]:
+        """``(K_s, K_h, K_p)``: how many spheres, half-spaces and primitives (boxes, capsules)."""
+        return len(self._sphere_indices), len(self._half_space_indices), len(self._primitive_indices)
 
     @property
     def sphere_indices(self) -> np.ndarray:
@@ -243,7 +322,7 @@ class Scene:
         next call overwrites them, so copy what you keep.
         """
         sample = self._sample
-        spheres, half_spaces, poses, twists = sample
+        spheres, half_spaces, primitives, poses, twists = sample
         if self._uniform is not None:  # every obstacle in uniform motion: vector operations
             start, velocity, t0 = self._uniform
             positions = poses[:, :3]
@@ -265,8 +344,12 @@ class Scene:
         if len(planes):
             np.einsum("ki,ki->k", half_spaces.normals, poses[planes, :3], out=half_spaces.offsets)
             half_spaces.velocities[:] = twists[planes, :3]
+        boxes = self._primitive_indices
+        if len(boxes):
+            np.take(poses[:, :3], boxes, axis=0, out=primitives.positions)
+            np.take(twists[:, :3], boxes, axis=0, out=primitives.velocities)
         if self._uniform is None:
-            for block in (spheres, half_spaces):
+            for block in (spheres, half_spaces, primitives):
                 for row, i in enumerate(block.indices):
                     block.accelerations[row] = self.obstacles[i].motion.acceleration(t)
         return sample
@@ -305,14 +388,18 @@ class Scene:
 
     def _packed(self, poses: np.ndarray, twists: np.ndarray, accelerations: np.ndarray) -> ObstacleSample:
         """The shape blocks of poses (..., K, 7), twists (..., K, 6) and accelerations (..., K, 3)."""
-        index, planes = self._sphere_indices, self._half_space_indices
+        index, planes, boxes = self._sphere_indices, self._half_space_indices, self._primitive_indices
         spheres = SphereBlock(np.ascontiguousarray(poses[..., index, :3]), np.ascontiguousarray(twists[..., index, :3]),
                               np.ascontiguousarray(accelerations[..., index, :]), self.radii, index)
         normals = self._sample.half_spaces.normals
         half_spaces = HalfSpaceBlock(normals, np.einsum("ki,...ki->...k", normals, poses[..., planes, :3]),
                                      np.ascontiguousarray(twists[..., planes, :3]),
                                      np.ascontiguousarray(accelerations[..., planes, :]), planes)
-        return ObstacleSample(spheres, half_spaces, poses, twists)
+        kinds, sizes, frames, bounding = self._primitive_constants
+        primitives = PrimitiveBlock(kinds, sizes, np.ascontiguousarray(poses[..., boxes, :3]), frames,
+                                    np.ascontiguousarray(twists[..., boxes, :3]),
+                                    np.ascontiguousarray(accelerations[..., boxes, :]), bounding, boxes)
+        return ObstacleSample(spheres, half_spaces, primitives, poses, twists)
 
 
 def as_scene(obstacles: Scene | npt.ArrayLike) -> Scene:

@@ -4,7 +4,8 @@ A shape has a ``kind`` (the name of its packed block in a scene sample,
 :class:`~collidability.obstacles.scene.ObstacleSample`) and a bounding radius about its frame's
 origin (infinite for a half-space). The sphere is the paper's obstacle (Eq. 8): its centre is
 the frame's origin. A half-space is a floor, a wall or a table top: the solid side of a plane
-through the frame's origin.
+through the frame's origin. A box (a shelf board, a crate, a table) and a capsule (a pole, a
+forearm) are centred on the frame's origin; they pack into one block of convex primitives.
 """
 
 from __future__ import annotations
@@ -81,5 +82,65 @@ class HalfSpace(Shape):
         return float("inf")
 
 
+def _positive_lengths(values, count: int, what: str, allow_zero: bool = False) -> tuple[float, ...]:
+    array = np.asarray(values, dtype=float).reshape(-1)
+    ok = array.shape == (count,) and bool(np.all(np.isfinite(array))) and bool(
+        np.all(array >= 0) if allow_zero else np.all(array > 0))
+    if not ok:
+        sign = "non-negative" if allow_zero else "positive"
+        raise CollidabilityError(f"{what} must be {count} {sign} finite number(s) of metres, got {values}")
+    return tuple(float(x) for x in array)
+
+
+@dataclass(frozen=True)
+class Box(Shape):
+    """A box of edge lengths ``size`` [m] along its frame's x, y and z, centred on the origin
+    (coal's ``Box``; MuJoCo's half sizes are ``size / 2``).
+
+    Attributes:
+        size: (3,) the full edge lengths, > 0 [m].
+    """
+
+    kind: ClassVar[str] = "primitive"
+    size: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "size", _positive_lengths(self.size, 3, "Box: size"))
+
+    @property
+    def half_extents(self) -> np.ndarray:
+        """(3,) half the edge lengths [m]."""
+        return 0.5 * np.array(self.size)
+
+    @property
+    def bounding_radius(self) -> float:
+        """Half the diagonal [m]."""
+        return float(np.linalg.norm(self.half_extents))
+
+
+@dataclass(frozen=True)
+class Capsule(Shape):
+    """The points within ``radius`` of the segment from ``-length/2`` to ``length/2`` on the
+    frame's z axis (coal's ``Capsule(radius, length)``; MuJoCo's size is ``[radius, length / 2]``).
+
+    Attributes:
+        radius: > 0 [m].
+        length: >= 0 [m], the segment's (the distance between the end caps' centres).
+    """
+
+    kind: ClassVar[str] = "primitive"
+    radius: float
+    length: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radius", _positive_lengths([self.radius], 1, "Capsule: radius")[0])
+        object.__setattr__(self, "length", _positive_lengths([self.length], 1, "Capsule: length", allow_zero=True)[0])
+
+    @property
+    def bounding_radius(self) -> float:
+        """Half the length plus the radius [m]."""
+        return 0.5 * self.length + self.radius
+
+
 #: The shape kinds a scene packs, in the order of :class:`~collidability.obstacles.scene.ObstacleSample`'s blocks.
-SHAPE_KINDS: tuple[str, ...] = (Sphere.kind, HalfSpace.kind)
+SHAPE_KINDS: tuple[str, ...] = (Sphere.kind, HalfSpace.kind, Box.kind)

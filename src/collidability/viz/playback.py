@@ -20,7 +20,8 @@ from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 from pinocchio.visualize import MeshcatVisualizer
 
 from ..errors import CollidabilityError
-from ..obstacles import HalfSpace, Shape, Sphere, as_scene
+from ..geometry._primitive_kernel import BOX
+from ..obstacles import Box, Capsule, HalfSpace, Shape, Sphere, as_scene
 
 HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
 HALF_SPACE_CAMERA_GAP = 0.3  # [m]: the camera starts at least this far on a half-space's free side
@@ -105,7 +106,7 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
 
     ``obstacles`` is the run's :class:`~collidability.obstacles.Scene` (or the radii of sphere
     obstacles): each obstacle is a node moved by the log's poses, its shape drawn in its frame
-    (a sphere; a half-space as a 2 m square slab whose top face is the plane).
+    (a sphere, a box, a capsule; a half-space as a 2 m square slab whose top face is the plane).
 
     ``geometry`` picks the robot geometry drawn: ``"visual"``, ``"collision"`` or ``"auto"``
     (visual, unless a visual mesh is a Collada ``.dae`` file: meshcat 0.3.2's viewer rotates
@@ -139,10 +140,13 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
             mg.Line(mg.PointsGeometry(log.x_d.T.astype(np.float32)), mg.LineBasicMaterial(color=0x222222)))
     # Frame the arm: meshcat's camera sits in a y-up frame, (x, y, z)_three = (x, z, -y)_world.
     extent = max(float(np.max(np.linalg.norm(log.x_e[: log.steps], axis=1))) if log.steps else 1.0, 0.5)
-    planes = scene.sample(0.0).half_spaces
+    start = scene.sample(0.0)
+    planes = start.half_spaces
     corners = [np.array([sx * 1.5, sy * 1.1, 0.9]) * extent for sx, sy in ((1, 1), (-1, 1), (1, -1), (-1, -1))]
-    free = [c for c in corners if np.all(planes.normals @ c >= planes.offsets + HALF_SPACE_CAMERA_GAP)]
-    camera_world = free[0] if free else corners[0]  # the first view from the free side of every wall and floor
+    free = [c for c in corners if np.all(planes.normals @ c >= planes.offsets + HALF_SPACE_CAMERA_GAP)] or corners[:1]
+    target = log.x_e[: log.steps].mean(axis=0) if log.steps else np.zeros(3)
+    # the first view from the free side of every wall and floor with the fewest boxes in front of the arm
+    camera_world = min(free, key=lambda c: _boxes_crossed(c, target, start.primitives))
     for normal, offset in zip(planes.normals, planes.offsets):  # none: pushed onto the free sides
         camera_world = camera_world + max(0.0, offset + HALF_SPACE_CAMERA_GAP - float(normal @ camera_world)) * normal
     vis["/Cameras/default/rotated/<object>"].set_property(
@@ -182,6 +186,19 @@ def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float]) -> None:
         node["shape"].set_object(mg.Sphere(shape.radius), mg.MeshLambertMaterial(color=_colour(rgb), opacity=0.8,
                                                                                   transparent=True))
         return
+    material = mg.MeshLambertMaterial(color=_colour(rgb), opacity=0.6, transparent=True)
+    if isinstance(shape, Box):
+        node["shape"].set_object(mg.Box(list(shape.size)), material)
+        return
+    if isinstance(shape, Capsule):  # meshcat's cylinder runs along its y axis: turned onto z, and two caps
+        node["shape"]["body"].set_object(mg.Cylinder(max(shape.length, 1e-6), shape.radius), material)
+        node["shape"]["body"].set_transform(_y_to_z())
+        for name, z in (("cap_top", 0.5 * shape.length), ("cap_bottom", -0.5 * shape.length)):
+            node["shape"][name].set_object(mg.Sphere(shape.radius), material)
+            T = np.eye(4)
+            T[2, 3] = z
+            node["shape"][name].set_transform(T)
+        return
     assert isinstance(shape, HalfSpace)
     side, thickness = HALF_SPACE_DRAWN_SIDE, 0.01
     node["shape"].set_object(mg.Box([side, side, thickness]),
@@ -190,6 +207,32 @@ def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float]) -> None:
     T[:3, :3] = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), np.array(shape.normal)).matrix()
     T[:3, 3] = -0.5 * thickness * np.array(shape.normal)
     node["shape"].set_transform(T)
+
+
+def _boxes_crossed(a: np.ndarray, b: np.ndarray, boxes) -> int:
+    """How many of a sample's boxes and capsules (their bounding boxes) the segment ``a`` to ``b``
+    crosses (the slab test in each box's frame)."""
+    crossed = 0
+    for kind, size, position, frame in zip(boxes.kinds, boxes.sizes, boxes.positions, boxes.frames):
+        half = size if kind == BOX else np.array([size[0], size[0], size[0] + size[1]])
+        start, step = frame.T @ (a - position), frame.T @ (b - a)
+        low, high = 0.0, 1.0
+        for i in range(3):
+            if abs(step[i]) < 1e-12:
+                if abs(start[i]) > half[i]:
+                    low, high = 1.0, 0.0
+                continue
+            t0, t1 = sorted(((-half[i] - start[i]) / step[i], (half[i] - start[i]) / step[i]))
+            low, high = max(low, t0), min(high, t1)
+        crossed += low <= high
+    return crossed
+
+
+def _y_to_z() -> np.ndarray:
+    """(4, 4) the rotation taking meshcat's cylinder axis (+y) to +z."""
+    T = np.eye(4)
+    T[:3, :3] = pin.rpy.rpyToMatrix(np.pi / 2, 0.0, 0.0)
+    return T
 
 
 def write_playback(path: str | Path, robot, ellipsoids, log, obstacles, fps: float = 30.0,

@@ -1,0 +1,171 @@
+"""Link-ellipsoid to box and capsule barrier rows, by the witness feature.
+
+The distance from a link ellipsoid (centre ``c``, ``Sigma = R diag(a^2) R^T``) to a convex
+obstacle is reached on one feature of it (:mod:`collidability.geometry._primitive_kernel`). With
+``n`` the unit normal from link to obstacle, ``p`` the link's witness, ``v(x)``, ``a(x)`` the
+velocity and acceleration of the link point at ``x``, ``w`` the link's angular velocity and
+``v_o``, ``a_o`` the obstacle's (it translates, it does not turn), every feature has
+
+    ddot = n . (v_o - v(p))                                    (exact: the envelope theorem)
+
+and its own second derivative, affine in ``qddot``:
+
+- **plane** (a box face; the plane of the bound where a pair is not certified): the half-space
+  rows' (:mod:`collidability.control.half_space_barrier`),
+  ``dddot = n . (a_o - a(p)) - kappa``, ``kappa = (u^T Sigma u - (n^T Sigma u)^2 / s^2) / s``,
+  ``u = n x w``, ``s^2 = n^T Sigma n``;
+- **point** (a box corner, a capsule's end; its radius aside): the sphere rows' with the point
+  as the centre (``collidability.reference.safety.obstacle_rows``): the point's distance
+  Hessian ``H`` along ``u = v_o - v(x)``, ``dddot = u^T H u + n . (a_o - a(x) - 2 w x u)``;
+- **line** (a box edge along ``e``, a capsule's axis): the distance is
+  ``g(theta, t) = max over n normal to e of n . (x_line - c) - sqrt(n^T Sigma n)`` with ``n``
+  turning by ``theta`` about ``e``. At fixed ``theta`` it is the plane case; the optimum moves
+  at ``theta_dot = -g_theta_t / g_theta_theta``, with ``g_theta_theta = -(d_line + rho)``,
+  ``rho = (m^T Sigma m - (m^T Sigma n)^2 / s^2) / s`` and ``m = e x n``, so
+
+      dddot = n . (a_o - a(p)) - kappa + g_theta_t^2 / (d_line + rho),
+      g_theta_t = m . r - (m . (w x Sigma n) - (Sigma m) . (w x n)) / s + (m^T Sigma n)(n . (w x Sigma n)) / s^3,
+
+  ``r = v_o - v(c)``: the line's velocity relative to the link point at the ellipsoid's centre.
+
+A box's edges and corners are where its surface is not smooth. The distance stays
+differentiable across them while the pair is apart (the nearest point moves continuously from
+a face onto an edge), but its second derivative jumps there: a row's ``hddot`` is exact on each
+feature, and at the switch the barrier's bound changes by the jump of the curvature term (a
+face has none; an edge's and a corner's are positive), so the filter is at most more cautious
+there, never less. The margin stays positive on every feature. ``tests/test_primitives.py``
+checks ``hdot`` and ``hddot`` against central differences on every feature, and the compiled
+rows (:func:`collidability.control._safety_kernel.primitive_barrier_rows`) against these.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..geometry._primitive_kernel import (
+    DISTANCE,
+    FEATURE,
+    FEATURE_AXIS,
+    FEATURE_POINT,
+    FEATURE_RADIUS,
+    LINE,
+    NORMAL,
+    PAIR_SIZE,
+    POINT,
+    PRIMITIVE_ITERATIONS,
+    WITNESS,
+    primitive_pairs,
+)
+from ..geometry.distance import point_distance_hessian
+from ..vec3 import cross
+from ._safety_numpy import point_kinematics
+from .barrier_rows import BarrierRows, empty_rows
+
+if TYPE_CHECKING:
+    from ..measures.base import SceneSample
+    from ..state import RobotState
+    from .safety import SafetyFilter
+
+
+def _quadratic(sigma: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.einsum("pi,pij,pj->p", x, sigma, y)
+
+
+def plane_kappa(sigma: np.ndarray, n: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """(P,) ``kappa`` of the plane rows for (P, 3, 3) ``Sigma``, unit normals and angular velocities."""
+    u = cross(n, omega)
+    spread2 = _quadratic(sigma, n, n)
+    return (_quadratic(sigma, u, u) - _quadratic(sigma, n, u) ** 2 / spread2) / np.sqrt(spread2)
+
+
+def line_turning(sigma: np.ndarray, n: np.ndarray, direction: np.ndarray, relative: np.ndarray, omega: np.ndarray,
+                 line_distance: np.ndarray) -> np.ndarray:
+    """(P,) the line rows' ``g_theta_t^2 / (d_line + rho)`` (the module docstring's terms)."""
+    m = cross(direction, n)
+    spread2 = _quadratic(sigma, n, n)
+    spread = np.sqrt(spread2)
+    sigma_n, sigma_m = np.einsum("pij,pj->pi", sigma, n), np.einsum("pij,pj->pi", sigma, m)
+    m_sigma_n = np.einsum("pi,pi->p", m, sigma_n)
+    rho = (np.einsum("pi,pi->p", m, sigma_m) - m_sigma_n ** 2 / spread2) / spread
+    w_sigma_n = cross(omega, sigma_n)
+    g = (np.einsum("pi,pi->p", m, relative)
+         - (np.einsum("pi,pi->p", m, w_sigma_n) - np.einsum("pi,pi->p", sigma_m, cross(omega, n))) / spread
+         + m_sigma_n * np.einsum("pi,pi->p", n, w_sigma_n) / (spread2 * spread))
+    return g * g / (line_distance + rho)
+
+
+def primitive_records(filt: SafetyFilter, scene: SceneSample) -> np.ndarray:
+    """(Lm, K_p, ``PAIR_SIZE``) the moving links' pair records with the scene's boxes and capsules,
+    at the links as the filter last placed them."""
+    boxes = scene.primitives
+    moving = filt.constants.moving
+    links = filt.links
+    records = np.zeros((len(moving), len(boxes.indices), PAIR_SIZE))
+    primitive_pairs(np.ascontiguousarray(links.centers[moving]), np.ascontiguousarray(links.rotations[moving]),
+                    np.ascontiguousarray(links.radii[moving]), np.ones(len(moving), dtype=np.int64), boxes.kinds,
+                    np.ascontiguousarray(boxes.sizes, dtype=float), np.ascontiguousarray(boxes.positions, dtype=float),
+                    np.ascontiguousarray(boxes.frames, dtype=float), PRIMITIVE_ITERATIONS, records)
+    return records
+
+
+def primitive_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
+                   select: bool = True) -> tuple[BarrierRows, float]:
+    """The barrier rows of the (moving link, box or capsule) pairs that enter (all with
+    ``select=False``), and the least such distance [m] (``inf`` without a pair). Reads the links
+    as the filter last placed them (``filt.links``); the numpy reference of the compiled rows."""
+    boxes = scene.primitives
+    moving = filt.constants.moving
+    nv = filt.robot.nv
+    if len(boxes.indices) == 0 or len(moving) == 0:
+        return empty_rows(nv), np.inf
+    s = filt.settings
+    links = filt.links
+    records = primitive_records(filt, scene)
+    distance = records[..., DISTANCE]
+    h_all = distance - s.clearance_margin
+    feature = records[..., FEATURE].astype(int)
+    anchor = np.where((feature == POINT)[..., None], records[..., FEATURE_POINT:FEATURE_POINT + 3],
+                      records[..., WITNESS:WITNESS + 3])  # the link point the row follows
+    normal = records[..., NORMAL:NORMAL + 3]
+    twists = (state.joint_jacobians @ (filt.constants.support[moving] * state.v).T).T  # (Lm, 6) WORLD
+    anchor_v = twists[:, None, :3] + np.cross(twists[:, None, 3:], anchor)
+    hdot_all = np.einsum("lki,lki->lk", normal, boxes.velocities[None] - anchor_v)
+    if select:
+        chosen = (h_all <= s.activation_distance) | ((hdot_all < 0) & (h_all <= -hdot_all * s.horizon))
+    else:
+        chosen = np.ones_like(h_all, dtype=bool)
+    li, ki = np.nonzero(chosen)
+    least = float(distance.min())
+    if len(li) == 0:
+        return empty_rows(nv), least
+    n, x, kind = normal[li, ki], anchor[li, ki], feature[li, ki]
+    velocity, drift_point, jac, omega = point_kinematics(filt, state, moving[li], x)
+    R, radii, centers = links.rotations[moving][li], links.radii[moving][li], links.centers[moving][li]
+    sigma = np.einsum("pij,pj,pkj->pik", R, radii ** 2, R)
+    u = boxes.velocities[ki] - velocity
+    drift = np.einsum("pi,pi->p", n, boxes.accelerations[ki] - drift_point)
+    smooth = kind != POINT
+    drift[smooth] -= plane_kappa(sigma[smooth], n[smooth], omega[smooth])
+    line = kind == LINE
+    if line.any():
+        centre_v = twists[li[line], :3] + np.cross(twists[li[line], 3:], centers[line])
+        drift[line] += line_turning(sigma[line], n[line], records[li[line], ki[line], FEATURE_AXIS:FEATURE_AXIS + 3],
+                                    boxes.velocities[ki[line]] - centre_v, omega[line],
+                                    distance[li[line], ki[line]] + records[li[line], ki[line], FEATURE_RADIUS])
+    point = kind == POINT
+    if point.any():
+        local = np.einsum("pji,pj->pi", R[point], x[point] - centers[point])
+        witness_local = np.einsum("pji,pj->pi", R[point], records[li[point], ki[point], WITNESS:WITNESS + 3]
+                                  - centers[point])
+        hessian = point_distance_hessian(radii[point], local, witness_local)
+        u_local = np.einsum("pji,pj->pi", R[point], u[point])
+        drift[point] += (np.einsum("pi,pij,pj->p", u_local, hessian, u_local)
+                         - 2.0 * np.einsum("pi,pi->p", n[point], cross(omega[point], u[point])))
+    h, hdot = h_all[li, ki], hdot_all[li, ki]
+    jacobian = -np.einsum("pi,pik->pk", n, jac)
+    k = s.barrier_gain
+    lower = -drift - 2.0 * k * hdot - k * k * h
+    return BarrierRows(jacobian, lower, h, hdot, drift, np.zeros(len(h), dtype=int),
+                       np.stack([li, boxes.indices[ki]], axis=1)), least

@@ -1,0 +1,325 @@
+"""Compiled (numba) signed distances from link ellipsoids to boxes and capsules, with the
+witness feature the barrier rows need.
+
+Every pair is solved in the obstacle's frame. A convex obstacle's nearest point to a separated
+ellipsoid lies on one feature: a box's face (a plane), edge (a line) or corner (a point); a
+capsule's axis segment inside (a line) or at an end (a point), less its radius. Each feature
+has an exact solve:
+
+- plane ``m . x <= b``: closed form, the ellipsoid's deepest point ``q = c - Sigma m / s``,
+  ``s = sqrt(m^T Sigma m)``, ``d = m . c - s - b``;
+- line along axis ``k``: the 2-D distance of the line's trace to the ellipsoid's shadow on the
+  plane normal to ``k`` (the ellipse of the ``Sigma`` block off ``k``), by the monotone Newton
+  iteration of the point-ellipsoid solve;
+- point: the point-ellipsoid solve (:func:`collidability.geometry._distance_kernel.point_in_axes`).
+
+An active set picks the feature: start from the ellipsoid's centre, take the feature its
+nearest box point lies on, solve it, and take the feature of the new witness, until a
+certificate closes. The certificate is duality: for the unit normal ``n`` (ellipsoid to
+obstacle) the gap ``min_O n . x - max_E n . x`` is a lower bound of the distance and the
+witness pair's separation an upper bound; a pair is exact when they agree to
+:data:`CERTIFICATE_TOLERANCE`. After :data:`ACTIVE_SET_ROUNDS` the solve tries every feature.
+A pair no feature certifies (penetration, the rare numerical edge) gets the best such lower
+bound with its plane (a box face, or the plane normal to the centre's push-out direction for a
+capsule) and ``exact = 0``: a conservative distance and a plane row the filter can push
+against; :class:`collidability.proximity.ProximityPass` gives those pairs coal's value.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ._distance_kernel import point_in_axes
+
+BOX, CAPSULE = 0, 1  # primitive kinds (PrimitiveBlock.kinds); sizes: box half extents, capsule (radius, half length, 0)
+PLANE, LINE, POINT = 0, 1, 2  # witness features
+# a pair's record (PAIR_SIZE,): its distance, exact flag, feature, link witness and normal (link to
+# obstacle), the feature's point, axis (a plane's outward normal, a line's direction) and radius, world frame
+DISTANCE, EXACT, FEATURE, WITNESS, NORMAL, FEATURE_POINT, FEATURE_AXIS, FEATURE_RADIUS = 0, 1, 2, 3, 6, 9, 12, 15
+PAIR_SIZE = 16
+CERTIFICATE_TOLERANCE = 1e-10  # [m, relative to 1 + d]: the duality gap of an exact pair
+ACTIVE_SET_ROUNDS = 6
+PRIMITIVE_ITERATIONS = 40
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _plane(sigma, c, axis, sign, offset, q, n):
+    """The face ``sign x_axis <= offset``'s plane: ``(True, d)``; ``q`` the ellipsoid's deepest
+    point, ``n`` the unit normal from ellipsoid to plane (obstacle frame)."""
+    s = math.sqrt(sigma[axis, axis])
+    for i in range(3):
+        q[i] = c[i] - sign * sigma[i, axis] / s
+        n[i] = 0.0
+    n[axis] = -sign
+    return True, sign * c[axis] - s - offset
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _line(sigma, c, axis, a_i, a_j, iterations, q, n):
+    """The line along ``axis`` through ``(a_i, a_j)`` on the other two axes (in cyclic order):
+    ``(separated, d)``; ``q`` the ellipsoid's nearest point, ``n`` the unit normal from
+    ellipsoid to line (obstacle frame). False where the line pierces the ellipsoid."""
+    i, j = (axis + 1) % 3, (axis + 2) % 3
+    sii, sij, sjj = sigma[i, i], sigma[i, j], sigma[j, j]
+    theta = 0.5 * math.atan2(2.0 * sij, sii - sjj)  # the shadow ellipse's axes
+    co, si = math.cos(theta), math.sin(theta)
+    l1 = co * co * sii + 2.0 * co * si * sij + si * si * sjj
+    l2 = si * si * sii - 2.0 * co * si * sij + co * co * sjj
+    z0, z1 = a_i - c[i], a_j - c[j]
+    w1, w2 = co * z0 + si * z1, -si * z0 + co * z1
+    if not w1 * w1 / l1 + w2 * w2 / l2 > 1.0:
+        return False, 0.0
+    t = 0.0
+    for _ in range(iterations):
+        e1, e2 = w1 / (l1 + t), w2 / (l2 + t)
+        f = l1 * e1 * e1 + l2 * e2 * e2 - 1.0
+        df = -2.0 * (l1 * e1 * e1 / (l1 + t) + l2 * e2 * e2 / (l2 + t))
+        if not df < 0.0:
+            break
+        step = f / df
+        t -= step
+        if abs(step) <= 1e-16 * (1.0 + abs(t)):
+            break
+    g1, g2 = w1 - l1 * w1 / (l1 + t), w2 - l2 * w2 / (l2 + t)
+    d = math.sqrt(g1 * g1 + g2 * g2)
+    g1, g2 = g1 / d, g2 / d
+    n[i], n[j], n[axis] = co * g1 - si * g2, si * g1 + co * g2, 0.0
+    spread = 0.0
+    for r in range(3):
+        spread += n[r] * (sigma[r, 0] * n[0] + sigma[r, 1] * n[1] + sigma[r, 2] * n[2])
+    spread = math.sqrt(spread)
+    for r in range(3):
+        q[r] = c[r] + (sigma[r, 0] * n[0] + sigma[r, 1] * n[1] + sigma[r, 2] * n[2]) / spread
+    return True, d
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _point(Q, radii, a2, c, px, py, pz, iterations, local, y, ny, q, n):
+    """The point ``(px, py, pz)``: ``(outside, d)``; ``q`` the ellipsoid's nearest point, ``n`` the
+    unit normal from ellipsoid to point (obstacle frame); ``Q`` the ellipsoid's axes there."""
+    for i in range(3):
+        local[i] = Q[0, i] * (px - c[0]) + Q[1, i] * (py - c[1]) + Q[2, i] * (pz - c[2])
+    ok, signed = point_in_axes(radii, a2, local, iterations, y, ny)
+    if not (ok and signed > 0.0):
+        return False, 0.0
+    for i in range(3):
+        q[i] = c[i] + Q[i, 0] * y[0] + Q[i, 1] * y[1] + Q[i, 2] * y[2]
+        n[i] = Q[i, 0] * ny[0] + Q[i, 1] * ny[1] + Q[i, 2] * ny[2]
+    return True, signed
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _support(sigma, c, n):
+    """``max_E n . x = n . c + sqrt(n^T Sigma n)``."""
+    s = 0.0
+    for r in range(3):
+        s += n[r] * (sigma[r, 0] * n[0] + sigma[r, 1] * n[1] + sigma[r, 2] * n[2])
+    return n[0] * c[0] + n[1] * c[1] + n[2] * c[2] + math.sqrt(s)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _box_gap(sigma, c, h, q, n):
+    """The duality gap of the box candidate ``(q, n)``: ``|q - clamp(q)| - (min_B n . x - max_E n . x)``."""
+    upper = 0.0
+    for i in range(3):
+        e = q[i] - min(h[i], max(-h[i], q[i]))
+        upper += e * e
+    lower = -(h[0] * abs(n[0]) + h[1] * abs(n[1]) + h[2] * abs(n[2])) - _support(sigma, c, n)
+    return math.sqrt(upper) - lower
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _capsule_gap(sigma, c, half_length, q, n):
+    """The duality gap of the capsule-axis candidate ``(q, n)`` (the segment, radius aside)."""
+    z = min(half_length, max(-half_length, q[2]))
+    upper = math.sqrt(q[0] * q[0] + q[1] * q[1] + (q[2] - z) ** 2)
+    return upper - (-half_length * abs(n[2]) - _support(sigma, c, n))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _box_feature(sigma, Q, radii, a2, c, h, sx, sy, sz, iterations, local, y, ny, q, n, point, axis_out):
+    """Solve the box feature of sign pattern ``(sx, sy, sz)`` (-1, 0, 1 per axis: the clamped
+    coordinates): ``(ok, d, feature)``, its point and axis in ``point``, ``axis_out``."""
+    signs = (sx, sy, sz)
+    count = abs(sx) + abs(sy) + abs(sz)
+    for i in range(3):
+        point[i] = signs[i] * h[i]
+        axis_out[i] = 0.0
+    if count == 1:
+        a = 0 if sx != 0 else (1 if sy != 0 else 2)
+        axis_out[a] = signs[a]
+        ok, d = _plane(sigma, c, a, float(signs[a]), h[a], q, n)
+        return ok and d > 0.0, d, PLANE
+    if count == 2:
+        k = 0 if sx == 0 else (1 if sy == 0 else 2)
+        axis_out[k] = 1.0
+        ok, d = _line(sigma, c, k, point[(k + 1) % 3], point[(k + 2) % 3], iterations, q, n)
+        return ok, d, LINE
+    ok, d = _point(Q, radii, a2, c, point[0], point[1], point[2], iterations, local, y, ny, q, n)
+    return ok, d, POINT
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _capsule_feature(sigma, Q, radii, a2, c, half_length, side, iterations, local, y, ny, q, n, point, axis_out):
+    """Solve the capsule axis's feature ``side`` (0: the line inside, -1 or 1: that end):
+    ``(ok, d, feature)``, radius aside; its point and axis in ``point``, ``axis_out``."""
+    for i in range(3):
+        point[i], axis_out[i] = 0.0, 0.0
+    if side == 0:
+        axis_out[2] = 1.0
+        ok, d = _line(sigma, c, 2, 0.0, 0.0, iterations, q, n)
+        return ok, d, LINE
+    point[2] = side * half_length
+    ok, d = _point(Q, radii, a2, c, 0.0, 0.0, point[2], iterations, local, y, ny, q, n)
+    return ok, d, POINT
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _pattern(value, bound):
+    return 1 if value > bound else (-1 if value < -bound else 0)
+
+
+@njit(cache=True, error_model="numpy")
+def _box(sigma, Q, radii, a2, c, h, iterations, vec, out):
+    """A box of half extents ``h``: the pair record in the obstacle frame (see :func:`primitive_pair`)."""
+    local, y, ny, q, n, point, axis = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
+    for i in range(3):
+        q[i] = c[i]
+    for _ in range(ACTIVE_SET_ROUNDS):
+        sx, sy, sz = _pattern(q[0], h[0]), _pattern(q[1], h[1]), _pattern(q[2], h[2])
+        if sx == 0 and sy == 0 and sz == 0:
+            break
+        ok, d, feature = _box_feature(sigma, Q, radii, a2, c, h, sx, sy, sz, iterations, local, y, ny, q, n, point,
+                                      axis)
+        if not ok:
+            break
+        if _box_gap(sigma, c, h, q, n) <= CERTIFICATE_TOLERANCE * (1.0 + d):
+            _record(out, d, 1.0, feature, q, n, point, axis, 0.0)
+            return
+    best = math.inf
+    for code in range(27):  # every feature; the one that certifies
+        sx, sy, sz = code % 3 - 1, (code // 3) % 3 - 1, code // 9 - 1
+        if sx == 0 and sy == 0 and sz == 0:
+            continue
+        ok, d, feature = _box_feature(sigma, Q, radii, a2, c, h, sx, sy, sz, iterations, local, y, ny, q, n, point,
+                                      axis)
+        if ok:
+            gap = _box_gap(sigma, c, h, q, n)
+            if gap < best and gap <= 1e2 * CERTIFICATE_TOLERANCE * (1.0 + d):
+                best = gap
+                _record(out, d, 1.0, feature, q, n, point, axis, 0.0)
+    if best < math.inf:
+        return
+    best = -math.inf
+    for a in range(3):  # not certified: the best face-plane bound
+        for sign in (-1.0, 1.0):
+            _, d = _plane(sigma, c, a, sign, h[a], q, n)
+            if d > best:
+                best = d
+                for i in range(3):
+                    point[i] = 0.0
+                    axis[i] = 0.0
+                point[a], axis[a] = sign * h[a], sign
+                _record(out, d, 0.0, PLANE, q, n, point, axis, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _capsule(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
+    """A capsule along z: the pair record in the obstacle frame (see :func:`primitive_pair`)."""
+    local, y, ny, q, n, point, axis = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
+    for i in range(3):
+        q[i] = c[i]
+        point[i] = 0.0
+        axis[i] = 0.0
+    for _ in range(3):
+        side = _pattern(q[2], half_length)
+        ok, d, feature = _capsule_feature(sigma, Q, radii, a2, c, half_length, side, iterations, local, y, ny, q, n,
+                                          point, axis)
+        if not ok:
+            break
+        if _capsule_gap(sigma, c, half_length, q, n) <= CERTIFICATE_TOLERANCE * (1.0 + d):
+            _record(out, d - radius, 1.0, feature, q, n, point, axis, radius)
+            return
+    for side in (-1, 0, 1):  # every feature; the one that certifies
+        ok, d, feature = _capsule_feature(sigma, Q, radii, a2, c, half_length, side, iterations, local, y, ny, q, n,
+                                          point, axis)
+        if ok and _capsule_gap(sigma, c, half_length, q, n) <= 1e2 * CERTIFICATE_TOLERANCE * (1.0 + d):
+            _record(out, d - radius, 1.0, feature, q, n, point, axis, radius)
+            return
+    # not certified: the plane normal to the push-out direction from the centre's axis point
+    z = min(half_length, max(-half_length, c[2]))
+    length = math.sqrt(c[0] * c[0] + c[1] * c[1] + (c[2] - z) ** 2)
+    if length > 0.0:
+        m0, m1, m2 = c[0] / length, c[1] / length, (c[2] - z) / length
+    else:
+        m0, m1, m2 = 1.0, 0.0, 0.0
+    offset = half_length * abs(m2) + radius  # max over the capsule of m . x
+    for i in range(3):
+        n[i] = 0.0
+    n[0], n[1], n[2] = -m0, -m1, -m2
+    s = _support(sigma, c, n) + (m0 * c[0] + m1 * c[1] + m2 * c[2])  # sqrt(n^T Sigma n)
+    for i in range(3):
+        q[i] = c[i] + (sigma[i, 0] * n[0] + sigma[i, 1] * n[1] + sigma[i, 2] * n[2]) / s
+    point[0], point[1], point[2] = offset * m0, offset * m1, offset * m2
+    axis[0], axis[1], axis[2] = m0, m1, m2
+    _record(out, m0 * c[0] + m1 * c[1] + m2 * c[2] - s - offset, 0.0, PLANE, q, n, point, axis, 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _record(out, d, exact, feature, q, n, point, axis, radius):
+    out[DISTANCE], out[EXACT], out[FEATURE], out[FEATURE_RADIUS] = d, exact, feature, radius
+    for i in range(3):
+        out[WITNESS + i] = q[i]
+        out[NORMAL + i] = n[i]
+        out[FEATURE_POINT + i] = point[i]
+        out[FEATURE_AXIS + i] = axis[i]
+
+
+@njit(cache=True, error_model="numpy")
+def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q, sigma, vec, out):
+    """One link ellipsoid (centre (3,), world from ellipsoid axes ``R`` (3, 3), semi-axes (3,))
+    and one primitive (``kind``, ``size`` (3,), frame origin ``position`` and world from frame
+    ``frame``): its record ``out`` (:data:`PAIR_SIZE`,), world frame. Work: ``Q``, ``sigma``
+    (3, 3), ``vec`` (9, 3)."""
+    c, a2 = vec[7], vec[8]
+    for i in range(3):
+        c[i] = (frame[0, i] * (center[0] - position[0]) + frame[1, i] * (center[1] - position[1])
+                + frame[2, i] * (center[2] - position[2]))
+        a2[i] = radii[i] * radii[i]
+    for i in range(3):
+        for j in range(3):
+            Q[i, j] = frame[0, i] * R[0, j] + frame[1, i] * R[1, j] + frame[2, i] * R[2, j]
+    for i in range(3):
+        for j in range(3):
+            sigma[i, j] = Q[i, 0] * a2[0] * Q[j, 0] + Q[i, 1] * a2[1] * Q[j, 1] + Q[i, 2] * a2[2] * Q[j, 2]
+    if kind == BOX:
+        _box(sigma, Q, radii, a2, c, size, iterations, vec, out)
+    else:
+        _capsule(sigma, Q, radii, a2, c, size[0], size[1], iterations, vec, out)
+    for base, shift in ((WITNESS, True), (FEATURE_POINT, True), (NORMAL, False), (FEATURE_AXIS, False)):
+        x0, x1, x2 = out[base], out[base + 1], out[base + 2]
+        for i in range(3):
+            out[base + i] = frame[i, 0] * x0 + frame[i, 1] * x1 + frame[i, 2] * x2 + (position[i] if shift else 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def primitive_pairs(centers, rotations, radii, joint_ids, kinds, sizes, positions, frames, iterations, records):
+    """Every (link, primitive) pair's record into ``records`` (L, K_p, :data:`PAIR_SIZE`); a link
+    on the world (joint 0) and an obstacle other than a sphere are the robot's mount: distance
+    ``inf``, exact, its centre as the witness."""
+    L, K = centers.shape[0], kinds.shape[0]
+    Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((9, 3))
+    for l in range(L):
+        for k in range(K):
+            out = records[l, k]
+            if joint_ids[l] == 0:
+                out[:] = 0.0
+                out[DISTANCE], out[EXACT] = math.inf, 1.0
+                for i in range(3):
+                    out[WITNESS + i] = centers[l, i]
+                continue
+            primitive_pair(centers[l], rotations[l], radii[l], kinds[k], sizes[k], positions[k], frames[k],
+                           iterations, Q, sigma, vec, out)
