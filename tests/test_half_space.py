@@ -217,7 +217,8 @@ def test_the_yaml_takes_shapes_with_poses_and_keeps_the_sphere_short_form():
            ({"shape": {"type": "half_space"}, "pose": {"position": [0, 0, 0], "rpy": [0, 0, 0],
                                                         "quaternion": [0, 0, 0, 1]}}, "rpy or as quaternion"),
            ({"shape": {"type": "half_space", "normal": [0, 0, 0]}, "pose": {"position": [0, 0, 0]}}, "nonzero vector"),
-           ({"shape": {"type": "box", "size": [1, 1, 1]}, "pose": {"position": [0, 0, 0]}}, "half_space")]
+           ({"shape": {"type": "cone", "size": [1, 1, 1]}, "pose": {"position": [0, 0, 0]}},
+            "'sphere', 'half_space', 'box', 'capsule'")]
     for obstacle, message in bad:
         data, parse = _table_config()
         data["obstacles"] = [{"name": "x", **obstacle}]
