@@ -1,10 +1,12 @@
-"""Obstacle shapes: what a half-space costs beside the spheres, as ratios measured in one run.
+"""Obstacle shapes: what half-spaces, boxes and capsules cost beside the spheres, as ratios
+measured in one run.
 
 - The proximity pass (``ProximityPass.compute``) for the Panda's 7 arm links and 20 obstacles:
-  20 spheres, 20 half-spaces, and 10 of each.
+  20 spheres, 20 half-spaces, 20 boxes, 20 capsules, and 10 spheres with 10 half-spaces; and the
+  compiled primitive solve alone (``primitive_pairs``) against the compiled sphere solve.
 - ``ReactiveController.compute`` with the safety filter (the compiled step) on the Panda with 10
-  moving spheres, and with the same 10 spheres plus a table and a wall (two half-spaces),
-  against ``computeAllTerms``.
+  moving spheres; with the same 10 spheres plus a table and a wall (two half-spaces); and with
+  them plus a table and 6 boxes (issue 25's scene), against ``computeAllTerms``.
 
     python benchmarks/bench_shapes.py
 """
@@ -18,8 +20,20 @@ from _common import PANDA_ARM_LINKS, PANDA_Q, panda_scene, per_call_us, print_ta
 from collidability.control import MinimumJerkLine, RedundancyController, Subtask
 from collidability.control.reactive import ReactiveController
 from collidability.control.safety import SafetyFilter
+from collidability.geometry._distance_kernel import polish_ellipsoid_sphere
+from collidability.geometry._primitive_kernel import PAIR_SIZE, primitive_pairs
+from collidability.geometry.distance import NEWTON_ITERATIONS
 from collidability.measures import CollidabilityMeasure
-from collidability.obstacles import HalfSpace, Obstacle, Scene, SphereObstacle, StaticMotion, UniformMotion
+from collidability.obstacles import (
+    Box,
+    Capsule,
+    HalfSpace,
+    Obstacle,
+    Scene,
+    SphereObstacle,
+    StaticMotion,
+    UniformMotion,
+)
 from collidability.proximity import LinkEllipsoids, ProximityPass
 from collidability.state import RobotState
 
@@ -37,6 +51,26 @@ def _planes(rng, n: int, around: np.ndarray) -> list[Obstacle]:
             for k, normal in enumerate(normals)]
 
 
+def _primitives(rng, n: int, around: np.ndarray, kind: str) -> list[Obstacle]:
+    """``n`` boxes or capsules of 4-20 cm, turned at random, 0.2-0.5 m from ``around``."""
+    rotations = [pin.rpy.rpyToMatrix(*rng.uniform(-np.pi, np.pi, 3)) for _ in range(n)]
+    directions = rng.normal(size=(n, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    sizes = rng.uniform(0.04, 0.2, (n, 3))
+    return [Obstacle(Box(tuple(size)) if kind == "box" else Capsule(size[0] / 2, size[1]),
+                     StaticMotion(around + rng.uniform(0.2, 0.5) * u, R), f"{kind}{k}")
+            for k, (size, u, R) in enumerate(zip(sizes, directions, rotations))]
+
+
+def _shelf() -> list[Obstacle]:
+    """A table under the base and 6 boards of a shelf in front of the arm (configs/panda_shelf.yaml's)."""
+    boards = [((1.6, 1.2, 0.04), (0.3, 0.0, -0.02)), ((0.3, 0.6, 0.02), (0.8, 0.0, 0.1)),
+              ((0.3, 0.6, 0.02), (0.8, 0.0, 0.6)), ((0.3, 0.02, 0.5), (0.8, 0.31, 0.35)),
+              ((0.3, 0.02, 0.5), (0.8, -0.31, 0.35)), ((0.02, 0.64, 0.5), (0.96, 0.0, 0.35)),
+              ((0.1, 0.1, 0.1), (0.5, -0.5, 0.3))]
+    return [Obstacle(Box(size), StaticMotion(position), f"box{k}") for k, (size, position) in enumerate(boards)]
+
+
 def main() -> None:
     robot, ellipsoids, state, scene = panda_scene(20)
     rng = np.random.default_rng(1)
@@ -44,20 +78,36 @@ def main() -> None:
     proximity = ProximityPass(robot, links)
     scenes = {"20 spheres": Scene(_spheres(scene, 20)),
               "20 half-spaces": Scene(_planes(rng, 20, state.ee_position)),
+              "20 boxes": Scene(_primitives(rng, 20, state.ee_position, "box")),
+              "20 capsules": Scene(_primitives(rng, 20, state.ee_position, "capsule")),
               "10 spheres + 10 half-spaces": Scene(_spheres(scene, 10) + _planes(rng, 10, state.ee_position))}
     rows = []
     for name, obstacles in scenes.items():
         sample = obstacles.sample(0.0)
         rows.append((f"proximity pass, 7 links x {name}", per_call_us(lambda s=sample: proximity.compute(state, s))))
     print_table("The proximity pass (Python entry, compiled solvers)", rows, "proximity pass, 7 links x 20 spheres")
+    links.update(state)
+    spheres, boxes = scenes["20 spheres"].sample(0.0).spheres, scenes["20 boxes"].sample(0.0).primitives
+    L, K = len(links), 20
+    solved, distance, witness, normal = np.zeros((L, K), np.bool_), np.zeros((L, K)), np.zeros((L, K, 3)), np.zeros((L, K, 3))
+    records = np.zeros((L, K, PAIR_SIZE))
+    joints = links.joint_ids.astype(np.int64)
+    rows = [("compiled sphere solve, 7 x 20", per_call_us(lambda: polish_ellipsoid_sphere(
+                links.radii, links.rotations, links.centers, spheres.positions, spheres.radii, NEWTON_ITERATIONS, solved,
+                distance, witness, normal))),
+            ("compiled box solve, 7 x 20", per_call_us(lambda: primitive_pairs(
+                links.centers, links.rotations, links.radii, joints, boxes.kinds, boxes.sizes, boxes.positions,
+                boxes.frames, NEWTON_ITERATIONS, records)))]
+    print_table("The compiled solvers alone (no Python entry)", rows, "compiled sphere solve, 7 x 20")
 
     model, data = robot.model, robot.model.createData()
     v = state.v.copy()
     rows = [("computeAllTerms", per_call_us(lambda: pin.computeAllTerms(model, data, PANDA_Q, v)))]
     table = Obstacle(HalfSpace(), StaticMotion([0.0, 0.0, 0.0]), "table")
     wall = Obstacle(HalfSpace((-1.0, 0.0, 0.0)), StaticMotion([0.75, 0.0, 0.0]), "wall")
-    for name, obstacles in (("10 spheres", _spheres(scene, 10)), ("10 spheres, a table and a wall",
-                                                                   _spheres(scene, 10) + [table, wall])):
+    for name, obstacles in (("10 spheres", _spheres(scene, 10)),
+                            ("10 spheres, a table and a wall", _spheres(scene, 10) + [table, wall]),
+                            ("10 spheres, a table and 6 boxes", _spheres(scene, 10) + _shelf())):
         measure = CollidabilityMeasure(robot, ellipsoids, links=PANDA_ARM_LINKS)
         law = RedundancyController(robot, [Subtask(measure, -0.05)])
         path = MinimumJerkLine(RobotState(robot).update(PANDA_Q, v).ee_position, [0.0, 0.1, 0.0], 2.0)
@@ -72,8 +122,9 @@ def main() -> None:
         rows.append((f"compute + filter, {name}", per_call_us(step)))
     print_table("ReactiveController.compute with the safety filter (compiled step)", rows, "computeAllTerms")
     base = dict(rows)
-    print(f"\nwith a table and a wall / with the spheres alone: "
-          f"{base['compute + filter, 10 spheres, a table and a wall'] / base['compute + filter, 10 spheres']:.2f}")
+    for name in ("a table and a wall", "a table and 6 boxes"):
+        print(f"\nwith {name} / with the spheres alone: "
+              f"{base[f'compute + filter, 10 spheres, {name}'] / base['compute + filter, 10 spheres']:.2f}")
 
 
 if __name__ == "__main__":

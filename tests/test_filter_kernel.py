@@ -120,6 +120,7 @@ def test_an_overlapping_link_pair_takes_the_python_step(panda, panda_ellipsoids)
             break
     else:
         pytest.fail("no overlapping pose found")
+    from collidability.control.safety import kernel_scene
     from collidability.measures.base import SceneSample
 
     far = SceneSample(0.0, np.array([[3.0, 3.0, 3.0]]), np.zeros((1, 3)), np.array([0.1]), np.zeros(3))
@@ -128,7 +129,6 @@ def test_an_overlapping_link_pair_takes_the_python_step(panda, panda_ellipsoids)
     links, joints, pairs, chain, params, rows, qp, out, active = filt.kernel_bundles(1)
     status = _filter_kernel.filter_step(
         (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot, state.joint_poses,
-         state.J), (far.spheres.positions, far.spheres.velocities, np.zeros((1, 3)), far.spheres.radii,
-                    np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))), links,
+         state.J), kernel_scene(far.obstacles), links,
         joints, pairs, chain, params, state.N.copy(), True, True, rows, qp, np.zeros(panda.nv), out, active)
     assert status == _filter_kernel.NEEDS_PYTHON

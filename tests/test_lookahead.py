@@ -126,7 +126,7 @@ class _Scripted(LookaheadSupervisor):
         self.values = list(values)
         self.asked_below: list[float] = []
 
-    def predicted_clearance(self, q, v, positions, velocities, radii, stop_below=-np.inf, half_spaces=None):
+    def predicted_clearance(self, q, v, positions, velocities, radii, stop_below=-np.inf, half_spaces=None, primitives=None):
         self.checks += 1
         self.asked_below.append(stop_below)
         self.last_clearance = self.values.pop(0)

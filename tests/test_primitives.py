@@ -312,3 +312,203 @@ def test_the_compiled_filter_step_keeps_the_references_box_rows(panda, panda_ell
             assert a.min_obstacle_distance == pytest.approx(b.min_obstacle_distance, abs=1e-12)
         solved += a.intervened
     assert solved >= 10 and feasible >= 10
+
+
+def _shelf_config(**changes):
+    import yaml
+
+    from collidability.experiment.config import bundled_configs, config_from_dict
+
+    path = next(p for p in bundled_configs() if p.stem == "panda_shelf")
+    data = yaml.safe_load(path.read_text())
+    for key, value in changes.items():
+        section, name = key.split("__")
+        data[section][name] = value
+    return data, config_from_dict
+
+
+def test_the_yaml_takes_boxes_and_capsules_with_poses_and_motions():
+    from collidability.errors import ConfigError
+    from collidability.experiment.run import build_obstacles
+
+    data, parse = _shelf_config()
+    data["obstacles"] += [
+        {"name": "crate", "shape": {"type": "box", "size": [0.2, 0.1, 0.3]},
+         "pose": {"position": [1.0, 1.0, 0.2], "rpy": [0.0, 0.0, 0.5]}},
+        {"name": "pole", "shape": {"type": "capsule", "radius": 0.03, "length": 0.4},
+         "motion": {"type": "uniform", "start": [1.0, -1.0, 0.5], "velocity": [0.0, 0.2, 0.0]}},
+    ]
+    scene = build_obstacles(parse(data, "t.yaml"))
+    block = scene.sample(1.0).primitives
+    assert scene.names[-2:] == ["crate", "pole"] and np.array_equal(block.indices, [0, 1, 2, 3, 4, 5, 7, 8])
+    assert np.allclose(block.sizes[-2], [0.1, 0.05, 0.15]) and np.allclose(block.sizes[-1], [0.03, 0.2, 0.0])
+    assert np.allclose(block.frames[-2], pin.rpy.rpyToMatrix(0.0, 0.0, 0.5))
+    assert np.allclose(block.positions[-1], [1.0, -0.8, 0.5])
+    for shape, message in (({"type": "box", "size": [0.2, 0.1]}, "at least 3 items"),
+                           ({"type": "box", "size": [0.2, 0.0, 0.1]}, "greater than 0"),
+                           ({"type": "capsule", "radius": 0.1}, "length"),
+                           ({"type": "capsule", "radius": 0.1, "length": -1.0}, "greater than or equal to 0")):
+        data, parse = _shelf_config()
+        data["obstacles"] = [{"name": "x", "shape": shape, "pose": {"position": [2, 2, 2]}}]
+        with pytest.raises(ConfigError, match=message):
+            parse(data, "t.yaml")
+
+
+def test_a_box_the_arm_starts_in_is_refused_and_the_table_is_the_mount():
+    from collidability.errors import ObstacleInsideLink
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _shelf_config()
+    build_experiment(parse(data, "t.yaml"))  # the base on the table box: its mount
+    data["obstacles"][1]["pose"]["position"] = [0.48, 0.0, 0.41]  # a board through the hand
+    with pytest.raises(ObstacleInsideLink, match="obstacle 'shelf_bottom'.*move it or shrink it"):
+        build_experiment(parse(data, "t.yaml"))
+
+
+def test_live_spheres_keep_the_scenes_boxes():
+    """set_obstacles replaces the spheres; the boxes stay in the step's sample, the compiled step
+    reads them and gives the per-step Python path's torque."""
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _shelf_config()
+    experiment = build_experiment(parse(data, "t.yaml"))
+    reactive = experiment.simulator.reactive
+    reactive.set_obstacles([[0.5, 0.3, 0.5]], [[0.0, -0.3, 0.0]], radii=0.05)
+    sample = reactive._obstacles_at(0.0)
+    assert np.array_equal(sample.spheres.indices, [0]) and np.array_equal(sample.primitives.indices, np.arange(1, 7))
+    assert reactive.compiled_step() is not None, reactive.compiled_reason
+    tau = reactive.compute(0.0, experiment.q0, experiment.v0)
+    reference = build_experiment(parse(data, "t.yaml")).simulator.reactive
+    reference.compiled = False  # the per-step Python path
+    reference.set_obstacles([[0.5, 0.3, 0.5]], [[0.0, -0.3, 0.0]], radii=0.05)
+    assert np.abs(reference.compute(0.0, experiment.q0, experiment.v0) - tau).max() <= 1e-9 * (1 + np.abs(tau).max())
+
+
+def test_the_playback_draws_boxes_and_capsules_and_looks_past_the_shelf():
+    import meshcat
+    import umsgpack
+
+    from collidability.experiment.run import build_experiment
+    from collidability.simulation_log import SimulationLog
+    from collidability.viz.playback import RecordingWindow, build_scene
+
+    data, parse = _shelf_config()
+    data["obstacles"].append({"name": "pole", "shape": {"type": "capsule", "radius": 0.03, "length": 0.4},
+                              "pose": {"position": [-1.0, 1.0, 0.5]}})
+    experiment = build_experiment(parse(data, "t.yaml"))
+    robot = experiment.robot
+    log = SimulationLog.allocate(3, robot.nq, robot.nv, robot.task_dim, len(experiment.obstacles), [], 0.01)
+    log.q[:] = experiment.q0
+    log.x_e[:] = [0.6, 0.0, 0.3]  # the hand in the shelf
+    log.record_obstacles(slice(0, 3), experiment.obstacles.sample_grid([0.0, 0.01, 0.02]).poses)
+    log.steps = 3
+    window = RecordingWindow()
+    build_scene(meshcat.Visualizer(window=window), robot, experiment.ellipsoids, log, experiment.obstacles)
+    obstacles = window.tree["meshcat"]["obstacles"]
+    assert b"BoxGeometry" in obstacles["obstacle2"]["shape"].object
+    pole = obstacles[f"obstacle{len(experiment.obstacles)}"]["shape"]
+    assert b"CylinderGeometry" in pole["body"].object and b"SphereGeometry" in pole["cap_top"].object
+    (command,) = [umsgpack.unpackb(c) for c in window.tree["Cameras"]["default"]["rotated"]["<object>"].properties]
+    x, z, minus_y = command["value"]  # meshcat's y-up frame
+    assert x < 0.0  # from behind the arm: the shelf's sides and back are not in front of the hand
+
+
+def test_mujoco_gets_the_boxes_and_capsules_as_mocap_geoms():
+    mujoco = pytest.importorskip("mujoco")
+    from collidability.engines.mujoco_engine import MujocoEngine
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _shelf_config()
+    data["obstacles"].append({"name": "pole", "shape": {"type": "capsule", "radius": 0.03, "length": 0.4},
+                              "pose": {"position": [-1.0, 1.0, 0.5], "rpy": [np.pi / 2, 0.0, 0.0]}})
+    experiment = build_experiment(parse(data, "t.yaml"))
+    engine = MujocoEngine(experiment.robot, experiment.obstacles, 1e-3)
+    model = engine.mj_model
+    boxes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+             and model.geom_bodyid[g] >= model.nbody - 8]
+    capsules = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+                and model.geom_bodyid[g] >= model.nbody - 8]
+    assert len(boxes) == 6 and len(capsules) == 1
+    assert np.allclose(model.geom_size[boxes[0]], [0.8, 0.6, 0.02])  # half sizes
+    assert np.allclose(model.geom_size[capsules[0]][:2], [0.03, 0.2])
+    data_mj = mujoco.MjData(model)
+    mujoco.mj_forward(model, data_mj)
+    assert np.allclose(data_mj.geom_xpos[boxes[1]], [0.8, 0.0, 0.1])
+    assert np.allclose(data_mj.geom_xmat[capsules[0]].reshape(3, 3)[:, 2], [0.0, -1.0, 0.0], atol=1e-12)
+
+
+def test_the_look_ahead_predicts_the_backup_among_the_boxes():
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _shelf_config()
+    experiment = build_experiment(parse(data, "t.yaml"), lookahead=True)
+    supervisor = experiment.simulator.reactive.lookahead
+    sample = experiment.obstacles.sample(0.5)
+    spheres = sample.spheres
+    clearance = supervisor.predicted_clearance(experiment.q0, experiment.v0, spheres.positions, spheres.velocities,
+                                               spheres.radii, primitives=sample.primitives)
+    predicted = supervisor._prediction_simulator.obstacles.sample(0.0).primitives
+    assert np.isfinite(clearance) and len(predicted.indices) == 6
+    assert np.allclose(predicted.positions, sample.primitives.positions) and np.allclose(predicted.sizes,
+                                                                                         sample.primitives.sizes)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("measure", ["collidability", "min_distance"])
+def test_the_compiled_loop_logs_what_the_python_loop_logs_in_the_shelf(measure):
+    """The shelf scene with the filter: the compiled loop against the per-step Python loop, every
+    logged field step by step (the min-distance measure reads the boxes too)."""
+    from test_compiled_loop import _assert_same_log, _both
+
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _shelf_config()
+    python, compiled = _both(build_experiment(parse(data, "t.yaml"), measure=measure, duration=1.5), 1.5)
+    assert compiled.python_steps == 0 and compiled.safety_intervened.any()
+    _assert_same_log(python, compiled, tol=1e-9)
+
+
+@pytest.mark.slow
+def test_in_the_shelf_the_law_hits_a_board_and_the_filter_keeps_clear():
+    """The bundled shelf scene: the paper's law alone takes a link into the shelf (hit_obstacle
+    names the board); with the filter every link keeps clear, within every limit, and the hand
+    reaches its goal; MuJoCo gives the same outcome."""
+    from collidability.experiment.run import run_experiment
+
+    data, parse = _shelf_config(simulation__duration=3.5)
+    law = run_experiment(parse(data, "t.yaml"), None, None, safety=False).metrics
+    assert law["collided"] and law["hit_obstacle"].startswith("shelf_"), (law["min_clearance_m"], law["hit_obstacle"])
+    for engine in ("pinocchio", "mujoco"):
+        data, parse = _shelf_config(simulation__duration=3.5, simulation__engine=engine)
+        filtered = run_experiment(parse(data, "t.yaml"), None, None, safety=True)
+        m = filtered.metrics
+        assert not m["collided"] and m["min_clearance_m"] > 0.015 and m["torque_bound_violations"] == 0
+        assert m["speed_violation_steps"] == 0 and m["final_tracking_error_m"] < 1e-3
+        if engine == "pinocchio":
+            assert filtered.log.loop == "compiled" and filtered.log.python_steps == 0
+
+
+def test_live_shapes_replace_the_scene_and_move_under_their_motions():
+    """set_shapes with tracked boxes and a sphere: the step's sample is theirs, extrapolated by
+    their motions; the compiled step gives the torque of a controller built with that scene;
+    None goes back to the construction's scene."""
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _shelf_config()
+    experiment = build_experiment(parse(data, "t.yaml"))
+    reactive = experiment.simulator.reactive
+    tracked = [Obstacle(Box((0.3, 0.6, 0.02)), UniformMotion([0.8, 0.0, 0.1], [0.0, 0.0, 0.05], t0=0.2), "board"),
+               Obstacle(Capsule(0.03, 0.4), StaticMotion([0.6, 0.3, 0.4], pin.rpy.rpyToMatrix(np.pi / 2, 0, 0)), "pole"),
+               SphereObstacle(0.05, UniformMotion([0.5, 0.6, 0.5], [0.0, -0.3, 0.0]), "ball")]
+    reactive.set_shapes(tracked)
+    sample = reactive._obstacles_at(0.4)
+    assert np.allclose(sample.primitives.positions[0], [0.8, 0.0, 0.11]) and np.array_equal(sample.spheres.indices, [2])
+    assert reactive.compiled_step() is not None, reactive.compiled_reason
+    tau = reactive.compute(0.4, experiment.q0, experiment.v0)
+    assert reactive.last_obstacle_poses.shape == (3, 7)
+    data["obstacles"] = [{"name": "x", "radius": 0.05, "motion": {"type": "static", "position": [3, 3, 3]}}]
+    other = build_experiment(parse(data, "t.yaml")).simulator.reactive
+    other.obstacles = Scene(tracked)
+    assert np.abs(other.compute(0.4, experiment.q0, experiment.v0) - tau).max() <= 1e-9 * (1 + np.abs(tau).max())
+    reactive.set_shapes(None)
+    assert len(reactive._obstacles_at(0.4).poses) == len(experiment.obstacles)

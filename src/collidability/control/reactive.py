@@ -8,6 +8,7 @@ state update, desired sample, obstacle sample, the paper's law, then the optiona
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -15,7 +16,7 @@ import numpy.typing as npt
 
 from ..errors import CollidabilityError, InvalidState
 from ..measures.base import SceneSample
-from ..obstacles import ObstacleSample, Scene
+from ..obstacles import Obstacle, ObstacleSample, Scene
 from ..obstacles.scene import with_spheres
 from ..robot import Robot
 from ..state import RobotState
@@ -80,6 +81,7 @@ class ReactiveController:
         self.safety = safety
         self.state = state or RobotState(robot)
         self._live: ObstacleSample | None = None
+        self._live_scene: Scene | None = None  # set_shapes' obstacles, under their own motions
         self._last_step: StepRecord | None = None
         self._last_safety: SafetyRecord | None = None
         self.last_state: RobotState | None = None
@@ -89,6 +91,19 @@ class ReactiveController:
         self._records_from: CompiledStep | None = None  # records still to read from its log row
         self.last_desired_position = np.zeros(3)
         self.last_obstacle_poses = np.zeros((len(self.obstacles), 7))
+
+    @property
+    def obstacles(self) -> Scene:
+        """The construction's scene (its motion models); setting it replaces them."""
+        return self._scene
+
+    @obstacles.setter
+    def obstacles(self, scene: Scene) -> None:
+        if not isinstance(scene, Scene):
+            raise CollidabilityError(f"ReactiveController.obstacles must be a Scene, got {type(scene).__name__}")
+        self._scene = scene
+        if getattr(self, "_live", None) is None and getattr(self, "_live_scene", None) is None:
+            self.last_obstacle_poses = np.zeros((len(scene), 7))
 
     @classmethod
     def from_config(cls, *args, **kwargs) -> ReactiveController:
@@ -143,6 +158,24 @@ class ReactiveController:
         ``None`` while the construction's motion models run."""
         return self._live
 
+    def set_shapes(self, obstacles: Scene | Sequence[Obstacle] | None) -> None:
+        """Live obstacles of any shape, e.g. a perception system's tracked boxes and capsules,
+        used from the next :meth:`compute` on. They replace the whole scene, the spheres of
+        :meth:`set_obstacles` included; each moves under its own motion until the next call (a
+        ``UniformMotion`` from the measured pose and velocity with ``t0`` the measurement time
+        extrapolates between camera frames). ``None`` goes back to the construction's scene.
+
+        Call it at the perception's rate, not the control rate: it builds a
+        :class:`~collidability.obstacles.Scene` (and the compiled step makes its buffers once
+        per new set of shape counts)."""
+        if obstacles is None:
+            self._live_scene = None
+            self.last_obstacle_poses = np.zeros((len(self.obstacles), 7))
+            return
+        scene = obstacles if isinstance(obstacles, Scene) else Scene(list(obstacles))
+        self._live, self._live_scene = None, scene
+        self.last_obstacle_poses = np.zeros((len(scene), 7))
+
     def set_obstacles(self, positions: npt.ArrayLike | None, velocities: npt.ArrayLike | None = None,
                       radii: npt.ArrayLike | None = None, accelerations: npt.ArrayLike | None = None) -> None:
         """Live sphere obstacles, e.g. from perception, used from the next :meth:`compute` on. They
@@ -159,6 +192,7 @@ class ReactiveController:
             self._live = None
             self.last_obstacle_poses = np.zeros((len(self.obstacles), 7))
             return
+        self._live_scene = None
         p = np.asarray(positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 3:
             raise CollidabilityError(f"set_obstacles: positions must have shape (K, 3), got {p.shape}")
@@ -196,6 +230,8 @@ class ReactiveController:
         non-finite ``t``."""
         if not math.isfinite(t):
             raise InvalidState(f"ReactiveController: the time t must be a finite number of seconds, got {t}")
+        if self._live_scene is not None:
+            return self._live_scene.sample(t)
         if self._live is None:
             return self.obstacles.sample(t)
         if self.obstacles.kinds - {"sphere"}:  # the live spheres, and the scene's other shapes

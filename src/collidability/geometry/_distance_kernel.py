@@ -39,7 +39,7 @@ def polish_pair(radii, rotations, centers, sphere_centers, sphere_radii, iterati
     for i in range(3):  # sphere centre in the ellipsoid's axes
         p[i] = (R[0, i] * (sphere_centers[k, 0] - centers[l, 0]) + R[1, i] * (sphere_centers[k, 1] - centers[l, 1])
                 + R[2, i] * (sphere_centers[k, 2] - centers[l, 2]))
-    ok, signed = point_in_axes(radii[l], a2, p, iterations, y, n)
+    ok, signed = point_in_axes(radii[l], a2, p, iterations, y, n, False)
     solved[l, k] = ok
     if not ok:
         return
@@ -50,15 +50,23 @@ def polish_pair(radii, rotations, centers, sphere_centers, sphere_radii, iterati
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def point_in_axes(radii, a2, p, iterations, y, n):
+def point_in_axes(radii, a2, p, iterations, y, n, near_start):
     """The point ``p`` (3,) against the ellipsoid of semi-axes ``radii`` (``a2`` their squares),
     in its axes: ``(solved, signed distance)``, with ``y`` the nearest surface point and ``n``
     the outward unit normal there (3,); the method of :func:`polish_ellipsoid_sphere`. Unsolved
-    (a point deep inside, on the medial axis): ``y`` and ``n`` are not written."""
+    (a point deep inside, on the medial axis): ``y`` and ``n`` are not written.
+
+    ``near_start``: outside, Newton starts at ``t_0 = max(0, sqrt(sum a_i^2 p_i^2) - max a_i^2)``
+    instead of 0. It is a lower bound of the root (there ``(max a^2 + t)^2 >= sum a_i^2 p_i^2``),
+    so the iteration stays monotone, and near the root for a far point, where the start at 0
+    takes about 15 more steps (the sphere solve keeps 0: its values stay as they were)."""
     pole = -min(a2[0], min(a2[1], a2[2]))  # f's pole nearest the inside roots
     level = p[0] * p[0] / a2[0] + p[1] * p[1] / a2[1] + p[2] * p[2] / a2[2]
     outside = level > 1.0
     t = 0.0
+    if outside and near_start:
+        spread = math.sqrt(a2[0] * p[0] * p[0] + a2[1] * p[1] * p[1] + a2[2] * p[2] * p[2])
+        t = max(0.0, spread - max(a2[0], max(a2[1], a2[2])))
     if not outside:
         t = radii[0] * abs(p[0]) - a2[0]
         for i in range(1, 3):

@@ -72,7 +72,7 @@ def _line(sigma, c, axis, a_i, a_j, iterations, q, n):
     w1, w2 = co * z0 + si * z1, -si * z0 + co * z1
     if not w1 * w1 / l1 + w2 * w2 / l2 > 1.0:
         return False, 0.0
-    t = 0.0
+    t = max(0.0, math.sqrt(l1 * w1 * w1 + l2 * w2 * w2) - max(l1, l2))  # a lower bound of the root (point_in_axes)
     for _ in range(iterations):
         e1, e2 = w1 / (l1 + t), w2 / (l2 + t)
         f = l1 * e1 * e1 + l2 * e2 * e2 - 1.0
@@ -102,7 +102,7 @@ def _point(Q, radii, a2, c, px, py, pz, iterations, local, y, ny, q, n):
     unit normal from ellipsoid to point (obstacle frame); ``Q`` the ellipsoid's axes there."""
     for i in range(3):
         local[i] = Q[0, i] * (px - c[0]) + Q[1, i] * (py - c[1]) + Q[2, i] * (pz - c[2])
-    ok, signed = point_in_axes(radii, a2, local, iterations, y, ny)
+    ok, signed = point_in_axes(radii, a2, local, iterations, y, ny, True)
     if not (ok and signed > 0.0):
         return False, 0.0
     for i in range(3):
@@ -299,10 +299,18 @@ def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q,
         _box(sigma, Q, radii, a2, c, size, iterations, vec, out)
     else:
         _capsule(sigma, Q, radii, a2, c, size[0], size[1], iterations, vec, out)
-    for base, shift in ((WITNESS, True), (FEATURE_POINT, True), (NORMAL, False), (FEATURE_AXIS, False)):
-        x0, x1, x2 = out[base], out[base + 1], out[base + 2]
-        for i in range(3):
-            out[base + i] = frame[i, 0] * x0 + frame[i, 1] * x1 + frame[i, 2] * x2 + (position[i] if shift else 0.0)
+    _to_world(out, WITNESS, frame, position, 1.0)
+    _to_world(out, FEATURE_POINT, frame, position, 1.0)
+    _to_world(out, NORMAL, frame, position, 0.0)
+    _to_world(out, FEATURE_AXIS, frame, position, 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _to_world(out, base, frame, position, shift):
+    """``out[base:base + 3]`` from the obstacle frame to the world (a point with ``shift = 1``)."""
+    x0, x1, x2 = out[base], out[base + 1], out[base + 2]
+    for i in range(3):
+        out[base + i] = frame[i, 0] * x0 + frame[i, 1] * x1 + frame[i, 2] * x2 + shift * position[i]
 
 
 @njit(cache=True, error_model="numpy")
