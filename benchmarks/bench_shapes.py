@@ -113,13 +113,13 @@ def main() -> None:
         path = MinimumJerkLine(RobotState(robot).update(PANDA_Q, v).ee_position, [0.0, 0.1, 0.0], 2.0)
         ctrl = ReactiveController(robot, law, path, Scene(obstacles), SafetyFilter(robot, ellipsoids))
         assert ctrl.compiled_step() is not None, ctrl.compiled_reason
-        clock = [0.0]
+        calls = [0]
 
-        def step(ctrl=ctrl, clock=clock):
-            clock[0] += 1e-3
-            ctrl.compute(clock[0], PANDA_Q, v)
+        def step(ctrl=ctrl, calls=calls):  # the same 50 times over and over: the same work in every batch
+            calls[0] += 1
+            ctrl.compute(1e-3 * (calls[0] % 50), PANDA_Q, v)
 
-        rows.append((f"compute + filter, {name}", per_call_us(step)))
+        rows.append((f"compute + filter, {name}", per_call_us(step, number=200)))
     print_table("ReactiveController.compute with the safety filter (compiled step)", rows, "computeAllTerms")
     base = dict(rows)
     for name in ("a table and a wall", "a table and 6 boxes"):
