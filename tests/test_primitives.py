@@ -512,3 +512,20 @@ def test_live_shapes_replace_the_scene_and_move_under_their_motions():
     assert np.abs(other.compute(0.4, experiment.q0, experiment.v0) - tau).max() <= 1e-9 * (1 + np.abs(tau).max())
     reactive.set_shapes(None)
     assert len(reactive._obstacles_at(0.4).poses) == len(experiment.obstacles)
+
+
+def test_the_own_loop_pages_live_shapes_run_as_written():
+    import re
+    from pathlib import Path
+
+    import collidability as co
+    from collidability.experiment.run import build_experiment
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "own-loop.md").read_text()
+    (block,) = [b for b in re.findall(r"```python\n(.*?)```", page, re.S) if "co.Box" in b]
+    data, parse = _shelf_config()
+    ctrl = build_experiment(parse(data, "t.yaml")).simulator.reactive
+    exec(block, {"co": co, "ctrl": ctrl, "R_crate": pin.rpy.rpyToMatrix(0.0, 0.0, 0.3)})
+    sample = ctrl._obstacles_at(1.0)
+    assert sample.primitives.indices.tolist() == [0] and sample.spheres.indices.tolist() == [1]
+    assert np.allclose(sample.primitives.positions[0], [0.6, -0.25, 0.2])

@@ -110,10 +110,38 @@ class LinkEllipsoids:
         centers[indices], rotations[indices] = sub_c, sub_r
         return centers, rotations
 
+    def placed_at(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        """World centres (L, 3) and rotations (L, 3, 3) at the state's joint poses, as new arrays
+        (the stored poses are left as they are)."""
+        centers, rotations = np.zeros_like(self.centers), np.zeros_like(self.rotations)
+        place_points(state.joint_poses[self.joint_ids], self.center_joint, self.rotation_joint, centers, rotations)
+        return centers, rotations
+
     def update_from_placements(self, oMi) -> None:
         """World centres and rotations from Pinocchio's joint placements ``data.oMi``."""
         poses = np.array([oMi[jid].homogeneous for jid in self._joint_id_list]).reshape(-1, 4, 4)  # world from joint
         place_points(poses, self.center_joint, self.rotation_joint, self.centers, self.rotations)
+
+
+def reach_radius(robot: Robot, joint_ids: np.ndarray, centers_joint: np.ndarray, radii: np.ndarray) -> float:
+    """An upper bound [m] of how far link ellipsoids reach from the base origin at any
+    configuration: for each link (its joint ``joint_ids``, its ellipsoid's centre ``centers_joint``
+    (L, 3) in that joint's frame and semi-axes ``radii`` (L, 3)), the sum of the joint placements'
+    translations along the chain, plus the centre's offset and the largest semi-axis (the triangle
+    inequality). A prismatic joint adds its largest travel; ``inf`` if that is unbounded."""
+    model = robot.model
+    depth = np.zeros(model.njoints)
+    for jid in range(1, model.njoints):
+        joint = model.joints[jid]
+        travel = 0.0
+        if "JointModelP" in joint.shortname():  # prismatic: its travel
+            idx = joint.idx_q
+            travel = float(max(abs(model.lowerPositionLimit[idx]), abs(model.upperPositionLimit[idx])))
+            if not np.isfinite(travel):
+                return float("inf")
+        depth[jid] = depth[model.parents[jid]] + float(np.linalg.norm(model.jointPlacements[jid].translation)) + travel
+    offsets = np.linalg.norm(np.asarray(centers_joint, dtype=float), axis=1) + np.max(radii, axis=1)
+    return float(np.max(depth[np.asarray(joint_ids, dtype=int)] + offsets)) if len(offsets) else 0.0
 
 
 def distance_request(epa_tolerance: float = 1e-10) -> coal.DistanceRequest:

@@ -39,7 +39,7 @@ per ``check_period``, and only when the filter intervened at some step since the
 link-obstacle distance grew over the last sample (the distance from a fixed convex set to a point
 in uniform motion is convex in time, so it grows from then on; the arm's residual drift below
 that speed is neglected); or once every obstacle is outside the arm's reach and moving away
-from its base (:func:`reach_radius` bounds the reach from above).
+from its base (:func:`collidability.proximity.reach_radius` bounds the reach from above).
 
 What it does not guarantee: the prediction starts from the state of the check, and the nominal
 law runs between checks (at most ``check_period``), so a trap that closes faster than that is
@@ -66,6 +66,7 @@ from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
 from ..obstacles import HalfSpace, HalfSpaceBlock, Obstacle, PrimitiveBlock, Scene, SphereObstacle, UniformMotion
 from ..obstacles.scene import primitive_obstacles
+from ..proximity import reach_radius
 from ..robot import Robot
 from ..state import RobotState
 from .hold import HoldController
@@ -85,27 +86,6 @@ SAMPLE_PERIOD = 0.01  # [s] the prediction's clearance is read at this spacing (
 CHUNK_PERIOD = 0.25  # [s] the prediction runs in pieces of this length, to stop early
 REST_SPEED = 1e-3  # [rad/s] below this on every joint the prediction's arm counts as at rest
 MOVING_SPEED = 1e-3  # [m/s] obstacles slower than this are left to the filter (module docstring)
-
-
-def reach_radius(robot: Robot, joint_ids: np.ndarray, centers_joint: np.ndarray, radii: np.ndarray) -> float:
-    """An upper bound [m] of how far link ellipsoids reach from the base origin at any
-    configuration: for each link (its joint ``joint_ids``, its ellipsoid's centre ``centers_joint``
-    (L, 3) in that joint's frame and semi-axes ``radii`` (L, 3)), the sum of the joint placements'
-    translations along the chain, plus the centre's offset and the largest semi-axis (the triangle
-    inequality). A prismatic joint adds its largest travel; ``inf`` if that is unbounded."""
-    model = robot.model
-    depth = np.zeros(model.njoints)
-    for jid in range(1, model.njoints):
-        joint = model.joints[jid]
-        travel = 0.0
-        if "JointModelP" in joint.shortname():  # prismatic: its travel
-            idx = joint.idx_q
-            travel = float(max(abs(model.lowerPositionLimit[idx]), abs(model.upperPositionLimit[idx])))
-            if not np.isfinite(travel):
-                return float("inf")
-        depth[jid] = depth[model.parents[jid]] + float(np.linalg.norm(model.jointPlacements[jid].translation)) + travel
-    offsets = np.linalg.norm(np.asarray(centers_joint, dtype=float), axis=1) + np.max(radii, axis=1)
-    return float(np.max(depth[np.asarray(joint_ids, dtype=int)] + offsets)) if len(offsets) else 0.0
 
 
 def auto_spread_steps(horizon_steps: int, check_period: float, dt: float) -> int:

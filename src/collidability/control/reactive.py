@@ -17,7 +17,9 @@ import numpy.typing as npt
 from ..errors import CollidabilityError, InvalidState
 from ..measures.base import SceneSample
 from ..obstacles import Obstacle, ObstacleSample, Scene
+from ..obstacles.point_cloud import CloudCover, check_points, nearest_spheres
 from ..obstacles.scene import with_spheres
+from ..proximity import LinkEllipsoids, reach_radius
 from ..robot import Robot
 from ..state import RobotState
 from .hold import HoldController
@@ -82,6 +84,7 @@ class ReactiveController:
         self.state = state or RobotState(robot)
         self._live: ObstacleSample | None = None
         self._live_scene: Scene | None = None  # set_shapes' obstacles, under their own motions
+        self._cloud: tuple | None = None  # set_point_cloud's state, reach and covers (per voxel), made on first use
         self._last_step: StepRecord | None = None
         self._last_safety: SafetyRecord | None = None
         self.last_state: RobotState | None = None
@@ -175,6 +178,67 @@ class ReactiveController:
         scene = obstacles if isinstance(obstacles, Scene) else Scene(list(obstacles))
         self._live, self._live_scene = None, scene
         self.last_obstacle_poses = np.zeros((len(scene), 7))
+
+    def set_point_cloud(self, points: npt.ArrayLike | None, q: npt.ArrayLike | None = None, voxel: float = 0.03,
+                        self_margin: float = 0.03, within: float = 0.3, max_spheres: int = 48,
+                        velocity: npt.ArrayLike | None = None) -> int:
+        """A point cloud from a camera as live obstacles, from the next :meth:`compute` on, and the
+        number of spheres it gave; ``None`` goes back to the construction's spheres. Like
+        :meth:`set_obstacles`, they replace the scene's spheres; its other shapes stay.
+
+        The cloud (N, 3), world frame [m], goes through the steps of
+        :mod:`collidability.obstacles.point_cloud`, compiled (:class:`~collidability.obstacles.point_cloud.CloudCover`):
+        cropped to the arm's reach, the points on the arm dropped (inside a link ellipsoid grown
+        by ``self_margin`` [m], the links placed at ``q``, by default the last step's), covered
+        by one sphere per ``voxel`` [m] (each point inside its sphere, so the filter's clearance
+        to the spheres is a clearance to the points), and the spheres within ``within`` [m] of
+        a moving link kept, the nearest ``max_spheres`` of them (the filter's rows enter within
+        its ``activation_distance``, 0.3 m by default; a fixed base needs none). Call it at the
+        camera's rate (``within`` should also cover how far a link travels between two clouds)
+        and from the control thread, between steps. ``velocity`` (3,) [m/s]: the cloud's, if it
+        moves as one; zero by default. ``benchmarks/bench_point_cloud.py`` times it.
+        """
+        if points is None:
+            self._live = None
+            self.last_obstacle_poses = np.zeros((len(self.obstacles), 7))
+            return 0
+        cloud = check_points(points, "set_point_cloud: points")
+        if not (isinstance(max_spheres, int) and max_spheres >= 1):
+            raise CollidabilityError(f"set_point_cloud: max_spheres must be a positive integer, got {max_spheres!r}")
+        links = self._cloud_links()
+        if self._cloud is None:
+            self._cloud = (RobotState(self.robot), reach_radius(self.robot, links.joint_ids, links.center_joint,
+                                                                links.radii), {})
+        state, reach, covers = self._cloud
+        state.place(self.state.q if q is None else q)
+        centers, rotations = links.placed_at(state)
+        base = state.joint_poses[1][:3, 3] if self.robot.model.njoints > 1 else np.zeros(3)
+        cover = covers.get(float(voxel))
+        if cover is None or not np.allclose(cover.base, base):
+            cover = covers[float(voxel)] = CloudCover(base, reach + within, voxel)
+        spheres, radii = cover.spheres(cloud, centers, rotations, links.radii, self_margin)
+        moving = links.joint_ids != 0
+        keep = nearest_spheres(spheres, radii, centers[moving], links.radii[moving].max(axis=1), within, max_spheres)
+        spheres, radii = spheres[keep], radii[keep]
+        shift = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=float)
+        if shift.shape != (3,) or not np.all(np.isfinite(shift)):
+            raise CollidabilityError(f"set_point_cloud: velocity must be a finite 3-vector [m/s], got {velocity}")
+        self._live_scene = None
+        self._live = ObstacleSample.spheres_only(spheres, np.tile(shift, (len(radii), 1)), radii,
+                                                 np.zeros((len(radii), 3)))
+        self.last_obstacle_poses = np.zeros((len(radii) + len(self.obstacles) - len(self.obstacles.radii), 7))
+        return len(radii)
+
+    def _cloud_links(self) -> LinkEllipsoids:
+        """The link ellipsoids a cloud is filtered against: the safety filter's, else the measure's."""
+        if self.safety is not None:
+            return self.safety.links
+        for subtask in getattr(self.controller, "subtasks", []):
+            links = getattr(subtask.measure, "links", None)
+            if isinstance(links, LinkEllipsoids):
+                return links
+        raise CollidabilityError("set_point_cloud needs link ellipsoids: give the controller a safety filter or an "
+                                 "obstacle measure (collidability or min_distance)")
 
     def set_obstacles(self, positions: npt.ArrayLike | None, velocities: npt.ArrayLike | None = None,
                       radii: npt.ArrayLike | None = None, accelerations: npt.ArrayLike | None = None) -> None:

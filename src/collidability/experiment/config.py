@@ -234,8 +234,17 @@ class CapsuleShapeConfig(_Strict):
     """The segment's length, between the end caps' centres [m]."""
 
 
-ShapeConfig = Annotated[SphereShapeConfig | HalfSpaceShapeConfig | BoxShapeConfig | CapsuleShapeConfig,
-                        Field(discriminator="type")]
+class PointCloudShapeConfig(_Strict):
+    type: Literal["point_cloud"]
+    """`point_cloud`: the points of a file, in the obstacle frame, covered by one sphere per occupied voxel."""
+    file: str
+    """A `.npy`, `.ply` or `.pcd` file of (N, 3) points [m], relative to the config file."""
+    voxel: float = Field(0.03, gt=0)
+    """The voxel edge [m]: each sphere holds its voxel's points (its radius is at most the voxel's diagonal)."""
+
+
+ShapeConfig = Annotated[SphereShapeConfig | HalfSpaceShapeConfig | BoxShapeConfig | CapsuleShapeConfig
+                        | PointCloudShapeConfig, Field(discriminator="type")]
 
 
 class PoseConfig(_Strict):
@@ -264,8 +273,8 @@ class ObstacleConfig(_Strict):
     radius: float | None = Field(None, gt=0)
     """The short form of a sphere: its radius [m] (instead of `shape`)."""
     shape: ShapeConfig | None = None
-    """The shape: `{type: sphere, radius}`, `{type: half_space, normal}`, `{type: box, size}` or
-    `{type: capsule, radius, length}` (instead of `radius`)."""
+    """The shape: `{type: sphere, radius}`, `{type: half_space, normal}`, `{type: box, size}`,
+    `{type: capsule, radius, length}` or `{type: point_cloud, file, voxel}` (instead of `radius`)."""
     pose: PoseConfig | None = None
     """A static obstacle's pose: `position` and `rpy` or `quaternion` (instead of `motion`)."""
     motion: MotionConfig | None = None

@@ -54,10 +54,11 @@ from ..obstacles import (
     UniformMotion,
     WaypointMotion,
 )
+from ..obstacles.point_cloud import load_points, voxel_spheres
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
 from ..state import DampingPolicy, RobotState
-from .config import ExperimentConfig, ObstacleConfig, ShapeConfig, load_config
+from .config import ExperimentConfig, ObstacleConfig, PointCloudShapeConfig, ShapeConfig, load_config
 from .metrics import clearance_series, compute_metrics
 from .variants import MEASURES, parse_variant
 
@@ -222,11 +223,12 @@ def build_trajectory(config: ExperimentConfig, start_position: np.ndarray, start
 
 def build_obstacles(config: ExperimentConfig) -> Scene:
     """The :class:`~collidability.obstacles.Scene` of a config."""
-    return build_obstacle_set(config.obstacles)
+    return build_obstacle_set(config.obstacles, config.resolve)
 
 
-def build_obstacle_set(configs: list[ObstacleConfig]) -> Scene:
-    """The :class:`~collidability.obstacles.Scene` of a config's ``obstacles`` list."""
+def build_obstacle_set(configs: list[ObstacleConfig], resolve=Path) -> Scene:
+    """The :class:`~collidability.obstacles.Scene` of a config's ``obstacles`` list; ``resolve``
+    maps a file named in it (a point cloud's) to its path."""
     obstacles = []
     for i, oc in enumerate(configs):
         m = oc.motion
@@ -248,13 +250,39 @@ def build_obstacle_set(configs: list[ObstacleConfig]) -> Scene:
                 raise ConfigError(f"obstacles[{i}].motion: {len(m.times)} times but {len(m.positions)} positions")
             motion = WaypointMotion(m.times, m.positions)
         name = oc.name or f"obstacle{i + 1}"
-        if oc.shape is None:
+        if oc.shape is not None and oc.shape.type == "point_cloud":
+            obstacles += cloud_obstacles(oc.shape, motion, name, resolve, f"obstacles[{i}]")
+        elif oc.shape is None:
             assert oc.radius is not None  # the config allows one of radius and shape
             obstacles.append(SphereObstacle(oc.radius, motion, name))
         else:
             shape = shape_of(oc.shape)
             obstacles.append(Obstacle(shape, motion, name))
     return Scene(obstacles)
+
+
+def cloud_obstacles(config: PointCloudShapeConfig, motion: Motion, name: str, resolve, where: str) -> list[Obstacle]:
+    """A config's point cloud as its voxel spheres (:func:`collidability.obstacles.point_cloud.voxel_spheres`),
+    named ``<name>_<k>``, each moving with the cloud's frame: a static pose turns and shifts the
+    points; a motion's origin carries them (its orientation is the identity)."""
+    try:
+        points = load_points(resolve(config.file))
+    except CollidabilityError as error:
+        raise ConfigError(f"{where}.shape.file: {error}") from None
+    rotation, origin = motion.rotation(0.0), motion.position(0.0)
+    centres, radii = voxel_spheres(points, config.voxel)
+    world = centres @ rotation.T + origin
+    out = []
+    for k, (centre, radius) in enumerate(zip(world, radii)):
+        offset = centre - origin
+        if isinstance(motion, UniformMotion):
+            sphere_motion: Motion = UniformMotion(motion.start_world + offset, motion.velocity_world, motion.t0)
+        elif isinstance(motion, WaypointMotion):
+            sphere_motion = WaypointMotion(motion.times, np.asarray(motion.positions) + offset)
+        else:
+            sphere_motion = StaticMotion(centre)
+        out.append(SphereObstacle(float(radius), sphere_motion, f"{name}_{k}"))
+    return out
 
 
 def shape_of(config: ShapeConfig) -> Shape:
@@ -265,7 +293,9 @@ def shape_of(config: ShapeConfig) -> Shape:
         return HalfSpace((config.normal[0], config.normal[1], config.normal[2]))
     if config.type == "box":
         return Box((config.size[0], config.size[1], config.size[2]))
-    return Capsule(config.radius, config.length)
+    if config.type == "capsule":
+        return Capsule(config.radius, config.length)
+    raise ConfigError(f"a {config.type} is not one shape (a point cloud becomes spheres: cloud_obstacles)")
 
 
 def check_start(robot: Robot, ellipsoids, obstacles: Scene, state: RobotState) -> None:
