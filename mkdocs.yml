@@ -65,6 +65,7 @@ nav:
       - examples/panda_crossing.md
       - examples/choi_kim_4link_compare.md
       - examples/mujoco_own_loop.md
+      - examples/make_pillar_cloud.md
   - Results:
       - Reproduction: reproduction.md
       - Study: study.md

@@ -230,3 +230,17 @@ def test_the_compiled_cover_equals_the_numpy_functions(panda, panda_ellipsoids):
     gaps = (np.linalg.norm(c[:, None] - centers[None], axis=-1) - r[:, None] - links.radii.max(axis=1)[None]).min(axis=1)
     assert len(chosen) == 10 and np.all(np.diff(gaps[chosen]) >= 0)
     assert gaps[chosen].max() <= np.sort(gaps[gaps <= 0.3])[9] + 1e-15  # the nearest ten
+
+
+def test_the_example_writes_the_bundled_cloud_and_draws_its_cover(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out, figure = tmp_path / "cloud.npy", tmp_path / "cover.png"
+    res = subprocess.run([sys.executable, str(root / "examples" / "make_pillar_cloud.py"), "--out", str(out),
+                          "--figure", str(figure)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert np.array_equal(np.load(out), np.load(root / "configs" / "scenes" / "pillar_cloud.npy"))
+    assert figure.stat().st_size > 10_000 and "56 spheres" in res.stdout

@@ -222,7 +222,7 @@ class ReactiveController:
         spheres, radii = spheres[keep], radii[keep]
         shift = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=float)
         if shift.shape != (3,) or not np.all(np.isfinite(shift)):
-            raise CollidabilityError(f"set_point_cloud: velocity must be a finite 3-vector [m/s], got {velocity}")
+            raise CollidabilityError(f"set_point_cloud: velocity must be a finite 3-vector [m/s], got {velocity!r}")
         self._live_scene = None
         self._live = ObstacleSample.spheres_only(spheres, np.tile(shift, (len(radii), 1)), radii,
                                                  np.zeros((len(radii), 3)))

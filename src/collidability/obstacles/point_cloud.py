@@ -25,6 +25,7 @@ files.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -95,8 +96,8 @@ def _read_ply(path: Path) -> np.ndarray:
     if order is None:
         raise CollidabilityError(f"point cloud {path}: unknown PLY format {fmt!r}")
     dtype = np.dtype([(n, order + t) for n, t in fields])
-    table = np.frombuffer(body, dtype=dtype, count=vertices)
-    return np.stack([table[k].astype(float) for k in "xyz"], axis=1)
+    records: Any = np.frombuffer(body, dtype=dtype, count=vertices)  # a structured array: fields by name
+    return np.stack([records[k].astype(float) for k in "xyz"], axis=1)
 
 
 def _read_pcd(path: Path) -> np.ndarray:
@@ -124,8 +125,8 @@ def _read_pcd(path: Path) -> np.ndarray:
     counts = header.get("COUNT", ["1"] * len(fields))
     dtype = np.dtype([(f, f"<{ {'F': 'f', 'I': 'i', 'U': 'u'}[k]}{s}", (int(c),) if int(c) > 1 else ())
                       for f, s, k, c in zip(fields, sizes, kinds, counts)])
-    table = np.frombuffer(raw[offset:], dtype=dtype, count=count)
-    return np.stack([table[k].astype(float) for k in "xyz"], axis=1)
+    records: Any = np.frombuffer(raw[offset:], dtype=dtype, count=count)  # a structured array
+    return np.stack([records[k].astype(float) for k in "xyz"], axis=1)
 
 
 def crop(points: np.ndarray, center: npt.ArrayLike, reach: float) -> np.ndarray:
