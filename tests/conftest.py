@@ -42,3 +42,18 @@ def random_q(robot, rng, spread=1.5):
 
     tangent = rng.uniform(-spread, spread, robot.nv)
     return pin.integrate(robot.model, pin.neutral(robot.model), tangent)
+
+
+def bundled_config_data(stem, **changes):
+    """A bundled config's YAML mapping with ``section__key=value`` changes, and the parser that
+    validates it (``config_from_dict``)."""
+    import yaml
+
+    from collidability.experiment.config import bundled_configs, config_from_dict
+
+    path = next(p for p in bundled_configs() if p.stem == stem)
+    data = yaml.safe_load(path.read_text())
+    for key, value in changes.items():
+        section, name = key.split("__")
+        data[section][name] = value
+    return data, config_from_dict

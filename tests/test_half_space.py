@@ -5,7 +5,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import random_q
+from conftest import bundled_config_data, random_q
 from test_proximity import coal_link_shapes
 from test_safety import central_differences
 
@@ -176,16 +176,7 @@ def test_the_filter_keeps_a_link_off_a_floor_it_would_hit(panda, panda_ellipsoid
 
 
 def _table_config(**changes):
-    import yaml
-
-    from collidability.experiment.config import bundled_configs, config_from_dict
-
-    path = next(p for p in bundled_configs() if p.stem == "panda_table")
-    data = yaml.safe_load(path.read_text())
-    for key, value in changes.items():
-        section, name = key.split("__")
-        data[section][name] = value
-    return data, config_from_dict
+    return bundled_config_data("panda_table", **changes)
 
 
 def test_the_yaml_takes_shapes_with_poses_and_keeps_the_sphere_short_form():

@@ -6,7 +6,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import random_q
+from conftest import bundled_config_data, random_q
 from scipy.spatial.transform import Rotation
 from test_safety import central_differences
 
@@ -315,16 +315,7 @@ def test_the_compiled_filter_step_keeps_the_references_box_rows(panda, panda_ell
 
 
 def _shelf_config(**changes):
-    import yaml
-
-    from collidability.experiment.config import bundled_configs, config_from_dict
-
-    path = next(p for p in bundled_configs() if p.stem == "panda_shelf")
-    data = yaml.safe_load(path.read_text())
-    for key, value in changes.items():
-        section, name = key.split("__")
-        data[section][name] = value
-    return data, config_from_dict
+    return bundled_config_data("panda_shelf", **changes)
 
 
 def test_the_yaml_takes_boxes_and_capsules_with_poses_and_motions():

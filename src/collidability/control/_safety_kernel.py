@@ -37,6 +37,23 @@ def masked_twist(J, dJ, v, mask, twist, bias):
         bias[r] = acc_b
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def point_velocity(twist, px, py, pz):
+    """The velocity ``v_0 + w x p`` of the link point at ``p`` from its WORLD twist (6,)."""
+    wx, wy, wz = twist[3], twist[4], twist[5]
+    return twist[0] + wy * pz - wz * py, twist[1] + wz * px - wx * pz, twist[2] + wx * py - wy * px
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def point_drift(twist, bias, px, py, pz, vx, vy, vz):
+    """The drift acceleration ``A_lin + A_ang x p + w x v(p)`` at ``qddot = 0`` of the link point
+    at ``p`` moving at ``v(p)``, from the twist and its bias ``dJ v`` (6,)."""
+    wx, wy, wz = twist[3], twist[4], twist[5]
+    return (bias[0] + bias[4] * pz - bias[5] * py + wy * vz - wz * vy,
+            bias[1] + bias[5] * px - bias[3] * pz + wz * vx - wx * vz,
+            bias[2] + bias[3] * py - bias[4] * px + wx * vy - wy * vx)
+
+
 @njit(cache=True, error_model="numpy")
 def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle_positions, obstacle_velocities,
                           obstacle_accelerations, obstacle_radii, params, iterations, solved, distance, witness,
@@ -313,17 +330,12 @@ def half_space_barrier_rows(J, dJ, v, support, centers, rotations, radii, normal
             d = nx * px + ny * py + nz * pz - offsets[o]
             least[0] = min(least[0], d)
             h = d - margin
-            pvx = twist[0] + wy * pz - wz * py
-            pvy = twist[1] + wz * px - wx * pz
-            pvz = twist[2] + wx * py - wy * px
+            pvx, pvy, pvz = point_velocity(twist, px, py, pz)
             hdot = (nx * (pvx - plane_velocities[o, 0]) + ny * (pvy - plane_velocities[o, 1])
                     + nz * (pvz - plane_velocities[o, 2]))
             if select and not (h <= activation or (hdot < 0.0 and h <= -hdot * horizon)):
                 continue
-            # the drift acceleration of the link point at p: A_lin + A_ang x p + w x v(p)
-            ax = bias[0] + bias[4] * pz - bias[5] * py + wy * pvz - wz * pvy
-            ay = bias[1] + bias[5] * px - bias[3] * pz + wz * pvx - wx * pvz
-            az = bias[2] + bias[3] * py - bias[4] * px + wx * pvy - wy * pvx
+            ax, ay, az = point_drift(twist, bias, px, py, pz, pvx, pvy, pvz)
             kappa = plane_kappa(R, radii[l], nx, ny, nz, wx, wy, wz)
             drift = (nx * (ax - plane_accelerations[o, 0]) + ny * (ay - plane_accelerations[o, 1])
                      + nz * (az - plane_accelerations[o, 2])) - kappa
@@ -418,18 +430,13 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
                 px, py, pz = rec[FEATURE_POINT], rec[FEATURE_POINT + 1], rec[FEATURE_POINT + 2]
             else:
                 px, py, pz = rec[WITNESS], rec[WITNESS + 1], rec[WITNESS + 2]
-            pvx = twist[0] + wy * pz - wz * py
-            pvy = twist[1] + wz * px - wx * pz
-            pvz = twist[2] + wx * py - wy * px
+            pvx, pvy, pvz = point_velocity(twist, px, py, pz)
             ux, uy, uz = velocities[o, 0] - pvx, velocities[o, 1] - pvy, velocities[o, 2] - pvz
             h = d - margin
             hdot = nx * ux + ny * uy + nz * uz
             if select and not (h <= activation or (hdot < 0.0 and h <= -hdot * horizon)):
                 continue
-            # the drift acceleration of the link point at p: A_lin + A_ang x p + w x v(p)
-            ax = bias[0] + bias[4] * pz - bias[5] * py + wy * pvz - wz * pvy
-            ay = bias[1] + bias[5] * px - bias[3] * pz + wz * pvx - wx * pvz
-            az = bias[2] + bias[3] * py - bias[4] * px + wx * pvy - wy * pvx
+            ax, ay, az = point_drift(twist, bias, px, py, pz, pvx, pvy, pvz)
             ox, oy, oz = accelerations[o, 0] - ax, accelerations[o, 1] - ay, accelerations[o, 2] - az
             if feature == POINT:
                 for i in range(3):

@@ -54,6 +54,21 @@ def point_kinematics(filt: SafetyFilter, state: RobotState, link_index: np.ndarr
     return velocity, drift, jac, omega
 
 
+def moving_twists(filt: SafetyFilter, state: RobotState) -> np.ndarray:
+    """(Lm, 6) the filter's moving links' WORLD spatial velocities ``[v, w]`` (their DoFs only)."""
+    moving = filt.constants.moving
+    return (state.joint_jacobians @ (filt.constants.support[moving] * state.v).T).T
+
+
+def entering(h: np.ndarray, hdot: np.ndarray, filt: SafetyFilter, select: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The (link, obstacle) indices of the pairs whose rows enter: ``h`` within the activation
+    distance, or closing to 0 within the horizon (every pair with ``select=False``)."""
+    s = filt.settings
+    if not select:
+        return np.nonzero(np.ones_like(h, dtype=bool))
+    return np.nonzero((h <= s.activation_distance) | ((hdot < 0) & (h <= -hdot * s.horizon)))
+
+
 def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, select: bool = True,
                   update_links: bool = True) -> tuple[BarrierRows, float]:
     """Numpy reference of ``SafetyFilter.obstacle_rows`` (the same rows, in the same order), and
@@ -62,7 +77,7 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
     links = filt.links
     nv = filt.robot.nv
     K = len(scene.spheres.radii)
-    moving, support = filt.constants.moving, filt.constants.support
+    moving = filt.constants.moving
     if update_links:  # ``filter`` places the links once per step for both kinds of rows
         links.update(state)
     if K == 0 or len(moving) == 0:
@@ -81,16 +96,12 @@ def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, sel
     h_all = distance - s.clearance_margin  # (Lm, K)
     min_distance = float(distance.min())
     # hdot for every pair, from each link's spatial velocity
-    twists = (state.joint_jacobians @ (support[moving] * state.v).T).T  # (Lm, 6)
+    twists = moving_twists(filt, state)  # (Lm, 6)
     obs_v = scene.spheres.velocities
     point_v = twists[:, None, :3] + cross(np.broadcast_to(twists[:, None, 3:], (len(moving), K, 3)),
                                           np.broadcast_to(scene.spheres.positions[None], (len(moving), K, 3)))
     hdot_all = np.einsum("lki,lki->lk", normal, obs_v[None] - point_v)
-    if select:
-        chosen = (h_all <= s.activation_distance) | ((hdot_all < 0) & (h_all <= -hdot_all * s.horizon))
-        li, ki = np.nonzero(chosen)
-    else:
-        li, ki = np.nonzero(np.ones_like(h_all, dtype=bool))
+    li, ki = entering(h_all, hdot_all, filt, select)
     if len(li) == 0:
         return empty_rows(nv), min_distance
     link_index = moving[li]

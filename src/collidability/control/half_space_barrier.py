@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..geometry.distance import half_space_deepest
-from ._safety_numpy import point_kinematics
+from ._safety_numpy import entering, moving_twists, point_kinematics
 from .barrier_rows import BarrierRows, empty_rows
 
 if TYPE_CHECKING:
@@ -52,14 +52,10 @@ def half_space_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
     spread, deepest = half_space_deepest(centers, rotations, radii, n)  # s = sqrt(n^T Sigma n), p = c - Sigma n / s
     distance = np.einsum("ki,lki->lk", n, deepest) - planes.offsets[None, :]
     h_all = distance - s.clearance_margin
-    twists = (state.joint_jacobians @ (filt.constants.support[moving] * state.v).T).T  # (Lm, 6) WORLD
+    twists = moving_twists(filt, state)  # (Lm, 6) WORLD
     point_v = twists[:, None, :3] + np.cross(twists[:, None, 3:], deepest)
     hdot_all = np.einsum("ki,lki->lk", n, point_v) - np.einsum("ki,ki->k", n, planes.velocities)[None, :]
-    if select:
-        chosen = (h_all <= s.activation_distance) | ((hdot_all < 0) & (h_all <= -hdot_all * s.horizon))
-    else:
-        chosen = np.ones_like(h_all, dtype=bool)
-    li, ki = np.nonzero(chosen)
+    li, ki = entering(h_all, hdot_all, filt, select)
     least = float(distance.min())
     if len(li) == 0:
         return empty_rows(nv), least

@@ -60,7 +60,7 @@ from ..geometry._primitive_kernel import (
 )
 from ..geometry.distance import point_distance_hessian
 from ..vec3 import cross
-from ._safety_numpy import point_kinematics
+from ._safety_numpy import entering, moving_twists, point_kinematics
 from .barrier_rows import BarrierRows, empty_rows
 
 if TYPE_CHECKING:
@@ -129,14 +129,10 @@ def primitive_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
     anchor = np.where((feature == POINT)[..., None], records[..., FEATURE_POINT:FEATURE_POINT + 3],
                       records[..., WITNESS:WITNESS + 3])  # the link point the row follows
     normal = records[..., NORMAL:NORMAL + 3]
-    twists = (state.joint_jacobians @ (filt.constants.support[moving] * state.v).T).T  # (Lm, 6) WORLD
+    twists = moving_twists(filt, state)  # (Lm, 6) WORLD
     anchor_v = twists[:, None, :3] + np.cross(twists[:, None, 3:], anchor)
     hdot_all = np.einsum("lki,lki->lk", normal, boxes.velocities[None] - anchor_v)
-    if select:
-        chosen = (h_all <= s.activation_distance) | ((hdot_all < 0) & (h_all <= -hdot_all * s.horizon))
-    else:
-        chosen = np.ones_like(h_all, dtype=bool)
-    li, ki = np.nonzero(chosen)
+    li, ki = entering(h_all, hdot_all, filt, select)
     least = float(distance.min())
     if len(li) == 0:
         return empty_rows(nv), least
