@@ -46,7 +46,9 @@ def test_every_config_loads(path):
     cfg = load_config(path)
     experiment = build_experiment(cfg)
     robot = experiment.robot
-    assert cfg.simulation.duration > 0 and cfg.obstacles and len(experiment.obstacles) == len(cfg.obstacles)
+    clouds = [o for o in cfg.obstacles if o.shape is not None and o.shape.type == "point_cloud"]
+    assert cfg.simulation.duration > 0 and cfg.obstacles
+    assert len(experiment.obstacles) == len(cfg.obstacles) if not clouds else len(experiment.obstacles) > len(cfg.obstacles)
     assert robot.nv - robot.task_dim >= 1, "no redundancy left for avoidance"
     assert set(experiment.ellipsoids) == set(robot.link_names)
     limits = np.asarray(robot.torque_limits)
