@@ -229,6 +229,8 @@ def test_the_compiled_cover_equals_the_numpy_functions(panda, panda_ellipsoids):
     chosen = nearest_spheres(c, r, centers, links.radii.max(axis=1), 0.3, 10)
     gaps = (np.linalg.norm(c[:, None] - centers[None], axis=-1) - r[:, None] - links.radii.max(axis=1)[None]).min(axis=1)
     assert len(chosen) == 10 and np.all(np.diff(gaps[chosen]) >= 0)
+    every = nearest_spheres(c, r, centers, links.radii.max(axis=1), 0.3, len(c))  # the compiled test, no cap
+    assert set(every.tolist()) == set(np.flatnonzero(near_links(c, r, centers, links.radii.max(axis=1), 0.3)).tolist())
     assert gaps[chosen].max() <= np.sort(gaps[gaps <= 0.3])[9] + 1e-15  # the nearest ten
 
 

@@ -64,9 +64,10 @@ def entering(h: np.ndarray, hdot: np.ndarray, filt: SafetyFilter, select: bool) 
     """The (link, obstacle) indices of the pairs whose rows enter: ``h`` within the activation
     distance, or closing to 0 within the horizon (every pair with ``select=False``)."""
     s = filt.settings
-    if not select:
-        return np.nonzero(np.ones_like(h, dtype=bool))
-    return np.nonzero((h <= s.activation_distance) | ((hdot < 0) & (h <= -hdot * s.horizon)))
+    chosen = np.ones_like(h, dtype=bool) if not select else \
+        (h <= s.activation_distance) | ((hdot < 0) & (h <= -hdot * s.horizon))
+    links, obstacles = np.nonzero(chosen)
+    return links, obstacles
 
 
 def obstacle_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample, select: bool = True,

@@ -84,7 +84,7 @@ class ReactiveController:
         self.state = state or RobotState(robot)
         self._live: ObstacleSample | None = None
         self._live_scene: Scene | None = None  # set_shapes' obstacles, under their own motions
-        self._cloud: tuple | None = None  # set_point_cloud's state, reach and covers (per voxel), made on first use
+        self._cloud: tuple | None = None  # set_point_cloud's state, reach and covers (per voxel and within), made on first use
         self._last_step: StepRecord | None = None
         self._last_safety: SafetyRecord | None = None
         self.last_state: RobotState | None = None
@@ -213,9 +213,10 @@ class ReactiveController:
         state.place(self.state.q if q is None else q)
         centers, rotations = links.placed_at(state)
         base = state.joint_poses[1][:3, 3] if self.robot.model.njoints > 1 else np.zeros(3)
-        cover = covers.get(float(voxel))
+        key = (float(voxel), float(within))  # the cover's grid spans the crop: reach + within
+        cover = covers.get(key)
         if cover is None or not np.allclose(cover.base, base):
-            cover = covers[float(voxel)] = CloudCover(base, reach + within, voxel)
+            cover = covers[key] = CloudCover(base, reach + within, voxel)
         spheres, radii = cover.spheres(cloud, centers, rotations, links.radii, self_margin)
         moving = links.joint_ids != 0
         keep = nearest_spheres(spheres, radii, centers[moving], links.radii[moving].max(axis=1), within, max_spheres)
