@@ -238,3 +238,72 @@ def test_the_cli_offers_every_family():
     from collidability.cli import FamilyChoice
 
     assert tuple(f.value for f in FamilyChoice) == FAMILIES
+
+
+@pytest.fixture(scope="module")
+def panda_base():
+    from collidability.experiment.config import bundled_configs
+
+    return load_config(next(p for p in bundled_configs() if p.stem == "panda_crossing"))
+
+
+def test_table_clutter_stands_shapes_on_the_table_beside_a_path_clear_of_it(panda_base):
+    from collidability.experiment.run import build_obstacle_set
+    from collidability.experiment.scene_families import TABLE
+    from collidability.geometry import fit_link_ellipsoids
+
+    robot = build_robot(panda_base)
+    ellipsoids = fit_link_ellipsoids(robot, panda_base.ellipsoids.method)
+    kinds = set()
+    for scene in generate_scenes(panda_base, 3, 5, family="table_clutter"):
+        obstacles = scene.config["obstacles"]
+        assert obstacles[0] == TABLE and 3 <= len(obstacles) - 1 <= 6
+        for o in obstacles[1:]:
+            shape, z = o["shape"], o["pose"]["position"][2]
+            kinds.add(shape["type"])
+            bottom = z - (0.5 * shape["size"][2] if shape["type"] == "box" else 0.5 * shape["length"] + shape["radius"])
+            assert bottom == pytest.approx(0.0, abs=1e-12), "it stands on the table top"
+        cfg = config_from_dict(scene.config, "scene")
+        q0 = np.array(cfg.robot.initial_q)
+        path, _ = _kinematic_pass(robot, RobotState, q0, np.array(cfg.task.trajectory.displacement),
+                                  cfg.task.trajectory.duration, max(cfg.controller.damping.threshold, 1e-6))
+        state = RobotState(robot, backend="python")
+        table = build_obstacle_set([cfg.obstacles[0]])
+        assert _clear_of_the_path(robot, ellipsoids, state, path, table, cfg.task.trajectory.duration, 0.1) >= 0.02
+    assert kinds == {"box", "capsule"}
+
+
+def test_a_shelf_holds_the_paths_end_in_its_compartment(panda_base):
+    from collidability.experiment.scene_families import BOARD
+
+    robot = build_robot(panda_base)
+    for scene in generate_scenes(panda_base, 3, 6, family="shelf"):
+        boards = {o["name"]: o for o in scene.config["obstacles"]}
+        assert sorted(boards) == ["shelf_back", "shelf_bottom", "shelf_left", "shelf_right", "shelf_top"]
+        state = RobotState(robot, backend="python").update(np.array(scene.config["robot"]["initial_q"]),
+                                                           np.zeros(robot.nv))
+        end = state.ee_position + np.array(scene.config["task"]["trajectory"]["displacement"])
+        pos = {n: np.array(b["pose"]["position"]) for n, b in boards.items()}
+        assert pos["shelf_bottom"][2] + 0.5 * BOARD < end[2] < pos["shelf_top"][2] - 0.5 * BOARD
+        yaw = boards["shelf_back"]["pose"]["rpy"][2]
+        across = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
+        along = np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        assert pos["shelf_right"] @ across < end @ across < pos["shelf_left"] @ across
+        assert end @ along < pos["shelf_back"] @ along
+        assert end @ along > pos["shelf_back"] @ along - boards["shelf_bottom"]["shape"]["size"][0], "past the opening"
+
+
+def test_moving_shapes_cross_in_orientations_they_keep(panda_base):
+    from collidability.experiment.run import build_obstacle_set
+
+    scenes = generate_scenes(panda_base, 3, 7, family="moving_shapes")
+    kinds = {o["shape"]["type"] for s in scenes for o in s.config["obstacles"]}
+    assert kinds == {"box", "capsule"}
+    cfg = config_from_dict(scenes[0].config, "scene")
+    scene = build_obstacle_set(cfg.obstacles)
+    first = scene.sample(0.0).primitives  # the scene's buffers: copied before the next sample
+    frames, positions, velocities = first.frames.copy(), first.positions.copy(), first.velocities.copy()
+    later = scene.sample(1.0).primitives
+    assert not np.allclose(frames, np.eye(3))  # the drawn orientation, through the config's rpy
+    np.testing.assert_array_equal(later.frames, frames)
+    np.testing.assert_allclose(later.positions - positions, velocities)

@@ -189,9 +189,14 @@ def test_the_yaml_takes_shapes_with_poses_and_keeps_the_sphere_short_form():
         {"name": "side", "shape": {"type": "half_space", "normal": [0, 0, 2]},
          "pose": {"position": [0, -1, 0], "quaternion": [0.7071067811865476, 0, 0, 0.7071067811865476]}},
         {"name": "ball", "shape": {"type": "sphere", "radius": 0.05}, "motion": {"type": "static", "position": [2, 2, 2]}},
+        {"name": "crate", "shape": {"type": "box", "size": [0.1, 0.2, 0.3]},
+         "motion": {"type": "uniform", "start": [1, 1, 1], "velocity": [0, 0.5, 0], "quaternion": [0, 0, 1, 1]}},
     ]
     scene = build_obstacles(parse(data, "t.yaml"))
-    assert scene.names == ["obstacle_a", "obstacle_b", "table", "wall", "ramp", "side", "ball"]
+    assert scene.names == ["obstacle_a", "obstacle_b", "table", "wall", "ramp", "side", "ball", "crate"]
+    crate = scene.sample(2.0).primitives  # a uniform motion keeps the orientation it is given
+    assert np.allclose(crate.frames[0], pin.rpy.rpyToMatrix(0, 0, np.pi / 2), atol=1e-12)
+    assert np.allclose(crate.positions[0], [1, 2, 1]) and np.allclose(crate.velocities[0], [0, 0.5, 0])
     planes = scene.sample(0.0).half_spaces
     assert np.array_equal(planes.indices, [2, 3, 4, 5])
     assert np.allclose(planes.normals[:2], [[0, 0, 1], [-1, 0, 0]], atol=1e-15)
@@ -208,6 +213,9 @@ def test_the_yaml_takes_shapes_with_poses_and_keeps_the_sphere_short_form():
            ({"shape": {"type": "half_space"}, "pose": {"position": [0, 0, 0], "rpy": [0, 0, 0],
                                                         "quaternion": [0, 0, 0, 1]}}, "rpy or as quaternion"),
            ({"shape": {"type": "half_space", "normal": [0, 0, 0]}, "pose": {"position": [0, 0, 0]}}, "nonzero vector"),
+           ({"shape": {"type": "box", "size": [1, 1, 1]}, "motion": {"type": "uniform", "start": [0, 0, 0],
+                                                                  "velocity": [0, 0, 0], "rpy": [0, 0, 0],
+                                                                  "quaternion": [0, 0, 0, 1]}}, "rpy or as quaternion"),
            ({"shape": {"type": "cone", "size": [1, 1, 1]}, "pose": {"position": [0, 0, 0]}},
             "'sphere', 'half_space', 'box', 'capsule'")]
     for obstacle, message in bad:
@@ -300,13 +308,17 @@ def test_mujoco_gets_the_half_spaces_as_planes():
 
 @pytest.mark.slow
 def test_on_the_table_the_law_touches_it_and_the_filter_keeps_clear(tmp_path):
-    """The bundled table scene: the paper's law alone takes a link into the table (hit_obstacle
-    names it); with the filter every link keeps clear, within every limit."""
+    """The bundled table scene: the paper's law alone, blind to the table (``shape_reading:
+    spheres``), takes a link into it (hit_obstacle names it); reading it by its nearest point, the
+    law keeps off; with the filter every link keeps clear, within every limit."""
     from collidability.experiment.run import run_experiment
 
-    data, parse = _table_config(simulation__duration=2.5)
-    law = run_experiment(parse(data, "t.yaml"), None, None, safety=False).metrics
+    blind, parse = _table_config(simulation__duration=2.5, controller__shape_reading="spheres")
+    law = run_experiment(parse(blind, "t.yaml"), None, None, safety=False).metrics
     assert law["collided"] and law["hit_obstacle"] == "table", (law["min_clearance_m"], law["hit_obstacle"])
+    data, parse = _table_config(simulation__duration=2.5)
+    reading = run_experiment(parse(data, "t.yaml"), None, None, safety=False).metrics
+    assert not reading["collided"] and reading["min_clearance_m"] > 0.0, reading["min_clearance_m"]
     filtered = run_experiment(parse(data, "t.yaml"), None, None, safety=True)
     m = filtered.metrics
     assert not m["collided"] and m["min_clearance_m"] > 0.01 and m["torque_bound_violations"] == 0

@@ -369,3 +369,32 @@ def test_warm_up_leaves_the_supervisor_as_new():
     sup = _supervisor(experiment)
     sup.warm_up(experiment.q0, experiment.v0)
     assert sup.checks == 0 and sup.mode == NOMINAL and sup.last_clearance == np.inf and not sup.check_due(0.0)
+
+
+def test_moving_boxes_and_capsules_count_in_the_prediction():
+    """A crate heading for the held arm gives the prediction a clearance below the same crate's
+    heading away; at rest it gives none; the figure is the proximity pass's along the backup's
+    run, with the box where its uniform motion takes it."""
+    from collidability.obstacles import Box, Capsule, Obstacle
+
+    experiment = build_experiment(_config("panda_crossing"), safety=True)
+    sup = _supervisor(experiment, horizon=0.5)
+    q, v = experiment.q0, np.zeros(experiment.robot.nv)
+    hand = RobotState(experiment.robot).update(q, v).ee_position.copy()
+    start = hand + np.array([0.0, 0.5, 0.0])
+    no_spheres = (np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
+
+    def clearance(velocity, shape=Box((0.1, 0.1, 0.1))):
+        primitives = Scene([Obstacle(shape, UniformMotion(start, velocity), "crate")]).sample(0.0).primitives
+        return sup.predicted_clearance(q, v, *no_spheres, primitives=primitives)
+
+    assert clearance([0.0, 0.0, 0.0]) == np.inf
+    towards, away = clearance([0.0, -0.6, 0.0]), clearance([0.0, 0.6, 0.0])
+    assert towards < 0.05 and away > 0.3 and np.isfinite(away)
+    assert clearance([0.0, -0.6, 0.0], Capsule(0.05, 0.2)) < 0.05
+    # the figure: the pass's distance at the last sample, had the arm stayed (it is held: it barely moves)
+    measure = MinDistanceMeasure(experiment.robot, experiment.ellipsoids, links=sup._links, geometry="ellipsoid")
+    state = RobotState(experiment.robot).update(q, v)
+    at_start = Scene([Obstacle(Box((0.1, 0.1, 0.1)), UniformMotion(start, [0.0, 0.6, 0.0]), "crate")])
+    first = measure.compute_distances(state, SceneSample.trusted(0.0, at_start.sample(0.0), np.zeros(3))).min()
+    assert away == pytest.approx(first, abs=2e-3)  # moving away: the least is at the start

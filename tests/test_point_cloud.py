@@ -4,6 +4,7 @@ run whose filter keeps clearance to the points themselves."""
 
 import numpy as np
 import pytest
+from conftest import bundled_config_data
 
 from collidability.errors import CollidabilityError, ConfigError
 from collidability.obstacles.point_cloud import crop, load_points, near_links, outside_links, voxel_spheres
@@ -246,3 +247,43 @@ def test_the_example_writes_the_bundled_cloud_and_draws_its_cover(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     assert np.array_equal(np.load(out), np.load(root / "configs" / "scenes" / "pillar_cloud.npy"))
     assert figure.stat().st_size > 10_000 and "56 spheres" in res.stdout
+
+
+def test_the_playback_draws_a_configs_cloud_points_with_its_spheres():
+    """The scene keeps the file's points beside the cover; the playback draws them in the first
+    sphere's frame, so that pose carries them to where the file's points are."""
+    import meshcat
+    import umsgpack
+
+    from collidability.experiment.run import build_experiment
+    from collidability.simulation_log import SimulationLog
+    from collidability.viz.playback import RecordingWindow, build_scene
+
+    data, parse = bundled_config_data("panda_cloud")
+    data["obstacles"][0]["motion"] = {"type": "uniform", "start": [0.62, 0.2, 0.3], "velocity": [0.0, 0.1, 0.0]}
+    data["obstacles"][0].pop("pose")
+    from collidability.experiment.config import bundled_configs
+
+    path = next(p for p in bundled_configs() if p.stem == "panda_cloud")
+    experiment = build_experiment(parse(data, str(path)))  # its file names resolve beside the bundled config
+    scene = experiment.obstacles
+    (cloud,) = scene.point_clouds
+    points = load_points(experiment.config.resolve("scenes/pillar_cloud.npy"))
+    assert cloud.name == "pillar" and len(cloud.offsets) == len(points)
+    assert list(cloud.indices) == list(range(len(scene)))  # the cloud is every obstacle here
+    t = 0.5
+    first_centre = scene.sample(t).spheres.positions[0]
+    np.testing.assert_allclose(first_centre + cloud.offsets, points + [0.62, 0.2 + 0.1 * t, 0.3], atol=1e-12)
+    robot = experiment.robot
+    log = SimulationLog.allocate(2, robot.nq, robot.nv, robot.task_dim, len(scene), [], 0.01)
+    log.q[:] = experiment.q0
+    log.x_e[:] = [0.5, 0.0, 0.4]
+    log.record_obstacles(slice(0, 2), scene.sample_grid([0.0, 0.01]).poses)
+    log.steps = 2
+    window = RecordingWindow()
+    build_scene(meshcat.Visualizer(window=window), robot, experiment.ellipsoids, log, scene)
+    drawn = umsgpack.unpackb(window.tree["meshcat"]["obstacles"]["obstacle1"]["points"].object)["object"]
+    assert drawn["object"]["type"] == "Points"
+    (geometry,) = drawn["geometries"]
+    position = np.frombuffer(geometry["data"]["attributes"]["position"]["array"].data, dtype=np.float32)
+    np.testing.assert_allclose(position.reshape(-1, 3), cloud.offsets, atol=1e-6)

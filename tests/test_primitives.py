@@ -479,6 +479,24 @@ def test_in_the_shelf_the_law_hits_a_board_and_the_filter_keeps_clear():
             assert filtered.log.loop == "compiled" and filtered.log.python_steps == 0
 
 
+@pytest.mark.slow
+def test_beside_the_wall_the_law_meets_the_sliding_crate_and_the_filter_keeps_clear():
+    """The bundled wall scene: a crate slides over the upper arm. The paper's law alone, reading
+    the crate by its nearest point, still touches it; with the filter every link keeps clear of
+    the crate, the wall and the table, within every limit, compiled."""
+    from collidability.experiment.run import run_experiment
+
+    data, parse = bundled_config_data("panda_wall")
+    law = run_experiment(parse(data, "t.yaml"), None, None, safety=False)
+    assert law.metrics["collided"] and law.metrics["hit_obstacle"] == "crate", law.metrics["min_clearance_m"]
+    assert np.any(law.log.measure_values["collidability"] > 0)
+    filtered = run_experiment(parse(data, "t.yaml"), None, None, safety=True)
+    m = filtered.metrics
+    assert not m["collided"] and m["min_clearance_m"] > 0.015 and m["torque_bound_violations"] == 0
+    assert m["speed_violation_steps"] == 0 and m["final_tracking_error_m"] < 1e-3
+    assert filtered.log.loop == "compiled" and filtered.log.python_steps == 0
+
+
 def test_live_shapes_replace_the_scene_and_move_under_their_motions():
     """set_shapes with tracked boxes and a sphere: the step's sample is theirs, extrapolated by
     their motions; the compiled step gives the torque of a controller built with that scene;

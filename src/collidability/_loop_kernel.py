@@ -71,8 +71,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     :data:`SOLVE_FILTER` (the filter's whole step here) or :data:`TEST_FILTER` (its QP in Python);
     ``safety``: :meth:`SafetyFilter.kernel_bundles` and the filtered torque's buffer;
     ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities (n, K_h, 3), accelerations
-    (n, K_h, 3))``: the scene's half-spaces on the grid (the min-distance measure and the filter
-    read them; the collidability measure reads the spheres); ``primitives = (kinds (K_p,), sizes
+    (n, K_h, 3))``: the scene's half-spaces on the grid (the min-distance measure, the filter
+    and, in its nearest-point reading, the collidability measure read them); ``primitives = (kinds (K_p,), sizes
     (K_p, 3), positions (n, K_p, 3), frames (K_p, 3, 3), velocities (n, K_p, 3), accelerations
     (n, K_p, 3), bounding (K_p,), records (L, K_p, PAIR_SIZE))``: the boxes and capsules on the
     grid (:class:`~collidability.obstacles.PrimitiveBlock`) and the min-distance measure's pair
@@ -138,14 +138,16 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
             for s in range(S):
                 value = 0.0
                 if kinds[s] == COLLIDABILITY:
-                    if L > 0 and K > 0:
+                    if L > 0 and values.shape[1] > 0:  # spheres, or shapes it reads (params[5])
                         for li in range(L):
                             link_poses[li] = poses[link_joints[li]]
                         place_points(link_poses, center_joint, rotation_joint, centers, rotations)
                         value, pen = collidability_and_gradient(
                             centers, rotations, link_radii, link_support, ancestor, J_world, J, J_pinv, JJt_inv, dJ_task,
-                            task_velocity, obstacle_positions[k], obstacle_velocities[k],
-                            obstacle_radii, measure_params, values, labels, phis, sums, jac_p, jac_w, link_velocity,
+                            task_velocity, obstacle_positions[k], obstacle_velocities[k], obstacle_radii,
+                            (link_joints, plane_normals, plane_offsets[k], plane_velocities[k], box_kinds, box_sizes,
+                             box_positions[k], box_frames, box_velocities[k]),
+                            measure_params, values, labels, phis, sums, jac_p, jac_w, link_velocity,
                             d_qdot, gradient)
                         penetrating += pen
                     else:

@@ -29,12 +29,15 @@ class ExecutorChoice(str, Enum):
     dask = "dask"
 
 
-class FamilyChoice(str, Enum):
+class FamilyChoice(str, Enum):  # scene_families.FAMILIES (tests/test_families.py holds them equal)
     collision_course = "collision_course"
     near_miss = "near_miss"
     crossing = "crossing"
     static_clutter = "static_clutter"
     hand = "hand"
+    table_clutter = "table_clutter"
+    shelf = "shelf"
+    moving_shapes = "moving_shapes"
 
 
 class EngineChoice(str, Enum):

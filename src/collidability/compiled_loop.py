@@ -154,21 +154,22 @@ class StepKernel:
                           np.ascontiguousarray(links.rotation_joint), np.ascontiguousarray(links.radii),
                           np.ascontiguousarray(links.support, dtype=float))
             if isinstance(obstacle_measure, CollidabilityMeasure):
-                self.params = np.array([obstacle_measure.phi_max, obstacle_measure.distance_floor,
-                                        obstacle_measure.still_speed, obstacle_measure.rim_smoothing,
-                                        obstacle_measure.influence_distance])
+                self.params = obstacle_measure.kernel_parameters()
             else:  # min_distance: its floor in the same slot
-                self.params = np.array([0.0, obstacle_measure.distance_floor, 0.0, 0.0, np.inf])
+                self.params = np.array([0.0, obstacle_measure.distance_floor, 0.0, 0.0, np.inf, 0.0])
         else:
             self.links = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)),
                           np.zeros((0, nv)))
-            self.params = np.array([0.0, 0.0, 0.0, 0.0, np.inf])
+            self.params = np.array([0.0, 0.0, 0.0, 0.0, np.inf, 0.0])
         L = len(self.links[0])
         K = self.obstacle_count = obstacle_count
         K_h = self.half_space_count = half_space_count
         K_p = self.primitive_count = primitive_count
         self.primitive_records = np.zeros((L, K_p, PAIR_SIZE))  # the min-distance measure's pair records
         K_all = K + K_h + K_p
+        # the collidability measure's pairs: the spheres, then the shapes it reads
+        K_c = K + (K_h + K_p if isinstance(obstacle_measure, CollidabilityMeasure)
+                   and obstacle_measure.shape_reading == "nearest_point" else 0)
         self.controller = controller
         if isinstance(controller, HoldController):  # its law in the kernel: no gains, no subtasks
             self.gains_and_limits = (np.zeros(m), np.zeros(m), np.zeros(nv), controller.torque_limits, 0.0,
@@ -181,7 +182,8 @@ class StepKernel:
         self.buffers = (
             state.J, state.J_pinv, state.JJt_inv, np.zeros((m, nv, nv)), state.ee_position, np.zeros(m),
             np.zeros((L, 4, 4)), np.zeros((L, 3)), np.zeros((L, 3, 3)),
-            np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((3, L, 3)), np.zeros((L, 3, nv)),
+            np.zeros((L, K_c)), np.zeros((L, K_c), np.int8), np.zeros((L, K_c)), np.zeros((3, L, 3)),
+            np.zeros((L, 3, nv)),
             np.zeros((L, 3, nv)), np.zeros((L, 3)), np.zeros((nv, nv)), np.zeros(nv),
             np.zeros((L, K_all), np.bool_), np.zeros((L, K_all, 3)), np.zeros((L, K_all, 3)),
             np.zeros((L, K_all)),  # the min-distance measure's distances: spheres, half-spaces, primitives

@@ -13,8 +13,9 @@ backup from the current ``(q, v)`` over ``horizon`` seconds, with the arm's own 
 integrator at ``prediction_dt`` (8 ms by default, coarser than a 1-2 ms control period, so the
 prediction approximates the backup), and the obstacles in uniform motion from their current
 positions and velocities (their accelerations are not extrapolated). The prediction's figure is
-the least signed distance between a moving link's ellipsoid and a moving obstacle's sphere along
-it (the fixed base is left out: no policy moves it), sampled every :data:`SAMPLE_PERIOD`.
+the least signed distance between a moving link's ellipsoid and a moving obstacle (a sphere, a
+box or a capsule; the boxes and capsules by the proximity pass) along it (the fixed base is left
+out: no policy moves it), sampled every :data:`SAMPLE_PERIOD`.
 Obstacles slower than :data:`MOVING_SPEED` are in the prediction (its filter avoids them) but not
 in its figure, and with no moving obstacle there is no prediction: a static obstacle cannot
 close in on an arm that holds still, and the filter's barrier already brakes the arm's approach
@@ -239,8 +240,9 @@ class LookaheadSupervisor:
         ``inf`` without moving links or obstacles. Stops early once it is below ``stop_below`` [m]
         (the value returned is then below it, not the least), or as the module docstring says.
         ``half_spaces`` (a floor, a wall) and ``primitives`` (boxes, capsules) are in the backup's
-        run, translating as they do now: its filter keeps the arm off them; the clearance is the
-        spheres'."""
+        run, translating as they do now: its filter keeps the arm off them. The clearance is the
+        moving spheres' and the moving boxes' and capsules' (static shapes and half-spaces are the
+        filter's, as static spheres are)."""
         return _finish(self._prediction(q, v, positions, velocities, radii, stop_below, self._chunk_steps,
                                         half_spaces, primitives))
 
@@ -256,7 +258,12 @@ class LookaheadSupervisor:
         radii = np.array(radii, dtype=float)
         least = np.inf
         moving = np.einsum("ij,ij->i", velocities, velocities) > MOVING_SPEED ** 2
-        if self._distances is None or not moving.any():  # nothing can close in on a held arm
+        boxes = [] if primitives is None else primitive_obstacles(primitives)
+        moving_boxes = np.array([float(o.motion.velocity_world @ o.motion.velocity_world) > MOVING_SPEED ** 2
+                                 for o in boxes], dtype=bool)
+        box_scene = Scene([o for o, m in zip(boxes, moving_boxes) if m])  # the moving boxes and capsules
+        box_reach = np.array([] if primitives is None else primitives.bounding, dtype=float)[moving_boxes]
+        if self._distances is None or not (moving.any() or moving_boxes.any()):  # nothing can close in on a held arm
             self.last_clearance = least
             return least
         start = time.perf_counter()
@@ -264,9 +271,9 @@ class LookaheadSupervisor:
         planes = [] if half_spaces is None else [
             Obstacle(HalfSpace((n[0], n[1], n[2])), UniformMotion(n * b, u), f"half_space{k + 1}")
             for k, (n, b, u) in enumerate(zip(half_spaces.normals, half_spaces.offsets, half_spaces.velocities))]
-        planes += [] if primitives is None else primitive_obstacles(primitives)
         sim.obstacles = sim.reactive.obstacles = Scene(
-            [SphereObstacle(float(r), UniformMotion(p, u)) for p, u, r in zip(positions, velocities, radii)] + planes)
+            [SphereObstacle(float(r), UniformMotion(p, u)) for p, u, r in zip(positions, velocities, radii)]
+            + planes + boxes)
         run = sim.run_slices(q, v, self._horizon_steps * self.prediction_dt, slice_steps=chunk_steps)
         read = 0  # the log's rows read so far
         previous = last = None  # the last two samples' distances
@@ -284,8 +291,10 @@ class LookaheadSupervisor:
                 if samples:  # the obstacles in uniform motion, as the run samples them
                     times = np.array(samples) * self.prediction_dt
                     centers = positions[None] + velocities[None] * times[:, None, None]
-                    for pairs in self._sampled_distances(log.q[samples], centers, radii):
-                        previous, last = last, pairs[:, moving]
+                    spheres = self._sampled_distances(log.q[samples], centers, radii)[:, :, moving]
+                    shapes = self._shape_distances(log.q[samples], times, box_scene)
+                    for pairs in np.concatenate([spheres, shapes], axis=2):
+                        previous, last = last, pairs
                         least = min(least, float(last.min()))
                 read = rows
                 if finished or least < stop_below:
@@ -294,7 +303,10 @@ class LookaheadSupervisor:
                         and np.all(last > previous):
                     break  # at rest, every pair receding: the distances only grow from here (module docstring)
                 t_now = (rows - 1) * self.prediction_dt
-                if self._gone(positions[moving] + velocities[moving] * t_now, velocities[moving], radii[moving]):
+                now = box_scene.sample(t_now).primitives
+                if self._gone(np.concatenate([positions[moving] + velocities[moving] * t_now, now.positions]),
+                              np.concatenate([velocities[moving], now.velocities]),
+                              np.concatenate([radii[moving], box_reach])):
                     break
                 self.prediction_time_s += time.perf_counter() - start
                 yield
@@ -324,6 +336,19 @@ class LookaheadSupervisor:
             return out
         for s in range(len(qs)):
             out[s] = self._pair_distances(qs[s], centers[s], radii)
+        return out
+
+    def _shape_distances(self, qs: np.ndarray, times: np.ndarray, shapes: Scene) -> np.ndarray:
+        """(S, L, K_p) moving-link ellipsoid to box and capsule distances [m] at the configurations
+        ``qs`` (S, nq), the ``shapes`` (in uniform motion) sampled at ``times`` (S,), by the
+        proximity pass (a penetrating pair: coal's depth)."""
+        assert self._distances is not None
+        out = np.empty((len(qs), len(self._distances.links), len(shapes)))
+        if len(shapes):
+            for s, (q, t) in enumerate(zip(qs, times)):
+                self._state.place(q)
+                scene = SceneSample.trusted(float(t), shapes.sample(float(t)), np.zeros(self.robot.task_dim))
+                out[s] = self._distances.compute_distances(self._state, scene)
         return out
 
     def _pair_distances(self, q: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:

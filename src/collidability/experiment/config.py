@@ -167,9 +167,24 @@ class StaticMotionConfig(_Strict):
     """Its centre, world frame [m]."""
 
 
-class UniformMotionConfig(_Strict):
+class _Oriented(_Strict):
+    rpy: Vec3 | None = None
+    """Its orientation as roll, pitch, yaw about the world's fixed x, y, z axes [rad] (Pinocchio's `rpyToMatrix`)."""
+    quaternion: Annotated[list[float], Field(min_length=4, max_length=4)] | None = None
+    """Or as a unit quaternion in x, y, z, w order (ROS's and Pinocchio's); normalised. Give rpy or quaternion, not both."""
+
+    @model_validator(mode="after")
+    def _one_orientation(self):
+        if self.rpy is not None and self.quaternion is not None:
+            raise ValueError("give the orientation as rpy or as quaternion, not both")
+        if self.quaternion is not None and sum(x * x for x in self.quaternion) < 1e-18:
+            raise ValueError(f"the quaternion must be nonzero, got {self.quaternion}")
+        return self
+
+
+class UniformMotionConfig(_Oriented):
     type: Literal["uniform"]
-    """`uniform`: constant velocity."""
+    """`uniform`: constant velocity; `rpy` or `quaternion` orient the shape (it translates, it does not turn)."""
     start: Vec3
     """The centre at t = 0, world frame [m]."""
     velocity: Vec3
@@ -247,26 +262,15 @@ ShapeConfig = Annotated[SphereShapeConfig | HalfSpaceShapeConfig | BoxShapeConfi
                         | PointCloudShapeConfig, Field(discriminator="type")]
 
 
-class PoseConfig(_Strict):
+class PoseConfig(_Oriented):
     position: Vec3
     """The obstacle frame's origin, world frame [m]."""
-    rpy: Vec3 | None = None
-    """Its orientation as roll, pitch, yaw about the world's fixed x, y, z axes [rad] (Pinocchio's `rpyToMatrix`)."""
-    quaternion: Annotated[list[float], Field(min_length=4, max_length=4)] | None = None
-    """Or as a unit quaternion in x, y, z, w order (ROS's and Pinocchio's); normalised. Give rpy or quaternion, not both."""
-
-    @model_validator(mode="after")
-    def _one_orientation(self) -> PoseConfig:
-        if self.rpy is not None and self.quaternion is not None:
-            raise ValueError("give the orientation as rpy or as quaternion, not both")
-        if self.quaternion is not None and sum(x * x for x in self.quaternion) < 1e-18:
-            raise ValueError(f"the quaternion must be nonzero, got {self.quaternion}")
-        return self
 
 
 class ObstacleConfig(_Strict):
     """An obstacle: a sphere in the short form (``radius`` and ``motion``), or any ``shape`` with a
-    ``pose`` (static) or a ``motion`` (its frame's origin moves; the orientation stays the identity)."""
+    ``pose`` (static) or a ``motion`` (its frame's origin moves; a uniform motion may give the
+    orientation it keeps, else it is the identity)."""
 
     name: str | None = None
     """A unique name; default `obstacle<i>`."""
@@ -372,6 +376,8 @@ class ControllerConfig(_Strict):
     """The rim blend's width in [0, 1] (ours): 1 blends across the whole cone (the default), 0 is Eq. 18 as printed."""
     influence_distance: PositiveFloat | None = None
     """Ours: collidability leaves out pairs farther than this [m]; null sums every pair (the paper)."""
+    shape_reading: Literal["nearest_point", "spheres"] = "nearest_point"
+    """How collidability reads half-spaces, boxes and capsules (the paper has spheres): `nearest_point` stands each as the sphere at its point nearest each link's centre; `spheres` leaves them to the safety filter (docs/reading.md)."""
     min_distance_geometry: Literal["ellipsoid", "collision"] = "ellipsoid"
     """The baseline's distances: between `ellipsoid`s and spheres, or the real `collision` geometry."""
     gdot_filter_time: float = Field(0.0, ge=0)

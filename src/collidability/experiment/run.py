@@ -43,6 +43,7 @@ from ..measures.min_distance import MinDistanceMeasure
 from ..obstacles import (
     Box,
     Capsule,
+    CloudPoints,
     HalfSpace,
     Motion,
     Obstacle,
@@ -229,42 +230,54 @@ def build_obstacles(config: ExperimentConfig) -> Scene:
 def build_obstacle_set(configs: list[ObstacleConfig], resolve=Path) -> Scene:
     """The :class:`~collidability.obstacles.Scene` of a config's ``obstacles`` list; ``resolve``
     maps a file named in it (a point cloud's) to its path."""
-    obstacles = []
+    obstacles: list[Obstacle] = []
+    clouds: list[CloudPoints] = []
     for i, oc in enumerate(configs):
         m = oc.motion
         motion: Motion
         if m is None:
             pose = oc.pose
             assert pose is not None  # the config allows one of motion and pose
-            rotation = pin.rpy.rpyToMatrix(*pose.rpy) if pose.rpy is not None else None
-            if pose.quaternion is not None:
-                x, y, z, w = np.asarray(pose.quaternion, dtype=float) / np.linalg.norm(pose.quaternion)
-                rotation = pin.Quaternion(w, x, y, z).toRotationMatrix()
-            motion = StaticMotion(np.asarray(pose.position, dtype=float), rotation)
+            motion = StaticMotion(np.asarray(pose.position, dtype=float), _orientation(pose))
         elif m.type == "static":
             motion = StaticMotion(np.asarray(m.position, dtype=float))
         elif m.type == "uniform":
-            motion = UniformMotion(np.asarray(m.start, dtype=float), np.asarray(m.velocity, dtype=float))
+            motion = UniformMotion(np.asarray(m.start, dtype=float), np.asarray(m.velocity, dtype=float),
+                                   start_rotation_world=_orientation(m))
         else:
             if len(m.times) != len(m.positions):
                 raise ConfigError(f"obstacles[{i}].motion: {len(m.times)} times but {len(m.positions)} positions")
             motion = WaypointMotion(m.times, m.positions)
         name = oc.name or f"obstacle{i + 1}"
         if oc.shape is not None and oc.shape.type == "point_cloud":
-            obstacles += cloud_obstacles(oc.shape, motion, name, resolve, f"obstacles[{i}]")
+            spheres, points = cloud_obstacles(oc.shape, motion, name, resolve, f"obstacles[{i}]")
+            clouds.append(CloudPoints(name, np.arange(len(obstacles), len(obstacles) + len(spheres)), points))
+            obstacles += spheres
         elif oc.shape is None:
             assert oc.radius is not None  # the config allows one of radius and shape
             obstacles.append(SphereObstacle(oc.radius, motion, name))
         else:
             shape = shape_of(oc.shape)
             obstacles.append(Obstacle(shape, motion, name))
-    return Scene(obstacles)
+    return Scene(obstacles, clouds)
 
 
-def cloud_obstacles(config: PointCloudShapeConfig, motion: Motion, name: str, resolve, where: str) -> list[Obstacle]:
+def _orientation(config) -> np.ndarray | None:
+    """The rotation (3, 3) of a config's ``rpy`` or ``quaternion`` (x, y, z, w), or ``None``."""
+    if config.rpy is not None:
+        return pin.rpy.rpyToMatrix(*config.rpy)
+    if config.quaternion is not None:
+        x, y, z, w = np.asarray(config.quaternion, dtype=float) / np.linalg.norm(config.quaternion)
+        return pin.Quaternion(w, x, y, z).toRotationMatrix()
+    return None
+
+
+def cloud_obstacles(config: PointCloudShapeConfig, motion: Motion, name: str, resolve,
+                    where: str) -> tuple[list[Obstacle], np.ndarray]:
     """A config's point cloud as its voxel spheres (:func:`collidability.obstacles.point_cloud.voxel_spheres`),
     named ``<name>_<k>``, each moving with the cloud's frame: a static pose turns and shifts the
-    points; a motion's origin carries them (its orientation is the identity)."""
+    points; a motion's origin carries them (its orientation is the identity). Also the points
+    (N, 3), world frame at t = 0, less the first sphere's centre (:class:`CloudPoints`)."""
     try:
         points = load_points(resolve(config.file))
     except CollidabilityError as error:
@@ -282,7 +295,7 @@ def cloud_obstacles(config: PointCloudShapeConfig, motion: Motion, name: str, re
         else:
             sphere_motion = StaticMotion(centre)
         out.append(SphereObstacle(float(radius), sphere_motion, f"{name}_{k}"))
-    return out
+    return out, points @ rotation.T + origin - world[0]
 
 
 def shape_of(config: ShapeConfig) -> Shape:
@@ -535,7 +548,8 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     if measure == "collidability":
         subtasks.append(Subtask(CollidabilityMeasure(robot, ellipsoids, links, cc.phi_max, cc.distance_floor,
                                                      cc.still_speed, cc.rim_smoothing,
-                                                     influence_distance=cc.influence_distance), cc.alpha_avoid))
+                                                     influence_distance=cc.influence_distance,
+                                                     shape_reading=cc.shape_reading), cc.alpha_avoid))
     elif measure == "min_distance":
         subtasks.append(Subtask(MinDistanceMeasure(robot, ellipsoids, links, cc.min_distance_geometry,
                                                    cc.distance_floor), cc.alpha_avoid))

@@ -1,6 +1,7 @@
 """Scene families of a sweep: a random start pose, a reachable straight path, and obstacles drawn by
-family (``collision_course``, ``near_miss``, ``crossing``, ``static_clutter``, ``hand``); draws that
-start in collision or out of reach are drawn again, and the reason is kept."""
+family (spheres: ``collision_course``, ``near_miss``, ``crossing``, ``static_clutter``, ``hand``;
+shapes: ``table_clutter``, ``shelf``, ``moving_shapes``); draws that start in collision or out of
+reach are drawn again, and the reason is kept."""
 
 from __future__ import annotations
 
@@ -78,7 +79,12 @@ def _kinematic_pass(robot, state_cls, q0, displacement, duration, threshold, ste
 
 
 #: Scene families (``--family``), in a fixed order that seeds each family's own draws.
-FAMILIES = ("collision_course", "near_miss", "crossing", "static_clutter", "hand")
+FAMILIES = ("collision_course", "near_miss", "crossing", "static_clutter", "hand", "table_clutter", "shelf",
+            "moving_shapes")
+#: The families whose obstacles are shapes other than spheres (docs/study3.md).
+SHAPE_FAMILIES = ("table_clutter", "shelf", "moving_shapes")
+TABLE = {"name": "table", "shape": {"type": "half_space"}, "pose": {"position": [0.0, 0.0, 0.0]}}
+BOARD = 0.02  # [m]: a shelf board's thickness
 
 
 def _support(ellipsoid_world_rotation: np.ndarray, radii: np.ndarray, direction: np.ndarray) -> float:
@@ -115,6 +121,13 @@ def _draw_obstacles(family: str, rng: np.random.Generator, robot, ellipsoids, st
         ellipsoid = ellipsoids[link.name]
         return placement.act(ellipsoid.center), placement.rotation @ ellipsoid.rotation
 
+    if family == "table_clutter":
+        return [dict(TABLE)] + _table_clutter(rng, link_point, links, ellipsoids, path, reach)
+    if family == "shelf":
+        return _shelf(rng, state, path, reach)
+    if family == "moving_shapes":
+        return [_moving_shape(rng, f"obstacle{j + 1}", *_crossing_line(rng, link_point, links, path, duration, reach),
+                              reach) for j in range(n_obstacles)]
     if family == "static_clutter":
         for j in range(int(rng.integers(3, 9))):
             k = int(rng.integers(len(path)))
@@ -148,6 +161,91 @@ def _draw_obstacles(family: str, rng: np.random.Generator, robot, ellipsoids, st
         obstacles.append(_uniform_obstacle(f"obstacle{j + 1}", radius, target - heading * speed * t_cross,
                                            heading * speed))
     return obstacles
+
+
+def _vec(x) -> list[float]:
+    return [float(v) for v in x]
+
+
+def _table_clutter(rng, link_point, links, ellipsoids, path, reach) -> list[dict]:
+    """3-6 boxes and standing capsules on the table top (z = 0) beside the swept arm: each beside a
+    random link at a random point of the path, 0.5-2 half widths off its ellipsoid, as tall as
+    that link's centre is high (within 10 % of reach)."""
+    obstacles = []
+    for j in range(int(rng.integers(3, 7))):
+        k = int(rng.integers(len(path)))
+        link = links[rng.integers(len(links))]
+        center, rotation = link_point(k, link)
+        height = float(np.clip(center[2] + rng.uniform(-0.1, 0.1) * reach, 0.05 * reach, 0.7 * reach))
+        half_width = rng.uniform(0.04, 0.08) * reach
+        direction = np.array([*_unit(rng)[:2], 0.0])
+        direction /= np.linalg.norm(direction)
+        gap = rng.uniform(0.5, 2.0) * half_width
+        xy = center + direction * (_support(rotation, ellipsoids[link.name].radii, direction) + half_width + gap)
+        position = [float(xy[0]), float(xy[1]), 0.5 * height]
+        if rng.uniform() < 0.5:
+            shape: dict = {"type": "box", "size": [2 * half_width, 2 * half_width * rng.uniform(0.6, 1.4), height]}
+            pose = {"position": position, "rpy": [0.0, 0.0, float(rng.uniform(-np.pi, np.pi))]}
+        else:  # a cylinder's stand-in: the capsule that holds it, standing on the table
+            shape = {"type": "capsule", "radius": float(half_width), "length": max(height - 2 * half_width, 1e-3)}
+            pose = {"position": position}
+        obstacles.append({"name": f"obstacle{j + 1}", "shape": shape, "pose": pose})
+    return obstacles
+
+
+def _shelf(rng, state, path, reach) -> list[dict]:
+    """A compartment around the path's end: bottom and top boards, two sides and a back, open
+    towards the path's start, the end point 5-12 % of reach past the opening and in the lower
+    half of the compartment's height. Its frame: x along the path's horizontal direction."""
+    robot = state.robot
+    state.update(path[0], np.zeros(robot.nv))
+    start = state.ee_position.copy()
+    state.update(path[-1], np.zeros(robot.nv))
+    end = state.ee_position.copy()
+    heading = np.array([end[0] - start[0], end[1] - start[1], 0.0])
+    if np.linalg.norm(heading) < 0.5 * np.linalg.norm(end - start):
+        return []  # too steep a path to enter a shelf: drawn again
+    x_axis = heading / np.linalg.norm(heading)
+    y_axis = np.array([-x_axis[1], x_axis[0], 0.0])
+    z_axis = np.array([0.0, 0.0, 1.0])
+    width, height, depth = rng.uniform(0.3, 0.45) * reach, rng.uniform(0.25, 0.35) * reach, rng.uniform(0.3, 0.4) * reach
+    entry = rng.uniform(0.05, 0.12) * reach  # the end point's depth past the opening
+    below = rng.uniform(0.35, 0.5) * height  # its height above the bottom board
+    inner = end + x_axis * (0.5 * depth - entry) + z_axis * (0.5 * height - below)  # the compartment's centre
+    yaw = float(np.arctan2(x_axis[1], x_axis[0]))
+    boards = {"shelf_bottom": (-z_axis * (0.5 * height + 0.5 * BOARD), [depth, width + 2 * BOARD, BOARD]),
+              "shelf_top": (z_axis * (0.5 * height + 0.5 * BOARD), [depth, width + 2 * BOARD, BOARD]),
+              "shelf_left": (y_axis * (0.5 * width + 0.5 * BOARD), [depth, BOARD, height]),
+              "shelf_right": (-y_axis * (0.5 * width + 0.5 * BOARD), [depth, BOARD, height]),
+              "shelf_back": (x_axis * (0.5 * depth + 0.5 * BOARD), [BOARD, width + 2 * BOARD, height + 2 * BOARD])}
+    return [{"name": name, "shape": {"type": "box", "size": _vec(size)},
+             "pose": {"position": _vec(inner + offset), "rpy": [0.0, 0.0, yaw]}} for name, (offset, size) in boards.items()]
+
+
+def _crossing_line(rng, link_point, links, path, duration, reach) -> tuple[np.ndarray, np.ndarray]:
+    """The start and velocity of a line through the workspace, as ``crossing`` draws it: through
+    a random link's centre at a random time of the path, shifted sideways by 0-25 % of reach."""
+    frac = rng.uniform(0.2, 0.9)
+    k = int(round(frac * (len(path) - 1)))
+    target, _ = link_point(k, links[rng.integers(len(links))])
+    speed = rng.uniform(0.1, 0.2) * reach
+    heading = _unit(rng)
+    target = target + _perpendicular(rng, heading) * rng.uniform(0.0, 0.25) * reach
+    return target - heading * speed * frac * duration, heading * speed
+
+
+def _moving_shape(rng, name: str, start: np.ndarray, velocity: np.ndarray, reach: float) -> dict:
+    """A box (edges 8-16 % of reach) or a capsule (radius 3-6 %, length 15-30 % of reach), in a
+    random orientation it keeps, translating uniformly from ``start``."""
+    rpy = _vec(rng.uniform(-np.pi, np.pi, 3))
+    shape: dict
+    if rng.uniform() < 0.5:
+        shape = {"type": "box", "size": _vec(rng.uniform(0.08, 0.16, 3) * reach)}
+    else:
+        shape = {"type": "capsule", "radius": float(rng.uniform(0.03, 0.06) * reach),
+                 "length": float(rng.uniform(0.15, 0.3) * reach)}
+    return {"name": name, "shape": shape, "motion": {"type": "uniform", "start": _vec(start), "velocity": _vec(velocity),
+                                                     "rpy": rpy}}
 
 
 def _clear_of_the_path(robot, ellipsoids, state, path: np.ndarray, obstacles, duration: float,
@@ -190,6 +288,12 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
     - ``static_clutter``: 3-8 static spheres beside the swept arm, 0.5-2 radii off a random link
       at a random point of the path.
     - ``hand``: the collision-course draw with every sphere aimed at the last moving link.
+    - ``table_clutter``: a table top (a half-space at z = 0, the base on it) and 3-6 boxes and
+      standing capsules (a cylinder's stand-in) on it beside the swept arm; a path whose arm comes
+      within 2 cm of the table is drawn again.
+    - ``shelf``: a compartment of five boards around the path's end, open towards its start (a
+      path steeper than 60 degrees is drawn again).
+    - ``moving_shapes``: the ``crossing`` draw with boxes and capsules in random orientations.
 
     The other families' draws are seeded by ``(seed, family's index in FAMILIES)``. A draw whose
     start pose is singular or in collision, or whose path is out of reach, is drawn again and logged.
@@ -241,7 +345,16 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
                 rejected.append(why)
                 continue
             obstacles = _draw_obstacles(family, rng, robot, ellipsoids, state, path, duration, reach, n_obstacles)
+            if not obstacles:
+                rejected.append("path too steep to enter a shelf")
+                continue
             oset: Scene = build_obstacle_set([ObstacleConfig.model_validate(o) for o in obstacles])
+            if family == "table_clutter":  # a path a user would give: it keeps off the table
+                table = build_obstacle_set([ObstacleConfig.model_validate(TABLE)])
+                closest = _clear_of_the_path(robot, ellipsoids, state, path, table, duration, 0.1)
+                if closest < 0.02:
+                    rejected.append(f"path runs into the table ({closest:.3f} m)")
+                    continue
             state.update(q0, np.zeros(robot.nv))
             try:
                 check_start(robot, ellipsoids, oset, state)

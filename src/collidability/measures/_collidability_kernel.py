@@ -23,8 +23,10 @@ from .._kinematics_kernel import (
     link_point_kinematics,
     rigid_points_gradient,
 )
+from ..geometry._primitive_kernel import BOX
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
+SPHERES_ONLY, NEAREST_POINT = 0, 1  # the readings of shapes other than spheres (params[5]; docs/reading.md)
 _TINY = 1e-300
 
 
@@ -208,6 +210,36 @@ def pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, grad):
 
 
 @njit(cache=True, error_model="numpy")
+def _pair_scratch():
+    """The scratch of a pair loop: ``grad`` (6,), then ``X``, ``V``, ``D``, ``x_c``, ``v_c``,
+    ``gx``, ``gv`` (3,) each."""
+    return (np.empty(6), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
+            np.empty(3))
+
+
+@njit(cache=True, error_model="numpy")
+def _pair_into_sums(l, R, radii, xc, vc, obstacle_radius, phi_max, floor, still_speed, eps, grad, X, V, D, gx, gv,
+                    sum_gx, sum_gv, sum_rot):
+    """One pair of link ``l`` (its rotation ``R``) and a sphere of ``obstacle_radius`` at ``x_c``
+    from the link centre, moving at ``v_c``: ``(c_ij, label, phi)``, with ``gx``, ``gv`` the world
+    gradients ``dc/dx_c``, ``dc/dv_c``, added to the link's sums."""
+    for i in range(3):  # X = Q x_c, V = Q v_c (Eq. 10), Q = D^-1 R^T
+        D[i] = radii[l, i] + obstacle_radius
+        X[i] = (R[0, i] * xc[0] + R[1, i] * xc[1] + R[2, i] * xc[2]) / D[i]
+        V[i] = (R[0, i] * vc[0] + R[1, i] * vc[1] + R[2, i] * vc[2]) / D[i]
+    value, label, phi = pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, grad)
+    for i in range(3):  # world frame: dc/dx_c = R D^-1 dc/dX
+        gx[i] = (R[i, 0] * grad[0] / D[0] + R[i, 1] * grad[1] / D[1] + R[i, 2] * grad[2] / D[2])
+        gv[i] = (R[i, 0] * grad[3] / D[0] + R[i, 1] * grad[4] / D[1] + R[i, 2] * grad[5] / D[2])
+        sum_gx[l, i] += gx[i]
+        sum_gv[l, i] += gv[i]
+    sum_rot[l, 0] += xc[1] * gx[2] - xc[2] * gx[1] + vc[1] * gv[2] - vc[2] * gv[1]
+    sum_rot[l, 1] += xc[2] * gx[0] - xc[0] * gx[2] + vc[2] * gv[0] - vc[0] * gv[2]
+    sum_rot[l, 2] += xc[0] * gx[1] - xc[1] * gx[0] + vc[0] * gv[1] - vc[1] * gv[0]
+    return value, label, phi
+
+
+@njit(cache=True, error_model="numpy")
 def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_positions, obstacle_velocities,
                         obstacle_radii, phi_max, floor, still_speed, eps, influence,
                         values, labels, phis, sum_gx, sum_gv, sum_rot):
@@ -223,14 +255,7 @@ def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_posit
     """
     penetrating = 0
     L, K = centers.shape[0], obstacle_positions.shape[0]
-    grad = np.empty(6)
-    X = np.empty(3)
-    V = np.empty(3)
-    D = np.empty(3)
-    xc = np.empty(3)
-    vc = np.empty(3)
-    gx = np.empty(3)
-    gv = np.empty(3)
+    grad, X, V, D, xc, vc, gx, gv = _pair_scratch()
     for l in range(L):
         for i in range(3):
             sum_gx[l, i] = 0.0
@@ -248,37 +273,136 @@ def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_posit
                 labels[l, j] = ZERO
                 phis[l, j] = 0.0
                 continue
-            for i in range(3):  # X = Q x_c, V = Q v_c (Eq. 10), Q = D^-1 R^T
-                D[i] = radii[l, i] + obstacle_radii[j]
-                X[i] = (R[0, i] * xc[0] + R[1, i] * xc[1] + R[2, i] * xc[2]) / D[i]
-                V[i] = (R[0, i] * vc[0] + R[1, i] * vc[1] + R[2, i] * vc[2]) / D[i]
-            value, label, phi = pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, grad)
+            value, label, phi = _pair_into_sums(l, R, radii, xc, vc, obstacle_radii[j], phi_max, floor, still_speed,
+                                                eps, grad, X, V, D, gx, gv, sum_gx, sum_gv, sum_rot)
             values[l, j] = value
             labels[l, j] = label
             phis[l, j] = phi
             if label == PENETRATION:
                 penetrating += 1
-            for i in range(3):  # world frame: dc/dx_c = R D^-1 dc/dX
-                gx[i] = (R[i, 0] * grad[0] / D[0] + R[i, 1] * grad[1] / D[1] + R[i, 2] * grad[2] / D[2])
-                gv[i] = (R[i, 0] * grad[3] / D[0] + R[i, 1] * grad[4] / D[1] + R[i, 2] * grad[5] / D[2])
-                sum_gx[l, i] += gx[i]
-                sum_gv[l, i] += gv[i]
-            sum_rot[l, 0] += xc[1] * gx[2] - xc[2] * gx[1] + vc[1] * gv[2] - vc[2] * gv[1]
-            sum_rot[l, 1] += xc[2] * gx[0] - xc[0] * gx[2] + vc[2] * gv[0] - vc[0] * gv[2]
-            sum_rot[l, 2] += xc[0] * gx[1] - xc[1] * gx[0] + vc[0] * gv[1] - vc[1] * gv[0]
+    return penetrating
+
+
+@njit(cache=True, error_model="numpy")
+def nearest_shape_point(center, kind, normal, offset, size, position, frame, point, projector):
+    """The point of a half-space, box or capsule nearest the link centre ``center``, as a sphere.
+
+    ``kind`` -1: the half-space ``normal . x <= offset``; ``BOX`` (half extents ``size``) or
+    ``CAPSULE`` (``size = (radius, half length, 0)``, along its frame's z) at ``position`` with
+    axes ``frame`` (columns, world). Writes ``point`` (3,), the centre of the sphere that stands for
+    the shape (the nearest point of the solid, or of a capsule's axis), and ``projector`` (3, 3),
+    ``d point / d center`` (symmetric: the projection on the free directions). Returns the
+    sphere's radius (a capsule's; else 0). Projection on a convex set is continuous and
+    1-Lipschitz, so the reading is continuous in the link's pose.
+    """
+    if kind < 0:
+        s = normal[0] * center[0] + normal[1] * center[1] + normal[2] * center[2] - offset
+        inside = s <= 0.0
+        for i in range(3):
+            point[i] = center[i] if inside else center[i] - s * normal[i]
+            for j in range(3):
+                projector[i, j] = (1.0 if i == j else 0.0) - (0.0 if inside else normal[i] * normal[j])
+        return 0.0
+    f0 = frame[0, 0] * (center[0] - position[0]) + frame[1, 0] * (center[1] - position[1]) \
+        + frame[2, 0] * (center[2] - position[2])
+    f1 = frame[0, 1] * (center[0] - position[0]) + frame[1, 1] * (center[1] - position[1]) \
+        + frame[2, 1] * (center[2] - position[2])
+    f2 = frame[0, 2] * (center[0] - position[0]) + frame[1, 2] * (center[1] - position[1]) \
+        + frame[2, 2] * (center[2] - position[2])
+    radius = 0.0
+    if kind == BOX:  # clamp to the box, axis by axis (its frame)
+        free0 = 1.0 if abs(f0) < size[0] else 0.0
+        free1 = 1.0 if abs(f1) < size[1] else 0.0
+        free2 = 1.0 if abs(f2) < size[2] else 0.0
+        f0, f1, f2 = min(size[0], max(-size[0], f0)), min(size[1], max(-size[1], f1)), min(size[2], max(-size[2], f2))
+    else:  # CAPSULE: the sphere of its axis nearest the centre
+        radius = size[0]
+        free0, free1, free2 = 0.0, 0.0, 1.0 if abs(f2) < size[1] else 0.0
+        f0, f1, f2 = 0.0, 0.0, min(size[1], max(-size[1], f2))
+    for i in range(3):
+        point[i] = position[i] + frame[i, 0] * f0 + frame[i, 1] * f1 + frame[i, 2] * f2
+        for j in range(3):
+            projector[i, j] = frame[i, 0] * free0 * frame[j, 0] + frame[i, 1] * free1 * frame[j, 1] \
+                + frame[i, 2] * free2 * frame[j, 2]
+    return radius
+
+
+@njit(cache=True, error_model="numpy")
+def shape_collidability_pairs(centers, rotations, radii, link_joints, link_velocity, plane_normals, plane_offsets,
+                              plane_velocities, kinds, sizes, positions, frames, primitive_velocities, phi_max, floor,
+                              still_speed, eps, influence, column, values, labels, phis, sum_gx, sum_gv, sum_rot):
+    """The nearest-point reading of the half-spaces, boxes and capsules (docs/reading.md).
+
+    Each shape stands, for each link, as the sphere of :func:`nearest_shape_point` (its point
+    nearest the link centre), moving with the shape's velocity; its ``c_ij`` is the sphere's of
+    Eqs. 10-33. Columns ``column`` on of ``values``, ``labels``, ``phis`` receive the half-spaces
+    then the primitives; the per-link sums are added to (as :func:`collidability_pairs` fills
+    them), with ``dc/dx_c`` taken through the point's dependence on the centre:
+    ``dx_c / dx_ic = P - I``. A link on joint 0 and such a shape are the robot's mount: 0.
+    Returns the number of penetrating pairs.
+    """
+    penetrating = 0
+    L, K_h, K_p = centers.shape[0], plane_offsets.shape[0], kinds.shape[0]
+    grad, X, V, D, xc, vc, gx, gv = _pair_scratch()
+    point = np.empty(3)
+    projector = np.empty((3, 3))
+    no_vector = np.zeros(3)
+    no_frame = np.zeros((3, 3))
+    for l in range(L):
+        R = rotations[l]
+        reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
+        for o in range(K_h + K_p):
+            col = column + o
+            values[l, col] = 0.0
+            labels[l, col] = ZERO
+            phis[l, col] = 0.0
+            if link_joints[l] == 0:  # the mount
+                continue
+            if o < K_h:
+                rho = nearest_shape_point(centers[l], -1, plane_normals[o], plane_offsets[o], no_vector, no_vector,
+                                          no_frame, point, projector)
+                velocity = plane_velocities[o]
+            else:
+                p = o - K_h
+                rho = nearest_shape_point(centers[l], kinds[p], no_vector, 0.0, sizes[p], positions[p], frames[p],
+                                          point, projector)
+                velocity = primitive_velocities[p]
+            for i in range(3):
+                xc[i] = point[i] - centers[l, i]
+                vc[i] = velocity[i] - link_velocity[l, i]
+            distance = math.sqrt(xc[0] * xc[0] + xc[1] * xc[1] + xc[2] * xc[2])
+            if influence < math.inf and distance - reach - rho > influence:
+                continue
+            if distance == 0.0:  # the centre inside the solid: the deepest penetration value, flat
+                values[l, col] = 2.0 / floor + (rho + min(radii[l, 0], min(radii[l, 1], radii[l, 2]))) / (floor * floor)
+                labels[l, col] = PENETRATION
+                penetrating += 1
+                continue
+            value, label, phi = _pair_into_sums(l, R, radii, xc, vc, rho, phi_max, floor, still_speed, eps, grad,
+                                                X, V, D, gx, gv, sum_gx, sum_gv, sum_rot)
+            values[l, col] = value
+            labels[l, col] = label
+            phis[l, col] = phi
+            if label == PENETRATION:
+                penetrating += 1
+            for i in range(3):  # x_c = point(x_ic) - x_ic: the sums hold -dc/dx_ic, so subtract P dc/dx_c
+                sum_gx[l, i] -= projector[i, 0] * gx[0] + projector[i, 1] * gx[1] + projector[i, 2] * gx[2]
     return penetrating
 
 
 @njit(cache=True, error_model="numpy")
 def collidability_and_gradient(centers, rotations, radii, support, ancestor, J_world, J, J_pinv, JJt_inv, dJ,
-                               task_velocity, obstacle_positions, obstacle_velocities, obstacle_radii, params,
-                               values, labels, phis, sums, jac_p, jac_w, link_velocity, d_qdot, gradient):
+                               task_velocity, obstacle_positions, obstacle_velocities, obstacle_radii, shapes,
+                               params, values, labels, phis, sums, jac_p, jac_w, link_velocity, d_qdot, gradient):
     """``C`` (Eq. 34) pair by pair and ``dC/dtheta`` (nv,) in one call; returns ``(C, penetrating pairs)``.
 
     The chain of :func:`link_point_kinematics` (link centres' velocities under
-    ``qdot_d = J^+ xdot_d``, Eq. 15), :func:`collidability_pairs`, ``d qdot_d / dq`` and
-    :func:`rigid_points_gradient`. ``params = (phi_max, distance_floor, still_speed, rim_smoothing
-    [, influence_distance])``; ``sums`` (3, L, 3) receives the per-link sums of ``collidability_pairs``.
+    ``qdot_d = J^+ xdot_d``, Eq. 15), :func:`collidability_pairs`, then, when ``params[5]`` is
+    :data:`NEAREST_POINT`, :func:`shape_collidability_pairs` into columns K on of ``values``,
+    ``d qdot_d / dq`` and :func:`rigid_points_gradient`. ``params = (phi_max, distance_floor,
+    still_speed, rim_smoothing, influence_distance, shape reading)``; ``shapes = (link_joints,
+    half-space normals, offsets, velocities, primitive kinds, sizes, positions, frames,
+    velocities)`` at this instant; ``sums`` (3, L, 3) receives the per-link sums.
     """
     qdot_d = J_pinv @ task_velocity
     link_point_kinematics(J_world, support, centers, qdot_d, jac_p, jac_w, link_velocity)
@@ -286,6 +410,12 @@ def collidability_and_gradient(centers, rotations, radii, support, ancestor, J_w
                                       obstacle_velocities, obstacle_radii, params[0], params[1], params[2],
                                       params[3], params[4] if params.shape[0] > 4 else math.inf,
                                       values, labels, phis, sums[0], sums[1], sums[2])
+    if params.shape[0] > 5 and params[5] == NEAREST_POINT:
+        link_joints, normals, offsets, plane_velocities, kinds, sizes, positions, frames, primitive_velocities = shapes
+        penetrating += shape_collidability_pairs(
+            centers, rotations, radii, link_joints, link_velocity, normals, offsets, plane_velocities, kinds, sizes,
+            positions, frames, primitive_velocities, params[0], params[1], params[2], params[3], params[4],
+            obstacle_positions.shape[0], values, labels, phis, sums[0], sums[1], sums[2])
     desired_velocity_jacobian(dJ, J, J_pinv, JJt_inv, task_velocity, qdot_d, d_qdot)
     # x_c and v_c hold the link centre with a minus sign, hence the negated sums.
     rigid_points_gradient(J_world, support, ancestor, centers, qdot_d, jac_p, jac_w, d_qdot, sums[0], sums[2],

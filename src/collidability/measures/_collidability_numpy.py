@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry._primitive_kernel import BOX
 from .base import soft_inverse
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
@@ -157,3 +158,36 @@ def pair_values_and_gradients(X, V, D, phi_max, distance_floor, still_speed,
                                        rim_smoothing)
     grads = np.imag(values[:, 1:]) / _COMPLEX_STEP  # (P, 6)
     return np.real(values[:, 0]), labels[:, 0], phi[:, 0], grads[:, :3].reshape(P, 3), grads[:, 3:].reshape(P, 3)
+
+
+def nearest_shape_points(centers: np.ndarray, half_spaces, primitives):
+    """The nearest-point reading's spheres (docs/reading.md), the numpy reference of
+    ``_collidability_kernel.nearest_shape_point``, for L link centres and the sample's
+    half-spaces then primitives (S = K_h + K_p).
+
+    Returns ``points`` (L, S, 3), each shape's point nearest each centre (of a capsule: of its
+    axis); ``projectors`` (L, S, 3, 3), ``d point / d center``; ``radii`` (S,), a capsule's radius,
+    else 0; ``velocities`` (S, 3), the shapes' velocities [m/s]. World frame.
+    """
+    centers = np.asarray(centers, dtype=float)
+    L, eye = centers.shape[0], np.eye(3)
+    normals = half_spaces.normals
+    s = centers @ normals.T - half_spaces.offsets[None, :]  # (L, K_h)
+    outside = (s > 0.0)[..., None]
+    points_h = centers[:, None, :] - np.where(outside, s[..., None], 0.0) * normals[None]
+    projectors_h = eye - outside[..., None] * np.einsum("ki,kj->kij", normals, normals)[None]
+    frames, sizes = primitives.frames, primitives.sizes
+    local = np.einsum("kia,lki->lka", frames, centers[:, None, :] - primitives.positions[None])  # (L, K_p, 3)
+    box = (primitives.kinds == BOX)[None, :, None]
+    box_half = sizes[None]
+    capsule_half = np.stack([np.zeros_like(sizes[:, 0]), np.zeros_like(sizes[:, 0]), sizes[:, 1]], axis=1)[None]
+    half = np.where(box, box_half, capsule_half)
+    free = (np.abs(local) < half).astype(float)
+    local = np.clip(local, -half, half)
+    points_p = primitives.positions[None] + np.einsum("kia,lka->lki", frames, local)
+    projectors_p = np.einsum("kia,lka,kja->lkij", frames, free, frames)
+    radii = np.concatenate([np.zeros(len(normals)), np.where(primitives.kinds == BOX, 0.0, sizes[:, 0])])
+    velocities = np.concatenate([half_spaces.velocities, primitives.velocities])
+    return (np.concatenate([points_h, points_p], axis=1).reshape(L, -1, 3),
+            np.concatenate([np.broadcast_to(projectors_h, (L, len(normals), 3, 3)), projectors_p], axis=1),
+            radii, velocities)

@@ -66,6 +66,7 @@ from ._collidability_numpy import (  # the numpy form of the pair function: back
     SPLINE,  # noqa: F401
     ZERO,  # noqa: F401
     _to_unit_sphere,
+    nearest_shape_points,
     pair_values,
     pair_values_and_gradients,
 )
@@ -75,6 +76,8 @@ DEFAULT_PHI_MAX = np.pi / 2
 DEFAULT_DISTANCE_FLOOR = 0.01
 DEFAULT_STILL_SPEED = 0.01
 DEFAULT_RIM_SMOOTHING = 1.0  # blend across the whole cone (docs/reproduction.md: why)
+#: How half-spaces, boxes and capsules enter C, in the compiled kernel's code order (docs/reading.md).
+SHAPE_READINGS = ("spheres", "nearest_point")
 
 
 def check_measure_parameters(phi_max: float, distance_floor: float, still_speed: float,
@@ -161,7 +164,8 @@ class CollidabilityResult:
 
     Attributes:
         value, gradient: ``C`` (Eq. 34) and ``dC/dtheta`` (nv,).
-        pair_values: (L, K) ``c_ij``.
+        pair_values: (L, K) ``c_ij``: the spheres, then the half-spaces and the primitives the
+            measure reads (``CollidabilityMeasure.shape_count``).
         branches: (L, K) labels, see ``BRANCH_NAMES``.
         phi: (L, K) spline angle (meaningful on spline pairs).
     """
@@ -192,6 +196,13 @@ class CollidabilityMeasure(Measure):
     distance is at least its separation) and ``tests/test_reliability.py`` bounds the error. It
     makes far obstacles (perception's hundreds) cost next to nothing.
 
+    ``shape_reading`` says how half-spaces, boxes and capsules enter ``C`` (the paper has
+    spheres only; docs/reading.md): ``nearest_point`` (the default) stands each, for each link,
+    as the sphere at its point nearest the link's ellipsoid centre (a capsule: the sphere of its
+    axis there), moving with the shape, and sums its ``c_ij`` as a sphere's; the gradient runs
+    through that point's dependence on the link's pose. ``spheres`` leaves those shapes to the
+    safety filter. Sphere obstacles give the same ``c_ij`` either way, bit for bit.
+
     Args:
         robot: the arm.
         ellipsoids: link name -> :class:`~collidability.geometry.Ellipsoid` in the link frame.
@@ -202,6 +213,7 @@ class CollidabilityMeasure(Measure):
         rim_smoothing: the rim blend's width in [0, 1]; 0 is Eq. 18 as printed.
         backend: ``numba`` (the compiled kernel) or ``numpy`` (its reference).
         influence_distance: above [m], or ``None``.
+        shape_reading: ``nearest_point`` or ``spheres`` (above).
     """
 
     name = "collidability"
@@ -210,9 +222,13 @@ class CollidabilityMeasure(Measure):
                  phi_max: float = DEFAULT_PHI_MAX, distance_floor: float = DEFAULT_DISTANCE_FLOOR,
                  still_speed: float = DEFAULT_STILL_SPEED,
                  rim_smoothing: float = DEFAULT_RIM_SMOOTHING, backend: str = "numba",
-                 influence_distance: float | None = None) -> None:
+                 influence_distance: float | None = None, shape_reading: str = "nearest_point") -> None:
         if backend not in ("numba", "numpy"):
             raise CollidabilityError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+        if shape_reading not in SHAPE_READINGS:
+            raise CollidabilityError(f"shape_reading must be one of {', '.join(map(repr, SHAPE_READINGS))}, got "
+                                     f"{shape_reading!r}")
+        self.shape_reading = shape_reading
         check_measure_parameters(phi_max, distance_floor, still_speed, rim_smoothing)
         if influence_distance is not None and not (np.isfinite(influence_distance) and influence_distance > 0):
             raise CollidabilityError(f"influence_distance must be a finite number of metres > 0 or None, got "
@@ -228,8 +244,15 @@ class CollidabilityMeasure(Measure):
         self._buffers: tuple | None = None
         self.last: CollidabilityResult | None = None
 
+    def shape_count(self, scene: SceneSample) -> int:
+        """How many of the scene's obstacles other than spheres the measure reads (half-spaces,
+        then primitives: columns K on of its pair arrays)."""
+        if self.shape_reading == "spheres":
+            return 0
+        return len(scene.half_spaces.offsets) + len(scene.primitives.kinds)
+
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
-        if self.backend == "numba" and len(self.links) and len(scene.spheres.radii):
+        if self.backend == "numba" and len(self.links) and len(scene.spheres.radii) + self.shape_count(scene):
             value, gradient = self._evaluate_compiled(state, scene)  # the control loop's path: no per-pair copies
             return MeasureResult(value, gradient.copy())
         return self.evaluate_detailed(state, scene).as_result()
@@ -237,7 +260,7 @@ class CollidabilityMeasure(Measure):
     def evaluate_detailed(self, state: RobotState, scene: SceneSample) -> CollidabilityResult:
         """Value, gradient and the per-pair detail (values, branches, phi), as copies."""
         links = self.links
-        L, K, nv = len(links), len(scene.spheres.radii), state.robot.nv
+        L, K, nv = len(links), len(scene.spheres.radii) + self.shape_count(scene), state.robot.nv
         if L == 0 or K == 0:
             self.penetration = False
             self.last = CollidabilityResult(0.0, np.zeros(nv), np.zeros((L, K)), np.zeros((L, K), np.int8),
@@ -257,7 +280,7 @@ class CollidabilityMeasure(Measure):
         qdot_d = state.J_pinv @ scene.task_velocity  # Eq. 15
         twist = jac @ qdot_d  # (L, 6)
         link_velocity = twist[:, :3] + cross(twist[:, 3:], x_ic)  # (L, 3)
-        values, labels, phi, sum_gx, sum_gv, sum_rot = self._pairs_numpy(L, K, link_velocity, scene)
+        values, labels, phi, sum_gx, sum_gv, sum_rot = self._pairs_numpy(link_velocity, scene)
         d_velocity = self._link_velocity_jacobian(state, jac, jac_p, twist, x_ic, qdot_d, scene)
         gradient = -(np.einsum("li,lik->k", sum_gx, jac_p) + np.einsum("li,lik->k", sum_rot, jac_w)
                      + np.einsum("li,lik->k", sum_gv, d_velocity))
@@ -275,46 +298,76 @@ class CollidabilityMeasure(Measure):
         """
         links, robot, nv = self.links, state.robot, state.robot.nv
         links.update(state)
-        L, K = len(links), len(scene.spheres.radii)
+        L, K = len(links), len(scene.spheres.radii) + self.shape_count(scene)
         if self._buffers is None or self._buffers[0].shape != (L, K):
             self._buffers = (np.zeros((L, K)), np.zeros((L, K), np.int8), np.zeros((L, K)), np.zeros((3, L, 3)),
                              np.zeros((L, 3, nv)), np.zeros((L, 3, nv)), np.zeros((L, 3)), np.zeros((nv, nv)),
                              np.zeros(nv))
-        params = np.array([self.phi_max, self.distance_floor, self.still_speed, self.rim_smoothing,
-                           self.influence_distance])
         gradient = self._buffers[-1]
+        half_spaces, primitives = scene.half_spaces, scene.primitives
         total, penetrating = collidability_and_gradient(
             links.centers, links.rotations, links.radii, links.support, robot.dof_ancestor, state.joint_jacobians,
             state.J, state.J_pinv, state.JJt_inv, state.task_jacobian_derivative(),
             np.ascontiguousarray(scene.task_velocity, dtype=float),
             np.ascontiguousarray(scene.spheres.positions, dtype=float),
             np.ascontiguousarray(scene.spheres.velocities, dtype=float),
-            np.ascontiguousarray(scene.spheres.radii, dtype=float), params, *self._buffers)
+            np.ascontiguousarray(scene.spheres.radii, dtype=float),
+            (links.joint_ids.astype(np.int64), half_spaces.normals, half_spaces.offsets, half_spaces.velocities,
+             primitives.kinds, primitives.sizes, primitives.positions, primitives.frames, primitives.velocities),
+            self.kernel_parameters(), *self._buffers)
         self.penetration = penetrating > 0
         return float(total), gradient
 
-    def _pairs_numpy(self, L, K, link_velocity, scene):
-        """The vectorised numpy reference of the compiled pair kernel (same outputs)."""
+    def kernel_parameters(self) -> np.ndarray:
+        """``(phi_max, distance_floor, still_speed, rim_smoothing, influence_distance, shape reading)``,
+        the compiled kernel's ``params``."""
+        return np.array([self.phi_max, self.distance_floor, self.still_speed, self.rim_smoothing,
+                         self.influence_distance, SHAPE_READINGS.index(self.shape_reading)], dtype=float)
+
+    def _pairs_numpy(self, link_velocity, scene):
+        """The vectorised numpy reference of the compiled pair kernels (same outputs): the spheres,
+        then the shapes' nearest-point spheres (``nearest_shape_points``)."""
         links = self.links
+        L, K_s = len(links), len(scene.spheres.radii)
         x_c = scene.spheres.positions[None, :, :] - links.centers[:, None, :]  # (L, K, 3), Eq. 12
         v_c = scene.spheres.velocities[None, :, :] - link_velocity[:, None, :]  # Eq. 14
+        radii = np.broadcast_to(scene.spheres.radii, (L, K_s))
+        left_out = np.zeros((L, K_s), bool)
+        projectors = np.zeros((L, 0, 3, 3))
+        if self.shape_count(scene):
+            points, projectors, shape_radii, shape_velocities = nearest_shape_points(
+                links.centers, scene.half_spaces, scene.primitives)
+            x_c = np.concatenate([x_c, points - links.centers[:, None, :]], axis=1)
+            v_c = np.concatenate([v_c, shape_velocities[None] - link_velocity[:, None, :]], axis=1)
+            radii = np.concatenate([radii, np.broadcast_to(shape_radii, (L, len(shape_radii)))], axis=1)
+            mount = np.broadcast_to((links.joint_ids == 0)[:, None], (L, len(shape_radii)))
+            left_out = np.concatenate([left_out, mount], axis=1)
+        K = x_c.shape[1]
+        inside = np.all(x_c == 0.0, axis=2)  # a link centre inside a shape: flat, no gradient
+        inside[:, :K_s] = False
         R = np.broadcast_to(links.rotations[:, None], (L, K, 3, 3))
-        X, V, D = _to_unit_sphere(R, links.radii[:, None, :], scene.spheres.radii[None, :], x_c, v_c)
+        X, V, D = _to_unit_sphere(R, links.radii[:, None, :], radii, np.where(inside[..., None], 1.0, x_c), v_c)
         values, labels, phi, dX, dV = pair_values_and_gradients(
             X.reshape(-1, 3), V.reshape(-1, 3), D.reshape(-1, 3), self.phi_max, self.distance_floor,
             self.still_speed, self.rim_smoothing)
         if np.isfinite(self.influence_distance):  # the pairs left out (the compiled kernel's test)
-            bound = np.linalg.norm(x_c, axis=2) - links.radii.max(axis=1)[:, None] - scene.spheres.radii[None, :]
-            far = (bound > self.influence_distance).reshape(-1)
-            values, labels, phi = np.where(far, 0.0, values), np.where(far, ZERO, labels), np.where(far, 0.0, phi)
-            dX, dV = np.where(far[:, None], 0.0, dX), np.where(far[:, None], 0.0, dV)
+            bound = np.linalg.norm(x_c, axis=2) - links.radii.max(axis=1)[:, None] - radii
+            left_out = left_out | (bound > self.influence_distance)
+        deepest = (2.0 / self.distance_floor + D.min(axis=2) / self.distance_floor**2).reshape(-1)
+        inside, left_out = inside.reshape(-1), left_out.reshape(-1)
+        values = np.where(inside, deepest, values)
+        labels = np.where(inside, PENETRATION, labels)
+        flat = left_out | inside
+        values, labels, phi = np.where(left_out, 0.0, values), np.where(left_out, ZERO, labels), np.where(flat, 0.0, phi)
+        dX, dV = np.where(flat[:, None], 0.0, dX), np.where(flat[:, None], 0.0, dV)
         # World-frame gradients: dc/dx_c = R D^-1 dc/dX (likewise for v_c).
         g_x = np.einsum("lkij,lkj->lki", R, dX.reshape(L, K, 3) / D)
         g_v = np.einsum("lkij,lkj->lki", R, dV.reshape(L, K, 3) / D)
         sum_rot = (cross(x_c, g_x) + cross(v_c, g_v)).sum(axis=1)  # rotation of R_i
+        # A shape's point moves with the link centre: dx_c / dx_ic = P - I.
+        sum_gx = g_x.sum(axis=1) - np.einsum("lkij,lkj->li", projectors, g_x[:, K_s:])
         phi = np.where(labels == PENETRATION, 0.0, phi)
-        return (values.reshape(L, K), labels.reshape(L, K), phi.reshape(L, K), g_x.sum(axis=1), g_v.sum(axis=1),
-                sum_rot)
+        return (values.reshape(L, K), labels.reshape(L, K), phi.reshape(L, K), sum_gx, g_v.sum(axis=1), sum_rot)
 
     @staticmethod
     def _link_velocity_jacobian(state, jac, jac_p, twist, x_ic, qdot_d, scene) -> np.ndarray:

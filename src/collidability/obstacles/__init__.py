@@ -2,6 +2,7 @@
 
 from .motion import Motion, StaticMotion, UniformMotion, WaypointMotion, quaternion_xyzw
 from .scene import (
+    CloudPoints,
     HalfSpaceBlock,
     Obstacle,
     ObstacleSample,
@@ -15,6 +16,6 @@ from .scene import (
 from .shapes import SHAPE_KINDS, Box, Capsule, HalfSpace, Shape, Sphere
 
 __all__ = [
-    "SHAPE_KINDS", "Box", "Capsule", "HalfSpace", "HalfSpaceBlock", "PrimitiveBlock", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "Sphere", "SphereBlock",
+    "SHAPE_KINDS", "Box", "Capsule", "CloudPoints", "HalfSpace", "HalfSpaceBlock", "PrimitiveBlock", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "Sphere", "SphereBlock",
     "SphereObstacle", "StaticMotion", "UniformMotion", "WaypointMotion", "as_scene", "quaternion_xyzw",
 ]

@@ -90,6 +90,21 @@ class SphereBlock(NamedTuple):
     indices: np.ndarray
 
 
+class CloudPoints(NamedTuple):
+    """A point cloud's measured points, kept beside the sphere obstacles that cover it.
+
+    Attributes:
+        name: the cloud's name.
+        indices: (n,) the scene indices of its sphere obstacles; they move together.
+        offsets: (N, 3) the points, world frame, less the first sphere's centre at t = 0 [m]: the
+            points move with that sphere (the playback draws them in its frame).
+    """
+
+    name: str
+    indices: np.ndarray
+    offsets: np.ndarray
+
+
 class HalfSpaceBlock(NamedTuple):
     """The scene's half-spaces, packed like :class:`SphereBlock`: the solid of each is
     ``{x : normals[k] . x <= offsets[k]}``, world frame.
@@ -235,14 +250,21 @@ class Scene:
 
     Args:
         obstacles: the :class:`Obstacle` s, in the order every (K, ...) array follows.
+        point_clouds: the measured points behind sphere obstacles that cover a point cloud
+            (:class:`CloudPoints`), for the playback; the measures and the filter read the spheres.
 
     Attributes:
-        obstacles: the list; ``names``: their names.
+        obstacles: the list; ``names``: their names; ``point_clouds``: as given.
         radii: (K_s,) the spheres' radii [m] (the sphere block's).
     """
 
-    def __init__(self, obstacles: Sequence[Obstacle] = ()) -> None:
+    def __init__(self, obstacles: Sequence[Obstacle] = (), point_clouds: Sequence[CloudPoints] = ()) -> None:
         self.obstacles = list(obstacles)
+        self.point_clouds = list(point_clouds)
+        for cloud in self.point_clouds:
+            if not isinstance(cloud, CloudPoints) or not all(0 <= i < len(self.obstacles) for i in cloud.indices):
+                raise CollidabilityError(f"Scene: point_clouds entries must be CloudPoints whose indices name "
+                                         f"obstacles 0..{len(self.obstacles) - 1}, got {cloud!r:.120}")
         for i, obstacle in enumerate(self.obstacles):
             if not isinstance(obstacle, Obstacle):
                 raise CollidabilityError(f"Scene: obstacles[{i}] must be an Obstacle (or SphereObstacle(radius, "

@@ -25,6 +25,9 @@ from ..obstacles import Box, Capsule, HalfSpace, Shape, Sphere, as_scene
 
 HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
 HALF_SPACE_CAMERA_GAP = 0.3  # [m]: the camera starts at least this far on a half-space's free side
+CLOUD_POINTS_DRAWN = 20000  # a point cloud draws at most this many of its points (an even subsample)
+CLOUD_POINT_SIZE = 0.006  # [m]
+CLOUD_SPHERE_OPACITY = 0.2  # a cloud's cover spheres, faint so that its points show
 
 _HTML = """<!DOCTYPE html>
 <html>
@@ -131,8 +134,12 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
             mg.Ellipsoid(e.radii), mg.MeshLambertMaterial(color=0x3388FF, opacity=0.25, transparent=True))
     palette = [(0.1, 0.7, 0.3), (0.9, 0.4, 0.1), (0.6, 0.2, 0.8), (0.2, 0.6, 0.9), (0.8, 0.8, 0.1)]
     scene = as_scene(obstacles)
+    in_cloud = {int(i) for cloud in scene.point_clouds for i in cloud.indices}
     for k, obstacle in enumerate(scene.obstacles):
-        _draw_shape(vis["obstacles"][f"obstacle{k + 1}"], obstacle.shape, palette[k % len(palette)])
+        _draw_shape(vis["obstacles"][f"obstacle{k + 1}"], obstacle.shape, palette[k % len(palette)],
+                    opacity=CLOUD_SPHERE_OPACITY if k in in_cloud else None)
+    for cloud in scene.point_clouds:  # the points, in the first sphere's frame (they move with it)
+        _draw_points(vis["obstacles"][f"obstacle{int(cloud.indices[0]) + 1}"]["points"], cloud.offsets)
     if log.steps > 1:
         vis["paths"]["end_effector"].set_object(
             mg.Line(mg.PointsGeometry(log.x_e.T.astype(np.float32)), mg.LineBasicMaterial(color=0xFF2222)))
@@ -180,11 +187,20 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
     return animation
 
 
-def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float]) -> None:
-    """``shape`` under ``node`` (its frame), in the colour ``rgb``."""
+def _draw_points(node, offsets: np.ndarray) -> None:
+    """A cloud's points (N, 3) in ``node``'s frame, at most ``CLOUD_POINTS_DRAWN`` of them (an even
+    subsample beyond)."""
+    stride = max(1, -(-len(offsets) // CLOUD_POINTS_DRAWN))
+    drawn = np.ascontiguousarray(offsets[::stride].T, dtype=np.float32)
+    colours = np.full(drawn.shape, 0.15, dtype=np.float32)
+    node.set_object(mg.PointCloud(drawn, colours, size=CLOUD_POINT_SIZE))
+
+
+def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float], opacity: float | None = None) -> None:
+    """``shape`` under ``node`` (its frame), in the colour ``rgb`` (``opacity``: its default)."""
     if isinstance(shape, Sphere):
-        node["shape"].set_object(mg.Sphere(shape.radius), mg.MeshLambertMaterial(color=_colour(rgb), opacity=0.8,
-                                                                                  transparent=True))
+        node["shape"].set_object(mg.Sphere(shape.radius), mg.MeshLambertMaterial(
+            color=_colour(rgb), opacity=0.8 if opacity is None else opacity, transparent=True))
         return
     material = mg.MeshLambertMaterial(color=_colour(rgb), opacity=0.6, transparent=True)
     if isinstance(shape, Box):
