@@ -259,8 +259,8 @@ class LookaheadSupervisor:
         least = np.inf
         moving = np.einsum("ij,ij->i", velocities, velocities) > MOVING_SPEED ** 2
         boxes = [] if primitives is None else primitive_obstacles(primitives)
-        moving_boxes = np.array([float(o.motion.velocity_world @ o.motion.velocity_world) > MOVING_SPEED ** 2
-                                 for o in boxes], dtype=bool)
+        box_velocities = np.zeros((0, 3)) if primitives is None else primitives.velocities
+        moving_boxes = np.einsum("ij,ij->i", box_velocities, box_velocities) > MOVING_SPEED ** 2
         box_scene = Scene([o for o, m in zip(boxes, moving_boxes) if m])  # the moving boxes and capsules
         box_reach = np.array([] if primitives is None else primitives.bounding, dtype=float)[moving_boxes]
         if self._distances is None or not (moving.any() or moving_boxes.any()):  # nothing can close in on a held arm
