@@ -70,6 +70,7 @@ nav:
       - Reproduction: reproduction.md
       - Study: study.md
       - Study 2: study2.md
+      - Study 3 (shapes): study3.md
       - The rim blend: rim_blend.md
       - Benchmarks: benchmarks.md
   - Architecture: architecture.md

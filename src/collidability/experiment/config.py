@@ -17,6 +17,7 @@ from ..control.lookahead_settings import LookaheadSettings
 from ..control.safety_settings import SafetySettings
 from ..errors import ConfigError
 from ..robot_registry import bundled_data_dir
+from .curobo_world import curobo_obstacles
 from .moveit_scene import moveit_obstacles
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -508,22 +509,28 @@ def validation_message(exc: ValidationError, source: str) -> str:
     return "\n".join(lines)
 
 
+#: Top-level keys that import a scene file's obstacles (after the config's own, in this order).
+SCENE_IMPORTS = {"moveit_scene": moveit_obstacles, "curobo_world": curobo_obstacles}
+
+
 def config_from_dict(data: dict, source: str = "<dict>") -> ExperimentConfig:
-    """Validate an experiment mapping. A top-level ``moveit_scene: <PlanningScene YAML>`` (relative
-    to ``source``'s folder) is read here: its collision objects join ``obstacles`` after the
-    config's own (:mod:`collidability.experiment.moveit_scene`), so the validated config, and the
-    ``config.yaml`` a run writes, hold them as plain entries."""
+    """Validate an experiment mapping. A top-level ``moveit_scene: <PlanningScene YAML>`` or
+    ``curobo_world: <WorldConfig YAML>`` (relative to ``source``'s folder) is read here: its
+    obstacles join ``obstacles`` after the config's own
+    (:mod:`collidability.experiment.moveit_scene`, :mod:`collidability.experiment.curobo_world`),
+    so the validated config, and the ``config.yaml`` a run writes, hold them as plain entries."""
     if not isinstance(data, dict):
         raise ConfigError(f"invalid experiment config {source}: the top level must be a mapping")
-    if "moveit_scene" in data:
+    for key, importer in SCENE_IMPORTS.items():
+        if key not in data:
+            continue
         data = dict(data)
-        scene = data.pop("moveit_scene")
+        scene = data.pop(key)
         if not isinstance(scene, str):
-            raise ConfigError(f"invalid experiment config {source}: moveit_scene must be a file path, got {scene!r}")
+            raise ConfigError(f"invalid experiment config {source}: {key} must be a file path, got {scene!r}")
         folder = Path(source).parent if source != "<dict>" else Path.cwd()
         path = Path(scene).expanduser()
-        data["obstacles"] = list(data.get("obstacles") or []) + moveit_obstacles(path if path.is_absolute()
-                                                                                  else folder / path)
+        data["obstacles"] = list(data.get("obstacles") or []) + importer(path if path.is_absolute() else folder / path)
     try:
         config = ExperimentConfig.model_validate(data)
     except ValidationError as exc:
