@@ -2,7 +2,8 @@
 measured in one run.
 
 - The proximity pass (``ProximityPass.compute``) for the Panda's 7 arm links and 20 obstacles:
-  20 spheres, 20 half-spaces, 20 boxes, 20 capsules, and 10 spheres with 10 half-spaces; and the
+  20 spheres, 20 half-spaces, 20 boxes, 20 capsules, 10 spheres with 10 half-spaces, and 20 boxes
+  none of which penetrates a link (no pair goes to coal); and the
   compiled primitive solve alone (``primitive_pairs``) against the compiled sphere solve.
 - ``ReactiveController.compute`` with the safety filter (the compiled step) on the Panda with 10
   moving spheres; with the same 10 spheres plus a table and a wall (two half-spaces); and with
@@ -62,6 +63,18 @@ def _primitives(rng, n: int, around: np.ndarray, kind: str) -> list[Obstacle]:
             for k, (size, u, R) in enumerate(zip(sizes, directions, rotations))]
 
 
+def _separated(proximity, state, rng, n: int, around: np.ndarray, kind: str) -> list[Obstacle]:
+    """``n`` boxes or capsules drawn as :func:`_primitives` does, each drawn again until it is
+    at least 1 cm from every link (no pair penetrates, so none goes to coal)."""
+    kept: list[Obstacle] = []
+    while len(kept) < n:
+        (candidate,) = _primitives(rng, 1, around, kind)
+        clearance = proximity.compute(state, Scene([candidate]).sample(0.0)).distance.min()
+        if clearance >= 0.01:
+            kept.append(Obstacle(candidate.shape, candidate.motion, f"{kind}{len(kept)}"))
+    return kept
+
+
 def _shelf() -> list[Obstacle]:
     """A table under the base and 6 boards of a shelf in front of the arm (configs/panda_shelf.yaml's)."""
     boards = [((1.6, 1.2, 0.04), (0.3, 0.0, -0.02)), ((0.3, 0.6, 0.02), (0.8, 0.0, 0.1)),
@@ -81,6 +94,7 @@ def main() -> None:
               "20 boxes": Scene(_primitives(rng, 20, state.ee_position, "box")),
               "20 capsules": Scene(_primitives(rng, 20, state.ee_position, "capsule")),
               "10 spheres + 10 half-spaces": Scene(_spheres(scene, 10) + _planes(rng, 10, state.ee_position))}
+    scenes["20 boxes, none penetrating"] = Scene(_separated(proximity, state, rng, 20, state.ee_position, "box"))
     rows = []
     for name, obstacles in scenes.items():
         sample = obstacles.sample(0.0)

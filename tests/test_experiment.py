@@ -56,11 +56,10 @@ def test_every_config_loads(path):
     state = RobotState(robot).update(experiment.q0, experiment.v0)
     np.testing.assert_allclose(robot.task.error(state, experiment.trajectory.sample(0.0)), 0, atol=1e-9)
     assert experiment.trajectory.duration <= cfg.simulation.duration
-    positions, velocities = experiment.obstacles.sample(0.0).spheres[:2]
-    scene = SceneSample(0.0, positions, velocities, experiment.obstacles.radii, np.zeros(robot.task_dim))
+    scene = SceneSample.trusted(0.0, experiment.obstacles.sample(0.0), np.zeros(robot.task_dim))  # every shape
     for geometry in ("ellipsoid", "collision"):
         distances = MinDistanceMeasure(robot, experiment.ellipsoids, geometry=geometry).compute_distances(state, scene)
-        assert distances.min() > 0, geometry
+        assert distances.shape[1] == len(experiment.obstacles) and distances.min() > 0, geometry
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.stem)
