@@ -70,13 +70,18 @@ def test_nearest_points_by_hand():
             np.testing.assert_allclose(projector, projectors[li, 1 + p], atol=1e-15)
 
 
+def _at_rest(robot, ellipsoids, link: str):
+    """The arm at rest in its neutral pose: its state, the measure, the placed link ellipsoids and
+    ``link``'s row."""
+    state = RobotState(robot).update(robot.neutral(), np.zeros(robot.nv))
+    links = LinkEllipsoids(robot, ellipsoids)
+    links.update(state)
+    return state, CollidabilityMeasure(robot, ellipsoids), links, links.names.index(link)
+
+
 def test_a_capsule_reads_as_the_sphere_of_its_axis(panda, panda_ellipsoids):
     """Beside the capsule's side, its c_ij is the sphere's at the axis point level with the centre."""
-    state = RobotState(panda).update(panda.neutral(), np.zeros(panda.nv))
-    measure = CollidabilityMeasure(panda, panda_ellipsoids)
-    links = LinkEllipsoids(panda, panda_ellipsoids)
-    links.update(state)
-    li = links.names.index("panda_link4")
+    state, measure, links, li = _at_rest(panda, panda_ellipsoids, "panda_link4")
     center, rotation, radii = links.centers[li], links.rotations[li], links.radii[li]
     axis_point = center + np.array([0.0, 0.35, 0.0])
     capsule = Obstacle(Capsule(0.04, 0.5), UniformMotion(axis_point + [0, 0, 0.1], [0.0, -0.4, 0.0]), "pole")
@@ -182,11 +187,7 @@ def test_compiled_equals_numpy_and_the_mount_reads_nothing(panda, panda_ellipsoi
 
 
 def test_a_box_moving_away_contributes_less(panda, panda_ellipsoids):
-    state = RobotState(panda).update(panda.neutral(), np.zeros(panda.nv))
-    measure = CollidabilityMeasure(panda, panda_ellipsoids)
-    links = LinkEllipsoids(panda, panda_ellipsoids)
-    links.update(state)
-    li = links.names.index("panda_link5")
+    state, measure, links, li = _at_rest(panda, panda_ellipsoids, "panda_link5")
     start = links.centers[li] + np.array([0.0, 0.45, 0.0])
     box = Box((0.2, 0.2, 0.2))
     towards = measure.evaluate_detailed(state, _sample([Obstacle(box, UniformMotion(start, [0, -0.5, 0]))], robot=panda))

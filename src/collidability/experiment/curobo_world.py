@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from ..errors import ConfigError
+from .scene_file import obstacle_entry, read_scene_yaml
 
 _BUILT = ("cuboid", "sphere", "capsule", "cylinder")
 _REFUSED = ("mesh", "blox")
@@ -57,12 +57,6 @@ def _pose(node, where: str) -> pin.SE3:
     return pin.SE3(pin.Quaternion(qw / norm, qx / norm, qy / norm, qz / norm).toRotationMatrix(), np.array([x, y, z]))
 
 
-def _entry(name: str, shape: dict, placement: pin.SE3) -> dict:
-    quaternion = pin.Quaternion(placement.rotation).coeffs()  # x, y, z, w: the config's order
-    return {"name": name, "shape": shape,
-            "pose": {"position": placement.translation.tolist(), "quaternion": [float(c) for c in quaternion]}}
-
-
 def _obstacle(section: str, name: str, fields, where: str) -> dict:
     if not isinstance(fields, dict):
         raise ConfigError(f"{where}: expected a mapping of the obstacle's fields, got {fields!r}")
@@ -71,16 +65,16 @@ def _obstacle(section: str, name: str, fields, where: str) -> dict:
             placement = pin.SE3(np.eye(3), _numbers(fields["position"], 3, f"{where}.position"))
         else:
             placement = _pose(fields.get("pose"), where)
-        return _entry(name, {"type": "sphere", "radius": _positive(fields, "radius", where)}, placement)
+        return obstacle_entry(name, {"type": "sphere", "radius": _positive(fields, "radius", where)}, placement)
     placement = _pose(fields.get("pose"), where)
     if section == "cuboid":
         dims = _numbers(fields.get("dims"), 3, f"{where}.dims")
         if np.any(dims <= 0):
             raise ConfigError(f"{where}.dims: every edge must be > 0 m, got {dims.tolist()}")
-        return _entry(name, {"type": "box", "size": dims.tolist()}, placement)
+        return obstacle_entry(name, {"type": "box", "size": dims.tolist()}, placement)
     radius = _positive(fields, "radius", where)
     if section == "cylinder":
-        return _entry(name, {"type": "capsule", "radius": radius, "length": _positive(fields, "height", where)},
+        return obstacle_entry(name, {"type": "capsule", "radius": radius, "length": _positive(fields, "height", where)},
                       placement)
     base = _numbers(fields.get("base"), 3, f"{where}.base")
     tip = _numbers(fields.get("tip"), 3, f"{where}.tip")
@@ -89,19 +83,14 @@ def _obstacle(section: str, name: str, fields, where: str) -> dict:
     turn = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), axis / length).matrix() if length > 0 \
         else np.eye(3)
     segment = pin.SE3(turn, 0.5 * (base + tip))  # our capsule is centred on its frame, along z
-    return _entry(name, {"type": "capsule", "radius": radius, "length": max(length, 1e-9)}, placement * segment)
+    return obstacle_entry(name, {"type": "capsule", "radius": radius, "length": max(length, 1e-9)}, placement * segment)
 
 
 def curobo_obstacles(path: str | Path) -> list[dict]:
     """The obstacle config entries of the cuRobo world config YAML at ``path`` (module docstring),
     in the order cuboid, sphere, capsule, cylinder, each section's in its file order."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"curobo_world: file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"curobo_world: malformed YAML in {path}: {exc}") from None
+    data = read_scene_yaml(path, "curobo_world")
     if not isinstance(data, dict):
         raise ConfigError(f"curobo_world: {path} must map sections ({', '.join(_BUILT)}) to obstacles")
     unknown = [k for k in data if k not in _BUILT + _REFUSED]

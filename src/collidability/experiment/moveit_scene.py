@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from ..errors import ConfigError
+from .scene_file import obstacle_entry, read_scene_yaml
 
 _PRIMITIVE_TYPES = {1: "BOX", 2: "SPHERE", 3: "CYLINDER", 4: "CONE", 5: "PRISM"}
 _REMOVE = 1
@@ -84,20 +84,13 @@ def _entry(name: str, kind: str, primitive: dict, placement: pin.SE3, where: str
     else:
         raise ConfigError(f"{where}: a {kind} is not built yet; valid here: BOX, SPHERE, CYLINDER (as the capsule "
                           "that holds it)")
-    quaternion = pin.Quaternion(placement.rotation).coeffs()  # x, y, z, w
-    return {"name": name, "shape": shape,
-            "pose": {"position": placement.translation.tolist(), "quaternion": [float(c) for c in quaternion]}}
+    return obstacle_entry(name, shape, placement)
 
 
 def moveit_obstacles(path: str | Path) -> list[dict]:
     """The obstacle config entries of the PlanningScene YAML at ``path`` (module docstring)."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"moveit_scene: file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"moveit_scene: malformed YAML in {path}: {exc}") from None
+    data = read_scene_yaml(path, "moveit_scene")
     world = data.get("world") if isinstance(data, dict) else None
     objects = world.get("collision_objects") if isinstance(world, dict) else None
     if not isinstance(objects, list):
