@@ -483,18 +483,21 @@ def test_in_the_shelf_the_law_hits_a_board_and_the_filter_keeps_clear():
 def test_beside_the_wall_the_law_meets_the_sliding_crate_and_the_filter_keeps_clear():
     """The bundled wall scene: a crate slides over the upper arm. The paper's law alone, reading
     the crate by its nearest point, still touches it; with the filter every link keeps clear of
-    the crate, the wall and the table, within every limit, compiled."""
+    the crate, the wall and the table, within every limit, compiled; MuJoCo gives the same."""
     from collidability.experiment.run import run_experiment
 
     data, parse = bundled_config_data("panda_wall")
     law = run_experiment(parse(data, "t.yaml"), None, None, safety=False)
     assert law.metrics["collided"] and law.metrics["hit_obstacle"] == "crate", law.metrics["min_clearance_m"]
     assert np.any(law.log.measure_values["collidability"] > 0)
-    filtered = run_experiment(parse(data, "t.yaml"), None, None, safety=True)
-    m = filtered.metrics
-    assert not m["collided"] and m["min_clearance_m"] > 0.015 and m["torque_bound_violations"] == 0
-    assert m["speed_violation_steps"] == 0 and m["final_tracking_error_m"] < 1e-3
-    assert filtered.log.loop == "compiled" and filtered.log.python_steps == 0
+    for engine in ("pinocchio", "mujoco"):
+        data, parse = bundled_config_data("panda_wall", simulation__engine=engine)
+        filtered = run_experiment(parse(data, "t.yaml"), None, None, safety=True)
+        m = filtered.metrics
+        assert not m["collided"] and m["min_clearance_m"] > 0.015 and m["torque_bound_violations"] == 0
+        assert m["speed_violation_steps"] == 0 and m["final_tracking_error_m"] < 1e-3
+        if engine == "pinocchio":
+            assert filtered.log.loop == "compiled" and filtered.log.python_steps == 0
 
 
 def test_live_shapes_replace_the_scene_and_move_under_their_motions():
