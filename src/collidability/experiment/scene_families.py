@@ -179,7 +179,8 @@ def _table_clutter(rng, link_point, links, ellipsoids, path, reach) -> list[dict
         height = float(np.clip(center[2] + rng.uniform(-0.1, 0.1) * reach, 0.05 * reach, 0.7 * reach))
         half_width = rng.uniform(0.04, 0.08) * reach
         direction = np.array([*_unit(rng)[:2], 0.0])
-        direction /= np.linalg.norm(direction)
+        norm = float(np.linalg.norm(direction))
+        direction = direction / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])  # a vertical draw: any side
         gap = rng.uniform(0.5, 2.0) * half_width
         xy = center + direction * (_support(rotation, ellipsoids[link.name].radii, direction) + half_width + gap)
         position = [float(xy[0]), float(xy[1]), 0.5 * height]
