@@ -242,6 +242,7 @@ class CollidabilityMeasure(Measure):
         self.rim_smoothing = float(rim_smoothing)
         self.backend = backend
         self._buffers: tuple | None = None
+        self._link_joints = np.ascontiguousarray(self.links.joint_ids, dtype=np.int64)  # the kernel's mount test
         self.last: CollidabilityResult | None = None
 
     def shape_count(self, scene: SceneSample) -> int:
@@ -312,7 +313,7 @@ class CollidabilityMeasure(Measure):
             np.ascontiguousarray(scene.spheres.positions, dtype=float),
             np.ascontiguousarray(scene.spheres.velocities, dtype=float),
             np.ascontiguousarray(scene.spheres.radii, dtype=float),
-            (links.joint_ids.astype(np.int64), half_spaces.normals, half_spaces.offsets, half_spaces.velocities,
+            (self._link_joints, half_spaces.normals, half_spaces.offsets, half_spaces.velocities,
              primitives.kinds, primitives.sizes, primitives.positions, primitives.frames, primitives.velocities),
             self.kernel_parameters(), *self._buffers)
         self.penetration = penetrating > 0
