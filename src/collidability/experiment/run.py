@@ -275,8 +275,9 @@ def _orientation(config) -> np.ndarray | None:
 def cloud_obstacles(config: PointCloudShapeConfig, motion: Motion, name: str, resolve,
                     where: str) -> tuple[list[Obstacle], np.ndarray]:
     """A config's point cloud as its voxel spheres (:func:`collidability.obstacles.point_cloud.voxel_spheres`),
-    named ``<name>_<k>``, each moving with the cloud's frame: a static pose turns and shifts the
-    points; a motion's origin carries them (its orientation is the identity). Also the points
+    named ``<name>_<k>``, each moving with the cloud's frame: the frame's pose at t = 0 (a static
+    pose, or a uniform motion's start and orientation) turns and shifts the points once, and the
+    motion's origin carries them from there. Also the points
     (N, 3), world frame at t = 0, less the first sphere's centre (:class:`CloudPoints`)."""
     try:
         points = load_points(resolve(config.file))

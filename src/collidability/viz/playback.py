@@ -138,7 +138,7 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
     for k, obstacle in enumerate(scene.obstacles):
         _draw_shape(vis["obstacles"][f"obstacle{k + 1}"], obstacle.shape, palette[k % len(palette)],
                     opacity=CLOUD_SPHERE_OPACITY if k in in_cloud else None)
-    for cloud in scene.point_clouds:  # the points, in the first sphere's frame (they move with it)
+    for cloud in (c for c in scene.point_clouds if len(c.indices)):  # in the first sphere's frame: it carries them
         _draw_points(vis["obstacles"][f"obstacle{int(cloud.indices[0]) + 1}"]["points"], cloud.offsets)
     if log.steps > 1:
         vis["paths"]["end_effector"].set_object(
