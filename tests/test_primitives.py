@@ -459,6 +459,22 @@ def test_the_compiled_loop_logs_what_the_python_loop_logs_in_the_shelf(measure):
     _assert_same_log(python, compiled, tol=1e-9)
 
 
+def _filter_keeps_clear_on_both_engines(config_for) -> None:
+    """With the filter, on the Pinocchio engine (the compiled loop, no step in Python) and on
+    MuJoCo: no collision, 1.5 cm kept, no torque or speed violation, the goal reached.
+    ``config_for(engine)`` gives the YAML mapping and its parser."""
+    from collidability.experiment.run import run_experiment
+
+    for engine in ("pinocchio", "mujoco"):
+        data, parse = config_for(engine)
+        filtered = run_experiment(parse(data, "t.yaml"), None, None, safety=True)
+        m = filtered.metrics
+        assert not m["collided"] and m["min_clearance_m"] > 0.015 and m["torque_bound_violations"] == 0, engine
+        assert m["speed_violation_steps"] == 0 and m["final_tracking_error_m"] < 1e-3, engine
+        if engine == "pinocchio":
+            assert filtered.log.loop == "compiled" and filtered.log.python_steps == 0
+
+
 @pytest.mark.slow
 def test_in_the_shelf_the_law_hits_a_board_and_the_filter_keeps_clear():
     """The bundled shelf scene: the paper's law alone takes a link into the shelf (hit_obstacle
@@ -469,14 +485,8 @@ def test_in_the_shelf_the_law_hits_a_board_and_the_filter_keeps_clear():
     data, parse = _shelf_config(simulation__duration=3.5)
     law = run_experiment(parse(data, "t.yaml"), None, None, safety=False).metrics
     assert law["collided"] and law["hit_obstacle"].startswith("shelf_"), (law["min_clearance_m"], law["hit_obstacle"])
-    for engine in ("pinocchio", "mujoco"):
-        data, parse = _shelf_config(simulation__duration=3.5, simulation__engine=engine)
-        filtered = run_experiment(parse(data, "t.yaml"), None, None, safety=True)
-        m = filtered.metrics
-        assert not m["collided"] and m["min_clearance_m"] > 0.015 and m["torque_bound_violations"] == 0
-        assert m["speed_violation_steps"] == 0 and m["final_tracking_error_m"] < 1e-3
-        if engine == "pinocchio":
-            assert filtered.log.loop == "compiled" and filtered.log.python_steps == 0
+    _filter_keeps_clear_on_both_engines(lambda engine: _shelf_config(simulation__duration=3.5,
+                                                                     simulation__engine=engine))
 
 
 @pytest.mark.slow
@@ -490,14 +500,7 @@ def test_beside_the_wall_the_law_meets_the_sliding_crate_and_the_filter_keeps_cl
     law = run_experiment(parse(data, "t.yaml"), None, None, safety=False)
     assert law.metrics["collided"] and law.metrics["hit_obstacle"] == "crate", law.metrics["min_clearance_m"]
     assert np.any(law.log.measure_values["collidability"] > 0)
-    for engine in ("pinocchio", "mujoco"):
-        data, parse = bundled_config_data("panda_wall", simulation__engine=engine)
-        filtered = run_experiment(parse(data, "t.yaml"), None, None, safety=True)
-        m = filtered.metrics
-        assert not m["collided"] and m["min_clearance_m"] > 0.015 and m["torque_bound_violations"] == 0
-        assert m["speed_violation_steps"] == 0 and m["final_tracking_error_m"] < 1e-3
-        if engine == "pinocchio":
-            assert filtered.log.loop == "compiled" and filtered.log.python_steps == 0
+    _filter_keeps_clear_on_both_engines(lambda engine: bundled_config_data("panda_wall", simulation__engine=engine))
 
 
 def test_live_shapes_replace_the_scene_and_move_under_their_motions():
