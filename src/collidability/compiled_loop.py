@@ -168,8 +168,8 @@ class StepKernel:
         self.primitive_records = np.zeros((L, K_p, PAIR_SIZE))  # the min-distance measure's pair records
         K_all = K + K_h + K_p
         # the collidability measure's pairs: the spheres, then the shapes it reads
-        K_c = K + (K_h + K_p if isinstance(obstacle_measure, CollidabilityMeasure)
-                   and obstacle_measure.shape_reading == "nearest_point" else 0)
+        K_c = K + (K_h + K_p if isinstance(obstacle_measure, CollidabilityMeasure) and obstacle_measure.reads_shapes
+                   else 0)
         self.controller = controller
         if isinstance(controller, HoldController):  # its law in the kernel: no gains, no subtasks
             self.gains_and_limits = (np.zeros(m), np.zeros(m), np.zeros(nv), controller.torque_limits, 0.0,

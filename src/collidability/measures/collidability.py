@@ -58,7 +58,7 @@ from ..proximity import LinkEllipsoids
 from ..robot import Robot
 from ..state import RobotState
 from ..vec3 import cross
-from ._collidability_kernel import collidability_and_gradient
+from ._collidability_kernel import NEAREST_POINT, SPHERES_ONLY, collidability_and_gradient
 from ._collidability_numpy import (  # the numpy form of the pair function: backend="numpy"
     BRANCH_NAMES,  # noqa: F401 - the branch labels are part of this module's interface
     COLLISION,  # noqa: F401
@@ -76,8 +76,8 @@ DEFAULT_PHI_MAX = np.pi / 2
 DEFAULT_DISTANCE_FLOOR = 0.01
 DEFAULT_STILL_SPEED = 0.01
 DEFAULT_RIM_SMOOTHING = 1.0  # blend across the whole cone (docs/reproduction.md: why)
-#: How half-spaces, boxes and capsules enter C, in the compiled kernel's code order (docs/reading.md).
-SHAPE_READINGS = ("spheres", "nearest_point")
+#: How half-spaces, boxes and capsules enter C, and the compiled kernel's code of each (docs/reading.md).
+SHAPE_READINGS = {"spheres": SPHERES_ONLY, "nearest_point": NEAREST_POINT}
 
 
 def check_measure_parameters(phi_max: float, distance_floor: float, still_speed: float,
@@ -245,12 +245,15 @@ class CollidabilityMeasure(Measure):
         self._link_joints = np.ascontiguousarray(self.links.joint_ids, dtype=np.int64)  # the kernel's mount test
         self.last: CollidabilityResult | None = None
 
+    @property
+    def reads_shapes(self) -> bool:
+        """Whether half-spaces, boxes and capsules enter ``C`` (the ``nearest_point`` reading)."""
+        return SHAPE_READINGS[self.shape_reading] == NEAREST_POINT
+
     def shape_count(self, scene: SceneSample) -> int:
         """How many of the scene's obstacles other than spheres the measure reads (half-spaces,
         then primitives: columns K on of its pair arrays)."""
-        if self.shape_reading == "spheres":
-            return 0
-        return len(scene.half_spaces.offsets) + len(scene.primitives.kinds)
+        return len(scene.half_spaces.offsets) + len(scene.primitives.kinds) if self.reads_shapes else 0
 
     def evaluate(self, state: RobotState, scene: SceneSample) -> MeasureResult:
         if self.backend == "numba" and len(self.links) and len(scene.spheres.radii) + self.shape_count(scene):
@@ -323,7 +326,7 @@ class CollidabilityMeasure(Measure):
         """``(phi_max, distance_floor, still_speed, rim_smoothing, influence_distance, shape reading)``,
         the compiled kernel's ``params``."""
         return np.array([self.phi_max, self.distance_floor, self.still_speed, self.rim_smoothing,
-                         self.influence_distance, SHAPE_READINGS.index(self.shape_reading)], dtype=float)
+                         self.influence_distance, SHAPE_READINGS[self.shape_reading]], dtype=float)
 
     def _pairs_numpy(self, link_velocity, scene):
         """The vectorised numpy reference of the compiled pair kernels (same outputs): the spheres,
