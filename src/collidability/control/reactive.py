@@ -205,6 +205,9 @@ class ReactiveController:
         cloud = check_points(points, "set_point_cloud: points")
         if not (isinstance(max_spheres, int) and max_spheres >= 1):
             raise CollidabilityError(f"set_point_cloud: max_spheres must be a positive integer, got {max_spheres!r}")
+        shift = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=float)
+        if shift.shape != (3,) or not np.all(np.isfinite(shift)):
+            raise CollidabilityError(f"set_point_cloud: velocity must be a finite 3-vector [m/s], got {velocity!r}")
         links = self._cloud_links()
         if self._cloud is None:
             self._cloud = (RobotState(self.robot), reach_radius(self.robot, links.joint_ids, links.center_joint,
@@ -221,13 +224,8 @@ class ReactiveController:
         moving = links.joint_ids != 0
         keep = nearest_spheres(spheres, radii, centers[moving], links.radii[moving].max(axis=1), within, max_spheres)
         spheres, radii = spheres[keep], radii[keep]
-        shift = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=float)
-        if shift.shape != (3,) or not np.all(np.isfinite(shift)):
-            raise CollidabilityError(f"set_point_cloud: velocity must be a finite 3-vector [m/s], got {velocity!r}")
-        self._live_scene = None
-        self._live = ObstacleSample.spheres_only(spheres, np.tile(shift, (len(radii), 1)), radii,
-                                                 np.zeros((len(radii), 3)))
-        self.last_obstacle_poses = np.zeros((len(radii) + len(self.obstacles) - len(self.obstacles.radii), 7))
+        self._use_live_spheres(ObstacleSample.spheres_only(spheres, np.tile(shift, (len(radii), 1)), radii,
+                                                           np.zeros((len(radii), 3))))
         return len(radii)
 
     def _cloud_links(self) -> LinkEllipsoids:
@@ -257,7 +255,6 @@ class ReactiveController:
             self._live = None
             self.last_obstacle_poses = np.zeros((len(self.obstacles), 7))
             return
-        self._live_scene = None
         p = np.asarray(positions, dtype=float)
         if p.ndim != 2 or p.shape[1] != 3:
             raise CollidabilityError(f"set_obstacles: positions must have shape (K, 3), got {p.shape}")
@@ -287,8 +284,14 @@ class ReactiveController:
                 raise CollidabilityError(f"set_obstacles: {name} has non-finite entries: {value.tolist()}")
         if np.any(r <= 0):
             raise CollidabilityError(f"set_obstacles: radii must be > 0 m, got {r.tolist()}")
-        self._live = ObstacleSample.spheres_only(p.copy(), v.copy(), r, a.copy())
-        self.last_obstacle_poses = np.zeros((K + len(self.obstacles) - len(self.obstacles.radii), 7))
+        self._use_live_spheres(ObstacleSample.spheres_only(p.copy(), v.copy(), r, a.copy()))
+
+    def _use_live_spheres(self, sample: ObstacleSample) -> None:
+        """Live spheres in place of the scene's (its other shapes stay), from the next step on."""
+        self._live_scene = None
+        self._live = sample
+        self.last_obstacle_poses = np.zeros((len(sample.spheres.radii) + len(self.obstacles)
+                                             - len(self.obstacles.radii), 7))
 
     def _obstacles_at(self, t: float) -> ObstacleSample:
         """Every obstacle at ``t`` [s]: the live obstacles, or the scene's sample. Refuses a
