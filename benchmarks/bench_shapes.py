@@ -1,13 +1,15 @@
-"""Obstacle shapes: what half-spaces, boxes and capsules cost beside the spheres, as ratios
-measured in one run.
+"""Obstacle shapes: what half-spaces, boxes, capsules and convex meshes cost beside the spheres,
+as ratios measured in one run.
 
 - The proximity pass (``ProximityPass.compute``) for the Panda's 7 arm links and 20 obstacles:
-  20 spheres, 20 half-spaces, 20 boxes, 20 capsules, 10 spheres with 10 half-spaces, and 20 boxes
-  none of which penetrates a link (no pair goes to coal); and the
-  compiled primitive solve alone (``primitive_pairs``) against the compiled sphere solve.
+  20 spheres, 20 half-spaces, 20 boxes, 20 capsules, 10 spheres with 10 half-spaces, 20 boxes
+  none of which penetrates a link (no pair goes to coal), and 20 convex meshes (hulls of 12
+  random points) none of which penetrates; and the compiled primitive solve alone
+  (``primitive_pairs``) for the boxes and the meshes against the compiled sphere solve.
 - ``ReactiveController.compute`` with the safety filter (the compiled step) on the Panda with 10
-  moving spheres; with the same 10 spheres plus a table and a wall (two half-spaces); and with
-  them plus a table and 6 boxes (issue 25's scene), against ``computeAllTerms``.
+  moving spheres; with the same 10 spheres plus a table and a wall (two half-spaces); with them
+  plus a table and 6 boxes (issue 25's scene); and with the same boards as convex meshes of their
+  corners, against ``computeAllTerms``.
 
     python benchmarks/bench_shapes.py
 """
@@ -28,6 +30,7 @@ from collidability.measures import CollidabilityMeasure
 from collidability.obstacles import (
     Box,
     Capsule,
+    ConvexMesh,
     HalfSpace,
     Obstacle,
     Scene,
@@ -53,13 +56,15 @@ def _planes(rng, n: int, around: np.ndarray) -> list[Obstacle]:
 
 
 def _primitives(rng, n: int, around: np.ndarray, kind: str) -> list[Obstacle]:
-    """``n`` boxes or capsules of 4-20 cm, turned at random, 0.2-0.5 m from ``around``."""
+    """``n`` boxes, capsules or convex meshes (hulls of 12 points in such a box) of 4-20 cm, turned
+    at random, 0.2-0.5 m from ``around``."""
     rotations = [pin.rpy.rpyToMatrix(*rng.uniform(-np.pi, np.pi, 3)) for _ in range(n)]
     directions = rng.normal(size=(n, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     sizes = rng.uniform(0.04, 0.2, (n, 3))
-    return [Obstacle(Box(tuple(size)) if kind == "box" else Capsule(size[0] / 2, size[1]),
-                     StaticMotion(around + rng.uniform(0.2, 0.5) * u, R), f"{kind}{k}")
+    shapes = {"box": lambda size: Box(tuple(size)), "capsule": lambda size: Capsule(size[0] / 2, size[1]),
+              "mesh": lambda size: ConvexMesh(rng.uniform(-0.5, 0.5, (12, 3)) * size)}
+    return [Obstacle(shapes[kind](size), StaticMotion(around + rng.uniform(0.2, 0.5) * u, R), f"{kind}{k}")
             for k, (size, u, R) in enumerate(zip(sizes, directions, rotations))]
 
 
@@ -84,6 +89,11 @@ def _shelf() -> list[Obstacle]:
     return [Obstacle(Box(size), StaticMotion(position), f"box{k}") for k, (size, position) in enumerate(boards)]
 
 
+def _corners(box: Box) -> np.ndarray:
+    """(8, 3) a box's corners."""
+    return np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * box.half_extents
+
+
 def main() -> None:
     robot, ellipsoids, state, scene = panda_scene(20)
     rng = np.random.default_rng(1)
@@ -95,13 +105,16 @@ def main() -> None:
               "20 capsules": Scene(_primitives(rng, 20, state.ee_position, "capsule")),
               "10 spheres + 10 half-spaces": Scene(_spheres(scene, 10) + _planes(rng, 10, state.ee_position))}
     scenes["20 boxes, none penetrating"] = Scene(_separated(proximity, state, rng, 20, state.ee_position, "box"))
+    scenes["20 convex meshes, none penetrating"] = Scene(_separated(proximity, state, rng, 20, state.ee_position,
+                                                                    "mesh"))
     rows = []
     for name, obstacles in scenes.items():
         sample = obstacles.sample(0.0)
         rows.append((f"proximity pass, 7 links x {name}", per_call_us(lambda s=sample: proximity.compute(state, s))))
     print_table("The proximity pass (Python entry, compiled solvers)", rows, "proximity pass, 7 links x 20 spheres")
     links.update(state)
-    spheres, boxes = scenes["20 spheres"].sample(0.0).spheres, scenes["20 boxes"].sample(0.0).primitives
+    spheres, boxes = scenes["20 spheres"].sample(0.0).spheres, scenes["20 boxes, none penetrating"].sample(0.0).primitives
+    meshes = scenes["20 convex meshes, none penetrating"].sample(0.0).primitives
     L, K = len(links), 20
     solved, distance, witness, normal = np.zeros((L, K), np.bool_), np.zeros((L, K)), np.zeros((L, K, 3)), np.zeros((L, K, 3))
     records = np.zeros((L, K, PAIR_SIZE))
@@ -109,9 +122,12 @@ def main() -> None:
     rows = [("compiled sphere solve, 7 x 20", per_call_us(lambda: polish_ellipsoid_sphere(
                 links.radii, links.rotations, links.centers, spheres.positions, spheres.radii, NEWTON_ITERATIONS, solved,
                 distance, witness, normal))),
-            ("compiled box solve, 7 x 20", per_call_us(lambda: primitive_pairs(
+            ("compiled box solve, 7 x 20 (none penetrating)", per_call_us(lambda: primitive_pairs(
                 links.centers, links.rotations, links.radii, joints, boxes.kinds, boxes.sizes, boxes.positions,
-                boxes.frames, NEWTON_ITERATIONS, records)))]
+                boxes.frames, NEWTON_ITERATIONS, records))),
+            ("compiled mesh solve, 7 x 20 (none penetrating)", per_call_us(lambda: primitive_pairs(
+                links.centers, links.rotations, links.radii, joints, meshes.kinds, meshes.sizes, meshes.positions,
+                meshes.frames, NEWTON_ITERATIONS, records)))]
     print_table("The compiled solvers alone (no Python entry)", rows, "compiled sphere solve, 7 x 20")
 
     model, data = robot.model, robot.model.createData()
@@ -121,7 +137,10 @@ def main() -> None:
     wall = Obstacle(HalfSpace((-1.0, 0.0, 0.0)), StaticMotion([0.75, 0.0, 0.0]), "wall")
     for name, obstacles in (("10 spheres", _spheres(scene, 10)),
                             ("10 spheres, a table and a wall", _spheres(scene, 10) + [table, wall]),
-                            ("10 spheres, a table and 6 boxes", _spheres(scene, 10) + _shelf())):
+                            ("10 spheres, a table and 6 boxes", _spheres(scene, 10) + _shelf()),
+                            ("10 spheres, a table and 6 boxes as meshes",
+                             _spheres(scene, 10) + [Obstacle(ConvexMesh(_corners(o.shape)), o.motion, o.name)
+                                                    for o in _shelf()])):
         measure = CollidabilityMeasure(robot, ellipsoids, links=PANDA_ARM_LINKS)
         law = RedundancyController(robot, [Subtask(measure, -0.05)])
         path = MinimumJerkLine(RobotState(robot).update(PANDA_Q, v).ee_position, [0.0, 0.1, 0.0], 2.0)
@@ -136,7 +155,7 @@ def main() -> None:
         rows.append((f"compute + filter, {name}", per_call_us(step, number=200)))
     print_table("ReactiveController.compute with the safety filter (compiled step)", rows, "computeAllTerms")
     base = dict(rows)
-    for name in ("a table and a wall", "a table and 6 boxes"):
+    for name in ("a table and a wall", "a table and 6 boxes", "a table and 6 boxes as meshes"):
         print(f"\nwith {name} / with the spheres alone: "
               f"{base[f'compute + filter, 10 spheres, {name}'] / base['compute + filter, 10 spheres']:.2f}")
 

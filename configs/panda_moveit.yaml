@@ -1,6 +1,6 @@
 # Franka Panda reaching into a shelf whose scene comes from MoveIt: scenes/shelf_scene.yaml is a
 # moveit_msgs/PlanningScene (world.collision_objects with primitives and primitive_poses, x y z w
-# quaternions). Its table, shelf boards, post (a cylinder, imported as the capsule that holds it)
+# quaternions). Its table, shelf boards, post (a cylinder, held by its 32-sided prism)
 # and ball join the obstacles below (docs/shapes.md, "Importing a MoveIt scene").
 name: panda_moveit
 description: Franka Panda reaching into a shelf imported from a MoveIt planning scene, a sphere crossing

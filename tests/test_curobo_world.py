@@ -1,5 +1,5 @@
-"""Importing a cuRobo world config: cuboids, spheres, capsules by base and tip, cylinders as the
-capsules that hold them, w-first quaternions, what is refused, and the bundled scene file."""
+"""Importing a cuRobo world config: cuboids, spheres, capsules by base and tip, cylinders, meshes,
+w-first quaternions, what is refused, and the bundled scene file."""
 
 import numpy as np
 import pinocchio as pin
@@ -41,21 +41,41 @@ def test_shapes_and_poses_by_hand(tmp_path):
     boxes = sample.primitives
     # w first: (C, 0, 0, S) is 90 degrees about z, so the crate's x edge lies along the world's y
     np.testing.assert_allclose(boxes.frames[crate], pin.rpy.rpyToMatrix(0, 0, np.pi / 2), atol=1e-12)
-    np.testing.assert_allclose(boxes.sizes[crate], [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(boxes.sizes[crate, :3], [0.1, 0.2, 0.3])
     np.testing.assert_allclose(boxes.positions[crate], [1.0, 0.0, 0.5])
     np.testing.assert_allclose(sample.spheres.positions, [[0.0, 1.0, 0.0], [0.0, 2.0, 0.0]])
     np.testing.assert_allclose(sample.spheres.radii, [0.1, 0.05])
     # the rail runs from the base (0, 0, 1) to the tip turned onto the world's y: (0, 0.4, 1)
     np.testing.assert_allclose(boxes.positions[rail], [0.0, 0.2, 1.0], atol=1e-12)
     np.testing.assert_allclose(boxes.frames[rail][:, 2] * np.sign(boxes.frames[rail][1, 2]), [0, 1, 0], atol=1e-12)
-    np.testing.assert_allclose(boxes.sizes[rail], [0.02, 0.2, 0.0])
-    # the cylinder: the capsule of its radius and a segment as long as its height
-    np.testing.assert_allclose(boxes.sizes[post], [0.03, 0.25, 0.0])
+    np.testing.assert_allclose(boxes.sizes[rail, :3], [0.02, 0.2, 0.0])
+    # the cylinder: the prism around its circle, as long as its height
+    cylinder = scene.obstacles[scene.names.index("post")].shape
+    corners = cylinder.vertices
+    np.testing.assert_allclose(np.linalg.norm(corners[:, :2], axis=1), 0.03 / np.cos(np.pi / 32))
+    np.testing.assert_allclose(sorted(set(np.round(corners[:, 2], 12))), [-0.25, 0.25])
     np.testing.assert_allclose(boxes.positions[post], [2.0, 0.0, 0.25])
 
 
+def test_a_mesh_entry_reads_its_file_beside_the_world_with_its_scale(tmp_path):
+    """A cuRobo ``mesh``: its ``file_path`` against the world file's folder and its ``scale``;
+    a box mesh is convex, so it is one piece, its hull, at the pose."""
+    import trimesh
+
+    trimesh.creation.box((2.0, 4.0, 6.0)).export(tmp_path / "crate.stl")
+    path = _write(tmp_path, {"mesh": {"crate": {"file_path": "crate.stl", "pose": [0.5, 0.0, 0.3, 1, 0, 0, 0],
+                                                "scale": [0.1, 0.1, 0.1]}}})
+    entry, = curobo_obstacles(path)
+    assert entry["shape"] == {"type": "mesh", "file": str(tmp_path / "crate.stl"), "scale": [0.1, 0.1, 0.1]}
+    from collidability.experiment.config import ObstacleConfig
+
+    scene = build_obstacle_set([ObstacleConfig.model_validate(entry)])
+    assert scene.names == ["crate_0"]
+    np.testing.assert_allclose(np.abs(scene.obstacles[0].shape.vertices).max(axis=0), [0.1, 0.2, 0.3])
+
+
 @pytest.mark.parametrize("world,words", [
-    ({"mesh": {"bunny": {"file_path": "bunny.obj", "pose": [0, 0, 0, 1, 0, 0, 0]}}}, "mesh obstacle 'bunny'"),
+    ({"mesh": {"bunny": {"pose": [0, 0, 0, 1, 0, 0, 0]}}}, "mesh.bunny.file_path: expected a mesh file's path"),
     ({"blox": {"map": {"map_path": "m.nvblx"}}}, "blox obstacle 'map'"),
     ({"cube": {"a": {}}}, "unknown section 'cube'; valid: cuboid, sphere"),
     ({"cuboid": {"a": {"dims": [1, 1], "pose": [0, 0, 0, 1, 0, 0, 0]}}}, "cuboid.a.dims: expected a list of 3"),

@@ -35,28 +35,56 @@ def test_boxes_spheres_and_cylinders_import_with_the_objects_pose_composed(tmp_p
     """A box turned 90 degrees about z inside an object at (1, 0, 0) also turned 90 degrees: the
     primitive's world pose is the composition (position (1, -0.5, 0) turned by the object's
     turn: (1, 0, 0) + R_z(90) (0.5, 0, 0) = (1, 0.5, 0); rotation 180 degrees about z). A sphere's
-    radius, a cylinder as the capsule that holds it, and a removed object skipped."""
+    radius, a cylinder and a cone by height and radius, and a removed object skipped."""
     path = _write(tmp_path, [
         _object("crate", [{"type": 1, "dimensions": [0.2, 0.4, 0.6]}], [_at(0.5, 0.0, 0.0, TURN_Z)], _at(1.0, 0, 0, TURN_Z)),
         _object("ball", [{"type": "SPHERE", "dimensions": [0.05]}], [_at(0.0, 1.0, 0.5)]),
         _object("post", [{"type": 3, "dimensions": [0.6, 0.02]}, {"type": 1, "dimensions": [0.1, 0.1, 0.1]}],
                 [_at(0.0, -1.0, 0.3), _at(0.0, -1.0, 0.7)]),
         _object("gone", [{"type": 1, "dimensions": [1, 1, 1]}], [_at(0, 0, 0)], operation=1),
+        _object("funnel", [{"type": "CONE", "dimensions": [0.3, 0.1]}], [_at(0, 0, 0)]),
     ])
     entries = moveit_obstacles(path)
-    assert [e["name"] for e in entries] == ["crate", "ball", "post_0", "post_1"]
+    assert [e["name"] for e in entries] == ["crate", "ball", "post_0", "post_1", "funnel"]
     crate = entries[0]
     assert crate["shape"] == {"type": "box", "size": [0.2, 0.4, 0.6]}
     assert np.allclose(crate["pose"]["position"], [1.0, 0.5, 0.0])
     x, y, z, w = crate["pose"]["quaternion"]
     assert np.allclose(pin.Quaternion(w, x, y, z).toRotationMatrix(), pin.rpy.rpyToMatrix(0, 0, np.pi), atol=1e-12)
     assert entries[1]["shape"] == {"type": "sphere", "radius": 0.05}
-    assert entries[2]["shape"] == {"type": "capsule", "radius": 0.02, "length": 0.6}
+    assert entries[2]["shape"] == {"type": "cylinder", "radius": 0.02, "length": 0.6}
+    assert entries[4]["shape"] == {"type": "cone", "radius": 0.1, "length": 0.3}
+
+
+def test_a_mesh_imports_with_its_pose_and_becomes_its_hull_when_convex(tmp_path):
+    """A shape_msgs/Mesh (a tetrahedron) at its mesh_poses entry within the object's pose: a
+    ``mesh`` entry of the same vertices and triangles, which the builder turns into one convex
+    piece, its hull, with no decomposition."""
+    corners = [[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], [0, 0, 0.2]]
+    mesh = {"vertices": [dict(zip("xyz", c)) for c in corners],
+            "triangles": [{"vertex_indices": t} for t in ([0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3])]}
+    path = _write(tmp_path, [_object("wedge", [], [], pose=_at(1.0, 0, 0), meshes=[mesh],
+                                     mesh_poses=[_at(0.0, 0.5, 0.0, TURN_Z)])])
+    entry, = moveit_obstacles(path)
+    assert entry["name"] == "wedge"
+    assert entry["shape"] == {"type": "mesh", "vertices": [[float(x) for x in c] for c in corners],
+                              "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]}
+    assert np.allclose(entry["pose"]["position"], [1.0, 0.5, 0.0])
+    from collidability.experiment.config import ObstacleConfig
+    from collidability.experiment.run import build_obstacle_set
+
+    scene = build_obstacle_set([ObstacleConfig.model_validate(entry)])
+    assert scene.names == ["wedge_0"] and scene.block_counts == (0, 0, 1)
+    hull = scene.obstacles[0].shape
+    assert len(hull.vertices) == 4 and len(hull.planes) == 4
 
 
 @pytest.mark.parametrize("objects, message", [
-    ([_object("m", [], [], meshes=[{"triangles": []}])], "'m'.*has meshes, which are not built yet"),
-    ([_object("c", [{"type": 4, "dimensions": [0.3, 0.1]}], [_at(0, 0, 0)])], "a CONE is not built yet"),
+    ([_object("m", [], [], meshes=[{"triangles": []}], mesh_poses=[_at(0, 0, 0)])],
+     r"'m'.*meshes\[0\]: expected a shape_msgs/Mesh mapping with vertices and triangles"),
+    ([_object("m", [], [], meshes=[{"vertices": [], "triangles": []}])], "1 meshes but 0 mesh_poses"),
+    ([_object("w", [], [], planes=[{"coef": [0, 0, 1, 0]}])], "'w'.*has planes, which are not built yet"),
+    ([_object("c", [{"type": 5, "dimensions": [0.3]}], [_at(0, 0, 0)])], "a PRISM is not built yet"),
     ([_object("b", [{"type": 1, "dimensions": [0.3, 0.1]}], [_at(0, 0, 0)])], "a BOX takes 3 numbers"),
     ([_object("t", [{"type": 9, "dimensions": [0.3]}], [_at(0, 0, 0)])], "unknown SolidPrimitive type 9"),
     ([_object("p", [{"type": 1, "dimensions": [1, 1, 1]}], [])], "1 primitives but 0 primitive_poses"),

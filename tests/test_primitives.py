@@ -25,11 +25,22 @@ from collidability.geometry._primitive_kernel import (
     PAIR_SIZE,
     PLANE,
     POINT,
+    POLYTOPE,
     WITNESS,
     primitive_pairs,
 )
 from collidability.measures import SceneSample
-from collidability.obstacles import Box, Capsule, Obstacle, Scene, SphereObstacle, StaticMotion, UniformMotion
+from collidability.obstacles import (
+    Box,
+    Capsule,
+    ConvexMesh,
+    Obstacle,
+    Scene,
+    SphereObstacle,
+    StaticMotion,
+    UniformMotion,
+)
+from collidability.obstacles.scene import primitive_shape
 from collidability.proximity import FALLBACK_EPA_TOLERANCE, LinkEllipsoids, ProximityPass, distance_request
 from collidability.state import RobotState
 
@@ -113,6 +124,26 @@ def test_a_ball_beside_a_capsule_or_past_its_end_has_the_known_distance():
     assert np.allclose(past[FEATURE_POINT:FEATURE_POINT + 3], [0.0, 0.0, 0.2])
 
 
+def random_convex_mesh(rng, scale=1.0):
+    """A convex mesh of one of three families: random points (many small faces), a prism (a
+    polygon's edges and corners, coplanar side triangles merged) or a scaled, turned icosahedron."""
+    family = rng.integers(3)
+    if family == 0:
+        points = rng.normal(size=(int(rng.integers(8, 40)), 3)) * rng.uniform(0.03, 0.15, 3)
+    elif family == 1:
+        sides = int(rng.integers(3, 13))
+        angles = 2 * np.pi * np.arange(sides) / sides
+        ring = np.stack([np.cos(angles), np.sin(angles)], axis=1) * rng.uniform(0.02, 0.15)
+        height = rng.uniform(0.02, 0.3)
+        points = np.concatenate([np.column_stack([ring, np.full(sides, z)]) for z in (-height / 2, height / 2)])
+    else:
+        t = (1 + 5 ** 0.5) / 2
+        base = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t],
+                         [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], dtype=float)
+        points = base @ (Rotation.random(random_state=rng).as_matrix() * rng.uniform(0.01, 0.08, 3))
+    return ConvexMesh(points * scale + rng.normal(size=3) * 0.02)
+
+
 def _random_pair(rng, kind):
     radii = rng.uniform(0.02, 0.15, 3)
     rotation, frame = Rotation.random(2, random_state=rng).as_matrix()
@@ -120,14 +151,17 @@ def _random_pair(rng, kind):
     if kind == BOX:
         size = rng.uniform(0.02, 0.3, 3)
         shape = coal.Box(*(2 * size))
-    else:
+    elif kind == CAPSULE:
         size = np.array([rng.uniform(0.01, 0.1), rng.uniform(0.0, 0.2), 0.0])
         shape = coal.Capsule(size[0], 2 * size[1])
+    else:
+        mesh = random_convex_mesh(rng)
+        size, shape = mesh.packed(), mesh.coal_shape()
     center = position + rng.normal(size=3) * 0.3
     return radii, rotation, frame, position, size, shape, center
 
 
-@pytest.mark.parametrize("kind", [BOX, CAPSULE])
+@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE])
 def test_the_compiled_distance_equals_coal_on_ten_thousand_random_pairs(kind):
     """Random ellipsoids, poses and sizes: every certified pair's distance within 1e-6 m of coal's
     at tight tolerance (separated, and a capsule's shallow penetration), its witness within
@@ -193,7 +227,10 @@ def _moving_box_scene(robot, rng, links, kind):
     p0 = links.centers[rng.integers(1, len(links), 3)] + rng.normal(size=(3, 3)) * 0.25
     vo, ao = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
     sizes = rng.uniform(0.02, 0.12, (3, 3)) * np.array([[1.0], [1.0], [4.0]])  # one large box: faces
-    shapes = [Box(tuple(s)) if kind == BOX else Capsule(s[0] / 2, s[1]) for s in sizes]
+    if kind == POLYTOPE:
+        shapes = [random_convex_mesh(rng, scale) for scale in (1.0, 1.0, 3.0)]
+    else:
+        shapes = [Box(tuple(s)) if kind == BOX else Capsule(s[0] / 2, s[1]) for s in sizes]
 
     def at(t):  # a fresh Data each time
         q = pin.integrate(robot.model, q0, v * t + 0.5 * a * t * t)
@@ -208,7 +245,7 @@ def _moving_box_scene(robot, rng, links, kind):
     return at, a
 
 
-@pytest.mark.parametrize("kind", [BOX, CAPSULE])
+@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE])
 @pytest.mark.parametrize("name", ["panda", "xarm7"])
 def test_primitive_barrier_derivatives_match_central_differences_on_every_feature(name, kind, panda, panda_ellipsoids,
                                                                                   xarm7, xarm7_ellipsoids):
@@ -248,7 +285,7 @@ def test_primitive_barrier_derivatives_match_central_differences_on_every_featur
     assert near >= 5
 
 
-@pytest.mark.parametrize("kind", [BOX, CAPSULE])
+@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE])
 def test_the_compiled_rows_equal_the_numpy_rows(kind, panda, panda_ellipsoids):
     """Every pair's row (select off), in the same order: Jacobian, bound, h, hdot and drift."""
     from collidability.control._safety_kernel import primitive_barrier_rows
@@ -280,22 +317,23 @@ def test_the_compiled_rows_equal_the_numpy_rows(kind, panda, panda_ellipsoids):
 
 
 def test_the_compiled_filter_step_keeps_the_references_box_rows(panda, panda_ellipsoids):
-    """With spheres, boxes and capsules, the compiled filter step (its rows, broad phase, QP and
-    record) against the Python reference (numpy rows, quadprog), state by state."""
+    """With spheres, boxes and capsules (30 states), then convex meshes (20), the compiled filter
+    step (its rows, broad phase, QP and record) against the Python reference (numpy rows,
+    quadprog), state by state."""
     from collidability.control.safety import SafetySettings
 
     compiled = SafetyFilter(panda, panda_ellipsoids, SafetySettings(self_collision=False))
     reference = SafetyFilter(panda, panda_ellipsoids, SafetySettings(self_collision=False, solver="quadprog"))
     rng = np.random.default_rng(86)
-    solved = feasible = 0
-    for trial in range(30):
-        at, _ = _moving_box_scene(panda, rng, compiled.links, BOX if trial % 2 else CAPSULE)
+    solved, feasible = np.zeros(2, int), np.zeros(2, int)
+    for trial in range(50):
+        group = int(trial >= 30)
+        at, _ = _moving_box_scene(panda, rng, compiled.links, POLYTOPE if group else (BOX if trial % 2 else CAPSULE))
         state, boxes = at(0.0)
         spheres = rng.normal(size=(2, 3)) * 0.3 + state.ee_position
         block = boxes.primitives
         obstacles = ([SphereObstacle(0.05, UniformMotion(c, rng.normal(size=3)), f"s{i}") for i, c in enumerate(spheres)]
-                     + [Obstacle(Box(tuple(2 * size)) if code == BOX else Capsule(size[0], 2 * size[1]),
-                                 UniformMotion(p, u, start_rotation_world=frame), f"b{i}")
+                     + [Obstacle(primitive_shape(code, size), UniformMotion(p, u, start_rotation_world=frame), f"b{i}")
                         for i, (code, size, p, u, frame) in enumerate(zip(block.kinds, block.sizes, block.positions,
                                                                           block.velocities, block.frames))])
         scene = SceneSample.trusted(0.0, Scene(obstacles).sample(0.0), np.zeros(panda.task_dim))
@@ -307,11 +345,12 @@ def test_the_compiled_filter_step_keeps_the_references_box_rows(panda, panda_ell
         assert (a.intervened, a.infeasible, a.pair_rows) == (b.intervened, b.infeasible, b.pair_rows)
         if not b.infeasible:
             assert np.array_equal(a.active_rows, b.active_rows)
-            feasible += 1
+            feasible[group] += 1
         if b.min_obstacle_distance < compiled.settings.activation_distance:  # beyond it, a lower bound
             assert a.min_obstacle_distance == pytest.approx(b.min_obstacle_distance, abs=1e-12)
-        solved += a.intervened
-    assert solved >= 10 and feasible >= 10
+        solved[group] += a.intervened
+    assert solved[0] >= 10 and feasible[0] >= 10
+    assert solved[1] >= 5 and feasible[1] >= 3
 
 
 def _shelf_config(**changes):

@@ -1,4 +1,4 @@
-"""The collidability measure's nearest-point reading of half-spaces, boxes and capsules
+"""The collidability measure's nearest-point reading of half-spaces, boxes, capsules and meshes
 (docs/reading.md): known answers, finite differences, spheres bit for bit, compiled = numpy."""
 
 import numpy as np
@@ -6,12 +6,14 @@ import pinocchio as pin
 import pytest
 from conftest import random_q
 
+from collidability.geometry._hull_kernel import HULL_WORK_ROWS
 from collidability.measures import CollidabilityMeasure, SceneSample, pair_collidability
 from collidability.measures._collidability_kernel import nearest_shape_point
 from collidability.measures._collidability_numpy import nearest_shape_points
 from collidability.obstacles import (
     Box,
     Capsule,
+    ConvexMesh,
     HalfSpace,
     Obstacle,
     Scene,
@@ -55,16 +57,16 @@ def test_nearest_points_by_hand():
     np.testing.assert_array_equal(velocities, np.zeros((3, 3)))
     # the compiled point equals its numpy reference
     half_spaces, primitives = sample.half_spaces, sample.primitives
-    point, projector = np.zeros(3), np.zeros((3, 3))
+    point, projector, work = np.zeros(3), np.zeros((3, 3)), np.zeros((HULL_WORK_ROWS + 3, 4))
     for li, center in enumerate(centers):
         rho = nearest_shape_point(center, -1, half_spaces.normals[0], half_spaces.offsets[0], np.zeros(3),
-                                  np.zeros(3), np.zeros((3, 3)), point, projector)
+                                  np.zeros(3), np.zeros((3, 3)), point, projector, work)
         assert rho == 0.0
         np.testing.assert_allclose(point, points[li, 0], atol=1e-15)
         np.testing.assert_allclose(projector, projectors[li, 0], atol=1e-15)
         for p in range(2):
             rho = nearest_shape_point(center, primitives.kinds[p], np.zeros(3), 0.0, primitives.sizes[p],
-                                      primitives.positions[p], primitives.frames[p], point, projector)
+                                      primitives.positions[p], primitives.frames[p], point, projector, work)
             assert rho == radii[1 + p]
             np.testing.assert_allclose(point, points[li, 1 + p], atol=1e-15)
             np.testing.assert_allclose(projector, projectors[li, 1 + p], atol=1e-15)
@@ -116,7 +118,7 @@ def test_spheres_read_the_same_bit_for_bit(panda, panda_ellipsoids):
 
 
 def _random_shape_scene(robot, state, rng):
-    """A box, a capsule and a half-space near the hand, all clear of the links' centres."""
+    """A box, a capsule, a half-space and a convex mesh near the hand."""
     ee = state.ee_position
     R = pin.exp3(rng.normal(size=3))
     normal = rng.normal(size=3)
@@ -126,7 +128,9 @@ def _random_shape_scene(robot, state, rng):
                                                                   start_rotation_world=R), "box"),
             Obstacle(Capsule(0.05, 0.3), UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3),
                                                        start_rotation_world=R.T), "pole"),
-            Obstacle(HalfSpace(normal), UniformMotion(ee - 0.6 * normal, rng.normal(size=3)), "wall")]
+            Obstacle(HalfSpace(normal), UniformMotion(ee - 0.6 * normal, rng.normal(size=3)), "wall"),
+            Obstacle(ConvexMesh(rng.normal(size=(12, 3)) * 0.1), UniformMotion(ee + rng.normal(size=3) * 0.4,
+                                                                               rng.normal(size=3)), "rock")]
 
 
 def _reading_state(measure, state, scene):
@@ -174,6 +178,7 @@ def test_gradient_matches_finite_differences(arm, backend, panda, panda_ellipsoi
 def test_compiled_equals_numpy_and_the_mount_reads_nothing(panda, panda_ellipsoids):
     rng = np.random.default_rng(8)
     compiled, reference = (CollidabilityMeasure(panda, panda_ellipsoids, backend=b) for b in ("numba", "numpy"))
+    mesh_read = 0
     for _ in range(10):
         state = RobotState(panda).update(random_q(panda, rng), np.zeros(panda.nv))
         scene = _sample(_random_shape_scene(panda, state, rng), t=0.2, task_velocity=rng.normal(size=panda.task_dim),
@@ -184,6 +189,8 @@ def test_compiled_equals_numpy_and_the_mount_reads_nothing(panda, panda_ellipsoi
         np.testing.assert_array_equal(a.branches, b.branches)
         mount = compiled.links.joint_ids == 0
         assert not np.any(a.pair_values[mount][:, 1:]), "a link on the base and a shape are the mount"
+        mesh_read += int(np.any(a.pair_values[:, -1] > 0))  # the convex mesh, the scene's last column
+    assert mesh_read >= 5
 
 
 def test_a_box_moving_away_contributes_less(panda, panda_ellipsoids):

@@ -23,7 +23,7 @@ world:
     - id: post
       header: {frame_id: world}
       primitives:
-        - {type: 3, dimensions: [0.6, 0.02]}               # CYLINDER: height, radius (imported as a capsule)
+        - {type: 3, dimensions: [0.6, 0.02]}               # CYLINDER: height, radius (held by its 32-sided prism)
       primitive_poses:
         - {position: {x: 0.8, y: 0.31, z: 0.35}, orientation: {x: 0.0, y: 0.0, z: 0.0, w: 1.0}}
     - id: ball

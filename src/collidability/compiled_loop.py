@@ -426,8 +426,8 @@ class CompiledStep:
             raise CollidabilityError(f"ReactiveController's step cannot run compiled: {reason}")
         self.reactive = reactive
         robot = reactive.robot
-        self._kernels: dict[tuple[int, int, int], tuple] = {}
-        self._last_counts = (0, 0, 0)
+        self._kernels: dict[tuple[int, int, int, int], tuple] = {}
+        self._last_counts = (0, 0, 0, 3)  # spheres, half-spaces, primitives, the primitive sizes' width
         self._g_prev, self._memory = np.zeros(robot.nv), np.zeros(2)
         self._q, self._v = np.zeros(robot.nq), np.zeros(robot.nv)  # the step's state, advanced by nothing
         self._desired = np.zeros((3, 2, 3))
@@ -444,12 +444,15 @@ class CompiledStep:
         """The desired end-effector position (3,) of the last :meth:`compute` [m]."""
         return self._desired[0][1]
 
-    def _kernel_for(self, sphere_count: int, half_space_count: int, primitive_count: int) -> tuple:
+    def _kernel_for(self, sphere_count: int, half_space_count: int, primitive_count: int,
+                    size_width: int = 3) -> tuple:
         """``(kernel, its two-row log, measure rows, sphere grids, radii, half-space grids,
         primitive grids, run_steps' arguments for the nominal law and the backup)`` for these
-        counts (live obstacles may change them: one set per set of counts, made on first use)."""
+        counts and the primitive sizes' width (live obstacles may change them: one set per set of
+        counts, made on first use)."""
         counts = (sphere_count, half_space_count, primitive_count)
-        entry = self._kernels.get(counts)
+        key = (sphere_count, half_space_count, primitive_count, size_width)
+        entry = self._kernels.get(key)
         if entry is None:
             reactive = self.reactive
             kernel = StepKernel(reactive, reactive.state.chain, *counts)
@@ -461,15 +464,15 @@ class CompiledStep:
             planes = (np.zeros((half_space_count, 3)), np.zeros((2, half_space_count)),
                       np.zeros((2, half_space_count, 3)), np.zeros((2, half_space_count, 3)))
             K_p = primitive_count
-            boxes = (np.zeros(K_p, np.int64), np.zeros((K_p, 3)), np.zeros((2, K_p, 3)), np.zeros((K_p, 3, 3)),
-                     np.zeros((2, K_p, 3)), np.zeros((2, K_p, 3)), np.zeros(K_p))
+            boxes = (np.zeros(K_p, np.int64), np.zeros((K_p, size_width)), np.zeros((2, K_p, 3)),
+                     np.zeros((K_p, 3, 3)), np.zeros((2, K_p, 3)), np.zeros((2, K_p, 3)), np.zeros(K_p))
             xd, xd_dot, xd_ddot = self._desired
             hold = reactive.lookahead.backup.damping if reactive.lookahead is not None else None
             arguments = {backup: kernel.arguments(xd, xd_dot, xd_ddot, grid[0], grid[1], radii, grid[2], planes,
                                                   boxes, hold if backup else None, self._at, self._q, self._v,
                                                   self._g_prev, self._memory, log, measures)
                          for backup in ((False, True) if hold is not None else (False,))}
-            entry = self._kernels[counts] = (kernel, log, measures, grid, radii, planes, boxes, arguments)
+            entry = self._kernels[key] = (kernel, log, measures, grid, radii, planes, boxes, arguments)
         return entry
 
     def compute(self, t: float, q: np.ndarray, v: np.ndarray,
@@ -479,7 +482,8 @@ class CompiledStep:
         Raises :class:`~collidability.errors.InvalidState` for a non-finite torque."""
         reactive = self.reactive
         spheres, half_spaces, primitives = obstacles.spheres, obstacles.half_spaces, obstacles.primitives
-        self._last_counts = (len(spheres.radii), len(half_spaces.offsets), len(primitives.indices))
+        self._last_counts = (len(spheres.radii), len(half_spaces.offsets), len(primitives.indices),
+                             primitives.sizes.shape[1])
         kernel, log, measures, grid, radii_row, planes, boxes, arguments = self._kernel_for(*self._last_counts)
         state = reactive.state
         check_finite("q", q, reactive.robot.nq)

@@ -33,7 +33,6 @@ from ._kinematics_kernel import place_points
 from .errors import CollidabilityError, InvalidFrame
 from .geometry._distance_kernel import half_space_pairs
 from .geometry._primitive_kernel import (
-    BOX,
     DISTANCE,
     EXACT,
     NORMAL,
@@ -45,6 +44,7 @@ from .geometry._primitive_kernel import (
 from .geometry.distance import polish_ellipsoid_sphere
 from .geometry.ellipsoid import Ellipsoid
 from .obstacles import ObstacleSample
+from .obstacles.scene import primitive_shape
 from .robot import Robot
 from .state import RobotState
 
@@ -261,6 +261,7 @@ class ProximityPass:
         self.robot, self.links, self.geometry, self.medial_axis = robot, links, geometry, medial_axis
         self._request = distance_request()
         self._fallback_request = distance_request(FALLBACK_EPA_TOLERANCE)
+        self._coal_primitives: dict = {}
         self._result = coal.DistanceResult()
         if geometry == "ellipsoid":
             self._shapes = [[(coal.Ellipsoid(*r), None)] for r in links.radii]
@@ -411,9 +412,8 @@ class ProximityPass:
             placed[k] = (coal.Halfspace(planes.normals[row], float(planes.offsets[row])), coal.Transform3s())
         boxes = obstacles.primitives
         for row, k in enumerate(boxes.indices):
-            size = boxes.sizes[row]
-            shape = coal.Box(*(2.0 * size)) if boxes.kinds[row] == BOX else coal.Capsule(size[0], 2.0 * size[1])
-            placed[k] = (shape, coal.Transform3s(boxes.frames[row], boxes.positions[row]))
+            placed[k] = (self._coal_primitive(int(boxes.kinds[row]), boxes.sizes[row]),
+                         coal.Transform3s(boxes.frames[row], boxes.positions[row]))
         return placed
 
     def _coal_pairs(self, state: RobotState, obstacles: ObstacleSample, left: np.ndarray) -> None:
@@ -436,10 +436,19 @@ class ProximityPass:
                         out.normal[li, k] = res.normal
                 out.distance[li, k] = best
 
+    def _coal_primitive(self, kind: int, size: np.ndarray) -> coal.CollisionGeometry:
+        """coal's shape of a primitive block's row (a mesh's hull built once, then kept)."""
+        key = (kind, size.tobytes())
+        shape = self._coal_primitives.get(key)
+        if shape is None:
+            shape = self._coal_primitives[key] = primitive_shape(kind, size).coal_shape()
+        return shape
+
     def _request_for(self, shape: coal.CollisionGeometry) -> coal.DistanceRequest:
-        """The tight request, or for a box or a capsule coal's default EPA tolerance: the tight
-        one returns wrong penetration depths for them without failing (``tests/test_primitives.py``)."""
-        return self._fallback_request if isinstance(shape, (coal.Box, coal.Capsule)) else self._request
+        """The tight request, or for a box, a capsule or a convex mesh coal's default EPA
+        tolerance: the tight one returns wrong penetration depths for them without failing
+        (``tests/test_primitives.py``)."""
+        return self._fallback_request if isinstance(shape, (coal.Box, coal.Capsule, coal.ConvexBase)) else self._request
 
     def nearest(self, state: RobotState, obstacles: ObstacleSample,
                 lower_bounds: np.ndarray) -> tuple[float, int, int]:

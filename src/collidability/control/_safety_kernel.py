@@ -18,6 +18,7 @@ from ..geometry._primitive_kernel import (
     NORMAL,
     PAIR_SIZE,
     POINT,
+    VEC_ROWS,
     WITNESS,
     primitive_pair,
 )
@@ -396,7 +397,7 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     L, K = centers.shape[0], kinds.shape[0]
     twist = np.zeros(6)
     bias = np.zeros(6)
-    Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((9, 3))
+    Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((VEC_ROWS, 4))
     rec = np.empty(PAIR_SIZE)
     p_local, y_local, u_local, witness = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     count = start

@@ -30,8 +30,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX
+from ..geometry._primitive_kernel import BOX, CAPSULE
 from ..obstacles import PrimitiveBlock
+from ..obstacles.meshes import ConvexMesh
 from .base import Engine
 
 try:
@@ -108,8 +109,9 @@ def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarra
     (radii (K_s,) [m] at positions (K_s, 3)), then one mocap plane per half-space of
     ``half_spaces = (normals (K_h, 3), points on each plane (K_h, 3))``, world frame (MuJoCo's
     planes are one-sided half-spaces, their normal the geom's +z), then one mocap box or capsule
-    per entry of ``primitives`` (a scene sample's block: MuJoCo's sizes are half extents, and a
-    capsule's ``[radius, half length]`` along the geom's z, as ours)."""
+    or mesh per entry of ``primitives`` (a scene sample's block: MuJoCo's sizes are half extents,
+    a capsule's ``[radius, half length]`` along the geom's z, as ours, and a convex mesh is its
+    corners, whose hull MuJoCo collides with)."""
     model = robot.model
     spec = mujoco.MjSpec()
     spec.modelname = robot.name
@@ -171,9 +173,15 @@ def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarra
         geom = body.add_geom()
         geom.name = f"primitive_geom_{k}"
         if kind == BOX:
-            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_BOX, np.asarray(size, float).tolist()
-        else:
+            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_BOX, np.asarray(size[:3], float).tolist()
+        elif kind == CAPSULE:
             geom.type, geom.size = mujoco.mjtGeom.mjGEOM_CAPSULE, [float(size[0]), float(size[1]), 0.0]
+        else:  # a convex mesh: its hull's corners (MuJoCo collides with a mesh's hull)
+            mesh = spec.add_mesh()
+            mesh.name = f"primitive_mesh_{k}"
+            mesh.uservert = np.asarray(ConvexMesh.from_packed(size).vertices, float).ravel().tolist()
+            mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX  # unused: a mocap body
+            geom.type, geom.meshname = mujoco.mjtGeom.mjGEOM_MESH, mesh.name
         geom.contype, geom.conaffinity = 0, OBSTACLE_CONAFFINITY
     try:
         return spec.compile()

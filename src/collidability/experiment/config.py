@@ -250,6 +250,64 @@ class CapsuleShapeConfig(_Strict):
     """The segment's length, between the end caps' centres [m]."""
 
 
+class _RoundShapeConfig(_Strict):
+    radius: float = Field(gt=0)
+    """Its radius [m] (a cone's, at its base)."""
+    length: float = Field(gt=0)
+    """Its length along the obstacle frame's z, centred on the origin [m]."""
+    sides: int = Field(32, ge=3)
+    """The sides of the polygon around its circle: the shape is held by that prism or pyramid, which reaches at most `radius (1 / cos(pi / sides) - 1)` beyond it (0.48 % of the radius for 32)."""
+
+
+class CylinderShapeConfig(_RoundShapeConfig):
+    type: Literal["cylinder"]
+    """`cylinder`: on the obstacle frame's z axis, centred on its origin; held by a prism of `sides` sides."""
+
+
+class ConeShapeConfig(_RoundShapeConfig):
+    type: Literal["cone"]
+    """`cone`: its base at `z = -length / 2`, its apex at `+length / 2` (MoveIt's); held by a pyramid of `sides` sides."""
+
+
+class _MeshSource(_Strict):
+    file: str | None = None
+    """A mesh file (STL, OBJ, PLY, OFF, glTF, COLLADA) in the obstacle frame, relative to the config file."""
+    scale: Annotated[float, Field(gt=0)] | Vec3 = 1.0
+    """The file's or the vertices' scale: one factor, or one per axis (a file in mm: 0.001)."""
+
+
+class ConvexMeshShapeConfig(_MeshSource):
+    type: Literal["convex_mesh"]
+    """`convex_mesh`: the convex hull of a mesh file's vertices, or of listed `vertices`, in the obstacle frame."""
+    vertices: list[Vec3] | None = None
+    """The points whose hull is the shape [m] (instead of `file`)."""
+
+    @model_validator(mode="after")
+    def _one_source(self) -> ConvexMeshShapeConfig:
+        if (self.file is None) == (self.vertices is None):
+            raise ValueError("give a mesh `file` or its `vertices`, exactly one of them")
+        return self
+
+
+class MeshShapeConfig(_MeshSource):
+    type: Literal["mesh"]
+    """`mesh`: a closed mesh of any shape, split once into convex pieces (CoACD) that are cached on disk; each piece is an obstacle `<name>_<k>` with the mesh's motion."""
+    vertices: list[Vec3] | None = None
+    """The mesh's vertices [m] (with `faces`, instead of `file`)."""
+    faces: list[Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=3, max_length=3)]] | None = None
+    """Its triangles, as vertex indices (with `vertices`)."""
+    threshold: float = Field(0.05, gt=0, le=1)
+    """CoACD's concavity bound, relative to the mesh's bounding-box diagonal: smaller gives more, tighter pieces."""
+    max_pieces: int | None = Field(None, ge=1)
+    """At most this many pieces (none: no limit)."""
+
+    @model_validator(mode="after")
+    def _one_source(self) -> MeshShapeConfig:
+        if (self.file is None) == (self.vertices is None) or (self.vertices is None) != (self.faces is None):
+            raise ValueError("give a mesh `file`, or its `vertices` and `faces`, exactly one of them")
+        return self
+
+
 class PointCloudShapeConfig(_Strict):
     type: Literal["point_cloud"]
     """`point_cloud`: the points of a file, in the obstacle frame, covered by one sphere per occupied voxel."""
@@ -260,6 +318,7 @@ class PointCloudShapeConfig(_Strict):
 
 
 ShapeConfig = Annotated[SphereShapeConfig | HalfSpaceShapeConfig | BoxShapeConfig | CapsuleShapeConfig
+                        | CylinderShapeConfig | ConeShapeConfig | ConvexMeshShapeConfig | MeshShapeConfig
                         | PointCloudShapeConfig, Field(discriminator="type")]
 
 
@@ -279,7 +338,9 @@ class ObstacleConfig(_Strict):
     """The short form of a sphere: its radius [m] (instead of `shape`)."""
     shape: ShapeConfig | None = None
     """The shape: `{type: sphere, radius}`, `{type: half_space, normal}`, `{type: box, size}`,
-    `{type: capsule, radius, length}` or `{type: point_cloud, file, voxel}` (instead of `radius`)."""
+    `{type: capsule, radius, length}`, `{type: cylinder, radius, length}`, `{type: cone, radius,
+    length}`, `{type: convex_mesh, file or vertices}`, `{type: mesh, file or vertices and faces}`
+    or `{type: point_cloud, file, voxel}` (instead of `radius`)."""
     pose: PoseConfig | None = None
     """A static obstacle's pose: `position` and `rpy` or `quaternion` (instead of `motion`)."""
     motion: MotionConfig | None = None

@@ -1,4 +1,4 @@
-"""Import a cuRobo world config: the ``cuboid``, ``sphere``, ``capsule`` and ``cylinder`` entries
+"""Import a cuRobo world config: the ``cuboid``, ``sphere``, ``capsule``, ``cylinder`` and ``mesh`` entries
 of a ``WorldConfig`` YAML (cuRobo's ``collision_table.yml`` and its kin) as obstacle entries of an
 experiment config.
 
@@ -9,10 +9,11 @@ Each section maps an obstacle's name to its fields. Every pose is ``[x, y, z, qw
 - ``sphere``: ``radius`` and ``pose`` (or cuRobo's older ``position``): a sphere;
 - ``capsule``: ``radius``, ``base`` and ``tip`` (the segment's ends in the obstacle's frame) and
   ``pose``: a capsule along that segment;
-- ``cylinder``: ``radius``, ``height`` (along its frame's z, centred) and ``pose``: the capsule that
-  holds it, conservative by at most the radius beyond each end face (as the MoveIt import; a
-  cylinder shape is not built yet);
-- ``mesh`` and ``blox`` (nvblox maps): refused, naming the obstacle (not built).
+- ``cylinder``: ``radius``, ``height`` (along its frame's z, centred) and ``pose``: a cylinder
+  (held by a 32-sided prism, at most 0.48 % of the radius beyond it);
+- ``mesh``: ``file_path`` (relative to the world file's folder), ``pose`` and an optional ``scale``
+  (one number or three): a mesh, split into convex pieces once (a convex one is its hull);
+- ``blox`` (nvblox maps): refused, naming the obstacle (not built).
 """
 
 from __future__ import annotations
@@ -25,8 +26,8 @@ import pinocchio as pin
 from ..errors import ConfigError
 from .scene_file import obstacle_entry, read_scene_yaml
 
-_BUILT = ("cuboid", "sphere", "capsule", "cylinder")
-_REFUSED = ("mesh", "blox")
+_BUILT = ("cuboid", "sphere", "capsule", "cylinder", "mesh")
+_REFUSED = ("blox",)
 
 
 def _numbers(node, count: int, where: str) -> np.ndarray:
@@ -57,7 +58,7 @@ def _pose(node, where: str) -> pin.SE3:
     return pin.SE3(pin.Quaternion(qw / norm, qx / norm, qy / norm, qz / norm).toRotationMatrix(), np.array([x, y, z]))
 
 
-def _obstacle(section: str, name: str, fields, where: str) -> dict:
+def _obstacle(section: str, name: str, fields, where: str, folder: Path) -> dict:
     if not isinstance(fields, dict):
         raise ConfigError(f"{where}: expected a mapping of the obstacle's fields, got {fields!r}")
     if section == "sphere":
@@ -72,10 +73,19 @@ def _obstacle(section: str, name: str, fields, where: str) -> dict:
         if np.any(dims <= 0):
             raise ConfigError(f"{where}.dims: every edge must be > 0 m, got {dims.tolist()}")
         return obstacle_entry(name, {"type": "box", "size": dims.tolist()}, placement)
+    if section == "mesh":
+        file = fields.get("file_path")
+        if not isinstance(file, str) or not file:
+            raise ConfigError(f"{where}.file_path: expected a mesh file's path, got {file!r}")
+        scale = fields.get("scale", 1.0)
+        scale = _numbers(scale, 3, f"{where}.scale").tolist() if isinstance(scale, list) else scale
+        if isinstance(scale, bool) or not isinstance(scale, (int, float, list)):
+            raise ConfigError(f"{where}.scale: expected one number or three, got {scale!r}")
+        return obstacle_entry(name, {"type": "mesh", "file": str(folder / file), "scale": scale}, placement)
     radius = _positive(fields, "radius", where)
     if section == "cylinder":
-        return obstacle_entry(name, {"type": "capsule", "radius": radius, "length": _positive(fields, "height", where)},
-                      placement)
+        return obstacle_entry(name, {"type": "cylinder", "radius": radius, "length": _positive(fields, "height", where)},
+                              placement)
     base = _numbers(fields.get("base"), 3, f"{where}.base")
     tip = _numbers(fields.get("tip"), 3, f"{where}.tip")
     axis = tip - base
@@ -88,7 +98,7 @@ def _obstacle(section: str, name: str, fields, where: str) -> dict:
 
 def curobo_obstacles(path: str | Path) -> list[dict]:
     """The obstacle config entries of the cuRobo world config YAML at ``path`` (module docstring),
-    in the order cuboid, sphere, capsule, cylinder, each section's in its file order."""
+    in the order cuboid, sphere, capsule, cylinder, mesh, each section's in its file order."""
     path = Path(path)
     data = read_scene_yaml(path, "curobo_world")
     if not isinstance(data, dict):
@@ -101,12 +111,13 @@ def curobo_obstacles(path: str | Path) -> list[dict]:
         if data.get(section):
             first = next(iter(data[section])) if isinstance(data[section], dict) else data[section]
             raise ConfigError(f"curobo_world {path.name}: {section} obstacle {first!r}: a {section} is not built yet; "
-                              f"valid here: {', '.join(_BUILT)} (a cylinder as the capsule that holds it)")
+                              f"valid here: {', '.join(_BUILT)}")
     entries = []
     for section in _BUILT:
         obstacles = data.get(section) or {}
         if not isinstance(obstacles, dict):
             raise ConfigError(f"curobo_world {path.name}: {section} must map names to obstacles, got {obstacles!r}")
         for name, fields in obstacles.items():
-            entries.append(_obstacle(section, str(name), fields, f"curobo_world {path.name}: {section}.{name}"))
+            entries.append(_obstacle(section, str(name), fields, f"curobo_world {path.name}: {section}.{name}",
+                                     path.parent))
     return entries

@@ -9,10 +9,13 @@ are x, y, z, w, as MoveIt's. ``SolidPrimitive`` types (the number or its name):
 
 - ``BOX`` (1), ``dimensions [x, y, z]`` (full edges): a box;
 - ``SPHERE`` (2), ``[radius]``: a sphere;
-- ``CYLINDER`` (3), ``[height, radius]``: the capsule that holds it (same axis, radius and segment
-  length as the height), conservative by at most the radius beyond each end face, since a
-  cylinder shape is not built yet;
-- ``CONE`` (4) and ``PRISM`` (5), meshes and planes: refused, naming the object (not built).
+- ``CYLINDER`` (3), ``[height, radius]``: a cylinder (held by a 32-sided prism, at most 0.48 % of
+  the radius beyond it);
+- ``CONE`` (4), ``[height, radius]``: a cone, base down (held by a 32-sided pyramid);
+- ``meshes`` (``shape_msgs/Mesh``: ``vertices [{x, y, z}]`` and ``triangles [{vertex_indices}]``)
+  with ``mesh_poses``: a mesh, split into convex pieces once (a convex one is its hull), named
+  ``<id>_mesh<j>`` when the object has several parts;
+- ``PRISM`` (5) and planes: refused, naming the object (not built).
 
 An object with ``operation`` REMOVE (1) is skipped.
 """
@@ -78,13 +81,33 @@ def _entry(name: str, kind: str, primitive: dict, placement: pin.SE3, where: str
         shape = {"type": "box", "size": _dimensions(primitive, 3, kind, where)}
     elif kind == "SPHERE":
         shape = {"type": "sphere", "radius": _dimensions(primitive, 1, kind, where)[0]}
-    elif kind == "CYLINDER":
+    elif kind in ("CYLINDER", "CONE"):
         height, radius = _dimensions(primitive, 2, kind, where)
-        shape = {"type": "capsule", "radius": radius, "length": height}
+        shape = {"type": kind.lower(), "radius": radius, "length": height}
     else:
-        raise ConfigError(f"{where}: a {kind} is not built yet; valid here: BOX, SPHERE, CYLINDER (as the capsule "
-                          "that holds it)")
+        raise ConfigError(f"{where}: a {kind} is not built yet; valid here: BOX, SPHERE, CYLINDER, CONE")
     return obstacle_entry(name, shape, placement)
+
+
+def _mesh(mesh, where: str) -> dict:
+    """A ``shape_msgs/Mesh`` as a ``mesh`` shape entry (vertices and faces)."""
+    if not isinstance(mesh, dict) or not isinstance(mesh.get("vertices"), list) \
+            or not isinstance(mesh.get("triangles"), list):
+        raise ConfigError(f"{where}: expected a shape_msgs/Mesh mapping with vertices and triangles lists, "
+                          f"got {mesh!r:.120}")
+    vertices = [_vector(v, "xyz", f"{where}.vertices[{i}]").tolist() for i, v in enumerate(mesh["vertices"])]
+    faces = []
+    for i, triangle in enumerate(mesh["triangles"]):
+        indices = triangle.get("vertex_indices") if isinstance(triangle, dict) else None
+        if not (isinstance(indices, list) and len(indices) == 3
+                and all(isinstance(k, int) and 0 <= k < len(vertices) for k in indices)):
+            raise ConfigError(f"{where}.triangles[{i}].vertex_indices: expected 3 vertex indices in "
+                              f"0..{len(vertices) - 1}, got {indices!r}")
+        faces.append(list(indices))
+    if len(vertices) < 4 or not faces:
+        raise ConfigError(f"{where}: a mesh needs 4 or more vertices and a triangle, got {len(vertices)} and "
+                          f"{len(faces)}")
+    return {"type": "mesh", "vertices": vertices, "faces": faces}
 
 
 def moveit_obstacles(path: str | Path) -> list[dict]:
@@ -104,18 +127,25 @@ def moveit_obstacles(path: str | Path) -> list[dict]:
             continue
         name = str(obj.get("id") or f"object{i + 1}")
         where = f"{where} ({name!r})"
-        for key in ("meshes", "planes"):
-            if obj.get(key):
-                raise ConfigError(f"{where}: has {key}, which are not built yet; give its primitives only")
+        if obj.get("planes"):
+            raise ConfigError(f"{where}: has planes, which are not built yet; give its primitives and meshes only")
         primitives, poses = obj.get("primitives") or [], obj.get("primitive_poses") or []
+        meshes, mesh_poses = obj.get("meshes") or [], obj.get("mesh_poses") or []
         if len(primitives) != len(poses):
             raise ConfigError(f"{where}: {len(primitives)} primitives but {len(poses)} primitive_poses")
+        if len(meshes) != len(mesh_poses):
+            raise ConfigError(f"{where}: {len(meshes)} meshes but {len(mesh_poses)} mesh_poses")
         base = _pose(obj.get("pose"), f"{where}.pose")
+        single = len(primitives) + len(meshes) == 1
         for j, (primitive, pose) in enumerate(zip(primitives, poses)):
             part = f"{where}.primitives[{j}]"
             if not isinstance(primitive, dict):
                 raise ConfigError(f"{part}: expected a SolidPrimitive mapping, got {primitive!r}")
             placement = base * _pose(pose, f"{where}.primitive_poses[{j}]")
-            entries.append(_entry(name if len(primitives) == 1 else f"{name}_{j}", _kind(primitive, part), primitive,
+            entries.append(_entry(name if single else f"{name}_{j}", _kind(primitive, part), primitive,
                                   placement, part))
+        for j, (mesh, pose) in enumerate(zip(meshes, mesh_poses)):
+            placement = base * _pose(pose, f"{where}.mesh_poses[{j}]")
+            entries.append(obstacle_entry(name if single else f"{name}_mesh{j}", _mesh(mesh, f"{where}.meshes[{j}]"),
+                                          placement))
     return entries

@@ -44,6 +44,7 @@ from ..obstacles import (
     Box,
     Capsule,
     CloudPoints,
+    ConvexMesh,
     HalfSpace,
     Motion,
     Obstacle,
@@ -54,12 +55,15 @@ from ..obstacles import (
     StaticMotion,
     UniformMotion,
     WaypointMotion,
+    convex_pieces,
+    load_mesh,
 )
+from ..obstacles.meshes import cone_pyramid, cylinder_prism
 from ..obstacles.point_cloud import load_points, voxel_spheres
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
 from ..state import DampingPolicy, RobotState
-from .config import ExperimentConfig, ObstacleConfig, PointCloudShapeConfig, ShapeConfig, load_config
+from .config import ExperimentConfig, MeshShapeConfig, ObstacleConfig, PointCloudShapeConfig, ShapeConfig, load_config
 from .metrics import clearance_series, compute_metrics
 from .variants import MEASURES, parse_variant
 
@@ -253,11 +257,17 @@ def build_obstacle_set(configs: list[ObstacleConfig], resolve=Path) -> Scene:
             spheres, points = cloud_obstacles(oc.shape, motion, name, resolve, f"obstacles[{i}]")
             clouds.append(CloudPoints(name, np.arange(len(obstacles), len(obstacles) + len(spheres)), points))
             obstacles += spheres
+        elif oc.shape is not None and oc.shape.type == "mesh":
+            pieces = mesh_pieces(oc.shape, resolve, f"obstacles[{i}]")
+            obstacles += [Obstacle(piece, motion, f"{name}_{k}") for k, piece in enumerate(pieces)]
         elif oc.shape is None:
             assert oc.radius is not None  # the config allows one of radius and shape
             obstacles.append(SphereObstacle(oc.radius, motion, name))
         else:
-            shape = shape_of(oc.shape)
+            try:
+                shape = shape_of(oc.shape, resolve)
+            except CollidabilityError as error:
+                raise ConfigError(f"obstacles[{i}].shape: {error}") from None
             obstacles.append(Obstacle(shape, motion, name))
     return Scene(obstacles, clouds)
 
@@ -299,8 +309,23 @@ def cloud_obstacles(config: PointCloudShapeConfig, motion: Motion, name: str, re
     return out, points @ rotation.T + origin - world[0]
 
 
-def shape_of(config: ShapeConfig) -> Shape:
-    """The :class:`~collidability.obstacles.Shape` of a config's ``shape``."""
+def mesh_pieces(config: MeshShapeConfig, resolve, where: str) -> list[ConvexMesh]:
+    """A config's non-convex mesh as its convex pieces (:func:`collidability.obstacles.convex_pieces`,
+    cached on disk; it says on stderr when CoACD runs, the first time)."""
+    try:
+        if config.file is not None:
+            vertices, faces = load_mesh(resolve(config.file), config.scale)
+        else:
+            vertices = np.asarray(config.vertices, dtype=float) * np.asarray(config.scale, dtype=float)
+            faces = np.asarray(config.faces, dtype=np.int64)
+        return convex_pieces(vertices, faces, config.threshold, config.max_pieces or -1)
+    except CollidabilityError as error:
+        raise ConfigError(f"{where}.shape: {error}") from None
+
+
+def shape_of(config: ShapeConfig, resolve=Path) -> Shape:
+    """The :class:`~collidability.obstacles.Shape` of a config's ``shape`` (``resolve``: a file
+    name to its path, against the config's folder)."""
     if config.type == "sphere":
         return Sphere(config.radius)
     if config.type == "half_space":
@@ -309,7 +334,16 @@ def shape_of(config: ShapeConfig) -> Shape:
         return Box((config.size[0], config.size[1], config.size[2]))
     if config.type == "capsule":
         return Capsule(config.radius, config.length)
-    raise ConfigError(f"a {config.type} is not one shape (a point cloud becomes spheres: cloud_obstacles)")
+    if config.type == "cylinder":
+        return cylinder_prism(config.radius, config.length, config.sides)
+    if config.type == "cone":
+        return cone_pyramid(config.radius, config.length, config.sides)
+    if config.type == "convex_mesh":
+        if config.file is not None:
+            return ConvexMesh.from_file(resolve(config.file), config.scale)  # type: ignore[arg-type]
+        return ConvexMesh(np.asarray(config.vertices, dtype=float) * np.asarray(config.scale, dtype=float))
+    raise ConfigError(f"a {config.type} is not one shape (a point cloud becomes spheres: cloud_obstacles; "
+                      "a mesh, convex pieces: mesh_pieces)")
 
 
 def check_start(robot: Robot, ellipsoids, obstacles: Scene, state: RobotState) -> None:

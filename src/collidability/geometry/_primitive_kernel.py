@@ -3,8 +3,8 @@ witness feature the barrier rows need.
 
 Every pair is solved in the obstacle's frame. A convex obstacle's nearest point to a separated
 ellipsoid lies on one feature: a box's face (a plane), edge (a line) or corner (a point); a
-capsule's axis segment inside (a line) or at an end (a point), less its radius. Each feature
-has an exact solve:
+capsule's axis segment inside (a line) or at an end (a point), less its radius; a convex
+polytope's (a convex mesh's hull) face, edge or corner. Each feature has an exact solve:
 
 - plane ``m . x <= b``: closed form, the ellipsoid's deepest point ``q = c - Sigma m / s``,
   ``s = sqrt(m^T Sigma m)``, ``d = m . c - s - b``;
@@ -14,14 +14,15 @@ has an exact solve:
 - point: the point-ellipsoid solve (:func:`collidability.geometry._distance_kernel.point_in_axes`).
 
 An active set picks the feature: start from the ellipsoid's centre, take the feature its
-nearest box point lies on, solve it, and take the feature of the new witness, until a
-certificate closes. The certificate is duality: for the unit normal ``n`` (ellipsoid to
+nearest box point lies on (a polytope's: by Gilbert's algorithm,
+:func:`collidability.geometry._hull_kernel.hull_nearest_point`, and the faces active there),
+solve it, and take the feature of the new witness, until a certificate closes. The certificate is duality: for the unit normal ``n`` (ellipsoid to
 obstacle) the gap ``min_O n . x - max_E n . x`` is a lower bound of the distance and the
 witness pair's separation an upper bound; a pair is exact when they agree to
 :data:`CERTIFICATE_TOLERANCE`. After :data:`ACTIVE_SET_ROUNDS` the solve tries every feature.
 A pair no feature certifies (penetration, the rare numerical edge) gets the best such lower
-bound with its plane (a box face, or the plane normal to the centre's push-out direction for a
-capsule) and ``exact = 0``: a conservative distance and a plane row the filter can push
+bound with its plane (a box's or polytope's face, or the plane normal to the centre's push-out
+direction for a capsule) and ``exact = 0``: a conservative distance and a plane row the filter can push
 against; :class:`collidability.proximity.ProximityPass` gives those pairs coal's value.
 """
 
@@ -33,8 +34,20 @@ import numpy as np
 from numba import njit
 
 from ._distance_kernel import point_in_axes
+from ._hull_kernel import (
+    HULL_WORK_ROWS,
+    active_feature,
+    edge_vertices,
+    hull_counts,
+    hull_nearest_point,
+    plane_base,
+    support_min,
+    vertex_base,
+)
 
-BOX, CAPSULE = 0, 1  # primitive kinds (PrimitiveBlock.kinds); sizes: box half extents, capsule (radius, half length, 0)
+# primitive kinds (PrimitiveBlock.kinds); sizes: a box's half extents, a capsule's (radius, half length, 0),
+# a polytope's packed row (collidability.geometry._hull_kernel)
+BOX, CAPSULE, POLYTOPE = 0, 1, 2
 PLANE, LINE, POINT = 0, 1, 2  # witness features
 # a pair's record (PAIR_SIZE,): its distance, exact flag, feature, link witness and normal (link to
 # obstacle), the feature's point, axis (a plane's outward normal, a line's direction) and radius, world frame
@@ -43,6 +56,11 @@ PAIR_SIZE = 16
 CERTIFICATE_TOLERANCE = 1e-10  # [m, relative to 1 + d]: the duality gap of an exact pair
 ACTIVE_SET_ROUNDS = 6
 PRIMITIVE_ITERATIONS = 40
+# the scratch ``vec`` (VEC_ROWS, 4) of primitive_pair: rows 0-8 the solves' 3-vectors; a polytope's nearest
+# point (9), a line frame's Sigma (10-12) and axes (13-15), the centre, witness and normal there (16-18), and
+# the hull solve's own scratch (HULL_ROWS on)
+NEAR, LINE_SIGMA, LINE_AXES, LINE_CENTER, LINE_WITNESS, LINE_NORMAL, HULL_ROWS = 9, 10, 13, 16, 17, 18, 20
+VEC_ROWS = HULL_ROWS + HULL_WORK_ROWS
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -269,6 +287,141 @@ def _capsule(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _general_plane(sigma, c, mx, my, mz, offset, q, n):
+    """The plane ``m . x <= offset`` (``m`` a unit normal): its distance; ``q`` the ellipsoid's
+    deepest point, ``n = -m`` (the :func:`_plane` solve for any normal)."""
+    s0 = sigma[0, 0] * mx + sigma[0, 1] * my + sigma[0, 2] * mz
+    s1 = sigma[1, 0] * mx + sigma[1, 1] * my + sigma[1, 2] * mz
+    s2 = sigma[2, 0] * mx + sigma[2, 1] * my + sigma[2, 2] * mz
+    s = math.sqrt(mx * s0 + my * s1 + mz * s2)
+    q[0], q[1], q[2] = c[0] - s0 / s, c[1] - s1 / s, c[2] - s2 / s
+    n[0], n[1], n[2] = -mx, -my, -mz
+    return mx * c[0] + my * c[1] + mz * c[2] - s - offset
+
+
+@njit(cache=True, error_model="numpy")
+def _general_line(sigma, c, point, axis, iterations, vec, q, n):
+    """The line through ``point`` along the unit ``axis``: ``(separated, d)``, ``q`` and ``n`` as
+    :func:`_line`'s, solved in a frame whose z is the axis."""
+    B, S, cl, ql, nl = vec[LINE_AXES:LINE_AXES + 3], vec[LINE_SIGMA:LINE_SIGMA + 3], vec[LINE_CENTER], \
+        vec[LINE_WITNESS], vec[LINE_NORMAL]
+    ex, ey, ez = axis[0], axis[1], axis[2]
+    if abs(ex) <= abs(ey) and abs(ex) <= abs(ez):  # u = e x (the axis least along e), normalised
+        ux, uy, uz = 0.0, ez, -ey
+    elif abs(ey) <= abs(ez):
+        ux, uy, uz = -ez, 0.0, ex
+    else:
+        ux, uy, uz = ey, -ex, 0.0
+    length = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / length, uy / length, uz / length
+    B[0, 0], B[1, 0], B[2, 0] = ux, uy, uz
+    B[0, 1], B[1, 1], B[2, 1] = ey * uz - ez * uy, ez * ux - ex * uz, ex * uy - ey * ux
+    B[0, 2], B[1, 2], B[2, 2] = ex, ey, ez
+    for i in range(3):
+        cl[i] = B[0, i] * (c[0] - point[0]) + B[1, i] * (c[1] - point[1]) + B[2, i] * (c[2] - point[2])
+        for j in range(3):
+            acc = 0.0
+            for r in range(3):
+                acc += B[r, i] * (sigma[r, 0] * B[0, j] + sigma[r, 1] * B[1, j] + sigma[r, 2] * B[2, j])
+            S[i, j] = acc
+    ok, d = _line(S, cl, 2, 0.0, 0.0, iterations, ql, nl)
+    if ok:
+        for i in range(3):
+            q[i] = point[i] + B[i, 0] * ql[0] + B[i, 1] * ql[1] + B[i, 2] * ql[2]
+            n[i] = B[i, 0] * nl[0] + B[i, 1] * nl[1] + B[i, 2] * nl[2]
+    return ok, d
+
+
+@njit(cache=True, error_model="numpy")
+def _hull_feature(sigma, Q, radii, a2, c, row, feature, index, iterations, vec, q, n, point, axis):
+    """Solve a polytope feature: a face (``index`` its plane), an edge (through ``point`` along
+    ``axis``, set by the caller) or a corner (``index`` its vertex): ``(ok, d)``, with the
+    feature's point and axis in ``point``, ``axis``."""
+    local, y, ny = vec[0], vec[1], vec[2]
+    if feature == PLANE:
+        b = plane_base(row, index)
+        for i in range(3):
+            axis[i] = row[b + i]
+            point[i] = row[b + 3] * row[b + i]
+        d = _general_plane(sigma, c, row[b], row[b + 1], row[b + 2], row[b + 3], q, n)
+        return d > 0.0, d
+    if feature == LINE:
+        return _general_line(sigma, c, point, axis, iterations, vec, q, n)
+    b = vertex_base(index)
+    for i in range(3):
+        point[i] = row[b + i]
+        axis[i] = 0.0
+    return _point(Q, radii, a2, c, point[0], point[1], point[2], iterations, local, y, ny, q, n)
+
+
+@njit(cache=True, error_model="numpy")
+def _hull_gap(sigma, c, row, q, n, vec):
+    """The duality gap of the polytope candidate ``(q, n)``: ``|q - P(q)| - (min_P n . x - max_E n . x)``."""
+    upper = hull_nearest_point(row, q, vec[HULL_ROWS:], vec[NEAR])
+    return upper - (support_min(row, n[0], n[1], n[2]) - _support(sigma, c, n))
+
+
+@njit(cache=True, error_model="numpy")
+def _polytope(sigma, Q, radii, a2, c, row, iterations, vec, out):
+    """A convex polytope (a packed row, :mod:`collidability.geometry._hull_kernel`): the pair
+    record in the obstacle frame (see :func:`primitive_pair`)."""
+    q, n, point, axis, near = vec[3], vec[4], vec[5], vec[6], vec[NEAR]
+    work = vec[HULL_ROWS:]
+    for i in range(3):
+        q[i] = c[i]
+    for _ in range(ACTIVE_SET_ROUNDS):
+        if not hull_nearest_point(row, q, work, near) > 0.0:
+            break
+        feature, index = active_feature(row, near, axis)
+        for i in range(3):
+            point[i] = near[i]
+        ok, d = _hull_feature(sigma, Q, radii, a2, c, row, feature, index, iterations, vec, q, n, point, axis)
+        if not ok:
+            break
+        if _hull_gap(sigma, c, row, q, n, vec) <= CERTIFICATE_TOLERANCE * (1.0 + d):
+            _record(out, d, 1.0, feature, q, n, point, axis, 0.0)
+            return
+    n_vertices, n_planes, n_edges = hull_counts(row)
+    best = math.inf
+    for code in range(n_planes + n_edges + n_vertices):  # every feature; the one that certifies
+        if code < n_planes:
+            feature, index = PLANE, code
+        elif code < n_planes + n_edges:
+            feature, index = LINE, -1
+            i0, i1 = edge_vertices(row, code - n_planes)
+            b0, b1 = vertex_base(i0), vertex_base(i1)
+            length = math.sqrt((row[b1] - row[b0]) ** 2 + (row[b1 + 1] - row[b0 + 1]) ** 2
+                               + (row[b1 + 2] - row[b0 + 2]) ** 2)
+            for i in range(3):
+                point[i] = row[b0 + i]
+                axis[i] = (row[b1 + i] - row[b0 + i]) / length
+        else:
+            feature, index = POINT, code - n_planes - n_edges
+        ok, d = _hull_feature(sigma, Q, radii, a2, c, row, feature, index, iterations, vec, q, n, point, axis)
+        if not ok:
+            continue
+        tolerance = 1e2 * CERTIFICATE_TOLERANCE * (1.0 + d)
+        if d - (support_min(row, n[0], n[1], n[2]) - _support(sigma, c, n)) > tolerance:
+            continue  # the cheap half of the certificate first
+        gap = _hull_gap(sigma, c, row, q, n, vec)
+        if gap < best and gap <= tolerance:
+            best = gap
+            _record(out, d, 1.0, feature, q, n, point, axis, 0.0)
+    if best < math.inf:
+        return
+    best = -math.inf
+    for f in range(n_planes):  # not certified: the best face-plane bound
+        b = plane_base(row, f)
+        d = _general_plane(sigma, c, row[b], row[b + 1], row[b + 2], row[b + 3], q, n)
+        if d > best:
+            best = d
+            for i in range(3):
+                axis[i] = row[b + i]
+                point[i] = row[b + 3] * row[b + i]
+            _record(out, d, 0.0, PLANE, q, n, point, axis, 0.0)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _record(out, d, exact, feature, q, n, point, axis, radius):
     out[DISTANCE], out[EXACT], out[FEATURE], out[FEATURE_RADIUS] = d, exact, feature, radius
     for i in range(3):
@@ -281,9 +434,9 @@ def _record(out, d, exact, feature, q, n, point, axis, radius):
 @njit(cache=True, error_model="numpy")
 def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q, sigma, vec, out):
     """One link ellipsoid (centre (3,), world from ellipsoid axes ``R`` (3, 3), semi-axes (3,))
-    and one primitive (``kind``, ``size`` (3,), frame origin ``position`` and world from frame
-    ``frame``): its record ``out`` (:data:`PAIR_SIZE`,), world frame. Work: ``Q``, ``sigma``
-    (3, 3), ``vec`` (9, 3)."""
+    and one primitive (``kind``, ``size`` (a row of the block's sizes), frame origin ``position``
+    and world from frame ``frame``): its record ``out`` (:data:`PAIR_SIZE`,), world frame. Work:
+    ``Q``, ``sigma`` (3, 3), ``vec`` (:data:`VEC_ROWS`, 4)."""
     c, a2 = vec[7], vec[8]
     for i in range(3):
         c[i] = (frame[0, i] * (center[0] - position[0]) + frame[1, i] * (center[1] - position[1])
@@ -297,8 +450,10 @@ def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q,
             sigma[i, j] = Q[i, 0] * a2[0] * Q[j, 0] + Q[i, 1] * a2[1] * Q[j, 1] + Q[i, 2] * a2[2] * Q[j, 2]
     if kind == BOX:
         _box(sigma, Q, radii, a2, c, size, iterations, vec, out)
-    else:
+    elif kind == CAPSULE:
         _capsule(sigma, Q, radii, a2, c, size[0], size[1], iterations, vec, out)
+    else:
+        _polytope(sigma, Q, radii, a2, c, size, iterations, vec, out)
     _to_world(out, WITNESS, frame, position, 1.0)
     _to_world(out, FEATURE_POINT, frame, position, 1.0)
     _to_world(out, NORMAL, frame, position, 0.0)
@@ -319,7 +474,7 @@ def primitive_pairs(centers, rotations, radii, joint_ids, kinds, sizes, position
     on the world (joint 0) and an obstacle other than a sphere are the robot's mount: distance
     ``inf``, exact, its centre as the witness."""
     L, K = centers.shape[0], kinds.shape[0]
-    Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((9, 3))
+    Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((VEC_ROWS, 4))
     for l in range(L):
         for k in range(K):
             out = records[l, k]

@@ -23,7 +23,8 @@ from .._kinematics_kernel import (
     link_point_kinematics,
     rigid_points_gradient,
 )
-from ..geometry._primitive_kernel import BOX
+from ..geometry._hull_kernel import HULL_WORK_ROWS, active_feature, hull_nearest_point
+from ..geometry._primitive_kernel import BOX, CAPSULE
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
 SPHERES_ONLY, NEAREST_POINT = 0, 1  # the readings of shapes other than spheres (params[5]; docs/reading.md)
@@ -284,16 +285,19 @@ def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_posit
 
 
 @njit(cache=True, error_model="numpy")
-def nearest_shape_point(center, kind, normal, offset, size, position, frame, point, projector):
-    """The point of a half-space, box or capsule nearest the link centre ``center``, as a sphere.
+def nearest_shape_point(center, kind, normal, offset, size, position, frame, point, projector, work):
+    """The point of a half-space, box, capsule or convex mesh nearest the link centre ``center``,
+    as a sphere.
 
-    ``kind`` -1: the half-space ``normal . x <= offset``; ``BOX`` (half extents ``size``) or
-    ``CAPSULE`` (``size = (radius, half length, 0)``, along its frame's z) at ``position`` with
-    axes ``frame`` (columns, world). Writes ``point`` (3,), the centre of the sphere that stands for
+    ``kind`` -1: the half-space ``normal . x <= offset``; ``BOX`` (half extents ``size``),
+    ``CAPSULE`` (``size = (radius, half length, 0)``, along its frame's z) or ``POLYTOPE`` (``size``
+    its packed row, :mod:`collidability.geometry._hull_kernel`) at ``position`` with axes
+    ``frame`` (columns, world). Writes ``point`` (3,), the centre of the sphere that stands for
     the shape (the nearest point of the solid, or of a capsule's axis), and ``projector`` (3, 3),
-    ``d point / d center`` (symmetric: the projection on the free directions). Returns the
-    sphere's radius (a capsule's; else 0). Projection on a convex set is continuous and
-    1-Lipschitz, so the reading is continuous in the link's pose.
+    ``d point / d center`` (symmetric: the projection on the free directions: on a polytope's
+    face its plane, on an edge its line, at a corner none). Returns the sphere's radius (a
+    capsule's; else 0). Projection on a convex set is continuous and 1-Lipschitz, so the reading
+    is continuous in the link's pose. ``work`` (:data:`HULL_WORK_ROWS` + 3, 4) is scratch.
     """
     if kind < 0:
         s = normal[0] * center[0] + normal[1] * center[1] + normal[2] * center[2] - offset
@@ -310,6 +314,29 @@ def nearest_shape_point(center, kind, normal, offset, size, position, frame, poi
     f2 = frame[0, 2] * (center[0] - position[0]) + frame[1, 2] * (center[1] - position[1]) \
         + frame[2, 2] * (center[2] - position[2])
     radius = 0.0
+    if kind > CAPSULE:  # a polytope: Gilbert's nearest point, and the faces active there
+        local, near, axis = work[HULL_WORK_ROWS], work[HULL_WORK_ROWS + 1], work[HULL_WORK_ROWS + 2]
+        local[0], local[1], local[2] = f0, f1, f2
+        inside = not hull_nearest_point(size, local, work, near) > 0.0
+        feature, _ = active_feature(size, near, axis)
+        for i in range(3):
+            point[i] = position[i] + frame[i, 0] * near[0] + frame[i, 1] * near[1] + frame[i, 2] * near[2]
+        ax = frame[0, 0] * axis[0] + frame[0, 1] * axis[1] + frame[0, 2] * axis[2]
+        ay = frame[1, 0] * axis[0] + frame[1, 1] * axis[1] + frame[1, 2] * axis[2]
+        az = frame[2, 0] * axis[0] + frame[2, 1] * axis[1] + frame[2, 2] * axis[2]
+        for i in range(3):
+            ai = ax if i == 0 else (ay if i == 1 else az)
+            for j in range(3):
+                aj = ax if j == 0 else (ay if j == 1 else az)
+                if inside:
+                    projector[i, j] = 1.0 if i == j else 0.0
+                elif feature == 0:  # a face: its plane
+                    projector[i, j] = (1.0 if i == j else 0.0) - ai * aj
+                elif feature == 1:  # an edge: its line
+                    projector[i, j] = ai * aj
+                else:
+                    projector[i, j] = 0.0
+        return 0.0
     if kind == BOX:  # clamp to the box, axis by axis (its frame)
         free0 = 1.0 if abs(f0) < size[0] else 0.0
         free1 = 1.0 if abs(f1) < size[1] else 0.0
@@ -331,7 +358,7 @@ def nearest_shape_point(center, kind, normal, offset, size, position, frame, poi
 def shape_collidability_pairs(centers, rotations, radii, link_joints, link_velocity, plane_normals, plane_offsets,
                               plane_velocities, kinds, sizes, positions, frames, primitive_velocities, phi_max, floor,
                               still_speed, eps, influence, column, values, labels, phis, sum_gx, sum_gv, sum_rot):
-    """The nearest-point reading of the half-spaces, boxes and capsules (docs/reading.md).
+    """The nearest-point reading of the half-spaces, boxes, capsules and convex meshes (docs/reading.md).
 
     Each shape stands, for each link, as the sphere of :func:`nearest_shape_point` (its point
     nearest the link centre), moving with the shape's velocity; its ``c_ij`` is the sphere's of
@@ -346,6 +373,7 @@ def shape_collidability_pairs(centers, rotations, radii, link_joints, link_veloc
     grad, X, V, D, xc, vc, gx, gv = _pair_scratch()
     point = np.empty(3)
     projector = np.empty((3, 3))
+    work = np.empty((HULL_WORK_ROWS + 3, 4))
     no_vector = np.zeros(3)
     no_frame = np.zeros((3, 3))
     for l in range(L):
@@ -360,12 +388,12 @@ def shape_collidability_pairs(centers, rotations, radii, link_joints, link_veloc
                 continue
             if o < K_h:
                 rho = nearest_shape_point(centers[l], -1, plane_normals[o], plane_offsets[o], no_vector, no_vector,
-                                          no_frame, point, projector)
+                                          no_frame, point, projector, work)
                 velocity = plane_velocities[o]
             else:
                 p = o - K_h
                 rho = nearest_shape_point(centers[l], kinds[p], no_vector, 0.0, sizes[p], positions[p], frames[p],
-                                          point, projector)
+                                          point, projector, work)
                 velocity = primitive_velocities[p]
             for i in range(3):
                 xc[i] = point[i] - centers[l, i]

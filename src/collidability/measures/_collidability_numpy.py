@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..geometry._primitive_kernel import BOX
+from ..geometry._hull_kernel import HULL_HEADER
+from ..geometry._primitive_kernel import BOX, CAPSULE, POLYTOPE
 from .base import soft_inverse
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
@@ -176,18 +177,50 @@ def nearest_shape_points(centers: np.ndarray, half_spaces, primitives):
     outside = (s > 0.0)[..., None]
     points_h = centers[:, None, :] - np.where(outside, s[..., None], 0.0) * normals[None]
     projectors_h = eye - outside[..., None] * np.einsum("ki,kj->kij", normals, normals)[None]
-    frames, sizes = primitives.frames, primitives.sizes
+    frames, sizes = primitives.frames, primitives.sizes[:, :3]
     local = np.einsum("kia,lki->lka", frames, centers[:, None, :] - primitives.positions[None])  # (L, K_p, 3)
     box = (primitives.kinds == BOX)[None, :, None]
     box_half = sizes[None]
     capsule_half = np.stack([np.zeros_like(sizes[:, 0]), np.zeros_like(sizes[:, 0]), sizes[:, 1]], axis=1)[None]
     half = np.where(box, box_half, capsule_half)
     free = (np.abs(local) < half).astype(float)
-    local = np.clip(local, -half, half)
+    raw_local, local = local, np.clip(local, -half, half)
+    free_p = np.einsum("lka,lkab->lkab", free, np.broadcast_to(np.eye(3), (L, len(frames), 3, 3))).copy()
+    for k in np.nonzero(primitives.kinds == POLYTOPE)[0]:  # convex meshes: every feature, plainly
+        for li in range(L):
+            local[li, k], free_p[li, k] = nearest_hull_point(primitives.sizes[k], raw_local[li, k])
     points_p = primitives.positions[None] + np.einsum("kia,lka->lki", frames, local)
-    projectors_p = np.einsum("kia,lka,kja->lkij", frames, free, frames)
-    radii = np.concatenate([np.zeros(len(normals)), np.where(primitives.kinds == BOX, 0.0, sizes[:, 0])])
+    projectors_p = np.einsum("kia,lkab,kjb->lkij", frames, free_p, frames)
+    radii = np.concatenate([np.zeros(len(normals)), np.where(primitives.kinds == CAPSULE, sizes[:, 0], 0.0)])
     velocities = np.concatenate([half_spaces.velocities, primitives.velocities])
     return (np.concatenate([points_h, points_p], axis=1).reshape(L, -1, 3),
             np.concatenate([np.broadcast_to(projectors_h, (L, len(normals), 3, 3)), projectors_p], axis=1),
             radii, velocities)
+
+
+def nearest_hull_point(row: np.ndarray, x: np.ndarray, tolerance: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """The point of a packed polytope (:mod:`collidability.geometry._hull_kernel`) nearest ``x``,
+    and its projector, in the polytope's frame: every face, edge and corner tried, the nearest
+    one whose foot lies in the polytope kept (the reference of the compiled Gilbert solve)."""
+    n_v, n_f, n_e = int(row[0]), int(row[1]), int(row[2])
+    vertices = row[HULL_HEADER:HULL_HEADER + 3 * n_v].reshape(-1, 3)
+    planes = row[HULL_HEADER + 3 * n_v:HULL_HEADER + 3 * n_v + 4 * n_f].reshape(-1, 4)
+    edges = row[HULL_HEADER + 3 * n_v + 4 * n_f:HULL_HEADER + 3 * n_v + 4 * n_f + 2 * n_e].reshape(-1, 2).astype(int)
+    scale = tolerance * (1.0 + row[3])
+    if np.all(planes[:, :3] @ x - planes[:, 3] <= 0.0):
+        return x.copy(), np.eye(3)
+    candidates = [(np.linalg.norm(x - v), v, np.zeros((3, 3))) for v in vertices]
+    for i, j in edges:
+        e = vertices[j] - vertices[i]
+        t = np.dot(x - vertices[i], e) / np.dot(e, e)
+        if 0.0 < t < 1.0:
+            foot = vertices[i] + t * e
+            u = e / np.linalg.norm(e)
+            candidates.append((np.linalg.norm(x - foot), foot, np.outer(u, u)))
+    for m0, m1, m2, b in planes:
+        m = np.array([m0, m1, m2])
+        foot = x - (m @ x - b) * m
+        if np.all(planes[:, :3] @ foot - planes[:, 3] <= scale):
+            candidates.append((np.linalg.norm(x - foot), foot, np.eye(3) - np.outer(m, m)))
+    _, point, projector = min(candidates, key=lambda c: c[0])
+    return point, projector

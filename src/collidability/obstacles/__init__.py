@@ -1,5 +1,6 @@
-"""Obstacles: shapes, motions, and the scene that samples them (:mod:`.scene`)."""
+"""Obstacles: shapes (spheres, half-spaces, boxes, capsules, convex meshes), motions, and the scene that samples them (:mod:`.scene`)."""
 
+from .meshes import ConvexMesh, convex_pieces, load_mesh
 from .motion import Motion, StaticMotion, UniformMotion, WaypointMotion, quaternion_xyzw
 from .scene import (
     CloudPoints,
@@ -16,6 +17,6 @@ from .scene import (
 from .shapes import SHAPE_KINDS, Box, Capsule, HalfSpace, Shape, Sphere
 
 __all__ = [
-    "SHAPE_KINDS", "Box", "Capsule", "CloudPoints", "HalfSpace", "HalfSpaceBlock", "PrimitiveBlock", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "Sphere", "SphereBlock",
+    "SHAPE_KINDS", "Box", "Capsule", "CloudPoints", "ConvexMesh", "convex_pieces", "load_mesh", "HalfSpace", "HalfSpaceBlock", "PrimitiveBlock", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "Sphere", "SphereBlock",
     "SphereObstacle", "StaticMotion", "UniformMotion", "WaypointMotion", "as_scene", "quaternion_xyzw",
 ]

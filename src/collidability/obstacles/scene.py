@@ -19,7 +19,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE
+from ..geometry._primitive_kernel import BOX, CAPSULE, POLYTOPE
+from .meshes import ConvexMesh
 from .motion import Motion, StaticMotion, UniformMotion, quaternion_xyzw
 from .shapes import Box, Capsule, HalfSpace, Shape, Sphere
 
@@ -130,11 +131,13 @@ class HalfSpaceBlock(NamedTuple):
 
 
 class PrimitiveBlock(NamedTuple):
-    """The scene's boxes and capsules, packed like :class:`SphereBlock`, world frame.
+    """The scene's boxes, capsules and convex meshes, packed like :class:`SphereBlock`, world frame.
 
     Attributes:
-        kinds: (K_p,) ``BOX`` or ``CAPSULE`` (:mod:`collidability.geometry._primitive_kernel`).
-        sizes: (K_p, 3) a box's half extents; a capsule's ``(radius, length / 2, 0)`` [m].
+        kinds: (K_p,) ``BOX``, ``CAPSULE`` or ``POLYTOPE`` (:mod:`collidability.geometry._primitive_kernel`).
+        sizes: (K_p, W) a box's half extents; a capsule's ``(radius, length / 2, 0)`` [m]; a convex
+            mesh's packed row (:meth:`~collidability.obstacles.meshes.ConvexMesh.packed`); zeros
+            after (``W`` >= 3 fits the longest row).
         positions: (K_p, 3) the shape frames' origins (the centres) [m].
         frames: (K_p, 3, 3) world from shape frame (constant: a primitive may translate, not turn).
         velocities: (K_p, 3) [m/s]; ``accelerations``: (K_p, 3) [m/s^2].
@@ -153,7 +156,7 @@ class PrimitiveBlock(NamedTuple):
 
     @classmethod
     def empty(cls) -> PrimitiveBlock:
-        """No boxes or capsules."""
+        """No boxes, capsules or meshes."""
         return cls(np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)),
                    np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
 
@@ -163,22 +166,47 @@ class PrimitiveBlock(NamedTuple):
                               self.accelerations, self.bounding, indices)
 
 
+#: The shapes of the primitive block.
+PRIMITIVE_SHAPES = (Box, Capsule, ConvexMesh)
+
+
 def primitive_code(shape: Shape) -> tuple[int, np.ndarray]:
-    """A box's or capsule's kind code and sizes (:class:`PrimitiveBlock`)."""
+    """A box's, capsule's or convex mesh's kind code and sizes row (:class:`PrimitiveBlock`)."""
     if isinstance(shape, Box):
         return BOX, shape.half_extents
     if isinstance(shape, Capsule):
         return CAPSULE, np.array([shape.radius, 0.5 * shape.length, 0.0])
-    raise CollidabilityError(f"{type(shape).__name__} is not a primitive; primitives: Box, Capsule")
+    if isinstance(shape, ConvexMesh):
+        return POLYTOPE, shape.packed()
+    raise CollidabilityError(f"{type(shape).__name__} is not a primitive; primitives: "
+                             f"{', '.join(t.__name__ for t in PRIMITIVE_SHAPES)}")
+
+
+def primitive_shape(kind: int, size: np.ndarray) -> Box | Capsule | ConvexMesh:
+    """The shape of a primitive block's ``kind`` and ``sizes`` row (:func:`primitive_code`'s inverse)."""
+    if kind == BOX:
+        return Box((2.0 * size[0], 2.0 * size[1], 2.0 * size[2]))
+    if kind == CAPSULE:
+        return Capsule(float(size[0]), 2.0 * float(size[1]))
+    return ConvexMesh.from_packed(size)
+
+
+def packed_sizes(rows: Sequence[np.ndarray]) -> np.ndarray:
+    """The rows of :func:`primitive_code` as one (K_p, W) array, zeros after each row."""
+    width = max([3] + [len(r) for r in rows])
+    sizes = np.zeros((len(rows), width))
+    for k, r in enumerate(rows):
+        sizes[k, :len(r)] = r
+    return sizes
 
 
 def primitive_obstacles(block: PrimitiveBlock) -> list[Obstacle]:
-    """The block's boxes and capsules as obstacles in uniform motion from their sampled poses
-    at t = 0, at their sampled velocities (the look-ahead's prediction scene)."""
+    """The block's boxes, capsules and meshes as obstacles in uniform motion from their sampled
+    poses at t = 0, at their sampled velocities (the look-ahead's prediction scene)."""
     obstacles = []
     for row, (kind, size, position, frame, velocity) in enumerate(zip(block.kinds, block.sizes, block.positions,
                                                                       block.frames, block.velocities)):
-        shape: Shape = Box(tuple(2.0 * size)) if kind == BOX else Capsule(float(size[0]), 2.0 * float(size[1]))
+        shape = primitive_shape(int(kind), size)
         obstacles.append(Obstacle(shape, UniformMotion(position, velocity, start_rotation_world=frame),
                                   f"primitive{row + 1}"))
     return obstacles
@@ -270,7 +298,7 @@ class Scene:
                 raise CollidabilityError(f"Scene: obstacles[{i}] must be an Obstacle (or SphereObstacle(radius, "
                                          f"motion, name)), got {type(obstacle).__name__}")
         self.names = [o.name for o in self.obstacles]
-        known = (Sphere, HalfSpace, Box, Capsule)
+        known = (Sphere, HalfSpace, *PRIMITIVE_SHAPES)
         for o in self.obstacles:
             if not isinstance(o.shape, known):
                 raise CollidabilityError(f"Scene: obstacle {o.name!r} has shape {type(o.shape).__name__}, which has "
@@ -288,11 +316,11 @@ class Scene:
         normals = np.array([self.obstacles[i].motion.rotation(0.0) @ np.array(self.obstacles[i].shape.normal)  # type: ignore[attr-defined]
                             for i in self._half_space_indices], dtype=float).reshape(-1, 3)
         self._primitive_indices = np.array([i for i, o in enumerate(self.obstacles)
-                                            if isinstance(o.shape, (Box, Capsule))], dtype=np.int64)
+                                            if isinstance(o.shape, PRIMITIVE_SHAPES)], dtype=np.int64)
         codes = [primitive_code(self.obstacles[i].shape) for i in self._primitive_indices]
         K_s, K_h, K_p = len(self._sphere_indices), len(self._half_space_indices), len(self._primitive_indices)
         self._primitive_constants = (
-            np.array([c for c, _ in codes], dtype=np.int64), np.array([size for _, size in codes]).reshape(-1, 3),
+            np.array([c for c, _ in codes], dtype=np.int64), packed_sizes([size for _, size in codes]),
             np.array([self.obstacles[i].motion.rotation(0.0) for i in self._primitive_indices]).reshape(-1, 3, 3),
             np.array([self.obstacles[i].shape.bounding_radius for i in self._primitive_indices], dtype=float))
         kinds, sizes, frames, bounding = self._primitive_constants

@@ -117,6 +117,12 @@ class Box(Shape):
         """Half the diagonal [m]."""
         return float(np.linalg.norm(self.half_extents))
 
+    def coal_shape(self):
+        """coal's ``Box``."""
+        import coal
+
+        return coal.Box(*self.size)
+
 
 @dataclass(frozen=True)
 class Capsule(Shape):
@@ -140,6 +146,12 @@ class Capsule(Shape):
     def bounding_radius(self) -> float:
         """Half the length plus the radius [m]."""
         return 0.5 * self.length + self.radius
+
+    def coal_shape(self):
+        """coal's ``Capsule``."""
+        import coal
+
+        return coal.Capsule(self.radius, self.length)
 
 
 #: The shape kinds a scene packs, in the order of :class:`~collidability.obstacles.scene.ObstacleSample`'s blocks.

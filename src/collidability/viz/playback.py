@@ -20,8 +20,8 @@ from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 from pinocchio.visualize import MeshcatVisualizer
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX
-from ..obstacles import Box, Capsule, HalfSpace, Shape, Sphere, as_scene
+from ..geometry._primitive_kernel import BOX, CAPSULE
+from ..obstacles import Box, Capsule, ConvexMesh, HalfSpace, Shape, Sphere, as_scene
 
 HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
 HALF_SPACE_CAMERA_GAP = 0.3  # [m]: the camera starts at least this far on a half-space's free side
@@ -215,6 +215,9 @@ def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float], opacity: fl
             T[2, 3] = z
             node["shape"][name].set_transform(T)
         return
+    if isinstance(shape, ConvexMesh):
+        node["shape"].set_object(mg.TriangularMeshGeometry(shape.vertices, shape.triangles), material)
+        return
     assert isinstance(shape, HalfSpace)
     side, thickness = HALF_SPACE_DRAWN_SIDE, 0.01
     node["shape"].set_object(mg.Box([side, side, thickness]),
@@ -226,11 +229,16 @@ def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float], opacity: fl
 
 
 def _boxes_crossed(a: np.ndarray, b: np.ndarray, boxes) -> int:
-    """How many of a sample's boxes and capsules (their bounding boxes) the segment ``a`` to ``b``
-    crosses (the slab test in each box's frame)."""
+    """How many of a sample's boxes, capsules and meshes (their bounding boxes) the segment ``a``
+    to ``b`` crosses (the slab test in each shape's frame; a mesh's box holds its bounding sphere)."""
     crossed = 0
     for kind, size, position, frame in zip(boxes.kinds, boxes.sizes, boxes.positions, boxes.frames):
-        half = size if kind == BOX else np.array([size[0], size[0], size[0] + size[1]])
+        if kind == BOX:
+            half = size[:3]
+        elif kind == CAPSULE:
+            half = np.array([size[0], size[0], size[0] + size[1]])
+        else:
+            half = np.full(3, size[3])  # a polytope row's scale: its largest corner norm
         start, step = frame.T @ (a - position), frame.T @ (b - a)
         low, high = 0.0, 1.0
         for i in range(3):
