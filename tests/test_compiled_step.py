@@ -85,7 +85,8 @@ def test_live_obstacles_and_a_changing_count_run_compiled_and_match():
     for _, tau_c, tau_r in _drive(controllers, experiment.q0, experiment.v0, 700, 1e-3, live):
         worst = max(worst, float(np.abs(tau_c - tau_r).max() / (1.0 + np.abs(tau_r).max())))
     assert worst <= 1e-9
-    assert set(controllers[0].compiled_step()._kernels) == {(3, 0, 0), (5, 0, 0)}  # (spheres, half-spaces, primitives)
+    # (spheres, half-spaces, primitives, the primitive sizes' width)
+    assert set(controllers[0].compiled_step()._kernels) == {(3, 0, 0, 3), (5, 0, 0, 3)}
     assert rng is not None
 
 

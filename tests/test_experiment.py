@@ -46,8 +46,9 @@ def test_every_config_loads(path):
     cfg = load_config(path)
     experiment = build_experiment(cfg)
     robot = experiment.robot
-    clouds = [o for o in cfg.obstacles if o.shape is not None and o.shape.type == "point_cloud"]
+    clouds = [o for o in cfg.obstacles if o.shape is not None and o.shape.type in ("point_cloud", "mesh")]
     assert cfg.simulation.duration > 0 and cfg.obstacles
+    # a cloud becomes spheres, a mesh convex pieces
     assert len(experiment.obstacles) == len(cfg.obstacles) if not clouds else len(experiment.obstacles) > len(cfg.obstacles)
     assert robot.nv - robot.task_dim >= 1, "no redundancy left for avoidance"
     assert set(experiment.ellipsoids) == set(robot.link_names)

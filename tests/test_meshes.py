@@ -265,3 +265,46 @@ def test_mujoco_and_the_playback_get_the_mesh():
     window = RecordingWindow()
     build_scene(meshcat.Visualizer(window=window), robot, experiment.ellipsoids, log, experiment.obstacles)
     assert b"BufferGeometry" in window.tree["meshcat"]["obstacles"]["obstacle3"]["shape"].object
+
+
+def test_live_meshes_run_compiled_and_match_a_controller_built_with_them():
+    """set_shapes with a tracked convex mesh, then with boxes only (a narrower sizes row): the
+    compiled step rebuilds its buffers for each and gives the torque of a controller built with
+    that scene."""
+    from collidability.experiment.run import build_experiment
+    from collidability.obstacles import Box, Obstacle, Scene, UniformMotion
+
+    data, parse = bundled_config_data("panda_shelf")
+    experiment = build_experiment(parse(data, "t.yaml"))
+    reactive = experiment.simulator.reactive
+    rock = Obstacle(ConvexMesh(np.random.default_rng(4).normal(size=(20, 3)) * 0.05),
+                    UniformMotion([0.6, 0.2, 0.4], [0.0, -0.2, 0.0], t0=0.2), "rock")
+    board = Obstacle(Box((0.3, 0.6, 0.02)), UniformMotion([0.8, 0.0, 0.1], [0.0, 0.0, 0.05], t0=0.2), "board")
+    data["obstacles"] = [{"name": "x", "radius": 0.05, "motion": {"type": "static", "position": [3, 3, 3]}}]
+    other = build_experiment(parse(data, "t.yaml")).simulator.reactive
+    for tracked in ([rock, board], [board]):
+        reactive.set_shapes(tracked)
+        assert reactive.compiled_step() is not None, reactive.compiled_reason
+        tau = reactive.compute(0.4, experiment.q0, experiment.v0)
+        other.obstacles = Scene(tracked)
+        assert np.abs(other.compute(0.4, experiment.q0, experiment.v0) - tau).max() <= 1e-9 * (1 + np.abs(tau).max())
+    widths = {key[3] for key in reactive.compiled_step()._kernels}
+    assert widths == {3, len(rock.shape.packed())}
+
+
+@pytest.mark.slow
+def test_in_the_bundled_bin_the_filter_keeps_clear_on_both_engines():
+    """configs/panda_bin.yaml: the hand goes down into an open bin (a mesh of 28 triangles, split
+    into convex pieces); with the filter every link keeps clear of every piece within every limit,
+    in the compiled loop and in MuJoCo."""
+    from test_primitives import _filter_keeps_clear_on_both_engines
+
+    from collidability.experiment.config import bundled_configs
+
+    path = str(next(p for p in bundled_configs() if p.stem == "panda_bin"))  # the mesh file is beside it
+
+    def config_for(engine):
+        data, parse = bundled_config_data("panda_bin", simulation__engine=engine)
+        return data, lambda data, _name: parse(data, path)
+
+    _filter_keeps_clear_on_both_engines(config_for)
