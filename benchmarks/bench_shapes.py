@@ -10,6 +10,8 @@ as ratios measured in one run.
   moving spheres; with the same 10 spheres plus a table and a wall (two half-spaces); with them
   plus a table and 6 boxes (issue 25's scene); and with the same boards as convex meshes of their
   corners, against ``computeAllTerms``.
+- The look-ahead's distances to 3 moving shapes (a box, a capsule, a mesh) along 50 predicted
+  poses: one compiled call against the proximity pass pose by pose.
 
     python benchmarks/bench_shapes.py
 """
@@ -158,6 +160,27 @@ def main() -> None:
     for name in ("a table and a wall", "a table and 6 boxes", "a table and 6 boxes as meshes"):
         print(f"\nwith {name} / with the spheres alone: "
               f"{base[f'compute + filter, 10 spheres, {name}'] / base['compute + filter, 10 spheres']:.2f}")
+    _lookahead_distances(rng)
+
+
+def _lookahead_distances(rng) -> None:
+    """The bundled shelf scene's look-ahead (the Panda's moving links), timed on its own."""
+    from collidability.experiment.config import bundled_configs, load_config
+    from collidability.experiment.run import build_experiment
+
+    path = next(p for p in bundled_configs() if p.stem == "panda_shelf")
+    supervisor = build_experiment(load_config(path), lookahead=True).simulator.reactive.lookahead
+    qs = np.array([PANDA_Q + 0.01 * k for k in range(50)])
+    times = np.linspace(0.0, 0.5, len(qs))
+    moving = Scene([Obstacle(Box((0.1, 0.2, 0.1)), UniformMotion([0.5, 0.9, 0.4], [0.0, -0.3, 0.0]), "box"),
+                    Obstacle(Capsule(0.03, 0.3), UniformMotion([0.4, -0.9, 0.5], [0.1, 0.2, 0.0]), "pole"),
+                    Obstacle(ConvexMesh(rng.uniform(-0.05, 0.05, (12, 3))), UniformMotion([0.3, 0.6, 1.2], [0.0, 0.0, -0.2]),
+                             "rock")])
+    assert supervisor._shape_distances_per_pose(qs, times, moving).min() > 0  # nothing penetrates: no pose left
+    rows = [("proximity pass pose by pose, 50 poses x 3 shapes",
+             per_call_us(lambda: supervisor._shape_distances_per_pose(qs, times, moving))),
+            ("one compiled call, 50 poses x 3 shapes", per_call_us(lambda: supervisor._shape_distances(qs, times, moving)))]
+    print_table("The look-ahead's distances to moving shapes", rows, "proximity pass pose by pose, 50 poses x 3 shapes")
 
 
 if __name__ == "__main__":

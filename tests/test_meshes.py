@@ -308,3 +308,41 @@ def test_in_the_bundled_bin_the_filter_keeps_clear_on_both_engines():
         return data, lambda data, _name: parse(data, path)
 
     _filter_keeps_clear_on_both_engines(config_for)
+
+
+def test_the_look_ahead_reads_moving_shapes_compiled_as_the_proximity_pass_does():
+    """The look-ahead's distances to moving boxes, capsules and meshes along a run of poses: one
+    compiled call gives the proximity pass's values pose by pose (to 1e-12 m); a shape through a
+    link (no certificate) sends the poses to the proximity pass, which gives coal's depth."""
+    from conftest import random_q
+    from test_primitives import _shelf_config
+
+    from collidability.experiment.run import build_experiment
+    from collidability.obstacles import Box, Capsule, Obstacle, Scene, UniformMotion
+
+    data, parse = _shelf_config()
+    experiment = build_experiment(parse(data, "t.yaml"), lookahead=True)
+    supervisor, robot = experiment.simulator.reactive.lookahead, experiment.robot
+    rng = np.random.default_rng(5)
+    qs = np.array([random_q(robot, rng) for _ in range(30)])
+    times = np.linspace(0.0, 0.5, len(qs))
+    moving = [Obstacle(Box((0.1, 0.2, 0.1)), UniformMotion([0.5, 0.2, 0.4], [0.0, -0.3, 0.0]), "box"),
+              Obstacle(Capsule(0.03, 0.3), UniformMotion([0.4, -0.3, 0.5], [0.1, 0.2, 0.0]), "pole"),
+              Obstacle(random_convex_mesh(rng, 2.0), UniformMotion([0.3, 0.3, 0.6], [0.0, 0.0, -0.2]), "rock")]
+    plain_path = supervisor._shape_distances_per_pose
+    clear = plain_path(qs, times, Scene(moving)).min(axis=(1, 2)) > 0.01  # the poses where no pair penetrates
+    qs, times = qs[clear], times[clear]
+    assert len(qs) >= 4
+    calls = []
+    supervisor._shape_distances_per_pose = lambda *args: calls.append(1) or plain_path(*args)
+    compiled = supervisor._shape_distances(qs, times, Scene(moving))
+    assert not calls, "the compiled call left a pose"
+    plain = plain_path(qs, times, Scene(moving))
+    assert np.all(np.isfinite(compiled)) and np.abs(compiled - plain).max() <= 1e-12
+    link_center = supervisor._distances.links  # a box on a moving link's centre: penetration
+    supervisor._state.place(qs[0])
+    link_center.update(supervisor._state)
+    through = [Obstacle(Box((0.05, 0.05, 0.05)), UniformMotion(link_center.centers[-1], [0.0, 0.0, 0.0]), "through")]
+    depth = supervisor._shape_distances(qs[:1], times[:1], Scene(through))
+    assert calls and depth[0, -1, 0] < 0
+    assert depth[0, -1, 0] == plain_path(qs[:1], times[:1], Scene(through))[0, -1, 0]

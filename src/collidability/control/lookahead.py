@@ -60,9 +60,10 @@ from collections.abc import Generator
 import numpy as np
 
 from ..errors import SimulationDiverged
+from ..geometry._primitive_kernel import PRIMITIVE_ITERATIONS
 from ..geometry.distance import NEWTON_ITERATIONS
 from ..geometry.ellipsoid import Ellipsoid
-from ..measures._min_distance_kernel import distances_along
+from ..measures._min_distance_kernel import distances_along, primitive_distances_along
 from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
 from ..obstacles import HalfSpace, HalfSpaceBlock, Obstacle, PrimitiveBlock, Scene, SphereObstacle, UniformMotion
@@ -339,16 +340,34 @@ class LookaheadSupervisor:
         return out
 
     def _shape_distances(self, qs: np.ndarray, times: np.ndarray, shapes: Scene) -> np.ndarray:
-        """(S, L, K_p) moving-link ellipsoid to box and capsule distances [m] at the configurations
-        ``qs`` (S, nq), the ``shapes`` (in uniform motion) sampled at ``times`` (S,), by the
-        proximity pass (a penetrating pair: coal's depth)."""
+        """(S, L, K_p) moving-link ellipsoid to box, capsule and mesh distances [m] at the
+        configurations ``qs`` (S, nq), the ``shapes`` (in uniform motion, all primitives) sampled
+        at ``times`` (S,): one compiled call
+        (:func:`collidability.measures._min_distance_kernel.primitive_distances_along`), or the
+        proximity pass per pose where a pair penetrates (coal's depth), or without a chain."""
+        assert self._distances is not None
+        links, chain = self._distances.links, self._state.chain
+        out = np.empty((len(qs), len(links), len(shapes)))
+        if not len(shapes):
+            return out
+        block = shapes.sample_grid(np.asarray(times, dtype=float)).primitives
+        if chain is not None and primitive_distances_along(
+                chain.model_int, chain.model_float, chain.work, np.ascontiguousarray(qs, dtype=float),
+                self._link_joints, links.center_joint, links.rotation_joint, links.radii,
+                self._link_joints, block.kinds, np.ascontiguousarray(block.sizes, dtype=float),
+                np.ascontiguousarray(block.positions, dtype=float), np.ascontiguousarray(block.frames, dtype=float),
+                PRIMITIVE_ITERATIONS, out):
+            return out
+        return self._shape_distances_per_pose(qs, times, shapes)
+
+    def _shape_distances_per_pose(self, qs: np.ndarray, times: np.ndarray, shapes: Scene) -> np.ndarray:
+        """:meth:`_shape_distances` by the proximity pass, pose by pose (a penetrating pair: coal's depth)."""
         assert self._distances is not None
         out = np.empty((len(qs), len(self._distances.links), len(shapes)))
-        if len(shapes):
-            for s, (q, t) in enumerate(zip(qs, times)):
-                self._state.place(q)
-                scene = SceneSample.trusted(float(t), shapes.sample(float(t)), np.zeros(self.robot.task_dim))
-                out[s] = self._distances.compute_distances(self._state, scene)
+        for s, (q, t) in enumerate(zip(qs, times)):
+            self._state.place(q)
+            scene = SceneSample.trusted(float(t), shapes.sample(float(t)), np.zeros(self.robot.task_dim))
+            out[s] = self._distances.compute_distances(self._state, scene)
         return out
 
     def _pair_distances(self, q: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:

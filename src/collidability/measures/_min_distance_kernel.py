@@ -12,6 +12,7 @@ from numba import njit
 from .._kinematics_kernel import place_points
 from ..engines._chain_kernel import joint_placements
 from ..geometry._distance_kernel import polish_ellipsoid_sphere
+from ..geometry._primitive_kernel import DISTANCE, EXACT, PAIR_SIZE, primitive_pairs
 
 
 @njit(cache=True, error_model="numpy")
@@ -81,4 +82,34 @@ def distances_along(model_int, model_float, work, qs, joints, center_joint, rota
             for k in range(K):
                 if not solved[li, k]:
                     return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def primitive_distances_along(model_int, model_float, work, qs, joints, center_joint, rotation_joint, radii,
+                              link_joints, kinds, sizes, positions, frames, iterations, distances):
+    """The link-ellipsoid to primitive (box, capsule, convex mesh) signed distances at each
+    configuration of ``qs`` (S, nq), the primitives at ``positions`` (S, K, 3) with ``frames``
+    (K, 3, 3), into ``distances`` (S, L, K): :func:`distances_along` for the primitive block (the
+    exact solve of :func:`collidability.geometry._primitive_kernel.primitive_pairs`; a link on
+    joint 0 is the mount, ``inf``). Returns False where a pair does not certify (a penetration:
+    coal's depth), and the caller then computes those poses in Python."""
+    n, L = model_int.shape[1], joints.shape[0]
+    K = kinds.shape[0]
+    poses = np.empty((n, 4, 4))
+    link_poses = np.empty((L, 4, 4))
+    centers, rotations = np.empty((L, 3)), np.empty((L, 3, 3))
+    records = np.empty((L, K, PAIR_SIZE))
+    for s in range(qs.shape[0]):
+        joint_placements(model_int, model_float, work, qs[s], poses)
+        for li in range(L):
+            link_poses[li] = poses[joints[li]]
+        place_points(link_poses, center_joint, rotation_joint, centers, rotations)
+        primitive_pairs(centers, rotations, radii, link_joints, kinds, sizes, positions[s], frames, iterations,
+                        records)
+        for li in range(L):
+            for k in range(K):
+                if records[li, k, EXACT] < 0.5:
+                    return False
+                distances[s, li, k] = records[li, k, DISTANCE]
     return True
