@@ -311,8 +311,8 @@ def test_in_the_bundled_bin_the_filter_keeps_clear_on_both_engines():
 
 
 def test_the_look_ahead_reads_moving_shapes_compiled_as_the_proximity_pass_does():
-    """The look-ahead's distances to moving boxes, capsules and meshes along a run of poses: one
-    compiled call gives the proximity pass's values pose by pose (to 1e-12 m); a shape through a
+    """The look-ahead's distances to moving boxes, capsules and meshes (one turning) along a run
+    of poses: one compiled call gives the proximity pass's values pose by pose (to 1e-12 m); a shape through a
     link (no certificate) sends the poses to the proximity pass, which gives coal's depth."""
     from conftest import random_q
     from test_primitives import _shelf_config
@@ -328,7 +328,8 @@ def test_the_look_ahead_reads_moving_shapes_compiled_as_the_proximity_pass_does(
     times = np.linspace(0.0, 0.5, len(qs))
     moving = [Obstacle(Box((0.1, 0.2, 0.1)), UniformMotion([0.5, 0.2, 0.4], [0.0, -0.3, 0.0]), "box"),
               Obstacle(Capsule(0.03, 0.3), UniformMotion([0.4, -0.3, 0.5], [0.1, 0.2, 0.0]), "pole"),
-              Obstacle(random_convex_mesh(rng, 2.0), UniformMotion([0.3, 0.3, 0.6], [0.0, 0.0, -0.2]), "rock")]
+              Obstacle(random_convex_mesh(rng, 2.0), UniformMotion([0.3, 0.3, 0.6], [0.0, 0.0, -0.2],
+                                                                   angular_velocity_world=[1.0, -2.0, 0.5]), "rock")]
     plain_path = supervisor._shape_distances_per_pose
     clear = plain_path(qs, times, Scene(moving)).min(axis=(1, 2)) > 0.01  # the poses where no pair penetrates
     qs, times = qs[clear], times[clear]

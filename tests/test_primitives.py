@@ -217,9 +217,10 @@ def test_the_pass_gives_coals_depth_where_the_kernel_leaves_a_pair_and_the_mount
     assert base and np.all(out.distance[base, 1] == np.inf)
 
 
-def _moving_box_scene(robot, rng, links, kind):
+def _moving_box_scene(robot, rng, links, kind, turning=False):
     """q(t) = q0 (+) (v t + a t^2 / 2) and three primitives near the arm translating with constant
-    acceleration, small enough that many pairs meet an edge or a corner."""
+    acceleration (``turning``: and turning at constant rates), small enough that many pairs meet
+    an edge or a corner."""
     q0, v, a = random_q(robot, rng, 1.2), rng.normal(size=robot.nv), rng.normal(size=robot.nv) * 3.0
     state = RobotState(robot).update(q0, v)
     links.update(state)
@@ -232,12 +233,15 @@ def _moving_box_scene(robot, rng, links, kind):
     else:
         shapes = [Box(tuple(s)) if kind == BOX else Capsule(s[0] / 2, s[1]) for s in sizes]
 
+    spins = rng.normal(size=(3, 3)) * 2.0 if turning else np.zeros((3, 3))
+
     def at(t):  # a fresh Data each time
         q = pin.integrate(robot.model, q0, v * t + 0.5 * a * t * t)
         st = RobotState(robot).update(q, v + a * t)
         scene = Scene([Obstacle(shape, UniformMotion(p + (vk + 0.5 * ak * t) * t, vk + ak * t, t0=t,
-                                                     start_rotation_world=frame), f"o{i}")
-                       for i, (shape, frame, p, vk, ak) in enumerate(zip(shapes, frames, p0, vo, ao))])
+                                                     angular_velocity_world=w,
+                                                     start_rotation_world=pin.exp3(w * t) @ frame), f"o{i}")
+                       for i, (shape, frame, p, vk, ak, w) in enumerate(zip(shapes, frames, p0, vo, ao, spins))])
         sample = scene.sample(t)
         sample.primitives.accelerations[:] = ao  # the uniform motion's snapshot, with its acceleration
         return st, SceneSample.trusted(t, sample, np.zeros(robot.task_dim))
@@ -245,14 +249,17 @@ def _moving_box_scene(robot, rng, links, kind):
     return at, a
 
 
+@pytest.mark.parametrize("turning", [False, True])
 @pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE])
 @pytest.mark.parametrize("name", ["panda", "xarm7"])
-def test_primitive_barrier_derivatives_match_central_differences_on_every_feature(name, kind, panda, panda_ellipsoids,
-                                                                                  xarm7, xarm7_ellipsoids):
+def test_primitive_barrier_derivatives_match_central_differences_on_every_feature(name, kind, turning, panda,
+                                                                                  panda_ellipsoids, xarm7,
+                                                                                  xarm7_ellipsoids):
     """hdot and hddot = drift + jacobian qddot against central differences of h, for every
     separated pair whose witness feature stays put over the stencil (a face, an edge, a corner;
-    a capsule's side or end), near contact and far. The differences are Richardson-extrapolated
-    (steps 1e-4 and 5e-5 s), so their own error is far below the bounds."""
+    a capsule's side or end), near contact and far, translating shapes and turning ones. The
+    differences are Richardson-extrapolated (steps 1e-4 and 5e-5 s), so their own error is far
+    below the bounds."""
     robot, ell = (panda, panda_ellipsoids) if name == "panda" else (xarm7, xarm7_ellipsoids)
     filt = SafetyFilter(robot, ell)
     rng = np.random.default_rng(82 + kind)
@@ -260,7 +267,7 @@ def test_primitive_barrier_derivatives_match_central_differences_on_every_featur
     checked = {PLANE: 0, LINE: 0, POINT: 0}
     near = 0
     for _ in range(25):
-        at, a = _moving_box_scene(robot, rng, filt.links, kind)
+        at, a = _moving_box_scene(robot, rng, filt.links, kind, turning)
 
         def rows_at(t, at=at):
             state, scene = at(t)
@@ -285,9 +292,11 @@ def test_primitive_barrier_derivatives_match_central_differences_on_every_featur
     assert near >= 5
 
 
+@pytest.mark.parametrize("turning", [False, True])
 @pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE])
-def test_the_compiled_rows_equal_the_numpy_rows(kind, panda, panda_ellipsoids):
-    """Every pair's row (select off), in the same order: Jacobian, bound, h, hdot and drift."""
+def test_the_compiled_rows_equal_the_numpy_rows(kind, turning, panda, panda_ellipsoids):
+    """Every pair's row (select off), in the same order: Jacobian, bound, h, hdot and drift
+    (translating shapes, and turning ones)."""
     from collidability.control._safety_kernel import primitive_barrier_rows
     from collidability.control.safety import kernel_scene
 
@@ -295,7 +304,7 @@ def test_the_compiled_rows_equal_the_numpy_rows(kind, panda, panda_ellipsoids):
     rng = np.random.default_rng(84 + kind)
     moving = filt.constants.moving
     for _ in range(10):
-        at, _ = _moving_box_scene(panda, rng, filt.links, kind)
+        at, _ = _moving_box_scene(panda, rng, filt.links, kind, turning)
         state, scene = at(0.0)
         filt.links.update(state)
         reference, least = primitive_rows(filt, state, scene, select=False)

@@ -40,7 +40,7 @@ def test_nearest_points_by_hand():
     centers = np.array([[0.3, -0.1, 0.9],    # above the floor; beyond the box's corner region
                         [1.0, 0.1, 0.0],     # inside the box
                         [0.0, 2.5, 0.1]])    # beside the pole, within its axis
-    points, projectors, radii, velocities = nearest_shape_points(centers, sample.half_spaces, sample.primitives)
+    points, projectors, radii, velocities, spins = nearest_shape_points(centers, sample.half_spaces, sample.primitives)
     # the floor: the foot of the centre, free in x and y
     np.testing.assert_allclose(points[0, 0], [0.3, -0.1, 0.2])
     np.testing.assert_allclose(projectors[0, 0], np.diag([1.0, 1.0, 0.0]))
@@ -54,7 +54,8 @@ def test_nearest_points_by_hand():
     np.testing.assert_allclose(points[2, 2], [0.0, 2.0, 0.1], atol=1e-15)
     np.testing.assert_allclose(projectors[2, 2], np.diag([0.0, 0.0, 1.0]), atol=1e-15)
     np.testing.assert_array_equal(radii, [0.0, 0.0, 0.05])
-    np.testing.assert_array_equal(velocities, np.zeros((3, 3)))
+    np.testing.assert_array_equal(velocities, np.zeros((3, 3, 3)))
+    np.testing.assert_array_equal(spins, np.zeros((3, 3)))
     # the compiled point equals its numpy reference
     half_spaces, primitives = sample.half_spaces, sample.primitives
     point, projector, work = np.zeros(3), np.zeros((3, 3)), np.zeros((HULL_WORK_ROWS + 3, 4))
@@ -117,32 +118,41 @@ def test_spheres_read_the_same_bit_for_bit(panda, panda_ellipsoids):
         np.testing.assert_array_equal(ignored.gradient, spheres_only.gradient)
 
 
-def _random_shape_scene(robot, state, rng):
-    """A box, a capsule, a half-space and a convex mesh near the hand."""
+def _random_shape_scene(robot, state, rng, turning=False):
+    """A box, a capsule, a half-space and a convex mesh near the hand (``turning``: the box, the
+    capsule and the mesh turn at random constant rates too)."""
     ee = state.ee_position
     R = pin.exp3(rng.normal(size=3))
     normal = rng.normal(size=3)
     normal /= np.linalg.norm(normal)
-    return [SphereObstacle(0.06, UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3)), "ball"),
-            Obstacle(Box(rng.uniform(0.05, 0.4, 3)), UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3),
-                                                                  start_rotation_world=R), "box"),
-            Obstacle(Capsule(0.05, 0.3), UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3),
-                                                       start_rotation_world=R.T), "pole"),
-            Obstacle(HalfSpace(normal), UniformMotion(ee - 0.6 * normal, rng.normal(size=3)), "wall"),
-            Obstacle(ConvexMesh(rng.normal(size=(12, 3)) * 0.1), UniformMotion(ee + rng.normal(size=3) * 0.4,
-                                                                               rng.normal(size=3)), "rock")]
+    obstacles = [
+        SphereObstacle(0.06, UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3)), "ball"),
+        Obstacle(Box(rng.uniform(0.05, 0.4, 3)), UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3),
+                                                              start_rotation_world=R), "box"),
+        Obstacle(Capsule(0.05, 0.3), UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3),
+                                                   start_rotation_world=R.T), "pole"),
+        Obstacle(HalfSpace(normal), UniformMotion(ee - 0.6 * normal, rng.normal(size=3)), "wall"),
+        Obstacle(ConvexMesh(rng.normal(size=(12, 3)) * 0.1), UniformMotion(ee + rng.normal(size=3) * 0.4,
+                                                                           rng.normal(size=3)), "rock")]
+    if turning:
+        obstacles = [Obstacle(o.shape, UniformMotion(o.motion.start_world, o.motion.velocity_world,
+                                                     angular_velocity_world=rng.normal(size=3) * 2.0,
+                                                     start_rotation_world=o.motion.start_rotation_world), o.name)
+                     if o.name in ("box", "pole", "rock") else o for o in obstacles]
+    return obstacles
 
 
 def _reading_state(measure, state, scene):
     """The branches and which directions each shape's point is free in (a change is a kink)."""
     detail = measure.evaluate_detailed(state, scene)
-    _, projectors, _, _ = nearest_shape_points(measure.links.centers, scene.half_spaces, scene.primitives)
+    _, projectors, _, _, _ = nearest_shape_points(measure.links.centers, scene.half_spaces, scene.primitives)
     return np.concatenate([detail.branches.ravel(), np.round(np.trace(projectors, axis1=2, axis2=3)).ravel()])
 
 
+@pytest.mark.parametrize("turning", [False, True])
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 @pytest.mark.parametrize("arm", ["panda", "xarm7"])
-def test_gradient_matches_finite_differences(arm, backend, panda, panda_ellipsoids, xarm7, xarm7_ellipsoids):
+def test_gradient_matches_finite_differences(arm, backend, turning, panda, panda_ellipsoids, xarm7, xarm7_ellipsoids):
     robot, ellipsoids = (panda, panda_ellipsoids) if arm == "panda" else (xarm7, xarm7_ellipsoids)
     rng = np.random.default_rng(21)
     measure = CollidabilityMeasure(robot, ellipsoids, backend=backend)
@@ -153,8 +163,8 @@ def test_gradient_matches_finite_differences(arm, backend, panda, panda_ellipsoi
         state = RobotState(robot).update(q, np.zeros(robot.nv))
         if state.damped:
             continue
-        scene = _sample(_random_shape_scene(robot, state, rng), t=0.3, task_velocity=rng.normal(size=robot.task_dim),
-                        robot=robot)
+        scene = _sample(_random_shape_scene(robot, state, rng, turning), t=0.3,
+                        task_velocity=rng.normal(size=robot.task_dim), robot=robot)
         result = measure.evaluate(state, scene)
         base = _reading_state(measure, state, scene)
         fd, kink = np.zeros(robot.nv), False
@@ -175,14 +185,15 @@ def test_gradient_matches_finite_differences(arm, backend, panda, panda_ellipsoi
     assert checked >= 5
 
 
-def test_compiled_equals_numpy_and_the_mount_reads_nothing(panda, panda_ellipsoids):
+@pytest.mark.parametrize("turning", [False, True])
+def test_compiled_equals_numpy_and_the_mount_reads_nothing(turning, panda, panda_ellipsoids):
     rng = np.random.default_rng(8)
     compiled, reference = (CollidabilityMeasure(panda, panda_ellipsoids, backend=b) for b in ("numba", "numpy"))
     mesh_read = 0
     for _ in range(10):
         state = RobotState(panda).update(random_q(panda, rng), np.zeros(panda.nv))
-        scene = _sample(_random_shape_scene(panda, state, rng), t=0.2, task_velocity=rng.normal(size=panda.task_dim),
-                        robot=panda)
+        scene = _sample(_random_shape_scene(panda, state, rng, turning), t=0.2,
+                        task_velocity=rng.normal(size=panda.task_dim), robot=panda)
         a, b = compiled.evaluate_detailed(state, scene), reference.evaluate_detailed(state, scene)
         assert a.value == pytest.approx(b.value, rel=1e-12)
         np.testing.assert_allclose(a.gradient, b.gradient, rtol=1e-10, atol=1e-10 * np.abs(b.gradient).max())

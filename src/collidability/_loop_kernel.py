@@ -73,9 +73,9 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities (n, K_h, 3), accelerations
     (n, K_h, 3))``: the scene's half-spaces on the grid (the min-distance measure, the filter
     and, in its nearest-point reading, the collidability measure read them); ``primitives = (kinds (K_p,), sizes
-    (K_p, 3), positions (n, K_p, 3), frames (K_p, 3, 3), velocities (n, K_p, 3), accelerations
-    (n, K_p, 3), bounding (K_p,), records (L, K_p, PAIR_SIZE))``: the boxes and capsules on the
-    grid (:class:`~collidability.obstacles.PrimitiveBlock`) and the min-distance measure's pair
+    (K_p, W), positions (n, K_p, 3), frames (n, K_p, 3, 3), velocities (n, K_p, 3), accelerations
+    (n, K_p, 3), bounding (K_p,), angular velocities (n, K_p, 3), records (L, K_p, PAIR_SIZE))``:
+    the boxes, capsules and meshes on the grid (:class:`~collidability.obstacles.PrimitiveBlock`) and the min-distance measure's pair
     records; ``distances`` (L, K + K_h + K_p): the min-distance measure's pair distances,
     spheres, then half-spaces, then primitives;
     ``keep_task``: the controller has a task (the hold law keeps none); ``stop_when_filtered``:
@@ -97,7 +97,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     needs_hessian = S > 0
     plane_normals, plane_offsets, plane_velocities, plane_accelerations = half_spaces
     K_h = plane_offsets.shape[1]
-    box_kinds, box_sizes, box_positions, box_frames, box_velocities, box_accelerations, box_bounding, records = primitives
+    (box_kinds, box_sizes, box_positions, box_frames, box_velocities, box_accelerations, box_bounding, box_spins,
+     records) = primitives
     K_p = box_kinds.shape[0]
     for k in range(k_start, k_stop):
         t = k * dt
@@ -146,7 +147,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                             centers, rotations, link_radii, link_support, ancestor, J_world, J, J_pinv, JJt_inv, dJ_task,
                             task_velocity, obstacle_positions[k], obstacle_velocities[k], obstacle_radii,
                             (link_joints, plane_normals, plane_offsets[k], plane_velocities[k], box_kinds, box_sizes,
-                             box_positions[k], box_frames, box_velocities[k]),
+                             box_positions[k], box_frames[k], box_velocities[k], box_spins[k]),
                             measure_params, values, labels, phis, sums, jac_p, jac_w, link_velocity,
                             d_qdot, gradient)
                         penetrating += pen
@@ -175,7 +176,7 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                                          distances, witness, normals)
                     if L > 0 and K_p > 0:
                         primitive_pairs(centers, rotations, link_radii, link_joints, box_kinds, box_sizes,
-                                        box_positions[k], box_frames, newton_iterations, records)
+                                        box_positions[k], box_frames[k], newton_iterations, records)
                         for li in range(L):
                             for o in range(K_p):
                                 if records[li, o, EXACT] < 0.5:  # not certified (penetration): coal's, in Python
@@ -248,8 +249,8 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
                 (M, N, q, v, J_world, terms[o_dJ: o_fpose].reshape((6, nv)), poses, J),
                 ((obstacle_positions[k], obstacle_velocities[k], obstacle_accelerations[k], obstacle_radii),
                  (plane_normals, plane_offsets[k], plane_velocities[k], plane_accelerations[k]),
-                 (box_kinds, box_sizes, box_positions[k], box_frames, box_velocities[k], box_accelerations[k],
-                  box_bounding)), links,
+                 (box_kinds, box_sizes, box_positions[k], box_frames[k], box_velocities[k], box_accelerations[k],
+                  box_bounding, box_spins[k])), links,
                 joints, pairs, chain, params, log_tau_nominal[k], keep_task and hold_damping < 0.0,
                 safety_mode == SOLVE_FILTER, rows, qp, filtered, out, active)
             _log_filter(safety_log, k, filter_status, out, active)

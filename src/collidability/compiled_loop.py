@@ -264,10 +264,12 @@ class StepKernel:
 
 def primitive_grid(block: PrimitiveBlock) -> tuple:
     """``run_steps``' ``primitives`` bundle but its records buffer: ``(kinds, sizes, positions,
-    frames, velocities, accelerations, bounding)``, contiguous, of a grid sample's block."""
+    frames, velocities, accelerations, bounding, angular velocities)``, contiguous, of a grid
+    sample's block."""
     return (np.ascontiguousarray(block.kinds, dtype=np.int64),
             *(np.ascontiguousarray(a, dtype=float) for a in (block.sizes, block.positions, block.frames,
-                                                              block.velocities, block.accelerations, block.bounding)))
+                                                              block.velocities, block.accelerations, block.bounding,
+                                                              block.angular_velocities)))
 
 
 class CompiledLoop:
@@ -465,7 +467,8 @@ class CompiledStep:
                       np.zeros((2, half_space_count, 3)), np.zeros((2, half_space_count, 3)))
             K_p = primitive_count
             boxes = (np.zeros(K_p, np.int64), np.zeros((K_p, size_width)), np.zeros((2, K_p, 3)),
-                     np.zeros((K_p, 3, 3)), np.zeros((2, K_p, 3)), np.zeros((2, K_p, 3)), np.zeros(K_p))
+                     np.zeros((2, K_p, 3, 3)), np.zeros((2, K_p, 3)), np.zeros((2, K_p, 3)), np.zeros(K_p),
+                     np.zeros((2, K_p, 3)))
             xd, xd_dot, xd_ddot = self._desired
             hold = reactive.lookahead.backup.damping if reactive.lookahead is not None else None
             arguments = {backup: kernel.arguments(xd, xd_dot, xd_ddot, grid[0], grid[1], radii, grid[2], planes,
@@ -499,9 +502,10 @@ class CompiledStep:
             planes[0][:], planes[1][1], planes[2][1], planes[3][1] = (half_spaces.normals, half_spaces.offsets,
                                                                       half_spaces.velocities, half_spaces.accelerations)
         if len(primitives.indices):
-            boxes[0][:], boxes[1][:], boxes[2][1], boxes[3][:] = (primitives.kinds, primitives.sizes,
+            boxes[0][:], boxes[1][:], boxes[2][1], boxes[3][1] = (primitives.kinds, primitives.sizes,
                                                                   primitives.positions, primitives.frames)
             boxes[4][1], boxes[5][1], boxes[6][:] = primitives.velocities, primitives.accelerations, primitives.bounding
+            boxes[7][1] = primitives.angular_velocities
         controller, lookahead = reactive.controller, reactive.lookahead
         backup = False
         scene = None  # built once, for whichever of the look-ahead and the filter reads it

@@ -294,8 +294,8 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
     - ``scene = (spheres, half_spaces, primitives)`` (:func:`collidability.control.safety.kernel_scene`):
       ``(positions, velocities, accelerations, radii)`` of the spheres (K, 3), (K,);
       ``(normals, offsets, velocities, accelerations)`` of the half-spaces (K_h, 3), (K_h,);
-      ``(kinds, sizes, positions, frames, velocities, accelerations, bounding)`` of the boxes and
-      capsules (:class:`collidability.obstacles.PrimitiveBlock`);
+      ``(kinds, sizes, positions, frames, velocities, accelerations, bounding, angular velocities)``
+      of the boxes, capsules and meshes (:class:`collidability.obstacles.PrimitiveBlock`);
     - ``links = (joints, center_joint, rotation_joint, radii, support, moving, moving_support,
       moving_radii)``: the filter's links (:class:`FilterConstants`);
     - ``joints = (position_limited, q_min, q_max, v_max, idx_q, torque limits)``;
@@ -317,7 +317,7 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
     M, N, q, v, J_world, dJ_world, poses, J_task = state
     (positions, velocities, accelerations, obstacle_radii), planes, primitives = scene
     normals, offsets, plane_velocities, plane_accelerations = planes
-    box_kinds, box_sizes, box_positions, frames, box_velocities, box_accelerations, bounding = primitives
+    box_kinds, box_sizes, box_positions, frames, box_velocities, box_accelerations, bounding, box_spins = primitives
     joint_ids, center_joint, rotation_joint, radii, support, moving, moving_support, moving_radii = links
     position_limited, q_min, q_max, v_max, idx_q, limit = joints
     first, second = pairs
@@ -366,8 +366,8 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
         least = np.empty(1)
         count = primitive_barrier_rows(J_world, dJ_world, v, moving_support, moving_centers, moving_rotations,
                                        moving_radii, box_kinds, box_sizes, box_positions, frames, box_velocities,
-                                       box_accelerations, bounding, row_params, int(params[15]), count, jacobian,
-                                       lower, h, hdot, drift, link_out, obstacle_out, least)
+                                       box_accelerations, bounding, box_spins, row_params, int(params[15]), count,
+                                       jacobian, lower, h, hdot, drift, link_out, obstacle_out, least)
         record[MIN_OBSTACLE_DISTANCE] = min(record[MIN_OBSTACLE_DISTANCE], least[0])
     for r in range(count):
         kind[r] = 0

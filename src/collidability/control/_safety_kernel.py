@@ -379,7 +379,7 @@ def line_turning(R, radii, nx, ny, nz, ex, ey, ez, rx, ry, rz, wx, wy, wz, line_
 
 @njit(cache=True, error_model="numpy")
 def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, sizes, positions, frames, velocities,
-                           accelerations, bounding, params, iterations, start, jacobian, lower, h_out, hdot_out,
+                           accelerations, bounding, spins, params, iterations, start, jacobian, lower, h_out, hdot_out,
                            drift_out, link_out, obstacle_out, least):
     """The rows of the (moving link, box or capsule) pairs that enter, written from row
     ``start``; returns the row count after them, and ``least[0]`` the least distance [m] (a
@@ -389,9 +389,13 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     docstring has the derivation). Each pair is solved by
     :func:`collidability.geometry._primitive_kernel.primitive_pair`; its witness feature picks
     the row: a plane's as the half-space rows, a point's as the sphere rows, a line's with its
-    turning term. With ``select``, a broad phase first bounds each pair: the centre distance
-    less the link's largest semi-axis and the shape's bounding radius bounds ``d``, and
-    ``|v_o - v(c)| + |w| a_max`` bounds ``|hdot|``. ``params`` as :func:`obstacle_barrier_rows`';
+    turning term. A turning shape (``spins``: its angular velocity ``W``, constant) is read in its
+    own frame, where it is still: the link's twist relative to it (``w - W``, the point velocity
+    ``v(x) - v_o - W x (x - x_o)``) and its relative drift (less ``W x (W x (x - x_o))`` and the
+    Coriolis ``2 W x`` relative velocity) enter the same formulas (the numpy reference's
+    docstring). With ``select``, a broad phase first bounds each pair: the centre distance less
+    the link's largest semi-axis and the shape's bounding radius bounds ``d``, and ``|v_o - v(c)|
+    + |w| a_max + |W| r_o`` bounds ``|hdot|``. ``params`` as :func:`obstacle_barrier_rows`';
     ``obstacle_out`` gets the primitive's index in its block."""
     margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
     L, K = centers.shape[0], kinds.shape[0]
@@ -413,12 +417,14 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
         vcz = twist[2] + wx * cy - wy * cx
         spin = math.sqrt(wx * wx + wy * wy + wz * wz)
         for o in range(K):
+            Wx, Wy, Wz = spins[o, 0], spins[o, 1], spins[o, 2]  # the shape's angular velocity
             if select:
                 ex, ey, ez = positions[o, 0] - cx, positions[o, 1] - cy, positions[o, 2] - cz
                 bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - bounding[o] - margin
                 if bound > activation:
                     ux, uy, uz = velocities[o, 0] - vcx, velocities[o, 1] - vcy, velocities[o, 2] - vcz
-                    if bound > (math.sqrt(ux * ux + uy * uy + uz * uz) + spin * reach) * horizon:
+                    turn = math.sqrt(Wx * Wx + Wy * Wy + Wz * Wz) * bounding[o]
+                    if bound > (math.sqrt(ux * ux + uy * uy + uz * uz) + spin * reach + turn) * horizon:
                         least[0] = min(least[0], bound + margin)
                         continue
             primitive_pair(centers[l], R, radii[l], kinds[o], sizes[o], positions[o], frames[o], iterations, Q, sigma,
@@ -432,26 +438,38 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
             else:
                 px, py, pz = rec[WITNESS], rec[WITNESS + 1], rec[WITNESS + 2]
             pvx, pvy, pvz = point_velocity(twist, px, py, pz)
-            ux, uy, uz = velocities[o, 0] - pvx, velocities[o, 1] - pvy, velocities[o, 2] - pvz
+            rx, ry, rz = px - positions[o, 0], py - positions[o, 1], pz - positions[o, 2]  # from the shape's origin
+            ux = velocities[o, 0] + Wy * rz - Wz * ry - pvx  # the shape's point velocity there, less the link's
+            uy = velocities[o, 1] + Wz * rx - Wx * rz - pvy
+            uz = velocities[o, 2] + Wx * ry - Wy * rx - pvz
             h = d - margin
             hdot = nx * ux + ny * uy + nz * uz
             if select and not (h <= activation or (hdot < 0.0 and h <= -hdot * horizon)):
                 continue
             ax, ay, az = point_drift(twist, bias, px, py, pz, pvx, pvy, pvz)
-            ox, oy, oz = accelerations[o, 0] - ax, accelerations[o, 1] - ay, accelerations[o, 2] - az
+            # the link's drift relative to the turning frame, negated: a_o + W x (W x r) + 2 W x u_rel - a(p),
+            # with u_rel = -u the link's velocity relative to it (all zero for a shape that does not turn)
+            cx0, cy0, cz0 = Wy * rz - Wz * ry, Wz * rx - Wx * rz, Wx * ry - Wy * rx  # W x r
+            ox = accelerations[o, 0] + (Wy * cz0 - Wz * cy0) - 2.0 * (Wy * uz - Wz * uy) - ax
+            oy = accelerations[o, 1] + (Wz * cx0 - Wx * cz0) - 2.0 * (Wz * ux - Wx * uz) - ay
+            oz = accelerations[o, 2] + (Wx * cy0 - Wy * cx0) - 2.0 * (Wx * uy - Wy * ux) - az
+            rwx, rwy, rwz = wx - Wx, wy - Wy, wz - Wz  # the link's angular velocity relative to the shape
             if feature == POINT:
                 for i in range(3):
                     witness[i] = rec[WITNESS + i]
-                cwx, cwy, cwz = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux
+                cwx, cwy, cwz = rwy * uz - rwz * uy, rwz * ux - rwx * uz, rwx * uy - rwy * ux
                 drift = (point_curvature(R, radii[l], centers[l], px, py, pz, witness, ux, uy, uz, p_local, y_local,
                                          u_local)
                          + nx * (ox - 2.0 * cwx) + ny * (oy - 2.0 * cwy) + nz * (oz - 2.0 * cwz))
             else:
-                drift = nx * ox + ny * oy + nz * oz - plane_kappa(R, radii[l], nx, ny, nz, wx, wy, wz)
+                drift = nx * ox + ny * oy + nz * oz - plane_kappa(R, radii[l], nx, ny, nz, rwx, rwy, rwz)
                 if feature == LINE:
+                    qx, qy, qz = cx - positions[o, 0], cy - positions[o, 1], cz - positions[o, 2]
                     drift += line_turning(R, radii[l], nx, ny, nz, rec[FEATURE_AXIS], rec[FEATURE_AXIS + 1],
-                                          rec[FEATURE_AXIS + 2], velocities[o, 0] - vcx, velocities[o, 1] - vcy,
-                                          velocities[o, 2] - vcz, wx, wy, wz, d + rec[FEATURE_RADIUS])
+                                          rec[FEATURE_AXIS + 2], velocities[o, 0] + Wy * qz - Wz * qy - vcx,
+                                          velocities[o, 1] + Wz * qx - Wx * qz - vcy,
+                                          velocities[o, 2] + Wx * qy - Wy * qx - vcz, rwx, rwy, rwz,
+                                          d + rec[FEATURE_RADIUS])
             write_pair_row(J, support, l, o, count, nx, ny, nz, px, py, pz, h, hdot, drift, k, jacobian, lower,
                            h_out, hdot_out, drift_out, link_out, obstacle_out)
             count += 1

@@ -261,8 +261,12 @@ class LookaheadSupervisor:
         moving = np.einsum("ij,ij->i", velocities, velocities) > MOVING_SPEED ** 2
         boxes = [] if primitives is None else primitive_obstacles(primitives)
         box_velocities = np.zeros((0, 3)) if primitives is None else primitives.velocities
-        moving_boxes = np.einsum("ij,ij->i", box_velocities, box_velocities) > MOVING_SPEED ** 2
-        box_scene = Scene([o for o, m in zip(boxes, moving_boxes) if m])  # the moving boxes and capsules
+        box_spins = np.zeros((0, 3)) if primitives is None else primitives.angular_velocities
+        box_reaches = np.zeros(0) if primitives is None else primitives.bounding
+        box_speed = np.sqrt(np.einsum("ij,ij->i", box_velocities, box_velocities)) \
+            + np.linalg.norm(box_spins, axis=1) * box_reaches  # a turning shape's points move too
+        moving_boxes = box_speed > MOVING_SPEED
+        box_scene = Scene([o for o, m in zip(boxes, moving_boxes) if m])  # the moving boxes, capsules and meshes
         box_reach = np.array([] if primitives is None else primitives.bounding, dtype=float)[moving_boxes]
         if self._distances is None or not (moving.any() or moving_boxes.any()):  # nothing can close in on a held arm
             self.last_clearance = least

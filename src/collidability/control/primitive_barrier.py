@@ -1,10 +1,10 @@
-"""Link-ellipsoid to box and capsule barrier rows, by the witness feature.
+"""Link-ellipsoid to box, capsule and convex-mesh barrier rows, by the witness feature.
 
 The distance from a link ellipsoid (centre ``c``, ``Sigma = R diag(a^2) R^T``) to a convex
 obstacle is reached on one feature of it (:mod:`collidability.geometry._primitive_kernel`). With
 ``n`` the unit normal from link to obstacle, ``p`` the link's witness, ``v(x)``, ``a(x)`` the
 velocity and acceleration of the link point at ``x``, ``w`` the link's angular velocity and
-``v_o``, ``a_o`` the obstacle's (it translates, it does not turn), every feature has
+``v_o``, ``a_o`` the obstacle's (translating), every feature has
 
     ddot = n . (v_o - v(p))                                    (exact: the envelope theorem)
 
@@ -27,6 +27,16 @@ and its own second derivative, affine in ``qddot``:
       g_theta_t = m . r - (m . (w x Sigma n) - (Sigma m) . (w x n)) / s + (m^T Sigma n)(n . (w x Sigma n)) / s^3,
 
   ``r = v_o - v(c)``: the line's velocity relative to the link point at the ellipsoid's centre.
+
+**A turning obstacle** (angular velocity ``W``, constant: a turning ``UniformMotion``, about its
+frame's origin ``x_o``) is still in its own frame. There the link moves with the relative
+angular velocity ``w - W``, its points with ``u_rel(x) = v(x) - v_o - W x (x - x_o)``, and
+their relative drift is ``a(x) - a_o - W x (W x (x - x_o)) - 2 W x u_rel(x)`` (the frame's
+centripetal and Coriolis terms, its angular acceleration zero). The formulas above hold there
+as they are, with ``v_o`` replaced by the obstacle's point velocity ``v_o + W x (x - x_o)``,
+``w`` by ``w - W`` and ``a_o - a(x)`` by the negated relative drift; the normal, the feature
+and the distance do not depend on the frame. With ``W = 0`` the rows are bit for bit the
+translating ones.
 
 A box's edges and corners are where its surface is not smooth. The distance stays
 differentiable across them while the pair is apart (the nearest point moves continuously from
@@ -131,7 +141,9 @@ def primitive_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
     normal = records[..., NORMAL:NORMAL + 3]
     twists = moving_twists(filt, state)  # (Lm, 6) WORLD
     anchor_v = twists[:, None, :3] + np.cross(twists[:, None, 3:], anchor)
-    hdot_all = np.einsum("lki,lki->lk", normal, boxes.velocities[None] - anchor_v)
+    spins = boxes.angular_velocities
+    shape_v = boxes.velocities[None] + np.cross(spins[None], anchor - boxes.positions[None])  # at the anchor
+    hdot_all = np.einsum("lki,lki->lk", normal, shape_v - anchor_v)
     li, ki = entering(h_all, hdot_all, filt, select)
     least = float(distance.min())
     if len(li) == 0:
@@ -140,15 +152,19 @@ def primitive_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
     velocity, drift_point, jac, omega = point_kinematics(filt, state, moving[li], x)
     R, radii, centers = links.rotations[moving][li], links.radii[moving][li], links.centers[moving][li]
     sigma = np.einsum("pij,pj,pkj->pik", R, radii ** 2, R)
-    u = boxes.velocities[ki] - velocity
-    drift = np.einsum("pi,pi->p", n, boxes.accelerations[ki] - drift_point)
+    spin, arm = spins[ki], x - boxes.positions[ki]
+    u = boxes.velocities[ki] + cross(spin, arm) - velocity
+    relative_drift = drift_point - boxes.accelerations[ki] - cross(spin, cross(spin, arm)) + 2.0 * cross(spin, u)
+    drift = -np.einsum("pi,pi->p", n, relative_drift)
+    omega = omega - spin  # relative to the shape
     smooth = kind != POINT
     drift[smooth] -= plane_kappa(sigma[smooth], n[smooth], omega[smooth])
     line = kind == LINE
     if line.any():
         centre_v = twists[li[line], :3] + np.cross(twists[li[line], 3:], centers[line])
+        shape_centre_v = boxes.velocities[ki[line]] + cross(spin[line], centers[line] - boxes.positions[ki[line]])
         drift[line] += line_turning(sigma[line], n[line], records[li[line], ki[line], FEATURE_AXIS:FEATURE_AXIS + 3],
-                                    boxes.velocities[ki[line]] - centre_v, omega[line],
+                                    shape_centre_v - centre_v, omega[line],
                                     distance[li[line], ki[line]] + records[li[line], ki[line], FEATURE_RADIUS])
     point = kind == POINT
     if point.any():

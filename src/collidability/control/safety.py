@@ -603,7 +603,7 @@ def kernel_scene(obstacles: ObstacleSample) -> tuple:
             packed(planes.normals, planes.offsets, planes.velocities, planes.accelerations),
             (np.ascontiguousarray(boxes.kinds, dtype=np.int64),
              *packed(boxes.sizes, boxes.positions, boxes.frames, boxes.velocities, boxes.accelerations,
-                     boxes.bounding)))
+                     boxes.bounding, boxes.angular_velocities)))
 
 
 def record_from_kernel(tau_nominal: np.ndarray, tau: np.ndarray, out: np.ndarray, active: np.ndarray) -> SafetyRecord:

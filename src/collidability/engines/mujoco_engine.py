@@ -204,6 +204,7 @@ class MujocoEngine(Engine):
         sample = obstacles.sample(0.0)
         self._planes = sample.half_spaces.indices.copy()
         self._others = np.concatenate([self._planes, sample.primitives.indices]).astype(int)  # the mocaps after the spheres
+        self._turning_primitives = bool(np.any(sample.primitives.angular_velocities))
         self.mj_model = build_model(robot, obstacles.radii, sample.spheres.positions, dt, integrator,
                                     (sample.half_spaces.normals, sample.poses[self._planes, :3]), sample.primitives)
         self.mj_data = mujoco.MjData(self.mj_model)
@@ -242,6 +243,9 @@ class MujocoEngine(Engine):
             K_s = len(sample.spheres.indices)
             data.mocap_pos[:K_s] = sample.spheres.positions
             data.mocap_pos[K_s:] = sample.poses[self._others, :3]
+            if self._turning_primitives:  # their orientations too (x, y, z, w to MuJoCo's w, x, y, z)
+                xyzw = sample.poses[sample.primitives.indices, 3:]
+                data.mocap_quat[K_s + len(self._planes):] = xyzw[:, [3, 0, 1, 2]]
         mujoco.mj_step(self.mj_model, data)
         ncon = int(data.ncon)
         self.contacts = ncon

@@ -185,11 +185,13 @@ class _Oriented(_Strict):
 
 class UniformMotionConfig(_Oriented):
     type: Literal["uniform"]
-    """`uniform`: constant velocity; `rpy` or `quaternion` orient the shape (it translates, it does not turn)."""
+    """`uniform`: constant velocity and angular velocity; `rpy` or `quaternion` orient the shape at t = 0."""
     start: Vec3
     """The centre at t = 0, world frame [m]."""
     velocity: Vec3
     """The velocity, world frame [m/s]."""
+    angular_velocity: Vec3 = [0.0, 0.0, 0.0]
+    """The angular velocity about the frame's origin, world axes [rad/s] (a half-space may not turn)."""
 
 
 class WaypointMotionConfig(_Strict):

@@ -247,6 +247,7 @@ def build_obstacle_set(configs: list[ObstacleConfig], resolve=Path) -> Scene:
             motion = StaticMotion(np.asarray(m.position, dtype=float))
         elif m.type == "uniform":
             motion = UniformMotion(np.asarray(m.start, dtype=float), np.asarray(m.velocity, dtype=float),
+                                   angular_velocity_world=np.asarray(m.angular_velocity, dtype=float),
                                    start_rotation_world=_orientation(m))
         else:
             if len(m.times) != len(m.positions):

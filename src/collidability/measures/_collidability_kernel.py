@@ -356,7 +356,8 @@ def nearest_shape_point(center, kind, normal, offset, size, position, frame, poi
 
 @njit(cache=True, error_model="numpy")
 def shape_collidability_pairs(centers, rotations, radii, link_joints, link_velocity, plane_normals, plane_offsets,
-                              plane_velocities, kinds, sizes, positions, frames, primitive_velocities, phi_max, floor,
+                              plane_velocities, kinds, sizes, positions, frames, primitive_velocities,
+                              primitive_spins, phi_max, floor,
                               still_speed, eps, influence, column, values, labels, phis, sum_gx, sum_gv, sum_rot):
     """The nearest-point reading of the half-spaces, boxes, capsules and convex meshes (docs/reading.md).
 
@@ -365,7 +366,8 @@ def shape_collidability_pairs(centers, rotations, radii, link_joints, link_veloc
     Eqs. 10-33. Columns ``column`` on of ``values``, ``labels``, ``phis`` receive the half-spaces
     then the primitives; the per-link sums are added to (as :func:`collidability_pairs` fills
     them), with ``dc/dx_c`` taken through the point's dependence on the centre:
-    ``dx_c / dx_ic = P - I``. A link on joint 0 and such a shape are the robot's mount: 0.
+    ``dx_c / dx_ic = P - I``; a turning shape (``primitive_spins``, its angular velocity ``W``)
+    moves its point at ``v_o + W x (x_c - x_o)``, so ``dv_c / dx_ic = [W]x P`` too. A link on joint 0 and such a shape are the robot's mount: 0.
     Returns the number of penetrating pairs.
     """
     penetrating = 0
@@ -374,6 +376,7 @@ def shape_collidability_pairs(centers, rotations, radii, link_joints, link_veloc
     point = np.empty(3)
     projector = np.empty((3, 3))
     work = np.empty((HULL_WORK_ROWS + 3, 4))
+    turning = np.empty(3)
     no_vector = np.zeros(3)
     no_frame = np.zeros((3, 3))
     for l in range(L):
@@ -394,7 +397,12 @@ def shape_collidability_pairs(centers, rotations, radii, link_joints, link_veloc
                 p = o - K_h
                 rho = nearest_shape_point(centers[l], kinds[p], no_vector, 0.0, sizes[p], positions[p], frames[p],
                                           point, projector, work)
-                velocity = primitive_velocities[p]
+                Wx, Wy, Wz = primitive_spins[p, 0], primitive_spins[p, 1], primitive_spins[p, 2]
+                rx, ry, rz = point[0] - positions[p, 0], point[1] - positions[p, 1], point[2] - positions[p, 2]
+                turning[0] = primitive_velocities[p, 0] + Wy * rz - Wz * ry
+                turning[1] = primitive_velocities[p, 1] + Wz * rx - Wx * rz
+                turning[2] = primitive_velocities[p, 2] + Wx * ry - Wy * rx
+                velocity = turning
             for i in range(3):
                 xc[i] = point[i] - centers[l, i]
                 vc[i] = velocity[i] - link_velocity[l, i]
@@ -415,6 +423,13 @@ def shape_collidability_pairs(centers, rotations, radii, link_joints, link_veloc
                 penetrating += 1
             for i in range(3):  # x_c = point(x_ic) - x_ic: the sums hold -dc/dx_ic, so subtract P dc/dx_c
                 sum_gx[l, i] -= projector[i, 0] * gx[0] + projector[i, 1] * gx[1] + projector[i, 2] * gx[2]
+            if o >= K_h:  # a turning shape's point velocity: add P (W x dc/dv_c)
+                p = o - K_h
+                Wx, Wy, Wz = primitive_spins[p, 0], primitive_spins[p, 1], primitive_spins[p, 2]
+                if Wx != 0.0 or Wy != 0.0 or Wz != 0.0:
+                    t0, t1, t2 = Wy * gv[2] - Wz * gv[1], Wz * gv[0] - Wx * gv[2], Wx * gv[1] - Wy * gv[0]
+                    for i in range(3):
+                        sum_gx[l, i] += projector[i, 0] * t0 + projector[i, 1] * t1 + projector[i, 2] * t2
     return penetrating
 
 
@@ -430,7 +445,7 @@ def collidability_and_gradient(centers, rotations, radii, support, ancestor, J_w
     ``d qdot_d / dq`` and :func:`rigid_points_gradient`. ``params = (phi_max, distance_floor,
     still_speed, rim_smoothing, influence_distance, shape reading)``; ``shapes = (link_joints,
     half-space normals, offsets, velocities, primitive kinds, sizes, positions, frames,
-    velocities)`` at this instant; ``sums`` (3, L, 3) receives the per-link sums.
+    velocities, angular velocities)`` at this instant; ``sums`` (3, L, 3) receives the per-link sums.
     """
     qdot_d = J_pinv @ task_velocity
     link_point_kinematics(J_world, support, centers, qdot_d, jac_p, jac_w, link_velocity)
@@ -439,10 +454,11 @@ def collidability_and_gradient(centers, rotations, radii, support, ancestor, J_w
                                       params[3], params[4] if params.shape[0] > 4 else math.inf,
                                       values, labels, phis, sums[0], sums[1], sums[2])
     if params.shape[0] > 5 and params[5] == NEAREST_POINT:
-        link_joints, normals, offsets, plane_velocities, kinds, sizes, positions, frames, primitive_velocities = shapes
+        (link_joints, normals, offsets, plane_velocities, kinds, sizes, positions, frames, primitive_velocities,
+         primitive_spins) = shapes
         penetrating += shape_collidability_pairs(
             centers, rotations, radii, link_joints, link_velocity, normals, offsets, plane_velocities, kinds, sizes,
-            positions, frames, primitive_velocities, params[0], params[1], params[2], params[3], params[4],
+            positions, frames, primitive_velocities, primitive_spins, params[0], params[1], params[2], params[3], params[4],
             obstacle_positions.shape[0], values, labels, phis, sums[0], sums[1], sums[2])
     desired_velocity_jacobian(dJ, J, J_pinv, JJt_inv, task_velocity, qdot_d, d_qdot)
     # x_c and v_c hold the link centre with a minus sign, hence the negated sums.

@@ -168,7 +168,8 @@ def nearest_shape_points(centers: np.ndarray, half_spaces, primitives):
 
     Returns ``points`` (L, S, 3), each shape's point nearest each centre (of a capsule: of its
     axis); ``projectors`` (L, S, 3, 3), ``d point / d center``; ``radii`` (S,), a capsule's radius,
-    else 0; ``velocities`` (S, 3), the shapes' velocities [m/s]. World frame.
+    else 0; ``velocities`` (L, S, 3), the shapes' velocities at those points [m/s] (a turning
+    shape's point velocity); ``spins`` (S, 3), the shapes' angular velocities [rad/s]. World frame.
     """
     centers = np.asarray(centers, dtype=float)
     L, eye = centers.shape[0], np.eye(3)
@@ -192,10 +193,12 @@ def nearest_shape_points(centers: np.ndarray, half_spaces, primitives):
     points_p = primitives.positions[None] + np.einsum("kia,lka->lki", frames, local)
     projectors_p = np.einsum("kia,lkab,kjb->lkij", frames, free_p, frames)
     radii = np.concatenate([np.zeros(len(normals)), np.where(primitives.kinds == CAPSULE, sizes[:, 0], 0.0)])
-    velocities = np.concatenate([half_spaces.velocities, primitives.velocities])
+    spins_p = primitives.angular_velocities
+    velocities_p = primitives.velocities[None] + np.cross(spins_p[None], points_p - primitives.positions[None])
+    velocities = np.concatenate([np.broadcast_to(half_spaces.velocities, (L, len(normals), 3)), velocities_p], axis=1)
     return (np.concatenate([points_h, points_p], axis=1).reshape(L, -1, 3),
             np.concatenate([np.broadcast_to(projectors_h, (L, len(normals), 3, 3)), projectors_p], axis=1),
-            radii, velocities)
+            radii, velocities, np.concatenate([np.zeros((len(normals), 3)), spins_p]))
 
 
 def nearest_hull_point(row: np.ndarray, x: np.ndarray, tolerance: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:

@@ -90,7 +90,7 @@ def primitive_distances_along(model_int, model_float, work, qs, joints, center_j
                               link_joints, kinds, sizes, positions, frames, iterations, distances):
     """The link-ellipsoid to primitive (box, capsule, convex mesh) signed distances at each
     configuration of ``qs`` (S, nq), the primitives at ``positions`` (S, K, 3) with ``frames``
-    (K, 3, 3), into ``distances`` (S, L, K): :func:`distances_along` for the primitive block (the
+    (S, K, 3, 3), into ``distances`` (S, L, K): :func:`distances_along` for the primitive block (the
     exact solve of :func:`collidability.geometry._primitive_kernel.primitive_pairs`; a link on
     joint 0 is the mount, ``inf``). Returns False where a pair does not certify (a penetration:
     coal's depth), and the caller then computes those poses in Python."""
@@ -105,7 +105,7 @@ def primitive_distances_along(model_int, model_float, work, qs, joints, center_j
         for li in range(L):
             link_poses[li] = poses[joints[li]]
         place_points(link_poses, center_joint, rotation_joint, centers, rotations)
-        primitive_pairs(centers, rotations, radii, link_joints, kinds, sizes, positions[s], frames, iterations,
+        primitive_pairs(centers, rotations, radii, link_joints, kinds, sizes, positions[s], frames[s], iterations,
                         records)
         for li in range(L):
             for k in range(K):

@@ -317,7 +317,8 @@ class CollidabilityMeasure(Measure):
             np.ascontiguousarray(scene.spheres.velocities, dtype=float),
             np.ascontiguousarray(scene.spheres.radii, dtype=float),
             (self._link_joints, half_spaces.normals, half_spaces.offsets, half_spaces.velocities,
-             primitives.kinds, primitives.sizes, primitives.positions, primitives.frames, primitives.velocities),
+             primitives.kinds, primitives.sizes, primitives.positions, primitives.frames, primitives.velocities,
+             primitives.angular_velocities),
             self.kernel_parameters(), *self._buffers)
         self.penetration = penetrating > 0
         return float(total), gradient
@@ -339,10 +340,10 @@ class CollidabilityMeasure(Measure):
         left_out = np.zeros((L, K_s), bool)
         projectors = np.zeros((L, 0, 3, 3))
         if self.shape_count(scene):
-            points, projectors, shape_radii, shape_velocities = nearest_shape_points(
+            points, projectors, shape_radii, shape_velocities, spins = nearest_shape_points(
                 links.centers, scene.half_spaces, scene.primitives)
             x_c = np.concatenate([x_c, points - links.centers[:, None, :]], axis=1)
-            v_c = np.concatenate([v_c, shape_velocities[None] - link_velocity[:, None, :]], axis=1)
+            v_c = np.concatenate([v_c, shape_velocities - link_velocity[:, None, :]], axis=1)
             radii = np.concatenate([radii, np.broadcast_to(shape_radii, (L, len(shape_radii)))], axis=1)
             mount = np.broadcast_to((links.joint_ids == 0)[:, None], (L, len(shape_radii)))
             left_out = np.concatenate([left_out, mount], axis=1)
@@ -368,8 +369,11 @@ class CollidabilityMeasure(Measure):
         g_x = np.einsum("lkij,lkj->lki", R, dX.reshape(L, K, 3) / D)
         g_v = np.einsum("lkij,lkj->lki", R, dV.reshape(L, K, 3) / D)
         sum_rot = (cross(x_c, g_x) + cross(v_c, g_v)).sum(axis=1)  # rotation of R_i
-        # A shape's point moves with the link centre: dx_c / dx_ic = P - I.
+        # A shape's point moves with the link centre: dx_c / dx_ic = P - I, and a turning shape's
+        # point velocity with it: dv_c / dx_ic = [W]x P (the sums hold -dc/dx_ic).
         sum_gx = g_x.sum(axis=1) - np.einsum("lkij,lkj->li", projectors, g_x[:, K_s:])
+        if projectors.shape[1]:
+            sum_gx = sum_gx + np.einsum("lkij,lkj->li", projectors, cross(spins[None], g_v[:, K_s:]))
         phi = np.where(labels == PENETRATION, 0.0, phi)
         return (values.reshape(L, K), labels.reshape(L, K), phi.reshape(L, K), sum_gx, g_v.sum(axis=1), sum_rot)
 

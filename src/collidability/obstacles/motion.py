@@ -39,6 +39,14 @@ def quaternion_xyzw(rotation: np.ndarray) -> np.ndarray:
     return -coeffs if coeffs[3] < 0 else coeffs
 
 
+def quaternion_matrices(quaternions: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) the rotations of unit quaternions (..., 4) ``[qx, qy, qz, qw]``."""
+    x, y, z, w = np.moveaxis(np.asarray(quaternions, dtype=float), -1, 0)
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+                     np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+                     np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
+
+
 class Motion(ABC):
     """Pose, twist and acceleration of an obstacle's frame in the world frame at time t [s].
 

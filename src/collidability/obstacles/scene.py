@@ -21,7 +21,7 @@ import numpy.typing as npt
 from ..errors import CollidabilityError
 from ..geometry._primitive_kernel import BOX, CAPSULE, POLYTOPE
 from .meshes import ConvexMesh
-from .motion import Motion, StaticMotion, UniformMotion, quaternion_xyzw
+from .motion import Motion, StaticMotion, UniformMotion, quaternion_matrices, quaternion_xyzw
 from .shapes import Box, Capsule, HalfSpace, Shape, Sphere
 
 _IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
@@ -139,10 +139,12 @@ class PrimitiveBlock(NamedTuple):
             mesh's packed row (:meth:`~collidability.obstacles.meshes.ConvexMesh.packed`); zeros
             after (``W`` >= 3 fits the longest row).
         positions: (K_p, 3) the shape frames' origins (the centres) [m].
-        frames: (K_p, 3, 3) world from shape frame (constant: a primitive may translate, not turn).
-        velocities: (K_p, 3) [m/s]; ``accelerations``: (K_p, 3) [m/s^2].
+        frames: (K_p, 3, 3) world from shape frame (a grid sample: (n, K_p, 3, 3)).
+        velocities: (K_p, 3) the origins' velocities [m/s]; ``accelerations``: (K_p, 3) [m/s^2].
         bounding: (K_p,) each shape's bounding radius about its centre [m] (the broad phase's).
         indices: (K_p,) each primitive's place in the scene's obstacle list.
+        angular_velocities: (K_p, 3) [rad/s], world axes: a shape turns about its frame's origin
+            at a constant rate (a turning ``UniformMotion``); zero for the others.
     """
 
     kinds: np.ndarray
@@ -153,17 +155,17 @@ class PrimitiveBlock(NamedTuple):
     accelerations: np.ndarray
     bounding: np.ndarray
     indices: np.ndarray
+    angular_velocities: np.ndarray
 
     @classmethod
     def empty(cls) -> PrimitiveBlock:
         """No boxes, capsules or meshes."""
         return cls(np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)),
-                   np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64))
+                   np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros((0, 3)))
 
     def moved(self, indices: np.ndarray) -> PrimitiveBlock:
         """The block with new places in the obstacle list."""
-        return PrimitiveBlock(self.kinds, self.sizes, self.positions, self.frames, self.velocities,
-                              self.accelerations, self.bounding, indices)
+        return self._replace(indices=indices)
 
 
 #: The shapes of the primitive block.
@@ -202,12 +204,14 @@ def packed_sizes(rows: Sequence[np.ndarray]) -> np.ndarray:
 
 def primitive_obstacles(block: PrimitiveBlock) -> list[Obstacle]:
     """The block's boxes, capsules and meshes as obstacles in uniform motion from their sampled
-    poses at t = 0, at their sampled velocities (the look-ahead's prediction scene)."""
+    poses at t = 0, at their sampled velocities and angular velocities (the look-ahead's
+    prediction scene)."""
     obstacles = []
-    for row, (kind, size, position, frame, velocity) in enumerate(zip(block.kinds, block.sizes, block.positions,
-                                                                      block.frames, block.velocities)):
+    for row, (kind, size, position, frame, velocity, spin) in enumerate(zip(
+            block.kinds, block.sizes, block.positions, block.frames, block.velocities, block.angular_velocities)):
         shape = primitive_shape(int(kind), size)
-        obstacles.append(Obstacle(shape, UniformMotion(position, velocity, start_rotation_world=frame),
+        obstacles.append(Obstacle(shape, UniformMotion(position, velocity, angular_velocity_world=spin,
+                                                       start_rotation_world=frame),
                                   f"primitive{row + 1}"))
     return obstacles
 
@@ -237,8 +241,8 @@ class ObstacleSample(NamedTuple):
         s, h, b = self.spheres, self.half_spaces, self.primitives
         return ObstacleSample(SphereBlock(s.positions[k], s.velocities[k], s.accelerations[k], s.radii, s.indices),
                               HalfSpaceBlock(h.normals, h.offsets[k], h.velocities[k], h.accelerations[k], h.indices),
-                              PrimitiveBlock(b.kinds, b.sizes, b.positions[k], b.frames, b.velocities[k],
-                                             b.accelerations[k], b.bounding, b.indices),
+                              PrimitiveBlock(b.kinds, b.sizes, b.positions[k], b.frames[k], b.velocities[k],
+                                             b.accelerations[k], b.bounding, b.indices, b.angular_velocities[k]),
                               self.poses[k], self.twists[k])
 
     @classmethod
@@ -303,10 +307,10 @@ class Scene:
             if not isinstance(o.shape, known):
                 raise CollidabilityError(f"Scene: obstacle {o.name!r} has shape {type(o.shape).__name__}, which has "
                                          f"no packed block; known: {[k.__name__ for k in known]}")
-            if not isinstance(o.shape, Sphere) and isinstance(o.motion, UniformMotion) and o.motion.turns:
-                raise CollidabilityError(f"Scene: {type(o.shape).__name__} obstacle {o.name!r} turns (angular "
-                                         f"velocity {o.motion.angular_velocity_world.tolist()} rad/s); only a "
-                                         "sphere may turn, the other shapes translate")
+            if isinstance(o.shape, HalfSpace) and isinstance(o.motion, UniformMotion) and o.motion.turns:
+                raise CollidabilityError(f"Scene: half-space {o.name!r} turns (angular velocity "
+                                         f"{o.motion.angular_velocity_world.tolist()} rad/s); a half-space may "
+                                         "translate, not turn (spheres, boxes, capsules and meshes may turn)")
         K = len(self.obstacles)
         self._sphere_indices = np.array([i for i, o in enumerate(self.obstacles) if isinstance(o.shape, Sphere)],
                                         dtype=np.int64)
@@ -327,8 +331,8 @@ class Scene:
         self._sample = ObstacleSample(
             SphereBlock(np.zeros((K_s, 3)), np.zeros((K_s, 3)), np.zeros((K_s, 3)), self.radii, self._sphere_indices),
             HalfSpaceBlock(normals, np.zeros(K_h), np.zeros((K_h, 3)), np.zeros((K_h, 3)), self._half_space_indices),
-            PrimitiveBlock(kinds, sizes, np.zeros((K_p, 3)), frames, np.zeros((K_p, 3)), np.zeros((K_p, 3)), bounding,
-                           self._primitive_indices),
+            PrimitiveBlock(kinds, sizes, np.zeros((K_p, 3)), frames.copy(), np.zeros((K_p, 3)), np.zeros((K_p, 3)),
+                           bounding, self._primitive_indices, np.zeros((K_p, 3))),
             np.tile(np.concatenate([np.zeros(3), _IDENTITY_XYZW]), (K, 1)), np.zeros((K, 6)))
         motions = [o.motion for o in self.obstacles]
         self._uniform: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -398,6 +402,10 @@ class Scene:
         if len(boxes):
             np.take(poses[:, :3], boxes, axis=0, out=primitives.positions)
             np.take(twists[:, :3], boxes, axis=0, out=primitives.velocities)
+            if self._turns:
+                np.take(twists[:, 3:], boxes, axis=0, out=primitives.angular_velocities)
+                for row, i in enumerate(boxes):
+                    primitives.frames[row] = self.obstacles[i].motion.rotation(t)
         if self._uniform is None:
             for block in (spheres, half_spaces, primitives):
                 for row, i in enumerate(block.indices):
@@ -421,23 +429,30 @@ class Scene:
                     poses[k, i, :3] = obstacle.motion.position(float(t))
                     twists[k, i, :3] = obstacle.motion.velocity(float(t))
                     accelerations[k, i] = obstacle.motion.acceleration(float(t))
+        frames = None
         if self._turns:
+            frames = np.empty((n, len(self._primitive_indices), 3, 3))
             for k, t in enumerate(times):
                 for i, obstacle in enumerate(self.obstacles):
                     poses[k, i, 3:] = quaternion_xyzw(obstacle.motion.rotation(float(t)))
                     twists[k, i, 3:] = obstacle.motion.angular_velocity(float(t))
+                for row, i in enumerate(self._primitive_indices):
+                    frames[k, row] = self.obstacles[i].motion.rotation(float(t))
         else:
             poses[:, :, 3:] = self._sample.poses[None, :, 3:]
-        return self._packed(poses, twists, accelerations)
+        return self._packed(poses, twists, accelerations, frames)
 
     def at_poses(self, poses: np.ndarray) -> ObstacleSample:
         """The obstacles at the given poses (..., K, 7) and at rest (a logged row's sample: the
         metrics and the playback read the log's poses; new arrays)."""
         poses = np.asarray(poses, dtype=float)
-        return self._packed(poses, np.zeros((*poses.shape[:-1], 6)), np.zeros((*poses.shape[:-1], 3)))
+        frames = quaternion_matrices(poses[..., self._primitive_indices, 3:]) if self._turns else None
+        return self._packed(poses, np.zeros((*poses.shape[:-1], 6)), np.zeros((*poses.shape[:-1], 3)), frames)
 
-    def _packed(self, poses: np.ndarray, twists: np.ndarray, accelerations: np.ndarray) -> ObstacleSample:
-        """The shape blocks of poses (..., K, 7), twists (..., K, 6) and accelerations (..., K, 3)."""
+    def _packed(self, poses: np.ndarray, twists: np.ndarray, accelerations: np.ndarray,
+                frames: np.ndarray | None = None) -> ObstacleSample:
+        """The shape blocks of poses (..., K, 7), twists (..., K, 6) and accelerations (..., K, 3);
+        ``frames`` (..., K_p, 3, 3): the primitives' (``None``: the scene's fixed ones)."""
         index, planes, boxes = self._sphere_indices, self._half_space_indices, self._primitive_indices
         spheres = SphereBlock(np.ascontiguousarray(poses[..., index, :3]), np.ascontiguousarray(twists[..., index, :3]),
                               np.ascontiguousarray(accelerations[..., index, :]), self.radii, index)
@@ -445,10 +460,13 @@ class Scene:
         half_spaces = HalfSpaceBlock(normals, np.einsum("ki,...ki->...k", normals, poses[..., planes, :3]),
                                      np.ascontiguousarray(twists[..., planes, :3]),
                                      np.ascontiguousarray(accelerations[..., planes, :]), planes)
-        kinds, sizes, frames, bounding = self._primitive_constants
+        kinds, sizes, fixed, bounding = self._primitive_constants
+        if frames is None:  # a grid: one frame per time, as its other arrays
+            frames = np.ascontiguousarray(np.broadcast_to(fixed, (*poses.shape[:-2], *fixed.shape)))
         primitives = PrimitiveBlock(kinds, sizes, np.ascontiguousarray(poses[..., boxes, :3]), frames,
                                     np.ascontiguousarray(twists[..., boxes, :3]),
-                                    np.ascontiguousarray(accelerations[..., boxes, :]), bounding, boxes)
+                                    np.ascontiguousarray(accelerations[..., boxes, :]), bounding, boxes,
+                                    np.ascontiguousarray(twists[..., boxes, 3:]))
         return ObstacleSample(spheres, half_spaces, primitives, poses, twists)
 
 

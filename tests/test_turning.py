@@ -1,0 +1,89 @@
+"""Turning boxes, capsules and meshes (a UniformMotion with an angular velocity): the scene's
+frames and angular velocities, the YAML key, the compiled loop against the Python loop, MuJoCo's
+mocap orientations and the filter on both engines. The rows and the collidability reading of
+turning shapes are held against central differences in tests/test_primitives.py and
+tests/test_shape_reading.py."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import bundled_config_data
+
+from collidability.errors import CollidabilityError
+from collidability.obstacles import Box, HalfSpace, Obstacle, Scene, SphereObstacle, StaticMotion, UniformMotion
+
+SPIN = np.array([0.0, 0.0, 3.0])  # rad/s about the world's z
+
+
+def _turning_wall(**changes):
+    """configs/panda_wall.yaml with its crate turning at 3 rad/s about z as it slides."""
+    data, parse = bundled_config_data("panda_wall", **changes)
+    data["obstacles"][2]["motion"]["angular_velocity"] = SPIN.tolist()
+    return data, parse
+
+
+def test_a_turning_box_samples_its_frame_and_spin_and_a_half_space_may_not_turn():
+    R0 = pin.rpy.rpyToMatrix(0.1, 0.2, 0.3)
+    box = Obstacle(Box((0.2, 0.1, 0.1)), UniformMotion([1.0, 0.0, 0.0], [0.0, 0.1, 0.0], angular_velocity_world=SPIN,
+                                                       start_rotation_world=R0), "crate")
+    scene = Scene([SphereObstacle(0.05, StaticMotion([0.0, 1.0, 0.0]), "ball"), box])
+    sample = scene.sample(0.5)
+    turned = pin.exp3(SPIN * 0.5) @ R0
+    np.testing.assert_allclose(sample.primitives.frames[0], turned, atol=1e-15)
+    np.testing.assert_array_equal(sample.primitives.angular_velocities[0], SPIN)
+    grid = scene.sample_grid([0.0, 0.5])
+    np.testing.assert_allclose(grid.primitives.frames[1, 0], turned, atol=1e-15)
+    np.testing.assert_allclose(grid.row(1).primitives.frames[0], turned, atol=1e-15)
+    logged = scene.at_poses(grid.poses[1])  # a log row: the frame from the pose's quaternion
+    np.testing.assert_allclose(logged.primitives.frames[0], turned, atol=1e-12)
+    with pytest.raises(CollidabilityError, match="half-space 'floor' turns"):
+        Scene([Obstacle(HalfSpace(), UniformMotion([0, 0, 0], [0, 0, 0], angular_velocity_world=SPIN), "floor")])
+
+
+def test_the_yaml_takes_an_angular_velocity():
+    from collidability.experiment.run import build_obstacles
+
+    data, parse = _turning_wall()
+    scene = build_obstacles(parse(data, "t.yaml"))
+    np.testing.assert_array_equal(scene.sample(0.2).primitives.angular_velocities[0], SPIN)
+    data["obstacles"][0]["pose"] = None
+    data["obstacles"][0]["motion"] = {"type": "uniform", "start": [0, 0, 0], "velocity": [0, 0, 0],
+                                      "angular_velocity": [1.0, 0.0, 0.0]}
+    from collidability.errors import ConfigError
+
+    with pytest.raises((ConfigError, CollidabilityError), match="half-space 'table' turns"):
+        build_obstacles(parse(data, "t.yaml"))
+
+
+@pytest.mark.slow
+def test_the_compiled_loop_logs_what_the_python_loop_logs_with_a_turning_crate():
+    """The wall scene with the crate turning, with the filter: the compiled loop against the
+    per-step Python loop, every logged field step by step."""
+    from test_compiled_loop import _assert_same_log, _both
+
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _turning_wall()
+    python, compiled = _both(build_experiment(parse(data, "t.yaml"), safety=True, duration=1.5), 1.5)
+    assert compiled.python_steps == 0 and compiled.safety_intervened.any()
+    _assert_same_log(python, compiled, tol=1e-9)
+
+
+@pytest.mark.slow
+def test_with_a_turning_crate_the_filter_keeps_clear_on_both_engines():
+    """The turning crate in MuJoCo turns with its mocap body, and the filter keeps every link
+    clear of it within every limit on both engines."""
+    pytest.importorskip("mujoco")
+    from test_primitives import _filter_keeps_clear_on_both_engines
+
+    from collidability.engines.mujoco_engine import MujocoEngine
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _turning_wall()
+    experiment = build_experiment(parse(data, "t.yaml"))
+    engine = MujocoEngine(experiment.robot, experiment.obstacles, 1e-3)
+    engine.step(experiment.q0, experiment.v0, np.zeros(experiment.robot.nv), 0.4)
+    crate = engine.mj_model.nbody - 1
+    mujoco_rotation = engine.mj_data.xmat[crate].reshape(3, 3)
+    np.testing.assert_allclose(mujoco_rotation, experiment.obstacles.sample(0.4).primitives.frames[0], atol=1e-9)
+    _filter_keeps_clear_on_both_engines(lambda engine: _turning_wall(simulation__engine=engine))
