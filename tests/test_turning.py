@@ -87,3 +87,49 @@ def test_with_a_turning_crate_the_filter_keeps_clear_on_both_engines():
     mujoco_rotation = engine.mj_data.xmat[crate].reshape(3, 3)
     np.testing.assert_allclose(mujoco_rotation, experiment.obstacles.sample(0.4).primitives.frames[0], atol=1e-9)
     _filter_keeps_clear_on_both_engines(lambda engine: _turning_wall(simulation__engine=engine))
+
+
+def test_waypoints_of_poses_turn_at_a_constant_rate_per_segment():
+    """Waypoints with orientations: on each segment the rotation is exp([w] (t - t_i)) R_i with
+    w = log(R_{i+1} R_i^T) / dt, so mid-segment the scene samples what a turning UniformMotion
+    from the segment's start samples (frames, spins, positions, velocities); at rest outside."""
+    from collidability.obstacles import WaypointMotion
+
+    R = [np.eye(3), pin.rpy.rpyToMatrix(0.0, 0.0, 1.0), pin.rpy.rpyToMatrix(0.5, 0.0, 1.0)]
+    times, positions = [0.0, 1.0, 3.0], [[0.0, 0.0, 0.5], [0.2, 0.0, 0.5], [0.2, 0.4, 0.5]]
+    motion = WaypointMotion(times, positions, R)
+    assert motion.turns
+    np.testing.assert_allclose(motion.rotation(0.5), pin.rpy.rpyToMatrix(0.0, 0.0, 0.5), atol=1e-12)
+    np.testing.assert_allclose(motion.angular_velocity(0.5), [0.0, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(motion.rotation(3.0), R[2], atol=1e-12)
+    np.testing.assert_array_equal(motion.angular_velocity(3.5), np.zeros(3))
+    spin = pin.log3(R[2] @ R[1].T) / 2.0
+    np.testing.assert_allclose(motion.angular_velocity(2.0), spin, atol=1e-12)
+    box = Box((0.2, 0.1, 0.1))
+    by_waypoints = Scene([Obstacle(box, motion, "crate")]).sample(2.0).primitives
+    uniform = UniformMotion(positions[1], [0.0, 0.2, 0.0], t0=1.0, angular_velocity_world=spin, start_rotation_world=R[1])
+    by_uniform = Scene([Obstacle(box, uniform, "crate")]).sample(2.0).primitives
+    for a, b in ((by_waypoints.frames, by_uniform.frames), (by_waypoints.angular_velocities, by_uniform.angular_velocities),
+                 (by_waypoints.positions, by_uniform.positions), (by_waypoints.velocities, by_uniform.velocities)):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    with pytest.raises(CollidabilityError, match="one rotation"):
+        WaypointMotion(times, positions, R[:2])
+
+
+def test_the_yaml_takes_waypoint_orientations():
+    from collidability.errors import ConfigError
+    from collidability.experiment.run import build_obstacles
+
+    data, parse = bundled_config_data("panda_wall")
+    data["obstacles"][2]["motion"] = {"type": "waypoints", "times": [0.0, 2.0], "positions": [[0.3, -0.3, 0.72],
+                                                                                             [0.3, 0.2, 0.72]],
+                                      "rpy": [[0.0, 0.0, 0.0], [0.0, 0.0, 1.5]]}
+    scene = build_obstacles(parse(data, "t.yaml"))
+    np.testing.assert_allclose(scene.sample(1.0).primitives.angular_velocities[0], [0.0, 0.0, 0.75], atol=1e-12)
+    data["obstacles"][2]["motion"]["quaternions"] = [[0, 0, 0, 1], [0, 0, 0, 1]]
+    with pytest.raises(ConfigError, match="rpy or as quaternions, not both"):
+        build_obstacles(parse(data, "t.yaml"))
+    del data["obstacles"][2]["motion"]["quaternions"]
+    data["obstacles"][2]["motion"]["rpy"] = [[0.0, 0.0, 0.0]]
+    with pytest.raises(ConfigError, match="rpy: one per time, 2 in all, got 1"):
+        build_obstacles(parse(data, "t.yaml"))

@@ -196,11 +196,27 @@ class UniformMotionConfig(_Oriented):
 
 class WaypointMotionConfig(_Strict):
     type: Literal["waypoints"]
-    """`waypoints`: piecewise through positions at given times."""
+    """`waypoints`: piecewise through poses at given times."""
     times: list[float] = Field(min_length=2)
     """Increasing times [s], at least two."""
     positions: list[Vec3] = Field(min_length=2)
     """One centre per time, world frame [m]."""
+    rpy: list[Vec3] | None = None
+    """One orientation per time as roll, pitch, yaw [rad]: the shape turns between them at a constant rate per segment (the shorter way)."""
+    quaternions: list[Annotated[list[float], Field(min_length=4, max_length=4)]] | None = None
+    """Or one unit quaternion per time, x, y, z, w; give rpy or quaternions, not both."""
+
+    @model_validator(mode="after")
+    def _one_orientation(self) -> WaypointMotionConfig:
+        if self.rpy is not None and self.quaternions is not None:
+            raise ValueError("give the orientations as rpy or as quaternions, not both")
+        for key in ("rpy", "quaternions"):
+            values = getattr(self, key)
+            if values is not None and len(values) != len(self.times):
+                raise ValueError(f"{key}: one per time, {len(self.times)} in all, got {len(values)}")
+        if self.quaternions is not None and any(sum(x * x for x in q) < 1e-18 for q in self.quaternions):
+            raise ValueError("every quaternion must be nonzero")
+        return self
 
 
 MotionConfig = Annotated[StaticMotionConfig | UniformMotionConfig | WaypointMotionConfig,

@@ -252,7 +252,12 @@ def build_obstacle_set(configs: list[ObstacleConfig], resolve=Path) -> Scene:
         else:
             if len(m.times) != len(m.positions):
                 raise ConfigError(f"obstacles[{i}].motion: {len(m.times)} times but {len(m.positions)} positions")
-            motion = WaypointMotion(m.times, m.positions)
+            rotations = None
+            if m.rpy is not None:
+                rotations = [pin.rpy.rpyToMatrix(*angles) for angles in m.rpy]
+            elif m.quaternions is not None:
+                rotations = [_quaternion_matrix(q) for q in m.quaternions]
+            motion = WaypointMotion(m.times, m.positions, rotations)
         name = oc.name or f"obstacle{i + 1}"
         if oc.shape is not None and oc.shape.type == "point_cloud":
             spheres, points = cloud_obstacles(oc.shape, motion, name, resolve, f"obstacles[{i}]")
@@ -278,9 +283,14 @@ def _orientation(config) -> np.ndarray | None:
     if config.rpy is not None:
         return pin.rpy.rpyToMatrix(*config.rpy)
     if config.quaternion is not None:
-        x, y, z, w = np.asarray(config.quaternion, dtype=float) / np.linalg.norm(config.quaternion)
-        return pin.Quaternion(w, x, y, z).toRotationMatrix()
+        return _quaternion_matrix(config.quaternion)
     return None
+
+
+def _quaternion_matrix(quaternion) -> np.ndarray:
+    """(3, 3) the rotation of a quaternion x, y, z, w (normalised)."""
+    x, y, z, w = np.asarray(quaternion, dtype=float) / np.linalg.norm(quaternion)
+    return pin.Quaternion(w, x, y, z).toRotationMatrix()
 
 
 def cloud_obstacles(config: PointCloudShapeConfig, motion: Motion, name: str, resolve,

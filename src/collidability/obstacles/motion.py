@@ -75,6 +75,11 @@ class Motion(ABC):
         """(3,) the angular velocity at ``t``, world axes [rad/s]."""
         return np.zeros(3)
 
+    @property
+    def turns(self) -> bool:
+        """Whether the orientation changes with time (a scene then samples it at every t)."""
+        return False
+
     def pose(self, t: float) -> np.ndarray:
         """(7,) ``[x, y, z, qx, qy, qz, qw]`` at ``t``, world frame (the module docstring)."""
         return np.concatenate([self.position(t), quaternion_xyzw(self.rotation(t))])
@@ -169,15 +174,21 @@ class UniformMotion(Motion):
 class WaypointMotion(Motion):
     """Piecewise-linear through timed waypoints; at rest before the first and after the last.
 
-    The velocity on ``[t_i, t_{i+1})`` is that segment's constant velocity. The orientation stays
-    the identity.
+    The velocity on ``[t_i, t_{i+1})`` is that segment's constant velocity. With ``rotations``,
+    the orientation turns on each segment at the constant world angular velocity
+    ``w_i = log(R_{i+1} R_i^T) / (t_{i+1} - t_i)`` (the shorter way, under half a turn), so
+    ``R(t) = exp([w_i] (t - t_i)) R_i``; without, it stays the identity. The velocity and
+    angular velocity jump at the waypoints (impulses, left out of the acceleration).
 
     Args:
         times: (n,) strictly increasing times [s], n >= 2.
         positions_world: (n, 3) the origin at each time, world frame [m].
+        rotations_world: (n, 3, 3) the orientation at each time (world from obstacle frame), or
+            ``None``.
     """
 
-    def __init__(self, times: npt.ArrayLike, positions_world: npt.ArrayLike) -> None:
+    def __init__(self, times: npt.ArrayLike, positions_world: npt.ArrayLike,
+                 rotations_world: npt.ArrayLike | None = None) -> None:
         self.times = np.asarray(times, dtype=float).reshape(-1)
         self.positions = np.asarray(positions_world, dtype=float).reshape(-1, 3)
         if len(self.times) != len(self.positions) or len(self.times) < 2:
@@ -187,6 +198,38 @@ class WaypointMotion(Motion):
             )
         if np.any(np.diff(self.times) <= 0):
             raise CollidabilityError(f"waypoint times must increase strictly, got {self.times.tolist()}")
+        self.rotations: np.ndarray | None = None
+        self._spins = np.zeros((len(self.times) - 1, 3))
+        if rotations_world is not None:
+            rotations = np.asarray(rotations_world, dtype=float)
+            if rotations.shape != (len(self.times), 3, 3):
+                raise CollidabilityError(f"waypoint motion: one rotation (3, 3) per time needed, {len(self.times)} "
+                                         f"in all, got an array of shape {rotations.shape}")
+            self.rotations = np.array([rotation_matrix(R, f"waypoint rotation {i}") for i, R in enumerate(rotations)])
+            self._spins = np.array([pin.log3(self.rotations[i + 1] @ self.rotations[i].T)
+                                    / (self.times[i + 1] - self.times[i]) for i in range(len(self.times) - 1)])
+
+    @property
+    def turns(self) -> bool:
+        """Whether any segment turns."""
+        return bool(np.any(self._spins))
+
+    def rotation(self, t: float) -> np.ndarray:
+        """(3, 3) the orientation at ``t``: world from obstacle frame."""
+        if self.rotations is None:
+            return _IDENTITY
+        if t <= self.times[0]:
+            return self.rotations[0]
+        if t >= self.times[-1]:
+            return self.rotations[-1]
+        i = self._segment(t)
+        return pin.exp3(self._spins[i] * (t - self.times[i])) @ self.rotations[i]
+
+    def angular_velocity(self, t: float) -> np.ndarray:
+        """(3,) the segment's angular velocity at ``t``, world axes [rad/s] (zero outside the waypoints)."""
+        if t < self.times[0] or t >= self.times[-1]:
+            return np.zeros(3)
+        return self._spins[self._segment(t)].copy()
 
     def _segment(self, t: float) -> int:
         return int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2))

@@ -307,10 +307,10 @@ class Scene:
             if not isinstance(o.shape, known):
                 raise CollidabilityError(f"Scene: obstacle {o.name!r} has shape {type(o.shape).__name__}, which has "
                                          f"no packed block; known: {[k.__name__ for k in known]}")
-            if isinstance(o.shape, HalfSpace) and isinstance(o.motion, UniformMotion) and o.motion.turns:
+            if isinstance(o.shape, HalfSpace) and o.motion.turns:
                 raise CollidabilityError(f"Scene: half-space {o.name!r} turns (angular velocity "
-                                         f"{o.motion.angular_velocity_world.tolist()} rad/s); a half-space may "
-                                         "translate, not turn (spheres, boxes, capsules and meshes may turn)")
+                                         f"{o.motion.angular_velocity(0.0).tolist()} rad/s at t = 0); a half-space "
+                                         "may translate, not turn (spheres, boxes, capsules and meshes may turn)")
         K = len(self.obstacles)
         self._sphere_indices = np.array([i for i, o in enumerate(self.obstacles) if isinstance(o.shape, Sphere)],
                                         dtype=np.int64)
@@ -336,7 +336,7 @@ class Scene:
             np.tile(np.concatenate([np.zeros(3), _IDENTITY_XYZW]), (K, 1)), np.zeros((K, 6)))
         motions = [o.motion for o in self.obstacles]
         self._uniform: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._turns = any(isinstance(m, UniformMotion) and m.turns for m in motions)
+        self._turns = any(m.turns for m in motions)
         if motions and all(type(m) is UniformMotion for m in motions):
             velocities = np.array([m.velocity_world for m in motions])  # type: ignore[attr-defined]
             self._uniform = (np.array([m.start_world for m in motions]), velocities,  # type: ignore[attr-defined]
