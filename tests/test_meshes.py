@@ -188,7 +188,7 @@ def _wall_config(shape):
     return data, parse
 
 
-def test_the_yaml_takes_meshes_cylinders_and_cones(tmp_path, monkeypatch):
+def test_the_yaml_takes_meshes_cylinders_cones_and_ellipsoids(tmp_path, monkeypatch):
     from collidability.experiment.run import build_obstacles
 
     monkeypatch.setenv("COLLIDABILITY_CACHE", str(tmp_path / "cache"))
@@ -200,6 +200,7 @@ def test_the_yaml_takes_meshes_cylinders_and_cones(tmp_path, monkeypatch):
         "mesh": ({"type": "mesh", "file": "l.stl"}, None),
         "cylinder": ({"type": "cylinder", "radius": 0.05, "length": 0.2}, ["crate"]),
         "cone": ({"type": "cone", "radius": 0.05, "length": 0.2, "sides": 8}, ["crate"]),
+        "ellipsoid": ({"type": "ellipsoid", "radii": [0.08, 0.05, 0.05], "subdivisions": 1}, ["crate"]),
     }
     for name, (shape, names) in cases.items():
         data, parse = _wall_config(shape)
@@ -347,3 +348,32 @@ def test_the_look_ahead_reads_moving_shapes_compiled_as_the_proximity_pass_does(
     depth = supervisor._shape_distances(qs[:1], times[:1], Scene(through))
     assert calls and depth[0, -1, 0] < 0
     assert depth[0, -1, 0] == plain_path(qs[:1], times[:1], Scene(through))[0, -1, 0]
+
+
+@pytest.mark.parametrize("subdivisions", [1, 2])
+def test_an_ellipsoid_is_held_within_its_stated_tolerance(subdivisions):
+    """The polytope around coal's exact ellipsoid (semi-axes 0.15, 0.08, 0.05): for 1 000 random
+    separated link ellipsoids, its distance is never larger than coal's and smaller by at most
+    ``ELLIPSOID_REACH`` of the largest semi-axis."""
+    from collidability.obstacles.meshes import ELLIPSOID_REACH, ellipsoid_polytope
+
+    rng = np.random.default_rng(6)
+    axes = np.array([0.15, 0.08, 0.05])
+    row = ellipsoid_polytope(axes, subdivisions).packed()
+    reach = ELLIPSOID_REACH[subdivisions] * axes.max()
+    request, result = distance_request(), coal.DistanceResult()
+    gaps = []
+    for _ in range(1000):
+        radii = rng.uniform(0.02, 0.12, 3)
+        rotation = Rotation.random(random_state=rng).as_matrix()
+        center = rng.normal(size=3) * 0.4
+        rec = _record(center, radii, POLYTOPE, row, np.zeros(3), np.eye(3), rotation)
+        result.clear()
+        d = coal.distance(coal.Ellipsoid(*radii), coal.Transform3s(rotation, center), coal.Ellipsoid(*axes),
+                          coal.Transform3s(), request, result)
+        if d > 1e-3 and rec[EXACT] == 1.0:
+            gaps.append(d - rec[DISTANCE])
+    gaps = np.array(gaps)
+    assert len(gaps) > 500 and gaps.min() >= -1e-6 and gaps.max() <= reach + 1e-6
+    with pytest.raises(CollidabilityError, match="3 positive semi-axes"):
+        ellipsoid_polytope([0.1, 0.0, 0.1])

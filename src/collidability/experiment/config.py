@@ -287,6 +287,15 @@ class ConeShapeConfig(_RoundShapeConfig):
     """`cone`: its base at `z = -length / 2`, its apex at `+length / 2` (MoveIt's); held by a pyramid of `sides` sides."""
 
 
+class EllipsoidShapeConfig(_Strict):
+    type: Literal["ellipsoid"]
+    """`ellipsoid`: semi-axes `radii` along the obstacle frame's axes, centred on its origin; held by a polytope."""
+    radii: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)]
+    """Its semi-axes [m]."""
+    subdivisions: int = Field(2, ge=1, le=3)
+    """The holding polytope's geodesic sphere: 1, 2 or 3 (42, 162 or 642 corners), reaching at most 7.0 %, 1.8 % or 0.45 % of the largest semi-axis beyond the ellipsoid."""
+
+
 class _MeshSource(_Strict):
     file: str | None = None
     """A mesh file (STL, OBJ, PLY, OFF, glTF, COLLADA) in the obstacle frame, relative to the config file."""
@@ -336,7 +345,8 @@ class PointCloudShapeConfig(_Strict):
 
 
 ShapeConfig = Annotated[SphereShapeConfig | HalfSpaceShapeConfig | BoxShapeConfig | CapsuleShapeConfig
-                        | CylinderShapeConfig | ConeShapeConfig | ConvexMeshShapeConfig | MeshShapeConfig
+                        | CylinderShapeConfig | ConeShapeConfig | EllipsoidShapeConfig | ConvexMeshShapeConfig
+                        | MeshShapeConfig
                         | PointCloudShapeConfig, Field(discriminator="type")]
 
 
@@ -357,7 +367,7 @@ class ObstacleConfig(_Strict):
     shape: ShapeConfig | None = None
     """The shape: `{type: sphere, radius}`, `{type: half_space, normal}`, `{type: box, size}`,
     `{type: capsule, radius, length}`, `{type: cylinder, radius, length}`, `{type: cone, radius,
-    length}`, `{type: convex_mesh, file or vertices}`, `{type: mesh, file or vertices and faces}`
+    length}`, `{type: ellipsoid, radii}`, `{type: convex_mesh, file or vertices}`, `{type: mesh, file or vertices and faces}`
     or `{type: point_cloud, file, voxel}` (instead of `radius`)."""
     pose: PoseConfig | None = None
     """A static obstacle's pose: `position` and `rpy` or `quaternion` (instead of `motion`)."""

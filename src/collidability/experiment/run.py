@@ -58,7 +58,7 @@ from ..obstacles import (
     convex_pieces,
     load_mesh,
 )
-from ..obstacles.meshes import cone_pyramid, cylinder_prism
+from ..obstacles.meshes import cone_pyramid, cylinder_prism, ellipsoid_polytope
 from ..obstacles.point_cloud import load_points, voxel_spheres
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
@@ -349,6 +349,8 @@ def shape_of(config: ShapeConfig, resolve=Path) -> Shape:
         return cylinder_prism(config.radius, config.length, config.sides)
     if config.type == "cone":
         return cone_pyramid(config.radius, config.length, config.sides)
+    if config.type == "ellipsoid":
+        return ellipsoid_polytope(config.radii, config.subdivisions)
     if config.type == "convex_mesh":
         if config.file is not None:
             return ConvexMesh.from_file(resolve(config.file), config.scale)  # type: ignore[arg-type]

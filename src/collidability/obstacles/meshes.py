@@ -174,6 +174,30 @@ def cone_pyramid(radius: float, length: float, sides: int = ROUND_SIDES) -> Conv
     return ConvexMesh(np.concatenate([_ring(radius, sides, -0.5 * length), [[0.0, 0.0, 0.5 * length]]]))
 
 
+def ellipsoid_polytope(radii, subdivisions: int = 2) -> ConvexMesh:
+    """An ellipsoid of semi-axes ``radii`` (3,) [m] along its frame's axes, centred on the origin,
+    as a polytope that holds it: the geodesic sphere of ``subdivisions`` (1 to 3: 42, 162 or 642
+    corners), pushed out until every face clears the unit sphere, then stretched by ``radii``
+    (a linear map keeps the sphere inside). It reaches at most ``max(radii) (1 / rho - 1)``
+    beyond the ellipsoid, ``rho`` the faces' least distance from the centre: 7.0 %, 1.8 % and
+    0.45 % of the largest semi-axis (:data:`ELLIPSOID_REACH`)."""
+    import trimesh
+
+    axes = np.asarray(radii, dtype=float).reshape(-1)
+    if axes.shape != (3,) or not (np.all(np.isfinite(axes)) and np.all(axes > 0)):
+        raise CollidabilityError(f"an ellipsoid needs 3 positive semi-axes [m], got {radii}")
+    if int(subdivisions) != subdivisions or not 1 <= subdivisions <= 3:
+        raise CollidabilityError(f"an ellipsoid's subdivisions must be 1, 2 or 3, got {subdivisions}")
+    sphere = trimesh.creation.icosphere(int(subdivisions), 1.0)
+    inner = float(np.min(np.einsum("ij,ij->i", sphere.face_normals, sphere.vertices[sphere.faces[:, 0]])))
+    return ConvexMesh(sphere.vertices / inner * axes)
+
+
+#: How far :func:`ellipsoid_polytope` reaches beyond the ellipsoid, per subdivision, as a share of
+#: the largest semi-axis (measured on trimesh's geodesic spheres).
+ELLIPSOID_REACH = {1: 0.0705, 2: 0.0181, 3: 0.00455}
+
+
 def _check_round(radius: float, length: float, sides: int, what: str) -> None:
     if not (np.isfinite(radius) and radius > 0 and np.isfinite(length) and length > 0):
         raise CollidabilityError(f"a {what} needs a positive radius and length [m], got radius {radius}, "
