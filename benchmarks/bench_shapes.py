@@ -12,6 +12,8 @@ as ratios measured in one run.
   corners, against ``computeAllTerms``.
 - The look-ahead's distances to 3 moving shapes (a box, a capsule, a mesh) along 50 predicted
   poses: one compiled call against the proximity pass pose by pose.
+- The compiled solve of one convex mesh against 7 link ellipsoids, by its corner count (geodesic
+  spheres of 162, 642 and 2 562 corners), separated and penetrating, against the 20-box solve.
 
     python benchmarks/bench_shapes.py
 """
@@ -131,6 +133,7 @@ def main() -> None:
                 links.centers, links.rotations, links.radii, joints, meshes.kinds, meshes.sizes, meshes.positions,
                 meshes.frames, NEWTON_ITERATIONS, records)))]
     print_table("The compiled solvers alone (no Python entry)", rows, "compiled sphere solve, 7 x 20")
+    box_pair_us = dict(rows)["compiled box solve, 7 x 20 (none penetrating)"] / 140
 
     model, data = robot.model, robot.model.createData()
     v = state.v.copy()
@@ -161,6 +164,28 @@ def main() -> None:
         print(f"\nwith {name} / with the spheres alone: "
               f"{base[f'compute + filter, 10 spheres, {name}'] / base['compute + filter, 10 spheres']:.2f}")
     _lookahead_distances(rng)
+    _mesh_corners(box_pair_us)
+
+
+def _mesh_corners(box_pair_us: float) -> None:
+    """One geodesic-sphere mesh of radius 0.2 m against 7 link ellipsoids placed 0.5 m (apart) and
+    0.15 m (through it) from its centre: us per pair, against a box pair of the solve above."""
+    import trimesh
+
+    rows = []
+    rng = np.random.default_rng(3)
+    for subdivisions in (2, 3, 4):
+        mesh = ConvexMesh(trimesh.creation.icosphere(subdivisions, 0.2).vertices)
+        for label, reach in (("separated", 0.5), ("penetrating", 0.15)):
+            centers = rng.normal(size=(7, 3))
+            centers *= reach / np.linalg.norm(centers, axis=1, keepdims=True)
+            records = np.zeros((7, 1, PAIR_SIZE))
+            args = (centers, np.tile(np.eye(3), (7, 1, 1)), np.tile([0.06, 0.05, 0.1], (7, 1)), np.ones(7, np.int64),
+                    np.array([2]), mesh.packed()[None].copy(), np.zeros((1, 3)), np.eye(3)[None].copy(),
+                    NEWTON_ITERATIONS, records)
+            rows.append((f"{len(mesh.vertices)} corners, {label}, per pair", per_call_us(lambda a=args: primitive_pairs(*a)) / 7))
+    rows.insert(0, ("a box pair (the 20-box solve above / 140)", box_pair_us))
+    print_table("The compiled mesh solve by corner count", rows, "a box pair (the 20-box solve above / 140)")
 
 
 def _lookahead_distances(rng) -> None:

@@ -216,7 +216,7 @@ def test_the_yaml_takes_shapes_with_poses_and_keeps_the_sphere_short_form():
            ({"shape": {"type": "box", "size": [1, 1, 1]}, "motion": {"type": "uniform", "start": [0, 0, 0],
                                                                   "velocity": [0, 0, 0], "rpy": [0, 0, 0],
                                                                   "quaternion": [0, 0, 0, 1]}}, "rpy or as quaternion"),
-           ({"shape": {"type": "cone", "size": [1, 1, 1]}, "pose": {"position": [0, 0, 0]}},
+           ({"shape": {"type": "torus", "size": [1, 1, 1]}, "pose": {"position": [0, 0, 0]}},
             "'sphere', 'half_space', 'box', 'capsule'")]
     for obstacle, message in bad:
         data, parse = _table_config()

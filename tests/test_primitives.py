@@ -34,6 +34,7 @@ from collidability.obstacles import (
     Box,
     Capsule,
     ConvexMesh,
+    HalfSpace,
     Obstacle,
     Scene,
     SphereObstacle,
@@ -60,8 +61,11 @@ def test_the_shapes_check_their_sizes():
         Capsule(0.0, 0.3)
     with pytest.raises(CollidabilityError, match="Capsule: length must be 1 non-negative"):
         Capsule(0.1, -0.3)
-    with pytest.raises(CollidabilityError, match="only a sphere may turn"):
-        Scene([Obstacle(Box((0.1, 0.1, 0.1)), UniformMotion(np.zeros(3), np.zeros(3), angular_velocity_world=[0, 0, 1.0]),
+    spinning = Scene([Obstacle(Box((0.1, 0.1, 0.1)), UniformMotion(np.zeros(3), np.zeros(3),
+                                                                    angular_velocity_world=[0, 0, 1.0]), "spinning")])
+    assert spinning.sample(0.0).primitives.angular_velocities.tolist() == [[0.0, 0.0, 1.0]]  # a box may turn
+    with pytest.raises(CollidabilityError, match="a half-space may translate, not turn"):
+        Scene([Obstacle(HalfSpace(), UniformMotion(np.zeros(3), np.zeros(3), angular_velocity_world=[0, 0, 1.0]),
                         "spinning")])
 
 

@@ -361,16 +361,33 @@ def _hull_gap(sigma, c, row, q, n, vec):
     return upper - (support_min(row, n[0], n[1], n[2]) - _support(sigma, c, n))
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _inside_ellipsoid(Q, radii, c, x):
+    """Whether ``x`` lies strictly inside the ellipsoid of centre ``c`` and axes ``Q`` (columns)."""
+    level = 0.0
+    for j in range(3):
+        local = Q[0, j] * (x[0] - c[0]) + Q[1, j] * (x[1] - c[1]) + Q[2, j] * (x[2] - c[2])
+        level += (local / radii[j]) ** 2
+    return level < 1.0
+
+
 @njit(cache=True, error_model="numpy")
 def _polytope(sigma, Q, radii, a2, c, row, iterations, vec, out):
     """A convex polytope (a packed row, :mod:`collidability.geometry._hull_kernel`): the pair
-    record in the obstacle frame (see :func:`primitive_pair`)."""
+    record in the obstacle frame (see :func:`primitive_pair`). A pair known to penetrate (the
+    centre inside the polytope, or the polytope's point nearest the centre inside the ellipsoid)
+    goes straight to the face-plane bound: trying every feature there would find none."""
     q, n, point, axis, near = vec[3], vec[4], vec[5], vec[6], vec[NEAR]
     work = vec[HULL_ROWS:]
     for i in range(3):
         q[i] = c[i]
-    for _ in range(ACTIVE_SET_ROUNDS):
+    penetrating = False
+    for round_ in range(ACTIVE_SET_ROUNDS):
         if not hull_nearest_point(row, q, work, near) > 0.0:
+            penetrating = round_ == 0  # the centre inside the polytope
+            break
+        if round_ == 0 and _inside_ellipsoid(Q, radii, c, near):
+            penetrating = True  # the polytope's point nearest the centre is inside the ellipsoid
             break
         feature, index = active_feature(row, near, axis)
         for i in range(3):
@@ -383,7 +400,7 @@ def _polytope(sigma, Q, radii, a2, c, row, iterations, vec, out):
             return
     n_vertices, n_planes, n_edges = hull_counts(row)
     best = math.inf
-    for code in range(n_planes + n_edges + n_vertices):  # every feature; the one that certifies
+    for code in range(0 if penetrating else n_planes + n_edges + n_vertices):  # every feature; the one that certifies
         if code < n_planes:
             feature, index = PLANE, code
         elif code < n_planes + n_edges:

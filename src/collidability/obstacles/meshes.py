@@ -21,6 +21,7 @@ import hashlib
 import os
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +33,7 @@ from ..errors import CollidabilityError
 from ..geometry._hull_kernel import HULL_HEADER
 from .shapes import Shape
 
+MANY_CORNERS = 256  # a hull with more corners warns: its pair solve slows (CoACD's default cap a piece)
 MERGE_TOLERANCE = 1e-9  # [relative to the scale]: triangles whose planes agree this closely are one face
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off", ".glb", ".gltf", ".dae")
 DECOMPOSITION_THRESHOLD = 0.05  # CoACD's default concavity bound (relative to the bounding-box diagonal)
@@ -98,6 +100,11 @@ class ConvexMesh(Shape):
                 if faces[t] != faces[u]:
                     pair = tuple(sorted(int(x) for x in np.delete(simplices[t], slot)))
                     edges.add(pair)
+        if len(vertices) > MANY_CORNERS:
+            warnings.warn(f"ConvexMesh: its hull has {len(vertices)} corners; a link pair's solve scans them all "
+                          f"(about 10 us at 162 corners, 200 us at 2 562: benchmarks/bench_shapes.py): a coarser "
+                          f"mesh, or type: mesh (CoACD keeps {MANY_CORNERS} corners a piece), is faster",
+                          stacklevel=2)
         object.__setattr__(self, "vertices", vertices)
         object.__setattr__(self, "planes", np.array(planes).reshape(-1, 4))
         object.__setattr__(self, "edges", np.array(sorted(edges), dtype=np.int64).reshape(-1, 2))
