@@ -102,19 +102,12 @@ def test_a_box_read_as_its_corners_is_the_box():
     assert separated > 1000
 
 
-@pytest.mark.parametrize("shape", ["cylinder", "cone"])
-def test_a_cylinder_and_a_cone_are_held_within_their_stated_tolerance(shape):
-    """The prism (pyramid) around coal's exact cylinder (cone): for 2 000 random separated
-    ellipsoids, the distance is never larger than coal's, and smaller by at most the polygon's
-    reach beyond the circle, ``r (1 / cos(pi / 32) - 1)``."""
-    rng = np.random.default_rng(3)
-    radius, length = 0.12, 0.4
-    mesh = cylinder_prism(radius, length) if shape == "cylinder" else cone_pyramid(radius, length)
-    exact = coal.Cylinder(radius, length) if shape == "cylinder" else coal.Cone(radius, length)
-    reach = radius * (1.0 / np.cos(np.pi / ROUND_SIDES) - 1.0)
+def _gaps_to_the_exact_shape(mesh, exact, rng, count):
+    """``coal's distance to the exact shape - ours to the mesh that holds it`` over ``count``
+    random link ellipsoids, for the pairs separated by more than 1 mm that certify."""
     request, result, row = distance_request(), coal.DistanceResult(), mesh.packed()
-    gaps, checked = [], 0
-    for _ in range(2000):
+    gaps = []
+    for _ in range(count):
         radii = rng.uniform(0.02, 0.12, 3)
         rotation = Rotation.random(random_state=rng).as_matrix()
         center = rng.normal(size=3) * 0.4
@@ -123,10 +116,21 @@ def test_a_cylinder_and_a_cone_are_held_within_their_stated_tolerance(shape):
         d = coal.distance(coal.Ellipsoid(*radii), coal.Transform3s(rotation, center), exact, coal.Transform3s(),
                           request, result)
         if d > 1e-3 and rec[EXACT] == 1.0:
-            checked += 1
             gaps.append(d - rec[DISTANCE])
-    gaps = np.array(gaps)
-    assert checked > 1000
+    return np.array(gaps)
+
+
+@pytest.mark.parametrize("shape", ["cylinder", "cone"])
+def test_a_cylinder_and_a_cone_are_held_within_their_stated_tolerance(shape):
+    """The prism (pyramid) around coal's exact cylinder (cone): for 2 000 random separated
+    ellipsoids, the distance is never larger than coal's, and smaller by at most the polygon's
+    reach beyond the circle, ``r (1 / cos(pi / 32) - 1)``."""
+    radius, length = 0.12, 0.4
+    mesh = cylinder_prism(radius, length) if shape == "cylinder" else cone_pyramid(radius, length)
+    exact = coal.Cylinder(radius, length) if shape == "cylinder" else coal.Cone(radius, length)
+    reach = radius * (1.0 / np.cos(np.pi / ROUND_SIDES) - 1.0)
+    gaps = _gaps_to_the_exact_shape(mesh, exact, np.random.default_rng(3), 2000)
+    assert len(gaps) > 1000
     assert gaps.min() >= -1e-6 and gaps.max() <= reach + 1e-6
     assert gaps.max() > 0.5 * reach  # the bound is nearly reached: it is the right one
 
@@ -357,23 +361,10 @@ def test_an_ellipsoid_is_held_within_its_stated_tolerance(subdivisions):
     ``ELLIPSOID_REACH`` of the largest semi-axis."""
     from collidability.obstacles.meshes import ELLIPSOID_REACH, ellipsoid_polytope
 
-    rng = np.random.default_rng(6)
     axes = np.array([0.15, 0.08, 0.05])
-    row = ellipsoid_polytope(axes, subdivisions).packed()
     reach = ELLIPSOID_REACH[subdivisions] * axes.max()
-    request, result = distance_request(), coal.DistanceResult()
-    gaps = []
-    for _ in range(1000):
-        radii = rng.uniform(0.02, 0.12, 3)
-        rotation = Rotation.random(random_state=rng).as_matrix()
-        center = rng.normal(size=3) * 0.4
-        rec = _record(center, radii, POLYTOPE, row, np.zeros(3), np.eye(3), rotation)
-        result.clear()
-        d = coal.distance(coal.Ellipsoid(*radii), coal.Transform3s(rotation, center), coal.Ellipsoid(*axes),
-                          coal.Transform3s(), request, result)
-        if d > 1e-3 and rec[EXACT] == 1.0:
-            gaps.append(d - rec[DISTANCE])
-    gaps = np.array(gaps)
+    gaps = _gaps_to_the_exact_shape(ellipsoid_polytope(axes, subdivisions), coal.Ellipsoid(*axes),
+                                    np.random.default_rng(6), 1000)
     assert len(gaps) > 500 and gaps.min() >= -1e-6 and gaps.max() <= reach + 1e-6
     with pytest.raises(CollidabilityError, match="3 positive semi-axes"):
         ellipsoid_polytope([0.1, 0.0, 0.1])
