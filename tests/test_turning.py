@@ -133,3 +133,21 @@ def test_the_yaml_takes_waypoint_orientations():
     data["obstacles"][2]["motion"]["rpy"] = [[0.0, 0.0, 0.0]]
     with pytest.raises(ConfigError, match="rpy: one per time, 2 in all, got 1"):
         build_obstacles(parse(data, "t.yaml"))
+
+
+def test_mujoco_turns_a_shape_whose_waypoints_start_still():
+    """A crate at rest on its first segment, turning on its second: MuJoCo's mocap body takes the
+    orientation of every step, not only of a shape turning at t = 0."""
+    pytest.importorskip("mujoco")
+    from collidability.engines.mujoco_engine import MujocoEngine
+    from collidability.experiment.run import build_experiment
+
+    data, parse = bundled_config_data("panda_wall")
+    data["obstacles"][2]["motion"] = {"type": "waypoints", "times": [0.0, 1.0, 2.0],
+                                      "positions": [[0.3, -0.3, 0.72]] * 3,
+                                      "rpy": [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]]}
+    experiment = build_experiment(parse(data, "t.yaml"))
+    engine = MujocoEngine(experiment.robot, experiment.obstacles, 1e-3)
+    engine.step(experiment.q0, experiment.v0, np.zeros(experiment.robot.nv), 1.5)
+    rotation = engine.mj_data.xmat[engine.mj_model.nbody - 1].reshape(3, 3)
+    np.testing.assert_allclose(rotation, pin.rpy.rpyToMatrix(0.0, 0.0, 0.5), atol=1e-9)

@@ -204,7 +204,7 @@ class MujocoEngine(Engine):
         sample = obstacles.sample(0.0)
         self._planes = sample.half_spaces.indices.copy()
         self._others = np.concatenate([self._planes, sample.primitives.indices]).astype(int)  # the mocaps after the spheres
-        self._turning_primitives = bool(np.any(sample.primitives.angular_velocities))
+        self._turning_primitives = bool(getattr(obstacles, "turns", False)) and len(sample.primitives.indices) > 0
         self.mj_model = build_model(robot, obstacles.radii, sample.spheres.positions, dt, integrator,
                                     (sample.half_spaces.normals, sample.poses[self._planes, :3]), sample.primitives)
         self.mj_data = mujoco.MjData(self.mj_model)

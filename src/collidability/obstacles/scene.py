@@ -349,6 +349,11 @@ class Scene:
         return len(self.obstacles)
 
     @property
+    def turns(self) -> bool:
+        """Whether any obstacle's orientation changes with time (its samples then carry frames per t)."""
+        return self._turns
+
+    @property
     def block_counts(self) -> tuple[int, int, int]:
         """``(K_s, K_h, K_p)``: how many spheres, half-spaces and primitives (boxes, capsules)."""
         return len(self._sphere_indices), len(self._half_space_indices), len(self._primitive_indices)
