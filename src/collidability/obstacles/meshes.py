@@ -7,8 +7,8 @@ layout): its corners, its faces as planes (coplanar triangles merged into one fa
 edges. The compiled pair solve reads its faces, edges and corners as the box's features.
 
 A non-convex mesh is split by CoACD (:func:`convex_pieces`): collision-aware approximate convex
-decomposition (Wei et al., SIGGRAPH 2022), the decomposition MuJoCo's and ManiSkill's asset tools
-use. Its concavity bound ``threshold`` is the largest distance of the mesh's surface from its
+decomposition (Wei et al., SIGGRAPH 2022), which obj2mjcf, the MuJoCo asset converter, moved to
+from V-HACD. Its concavity bound ``threshold`` is the largest distance of the mesh's surface from its
 pieces' hulls, relative to the mesh's bounding-box diagonal: the pieces cover the mesh, so the
 distances to them are at most that much smaller than to the mesh. The pieces are cached under
 :func:`cache_directory`, keyed by the mesh's vertices and faces and the settings, so a scene

@@ -143,8 +143,8 @@ class PrimitiveBlock(NamedTuple):
         velocities: (K_p, 3) the origins' velocities [m/s]; ``accelerations``: (K_p, 3) [m/s^2].
         bounding: (K_p,) each shape's bounding radius about its centre [m] (the broad phase's).
         indices: (K_p,) each primitive's place in the scene's obstacle list.
-        angular_velocities: (K_p, 3) [rad/s], world axes: a shape turns about its frame's origin
-            at a constant rate (a turning ``UniformMotion``); zero for the others.
+        angular_velocities: (K_p, 3) [rad/s], world axes: a turning shape's rate about its frame's
+            origin (a turning ``UniformMotion``'s, or its waypoint segment's); zero for the others.
     """
 
     kinds: np.ndarray
