@@ -368,3 +368,34 @@ def test_an_ellipsoid_is_held_within_its_stated_tolerance(subdivisions):
     assert len(gaps) > 500 and gaps.min() >= -1e-6 and gaps.max() <= reach + 1e-6
     with pytest.raises(CollidabilityError, match="3 positive semi-axes"):
         ellipsoid_polytope([0.1, 0.0, 0.1])
+
+
+def test_the_playback_draws_a_split_mesh_in_one_colour():
+    """The bin's convex pieces share the bin's colour; the crossing sphere keeps its own."""
+    import meshcat
+    import umsgpack
+
+    from collidability.experiment.config import bundled_configs
+    from collidability.experiment.run import build_experiment
+    from collidability.simulation_log import SimulationLog
+    from collidability.viz.playback import RecordingWindow, build_scene
+
+    path = str(next(p for p in bundled_configs() if p.stem == "panda_bin"))
+    data, parse = bundled_config_data("panda_bin")
+    experiment = build_experiment(parse(data, path))
+    robot, scene = experiment.robot, experiment.obstacles
+    log = SimulationLog.allocate(1, robot.nq, robot.nv, robot.task_dim, len(scene), [], 0.01)
+    log.q[:] = experiment.q0
+    log.record_obstacles(slice(0, 1), scene.sample_grid([0.0]).poses)
+    log.steps = 1
+    window = RecordingWindow()
+    build_scene(meshcat.Visualizer(window=window), robot, experiment.ellipsoids, log, scene)
+    drawn = window.tree["meshcat"]["obstacles"]
+
+    def colour(k):
+        return umsgpack.unpackb(drawn[f"obstacle{k + 1}"]["shape"].object)["object"]["materials"][0]["color"]
+
+    pieces = [k for k, name in enumerate(scene.names) if name.startswith("bin_")]
+    assert len(pieces) >= 2 and len({colour(k) for k in pieces}) == 1
+    others = [k for k, name in enumerate(scene.names) if name == "crossing"]
+    assert colour(others[0]) != colour(pieces[0])

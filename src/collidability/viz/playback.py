@@ -135,8 +135,11 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
     palette = [(0.1, 0.7, 0.3), (0.9, 0.4, 0.1), (0.6, 0.2, 0.8), (0.2, 0.6, 0.9), (0.8, 0.8, 0.1)]
     scene = as_scene(obstacles)
     in_cloud = {int(i) for cloud in scene.point_clouds for i in cloud.indices}
+    colours: dict[object, tuple[float, float, float]] = {}
     for k, obstacle in enumerate(scene.obstacles):
-        _draw_shape(vis["obstacles"][f"obstacle{k + 1}"], obstacle.shape, palette[k % len(palette)],
+        key = _piece_of(obstacle) or k  # a mesh's convex pieces share its colour
+        colour = colours.setdefault(key, palette[len(colours) % len(palette)])
+        _draw_shape(vis["obstacles"][f"obstacle{k + 1}"], obstacle.shape, colour,
                     opacity=CLOUD_SPHERE_OPACITY if k in in_cloud else None)
     for cloud in (c for c in scene.point_clouds if len(c.indices)):  # in the first sphere's frame: it carries them
         _draw_points(vis["obstacles"][f"obstacle{int(cloud.indices[0]) + 1}"]["points"], cloud.offsets)
@@ -185,6 +188,13 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
                 T[:3, :3], T[:3, 3] = pin.Quaternion(w, x, y, z).toRotationMatrix(), log.obstacle_centers[k, j]
                 frame["obstacles"][f"obstacle{j + 1}"].set_transform(T)
     return animation
+
+
+def _piece_of(obstacle) -> str | None:
+    """The mesh a convex piece came from: the name ``<mesh>_<k>`` of a ``ConvexMesh`` less its
+    number (the builder names a split mesh's pieces so), else ``None``."""
+    stem, _, number = obstacle.name.rpartition("_")
+    return stem if isinstance(obstacle.shape, ConvexMesh) and stem and number.isdigit() else None
 
 
 def _draw_points(node, offsets: np.ndarray) -> None:
