@@ -27,7 +27,7 @@ def test_a_half_space_normalises_its_normal_and_refuses_a_zero_one():
     assert HalfSpace().bounding_radius == np.inf
     with pytest.raises(CollidabilityError, match="normal must be a nonzero finite 3-vector"):
         HalfSpace((0.0, 0.0, 0.0))
-    with pytest.raises(CollidabilityError, match="HalfSpace obstacle 'spinning' turns.*only a sphere may turn"):
+    with pytest.raises(CollidabilityError, match="half-space 'spinning' turns.*a half-space may translate, not turn"):
         Scene([Obstacle(HalfSpace(), UniformMotion(np.zeros(3), np.zeros(3), angular_velocity_world=[0, 0, 1.0]),
                         "spinning")])
 
