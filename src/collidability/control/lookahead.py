@@ -267,7 +267,7 @@ class LookaheadSupervisor:
             + np.linalg.norm(box_spins, axis=1) * box_reaches  # a turning shape's points move too
         moving_boxes = box_speed > MOVING_SPEED
         box_scene = Scene([o for o, m in zip(boxes, moving_boxes) if m])  # the moving boxes, capsules and meshes
-        box_reach = np.array([] if primitives is None else primitives.bounding, dtype=float)[moving_boxes]
+        box_reach = box_reaches[moving_boxes]
         if self._distances is None or not (moving.any() or moving_boxes.any()):  # nothing can close in on a held arm
             self.last_clearance = least
             return least
