@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+import tempfile
 import time
 import warnings
 from collections.abc import Sequence
@@ -288,10 +289,12 @@ def convex_pieces(vertices: np.ndarray, faces: np.ndarray, threshold: float = DE
           file=sys.stderr, flush=True)
     if cache:
         path.parent.mkdir(parents=True, exist_ok=True)
-        partial = path.with_suffix(".tmp.npz")
-        np.savez(partial, vertices=np.concatenate([p.vertices for p in pieces]),
-                 counts=np.array([len(p.vertices) for p in pieces]))
-        partial.replace(path)
+        # A file of this process's own, then one rename: two processes may split the same mesh.
+        fd, partial = tempfile.mkstemp(dir=path.parent, prefix=path.stem, suffix=".tmp.npz")
+        with os.fdopen(fd, "wb") as stream:
+            np.savez(stream, vertices=np.concatenate([p.vertices for p in pieces]),
+                     counts=np.array([len(p.vertices) for p in pieces]))
+        os.replace(partial, path)
     return pieces
 
 
