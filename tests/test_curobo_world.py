@@ -12,6 +12,8 @@ from collidability.experiment.config import bundled_configs
 from collidability.experiment.curobo_world import curobo_obstacles
 from collidability.experiment.moveit_scene import moveit_obstacles
 from collidability.experiment.run import build_obstacle_set, build_obstacles
+from collidability.geometry._primitive_kernel import CYLINDER
+from collidability.obstacles import Cylinder
 
 C, S = float(np.cos(np.pi / 4)), float(np.sin(np.pi / 4))  # a 90 degree turn about z: (qw, qz) = (C, S)
 
@@ -49,11 +51,9 @@ def test_shapes_and_poses_by_hand(tmp_path):
     np.testing.assert_allclose(boxes.positions[rail], [0.0, 0.2, 1.0], atol=1e-12)
     np.testing.assert_allclose(boxes.frames[rail][:, 2] * np.sign(boxes.frames[rail][1, 2]), [0, 1, 0], atol=1e-12)
     np.testing.assert_allclose(boxes.sizes[rail, :3], [0.02, 0.2, 0.0])
-    # the cylinder: the prism around its circle, as long as its height
-    cylinder = scene.obstacles[scene.names.index("post")].shape
-    corners = cylinder.vertices
-    np.testing.assert_allclose(np.linalg.norm(corners[:, :2], axis=1), 0.03 / np.cos(np.pi / 32))
-    np.testing.assert_allclose(sorted(set(np.round(corners[:, 2], 12))), [-0.25, 0.25])
+    # the cylinder: exact, as long as its height
+    assert scene.obstacles[scene.names.index("post")].shape == Cylinder(0.03, 0.5)
+    assert boxes.kinds[post] == CYLINDER
     np.testing.assert_allclose(boxes.positions[post], [2.0, 0.0, 0.25])
 
 

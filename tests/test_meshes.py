@@ -16,7 +16,7 @@ from collidability.geometry._hull_kernel import HULL_WORK_ROWS, hull_nearest_poi
 from collidability.geometry._primitive_kernel import BOX, DISTANCE, EXACT, FEATURE, NORMAL, POLYTOPE, WITNESS
 from collidability.measures._collidability_kernel import nearest_shape_point
 from collidability.measures._collidability_numpy import nearest_hull_point
-from collidability.obstacles import ConvexMesh, convex_pieces, load_mesh
+from collidability.obstacles import ConvexMesh, Cylinder, convex_pieces, load_mesh
 from collidability.obstacles import meshes as mesh_module
 from collidability.obstacles.meshes import ROUND_SIDES, cone_pyramid, cylinder_prism
 from collidability.proximity import distance_request
@@ -203,6 +203,7 @@ def test_the_yaml_takes_meshes_cylinders_cones_and_ellipsoids(tmp_path, monkeypa
         "file": ({"type": "convex_mesh", "file": "crate.stl"}, ["crate"]),
         "mesh": ({"type": "mesh", "file": "l.stl"}, None),
         "cylinder": ({"type": "cylinder", "radius": 0.05, "length": 0.2}, ["crate"]),
+        "prism": ({"type": "cylinder", "radius": 0.05, "length": 0.2, "sides": 8}, ["crate"]),
         "cone": ({"type": "cone", "radius": 0.05, "length": 0.2, "sides": 8}, ["crate"]),
         "ellipsoid": ({"type": "ellipsoid", "radii": [0.08, 0.05, 0.05], "subdivisions": 1}, ["crate"]),
     }
@@ -217,6 +218,9 @@ def test_the_yaml_takes_meshes_cylinders_cones_and_ellipsoids(tmp_path, monkeypa
         assert scene.block_counts[2] == len(crates)
     cone = build_obstacles(parse(_wall_config(cases["cone"][0])[0], str(tmp_path / "c.yaml"))).obstacles[2].shape
     assert len(cone.vertices) == 9
+    exact, prism = (build_obstacles(parse(_wall_config(cases[name][0])[0], str(tmp_path / "c.yaml"))).obstacles[2].shape
+                    for name in ("cylinder", "prism"))
+    assert exact == Cylinder(0.05, 0.2) and len(prism.vertices) == 16
     for shape, words in [({"type": "convex_mesh"}, "give a mesh `file` or its `vertices`"),
                          ({"type": "mesh", "vertices": [[0, 0, 0]] * 4}, "or its `vertices` and `faces`"),
                          ({"type": "cylinder", "radius": 0.05, "length": 0.0}, "length"),
@@ -255,7 +259,7 @@ def test_mujoco_and_the_playback_get_the_mesh():
     from collidability.simulation_log import SimulationLog
     from collidability.viz.playback import RecordingWindow, build_scene
 
-    data, parse = _wall_config({"type": "cylinder", "radius": 0.05, "length": 0.2})
+    data, parse = _wall_config({"type": "cylinder", "radius": 0.05, "length": 0.2, "sides": ROUND_SIDES})  # the prism
     experiment = build_experiment(parse(data, "t.yaml"))
     model = MujocoEngine(experiment.robot, experiment.obstacles, 1e-3).mj_model
     meshes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH

@@ -1,4 +1,4 @@
-"""The collidability measure's nearest-point reading of half-spaces, boxes, capsules and meshes
+"""The collidability measure's nearest-point reading of half-spaces, boxes, capsules, cylinders and meshes
 (docs/reading.md): known answers, finite differences, spheres bit for bit, compiled = numpy."""
 
 import numpy as np
@@ -14,6 +14,7 @@ from collidability.obstacles import (
     Box,
     Capsule,
     ConvexMesh,
+    Cylinder,
     HalfSpace,
     Obstacle,
     Scene,
@@ -73,6 +74,41 @@ def test_nearest_points_by_hand():
             np.testing.assert_allclose(projector, projectors[li, 1 + p], atol=1e-15)
 
 
+def test_a_cylinders_nearest_points_by_hand_and_their_derivative():
+    """A cylinder of radius 0.1 and length 0.4 along the world's x: beside its side, past a cap,
+    past a rim and inside; the compiled points equal the numpy ones, and ``d point / d center``
+    equals central differences of the point."""
+    R = pin.rpy.rpyToMatrix(0.0, np.pi / 2, 0.0)  # its z along the world's x
+    sample = Scene([Obstacle(Cylinder(0.1, 0.4), StaticMotion([0, 0, 1], R), "can")]).sample(0.0)
+    centers = np.array([[0.1, 0.3, 1.4],    # beside the side: rho = 0.5
+                        [0.5, 0.05, 1.0],   # past the cap at x = 0.2, within the radius
+                        [0.5, 0.0, 1.3],    # past the rim
+                        [0.0, 0.02, 1.03]])  # inside
+    points, projectors, radii, _, _ = nearest_shape_points(centers, sample.half_spaces, sample.primitives)
+    side = np.array([0.3, 0.4]) / 0.5
+    np.testing.assert_allclose(points[0, 0], [0.1, 0.1 * side[0], 1.0 + 0.1 * side[1]], atol=1e-15)
+    np.testing.assert_allclose(points[1, 0], [0.2, 0.05, 1.0], atol=1e-15)
+    np.testing.assert_allclose(points[2, 0], [0.2, 0.0, 1.1], atol=1e-15)
+    np.testing.assert_allclose(points[3, 0], centers[3], atol=1e-15)
+    np.testing.assert_allclose(projectors[3, 0], np.eye(3), atol=1e-15)
+    assert radii.tolist() == [0.0]
+    primitives = sample.primitives
+    point, projector, work = np.zeros(3), np.zeros((3, 3)), np.zeros((HULL_WORK_ROWS + 3, 4))
+
+    def compiled(center):
+        nearest_shape_point(center, primitives.kinds[0], np.zeros(3), 0.0, primitives.sizes[0],
+                            primitives.positions[0], primitives.frames[0], point, projector, work)
+        return point.copy(), projector.copy()
+
+    for li, center in enumerate(centers):
+        at, jacobian = compiled(center)
+        np.testing.assert_allclose(at, points[li, 0], atol=1e-15)
+        np.testing.assert_allclose(jacobian, projectors[li, 0], atol=1e-15)
+        step = 1e-6
+        columns = [(compiled(center + step * e)[0] - compiled(center - step * e)[0]) / (2 * step) for e in np.eye(3)]
+        np.testing.assert_allclose(np.column_stack(columns), jacobian, atol=1e-8)
+
+
 def _at_rest(robot, ellipsoids, link: str):
     """The arm at rest in its neutral pose: its state, the measure, the placed link ellipsoids and
     ``link``'s row."""
@@ -119,8 +155,8 @@ def test_spheres_read_the_same_bit_for_bit(panda, panda_ellipsoids):
 
 
 def _random_shape_scene(robot, state, rng, turning=False):
-    """A box, a capsule, a half-space and a convex mesh near the hand (``turning``: the box, the
-    capsule and the mesh turn at random constant rates too)."""
+    """A box, a capsule, a half-space, a convex mesh and a cylinder near the hand (``turning``: the
+    box, the capsule, the mesh and the cylinder turn at random constant rates too)."""
     ee = state.ee_position
     R = pin.exp3(rng.normal(size=3))
     normal = rng.normal(size=3)
@@ -133,12 +169,14 @@ def _random_shape_scene(robot, state, rng, turning=False):
                                                    start_rotation_world=R.T), "pole"),
         Obstacle(HalfSpace(normal), UniformMotion(ee - 0.6 * normal, rng.normal(size=3)), "wall"),
         Obstacle(ConvexMesh(rng.normal(size=(12, 3)) * 0.1), UniformMotion(ee + rng.normal(size=3) * 0.4,
-                                                                           rng.normal(size=3)), "rock")]
+                                                                           rng.normal(size=3)), "rock"),
+        Obstacle(Cylinder(0.06, 0.3), UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3),
+                                                    start_rotation_world=R), "can")]
     if turning:
         obstacles = [Obstacle(o.shape, UniformMotion(o.motion.start_world, o.motion.velocity_world,
                                                      angular_velocity_world=rng.normal(size=3) * 2.0,
                                                      start_rotation_world=o.motion.start_rotation_world), o.name)
-                     if o.name in ("box", "pole", "rock") else o for o in obstacles]
+                     if o.name in ("box", "pole", "rock", "can") else o for o in obstacles]
     return obstacles
 
 
@@ -189,8 +227,8 @@ def test_gradient_matches_finite_differences(arm, backend, turning, panda, panda
 def test_compiled_equals_numpy_and_the_mount_reads_nothing(turning, panda, panda_ellipsoids):
     rng = np.random.default_rng(8)
     compiled, reference = (CollidabilityMeasure(panda, panda_ellipsoids, backend=b) for b in ("numba", "numpy"))
-    mesh_read = 0
-    for _ in range(10):
+    mesh_read = cylinder_read = 0
+    for _ in range(16):
         state = RobotState(panda).update(random_q(panda, rng), np.zeros(panda.nv))
         scene = _sample(_random_shape_scene(panda, state, rng, turning), t=0.2,
                         task_velocity=rng.normal(size=panda.task_dim), robot=panda)
@@ -200,8 +238,9 @@ def test_compiled_equals_numpy_and_the_mount_reads_nothing(turning, panda, panda
         np.testing.assert_array_equal(a.branches, b.branches)
         mount = compiled.links.joint_ids == 0
         assert not np.any(a.pair_values[mount][:, 1:]), "a link on the base and a shape are the mount"
-        mesh_read += int(np.any(a.pair_values[:, -1] > 0))  # the convex mesh, the scene's last column
-    assert mesh_read >= 5
+        mesh_read += int(np.any(a.pair_values[:, -2] > 0))  # the convex mesh, then the cylinder: the last columns
+        cylinder_read += int(np.any(a.pair_values[:, -1] > 0))
+    assert mesh_read >= 5 and cylinder_read >= 5
 
 
 def test_a_box_moving_away_contributes_less(panda, panda_ellipsoids):

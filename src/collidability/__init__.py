@@ -24,6 +24,7 @@ from .measures.collidability import pair_collidability
 from .obstacles import (
     Box,
     Capsule,
+    Cylinder,
     HalfSpace,
     Obstacle,
     ObstacleSet,
@@ -62,7 +63,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "BangBangLine", "Box", "Capsule", "CollidabilityError", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HalfSpace", "HoldController",
+    "BangBangLine", "Box", "Capsule", "CollidabilityError", "Cylinder", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HalfSpace", "HoldController",
     "LookaheadSettings", "LookaheadSupervisor", "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "Obstacle", "ObstacleSet",
     "PlanarPositionTask",
     "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot",

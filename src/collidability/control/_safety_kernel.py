@@ -7,8 +7,9 @@ import math
 import numpy as np
 from numba import njit
 
-from ..geometry._distance_kernel import polish_pair
+from ..geometry._distance_kernel import distance_hessian_form, polish_pair
 from ..geometry._primitive_kernel import (
+    CIRCLE,
     DISTANCE,
     FEATURE,
     FEATURE_AXIS,
@@ -156,32 +157,7 @@ def point_curvature(R, radii, center, cx, cy, cz, witness, ux, uy, uz, p_local, 
         y_local[i] = (R[0, i] * (witness[0] - center[0]) + R[1, i] * (witness[1] - center[1])
                       + R[2, i] * (witness[2] - center[2]))
         u_local[i] = R[0, i] * ux + R[1, i] * uy + R[2, i] * uz
-    gs = 0.0
-    ss = 0.0
-    gap2 = 0.0
-    for i in range(3):
-        a2 = radii[i] * radii[i]
-        g = p_local[i] - y_local[i]
-        gs += g * y_local[i] / a2
-        ss += (y_local[i] / a2) ** 2
-        gap2 += g * g
-    t = gs / ss
-    f = math.sqrt(gap2) if t >= 0.0 else -math.sqrt(gap2)
-    if not abs(f) > 1e-9:
-        return 0.0
-    uu = 0.0
-    S = 0.0
-    diag = 0.0
-    nu = 0.0
-    for i in range(3):
-        a2 = radii[i] * radii[i]
-        denom = a2 + t
-        ui = y_local[i] / denom
-        uu += ui * u_local[i]
-        S += ui * y_local[i] / a2
-        diag += (1.0 - a2 / denom) * u_local[i] * u_local[i]
-        nu += (p_local[i] - y_local[i]) / f * u_local[i]
-    return (uu * uu / S + diag - nu * nu) / f
+    return distance_hessian_form(radii, p_local, y_local, u_local, u_local)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -377,6 +353,27 @@ def line_turning(R, radii, nx, ny, nz, ex, ey, ez, rx, ry, rz, wx, wy, wz, line_
     return g * g / (line_distance + rho)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def circle_sliding(R, radii, nx, ny, nz, sx, sy, sz, ex, ey, ez, ux, uy, uz, wx, wy, wz, p_local, y_local, u_local,
+                   t_local):
+    """The circle feature's term ``g_phi_t^2 / g_phi_phi`` (>= 0), world frame, taken off the
+    point rows' ``hddot`` at the circle's witness: the witness slides along the circle
+    (:func:`collidability.control.primitive_barrier.primitive_rows` derives it). ``n`` the unit
+    normal from ellipsoid to circle, ``s`` the witness less the circle's centre, ``e`` the
+    circle's normal, ``u`` the witness's velocity relative to the link point there, ``w`` the
+    link's angular velocity relative to the shape; ``p_local``, ``y_local`` the witness and the
+    link's nearest point in the ellipsoid's axes (as :func:`point_curvature` left them)."""
+    tx, ty, tz = ey * sz - ez * sy, ez * sx - ex * sz, ex * sy - ey * sx  # e x s: d x / d phi
+    for i in range(3):
+        t_local[i] = R[0, i] * tx + R[1, i] * ty + R[2, i] * tz
+    curvature = distance_hessian_form(radii, p_local, y_local, t_local, t_local) - (nx * sx + ny * sy + nz * sz)
+    if not curvature > 0.0:  # not a strict minimum along the circle (a measure-zero case): no term
+        return 0.0
+    cx, cy, cz = wy * tz - wz * ty, wz * tx - wx * tz, wx * ty - wy * tx  # w x t
+    rate = distance_hessian_form(radii, p_local, y_local, t_local, u_local) - (nx * cx + ny * cy + nz * cz)
+    return rate * rate / curvature
+
+
 @njit(cache=True, error_model="numpy")
 def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, sizes, positions, frames, velocities,
                            accelerations, bounding, spins, params, iterations, start, jacobian, lower, h_out, hdot_out,
@@ -403,7 +400,7 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     bias = np.zeros(6)
     Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((VEC_ROWS, 4))
     rec = np.empty(PAIR_SIZE)
-    p_local, y_local, u_local, witness = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    p_local, y_local, u_local, witness, t_local = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     count = start
     least[0] = math.inf
     for l in range(L):
@@ -435,6 +432,8 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
             nx, ny, nz = rec[NORMAL], rec[NORMAL + 1], rec[NORMAL + 2]
             if feature == POINT:  # the rows of a sphere at the feature point: the link point there
                 px, py, pz = rec[FEATURE_POINT], rec[FEATURE_POINT + 1], rec[FEATURE_POINT + 2]
+            elif feature == CIRCLE:  # the same at the circle's witness, which slides along it
+                px, py, pz = rec[WITNESS] + d * nx, rec[WITNESS + 1] + d * ny, rec[WITNESS + 2] + d * nz
             else:
                 px, py, pz = rec[WITNESS], rec[WITNESS + 1], rec[WITNESS + 2]
             pvx, pvy, pvz = point_velocity(twist, px, py, pz)
@@ -454,13 +453,18 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
             oy = accelerations[o, 1] + (Wz * cx0 - Wx * cz0) - 2.0 * (Wz * ux - Wx * uz) - ay
             oz = accelerations[o, 2] + (Wx * cy0 - Wy * cx0) - 2.0 * (Wx * uy - Wy * ux) - az
             rwx, rwy, rwz = wx - Wx, wy - Wy, wz - Wz  # the link's angular velocity relative to the shape
-            if feature == POINT:
+            if feature == POINT or feature == CIRCLE:
                 for i in range(3):
                     witness[i] = rec[WITNESS + i]
                 cwx, cwy, cwz = rwy * uz - rwz * uy, rwz * ux - rwx * uz, rwx * uy - rwy * ux
                 drift = (point_curvature(R, radii[l], centers[l], px, py, pz, witness, ux, uy, uz, p_local, y_local,
                                          u_local)
                          + nx * (ox - 2.0 * cwx) + ny * (oy - 2.0 * cwy) + nz * (oz - 2.0 * cwz))
+                if feature == CIRCLE:
+                    drift -= circle_sliding(R, radii[l], nx, ny, nz, px - rec[FEATURE_POINT], py - rec[FEATURE_POINT + 1],
+                                            pz - rec[FEATURE_POINT + 2], rec[FEATURE_AXIS], rec[FEATURE_AXIS + 1],
+                                            rec[FEATURE_AXIS + 2], ux, uy, uz, rwx, rwy, rwz, p_local, y_local,
+                                            u_local, t_local)
             else:
                 drift = nx * ox + ny * oy + nz * oz - plane_kappa(R, radii[l], nx, ny, nz, rwx, rwy, rwz)
                 if feature == LINE:

@@ -1,4 +1,4 @@
-"""Link-ellipsoid to box, capsule and convex-mesh barrier rows, by the witness feature.
+"""Link-ellipsoid to box, capsule, cylinder and convex-mesh barrier rows, by the witness feature.
 
 The distance from a link ellipsoid (centre ``c``, ``Sigma = R diag(a^2) R^T``) to a convex
 obstacle is reached on one feature of it (:mod:`collidability.geometry._primitive_kernel`). With
@@ -27,6 +27,18 @@ and its own second derivative, affine in ``qddot``:
       g_theta_t = m . r - (m . (w x Sigma n) - (Sigma m) . (w x n)) / s + (m^T Sigma n)(n . (w x Sigma n)) / s^3,
 
   ``r = v_o - v(c)``: the line's velocity relative to the link point at the ellipsoid's centre.
+  A cylinder's side is this line (its axis) with the cylinder's radius, as a capsule's;
+- **circle** (a cylinder's rim: centre ``o``, normal ``e``): the distance is
+  ``g(phi, t) = min over phi of d_E(x(phi))``, the point distance of the rim point ``x(phi)``.
+  At fixed ``phi`` that point is a point feature, whose row holds ``g_tt``; the witness slides at
+  ``phi_dot = -g_phi_t / g_phi_phi``, so
+
+      dddot = (the point row's, at x) - g_phi_t^2 / g_phi_phi,
+      g_phi_phi = t^T H t - n . (x - o),    g_phi_t = t^T H u - n . (w x t),
+
+  with the tangent ``t = e x (x - o)`` and ``u = v_o - v(x)`` (``d u / d phi = -w x t``). The
+  witness minimises ``g``, so ``g_phi_phi >= 0``; where it is 0 (not a strict minimum, a
+  measure-zero case) the term is left out.
 
 **A turning obstacle** (angular velocity ``W``, constant: a turning ``UniformMotion``, about its
 frame's origin ``x_o``) is still in its own frame. There the link moves with the relative
@@ -55,6 +67,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..geometry._primitive_kernel import (
+    CIRCLE,
     DISTANCE,
     FEATURE,
     FEATURE_AXIS,
@@ -106,6 +119,21 @@ def line_turning(sigma: np.ndarray, n: np.ndarray, direction: np.ndarray, relati
     return g * g / (line_distance + rho)
 
 
+def circle_sliding(R: np.ndarray, hessian: np.ndarray, n: np.ndarray, spoke: np.ndarray, axis: np.ndarray,
+                   u: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """(P,) the circle rows' ``g_phi_t^2 / g_phi_phi`` (the module docstring's terms): ``R`` the
+    ellipsoids' axes, ``hessian`` (P, 3, 3) the witness's distance Hessian in them, ``spoke`` the
+    witness less the circle's centre, ``axis`` the circle's normal, ``u`` the witness's relative
+    velocity, ``omega`` the link's angular velocity relative to the shape (world frame)."""
+    tangent = cross(axis, spoke)
+    tangent_local = np.einsum("pji,pj->pi", R, tangent)
+    u_local = np.einsum("pji,pj->pi", R, u)
+    curvature = np.einsum("pi,pij,pj->p", tangent_local, hessian, tangent_local) - np.einsum("pi,pi->p", n, spoke)
+    rate = (np.einsum("pi,pij,pj->p", tangent_local, hessian, u_local)
+            - np.einsum("pi,pi->p", n, cross(omega, tangent)))
+    return np.where(curvature > 0.0, rate * rate / np.where(curvature > 0.0, curvature, 1.0), 0.0)
+
+
 def primitive_records(filt: SafetyFilter, scene: SceneSample) -> np.ndarray:
     """(Lm, K_p, ``PAIR_SIZE``) the moving links' pair records with the scene's boxes and capsules,
     at the links as the filter last placed them."""
@@ -136,9 +164,11 @@ def primitive_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
     distance = records[..., DISTANCE]
     h_all = distance - s.clearance_margin
     feature = records[..., FEATURE].astype(int)
-    anchor = np.where((feature == POINT)[..., None], records[..., FEATURE_POINT:FEATURE_POINT + 3],
-                      records[..., WITNESS:WITNESS + 3])  # the link point the row follows
     normal = records[..., NORMAL:NORMAL + 3]
+    witness = records[..., WITNESS:WITNESS + 3]
+    anchor = np.where((feature == POINT)[..., None], records[..., FEATURE_POINT:FEATURE_POINT + 3],
+                      np.where((feature == CIRCLE)[..., None], witness + distance[..., None] * normal,
+                               witness))  # the link point the row follows
     twists = moving_twists(filt, state)  # (Lm, 6) WORLD
     anchor_v = twists[:, None, :3] + np.cross(twists[:, None, 3:], anchor)
     spins = boxes.angular_velocities
@@ -157,7 +187,7 @@ def primitive_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
     relative_drift = drift_point - boxes.accelerations[ki] - cross(spin, cross(spin, arm)) + 2.0 * cross(spin, u)
     drift = -np.einsum("pi,pi->p", n, relative_drift)
     omega = omega - spin  # relative to the shape
-    smooth = kind != POINT
+    smooth = (kind != POINT) & (kind != CIRCLE)
     drift[smooth] -= plane_kappa(sigma[smooth], n[smooth], omega[smooth])
     line = kind == LINE
     if line.any():
@@ -166,7 +196,7 @@ def primitive_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
         drift[line] += line_turning(sigma[line], n[line], records[li[line], ki[line], FEATURE_AXIS:FEATURE_AXIS + 3],
                                     shape_centre_v - centre_v, omega[line],
                                     distance[li[line], ki[line]] + records[li[line], ki[line], FEATURE_RADIUS])
-    point = kind == POINT
+    point = (kind == POINT) | (kind == CIRCLE)
     if point.any():
         local = np.einsum("pji,pj->pi", R[point], x[point] - centers[point])
         witness_local = np.einsum("pji,pj->pi", R[point], records[li[point], ki[point], WITNESS:WITNESS + 3]
@@ -175,6 +205,13 @@ def primitive_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
         u_local = np.einsum("pji,pj->pi", R[point], u[point])
         drift[point] += (np.einsum("pi,pij,pj->p", u_local, hessian, u_local)
                          - 2.0 * np.einsum("pi,pi->p", n[point], cross(omega[point], u[point])))
+        circle = kind[point] == CIRCLE
+        if circle.any():
+            where = np.nonzero(point)[0][circle]
+            drift[where] -= circle_sliding(R[where], hessian[circle], n[where], x[where] - records[
+                li[where], ki[where], FEATURE_POINT:FEATURE_POINT + 3], records[li[where], ki[where],
+                                                                        FEATURE_AXIS:FEATURE_AXIS + 3],
+                u[where], omega[where])
     h, hdot = h_all[li, ki], hdot_all[li, ki]
     jacobian = -np.einsum("pi,pik->pk", n, jac)
     k = s.barrier_gain

@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER
 from ..obstacles import PrimitiveBlock
 from ..obstacles.meshes import ConvexMesh
 from .base import Engine
@@ -108,10 +108,10 @@ def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarra
     """The MuJoCo model of ``robot`` (module docstring) with one mocap sphere per sphere obstacle
     (radii (K_s,) [m] at positions (K_s, 3)), then one mocap plane per half-space of
     ``half_spaces = (normals (K_h, 3), points on each plane (K_h, 3))``, world frame (MuJoCo's
-    planes are one-sided half-spaces, their normal the geom's +z), then one mocap box or capsule
-    or mesh per entry of ``primitives`` (a scene sample's block: MuJoCo's sizes are half extents,
-    a capsule's ``[radius, half length]`` along the geom's z, as ours, and a convex mesh is its
-    corners, whose hull MuJoCo collides with)."""
+    planes are one-sided half-spaces, their normal the geom's +z), then one mocap box, capsule,
+    cylinder or mesh per entry of ``primitives`` (a scene sample's block: MuJoCo's sizes are half
+    extents, a capsule's and a cylinder's ``[radius, half length]`` along the geom's z, as ours,
+    and a convex mesh is its corners, whose hull MuJoCo collides with)."""
     model = robot.model
     spec = mujoco.MjSpec()
     spec.modelname = robot.name
@@ -176,6 +176,8 @@ def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarra
             geom.type, geom.size = mujoco.mjtGeom.mjGEOM_BOX, np.asarray(size[:3], float).tolist()
         elif kind == CAPSULE:
             geom.type, geom.size = mujoco.mjtGeom.mjGEOM_CAPSULE, [float(size[0]), float(size[1]), 0.0]
+        elif kind == CYLINDER:
+            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_CYLINDER, [float(size[0]), float(size[1]), 0.0]
         else:  # a convex mesh: its hull's corners (MuJoCo collides with a mesh's hull)
             mesh = spec.add_mesh()
             mesh.name = f"primitive_mesh_{k}"

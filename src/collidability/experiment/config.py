@@ -273,18 +273,20 @@ class _RoundShapeConfig(_Strict):
     """Its radius [m] (a cone's, at its base)."""
     length: float = Field(gt=0)
     """Its length along the obstacle frame's z, centred on the origin [m]."""
-    sides: int = Field(32, ge=3)
-    """The sides of the polygon around its circle: the shape is held by that prism or pyramid, which reaches at most `radius (1 / cos(pi / sides) - 1)` beyond it (0.48 % of the radius for 32)."""
 
 
 class CylinderShapeConfig(_RoundShapeConfig):
     type: Literal["cylinder"]
-    """`cylinder`: on the obstacle frame's z axis, centred on its origin; held by a prism of `sides` sides."""
+    """`cylinder`: on the obstacle frame's z axis, centred on its origin; exact (its side, caps and rims)."""
+    sides: int | None = Field(None, ge=3)
+    """Unset: the exact cylinder. A number: the prism of that many sides that holds it instead, which reaches at most `radius (1 / cos(pi / sides) - 1)` beyond it (0.48 % of the radius for 32)."""
 
 
 class ConeShapeConfig(_RoundShapeConfig):
     type: Literal["cone"]
     """`cone`: its base at `z = -length / 2`, its apex at `+length / 2` (MoveIt's); held by a pyramid of `sides` sides."""
+    sides: int = Field(32, ge=3)
+    """The sides of the polygon around its base: the pyramid reaches at most `radius (1 / cos(pi / sides) - 1)` beyond the cone (0.48 % of the radius for 32)."""
 
 
 class EllipsoidShapeConfig(_Strict):

@@ -45,6 +45,7 @@ from ..obstacles import (
     Capsule,
     CloudPoints,
     ConvexMesh,
+    Cylinder,
     HalfSpace,
     Motion,
     Obstacle,
@@ -346,6 +347,8 @@ def shape_of(config: ShapeConfig, resolve=Path) -> Shape:
     if config.type == "capsule":
         return Capsule(config.radius, config.length)
     if config.type == "cylinder":
+        if config.sides is None:
+            return Cylinder(config.radius, config.length)
         return cylinder_prism(config.radius, config.length, config.sides)
     if config.type == "cone":
         return cone_pyramid(config.radius, config.length, config.sides)

@@ -107,6 +107,44 @@ def point_in_axes(radii, a2, p, iterations, y, n, near_start):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def distance_hessian_form(radii, p, y, a, b):
+    """``a^T H b``, with ``H`` the Hessian of the point-ellipsoid distance at the point ``p``
+    (nearest surface point ``y``), all in the ellipsoid's axes
+    (:func:`collidability.geometry.distance.point_distance_hessian`); 0 for a point within 1e-9 m
+    of the surface."""
+    gs = 0.0
+    ss = 0.0
+    gap2 = 0.0
+    for i in range(3):
+        a2 = radii[i] * radii[i]
+        g = p[i] - y[i]
+        gs += g * y[i] / a2
+        ss += (y[i] / a2) ** 2
+        gap2 += g * g
+    t = gs / ss
+    f = math.sqrt(gap2) if t >= 0.0 else -math.sqrt(gap2)
+    if not abs(f) > 1e-9:
+        return 0.0
+    ua = 0.0
+    ub = 0.0
+    S = 0.0
+    diag = 0.0
+    na = 0.0
+    nb = 0.0
+    for i in range(3):
+        a2 = radii[i] * radii[i]
+        denom = a2 + t
+        ui = y[i] / denom
+        ua += ui * a[i]
+        ub += ui * b[i]
+        S += ui * y[i] / a2
+        diag += (1.0 - a2 / denom) * a[i] * b[i]
+        na += (p[i] - y[i]) / f * a[i]
+        nb += (p[i] - y[i]) / f * b[i]
+    return (ua * ub / S + diag - na * nb) / f
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _ellipsoid_matrix(R, radii, out):
     """``A = R diag(1 / radii^2) R^T`` (3, 3): the ellipsoid is ``(x - c)^T A (x - c) <= 1``."""
     for i in range(3):

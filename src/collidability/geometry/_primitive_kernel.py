@@ -1,17 +1,19 @@
-"""Compiled (numba) signed distances from link ellipsoids to boxes and capsules, with the
-witness feature the barrier rows need.
+"""Compiled (numba) signed distances from link ellipsoids to boxes, capsules, cylinders and convex
+meshes, with the witness feature the barrier rows need.
 
 Every pair is solved in the obstacle's frame. A convex obstacle's nearest point to a separated
 ellipsoid lies on one feature: a box's face (a plane), edge (a line) or corner (a point); a
-capsule's axis segment inside (a line) or at an end (a point), less its radius; a convex
-polytope's (a convex mesh's hull) face, edge or corner. Each feature has an exact solve:
+capsule's axis segment inside (a line) or at an end (a point), less its radius; a cylinder's
+side (its axis line, less its radius), cap (a plane) or rim (a circle); a convex polytope's (a
+convex mesh's hull) face, edge or corner. Each feature has an exact solve:
 
 - plane ``m . x <= b``: closed form, the ellipsoid's deepest point ``q = c - Sigma m / s``,
   ``s = sqrt(m^T Sigma m)``, ``d = m . c - s - b``;
 - line along axis ``k``: the 2-D distance of the line's trace to the ellipsoid's shadow on the
   plane normal to ``k`` (the ellipse of the ``Sigma`` block off ``k``), by the monotone Newton
   iteration of the point-ellipsoid solve;
-- point: the point-ellipsoid solve (:func:`collidability.geometry._distance_kernel.point_in_axes`).
+- point: the point-ellipsoid solve (:func:`collidability.geometry._distance_kernel.point_in_axes`);
+- circle: Newton on the angle of the circle's point, each point by the point solve (:func:`_circle`).
 
 An active set picks the feature: start from the ellipsoid's centre, take the feature its
 nearest box point lies on (a polytope's: by Gilbert's algorithm,
@@ -33,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._distance_kernel import point_in_axes
+from ._distance_kernel import distance_hessian_form, point_in_axes
 from ._hull_kernel import (
     HULL_WORK_ROWS,
     active_feature,
@@ -46,20 +48,24 @@ from ._hull_kernel import (
 )
 
 # primitive kinds (PrimitiveBlock.kinds); sizes: a box's half extents, a capsule's (radius, half length, 0),
-# a polytope's packed row (collidability.geometry._hull_kernel)
-BOX, CAPSULE, POLYTOPE = 0, 1, 2
-PLANE, LINE, POINT = 0, 1, 2  # witness features
+# a polytope's packed row (collidability.geometry._hull_kernel), a cylinder's (radius, half length, 0)
+BOX, CAPSULE, POLYTOPE, CYLINDER = 0, 1, 2, 3
+PLANE, LINE, POINT, CIRCLE = 0, 1, 2, 3  # witness features
 # a pair's record (PAIR_SIZE,): its distance, exact flag, feature, link witness and normal (link to
-# obstacle), the feature's point, axis (a plane's outward normal, a line's direction) and radius, world frame
+# obstacle), the feature's point, axis (a plane's outward normal, a line's direction, a circle's normal) and
+# radius (a capsule's or a cylinder's, off its axis line; a circle's), world frame; a circle's point is its centre
 DISTANCE, EXACT, FEATURE, WITNESS, NORMAL, FEATURE_POINT, FEATURE_AXIS, FEATURE_RADIUS = 0, 1, 2, 3, 6, 9, 12, 15
 PAIR_SIZE = 16
 CERTIFICATE_TOLERANCE = 1e-10  # [m, relative to 1 + d]: the duality gap of an exact pair
 ACTIVE_SET_ROUNDS = 6
 PRIMITIVE_ITERATIONS = 40
+CIRCLE_STEP = 0.5  # [rad] the largest step of the circle's Newton iteration on its angle
+CIRCLE_STARTS = 4  # the angles, evenly spaced, the all-features round starts a circle from
 # the scratch ``vec`` (VEC_ROWS, 4) of primitive_pair: rows 0-8 the solves' 3-vectors; a polytope's nearest
 # point (9), a line frame's Sigma (10-12) and axes (13-15), the centre, witness and normal there (16-18), and
 # the hull solve's own scratch (HULL_ROWS on)
 NEAR, LINE_SIGMA, LINE_AXES, LINE_CENTER, LINE_WITNESS, LINE_NORMAL, HULL_ROWS = 9, 10, 13, 16, 17, 18, 20
+TANGENT = NEAR  # a circle's tangent in the ellipsoid's axes (a cylinder has no hull)
 VEC_ROWS = HULL_ROWS + HULL_WORK_ROWS
 
 
@@ -438,6 +444,125 @@ def _polytope(sigma, Q, radii, a2, c, row, iterations, vec, out):
             _record(out, d, 0.0, PLANE, q, n, point, axis, 0.0)
 
 
+@njit(cache=True, error_model="numpy")
+def _circle(Q, radii, a2, c, radius, height, phi, iterations, vec):
+    """The circle of ``radius`` about the frame's z axis at ``z = height``, from the angle ``phi``:
+    ``(outside, d, phi)``, ``q`` (``vec[3]``) the ellipsoid's nearest point and ``n``
+    (``vec[4]``) the unit normal from ellipsoid to circle (obstacle frame).
+
+    Newton on the angle: ``g(phi) = d_E(x(phi))``, ``x(phi) = (r cos phi, r sin phi, height)``,
+    ``g' = n . t`` with the tangent ``t = (-r sin phi, r cos phi, 0)``, ``g'' = t^T H t - n . (x -
+    centre)`` with ``H`` the point distance's Hessian; steps at most :data:`CIRCLE_STEP`, and
+    down the slope where ``g''`` is not positive. A local minimum: the caller's certificate
+    decides."""
+    local, y, ny, q, n, tangent = vec[0], vec[1], vec[2], vec[3], vec[4], vec[TANGENT]
+    for _ in range(iterations):
+        co, si = math.cos(phi), math.sin(phi)
+        ok, d = _point(Q, radii, a2, c, radius * co, radius * si, height, iterations, local, y, ny, q, n)
+        if not ok:
+            return False, 0.0, phi
+        tx, ty = -radius * si, radius * co
+        slope = n[0] * tx + n[1] * ty
+        for i in range(3):
+            tangent[i] = Q[0, i] * tx + Q[1, i] * ty
+        curvature = distance_hessian_form(radii, local, y, tangent, tangent) - radius * (n[0] * co + n[1] * si)
+        if curvature > 0.0:
+            step = slope / curvature
+        else:
+            step = CIRCLE_STEP if slope > 0.0 else -CIRCLE_STEP
+        step = min(CIRCLE_STEP, max(-CIRCLE_STEP, step))
+        phi -= step
+        if abs(step) <= 1e-15:
+            break
+    co, si = math.cos(phi), math.sin(phi)
+    ok, d = _point(Q, radii, a2, c, radius * co, radius * si, height, iterations, local, y, ny, q, n)
+    return ok, d, phi
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _cylinder_gap(sigma, c, radius, half_length, q, n):
+    """The duality gap of the cylinder candidate ``(q, n)``: ``|q - proj(q)| - (min_C n . x - max_E n . x)``."""
+    rho = math.sqrt(q[0] * q[0] + q[1] * q[1])
+    e_r = max(0.0, rho - radius)
+    e_z = q[2] - min(half_length, max(-half_length, q[2]))
+    lower = -half_length * abs(n[2]) - radius * math.sqrt(n[0] * n[0] + n[1] * n[1]) - _support(sigma, c, n)
+    return math.sqrt(e_r * e_r + e_z * e_z) - lower
+
+
+@njit(cache=True, error_model="numpy")
+def _cylinder_feature(sigma, Q, radii, a2, c, radius, half_length, side, rim, phi, iterations, vec):
+    """Solve the cylinder's feature: its side (``side = 0``: the axis line, less the radius), the
+    cap ``side`` (-1 or 1) or, with ``rim``, that cap's circle from the angle ``phi``:
+    ``(ok, d, feature, record radius)``; its point and axis in ``vec[5]``, ``vec[6]``."""
+    q, n, point, axis = vec[3], vec[4], vec[5], vec[6]
+    for i in range(3):
+        point[i], axis[i] = 0.0, 0.0
+    if side == 0:
+        axis[2] = 1.0
+        ok, d = _line(sigma, c, 2, 0.0, 0.0, iterations, q, n)
+        return ok and d > radius, d - radius, LINE, radius
+    point[2] = side * half_length
+    if not rim:
+        axis[2] = float(side)
+        ok, d = _plane(sigma, c, 2, float(side), half_length, q, n)
+        return ok and d > 0.0, d, PLANE, 0.0
+    axis[2] = 1.0
+    ok, d, _ = _circle(Q, radii, a2, c, radius, side * half_length, phi, iterations, vec)
+    return ok, d, CIRCLE, radius
+
+
+@njit(cache=True, error_model="numpy")
+def _cylinder(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
+    """A cylinder of ``radius`` along z from ``-half_length`` to ``half_length``: the pair record
+    in the obstacle frame (see :func:`primitive_pair`). Its features: the side (the axis line
+    with the radius, as a capsule's), the caps (planes) and their rims (circles)."""
+    q, n, point, axis = vec[3], vec[4], vec[5], vec[6]
+    for i in range(3):
+        q[i] = c[i]
+    for _ in range(ACTIVE_SET_ROUNDS):
+        side = _pattern(q[2], half_length)
+        rim = q[0] * q[0] + q[1] * q[1] > radius * radius
+        if side == 0 and not rim:
+            break
+        ok, d, feature, size = _cylinder_feature(sigma, Q, radii, a2, c, radius, half_length, side, rim,
+                                                 math.atan2(q[1], q[0]), iterations, vec)
+        if not ok:
+            break
+        if _cylinder_gap(sigma, c, radius, half_length, q, n) <= CERTIFICATE_TOLERANCE * (1.0 + d):
+            _record(out, d, 1.0, feature, q, n, point, axis, size)
+            return
+    best = math.inf
+    for code in range(3 + 2 * CIRCLE_STARTS):  # every feature; the one that certifies
+        if code < 3:
+            side, rim, phi = code - 1, False, 0.0
+        else:
+            side, rim = 1 if code % 2 == 0 else -1, True
+            phi = 2.0 * math.pi * ((code - 3) // 2) / CIRCLE_STARTS
+        ok, d, feature, size = _cylinder_feature(sigma, Q, radii, a2, c, radius, half_length, side, rim, phi,
+                                                 iterations, vec)
+        if ok:
+            gap = _cylinder_gap(sigma, c, radius, half_length, q, n)
+            if gap < best and gap <= 1e2 * CERTIFICATE_TOLERANCE * (1.0 + d):
+                best = gap
+                _record(out, d, 1.0, feature, q, n, point, axis, size)
+    if best < math.inf:
+        return
+    # not certified: the best bound of three planes that hold the cylinder: the caps' and the side's
+    # tangent plane facing the centre
+    rho = math.sqrt(c[0] * c[0] + c[1] * c[1])
+    ex, ey = (c[0] / rho, c[1] / rho) if rho > 0.0 else (1.0, 0.0)
+    best = -math.inf
+    for code in range(3):
+        mx, my, mz = (ex, ey, 0.0) if code == 0 else (0.0, 0.0, 1.0 if code == 1 else -1.0)
+        offset = radius if code == 0 else half_length
+        d = _general_plane(sigma, c, mx, my, mz, offset, q, n)
+        if d > best:
+            best = d
+            axis[0], axis[1], axis[2] = mx, my, mz
+            point[0], point[1], point[2] = offset * mx, offset * my, offset * mz
+            _record(out, d, 0.0, PLANE, q, n, point, axis, 0.0)
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def _record(out, d, exact, feature, q, n, point, axis, radius):
     out[DISTANCE], out[EXACT], out[FEATURE], out[FEATURE_RADIUS] = d, exact, feature, radius
@@ -469,6 +594,8 @@ def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q,
         _box(sigma, Q, radii, a2, c, size, iterations, vec, out)
     elif kind == CAPSULE:
         _capsule(sigma, Q, radii, a2, c, size[0], size[1], iterations, vec, out)
+    elif kind == CYLINDER:
+        _cylinder(sigma, Q, radii, a2, c, size[0], size[1], iterations, vec, out)
     else:
         _polytope(sigma, Q, radii, a2, c, size, iterations, vec, out)
     _to_world(out, WITNESS, frame, position, 1.0)

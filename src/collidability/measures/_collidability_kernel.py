@@ -24,7 +24,7 @@ from .._kinematics_kernel import (
     rigid_points_gradient,
 )
 from ..geometry._hull_kernel import HULL_WORK_ROWS, active_feature, hull_nearest_point
-from ..geometry._primitive_kernel import BOX, CAPSULE
+from ..geometry._primitive_kernel import BOX, CYLINDER, POLYTOPE
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
 SPHERES_ONLY, NEAREST_POINT = 0, 1  # the readings of shapes other than spheres (params[5]; docs/reading.md)
@@ -290,12 +290,14 @@ def nearest_shape_point(center, kind, normal, offset, size, position, frame, poi
     as a sphere.
 
     ``kind`` -1: the half-space ``normal . x <= offset``; ``BOX`` (half extents ``size``),
-    ``CAPSULE`` (``size = (radius, half length, 0)``, along its frame's z) or ``POLYTOPE`` (``size``
-    its packed row, :mod:`collidability.geometry._hull_kernel`) at ``position`` with axes
-    ``frame`` (columns, world). Writes ``point`` (3,), the centre of the sphere that stands for
-    the shape (the nearest point of the solid, or of a capsule's axis), and ``projector`` (3, 3),
-    ``d point / d center`` (symmetric: the projection on the free directions: on a polytope's
-    face its plane, on an edge its line, at a corner none). Returns the sphere's radius (a
+    ``CAPSULE`` or ``CYLINDER`` (``size = (radius, half length, 0)``, along its frame's z) or
+    ``POLYTOPE`` (``size`` its packed row, :mod:`collidability.geometry._hull_kernel`) at
+    ``position`` with axes ``frame`` (columns, world). Writes ``point`` (3,), the centre of the
+    sphere that stands for the shape (the nearest point of the solid, or of a capsule's axis), and
+    ``projector`` (3, 3), ``d point / d center`` (symmetric: the projection on the free
+    directions: on a polytope's face its plane, on an edge its line, at a corner none; on a
+    cylinder's side, ``r / rho`` times the projection on the tangent plane, with ``rho`` the
+    centre's distance from the axis). Returns the sphere's radius (a
     capsule's; else 0). Projection on a convex set is continuous and 1-Lipschitz, so the reading
     is continuous in the link's pose. ``work`` (:data:`HULL_WORK_ROWS` + 3, 4) is scratch.
     """
@@ -314,7 +316,23 @@ def nearest_shape_point(center, kind, normal, offset, size, position, frame, poi
     f2 = frame[0, 2] * (center[0] - position[0]) + frame[1, 2] * (center[1] - position[1]) \
         + frame[2, 2] * (center[2] - position[2])
     radius = 0.0
-    if kind > CAPSULE:  # a polytope: Gilbert's nearest point, and the faces active there
+    if kind == CYLINDER:  # the radial and the axial clamps; on the side, d point / d center shrinks by r / rho
+        rho = math.sqrt(f0 * f0 + f1 * f1)
+        scale = 1.0 if rho <= size[0] else size[0] / rho
+        e0, e1 = (f0 / rho, f1 / rho) if rho > size[0] else (0.0, 0.0)
+        free2 = 1.0 if abs(f2) < size[1] else 0.0
+        f0, f1, f2 = scale * f0, scale * f1, min(size[1], max(-size[1], f2))
+        for i in range(3):
+            point[i] = position[i] + frame[i, 0] * f0 + frame[i, 1] * f1 + frame[i, 2] * f2
+        for i in range(3):
+            for j in range(3):
+                # frame (scale (I2 - e e^T) on x, y; free2 on z) frame^T
+                xi, yi = frame[i, 0], frame[i, 1]
+                xj, yj = frame[j, 0], frame[j, 1]
+                ei, ej = xi * e0 + yi * e1, xj * e0 + yj * e1
+                projector[i, j] = scale * (xi * xj + yi * yj - ei * ej) + free2 * frame[i, 2] * frame[j, 2]
+        return 0.0
+    if kind == POLYTOPE:  # a polytope: Gilbert's nearest point, and the faces active there
         local, near, axis = work[HULL_WORK_ROWS], work[HULL_WORK_ROWS + 1], work[HULL_WORK_ROWS + 2]
         local[0], local[1], local[2] = f0, f1, f2
         inside = not hull_nearest_point(size, local, work, near) > 0.0

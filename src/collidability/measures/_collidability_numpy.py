@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry._hull_kernel import HULL_HEADER
-from ..geometry._primitive_kernel import BOX, CAPSULE, POLYTOPE
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, POLYTOPE
 from .base import soft_inverse
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
@@ -190,6 +190,8 @@ def nearest_shape_points(centers: np.ndarray, half_spaces, primitives):
     for k in np.nonzero(primitives.kinds == POLYTOPE)[0]:  # convex meshes: every feature, plainly
         for li in range(L):
             local[li, k], free_p[li, k] = nearest_hull_point(primitives.sizes[k], raw_local[li, k])
+    for k in np.nonzero(primitives.kinds == CYLINDER)[0]:
+        local[:, k], free_p[:, k] = nearest_cylinder_points(sizes[k, 0], sizes[k, 1], raw_local[:, k])
     points_p = primitives.positions[None] + np.einsum("kia,lka->lki", frames, local)
     projectors_p = np.einsum("kia,lkab,kjb->lkij", frames, free_p, frames)
     radii = np.concatenate([np.zeros(len(normals)), np.where(primitives.kinds == CAPSULE, sizes[:, 0], 0.0)])
@@ -199,6 +201,20 @@ def nearest_shape_points(centers: np.ndarray, half_spaces, primitives):
     return (np.concatenate([points_h, points_p], axis=1).reshape(L, -1, 3),
             np.concatenate([np.broadcast_to(projectors_h, (L, len(normals), 3, 3)), projectors_p], axis=1),
             radii, velocities, np.concatenate([np.zeros((len(normals), 3)), spins_p]))
+
+
+def nearest_cylinder_points(radius: float, half_length: float, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The points (N, 3) of a cylinder along z nearest ``x`` (N, 3), and ``d point / d x`` (N, 3, 3),
+    in its frame: the radial distance clamped to the radius, the height to the half length."""
+    rho = np.linalg.norm(x[:, :2], axis=1)
+    outside = rho > radius
+    scale = np.where(outside, radius / np.where(outside, rho, 1.0), 1.0)
+    e = np.where(outside[:, None], x[:, :2] / np.where(outside, rho, 1.0)[:, None], 0.0)
+    points = np.column_stack([scale[:, None] * x[:, :2], np.clip(x[:, 2], -half_length, half_length)])
+    jacobians = np.zeros((len(x), 3, 3))
+    jacobians[:, :2, :2] = scale[:, None, None] * (np.eye(2) - np.einsum("ni,nj->nij", e, e))
+    jacobians[:, 2, 2] = (np.abs(x[:, 2]) < half_length).astype(float)
+    return points, jacobians
 
 
 def nearest_hull_point(row: np.ndarray, x: np.ndarray, tolerance: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:

@@ -56,6 +56,18 @@ def value_and_gradient(distances, witness, normals, joint_jacobians, support, fl
 
 
 @njit(cache=True, error_model="numpy")
+def place_links_at(model_int, model_float, work, q, joints, center_joint, rotation_joint, poses, link_poses, centers,
+                   rotations):
+    """The link ellipsoids' centres (L, 3) and rotations (L, 3, 3), world frame, at configuration
+    ``q``: the chain kernel's forward kinematics into ``poses`` (n, 4, 4), each link's joint pose
+    into ``link_poses`` (L, 4, 4), then the ellipsoids placed on them."""
+    joint_placements(model_int, model_float, work, q, poses)
+    for li in range(joints.shape[0]):
+        link_poses[li] = poses[joints[li]]
+    place_points(link_poses, center_joint, rotation_joint, centers, rotations)
+
+
+@njit(cache=True, error_model="numpy")
 def distances_along(model_int, model_float, work, qs, joints, center_joint, rotation_joint, radii, sphere_centers,
                     sphere_radii, iterations, distances):
     """The link-ellipsoid to obstacle-sphere signed distances at each configuration of ``qs``
@@ -72,10 +84,8 @@ def distances_along(model_int, model_float, work, qs, joints, center_joint, rota
     solved = np.empty((L, K), np.bool_)
     witness, normal = np.empty((L, K, 3)), np.empty((L, K, 3))
     for s in range(qs.shape[0]):
-        joint_placements(model_int, model_float, work, qs[s], poses)
-        for li in range(L):
-            link_poses[li] = poses[joints[li]]
-        place_points(link_poses, center_joint, rotation_joint, centers, rotations)
+        place_links_at(model_int, model_float, work, qs[s], joints, center_joint, rotation_joint, poses, link_poses,
+                       centers, rotations)
         polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers[s], sphere_radii, iterations, solved,
                                 distances[s], witness, normal)
         for li in range(L):
@@ -101,10 +111,8 @@ def primitive_distances_along(model_int, model_float, work, qs, joints, center_j
     centers, rotations = np.empty((L, 3)), np.empty((L, 3, 3))
     records = np.empty((L, K, PAIR_SIZE))
     for s in range(qs.shape[0]):
-        joint_placements(model_int, model_float, work, qs[s], poses)
-        for li in range(L):
-            link_poses[li] = poses[joints[li]]
-        place_points(link_poses, center_joint, rotation_joint, centers, rotations)
+        place_links_at(model_int, model_float, work, qs[s], joints, center_joint, rotation_joint, poses, link_poses,
+                       centers, rotations)
         primitive_pairs(centers, rotations, radii, link_joints, kinds, sizes, positions[s], frames[s], iterations,
                         records)
         for li in range(L):

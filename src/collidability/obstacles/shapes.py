@@ -4,8 +4,9 @@ A shape has a ``kind`` (the name of its packed block in a scene sample,
 :class:`~collidability.obstacles.scene.ObstacleSample`) and a bounding radius about its frame's
 origin (infinite for a half-space). The sphere is the paper's obstacle (Eq. 8): its centre is
 the frame's origin. A half-space is a floor, a wall or a table top: the solid side of a plane
-through the frame's origin. A box (a shelf board, a crate, a table) and a capsule (a pole, a
-forearm) are centred on the frame's origin; they pack into one block of convex primitives.
+through the frame's origin. A box (a shelf board, a crate, a table), a capsule (a pole, a
+forearm) and a cylinder (a post, a can) are centred on the frame's origin; they pack into one
+block of convex primitives, with convex meshes.
 """
 
 from __future__ import annotations
@@ -152,6 +153,39 @@ class Capsule(Shape):
         import coal
 
         return coal.Capsule(self.radius, self.length)
+
+
+@dataclass(frozen=True)
+class Cylinder(Shape):
+    """The solid cylinder of ``radius`` about the frame's z axis, from ``-length/2`` to
+    ``length/2`` (coal's ``Cylinder(radius, length)``; MuJoCo's size is ``[radius, length / 2]``).
+
+    Its distances are exact: side, caps and rims
+    (:mod:`collidability.geometry._primitive_kernel`).
+
+    Attributes:
+        radius: > 0 [m].
+        length: > 0 [m].
+    """
+
+    kind: ClassVar[str] = "primitive"
+    radius: float
+    length: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radius", _positive_lengths([self.radius], 1, "Cylinder: radius")[0])
+        object.__setattr__(self, "length", _positive_lengths([self.length], 1, "Cylinder: length")[0])
+
+    @property
+    def bounding_radius(self) -> float:
+        """The distance from the centre to a rim [m]."""
+        return float(np.hypot(0.5 * self.length, self.radius))
+
+    def coal_shape(self):
+        """coal's ``Cylinder``."""
+        import coal
+
+        return coal.Cylinder(self.radius, self.length)
 
 
 #: The shape kinds a scene packs, in the order of :class:`~collidability.obstacles.scene.ObstacleSample`'s blocks.

@@ -20,8 +20,8 @@ from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 from pinocchio.visualize import MeshcatVisualizer
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE
-from ..obstacles import Box, Capsule, ConvexMesh, HalfSpace, Shape, Sphere, as_scene
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER
+from ..obstacles import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Shape, Sphere, as_scene
 
 HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
 HALF_SPACE_CAMERA_GAP = 0.3  # [m]: the camera starts at least this far on a half-space's free side
@@ -225,6 +225,10 @@ def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float], opacity: fl
             T[2, 3] = z
             node["shape"][name].set_transform(T)
         return
+    if isinstance(shape, Cylinder):
+        node["shape"]["body"].set_object(mg.Cylinder(shape.length, shape.radius), material)
+        node["shape"]["body"].set_transform(_y_to_z())
+        return
     if isinstance(shape, ConvexMesh):
         node["shape"].set_object(mg.TriangularMeshGeometry(shape.vertices, shape.triangles), material)
         return
@@ -247,6 +251,8 @@ def _boxes_crossed(a: np.ndarray, b: np.ndarray, boxes) -> int:
             half = size[:3]
         elif kind == CAPSULE:
             half = np.array([size[0], size[0], size[0] + size[1]])
+        elif kind == CYLINDER:
+            half = np.array([size[0], size[0], size[1]])
         else:
             half = np.full(3, size[3])  # a polytope row's scale: its largest corner norm
         start, step = frame.T @ (a - position), frame.T @ (b - a)
