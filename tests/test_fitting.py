@@ -19,8 +19,13 @@ from collidability.robot import Robot
 ARMS = ["panda", "ur5", "kinova", "xarm7", "z1", "talos_left_arm"]
 
 
-def tight_mvee_volume(points: np.ndarray, tol: float = 1e-6) -> float:
-    """The test's own MVEE (Khachiyan with Todd-Yildirim away steps), to a tight tolerance."""
+def tight_mvee_volume(points: np.ndarray, tol: float = 1e-4) -> float:
+    """The test's own MVEE (Khachiyan with Todd-Yildirim away steps), to a tight tolerance.
+
+    The volume is the dual ellipsoid's, before it is scaled to hold every point: it grows to
+    the optimum from below as the iteration goes on, so a looser ``tol`` only makes the bound
+    ``fitted <= 1.05 x this`` stricter. At 1e-4 it is within 1.2e-4 of the 1e-6 value on the
+    Kinova's links, and 40 to 70 times faster."""
     from scipy.spatial import ConvexHull
 
     pts = points[ConvexHull(points).vertices]

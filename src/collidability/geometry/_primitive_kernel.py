@@ -13,7 +13,8 @@ convex mesh's hull) face, edge or corner. Each feature has an exact solve:
   plane normal to ``k`` (the ellipse of the ``Sigma`` block off ``k``), by the monotone Newton
   iteration of the point-ellipsoid solve;
 - point: the point-ellipsoid solve (:func:`collidability.geometry._distance_kernel.point_in_axes`);
-- circle: Newton on the angle of the circle's point, each point by the point solve (:func:`_circle`).
+- circle: Newton's method on the angle of the circle's point and the point solve's multiplier
+  together (:func:`_circle`).
 
 An active set picks the feature: start from the ellipsoid's centre, take the feature its
 nearest box point lies on (a polytope's: by Gilbert's algorithm,
@@ -450,11 +451,68 @@ def _circle(Q, radii, a2, c, radius, height, phi, iterations, vec):
     ``(outside, d, phi)``, ``q`` (``vec[3]``) the ellipsoid's nearest point and ``n``
     (``vec[4]``) the unit normal from ellipsoid to circle (obstacle frame).
 
-    Newton on the angle: ``g(phi) = d_E(x(phi))``, ``x(phi) = (r cos phi, r sin phi, height)``,
-    ``g' = n . t`` with the tangent ``t = (-r sin phi, r cos phi, 0)``, ``g'' = t^T H t - n . (x -
-    centre)`` with ``H`` the point distance's Hessian; steps at most :data:`CIRCLE_STEP`, and
-    down the slope where ``g''`` is not positive. A local minimum: the caller's certificate
-    decides."""
+    In the ellipsoid's axes, the circle's point ``p(phi)`` and the point solve's multiplier ``t``
+    (the nearest point ``y_i = a_i^2 p_i / (a_i^2 + t)``) solve together, by Newton's method on
+
+        F = sum a_i^2 p_i^2 / (a_i^2 + t)^2 - 1 = 0       (y on the ellipsoid),
+        G = sum p_i p'_i / (a_i^2 + t) = 0                 ((p - y) . p' = 0: stationary in phi),
+
+    from the point solve at ``phi``; a final point solve gives the record. Where that iteration
+    leaves its bounds (a step over :data:`CIRCLE_STEP`, ``t <= 0``) or ends farther than it
+    started (a stationary point that is no minimum), :func:`_circle_by_angle` takes over from
+    ``phi``. A local minimum: the caller's certificate decides."""
+    local, y, ny, q, n = vec[0], vec[1], vec[2], vec[3], vec[4]
+    start = phi
+    co, si = math.cos(phi), math.sin(phi)
+    ok, d = _point(Q, radii, a2, c, radius * co, radius * si, height, iterations, local, y, ny, q, n)
+    if not ok:
+        return False, 0.0, phi
+    d_start = d
+    gs = 0.0
+    ss = 0.0
+    for i in range(3):
+        gs += (local[i] - y[i]) * y[i] / a2[i]
+        ss += (y[i] / a2[i]) ** 2
+    t = gs / ss
+    for _ in range(iterations):
+        F, G, F_phi, F_t, G_phi, G_t = -1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for i in range(3):  # p, p' and p'' in the axes: the circle's centre plus r (cos, sin) on its x and y
+            base = Q[0, i] * (0.0 - c[0]) + Q[1, i] * (0.0 - c[1]) + Q[2, i] * (height - c[2])
+            spoke = radius * (co * Q[0, i] + si * Q[1, i])
+            p = base + spoke
+            dp = radius * (-si * Q[0, i] + co * Q[1, i])
+            k = 1.0 / (a2[i] + t)
+            F += a2[i] * p * p * k * k
+            G += p * dp * k
+            F_phi += 2.0 * a2[i] * p * dp * k * k
+            F_t -= 2.0 * a2[i] * p * p * k * k * k
+            G_phi += (dp * dp - p * spoke) * k
+            G_t -= p * dp * k * k
+        det = F_phi * G_t - F_t * G_phi
+        if not abs(det) > 0.0:
+            return _circle_by_angle(Q, radii, a2, c, radius, height, start, iterations, vec)
+        step_phi = (-F * G_t + F_t * G) / det
+        step_t = (-F_phi * G + G_phi * F) / det
+        if not (abs(step_phi) <= CIRCLE_STEP and t + step_t > 0.0):
+            return _circle_by_angle(Q, radii, a2, c, radius, height, start, iterations, vec)
+        phi += step_phi
+        t += step_t
+        co, si = math.cos(phi), math.sin(phi)
+        if abs(step_phi) <= 1e-15 and abs(step_t) <= 1e-15 * (1.0 + t):
+            break
+    ok, d = _point(Q, radii, a2, c, radius * co, radius * si, height, iterations, local, y, ny, q, n)
+    if not (ok and d <= d_start):  # uphill: a stationary point that is no minimum
+        return _circle_by_angle(Q, radii, a2, c, radius, height, start, iterations, vec)
+    return ok, d, phi
+
+
+@njit(cache=True, error_model="numpy")
+def _circle_by_angle(Q, radii, a2, c, radius, height, phi, iterations, vec):
+    """:func:`_circle`, by Newton's method on the angle alone, each point by the point solve:
+    ``g(phi) = d_E(x(phi))``, ``x(phi) = (r cos phi, r sin phi, height)``, ``g' = n . t`` with the
+    tangent ``t = (-r sin phi, r cos phi, 0)``, ``g'' = t^T H t - n . (x - centre)`` with ``H`` the
+    point distance's Hessian; steps at most :data:`CIRCLE_STEP`, and down the slope where ``g''``
+    is not positive."""
     local, y, ny, q, n, tangent = vec[0], vec[1], vec[2], vec[3], vec[4], vec[TANGENT]
     for _ in range(iterations):
         co, si = math.cos(phi), math.sin(phi)
@@ -480,13 +538,16 @@ def _circle(Q, radii, a2, c, radius, height, phi, iterations, vec):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _cylinder_gap(sigma, c, radius, half_length, q, n):
-    """The duality gap of the cylinder candidate ``(q, n)``: ``|q - proj(q)| - (min_C n . x - max_E n . x)``."""
-    rho = math.sqrt(q[0] * q[0] + q[1] * q[1])
-    e_r = max(0.0, rho - radius)
-    e_z = q[2] - min(half_length, max(-half_length, q[2]))
+def _cylinder_gap(sigma, c, radius, half_length, q, n, d):
+    """The duality gap of the cylinder candidate ``(q, n, d)``: ``d + |P - proj(P)| - (min_C n . x
+    - max_E n . x)`` with ``P = q + d n`` the feature's point. ``d`` and that distance of ``P``
+    from the cylinder bound the true distance above, so the gap bounds ``d``'s error: a feature
+    that is only stationary (a circle's farthest point) does not certify."""
+    px, py, pz = q[0] + d * n[0], q[1] + d * n[1], q[2] + d * n[2]
+    e_r = max(0.0, math.sqrt(px * px + py * py) - radius)
+    e_z = max(0.0, abs(pz) - half_length)
     lower = -half_length * abs(n[2]) - radius * math.sqrt(n[0] * n[0] + n[1] * n[1]) - _support(sigma, c, n)
-    return math.sqrt(e_r * e_r + e_z * e_z) - lower
+    return d + math.sqrt(e_r * e_r + e_z * e_z) - lower
 
 
 @njit(cache=True, error_model="numpy")
@@ -528,7 +589,7 @@ def _cylinder(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out)
                                                  math.atan2(q[1], q[0]), iterations, vec)
         if not ok:
             break
-        if _cylinder_gap(sigma, c, radius, half_length, q, n) <= CERTIFICATE_TOLERANCE * (1.0 + d):
+        if _cylinder_gap(sigma, c, radius, half_length, q, n, d) <= CERTIFICATE_TOLERANCE * (1.0 + d):
             _record(out, d, 1.0, feature, q, n, point, axis, size)
             return
     best = math.inf
@@ -541,7 +602,7 @@ def _cylinder(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out)
         ok, d, feature, size = _cylinder_feature(sigma, Q, radii, a2, c, radius, half_length, side, rim, phi,
                                                  iterations, vec)
         if ok:
-            gap = _cylinder_gap(sigma, c, radius, half_length, q, n)
+            gap = _cylinder_gap(sigma, c, radius, half_length, q, n, d)
             if gap < best and gap <= 1e2 * CERTIFICATE_TOLERANCE * (1.0 + d):
                 best = gap
                 _record(out, d, 1.0, feature, q, n, point, axis, size)
