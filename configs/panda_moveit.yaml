@@ -1,6 +1,6 @@
 # Franka Panda reaching into a shelf whose scene comes from MoveIt: scenes/shelf_scene.yaml is a
 # moveit_msgs/PlanningScene (world.collision_objects with primitives and primitive_poses, x y z w
-# quaternions). Its table, shelf boards, post (a cylinder, held by its 32-sided prism)
+# quaternions). Its table, shelf boards, post (an exact cylinder)
 # and ball join the obstacles below (docs/shapes.md, "Importing a MoveIt scene").
 name: panda_moveit
 description: Franka Panda reaching into a shelf imported from a MoveIt planning scene, a sphere crossing

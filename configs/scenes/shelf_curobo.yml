@@ -1,6 +1,6 @@
 # The shelf scene of shelf_scene.yaml as a cuRobo world config (WorldConfig YAML, as cuRobo's
 # collision_table.yml): poses are [x, y, z, qw, qx, qy, qz], w first (cuRobo's order). The post is a
-# cylinder (held by its 32-sided prism); a capsule given by base and tip stands beside
+# cylinder (exact); a capsule given by base and tip stands beside
 # it. A config imports it with `curobo_world: scenes/shelf_curobo.yml` (docs/shapes.md).
 cuboid:
   table: {dims: [1.6, 1.2, 0.04], pose: [0.3, 0.0, -0.02, 1.0, 0.0, 0.0, 0.0]}
