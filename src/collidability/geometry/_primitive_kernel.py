@@ -66,7 +66,7 @@ CIRCLE_STARTS = 4  # the angles, evenly spaced, the all-features round starts a 
 # point (9), a line frame's Sigma (10-12) and axes (13-15), the centre, witness and normal there (16-18), and
 # the hull solve's own scratch (HULL_ROWS on)
 NEAR, LINE_SIGMA, LINE_AXES, LINE_CENTER, LINE_WITNESS, LINE_NORMAL, HULL_ROWS = 9, 10, 13, 16, 17, 18, 20
-TANGENT = NEAR  # a circle's tangent in the ellipsoid's axes (a cylinder has no hull)
+TANGENT = NEAR  # a circle's centre or tangent in the ellipsoid's axes (a cylinder has no hull)
 VEC_ROWS = HULL_ROWS + HULL_WORK_ROWS
 
 
@@ -474,12 +474,14 @@ def _circle(Q, radii, a2, c, radius, height, phi, iterations, vec):
         gs += (local[i] - y[i]) * y[i] / a2[i]
         ss += (y[i] / a2[i]) ** 2
     t = gs / ss
+    centre = vec[TANGENT]  # the circle's centre in the axes
+    for i in range(3):
+        centre[i] = Q[0, i] * (0.0 - c[0]) + Q[1, i] * (0.0 - c[1]) + Q[2, i] * (height - c[2])
     for _ in range(iterations):
         F, G, F_phi, F_t, G_phi, G_t = -1.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for i in range(3):  # p, p' and p'' in the axes: the circle's centre plus r (cos, sin) on its x and y
-            base = Q[0, i] * (0.0 - c[0]) + Q[1, i] * (0.0 - c[1]) + Q[2, i] * (height - c[2])
             spoke = radius * (co * Q[0, i] + si * Q[1, i])
-            p = base + spoke
+            p = centre[i] + spoke
             dp = radius * (-si * Q[0, i] + co * Q[1, i])
             k = 1.0 / (a2[i] + t)
             F += a2[i] * p * p * k * k
