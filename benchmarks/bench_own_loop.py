@@ -7,6 +7,8 @@ Ratios are to one ``computeAllTerms`` pass timed in the same run; with pin-pink 
 Goals (issue 23): the paper's law p50 <= 10x computeAllTerms; with the filter p50 <= 40x,
 p99 <= 100x and p50 <= 0.2x pink's barrier step; with the look-ahead, the max step <= 1.5x the
 filter's own p99 (the spread look-ahead's rows: ``lookahead.spread_steps: 4`` and ``auto``).
+The workspace box's row (``controller.safety.workspace``, a ceiling 3.7 cm above the start) is
+what a user's barrier costs: its rows in Python, each step's filter handed over to Python.
 
 Run: python benchmarks/bench_own_loop.py [--duration S]
 """
@@ -18,7 +20,7 @@ import argparse
 from _common import panda_scene
 from bench_control_step import pink_step_us
 
-from collidability.experiment.config import load_config
+from collidability.experiment.config import WorkspaceConfig, load_config
 from collidability.experiment.latency import measure_latency
 from collidability.robot_registry import bundled_data_dir
 
@@ -32,6 +34,10 @@ def main() -> None:
             ("compute, with the filter", measure_latency(config, safety=True, lookahead=False, duration=duration)),
             ("compute, filter and look-ahead", measure_latency(config, safety=True, lookahead=True,
                                                                 duration=duration))]
+    workcell = config.model_copy(deep=True)  # a user's barrier: its rows in Python, the rest compiled
+    workcell.controller.safety.workspace = WorkspaceConfig(upper=[None, None, 0.45], margin=0.005)
+    rows.append(("compute, filter and a workspace box", measure_latency(workcell, safety=True, lookahead=False,
+                                                                       duration=duration)))
     for steps in (4, "auto"):
         spread = config.model_copy(deep=True)
         spread.controller.safety.lookahead.spread_steps = steps
@@ -50,7 +56,8 @@ def main() -> None:
     if pink is not None:
         print(f"| pink solve_ik, 10 barriers | {pink:.0f} | | | {pink / floor:.0f} | | |")
         print(f"filter p50 / pink: {filtered.percentile(50) / pink:.2f} (goal <= 0.2)")
-    for row in (2, 3, 4):
+    print(f"workspace box p50 / filter p50: {rows[3][1].percentile(50) / filtered.percentile(50):.2f}")
+    for row in (2, 4, 5):
         print(f"{rows[row][0]}: max / filter p99: {float(rows[row][1].step_us.max()) / filtered.percentile(99):.1f} "
               "(goal <= 1.5)")
 

@@ -55,7 +55,7 @@ def test_the_compiled_link_link_rows_match_coal_and_finite_differences(panda, pa
     compared = worst_dot = worst_ddot = 0.0
 
     def kernel_rows(state):
-        links, _, pairs, chain, params = filt.kernel_bundles(0)[:5]
+        links, _, pairs, _, chain, params = filt.kernel_bundles(0)[:6]
         filt.links.update(state)
         P = len(pairs[0])
         jac, lower, h, hdot, drift = np.zeros((P, panda.nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P)
@@ -126,9 +126,9 @@ def test_an_overlapping_link_pair_takes_the_python_step(panda, panda_ellipsoids)
     far = SceneSample(0.0, np.array([[3.0, 3.0, 3.0]]), np.zeros((1, 3)), np.array([0.1]), np.zeros(3))
     record = filt.filter(state, far, state.N.copy())
     assert record.min_self_distance == pytest.approx(d.min(), abs=1e-6)  # coal's, negative
-    links, joints, pairs, chain, params, rows, qp, out, active = filt.kernel_bundles(1)
+    links, joints, pairs, user, chain, params, rows, qp, out, active = filt.kernel_bundles(1)
     status = _filter_kernel.filter_step(
         (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot, state.joint_poses,
          state.J), kernel_scene(far.obstacles), links,
-        joints, pairs, chain, params, state.N.copy(), True, True, rows, qp, np.zeros(panda.nv), out, active)
+        joints, pairs, user, chain, params, state.N.copy(), True, True, rows, qp, np.zeros(panda.nv), out, active)
     assert status == _filter_kernel.NEEDS_PYTHON

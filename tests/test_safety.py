@@ -369,7 +369,7 @@ def test_compiled_rows_equal_their_numpy_reference(panda, panda_ellipsoids):
         state, scene = at(0.0)
         for select in (True, False):
             fast = filt.obstacle_rows(state, scene, select)
-            fast_distance = filt._min_obstacle_distance
+            fast_distance = filt.min_obstacle_distance
             slow, slow_distance = reference_safety.obstacle_rows(filt, state, scene, select)
             assert np.isclose(fast_distance, slow_distance, rtol=1e-12, atol=1e-12)
             assert np.array_equal(fast.pairs, slow.pairs)
@@ -378,7 +378,7 @@ def test_compiled_rows_equal_their_numpy_reference(panda, panda_ellipsoids):
                 assert np.allclose(a, b, rtol=1e-12, atol=1e-12 * (1 + np.abs(b).max(initial=0.0)))
         links = rng.integers(1, len(filt.links), 6)
         points = rng.normal(size=(6, 3))
-        for a, b in zip(filt._point_kinematics(state, links, points),
+        for a, b in zip(filt.point_kinematics(state, links, points),
                         reference_safety.point_kinematics(filt, state, links, points)):
             assert np.allclose(a, b, rtol=1e-12, atol=1e-12)
 

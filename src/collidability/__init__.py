@@ -10,6 +10,7 @@ The experiment layer (``load_config``, ``load_controller``, ``run_experiment``, 
 """
 
 from ._kernel_cache import refresh_stale_caches
+from .control.barriers import BarrierRows, PointBounds, RowBarrier
 from .control.hold import HoldController
 from .control.lookahead import LookaheadSupervisor
 from .control.lookahead_settings import LookaheadSettings
@@ -63,10 +64,10 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "BangBangLine", "Box", "Capsule", "CollidabilityError", "Cylinder", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HalfSpace", "HoldController",
+    "BangBangLine", "BarrierRows", "Box", "Capsule", "CollidabilityError", "Cylinder", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HalfSpace", "HoldController",
     "LookaheadSettings", "LookaheadSupervisor", "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "Obstacle", "ObstacleSet",
-    "PlanarPositionTask",
-    "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot",
+    "PlanarPositionTask", "PointBounds",
+    "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot", "RowBarrier",
     "RobotState", "SafetyFilter", "SafetyRecord", "SafetySettings", "Scene", "SceneSample", "SimulationLog", "Simulator",
     "Sphere", "SphereObstacle", "StaticMotion", "StepRecord", "Subtask", "Task", "TaskSample", "Trajectory",
     "UniformMotion", "WaypointMotion", "WaypointPath", "__version__", "clearance_series", "compute_metrics",

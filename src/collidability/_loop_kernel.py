@@ -30,7 +30,8 @@ from .measures._collidability_kernel import collidability_and_gradient
 from .measures._min_distance_kernel import value_and_gradient
 
 COLLIDABILITY, MANIPULABILITY, MIN_DISTANCE = 0, 1, 2  # subtask kinds
-NO_FILTER, SOLVE_FILTER, TEST_FILTER = 0, 1, 2  # the safety filter: none, solved here, its QP in Python
+# the safety filter: none, solved here, its QP in Python, or all of it in Python (a user's barriers)
+NO_FILTER, SOLVE_FILTER, TEST_FILTER, PYTHON_FILTER = 0, 1, 2, 3
 # what run_steps returns with the step index
 RUNNING, DONE, BAD_TORQUE, DIVERGED, PYTHON_STEP, FILTER_STEP = 0, 1, 2, 3, 4, 5
 
@@ -68,7 +69,9 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     place; ``g_prev`` and ``memory = (has g_prev, t_prev)`` carry ``gdot``'s history across calls.
     ``hold_damping >= 0`` runs :class:`~collidability.control.hold.HoldController`'s law instead of
     the paper's (no subtasks then); -1 runs the paper's. ``safety_mode``: :data:`NO_FILTER`,
-    :data:`SOLVE_FILTER` (the filter's whole step here) or :data:`TEST_FILTER` (its QP in Python);
+    :data:`SOLVE_FILTER` (the filter's whole step here), :data:`TEST_FILTER` (its QP in Python) or
+    :data:`PYTHON_FILTER` (all of it in Python: the filter has a user's barriers; every step then
+    returns :data:`FILTER_STEP`);
     ``safety``: :meth:`SafetyFilter.kernel_bundles` and the filtered torque's buffer;
     ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities (n, K_h, 3), accelerations
     (n, K_h, 3))``: the scene's half-spaces on the grid (the min-distance measure, the filter
@@ -241,17 +244,20 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
         if not math.isfinite(total):
             return k, BAD_TORQUE
         filter_status = _filter_kernel.TRANSPARENT
+        links, joints, pairs, user, chain, params, rows, qp, out, active, filtered = safety
         if safety_mode != NO_FILTER:
-            links, joints, pairs, chain, params, rows, qp, out, active, filtered = safety
             for j in range(nv):
                 log_tau_nominal[k, j] = tau[j]
+        if safety_mode == PYTHON_FILTER:  # the user's rows are Python's: the filter runs there
+            filter_status = _filter_kernel.NEEDS_PYTHON
+        elif safety_mode != NO_FILTER:
             filter_status = _filter_kernel.filter_step(
                 (M, N, q, v, J_world, terms[o_dJ: o_fpose].reshape((6, nv)), poses, J),
                 ((obstacle_positions[k], obstacle_velocities[k], obstacle_accelerations[k], obstacle_radii),
                  (plane_normals, plane_offsets[k], plane_velocities[k], plane_accelerations[k]),
                  (box_kinds, box_sizes, box_positions[k], box_frames[k], box_velocities[k], box_accelerations[k],
                   box_bounding, box_spins[k])), links,
-                joints, pairs, chain, params, log_tau_nominal[k], keep_task and hold_damping < 0.0,
+                joints, pairs, user, chain, params, log_tau_nominal[k], keep_task and hold_damping < 0.0,
                 safety_mode == SOLVE_FILTER, rows, qp, filtered, out, active)
             _log_filter(safety_log, k, filter_status, out, active)
             if filter_status == _filter_kernel.FILTERED:

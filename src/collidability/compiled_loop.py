@@ -32,7 +32,7 @@ from .control import _filter_kernel
 from .control.hold import HoldController
 from .control.lookahead_settings import BACKUP
 from .control.redundancy import RedundancyController, StepRecord
-from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
+from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord, no_user_rows
 from .engines import PinocchioEngine
 from .errors import DIVERGENCE_SPEED, CollidabilityError, SimulationDiverged, check_finite
 from .geometry._primitive_kernel import PAIR_SIZE
@@ -195,7 +195,7 @@ class StepKernel:
     def _safety_arrays(safety: SafetyFilter | None, K: int, K_h: int, K_p: int) -> tuple:
         """``(mode, bundles)``: how the kernel runs the filter (:data:`_loop_kernel.NO_FILTER`,
         ``SOLVE_FILTER``: the whole compiled step; ``TEST_FILTER``: its transparency test, the QP
-        in Python) and the filter's bundles for ``K`` obstacles (:meth:`SafetyFilter.kernel_bundles`,
+        in Python; ``PYTHON_FILTER``: the filter has a user's barriers, and runs in Python) and the filter's bundles for ``K`` obstacles (:meth:`SafetyFilter.kernel_bundles`,
         then the filtered torque's buffer)."""
         if safety is None:
             empty = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 0)),
@@ -208,10 +208,14 @@ class StepKernel:
                     np.zeros(0, np.int64))
             qp = (np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
                   np.zeros(2, np.int64))
-            bundles = (empty, joints, (np.zeros(0, np.int64), np.zeros(0, np.int64)), chain, np.zeros(16), rows, qp,
-                       np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64), np.zeros(0))
+            bundles = (empty, joints, (np.zeros(0, np.int64), np.zeros(0, np.int64)), no_user_rows(0), chain,
+                       np.zeros(16), rows, qp, np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64),
+                       np.zeros(0))
             return _loop_kernel.NO_FILTER, bundles
-        mode = _loop_kernel.SOLVE_FILTER if safety.compiled else _loop_kernel.TEST_FILTER
+        if safety.user_barriers:  # their rows are Python's: each step's filter runs there
+            mode = _loop_kernel.PYTHON_FILTER
+        else:
+            mode = _loop_kernel.SOLVE_FILTER if safety.compiled else _loop_kernel.TEST_FILTER
         return mode, (*safety.kernel_bundles(K, K_h, K_p), np.zeros(safety.robot.nv))
 
     @property
@@ -459,7 +463,8 @@ class CompiledStep:
             reactive = self.reactive
             kernel = StepKernel(reactive, reactive.state.chain, *counts)
             robot = reactive.robot
-            log = SimulationLog.allocate(2, robot.nq, robot.nv, robot.task_dim, sum(counts), kernel.names, 0.0)
+            log = SimulationLog.allocate(2, robot.nq, robot.nv, robot.task_dim, sum(counts), kernel.names, 0.0,
+                                         reactive.row_kinds)
             measures = np.zeros((len(kernel.names), 2))
             grid = np.zeros((3, 2, sphere_count, 3))  # positions, velocities, accelerations; row 1 is the step's
             radii = np.zeros(sphere_count)

@@ -169,7 +169,7 @@ class Simulator:
         if loop is not None:  # compile the loop's kernel too, on a one-step run
             names = [s.measure.name for s in self.controller.subtasks]
             scratch = SimulationLog.allocate(2, model.nq, model.nv, self.robot.task_dim, len(self.obstacles), names,
-                                             self.dt)
+                                             self.dt, self.reactive.row_kinds)
             try:
                 loop.run(q, v, 1, scratch)
             except CollidabilityError:
@@ -216,7 +216,7 @@ class Simulator:
             raise CollidabilityError(f"duration {duration} s is shorter than one step of dt = {self.dt} s")
         names = [s.measure.name for s in self.controller.subtasks]
         log = SimulationLog.allocate(n_steps + 1, model.nq, model.nv, self.robot.task_dim, len(self.obstacles),
-                                     names, self.dt)
+                                     names, self.dt, self.reactive.row_kinds)
         log.engine = self.engine.name
         self.reactive.reset()
         compiled = self._compiled_loop()

@@ -41,7 +41,8 @@ class SimulationLog:
     Row k holds the state at ``t[k]`` and the torque applied over ``[t[k], t[k] + dt)``: ``tau``
     is the applied torque, ``tau_nominal`` the controller's (they differ only where the safety
     filter changed it). The ``safety_*`` arrays are :class:`SafetyRecord` fields per step
-    (``safety_active_rows`` (n, 6): binding rows per kind in ``ROW_KINDS`` order); all zero
+    (``safety_active_rows`` (n, R): binding rows per kind in ``row_kinds`` order, the filter's
+    :attr:`~collidability.control.safety.SafetyFilter.row_kinds`); all zero
     without a filter. ``engine_contacts`` and ``engine_penetration_m`` are the link-obstacle
     contacts the physics engine resolved over the step and their deepest penetration (always 0
     with the Pinocchio engine, which has no contact). :meth:`per_step_fields` lists the per-step
@@ -111,6 +112,7 @@ class SimulationLog:
     python_steps: int = 0
     lookahead_checks: int = 0
     lookahead_time_s: float = 0.0
+    row_kinds: tuple[str, ...] = ROW_KINDS
 
     @classmethod
     def per_step_fields(cls) -> list[str]:
@@ -118,9 +120,9 @@ class SimulationLog:
         return [f.name for f in fields(cls) if "axes" in f.metadata]
 
     @classmethod
-    def nbytes_for(cls, n: int, nq: int, nv: int, m: int, k: int, n_measures: int) -> int:
+    def nbytes_for(cls, n: int, nq: int, nv: int, m: int, k: int, n_measures: int, kinds: int = len(ROW_KINDS)) -> int:
         """The bytes :meth:`allocate` takes for ``n`` rows (its arrays, before any is filled)."""
-        axes = {"": 1, "nq": nq, "nv": nv, "m": m, "3": 3, "k3": 3 * k, "k4": 4 * k, "kinds": len(ROW_KINDS)}
+        axes = {"": 1, "nq": nq, "nv": nv, "m": m, "3": 3, "k3": 3 * k, "k4": 4 * k, "kinds": kinds}
         row = sum(axes[f.metadata["axes"]] * np.dtype(f.metadata["dtype"]).itemsize
                   for f in fields(cls) if "axes" in f.metadata)
         return n * (row + 8 * n_measures)
@@ -137,17 +139,20 @@ class SimulationLog:
                 f"{longest:,} steps ({longest * dt:.4g} s) fit: shorten simulation.duration or raise simulation.dt")
 
     @classmethod
-    def allocate(cls, n: int, nq: int, nv: int, m: int, k: int, measure_names: list[str], dt: float) -> SimulationLog:
+    def allocate(cls, n: int, nq: int, nv: int, m: int, k: int, measure_names: list[str], dt: float,
+                 row_kinds: tuple[str, ...] = ROW_KINDS) -> SimulationLog:
         """A log of ``n`` zeroed rows for an arm of ``nq``, ``nv``, ``m`` task rows and ``k`` obstacles,
-        with one value array per measure name; refused past :data:`MAX_LOG_BYTES`."""
+        with one value array per measure name and a binding-row count per filter row kind
+        (``row_kinds``: the filter's, :attr:`SafetyFilter.row_kinds`); refused past :data:`MAX_LOG_BYTES`."""
         cls.check_size(n, nq, nv, m, k, len(measure_names), dt)
         axes = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,), "3": (3,), "k3": (k, 3), "k4": (k, 4),
-                "kinds": (len(ROW_KINDS),)}
+                "kinds": (len(row_kinds),)}
         arrays: dict[str, Any] = {f.name: np.zeros((n, *axes[f.metadata["axes"]]), dtype=f.metadata["dtype"])
                                   for f in fields(cls) if "axes" in f.metadata}
         arrays["safety_min_self_distance"][:] = np.inf
         arrays["obstacle_quaternions"][..., 3] = 1.0
-        return cls(**arrays, measure_values={name: np.zeros(n) for name in measure_names}, dt=dt)
+        return cls(**arrays, measure_values={name: np.zeros(n) for name in measure_names}, dt=dt,
+                   row_kinds=tuple(row_kinds))
 
     def record(self, k: int, state: RobotState, rec: StepRecord, x_d: np.ndarray, obstacle_poses: np.ndarray,
                safety: SafetyRecord | None = None) -> None:

@@ -40,6 +40,7 @@ from ._safety_kernel import (
     separating_axis_bounds,
     write_barrier_row,
 )
+from .barriers import OBSTACLE_KIND, POSITION_KIND, SELF_KIND, SPEED_KIND, TASK_KIND, TORQUE_KIND
 from .safety_qp import ACTIVE_TOLERANCE, CAP_MARGIN, INFINITE_BOUND, SLACK_CURVATURE
 from .safety_settings import SLACK_TOLERANCE
 
@@ -277,8 +278,8 @@ def _solve(M, J_task, use_task, task_weight, a_nom, N, limit, lo, hi, jacobian, 
 
 
 @njit(cache=True, error_model="numpy")
-def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep_task, solve, rows, qp, tau, record,
-                active_rows):
+def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom, keep_task, solve, rows, qp, tau,
+                record, active_rows):
     """One step of :meth:`SafetyFilter.filter`; returns :data:`TRANSPARENT` (``tau = tau_nom``),
     :data:`FILTERED` (the QP ran) or :data:`NEEDS_PYTHON` (a link-link pair overlaps: coal's case;
     nothing is written then but ``record``'s distances). Without ``solve`` (a filter whose QP
@@ -300,6 +301,8 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
       moving_radii)``: the filter's links (:class:`FilterConstants`);
     - ``joints = (position_limited, q_min, q_max, v_max, idx_q, torque limits)``;
     - ``pairs = (first, second)``: the checked link-link pairs;
+    - ``user = (jacobian (E, nv), lower, h, hdot, weight, kind)``: the user barriers' rows at this
+      step (:meth:`SafetyFilter.user_rows`), stacked after the link-link rows;
     - ``chain = (model_int, model_float, work)``: the compiled chain, for the link-link drift;
     - ``params``: :meth:`SafetyFilter.kernel_params`;
     - ``rows = (centers, rotations, moving_centers, moving_rotations, solved, distance, witness,
@@ -312,7 +315,8 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
       :meth:`SafetyFilter.qp_problem`.
 
     ``record`` (:data:`RECORD_SIZE`,) gets the record's scalars in the slots :data:`INTERVENED`,
-    ...; ``active_rows`` (6,) the binding rows per kind (``ROW_KINDS``).
+    ...; ``active_rows`` the binding rows per kind (``SafetyFilter.row_kinds``: the registered
+    kinds at their indices in ``ROW_KINDS``, then the user's).
     """
     M, N, q, v, J_world, dJ_world, poses, J_task = state
     (positions, velocities, accelerations, obstacle_radii), planes, primitives = scene
@@ -321,6 +325,8 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
     joint_ids, center_joint, rotation_joint, radii, support, moving, moving_support, moving_radii = links
     position_limited, q_min, q_max, v_max, idx_q, limit = joints
     first, second = pairs
+    user_jacobian, user_lower, user_h, user_hdot, user_weight, user_kind = user
+    E = user_lower.shape[0]
     (centers, rotations, moving_centers, moving_rotations, solved, distance, witness, normal, jacobian, lower,
      h, hdot, drift, link_out, obstacle_out, kind) = rows
     H, g, C, l, u, x, z, sizes = qp
@@ -370,7 +376,7 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
                                        jacobian, lower, h, hdot, drift, link_out, obstacle_out, least)
         record[MIN_OBSTACLE_DISTANCE] = min(record[MIN_OBSTACLE_DISTANCE], least[0])
     for r in range(count):
-        kind[r] = 0
+        kind[r] = OBSTACLE_KIND
     self_out = np.empty(1)
     own = self_barrier_rows(q, v, J_world, chain, (joint_ids, center_joint, rotation_joint, radii, support), first,
                             second, params[8], gain, params[9], params[5], True, centers, rotations, jacobian, lower,
@@ -379,14 +385,17 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
     if own < 0 or (own > 0 and not solve):
         return NEEDS_PYTHON
     for r in range(count, count + own):
-        kind[r] = 1
+        kind[r] = SELF_KIND
         obstacle_out[r] = -1
-    total = count + own
+    built_in = count + own
+    total = built_in + E
     selected = np.arange(total)
     if total > max_rows:  # the most urgent first (a stable sort, as the Python filter's)
         urgency = np.empty(total)
-        for r in range(total):
+        for r in range(built_in):
             urgency[r] = h[r] + min(hdot[r], 0.0) * horizon
+        for e in range(E):
+            urgency[built_in + e] = user_h[e] + min(user_hdot[e], 0.0) * horizon
         selected = np.argsort(urgency, kind="mergesort")[:max_rows]
         record[DROPPED_ROWS] = total - max_rows
     P = selected.shape[0]
@@ -397,11 +406,19 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
     kinds = np.empty(P, np.int64)
     for p in range(P):
         r = selected[p]
+        if r >= built_in:  # a user's row, at its level's weight
+            e = r - built_in
+            for j in range(nv):
+                jac[p, j] = user_jacobian[e, j]
+            low[p] = user_lower[e]
+            kinds[p] = user_kind[e]
+            weights[p] = user_weight[e]
+            continue
         for j in range(nv):
             jac[p, j] = jacobian[r, j]
         low[p] = lower[r]
         kinds[p] = kind[r]
-        weights[p] = joint_weight if kind[r] == 1 else pair_weight  # link-link rows rank with the limits
+        weights[p] = joint_weight if kind[r] == SELF_KIND else pair_weight  # link-link rows rank with the limits
 
     # the transparency test
     a_nom = np.linalg.solve(M, tau_nom - N)
@@ -487,7 +504,7 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
         if not binding:
             continue
         if i < nv:
-            active_rows[4] += 1
+            active_rows[TORQUE_KIND] += 1
         elif i < 3 * nv:
             j = i - nv if i < 2 * nv else i - 2 * nv
             if i >= 2 * nv:  # a joint binds at most once (upper or lower), as row_values' "or"
@@ -499,10 +516,10 @@ def filter_step(state, scene, links, joints, pairs, chain, params, tau_nom, keep
                     continue
             nearest = speed_lo[j] if abs(x[j] - speed_lo[j]) < abs(x[j] - speed_hi[j]) else speed_hi[j]
             if abs(x[j] - nearest) <= 1e-9:
-                active_rows[3] += 1
+                active_rows[SPEED_KIND] += 1
             else:
-                active_rows[2] += 1
+                active_rows[POSITION_KIND] += 1
         elif i < 3 * nv + P:
             active_rows[kinds[i - 3 * nv]] += 1
-    active_rows[5] = 1 if task_slack > SLACK_TOLERANCE else 0
+    active_rows[TASK_KIND] = 1 if task_slack > SLACK_TOLERANCE else 0
     return FILTERED

@@ -42,7 +42,7 @@ def self_collision_lower_bounds(pairs: SelfCollisionPairs) -> np.ndarray:
 
 
 def point_kinematics(filt: SafetyFilter, state: RobotState, link_index: np.ndarray, points: np.ndarray):
-    """Numpy reference of ``SafetyFilter._point_kinematics``."""
+    """Numpy reference of ``SafetyFilter.point_kinematics``."""
     masks = filt.constants.support[link_index]  # (P, nv)
     J = state.joint_jacobians[None, :, :] * masks[:, None, :]  # (P, 6, nv)
     twist = J @ state.v  # (P, 6)

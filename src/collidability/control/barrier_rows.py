@@ -6,15 +6,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+INFINITE_BOUND = 1e20  # a bound that stands for none (proxsuite's infinite bound)
+
 
 @dataclass
 class BarrierRows:
-    """Clearance rows ``jacobian qddot >= lower``, with their barrier values (world frame).
+    """Barrier rows ``jacobian qddot >= lower``, with their barrier values (world frame).
 
     Attributes:
-        jacobian: (P, nv); lower: (P,); h, hdot: (P,) [m], [m/s]; drift: (P,) ``hddot`` at
-        ``qddot = 0`` [m/s^2]; kind: (P,) 0 link-obstacle, 1 link-link; pairs: (P, 2) indices
-        (link, obstacle) or (pair index, -1).
+        jacobian: (P, nv) the rows in ``qddot``.
+        lower: (P,) their lower bounds.
+        h: (P,) the barrier values, ``h >= 0`` is safe [m for clearance rows].
+        hdot: (P,) their rates [m/s].
+        drift: (P,) ``hddot`` at ``qddot = 0`` [m/s^2].
+        kind: (P,) the kind's index in the filter's ``row_kinds`` (the filter sets it).
+        pairs: (P, 2) what each row is about: (link, obstacle), (pair index, -1), or the
+            barrier's own labels (``PointBounds``: axis, 0 lower or 1 upper).
     """
 
     jacobian: np.ndarray

@@ -25,7 +25,7 @@ from ..state import RobotState
 from .hold import HoldController
 from .lookahead_settings import BACKUP
 from .redundancy import RedundancyController, StepRecord
-from .safety import SafetyFilter, SafetyRecord
+from .safety import ROW_KINDS, SafetyFilter, SafetyRecord
 from .trajectories import Trajectory
 
 if TYPE_CHECKING:
@@ -154,6 +154,11 @@ class ReactiveController:
             self.safety.reset()
         if self.lookahead is not None:
             self.lookahead.reset()
+
+    @property
+    def row_kinds(self) -> tuple[str, ...]:
+        """The filter's row kinds (:attr:`SafetyFilter.row_kinds`), the built-in ones without a filter."""
+        return self.safety.row_kinds if self.safety is not None else ROW_KINDS
 
     @property
     def live_obstacles(self) -> ObstacleSample | None:

@@ -81,6 +81,10 @@ quadprog (the same method) and proxsuite's dense solver (warm-started from the p
 solution). The filter never raises on an infeasible problem: the slacks absorb it, and the step
 is flagged.
 
+**Barriers.** Each kind of row is one module of :mod:`collidability.control.barriers` behind one
+interface; the filter stacks the registered kinds, then a user's (``barriers=``), and the
+record counts binding rows per kind in that order (:attr:`SafetyFilter.row_kinds`).
+
 **One compiled step.** With the ``active_set`` solver and an arm of revolute, prismatic or
 continuous joints, :meth:`SafetyFilter.filter` is one compiled call
 (:func:`collidability.control._filter_kernel.filter_step`: rows, selection, transparency, the QP
@@ -94,11 +98,11 @@ distance the compiled solver leaves to coal) the filter takes it for that step.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from ..engines.chain import ChainDynamics, unsupported_reason
 from ..errors import CollidabilityError
@@ -109,10 +113,27 @@ from ..obstacles import ObstacleSample
 from ..robot import Robot
 from ..state import RobotState
 from . import _filter_kernel
-from ._safety_kernel import obstacle_barrier_rows, pair_rates, point_kinematics
-from .barrier_rows import BarrierRows, empty_rows, stack_rows
-from .half_space_barrier import half_space_rows
-from .primitive_barrier import primitive_rows
+from ._safety_kernel import point_kinematics
+from .barrier_rows import BarrierRows, stack_rows
+from .barriers import (
+    BUILT_IN,
+    SELF_DRIFT_STEP,
+    SELF_KIND,
+    SPEED_GAP_PER_STEP,
+    TASK_KIND,
+    TORQUE_KIND,
+    Barrier,
+    JointBoundBarrier,
+    JointPositionBarrier,
+    JointSpeedBarrier,
+    LinkLinkBarrier,
+    LinkObstacleBarrier,
+    RowBarrier,
+    TaskCostBarrier,
+    TorqueBoundBarrier,
+    check_user_barriers,
+    checked_rows,
+)
 from .safety_qp import INFINITE_BOUND, SlotQP, slot_sizes, strict_safety
 from .safety_settings import (  # noqa: F401 - ROW_KINDS, PRIORITY_STEP: this module's interface too
     PRIORITY_STEP,
@@ -123,11 +144,6 @@ from .safety_settings import (  # noqa: F401 - ROW_KINDS, PRIORITY_STEP: this mo
     priority_weights,
 )
 from .self_collision import SelfCollisionPairs
-
-SELF_DRIFT_STEP = 1e-3  # [s] the central difference of link-link hdot
-# The speed rows close at most this share of the gap to the limit per control step: with 1 (reach
-# the limit in one step), RK4 at dt = 2 ms overshot a Panda joint by 8e-4 of its limit.
-SPEED_GAP_PER_STEP = 0.5
 
 
 class FilterConstants(NamedTuple):
@@ -163,6 +179,13 @@ class SafetyFilter:
     torque. State kept between calls: the QP's last solution (its warm start), cleared by
     :meth:`reset`. See the module docstring for the QP.
 
+    The rows come from barriers (:mod:`collidability.control.barriers`): the built-in kinds
+    (:data:`~collidability.control.barriers.BUILT_IN`), then ``barriers``, rows of the user's
+    (each a :class:`~collidability.control.barriers.RowBarrier`, such as
+    :class:`~collidability.control.barriers.PointBounds`). A user's rows are computed in Python
+    every step and enter the compiled step beside the built-in ones; in the simulator they hand
+    each step's filter to Python (the rest of the step stays compiled).
+
     Args:
         robot: the arm.
         ellipsoids: one ellipsoid per link, in link frames (:func:`fit_link_ellipsoids`).
@@ -172,11 +195,12 @@ class SafetyFilter:
             besides the neutral pose (give the start pose).
         torque_limits: (nv,) [N m]; the robot's by default.
         backend: ``numba`` (compiled link-obstacle rows) or ``numpy`` (their reference).
+        barriers: the user's row barriers, stacked after the built-in ones.
     """
 
     def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], settings: SafetySettings | None = None,
                  dt: float = 1e-3, reference_qs: tuple = (), torque_limits: npt.ArrayLike | None = None,
-                 backend: str = "numba") -> None:
+                 backend: str = "numba", barriers: Sequence[Barrier] = ()) -> None:
         if not (np.isfinite(dt) and dt > 0):
             raise CollidabilityError(f"safety filter: dt must be > 0 s, got {dt}")
         self.robot = robot
@@ -195,41 +219,33 @@ class SafetyFilter:
         self._support = np.ascontiguousarray(links.support)  # (L, nv)
         self._moving_support = np.ascontiguousarray(self._support[self._moving])
         self._moving_radii = np.ascontiguousarray(links.radii[self._moving])
-        self._row_buffers: tuple | None = None
         if backend not in ("numba", "numpy"):
             raise CollidabilityError(f"safety filter: backend must be 'numba' or 'numpy', got {backend!r}")
         self.backend = backend
-        self._shift_data = robot.model.createData()
 
-        model = robot.model
-        lower, upper = np.asarray(model.lowerPositionLimit, float), np.asarray(model.upperPositionLimit, float)
-        self._position_limited = np.zeros(nv, bool)
-        self._q_min = np.full(nv, -np.inf)
-        self._q_max = np.full(nv, np.inf)
-        speed = np.asarray(model.velocityLimit, float)
-        self._v_max = np.where(np.isfinite(speed) & (speed > 0), speed * settings.speed_limit_scale, np.inf)
-        if settings.joint_limits:
-            for jid in range(1, model.njoints):
-                joint = model.joints[jid]
-                if joint.nq != 1:  # continuous joints (cos, sin): no position limit
-                    continue
-                lo, hi = lower[joint.idx_q], upper[joint.idx_q]
-                if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
-                    self._position_limited[joint.idx_v] = True
-                    self._q_min[joint.idx_v] = lo + settings.joint_limit_margin
-                    self._q_max[joint.idx_v] = hi - settings.joint_limit_margin
-        else:
-            self._v_max[:] = np.inf
-        self._idx_q = np.zeros(nv, dtype=int)
-        for jid in range(1, model.njoints):
-            joint = model.joints[jid]
-            self._idx_q[joint.idx_v] = joint.idx_q
+        built_in = tuple(kind() for kind in BUILT_IN)
+        user = tuple(barriers)
+        check_user_barriers(user, tuple(b.kind for b in built_in))
+        self.barriers: tuple[Barrier, ...] = built_in + user
+        for barrier in self.barriers:
+            barrier.bind(self)
+        self.user_barriers = user
+        self.row_kinds: tuple[str, ...] = tuple(b.kind for b in self.barriers)
+        self._rows = tuple((i, b) for i, b in enumerate(self.barriers) if isinstance(b, RowBarrier))
+        self._joint_bounds = tuple((i, b) for i, b in enumerate(self.barriers) if isinstance(b, JointBoundBarrier))
+        self._torque = next(b for b in self.barriers if isinstance(b, TorqueBoundBarrier))
+        self._task = next(b for b in self.barriers if isinstance(b, TaskCostBarrier))
+        self._obstacle = next(b for b in built_in if isinstance(b, LinkObstacleBarrier))
+        self._self = next(b for b in built_in if isinstance(b, LinkLinkBarrier))
+        self._position = next(b for b in built_in if isinstance(b, JointPositionBarrier))
+        self._speed = next(b for b in built_in if isinstance(b, JointSpeedBarrier))
 
         self.n_rows = settings.max_pair_rows
         # linear (exact-penalty) weights of the clearance and joint slacks; the task's is quadratic
         self._task_weight, self._pair_weight, self._joint_weight = priority_weights(settings)
+        self._level_weights = {"clearance": self._pair_weight, "limit": self._joint_weight}
         # the compiled step (_filter_kernel.filter_step): the chain for the link-link rows' drift
-        self._chain = ChainDynamics(model) if unsupported_reason(model) is None else None
+        self._chain = ChainDynamics(robot.model) if unsupported_reason(robot.model) is None else None
         self._kernel_arrays: dict[tuple[int, int, int], tuple] = {}  # per (sphere, half-space, primitive) count
         self._kernel_qp: tuple | None = None
         self._qps: dict[int, SlotQP] = {}  # one warm-started QP per number of pair slots
@@ -241,6 +257,11 @@ class SafetyFilter:
     def excluded_self_pairs(self):
         """The link pairs left out of self-collision, with the reason (:class:`ExcludedPair`)."""
         return self.self_pairs.excluded
+
+    @property
+    def min_obstacle_distance(self) -> float:
+        """The smallest link-obstacle distance the last step's rows saw [m] (``inf``: none)."""
+        return self._min_obstacle_distance
 
     def reset(self) -> None:
         """Forget the warm start (new QP objects at the next solve)."""
@@ -270,10 +291,11 @@ class SafetyFilter:
                          self._joint_weight, float(s.priority == "safety"), float(NEWTON_ITERATIONS)])
 
     def kernel_bundles(self, obstacle_count: int, half_space_count: int = 0, primitive_count: int = 0) -> tuple:
-        """``(links, joints, pairs, chain, params, rows, qp, record, active_rows)``: the compiled
-        step's bundles and buffers for ``obstacle_count`` spheres, ``half_space_count``
+        """``(links, joints, pairs, user_rows, chain, params, rows, qp, record, active_rows)``: the
+        compiled step's bundles and buffers for ``obstacle_count`` spheres, ``half_space_count``
         half-spaces and ``primitive_count`` boxes and capsules (made once per set of counts; see
-        :func:`collidability.control._filter_kernel.filter_step`)."""
+        :func:`collidability.control._filter_kernel.filter_step`). ``user_rows`` holds no row:
+        :meth:`filter` hands each step's user rows over."""
         counts = (obstacle_count, half_space_count, primitive_count)
         entry = self._kernel_arrays.get(counts)
         if entry is None:
@@ -298,8 +320,8 @@ class SafetyFilter:
             qp = (np.zeros((n, n)), np.zeros(n), np.zeros((n_in, n)), np.zeros(n_in), np.zeros(n_in), np.zeros(n),
                   np.zeros(n_in), np.zeros(2, np.int64))
             entry = self._kernel_arrays[counts] = (
-                link_arrays, joints, pairs, chain, self.kernel_params, rows, qp,
-                np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64))
+                link_arrays, joints, pairs, no_user_rows(nv), chain, self.kernel_params, rows, qp,
+                np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(self.row_kinds), np.int64))
         return entry
 
     # ---- rows -------------------------------------------------------------------------------
@@ -307,10 +329,11 @@ class SafetyFilter:
     @property
     def constants(self) -> FilterConstants:
         """The filter's per-link and per-joint constants (:class:`FilterConstants`)."""
+        position = self._position
         return FilterConstants(self._moving, self._support, self._moving_support, self._moving_radii,
-                               self._position_limited, self._q_min, self._q_max, self._v_max, self._idx_q)
+                               position.limited, position.q_min, position.q_max, self._speed.v_max, position.idx_q)
 
-    def _point_kinematics(self, state: RobotState, link_index: np.ndarray, points: np.ndarray):
+    def point_kinematics(self, state: RobotState, link_index: np.ndarray, points: np.ndarray):
         """For links (P,) and world points (P, 3) fixed to them: velocity (P, 3), drift
         acceleration at ``qddot = 0`` (P, 3), Jacobian (P, 3, nv), angular velocity (P, 3).
         Compiled (:func:`collidability.control._safety_kernel.point_kinematics`), or with
@@ -327,118 +350,46 @@ class SafetyFilter:
         omega = (state.joint_jacobians[3:] @ (masks * state.v).T).T
         return velocity, drift, jac, omega
 
-
     def obstacle_rows(self, state: RobotState, scene: SceneSample, select: bool = True,
                       update_links: bool = True) -> BarrierRows:
-        """Barrier rows of the link-obstacle pairs that enter (all moving pairs with ``select=False``).
-
-        The compiled kernel (:func:`collidability.control._safety_kernel.obstacle_barrier_rows`);
-        :func:`collidability.control._safety_numpy.obstacle_rows` is the numpy version it is tested
-        against, and what ``backend="numpy"`` runs.
-        """
-        if self.backend == "numpy":
-            from ._safety_numpy import obstacle_rows as reference_obstacle_rows
-
-            rows, self._min_obstacle_distance = reference_obstacle_rows(self, state, scene, select, update_links)
-            return rows
-        s = self.settings
-        links, moving = self.links, self._moving
-        K, Lm, nv = len(scene.spheres.radii), len(self._moving), self.robot.nv
-        if update_links:  # ``filter`` places the links once per step for both kinds of rows
-            links.update(state)
-        self._min_obstacle_distance = np.inf
-        if K == 0 or Lm == 0:
-            return empty_rows(nv)
-        buffers = self._row_buffers
-        if buffers is None or buffers[1].shape != (Lm, K):
-            P = Lm * K
-            buffers = self._row_buffers = (
-                np.zeros((Lm, K), dtype=np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
-                np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P),
-                np.zeros(P, dtype=np.int64), np.zeros(P, dtype=np.int64))
-        accelerations = scene.spheres.accelerations
-        params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, float(select)])
-        count = obstacle_barrier_rows(
-            state.joint_jacobians, state.joint_jacobians_dot, state.v, self._moving_support,
-            np.ascontiguousarray(links.centers[moving]), np.ascontiguousarray(links.rotations[moving]),
-            self._moving_radii, np.ascontiguousarray(scene.spheres.positions, dtype=float),
-            np.ascontiguousarray(scene.spheres.velocities, dtype=float),
-            np.ascontiguousarray(accelerations, dtype=float), np.ascontiguousarray(scene.spheres.radii, dtype=float),
-            params, NEWTON_ITERATIONS, *buffers)
-        self._min_obstacle_distance = float(buffers[1].min())
-        jac, lower, h, hdot, drift, li, ki = (b[:count] for b in buffers[4:])
-        return BarrierRows(jac.copy(), lower.copy(), h.copy(), hdot.copy(), drift.copy(), np.zeros(count, dtype=int),
-                           np.stack([li, scene.spheres.indices[ki]], axis=1))
-
+        """Barrier rows of the link-sphere pairs that enter (all moving pairs with ``select=False``):
+        :meth:`LinkObstacleBarrier.sphere_rows <collidability.control.barriers.LinkObstacleBarrier.sphere_rows>`."""
+        if update_links:  # ``filter`` places the links once per step for every kind of row
+            self.links.update(state)
+        rows = self._obstacle.sphere_rows(state, scene, select)
+        self._min_obstacle_distance = self._obstacle.least_distance
+        return rows
 
     def self_rows(self, state: RobotState, select: bool = True, update_links: bool = True) -> BarrierRows:
-        """Barrier rows of the link-link pairs that enter (every checked pair with ``select=False``).
-
-        ``hddot``'s part at ``qddot = 0`` (every curvature and witness-sliding term included) is
-        the central difference of ``hdot`` along the current joint velocity,
-        ``(hdot(q + v delta, v) - hdot(q - v delta, v)) / (2 delta)`` with ``delta = 1 ms``:
-        an O(delta^2) approximation that costs two forward-kinematics passes per step with link-link rows.
-        """
-        s = self.settings
-        pairs = self.self_pairs
-        nv = self.robot.nv
-        self._min_self_distance = np.inf
-        if not len(pairs):
-            return empty_rows(nv)
+        """Barrier rows of the link-link pairs that enter (every checked pair with ``select=False``):
+        :meth:`LinkLinkBarrier.rows <collidability.control.barriers.LinkLinkBarrier.rows>`."""
         if update_links:
             self.links.update(state)
-        near = pairs.near_pairs(s.self_activation_distance) if select else np.arange(len(pairs))
-        if len(near) == 0:
-            return empty_rows(nv)
-        a_idx, b_idx = pairs.first[near], pairs.second[near]
-        d, pa, pb, n = pairs.witnesses(near)
-        self._min_self_distance = float(d.min())
-        _, _, ja, _ = self._point_kinematics(state, a_idx, pa)
-        _, _, jb, _ = self._point_kinematics(state, b_idx, pb)
-        jacobian = np.einsum("pi,pik->pk", n, jb - ja)
-        hdot = jacobian @ state.v
-        rates = []
-        involved = pairs.links_of(near)
-        rate = np.empty(len(near))
-        for sign in (1.0, -1.0):  # hdot at q +- v delta, same v
-            q_shift = pin.integrate(self.robot.model, state.q, sign * SELF_DRIFT_STEP * state.v)
-            pin.forwardKinematics(self.robot.model, self._shift_data, q_shift, state.v)
-            centers, rotations = self.links.placed(self._shift_data.oMi, involved)
-            _, qa, qb, m_ = pairs.witnesses(near, centers, rotations)
-            pair_rates(self._world_twists(involved), a_idx, b_idx, qa, qb, m_, rate)
-            rates.append(rate.copy())
-        hddot0 = (rates[0] - rates[1]) / (2.0 * SELF_DRIFT_STEP)
-        h = d - s.self_clearance_margin
-        k = s.barrier_gain
-        lower = -hddot0 - 2.0 * k * hdot - k * k * h
-        return BarrierRows(jacobian, lower, h, hdot, hddot0, np.ones(len(near), dtype=int),
-                           np.stack([near, np.full(len(near), -1)], axis=1))
-
-    def _world_twists(self, link_index: list[int]) -> np.ndarray:
-        """(L, 6) WORLD-frame spatial velocities (linear at the origin, angular) of the joints of
-        the links ``link_index`` from ``self._shift_data`` (after ``forwardKinematics(q, v)``);
-        the other rows are zero."""
-        model, data = self.robot.model, self._shift_data
-        out = np.zeros((len(self.links), 6))
-        for li in link_index:
-            jid = int(self.links.joint_ids[li])
-            if jid:
-                out[li] = pin.getVelocity(model, data, jid, pin.WORLD).vector
-        return out
+        rows = self._self.rows(state, None, select)
+        rows.kind[:] = SELF_KIND
+        self._min_self_distance = self._self.least_distance
+        return rows
 
     def joint_bounds(self, state: RobotState) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(speed_lo, speed_hi, position_lo, position_hi)`` (nv each) on qddot [rad/s^2 or m/s^2]."""
-        v = state.v
-        with np.errstate(invalid="ignore"):
-            gain = SPEED_GAP_PER_STEP / self.dt
-            speed_lo = np.where(np.isfinite(self._v_max), (-self._v_max - v) * gain, -INFINITE_BOUND)
-            speed_hi = np.where(np.isfinite(self._v_max), (self._v_max - v) * gain, INFINITE_BOUND)
-        k = self.settings.joint_limit_gain
-        q = state.q[self._idx_q]
-        lim = self._position_limited
-        pos_lo = np.where(lim, -k * k * (q - self._q_min) - 2.0 * k * v, -INFINITE_BOUND)
-        pos_hi = np.where(lim, k * k * (self._q_max - q) - 2.0 * k * v, INFINITE_BOUND)
-        return speed_lo, speed_hi, pos_lo, pos_hi
+        return (*self._speed.bounds(state), *self._position.bounds(state))
+
+    def user_rows(self, state: RobotState, scene: SceneSample) -> tuple:
+        """The user barriers' rows at ``state``, stacked, as the compiled step reads them:
+        ``(jacobian (E, nv), lower, h, hdot, weight, kind)`` (:func:`no_user_rows` without any)."""
+        nv = self.robot.nv
+        blocks, weights, kinds = [], [], []
+        for index, barrier in self._rows[len(self._rows) - len(self.user_barriers):]:
+            rows = checked_rows(barrier, barrier.rows(state, scene), nv)  # type: ignore[attr-defined]
+            blocks.append(rows)
+            weights.append(np.full(len(rows.lower), self._level_weights[barrier.level]))
+            kinds.append(np.full(len(rows.lower), index, dtype=np.int64))
+        if not blocks:
+            return no_user_rows(nv)
+        rows = stack_rows(*blocks)
+        return (np.ascontiguousarray(rows.jacobian, dtype=float), np.ascontiguousarray(rows.lower, dtype=float),
+                np.ascontiguousarray(rows.h, dtype=float), np.ascontiguousarray(rows.hdot, dtype=float),
+                np.concatenate(weights), np.concatenate(kinds))
 
     # ---- the filter -------------------------------------------------------------------------
 
@@ -458,32 +409,35 @@ class SafetyFilter:
         nv = self.robot.nv
         M, N = state.M, state.N
         a_nom = np.linalg.solve(M, tau_nom - N)
-        self.links.update(state)
-        obstacle = self.obstacle_rows(state, scene, update_links=False)
-        for shape_rows, block in ((half_space_rows, scene.half_spaces), (primitive_rows, scene.primitives)):
-            if len(block.indices):  # their rows are link-obstacle rows too
-                more, least = shape_rows(self, state, scene)
-                obstacle = stack_rows(obstacle, more)
-                self._min_obstacle_distance = min(self._min_obstacle_distance, least)
-        own = self.self_rows(state, update_links=False)
-        bounds = self.joint_bounds(state)
-        joint_lo, joint_hi = self.joint_interval(state, bounds)
-        record = SafetyRecord(tau_nom.copy(), tau_nom.copy(), min_obstacle_distance=self._min_obstacle_distance,
+        self.links.update(state)  # once per step, for every kind of row
+        blocks, weights, kinds = [], [], []
+        for index, barrier in self._rows:
+            rows = barrier.rows(state, scene)  # type: ignore[attr-defined]
+            if barrier in self.user_barriers:
+                rows = checked_rows(barrier, rows, nv)
+            rows.kind = np.full(len(rows.lower), index, dtype=int)
+            blocks.append(rows)
+            weights.append(np.full(len(rows.lower), self._level_weights[barrier.level]))
+            kinds.append(rows.kind)
+        self._min_obstacle_distance = self._obstacle.least_distance
+        self._min_self_distance = self._self.least_distance
+        stacked = stack_rows(*blocks)
+        joint_lo, joint_hi = self.joint_interval(state)
+        record = SafetyRecord(tau_nom.copy(), tau_nom.copy(), active_rows=np.zeros(len(self.row_kinds), dtype=int),
+                              min_obstacle_distance=self._min_obstacle_distance,
                               min_self_distance=self._min_self_distance)
 
-        jac = np.concatenate([obstacle.jacobian, own.jacobian])
-        lower = np.concatenate([obstacle.lower, own.lower])
-        kinds = np.concatenate([obstacle.kind, own.kind])
+        jac, lower = stacked.jacobian, stacked.lower
+        row_weights, row_kinds = np.concatenate(weights), np.concatenate(kinds)
         if len(lower) > self.n_rows:  # the most urgent first
-            urgency = np.concatenate([obstacle.h + np.minimum(obstacle.hdot, 0) * s.horizon,
-                                      own.h + np.minimum(own.hdot, 0) * s.horizon])
+            urgency = stacked.h + np.minimum(stacked.hdot, 0) * s.horizon
             keep = np.argsort(urgency, kind="stable")[: self.n_rows]
             record.dropped_rows = len(lower) - self.n_rows
-            jac, lower, kinds = jac[keep], lower[keep], kinds[keep]
+            jac, lower, row_weights, row_kinds = jac[keep], lower[keep], row_weights[keep], row_kinds[keep]
         P = len(lower)
         record.pair_rows = P
         tol = 1e-12
-        limit = self.torque_limits
+        limit = self._torque.bounds(state)
         if (np.all(np.abs(tau_nom) <= limit * (1 + tol)) and np.all(a_nom >= joint_lo - tol)
                 and np.all(a_nom <= joint_hi + tol) and (P == 0 or np.all(jac @ a_nom >= lower - tol))):
             return record  # transparent: the nominal keeps every row
@@ -493,10 +447,9 @@ class SafetyFilter:
         # scratch, so their QP has exactly the rows that entered
         slots = P if s.solver != "proxsuite" else next(size for size in slot_sizes(self.n_rows) if size >= P)
         qp = self._slot_qp(self._qps, slots)
-        task_jacobian = self.robot.task.jacobian(state) if keep_task else None
-        weights = np.where(kinds == 1, self._joint_weight, self._pair_weight)  # link-link rows rank with the limits
+        task_jacobian = self._task.jacobian(state) if keep_task else None
         problem = (M, N, tau_nom, a_nom, task_jacobian, self._task_weight, limit, joint_lo, joint_hi, jac, lower,
-                   weights)
+                   row_weights)
         x, failed = qp.solve(*problem)
         if (task_jacobian is not None and s.priority == "safety" and not failed
                 and np.abs(x[nv: 2 * nv + P]).max(initial=0.0) > SLACK_TOLERANCE):
@@ -516,28 +469,35 @@ class SafetyFilter:
             record.task_slack = float(np.abs(task_jacobian @ (qddot - a_nom)).max())
         record.infeasible = record.max_slack > SLACK_TOLERANCE
         torque_binding, joint_binding, pair_binding = qp.row_values(x)
-        pair_binding = pair_binding[:P]
         counts = record.active_rows
-        counts[0] = int(np.sum(pair_binding & (kinds == 0)))
-        counts[1] = int(np.sum(pair_binding & (kinds == 1)))
-        at_speed = np.isclose(qddot, self._speed_bound_hit(bounds, qddot), rtol=0.0, atol=1e-9)
-        counts[2] = int(np.sum(joint_binding & ~at_speed))
-        counts[3] = int(np.sum(joint_binding & at_speed))
-        counts[4] = int(np.sum(torque_binding))
-        counts[5] = int(record.task_slack > SLACK_TOLERANCE)
+        np.add.at(counts, row_kinds[pair_binding[:P]], 1)
+        # a binding joint row counts for the kind whose bound qddot sits at (speed first, as it holds alone)
+        by_bound = [(index, barrier.bounds(state)) for index, barrier in self._joint_bounds]  # type: ignore[attr-defined]
+        by_bound.sort(key=lambda entry: not self.barriers[entry[0]].holds_alone)  # type: ignore[attr-defined]
+        counted = np.zeros(nv, bool)
+        for index, (lo, hi) in by_bound[:-1]:
+            nearest = np.where(np.abs(qddot - lo) < np.abs(qddot - hi), lo, hi)
+            at = joint_binding & ~counted & np.isclose(qddot, nearest, rtol=0.0, atol=1e-9)
+            counts[index] += int(np.sum(at))
+            counted |= at
+        counts[by_bound[-1][0]] += int(np.sum(joint_binding & ~counted))
+        counts[TORQUE_KIND] = int(np.sum(torque_binding))
+        counts[TASK_KIND] = int(record.task_slack > SLACK_TOLERANCE)
         return record
 
     def _filter_compiled(self, state: RobotState, scene: SceneSample, tau_nom: np.ndarray,
                          keep_task: bool) -> SafetyRecord | None:
         """:meth:`filter` by the compiled step; ``None`` where a link-link pair overlaps (coal's case)."""
-        links, joints, pairs, chain, params, rows, qp, out, active = self.kernel_bundles(
+        links, joints, pairs, user, chain, params, rows, qp, out, active = self.kernel_bundles(
             len(scene.spheres.radii), len(scene.half_spaces.offsets), len(scene.primitives.indices))
+        if self.user_barriers:
+            user = self.user_rows(state, scene)
         scene_arrays = kernel_scene(scene.obstacles)
         state_arrays = (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot,
-                        state.joint_poses, np.ascontiguousarray(self.robot.task.jacobian(state)))
+                        state.joint_poses, self._task.jacobian(state))
         tau = np.empty(self.robot.nv)
-        status = _filter_kernel.filter_step(state_arrays, scene_arrays, links, joints, pairs, chain, params, tau_nom,
-                                            keep_task, True, rows, qp, tau, out, active)
+        status = _filter_kernel.filter_step(state_arrays, scene_arrays, links, joints, pairs, user, chain, params,
+                                            tau_nom, keep_task, True, rows, qp, tau, out, active)
         self._min_obstacle_distance = float(out[_filter_kernel.MIN_OBSTACLE_DISTANCE])
         self._min_self_distance = float(out[_filter_kernel.MIN_SELF_DISTANCE])
         if status == _filter_kernel.NEEDS_PYTHON:
@@ -555,26 +515,24 @@ class SafetyFilter:
             qp = qps[slots] = SlotQP(self.robot.nv, slots, self._joint_weight, s.solver, s.solver_tolerance)
         return qp
 
-    @staticmethod
-    def _speed_bound_hit(bounds: tuple[np.ndarray, ...], qddot: np.ndarray) -> np.ndarray:
-        """The joint-speed bound on qddot nearest to ``qddot`` (to tell speed from position rows),
-        from :meth:`joint_bounds`' output."""
-        lo, hi = bounds[0], bounds[1]
-        return np.where(np.abs(qddot - lo) < np.abs(qddot - hi), lo, hi)
+    def joint_interval(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
+        """(nv,) lower and upper bounds on qddot from the joint-bound barriers together.
 
-    def joint_interval(self, state: RobotState, bounds: tuple[np.ndarray, ...] | None = None
-                       ) -> tuple[np.ndarray, np.ndarray]:
-        """(nv,) lower and upper bounds on qddot from the speed and position rows together
-        (``bounds``: :meth:`joint_bounds` at ``state``, when already computed).
-
-        Where the two conflict (the position barrier asks to brake harder than the speed row
-        allows, or the reverse), the speed row alone holds: speed is the hard limit.
+        Where they conflict (the position barrier asks to brake harder than the speed row
+        allows, or the reverse), the barriers that hold alone (speed, the hard limit) hold by
+        themselves.
         """
-        speed_lo, speed_hi, pos_lo, pos_hi = bounds if bounds is not None else self.joint_bounds(state)
-        lo, hi = np.maximum(speed_lo, pos_lo), np.minimum(speed_hi, pos_hi)
+        nv = self.robot.nv
+        lo, hi = np.full(nv, -INFINITE_BOUND), np.full(nv, INFINITE_BOUND)
+        alone_lo, alone_hi = lo.copy(), hi.copy()
+        for _, barrier in self._joint_bounds:
+            b_lo, b_hi = barrier.bounds(state)  # type: ignore[attr-defined]
+            lo, hi = np.maximum(lo, b_lo), np.minimum(hi, b_hi)
+            if barrier.holds_alone:  # type: ignore[attr-defined]
+                alone_lo, alone_hi = np.maximum(alone_lo, b_lo), np.minimum(alone_hi, b_hi)
         conflict = lo > hi
         if conflict.any():
-            lo, hi = np.where(conflict, speed_lo, lo), np.where(conflict, speed_hi, hi)
+            lo, hi = np.where(conflict, alone_lo, lo), np.where(conflict, alone_hi, hi)
         return lo, hi
 
     def qp_problem(self) -> tuple[np.ndarray, ...]:
@@ -589,6 +547,11 @@ class SafetyFilter:
         if qp is None or qp.x is None:
             raise CollidabilityError("no QP has been solved since the last reset")
         return qp.H.copy(), qp.g.copy(), qp.C.copy(), qp.l.copy(), qp.u.copy(), qp.x.copy(), qp.z.copy()
+
+
+def no_user_rows(nv: int) -> tuple:
+    """The compiled step's ``user_rows`` bundle with no row, for ``nv`` joints."""
+    return (np.zeros((0, nv)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64))
 
 
 def kernel_scene(obstacles: ObstacleSample) -> tuple:

@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 
 from ._qp_kernel import SOLVED, solve_qp
+from .barrier_rows import INFINITE_BOUND  # noqa: F401 - this module's interface too
 from .safety_settings import SLACK_TOLERANCE
 
 SLACK_CURVATURE = 1.0  # the slacks' small quadratic cost (their weight is linear)
-INFINITE_BOUND = 1e20  # proxsuite's infinite bound
 ACTIVE_TOLERANCE = 1e-7  # a row binds within this (relative) of its bound (row_values)
 # the active-set solvers' margin on the lexicographic solve's slack caps [row units]: with caps exactly
 # at the least slack quadprog found them "inconsistent" on some steps; proxsuite takes them exactly

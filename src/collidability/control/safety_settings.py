@@ -12,9 +12,9 @@ from typing import Literal
 import numpy as np
 
 from ..errors import CollidabilityError
+from .barriers import ROW_KINDS  # noqa: F401 - the registered kinds; this module's interface too
 
 SOLVERS = ("active_set", "quadprog", "proxsuite")
-ROW_KINDS = ("obstacle", "self", "position", "velocity", "torque", "task")
 SLACK_TOLERANCE = 1e-6  # a safety slack above this [row units] flags the step infeasible
 PRIORITY_STEP = 100.0  # each priority level's slack weight over the one below (the filter's docstring)
 

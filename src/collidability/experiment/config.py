@@ -419,6 +419,33 @@ class LookaheadConfig(_Strict):
         return self
 
 
+class WorkspaceConfig(_Strict):
+    """A workcell's box that a point of the arm stays inside (ours, not the paper's): the filter's
+    :class:`collidability.control.barriers.PointBounds` rows, kind `workspace`."""
+
+    frame: str | None = None
+    """The frame the point is fixed to (a link or the end-effector's frame); null: the robot's end-effector."""
+    point: Vec3 = [0.0, 0.0, 0.0]
+    """The point in that frame [m]."""
+    lower: Annotated[list[float | None], Field(min_length=3, max_length=3)] = [None, None, None]
+    """The box's lower corner in the world frame [m]; null leaves an axis open."""
+    upper: Annotated[list[float | None], Field(min_length=3, max_length=3)] = [None, None, None]
+    """The box's upper corner in the world frame [m]; null leaves an axis open."""
+    margin: float = Field(0.0, ge=0)
+    """Kept inside the box by this much [m]."""
+    level: Literal["limit", "clearance"] = "limit"
+    """Where its rows rank: `limit` (with the joint limits) or `clearance` (with the link-obstacle rows)."""
+
+    @model_validator(mode="after")
+    def _bounded(self) -> WorkspaceConfig:
+        if all(v is None for v in (*self.lower, *self.upper)):
+            raise ValueError("give at least one bound in lower or upper (null leaves an axis open)")
+        for axis, (lo, hi) in enumerate(zip(self.lower, self.upper)):
+            if lo is not None and hi is not None and not lo < hi:
+                raise ValueError(f"lower[{axis}] = {lo} m must be below upper[{axis}] = {hi} m")
+        return self
+
+
 class SafetyConfig(_Strict):
     """The safety filter around the paper's law (ours, not the paper's): ``enabled``, the fields of
     :class:`collidability.control.safety.SafetySettings`, whose defaults these are, and its
@@ -441,6 +468,7 @@ class SafetyConfig(_Strict):
     max_pair_rows: int = Field(_SAFETY.max_pair_rows, ge=1)
     solver: Literal["active_set", "quadprog", "proxsuite"] = _SAFETY.solver
     lookahead: LookaheadConfig = LookaheadConfig()
+    workspace: WorkspaceConfig | None = None
 
 
 class ControllerConfig(_Strict):

@@ -28,7 +28,9 @@ from .outputs import table_cell
 #: the schema models whose keys are documented by a settings dataclass
 _SETTINGS_DOCS: dict[type, type] = {SafetyConfig: SafetySettings, LookaheadConfig: LookaheadSettings}
 _OWN_KEYS: dict[tuple[type, str], str] = {(SafetyConfig, "enabled"): "Run the safety filter (or `--safety` on the command line).",
-             (SafetyConfig, "lookahead"): "The look-ahead supervisor around the filter."}
+             (SafetyConfig, "lookahead"): "The look-ahead supervisor around the filter.",
+             (SafetyConfig, "workspace"): "A box a point of the arm stays inside (rows of kind `workspace`); "
+                                          "null: none."}
 
 
 @dataclass(frozen=True)

@@ -138,8 +138,9 @@ TRAJECTORY_ARRAYS: tuple[Output, ...] = (
     Output("safety_solver_failed", "", "The filter's QP solver failed.", shape="T"),
     Output("safety_max_slack", "", "The largest safety-row slack.", shape="T"),
     Output("safety_task_slack", "", "The task row's slack.", shape="T"),
-    Output("safety_active_rows", "", "Binding filter rows per kind: obstacle, self, position, velocity, "
-           "torque, task.", shape="T x R"),
+    Output("safety_active_rows", "", "Binding filter rows per kind, in safety_row_kinds' order: obstacle, self, "
+           "position, velocity, torque, task, then any of the user's (workspace).", shape="T x R"),
+    Output("safety_row_kinds", "", "The filter's row kinds, the columns of safety_active_rows.", shape="R"),
     Output("safety_pair_rows", "", "Link-obstacle rows in the filter's QP.", shape="T"),
     Output("safety_solve_time_us", "us", "The QP's solve time (0 where no QP ran): the process's CPU time in "
            "the compiled step, the wall time in the Python one.", shape="T"),

@@ -30,5 +30,7 @@ def load_result(result_dir: Path, config_from_dict):
     for name, value in empty.__dict__.items():  # files from older versions lack some arrays
         if isinstance(value, np.ndarray):
             fields.setdefault(name, data["tau"] if name == "tau_nominal" else value)
-    log = SimulationLog(**fields, steps=n, dt=float(cfg.simulation.dt), engine=cfg.simulation.engine)
+    kinds = tuple(str(k) for k in data["safety_row_kinds"]) if "safety_row_kinds" in data.files else \
+        experiment.simulator.reactive.row_kinds
+    log = SimulationLog(**fields, steps=n, dt=float(cfg.simulation.dt), engine=cfg.simulation.engine, row_kinds=kinds)
     return experiment, log

@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
+from ..control.barriers import PointBounds
 from ..control.hold import HoldController
 from ..control.lookahead import LookaheadSupervisor
 from ..control.lookahead_settings import LookaheadSettings
@@ -537,9 +538,13 @@ def build_safety_filter(config: ExperimentConfig, robot: Robot, ellipsoids: dict
                         torque_limits: np.ndarray) -> SafetyFilter:
     """The safety filter of ``controller.safety`` (its ``enabled`` flag aside)."""
     sc = config.controller.safety
-    settings = SafetySettings(**sc.model_dump(exclude={"enabled", "lookahead"}))
+    settings = SafetySettings(**sc.model_dump(exclude={"enabled", "lookahead", "workspace"}))
+    barriers = []
+    if sc.workspace is not None:
+        box = sc.workspace
+        barriers.append(PointBounds(box.frame, box.lower, box.upper, box.point, box.margin, level=box.level))
     return SafetyFilter(robot, ellipsoids, settings, config.simulation.dt, reference_qs=(q0,),
-                        torque_limits=torque_limits)
+                        torque_limits=torque_limits, barriers=barriers)
 
 
 def build_experiment(config: ExperimentConfig, measure: str | None = None,
@@ -651,6 +656,7 @@ def save_log(path: Path, log: SimulationLog, experiment: Experiment, clearance: 
     arrays: dict[str, Any] = {name: value for name, value in log.__dict__.items() if isinstance(value, np.ndarray)}
     arrays["obstacle_radii"] = obstacle_radii(experiment.obstacles)
     arrays["torque_limits"] = experiment.robot.torque_limits
+    arrays["safety_row_kinds"] = np.array(log.row_kinds)
     # C: the value of whichever measure ran (C_measure names it; zeros with none)
     arrays["C"] = log.measure_values.get(experiment.measure, np.zeros(log.steps)) \
         if experiment.measure != "none" else np.zeros(log.steps)
