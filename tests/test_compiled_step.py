@@ -5,6 +5,7 @@ the same state sequence fed to both."""
 import numpy as np
 import pytest
 
+from collidability import _loop_kernel
 from collidability.compiled_loop import CompiledStep
 from collidability.control.reactive import ReactiveController
 from collidability.errors import CollidabilityError, InvalidState
@@ -67,6 +68,9 @@ def test_compute_is_the_compiled_step_and_matches_the_python_step(stem, kwargs):
     assert worst <= 1e-9
     assert compiled.compiled_reason is None and isinstance(compiled.compiled_step(), CompiledStep)
     assert reference._compiled is None  # the reference never built it
+    # after the first call, compute calls run_steps' compiled overload itself (no typing of its bundles)
+    runners = compiled.compiled_step()._runners
+    assert runners and all(r is not _loop_kernel.run_steps for r in runners.values())
 
 
 def test_live_obstacles_and_a_changing_count_run_compiled_and_match():

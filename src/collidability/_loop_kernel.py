@@ -16,6 +16,7 @@ into the log's preallocated arrays. :mod:`collidability.compiled_loop` drives it
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -36,23 +37,154 @@ NO_FILTER, SOLVE_FILTER, TEST_FILTER, PYTHON_FILTER = 0, 1, 2, 3
 RUNNING, DONE, BAD_TORQUE, DIVERGED, PYTHON_STEP, FILTER_STEP = 0, 1, 2, 3, 4, 5
 
 
+class ChainArrays(NamedTuple):
+    """The compiled chain and the state's buffers (owners: :class:`~collidability.engines.chain.ChainDynamics`,
+    :class:`~collidability.state.RobotState`'s ``kernel_buffers``); ``terms`` gets the state pass."""
+
+    model_int: np.ndarray
+    model_float: np.ndarray
+    work: np.ndarray
+    scratch: np.ndarray
+    frame: np.ndarray
+    terms: np.ndarray
+
+
+class TaskTerms(NamedTuple):
+    """The task's rows and the pseudo-inverse's damping (owners: the robot and the state)."""
+
+    task_rows: np.ndarray
+    ee_mask: np.ndarray
+    ancestor: np.ndarray
+    threshold: float
+    max_damping: float
+    singular_manipulability: float
+
+
+class DesiredGrid(NamedTuple):
+    """The desired end-effector position, velocity and acceleration on the step grid (n, 3) (owner:
+    the trajectory)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+class SphereGrid(NamedTuple):
+    """The scene's spheres on the step grid: positions, velocities, accelerations (n, K, 3) and radii
+    (K,) (owner: the scene's sample)."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    radii: np.ndarray
+
+
+class SubtaskArrays(NamedTuple):
+    """The subtasks' kinds and gains and the obstacle measure's links and parameters (owners: the
+    controller and its measures)."""
+
+    link_joints: np.ndarray
+    center_joint: np.ndarray
+    rotation_joint: np.ndarray
+    link_radii: np.ndarray
+    link_support: np.ndarray
+    measure_params: np.ndarray
+    kinds: np.ndarray
+    gains: np.ndarray
+    newton_iterations: int
+
+
+class LawGains(NamedTuple):
+    """The law's gains and limits (owner: the controller); ``hold_damping >= 0`` runs the hold law."""
+
+    kp: np.ndarray
+    kv: np.ndarray
+    kn: np.ndarray
+    tau_max: np.ndarray
+    filter_time: float
+    speed_limits: np.ndarray
+    hold_damping: float
+
+
+class CarriedState(NamedTuple):
+    """What one call hands the next: ``q``, ``v`` (advanced in place), and ``gdot``'s history
+    ``g_prev`` and ``memory = (has g_prev, t_prev)``."""
+
+    q: np.ndarray
+    v: np.ndarray
+    g_prev: np.ndarray
+    memory: np.ndarray
+
+
+class StepBuffers(NamedTuple):
+    """The step's work arrays (owner: :class:`~collidability.compiled_loop.StepKernel`)."""
+
+    J: np.ndarray
+    J_pinv: np.ndarray
+    JJt_inv: np.ndarray
+    dJ_task: np.ndarray
+    ee_position: np.ndarray
+    task_velocity: np.ndarray
+    link_poses: np.ndarray
+    centers: np.ndarray
+    rotations: np.ndarray
+    values: np.ndarray
+    labels: np.ndarray
+    phis: np.ndarray
+    sums: np.ndarray
+    jac_p: np.ndarray
+    jac_w: np.ndarray
+    link_velocity: np.ndarray
+    d_qdot: np.ndarray
+    gradient: np.ndarray
+    solved: np.ndarray
+    witness: np.ndarray
+    normals: np.ndarray
+    distances: np.ndarray
+    g: np.ndarray
+    gdot: np.ndarray
+    xddot_ref: np.ndarray
+    tau_R: np.ndarray
+    edot_N: np.ndarray
+    tau_N: np.ndarray
+    tau: np.ndarray
+    q_next: np.ndarray
+    v_next: np.ndarray
+
+
+class LogRows(NamedTuple):
+    """The log's per-step arrays the kernel writes (owner: :class:`~collidability.simulation_log.SimulationLog`;
+    ``measures`` (S, n) the subtasks' values)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    tau_R: np.ndarray
+    tau_N: np.ndarray
+    tau_N_applied: np.ndarray
+    x_e: np.ndarray
+    x_d: np.ndarray
+    error: np.ndarray
+    edot_N: np.ndarray
+    g: np.ndarray
+    gdot: np.ndarray
+    alpha: np.ndarray
+    scale: np.ndarray
+    manipulability: np.ndarray
+    measures: np.ndarray
+    saturated: np.ndarray
+    infeasible: np.ndarray
+    damped: np.ndarray
+    penetration: np.ndarray
+    speed_limited: np.ndarray
+    tau_nominal: np.ndarray
+
+
 @njit(cache=True, error_model="numpy")
-def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
-              model_int, model_float, work, scratch, frame, terms,
-              task_rows, ee_mask, ancestor, threshold, max_damping, singular_manipulability,
-              xd, xd_dot, xd_ddot, obstacle_positions, obstacle_velocities, obstacle_radii,
-              link_joints, center_joint, rotation_joint, link_radii, link_support, measure_params,
-              kinds, gains, kp, kv, kn, tau_max, filter_time, speed_limits, hold_damping, newton_iterations, python_at,
-              safety_mode, safety, obstacle_accelerations, half_spaces, primitives, keep_task, stop_when_filtered,
-              q, v, g_prev, memory,
-              J, J_pinv, JJt_inv, dJ_task, ee_position, task_velocity, link_poses, centers, rotations,
-              values, labels, phis, sums, jac_p, jac_w, link_velocity, d_qdot, gradient,
-              solved, witness, normals, distances,
-              g, gdot, xddot_ref, tau_R, edot_N, tau_N, tau, q_next, v_next,
-              log_t, log_q, log_dq, log_tau, log_tau_R, log_tau_N, log_tau_N_applied, log_x_e, log_x_d,
-              log_error, log_edot_N, log_g, log_gdot, log_alpha, log_scale, log_manipulability, log_measures,
-              log_saturated, log_infeasible, log_damped, log_penetration, log_speed_limited, log_tau_nominal,
-              safety_log):
+def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed, chain, task, desired, spheres, half_spaces,
+              primitives, subtasks, law, python_at, safety_mode, safety, keep_task, stop_when_filtered, carried,
+              buffers, log, safety_log):
     """Steps ``k_start`` to ``k_stop - 1`` of :meth:`collidability.simulation.Simulator.run`'s loop.
 
     Returns ``(k, status)``: :data:`RUNNING` with ``k = k_stop``, or earlier with
@@ -84,7 +216,27 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed,
     ``keep_task``: the controller has a task (the hold law keeps none); ``stop_when_filtered``:
     return :data:`RUNNING` after the first step where the filter changed the torque (integrated;
     the look-ahead's check is armed by it); ``safety_log``: the log's ``safety_*`` arrays.
+
+    The other arguments are named bundles, one per owner: ``chain`` (:class:`ChainArrays`), ``task``
+    (:class:`TaskTerms`), ``desired`` (:class:`DesiredGrid`), ``spheres`` (:class:`SphereGrid`),
+    ``subtasks`` (:class:`SubtaskArrays`), ``law`` (:class:`LawGains`), ``carried``
+    (:class:`CarriedState`), ``buffers`` (:class:`StepBuffers`) and ``log`` (:class:`LogRows`);
+    ``python_at`` (n,) marks the steps that must run in Python.
     """
+    model_int, model_float, work, scratch, frame, terms = chain
+    task_rows, ee_mask, ancestor, threshold, max_damping, singular_manipulability = task
+    xd, xd_dot, xd_ddot = desired
+    obstacle_positions, obstacle_velocities, obstacle_accelerations, obstacle_radii = spheres
+    link_joints, center_joint, rotation_joint, link_radii, link_support, measure_params, kinds, gains, \
+        newton_iterations = subtasks
+    kp, kv, kn, tau_max, filter_time, speed_limits, hold_damping = law
+    q, v, g_prev, memory = carried
+    (J, J_pinv, JJt_inv, dJ_task, ee_position, task_velocity, link_poses, centers, rotations, values, labels, phis,
+     sums, jac_p, jac_w, link_velocity, d_qdot, gradient, solved, witness, normals, distances, g, gdot, xddot_ref,
+     tau_R, edot_N, tau_N, tau, q_next, v_next) = buffers
+    (log_t, log_q, log_dq, log_tau, log_tau_R, log_tau_N, log_tau_N_applied, log_x_e, log_x_d, log_error, log_edot_N,
+     log_g, log_gdot, log_alpha, log_scale, log_manipulability, log_measures, log_saturated, log_infeasible,
+     log_damped, log_penetration, log_speed_limited, log_tau_nominal) = log
     n = model_int.shape[1]
     nq, nv = q.shape[0], v.shape[0]
     m = task_rows.shape[0]

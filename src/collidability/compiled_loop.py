@@ -172,14 +172,16 @@ class StepKernel:
                    else 0)
         self.controller = controller
         if isinstance(controller, HoldController):  # its law in the kernel: no gains, no subtasks
-            self.gains_and_limits = (np.zeros(m), np.zeros(m), np.zeros(nv), controller.torque_limits, 0.0,
-                                     np.zeros(0), controller.damping)
+            self.law = _loop_kernel.LawGains(np.zeros(m), np.zeros(m), np.zeros(nv), controller.torque_limits, 0.0,
+                                             np.zeros(0), float(controller.damping))
         else:
             limits = controller.subtask_speed_limits
-            self.gains_and_limits = (controller.kp, controller.kv, controller.kn, controller.torque_limits,
-                                     controller.gdot_filter_time,
-                                     np.zeros(0) if limits is None else np.asarray(limits, dtype=float), -1.0)
-        self.buffers = (
+            self.law = _loop_kernel.LawGains(controller.kp, controller.kv, controller.kn, controller.torque_limits,
+                                             float(controller.gdot_filter_time),
+                                             np.zeros(0) if limits is None else np.asarray(limits, dtype=float), -1.0)
+        self.subtasks = _loop_kernel.SubtaskArrays(*self.links, self.params, self.kinds, self.gains,
+                                                   NEWTON_ITERATIONS)
+        self.buffers = _loop_kernel.StepBuffers(
             state.J, state.J_pinv, state.JJt_inv, np.zeros((m, nv, nv)), state.ee_position, np.zeros(m),
             np.zeros((L, 4, 4)), np.zeros((L, 3)), np.zeros((L, 3, 3)),
             np.zeros((L, K_c)), np.zeros((L, K_c), np.int8), np.zeros((L, K_c)), np.zeros((3, L, 3)),
@@ -221,11 +223,12 @@ class StepKernel:
     @property
     def tau(self) -> np.ndarray:
         """The step's torque buffer (the kernel's ``tau``)."""
-        return self.buffers[-3]
+        return self.buffers.tau
 
     @property
     def v_next(self) -> np.ndarray:
-        return self.buffers[-1]
+        """The state's speed after the step's integration (the kernel's ``v_next``)."""
+        return self.buffers.v_next
 
     def run(self, k_start: int, k_stop: int, n_steps: int, dt: float, rk4: bool, xd, xd_dot, xd_ddot, positions,
             velocities, radii, accelerations, half_spaces: tuple, primitives: tuple, hold_damping: float | None,
@@ -244,26 +247,42 @@ class StepKernel:
                   g_prev: np.ndarray,
                   memory: np.ndarray, log: SimulationLog, measures: np.ndarray,
                   stop_when_filtered: bool = False) -> tuple:
-        """``run_steps``'s arguments after its six leading scalars, on these arrays: a caller that
-        steps the same arrays again and again builds them once (:class:`CompiledStep`).
-        ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities (n, K_h, 3), accelerations
-        (n, K_h, 3))`` and ``primitives`` (:func:`primitive_grid`) on the same grid as the spheres'."""
-        gains = self.gains_and_limits if hold_damping is None else (*self.gains_and_limits[:-1], hold_damping)
+        """``run_steps``'s arguments after its six leading scalars, its named bundles on these
+        arrays: a caller that steps the same arrays again and again builds them once
+        (:class:`CompiledStep`). ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities
+        (n, K_h, 3), accelerations (n, K_h, 3))`` and ``primitives`` (:func:`primitive_grid`) on the
+        same grid as the spheres'."""
+        law = self.law if hold_damping is None else self.law._replace(hold_damping=float(hold_damping))
         chain, robot, damping, buffers = self.chain, self.robot, self.state.damping, self.state_buffers
-        return (chain.model_int, chain.model_float, chain.work, chain.scratch, buffers.frame, buffers.terms,
-                self.task_rows, buffers.ee_mask, robot.dof_ancestor, damping.threshold, damping.max_damping,
-                SINGULAR_MANIPULABILITY, xd, xd_dot, xd_ddot, positions, velocities, radii,
-                *self.links, self.params, self.kinds, self.gains, *gains, NEWTON_ITERATIONS, at,
-                self.safety[0], self.safety[1], accelerations, half_spaces, (*primitives, self.primitive_records),
-                self.controller.has_task,
-                stop_when_filtered,
-                q, v, g_prev, memory, *self.buffers,
-                log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
-                log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability, measures,
-                log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited, log.tau_nominal,
+        k = _loop_kernel
+        return (k.ChainArrays(chain.model_int, chain.model_float, chain.work, chain.scratch, buffers.frame,
+                              buffers.terms),
+                k.TaskTerms(self.task_rows, buffers.ee_mask, robot.dof_ancestor, float(damping.threshold),
+                            float(damping.max_damping), SINGULAR_MANIPULABILITY),
+                k.DesiredGrid(xd, xd_dot, xd_ddot), k.SphereGrid(positions, velocities, accelerations, radii),
+                half_spaces, (*primitives, self.primitive_records), self.subtasks, law, at,
+                self.safety[0], self.safety[1], self.controller.has_task, stop_when_filtered,
+                k.CarriedState(q, v, g_prev, memory), self.buffers,
+                k.LogRows(log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
+                          log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability,
+                          measures, log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited,
+                          log.tau_nominal),
                 (log.safety_intervened, log.safety_infeasible, log.safety_solver_failed, log.safety_max_slack,
                  log.safety_task_slack, log.safety_active_rows, log.safety_pair_rows, log.safety_solve_time_us,
                  log.safety_min_self_distance))
+
+
+def compiled_overload(dispatcher, arguments: tuple) -> Callable:
+    """The compiled overload of numba ``dispatcher`` for the types of ``arguments`` (after a call
+    with them), or the dispatcher itself where numba does not expose it. Calling the overload skips
+    the dispatcher's typing of every argument: 18 us of a ``run_steps`` call with its named bundles
+    (benchmarks/README.md, session 18). The caller keeps every argument's type: same arrays, same
+    scalar types."""
+    try:
+        signature = tuple(dispatcher.typeof_pyval(a) for a in arguments)
+        return dispatcher.overloads[signature].entry_point
+    except (AttributeError, KeyError, TypeError):
+        return dispatcher
 
 
 def primitive_grid(block: PrimitiveBlock) -> tuple:
@@ -433,6 +452,7 @@ class CompiledStep:
         self.reactive = reactive
         robot = reactive.robot
         self._kernels: dict[tuple[int, int, int, int], tuple] = {}
+        self._runners: dict[tuple[int, int, int, int, bool], Callable] = {}  # run_steps' overload per arguments
         self._last_counts = (0, 0, 0, 3)  # spheres, half-spaces, primitives, the primitive sizes' width
         self._g_prev, self._memory = np.zeros(robot.nv), np.zeros(2)
         self._q, self._v = np.zeros(robot.nq), np.zeros(robot.nv)  # the step's state, advanced by nothing
@@ -520,8 +540,14 @@ class CompiledStep:
                 self._memory[0] = 0.0  # the paper's law afresh
             backup = lookahead.mode == BACKUP
         self._filtered = None
-        k, status = _loop_kernel.run_steps(1, 2, 1, float(t), False, DIVERGENCE_SPEED,  # type: ignore[call-arg]
-                                           *arguments[backup])
+        leading = (1, 2, 1, float(t), False, DIVERGENCE_SPEED)
+        runner_key = (*self._last_counts, backup)
+        runner = self._runners.get(runner_key)
+        if runner is None:  # the first call types the bundles (and compiles); the next ones skip that
+            k, status = _loop_kernel.run_steps(*leading, *arguments[backup])  # type: ignore[call-arg]
+            self._runners[runner_key] = compiled_overload(_loop_kernel.run_steps, (*leading, *arguments[backup]))
+        else:
+            k, status = runner(*leading, *arguments[backup])
         if status == _loop_kernel.BAD_TORQUE:
             check_finite("controller torque", kernel.tau)
         if status == _loop_kernel.PYTHON_STEP:  # a pair only coal solves: the Python path, history handed over
