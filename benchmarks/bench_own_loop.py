@@ -6,7 +6,9 @@ Ratios are to one ``computeAllTerms`` pass timed in the same run; with pin-pink 
 
 Goals (issue 23): the paper's law p50 <= 10x computeAllTerms; with the filter p50 <= 40x,
 p99 <= 100x and p50 <= 0.2x pink's barrier step; with the look-ahead, the max step <= 1.5x the
-filter's own p99 (the spread look-ahead's rows: ``lookahead.spread_steps: 4`` and ``auto``).
+filter's own p99 (the spread look-ahead's rows: ``lookahead.spread_steps: 4`` and ``auto``; the
+concurrent one's: ``lookahead.concurrent``, its predictions in a worker process, timed with the
+loop paced in real time, as on a robot, beside the filter paced alike).
 The workspace box's row (``controller.safety.workspace``, a ceiling 3.7 cm above the start) is
 what a user's barrier costs: its rows in Python, each step's filter handed over to Python.
 
@@ -34,6 +36,12 @@ def main() -> None:
             ("compute, with the filter", measure_latency(config, safety=True, lookahead=False, duration=duration)),
             ("compute, filter and look-ahead", measure_latency(config, safety=True, lookahead=True,
                                                                 duration=duration))]
+    concurrent = config.model_copy(deep=True)  # the prediction in a worker process, decided one period late
+    concurrent.controller.safety.lookahead.concurrent = True
+    rows.append(("compute, look-ahead concurrent (paced)", measure_latency(concurrent, safety=True, lookahead=True,
+                                                                           duration=duration, paced=True)))
+    rows.append(("compute, with the filter (paced)", measure_latency(config, safety=True, lookahead=False,
+                                                                     duration=duration, paced=True)))
     workcell = config.model_copy(deep=True)  # a user's barrier: its rows in Python, the rest compiled
     workcell.controller.safety.workspace = WorkspaceConfig(upper=[None, None, 0.45], margin=0.005)
     rows.append(("compute, filter and a workspace box", measure_latency(workcell, safety=True, lookahead=False,
@@ -56,10 +64,13 @@ def main() -> None:
     if pink is not None:
         print(f"| pink solve_ik, 10 barriers | {pink:.0f} | | | {pink / floor:.0f} | | |")
         print(f"filter p50 / pink: {filtered.percentile(50) / pink:.2f} (goal <= 0.2)")
-    print(f"workspace box p50 / filter p50: {rows[3][1].percentile(50) / filtered.percentile(50):.2f}")
-    for row in (2, 4, 5):
+    print(f"workspace box p50 / filter p50: {rows[5][1].percentile(50) / filtered.percentile(50):.2f}")
+    for row in (2, 6, 7):
         print(f"{rows[row][0]}: max / filter p99: {float(rows[row][1].step_us.max()) / filtered.percentile(99):.1f} "
               "(goal <= 1.5)")
+    paced = rows[4][1]
+    print(f"{rows[3][0]}: max / paced filter p99: {float(rows[3][1].step_us.max()) / paced.percentile(99):.1f}, "
+          f"p99 / paced filter p99: {rows[3][1].percentile(99) / paced.percentile(99):.2f} (goal: max <= 1.5)")
 
 
 if __name__ == "__main__":

@@ -30,6 +30,32 @@ def test_latency_times_every_step_of_the_scene_after_the_warm_up():
     assert safe.label == "collidability+safety+lookahead" and safe.rate_hz == 1.0 / config.simulation.dt
 
 
+def test_a_paced_run_starts_each_step_at_its_deadline(monkeypatch):
+    """``paced``: no step starts before ``begin + k / rate`` (its clock read back from the loop)."""
+    import time as real_time
+
+    from collidability.control.reactive import ReactiveController
+    from collidability.experiment import latency
+
+    starts = []
+
+    real_compute = ReactiveController.compute
+
+    def compute(self, t, q, v):
+        starts.append((t, real_time.perf_counter()))
+        return real_compute(self, t, q, v)
+
+    monkeypatch.setattr(ReactiveController, "compute", compute)
+    config = load_config()
+    report = latency.measure_latency(config, rate_hz=200.0, duration=0.1, paced=True)
+    assert len(report.step_us) == round(0.1 / config.simulation.dt) - WARM_UP_STEPS
+    c0 = starts[0][1]
+    for k, (_, clock) in enumerate(starts):  # step k starts no sooner than k periods after step 0
+        assert clock - c0 >= k / 200.0 - 5e-3  # (less what step 0 started after the loop began)
+    result = runner.invoke(app, ["latency", "--duration", "0.05", "--paced", "-q"])
+    assert result.exit_code == 0, result.output
+
+
 def test_the_latency_command_prints_the_table_and_names_bad_options():
     result = runner.invoke(app, ["latency", "--duration", "0.05", "--rate", "1000", "-q"])
     assert result.exit_code == 0, result.output

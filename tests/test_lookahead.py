@@ -398,3 +398,88 @@ def test_moving_boxes_and_capsules_count_in_the_prediction():
     at_start = Scene([Obstacle(Box((0.1, 0.1, 0.1)), UniformMotion(start, [0.0, 0.6, 0.0]), "crate")])
     first = measure.compute_distances(state, SceneSample.trusted(0.0, at_start.sample(0.0), np.zeros(3))).min()
     assert away == pytest.approx(first, abs=2e-3)  # moving away: the least is at the start
+
+
+def _concurrent_run(monkeypatch, inline: bool):
+    """The trap scene with ``concurrent: true`` (min-distance measure, filter on), its worker in a
+    process or ``inline``: ``(result, supervisors, sent, decided)``, with the times of every
+    prediction sent and of every decision (and the mode it was made in)."""
+    import multiprocessing
+
+    from collidability.experiment.run import run_experiment
+
+    if inline:
+        monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])
+    supervisors, sent, decided = [], [], []
+    real_step, real_decide = LookaheadSupervisor._concurrent_step, LookaheadSupervisor._decide
+
+    def step(self, t, q, v, scene):
+        change = real_step(self, t, q, v, scene)
+        if self._worker is not None and self._worker.pending:  # a prediction left at t
+            sent.append(t)
+            if self not in supervisors:
+                supervisors.append(self)
+        return change
+
+    def decide(self, t, clearance):
+        decided.append((t, self.mode))
+        return real_decide(self, t, clearance)
+
+    monkeypatch.setattr(LookaheadSupervisor, "_concurrent_step", step)
+    monkeypatch.setattr(LookaheadSupervisor, "_decide", decide)
+    config = _trap_scene({"enabled": True, "concurrent": True})
+    result = run_experiment(config, measure="min_distance", safety=True, plots=False, playback=False,
+                            notices=False)
+    return result, supervisors, sent, decided
+
+
+def test_a_concurrent_prediction_decides_one_period_late_alike_in_a_process_and_inline(monkeypatch):
+    """``concurrent: true``: every decision applies exactly one period after the check it came
+    from; the worker process and the inline worker give the same run bit for bit; the trap scene
+    is still escaped."""
+    result, supervisors, sent, decided = _concurrent_run(monkeypatch, inline=False)
+    (supervisor,) = supervisors
+    assert supervisor._worker.kind == "process" and supervisor._worker.process.is_alive()
+    settings = supervisor.settings
+    assert len(decided) >= 3 and len(sent) >= len(decided)
+    for (t, mode), check in zip(decided, sent):
+        period = settings.resume_check_period if mode == BACKUP else settings.check_period
+        assert t == pytest.approx(check + period, abs=1e-9)
+    metrics, log = result.metrics, result.log
+    assert not metrics["collided"] and metrics["lookahead_switches"] >= 1 and log.lookahead_backup.any()
+    assert metrics["lookahead_checks"] == len(decided)
+    process = supervisor._worker.process
+    supervisor.close()
+    assert not process.is_alive()
+    monkeypatch.undo()
+    again, others, _, _ = _concurrent_run(monkeypatch, inline=True)
+    assert others[0]._worker.kind == "inline"
+    assert np.array_equal(again.log.lookahead_backup, log.lookahead_backup)
+    assert np.array_equal(again.log.q[: again.log.steps], log.q[: log.steps])
+
+
+def test_a_concurrent_prediction_runs_alike_in_both_loops(monkeypatch):
+    """The compiled loop returns to Python where a decision is due, and gives the Python loop's run."""
+    import multiprocessing
+
+    monkeypatch.setattr(multiprocessing, "get_all_start_methods", lambda: ["spawn"])  # inline: one process
+    config = _trap_scene({"enabled": True, "concurrent": True})
+    config.controller.safety.solver = "active_set"  # the compiled filter in both (the scene stores quadprog)
+    experiment = build_experiment(config, "min_distance", safety=True)
+    sim = experiment.simulator
+    logs = {}
+    for loop in ("python", "compiled"):
+        sim.loop = loop
+        logs[loop] = sim.run(experiment.q0, experiment.v0, experiment.duration)
+    a, b = logs["python"], logs["compiled"]
+    assert (a.loop, b.loop) == ("python", "compiled")
+    assert a.lookahead_backup.any() and np.array_equal(a.lookahead_backup, b.lookahead_backup)
+    assert a.lookahead_checks == b.lookahead_checks > 0
+    assert np.abs(a.q - b.q).max() <= 1e-9
+
+
+def test_concurrent_and_spread_steps_do_not_go_together():
+    with pytest.raises(CollidabilityError, match="leave spread_steps unset"):
+        LookaheadSettings(concurrent=True, spread_steps=4)
+    with pytest.raises(ConfigError, match="leave spread_steps null"):
+        _trap_scene({"enabled": True, "concurrent": True, "spread_steps": "auto"})

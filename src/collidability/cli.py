@@ -239,6 +239,8 @@ def latency(config: Path | None = typer.Argument(None, help="experiment YAML (de
                                               "(default: 1 / simulation.dt)"),
             safety: bool | None = SafetyOpt, lookahead: bool | None = LookaheadOpt,
             measure: MeasureChoice | None = MeasureOpt, duration: float | None = DurationOpt,
+            paced: bool = typer.Option(False, "--paced", help="start each step at its deadline, in real time, as "
+                                       "on a robot (a concurrent look-ahead needs it to be timed as it runs)"),
             quiet: bool = QuietOpt) -> None:
     """Time ReactiveController.compute step by step on the config's scene, as your own loop calls it:
     p50, p99 and max per step, and the deadline misses at --rate. Check a machine before a robot."""
@@ -250,7 +252,7 @@ def latency(config: Path | None = typer.Argument(None, help="experiment YAML (de
         if not quiet:
             typer.echo(f"timing {cfg.name} ({cfg.source}) ...")
         report = measure_latency(cfg, rate, safety, lookahead, duration, measure.value if measure else None,
-                                 progress=not quiet)
+                                 progress=not quiet, paced=paced)
     except CollidabilityError as exc:
         _fail(exc)
         return

@@ -252,7 +252,7 @@ class StepKernel:
         (:class:`CompiledStep`). ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities
         (n, K_h, 3), accelerations (n, K_h, 3))`` and ``primitives`` (:func:`primitive_grid`) on the
         same grid as the spheres'."""
-        law = self.law if hold_damping is None else self.law._replace(hold_damping=float(hold_damping))
+        law = self.law if hold_damping is None else _loop_kernel.LawGains(*self.law[:-1], float(hold_damping))
         chain, robot, damping, buffers = self.chain, self.robot, self.state.damping, self.state_buffers
         k = _loop_kernel
         return (k.ChainArrays(chain.model_int, chain.model_float, chain.work, chain.scratch, buffers.frame,

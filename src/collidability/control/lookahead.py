@@ -42,6 +42,11 @@ in uniform motion is convex in time, so it grows from then on; the arm's residua
 that speed is neglected); or once every obstacle is outside the arm's reach and moving away
 from its base (:func:`collidability.proximity.reach_radius` bounds the reach from above).
 
+**Where the prediction runs.** Whole, in the step where it is due (the default); spread over the
+following control steps (``spread_steps``); or beside the loop in a worker process
+(``concurrent``, :class:`PredictionWorker`), its decision applied exactly one period after its
+check (:class:`LookaheadSettings` says how each times its decision).
+
 What it does not guarantee: the prediction starts from the state of the check, and the nominal
 law runs between checks (at most ``check_period``), so a trap that closes faster than that is
 missed, and one from which even the backup collides is left to the filter alone; obstacles that
@@ -55,11 +60,12 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from collections.abc import Generator
 
 import numpy as np
 
-from ..errors import SimulationDiverged
+from ..errors import CollidabilityError, SimulationDiverged
 from ..geometry._primitive_kernel import PRIMITIVE_ITERATIONS
 from ..geometry.distance import NEWTON_ITERATIONS
 from ..geometry.ellipsoid import Ellipsoid
@@ -95,6 +101,102 @@ def auto_spread_steps(horizon_steps: int, check_period: float, dt: float) -> int
     prediction (``horizon_steps``) within one check period of control steps."""
     period_steps = max(1, int(math.floor(check_period / dt + 1e-9)))
     return max(1, int(math.ceil(horizon_steps / period_steps)))
+
+
+class PredictionWorker:
+    """Runs ``supervisor``'s predictions for ``concurrent: true``: in a forked process (``process``,
+    a copy of the supervisor as it was at the fork, compiled kernels included), or, where a
+    process cannot be forked (no ``fork`` start method, or this process is a daemon such as a
+    pool's worker), in this process at :meth:`submit` (``inline``). The decisions are the same
+    either way: they apply one period after the check. :meth:`result` returns ``(clearance [m],
+    its wall time [s], whether the backup's run failed)``. The process exits with its parent, at
+    :meth:`close`, or when the supervisor is collected."""
+
+    def __init__(self, supervisor: LookaheadSupervisor) -> None:
+        import multiprocessing
+
+        global _FORKED_SUPERVISOR
+        self.pending = False
+        self._answer: tuple[float, float, bool] | None = None
+        self.process = None
+        if "fork" not in multiprocessing.get_all_start_methods() or multiprocessing.current_process().daemon:
+            self.kind = "inline"
+            self._supervisor: LookaheadSupervisor | None = supervisor
+            return
+        self.kind = "process"
+        self._supervisor = None
+        context = multiprocessing.get_context("fork")
+        self._conn, child = context.Pipe()
+        _FORKED_SUPERVISOR = supervisor  # the child finds it in its copy of this module
+        try:
+            self.process = context.Process(target=_serve_predictions, args=(child,), daemon=True,
+                                           name="collidability-lookahead")
+            self.process.start()
+        finally:
+            _FORKED_SUPERVISOR = None
+        child.close()
+
+    def submit(self, arguments: tuple) -> None:
+        """Start one prediction (:meth:`LookaheadSupervisor.predicted_clearance`'s arguments)."""
+        if self._supervisor is not None:
+            self._answer = _predict(self._supervisor, arguments)
+        else:
+            self._conn.send(arguments)
+        self.pending = True
+
+    def result(self) -> tuple[float, float, bool]:
+        """The submitted prediction's outcome; waits for it if the process has not answered yet."""
+        if self._supervisor is not None:
+            assert self._answer is not None
+            out, self._answer = self._answer, None
+        else:
+            try:
+                out = self._conn.recv()
+            except EOFError as error:
+                code = self.process.exitcode if self.process is not None else None
+                raise CollidabilityError(f"the look-ahead's worker process ended (exit code {code})") from error
+        self.pending = False
+        return out
+
+    def close(self) -> None:
+        """Stop the process (after it answers what is pending)."""
+        if self.process is None:
+            return
+        if self.process.is_alive():
+            try:
+                self._conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+            self.process.join(timeout=5.0)
+            if self.process.is_alive():
+                self.process.kill()
+        self._conn.close()
+        self.process = None
+
+
+_FORKED_SUPERVISOR: LookaheadSupervisor | None = None  # set only while a worker is forked
+
+
+def _predict(supervisor: LookaheadSupervisor, arguments: tuple) -> tuple[float, float, bool]:
+    """One prediction: ``(clearance, wall time, whether the backup's run failed)``."""
+    failed = supervisor.failed_predictions
+    start = time.perf_counter()
+    clearance = supervisor.predicted_clearance(*arguments)
+    return clearance, time.perf_counter() - start, supervisor.failed_predictions > failed
+
+
+def _serve_predictions(conn) -> None:
+    """The forked worker's loop: predict on every request until ``None``."""
+    supervisor = _FORKED_SUPERVISOR
+    assert supervisor is not None
+    while True:
+        try:
+            arguments = conn.recv()
+        except EOFError:
+            return
+        if arguments is None:
+            return
+        conn.send(_predict(supervisor, arguments))
 
 
 class LookaheadSupervisor:
@@ -154,10 +256,15 @@ class LookaheadSupervisor:
         self._horizon_steps = max(1, int(round(settings.horizon / self.prediction_dt)))
         self.spread_steps = settings.spread_steps if settings.spread_steps != "auto" else \
             auto_spread_steps(self._horizon_steps, settings.check_period, dt)
+        self._worker: PredictionWorker | None = None  # concurrent: forked at the first check
+        self._decision_time = np.inf  # concurrent: when the prediction out applies
         self.reset()
 
     def reset(self) -> None:
-        """Nominal mode, no check pending."""
+        """Nominal mode, no check pending (a prediction out in the worker is answered and dropped)."""
+        if self._worker is not None and self._worker.pending:
+            self._worker.result()
+        self._decision_time = np.inf
         self.mode = NOMINAL
         self._armed = False
         self._next_check = -np.inf
@@ -170,24 +277,40 @@ class LookaheadSupervisor:
     def warm_up(self, q: np.ndarray, v: np.ndarray) -> None:
         """Compile (or load from numba's disk cache) what a prediction runs, by a one-step
         prediction from ``(q, v)`` with a far sphere, so that the first real check does not pay
-        for it inside a control step; then :meth:`reset`. ``load_controller`` calls it."""
+        for it inside a control step; then :meth:`reset`, and with ``concurrent`` fork the
+        worker. ``load_controller`` calls it."""
         far = np.array([[1e3, 1e3, 1e3]])
         _finish(self._prediction(np.asarray(q, dtype=float), np.asarray(v, dtype=float), far,
                                  np.array([[0.0, 0.0, 1.0]]), np.array([0.05]), -np.inf, 1))
         if self._distances is not None:
             self._sampled_distances(np.asarray(q, dtype=float)[None], far[None], np.array([0.05]))
         self.reset()
+        if self.settings.concurrent:  # fork now, with the kernels compiled, not inside the first check
+            self._start_worker()
 
     def check_due(self, t: float) -> bool:
-        """Whether :meth:`before_step` at time ``t`` [s] runs (part of) a prediction."""
+        """Whether :meth:`before_step` at time ``t`` [s] runs (part of) a prediction, or (concurrent)
+        applies or sends one."""
+        if self._worker is not None and self._worker.pending:
+            return t >= self._decision_time - 1e-9
         return self._pending is not None or ((self.mode == BACKUP or self._armed) and t >= self._next_check - 1e-9)
 
     def pending_check_time(self) -> float | None:
         """When the next prediction will run if steps reach it (``None``: none is pending; a
-        time already reached while a spread prediction is under way: it advances every step)."""
+        time already reached while a spread prediction is under way: it advances every step;
+        concurrent, with a prediction out: when its decision applies)."""
+        if self._worker is not None and self._worker.pending:
+            return self._decision_time
         if self._pending is not None:
             return -1.0
         return max(self._next_check, -1.0) if (self.mode == BACKUP or self._armed) else None
+
+    def close(self) -> None:
+        """Stop the concurrent prediction's worker process, if one runs (a later check forks a new one)."""
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
+            self._decision_time = np.inf
 
     def note_filter(self, intervened: bool) -> None:
         """After each step: whether the filter changed the nominal torque (arms the next check)."""
@@ -201,6 +324,8 @@ class LookaheadSupervisor:
         if not self.check_due(t) or t == self._last_call:
             return None
         self._last_call = t
+        if self.settings.concurrent:
+            return self._concurrent_step(t, q, v, scene)
         if self._pending is None:
             self._armed = False
             settled = 0.0 if self.mode == NOMINAL else self.settings.resume_clearance  # below it, the decision is made
@@ -218,6 +343,40 @@ class LookaheadSupervisor:
         except StopIteration as ended:
             self._pending = None
             return self._decide(t, float(ended.value))
+
+    def _concurrent_step(self, t: float, q: np.ndarray, v: np.ndarray, scene: SceneSample) -> str | None:
+        """``concurrent``: apply the prediction out if its period has passed, then send the next one
+        if a check is due (:class:`LookaheadSettings`)."""
+        change = None
+        worker = self._worker
+        if worker is not None and worker.pending:
+            clearance, elapsed, failed = worker.result()  # waits only if the worker is late
+            self.checks += 1
+            self.prediction_time_s += elapsed
+            self.failed_predictions += int(failed)
+            self.last_clearance = clearance
+            change = self._decide(t, clearance)
+            self._next_check = t  # the next prediction leaves now, if one is due
+        if (self.mode == BACKUP or self._armed) and t >= self._next_check - 1e-9:
+            self._armed = False
+            worker = self._start_worker()
+            settled = 0.0 if self.mode == NOMINAL else self.settings.resume_clearance
+            s = scene.spheres
+            planes, boxes = scene.half_spaces, scene.primitives  # the blocks go only when they hold shapes
+            worker.submit((np.array(q, dtype=float), np.array(v, dtype=float), s.positions.copy(),
+                           s.velocities.copy(), s.radii.copy(), settled, planes if len(planes.offsets) else None,
+                           boxes if len(boxes.indices) else None))
+            s_ = self.settings
+            self._decision_time = t + (s_.resume_check_period if self.mode == BACKUP else s_.check_period)
+        return change
+
+    def _start_worker(self) -> PredictionWorker:
+        """The concurrent predictions' worker, forked on first use."""
+        if self._worker is None:
+            self._worker = PredictionWorker(self)
+            if self._worker.kind == "process":  # (the inline one holds this supervisor)
+                weakref.finalize(self, self._worker.close)
+        return self._worker
 
     def _decide(self, t: float, clearance: float) -> str | None:
         """The switch on a prediction's ``clearance`` [m] at time ``t`` (module docstring)."""

@@ -43,6 +43,14 @@ class LookaheadSettings:
             your rate). ``auto``: the fewest steps per control step that finish a prediction
             within one check period (``ceil(horizon / prediction_dt / (check_period / dt))``: 3
             with the defaults at 1 kHz, a decision at most 84 ms late). A robot's loop wants this.
+        concurrent: run each prediction in a worker process beside the loop (forked once, at the
+            first check). The prediction starts from the state of the step where it is due, as
+            always; its decision applies exactly one period later (``check_period``, or
+            ``resume_check_period`` in backup mode), at the step where the next check would be
+            due, and the next prediction leaves then. So a control step only hands the state
+            over and reads the answer, and the run is the same on every machine (a step waits
+            for the worker only where it has not answered within the period). Not with
+            ``spread_steps``. Needs the ``fork`` start method (Linux, macOS).
     """
 
     enabled: bool = False
@@ -54,12 +62,16 @@ class LookaheadSettings:
     hold_damping: float = 10.0
     prediction_dt: float | None = 0.008
     spread_steps: int | Literal["auto"] | None = None
+    concurrent: bool = False
 
     def __post_init__(self) -> None:
         if self.spread_steps is not None and self.spread_steps != "auto" and not (
                 isinstance(self.spread_steps, int) and not isinstance(self.spread_steps, bool) and self.spread_steps >= 1):
             raise CollidabilityError(f"safety.lookahead.spread_steps must be an integer >= 1, 'auto' or None, got "
                                      f"{self.spread_steps!r}")
+        if self.concurrent and self.spread_steps is not None:
+            raise CollidabilityError(f"safety.lookahead: concurrent runs each prediction whole in a worker process; "
+                                     f"leave spread_steps unset (got {self.spread_steps!r})")
         for name in ("horizon", "check_period", "resume_check_period", "hold_damping"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):

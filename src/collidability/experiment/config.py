@@ -407,6 +407,7 @@ class LookaheadConfig(_Strict):
     hold_damping: PositiveFloat = _LOOKAHEAD.hold_damping
     prediction_dt: PositiveFloat | None = _LOOKAHEAD.prediction_dt
     spread_steps: Annotated[int, Field(ge=1)] | Literal["auto"] | None = _LOOKAHEAD.spread_steps
+    concurrent: bool = _LOOKAHEAD.concurrent
 
     @model_validator(mode="after")
     def _ordered(self) -> LookaheadConfig:
@@ -416,6 +417,9 @@ class LookaheadConfig(_Strict):
         if self.prediction_dt is not None and self.prediction_dt > self.horizon:
             raise ValueError(f"prediction_dt ({self.prediction_dt} s) must be <= horizon ({self.horizon} s): "
                              "the prediction would take no step")
+        if self.concurrent and self.spread_steps is not None:
+            raise ValueError(f"concurrent runs each prediction whole in a worker process; leave spread_steps "
+                             f"null (got {self.spread_steps!r})")
         return self
 
 

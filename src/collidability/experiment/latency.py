@@ -77,13 +77,16 @@ def computeAllTerms_us(model: pin.Model, q: np.ndarray, v: np.ndarray, calls: in
 
 def measure_latency(config: ExperimentConfig, rate_hz: float | None = None, safety: bool | None = None,
                     lookahead: bool | None = None, duration: float | None = None, measure: str | None = None,
-                    progress: bool = False) -> LatencyReport:
+                    progress: bool = False, paced: bool = False) -> LatencyReport:
     """Run ``config``'s scene through ``ReactiveController.compute`` step by step, timing each call.
 
     The loop runs at the config's ``simulation.dt`` and integrates with its integrator; ``rate_hz``
-    (default ``1 / dt``) sets the deadline only. ``safety``, ``lookahead`` and ``measure`` override
-    the config as ``collidability run`` does. A run that diverges stops there and reports the
-    steps timed so far (``notes`` says so).
+    (default ``1 / dt``) sets the deadline. ``paced``: each step starts at its deadline, as on a
+    robot (without it, steps follow one another at once, so the loop runs faster than real time;
+    a concurrent look-ahead's worker then has less than its period to answer, and the step that
+    applies its decision waits for it). ``safety``, ``lookahead`` and ``measure`` override the
+    config as ``collidability run`` does. A run that diverges stops there and reports the steps
+    timed so far (``notes`` says so).
     """
     if rate_hz is not None and not (np.isfinite(rate_hz) and rate_hz > 0):
         raise ConfigError(f"--rate must be a finite number of Hz > 0, got {rate_hz}")
@@ -108,8 +111,15 @@ def measure_latency(config: ExperimentConfig, rate_hz: float | None = None, safe
 
         bar = tqdm(total=steps, unit="step", desc="latency", leave=False)
     done = 0
+    period = 1.0 / rate
+    begin = time.perf_counter()
     try:
         for k in range(steps):
+            if paced:  # sleep to the step's start, the last 0.2 ms spun (sleep wakes late)
+                due = begin + k * period
+                while (left := due - time.perf_counter()) > 0:
+                    if left > 2e-4:
+                        time.sleep(left - 2e-4)
             start = time.perf_counter()
             tau = controller.compute(k * dt, q, v)
             times[k] = time.perf_counter() - start
