@@ -195,6 +195,21 @@ def test_the_study_trap_scene_is_avoided_with_the_lookahead(variant):
     assert with_lookahead["lookahead_switches"] >= 1 and with_lookahead["lookahead_backup_steps"] > 0
 
 
+def _both_loops(experiment):
+    """The experiment's run in the Python loop and in the compiled loop; both hand over to the
+    backup at the same steps, after the same number of checks."""
+    sim = experiment.simulator
+    logs = {}
+    for loop in ("python", "compiled"):
+        sim.loop = loop
+        logs[loop] = sim.run(experiment.q0, experiment.v0, experiment.duration)
+    a, b = logs["python"], logs["compiled"]
+    assert (a.loop, b.loop) == ("python", "compiled")
+    assert a.lookahead_backup.any() and np.array_equal(a.lookahead_backup, b.lookahead_backup)
+    assert a.lookahead_checks == b.lookahead_checks > 0
+    return a, b
+
+
 @pytest.mark.parametrize("solver", ["active_set", "quadprog"])
 def test_the_compiled_loop_switches_where_the_python_loop_does(solver):
     """The same scene in both loops: the same checks, the same steps run by the backup. With the
@@ -209,14 +224,7 @@ def test_the_compiled_loop_switches_where_the_python_loop_does(solver):
     experiment = build_experiment(config, "min_distance", safety=True)
     sim = experiment.simulator
     assert sim.compiled_loop_reason() is None and experiment.safety.compiled == (solver == "active_set")
-    logs = {}
-    for loop in ("python", "compiled"):
-        sim.loop = loop
-        logs[loop] = sim.run(experiment.q0, experiment.v0, experiment.duration)
-    a, b = logs["python"], logs["compiled"]
-    assert (a.loop, b.loop) == ("python", "compiled")
-    assert a.lookahead_backup.any() and np.array_equal(a.lookahead_backup, b.lookahead_backup)
-    assert a.lookahead_checks == b.lookahead_checks > 0
+    a, b = _both_loops(experiment)
     if solver == "active_set":
         assert b.python_steps == 0
         assert np.abs(a.q - b.q).max() <= 1e-9 and np.abs(a.tau - b.tau).max() <= 1e-7
@@ -466,15 +474,7 @@ def test_a_concurrent_prediction_runs_alike_in_both_loops(monkeypatch):
     config = _trap_scene({"enabled": True, "concurrent": True})
     config.controller.safety.solver = "active_set"  # the compiled filter in both (the scene stores quadprog)
     experiment = build_experiment(config, "min_distance", safety=True)
-    sim = experiment.simulator
-    logs = {}
-    for loop in ("python", "compiled"):
-        sim.loop = loop
-        logs[loop] = sim.run(experiment.q0, experiment.v0, experiment.duration)
-    a, b = logs["python"], logs["compiled"]
-    assert (a.loop, b.loop) == ("python", "compiled")
-    assert a.lookahead_backup.any() and np.array_equal(a.lookahead_backup, b.lookahead_backup)
-    assert a.lookahead_checks == b.lookahead_checks > 0
+    a, b = _both_loops(experiment)
     assert np.abs(a.q - b.q).max() <= 1e-9
 
 
