@@ -226,3 +226,32 @@ def test_a_yaml_workspace_box_runs_is_written_and_is_checked(tmp_path):
     data["controller"]["safety"]["workspace"] = {"frame": "no_such_link", "upper": [None, None, 1.0]}
     with pytest.raises(InvalidFrame, match="no_such_link"):
         build_experiment(parse(data, "bad.yaml"))
+
+
+def test_compute_with_a_user_barrier_is_the_python_step():
+    """``ReactiveController.compute`` with a workspace box (the compiled step hands its filter to
+    Python each step) gives the reference path's torques (``compiled = False``), step by step, in
+    a user's own loop."""
+    from collidability.simulation import integrate_step
+
+    data, parse = bundled_config_data("panda_crossing")
+    data["controller"]["safety"]["enabled"] = True
+    data["controller"]["safety"]["workspace"] = {"upper": [None, None, 0.45], "margin": 0.005}
+    controllers = []
+    for compiled in (True, False):
+        experiment = build_experiment(parse(data, "ceiling.yaml"))
+        reactive = experiment.simulator.reactive
+        reactive.compiled = compiled
+        controllers.append(reactive)
+    model = experiment.robot.model
+    state = model.createData()
+    q, v = experiment.q0.copy(), experiment.v0.copy()
+    bound = 0
+    for k in range(1200):
+        t = k * experiment.config.simulation.dt
+        tau_c, tau_r = controllers[0].compute(t, q, v), controllers[1].compute(t, q, v)
+        assert np.abs(tau_c - tau_r).max() <= 1e-9 * (1 + np.abs(tau_r).max())
+        bound += int(controllers[0].last_safety.active_rows[6] > 0)
+        q, v = integrate_step(model, state, q, v, tau_r, experiment.config.simulation.dt)
+    assert controllers[0].compiled_reason is None and controllers[1]._compiled is None  # the reference never built it
+    assert bound > 100  # the ceiling's rows bound at many of the steps
