@@ -66,6 +66,7 @@ nav:
       - examples/choi_kim_4link_compare.md
       - examples/mujoco_own_loop.md
       - examples/make_pillar_cloud.md
+      - examples/reach_barrier.md
   - Results:
       - Reproduction: reproduction.md
       - Study: study.md

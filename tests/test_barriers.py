@@ -255,3 +255,11 @@ def test_compute_with_a_user_barrier_is_the_python_step():
         q, v = integrate_step(model, state, q, v, tau_r, experiment.config.simulation.dt)
     assert controllers[0].compiled_reason is None and controllers[1]._compiled is None  # the reference never built it
     assert bound > 100  # the ceiling's rows bound at many of the steps
+
+
+def test_barriers_need_the_filter_on():
+    data, parse = bundled_config_data("panda_crossing")
+    with pytest.raises(CollidabilityError, match="barriers are rows of the safety filter: switch it on"):
+        build_experiment(parse(data, "x.yaml"), safety=False, barriers=[PointBounds(upper=[None, None, 1.0])])
+    experiment = build_experiment(parse(data, "x.yaml"), safety=True, barriers=[PointBounds(upper=[None, None, 1.0])])
+    assert experiment.safety.row_kinds[-1] == "workspace"

@@ -359,6 +359,7 @@ setTimeout(function () {
     ("panda_crossing.py", ["--headless", "--duration", "0.3"]),
     ("choi_kim_4link_compare.py", ["--headless", "--duration", "0.2"]),
     ("mujoco_own_loop.py", ["--duration", "2.5"]),
+    ("reach_barrier.py", []),
 ])
 def test_examples_run_headless(script, args, tmp_path):
     import sys
@@ -367,6 +368,18 @@ def test_examples_run_headless(script, args, tmp_path):
     import re
 
     figure = tmp_path / "figure.png"  # the gallery's figure (docs/examples/)
+    if script.startswith("reach"):  # the ball holds the hand; the obstacles are still avoided
+        res = subprocess.run([sys.executable, str(examples / script), *args, "--figure", str(figure)],
+                             capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert res.returncode == 0, res.stderr[-3000:]
+        assert figure.stat().st_size > 10_000
+        runs = re.findall(r"farthest from the start ([\d.]+) m .*collided (\w+), reach rows binding at (\d+) steps, "
+                          r"infeasible steps (\d+)", res.stdout)
+        assert len(runs) == 2, res.stdout
+        (free, _, free_rows, _), (held, collided, rows, infeasible) = runs
+        assert float(free) > 0.26 and int(free_rows) == 0
+        assert float(held) <= 0.151 and collided == "False" and int(rows) > 1000 and int(infeasible) == 0
+        return
     if script.startswith("mujoco"):
         pytest.importorskip("mujoco")
         res = subprocess.run([sys.executable, str(examples / script), *args, "--figure", str(figure)],

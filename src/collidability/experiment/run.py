@@ -9,7 +9,7 @@ import re
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from ..control.barriers import PointBounds
+from ..control.barriers import Barrier, PointBounds
 from ..control.hold import HoldController
 from ..control.lookahead import LookaheadSupervisor
 from ..control.lookahead_settings import LookaheadSettings
@@ -535,21 +535,23 @@ def check_gain_lengths(config: ExperimentConfig, robot: Robot) -> None:
 
 
 def build_safety_filter(config: ExperimentConfig, robot: Robot, ellipsoids: dict[str, Ellipsoid], q0: np.ndarray,
-                        torque_limits: np.ndarray) -> SafetyFilter:
-    """The safety filter of ``controller.safety`` (its ``enabled`` flag aside)."""
+                        torque_limits: np.ndarray, barriers: Sequence[Barrier] = ()) -> SafetyFilter:
+    """The safety filter of ``controller.safety`` (its ``enabled`` flag aside), with the workspace
+    box of ``controller.safety.workspace`` and then ``barriers`` (a user's rows)."""
     sc = config.controller.safety
     settings = SafetySettings(**sc.model_dump(exclude={"enabled", "lookahead", "workspace"}))
-    barriers = []
+    rows: list[Barrier] = []
     if sc.workspace is not None:
         box = sc.workspace
-        barriers.append(PointBounds(box.frame, box.lower, box.upper, box.point, box.margin, level=box.level))
+        rows.append(PointBounds(box.frame, box.lower, box.upper, box.point, box.margin, level=box.level))
     return SafetyFilter(robot, ellipsoids, settings, config.simulation.dt, reference_qs=(q0,),
-                        torque_limits=torque_limits, barriers=barriers)
+                        torque_limits=torque_limits, barriers=[*rows, *barriers])
 
 
 def build_experiment(config: ExperimentConfig, measure: str | None = None,
                      duration: float | None = None, safety: bool | None = None, escape: bool = False,
-                     backend: str = "compiled", loop: str = "auto", lookahead: bool | None = None) -> Experiment:
+                     backend: str = "compiled", loop: str = "auto", lookahead: bool | None = None,
+                     barriers: Sequence[Barrier] = ()) -> Experiment:
     """Robot, ellipsoids, measures, controller, trajectory, obstacles and simulator from a config.
 
     ``safety`` overrides ``controller.safety.enabled`` (``None`` keeps the config's), ``lookahead``
@@ -559,7 +561,9 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     ``backend="python"`` computes the state and integrates with Pinocchio's own calls (the
     reference) instead of the compiled kernels (:class:`RobotState`, ``PinocchioEngine``).
     ``loop`` is the simulator's (:class:`Simulator`: ``auto`` runs the compiled loop where it covers
-    the experiment, ``python`` the per-step path).
+    the experiment, ``python`` the per-step path). ``barriers``: rows of the user's for the filter
+    (:class:`~collidability.control.barriers.RowBarrier`, after ``controller.safety.workspace``'s); they
+    need the filter on.
     """
     measure = measure or config.controller.measure
     if measure not in MEASURES:
@@ -624,7 +628,11 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     trajectory = build_trajectory(config, state.ee_position.copy(), state.ee_rotation.copy())
     sc = config.simulation
     enabled = cc.safety.enabled if safety is None else safety
-    safety_filter = build_safety_filter(config, robot, ellipsoids, q0, controller.torque_limits) if enabled else None
+    if barriers and not enabled:
+        raise ConfigError("barriers are rows of the safety filter: switch it on (safety=True, --safety or "
+                          "controller.safety.enabled: true)")
+    safety_filter = build_safety_filter(config, robot, ellipsoids, q0, controller.torque_limits, barriers) \
+        if enabled else None
     engine = make_engine(sc.engine, robot, obstacles, sc.dt, sc.integrator, backend)
     supervisor = None
     la = cc.safety.lookahead
@@ -692,7 +700,7 @@ def run_variant(config: ExperimentConfig, variant: str, out_dir: str | Path | No
 
 
 def load_controller(config: str | os.PathLike | ExperimentConfig | None = None, measure: str | None = None,
-                    safety: bool | None = None) -> ReactiveController:
+                    safety: bool | None = None, barriers: Sequence[Barrier] = ()) -> ReactiveController:
     """The controller a config describes, for your own loop: robot, ellipsoids, measure, gains, the
     trajectory from the config's start pose, the obstacles, and the safety filter if the config
     enables it or ``safety=True``. It is the object the config's simulator runs each step.
@@ -701,9 +709,10 @@ def load_controller(config: str | os.PathLike | ExperimentConfig | None = None, 
         config: a YAML path, a loaded :class:`ExperimentConfig`, or ``None`` for the paper's scene.
         measure: ``collidability``, ``min_distance`` or ``none``; default: the config's.
         safety: switch the filter on or off; default: as the config says.
+        barriers: rows of your own for the filter (:class:`~collidability.control.barriers.RowBarrier`).
     """
     cfg = config if isinstance(config, ExperimentConfig) else load_config(None if config is None else os.fspath(config))
-    experiment = build_experiment(cfg, measure, safety=safety)
+    experiment = build_experiment(cfg, measure, safety=safety, barriers=barriers)
     controller = experiment.simulator.reactive
     if controller.lookahead is not None:  # its prediction compiled now, not in the first check's step
         controller.lookahead.warm_up(experiment.q0, experiment.v0)
@@ -713,17 +722,19 @@ def load_controller(config: str | os.PathLike | ExperimentConfig | None = None, 
 def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, measure: str | None = None,
                    duration: float | None = None, progress: bool = False, plots: bool | None = None,
                    playback: bool | None = None, safety: bool | None = None, escape: bool = False,
-                   notices: bool | None = None, lookahead: bool | None = None) -> RunResult:
+                   notices: bool | None = None, lookahead: bool | None = None,
+                   barriers: Sequence[Barrier] = ()) -> RunResult:
     """Run one experiment and write its outputs to ``out_dir`` (``None``: write nothing).
 
     ``safety`` switches the safety filter on or off (``None``: as the config says), ``lookahead``
-    its look-ahead supervisor; ``escape`` runs the escape check (no task, hold still, the filter on). ``notices`` (default: as
+    its look-ahead supervisor; ``escape`` runs the escape check (no task, hold still, the filter on);
+    ``barriers`` adds rows of the user's to the filter (:func:`build_experiment`). ``notices`` (default: as
     ``progress``) prints on stderr that the kernels are compiling when that takes over 2 s.
 
     A run that fails part-way (divergence, NaN) still writes everything it computed, with
     ``metrics["error"]`` set, and the :class:`RunResult` carries the error message.
     """
-    experiment = build_experiment(config, measure, duration, safety, escape, lookahead=lookahead)
+    experiment = build_experiment(config, measure, duration, safety, escape, lookahead=lookahead, barriers=barriers)
     if out_dir is not None:  # after the build: a config that does not build leaves no folder behind
         check_writable(Path(out_dir))
     notices = progress if notices is None else notices

@@ -78,7 +78,9 @@ class RowBarrier(Barrier):
         h, hdot, drift = (np.asarray(a, dtype=float).reshape(-1) for a in (h, hdot, drift))
         P = len(h)
         lower = -drift - 2.0 * gain * hdot - gain * gain * h
-        return BarrierRows(np.asarray(jacobian, dtype=float).reshape(P, -1), lower, h, hdot, drift,
+        jacobian = np.asarray(jacobian, dtype=float)
+        jacobian = jacobian.reshape(P, jacobian.shape[-1] if jacobian.ndim == 2 else -1)  # (0, nv) stays so
+        return BarrierRows(jacobian, lower, h, hdot, drift,
                            np.zeros(P, dtype=int), np.full((P, 2), -1) if pairs is None else np.asarray(pairs))
 
 
