@@ -261,7 +261,7 @@ def test_table_clutter_stands_shapes_on_the_table_beside_a_path_clear_of_it(pand
         for o in obstacles[1:]:
             shape, z = o["shape"], o["pose"]["position"][2]
             kinds.add(shape["type"])
-            bottom = z - (0.5 * shape["size"][2] if shape["type"] == "box" else 0.5 * shape["length"] + shape["radius"])
+            bottom = z - (0.5 * shape["size"][2] if shape["type"] == "box" else 0.5 * shape["length"])
             assert bottom == pytest.approx(0.0, abs=1e-12), "it stands on the table top"
         cfg = config_from_dict(scene.config, "scene")
         q0 = np.array(cfg.robot.initial_q)
@@ -270,7 +270,7 @@ def test_table_clutter_stands_shapes_on_the_table_beside_a_path_clear_of_it(pand
         state = RobotState(robot, backend="python")
         table = build_obstacle_set([cfg.obstacles[0]])
         assert _clear_of_the_path(robot, ellipsoids, state, path, table, cfg.task.trajectory.duration, 0.1) >= 0.02
-    assert kinds == {"box", "capsule"}
+    assert kinds == {"box", "cylinder"}
 
 
 def test_a_shelf_holds_the_paths_end_in_its_compartment(panda_base):

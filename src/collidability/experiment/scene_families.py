@@ -168,7 +168,7 @@ def _vec(x) -> list[float]:
 
 
 def _table_clutter(rng, link_point, links, ellipsoids, path, reach) -> list[dict]:
-    """3-6 boxes and standing capsules on the table top (z = 0) beside the swept arm: each beside a
+    """3-6 boxes and standing cylinders on the table top (z = 0) beside the swept arm: each beside a
     random link at a random point of the path, 0.5-2 half widths off its ellipsoid, as tall as
     that link's centre is high (within 10 % of reach)."""
     obstacles = []
@@ -187,8 +187,8 @@ def _table_clutter(rng, link_point, links, ellipsoids, path, reach) -> list[dict
         if rng.uniform() < 0.5:
             shape: dict = {"type": "box", "size": [2 * half_width, 2 * half_width * rng.uniform(0.6, 1.4), height]}
             pose = {"position": position, "rpy": [0.0, 0.0, float(rng.uniform(-np.pi, np.pi))]}
-        else:  # a cylinder's stand-in: the capsule that holds it, standing on the table
-            shape = {"type": "capsule", "radius": float(half_width), "length": max(height - 2 * half_width, 1e-3)}
+        else:  # a cylinder standing on the table (its axis, z, upright)
+            shape = {"type": "cylinder", "radius": float(half_width), "length": height}
             pose = {"position": position}
         obstacles.append({"name": f"obstacle{j + 1}", "shape": shape, "pose": pose})
     return obstacles
@@ -290,7 +290,7 @@ def generate_scenes(base: ExperimentConfig, n_scenes: int, seed: int, max_tries:
       at a random point of the path.
     - ``hand``: the collision-course draw with every sphere aimed at the last moving link.
     - ``table_clutter``: a table top (a half-space at z = 0, the base on it) and 3-6 boxes and
-      standing capsules (a cylinder's stand-in) on it beside the swept arm; a path whose arm comes
+      standing cylinders on it beside the swept arm; a path whose arm comes
       within 2 cm of the table is drawn again.
     - ``shelf``: a compartment of five boards around the path's end, open towards its start (a
       path steeper than 60 degrees is drawn again).
