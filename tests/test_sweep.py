@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from collidability.errors import CollidabilityError
-from collidability.experiment.config import config_from_dict, load_config
+from collidability.experiment.config import WorkspaceConfig, config_from_dict, load_config
 from collidability.experiment.scene_families import generate_scenes
 from collidability.experiment.sweep import run_sweep
 from collidability.experiment.sweep_report import _shown_path, paired_difference
@@ -367,3 +367,36 @@ def test_the_corrupt_run_notice_is_shown_with_quiet(base, tmp_path, capsys):
     with cf.ThreadPoolExecutor(2) as pool:
         run_sweep(base, tmp_path, 1, 7, ["none"], executor=pool, log=None)  # what --quiet passes
     assert "unreadable" in capsys.readouterr().err
+
+
+def test_keys_added_later_keep_a_folders_base_key_and_its_run_keys(base):
+    """A key added to the schema after a sweep folder was written (the workspace box, the
+    concurrent look-ahead, a motion's angular velocity) leaves the base key and the run keys as
+    they were while it holds its default, and changes them once it is set."""
+    import copy
+    import hashlib
+
+    from collidability.experiment.run_store import base_config_key, run_key
+
+    def sha(content):
+        return hashlib.sha256(json.dumps(content, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+    dumped = base.model_dump(mode="json")
+    before = copy.deepcopy(dumped)  # as the folder's version dumped it: none of those keys
+    del before["controller"]["safety"]["workspace"]
+    del before["controller"]["safety"]["lookahead"]["concurrent"]
+    for obstacle in before["obstacles"]:
+        del obstacle["motion"]["angular_velocity"]
+    assert base_config_key(base) == sha(before)
+    boxed = base.model_copy(deep=True)
+    boxed.controller.safety.workspace = WorkspaceConfig(upper=[None, None, 1.0])
+    assert base_config_key(boxed) != base_config_key(base)
+    scene = generate_scenes(base, 1, seed=3)[0].config
+    assert "workspace" in scene["controller"]["safety"] and "lookahead" in scene["controller"]["safety"]
+    legacy = copy.deepcopy(scene)  # as if neither key existed (the look-ahead's block at its defaults goes too)
+    del legacy["controller"]["safety"]["workspace"]
+    del legacy["controller"]["safety"]["lookahead"]
+    assert run_key(scene, "collidability+safety") == run_key(legacy, "collidability+safety")
+    changed = copy.deepcopy(scene)
+    changed["controller"]["safety"]["workspace"] = {"upper": [None, None, 1.0]}
+    assert run_key(changed, "collidability+safety") != run_key(scene, "collidability+safety")

@@ -66,19 +66,27 @@ def run_key(config: dict, measure: str) -> str:
 
 
 def _later_defaults() -> dict[tuple[str, ...], object]:
-    """Config keys added after the first stored studies, each with its default."""
+    """Config keys added after the first stored studies, each with its default (the whole
+    look-ahead block first: a nested key of it that :func:`_since_base_keys` lists is gone with it)."""
     from .config import LookaheadConfig
 
     return {("controller", "safety", "lookahead"): LookaheadConfig().model_dump(),
-            ("robot", "locked_q"): None, ("controller", "influence_distance"): None}
+            ("robot", "locked_q"): None, ("controller", "influence_distance"): None, **_since_base_keys()}
 
 
-def _without_later_defaults(config: dict) -> dict:
-    """``config`` without the keys of :func:`_later_defaults` that hold their defaults: a config
-    that leaves them alone keeps the run keys it had before they existed."""
+def _since_base_keys() -> dict[tuple[str, ...], object]:
+    """Config keys added after sweep folders began to store their base config's key, each with its
+    default. Add every new key here, so that a sweep folder keeps its owner (and its runs, their
+    keys) across versions while the key is left at its default."""
+    return {("controller", "safety", "lookahead", "concurrent"): False, ("controller", "safety", "workspace"): None}
+
+
+def _without_later_defaults(config: dict, later: dict[tuple[str, ...], object] | None = None) -> dict:
+    """``config`` without the keys of ``later`` (default :func:`_later_defaults`) that hold their
+    defaults: a config that leaves them alone keeps the keys it had before they existed."""
     out = config
-    for path, default in _later_defaults().items():
-        node = config
+    for path, default in (_later_defaults() if later is None else later).items():
+        node = out  # (a key an earlier entry removed is gone here too)
         for key in path[:-1]:
             node = node.get(key, {}) if isinstance(node, dict) else {}
         if not isinstance(node, dict) or path[-1] not in node or node[path[-1]] != default:
@@ -171,8 +179,15 @@ def stored_run(path: Path, key: str, log: Callable[[str], None],
 
 
 def base_config_key(base: ExperimentConfig) -> str:
-    """A SHA-256 of the base config's content (its file's path aside)."""
-    text = json.dumps(base.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+    """A SHA-256 of the base config's content (its file's path aside; the keys of
+    :func:`_since_base_keys`, and an obstacle motion's ``angular_velocity``, left out where they
+    hold their defaults: added later, they leave a folder's key as it was)."""
+    content = _without_later_defaults(base.model_dump(mode="json"), _since_base_keys())
+    for obstacle in content.get("obstacles") or []:  # turning shapes came later: a still one's spin is left out
+        motion = obstacle.get("motion") if isinstance(obstacle, dict) else None
+        if isinstance(motion, dict) and motion.get("angular_velocity") == [0.0, 0.0, 0.0]:
+            del motion["angular_velocity"]
+    text = json.dumps(content, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
 
 
