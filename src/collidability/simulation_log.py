@@ -128,11 +128,12 @@ class SimulationLog:
         return n * (row + 8 * n_measures)
 
     @classmethod
-    def check_size(cls, n: int, nq: int, nv: int, m: int, k: int, n_measures: int, dt: float) -> None:
+    def check_size(cls, n: int, nq: int, nv: int, m: int, k: int, n_measures: int, dt: float,
+                   kinds: int = len(ROW_KINDS)) -> None:
         """Refuse a log of ``n`` rows that would take more than :data:`MAX_LOG_BYTES`, naming both."""
-        size = cls.nbytes_for(n, nq, nv, m, k, n_measures)
+        size = cls.nbytes_for(n, nq, nv, m, k, n_measures, kinds)
         if size > MAX_LOG_BYTES:
-            longest = MAX_LOG_BYTES // max(cls.nbytes_for(1, nq, nv, m, k, n_measures), 1)
+            longest = MAX_LOG_BYTES // max(cls.nbytes_for(1, nq, nv, m, k, n_measures, kinds), 1)
             raise CollidabilityError(
                 f"the run's log would take {size / 2**30:.3g} GiB ({n:,} steps of dt = {dt:g} s), more than the bound of "
                 f"{MAX_LOG_BYTES / 2**30:g} GiB (collidability.simulation.MAX_LOG_BYTES); at this dt at most "
@@ -144,7 +145,7 @@ class SimulationLog:
         """A log of ``n`` zeroed rows for an arm of ``nq``, ``nv``, ``m`` task rows and ``k`` obstacles,
         with one value array per measure name and a binding-row count per filter row kind
         (``row_kinds``: the filter's, :attr:`SafetyFilter.row_kinds`); refused past :data:`MAX_LOG_BYTES`."""
-        cls.check_size(n, nq, nv, m, k, len(measure_names), dt)
+        cls.check_size(n, nq, nv, m, k, len(measure_names), dt, len(row_kinds))
         axes = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,), "3": (3,), "k3": (k, 3), "k4": (k, 4),
                 "kinds": (len(row_kinds),)}
         arrays: dict[str, Any] = {f.name: np.zeros((n, *axes[f.metadata["axes"]]), dtype=f.metadata["dtype"])

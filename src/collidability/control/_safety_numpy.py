@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     from ..measures.base import SceneSample
     from ..state import RobotState
     from .safety import SafetyFilter
+    from .safety_settings import SafetySettings
     from .self_collision import SelfCollisionPairs
 
 
@@ -60,13 +61,17 @@ def moving_twists(filt: SafetyFilter, state: RobotState) -> np.ndarray:
     return (state.joint_jacobians @ (filt.constants.support[moving] * state.v).T).T
 
 
+def entering_mask(h: np.ndarray, hdot: np.ndarray, settings: SafetySettings, select: bool) -> np.ndarray:
+    """Which rows enter: ``h`` within the activation distance, or closing to 0 within the horizon
+    (every row with ``select=False``)."""
+    if not select:
+        return np.ones_like(h, dtype=bool)
+    return (h <= settings.activation_distance) | ((hdot < 0) & (h <= -hdot * settings.horizon))
+
+
 def entering(h: np.ndarray, hdot: np.ndarray, filt: SafetyFilter, select: bool) -> tuple[np.ndarray, np.ndarray]:
-    """The (link, obstacle) indices of the pairs whose rows enter: ``h`` within the activation
-    distance, or closing to 0 within the horizon (every pair with ``select=False``)."""
-    s = filt.settings
-    chosen = np.ones_like(h, dtype=bool) if not select else \
-        (h <= s.activation_distance) | ((hdot < 0) & (h <= -hdot * s.horizon))
-    links, obstacles = np.nonzero(chosen)
+    """The (link, obstacle) indices of the pairs whose rows enter (:func:`entering_mask`)."""
+    links, obstacles = np.nonzero(entering_mask(h, hdot, filt.settings, select))
     return links, obstacles
 
 

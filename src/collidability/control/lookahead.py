@@ -328,7 +328,7 @@ class LookaheadSupervisor:
             return self._concurrent_step(t, q, v, scene)
         if self._pending is None:
             self._armed = False
-            settled = 0.0 if self.mode == NOMINAL else self.settings.resume_clearance  # below it, the decision is made
+            settled = self._settled_below()
             spread = self.spread_steps
             if spread is None:
                 return self._decide(t, self.predicted_clearance(q, v, scene.spheres.positions,
@@ -360,14 +360,13 @@ class LookaheadSupervisor:
         if (self.mode == BACKUP or self._armed) and t >= self._next_check - 1e-9:
             self._armed = False
             worker = self._start_worker()
-            settled = 0.0 if self.mode == NOMINAL else self.settings.resume_clearance
+            settled = self._settled_below()
             s = scene.spheres
             planes, boxes = scene.half_spaces, scene.primitives  # the blocks go only when they hold shapes
             worker.submit((np.array(q, dtype=float), np.array(v, dtype=float), s.positions.copy(),
                            s.velocities.copy(), s.radii.copy(), settled, planes if len(planes.offsets) else None,
                            boxes if len(boxes.indices) else None))
-            s_ = self.settings
-            self._decision_time = t + (s_.resume_check_period if self.mode == BACKUP else s_.check_period)
+            self._decision_time = t + self._check_period()
         return change
 
     def _start_worker(self) -> PredictionWorker:
@@ -387,9 +386,17 @@ class LookaheadSupervisor:
         elif self.mode == BACKUP and clearance >= self.settings.resume_clearance:
             self.mode, change = NOMINAL, "resumed"
             self.resumes += 1
-        s = self.settings
-        self._next_check = t + (s.resume_check_period if self.mode == BACKUP else s.check_period)
+        self._next_check = t + self._check_period()
         return change
+
+    def _check_period(self) -> float:
+        """The period between checks in the current mode [s]."""
+        s = self.settings
+        return s.resume_check_period if self.mode == BACKUP else s.check_period
+
+    def _settled_below(self) -> float:
+        """A prediction may stop once its clearance is below this [m]: the decision is made then."""
+        return 0.0 if self.mode == NOMINAL else self.settings.resume_clearance
 
     def predicted_clearance(self, q: np.ndarray, v: np.ndarray, positions: np.ndarray, velocities: np.ndarray,
                             radii: np.ndarray, stop_below: float = -np.inf,

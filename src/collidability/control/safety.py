@@ -374,22 +374,30 @@ class SafetyFilter:
         """``(speed_lo, speed_hi, position_lo, position_hi)`` (nv each) on qddot [rad/s^2 or m/s^2]."""
         return (*self._speed.bounds(state), *self._position.bounds(state))
 
+    def _stacked_rows(self, entries: tuple, state: RobotState, scene: SceneSample) -> tuple[BarrierRows, np.ndarray]:
+        """The rows of the row barriers ``entries`` (``(kind index, barrier)``), stacked, each
+        row's ``kind`` its barrier's index, and each row's slack weight (its level's). A user's
+        rows are checked."""
+        nv = self.robot.nv
+        blocks, weights = [], []
+        for index, barrier in entries:
+            rows = barrier.rows(state, scene)
+            if barrier in self.user_barriers:
+                rows = checked_rows(barrier, rows, nv)
+            rows.kind = np.full(len(rows.lower), index, dtype=np.int64)
+            blocks.append(rows)
+            weights.append(np.full(len(rows.lower), self._level_weights[barrier.level]))
+        return stack_rows(*blocks), np.concatenate(weights)
+
     def user_rows(self, state: RobotState, scene: SceneSample) -> tuple:
         """The user barriers' rows at ``state``, stacked, as the compiled step reads them:
         ``(jacobian (E, nv), lower, h, hdot, weight, kind)`` (:func:`no_user_rows` without any)."""
-        nv = self.robot.nv
-        blocks, weights, kinds = [], [], []
-        for index, barrier in self._rows[len(self._rows) - len(self.user_barriers):]:
-            rows = checked_rows(barrier, barrier.rows(state, scene), nv)  # type: ignore[attr-defined]
-            blocks.append(rows)
-            weights.append(np.full(len(rows.lower), self._level_weights[barrier.level]))
-            kinds.append(np.full(len(rows.lower), index, dtype=np.int64))
-        if not blocks:
-            return no_user_rows(nv)
-        rows = stack_rows(*blocks)
+        if not self.user_barriers:
+            return no_user_rows(self.robot.nv)
+        rows, weights = self._stacked_rows(self._rows[len(self._rows) - len(self.user_barriers):], state, scene)
         return (np.ascontiguousarray(rows.jacobian, dtype=float), np.ascontiguousarray(rows.lower, dtype=float),
                 np.ascontiguousarray(rows.h, dtype=float), np.ascontiguousarray(rows.hdot, dtype=float),
-                np.concatenate(weights), np.concatenate(kinds))
+                weights, rows.kind)
 
     # ---- the filter -------------------------------------------------------------------------
 
@@ -410,25 +418,16 @@ class SafetyFilter:
         M, N = state.M, state.N
         a_nom = np.linalg.solve(M, tau_nom - N)
         self.links.update(state)  # once per step, for every kind of row
-        blocks, weights, kinds = [], [], []
-        for index, barrier in self._rows:
-            rows = barrier.rows(state, scene)  # type: ignore[attr-defined]
-            if barrier in self.user_barriers:
-                rows = checked_rows(barrier, rows, nv)
-            rows.kind = np.full(len(rows.lower), index, dtype=int)
-            blocks.append(rows)
-            weights.append(np.full(len(rows.lower), self._level_weights[barrier.level]))
-            kinds.append(rows.kind)
+        stacked, row_weights = self._stacked_rows(self._rows, state, scene)
         self._min_obstacle_distance = self._obstacle.least_distance
         self._min_self_distance = self._self.least_distance
-        stacked = stack_rows(*blocks)
-        joint_lo, joint_hi = self.joint_interval(state)
+        joint_bounds = self._joint_bound_values(state)
+        joint_lo, joint_hi = self.joint_interval(state, joint_bounds)
         record = SafetyRecord(tau_nom.copy(), tau_nom.copy(), active_rows=np.zeros(len(self.row_kinds), dtype=int),
                               min_obstacle_distance=self._min_obstacle_distance,
                               min_self_distance=self._min_self_distance)
 
-        jac, lower = stacked.jacobian, stacked.lower
-        row_weights, row_kinds = np.concatenate(weights), np.concatenate(kinds)
+        jac, lower, row_kinds = stacked.jacobian, stacked.lower, stacked.kind
         if len(lower) > self.n_rows:  # the most urgent first
             urgency = stacked.h + np.minimum(stacked.hdot, 0) * s.horizon
             keep = np.argsort(urgency, kind="stable")[: self.n_rows]
@@ -472,10 +471,9 @@ class SafetyFilter:
         counts = record.active_rows
         np.add.at(counts, row_kinds[pair_binding[:P]], 1)
         # a binding joint row counts for the kind whose bound qddot sits at (speed first, as it holds alone)
-        by_bound = [(index, barrier.bounds(state)) for index, barrier in self._joint_bounds]  # type: ignore[attr-defined]
-        by_bound.sort(key=lambda entry: not self.barriers[entry[0]].holds_alone)  # type: ignore[attr-defined]
+        by_bound = sorted(joint_bounds, key=lambda entry: not entry[1])  # those that hold alone first
         counted = np.zeros(nv, bool)
-        for index, (lo, hi) in by_bound[:-1]:
+        for index, _, (lo, hi) in by_bound[:-1]:
             nearest = np.where(np.abs(qddot - lo) < np.abs(qddot - hi), lo, hi)
             at = joint_binding & ~counted & np.isclose(qddot, nearest, rtol=0.0, atol=1e-9)
             counts[index] += int(np.sum(at))
@@ -515,8 +513,14 @@ class SafetyFilter:
             qp = qps[slots] = SlotQP(self.robot.nv, slots, self._joint_weight, s.solver, s.solver_tolerance)
         return qp
 
-    def joint_interval(self, state: RobotState) -> tuple[np.ndarray, np.ndarray]:
-        """(nv,) lower and upper bounds on qddot from the joint-bound barriers together.
+    def _joint_bound_values(self, state: RobotState) -> list[tuple[int, bool, tuple[np.ndarray, np.ndarray]]]:
+        """``(kind index, holds alone, (lo, hi))`` of each joint-bound barrier at ``state``."""
+        return [(index, barrier.holds_alone, barrier.bounds(state))  # type: ignore[attr-defined]
+                for index, barrier in self._joint_bounds]
+
+    def joint_interval(self, state: RobotState, joint_bounds: list | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(nv,) lower and upper bounds on qddot from the joint-bound barriers together
+        (``joint_bounds``: their values at ``state``, when already computed).
 
         Where they conflict (the position barrier asks to brake harder than the speed row
         allows, or the reverse), the barriers that hold alone (speed, the hard limit) hold by
@@ -525,10 +529,9 @@ class SafetyFilter:
         nv = self.robot.nv
         lo, hi = np.full(nv, -INFINITE_BOUND), np.full(nv, INFINITE_BOUND)
         alone_lo, alone_hi = lo.copy(), hi.copy()
-        for _, barrier in self._joint_bounds:
-            b_lo, b_hi = barrier.bounds(state)  # type: ignore[attr-defined]
+        for _, holds_alone, (b_lo, b_hi) in joint_bounds if joint_bounds is not None else self._joint_bound_values(state):
             lo, hi = np.maximum(lo, b_lo), np.minimum(hi, b_hi)
-            if barrier.holds_alone:  # type: ignore[attr-defined]
+            if holds_alone:
                 alone_lo, alone_hi = np.maximum(alone_lo, b_lo), np.minimum(alone_hi, b_hi)
         conflict = lo > hi
         if conflict.any():

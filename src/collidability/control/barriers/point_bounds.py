@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from ...errors import CollidabilityError
 from .._safety_kernel import point_kinematics
+from .._safety_numpy import entering_mask
 from ..barrier_rows import BarrierRows, empty_rows
 from .base import ROW_LEVELS, RowBarrier
 
@@ -99,8 +100,7 @@ class PointBounds(RowBarrier):
         h = signs * (p[axes] - self._bounds) - self.margin
         hdot = signs * self._velocity[0, axes]
         s = self.settings
-        enter = np.ones(len(h), bool) if not select else \
-            (h <= s.activation_distance) | ((hdot < 0) & (h <= -hdot * s.horizon))
+        enter = entering_mask(h, hdot, s, select)
         if not enter.any():
             return empty_rows(nv)
         drift = signs * self._drift[0, axes]
