@@ -68,9 +68,10 @@ def test_compute_is_the_compiled_step_and_matches_the_python_step(stem, kwargs):
     assert worst <= 1e-9
     assert compiled.compiled_reason is None and isinstance(compiled.compiled_step(), CompiledStep)
     assert reference._compiled is None  # the reference never built it
-    # after the first call, compute calls run_steps' compiled overload itself (no typing of its bundles)
+    # after the first call, compute calls run_bundled's compiled overload itself (no typing of its
+    # arguments), on the bundles held as one StepBundles object
     runners = compiled.compiled_step()._runners
-    assert runners and all(r is not _loop_kernel.run_steps for r in runners.values())
+    assert runners and all(r is not _loop_kernel.run_bundled for r in runners.values())
 
 
 def test_live_obstacles_and_a_changing_count_run_compiled_and_match():
@@ -109,6 +110,16 @@ def test_compute_refuses_non_finite_inputs_on_the_compiled_path():
         reactive.compute(float("inf"), q, np.zeros(7))
     with pytest.raises(InvalidState, match="v has non-finite entries"):
         reactive.compute(0.0, q, np.full(7, np.nan))
+    bad = q.copy()
+    bad[3] = -np.inf
+    with pytest.raises(InvalidState, match=r"q has non-finite entries at indices \[3\]"):
+        reactive.compute(0.0, bad, np.zeros(7))
+    with pytest.raises(InvalidState, match=r"q must have shape \(7,\), got \(6,\)"):
+        reactive.compute(0.0, q[:6], np.zeros(7))
+    with pytest.raises(InvalidState, match=r"v must have shape \(7,\), got \(7, 1\)"):
+        reactive.compute(0.0, q, np.zeros((7, 1)))
+    reactive.compute(0.0, q, np.zeros(7))  # and it runs on after the refusals
+    assert np.all(np.isfinite(reactive.last_step.tau))
 
 
 def test_the_old_config_constructor_names_its_replacement():

@@ -335,6 +335,52 @@ def test_scene_samples_every_motion_alike():
                 assert pose[6] >= 0.0 and np.allclose(quaternion_xyzw(m.rotation(t)), pose[3:])
 
 
+def test_a_scene_at_rest_or_in_uniform_motion_samples_each_motion_exactly():
+    """The compiled path of :meth:`Scene.sample` (every obstacle static or uniform, none turning)
+    gives each motion's own numbers bit for bit, in every block, and keeps them after other times."""
+    from collidability.obstacles import Box, HalfSpace, Obstacle, StaticMotion
+
+    rng = np.random.default_rng(42)
+    motions = [UniformMotion(rng.normal(size=3), rng.normal(size=3), t0=float(rng.uniform(-1, 1))),
+               StaticMotion(rng.normal(size=3), pin.rpy.rpyToMatrix(0.3, -0.2, 1.0)),
+               UniformMotion(rng.normal(size=3), rng.normal(size=3), t0=0.4), StaticMotion(rng.normal(size=3)),
+               UniformMotion(rng.normal(size=3), rng.normal(size=3))]
+    shapes = [SphereObstacle(0.1, motions[0], "ball"), Obstacle(Box((0.1, 0.2, 0.3)), motions[1], "box"),
+              Obstacle(HalfSpace((0.0, 0.0, 1.0)), motions[2], "floor"), SphereObstacle(0.05, motions[3], "rest"),
+              Obstacle(Box((0.2, 0.1, 0.1)), motions[4], "moving box")]
+    scene = Scene(shapes)
+    assert scene._linear is not None  # the compiled path is the one under test
+    for t in (0.0, 0.37, -0.2, 1.5, 0.37):
+        sample = scene.sample(t)
+        assert np.array_equal(sample.poses[:, :3], [m.position(t) for m in motions])
+        assert np.array_equal(sample.twists[:, :3], [m.velocity(t) for m in motions])
+        assert np.array_equal(sample.spheres.positions, [motions[0].position(t), motions[3].position(t)])
+        assert np.array_equal(sample.spheres.velocities, [motions[0].velocity(t), motions[3].velocity(t)])
+        assert np.array_equal(sample.primitives.positions, [motions[1].position(t), motions[4].position(t)])
+        assert np.array_equal(sample.primitives.velocities, [motions[1].velocity(t), motions[4].velocity(t)])
+        assert sample.half_spaces.offsets[0] == pytest.approx(motions[2].position(t)[2], rel=1e-15, abs=1e-15)
+        assert np.array_equal(sample.half_spaces.velocities[0], motions[2].velocity(t))
+        for block in (sample.spheres, sample.half_spaces, sample.primitives):
+            assert not np.any(block.accelerations)
+    turning = Scene([SphereObstacle(0.1, UniformMotion(np.zeros(3), np.ones(3), angular_velocity_world=np.ones(3)))])
+    assert turning._linear is None  # a turning obstacle takes the per-obstacle path
+
+
+def test_trajectory_sample_into_writes_what_sample_gives():
+    """``sample_into`` (the control step's, no allocation) is ``sample``'s numbers bit for bit, on
+    the lines' own path and the default one, before, during and after the motion."""
+    R0, R1 = np.eye(3), pin.exp3(np.array([0.0, 0.0, 1.0]))
+    for traj in (BangBangLine([0.1, -0.2, 0.3], duration=2.0, acceleration=[-1, 1, 0.5]),
+                 MinimumJerkLine([0.3, 0.1, 0.2], [1, 2, 3], 2.0),
+                 WaypointPath([0, 1, 2.5], [[0, 0, 0], [1, 0, 0], [1, 1, 0]]),
+                 PoseTrajectory(MinimumJerkLine([0, 0, 0], [0.1, 0, 0], 1.0), R0, R1)):
+        out = np.full((3, 2, 3), np.nan)[:, 1]  # a strided view, as the compiled step's
+        for t in (-0.5, 0.0, 0.3, 0.999, 1.0, 1.7, 2.0, 3.0):
+            traj.sample_into(t, out)
+            sample = traj.sample(t)
+            assert np.array_equal(out, [sample.position, sample.velocity, sample.acceleration]), (traj, t)
+
+
 def test_a_turning_motion_rotates_at_its_angular_velocity():
     """dR/dt R^T = [w] (world axes) by central differences, and R(t0) is the start rotation."""
     rng = np.random.default_rng(41)

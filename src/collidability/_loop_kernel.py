@@ -19,7 +19,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.experimental import structref
 
 from ._kinematics_kernel import damped_pseudo_inverse, manipulability_gradient, place_points, task_jacobian_derivative
 from .control import _filter_kernel
@@ -487,3 +488,56 @@ def _log_filter(safety_log, k, status, out, active):
     pair_rows[k] = int(out[fk.PAIR_ROWS])
     solve_time[k] = out[fk.SOLVE_TIME_US]
     min_self[k] = out[fk.MIN_SELF_DISTANCE]
+
+
+@njit(cache=True)
+def load_step(q, v, positions, velocities, accelerations, radii, q_row, v_row, grid, radii_row):
+    """:class:`~collidability.compiled_loop.CompiledStep`'s inputs in one call: ``q`` (nq,) and
+    ``v`` (nv,) into ``q_row`` and ``v_row``, and the spheres' (K_s, 3) positions, velocities,
+    accelerations and (K_s,) radii into row 1 of ``grid`` (3, 2, K_s, 3) and ``radii_row``.
+    Returns whether every entry of ``q`` and ``v`` is finite."""
+    finite = True
+    for i in range(q.shape[0]):
+        q_row[i] = q[i]
+        finite = finite and math.isfinite(q[i])
+    for i in range(v.shape[0]):
+        v_row[i] = v[i]
+        finite = finite and math.isfinite(v[i])
+    for k in range(radii.shape[0]):
+        radii_row[k] = radii[k]
+        for j in range(3):
+            grid[0, 1, k, j] = positions[k, j]
+            grid[1, 1, k, j] = velocities[k, j]
+            grid[2, 1, k, j] = accelerations[k, j]
+    return finite
+
+
+@structref.register
+class StepBundlesType(types.StructRef):
+    """numba's type of :class:`StepBundles`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(t)) for name, t in fields)
+
+
+class StepBundles(structref.StructRefProxy):
+    """:func:`run_steps`' bundles (:data:`BUNDLE_FIELDS`) held as one native object, built once:
+    :func:`run_bundled` takes it where ``run_steps`` takes 14 bundles of about 90 arrays, and
+    numba reads one object in place of each array at every call (:class:`~collidability.compiled_loop.CompiledStep`
+    calls it once per control step). It holds the arrays, not copies: writes into them show."""
+
+
+#: The :class:`StepBundles` fields, in ``run_steps``' order.
+BUNDLE_FIELDS = ("chain", "task", "desired", "spheres", "half_spaces", "primitives", "subtasks", "law", "python_at",
+                 "safety", "carried", "buffers", "log", "safety_log")
+structref.define_proxy(StepBundles, StepBundlesType, list(BUNDLE_FIELDS))
+
+
+@njit(cache=True, error_model="numpy")
+def run_bundled(k_start, k_stop, n_steps, dt, rk4, divergence_speed, safety_mode, keep_task, stop_when_filtered,
+                bundles):
+    """:func:`run_steps` on the bundles of ``bundles`` (:class:`StepBundles`) and these scalars."""
+    b = bundles
+    return run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed, b.chain, b.task, b.desired, b.spheres,
+                     b.half_spaces, b.primitives, b.subtasks, b.law, b.python_at, safety_mode, b.safety, keep_task,
+                     stop_when_filtered, b.carried, b.buffers, b.log, b.safety_log)

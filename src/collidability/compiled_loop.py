@@ -272,6 +272,17 @@ class StepKernel:
                  log.safety_min_self_distance))
 
 
+def bundled(arguments: tuple) -> tuple:
+    """``run_steps``' arguments after its six leading scalars (:meth:`StepKernel.arguments`) as
+    :func:`~collidability._loop_kernel.run_bundled` takes them: ``(safety_mode, keep_task,
+    stop_when_filtered, StepBundles)``."""
+    (chain, task, desired, spheres, half_spaces, primitives, subtasks, law, at, safety_mode, safety, keep_task,
+     stop_when_filtered, carried, buffers, log, safety_log) = arguments
+    return (safety_mode, keep_task, stop_when_filtered,
+            _loop_kernel.StepBundles(chain, task, desired, spheres, half_spaces, primitives, subtasks, law, at, safety,
+                                     carried, buffers, log, safety_log))
+
+
 def compiled_overload(dispatcher, arguments: tuple) -> Callable:
     """The compiled overload of numba ``dispatcher`` for the types of ``arguments`` (after a call
     with them), or the dispatcher itself where numba does not expose it. Calling the overload skips
@@ -457,6 +468,7 @@ class CompiledStep:
         self._g_prev, self._memory = np.zeros(robot.nv), np.zeros(2)
         self._q, self._v = np.zeros(robot.nq), np.zeros(robot.nv)  # the step's state, advanced by nothing
         self._desired = np.zeros((3, 2, 3))
+        self._desired_now = self._desired[:, 1]  # (3, 3): the step's position, velocity and acceleration
         self._at = np.zeros(2, np.bool_)
         self._filtered: SafetyRecord | None = None
         self.python_steps = 0  # steps that ran the Python path whole
@@ -496,9 +508,10 @@ class CompiledStep:
                      np.zeros((2, K_p, 3)))
             xd, xd_dot, xd_ddot = self._desired
             hold = reactive.lookahead.backup.damping if reactive.lookahead is not None else None
-            arguments = {backup: kernel.arguments(xd, xd_dot, xd_ddot, grid[0], grid[1], radii, grid[2], planes,
-                                                  boxes, hold if backup else None, self._at, self._q, self._v,
-                                                  self._g_prev, self._memory, log, measures)
+            arguments = {backup: bundled(kernel.arguments(xd, xd_dot, xd_ddot, grid[0], grid[1], radii, grid[2],
+                                                          planes, boxes, hold if backup else None, self._at,
+                                                          self._q, self._v, self._g_prev, self._memory, log,
+                                                          measures))
                          for backup in ((False, True) if hold is not None else (False,))}
             entry = self._kernels[key] = (kernel, log, measures, grid, radii, planes, boxes, arguments)
         return entry
@@ -514,15 +527,13 @@ class CompiledStep:
                              primitives.sizes.shape[1])
         kernel, log, measures, grid, radii_row, planes, boxes, arguments = self._kernel_for(*self._last_counts)
         state = reactive.state
-        check_finite("q", q, reactive.robot.nq)
-        check_finite("v", v, reactive.robot.nv)
         q_row, v_row = self._q, self._v
-        q_row[:], v_row[:] = q, v
-        xd, xd_dot, xd_ddot = self._desired
-        sample = reactive.trajectory.sample(t)
-        xd[1], xd_dot[1], xd_ddot[1] = sample.position, sample.velocity, sample.acceleration
-        grid[0, 1], grid[1, 1], grid[2, 1] = spheres.positions, spheres.velocities, spheres.accelerations
-        radii_row[:] = spheres.radii
+        if q.shape != q_row.shape or v.shape != v_row.shape or \
+                not _loop_kernel.load_step(q, v, spheres.positions, spheres.velocities, spheres.accelerations,
+                                           spheres.radii, q_row, v_row, grid, radii_row):
+            check_finite("q", q, reactive.robot.nq)  # raises, naming the entries
+            check_finite("v", v, reactive.robot.nv)
+        reactive.trajectory.sample_into(t, self._desired_now)
         if len(half_spaces.offsets):
             planes[0][:], planes[1][1], planes[2][1], planes[3][1] = (half_spaces.normals, half_spaces.offsets,
                                                                       half_spaces.velocities, half_spaces.accelerations)
@@ -535,7 +546,7 @@ class CompiledStep:
         backup = False
         scene = None  # built once, for whichever of the look-ahead and the filter reads it
         if lookahead is not None:
-            scene = SceneSample.trusted(t, obstacles, xd_dot[1][kernel.task_rows])
+            scene = SceneSample.trusted(t, obstacles, self._desired_now[1][kernel.task_rows])
             if lookahead.before_step(t, q_row, v_row, scene) == "resumed":
                 self._memory[0] = 0.0  # the paper's law afresh
             backup = lookahead.mode == BACKUP
@@ -544,8 +555,8 @@ class CompiledStep:
         runner_key = (*self._last_counts, backup)
         runner = self._runners.get(runner_key)
         if runner is None:  # the first call types the bundles (and compiles); the next ones skip that
-            k, status = _loop_kernel.run_steps(*leading, *arguments[backup])  # type: ignore[call-arg]
-            self._runners[runner_key] = compiled_overload(_loop_kernel.run_steps, (*leading, *arguments[backup]))
+            k, status = _loop_kernel.run_bundled(*leading, *arguments[backup])
+            self._runners[runner_key] = compiled_overload(_loop_kernel.run_bundled, (*leading, *arguments[backup]))
         else:
             k, status = runner(*leading, *arguments[backup])
         if status == _loop_kernel.BAD_TORQUE:
@@ -562,7 +573,7 @@ class CompiledStep:
             safety = reactive.safety
             assert safety is not None
             if scene is None:
-                scene = SceneSample.trusted(t, obstacles, xd_dot[1][kernel.task_rows])
+                scene = SceneSample.trusted(t, obstacles, self._desired_now[1][kernel.task_rows])
             self._filtered = safety.filter(state, scene, log.tau_nominal[1].copy(),
                                            keep_task=controller.has_task and not backup)
             log.record_safety(1, self._filtered)

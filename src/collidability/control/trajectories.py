@@ -48,6 +48,13 @@ class Trajectory(ABC):
         """The desired position, velocity and acceleration at ``t`` [s] (world frame); at rest after
         ``duration``."""
 
+    def sample_into(self, t: float, out: np.ndarray) -> None:
+        """:meth:`sample`'s position, velocity and acceleration at ``t`` [s] written into the rows
+        of ``out`` (3, 3) (world frame), for a control loop that allocates nothing per step. This
+        default calls :meth:`sample`; the lines write the same numbers directly."""
+        sample = self.sample(t)
+        out[0], out[1], out[2] = sample.position, sample.velocity, sample.acceleration
+
     def sample_grid(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions, velocities and accelerations (n, 3) at each of ``times`` (n,), as
         :meth:`sample` gives them one at a time (for the compiled loop, which reads a whole run's
@@ -86,6 +93,15 @@ class _ProfileLine(Trajectory):
         """The desired sample at ``t`` [s] (world frame); at rest after ``duration``."""
         s, ds, dds = self.profile(min(max(t, 0.0), self.duration)) if t < self.duration else (1.0, 0.0, 0.0)
         return TaskSample(self.start + s * self.displacement, ds * self.displacement, dds * self.displacement)
+
+    def sample_into(self, t: float, out: np.ndarray) -> None:
+        """:meth:`sample` into ``out`` (3, 3), in Python floats: the same products and sums."""
+        s, ds, dds = self.profile(min(max(t, 0.0), self.duration)) if t < self.duration else (1.0, 0.0, 0.0)
+        x0, x1, x2 = self.start.tolist()
+        d0, d1, d2 = self.displacement.tolist()
+        out[0, 0], out[0, 1], out[0, 2] = x0 + s * d0, x1 + s * d1, x2 + s * d2
+        out[1, 0], out[1, 1], out[1, 2] = ds * d0, ds * d1, ds * d2
+        out[2, 0], out[2, 1], out[2, 2] = dds * d0, dds * d1, dds * d2
 
     def sample_grid(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         times = np.asarray(times, dtype=float).reshape(-1)
