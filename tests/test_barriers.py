@@ -228,6 +228,62 @@ def test_a_yaml_workspace_box_runs_is_written_and_is_checked(tmp_path):
         build_experiment(parse(data, "bad.yaml"))
 
 
+def test_the_workspace_box_faces_span_its_bounds_and_the_path():
+    """A ceiling draws one face at its height, spanning the path plus the margin on x and y; a
+    closed box draws its six faces at its bounds; an open side stays 0.1 m clear of the bound
+    opposite it."""
+    from collidability.viz.regions import OPEN_SIDE_MARGIN, region_faces
+
+    path = np.array([[0.2, -0.1, 0.3], [0.5, 0.3, 0.4]])
+    ((axis, value, low, high),) = region_faces(np.full(3, -np.inf), np.array([np.inf, np.inf, 0.45]), path)
+    assert (axis, value) == (2, 0.45)
+    np.testing.assert_allclose(low, [0.2 - OPEN_SIDE_MARGIN, -0.1 - OPEN_SIDE_MARGIN, 0.45])
+    np.testing.assert_allclose(high, [0.5 + OPEN_SIDE_MARGIN, 0.3 + OPEN_SIDE_MARGIN, 0.45])
+    lower, upper = np.array([0.0, -0.5, 0.1]), np.array([1.0, 0.5, 0.9])
+    faces = region_faces(lower, upper, path)
+    assert sorted((a, v) for a, v, _, _ in faces) == [(0, 0.0), (0, 1.0), (1, -0.5), (1, 0.5), (2, 0.1), (2, 0.9)]
+    for axis, value, low, high in faces:
+        expected_low, expected_high = lower.copy(), upper.copy()
+        expected_low[axis] = expected_high[axis] = value
+        np.testing.assert_array_equal(low, expected_low)
+        np.testing.assert_array_equal(high, expected_high)
+    ((_, _, low, high),) = region_faces(np.array([-np.inf, -np.inf, 2.0]), np.full(3, np.inf), path)  # a floor above
+    assert low[2] == high[2] == 2.0 and high[0] == 0.5 + OPEN_SIDE_MARGIN
+
+
+def test_a_run_with_a_workspace_box_draws_it_in_the_playback_and_the_paths_plot(tmp_path):
+    """``controller.safety.workspace`` shows up where the run is looked at: the playback's
+    ``workspace`` group holds its face, at the ceiling's height, and the paths plot is written
+    with it; ``SafetyFilter.regions`` is the box, and a filter without one has none."""
+    import meshcat
+    import umsgpack
+
+    from collidability.experiment.run import run_experiment
+    from collidability.viz.playback import RecordingWindow, build_scene
+
+    data, parse = bundled_config_data("panda_crossing")
+    data["controller"]["safety"]["enabled"] = True
+    data["controller"]["safety"]["workspace"] = {"upper": [None, None, 0.45], "margin": 0.005}
+    data["simulation"]["duration"] = 0.2
+    config = parse(data, "ceiling.yaml")
+    experiment = build_experiment(config)
+    ((lower, upper),) = experiment.safety.regions()
+    assert np.all(np.isneginf(lower)) and upper[2] == 0.45 and np.all(np.isposinf(upper[:2]))
+    result = run_experiment(config, tmp_path, plots=True, playback=True)
+    assert (tmp_path / "paths.png").stat().st_size > 0 and (tmp_path / "playback.html").stat().st_size > 0
+    window = RecordingWindow()
+    build_scene(meshcat.Visualizer(window=window), experiment.robot, experiment.ellipsoids, result.log,
+                experiment.obstacles, regions=experiment.safety.regions())
+    (face,) = window.tree["meshcat"]["workspace"]["region1"].values()
+    assert b"BoxGeometry" in face.object
+    transform = np.array(umsgpack.unpackb(face.transform)["matrix"], dtype=float).reshape(4, 4).T  # column-major
+    assert transform[2, 3] == pytest.approx(0.45)  # the ceiling's height
+    x_e = result.log.x_e[: result.log.steps]
+    assert transform[0, 3] == pytest.approx(0.5 * (x_e[:, 0].min() + x_e[:, 0].max()))
+    data["controller"]["safety"]["workspace"] = None
+    assert build_experiment(parse(data, "plain.yaml")).safety.regions() == []
+
+
 def test_compute_with_a_user_barrier_is_the_python_step():
     """``ReactiveController.compute`` with a workspace box (the compiled step hands its filter to
     Python each step) gives the reference path's torques (``compiled = False``), step by step, in

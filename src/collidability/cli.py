@@ -319,7 +319,8 @@ def view(result_dir: Path = typer.Argument(..., help="a folder written by 'colli
         from .viz.playback import view_live
 
         url = view_live(experiment.robot, experiment.ellipsoids, log, experiment.obstacles,
-                        open_browser=not no_browser)
+                        open_browser=not no_browser,
+                        regions=experiment.safety.regions() if experiment.safety is not None else [])
     except CollidabilityError as exc:
         _fail(exc)
         return

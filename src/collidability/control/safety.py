@@ -389,6 +389,11 @@ class SafetyFilter:
             weights.append(np.full(len(rows.lower), self._level_weights[barrier.level]))
         return stack_rows(*blocks), np.concatenate(weights)
 
+    def regions(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Every barrier's world-frame boxes ``(lower, upper)`` [m] (:meth:`Barrier.regions`): what
+        the playback and the plots draw of the filter (``controller.safety.workspace``'s box)."""
+        return [region for barrier in self.barriers for region in barrier.regions()]
+
     def user_rows(self, state: RobotState, scene: SceneSample) -> tuple:
         """The user barriers' rows at ``state``, stacked, as the compiled step reads them:
         ``(jacobian (E, nv), lower, h, hdot, weight, kind)`` (:func:`no_user_rows` without any)."""

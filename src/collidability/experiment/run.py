@@ -838,5 +838,6 @@ def write_outputs(result: RunResult, experiment: Experiment, plots: bool, playba
         path = out / "playback.html"
         write_playback(path, experiment.robot, experiment.ellipsoids, result.log, experiment.obstacles,
                        fps=experiment.config.outputs.playback_fps,
-                       geometry=experiment.config.outputs.playback_geometry)
+                       geometry=experiment.config.outputs.playback_geometry,
+                       regions=experiment.safety.regions() if experiment.safety is not None else [])
         result.files.append(path)

@@ -7,6 +7,7 @@ server's ``get_scene`` returns (the viewer's JavaScript inlined), so the file op
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import meshcat
@@ -22,12 +23,14 @@ from pinocchio.visualize import MeshcatVisualizer
 from ..errors import CollidabilityError
 from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER
 from ..obstacles import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Shape, Sphere, as_scene
+from .regions import region_faces
 
 HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
 HALF_SPACE_CAMERA_GAP = 0.3  # [m]: the camera starts at least this far on a half-space's free side
 CLOUD_POINTS_DRAWN = 20000  # a point cloud draws at most this many of its points (an even subsample)
 CLOUD_POINT_SIZE = 0.006  # [m]
 CLOUD_SPHERE_OPACITY = 0.2  # a cloud's cover spheres, faint so that its points show
+REGION_FACE_THICKNESS = 0.004  # [m]: a workspace box's face, drawn as a thin slab
 
 _HTML = """<!DOCTYPE html>
 <html>
@@ -104,12 +107,16 @@ def _colour(rgb: tuple[float, float, float]) -> int:
 
 
 def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps: float = 30.0,
-                geometry: str = "auto") -> Animation:
+                geometry: str = "auto", regions: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> Animation:
     """Robot meshes, ellipsoids (group ``ellipsoids``, hideable), obstacles and paths, animated.
 
     ``obstacles`` is the run's :class:`~collidability.obstacles.Scene` (or the radii of sphere
     obstacles): each obstacle is a node moved by the log's poses, its shape drawn in its frame
     (a sphere, a box, a capsule; a half-space as a 2 m square slab whose top face is the plane).
+
+    ``regions``: the world-frame boxes ``(lower, upper)`` the filter keeps a point of the arm
+    inside (:meth:`SafetyFilter.regions`, e.g. ``controller.safety.workspace``): each finite face
+    is drawn as a faint red pane (group ``workspace``), open sides spanning the end-effector's path.
 
     ``geometry`` picks the robot geometry drawn: ``"visual"``, ``"collision"`` or ``"auto"``
     (visual, unless a visual mesh is a Collada ``.dae`` file: meshcat 0.3.2's viewer rotates
@@ -141,6 +148,16 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
         colour = colours.setdefault(key, palette[len(colours) % len(palette)])
         _draw_shape(vis["obstacles"][f"obstacle{k + 1}"], obstacle.shape, colour,
                     opacity=CLOUD_SPHERE_OPACITY if k in in_cloud else None)
+    for r, (lower, upper) in enumerate(regions):
+        for f, (axis, _, low, high) in enumerate(region_faces(lower, upper, log.x_e[: log.steps])):
+            size = high - low
+            size[axis] = REGION_FACE_THICKNESS
+            T = np.eye(4)
+            T[:3, 3] = 0.5 * (low + high)
+            node = vis["workspace"][f"region{r + 1}"][f"face{f + 1}"]
+            node.set_object(mg.Box(size.tolist()), mg.MeshLambertMaterial(color=0xE04040, opacity=0.18,
+                                                                          transparent=True))
+            node.set_transform(T)
     for cloud in (c for c in scene.point_clouds if len(c.indices)):  # in the first sphere's frame: it carries them
         _draw_points(vis["obstacles"][f"obstacle{int(cloud.indices[0]) + 1}"]["points"], cloud.offsets)
     if log.steps > 1:
@@ -276,11 +293,12 @@ def _y_to_z() -> np.ndarray:
 
 
 def write_playback(path: str | Path, robot, ellipsoids, log, obstacles, fps: float = 30.0,
-                   geometry: str = "auto") -> Path:
-    """Write ``playback.html``: the animated scene, self-contained, opens offline by double-click."""
+                   geometry: str = "auto", regions: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> Path:
+    """Write ``playback.html``: the animated scene, self-contained, opens offline by double-click
+    (:func:`build_scene`'s arguments)."""
     window = RecordingWindow()
     vis = meshcat.Visualizer(window=window)
-    animation = build_scene(vis, robot, ellipsoids, log, obstacles, fps, geometry)
+    animation = build_scene(vis, robot, ellipsoids, log, obstacles, fps, geometry, regions)
     vis.set_animation(animation, play=True, repetitions=0)
     path = Path(path)
     path.write_text(window.static_html(title=f"collidability: {robot.name}"))
@@ -288,10 +306,10 @@ def write_playback(path: str | Path, robot, ellipsoids, log, obstacles, fps: flo
 
 
 def view_live(robot, ellipsoids, log, obstacles, fps: float = 30.0, open_browser: bool = True,
-              geometry: str = "auto") -> str:
+              geometry: str = "auto", regions: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> str:
     """Replay a run in a live meshcat server; returns its URL."""
     vis = meshcat.Visualizer()
-    animation = build_scene(vis, robot, ellipsoids, log, obstacles, fps, geometry)
+    animation = build_scene(vis, robot, ellipsoids, log, obstacles, fps, geometry, regions)
     vis.set_animation(animation, play=True, repetitions=0)
     if open_browser:
         vis.open()

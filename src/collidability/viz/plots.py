@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..obstacles import as_scene
+from .regions import region_faces
 
 if TYPE_CHECKING:
     from ..simulation import SimulationLog
@@ -43,8 +44,11 @@ def link_tip_paths(robot, q: np.ndarray, max_samples: int = 400) -> tuple[np.nda
     return out, robot.joint_names
 
 
-def plot_paths(path: Path, robot, log, obstacles, title: str) -> Path:
-    """End-effector and link paths with the obstacles (Figs. 3a, 4a): 3-D view and top view."""
+def plot_paths(path: Path, robot, log, obstacles, title: str,
+               regions: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> Path:
+    """End-effector and link paths with the obstacles (Figs. 3a, 4a): 3-D view and top view.
+    ``regions``: the filter's workspace boxes (:meth:`SafetyFilter.regions`), their finite faces
+    outlined in red (in the top view, the faces across x and y)."""
     joints, _ = link_tip_paths(robot, log.q)
     fig = plt.figure(figsize=(12, 5.5))
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
@@ -75,6 +79,16 @@ def plot_paths(path: Path, robot, log, obstacles, title: str) -> Path:
             ax3.plot_wireframe(c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v),
                                c[2] + r * np.cos(v), color="tab:green", lw=0.3, alpha=0.5)
             ax2.add_patch(plt.Circle(c[:2], r, color="tab:green", alpha=0.15 + 0.2 * (s > 0)))
+    labelled = False
+    for lower, upper in regions:
+        for axis, _, low, high in region_faces(lower, upper, log.x_e[: log.steps]):
+            a, b = [i for i in range(3) if i != axis]
+            corners = np.array([low, low, high, high, low])
+            corners[1, a], corners[3, a] = high[a], low[a]
+            ax3.plot(*corners.T, "-", color="tab:red", lw=1, alpha=0.7, label=None if labelled else "workspace")
+            labelled = True
+            if axis < 2:
+                ax2.plot(corners[:, 0], corners[:, 1], "-", color="tab:red", lw=1, alpha=0.7)
     ax3.set_xlabel("x [m]")
     ax3.set_ylabel("y [m]")
     ax3.set_zlabel("z [m]")
@@ -137,7 +151,8 @@ def plot_run(out: Path, experiment, result) -> list[Path]:
     log, robot = result.log, experiment.robot
     label = f"{experiment.config.name}: {experiment.measure}"
     return [
-        plot_paths(out / "paths.png", robot, log, experiment.obstacles, f"{label}: paths"),
+        plot_paths(out / "paths.png", robot, log, experiment.obstacles, f"{label}: paths",
+                   experiment.safety.regions() if experiment.safety is not None else []),
         plot_torques(out / "torques.png", log, experiment.controller.torque_limits, robot.joint_names,
                      f"{label}: joint torques"),
         plot_joint_velocities(out / "joint_velocities.png", log, robot.model.velocityLimit, robot.joint_names,

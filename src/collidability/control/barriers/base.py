@@ -54,6 +54,12 @@ class Barrier:
         """Called once by the filter that stacks this barrier, before any step (the robot, the
         settings, ``dt`` and the links are set then). Nothing by default."""
 
+    def regions(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The world-frame boxes ``(lower (3,), upper (3,))`` [m] this barrier keeps a point of the
+        arm inside (``-inf`` / ``inf`` where an axis is open), for the playback and the plots to
+        draw; none by default."""
+        return []
+
 
 class RowBarrier(Barrier):
     """Rows ``jacobian qddot >= lower``, each with a slack at its level's weight.

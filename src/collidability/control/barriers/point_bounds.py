@@ -71,6 +71,10 @@ class PointBounds(RowBarrier):
         self._signs = np.array([s for _, s, _ in finite])
         self._bounds = np.array([b for _, _, b in finite])
 
+    def regions(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The box itself, world frame [m] (the point is kept ``margin`` inside it)."""
+        return [(self.lower.copy(), self.upper.copy())]
+
     def bind(self, filt: SafetyFilter) -> None:
         robot = filt.robot
         frame_id = robot.frame_id(self.frame if self.frame is not None else robot.end_effector)  # names valid ones
