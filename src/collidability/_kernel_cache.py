@@ -8,6 +8,9 @@ when the package is imported, prevents that: when any kernel module's source dif
 digest stamped beside the caches, it deletes the package's numba cache files, and the next call
 compiles afresh. An installed package is not edited in place, so there this costs one hash of
 the kernel sources per import (about a millisecond).
+
+:func:`compiled_overload` is the other side of numba's dispatch: the machine code of one typed
+overload, called without typing the arguments again.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 STAMP = "collidability-kernels.sha256"
@@ -54,3 +58,16 @@ def refresh_stale_caches(root: Path | None = None) -> bool:
     except OSError:
         pass
     return True
+
+
+def compiled_overload(dispatcher, arguments: tuple) -> Callable:
+    """The compiled overload of numba ``dispatcher`` for the types of ``arguments`` (after a call
+    with them), or the dispatcher itself where numba does not expose it. Calling the overload skips
+    the dispatcher's typing of every argument: 18 us of a ``run_steps`` call with its named bundles
+    (benchmarks/README.md, session 18). The caller keeps every argument's type: same arrays, same
+    scalar types."""
+    try:
+        signature = tuple(dispatcher.typeof_pyval(a) for a in arguments)
+        return dispatcher.overloads[signature].entry_point
+    except (AttributeError, KeyError, TypeError):
+        return dispatcher

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import _loop_kernel
+from ._kernel_cache import compiled_overload
 from .control import _filter_kernel
 from .control.hold import HoldController
 from .control.lookahead_settings import BACKUP
@@ -281,19 +282,6 @@ def bundled(arguments: tuple) -> tuple:
     return (safety_mode, keep_task, stop_when_filtered,
             _loop_kernel.StepBundles(chain, task, desired, spheres, half_spaces, primitives, subtasks, law, at, safety,
                                      carried, buffers, log, safety_log))
-
-
-def compiled_overload(dispatcher, arguments: tuple) -> Callable:
-    """The compiled overload of numba ``dispatcher`` for the types of ``arguments`` (after a call
-    with them), or the dispatcher itself where numba does not expose it. Calling the overload skips
-    the dispatcher's typing of every argument: 18 us of a ``run_steps`` call with its named bundles
-    (benchmarks/README.md, session 18). The caller keeps every argument's type: same arrays, same
-    scalar types."""
-    try:
-        signature = tuple(dispatcher.typeof_pyval(a) for a in arguments)
-        return dispatcher.overloads[signature].entry_point
-    except (AttributeError, KeyError, TypeError):
-        return dispatcher
 
 
 def primitive_grid(block: PrimitiveBlock) -> tuple:

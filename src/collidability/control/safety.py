@@ -98,12 +98,13 @@ distance the compiled solver leaves to coal) the filter takes it for that step.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
+from .._kernel_cache import compiled_overload
 from ..engines.chain import ChainDynamics, unsupported_reason
 from ..errors import CollidabilityError
 from ..geometry.distance import NEWTON_ITERATIONS
@@ -247,6 +248,7 @@ class SafetyFilter:
         # the compiled step (_filter_kernel.filter_step): the chain for the link-link rows' drift
         self._chain = ChainDynamics(robot.model) if unsupported_reason(robot.model) is None else None
         self._kernel_arrays: dict[tuple[int, int, int], tuple] = {}  # per (sphere, half-space, primitive) count
+        self._filter_runners: dict[tuple[int, int, int], Callable] = {}  # filter_step's overload, per count
         self._kernel_qp: tuple | None = None
         self._qps: dict[int, SlotQP] = {}  # one warm-started QP per number of pair slots
         self._strict_qps: dict[int, SlotQP] = {}  # and one for the lexicographic solve's stages
@@ -499,8 +501,20 @@ class SafetyFilter:
         state_arrays = (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot,
                         state.joint_poses, self._task.jacobian(state))
         tau = np.empty(self.robot.nv)
-        status = _filter_kernel.filter_step(state_arrays, scene_arrays, links, joints, pairs, user, chain, params,
-                                            tau_nom, keep_task, True, rows, qp, tau, out, active)
+        arguments = (state_arrays, scene_arrays, links, joints, pairs, user, chain, params, tau_nom, bool(keep_task),
+                     True, rows, qp, tau, out, active)
+        # numba types the nested tuples at every call through its dispatcher (about half the call);
+        # the overload itself is safe while every argument keeps its type: the scene's and the
+        # user's arrays are packed contiguous here, the filter's own are fixed, the state's checked
+        counts = (len(scene.spheres.radii), len(scene.half_spaces.offsets), len(scene.primitives.indices))
+        runner = self._filter_runners.get(counts)
+        plain = all(a.dtype == np.float64 and a.flags.c_contiguous for a in (*state_arrays, tau_nom))
+        if runner is None or not plain:
+            status = _filter_kernel.filter_step(*arguments)
+            if plain:
+                self._filter_runners[counts] = compiled_overload(_filter_kernel.filter_step, arguments)
+        else:
+            status = runner(*arguments)
         self._min_obstacle_distance = float(out[_filter_kernel.MIN_OBSTACLE_DISTANCE])
         self._min_self_distance = float(out[_filter_kernel.MIN_SELF_DISTANCE])
         if status == _filter_kernel.NEEDS_PYTHON:
