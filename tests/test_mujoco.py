@@ -140,6 +140,35 @@ def test_the_panda_scene_runs_in_both_engines_alike():
     np.testing.assert_allclose(ours.log.q, theirs.log.q, atol=TRAJECTORY_TOL)
 
 
+@pytest.mark.parametrize("stem, kwargs", [("choi_kim_4link", {}), ("panda_crossing", {"safety": True}),
+                                          ("xarm7_crossing", {"safety": True, "lookahead": True}),
+                                          ("kinova_crossing", {"safety": True})])  # continuous joints
+def test_mujoco_runs_the_compiled_loop_and_matches_the_per_step_path(stem, kwargs):
+    """With MuJoCo, the simulator's compiled loop logs each step's row and hands the step to the
+    engine (ENGINE_STEP). The log is the per-step path's (``loop="python"``, each step through
+    ``ReactiveController.step``), row for row, to 1e-9, with the filter and the look-ahead too."""
+    from collidability.experiment.config import bundled_configs
+
+    config = _with_engine(load_config([p for p in bundled_configs() if p.stem == stem][0]), "mujoco")
+    logs = {}
+    for loop in ("auto", "python"):
+        experiment = build_experiment(config, duration=0.6, loop=loop, **kwargs)
+        logs[loop] = experiment.simulator.run(experiment.q0, experiment.v0, 0.6)
+    compiled, reference = logs["auto"], logs["python"]
+    assert (compiled.loop, reference.loop) == ("compiled", "python") and compiled.engine == "mujoco"
+    assert compiled.steps == reference.steps == 601
+    scale = 1.0 + np.abs(reference.tau).max()
+    np.testing.assert_allclose(compiled.tau, reference.tau, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(compiled.q, reference.q, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(compiled.engine_contacts, reference.engine_contacts)
+    np.testing.assert_allclose(compiled.obstacle_centers, reference.obstacle_centers, rtol=0, atol=1e-12)
+    if kwargs.get("safety"):
+        assert compiled.safety_intervened.any()  # the filter worked in these runs
+        np.testing.assert_array_equal(compiled.safety_intervened, reference.safety_intervened)
+    if kwargs.get("lookahead"):
+        np.testing.assert_array_equal(compiled.lookahead_backup, reference.lookahead_backup)
+
+
 def test_engine_choice_errors_and_the_cli_option(tmp_path, monkeypatch):
     import sys
 

@@ -35,7 +35,9 @@ COLLIDABILITY, MANIPULABILITY, MIN_DISTANCE = 0, 1, 2  # subtask kinds
 # the safety filter: none, solved here, its QP in Python, or all of it in Python (a user's barriers)
 NO_FILTER, SOLVE_FILTER, TEST_FILTER, PYTHON_FILTER = 0, 1, 2, 3
 # what run_steps returns with the step index
-RUNNING, DONE, BAD_TORQUE, DIVERGED, PYTHON_STEP, FILTER_STEP = 0, 1, 2, 3, 4, 5
+RUNNING, DONE, BAD_TORQUE, DIVERGED, PYTHON_STEP, FILTER_STEP, ENGINE_STEP = 0, 1, 2, 3, 4, 5, 6
+# run_steps' integrator: the chain's semi-implicit Euler or RK4 step, or the caller's engine (MuJoCo)
+EULER, RK4, EXTERNAL = 0, 1, 2
 
 
 class ChainArrays(NamedTuple):
@@ -183,7 +185,7 @@ class LogRows(NamedTuple):
 
 
 @njit(cache=True, error_model="numpy")
-def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed, chain, task, desired, spheres, half_spaces,
+def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain, task, desired, spheres, half_spaces,
               primitives, subtasks, law, python_at, safety_mode, safety, keep_task, stop_when_filtered, carried,
               buffers, log, safety_log):
     """Steps ``k_start`` to ``k_stop - 1`` of :meth:`collidability.simulation.Simulator.run`'s loop.
@@ -195,11 +197,14 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed, chain, task, 
     are as before it), :data:`FILTER_STEP` when the safety filter must run at step k in Python
     (``filter_step`` returned ``NEEDS_PYTHON``; the nominal's row is logged, ``terms`` and the
     task buffers hold the state; the caller filters, integrates and calls again from k + 1),
+    :data:`ENGINE_STEP` after step k is logged with ``integrator`` :data:`EXTERNAL` (the caller's
+    engine integrates, sets ``q``, ``v`` and calls again from k + 1),
     :data:`DONE` once step ``n_steps`` is logged, :data:`BAD_TORQUE` when the torque at step k is
     not finite (rows before k logged; ``tau`` holds it), or :data:`DIVERGED` when the integration
     after step k left ``q`` non-finite or ``|v|`` above ``divergence_speed`` (row k logged; ``q_next``
     and ``v_next`` hold the state). ``q``, ``v`` are the state at ``k_start`` and are advanced in
     place; ``g_prev`` and ``memory = (has g_prev, t_prev)`` carry ``gdot``'s history across calls.
+    ``integrator``: :data:`EULER`, :data:`RK4` or :data:`EXTERNAL`.
     ``hold_damping >= 0`` runs :class:`~collidability.control.hold.HoldController`'s law instead of
     the paper's (no subtasks then); -1 runs the paper's. ``safety_mode``: :data:`NO_FILTER`,
     :data:`SOLVE_FILTER` (the filter's whole step here), :data:`TEST_FILTER` (its QP in Python) or
@@ -446,7 +451,9 @@ def run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed, chain, task, 
             return k, FILTER_STEP
         if k == n_steps:
             return k, DONE
-        integrate_chain(model_int, model_float, work, scratch, q, v, tau, dt, rk4, q_next, v_next)
+        if integrator == EXTERNAL:  # the caller's engine integrates from the logged row
+            return k, ENGINE_STEP
+        integrate_chain(model_int, model_float, work, scratch, q, v, tau, dt, integrator == RK4, q_next, v_next)
         speed2 = 0.0
         qsum = 0.0
         for j in range(nv):
@@ -534,10 +541,10 @@ structref.define_proxy(StepBundles, StepBundlesType, list(BUNDLE_FIELDS))
 
 
 @njit(cache=True, error_model="numpy")
-def run_bundled(k_start, k_stop, n_steps, dt, rk4, divergence_speed, safety_mode, keep_task, stop_when_filtered,
+def run_bundled(k_start, k_stop, n_steps, dt, integrator, divergence_speed, safety_mode, keep_task, stop_when_filtered,
                 bundles):
     """:func:`run_steps` on the bundles of ``bundles`` (:class:`StepBundles`) and these scalars."""
     b = bundles
-    return run_steps(k_start, k_stop, n_steps, dt, rk4, divergence_speed, b.chain, b.task, b.desired, b.spheres,
+    return run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, b.chain, b.task, b.desired, b.spheres,
                      b.half_spaces, b.primitives, b.subtasks, b.law, b.python_at, safety_mode, b.safety, keep_task,
                      stop_when_filtered, b.carried, b.buffers, b.log, b.safety_log)

@@ -56,12 +56,11 @@ LOOPS = ("auto", "compiled", "python")
 def unsupported_reason(simulator: Simulator) -> str | None:
     """Why ``simulator`` cannot run the compiled loop (``None``: it can)."""
     engine = simulator.engine
-    if not isinstance(engine, PinocchioEngine):
-        return f"the {engine.name} engine steps in its own library"
-    if engine.backend != "compiled":
+    if isinstance(engine, PinocchioEngine) and engine.backend != "compiled":
         return f"the Pinocchio engine runs its Python backend ({engine.fallback_reason or 'as asked'})"
-    if engine.dt != simulator.dt:
-        return f"the engine's dt ({engine.dt} s) is not the simulator's ({simulator.dt} s)"
+    engine_dt = getattr(engine, "dt", simulator.dt)
+    if engine_dt != simulator.dt:
+        return f"the engine's dt ({engine_dt} s) is not the simulator's ({simulator.dt} s)"
     reactive = simulator.reactive
     if reactive.state is not simulator.state:
         return "the simulator's ReactiveController has a state of its own"
@@ -128,9 +127,9 @@ class StepKernel:
     """What :func:`collidability._loop_kernel.run_steps` reads from a :class:`ReactiveController`'s
     owners (its state's buffers, the measures' links and parameters, the law's gains, the filter's
     constants), built once for ``obstacle_count`` spheres, ``half_space_count`` half-spaces and
-    ``primitive_count`` boxes and capsules, and the call itself
-    (:meth:`run`). The simulator's :class:`CompiledLoop` and :class:`CompiledStep` (what
-    ``ReactiveController.compute`` runs) both step through it."""
+    ``primitive_count`` boxes and capsules, and the call's bundles (:meth:`arguments`). The
+    simulator's :class:`CompiledLoop` and :class:`CompiledStep` (what ``ReactiveController.compute``
+    runs) both step through it."""
 
     def __init__(self, reactive: ReactiveController, chain, obstacle_count: int, half_space_count: int = 0,
                  primitive_count: int = 0) -> None:
@@ -231,18 +230,6 @@ class StepKernel:
         """The state's speed after the step's integration (the kernel's ``v_next``)."""
         return self.buffers.v_next
 
-    def run(self, k_start: int, k_stop: int, n_steps: int, dt: float, rk4: bool, xd, xd_dot, xd_ddot, positions,
-            velocities, radii, accelerations, half_spaces: tuple, primitives: tuple, hold_damping: float | None,
-            at: np.ndarray,
-            q: np.ndarray, v: np.ndarray, g_prev: np.ndarray, memory: np.ndarray, log: SimulationLog,
-            measures: np.ndarray, stop_when_filtered: bool = False) -> tuple[int, int]:
-        """:func:`collidability._loop_kernel.run_steps` on these arrays (its docstring says what
-        it returns); ``hold_damping`` replaces the hold law's damping (the look-ahead's backup)."""
-        return _loop_kernel.run_steps(  # type: ignore[call-arg]
-            k_start, k_stop, n_steps, dt, rk4, DIVERGENCE_SPEED,
-            *self.arguments(xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, half_spaces,
-                            primitives, hold_damping, at, q, v, g_prev, memory, log, measures, stop_when_filtered))
-
     def arguments(self, xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, half_spaces: tuple,
                   primitives: tuple, hold_damping: float | None, at: np.ndarray, q: np.ndarray, v: np.ndarray,
                   g_prev: np.ndarray,
@@ -295,7 +282,12 @@ def primitive_grid(block: PrimitiveBlock) -> tuple:
 
 
 class CompiledLoop:
-    """One run of ``simulator``'s loop in compiled code (:func:`unsupported_reason` must be ``None``)."""
+    """One run of ``simulator``'s loop in compiled code (:func:`unsupported_reason` must be ``None``).
+
+    With the compiled Pinocchio engine, the kernel integrates too, a chunk of steps per call.
+    With another engine (MuJoCo, or one of the user's), the kernel logs each step's row and
+    returns (:data:`~collidability._loop_kernel.ENGINE_STEP`); the engine steps in Python and
+    the kernel goes on from the next step: one compiled call per step, on bundles built once."""
 
     def __init__(self, simulator: Simulator) -> None:
         reason = unsupported_reason(simulator)
@@ -303,7 +295,11 @@ class CompiledLoop:
             raise CollidabilityError(f"the compiled loop cannot run this simulator: {reason}")
         self.simulator = simulator
         scene = simulator.reactive.obstacles
-        self.kernel = StepKernel(simulator.reactive, simulator.engine.chain,  # type: ignore[attr-defined]
+        engine = simulator.engine
+        own = isinstance(engine, PinocchioEngine)
+        self.integrator = (_loop_kernel.RK4 if simulator.integrator == "rk4" else _loop_kernel.EULER) if own \
+            else _loop_kernel.EXTERNAL
+        self.kernel = StepKernel(simulator.reactive, engine.chain if own else simulator.state.chain,  # type: ignore[attr-defined]
                                  *scene.block_counts)
         self.step = 0
 
@@ -353,10 +349,16 @@ class CompiledLoop:
         tau, v_next = kernel.tau, kernel.v_next
         k, status = 0, _loop_kernel.RUNNING
         lookahead, backup = reactive.lookahead, False
+        hold = lookahead.backup.damping if lookahead is not None else None
+        arguments = {b: bundled(kernel.arguments(xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations,
+                                                 half_spaces, primitives, hold if b else None, at, q, v, g_prev,
+                                                 memory, log, measures))
+                     for b in ((False, True) if hold is not None else (False,))}
+        runners: dict[bool, Callable] = {}  # run_bundled's overload, after its first call
         try:
-            while status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP):
+            while status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP,
+                             _loop_kernel.ENGINE_STEP):
                 stop = min((k // slice_steps + 1) * slice_steps, n_steps + 1)  # a fixed grid: progress per chunk
-                hold_damping = None
                 if lookahead is not None:  # its check at this step's start, as ReactiveController.step
                     if k <= n_steps and lookahead.check_due(k * dt) and lookahead.before_step(
                             k * dt, q, v, SceneSample.trusted(k * dt, grid.row(k), xd_dot[k][kernel.task_rows])) \
@@ -366,14 +368,18 @@ class CompiledLoop:
                     if pending is not None:  # return to Python at the step the next check is due
                         stop = min(stop, max(k + 1, int(math.ceil(pending / dt - 1e-9))))
                     backup = lookahead.mode == BACKUP
-                    if backup:
-                        hold_damping = lookahead.backup.damping
                 first = k
                 # unarmed, the look-ahead learns of the filter's first intervention at once (its check may follow)
                 unarmed = lookahead is not None and lookahead.pending_check_time() is None
-                k, status = kernel.run(k, stop, n_steps, dt, sim.integrator == "rk4", xd, xd_dot, xd_ddot, positions,
-                                       velocities, radii, accelerations, half_spaces, primitives, hold_damping, at, q,
-                                       v, g_prev, memory, log, measures, unarmed)
+                safety_mode, keep_task, _, bundles = arguments[backup]
+                call = (k, stop, n_steps, dt, self.integrator, DIVERGENCE_SPEED, safety_mode, keep_task, unarmed,
+                        bundles)
+                runner = runners.get(backup)
+                if runner is None:
+                    k, status = _loop_kernel.run_bundled(*call)
+                    runners[backup] = compiled_overload(_loop_kernel.run_bundled, call)
+                else:
+                    k, status = runner(*call)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
                 if lookahead is not None:
                     log.lookahead_backup[first: min(k, n_steps) + 1] = backup
@@ -399,6 +405,12 @@ class CompiledLoop:
                         log.steps = k
                         if k % slice_steps:
                             continue
+                if status == _loop_kernel.ENGINE_STEP:  # row k is logged: the engine's step, then k + 1
+                    q[:], v[:] = sim.advance(k, q, v, log.tau[k].copy(), log)
+                    k += 1
+                    log.steps = k
+                    if k % slice_steps:
+                        continue
                 if status == _loop_kernel.PYTHON_STEP:
                     hand_history_to(ctrl, g_prev, memory)
                     q_after, v_after, done = sim.python_step(k, q, v, log, n_steps)
@@ -413,7 +425,8 @@ class CompiledLoop:
                             continue
                 if progress is not None and status != _loop_kernel.BAD_TORQUE:
                     progress(min(log.steps, n_steps), n_steps)
-                if status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP):
+                if status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP,
+                              _loop_kernel.ENGINE_STEP):
                     yield
             if status == _loop_kernel.BAD_TORQUE:
                 check_finite("controller torque", tau)
@@ -539,7 +552,7 @@ class CompiledStep:
                 self._memory[0] = 0.0  # the paper's law afresh
             backup = lookahead.mode == BACKUP
         self._filtered = None
-        leading = (1, 2, 1, float(t), False, DIVERGENCE_SPEED)
+        leading = (1, 2, 1, float(t), _loop_kernel.EXTERNAL, DIVERGENCE_SPEED)  # n_steps = 1: no integration
         runner_key = (*self._last_counts, backup)
         runner = self._runners.get(runner_key)
         if runner is None:  # the first call types the bundles (and compiles); the next ones skip that

@@ -218,6 +218,11 @@ class MujocoEngine(Engine):
         self._plain_v = np.array([model.joints[j].idx_v for j in range(1, model.njoints) if model.joints[j].nq == 1],
                                  dtype=int)
         self._q = np.zeros(model.nq)
+        # the same layout (no continuous joint, q's order): qpos is q
+        self._same_layout = not self._continuous and np.array_equal(self._plain_q, np.arange(model.nq)) and \
+            np.array_equal(self._plain_v, np.arange(model.nq))
+        data = self.mj_data  # MjData's arrays are views of its buffers: taken once, not at every step
+        self._qpos, self._qvel, self._force, self._mocap_pos = data.qpos, data.qvel, data.qfrc_applied, data.mocap_pos
 
     def to_mujoco(self, q: np.ndarray) -> np.ndarray:
         """MuJoCo's qpos (one angle per joint) from Pinocchio's q (cos, sin for continuous joints)."""
@@ -237,22 +242,23 @@ class MujocoEngine(Engine):
     def step(self, q, v, tau, t):
         data = self.mj_data
         data.time = t
-        data.qpos[:] = self.to_mujoco(q)
-        data.qvel[:] = v
-        data.qfrc_applied[:] = tau
+        self._qpos[:] = q if self._same_layout else self.to_mujoco(q)
+        self._qvel[:] = v
+        self._force[:] = tau
         if len(self.obstacles):
             sample = self.obstacles.sample(t)
             K_s = len(sample.spheres.indices)
-            data.mocap_pos[:K_s] = sample.spheres.positions
-            data.mocap_pos[K_s:] = sample.poses[self._others, :3]
+            self._mocap_pos[:K_s] = sample.spheres.positions
+            if len(self._others):
+                self._mocap_pos[K_s:] = sample.poses[self._others, :3]
             if self._turning_primitives:  # their orientations too (x, y, z, w to MuJoCo's w, x, y, z)
                 xyzw = sample.poses[sample.primitives.indices, 3:]
                 data.mocap_quat[K_s + len(self._planes):] = xyzw[:, [3, 0, 1, 2]]
         mujoco.mj_step(self.mj_model, data)
-        ncon = int(data.ncon)
+        ncon = data.ncon
         self.contacts = ncon
         self.penetration = float(max(0.0, -np.min(data.contact.dist[:ncon]))) if ncon else 0.0
-        return self.to_pinocchio(data.qpos), data.qvel.copy()
+        return (self._qpos.copy() if self._same_layout else self.to_pinocchio(self._qpos)), self._qvel.copy()
 
 
 __all__ = ["MujocoEngine", "build_model"]
