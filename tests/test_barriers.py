@@ -193,6 +193,16 @@ def test_point_bounds_keep_the_hand_below_a_ceiling_in_the_compiled_and_the_pyth
     assert np.allclose(compiled.q[: compiled.steps], python.q[: python.steps], atol=1e-7)
 
 
+def _ceiling_config(duration: float):
+    """The Panda crossing scene with the filter and a ceiling 3.7 cm above the hand's start, for
+    ``duration`` [s]: its YAML mapping and parser (``bundled_config_data``)."""
+    data, parse = bundled_config_data("panda_crossing")
+    data["controller"]["safety"]["enabled"] = True
+    data["controller"]["safety"]["workspace"] = {"upper": [None, None, 0.45], "margin": 0.005}
+    data["simulation"]["duration"] = duration
+    return data, parse
+
+
 def test_a_yaml_workspace_box_runs_is_written_and_is_checked(tmp_path):
     """``controller.safety.workspace`` builds PointBounds; a run writes its kind beside the others
     and replays with it; a box with no bound, or a lower corner above its upper one, is refused
@@ -202,10 +212,7 @@ def test_a_yaml_workspace_box_runs_is_written_and_is_checked(tmp_path):
     from collidability.experiment.replay import load_result
     from collidability.experiment.run import run_experiment
 
-    data, parse = bundled_config_data("panda_crossing")
-    data["controller"]["safety"]["enabled"] = True
-    data["controller"]["safety"]["workspace"] = {"upper": [None, None, 0.45], "margin": 0.005}
-    data["simulation"]["duration"] = 0.3
+    data, parse = _ceiling_config(0.3)
     config = parse(data, "ceiling.yaml")
     experiment = build_experiment(config)
     (barrier,) = experiment.safety.user_barriers
@@ -261,10 +268,7 @@ def test_a_run_with_a_workspace_box_draws_it_in_the_playback_and_the_paths_plot(
     from collidability.experiment.run import run_experiment
     from collidability.viz.playback import RecordingWindow, build_scene
 
-    data, parse = bundled_config_data("panda_crossing")
-    data["controller"]["safety"]["enabled"] = True
-    data["controller"]["safety"]["workspace"] = {"upper": [None, None, 0.45], "margin": 0.005}
-    data["simulation"]["duration"] = 0.2
+    data, parse = _ceiling_config(0.2)
     config = parse(data, "ceiling.yaml")
     experiment = build_experiment(config)
     ((lower, upper),) = experiment.safety.regions()
