@@ -134,9 +134,11 @@ def test_point_bounds_rows_match_finite_differences(panda, panda_ellipsoids, fra
 
 
 def test_a_user_barrier_gives_the_same_torque_compiled_and_in_numpy(panda, panda_ellipsoids):
-    """The compiled step with the user's rows handed over = the Python step (numpy backend, the
-    quadprog solver) on random states where the rows bind (no link-link rows: the Python step
-    takes their distances from coal)."""
+    """The compiled step, which computes PointBounds' rows itself
+    (``_safety_kernel.point_bound_rows``), = the Python step (numpy backend, the quadprog solver,
+    ``PointBounds.rows``) on random states where the rows bind (no link-link rows: the Python step
+    takes their distances from coal); and a subclass of PointBounds, whose rows the compiled
+    step cannot know, is handed over from Python, with the same torques."""
     rng = np.random.default_rng(62)
     settings = SafetySettings(activation_distance=0.3, self_collision=False)  # coal's link-link rows differ
     fast = SafetyFilter(panda, panda_ellipsoids, settings, barriers=[PointBounds(upper=[np.inf, np.inf, 0.5])])
@@ -144,6 +146,13 @@ def test_a_user_barrier_gives_the_same_torque_compiled_and_in_numpy(panda, panda
                                                                 solver="quadprog"),
                         backend="numpy", barriers=[PointBounds(upper=[np.inf, np.inf, 0.5])])
     assert fast.compiled and not slow.compiled
+    assert not fast.user_rows_in_python and slow.user_rows_in_python is False
+
+    class Lowered(PointBounds):  # a user's kind of its own: its rows run in Python
+        pass
+
+    handed = SafetyFilter(panda, panda_ellipsoids, settings, barriers=[Lowered(upper=[np.inf, np.inf, 0.5])])
+    assert handed.user_rows_in_python
     state = RobotState(panda)
     far = SceneSample(0.0, np.array([[3.0, 3.0, 3.0]]), np.zeros((1, 3)), np.array([0.1]), np.zeros(3))
     bound = 0
@@ -151,10 +160,11 @@ def test_a_user_barrier_gives_the_same_torque_compiled_and_in_numpy(panda, panda
         q = random_q(panda, rng, spread=0.6)
         state.update(q, rng.normal(scale=0.5, size=panda.nv))
         up = state.M @ (5.0 * np.linalg.pinv(state.J) @ np.array([0.0, 0.0, 1.0])) + state.N  # pushes the hand up
-        a, b = fast.filter(state, far, up), slow.filter(state, far, up)
-        assert a.intervened == b.intervened
+        a, b, c = fast.filter(state, far, up), slow.filter(state, far, up), handed.filter(state, far, up)
+        assert a.intervened == b.intervened == c.intervened
         assert np.allclose(a.tau, b.tau, rtol=1e-6, atol=1e-6 * (1 + np.abs(b.tau).max()))
-        assert np.array_equal(a.active_rows, b.active_rows)
+        assert np.allclose(a.tau, c.tau, rtol=1e-9, atol=1e-9 * (1 + np.abs(c.tau).max()))
+        assert np.array_equal(a.active_rows, b.active_rows) and np.array_equal(a.active_rows, c.active_rows)
         bound += int(a.active_rows[6] > 0)
     assert bound >= 5  # the workspace rows bound at some of the states
 
@@ -184,7 +194,7 @@ def test_point_bounds_keep_the_hand_below_a_ceiling_in_the_compiled_and_the_pyth
         sim.loop = loop
         logs[loop] = sim.run(experiment.q0, experiment.v0, 2.5)
     compiled, python = logs["compiled"], logs["python"]
-    assert compiled.loop == "compiled" and compiled.python_steps == compiled.steps
+    assert compiled.loop == "compiled" and compiled.python_steps == 0  # its rows are computed in the kernel
     for log in (compiled, python):
         assert log.row_kinds[-1] == "workspace"
         assert log.x_e[: log.steps, 2].max() <= ceiling - 0.005 + 5e-4  # the 1 ms steps overshoot the margin a little

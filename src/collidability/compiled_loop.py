@@ -214,7 +214,7 @@ class StepKernel:
                        np.zeros(16), rows, qp, np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64),
                        np.zeros(0))
             return _loop_kernel.NO_FILTER, bundles
-        if safety.user_barriers:  # their rows are Python's: each step's filter runs there
+        if safety.user_rows_in_python:  # a user's rows are Python's: each step's filter runs there
             mode = _loop_kernel.PYTHON_FILTER
         else:
             mode = _loop_kernel.SOLVE_FILTER if safety.compiled else _loop_kernel.TEST_FILTER

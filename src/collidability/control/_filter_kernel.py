@@ -36,6 +36,7 @@ from ._qp_kernel import SOLVED, solve_qp
 from ._safety_kernel import (
     half_space_barrier_rows,
     obstacle_barrier_rows,
+    point_bound_rows,
     primitive_barrier_rows,
     separating_axis_bounds,
     write_barrier_row,
@@ -301,8 +302,10 @@ def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom
       moving_radii)``: the filter's links (:class:`FilterConstants`);
     - ``joints = (position_limited, q_min, q_max, v_max, idx_q, torque limits)``;
     - ``pairs = (first, second)``: the checked link-link pairs;
-    - ``user = (jacobian (E, nv), lower, h, hdot, weight, kind)``: the user barriers' rows at this
-      step (:meth:`SafetyFilter.user_rows`), stacked after the link-link rows;
+    - ``user = (jacobian (E, nv), lower, h, hdot, weight, kind, points)``: the user barriers' rows
+      at this step (:meth:`SafetyFilter.user_rows`), stacked after the link-link rows; or, where
+      ``points`` holds bounds (:func:`collidability.control._safety_kernel.point_bound_rows`, the
+      filter's ``PointBounds``), the rows of those computed here into these arrays;
     - ``chain = (model_int, model_float, work)``: the compiled chain, for the link-link drift;
     - ``params``: :meth:`SafetyFilter.kernel_params`;
     - ``rows = (centers, rotations, moving_centers, moving_rotations, solved, distance, witness,
@@ -325,14 +328,17 @@ def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom
     joint_ids, center_joint, rotation_joint, radii, support, moving, moving_support, moving_radii = links
     position_limited, q_min, q_max, v_max, idx_q, limit = joints
     first, second = pairs
-    user_jacobian, user_lower, user_h, user_hdot, user_weight, user_kind = user
-    E = user_lower.shape[0]
+    user_jacobian, user_lower, user_h, user_hdot, user_weight, user_kind, points = user
     (centers, rotations, moving_centers, moving_rotations, solved, distance, witness, normal, jacobian, lower,
      h, hdot, drift, link_out, obstacle_out, kind) = rows
     H, g, C, l, u, x, z, sizes = qp
     nv, K, Lm = v.shape[0], obstacle_radii.shape[0], moving.shape[0]
     margin, gain, activation, horizon, max_rows = params[0], params[1], params[2], params[3], int(params[4])
     task_weight, pair_weight, joint_weight, safety_first = params[11], params[12], params[13], params[14] > 0.5
+    E = user_lower.shape[0]
+    if points[3].shape[0] > 0:  # point bounds computed here, into the user rows' buffers
+        E = point_bound_rows(J_world, dJ_world, v, poses, points, gain, activation, horizon, user_jacobian,
+                             user_lower, user_h, user_hdot, user_weight, user_kind)
     for i in range(RECORD_SIZE):
         record[i] = 0.0
     for i in range(active_rows.shape[0]):

@@ -236,6 +236,42 @@ def point_kinematics(J, dJ, v, support, points, velocity, drift, jacobian):
 
 
 @njit(cache=True, error_model="numpy")
+def point_bound_rows(J, dJ, v, poses, points, gain, activation, horizon, out_jacobian, out_lower, out_h, out_hdot,
+                     out_weight, out_kind):
+    """The rows of compiled point bounds (:class:`~collidability.control.barriers.PointBounds`)
+    that enter, written into the first E rows of the ``out_*`` arrays; returns E.
+
+    ``points = (joint (B,), local (B, 3), mask (B, nv), row_point (R,), axis (R,), sign (R,),
+    bound (R,), margin (R,), weight (R,), kind (R,), position (B, 3), velocity (B, 3), drift (B, 3),
+    jacobian (B, 3, nv))``: B points, each fixed to a joint's frame, and R bounds on them; the
+    last four are work arrays. A row is ``h = sign (p[axis] - bound) - margin``, entering as
+    ``entering_mask`` says (within ``activation``, or closing to 0 within ``horizon``), with
+    ``lower = -sign drift[axis] - 2 gain hdot - gain^2 h`` and ``jacobian = sign J_p[axis]``:
+    ``PointBounds.rows``, the reference (``tests/test_barriers.py``)."""
+    point_joint, local, mask, row_point, axis, sign, bound, margin, weight, kind, position, velocity, drift, \
+        jacobian = points
+    nv = v.shape[0]
+    for b in range(point_joint.shape[0]):
+        pose = poses[point_joint[b]]
+        for i in range(3):
+            position[b, i] = pose[i, 0] * local[b, 0] + pose[i, 1] * local[b, 1] + pose[i, 2] * local[b, 2] + pose[i, 3]
+    point_kinematics(J, dJ, v, mask, position, velocity, drift, jacobian)
+    E = 0
+    for r in range(row_point.shape[0]):
+        b, a, s = row_point[r], axis[r], sign[r]
+        h = s * (position[b, a] - bound[r]) - margin[r]
+        hdot = s * velocity[b, a]
+        if not (h <= activation or (hdot < 0 and h <= -hdot * horizon)):
+            continue
+        out_lower[E] = -(s * drift[b, a]) - 2.0 * gain * hdot - gain * gain * h
+        out_h[E], out_hdot[E], out_weight[E], out_kind[E] = h, hdot, weight[r], kind[r]
+        for j in range(nv):
+            out_jacobian[E, j] = s * jacobian[b, a, j]
+        E += 1
+    return E
+
+
+@njit(cache=True, error_model="numpy")
 def separating_axis_bounds(centers, rotations, radii, first, second, out):
     """``out[p]``: the ellipsoids' gap along the line of their centres, a lower bound of their
     distance (reference: ``collidability.reference.safety.self_collision_lower_bounds``)."""

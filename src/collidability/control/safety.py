@@ -129,6 +129,7 @@ from .barriers import (
     JointSpeedBarrier,
     LinkLinkBarrier,
     LinkObstacleBarrier,
+    PointBounds,
     RowBarrier,
     TaskCostBarrier,
     TorqueBoundBarrier,
@@ -245,6 +246,12 @@ class SafetyFilter:
         # linear (exact-penalty) weights of the clearance and joint slacks; the task's is quadratic
         self._task_weight, self._pair_weight, self._joint_weight = priority_weights(settings)
         self._level_weights = {"clearance": self._pair_weight, "limit": self._joint_weight}
+        self._no_points = no_point_bounds(robot.nv)
+        # a user's barriers whose rows the compiled step computes itself: every one a PointBounds
+        # (a subclass may compute its rows otherwise: it runs in Python)
+        bounds = [(i, b, self._level_weights[b.level]) for i, b in enumerate(self.barriers)
+                  if b in user and isinstance(b, PointBounds) and type(b) is PointBounds]
+        self._point_bounds = bounds if bounds and len(bounds) == len(user) else None
         # the compiled step (_filter_kernel.filter_step): the chain for the link-link rows' drift
         self._chain = ChainDynamics(robot.model) if unsupported_reason(robot.model) is None else None
         self._kernel_arrays: dict[tuple[int, int, int], tuple] = {}  # per (sphere, half-space, primitive) count
@@ -322,7 +329,9 @@ class SafetyFilter:
             qp = (np.zeros((n, n)), np.zeros(n), np.zeros((n_in, n)), np.zeros(n_in), np.zeros(n_in), np.zeros(n),
                   np.zeros(n_in), np.zeros(2, np.int64))
             entry = self._kernel_arrays[counts] = (
-                link_arrays, joints, pairs, no_user_rows(nv), chain, self.kernel_params, rows, qp,
+                link_arrays, joints, pairs,
+                point_bounds_rows(self._point_bounds, nv) if self._point_bounds else no_user_rows(nv), chain,
+                self.kernel_params, rows, qp,
                 np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(self.row_kinds), np.int64))
         return entry
 
@@ -391,6 +400,13 @@ class SafetyFilter:
             weights.append(np.full(len(rows.lower), self._level_weights[barrier.level]))
         return stack_rows(*blocks), np.concatenate(weights)
 
+    @property
+    def user_rows_in_python(self) -> bool:
+        """Whether a user's barrier's rows are computed in Python at each step (and the simulator's
+        compiled loop hands each step's filter to Python): any barrier but
+        :class:`~collidability.control.barriers.PointBounds`, whose rows the compiled step computes."""
+        return bool(self.user_barriers) and self._point_bounds is None
+
     def regions(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Every barrier's world-frame boxes ``(lower, upper)`` [m] (:meth:`Barrier.regions`): what
         the playback and the plots draw of the filter (``controller.safety.workspace``'s box)."""
@@ -404,7 +420,8 @@ class SafetyFilter:
         rows, weights = self._stacked_rows(self._rows[len(self._rows) - len(self.user_barriers):], state, scene)
         return (np.ascontiguousarray(rows.jacobian, dtype=float), np.ascontiguousarray(rows.lower, dtype=float),
                 np.ascontiguousarray(rows.h, dtype=float), np.ascontiguousarray(rows.hdot, dtype=float),
-                weights, rows.kind)
+                np.ascontiguousarray(weights, dtype=float), np.ascontiguousarray(rows.kind, dtype=np.int64),
+                self._no_points)
 
     # ---- the filter -------------------------------------------------------------------------
 
@@ -495,7 +512,7 @@ class SafetyFilter:
         """:meth:`filter` by the compiled step; ``None`` where a link-link pair overlaps (coal's case)."""
         links, joints, pairs, user, chain, params, rows, qp, out, active = self.kernel_bundles(
             len(scene.spheres.radii), len(scene.half_spaces.offsets), len(scene.primitives.indices))
-        if self.user_barriers:
+        if self.user_rows_in_python:
             user = self.user_rows(state, scene)
         scene_arrays = kernel_scene(scene.obstacles)
         state_arrays = (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot,
@@ -573,7 +590,42 @@ class SafetyFilter:
 
 def no_user_rows(nv: int) -> tuple:
     """The compiled step's ``user_rows`` bundle with no row, for ``nv`` joints."""
-    return (np.zeros((0, nv)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64))
+    return (np.zeros((0, nv)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64),
+            no_point_bounds(nv))
+
+
+def no_point_bounds(nv: int) -> tuple:
+    """The ``user_rows`` bundle's ``points`` with no point bound
+    (:func:`collidability.control._safety_kernel.point_bound_rows`)."""
+    return (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, nv)), np.zeros(0, np.int64), np.zeros(0, np.int64),
+            np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)),
+            np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, nv)))
+
+
+def point_bounds_rows(barriers: Sequence[tuple[int, PointBounds, float]], nv: int) -> tuple:
+    """The compiled step's ``user_rows`` bundle that computes the rows of ``barriers``
+    (``(kind index, bound barrier, slack weight)``) itself: buffers for every bound, and its
+    ``points``."""
+    joints, local, masks, row_point, axes, signs, bounds, margins, weights, kinds = ([] for _ in range(10))
+    for b, (index, barrier, weight) in enumerate(barriers):
+        joint, point, mask, axis, sign, bound = barrier.kernel_rows()
+        joints.append(joint)
+        local.append(point)
+        masks.append(mask)
+        row_point += [b] * len(axis)
+        axes += list(axis)
+        signs += list(sign)
+        bounds += list(bound)
+        margins += [barrier.margin] * len(axis)
+        weights += [weight] * len(axis)
+        kinds += [index] * len(axis)
+    B, R = len(joints), len(axes)
+    points = (np.array(joints, dtype=np.int64), np.array(local, dtype=float).reshape(B, 3),
+              np.ascontiguousarray(np.array(masks, dtype=float).reshape(B, nv)), np.array(row_point, dtype=np.int64),
+              np.array(axes, dtype=np.int64), np.array(signs, dtype=float), np.array(bounds, dtype=float),
+              np.array(margins, dtype=float), np.array(weights, dtype=float), np.array(kinds, dtype=np.int64),
+              np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3, nv)))
+    return (np.zeros((R, nv)), np.zeros(R), np.zeros(R), np.zeros(R), np.zeros(R), np.zeros(R, np.int64), points)
 
 
 def kernel_scene(obstacles: ObstacleSample) -> tuple:

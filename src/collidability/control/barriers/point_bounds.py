@@ -1,8 +1,11 @@
 """A point on a link kept inside an axis-aligned box of the world: a workcell's limits.
 
 Not a built-in kind: give it to the filter, ``SafetyFilter(..., barriers=[PointBounds(...)])``.
-It is the example of a :class:`~collidability.control.barriers.RowBarrier` a user writes: its rows
-are computed here, in Python, and the compiled step stacks them with its own.
+It is the example of a :class:`~collidability.control.barriers.RowBarrier` a user writes, with
+its rows computed here, in Python (:meth:`PointBounds.rows`, the reference). The compiled step
+also knows it: where every barrier a filter is given is a ``PointBounds``, the step computes
+their rows itself (:func:`~collidability.control._safety_kernel.point_bound_rows`, from
+:meth:`PointBounds.kernel_rows`), so no step goes to Python for them. A subclass runs in Python.
 
 For each finite bound, ``h = p_i - lower_i - margin`` or ``upper_i - p_i - margin`` with ``p`` the
 point in the world frame; ``hdot = +-v_i`` and ``hddot = +-(J_i qddot + a0_i)``, with ``v``, ``J``
@@ -70,6 +73,12 @@ class PointBounds(RowBarrier):
         self._axes = np.array([a for a, _, _ in finite], dtype=int)
         self._signs = np.array([s for _, s, _ in finite])
         self._bounds = np.array([b for _, _, b in finite])
+
+    def kernel_rows(self) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(joint, local point (3,), DoF mask (nv,), axes (R,), signs (R,), bounds (R,))``: what the
+        compiled step reads to compute these rows itself
+        (:func:`~collidability.control._safety_kernel.point_bound_rows`); after :meth:`bind`."""
+        return self.joint, self.local_point, self.mask[0], self._axes, self._signs, self._bounds
 
     def regions(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """The box itself, world frame [m] (the point is kept ``margin`` inside it)."""
