@@ -362,6 +362,8 @@ def test_a_scene_at_rest_or_in_uniform_motion_samples_each_motion_exactly():
         assert np.array_equal(sample.half_spaces.velocities[0], motions[2].velocity(t))
         for block in (sample.spheres, sample.half_spaces, sample.primitives):
             assert not np.any(block.accelerations)
+            block.velocities[:] = np.nan  # a consumer that writes into the buffers: the next sample heals them
+        sample.twists[:, :3] = np.nan
     turning = Scene([SphereObstacle(0.1, UniformMotion(np.zeros(3), np.ones(3), angular_velocity_world=np.ones(3)))])
     assert turning._linear is None  # a turning obstacle takes the per-obstacle path
 

@@ -353,19 +353,13 @@ class Scene:
 
     def _linear_motion(self, motions: list) -> tuple | None:
         """When every obstacle is at rest or in uniform motion without turning: the ``(velocities
-        (K, 3), t0 (K,), starts (K, 3))`` :meth:`sample` advances (world frame), with the constant
-        twists and velocities written into the buffers once."""
+        (K, 3), t0 (K,), starts (K, 3))`` :meth:`sample` advances (world frame)."""
         if not motions or not all(type(m) in (UniformMotion, StaticMotion) for m in motions) or self._turns:
             return None
         uniform = [type(m) is UniformMotion for m in motions]
         start = np.array([m.start_world if u else m.position_world for m, u in zip(motions, uniform)])
         velocity = np.array([m.velocity_world if u else np.zeros(3) for m, u in zip(motions, uniform)])
         t0 = np.array([m.t0 if u else 0.0 for m, u in zip(motions, uniform)], dtype=float)
-        sample = self._sample
-        sample.twists[:, :3] = velocity
-        sample.half_spaces.velocities[:] = velocity[self._half_space_indices]
-        sample.spheres.velocities[:] = velocity[self._sphere_indices]
-        sample.primitives.velocities[:] = velocity[self._primitive_indices]
         return velocity, t0, start
 
     def __len__(self) -> int:
@@ -403,18 +397,18 @@ class Scene:
         The arrays are this scene's buffers (the control loop allocates nothing per step): the
         next call overwrites them, so copy what you keep, and do not write into them. Obstacles
         all at rest or in uniform motion, none turning, take one compiled call
-        (:func:`~collidability.obstacles._motion_kernel.advance_linear`; their velocities are
-        written once, at construction).
+        (:func:`~collidability.obstacles._motion_kernel.advance_linear`).
         """
         sample = self._sample
         spheres, half_spaces, primitives, poses, twists = sample
         if self._linear is not None:  # at rest or uniform, none turning: in place, the velocities set once
             velocities, t0, starts = self._linear
-            advance_linear(float(t), velocities, t0, starts, poses, self._sphere_indices, spheres.positions,
-                           self._primitive_indices, primitives.positions)
+            advance_linear(float(t), velocities, t0, starts, poses, twists, self._sphere_indices, spheres.positions,
+                           spheres.velocities, self._primitive_indices, primitives.positions, primitives.velocities)
             if len(half_spaces.offsets):
-                np.einsum("ki,ki->k", half_spaces.normals, poses[self._half_space_indices, :3],
-                          out=half_spaces.offsets)
+                planes = self._half_space_indices
+                np.einsum("ki,ki->k", half_spaces.normals, poses[planes, :3], out=half_spaces.offsets)
+                half_spaces.velocities[:] = twists[planes, :3]
             return sample
         if self._uniform is not None:  # every obstacle in uniform motion: vector operations
             start, velocity, t0 = self._uniform
