@@ -169,6 +169,24 @@ def test_mujoco_runs_the_compiled_loop_and_matches_the_per_step_path(stem, kwarg
         np.testing.assert_array_equal(compiled.lookahead_backup, reference.lookahead_backup)
 
 
+def test_a_mujoco_run_that_diverges_keeps_the_same_steps_in_both_loops():
+    """MuJoCo's step diverging inside the compiled loop: the same error, the same kept rows, as
+    the per-step Python path."""
+    from collidability.errors import SimulationDiverged
+
+    config = _with_engine(load_config(), "mujoco")
+    errors = []
+    for loop in ("python", "auto"):
+        experiment = build_experiment(config, duration=0.2, loop=loop)
+        experiment.v0 = np.full(experiment.robot.nv, 2.0e3)  # above the divergence speed after one step
+        with pytest.raises(SimulationDiverged) as info:
+            experiment.simulator.run(experiment.q0, experiment.v0, 0.2)
+        errors.append(info.value)
+    assert str(errors[0]) == str(errors[1]) and "diverged" in str(errors[1])
+    assert errors[0].log.steps == errors[1].log.steps == 1
+    np.testing.assert_allclose(errors[1].log.tau, errors[0].log.tau, rtol=0, atol=1e-9)
+
+
 def test_engine_choice_errors_and_the_cli_option(tmp_path, monkeypatch):
     import sys
 

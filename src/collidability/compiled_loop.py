@@ -406,6 +406,7 @@ class CompiledLoop:
                         if k % slice_steps:
                             continue
                 if status == _loop_kernel.ENGINE_STEP:  # row k is logged: the engine's step, then k + 1
+                    log.steps = k + 1  # kept if the engine's step diverges, as the Python loop keeps it
                     q[:], v[:] = sim.advance(k, q, v, log.tau[k].copy(), log)
                     k += 1
                     log.steps = k
