@@ -414,7 +414,8 @@ class SafetyFilter:
 
     def user_rows(self, state: RobotState, scene: SceneSample) -> tuple:
         """The user barriers' rows at ``state``, stacked, as the compiled step reads them:
-        ``(jacobian (E, nv), lower, h, hdot, weight, kind)`` (:func:`no_user_rows` without any)."""
+        ``(jacobian (E, nv), lower, h, hdot, weight, kind, points)`` with no point bound in
+        ``points`` (:func:`no_user_rows` without any barrier)."""
         if not self.user_barriers:
             return no_user_rows(self.robot.nv)
         rows, weights = self._stacked_rows(self._rows[len(self._rows) - len(self.user_barriers):], state, scene)
