@@ -245,6 +245,25 @@ def test_a_yaml_workspace_box_runs_is_written_and_is_checked(tmp_path):
         build_experiment(parse(data, "bad.yaml"))
 
 
+def test_the_look_ahead_predicts_under_the_workspace_box_too():
+    """With ``controller.safety.workspace`` and the look-ahead, the prediction's filter has the box
+    too (its own PointBounds, computed in the compiled step), and a run keeps the ceiling with
+    the look-ahead checking, with no step handed to Python."""
+    data, parse = _ceiling_config(1.0)
+    data["controller"]["safety"]["lookahead"] = {"enabled": True}
+    experiment = build_experiment(parse(data, "ceiling.yaml"))
+    prediction = experiment.simulator.lookahead.prediction_filter
+    (own,), (main,) = prediction.user_barriers, experiment.safety.user_barriers
+    assert isinstance(own, PointBounds) and own is not main and own.upper[2] == main.upper[2] == 0.45
+    assert prediction.row_kinds == experiment.safety.row_kinds and not prediction.user_rows_in_python
+    log = experiment.simulator.run(experiment.q0, experiment.v0, 1.0)
+    assert log.loop == "compiled" and log.python_steps == 0 and log.lookahead_checks > 0
+    assert log.x_e[: log.steps, 2].max() <= 0.45 - 0.005 + 5e-4
+    data["controller"]["safety"]["workspace"] = None  # without a box, the prediction has the built-in rows only
+    plain = build_experiment(parse(data, "plain.yaml")).simulator.lookahead.prediction_filter
+    assert plain.user_barriers == () and plain.row_kinds == ROW_KINDS
+
+
 def test_the_workspace_box_faces_span_its_bounds_and_the_path():
     """A ceiling draws one face at its height, spanning the path plus the margin on x and y; a
     closed box draws its six faces at its bounds; an open side stays 0.1 m clear of the bound

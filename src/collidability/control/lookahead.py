@@ -61,7 +61,7 @@ from __future__ import annotations
 import math
 import time
 import weakref
-from collections.abc import Generator
+from collections.abc import Generator, Sequence
 
 import numpy as np
 
@@ -77,6 +77,7 @@ from ..obstacles.scene import primitive_obstacles
 from ..proximity import reach_radius
 from ..robot import Robot
 from ..state import RobotState
+from .barriers import Barrier
 from .hold import HoldController
 from .lookahead_settings import BACKUP, NOMINAL, LookaheadSettings
 from .safety import SafetyFilter, SafetySettings
@@ -217,6 +218,10 @@ class LookaheadSupervisor:
         settings: :class:`LookaheadSettings`.
         reference_qs: as :class:`SafetyFilter`'s.
         torque_limits: as :class:`SafetyFilter`'s.
+        barriers: a user's barriers for the prediction's filter (new instances: a barrier is bound
+            to one filter), e.g. the workspace box's :class:`~collidability.control.barriers.PointBounds`;
+            none by default (the built-in rows only). ``build_experiment`` gives it the config's
+            ``controller.safety.workspace``.
 
     Attributes:
         backup: the backup's :class:`HoldController`.
@@ -226,11 +231,13 @@ class LookaheadSupervisor:
         failed_predictions: predictions whose run failed (diverged, NaN); they count as ``-inf``
             (the backup cannot be trusted: no hand-over to it, no resume from it);
         last_clearance: the last prediction's least clearance [m] (``inf`` before any).
+        prediction_filter: the :class:`SafetyFilter` the predicted backup runs under.
     """
 
     def __init__(self, robot: Robot, ellipsoids: dict[str, Ellipsoid], safety_settings: SafetySettings,
                  dt: float, integrator: str, trajectory: Trajectory, settings: LookaheadSettings | None = None,
-                 reference_qs: tuple = (), torque_limits: np.ndarray | None = None) -> None:
+                 reference_qs: tuple = (), torque_limits: np.ndarray | None = None,
+                 barriers: Sequence[Barrier] = ()) -> None:
         from ..simulation import Simulator
 
         self.settings = settings = settings or LookaheadSettings()
@@ -238,7 +245,9 @@ class LookaheadSupervisor:
         self.prediction_dt = float(dt if settings.prediction_dt is None else max(settings.prediction_dt, dt))
         limits = robot.torque_limits if torque_limits is None else torque_limits
         self.backup = HoldController(robot, settings.hold_damping, limits)
-        backup_filter = SafetyFilter(robot, ellipsoids, safety_settings, self.prediction_dt, reference_qs, limits)
+        backup_filter = SafetyFilter(robot, ellipsoids, safety_settings, self.prediction_dt, reference_qs, limits,
+                                     barriers=barriers)
+        self.prediction_filter = backup_filter
         self._links = [backup_filter.links.names[i] for i in backup_filter.constants.moving]
         self._distances = MinDistanceMeasure(robot, ellipsoids, links=self._links, geometry="ellipsoid") \
             if self._links else None

@@ -540,12 +540,16 @@ def build_safety_filter(config: ExperimentConfig, robot: Robot, ellipsoids: dict
     box of ``controller.safety.workspace`` and then ``barriers`` (a user's rows)."""
     sc = config.controller.safety
     settings = SafetySettings(**sc.model_dump(exclude={"enabled", "lookahead", "workspace"}))
-    rows: list[Barrier] = []
-    if sc.workspace is not None:
-        box = sc.workspace
-        rows.append(PointBounds(box.frame, box.lower, box.upper, box.point, box.margin, level=box.level))
     return SafetyFilter(robot, ellipsoids, settings, config.simulation.dt, reference_qs=(q0,),
-                        torque_limits=torque_limits, barriers=[*rows, *barriers])
+                        torque_limits=torque_limits, barriers=[*workspace_barriers(config), *barriers])
+
+
+def workspace_barriers(config: ExperimentConfig) -> list[Barrier]:
+    """``controller.safety.workspace``'s box as a new :class:`PointBounds` (none without one): a
+    barrier is bound to one filter, so the filter and the look-ahead's prediction get one each."""
+    box = config.controller.safety.workspace
+    return [] if box is None else [PointBounds(box.frame, box.lower, box.upper, box.point, box.margin,
+                                               level=box.level)]
 
 
 def build_experiment(config: ExperimentConfig, measure: str | None = None,
@@ -643,7 +647,7 @@ def build_experiment(config: ExperimentConfig, measure: str | None = None,
     if safety_filter is not None and (la.enabled if lookahead is None else lookahead) and not escape:
         supervisor = LookaheadSupervisor(robot, ellipsoids, safety_filter.settings, sc.dt, sc.integrator, trajectory,
                                         LookaheadSettings(**{**la.model_dump(), "enabled": True}), reference_qs=(q0,),
-                                        torque_limits=controller.torque_limits)
+                                        torque_limits=controller.torque_limits, barriers=workspace_barriers(config))
     simulator = Simulator(robot, controller, trajectory, obstacles, sc.dt, sc.integrator, state=state,
                           safety=safety_filter, engine=engine, loop=loop, lookahead=supervisor)
     warnings = list(robot.notes) + warnings + gravity_hold_warnings(robot, q0, controller.torque_limits)
