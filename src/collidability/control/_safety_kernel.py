@@ -121,7 +121,7 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
             ux, uy, uz = obstacle_velocities[o, 0] - pvx, obstacle_velocities[o, 1] - pvy, obstacle_velocities[o, 2] - pvz
             h = distance[l, o] - margin
             hdot = nx * ux + ny * uy + nz * uz
-            if select and not (h <= activation or (hdot < 0.0 and h <= -hdot * horizon)):
+            if select and not enters(h, hdot, activation, horizon):
                 continue
             # drift acceleration of the link point at c: A_lin + A_ang x c + w x v(c)
             dx = bias[0] + bias[4] * cz - bias[5] * cy + wy * pvz - wz * pvy
@@ -199,10 +199,24 @@ def write_pair_row(J, support, link, obstacle, row, nx, ny, nz, px, py, pz, h, h
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def enters(h, hdot, activation, horizon):
+    """Whether a row enters: ``h`` within ``activation``, or closing to 0 within ``horizon``
+    (the compiled form of ``_safety_numpy.entering_mask``)."""
+    return h <= activation or (hdot < 0.0 and h <= -hdot * horizon)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def barrier_lower(h, hdot, drift, gain):
+    """The bound of ``jacobian qddot >= lower`` for the exponential barrier ``hddot + 2 k hdot +
+    k^2 h >= 0`` with ``hddot = drift + jacobian qddot``."""
+    return -drift - 2.0 * gain * hdot - gain * gain * h
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def write_barrier_row(row, h, hdot, drift, gain, lower, h_out, hdot_out, drift_out):
     """Row ``row`` of the exponential barrier ``hddot + 2 k hdot + k^2 h >= 0`` with
     ``hddot = drift + jacobian qddot``: its bound ``jacobian qddot >= lower`` and its terms."""
-    lower[row] = -drift - 2.0 * gain * hdot - gain * gain * h
+    lower[row] = barrier_lower(h, hdot, drift, gain)
     h_out[row] = h
     hdot_out[row] = hdot
     drift_out[row] = drift
@@ -261,9 +275,9 @@ def point_bound_rows(J, dJ, v, poses, points, gain, activation, horizon, out_jac
         b, a, s = row_point[r], axis[r], sign[r]
         h = s * (position[b, a] - bound[r]) - margin[r]
         hdot = s * velocity[b, a]
-        if not (h <= activation or (hdot < 0 and h <= -hdot * horizon)):
+        if not enters(h, hdot, activation, horizon):
             continue
-        out_lower[E] = -(s * drift[b, a]) - 2.0 * gain * hdot - gain * gain * h
+        out_lower[E] = barrier_lower(h, hdot, s * drift[b, a], gain)
         out_h[E], out_hdot[E], out_weight[E], out_kind[E] = h, hdot, weight[r], kind[r]
         for j in range(nv):
             out_jacobian[E, j] = s * jacobian[b, a, j]
@@ -346,7 +360,7 @@ def half_space_barrier_rows(J, dJ, v, support, centers, rotations, radii, normal
             pvx, pvy, pvz = point_velocity(twist, px, py, pz)
             hdot = (nx * (pvx - plane_velocities[o, 0]) + ny * (pvy - plane_velocities[o, 1])
                     + nz * (pvz - plane_velocities[o, 2]))
-            if select and not (h <= activation or (hdot < 0.0 and h <= -hdot * horizon)):
+            if select and not enters(h, hdot, activation, horizon):
                 continue
             ax, ay, az = point_drift(twist, bias, px, py, pz, pvx, pvy, pvz)
             kappa = plane_kappa(R, radii[l], nx, ny, nz, wx, wy, wz)
@@ -479,7 +493,7 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
             uz = velocities[o, 2] + Wx * ry - Wy * rx - pvz
             h = d - margin
             hdot = nx * ux + ny * uy + nz * uz
-            if select and not (h <= activation or (hdot < 0.0 and h <= -hdot * horizon)):
+            if select and not enters(h, hdot, activation, horizon):
                 continue
             ax, ay, az = point_drift(twist, bias, px, py, pz, pvx, pvy, pvz)
             # the link's drift relative to the turning frame, negated: a_o + W x (W x r) + 2 W x u_rel - a(p),
