@@ -320,7 +320,7 @@ def view(result_dir: Path = typer.Argument(..., help="a folder written by 'colli
 
         url = view_live(experiment.robot, experiment.ellipsoids, log, experiment.obstacles,
                         open_browser=not no_browser,
-                        regions=experiment.safety.regions() if experiment.safety is not None else [])
+                        regions=experiment.regions())
     except CollidabilityError as exc:
         _fail(exc)
         return

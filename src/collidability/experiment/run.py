@@ -90,6 +90,11 @@ class Experiment:
     #: torque limits below gravity at the start); printed by a run and kept in ``metrics.json``
     warnings: list[str] = field(default_factory=list)
 
+    def regions(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The filter's workspace boxes (:meth:`SafetyFilter.regions`), for the playback and the
+        plots to draw; none without a filter."""
+        return self.safety.regions() if self.safety is not None else []
+
 
 @dataclass
 class RunResult:
@@ -843,5 +848,5 @@ def write_outputs(result: RunResult, experiment: Experiment, plots: bool, playba
         write_playback(path, experiment.robot, experiment.ellipsoids, result.log, experiment.obstacles,
                        fps=experiment.config.outputs.playback_fps,
                        geometry=experiment.config.outputs.playback_geometry,
-                       regions=experiment.safety.regions() if experiment.safety is not None else [])
+                       regions=experiment.regions())
         result.files.append(path)

@@ -152,7 +152,7 @@ def plot_run(out: Path, experiment, result) -> list[Path]:
     label = f"{experiment.config.name}: {experiment.measure}"
     return [
         plot_paths(out / "paths.png", robot, log, experiment.obstacles, f"{label}: paths",
-                   experiment.safety.regions() if experiment.safety is not None else []),
+                   experiment.regions()),
         plot_torques(out / "torques.png", log, experiment.controller.torque_limits, robot.joint_names,
                      f"{label}: joint torques"),
         plot_joint_velocities(out / "joint_velocities.png", log, robot.model.velocityLimit, robot.joint_names,
