@@ -139,6 +139,8 @@ class StepKernel:
         nv, m = robot.nv, robot.task_dim
         state = reactive.state  # the kernel writes the pass and the task terms into its buffers
         self.state = state
+        # the look-ahead's backup runs the hold law on the same arrays (:meth:`bundles`)
+        self.hold_damping = reactive.lookahead.backup.damping if reactive.lookahead is not None else None
         self.robot = robot
         self.state_buffers = state.kernel_buffers
         self.task_rows = np.asarray(robot.task_rows, dtype=np.int64)
@@ -230,6 +232,17 @@ class StepKernel:
         """The state's speed after the step's integration (the kernel's ``v_next``)."""
         return self.buffers.v_next
 
+    def bundles(self, xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, half_spaces: tuple,
+                primitives: tuple, at: np.ndarray, q: np.ndarray, v: np.ndarray, g_prev: np.ndarray,
+                memory: np.ndarray, log: SimulationLog, measures: np.ndarray) -> dict[bool, tuple]:
+        """:func:`bundled` :meth:`arguments` on these arrays for the paper's law (``False``) and,
+        with a look-ahead, its backup's hold law (``True``)."""
+        hold = self.hold_damping
+        return {backup: bundled(self.arguments(xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations,
+                                               half_spaces, primitives, hold if backup else None, at, q, v, g_prev,
+                                               memory, log, measures))
+                for backup in ((False, True) if hold is not None else (False,))}
+
     def arguments(self, xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, half_spaces: tuple,
                   primitives: tuple, hold_damping: float | None, at: np.ndarray, q: np.ndarray, v: np.ndarray,
                   g_prev: np.ndarray,
@@ -269,6 +282,18 @@ def bundled(arguments: tuple) -> tuple:
     return (safety_mode, keep_task, stop_when_filtered,
             _loop_kernel.StepBundles(chain, task, desired, spheres, half_spaces, primitives, subtasks, law, at, safety,
                                      carried, buffers, log, safety_log))
+
+
+def call_bundled(runners: dict, key: object, call: tuple) -> tuple[int, int]:
+    """``run_bundled(*call)``, by its compiled overload once ``runners`` holds it under ``key``:
+    the first call per key types the arguments and stores the overload (the caller keeps each
+    key's argument types)."""
+    runner = runners.get(key)
+    if runner is None:
+        out = _loop_kernel.run_bundled(*call)
+        runners[key] = compiled_overload(_loop_kernel.run_bundled, call)
+        return out
+    return runner(*call)
 
 
 def primitive_grid(block: PrimitiveBlock) -> tuple:
@@ -349,11 +374,8 @@ class CompiledLoop:
         tau, v_next = kernel.tau, kernel.v_next
         k, status = 0, _loop_kernel.RUNNING
         lookahead, backup = reactive.lookahead, False
-        hold = lookahead.backup.damping if lookahead is not None else None
-        arguments = {b: bundled(kernel.arguments(xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations,
-                                                 half_spaces, primitives, hold if b else None, at, q, v, g_prev,
-                                                 memory, log, measures))
-                     for b in ((False, True) if hold is not None else (False,))}
+        arguments = kernel.bundles(xd, xd_dot, xd_ddot, positions, velocities, radii, accelerations, half_spaces,
+                                   primitives, at, q, v, g_prev, memory, log, measures)
         runners: dict[bool, Callable] = {}  # run_bundled's overload, after its first call
         try:
             while status in (_loop_kernel.RUNNING, _loop_kernel.PYTHON_STEP, _loop_kernel.FILTER_STEP,
@@ -374,12 +396,7 @@ class CompiledLoop:
                 safety_mode, keep_task, _, bundles = arguments[backup]
                 call = (k, stop, n_steps, dt, self.integrator, DIVERGENCE_SPEED, safety_mode, keep_task, unarmed,
                         bundles)
-                runner = runners.get(backup)
-                if runner is None:
-                    k, status = _loop_kernel.run_bundled(*call)
-                    runners[backup] = compiled_overload(_loop_kernel.run_bundled, call)
-                else:
-                    k, status = runner(*call)
+                k, status = call_bundled(runners, backup, call)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
                 if lookahead is not None:
                     log.lookahead_backup[first: min(k, n_steps) + 1] = backup
@@ -509,12 +526,8 @@ class CompiledStep:
                      np.zeros((2, K_p, 3, 3)), np.zeros((2, K_p, 3)), np.zeros((2, K_p, 3)), np.zeros(K_p),
                      np.zeros((2, K_p, 3)))
             xd, xd_dot, xd_ddot = self._desired
-            hold = reactive.lookahead.backup.damping if reactive.lookahead is not None else None
-            arguments = {backup: bundled(kernel.arguments(xd, xd_dot, xd_ddot, grid[0], grid[1], radii, grid[2],
-                                                          planes, boxes, hold if backup else None, self._at,
-                                                          self._q, self._v, self._g_prev, self._memory, log,
-                                                          measures))
-                         for backup in ((False, True) if hold is not None else (False,))}
+            arguments = kernel.bundles(xd, xd_dot, xd_ddot, grid[0], grid[1], radii, grid[2], planes, boxes, self._at,
+                                       self._q, self._v, self._g_prev, self._memory, log, measures)
             entry = self._kernels[key] = (kernel, log, measures, grid, radii, planes, boxes, arguments)
         return entry
 
@@ -554,13 +567,7 @@ class CompiledStep:
             backup = lookahead.mode == BACKUP
         self._filtered = None
         leading = (1, 2, 1, float(t), _loop_kernel.EXTERNAL, DIVERGENCE_SPEED)  # n_steps = 1: no integration
-        runner_key = (*self._last_counts, backup)
-        runner = self._runners.get(runner_key)
-        if runner is None:  # the first call types the bundles (and compiles); the next ones skip that
-            k, status = _loop_kernel.run_bundled(*leading, *arguments[backup])
-            self._runners[runner_key] = compiled_overload(_loop_kernel.run_bundled, (*leading, *arguments[backup]))
-        else:
-            k, status = runner(*leading, *arguments[backup])
+        k, status = call_bundled(self._runners, (*self._last_counts, backup), (*leading, *arguments[backup]))
         if status == _loop_kernel.BAD_TORQUE:
             check_finite("controller torque", kernel.tau)
         if status == _loop_kernel.PYTHON_STEP:  # a pair only coal solves: the Python path, history handed over
