@@ -10,7 +10,7 @@ compiles afresh. An installed package is not edited in place, so there this cost
 the kernel sources per import (about a millisecond).
 
 :func:`compiled_overload` is the other side of numba's dispatch: the machine code of one typed
-overload, called without typing the arguments again.
+overload, called without typing the arguments again (:func:`call_cached` keeps them per key).
 """
 
 from __future__ import annotations
@@ -71,3 +71,15 @@ def compiled_overload(dispatcher, arguments: tuple) -> Callable:
         return dispatcher.overloads[signature].entry_point
     except (AttributeError, KeyError, TypeError):
         return dispatcher
+
+
+def call_cached(dispatcher, runners: dict, key: object, arguments: tuple):
+    """``dispatcher(*arguments)``, by its compiled overload once ``runners`` holds it under ``key``
+    (:func:`compiled_overload`): the first call per key types the arguments and stores the
+    overload. The caller keeps each key's argument types."""
+    runner = runners.get(key)
+    if runner is None:
+        out = dispatcher(*arguments)
+        runners[key] = compiled_overload(dispatcher, arguments)
+        return out
+    return runner(*arguments)

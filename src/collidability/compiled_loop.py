@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import _loop_kernel
-from ._kernel_cache import compiled_overload
+from ._kernel_cache import call_cached
 from .control import _filter_kernel
 from .control.hold import HoldController
 from .control.lookahead_settings import BACKUP
@@ -284,18 +284,6 @@ def bundled(arguments: tuple) -> tuple:
                                      carried, buffers, log, safety_log))
 
 
-def call_bundled(runners: dict, key: object, call: tuple) -> tuple[int, int]:
-    """``run_bundled(*call)``, by its compiled overload once ``runners`` holds it under ``key``:
-    the first call per key types the arguments and stores the overload (the caller keeps each
-    key's argument types)."""
-    runner = runners.get(key)
-    if runner is None:
-        out = _loop_kernel.run_bundled(*call)
-        runners[key] = compiled_overload(_loop_kernel.run_bundled, call)
-        return out
-    return runner(*call)
-
-
 def primitive_grid(block: PrimitiveBlock) -> tuple:
     """``run_steps``' ``primitives`` bundle but its records buffer: ``(kinds, sizes, positions,
     frames, velocities, accelerations, bounding, angular velocities)``, contiguous, of a grid
@@ -396,7 +384,7 @@ class CompiledLoop:
                 safety_mode, keep_task, _, bundles = arguments[backup]
                 call = (k, stop, n_steps, dt, self.integrator, DIVERGENCE_SPEED, safety_mode, keep_task, unarmed,
                         bundles)
-                k, status = call_bundled(runners, backup, call)
+                k, status = call_cached(_loop_kernel.run_bundled, runners, backup, call)
                 log.steps = k + 1 if status in (_loop_kernel.DONE, _loop_kernel.DIVERGED) else k
                 if lookahead is not None:
                     log.lookahead_backup[first: min(k, n_steps) + 1] = backup
@@ -567,7 +555,8 @@ class CompiledStep:
             backup = lookahead.mode == BACKUP
         self._filtered = None
         leading = (1, 2, 1, float(t), _loop_kernel.EXTERNAL, DIVERGENCE_SPEED)  # n_steps = 1: no integration
-        k, status = call_bundled(self._runners, (*self._last_counts, backup), (*leading, *arguments[backup]))
+        k, status = call_cached(_loop_kernel.run_bundled, self._runners, (*self._last_counts, backup),
+                                (*leading, *arguments[backup]))
         if status == _loop_kernel.BAD_TORQUE:
             check_finite("controller torque", kernel.tau)
         if status == _loop_kernel.PYTHON_STEP:  # a pair only coal solves: the Python path, history handed over

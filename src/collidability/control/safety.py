@@ -104,7 +104,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from .._kernel_cache import compiled_overload
+from .._kernel_cache import call_cached
 from ..engines.chain import ChainDynamics, unsupported_reason
 from ..errors import CollidabilityError
 from ..geometry.distance import NEWTON_ITERATIONS
@@ -525,14 +525,9 @@ class SafetyFilter:
         # the overload itself is safe while every argument keeps its type: the scene's and the
         # user's arrays are packed contiguous here, the filter's own are fixed, the state's checked
         counts = (len(scene.spheres.radii), len(scene.half_spaces.offsets), len(scene.primitives.indices))
-        runner = self._filter_runners.get(counts)
         plain = all(a.dtype == np.float64 and a.flags.c_contiguous for a in (*state_arrays, tau_nom))
-        if runner is None or not plain:
-            status = _filter_kernel.filter_step(*arguments)
-            if plain:
-                self._filter_runners[counts] = compiled_overload(_filter_kernel.filter_step, arguments)
-        else:
-            status = runner(*arguments)
+        status = call_cached(_filter_kernel.filter_step, self._filter_runners, counts, arguments) if plain \
+            else _filter_kernel.filter_step(*arguments)
         self._min_obstacle_distance = float(out[_filter_kernel.MIN_OBSTACLE_DISTANCE])
         self._min_self_distance = float(out[_filter_kernel.MIN_SELF_DISTANCE])
         if status == _filter_kernel.NEEDS_PYTHON:
