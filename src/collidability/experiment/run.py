@@ -115,7 +115,7 @@ def robot_source(config: ExperimentConfig) -> str:
     return str(config.resolve(rc.urdf))
 
 
-def _robot_file_key(config: ExperimentConfig) -> tuple:
+def _robot_file_key(config: ExperimentConfig) -> tuple[str, int | None]:
     """``(robot source, URDF modification time)``: a per-process cache keyed by it reloads an edited URDF."""
     source = robot_source(config)
     if config.robot.urdf is None:
@@ -153,9 +153,10 @@ def _loaded_robot(config: ExperimentConfig) -> Robot:
     scenes of one arm; loading the Panda's URDF and meshes costs about 0.5 s). Each call returns
     a copy whose Pinocchio model and torque limits are its own; the geometry is shared, read only."""
     rc = config.robot
-    key = (*_robot_file_key(config), rc.end_effector, *_locked_key(rc), config.task.kind)
+    source, modified = _robot_file_key(config)
+    key = (source, modified, rc.end_effector, *_locked_key(rc), config.task.kind)
     cached = _remembered(_ROBOT_CACHE, _ROBOT_CACHE_SIZE, key, lambda: Robot.load(
-        key[0], end_effector=rc.end_effector, locked_joints=rc.locked_joints, task=config.task.kind,
+        source, end_effector=rc.end_effector, locked_joints=rc.locked_joints, task=config.task.kind,
         locked_q=rc.locked_q, torque_limits=None))
     robot = copy.copy(cached)
     robot.model = robot.model.copy()
