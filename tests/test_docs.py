@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 import collidability
+from collidability.errors import CollidabilityError
 from collidability.experiment.config import ExperimentConfig, load_config
 from collidability.experiment.config_reference import config_keys, config_reference
 from collidability.experiment.outputs import METRICS, TRAJECTORY_ARRAYS, declared
@@ -122,6 +123,46 @@ def test_trajectory_declaration_is_what_a_run_writes(short_run):
     assert not unwritten, f"declared, but not in trajectory.npz: {unwritten}"
     assert any(k.startswith("measure_") for k in arrays)
     assert not declared(TRAJECTORY_ARRAYS, "not_an_array")
+
+
+def test_a_log_array_declares_its_metric_once():
+    """A per-step array's declared reductions reach metrics.json's values and METRICS, and a bad
+    reduction is refused by name."""
+    from dataclasses import fields
+
+    from collidability.control.redundancy import StepRecord
+    from collidability.control.safety_settings import SafetyRecord
+    from collidability.simulation_log import (
+        REDUCTIONS,
+        SAFETY_RECORD_FIELDS,
+        STEP_RECORD_FIELDS,
+        RunMetric,
+        SimulationLog,
+    )
+
+    log = SimulationLog.allocate(5, 1, 1, 3, 0, [], 0.01)
+    assert log.run_metrics()["saturated_steps"] == 0
+    log.steps = 0
+    assert {m.name: log.run_metrics()[m.name] for m, _, _ in SimulationLog.declared_metrics()} == \
+        {m.name: REDUCTIONS[m.reduce] for m, _, _ in SimulationLog.declared_metrics()}
+    log.steps = 4
+    log.saturated[:5] = [True, False, True, True, True]  # the fifth row is not filled
+    log.manipulability[:4] = [0.3, 0.1, 0.5, 0.3]
+    log.safety_task_slack[:4] = [0.0, 2.0, 1.0, 0.0]
+    values = log.run_metrics()
+    assert values["saturated_steps"] == 3
+    assert values["mean_manipulability"] == pytest.approx(0.3) and values["min_manipulability"] == 0.1
+    assert values["max_task_slack"] == 2.0 and values["infeasible_steps"] == 0
+    declared_here = {m.name for m, _, _ in SimulationLog.declared_metrics()}
+    assert declared_here <= {o.name for o in METRICS}
+    units = {o.name: o.unit for o in METRICS}
+    assert all(units[m.name] == unit for m, _, unit in SimulationLog.declared_metrics())
+    # every record field but the time, the torque and the measures is logged under its own name
+    assert set(STEP_RECORD_FIELDS) == {f.name for f in fields(StepRecord)} - {"time", "tau", "measure_values"}
+    assert set(SAFETY_RECORD_FIELDS) == {f.name for f in fields(SafetyRecord)} - {
+        "tau", "tau_nominal", "dropped_rows", "min_obstacle_distance"}
+    with pytest.raises(CollidabilityError, match=r"reduce 'median' is not one of \['max', 'mean', 'min', 'steps'\]"):
+        RunMetric("median_speed", "median", "The median speed.")
 
 
 def test_every_output_has_a_unit_column_and_a_meaning():

@@ -175,8 +175,8 @@ def test_lookahead_metrics_count_the_backup_stretches():
     log.steps = 7
     log.lookahead_backup[:7] = [True, True, False, True, False, False, True]
     log.lookahead_checks, log.lookahead_time_s = 5, 0.25
-    assert lookahead_metrics(log) == {"lookahead_backup_steps": 4, "lookahead_switches": 3, "lookahead_checks": 5,
-                                      "lookahead_time_s": 0.25}
+    assert lookahead_metrics(log) == {"lookahead_switches": 3, "lookahead_checks": 5, "lookahead_time_s": 0.25}
+    assert log.run_metrics()["lookahead_backup_steps"] == 4  # declared on the log's array
 
 
 @pytest.mark.parametrize("variant", ["min_distance", "collidability"])

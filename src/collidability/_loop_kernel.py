@@ -156,8 +156,9 @@ class StepBuffers(NamedTuple):
 
 
 class LogRows(NamedTuple):
-    """The log's per-step arrays the kernel writes (owner: :class:`~collidability.simulation_log.SimulationLog`;
-    ``measures`` (S, n) the subtasks' values)."""
+    """The log's per-step arrays the kernel writes, named as their
+    :class:`~collidability.simulation_log.SimulationLog` fields (the owner builds the bundle by
+    these names; ``measures`` (S, n) the subtasks' values)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -172,7 +173,7 @@ class LogRows(NamedTuple):
     edot_N: np.ndarray
     g: np.ndarray
     gdot: np.ndarray
-    alpha: np.ndarray
+    alpha_tau: np.ndarray
     scale: np.ndarray
     manipulability: np.ndarray
     measures: np.ndarray
@@ -182,6 +183,25 @@ class LogRows(NamedTuple):
     penetration: np.ndarray
     speed_limited: np.ndarray
     tau_nominal: np.ndarray
+
+
+class SafetyLogRows(NamedTuple):
+    """The log's ``safety_*`` arrays the kernel writes from the filter's record (:func:`_log_filter`),
+    named as their :class:`~collidability.simulation_log.SimulationLog` fields."""
+
+    safety_intervened: np.ndarray
+    safety_infeasible: np.ndarray
+    safety_solver_failed: np.ndarray
+    safety_max_slack: np.ndarray
+    safety_task_slack: np.ndarray
+    safety_active_rows: np.ndarray
+    safety_pair_rows: np.ndarray
+    safety_solve_time_us: np.ndarray
+    safety_min_self_distance: np.ndarray
+
+
+#: The names :class:`LogRows` and :class:`SafetyLogRows` are built by, in their order.
+LOG_ROW_FIELDS, SAFETY_LOG_FIELDS = tuple(LogRows.__annotations__), tuple(SafetyLogRows.__annotations__)
 
 
 @njit(cache=True, error_model="numpy")
@@ -221,7 +241,7 @@ def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain,
     spheres, then half-spaces, then primitives;
     ``keep_task``: the controller has a task (the hold law keeps none); ``stop_when_filtered``:
     return :data:`RUNNING` after the first step where the filter changed the torque (integrated;
-    the look-ahead's check is armed by it); ``safety_log``: the log's ``safety_*`` arrays.
+    the look-ahead's check is armed by it); ``safety_log``: the log's ``safety_*`` arrays (:class:`SafetyLogRows`).
 
     The other arguments are named bundles, one per owner: ``chain`` (:class:`ChainArrays`), ``task``
     (:class:`TaskTerms`), ``desired`` (:class:`DesiredGrid`), ``spheres`` (:class:`SphereGrid`),

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Generator
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,7 +43,7 @@ from .measures.collidability import CollidabilityMeasure
 from .measures.manipulability import SINGULAR_MANIPULABILITY, ManipulabilityMeasure
 from .measures.min_distance import MinDistanceMeasure
 from .obstacles import ObstacleSample, PrimitiveBlock
-from .simulation_log import SimulationLog
+from .simulation_log import SAFETY_RECORD_FIELDS, STEP_RECORD_FIELDS, SimulationLog
 
 if TYPE_CHECKING:
     from .control.reactive import ReactiveController
@@ -264,13 +264,8 @@ class StepKernel:
                 half_spaces, (*primitives, self.primitive_records), self.subtasks, law, at,
                 self.safety[0], self.safety[1], self.controller.has_task, stop_when_filtered,
                 k.CarriedState(q, v, g_prev, memory), self.buffers,
-                k.LogRows(log.t, log.q, log.dq, log.tau, log.tau_R, log.tau_N, log.tau_N_applied, log.x_e, log.x_d,
-                          log.error, log.edot_N, log.g, log.gdot, log.alpha_tau, log.scale, log.manipulability,
-                          measures, log.saturated, log.infeasible, log.damped, log.penetration, log.speed_limited,
-                          log.tau_nominal),
-                (log.safety_intervened, log.safety_infeasible, log.safety_solver_failed, log.safety_max_slack,
-                 log.safety_task_slack, log.safety_active_rows, log.safety_pair_rows, log.safety_solve_time_us,
-                 log.safety_min_self_distance))
+                k.LogRows(*(measures if name == "measures" else getattr(log, name) for name in k.LOG_ROW_FIELDS)),
+                k.SafetyLogRows(*(getattr(log, name) for name in k.SAFETY_LOG_FIELDS)))
 
 
 def bundled(arguments: tuple) -> tuple:
@@ -583,19 +578,18 @@ class CompiledStep:
         """The controller's and the filter's records of the last :meth:`compute`, built from its
         log row (copies)."""
         kernel, log, measures = self._kernel_for(*self._last_counts)[:3]
-        record = StepRecord(float(log.t[1]), log.tau_nominal[1].copy(), log.tau_R[1].copy(), log.tau_N[1].copy(),
-                            log.tau_N_applied[1].copy(), float(log.alpha_tau[1]), float(log.scale[1]),
-                            log.error[1].copy(), log.edot_N[1].copy(), log.g[1].copy(), log.gdot[1].copy(),
-                            {name: float(measures[s, 1]) for s, name in enumerate(kernel.names)},
-                            float(log.manipulability[1]), bool(log.saturated[1]), bool(log.infeasible[1]),
-                            bool(log.damped[1]), bool(log.penetration[1]), bool(log.speed_limited[1]))
+        record = StepRecord(time=float(log.t[1]), tau=log.tau_nominal[1].copy(),
+                            measure_values={name: float(measures[s, 1]) for s, name in enumerate(kernel.names)},
+                            **{name: _row_value(getattr(log, name)[1]) for name in STEP_RECORD_FIELDS})
         if self.reactive.safety is None:
             return record, None
         if self._filtered is not None:
             return record, self._filtered
-        return record, SafetyRecord(log.tau[1].copy(), log.tau_nominal[1].copy(), bool(log.safety_intervened[1]),
-                                    log.safety_active_rows[1].copy(), float(log.safety_max_slack[1]),
-                                    float(log.safety_task_slack[1]), bool(log.safety_infeasible[1]),
-                                    bool(log.safety_solver_failed[1]), float(log.safety_solve_time_us[1]),
-                                    int(log.safety_pair_rows[1]), 0,
-                                    min_self_distance=float(log.safety_min_self_distance[1]))
+        return record, SafetyRecord(log.tau[1].copy(), log.tau_nominal[1].copy(),
+                                    **{name: _row_value(getattr(log, "safety_" + name)[1])
+                                       for name in SAFETY_RECORD_FIELDS})
+
+
+def _row_value(value: Any) -> Any:
+    """A log row's entry as its record holds it: an array copied, a number as a Python one."""
+    return value.copy() if isinstance(value, np.ndarray) else value.item()

@@ -2,7 +2,9 @@
 
 The last stage of a step's data flow (state, proximity, measures, controller, filter, engine,
 recorder). The simulator's loops and :func:`collidability.experiment.run.save_log` read it;
-``trajectory.npz`` is its arrays (declared in :mod:`collidability.experiment.outputs`).
+``trajectory.npz`` is its arrays. Each per-step array is declared once, here: its shape, unit,
+meaning and the ``metrics.json`` fields that reduce it (:class:`RunMetric`);
+:mod:`collidability.experiment.outputs` and the compiled step's log bundle read the declarations.
 """
 
 from __future__ import annotations
@@ -22,16 +24,37 @@ from .state import RobotState
 #: running the machine out of memory. 2 GiB is about 45 min of a 7-joint arm at 1 kHz.
 MAX_LOG_BYTES = 2 * 2**30
 
-# Fields of StepRecord copied row by row into the log under the same name.
-_STEP_FIELDS = ("tau_R", "tau_N", "tau_N_applied", "error", "edot_N", "g", "gdot", "alpha_tau", "scale",
-                "manipulability", "saturated", "infeasible", "damped", "penetration", "speed_limited")
+#: How a per-step array's run metric reduces its filled rows (:meth:`SimulationLog.run_metrics`),
+#: and what it gives for a run of no step: ``steps`` counts the rows where it is set (non-zero),
+#: ``max`` / ``min`` / ``mean`` take its extreme or mean.
+REDUCTIONS = {"steps": 0, "max": 0.0, "min": None, "mean": None}
 
 
-def _per_step(axes: str = "", dtype: type = float) -> Any:
-    """A per-step array of :class:`SimulationLog`: ``axes`` names its trailing shape (``nq``, ``nv``,
-    ``m`` task rows, ``3``, ``k3`` obstacles x 3, ``k4`` obstacles x 4, ``kinds`` safety row kinds;
-    empty: one value)."""
-    return field(metadata={"axes": axes, "dtype": dtype})
+@dataclass(frozen=True)
+class RunMetric:
+    """A ``metrics.json`` field that reduces one per-step array of :class:`SimulationLog`
+    (``reduce``: a key of :data:`REDUCTIONS`)."""
+
+    name: str
+    reduce: str
+    meaning: str
+
+    def __post_init__(self) -> None:
+        if self.reduce not in REDUCTIONS:
+            raise CollidabilityError(f"run metric {self.name!r}: reduce {self.reduce!r} is not one of {sorted(REDUCTIONS)}")
+
+
+def _per_step(axes: str = "", dtype: type = float, unit: str = "", meaning: str = "",
+              metrics: tuple[RunMetric, ...] = ()) -> Any:
+    """A per-step array of :class:`SimulationLog`, declared once: ``axes`` names its trailing
+    shape (``nq``, ``nv``, ``m`` task rows, ``3``, ``k3`` obstacles x 3, ``k4`` obstacles x 4,
+    ``kinds`` safety row kinds; empty: one value), ``unit`` and ``meaning`` are its
+    ``trajectory.npz`` entry, and ``metrics`` the ``metrics.json`` fields that reduce it.
+
+    A field named as a :class:`StepRecord` field is copied from the law's record each step (but
+    ``tau``, which goes to ``tau_nominal``); ``safety_<name>`` from the filter's
+    :class:`SafetyRecord` field ``<name>``."""
+    return field(metadata={"axes": axes, "dtype": dtype, "unit": unit, "meaning": meaning, "metrics": metrics})
 
 
 @dataclass
@@ -54,8 +77,8 @@ class SimulationLog:
     instead of the nominal law (:mod:`collidability.control.lookahead`); ``lookahead_checks`` and
     ``lookahead_time_s`` count its predictions and their wall time.
 
-    The per-step arrays are those of ``trajectory.npz``: :data:`collidability.experiment.outputs.TRAJECTORY_ARRAYS`
-    gives each one's shape, unit and meaning (a test holds the two together). Besides them:
+    The per-step arrays are those of ``trajectory.npz``, each with its unit and meaning declared
+    on its field (:data:`collidability.experiment.outputs.TRAJECTORY_ARRAYS` lists them). Besides them:
 
     Attributes:
         measure_values: each subtask measure's name -> its value per step.
@@ -65,42 +88,89 @@ class SimulationLog:
         engine: ``pinocchio`` or ``mujoco``.
     """
 
-    t: np.ndarray = _per_step()
-    q: np.ndarray = _per_step("nq")
-    dq: np.ndarray = _per_step("nv")
-    tau: np.ndarray = _per_step("nv")
-    tau_nominal: np.ndarray = _per_step("nv")
-    tau_R: np.ndarray = _per_step("nv")
-    tau_N: np.ndarray = _per_step("nv")
-    tau_N_applied: np.ndarray = _per_step("nv")
-    x_e: np.ndarray = _per_step("3")
-    x_d: np.ndarray = _per_step("3")
-    error: np.ndarray = _per_step("m")
-    edot_N: np.ndarray = _per_step("nv")
-    g: np.ndarray = _per_step("nv")
-    gdot: np.ndarray = _per_step("nv")
-    alpha_tau: np.ndarray = _per_step()
-    scale: np.ndarray = _per_step()
-    manipulability: np.ndarray = _per_step()
-    obstacle_centers: np.ndarray = _per_step("k3")
-    obstacle_quaternions: np.ndarray = _per_step("k4")
-    saturated: np.ndarray = _per_step("", bool)
-    infeasible: np.ndarray = _per_step("", bool)
-    damped: np.ndarray = _per_step("", bool)
-    penetration: np.ndarray = _per_step("", bool)
-    speed_limited: np.ndarray = _per_step("", bool)
-    safety_intervened: np.ndarray = _per_step("", bool)
-    safety_infeasible: np.ndarray = _per_step("", bool)
-    safety_solver_failed: np.ndarray = _per_step("", bool)
-    safety_max_slack: np.ndarray = _per_step()
-    safety_task_slack: np.ndarray = _per_step()
-    safety_active_rows: np.ndarray = _per_step("kinds", int)
-    safety_pair_rows: np.ndarray = _per_step("", int)
-    safety_solve_time_us: np.ndarray = _per_step()
-    safety_min_self_distance: np.ndarray = _per_step()
-    engine_contacts: np.ndarray = _per_step("", int)
-    engine_penetration_m: np.ndarray = _per_step()
-    lookahead_backup: np.ndarray = _per_step("", bool)
+    t: np.ndarray = _per_step("", unit="s", meaning="The time of each logged step.")
+    q: np.ndarray = _per_step("nq", unit="rad or m", meaning="Joint positions.")
+    dq: np.ndarray = _per_step("nv", unit="rad/s or m/s", meaning="Joint velocities.")
+    tau: np.ndarray = _per_step("nv", unit="N m or N", meaning="The applied torque (after the safety filter).")
+    tau_nominal: np.ndarray = _per_step(
+        "nv", unit="N m or N",
+        meaning="The paper's law's torque, before the filter; equal to tau where the filter did not act.")
+    tau_R: np.ndarray = _per_step("nv", unit="N m or N", meaning="The primary task's torque (Eq. 41's tau_R).")
+    tau_N: np.ndarray = _per_step("nv", unit="N m or N", meaning="The null-space torque before saturation.")
+    tau_N_applied: np.ndarray = _per_step("nv",
+        unit="N m or N", meaning="The null-space torque after saturation (alpha_tau tau_N).")
+    x_e: np.ndarray = _per_step("3", unit="m", meaning="The end-effector position, world frame.")
+    x_d: np.ndarray = _per_step("3", unit="m", meaning="The desired end-effector position, world frame.")
+    error: np.ndarray = _per_step("m",
+        unit="m (and rad for a pose task)", meaning="The task error x_d - x_e (world frame).")
+    edot_N: np.ndarray = _per_step("nv", unit="rad/s", meaning="The null-space velocity error P g - P dq (Eq. 42).")
+    g: np.ndarray = _per_step("nv",
+        unit="rad/s", meaning="The subtask's reference joint velocity (the weighted measure gradients).")
+    gdot: np.ndarray = _per_step("nv", unit="rad/s^2", meaning="Its time derivative.")
+    alpha_tau: np.ndarray = _per_step("", meaning="The saturation scale of the null-space torque (Eq. 41), in [0, 1].")
+    scale: np.ndarray = _per_step("", meaning="The subtask speed-limit scale of g (1 when unlimited).")
+    manipulability: np.ndarray = _per_step("",
+        meaning="The manipulability H.",
+        metrics=(RunMetric("mean_manipulability", "mean", "The mean of the manipulability H over the run."),
+                 RunMetric("min_manipulability", "min", "The smallest H over the run."),))
+    obstacle_centers: np.ndarray = _per_step("k3",
+        unit="m", meaning="Obstacle frame origins (sphere centres), world frame.")
+    obstacle_quaternions: np.ndarray = _per_step("k4",
+        meaning="Obstacle orientations as unit quaternions [qx, qy, qz, qw], world frame.")
+    saturated: np.ndarray = _per_step("", bool,
+        meaning="Saturation scaled tau_N at this step.",
+        metrics=(RunMetric("saturated_steps", "steps", "Steps where the torque saturation of "
+                                                       "Eq. 41 scaled the null-space torque."),))
+    infeasible: np.ndarray = _per_step("", bool,
+        meaning="The primary task alone broke a bound at this step.",
+        metrics=(RunMetric("infeasible_steps", "steps", "Steps where the primary task alone broke "
+                                                        "a torque bound, so torques were clipped."),))
+    damped: np.ndarray = _per_step("", bool,
+        meaning="The damped pseudo-inverse acted at this step.",
+        metrics=(RunMetric("damped_steps", "steps", "Steps where the damped pseudo-inverse "
+                                                    "acted (manipulability below its threshold)."),))
+    penetration: np.ndarray = _per_step("", bool,
+        meaning="The measure saw a link inside an obstacle at this step.",
+        metrics=(RunMetric("penetration_steps", "steps", "Steps where the avoidance measure saw "
+                                                         "a link ellipsoid inside an obstacle."),))
+    speed_limited: np.ndarray = _per_step("", bool,
+        meaning="subtask_speed_limit scaled g at this step.",
+        metrics=(RunMetric("speed_limited_steps", "steps", "Steps where controller.subtask_speed_limit scaled "
+                                                           "the subtask velocity g."),))
+    safety_intervened: np.ndarray = _per_step("", bool,
+        meaning="The safety filter changed the torque.",
+        metrics=(RunMetric("safety_active_steps", "steps", "Steps where the safety filter changed the torque."),))
+    safety_infeasible: np.ndarray = _per_step("", bool,
+        meaning="Some filter row gave way.",
+        metrics=(RunMetric("safety_infeasible_steps", "steps", "Steps where some filter row "
+                                                               "had to give way (non-zero slack)."),))
+    safety_solver_failed: np.ndarray = _per_step("", bool,
+        meaning="The filter's QP solver failed.",
+        metrics=(RunMetric("safety_solver_failures", "steps", "Steps where the filter's QP solver reported a failure "
+                                                              "(its last iterate, clipped to the torque bounds, was applied)."),))
+    safety_max_slack: np.ndarray = _per_step("",
+        meaning="The largest safety-row slack.",
+        metrics=(RunMetric("max_safety_slack", "max", "The largest slack of a safety row over the run."),))
+    safety_task_slack: np.ndarray = _per_step("",
+        meaning="The task row's slack.",
+        metrics=(RunMetric("max_task_slack", "max", "The largest slack of the task row (how far the task gave way)."),))
+    safety_active_rows: np.ndarray = _per_step("kinds", int,
+        meaning=("Binding filter rows per kind, in safety_row_kinds' order: obstacle, self, position, velocity, "
+                 "torque, task, then any of the user's (workspace)."))
+    safety_pair_rows: np.ndarray = _per_step("", int, meaning="Link-obstacle rows in the filter's QP.")
+    safety_solve_time_us: np.ndarray = _per_step("",
+        unit="us",
+        meaning=("The QP's solve time (0 where no QP ran): the process's CPU time in the compiled step, the wall "
+                 "time in the Python one."))
+    safety_min_self_distance: np.ndarray = _per_step("",
+        unit="m", meaning="The smallest link-link ellipsoid distance the filter saw (inf where it checked none).")
+    engine_contacts: np.ndarray = _per_step("", int, meaning="Link-obstacle contacts in MuJoCo (0 with Pinocchio).")
+    engine_penetration_m: np.ndarray = _per_step("",
+        unit="m", meaning="The deepest contact in MuJoCo (0 with Pinocchio).")
+    lookahead_backup: np.ndarray = _per_step("", bool,
+        meaning="The look-ahead's backup drove the arm at this step.",
+        metrics=(RunMetric("lookahead_backup_steps", "steps", "Steps where the look-ahead's "
+                                                              "hold-still backup drove the arm."),))
     measure_values: dict[str, np.ndarray] = field(default_factory=dict)
     joint_limit_events: list[dict] = field(default_factory=list)
     steps: int = 0
@@ -166,7 +236,7 @@ class SimulationLog:
         self.x_e[k] = state.ee_position
         self.x_d[k] = x_d
         self.record_obstacles(k, obstacle_poses)
-        for name in _STEP_FIELDS:
+        for name in STEP_RECORD_FIELDS:
             getattr(self, name)[k] = getattr(rec, name)
         self.tau_nominal[k] = rec.tau
         if safety is None:
@@ -183,17 +253,31 @@ class SimulationLog:
         self.obstacle_quaternions[rows] = poses[..., 3:]
 
     def record_safety(self, k: int, safety: SafetyRecord) -> None:
-        """Row k's applied torque and filter fields from the filter's record."""
+        """Row k's applied torque and ``safety_*`` fields from the filter's record."""
         self.tau[k] = safety.tau
-        self.safety_intervened[k] = safety.intervened
-        self.safety_infeasible[k] = safety.infeasible
-        self.safety_solver_failed[k] = safety.solver_failed
-        self.safety_max_slack[k] = safety.max_slack
-        self.safety_task_slack[k] = safety.task_slack
-        self.safety_active_rows[k] = safety.active_rows
-        self.safety_pair_rows[k] = safety.pair_rows
-        self.safety_solve_time_us[k] = safety.solve_time_us
-        self.safety_min_self_distance[k] = safety.min_self_distance
+        for name in SAFETY_RECORD_FIELDS:
+            getattr(self, "safety_" + name)[k] = getattr(safety, name)
+
+    @classmethod
+    def declared_metrics(cls) -> list[tuple[RunMetric, str, str]]:
+        """Every :class:`RunMetric` of the per-step arrays, with its array's name and the metric's
+        unit (none for a step count)."""
+        return [(metric, f.name, "" if metric.reduce == "steps" else f.metadata["unit"])
+                for f in fields(cls) if "axes" in f.metadata for metric in f.metadata["metrics"]]
+
+    def run_metrics(self) -> dict[str, Any]:
+        """The :meth:`declared_metrics` of the filled rows, as ``metrics.json`` writes them."""
+        n = self.steps
+        values: dict[str, Any] = {}
+        for metric, name, _ in self.declared_metrics():
+            rows = getattr(self, name)[:n]
+            if n == 0:
+                values[metric.name] = REDUCTIONS[metric.reduce]
+            elif metric.reduce == "steps":
+                values[metric.name] = int(np.count_nonzero(rows))
+            else:
+                values[metric.name] = float(getattr(np, metric.reduce)(rows))
+        return values
 
     def truncated(self) -> SimulationLog:
         """A copy holding only the filled rows."""
@@ -211,3 +295,10 @@ class SimulationLog:
         out["joint_limit_events"] = [e for e in self.joint_limit_events if e["time"] <= end]
         out["steps"] = n
         return SimulationLog(**out)
+
+
+_LOGGED = set(SimulationLog.per_step_fields())
+#: The :class:`StepRecord` fields copied into the log row by row under their own names.
+STEP_RECORD_FIELDS = tuple(f.name for f in fields(StepRecord) if f.name in _LOGGED and f.name != "tau")
+#: The :class:`SafetyRecord` fields the log keeps as ``safety_<name>``.
+SAFETY_RECORD_FIELDS = tuple(f.name for f in fields(SafetyRecord) if "safety_" + f.name in _LOGGED)

@@ -138,11 +138,6 @@ def safety_metrics(log: SimulationLog) -> dict:
     intervened = log.safety_intervened[:n]
     times = log.safety_solve_time_us[:n][intervened]
     return {
-        "safety_active_steps": int(intervened.sum()),
-        "safety_infeasible_steps": int(log.safety_infeasible[:n].sum()),
-        "safety_solver_failures": int(log.safety_solver_failed[:n].sum()),
-        "max_safety_slack": float(log.safety_max_slack[:n].max()) if n else 0.0,
-        "max_task_slack": float(log.safety_task_slack[:n].max()) if n else 0.0,
         "mean_safety_intervention_nm": float(np.mean(np.linalg.norm(log.tau[:n] - log.tau_nominal[:n], axis=1)))
         if n else 0.0,
         "qp_solve_time_us_median": float(np.median(times)) if len(times) else None,
@@ -151,11 +146,11 @@ def safety_metrics(log: SimulationLog) -> dict:
 
 
 def lookahead_metrics(log: SimulationLog) -> dict:
-    """The look-ahead supervisor's metrics (zero without one): steps run by the backup, hand-overs
-    to it, predictions and their wall time [s]."""
+    """The look-ahead supervisor's metrics (zero without one): hand-overs to the backup,
+    predictions and their wall time [s] (the backup's steps are a declared metric of
+    ``SimulationLog.lookahead_backup``)."""
     backup = log.lookahead_backup[: log.steps]
     return {
-        "lookahead_backup_steps": int(backup.sum()),
         "lookahead_switches": int(np.count_nonzero(backup[1:] & ~backup[:-1]) + (backup[0] if len(backup) else 0)),
         "lookahead_checks": int(log.lookahead_checks),
         "lookahead_time_s": float(log.lookahead_time_s),
@@ -204,7 +199,6 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
     if path_end_s is not None and n and log.t[n - 1] > path_end_s and not log.error_message:
         after = log.t[:n] > path_end_s
         stuck = bool(not collided and np.sum(pos_err[after] > STUCK_ERROR_M) * log.dt > STUCK_TIME_S)
-    manipulability = log.manipulability[:n]
     hit = np.flatnonzero(clearance["collision"] <= 0.0)
     hit_link = robot.link_names[int(clearance["collision_link"][hit[0]])] if len(hit) else None
     hit_obstacle = None
@@ -232,15 +226,9 @@ def compute_metrics(robot, torque_limits: np.ndarray, log: SimulationLog, cleara
         "max_tracking_error_m": float(pos_err.max()) if n else 0.0,
         "rms_tracking_error_m": float(np.sqrt(np.mean(pos_err**2))) if n else 0.0,
         "final_tracking_error_m": float(pos_err[-1]) if n else 0.0,
-        "saturated_steps": int(log.saturated[:n].sum()),
-        "infeasible_steps": int(log.infeasible[:n].sum()),
-        "damped_steps": int(log.damped[:n].sum()),
-        "penetration_steps": int(log.penetration[:n].sum()),
-        "speed_limited_steps": int(log.speed_limited[:n].sum()),
+        **log.run_metrics(),  # the per-step arrays' declared reductions (SimulationLog)
         "max_joint_speed_over_limit": speed_ratio,
         "speed_violation_steps": speed_violations,
-        "mean_manipulability": float(manipulability.mean()) if n else None,
-        "min_manipulability": float(manipulability.min()) if n else None,
         "steps": int(n),
         "joint_limit_events": len(log.joint_limit_events),
         "dt": float(log.dt),

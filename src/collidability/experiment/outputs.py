@@ -3,13 +3,17 @@ each with its unit and meaning, declared once.
 
 The documentation's metrics reference is generated from :data:`METRICS` and
 :data:`TRAJECTORY_ARRAYS`, and a test holds both to what a run really writes, so neither can
-drift from the code.
+drift from the code. The log's per-step arrays and the metrics that reduce one of them are
+declared on their :class:`~collidability.simulation_log.SimulationLog` field (unit, meaning,
+reductions); both tuples take them from there.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+
+from ..simulation_log import SimulationLog
 
 
 @dataclass(frozen=True)
@@ -31,6 +35,22 @@ class Output:
     meaning: str
     when: str = ""
     shape: str = ""
+
+
+#: A per-step array's shape in the tables, from its declared axes (``SimulationLog``).
+_SHAPES = {"": "T", "nq": "T x nq", "nv": "T x nv", "m": "T x m", "3": "T x 3", "k3": "T x K x 3",
+           "k4": "T x K x 4", "kinds": "T x R"}
+
+
+def _log_arrays() -> tuple[Output, ...]:
+    """The log's per-step arrays as their ``SimulationLog`` fields declare them."""
+    return tuple(Output(f.name, f.metadata["unit"], f.metadata["meaning"], shape=_SHAPES[f.metadata["axes"]])
+                 for f in fields(SimulationLog) if "axes" in f.metadata)
+
+
+def _declared_metrics() -> tuple[Output, ...]:
+    """The metrics that reduce one per-step array, as ``SimulationLog`` declares them."""
+    return tuple(Output(metric.name, unit, metric.meaning) for metric, _, unit in SimulationLog.declared_metrics())
 
 
 #: Every field of ``metrics.json`` (:func:`collidability.experiment.metrics.compute_metrics` and
@@ -57,16 +77,10 @@ METRICS: tuple[Output, ...] = (
     Output("max_tracking_error_m", "m", "The largest end-effector position error."),
     Output("rms_tracking_error_m", "m", "The root mean square of the position error."),
     Output("final_tracking_error_m", "m", "The position error at the last step."),
-    Output("saturated_steps", "", "Steps where the torque saturation of Eq. 41 scaled the null-space torque."),
-    Output("infeasible_steps", "", "Steps where the primary task alone broke a torque bound, so torques were clipped."),
-    Output("damped_steps", "", "Steps where the damped pseudo-inverse acted (manipulability below its threshold)."),
-    Output("penetration_steps", "", "Steps where the avoidance measure saw a link ellipsoid inside an obstacle."),
-    Output("speed_limited_steps", "", "Steps where controller.subtask_speed_limit scaled the subtask velocity g."),
+    *_declared_metrics(),
     Output("max_joint_speed_over_limit", "", "The largest |dq_i| over its URDF velocity limit; null when the "
            "URDF gives none."),
     Output("speed_violation_steps", "", "Steps with some joint over its URDF velocity limit."),
-    Output("mean_manipulability", "", "The mean of the manipulability H over the run."),
-    Output("min_manipulability", "", "The smallest H over the run."),
     Output("steps", "", "Logged control steps."),
     Output("joint_limit_events", "", "Times a joint crossed one of its URDF position limits."),
     Output("dt", "s", "The control period."),
@@ -75,14 +89,8 @@ METRICS: tuple[Output, ...] = (
     Output("real_time_factor", "", "simulated_time_s / wall_time_s."),
     Output("min_self_clearance_m", "m", "The smallest link-link ellipsoid distance over the pairs the filter "
            "checks; null with no pair."),
-    Output("safety_active_steps", "", "Steps where the safety filter changed the torque."),
-    Output("safety_infeasible_steps", "", "Steps where some filter row had to give way (non-zero slack)."),
-    Output("safety_solver_failures", "", "Steps where the filter's QP solver reported a failure (its last iterate, clipped to the torque bounds, was applied)."),
-    Output("max_safety_slack", "", "The largest slack of a safety row over the run."),
-    Output("max_task_slack", "", "The largest slack of the task row (how far the task gave way)."),
     Output("mean_safety_intervention_nm", "N m", "The mean of ||tau - tau_nominal|| over the run."),
     Output("qp_solve_time_us_median", "us", "The median time of the filter's QP solves; null when none ran."),
-    Output("lookahead_backup_steps", "", "Steps where the look-ahead's hold-still backup drove the arm."),
     Output("lookahead_switches", "", "Times the look-ahead handed the arm to the backup."),
     Output("lookahead_checks", "", "Look-ahead predictions made."),
     Output("lookahead_time_s", "s", "Wall-clock time spent in look-ahead predictions."),
@@ -104,51 +112,11 @@ METRICS: tuple[Output, ...] = (
 
 #: Every array of ``trajectory.npz`` (:func:`collidability.experiment.run.save_log`).
 TRAJECTORY_ARRAYS: tuple[Output, ...] = (
-    Output("t", "s", "The time of each logged step.", shape="T"),
-    Output("q", "rad or m", "Joint positions.", shape="T x nq"),
-    Output("dq", "rad/s or m/s", "Joint velocities.", shape="T x nv"),
-    Output("tau", "N m or N", "The applied torque (after the safety filter).", shape="T x nv"),
-    Output("tau_nominal", "N m or N", "The paper's law's torque, before the filter; equal to tau where "
-           "the filter did not act.", shape="T x nv"),
-    Output("tau_R", "N m or N", "The primary task's torque (Eq. 41's tau_R).", shape="T x nv"),
-    Output("tau_N", "N m or N", "The null-space torque before saturation.", shape="T x nv"),
-    Output("tau_N_applied", "N m or N", "The null-space torque after saturation (alpha_tau tau_N).", shape="T x nv"),
-    Output("x_e", "m", "The end-effector position, world frame.", shape="T x 3"),
-    Output("x_d", "m", "The desired end-effector position, world frame.", shape="T x 3"),
-    Output("error", "m (and rad for a pose task)", "The task error x_d - x_e (world frame).", shape="T x m"),
-    Output("edot_N", "rad/s", "The null-space velocity error P g - P dq (Eq. 42).", shape="T x nv"),
-    Output("g", "rad/s", "The subtask's reference joint velocity (the weighted measure gradients).", shape="T x nv"),
-    Output("gdot", "rad/s^2", "Its time derivative.", shape="T x nv"),
-    Output("alpha_tau", "", "The saturation scale of the null-space torque (Eq. 41), in [0, 1].", shape="T"),
-    Output("scale", "", "The subtask speed-limit scale of g (1 when unlimited).", shape="T"),
-    Output("manipulability", "", "The manipulability H.", shape="T"),
+    *_log_arrays(),
     Output("H", "", "The same as manipulability (the paper's name).", shape="T"),
-    Output("obstacle_centers", "m", "Obstacle frame origins (sphere centres), world frame.", shape="T x K x 3"),
-    Output("obstacle_quaternions", "", "Obstacle orientations as unit quaternions [qx, qy, qz, qw], world frame.",
-           shape="T x K x 4"),
     Output("obstacle_radii", "m", "Obstacle radii (NaN: not a sphere).", shape="K"),
     Output("torque_limits", "N m or N", "The per-joint torque bounds.", shape="nv"),
-    Output("saturated", "", "Saturation scaled tau_N at this step.", shape="T"),
-    Output("infeasible", "", "The primary task alone broke a bound at this step.", shape="T"),
-    Output("damped", "", "The damped pseudo-inverse acted at this step.", shape="T"),
-    Output("penetration", "", "The measure saw a link inside an obstacle at this step.", shape="T"),
-    Output("speed_limited", "", "subtask_speed_limit scaled g at this step.", shape="T"),
-    Output("safety_intervened", "", "The safety filter changed the torque.", shape="T"),
-    Output("safety_infeasible", "", "Some filter row gave way.", shape="T"),
-    Output("safety_solver_failed", "", "The filter's QP solver failed.", shape="T"),
-    Output("safety_max_slack", "", "The largest safety-row slack.", shape="T"),
-    Output("safety_task_slack", "", "The task row's slack.", shape="T"),
-    Output("safety_active_rows", "", "Binding filter rows per kind, in safety_row_kinds' order: obstacle, self, "
-           "position, velocity, torque, task, then any of the user's (workspace).", shape="T x R"),
     Output("safety_row_kinds", "", "The filter's row kinds, the columns of safety_active_rows.", shape="R"),
-    Output("safety_pair_rows", "", "Link-obstacle rows in the filter's QP.", shape="T"),
-    Output("safety_solve_time_us", "us", "The QP's solve time (0 where no QP ran): the process's CPU time in "
-           "the compiled step, the wall time in the Python one.", shape="T"),
-    Output("safety_min_self_distance", "m", "The smallest link-link ellipsoid distance the filter saw "
-           "(inf where it checked none).", shape="T"),
-    Output("engine_contacts", "", "Link-obstacle contacts in MuJoCo (0 with Pinocchio).", shape="T"),
-    Output("engine_penetration_m", "m", "The deepest contact in MuJoCo (0 with Pinocchio).", shape="T"),
-    Output("lookahead_backup", "", "The look-ahead's backup drove the arm at this step.", shape="T"),
     Output("C", "", "The value of the avoidance measure that ran (zeros with none).", shape="T"),
     Output("C_measure", "", "The name of that measure.", shape="scalar string"),
     Output("clearance_t", "s", "The times of the clearance samples.", shape="S"),
