@@ -28,6 +28,30 @@ def test_latency_times_every_step_of_the_scene_after_the_warm_up():
     assert report.misses == int(np.sum(report.step_us > 2000.0))
     safe = measure_latency(config, safety=True, lookahead=True, duration=0.05)
     assert safe.label == "collidability+safety+lookahead" and safe.rate_hz == 1.0 / config.simulation.dt
+    assert any("runs whole inside the control step" in note for note in safe.notes)  # the inline look-ahead
+    assert not report.notes
+
+
+def test_load_controller_warns_of_an_inline_lookahead_and_of_the_configs_doubts():
+    """A user's loop hears what the simulator's run writes into metrics.json's warnings, and that an
+    inline look-ahead stalls the step of each prediction; a spread or concurrent one does not."""
+    import warnings
+
+    from collidability import CollidabilityWarning, load_controller
+
+    config = load_config()
+    config.controller.safety.enabled = config.controller.safety.lookahead.enabled = True
+    config.robot.initial_q = None  # the start pose is chosen for the user: a warning says so
+    with pytest.warns(CollidabilityWarning) as caught:
+        load_controller(config)
+    texts = [str(w.message) for w in caught]
+    assert any("lookahead.concurrent: true" in t and "spread_steps: auto" in t for t in texts)
+    assert any("robot.initial_q is not given" in t for t in texts)
+    config.controller.safety.lookahead.spread_steps = "auto"
+    config.robot.initial_q = load_config().robot.initial_q
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CollidabilityWarning)
+        load_controller(config)
 
 
 def test_a_paced_run_starts_each_step_at_its_deadline(monkeypatch):

@@ -18,7 +18,7 @@ from .control.reactive import ReactiveController
 from .control.redundancy import ControllerGains, RedundancyController, StepRecord, Subtask
 from .control.safety import SafetyFilter, SafetyRecord, SafetySettings
 from .control.trajectories import BangBangLine, MinimumJerkLine, PoseTrajectory, TaskSample, Trajectory, WaypointPath
-from .errors import CollidabilityError
+from .errors import CollidabilityError, CollidabilityWarning
 from .geometry import Ellipsoid, fit_link_ellipsoids
 from .measures import CollidabilityMeasure, ManipulabilityMeasure, MinDistanceMeasure, SceneSample
 from .measures.collidability import pair_collidability
@@ -64,7 +64,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "BangBangLine", "BarrierRows", "Box", "Capsule", "CollidabilityError", "Cylinder", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HalfSpace", "HoldController",
+    "BangBangLine", "BarrierRows", "Box", "Capsule", "CollidabilityError", "CollidabilityWarning", "Cylinder", "CollidabilityMeasure", "ControllerGains", "Ellipsoid", "HalfSpace", "HoldController",
     "LookaheadSettings", "LookaheadSupervisor", "ManipulabilityMeasure", "MinDistanceMeasure", "MinimumJerkLine", "Obstacle", "ObstacleSet",
     "PlanarPositionTask", "PointBounds",
     "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot", "RowBarrier",

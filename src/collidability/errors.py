@@ -13,6 +13,12 @@ class CollidabilityError(Exception):
     """Root of every error this toolkit raises on purpose."""
 
 
+class CollidabilityWarning(UserWarning):
+    """A warning of this toolkit: an input it changed or doubts, or a setting that will not
+    behave in a robot's loop as it does in simulation (``warnings.simplefilter("error",
+    CollidabilityWarning)`` turns them into errors)."""
+
+
 def _choices(valid: Iterable[str], limit: int = 40) -> str:
     valid = list(valid)
     shown = ", ".join(repr(v) for v in valid[:limit])

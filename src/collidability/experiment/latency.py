@@ -17,7 +17,7 @@ import pinocchio as pin
 from ..errors import ConfigError
 from ..simulation import integrate_step
 from .config import ExperimentConfig
-from .run import build_experiment
+from .run import build_experiment, own_loop_warnings
 
 #: Steps left out at the start: the first calls fill caches and warm the kernels.
 WARM_UP_STEPS = 20
@@ -104,7 +104,7 @@ def measure_latency(config: ExperimentConfig, rate_hz: float | None = None, safe
         controller.lookahead.warm_up(q, v)
     controller.reset()
     times = np.zeros(steps)
-    notes = []
+    notes = own_loop_warnings(controller)
     bar = None
     if progress:
         from tqdm import tqdm

@@ -9,6 +9,7 @@ import re
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +35,14 @@ from ..control.trajectories import (
     WaypointPath,
 )
 from ..engines import make_engine
-from ..errors import CollidabilityError, ConfigError, ObstacleInsideLink, RobotLoadError, SimulationDiverged
+from ..errors import (
+    CollidabilityError,
+    CollidabilityWarning,
+    ConfigError,
+    ObstacleInsideLink,
+    RobotLoadError,
+    SimulationDiverged,
+)
 from ..geometry.ellipsoid import Ellipsoid
 from ..geometry.fitting import fit_link_ellipsoids, load_ellipsoids
 from ..measures.base import SceneSample
@@ -724,9 +732,26 @@ def load_controller(config: str | os.PathLike | ExperimentConfig | None = None, 
     cfg = config if isinstance(config, ExperimentConfig) else load_config(None if config is None else os.fspath(config))
     experiment = build_experiment(cfg, measure, safety=safety, barriers=barriers)
     controller = experiment.simulator.reactive
+    for warning in experiment.warnings + own_loop_warnings(controller):
+        warnings.warn(warning, CollidabilityWarning, stacklevel=2)
     if controller.lookahead is not None:  # its prediction compiled now, not in the first check's step
         controller.lookahead.warm_up(experiment.q0, experiment.v0)
     return controller
+
+
+def own_loop_warnings(controller: ReactiveController) -> list[str]:
+    """What would not behave in a robot's loop as in the simulator: a look-ahead whose
+    predictions run whole inside the control step that is due."""
+    lookahead = controller.lookahead
+    if lookahead is None or lookahead.settings.concurrent or lookahead.settings.spread_steps is not None:
+        return []
+    s = lookahead.settings
+    return [f"controller.safety.lookahead: each prediction ({s.horizon:g} s ahead, at most one per "
+            f"{s.check_period:g} s) runs whole inside the control step that is due, which then takes tens of "
+            "milliseconds and misses a robot's deadline; in your own loop set lookahead.concurrent: true (a "
+            "worker process beside the loop, its decision one check period late) or lookahead.spread_steps: "
+            "auto (a prediction spread over the steps of one check period); collidability latency --lookahead "
+            "times either"]
 
 
 def run_experiment(config: ExperimentConfig, out_dir: str | Path | None = None, measure: str | None = None,

@@ -471,9 +471,9 @@ def collidability_and_gradient(centers, rotations, radii, support, ancestor, J_w
                                       obstacle_velocities, obstacle_radii, params[0], params[1], params[2],
                                       params[3], params[4] if params.shape[0] > 4 else math.inf,
                                       values, labels, phis, sums[0], sums[1], sums[2])
-    if params.shape[0] > 5 and params[5] == NEAREST_POINT:
-        (link_joints, normals, offsets, plane_velocities, kinds, sizes, positions, frames, primitive_velocities,
-         primitive_spins) = shapes
+    (link_joints, normals, offsets, plane_velocities, kinds, sizes, positions, frames, primitive_velocities,
+     primitive_spins) = shapes
+    if params.shape[0] > 5 and params[5] == NEAREST_POINT and offsets.shape[0] + kinds.shape[0] > 0:
         penetrating += shape_collidability_pairs(
             centers, rotations, radii, link_joints, link_velocity, normals, offsets, plane_velocities, kinds, sizes,
             positions, frames, primitive_velocities, primitive_spins, params[0], params[1], params[2], params[3], params[4],
