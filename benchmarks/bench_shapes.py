@@ -1,12 +1,12 @@
-"""Obstacle shapes: what half-spaces, boxes, capsules, cylinders and convex meshes cost beside the
+"""Obstacle shapes: what half-spaces, boxes, capsules, cylinders, ellipsoids and convex meshes cost beside the
 spheres, as ratios measured in one run.
 
 - The proximity pass (``ProximityPass.compute``) for the Panda's 7 arm links and 20 obstacles:
   20 spheres, 20 half-spaces, 20 boxes, 20 capsules, 10 spheres with 10 half-spaces, 20 boxes
   none of which penetrates a link (no pair goes to coal), 20 convex meshes (hulls of 12 random
-  points) and 20 exact cylinders, none of which penetrates; and the compiled primitive solve
-  alone (``primitive_pairs``) for the boxes, the meshes and the cylinders against the compiled
-  sphere solve.
+  points), 20 exact cylinders and 20 exact ellipsoids, none of which penetrates; and the compiled
+  primitive solve alone (``primitive_pairs``) for the boxes, the meshes, the cylinders and the
+  ellipsoids against the compiled sphere solve.
 - ``ReactiveController.compute`` with the safety filter (the compiled step) on the Panda with 10
   moving spheres; with the same 10 spheres plus a table and a wall (two half-spaces); with them
   plus a table and 6 boxes (issue 25's scene); and with the same boards as convex meshes of their
@@ -40,6 +40,7 @@ from collidability.obstacles import (
     HalfSpace,
     Obstacle,
     Scene,
+    SolidEllipsoid,
     SphereObstacle,
     StaticMotion,
     UniformMotion,
@@ -62,7 +63,7 @@ def _planes(rng, n: int, around: np.ndarray) -> list[Obstacle]:
 
 
 def _primitives(rng, n: int, around: np.ndarray, kind: str) -> list[Obstacle]:
-    """``n`` boxes, capsules, cylinders or convex meshes (hulls of 12 points in such a box) of 4-20
+    """``n`` boxes, capsules, cylinders, ellipsoids or convex meshes (hulls of 12 points in such a box) of 4-20
     cm, turned at random, 0.2-0.5 m from ``around``."""
     rotations = [pin.rpy.rpyToMatrix(*rng.uniform(-np.pi, np.pi, 3)) for _ in range(n)]
     directions = rng.normal(size=(n, 3))
@@ -70,6 +71,7 @@ def _primitives(rng, n: int, around: np.ndarray, kind: str) -> list[Obstacle]:
     sizes = rng.uniform(0.04, 0.2, (n, 3))
     shapes = {"box": lambda size: Box(tuple(size)), "capsule": lambda size: Capsule(size[0] / 2, size[1]),
               "cylinder": lambda size: Cylinder(size[0] / 2, size[1]),
+              "ellipsoid": lambda size: SolidEllipsoid(tuple(size / 2)),
               "mesh": lambda size: ConvexMesh(rng.uniform(-0.5, 0.5, (12, 3)) * size)}
     return [Obstacle(shapes[kind](size), StaticMotion(around + rng.uniform(0.2, 0.5) * u, R), f"{kind}{k}")
             for k, (size, u, R) in enumerate(zip(sizes, directions, rotations))]
@@ -116,6 +118,8 @@ def main() -> None:
                                                                     "mesh"))
     scenes["20 cylinders, none penetrating"] = Scene(_separated(proximity, state, rng, 20, state.ee_position,
                                                                 "cylinder"))
+    scenes["20 ellipsoids, none penetrating"] = Scene(_separated(proximity, state, rng, 20, state.ee_position,
+                                                                 "ellipsoid"))
     rows = []
     for name, obstacles in scenes.items():
         sample = obstacles.sample(0.0)
@@ -125,6 +129,7 @@ def main() -> None:
     spheres, boxes = scenes["20 spheres"].sample(0.0).spheres, scenes["20 boxes, none penetrating"].sample(0.0).primitives
     meshes = scenes["20 convex meshes, none penetrating"].sample(0.0).primitives
     cylinders = scenes["20 cylinders, none penetrating"].sample(0.0).primitives
+    heads = scenes["20 ellipsoids, none penetrating"].sample(0.0).primitives
     L, K = len(links), 20
     solved, distance, witness, normal = np.zeros((L, K), np.bool_), np.zeros((L, K)), np.zeros((L, K, 3)), np.zeros((L, K, 3))
     records = np.zeros((L, K, PAIR_SIZE))
@@ -140,7 +145,10 @@ def main() -> None:
                 meshes.frames, NEWTON_ITERATIONS, records))),
             ("compiled cylinder solve, 7 x 20 (none penetrating)", per_call_us(lambda: primitive_pairs(
                 links.centers, links.rotations, links.radii, joints, cylinders.kinds, cylinders.sizes,
-                cylinders.positions, cylinders.frames, NEWTON_ITERATIONS, records)))]
+                cylinders.positions, cylinders.frames, NEWTON_ITERATIONS, records))),
+            ("compiled ellipsoid solve, 7 x 20 (none penetrating)", per_call_us(lambda: primitive_pairs(
+                links.centers, links.rotations, links.radii, joints, heads.kinds, heads.sizes, heads.positions,
+                heads.frames, NEWTON_ITERATIONS, records)))]
     print_table("The compiled solvers alone (no Python entry)", rows, "compiled sphere solve, 7 x 20")
     box_pair_us = dict(rows)["compiled box solve, 7 x 20 (none penetrating)"] / 140
 

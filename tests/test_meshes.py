@@ -16,7 +16,7 @@ from collidability.geometry._hull_kernel import HULL_WORK_ROWS, hull_nearest_poi
 from collidability.geometry._primitive_kernel import BOX, DISTANCE, EXACT, FEATURE, NORMAL, POLYTOPE, WITNESS
 from collidability.measures._collidability_kernel import nearest_shape_point
 from collidability.measures._collidability_numpy import nearest_hull_point
-from collidability.obstacles import ConvexMesh, Cylinder, convex_pieces, load_mesh
+from collidability.obstacles import ConvexMesh, Cylinder, SolidEllipsoid, convex_pieces, load_mesh
 from collidability.obstacles import meshes as mesh_module
 from collidability.obstacles.meshes import ROUND_SIDES, cone_pyramid, cylinder_prism
 from collidability.proximity import distance_request
@@ -205,7 +205,8 @@ def test_the_yaml_takes_meshes_cylinders_cones_and_ellipsoids(tmp_path, monkeypa
         "cylinder": ({"type": "cylinder", "radius": 0.05, "length": 0.2}, ["crate"]),
         "prism": ({"type": "cylinder", "radius": 0.05, "length": 0.2, "sides": 8}, ["crate"]),
         "cone": ({"type": "cone", "radius": 0.05, "length": 0.2, "sides": 8}, ["crate"]),
-        "ellipsoid": ({"type": "ellipsoid", "radii": [0.08, 0.05, 0.05], "subdivisions": 1}, ["crate"]),
+        "ellipsoid": ({"type": "ellipsoid", "radii": [0.08, 0.05, 0.05]}, ["crate"]),
+        "ellipsoid_polytope": ({"type": "ellipsoid", "radii": [0.08, 0.05, 0.05], "subdivisions": 1}, ["crate"]),
     }
     for name, (shape, names) in cases.items():
         data, parse = _wall_config(shape)
@@ -221,9 +222,13 @@ def test_the_yaml_takes_meshes_cylinders_cones_and_ellipsoids(tmp_path, monkeypa
     exact, prism = (build_obstacles(parse(_wall_config(cases[name][0])[0], str(tmp_path / "c.yaml"))).obstacles[2].shape
                     for name in ("cylinder", "prism"))
     assert exact == Cylinder(0.05, 0.2) and len(prism.vertices) == 16
+    exact, polytope = (build_obstacles(parse(_wall_config(cases[name][0])[0], str(tmp_path / "c.yaml"))).obstacles[2]
+                       .shape for name in ("ellipsoid", "ellipsoid_polytope"))
+    assert exact == SolidEllipsoid((0.08, 0.05, 0.05)) and len(polytope.vertices) == 42
     for shape, words in [({"type": "convex_mesh"}, "give a mesh `file` or its `vertices`"),
                          ({"type": "mesh", "vertices": [[0, 0, 0]] * 4}, "or its `vertices` and `faces`"),
                          ({"type": "cylinder", "radius": 0.05, "length": 0.0}, "length"),
+                         ({"type": "ellipsoid", "radii": [0.05, 0.0, 0.05]}, r"radii\[1\]: Input should be greater than 0"),
                          ({"type": "convex_mesh", "file": "gone.stl"}, r"obstacles\[2\].shape: mesh file .*gone.stl' not found"),
                          ({"type": "mesh", "file": "gone.stl"}, r"obstacles\[2\].shape: mesh file .*gone.stl' not found"),
                          ({"type": "convex_mesh", "vertices": [[0, 0, 0]] * 4}, r"obstacles\[2\].shape: .*span no volume")]:

@@ -19,6 +19,7 @@ from collidability.geometry._primitive_kernel import (
     CIRCLE,
     CYLINDER,
     DISTANCE,
+    ELLIPSOID,
     EXACT,
     FEATURE,
     FEATURE_POINT,
@@ -28,6 +29,7 @@ from collidability.geometry._primitive_kernel import (
     PLANE,
     POINT,
     POLYTOPE,
+    SURFACE,
     WITNESS,
     primitive_pairs,
 )
@@ -40,6 +42,7 @@ from collidability.obstacles import (
     HalfSpace,
     Obstacle,
     Scene,
+    SolidEllipsoid,
     SphereObstacle,
     StaticMotion,
     UniformMotion,
@@ -164,6 +167,9 @@ def _random_pair(rng, kind):
     elif kind == CYLINDER:
         size = np.array([rng.uniform(0.01, 0.15), rng.uniform(0.005, 0.2), 0.0])
         shape = coal.Cylinder(size[0], 2 * size[1])
+    elif kind == ELLIPSOID:
+        size = rng.uniform(0.01, 0.2, 3)
+        shape = coal.Ellipsoid(*size)
     else:
         mesh = random_convex_mesh(rng)
         size, shape = mesh.packed(), mesh.coal_shape()
@@ -171,7 +177,7 @@ def _random_pair(rng, kind):
     return radii, rotation, frame, position, size, shape, center
 
 
-@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER])
+@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID])
 def test_the_compiled_distance_equals_coal_on_ten_thousand_random_pairs(kind):
     """Random ellipsoids, poses and sizes: every certified pair's distance within 1e-6 m of coal's
     at tight tolerance (separated, and a capsule's shallow penetration), its witness within
@@ -240,6 +246,8 @@ def _moving_box_scene(robot, rng, links, kind, turning=False):
     sizes = rng.uniform(0.02, 0.12, (3, 3)) * np.array([[1.0], [1.0], [4.0]])  # one large box: faces
     if kind == POLYTOPE:
         shapes = [random_convex_mesh(rng, scale) for scale in (1.0, 1.0, 3.0)]
+    elif kind == ELLIPSOID:
+        shapes = [SolidEllipsoid(tuple(s)) for s in sizes]
     else:
         shapes = [Box(tuple(s)) if kind == BOX else (Capsule if kind == CAPSULE else Cylinder)(s[0] / 2, s[1])
                   for s in sizes]
@@ -261,7 +269,7 @@ def _moving_box_scene(robot, rng, links, kind, turning=False):
 
 
 @pytest.mark.parametrize("turning", [False, True])
-@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER])
+@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID])
 @pytest.mark.parametrize("name", ["panda", "xarm7"])
 def test_primitive_barrier_derivatives_match_central_differences_on_every_feature(name, kind, turning, panda,
                                                                                   panda_ellipsoids, xarm7,
@@ -275,7 +283,7 @@ def test_primitive_barrier_derivatives_match_central_differences_on_every_featur
     filt = SafetyFilter(robot, ell)
     rng = np.random.default_rng(82 + kind)
     eps = 1e-4
-    checked = {PLANE: 0, LINE: 0, POINT: 0, CIRCLE: 0}
+    checked = {PLANE: 0, LINE: 0, POINT: 0, CIRCLE: 0, SURFACE: 0}
     near = 0
     for _ in range(25):
         at, a = _moving_box_scene(robot, rng, filt.links, kind, turning)
@@ -301,13 +309,15 @@ def test_primitive_barrier_derivatives_match_central_differences_on_every_featur
         near += int(np.sum(keep & (distance < 0.05)))
     if kind == CYLINDER:  # its side (a line), its caps (planes) and their rims (circles)
         assert checked[LINE] >= 20 and checked[PLANE] >= 10 and checked[CIRCLE] >= 20
+    elif kind == ELLIPSOID:  # one smooth surface
+        assert checked[SURFACE] >= 40 and checked[SURFACE] == sum(checked.values())
     else:
         assert checked[LINE] >= 20 and checked[POINT] >= 20 and (kind == CAPSULE or checked[PLANE] >= 20)
     assert near >= 5
 
 
 @pytest.mark.parametrize("turning", [False, True])
-@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER])
+@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID])
 def test_the_compiled_rows_equal_the_numpy_rows(kind, turning, panda, panda_ellipsoids):
     """Every pair's row (select off), in the same order: Jacobian, bound, h, hdot and drift
     (translating shapes, and turning ones)."""
@@ -437,7 +447,7 @@ def test_live_spheres_keep_the_scenes_boxes():
     assert np.abs(reference.compute(0.0, experiment.q0, experiment.v0) - tau).max() <= 1e-9 * (1 + np.abs(tau).max())
 
 
-def test_the_playback_draws_boxes_capsules_and_cylinders_and_looks_past_the_shelf():
+def test_the_playback_draws_boxes_capsules_cylinders_and_ellipsoids_and_looks_past_the_shelf():
     import meshcat
     import umsgpack
 
@@ -450,6 +460,8 @@ def test_the_playback_draws_boxes_capsules_and_cylinders_and_looks_past_the_shel
                               "pose": {"position": [-1.0, 1.0, 0.5]}})
     data["obstacles"].append({"name": "can", "shape": {"type": "cylinder", "radius": 0.04, "length": 0.12},
                               "pose": {"position": [-1.0, -1.0, 0.5]}})
+    data["obstacles"].append({"name": "head", "shape": {"type": "ellipsoid", "radii": [0.09, 0.07, 0.12]},
+                              "pose": {"position": [-1.0, 0.0, 1.0]}})
     experiment = build_experiment(parse(data, "t.yaml"))
     robot = experiment.robot
     log = SimulationLog.allocate(3, robot.nq, robot.nv, robot.task_dim, len(experiment.obstacles), [], 0.01)
@@ -461,16 +473,19 @@ def test_the_playback_draws_boxes_capsules_and_cylinders_and_looks_past_the_shel
     build_scene(meshcat.Visualizer(window=window), robot, experiment.ellipsoids, log, experiment.obstacles)
     obstacles = window.tree["meshcat"]["obstacles"]
     assert b"BoxGeometry" in obstacles["obstacle2"]["shape"].object
-    pole = obstacles[f"obstacle{len(experiment.obstacles) - 1}"]["shape"]
+    pole = obstacles[f"obstacle{len(experiment.obstacles) - 2}"]["shape"]
     assert b"CylinderGeometry" in pole["body"].object and b"SphereGeometry" in pole["cap_top"].object
-    can = obstacles[f"obstacle{len(experiment.obstacles)}"]["shape"]
+    can = obstacles[f"obstacle{len(experiment.obstacles) - 1}"]["shape"]
     assert b"CylinderGeometry" in can["body"].object and "cap_top" not in can
+    head = umsgpack.unpackb(obstacles[f"obstacle{len(experiment.obstacles)}"]["shape"].object)["object"]
+    assert head["geometries"][0]["type"] == "SphereGeometry"  # meshcat's ellipsoid: a unit sphere, scaled
+    assert np.allclose(np.reshape(head["object"]["matrix"], (4, 4)).T[:3, :3], np.diag([0.09, 0.07, 0.12]))
     (command,) = [umsgpack.unpackb(c) for c in window.tree["Cameras"]["default"]["rotated"]["<object>"].properties]
     x, z, minus_y = command["value"]  # meshcat's y-up frame
     assert x < 0.0  # from behind the arm: the shelf's sides and back are not in front of the hand
 
 
-def test_mujoco_gets_the_boxes_capsules_and_cylinders_as_mocap_geoms():
+def test_mujoco_gets_the_boxes_capsules_cylinders_and_ellipsoids_as_mocap_geoms():
     mujoco = pytest.importorskip("mujoco")
     from collidability.engines.mujoco_engine import MujocoEngine
     from collidability.experiment.run import build_experiment
@@ -480,16 +495,21 @@ def test_mujoco_gets_the_boxes_capsules_and_cylinders_as_mocap_geoms():
                               "pose": {"position": [-1.0, 1.0, 0.5], "rpy": [np.pi / 2, 0.0, 0.0]}})
     data["obstacles"].append({"name": "can", "shape": {"type": "cylinder", "radius": 0.04, "length": 0.12},
                               "pose": {"position": [-1.0, -1.0, 0.5], "rpy": [0.0, np.pi / 2, 0.0]}})
+    data["obstacles"].append({"name": "head", "shape": {"type": "ellipsoid", "radii": [0.09, 0.07, 0.12]},
+                              "pose": {"position": [-1.0, 0.0, 1.0], "rpy": [0.0, 0.0, np.pi / 2]}})
     experiment = build_experiment(parse(data, "t.yaml"))
     engine = MujocoEngine(experiment.robot, experiment.obstacles, 1e-3)
     model = engine.mj_model
+    (head,) = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_ELLIPSOID
+               and model.geom_bodyid[g] >= model.nbody - 10]
+    assert np.allclose(model.geom_size[head], [0.09, 0.07, 0.12])
     (can,) = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CYLINDER
-              and model.geom_bodyid[g] >= model.nbody - 9]
+              and model.geom_bodyid[g] >= model.nbody - 10]
     assert np.allclose(model.geom_size[can][:2], [0.04, 0.06])
     boxes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
-             and model.geom_bodyid[g] >= model.nbody - 9]
+             and model.geom_bodyid[g] >= model.nbody - 10]
     capsules = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
-                and model.geom_bodyid[g] >= model.nbody - 9]
+                and model.geom_bodyid[g] >= model.nbody - 10]
     assert len(boxes) == 6 and len(capsules) == 1
     assert np.allclose(model.geom_size[boxes[0]], [0.8, 0.6, 0.02])  # half sizes
     assert np.allclose(model.geom_size[capsules[0]][:2], [0.03, 0.2])
@@ -498,6 +518,8 @@ def test_mujoco_gets_the_boxes_capsules_and_cylinders_as_mocap_geoms():
     assert np.allclose(data_mj.geom_xpos[boxes[1]], [0.8, 0.0, 0.1])
     assert np.allclose(data_mj.geom_xmat[capsules[0]].reshape(3, 3)[:, 2], [0.0, -1.0, 0.0], atol=1e-12)
     assert np.allclose(data_mj.geom_xmat[can].reshape(3, 3)[:, 2], [1.0, 0.0, 0.0], atol=1e-12)
+    assert np.allclose(data_mj.geom_xpos[head], [-1.0, 0.0, 1.0])
+    assert np.allclose(data_mj.geom_xmat[head].reshape(3, 3)[:, 0], [0.0, 1.0, 0.0], atol=1e-12)
 
 
 def test_the_look_ahead_predicts_the_backup_among_the_boxes():
@@ -642,3 +664,32 @@ def test_the_own_loop_pages_live_shapes_run_as_written():
     sample = ctrl._obstacles_at(1.0)
     assert sample.primitives.indices.tolist() == [0] and sample.spheres.indices.tolist() == [1]
     assert np.allclose(sample.primitives.positions[0], [0.6, -0.25, 0.2])
+
+
+def _turning_head_config(engine="pinocchio"):
+    """The wall scene with its crate an exact ellipsoid (a head's size), turning about the
+    world's x and z as it slides over the arm."""
+    data, parse = bundled_config_data("panda_wall", simulation__engine=engine)
+    crate = data["obstacles"][2]
+    crate["shape"] = {"type": "ellipsoid", "radii": [0.09, 0.07, 0.12]}
+    crate["motion"] = {**crate["motion"], "angular_velocity": [1.0, 0.0, 0.5], "rpy": [np.pi / 2, 0.0, 0.0]}
+    return data, parse
+
+
+@pytest.mark.slow
+def test_a_turning_ellipsoid_runs_compiled_as_in_python_and_the_filter_keeps_clear_of_it():
+    """The wall scene with the crate a turning ellipsoid: the compiled loop logs what the per-step
+    Python loop logs (1.5 s, every field); the law alone reads it (its collidability is not
+    zero); with the filter every link keeps clear of it on both engines, within every limit."""
+    from test_compiled_loop import _assert_same_log, _both
+
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _turning_head_config()
+    python, compiled = _both(build_experiment(parse(data, "t.yaml"), duration=1.5), 1.5)
+    assert compiled.python_steps == 0 and compiled.safety_intervened.any()
+    _assert_same_log(python, compiled, tol=1e-9)
+    law = build_experiment(parse(data, "t.yaml"), duration=1.5, safety=False)
+    log = law.simulator.run(law.q0, law.v0, 1.5)
+    assert np.any(log.measure_values["collidability"][: log.steps] > 0)
+    _filter_keeps_clear_on_both_engines(_turning_head_config)

@@ -1,4 +1,4 @@
-"""The collidability measure's nearest-point reading of half-spaces, boxes, capsules, cylinders and meshes
+"""The collidability measure's nearest-point reading of half-spaces, boxes, capsules, cylinders, ellipsoids and meshes
 (docs/reading.md): known answers, finite differences, spheres bit for bit, compiled = numpy."""
 
 import numpy as np
@@ -18,6 +18,7 @@ from collidability.obstacles import (
     HalfSpace,
     Obstacle,
     Scene,
+    SolidEllipsoid,
     SphereObstacle,
     StaticMotion,
     UniformMotion,
@@ -74,6 +75,26 @@ def test_nearest_points_by_hand():
             np.testing.assert_allclose(projector, projectors[li, 1 + p], atol=1e-15)
 
 
+def _compiled_point_matches(primitives, centers, points, projectors, atol, derivative_atol):
+    """The compiled nearest point and its ``d point / d center`` of the block's first shape equal
+    the numpy ones (to ``atol`` and ``derivative_atol``), and the derivative equals central
+    differences of the compiled point."""
+    point, projector, work = np.zeros(3), np.zeros((3, 3)), np.zeros((HULL_WORK_ROWS + 3, 4))
+
+    def compiled(center):
+        nearest_shape_point(center, primitives.kinds[0], np.zeros(3), 0.0, primitives.sizes[0],
+                            primitives.positions[0], primitives.frames[0], point, projector, work)
+        return point.copy(), projector.copy()
+
+    for li, center in enumerate(centers):
+        at, jacobian = compiled(center)
+        np.testing.assert_allclose(at, points[li, 0], atol=atol)
+        np.testing.assert_allclose(jacobian, projectors[li, 0], atol=derivative_atol)
+        step = 1e-6
+        columns = [(compiled(center + step * e)[0] - compiled(center - step * e)[0]) / (2 * step) for e in np.eye(3)]
+        np.testing.assert_allclose(np.column_stack(columns), jacobian, atol=1e-8)
+
+
 def test_a_cylinders_nearest_points_by_hand_and_their_derivative():
     """A cylinder of radius 0.1 and length 0.4 along the world's x: beside its side, past a cap,
     past a rim and inside; the compiled points equal the numpy ones, and ``d point / d center``
@@ -92,21 +113,37 @@ def test_a_cylinders_nearest_points_by_hand_and_their_derivative():
     np.testing.assert_allclose(points[3, 0], centers[3], atol=1e-15)
     np.testing.assert_allclose(projectors[3, 0], np.eye(3), atol=1e-15)
     assert radii.tolist() == [0.0]
-    primitives = sample.primitives
-    point, projector, work = np.zeros(3), np.zeros((3, 3)), np.zeros((HULL_WORK_ROWS + 3, 4))
+    _compiled_point_matches(sample.primitives, centers, points, projectors, atol=1e-15, derivative_atol=1e-15)
 
-    def compiled(center):
-        nearest_shape_point(center, primitives.kinds[0], np.zeros(3), 0.0, primitives.sizes[0],
-                            primitives.positions[0], primitives.frames[0], point, projector, work)
-        return point.copy(), projector.copy()
 
-    for li, center in enumerate(centers):
-        at, jacobian = compiled(center)
-        np.testing.assert_allclose(at, points[li, 0], atol=1e-15)
-        np.testing.assert_allclose(jacobian, projectors[li, 0], atol=1e-15)
-        step = 1e-6
-        columns = [(compiled(center + step * e)[0] - compiled(center - step * e)[0]) / (2 * step) for e in np.eye(3)]
-        np.testing.assert_allclose(np.column_stack(columns), jacobian, atol=1e-8)
+def test_an_ellipsoids_nearest_points_by_hand_and_their_derivative():
+    """An ellipsoid of semi-axes (0.3, 0.2, 0.1) turned a quarter about z: beyond its vertices (the
+    vertex, and the derivative known in closed form: 0 along the normal, ``r / (r + dist)`` across
+    it with ``r`` the curvature radius there), off its axes (on the surface, the normal through
+    the centre) and inside; the compiled points equal the numpy ones, and ``d point / d center``
+    equals central differences of the point."""
+    R = pin.rpy.rpyToMatrix(0.0, 0.0, np.pi / 2)  # its x along the world's y
+    axes = np.array([0.3, 0.2, 0.1])
+    sample = Scene([Obstacle(SolidEllipsoid(tuple(axes)), StaticMotion([0, 0, 1], R), "head")]).sample(0.0)
+    centers = np.array([[0.0, 0.7, 1.0],     # beyond the x vertex (world y), 0.4 away
+                        [0.0, 0.0, 1.5],     # beyond the z vertex, 0.4 away
+                        [0.25, -0.4, 1.2],   # off the axes
+                        [0.01, 0.05, 1.02]])  # inside
+    points, projectors, radii, _, _ = nearest_shape_points(centers, sample.half_spaces, sample.primitives)
+    np.testing.assert_allclose(points[0, 0], [0.0, 0.3, 1.0], atol=1e-12)
+    np.testing.assert_allclose(points[1, 0], [0.0, 0.0, 1.1], atol=1e-12)
+    # at the x vertex the curvature radii are b^2 / a (across y, world -x) and c^2 / a (across z)
+    np.testing.assert_allclose(projectors[0, 0], np.diag([(0.04 / 0.3) / (0.04 / 0.3 + 0.4), 0.0,
+                                                          (0.01 / 0.3) / (0.01 / 0.3 + 0.4)]), atol=1e-12)
+    local = R.T @ (points[2, 0] - [0, 0, 1])
+    assert np.sum(local ** 2 / axes ** 2) == pytest.approx(1.0, abs=1e-12)
+    normal = local / axes ** 2
+    offset = R.T @ (centers[2] - points[2, 0])
+    np.testing.assert_allclose(np.cross(offset, normal), 0.0, atol=1e-12)  # the centre on the normal
+    np.testing.assert_allclose(points[3, 0], centers[3], atol=1e-15)
+    np.testing.assert_allclose(projectors[3, 0], np.eye(3), atol=1e-15)
+    assert radii.tolist() == [0.0]
+    _compiled_point_matches(sample.primitives, centers, points, projectors, atol=1e-12, derivative_atol=1e-10)
 
 
 def _at_rest(robot, ellipsoids, link: str):
@@ -155,8 +192,8 @@ def test_spheres_read_the_same_bit_for_bit(panda, panda_ellipsoids):
 
 
 def _random_shape_scene(robot, state, rng, turning=False):
-    """A box, a capsule, a half-space, a convex mesh and a cylinder near the hand (``turning``: the
-    box, the capsule, the mesh and the cylinder turn at random constant rates too)."""
+    """A box, a capsule, a half-space, a convex mesh, a cylinder and an ellipsoid near the hand
+    (``turning``: all but the half-space turn at random constant rates too)."""
     ee = state.ee_position
     R = pin.exp3(rng.normal(size=3))
     normal = rng.normal(size=3)
@@ -171,12 +208,14 @@ def _random_shape_scene(robot, state, rng, turning=False):
         Obstacle(ConvexMesh(rng.normal(size=(12, 3)) * 0.1), UniformMotion(ee + rng.normal(size=3) * 0.4,
                                                                            rng.normal(size=3)), "rock"),
         Obstacle(Cylinder(0.06, 0.3), UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3),
-                                                    start_rotation_world=R), "can")]
+                                                    start_rotation_world=R), "can"),
+        Obstacle(SolidEllipsoid((0.15, 0.1, 0.06)), UniformMotion(ee + rng.normal(size=3) * 0.4, rng.normal(size=3),
+                                                                  start_rotation_world=R.T), "head")]
     if turning:
         obstacles = [Obstacle(o.shape, UniformMotion(o.motion.start_world, o.motion.velocity_world,
                                                      angular_velocity_world=rng.normal(size=3) * 2.0,
                                                      start_rotation_world=o.motion.start_rotation_world), o.name)
-                     if o.name in ("box", "pole", "rock", "can") else o for o in obstacles]
+                     if o.name in ("box", "pole", "rock", "can", "head") else o for o in obstacles]
     return obstacles
 
 
@@ -227,7 +266,7 @@ def test_gradient_matches_finite_differences(arm, backend, turning, panda, panda
 def test_compiled_equals_numpy_and_the_mount_reads_nothing(turning, panda, panda_ellipsoids):
     rng = np.random.default_rng(8)
     compiled, reference = (CollidabilityMeasure(panda, panda_ellipsoids, backend=b) for b in ("numba", "numpy"))
-    mesh_read = cylinder_read = 0
+    mesh_read = cylinder_read = ellipsoid_read = 0
     for _ in range(16):
         state = RobotState(panda).update(random_q(panda, rng), np.zeros(panda.nv))
         scene = _sample(_random_shape_scene(panda, state, rng, turning), t=0.2,
@@ -238,9 +277,10 @@ def test_compiled_equals_numpy_and_the_mount_reads_nothing(turning, panda, panda
         np.testing.assert_array_equal(a.branches, b.branches)
         mount = compiled.links.joint_ids == 0
         assert not np.any(a.pair_values[mount][:, 1:]), "a link on the base and a shape are the mount"
-        mesh_read += int(np.any(a.pair_values[:, -2] > 0))  # the convex mesh, then the cylinder: the last columns
-        cylinder_read += int(np.any(a.pair_values[:, -1] > 0))
-    assert mesh_read >= 5 and cylinder_read >= 5
+        mesh_read += int(np.any(a.pair_values[:, -3] > 0))  # the mesh, the cylinder, the ellipsoid: the last columns
+        cylinder_read += int(np.any(a.pair_values[:, -2] > 0))
+        ellipsoid_read += int(np.any(a.pair_values[:, -1] > 0))
+    assert mesh_read >= 5 and cylinder_read >= 5 and ellipsoid_read >= 5
 
 
 def test_a_box_moving_away_contributes_less(panda, panda_ellipsoids):

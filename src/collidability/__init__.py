@@ -30,6 +30,7 @@ from .obstacles import (
     Obstacle,
     ObstacleSet,
     Scene,
+    SolidEllipsoid,
     Sphere,
     SphereObstacle,
     StaticMotion,
@@ -69,7 +70,7 @@ __all__ = [
     "PlanarPositionTask", "PointBounds",
     "PoseTask", "PoseTrajectory", "PositionTask", "ReactiveController", "RedundancyController", "Robot", "RowBarrier",
     "RobotState", "SafetyFilter", "SafetyRecord", "SafetySettings", "Scene", "SceneSample", "SimulationLog", "Simulator",
-    "Sphere", "SphereObstacle", "StaticMotion", "StepRecord", "Subtask", "Task", "TaskSample", "Trajectory",
+    "SolidEllipsoid", "Sphere", "SphereObstacle", "StaticMotion", "StepRecord", "Subtask", "Task", "TaskSample", "Trajectory",
     "UniformMotion", "WaypointMotion", "WaypointPath", "__version__", "clearance_series", "compute_metrics",
     "fit_link_ellipsoids", "load_config", "load_controller", "pair_collidability", "run_experiment",
 ]

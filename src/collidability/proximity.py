@@ -445,10 +445,11 @@ class ProximityPass:
         return shape
 
     def _request_for(self, shape: coal.CollisionGeometry) -> coal.DistanceRequest:
-        """The tight request, or for a box, a capsule, a cylinder or a convex mesh coal's default
-        EPA tolerance: the tight one returns wrong penetration depths for them without failing
-        (``tests/test_primitives.py``)."""
-        return (self._fallback_request if isinstance(shape, (coal.Box, coal.Capsule, coal.Cylinder, coal.ConvexBase))
+        """The tight request, or for a box, a capsule, a cylinder, an ellipsoid or a convex mesh
+        coal's default EPA tolerance: the tight one returns wrong penetration depths for them
+        without failing (``tests/test_primitives.py``)."""
+        return (self._fallback_request if isinstance(shape, (coal.Box, coal.Capsule, coal.Cylinder, coal.Ellipsoid,
+                                                             coal.ConvexBase))
                 else self._request)
 
     def nearest(self, state: RobotState, obstacles: ObstacleSample,

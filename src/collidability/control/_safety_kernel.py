@@ -19,9 +19,11 @@ from ..geometry._primitive_kernel import (
     NORMAL,
     PAIR_SIZE,
     POINT,
+    SURFACE,
     VEC_ROWS,
     WITNESS,
     primitive_pair,
+    tangent_basis,
 )
 
 
@@ -424,6 +426,42 @@ def circle_sliding(R, radii, nx, ny, nz, sx, sy, sz, ex, ey, ez, ux, uy, uz, wx,
     return rate * rate / curvature
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _tangent_form(R, radii, nx, ny, nz, x0, x1, x2, y0, y1, y2):
+    """``x^T Hs y`` with ``Hs = (Sigma - Sigma n n^T Sigma / s^2) / s`` the Hessian of the support
+    ``s(n) = sqrt(n^T Sigma n)`` of the ellipsoid (axes ``R``, semi-axes ``radii``), world frame."""
+    snx, sny, snz = _sigma_times(R, radii, nx, ny, nz)
+    sx0, sx1, sx2 = _sigma_times(R, radii, x0, x1, x2)
+    s2 = nx * snx + ny * sny + nz * snz
+    return ((sx0 * y0 + sx1 * y1 + sx2 * y2) - (x0 * snx + x1 * sny + x2 * snz) * (y0 * snx + y1 * sny + y2 * snz) / s2
+            ) / math.sqrt(s2)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def surface_sliding(R, radii, F, b, nx, ny, nz, d, ux, uy, uz, wx, wy, wz):
+    """The surface feature's term ``g^T K^-1 g`` (>= 0), world frame, added to the plane rows'
+    ``hddot`` at the normal ``n``: the normal turns as the two ellipsoids' witnesses slide
+    (:func:`collidability.control.primitive_barrier.primitive_rows` derives it). ``g = P u + Hs_A
+    (w x n)``, ``K = P (Hs_A + Hs_B + d I) P`` on the plane normal to ``n`` (:func:`_tangent_form`:
+    ``Hs_A`` the link's, axes ``R``, semi-axes ``radii``; ``Hs_B`` the obstacle's, axes ``F``, ``b``),
+    ``u`` the obstacle's point velocity less the link's at the link witness, ``w`` the link's
+    angular velocity relative to the obstacle."""
+    t0, t1, t2, r0, r1, r2 = tangent_basis(nx, ny, nz)  # t and n x t span the plane normal to n
+    mx, my, mz = wy * nz - wz * ny, wz * nx - wx * nz, wx * ny - wy * nx  # w x n
+    g1 = t0 * ux + t1 * uy + t2 * uz + _tangent_form(R, radii, nx, ny, nz, t0, t1, t2, mx, my, mz)
+    g2 = r0 * ux + r1 * uy + r2 * uz + _tangent_form(R, radii, nx, ny, nz, r0, r1, r2, mx, my, mz)
+    k11 = (_tangent_form(R, radii, nx, ny, nz, t0, t1, t2, t0, t1, t2)
+           + _tangent_form(F, b, nx, ny, nz, t0, t1, t2, t0, t1, t2) + d)
+    k12 = (_tangent_form(R, radii, nx, ny, nz, t0, t1, t2, r0, r1, r2)
+           + _tangent_form(F, b, nx, ny, nz, t0, t1, t2, r0, r1, r2))
+    k22 = (_tangent_form(R, radii, nx, ny, nz, r0, r1, r2, r0, r1, r2)
+           + _tangent_form(F, b, nx, ny, nz, r0, r1, r2, r0, r1, r2) + d)
+    det = k11 * k22 - k12 * k12
+    if not det > 0.0:
+        return 0.0
+    return (k22 * g1 * g1 - 2.0 * k12 * g1 * g2 + k11 * g2 * g2) / det
+
+
 @njit(cache=True, error_model="numpy")
 def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, sizes, positions, frames, velocities,
                            accelerations, bounding, spins, params, iterations, start, jacobian, lower, h_out, hdot_out,
@@ -436,7 +474,7 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     docstring has the derivation). Each pair is solved by
     :func:`collidability.geometry._primitive_kernel.primitive_pair`; its witness feature picks
     the row: a plane's as the half-space rows, a point's as the sphere rows, a line's with its
-    turning term. A turning shape (``spins``: its angular velocity ``W``, constant) is read in its
+    turning term, an ellipsoid's surface as a plane's with its sliding term. A turning shape (``spins``: its angular velocity ``W``, constant) is read in its
     own frame, where it is still: the link's twist relative to it (``w - W``, the point velocity
     ``v(x) - v_o - W x (x - x_o)``) and its relative drift (less ``W x (W x (x - x_o))`` and the
     Coriolis ``2 W x`` relative velocity) enter the same formulas (the numpy reference's
@@ -517,6 +555,9 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
                                             u_local, t_local)
             else:
                 drift = nx * ox + ny * oy + nz * oz - plane_kappa(R, radii[l], nx, ny, nz, rwx, rwy, rwz)
+                if feature == SURFACE:
+                    drift += surface_sliding(R, radii[l], frames[o], sizes[o], nx, ny, nz, d, ux, uy, uz, rwx, rwy,
+                                             rwz)
                 if feature == LINE:
                     qx, qy, qz = cx - positions[o, 0], cy - positions[o, 1], cz - positions[o, 2]
                     drift += line_turning(R, radii[l], nx, ny, nz, rec[FEATURE_AXIS], rec[FEATURE_AXIS + 1],

@@ -1,4 +1,4 @@
-"""Link-ellipsoid to box, capsule, cylinder and convex-mesh barrier rows, by the witness feature.
+"""Link-ellipsoid to box, capsule, cylinder, ellipsoid and convex-mesh barrier rows, by the witness feature.
 
 The distance from a link ellipsoid (centre ``c``, ``Sigma = R diag(a^2) R^T``) to a convex
 obstacle is reached on one feature of it (:mod:`collidability.geometry._primitive_kernel`). With
@@ -40,6 +40,20 @@ and its own second derivative, affine in ``qddot``:
   witness minimises ``g``, so ``g_phi_phi >= 0``; where it is 0 (not a strict minimum, a
   measure-zero case) the term is left out.
 
+- **surface** (an ellipsoid, semi-axes ``b`` on axes ``F``: ``Sigma_B = F diag(b^2) F^T``): the
+  distance is ``max over unit n of phi(n, t) = n . (c_B - c) - s_A(n) - s_B(n)``, ``s_X(n) =
+  sqrt(n^T Sigma_X n)`` the supports. At fixed ``n`` it is the plane case (in the obstacle's
+  frame ``s_B`` does not move); the optimal ``n`` turns at ``n_dot = K^+ g``, with
+  ``K = P (Hs_A + Hs_B + d I) P`` (``P = I - n n^T``, ``Hs_X = (Sigma_X - Sigma_X n n^T Sigma_X /
+  s_X^2) / s_X`` the supports' Hessians; ``-K`` is ``phi``'s Hessian on the unit sphere, whose
+  gradient there is ``d n``) and ``g = P d(grad phi)/dt = P u + Hs_A (w x n)``, ``u = v_o - v(p)``
+  at the link witness ``p`` (the link's axes turn under ``n``), so
+
+      dddot = n . (a_o - a(p)) - kappa + g^T K^+ g.
+
+  With ``Sigma_B = 0`` (a point) and a sphere for the link, ``g^T K^+ g = |P u|^2 / (a + d)``: the
+  sphere rows' centrifugal term.
+
 **A turning obstacle** (angular velocity ``W``, constant: a turning ``UniformMotion``, about its
 frame's origin ``x_o``) is still in its own frame. There the link moves with the relative
 angular velocity ``w - W``, its points with ``u_rel(x) = v(x) - v_o - W x (x - x_o)``, and
@@ -78,6 +92,7 @@ from ..geometry._primitive_kernel import (
     PAIR_SIZE,
     POINT,
     PRIMITIVE_ITERATIONS,
+    SURFACE,
     WITNESS,
     primitive_pairs,
 )
@@ -132,6 +147,29 @@ def circle_sliding(R: np.ndarray, hessian: np.ndarray, n: np.ndarray, spoke: np.
     rate = (np.einsum("pi,pij,pj->p", tangent_local, hessian, u_local)
             - np.einsum("pi,pi->p", n, cross(omega, tangent)))
     return np.where(curvature > 0.0, rate * rate / np.where(curvature > 0.0, curvature, 1.0), 0.0)
+
+
+def support_hessian(sigma: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """(P, 3, 3) ``(Sigma - Sigma n n^T Sigma / s^2) / s``, ``s^2 = n^T Sigma n``: the Hessian of
+    the support ``sqrt(n^T Sigma n)`` of the ellipsoids ``Sigma`` (P, 3, 3) at the unit ``n``."""
+    sigma_n = np.einsum("pij,pj->pi", sigma, n)
+    spread2 = np.einsum("pi,pi->p", n, sigma_n)
+    return (sigma - np.einsum("pi,pj->pij", sigma_n, sigma_n) / spread2[:, None, None]) / np.sqrt(spread2)[:, None, None]
+
+
+def surface_sliding(sigma: np.ndarray, obstacle_sigma: np.ndarray, n: np.ndarray, distance: np.ndarray,
+                    u: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """(P,) the surface rows' ``g^T K^+ g`` (the module docstring's terms): ``sigma`` the links'
+    ellipsoids, ``obstacle_sigma`` the obstacles' (P, 3, 3), ``u`` the obstacle's point velocity
+    less the link's at the link witness, ``omega`` the link's angular velocity relative to the
+    obstacle (world frame). ``K + n n^T`` is solved, whose inverse on the tangent plane is ``K^+``."""
+    hessian = support_hessian(sigma, n)
+    g = u - n * np.einsum("pi,pi->p", n, u)[:, None] + np.einsum("pij,pj->pi", hessian, cross(omega, n))
+    eye = np.eye(3)[None]
+    projector = eye - np.einsum("pi,pj->pij", n, n)
+    curvature = hessian + support_hessian(obstacle_sigma, n) + distance[:, None, None] * eye
+    k = projector @ curvature @ projector + np.einsum("pi,pj->pij", n, n)
+    return np.einsum("pi,pi->p", g, np.linalg.solve(k, g[..., None])[..., 0])
 
 
 def primitive_records(filt: SafetyFilter, scene: SceneSample) -> np.ndarray:
@@ -189,6 +227,12 @@ def primitive_rows(filt: SafetyFilter, state: RobotState, scene: SceneSample,
     omega = omega - spin  # relative to the shape
     smooth = (kind != POINT) & (kind != CIRCLE)
     drift[smooth] -= plane_kappa(sigma[smooth], n[smooth], omega[smooth])
+    surface = kind == SURFACE
+    if surface.any():
+        frames, semi_axes = boxes.frames[ki[surface]], boxes.sizes[ki[surface], :3]
+        obstacle_sigma = np.einsum("pij,pj,pkj->pik", frames, semi_axes ** 2, frames)
+        drift[surface] += surface_sliding(sigma[surface], obstacle_sigma, n[surface], distance[li[surface], ki[surface]],
+                                          u[surface], omega[surface])
     line = kind == LINE
     if line.any():
         centre_v = twists[li[line], :3] + np.cross(twists[li[line], 3:], centers[line])

@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID
 from ..obstacles import PrimitiveBlock
 from ..obstacles.meshes import ConvexMesh
 from .base import Engine
@@ -178,6 +178,8 @@ def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarra
             geom.type, geom.size = mujoco.mjtGeom.mjGEOM_CAPSULE, [float(size[0]), float(size[1]), 0.0]
         elif kind == CYLINDER:
             geom.type, geom.size = mujoco.mjtGeom.mjGEOM_CYLINDER, [float(size[0]), float(size[1]), 0.0]
+        elif kind == ELLIPSOID:
+            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_ELLIPSOID, np.asarray(size[:3], float).tolist()
         else:  # a convex mesh: its hull's corners (MuJoCo collides with a mesh's hull)
             mesh = spec.add_mesh()
             mesh.name = f"primitive_mesh_{k}"

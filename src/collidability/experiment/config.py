@@ -291,11 +291,11 @@ class ConeShapeConfig(_RoundShapeConfig):
 
 class EllipsoidShapeConfig(_Strict):
     type: Literal["ellipsoid"]
-    """`ellipsoid`: semi-axes `radii` along the obstacle frame's axes, centred on its origin; held by a polytope."""
+    """`ellipsoid`: semi-axes `radii` along the obstacle frame's axes, centred on its origin; exact (the two ellipsoids' pair solve)."""
     radii: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)]
     """Its semi-axes [m]."""
-    subdivisions: int = Field(2, ge=1, le=3)
-    """The holding polytope's geodesic sphere: 1, 2 or 3 (42, 162 or 642 corners), reaching at most 7.0 %, 1.8 % or 0.45 % of the largest semi-axis beyond the ellipsoid."""
+    subdivisions: int | None = Field(None, ge=1, le=3)
+    """Unset: the exact ellipsoid. 1, 2 or 3: the polytope on a geodesic sphere (42, 162 or 642 corners) that holds it instead, reaching at most 7.0 %, 1.8 % or 0.45 % of the largest semi-axis beyond it."""
 
 
 class _MeshSource(_Strict):

@@ -60,6 +60,7 @@ from ..obstacles import (
     Obstacle,
     Scene,
     Shape,
+    SolidEllipsoid,
     Sphere,
     SphereObstacle,
     StaticMotion,
@@ -368,6 +369,8 @@ def shape_of(config: ShapeConfig, resolve=Path) -> Shape:
     if config.type == "cone":
         return cone_pyramid(config.radius, config.length, config.sides)
     if config.type == "ellipsoid":
+        if config.subdivisions is None:
+            return SolidEllipsoid((config.radii[0], config.radii[1], config.radii[2]))
         return ellipsoid_polytope(config.radii, config.subdivisions)
     if config.type == "convex_mesh":
         if config.file is not None:

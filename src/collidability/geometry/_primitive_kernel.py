@@ -1,11 +1,11 @@
-"""Compiled (numba) signed distances from link ellipsoids to boxes, capsules, cylinders and convex
-meshes, with the witness feature the barrier rows need.
+"""Compiled (numba) signed distances from link ellipsoids to boxes, capsules, cylinders, ellipsoids
+and convex meshes, with the witness feature the barrier rows need.
 
 Every pair is solved in the obstacle's frame. A convex obstacle's nearest point to a separated
 ellipsoid lies on one feature: a box's face (a plane), edge (a line) or corner (a point); a
 capsule's axis segment inside (a line) or at an end (a point), less its radius; a cylinder's
 side (its axis line, less its radius), cap (a plane) or rim (a circle); a convex polytope's (a
-convex mesh's hull) face, edge or corner. Each feature has an exact solve:
+convex mesh's hull) face, edge or corner; an ellipsoid's smooth surface. Each feature has an exact solve:
 
 - plane ``m . x <= b``: closed form, the ellipsoid's deepest point ``q = c - Sigma m / s``,
   ``s = sqrt(m^T Sigma m)``, ``d = m . c - s - b``;
@@ -14,7 +14,8 @@ convex mesh's hull) face, edge or corner. Each feature has an exact solve:
   iteration of the point-ellipsoid solve;
 - point: the point-ellipsoid solve (:func:`collidability.geometry._distance_kernel.point_in_axes`);
 - circle: Newton's method on the angle of the circle's point and the point solve's multiplier
-  together (:func:`_circle`).
+  together (:func:`_circle`);
+- surface (an ellipsoid): Newton's method on the two ellipsoids' KKT system (:func:`_ellipsoid`).
 
 An active set picks the feature: start from the ellipsoid's centre, take the feature its
 nearest box point lies on (a polytope's: by Gilbert's algorithm,
@@ -36,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._distance_kernel import distance_hessian_form, point_in_axes
+from ._distance_kernel import distance_hessian_form, ellipsoid_pair_distance, point_in_axes
 from ._hull_kernel import (
     HULL_WORK_ROWS,
     active_feature,
@@ -49,12 +50,14 @@ from ._hull_kernel import (
 )
 
 # primitive kinds (PrimitiveBlock.kinds); sizes: a box's half extents, a capsule's (radius, half length, 0),
-# a polytope's packed row (collidability.geometry._hull_kernel), a cylinder's (radius, half length, 0)
-BOX, CAPSULE, POLYTOPE, CYLINDER = 0, 1, 2, 3
-PLANE, LINE, POINT, CIRCLE = 0, 1, 2, 3  # witness features
+# a polytope's packed row (collidability.geometry._hull_kernel), a cylinder's (radius, half length, 0), an
+# ellipsoid's semi-axes
+BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID = 0, 1, 2, 3, 4
+PLANE, LINE, POINT, CIRCLE, SURFACE = 0, 1, 2, 3, 4  # witness features
 # a pair's record (PAIR_SIZE,): its distance, exact flag, feature, link witness and normal (link to
 # obstacle), the feature's point, axis (a plane's outward normal, a line's direction, a circle's normal) and
-# radius (a capsule's or a cylinder's, off its axis line; a circle's), world frame; a circle's point is its centre
+# radius (a capsule's or a cylinder's, off its axis line; a circle's), world frame; a circle's point is its centre,
+# a surface's (an ellipsoid's) the obstacle's own witness
 DISTANCE, EXACT, FEATURE, WITNESS, NORMAL, FEATURE_POINT, FEATURE_AXIS, FEATURE_RADIUS = 0, 1, 2, 3, 6, 9, 12, 15
 PAIR_SIZE = 16
 CERTIFICATE_TOLERANCE = 1e-10  # [m, relative to 1 + d]: the duality gap of an exact pair
@@ -68,6 +71,21 @@ CIRCLE_STARTS = 4  # the angles, evenly spaced, the all-features round starts a 
 NEAR, LINE_SIGMA, LINE_AXES, LINE_CENTER, LINE_WITNESS, LINE_NORMAL, HULL_ROWS = 9, 10, 13, 16, 17, 18, 20
 TANGENT = NEAR  # a circle's centre or tangent in the ellipsoid's axes (a cylinder has no hull)
 VEC_ROWS = HULL_ROWS + HULL_WORK_ROWS
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def tangent_basis(ex, ey, ez):
+    """Two unit vectors normal to the unit ``e`` and to each other: ``u = e x`` (the axis least
+    along ``e``), normalised, and ``e x u``."""
+    if abs(ex) <= abs(ey) and abs(ex) <= abs(ez):
+        ux, uy, uz = 0.0, ez, -ey
+    elif abs(ey) <= abs(ez):
+        ux, uy, uz = -ez, 0.0, ex
+    else:
+        ux, uy, uz = ey, -ex, 0.0
+    length = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / length, uy / length, uz / length
+    return ux, uy, uz, ey * uz - ez * uy, ez * ux - ex * uz, ex * uy - ey * ux
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -251,6 +269,52 @@ def _box(sigma, Q, radii, a2, c, h, iterations, vec, out):
                 _record(out, d, 0.0, PLANE, q, n, point, axis, 0.0)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _axes_support(b, n0, n1, n2):
+    """``sqrt(n^T diag(b^2) n)``: the support of the ellipsoid of semi-axes ``b`` on its own axes."""
+    return math.sqrt(b[0] * b[0] * n0 * n0 + b[1] * b[1] * n1 * n1 + b[2] * b[2] * n2 * n2)
+
+
+@njit(cache=True, error_model="numpy")
+def _ellipsoid(sigma, Q, radii, c, b, vec, out):
+    """An ellipsoid of semi-axes ``b`` on the frame's axes: the pair record in the obstacle frame
+    (see :func:`primitive_pair`). The witnesses come from the two ellipsoids' KKT solve
+    (:func:`collidability.geometry._distance_kernel.ellipsoid_pair_distance`); the pair is exact
+    when the support gap along their normal, ``-sqrt(n^T B n) - max_E n . x``, closes on their
+    distance. Feature :data:`SURFACE`, its point the obstacle's witness."""
+    q, n, point, axis = vec[3], vec[4], vec[5], vec[6]
+    z = vec[HULL_ROWS: HULL_ROWS + 2].reshape(8)
+    origin, identity = vec[0, :3], vec[LINE_SIGMA: LINE_SIGMA + 3, :3]
+    for i in range(3):
+        origin[i] = 0.0
+        for j in range(3):
+            identity[i, j] = 1.0 if i == j else 0.0
+    d = ellipsoid_pair_distance(c[:3], Q, radii, origin, identity, b, z, False, 1)
+    if d > 0.0:
+        for i in range(3):
+            q[i], point[i], n[i] = z[i], z[3 + i], (z[3 + i] - z[i]) / d
+        lower = -_axes_support(b, n[0], n[1], n[2]) - _support(sigma, c, n)
+        if d - lower <= CERTIFICATE_TOLERANCE * (1.0 + d):
+            for i in range(3):
+                axis[i] = -n[i]  # the obstacle's outward normal at its witness
+            _record(out, d, 1.0, SURFACE, q, n, point, axis, 0.0)
+            return
+    # not solved, or not certified (penetration): the plane normal to the centres' line
+    length = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    if length > 0.0:
+        m0, m1, m2 = c[0] / length, c[1] / length, c[2] / length
+    else:
+        m0, m1, m2 = 1.0, 0.0, 0.0
+    offset = _axes_support(b, m0, m1, m2)  # max over the obstacle of m . x
+    n[0], n[1], n[2] = -m0, -m1, -m2
+    s = _support(sigma, c, n) + (m0 * c[0] + m1 * c[1] + m2 * c[2])  # sqrt(n^T Sigma n)
+    for i in range(3):
+        q[i] = c[i] + (sigma[i, 0] * n[0] + sigma[i, 1] * n[1] + sigma[i, 2] * n[2]) / s
+    point[0], point[1], point[2] = b[0] * b[0] * m0 / offset, b[1] * b[1] * m1 / offset, b[2] * b[2] * m2 / offset
+    axis[0], axis[1], axis[2] = m0, m1, m2
+    _record(out, m0 * c[0] + m1 * c[1] + m2 * c[2] - s - offset, 0.0, PLANE, q, n, point, axis, 0.0)
+
+
 @njit(cache=True, error_model="numpy")
 def _capsule(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
     """A capsule along z: the pair record in the obstacle frame (see :func:`primitive_pair`)."""
@@ -313,16 +377,9 @@ def _general_line(sigma, c, point, axis, iterations, vec, q, n):
     B, S, cl, ql, nl = vec[LINE_AXES:LINE_AXES + 3], vec[LINE_SIGMA:LINE_SIGMA + 3], vec[LINE_CENTER], \
         vec[LINE_WITNESS], vec[LINE_NORMAL]
     ex, ey, ez = axis[0], axis[1], axis[2]
-    if abs(ex) <= abs(ey) and abs(ex) <= abs(ez):  # u = e x (the axis least along e), normalised
-        ux, uy, uz = 0.0, ez, -ey
-    elif abs(ey) <= abs(ez):
-        ux, uy, uz = -ez, 0.0, ex
-    else:
-        ux, uy, uz = ey, -ex, 0.0
-    length = math.sqrt(ux * ux + uy * uy + uz * uz)
-    ux, uy, uz = ux / length, uy / length, uz / length
+    ux, uy, uz, vx, vy, vz = tangent_basis(ex, ey, ez)
     B[0, 0], B[1, 0], B[2, 0] = ux, uy, uz
-    B[0, 1], B[1, 1], B[2, 1] = ey * uz - ez * uy, ez * ux - ex * uz, ex * uy - ey * ux
+    B[0, 1], B[1, 1], B[2, 1] = vx, vy, vz
     B[0, 2], B[1, 2], B[2, 2] = ex, ey, ez
     for i in range(3):
         cl[i] = B[0, i] * (c[0] - point[0]) + B[1, i] * (c[1] - point[1]) + B[2, i] * (c[2] - point[2])
@@ -659,6 +716,8 @@ def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q,
         _capsule(sigma, Q, radii, a2, c, size[0], size[1], iterations, vec, out)
     elif kind == CYLINDER:
         _cylinder(sigma, Q, radii, a2, c, size[0], size[1], iterations, vec, out)
+    elif kind == ELLIPSOID:
+        _ellipsoid(sigma, Q, radii, c, size[:3], vec, out)
     else:
         _polytope(sigma, Q, radii, a2, c, size, iterations, vec, out)
     _to_world(out, WITNESS, frame, position, 1.0)

@@ -23,8 +23,9 @@ from .._kinematics_kernel import (
     link_point_kinematics,
     rigid_points_gradient,
 )
+from ..geometry._distance_kernel import point_in_axes
 from ..geometry._hull_kernel import HULL_WORK_ROWS, active_feature, hull_nearest_point
-from ..geometry._primitive_kernel import BOX, CYLINDER, POLYTOPE
+from ..geometry._primitive_kernel import BOX, CYLINDER, ELLIPSOID, POLYTOPE, PRIMITIVE_ITERATIONS
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
 SPHERES_ONLY, NEAREST_POINT = 0, 1  # the readings of shapes other than spheres (params[5]; docs/reading.md)
@@ -286,18 +287,21 @@ def collidability_pairs(centers, rotations, radii, link_velocity, obstacle_posit
 
 @njit(cache=True, error_model="numpy")
 def nearest_shape_point(center, kind, normal, offset, size, position, frame, point, projector, work):
-    """The point of a half-space, box, capsule or convex mesh nearest the link centre ``center``,
-    as a sphere.
+    """The point of a half-space, box, capsule, cylinder, ellipsoid or convex mesh nearest the link
+    centre ``center``, as a sphere.
 
     ``kind`` -1: the half-space ``normal . x <= offset``; ``BOX`` (half extents ``size``),
-    ``CAPSULE`` or ``CYLINDER`` (``size = (radius, half length, 0)``, along its frame's z) or
-    ``POLYTOPE`` (``size`` its packed row, :mod:`collidability.geometry._hull_kernel`) at
+    ``CAPSULE`` or ``CYLINDER`` (``size = (radius, half length, 0)``, along its frame's z),
+    ``ELLIPSOID`` (``size`` its semi-axes) or ``POLYTOPE`` (``size`` its packed row,
+    :mod:`collidability.geometry._hull_kernel`) at
     ``position`` with axes ``frame`` (columns, world). Writes ``point`` (3,), the centre of the
     sphere that stands for the shape (the nearest point of the solid, or of a capsule's axis), and
     ``projector`` (3, 3), ``d point / d center`` (symmetric: the projection on the free
     directions: on a polytope's face its plane, on an edge its line, at a corner none; on a
     cylinder's side, ``r / rho`` times the projection on the tangent plane, with ``rho`` the
-    centre's distance from the axis). Returns the sphere's radius (a
+    centre's distance from the axis; outside an ellipsoid, ``W - z z^T / sum_k z_k y_k / b_k^2`` in
+    its axes, ``y = W p`` the surface point, ``W = diag(b^2 / (b^2 + t))``, ``z = y / (b^2 + t)``,
+    ``t`` the normal's multiplier: the implicit function's derivative). Returns the sphere's radius (a
     capsule's; else 0). Projection on a convex set is continuous and 1-Lipschitz, so the reading
     is continuous in the link's pose. ``work`` (:data:`HULL_WORK_ROWS` + 3, 4) is scratch.
     """
@@ -331,6 +335,37 @@ def nearest_shape_point(center, kind, normal, offset, size, position, frame, poi
                 xj, yj = frame[j, 0], frame[j, 1]
                 ei, ej = xi * e0 + yi * e1, xj * e0 + yj * e1
                 projector[i, j] = scale * (xi * xj + yi * yj - ei * ej) + free2 * frame[i, 2] * frame[j, 2]
+        return 0.0
+    if kind == ELLIPSOID:  # the surface point nearest the centre, and d y / d p = W - z z^T / (z . y / b^2)
+        local, y, normal_local = work[HULL_WORK_ROWS, :3], work[HULL_WORK_ROWS + 1, :3], work[HULL_WORK_ROWS + 2, :3]
+        local[0], local[1], local[2] = f0, f1, f2
+        b2 = work[0, :3]
+        for i in range(3):
+            b2[i] = size[i] * size[i]
+        ok, signed = point_in_axes(size[:3], b2, local, PRIMITIVE_ITERATIONS, y, normal_local, True)
+        if not (ok and signed > 0.0):  # inside: the centre itself
+            for i in range(3):
+                point[i] = center[i]
+                for j in range(3):
+                    projector[i, j] = 1.0 if i == j else 0.0
+            return 0.0
+        # p - y = t y / b^2 (the normal's multiplier t > 0), y_i = w_i p_i with w_i = b_i^2 / (b_i^2 + t)
+        gy0, gy1, gy2 = y[0] / b2[0], y[1] / b2[1], y[2] / b2[2]
+        t = ((f0 - y[0]) * gy0 + (f1 - y[1]) * gy1 + (f2 - y[2]) * gy2) / (gy0 * gy0 + gy1 * gy1 + gy2 * gy2)
+        z0, z1, z2 = y[0] / (b2[0] + t), y[1] / (b2[1] + t), y[2] / (b2[2] + t)
+        yz = y[0] * z0 / b2[0] + y[1] * z1 / b2[1] + y[2] * z2 / b2[2]
+        for i in range(3):
+            point[i] = position[i] + frame[i, 0] * y[0] + frame[i, 1] * y[1] + frame[i, 2] * y[2]
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for a in range(3):
+                    za = z0 if a == 0 else (z1 if a == 1 else z2)
+                    for c in range(3):
+                        zc = z0 if c == 0 else (z1 if c == 1 else z2)
+                        local_ac = (b2[a] / (b2[a] + t) if a == c else 0.0) - za * zc / yz
+                        acc += frame[i, a] * local_ac * frame[j, c]
+                projector[i, j] = acc
         return 0.0
     if kind == POLYTOPE:  # a polytope: Gilbert's nearest point, and the faces active there
         local, near, axis = work[HULL_WORK_ROWS], work[HULL_WORK_ROWS + 1], work[HULL_WORK_ROWS + 2]

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry._hull_kernel import HULL_HEADER
-from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, POLYTOPE
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID, POLYTOPE
 from .base import soft_inverse
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
@@ -192,6 +192,8 @@ def nearest_shape_points(centers: np.ndarray, half_spaces, primitives):
             local[li, k], free_p[li, k] = nearest_hull_point(primitives.sizes[k], raw_local[li, k])
     for k in np.nonzero(primitives.kinds == CYLINDER)[0]:
         local[:, k], free_p[:, k] = nearest_cylinder_points(sizes[k, 0], sizes[k, 1], raw_local[:, k])
+    for k in np.nonzero(primitives.kinds == ELLIPSOID)[0]:
+        local[:, k], free_p[:, k] = nearest_ellipsoid_points(sizes[k], raw_local[:, k])
     points_p = primitives.positions[None] + np.einsum("kia,lka->lki", frames, local)
     projectors_p = np.einsum("kia,lkab,kjb->lkij", frames, free_p, frames)
     radii = np.concatenate([np.zeros(len(normals)), np.where(primitives.kinds == CAPSULE, sizes[:, 0], 0.0)])
@@ -215,6 +217,30 @@ def nearest_cylinder_points(radius: float, half_length: float, x: np.ndarray) ->
     jacobians[:, :2, :2] = scale[:, None, None] * (np.eye(2) - np.einsum("ni,nj->nij", e, e))
     jacobians[:, 2, 2] = (np.abs(x[:, 2]) < half_length).astype(float)
     return points, jacobians
+
+
+def nearest_ellipsoid_points(semi_axes: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The points (N, 3) of the solid ellipsoid of ``semi_axes`` (3,) nearest ``x`` (N, 3), and
+    ``d point / d x`` (N, 3, 3), in its axes: outside, ``y_i = b_i^2 x_i / (b_i^2 + t)`` with ``t``
+    the root of ``sum b_i^2 x_i^2 / (b_i^2 + t)^2 = 1`` by bisection (to rounding), and the implicit
+    function's derivative; inside, ``x`` itself and the identity."""
+    b2 = np.asarray(semi_axes, dtype=float)[:3] ** 2
+    x = np.asarray(x, dtype=float)
+    outside = np.sum(x * x / b2, axis=1) > 1.0
+    low = np.zeros(len(x))
+    high = np.where(outside, np.sqrt(np.sum(b2 * x * x, axis=1)), 0.0)  # f(high) <= 1
+    for _ in range(200):
+        middle = 0.5 * (low + high)
+        above = np.sum(b2 * x * x / (b2 + middle[:, None]) ** 2, axis=1) > 1.0
+        low, high = np.where(above, middle, low), np.where(above, high, middle)
+    t = np.where(outside, 0.5 * (low + high), 0.0)
+    weights = b2 / (b2 + t[:, None])
+    y = weights * x
+    z = y / (b2 + t[:, None])
+    jacobians = np.einsum("ni,ij->nij", weights, np.eye(3)) - np.where(
+        outside[:, None, None], np.einsum("ni,nj->nij", z, z) / np.maximum(np.sum(y * z / b2, axis=1), 1e-300)[:, None,
+                                                                                                            None], 0.0)
+    return np.where(outside[:, None], y, x), np.where(outside[:, None, None], jacobians, np.eye(3))
 
 
 def nearest_hull_point(row: np.ndarray, x: np.ndarray, tolerance: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:

@@ -14,9 +14,9 @@ from .scene import (
     SphereObstacle,
     as_scene,
 )
-from .shapes import SHAPE_KINDS, Box, Capsule, Cylinder, HalfSpace, Shape, Sphere
+from .shapes import SHAPE_KINDS, Box, Capsule, Cylinder, HalfSpace, Shape, SolidEllipsoid, Sphere
 
 __all__ = [
-    "SHAPE_KINDS", "Box", "Capsule", "CloudPoints", "Cylinder", "ConvexMesh", "convex_pieces", "load_mesh", "HalfSpace", "HalfSpaceBlock", "PrimitiveBlock", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "Sphere", "SphereBlock",
+    "SHAPE_KINDS", "Box", "Capsule", "CloudPoints", "Cylinder", "ConvexMesh", "convex_pieces", "load_mesh", "HalfSpace", "HalfSpaceBlock", "PrimitiveBlock", "Motion", "Obstacle", "ObstacleSample", "ObstacleSet", "Scene", "Shape", "SolidEllipsoid", "Sphere", "SphereBlock",
     "SphereObstacle", "StaticMotion", "UniformMotion", "WaypointMotion", "as_scene", "quaternion_xyzw",
 ]

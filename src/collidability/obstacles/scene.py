@@ -19,11 +19,11 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, POLYTOPE
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID, POLYTOPE
 from ._motion_kernel import advance_linear
 from .meshes import ConvexMesh
 from .motion import Motion, StaticMotion, UniformMotion, quaternion_matrices, quaternion_xyzw
-from .shapes import Box, Capsule, Cylinder, HalfSpace, Shape, Sphere
+from .shapes import Box, Capsule, Cylinder, HalfSpace, Shape, SolidEllipsoid, Sphere
 
 _IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -135,7 +135,7 @@ class PrimitiveBlock(NamedTuple):
     """The scene's boxes, capsules and convex meshes, packed like :class:`SphereBlock`, world frame.
 
     Attributes:
-        kinds: (K_p,) ``BOX``, ``CAPSULE``, ``POLYTOPE`` or ``CYLINDER`` (:mod:`collidability.geometry._primitive_kernel`).
+        kinds: (K_p,) ``BOX``, ``CAPSULE``, ``POLYTOPE``, ``CYLINDER`` or ``ELLIPSOID`` (:mod:`collidability.geometry._primitive_kernel`).
         sizes: (K_p, W) a box's half extents; a capsule's ``(radius, length / 2, 0)`` [m]; a convex
             mesh's packed row (:meth:`~collidability.obstacles.meshes.ConvexMesh.packed`); zeros
             after (``W`` >= 3 fits the longest row).
@@ -170,24 +170,26 @@ class PrimitiveBlock(NamedTuple):
 
 
 #: The shapes of the primitive block.
-PRIMITIVE_SHAPES = (Box, Capsule, Cylinder, ConvexMesh)
+PRIMITIVE_SHAPES = (Box, Capsule, Cylinder, SolidEllipsoid, ConvexMesh)
 
 
 def primitive_code(shape: Shape) -> tuple[int, np.ndarray]:
-    """A box's, capsule's, cylinder's or convex mesh's kind code and sizes row (:class:`PrimitiveBlock`)."""
+    """A box's, capsule's, cylinder's, ellipsoid's or convex mesh's kind code and sizes row (:class:`PrimitiveBlock`)."""
     if isinstance(shape, Box):
         return BOX, shape.half_extents
     if isinstance(shape, Capsule):
         return CAPSULE, np.array([shape.radius, 0.5 * shape.length, 0.0])
     if isinstance(shape, Cylinder):
         return CYLINDER, np.array([shape.radius, 0.5 * shape.length, 0.0])
+    if isinstance(shape, SolidEllipsoid):
+        return ELLIPSOID, np.array(shape.radii)
     if isinstance(shape, ConvexMesh):
         return POLYTOPE, shape.packed()
     raise CollidabilityError(f"{type(shape).__name__} is not a primitive; primitives: "
                              f"{', '.join(t.__name__ for t in PRIMITIVE_SHAPES)}")
 
 
-def primitive_shape(kind: int, size: np.ndarray) -> Box | Capsule | Cylinder | ConvexMesh:
+def primitive_shape(kind: int, size: np.ndarray) -> Box | Capsule | Cylinder | SolidEllipsoid | ConvexMesh:
     """The shape of a primitive block's ``kind`` and ``sizes`` row (:func:`primitive_code`'s inverse)."""
     if kind == BOX:
         return Box((2.0 * size[0], 2.0 * size[1], 2.0 * size[2]))
@@ -195,6 +197,8 @@ def primitive_shape(kind: int, size: np.ndarray) -> Box | Capsule | Cylinder | C
         return Capsule(float(size[0]), 2.0 * float(size[1]))
     if kind == CYLINDER:
         return Cylinder(float(size[0]), 2.0 * float(size[1]))
+    if kind == ELLIPSOID:
+        return SolidEllipsoid((float(size[0]), float(size[1]), float(size[2])))
     return ConvexMesh.from_packed(size)
 
 

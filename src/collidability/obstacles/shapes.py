@@ -5,8 +5,8 @@ A shape has a ``kind`` (the name of its packed block in a scene sample,
 origin (infinite for a half-space). The sphere is the paper's obstacle (Eq. 8): its centre is
 the frame's origin. A half-space is a floor, a wall or a table top: the solid side of a plane
 through the frame's origin. A box (a shelf board, a crate, a table), a capsule (a pole, a
-forearm) and a cylinder (a post, a can) are centred on the frame's origin; they pack into one
-block of convex primitives, with convex meshes.
+forearm), a cylinder (a post, a can) and an ellipsoid (a head, a torso) are centred on the
+frame's origin; they pack into one block of convex primitives, with convex meshes.
 """
 
 from __future__ import annotations
@@ -186,6 +186,38 @@ class Cylinder(Shape):
         import coal
 
         return coal.Cylinder(self.radius, self.length)
+
+
+@dataclass(frozen=True)
+class SolidEllipsoid(Shape):
+    """The solid ellipsoid of semi-axes ``radii`` along the frame's x, y and z axes, centred on
+    its origin (coal's ``Ellipsoid(rx, ry, rz)``, MuJoCo's ``ellipsoid`` geom of size ``radii``).
+
+    Its distances are exact: the link ellipsoid's pair solve
+    (:func:`collidability.geometry._distance_kernel.ellipsoid_pair_distance`), certified by the
+    support-function gap (:mod:`collidability.geometry._primitive_kernel`). (A link's own bounding
+    ellipsoid is :class:`collidability.geometry.Ellipsoid`.)
+
+    Attributes:
+        radii: (3,) > 0 [m].
+    """
+
+    kind: ClassVar[str] = "primitive"
+    radii: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radii", _positive_lengths(self.radii, 3, "SolidEllipsoid: radii"))
+
+    @property
+    def bounding_radius(self) -> float:
+        """The largest semi-axis [m]."""
+        return float(max(self.radii))
+
+    def coal_shape(self):
+        """coal's ``Ellipsoid``."""
+        import coal
+
+        return coal.Ellipsoid(*self.radii)
 
 
 #: The shape kinds a scene packs, in the order of :class:`~collidability.obstacles.scene.ObstacleSample`'s blocks.

@@ -21,8 +21,8 @@ from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 from pinocchio.visualize import MeshcatVisualizer
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER
-from ..obstacles import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Shape, Sphere, as_scene
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID
+from ..obstacles import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Shape, SolidEllipsoid, Sphere, as_scene
 from .regions import region_faces
 
 HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
@@ -246,6 +246,9 @@ def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float], opacity: fl
         node["shape"]["body"].set_object(mg.Cylinder(shape.length, shape.radius), material)
         node["shape"]["body"].set_transform(_y_to_z())
         return
+    if isinstance(shape, SolidEllipsoid):
+        node["shape"].set_object(mg.Ellipsoid(list(shape.radii)), material)
+        return
     if isinstance(shape, ConvexMesh):
         node["shape"].set_object(mg.TriangularMeshGeometry(shape.vertices, shape.triangles), material)
         return
@@ -260,11 +263,11 @@ def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float], opacity: fl
 
 
 def _boxes_crossed(a: np.ndarray, b: np.ndarray, boxes) -> int:
-    """How many of a sample's boxes, capsules and meshes (their bounding boxes) the segment ``a``
+    """How many of a sample's boxes, capsules, cylinders, ellipsoids and meshes (their bounding boxes) the segment ``a``
     to ``b`` crosses (the slab test in each shape's frame; a mesh's box holds its bounding sphere)."""
     crossed = 0
     for kind, size, position, frame in zip(boxes.kinds, boxes.sizes, boxes.positions, boxes.frames):
-        if kind == BOX:
+        if kind == BOX or kind == ELLIPSOID:
             half = size[:3]
         elif kind == CAPSULE:
             half = np.array([size[0], size[0], size[0] + size[1]])
