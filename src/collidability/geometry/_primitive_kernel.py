@@ -15,7 +15,8 @@ convex mesh's hull) face, edge or corner; an ellipsoid's smooth surface. Each fe
 - point: the point-ellipsoid solve (:func:`collidability.geometry._distance_kernel.point_in_axes`);
 - circle: Newton's method on the angle of the circle's point and the point solve's multiplier
   together (:func:`_circle`);
-- surface (an ellipsoid): Newton's method on the two ellipsoids' KKT system (:func:`_ellipsoid`).
+- surface (an ellipsoid): Newton's method on the unit sphere for the normal that maximises the
+  two supports' gap (:func:`ellipsoid_support_solve`; the two ellipsoids' KKT solve where it fails).
 
 An active set picks the feature: start from the ellipsoid's centre, take the feature its
 nearest box point lies on (a polytope's: by Gilbert's algorithm,
@@ -63,6 +64,7 @@ PAIR_SIZE = 16
 CERTIFICATE_TOLERANCE = 1e-10  # [m, relative to 1 + d]: the duality gap of an exact pair
 ACTIVE_SET_ROUNDS = 6
 PRIMITIVE_ITERATIONS = 40
+ELLIPSOID_SUPPORT_ITERATIONS = 60  # Newton steps of ellipsoid_support_solve (6-10 from the centres' line)
 CIRCLE_STEP = 0.5  # [rad] the largest step of the circle's Newton iteration on its angle
 CIRCLE_STARTS = 4  # the angles, evenly spaced, the all-features round starts a circle from
 # the scratch ``vec`` (VEC_ROWS, 4) of primitive_pair: rows 0-8 the solves' 3-vectors; a polytope's nearest
@@ -152,6 +154,15 @@ def _point(Q, radii, a2, c, px, py, pz, iterations, local, y, ny, q, n):
         q[i] = c[i] + Q[i, 0] * y[0] + Q[i, 1] * y[1] + Q[i, 2] * y[2]
         n[i] = Q[i, 0] * ny[0] + Q[i, 1] * ny[1] + Q[i, 2] * ny[2]
     return True, signed
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _quadratic_form(sigma, n):
+    """``n^T Sigma n``."""
+    s = 0.0
+    for r in range(3):
+        s += n[r] * (sigma[r, 0] * n[0] + sigma[r, 1] * n[1] + sigma[r, 2] * n[2])
+    return s
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -275,14 +286,119 @@ def _axes_support(b, n0, n1, n2):
     return math.sqrt(b[0] * b[0] * n0 * n0 + b[1] * b[1] * n1 * n1 + b[2] * b[2] * n2 * n2)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _support_gap(sigma, c, b, n0, n1, n2):
+    """The support gap along the unit ``n`` from the link ellipsoid (centre ``c``, ``sigma``) to
+    the obstacle's (semi-axes ``b`` on the frame's axes, centred): ``(g, s_A, s_B)``,
+    ``g = min_B n . x - max_E n . x = -n . c - s_A - s_B``, ``s_X = sqrt(n^T Sigma_X n)``."""
+    sa = math.sqrt(n0 * (sigma[0, 0] * n0 + sigma[0, 1] * n1 + sigma[0, 2] * n2)
+                   + n1 * (sigma[1, 0] * n0 + sigma[1, 1] * n1 + sigma[1, 2] * n2)
+                   + n2 * (sigma[2, 0] * n0 + sigma[2, 1] * n1 + sigma[2, 2] * n2))
+    sb = _axes_support(b, n0, n1, n2)
+    return -(n0 * c[0] + n1 * c[1] + n2 * c[2]) - sa - sb, sa, sb
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _hessian_form(sigma, s, sn0, sn1, sn2, x0, x1, x2, y0, y1, y2):
+    """``x^T (Sigma - Sigma n n^T Sigma / s^2) y / s``: the support ``s(n)``'s Hessian, with
+    ``sn = Sigma n``."""
+    sx0 = sigma[0, 0] * x0 + sigma[0, 1] * x1 + sigma[0, 2] * x2
+    sx1 = sigma[1, 0] * x0 + sigma[1, 1] * x1 + sigma[1, 2] * x2
+    sx2 = sigma[2, 0] * x0 + sigma[2, 1] * x1 + sigma[2, 2] * x2
+    return (sx0 * y0 + sx1 * y1 + sx2 * y2 - (sn0 * x0 + sn1 * x1 + sn2 * x2) * (sn0 * y0 + sn1 * y1 + sn2 * y2)
+            / (s * s)) / s
+
+
+@njit(cache=True, error_model="numpy")
+def ellipsoid_support_solve(sigma, c, b, n):
+    """The link ellipsoid (centre ``c``, ``sigma``) and the obstacle ellipsoid (semi-axes ``b``
+    on the frame's axes, centred), separated: the unit normal ``n`` (3,) that maximises the
+    support gap ``g(n)`` (:func:`_support_gap`), which is then their distance (strong duality);
+    returns ``g``, or -1 where the solve ends with ``g <= 0`` (not separated, or not found).
+
+    ``g`` is concave and positively homogeneous, so its positive superlevel sets on the unit
+    sphere are geodesically convex: no local maximum but the distance. Newton's method on the
+    sphere: the step solves ``K delta = P grad g`` on the tangent plane, ``K = P (Hs_A + Hs_B)
+    P + max(g, 0) P`` (``-K`` is ``g``'s Hessian on the sphere where ``g > 0``; positive definite,
+    so an ascent direction), halved until ``g`` does not fall. It starts along the centres' line
+    and takes one step more once the tangent gradient is below 1e-13, then stops."""
+    length = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+    if length == 0.0:
+        return -1.0
+    n0, n1, n2 = -c[0] / length, -c[1] / length, -c[2] / length
+    g, sa, sb = _support_gap(sigma, c, b, n0, n1, n2)
+    done = False
+    for _ in range(ELLIPSOID_SUPPORT_ITERATIONS):
+        sn0 = sigma[0, 0] * n0 + sigma[0, 1] * n1 + sigma[0, 2] * n2
+        sn1 = sigma[1, 0] * n0 + sigma[1, 1] * n1 + sigma[1, 2] * n2
+        sn2 = sigma[2, 0] * n0 + sigma[2, 1] * n1 + sigma[2, 2] * n2
+        bn0, bn1, bn2 = b[0] * b[0] * n0, b[1] * b[1] * n1, b[2] * b[2] * n2
+        grad0 = -c[0] - sn0 / sa - bn0 / sb  # the obstacle's support point less the link's
+        grad1 = -c[1] - sn1 / sa - bn1 / sb
+        grad2 = -c[2] - sn2 / sa - bn2 / sb
+        t0, t1, t2, r0, r1, r2 = tangent_basis(n0, n1, n2)
+        G1 = t0 * grad0 + t1 * grad1 + t2 * grad2
+        G2 = r0 * grad0 + r1 * grad1 + r2 * grad2
+        if done:
+            break
+        if math.sqrt(G1 * G1 + G2 * G2) <= 1e-13 * (1.0 + length):
+            done = True  # one step more, then stop
+        floor = max(g, 0.0)
+        k11 = (_hessian_form(sigma, sa, sn0, sn1, sn2, t0, t1, t2, t0, t1, t2)
+               + _hessian_form_axes(b, sb, bn0, bn1, bn2, t0, t1, t2, t0, t1, t2) + floor)
+        k12 = (_hessian_form(sigma, sa, sn0, sn1, sn2, t0, t1, t2, r0, r1, r2)
+               + _hessian_form_axes(b, sb, bn0, bn1, bn2, t0, t1, t2, r0, r1, r2))
+        k22 = (_hessian_form(sigma, sa, sn0, sn1, sn2, r0, r1, r2, r0, r1, r2)
+               + _hessian_form_axes(b, sb, bn0, bn1, bn2, r0, r1, r2, r0, r1, r2) + floor)
+        det = k11 * k22 - k12 * k12
+        if not det > 0.0:
+            return -1.0
+        d1, d2 = (k22 * G1 - k12 * G2) / det, (k11 * G2 - k12 * G1) / det
+        step0, step1, step2 = d1 * t0 + d2 * r0, d1 * t1 + d2 * r1, d1 * t2 + d2 * r2
+        alpha = 1.0
+        for _ in range(40):
+            m0, m1, m2 = n0 + alpha * step0, n1 + alpha * step1, n2 + alpha * step2
+            norm = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+            m0, m1, m2 = m0 / norm, m1 / norm, m2 / norm
+            g_try, sa_try, sb_try = _support_gap(sigma, c, b, m0, m1, m2)
+            if g_try >= g - 1e-15 * (1.0 + abs(g)):
+                break
+            alpha *= 0.5
+        else:
+            break  # no rise along the step: at the optimum to rounding
+        n0, n1, n2, g, sa, sb = m0, m1, m2, g_try, sa_try, sb_try
+    n[0], n[1], n[2] = n0, n1, n2
+    return g if g > 0.0 else -1.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _hessian_form_axes(b, s, bn0, bn1, bn2, x0, x1, x2, y0, y1, y2):
+    """:func:`_hessian_form` for ``Sigma = diag(b^2)`` (``bn = Sigma n``)."""
+    return (b[0] * b[0] * x0 * y0 + b[1] * b[1] * x1 * y1 + b[2] * b[2] * x2 * y2
+            - (bn0 * x0 + bn1 * x1 + bn2 * x2) * (bn0 * y0 + bn1 * y1 + bn2 * y2) / (s * s)) / s
+
+
 @njit(cache=True, error_model="numpy")
 def _ellipsoid(sigma, Q, radii, c, b, vec, out):
     """An ellipsoid of semi-axes ``b`` on the frame's axes: the pair record in the obstacle frame
-    (see :func:`primitive_pair`). The witnesses come from the two ellipsoids' KKT solve
-    (:func:`collidability.geometry._distance_kernel.ellipsoid_pair_distance`); the pair is exact
-    when the support gap along their normal, ``-sqrt(n^T B n) - max_E n . x``, closes on their
-    distance. Feature :data:`SURFACE`, its point the obstacle's witness."""
+    (see :func:`primitive_pair`). The normal comes from :func:`ellipsoid_support_solve`, the
+    witnesses from it (each ellipsoid's support point); where it fails, from the two ellipsoids'
+    KKT solve (:func:`collidability.geometry._distance_kernel.ellipsoid_pair_distance`). The pair
+    is exact when the support gap along the normal closes on the witnesses' distance. Feature
+    :data:`SURFACE`, its point the obstacle's witness."""
     q, n, point, axis = vec[3], vec[4], vec[5], vec[6]
+    g = ellipsoid_support_solve(sigma, c, b, n)
+    if g > 0.0:
+        sa, sb = math.sqrt(_quadratic_form(sigma, n)), _axes_support(b, n[0], n[1], n[2])
+        for i in range(3):
+            q[i] = c[i] + (sigma[i, 0] * n[0] + sigma[i, 1] * n[1] + sigma[i, 2] * n[2]) / sa
+            point[i] = -b[i] * b[i] * n[i] / sb
+        d = math.sqrt((point[0] - q[0]) ** 2 + (point[1] - q[1]) ** 2 + (point[2] - q[2]) ** 2)
+        if d - g <= CERTIFICATE_TOLERANCE * (1.0 + d):
+            for i in range(3):
+                axis[i] = -n[i]  # the obstacle's outward normal at its witness
+            _record(out, g, 1.0, SURFACE, q, n, point, axis, 0.0)
+            return
     z = vec[HULL_ROWS: HULL_ROWS + 2].reshape(8)
     origin, identity = vec[0, :3], vec[LINE_SIGMA: LINE_SIGMA + 3, :3]
     for i in range(3):
@@ -296,7 +412,7 @@ def _ellipsoid(sigma, Q, radii, c, b, vec, out):
         lower = -_axes_support(b, n[0], n[1], n[2]) - _support(sigma, c, n)
         if d - lower <= CERTIFICATE_TOLERANCE * (1.0 + d):
             for i in range(3):
-                axis[i] = -n[i]  # the obstacle's outward normal at its witness
+                axis[i] = -n[i]
             _record(out, d, 1.0, SURFACE, q, n, point, axis, 0.0)
             return
     # not solved, or not certified (penetration): the plane normal to the centres' line
