@@ -693,3 +693,18 @@ def test_a_turning_ellipsoid_runs_compiled_as_in_python_and_the_filter_keeps_cle
     log = law.simulator.run(law.q0, law.v0, 1.5)
     assert np.any(log.measure_values["collidability"][: log.steps] > 0)
     _filter_keeps_clear_on_both_engines(_turning_head_config)
+
+
+@pytest.mark.slow
+def test_as_a_person_walks_past_the_law_breaks_speed_limits_and_the_filter_keeps_them():
+    """The bundled person scene (an ellipsoid torso and head, a capsule forearm, walking past):
+    the paper's law alone keeps off the person, reading the ellipsoids, but only by breaking the
+    URDF speed limits; with the filter every link keeps clear within every limit and the hand
+    reaches its goal, compiled, and MuJoCo gives the same outcome."""
+    from collidability.experiment.run import run_experiment
+
+    data, parse = bundled_config_data("panda_person")
+    law = run_experiment(parse(data, "t.yaml"), None, None, safety=False)
+    assert not law.metrics["collided"] and law.metrics["speed_violation_steps"] > 0
+    assert np.any(law.log.measure_values["collidability"] > 0)
+    _filter_keeps_clear_on_both_engines(lambda engine: bundled_config_data("panda_person", simulation__engine=engine))
