@@ -97,78 +97,78 @@ class SimulationLog:
         meaning="The paper's law's torque, before the filter; equal to tau where the filter did not act.")
     tau_R: np.ndarray = _per_step("nv", unit="N m or N", meaning="The primary task's torque (Eq. 41's tau_R).")
     tau_N: np.ndarray = _per_step("nv", unit="N m or N", meaning="The null-space torque before saturation.")
-    tau_N_applied: np.ndarray = _per_step("nv",
-        unit="N m or N", meaning="The null-space torque after saturation (alpha_tau tau_N).")
+    tau_N_applied: np.ndarray = _per_step(
+        "nv", unit="N m or N", meaning="The null-space torque after saturation (alpha_tau tau_N).")
     x_e: np.ndarray = _per_step("3", unit="m", meaning="The end-effector position, world frame.")
     x_d: np.ndarray = _per_step("3", unit="m", meaning="The desired end-effector position, world frame.")
-    error: np.ndarray = _per_step("m",
-        unit="m (and rad for a pose task)", meaning="The task error x_d - x_e (world frame).")
+    error: np.ndarray = _per_step(
+        "m", unit="m (and rad for a pose task)", meaning="The task error x_d - x_e (world frame).")
     edot_N: np.ndarray = _per_step("nv", unit="rad/s", meaning="The null-space velocity error P g - P dq (Eq. 42).")
-    g: np.ndarray = _per_step("nv",
-        unit="rad/s", meaning="The subtask's reference joint velocity (the weighted measure gradients).")
+    g: np.ndarray = _per_step(
+        "nv", unit="rad/s", meaning="The subtask's reference joint velocity (the weighted measure gradients).")
     gdot: np.ndarray = _per_step("nv", unit="rad/s^2", meaning="Its time derivative.")
     alpha_tau: np.ndarray = _per_step("", meaning="The saturation scale of the null-space torque (Eq. 41), in [0, 1].")
     scale: np.ndarray = _per_step("", meaning="The subtask speed-limit scale of g (1 when unlimited).")
-    manipulability: np.ndarray = _per_step("",
-        meaning="The manipulability H.",
+    manipulability: np.ndarray = _per_step(
+        "", meaning="The manipulability H.",
         metrics=(RunMetric("mean_manipulability", "mean", "The mean of the manipulability H over the run."),
                  RunMetric("min_manipulability", "min", "The smallest H over the run."),))
-    obstacle_centers: np.ndarray = _per_step("k3",
-        unit="m", meaning="Obstacle frame origins (sphere centres), world frame.")
-    obstacle_quaternions: np.ndarray = _per_step("k4",
-        meaning="Obstacle orientations as unit quaternions [qx, qy, qz, qw], world frame.")
-    saturated: np.ndarray = _per_step("", bool,
-        meaning="Saturation scaled tau_N at this step.",
+    obstacle_centers: np.ndarray = _per_step(
+        "k3", unit="m", meaning="Obstacle frame origins (sphere centres), world frame.")
+    obstacle_quaternions: np.ndarray = _per_step(
+        "k4", meaning="Obstacle orientations as unit quaternions [qx, qy, qz, qw], world frame.")
+    saturated: np.ndarray = _per_step(
+        "", bool, meaning="Saturation scaled tau_N at this step.",
         metrics=(RunMetric("saturated_steps", "steps", "Steps where the torque saturation of "
                                                        "Eq. 41 scaled the null-space torque."),))
-    infeasible: np.ndarray = _per_step("", bool,
-        meaning="The primary task alone broke a bound at this step.",
+    infeasible: np.ndarray = _per_step(
+        "", bool, meaning="The primary task alone broke a bound at this step.",
         metrics=(RunMetric("infeasible_steps", "steps", "Steps where the primary task alone broke "
                                                         "a torque bound, so torques were clipped."),))
-    damped: np.ndarray = _per_step("", bool,
-        meaning="The damped pseudo-inverse acted at this step.",
+    damped: np.ndarray = _per_step(
+        "", bool, meaning="The damped pseudo-inverse acted at this step.",
         metrics=(RunMetric("damped_steps", "steps", "Steps where the damped pseudo-inverse "
                                                     "acted (manipulability below its threshold)."),))
-    penetration: np.ndarray = _per_step("", bool,
-        meaning="The measure saw a link inside an obstacle at this step.",
+    penetration: np.ndarray = _per_step(
+        "", bool, meaning="The measure saw a link inside an obstacle at this step.",
         metrics=(RunMetric("penetration_steps", "steps", "Steps where the avoidance measure saw "
                                                          "a link ellipsoid inside an obstacle."),))
-    speed_limited: np.ndarray = _per_step("", bool,
-        meaning="subtask_speed_limit scaled g at this step.",
+    speed_limited: np.ndarray = _per_step(
+        "", bool, meaning="subtask_speed_limit scaled g at this step.",
         metrics=(RunMetric("speed_limited_steps", "steps", "Steps where controller.subtask_speed_limit scaled "
                                                            "the subtask velocity g."),))
-    safety_intervened: np.ndarray = _per_step("", bool,
-        meaning="The safety filter changed the torque.",
+    safety_intervened: np.ndarray = _per_step(
+        "", bool, meaning="The safety filter changed the torque.",
         metrics=(RunMetric("safety_active_steps", "steps", "Steps where the safety filter changed the torque."),))
-    safety_infeasible: np.ndarray = _per_step("", bool,
-        meaning="Some filter row gave way.",
+    safety_infeasible: np.ndarray = _per_step(
+        "", bool, meaning="Some filter row gave way.",
         metrics=(RunMetric("safety_infeasible_steps", "steps", "Steps where some filter row "
                                                                "had to give way (non-zero slack)."),))
-    safety_solver_failed: np.ndarray = _per_step("", bool,
-        meaning="The filter's QP solver failed.",
+    safety_solver_failed: np.ndarray = _per_step(
+        "", bool, meaning="The filter's QP solver failed.",
         metrics=(RunMetric("safety_solver_failures", "steps", "Steps where the filter's QP solver reported a failure "
                                                               "(its last iterate, clipped to the torque bounds, was applied)."),))
-    safety_max_slack: np.ndarray = _per_step("",
-        meaning="The largest safety-row slack.",
+    safety_max_slack: np.ndarray = _per_step(
+        "", meaning="The largest safety-row slack.",
         metrics=(RunMetric("max_safety_slack", "max", "The largest slack of a safety row over the run."),))
-    safety_task_slack: np.ndarray = _per_step("",
-        meaning="The task row's slack.",
+    safety_task_slack: np.ndarray = _per_step(
+        "", meaning="The task row's slack.",
         metrics=(RunMetric("max_task_slack", "max", "The largest slack of the task row (how far the task gave way)."),))
-    safety_active_rows: np.ndarray = _per_step("kinds", int,
-        meaning=("Binding filter rows per kind, in safety_row_kinds' order: obstacle, self, position, velocity, "
+    safety_active_rows: np.ndarray = _per_step(
+        "kinds", int, meaning=("Binding filter rows per kind, in safety_row_kinds' order: obstacle, self, position, velocity, "
                  "torque, task, then any of the user's (workspace)."))
     safety_pair_rows: np.ndarray = _per_step("", int, meaning="Link-obstacle rows in the filter's QP.")
-    safety_solve_time_us: np.ndarray = _per_step("",
-        unit="us",
+    safety_solve_time_us: np.ndarray = _per_step(
+        "", unit="us",
         meaning=("The QP's solve time (0 where no QP ran): the process's CPU time in the compiled step, the wall "
                  "time in the Python one."))
-    safety_min_self_distance: np.ndarray = _per_step("",
-        unit="m", meaning="The smallest link-link ellipsoid distance the filter saw (inf where it checked none).")
+    safety_min_self_distance: np.ndarray = _per_step(
+        "", unit="m", meaning="The smallest link-link ellipsoid distance the filter saw (inf where it checked none).")
     engine_contacts: np.ndarray = _per_step("", int, meaning="Link-obstacle contacts in MuJoCo (0 with Pinocchio).")
-    engine_penetration_m: np.ndarray = _per_step("",
-        unit="m", meaning="The deepest contact in MuJoCo (0 with Pinocchio).")
-    lookahead_backup: np.ndarray = _per_step("", bool,
-        meaning="The look-ahead's backup drove the arm at this step.",
+    engine_penetration_m: np.ndarray = _per_step(
+        "", unit="m", meaning="The deepest contact in MuJoCo (0 with Pinocchio).")
+    lookahead_backup: np.ndarray = _per_step(
+        "", bool, meaning="The look-ahead's backup drove the arm at this step.",
         metrics=(RunMetric("lookahead_backup_steps", "steps", "Steps where the look-ahead's "
                                                               "hold-still backup drove the arm."),))
     measure_values: dict[str, np.ndarray] = field(default_factory=dict)

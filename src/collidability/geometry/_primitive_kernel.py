@@ -64,7 +64,7 @@ PAIR_SIZE = 16
 CERTIFICATE_TOLERANCE = 1e-10  # [m, relative to 1 + d]: the duality gap of an exact pair
 ACTIVE_SET_ROUNDS = 6
 PRIMITIVE_ITERATIONS = 40
-ELLIPSOID_SUPPORT_ITERATIONS = 60  # Newton steps of ellipsoid_support_solve (6-10 from the centres' line)
+ELLIPSOID_SUPPORT_ITERATIONS = 60  # Newton steps of ellipsoid_support_solve (5 at the median, 11 at most: docs/shapes.md)
 CIRCLE_STEP = 0.5  # [rad] the largest step of the circle's Newton iteration on its angle
 CIRCLE_STARTS = 4  # the angles, evenly spaced, the all-features round starts a circle from
 # the scratch ``vec`` (VEC_ROWS, 4) of primitive_pair: rows 0-8 the solves' 3-vectors; a polytope's nearest
