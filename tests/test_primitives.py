@@ -43,6 +43,7 @@ from collidability.obstacles import (
     Obstacle,
     Scene,
     SolidEllipsoid,
+    Sphere,
     SphereObstacle,
     StaticMotion,
     UniformMotion,
@@ -73,6 +74,40 @@ def test_the_shapes_check_their_sizes():
     with pytest.raises(CollidabilityError, match="a half-space may translate, not turn"):
         Scene([Obstacle(HalfSpace(), UniformMotion(np.zeros(3), np.zeros(3), angular_velocity_world=[0, 0, 1.0]),
                         "spinning")])
+
+
+def test_each_primitive_packs_itself_and_says_what_it_is():
+    """Every convex primitive registers its kind code, packs into a sizes row that reads back to
+    the same shape, names the geometry MuJoCo and the playback build, and its bounding box holds
+    its points (sampled on its surface); a sphere is not a primitive, and says so by name."""
+    from collidability.obstacles.scene import primitive_code, primitive_shape
+    from collidability.obstacles.shapes import PRIMITIVE_CLASSES
+
+    rng = np.random.default_rng(5)
+    mesh = random_convex_mesh(rng)
+    shapes = {BOX: Box((0.2, 0.4, 0.6)), CAPSULE: Capsule(0.05, 0.3), CYLINDER: Cylinder(0.04, 0.12),
+              ELLIPSOID: SolidEllipsoid((0.09, 0.07, 0.12)), POLYTOPE: mesh}
+    assert {k: type(v) for k, v in shapes.items()} == PRIMITIVE_CLASSES
+    geometry = {BOX: "box", CAPSULE: "capsule", CYLINDER: "cylinder", ELLIPSOID: "ellipsoid", POLYTOPE: "mesh"}
+    for kind, shape in shapes.items():
+        code, size = primitive_code(shape)
+        assert code == kind and shape.geometry()[0] == geometry[kind]
+        again = primitive_shape(code, size)
+        if kind == POLYTOPE:
+            assert np.allclose(again.vertices, mesh.vertices)
+        else:
+            assert again == shape
+        directions = rng.normal(size=(200, 3))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        coal_shape, result = shape.coal_shape(), coal.DistanceResult()
+        for u in directions:  # the shape's surface points nearest points around it (coal's)
+            result.clear()
+            coal.distance(coal_shape, coal.Transform3s(I3, np.zeros(3)), coal.Sphere(1e-9),
+                          coal.Transform3s(I3, 2.0 * shape.bounding_radius * u), distance_request(), result)
+            assert np.all(np.abs(result.getNearestPoint1()) <= shape.bounding_half_extents + 1e-6)
+    assert Sphere(0.1).geometry() == ("sphere", {"radius": 0.1}) and Sphere(0.1).primitive_kind is None
+    with pytest.raises(CollidabilityError, match="Sphere is not a convex primitive; they are Box, Capsule"):
+        primitive_code(Sphere(0.1))
 
 
 def test_the_scene_packs_boxes_and_capsules_with_their_frames():

@@ -445,12 +445,10 @@ class ProximityPass:
         return shape
 
     def _request_for(self, shape: coal.CollisionGeometry) -> coal.DistanceRequest:
-        """The tight request, or for a box, a capsule, a cylinder, an ellipsoid or a convex mesh
-        coal's default EPA tolerance: the tight one returns wrong penetration depths for them
-        without failing (``tests/test_primitives.py``)."""
-        return (self._fallback_request if isinstance(shape, (coal.Box, coal.Capsule, coal.Cylinder, coal.Ellipsoid,
-                                                             coal.ConvexBase))
-                else self._request)
+        """The tight request for a sphere or a half-space; for every convex primitive (a box, a
+        capsule, a cylinder, an ellipsoid, a convex mesh) coal's default EPA tolerance: the tight
+        one returns wrong penetration depths for them without failing (``tests/test_primitives.py``)."""
+        return self._request if isinstance(shape, (coal.Sphere, coal.Halfspace)) else self._fallback_request
 
     def nearest(self, state: RobotState, obstacles: ObstacleSample,
                 lower_bounds: np.ndarray) -> tuple[float, int, int]:

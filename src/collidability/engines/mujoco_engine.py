@@ -18,7 +18,7 @@ What does not carry over, or differs:
   none and only records crossings.
 - **URDF damping and friction** act in neither engine: Eq. 40 has none, and the MuJoCo joints
   get zero damping and friction loss so that both integrate the same plant.
-- **Obstacles** are mocap bodies (spheres, planes for half-spaces, boxes, capsules): MuJoCo moves them along their paths, and they push the links
+- **Obstacles** are mocap bodies (spheres, planes for half-spaces, and each primitive as its `Shape.geometry`: a box, capsule, cylinder, ellipsoid or a mesh of its hull): MuJoCo moves them along their paths, and they push the links
   through contact, but as kinematic bodies they do not yield. Links do not collide with each
   other (Pinocchio's engine has no self-contact either; the safety filter keeps links apart).
 - Joints must be 1-DoF revolute or prismatic (continuous joints map to unlimited hinges).
@@ -30,9 +30,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID
 from ..obstacles import PrimitiveBlock
-from ..obstacles.meshes import ConvexMesh
+from ..obstacles.scene import primitive_shape
 from .base import Engine
 
 try:
@@ -69,6 +68,23 @@ def _joint_axes(model: pin.Model) -> list[tuple[str, np.ndarray]]:
         else:
             out.append(("slide", motion[:3] / np.linalg.norm(motion[:3])))
     return out
+
+
+#: MuJoCo's geom type of each ``Shape.geometry`` type but ``mesh`` and ``half_space``.
+_GEOM_TYPES = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "box": mujoco.mjtGeom.mjGEOM_BOX,
+               "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+               "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID}
+
+
+def _geom_size(kind_name: str, parameters: dict) -> list[float]:
+    """MuJoCo's ``size`` of a ``Shape.geometry``: half sizes, ``[radius, half length, 0]``, the semi-axes."""
+    if kind_name == "sphere":
+        return [float(parameters["radius"]), 0.0, 0.0]
+    if kind_name == "box":
+        return np.asarray(parameters["half_extents"], float).tolist()
+    if kind_name == "ellipsoid":
+        return np.asarray(parameters["radii"], float).tolist()
+    return [float(parameters["radius"]), float(parameters["half_length"]), 0.0]
 
 
 def _add_geom(spec, body, geometry_object, index: int) -> None:
@@ -172,20 +188,15 @@ def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarra
         body.quat = _quat_wxyz(np.asarray(frame, float))
         geom = body.add_geom()
         geom.name = f"primitive_geom_{k}"
-        if kind == BOX:
-            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_BOX, np.asarray(size[:3], float).tolist()
-        elif kind == CAPSULE:
-            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_CAPSULE, [float(size[0]), float(size[1]), 0.0]
-        elif kind == CYLINDER:
-            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_CYLINDER, [float(size[0]), float(size[1]), 0.0]
-        elif kind == ELLIPSOID:
-            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_ELLIPSOID, np.asarray(size[:3], float).tolist()
-        else:  # a convex mesh: its hull's corners (MuJoCo collides with a mesh's hull)
+        kind_name, parameters = primitive_shape(int(kind), size).geometry()
+        if kind_name == "mesh":  # its hull's corners (MuJoCo collides with a mesh's hull)
             mesh = spec.add_mesh()
             mesh.name = f"primitive_mesh_{k}"
-            mesh.uservert = np.asarray(ConvexMesh.from_packed(size).vertices, float).ravel().tolist()
+            mesh.uservert = np.asarray(parameters["vertices"], float).ravel().tolist()
             mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX  # unused: a mocap body
             geom.type, geom.meshname = mujoco.mjtGeom.mjGEOM_MESH, mesh.name
+        else:
+            geom.type, geom.size = _GEOM_TYPES[kind_name], _geom_size(kind_name, parameters)
         geom.contype, geom.conaffinity = 0, OBSTACLE_CONAFFINITY
     try:
         return spec.compile()

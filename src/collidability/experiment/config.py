@@ -7,15 +7,19 @@ against the config file's folder.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Literal
 
+import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, field_validator, model_validator
 
 from ..control.lookahead_settings import LookaheadSettings
 from ..control.safety_settings import SafetySettings
 from ..errors import ConfigError
+from ..obstacles import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Shape, SolidEllipsoid, Sphere
+from ..obstacles.meshes import cone_pyramid, cylinder_prism, ellipsoid_polytope
 from ..robot_registry import bundled_data_dir
 from .curobo_world import curobo_obstacles
 from .moveit_scene import moveit_obstacles
@@ -237,6 +241,10 @@ class SphereShapeConfig(_Strict):
     radius: float = Field(gt=0)
     """Its radius [m]."""
 
+    def build(self, resolve: Callable[[str], Path]) -> Shape:
+        """The shape (``resolve``: a file name to its path, against the config's folder)."""
+        return Sphere(self.radius)
+
 
 class HalfSpaceShapeConfig(_Strict):
     type: Literal["half_space"]
@@ -251,12 +259,18 @@ class HalfSpaceShapeConfig(_Strict):
             raise ValueError(f"the normal must be a nonzero vector, got {value}")
         return value
 
+    def build(self, resolve: Callable[[str], Path]) -> Shape:
+        return HalfSpace((self.normal[0], self.normal[1], self.normal[2]))
+
 
 class BoxShapeConfig(_Strict):
     type: Literal["box"]
     """`box`: a shelf board, a crate, a table, centred on the obstacle frame's origin."""
     size: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)]
     """Its full edge lengths along the frame's x, y, z [m] (MoveIt's and coal's; MuJoCo's half sizes are half these)."""
+
+    def build(self, resolve: Callable[[str], Path]) -> Shape:
+        return Box((self.size[0], self.size[1], self.size[2]))
 
 
 class CapsuleShapeConfig(_Strict):
@@ -266,6 +280,9 @@ class CapsuleShapeConfig(_Strict):
     """Its radius [m]."""
     length: float = Field(ge=0)
     """The segment's length, between the end caps' centres [m]."""
+
+    def build(self, resolve: Callable[[str], Path]) -> Shape:
+        return Capsule(self.radius, self.length)
 
 
 class _RoundShapeConfig(_Strict):
@@ -281,12 +298,20 @@ class CylinderShapeConfig(_RoundShapeConfig):
     sides: int | None = Field(None, ge=3)
     """Unset: the exact cylinder. A number: the prism of that many sides that holds it instead, which reaches at most `radius (1 / cos(pi / sides) - 1)` beyond it (0.48 % of the radius for 32)."""
 
+    def build(self, resolve: Callable[[str], Path]) -> Shape:
+        if self.sides is None:
+            return Cylinder(self.radius, self.length)
+        return cylinder_prism(self.radius, self.length, self.sides)
+
 
 class ConeShapeConfig(_RoundShapeConfig):
     type: Literal["cone"]
     """`cone`: its base at `z = -length / 2`, its apex at `+length / 2` (MoveIt's); held by a pyramid of `sides` sides."""
     sides: int = Field(32, ge=3)
     """The sides of the polygon around its base: the pyramid reaches at most `radius (1 / cos(pi / sides) - 1)` beyond the cone (0.48 % of the radius for 32)."""
+
+    def build(self, resolve: Callable[[str], Path]) -> Shape:
+        return cone_pyramid(self.radius, self.length, self.sides)
 
 
 class EllipsoidShapeConfig(_Strict):
@@ -296,6 +321,11 @@ class EllipsoidShapeConfig(_Strict):
     """Its semi-axes [m]."""
     subdivisions: int | None = Field(None, ge=1, le=3)
     """Unset: the exact ellipsoid. 1, 2 or 3: the polytope on a geodesic sphere (42, 162 or 642 corners) that holds it instead, reaching at most 7.0 %, 1.8 % or 0.45 % of the largest semi-axis beyond it."""
+
+    def build(self, resolve: Callable[[str], Path]) -> Shape:
+        if self.subdivisions is None:
+            return SolidEllipsoid((self.radii[0], self.radii[1], self.radii[2]))
+        return ellipsoid_polytope(self.radii, self.subdivisions)
 
 
 class _MeshSource(_Strict):
@@ -316,6 +346,11 @@ class ConvexMeshShapeConfig(_MeshSource):
         if (self.file is None) == (self.vertices is None):
             raise ValueError("give a mesh `file` or its `vertices`, exactly one of them")
         return self
+
+    def build(self, resolve: Callable[[str], Path]) -> Shape:
+        if self.file is not None:
+            return ConvexMesh.from_file(resolve(self.file), self.scale)  # type: ignore[arg-type]
+        return ConvexMesh(np.asarray(self.vertices, dtype=float) * np.asarray(self.scale, dtype=float))
 
 
 class MeshShapeConfig(_MeshSource):

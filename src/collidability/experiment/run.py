@@ -50,17 +50,13 @@ from ..measures.collidability import CollidabilityMeasure
 from ..measures.manipulability import ManipulabilityMeasure
 from ..measures.min_distance import MinDistanceMeasure
 from ..obstacles import (
-    Box,
-    Capsule,
     CloudPoints,
     ConvexMesh,
-    Cylinder,
     HalfSpace,
     Motion,
     Obstacle,
     Scene,
     Shape,
-    SolidEllipsoid,
     Sphere,
     SphereObstacle,
     StaticMotion,
@@ -69,7 +65,6 @@ from ..obstacles import (
     convex_pieces,
     load_mesh,
 )
-from ..obstacles.meshes import cone_pyramid, cylinder_prism, ellipsoid_polytope
 from ..obstacles.point_cloud import load_points, voxel_spheres
 from ..robot import Robot
 from ..simulation import SimulationLog, Simulator
@@ -354,28 +349,9 @@ def mesh_pieces(config: MeshShapeConfig, resolve, where: str) -> list[ConvexMesh
 def shape_of(config: ShapeConfig, resolve=Path) -> Shape:
     """The :class:`~collidability.obstacles.Shape` of a config's ``shape`` (``resolve``: a file
     name to its path, against the config's folder)."""
-    if config.type == "sphere":
-        return Sphere(config.radius)
-    if config.type == "half_space":
-        return HalfSpace((config.normal[0], config.normal[1], config.normal[2]))
-    if config.type == "box":
-        return Box((config.size[0], config.size[1], config.size[2]))
-    if config.type == "capsule":
-        return Capsule(config.radius, config.length)
-    if config.type == "cylinder":
-        if config.sides is None:
-            return Cylinder(config.radius, config.length)
-        return cylinder_prism(config.radius, config.length, config.sides)
-    if config.type == "cone":
-        return cone_pyramid(config.radius, config.length, config.sides)
-    if config.type == "ellipsoid":
-        if config.subdivisions is None:
-            return SolidEllipsoid((config.radii[0], config.radii[1], config.radii[2]))
-        return ellipsoid_polytope(config.radii, config.subdivisions)
-    if config.type == "convex_mesh":
-        if config.file is not None:
-            return ConvexMesh.from_file(resolve(config.file), config.scale)  # type: ignore[arg-type]
-        return ConvexMesh(np.asarray(config.vertices, dtype=float) * np.asarray(config.scale, dtype=float))
+    build = getattr(config, "build", None)
+    if build is not None:
+        return build(resolve)
     raise ConfigError(f"a {config.type} is not one shape (a point cloud becomes spheres: cloud_obstacles; "
                       "a mesh, convex pieces: mesh_pieces)")
 

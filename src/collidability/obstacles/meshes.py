@@ -26,12 +26,13 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ..errors import CollidabilityError
 from ..geometry._hull_kernel import HULL_HEADER
+from ..geometry._primitive_kernel import POLYTOPE
 from .shapes import Shape
 
 MANY_CORNERS = 256  # a hull with more corners warns: its pair solve slows (CoACD's default cap a piece)
@@ -56,6 +57,7 @@ class ConvexMesh(Shape):
     """
 
     kind: ClassVar[str] = "primitive"
+    primitive_kind: ClassVar[int | None] = POLYTOPE
     vertices: np.ndarray
     planes: np.ndarray = field(init=False)
     edges: np.ndarray = field(init=False)
@@ -133,6 +135,12 @@ class ConvexMesh(Shape):
         """The flat row the compiled kernels read (:mod:`collidability.geometry._hull_kernel`)."""
         return np.concatenate([[len(self.vertices), len(self.planes), len(self.edges), self.bounding_radius],
                                self.vertices.ravel(), self.planes.ravel(), self.edges.ravel().astype(float)])
+
+    def packed_size(self) -> np.ndarray:
+        return self.packed()
+
+    def geometry(self) -> tuple[str, dict[str, Any]]:
+        return "mesh", {"vertices": self.vertices, "triangles": self.triangles}
 
     @classmethod
     def from_packed(cls, row: np.ndarray) -> ConvexMesh:

@@ -19,11 +19,10 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID, POLYTOPE
 from ._motion_kernel import advance_linear
-from .meshes import ConvexMesh
+from .meshes import ConvexMesh  # noqa: F401  (registers the convex mesh in PRIMITIVE_CLASSES)
 from .motion import Motion, StaticMotion, UniformMotion, quaternion_matrices, quaternion_xyzw
-from .shapes import Box, Capsule, Cylinder, HalfSpace, Shape, SolidEllipsoid, Sphere
+from .shapes import PRIMITIVE_CLASSES, HalfSpace, Shape, Sphere
 
 _IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -169,37 +168,22 @@ class PrimitiveBlock(NamedTuple):
         return self._replace(indices=indices)
 
 
-#: The shapes of the primitive block.
-PRIMITIVE_SHAPES = (Box, Capsule, Cylinder, SolidEllipsoid, ConvexMesh)
-
-
 def primitive_code(shape: Shape) -> tuple[int, np.ndarray]:
-    """A box's, capsule's, cylinder's, ellipsoid's or convex mesh's kind code and sizes row (:class:`PrimitiveBlock`)."""
-    if isinstance(shape, Box):
-        return BOX, shape.half_extents
-    if isinstance(shape, Capsule):
-        return CAPSULE, np.array([shape.radius, 0.5 * shape.length, 0.0])
-    if isinstance(shape, Cylinder):
-        return CYLINDER, np.array([shape.radius, 0.5 * shape.length, 0.0])
-    if isinstance(shape, SolidEllipsoid):
-        return ELLIPSOID, np.array(shape.radii)
-    if isinstance(shape, ConvexMesh):
-        return POLYTOPE, shape.packed()
-    raise CollidabilityError(f"{type(shape).__name__} is not a primitive; primitives: "
-                             f"{', '.join(t.__name__ for t in PRIMITIVE_SHAPES)}")
+    """A convex primitive's kind code and sizes row (:class:`PrimitiveBlock`; the shape's own,
+    ``Shape.primitive_kind`` and ``Shape.packed_size``)."""
+    if shape.primitive_kind is None:
+        shape.packed_size()  # raises, naming the primitives
+    return int(shape.primitive_kind), np.asarray(shape.packed_size(), dtype=float)  # type: ignore[arg-type]
 
 
-def primitive_shape(kind: int, size: np.ndarray) -> Box | Capsule | Cylinder | SolidEllipsoid | ConvexMesh:
+def primitive_shape(kind: int, size: np.ndarray) -> Shape:
     """The shape of a primitive block's ``kind`` and ``sizes`` row (:func:`primitive_code`'s inverse)."""
-    if kind == BOX:
-        return Box((2.0 * size[0], 2.0 * size[1], 2.0 * size[2]))
-    if kind == CAPSULE:
-        return Capsule(float(size[0]), 2.0 * float(size[1]))
-    if kind == CYLINDER:
-        return Cylinder(float(size[0]), 2.0 * float(size[1]))
-    if kind == ELLIPSOID:
-        return SolidEllipsoid((float(size[0]), float(size[1]), float(size[2])))
-    return ConvexMesh.from_packed(size)
+    return PRIMITIVE_CLASSES[int(kind)].from_packed(size)
+
+
+def is_primitive(shape: Shape) -> bool:
+    """Whether ``shape`` packs into the primitive block."""
+    return shape.primitive_kind is not None
 
 
 def packed_sizes(rows: Sequence[np.ndarray]) -> np.ndarray:
@@ -311,7 +295,7 @@ class Scene:
                 raise CollidabilityError(f"Scene: obstacles[{i}] must be an Obstacle (or SphereObstacle(radius, "
                                          f"motion, name)), got {type(obstacle).__name__}")
         self.names = [o.name for o in self.obstacles]
-        known = (Sphere, HalfSpace, *PRIMITIVE_SHAPES)
+        known: tuple[type[Shape], ...] = (Sphere, HalfSpace, *PRIMITIVE_CLASSES.values())
         for o in self.obstacles:
             if not isinstance(o.shape, known):
                 raise CollidabilityError(f"Scene: obstacle {o.name!r} has shape {type(o.shape).__name__}, which has "
@@ -329,7 +313,7 @@ class Scene:
         normals = np.array([self.obstacles[i].motion.rotation(0.0) @ np.array(self.obstacles[i].shape.normal)  # type: ignore[attr-defined]
                             for i in self._half_space_indices], dtype=float).reshape(-1, 3)
         self._primitive_indices = np.array([i for i, o in enumerate(self.obstacles)
-                                            if isinstance(o.shape, PRIMITIVE_SHAPES)], dtype=np.int64)
+                                            if is_primitive(o.shape)], dtype=np.int64)
         codes = [primitive_code(self.obstacles[i].shape) for i in self._primitive_indices]
         K_s, K_h, K_p = len(self._sphere_indices), len(self._half_space_indices), len(self._primitive_indices)
         self._primitive_constants = (

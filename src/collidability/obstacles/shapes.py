@@ -13,23 +13,70 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ..errors import CollidabilityError
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID
+
+#: The convex primitives by their kind code in the primitive block: each class with a
+#: ``primitive_kind`` registers itself (:class:`Shape`).
+PRIMITIVE_CLASSES: dict[int, type[Shape]] = {}
 
 
 class Shape(ABC):
-    """A rigid obstacle shape in its own frame."""
+    """A rigid obstacle shape in its own frame.
+
+    A convex primitive (kind ``primitive``) also gives its kind code in the primitive block
+    (``primitive_kind``, :mod:`collidability.geometry._primitive_kernel`), its row of the block's
+    sizes (:meth:`packed_size`, read back by :meth:`from_packed`) and coal's shape
+    (``coal_shape()``); every shape says what it is for the engines and the playback to build
+    (:meth:`geometry`). A new convex primitive is then its class here, its kernel features and
+    its YAML schema."""
 
     #: The shape's kind: the block of :class:`~collidability.obstacles.scene.ObstacleSample` it packs into.
     kind: ClassVar[str]
+    #: Its kind code in the primitive block (a convex primitive), else ``None``.
+    primitive_kind: ClassVar[int | None] = None
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        code = cls.__dict__.get("primitive_kind")
+        if code is not None:
+            PRIMITIVE_CLASSES[code] = cls
 
     @property
     @abstractmethod
     def bounding_radius(self) -> float:
         """The radius [m] of the smallest sphere about the frame's origin that holds the shape."""
+
+    @abstractmethod
+    def geometry(self) -> tuple[str, dict[str, Any]]:
+        """``(type, parameters)`` in the obstacle frame: ``sphere`` (``radius``), ``half_space``
+        (``normal``), ``box`` (``half_extents``), ``capsule`` and ``cylinder`` (``radius``,
+        ``half_length``, along z), ``ellipsoid`` (``radii``) or ``mesh`` (``vertices``,
+        ``triangles``): what MuJoCo's geom and the playback's object are built from."""
+
+    def packed_size(self) -> np.ndarray:
+        """A convex primitive's row of the primitive block's sizes."""
+        raise CollidabilityError(f"{type(self).__name__} is not a convex primitive; they are "
+                                 f"{', '.join(c.__name__ for c in PRIMITIVE_CLASSES.values())}")
+
+    @classmethod
+    def from_packed(cls, size: np.ndarray) -> Shape:
+        """The shape of a row of the primitive block's sizes (:meth:`packed_size`'s inverse)."""
+        raise CollidabilityError(f"{cls.__name__} is not a convex primitive")
+
+    def coal_shape(self) -> Any:
+        """A convex primitive's coal shape (the proximity pass's reference and fallback)."""
+        raise CollidabilityError(f"{type(self).__name__} has no coal shape here (a convex primitive's only)")
+
+    @property
+    def bounding_half_extents(self) -> np.ndarray:
+        """(3,) half extents [m] of a box about the frame's origin, on its axes, that holds the
+        shape (by default the bounding sphere's)."""
+        return np.full(3, self.bounding_radius)
 
 
 @dataclass(frozen=True)
@@ -52,6 +99,9 @@ class Sphere(Shape):
     def bounding_radius(self) -> float:
         """The radius itself [m]."""
         return self.radius
+
+    def geometry(self) -> tuple[str, dict[str, Any]]:
+        return "sphere", {"radius": self.radius}
 
 
 @dataclass(frozen=True)
@@ -82,6 +132,9 @@ class HalfSpace(Shape):
         """Infinite: a half-space is unbounded."""
         return float("inf")
 
+    def geometry(self) -> tuple[str, dict[str, Any]]:
+        return "half_space", {"normal": np.array(self.normal)}
+
 
 def _positive_lengths(values, count: int, what: str, allow_zero: bool = False) -> tuple[float, ...]:
     array = np.asarray(values, dtype=float).reshape(-1)
@@ -103,6 +156,7 @@ class Box(Shape):
     """
 
     kind: ClassVar[str] = "primitive"
+    primitive_kind: ClassVar[int | None] = BOX
     size: tuple[float, float, float]
 
     def __post_init__(self) -> None:
@@ -118,6 +172,20 @@ class Box(Shape):
         """Half the diagonal [m]."""
         return float(np.linalg.norm(self.half_extents))
 
+    def packed_size(self) -> np.ndarray:
+        return self.half_extents
+
+    @classmethod
+    def from_packed(cls, size: np.ndarray) -> Box:
+        return cls((2.0 * float(size[0]), 2.0 * float(size[1]), 2.0 * float(size[2])))
+
+    @property
+    def bounding_half_extents(self) -> np.ndarray:
+        return self.half_extents
+
+    def geometry(self) -> tuple[str, dict[str, Any]]:
+        return "box", {"half_extents": self.half_extents}
+
     def coal_shape(self):
         """coal's ``Box``."""
         import coal
@@ -125,8 +193,23 @@ class Box(Shape):
         return coal.Box(*self.size)
 
 
+class _OnTheZAxis:
+    """The sizes row of a shape of ``radius`` about its frame's z axis over ``length``:
+    ``(radius, length / 2, 0)`` (a capsule's, a cylinder's)."""
+
+    radius: float
+    length: float
+
+    def packed_size(self) -> np.ndarray:
+        return np.array([self.radius, 0.5 * self.length, 0.0])
+
+    @classmethod
+    def from_packed(cls, size: np.ndarray) -> Any:
+        return cls(float(size[0]), 2.0 * float(size[1]))  # type: ignore[call-arg]
+
+
 @dataclass(frozen=True)
-class Capsule(Shape):
+class Capsule(_OnTheZAxis, Shape):
     """The points within ``radius`` of the segment from ``-length/2`` to ``length/2`` on the
     frame's z axis (coal's ``Capsule(radius, length)``; MuJoCo's size is ``[radius, length / 2]``).
 
@@ -136,6 +219,7 @@ class Capsule(Shape):
     """
 
     kind: ClassVar[str] = "primitive"
+    primitive_kind: ClassVar[int | None] = CAPSULE
     radius: float
     length: float
 
@@ -148,6 +232,13 @@ class Capsule(Shape):
         """Half the length plus the radius [m]."""
         return 0.5 * self.length + self.radius
 
+    @property
+    def bounding_half_extents(self) -> np.ndarray:
+        return np.array([self.radius, self.radius, self.radius + 0.5 * self.length])
+
+    def geometry(self) -> tuple[str, dict[str, Any]]:
+        return "capsule", {"radius": self.radius, "half_length": 0.5 * self.length}
+
     def coal_shape(self):
         """coal's ``Capsule``."""
         import coal
@@ -156,7 +247,7 @@ class Capsule(Shape):
 
 
 @dataclass(frozen=True)
-class Cylinder(Shape):
+class Cylinder(_OnTheZAxis, Shape):
     """The solid cylinder of ``radius`` about the frame's z axis, from ``-length/2`` to
     ``length/2`` (coal's ``Cylinder(radius, length)``; MuJoCo's size is ``[radius, length / 2]``).
 
@@ -169,6 +260,7 @@ class Cylinder(Shape):
     """
 
     kind: ClassVar[str] = "primitive"
+    primitive_kind: ClassVar[int | None] = CYLINDER
     radius: float
     length: float
 
@@ -180,6 +272,13 @@ class Cylinder(Shape):
     def bounding_radius(self) -> float:
         """The distance from the centre to a rim [m]."""
         return float(np.hypot(0.5 * self.length, self.radius))
+
+    @property
+    def bounding_half_extents(self) -> np.ndarray:
+        return np.array([self.radius, self.radius, 0.5 * self.length])
+
+    def geometry(self) -> tuple[str, dict[str, Any]]:
+        return "cylinder", {"radius": self.radius, "half_length": 0.5 * self.length}
 
     def coal_shape(self):
         """coal's ``Cylinder``."""
@@ -203,6 +302,7 @@ class SolidEllipsoid(Shape):
     """
 
     kind: ClassVar[str] = "primitive"
+    primitive_kind: ClassVar[int | None] = ELLIPSOID
     radii: tuple[float, float, float]
 
     def __post_init__(self) -> None:
@@ -212,6 +312,20 @@ class SolidEllipsoid(Shape):
     def bounding_radius(self) -> float:
         """The largest semi-axis [m]."""
         return float(max(self.radii))
+
+    def packed_size(self) -> np.ndarray:
+        return np.array(self.radii)
+
+    @classmethod
+    def from_packed(cls, size: np.ndarray) -> SolidEllipsoid:
+        return cls((float(size[0]), float(size[1]), float(size[2])))
+
+    @property
+    def bounding_half_extents(self) -> np.ndarray:
+        return np.array(self.radii)
+
+    def geometry(self) -> tuple[str, dict[str, Any]]:
+        return "ellipsoid", {"radii": np.array(self.radii)}
 
     def coal_shape(self):
         """coal's ``Ellipsoid``."""

@@ -21,8 +21,8 @@ from meshcat.servers.zmqserver import VIEWER_ROOT, create_command
 from pinocchio.visualize import MeshcatVisualizer
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID
-from ..obstacles import Box, Capsule, ConvexMesh, Cylinder, HalfSpace, Shape, SolidEllipsoid, Sphere, as_scene
+from ..obstacles import ConvexMesh, Shape, as_scene
+from ..obstacles.scene import primitive_shape
 from .regions import region_faces
 
 HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
@@ -224,57 +224,55 @@ def _draw_points(node, offsets: np.ndarray) -> None:
 
 
 def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float], opacity: float | None = None) -> None:
-    """``shape`` under ``node`` (its frame), in the colour ``rgb`` (``opacity``: its default)."""
-    if isinstance(shape, Sphere):
-        node["shape"].set_object(mg.Sphere(shape.radius), mg.MeshLambertMaterial(
+    """``shape`` under ``node`` (its frame), in the colour ``rgb`` (``opacity``: its default),
+    built from its ``Shape.geometry``."""
+    kind, p = shape.geometry()
+    if kind == "sphere":
+        node["shape"].set_object(mg.Sphere(p["radius"]), mg.MeshLambertMaterial(
             color=_colour(rgb), opacity=0.8 if opacity is None else opacity, transparent=True))
         return
     material = mg.MeshLambertMaterial(color=_colour(rgb), opacity=0.6, transparent=True)
-    if isinstance(shape, Box):
-        node["shape"].set_object(mg.Box(list(shape.size)), material)
+    if kind == "box":
+        node["shape"].set_object(mg.Box((2.0 * np.asarray(p["half_extents"])).tolist()), material)
         return
-    if isinstance(shape, Capsule):  # meshcat's cylinder runs along its y axis: turned onto z, and two caps
-        node["shape"]["body"].set_object(mg.Cylinder(max(shape.length, 1e-6), shape.radius), material)
+    if kind == "capsule":  # meshcat's cylinder runs along its y axis: turned onto z, and two caps
+        node["shape"]["body"].set_object(mg.Cylinder(max(2.0 * p["half_length"], 1e-6), p["radius"]), material)
         node["shape"]["body"].set_transform(_y_to_z())
-        for name, z in (("cap_top", 0.5 * shape.length), ("cap_bottom", -0.5 * shape.length)):
-            node["shape"][name].set_object(mg.Sphere(shape.radius), material)
+        for name, z in (("cap_top", p["half_length"]), ("cap_bottom", -p["half_length"])):
+            node["shape"][name].set_object(mg.Sphere(p["radius"]), material)
             T = np.eye(4)
             T[2, 3] = z
             node["shape"][name].set_transform(T)
         return
-    if isinstance(shape, Cylinder):
-        node["shape"]["body"].set_object(mg.Cylinder(shape.length, shape.radius), material)
+    if kind == "cylinder":
+        node["shape"]["body"].set_object(mg.Cylinder(2.0 * p["half_length"], p["radius"]), material)
         node["shape"]["body"].set_transform(_y_to_z())
         return
-    if isinstance(shape, SolidEllipsoid):
-        node["shape"].set_object(mg.Ellipsoid(list(shape.radii)), material)
+    if kind == "ellipsoid":
+        node["shape"].set_object(mg.Ellipsoid(list(p["radii"])), material)
         return
-    if isinstance(shape, ConvexMesh):
-        node["shape"].set_object(mg.TriangularMeshGeometry(shape.vertices, shape.triangles), material)
+    if kind == "mesh":
+        node["shape"].set_object(mg.TriangularMeshGeometry(p["vertices"], p["triangles"]), material)
         return
-    assert isinstance(shape, HalfSpace)
+    if kind != "half_space":
+        raise CollidabilityError(f"the playback cannot draw a {type(shape).__name__} (geometry {kind!r}); it draws "
+                                 "sphere, box, capsule, cylinder, ellipsoid, mesh and half_space geometries")
+    normal = np.asarray(p["normal"], dtype=float)
     side, thickness = HALF_SPACE_DRAWN_SIDE, 0.01
     node["shape"].set_object(mg.Box([side, side, thickness]),
                              mg.MeshLambertMaterial(color=0x999999, opacity=0.35, transparent=True))
     T = np.eye(4)  # the slab's +z along the normal, its top face on the plane
-    T[:3, :3] = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), np.array(shape.normal)).matrix()
-    T[:3, 3] = -0.5 * thickness * np.array(shape.normal)
+    T[:3, :3] = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), normal).matrix()
+    T[:3, 3] = -0.5 * thickness * normal
     node["shape"].set_transform(T)
 
 
 def _boxes_crossed(a: np.ndarray, b: np.ndarray, boxes) -> int:
-    """How many of a sample's boxes, capsules, cylinders, ellipsoids and meshes (their bounding boxes) the segment ``a``
-    to ``b`` crosses (the slab test in each shape's frame; a mesh's box holds its bounding sphere)."""
+    """How many of a sample's primitives (their bounding boxes, ``Shape.bounding_half_extents``)
+    the segment ``a`` to ``b`` crosses (the slab test in each shape's frame)."""
     crossed = 0
     for kind, size, position, frame in zip(boxes.kinds, boxes.sizes, boxes.positions, boxes.frames):
-        if kind == BOX or kind == ELLIPSOID:
-            half = size[:3]
-        elif kind == CAPSULE:
-            half = np.array([size[0], size[0], size[0] + size[1]])
-        elif kind == CYLINDER:
-            half = np.array([size[0], size[0], size[1]])
-        else:
-            half = np.full(3, size[3])  # a polytope row's scale: its largest corner norm
+        half = primitive_shape(int(kind), size).bounding_half_extents
         start, step = frame.T @ (a - position), frame.T @ (b - a)
         low, high = 0.0, 1.0
         for i in range(3):
