@@ -13,6 +13,7 @@ from collidability.control.half_space_barrier import half_space_rows
 from collidability.control.safety import SafetyFilter
 from collidability.errors import CollidabilityError
 from collidability.geometry import Ellipsoid
+from collidability.geometry._primitive_kernel import HALF_SPACE
 from collidability.measures import SceneSample
 from collidability.obstacles import HalfSpace, Obstacle, Scene, SphereObstacle, StaticMotion, UniformMotion
 from collidability.proximity import LinkEllipsoids, ProximityPass, distance_request
@@ -27,9 +28,15 @@ def test_a_half_space_normalises_its_normal_and_refuses_a_zero_one():
     assert HalfSpace().bounding_radius == np.inf
     with pytest.raises(CollidabilityError, match="normal must be a nonzero finite 3-vector"):
         HalfSpace((0.0, 0.0, 0.0))
-    with pytest.raises(CollidabilityError, match="half-space 'spinning' turns.*a half-space may translate, not turn"):
-        Scene([Obstacle(HalfSpace(), UniformMotion(np.zeros(3), np.zeros(3), angular_velocity_world=[0, 0, 1.0]),
-                        "spinning")])
+    spinning = Scene([Obstacle(HalfSpace((1.0, 0.0, 0.0)), UniformMotion(np.zeros(3), np.zeros(3),
+                                                                          angular_velocity_world=[0, 0, 1.0]), "spinning"),
+                      Obstacle(HalfSpace(), UniformMotion(np.zeros(3), [0.0, 0.0, 0.1]), "rising")])
+    assert spinning.block_counts == (0, 1, 1)  # the turning one in the primitive block, its normal in its frame
+    sample = spinning.sample(np.pi / 2)
+    assert sample.primitives.kinds.tolist() == [HALF_SPACE] and sample.primitives.indices.tolist() == [0]
+    assert np.allclose(sample.primitives.sizes[0, :3], [1.0, 0.0, 0.0])
+    assert np.allclose(sample.primitives.frames[0] @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])  # turned a quarter about z
+    assert sample.half_spaces.indices.tolist() == [1]
 
 
 def test_the_scene_packs_half_spaces_with_their_world_normal_and_offset():

@@ -23,6 +23,7 @@ from collidability.geometry._primitive_kernel import (
     EXACT,
     FEATURE,
     FEATURE_POINT,
+    HALF_SPACE,
     LINE,
     NORMAL,
     PAIR_SIZE,
@@ -71,9 +72,9 @@ def test_the_shapes_check_their_sizes():
     spinning = Scene([Obstacle(Box((0.1, 0.1, 0.1)), UniformMotion(np.zeros(3), np.zeros(3),
                                                                     angular_velocity_world=[0, 0, 1.0]), "spinning")])
     assert spinning.sample(0.0).primitives.angular_velocities.tolist() == [[0.0, 0.0, 1.0]]  # a box may turn
-    with pytest.raises(CollidabilityError, match="a half-space may translate, not turn"):
-        Scene([Obstacle(HalfSpace(), UniformMotion(np.zeros(3), np.zeros(3), angular_velocity_world=[0, 0, 1.0]),
-                        "spinning")])
+    turning_plane = Scene([Obstacle(HalfSpace(), UniformMotion(np.zeros(3), np.zeros(3),
+                                                               angular_velocity_world=[0, 0, 1.0]), "spinning")])
+    assert turning_plane.sample(0.0).primitives.kinds.tolist() == [HALF_SPACE]  # a half-space may turn
 
 
 def test_each_primitive_packs_itself_and_says_what_it_is():
@@ -86,9 +87,10 @@ def test_each_primitive_packs_itself_and_says_what_it_is():
     rng = np.random.default_rng(5)
     mesh = random_convex_mesh(rng)
     shapes = {BOX: Box((0.2, 0.4, 0.6)), CAPSULE: Capsule(0.05, 0.3), CYLINDER: Cylinder(0.04, 0.12),
-              ELLIPSOID: SolidEllipsoid((0.09, 0.07, 0.12)), POLYTOPE: mesh}
-    assert {k: type(v) for k, v in shapes.items()} == PRIMITIVE_CLASSES
-    geometry = {BOX: "box", CAPSULE: "capsule", CYLINDER: "cylinder", ELLIPSOID: "ellipsoid", POLYTOPE: "mesh"}
+              ELLIPSOID: SolidEllipsoid((0.09, 0.07, 0.12)), POLYTOPE: mesh, HALF_SPACE: HalfSpace((0.0, 0.6, 0.8))}
+    assert {k: type(v) for k, v in shapes.items()} == PRIMITIVE_CLASSES  # a turning half-space packs as one too
+    geometry = {BOX: "box", CAPSULE: "capsule", CYLINDER: "cylinder", ELLIPSOID: "ellipsoid", POLYTOPE: "mesh",
+                HALF_SPACE: "half_space"}
     for kind, shape in shapes.items():
         code, size = primitive_code(shape)
         assert code == kind and shape.geometry()[0] == geometry[kind]
@@ -97,6 +99,9 @@ def test_each_primitive_packs_itself_and_says_what_it_is():
             assert np.allclose(again.vertices, mesh.vertices)
         else:
             assert again == shape
+        if kind == HALF_SPACE:  # unbounded
+            assert np.all(shape.bounding_half_extents == np.inf)
+            continue
         directions = rng.normal(size=(200, 3))
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
         coal_shape, result = shape.coal_shape(), coal.DistanceResult()
@@ -205,6 +210,10 @@ def _random_pair(rng, kind):
     elif kind == ELLIPSOID:
         size = rng.uniform(0.01, 0.2, 3)
         shape = coal.Ellipsoid(*size)
+    elif kind == HALF_SPACE:
+        size = rng.normal(size=3)
+        size /= np.linalg.norm(size)
+        shape = coal.Halfspace(size, 0.0)
     else:
         mesh = random_convex_mesh(rng)
         size, shape = mesh.packed(), mesh.coal_shape()
@@ -212,7 +221,7 @@ def _random_pair(rng, kind):
     return radii, rotation, frame, position, size, shape, center
 
 
-@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID])
+@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID, HALF_SPACE])
 def test_the_compiled_distance_equals_coal_on_ten_thousand_random_pairs(kind):
     """Random ellipsoids, poses and sizes: every certified pair's distance within 1e-6 m of coal's
     at tight tolerance (separated, and a capsule's shallow penetration), its witness within
@@ -243,8 +252,11 @@ def test_the_compiled_distance_equals_coal_on_ten_thousand_random_pairs(kind):
         else:
             left += 1
             assert rec[DISTANCE] <= d_loose + 1e-6
-    assert separated > 5000 and penetrating > 200 and left > 0
-    assert wrong_tight > 0
+    if kind == HALF_SPACE:  # a turning half-space's closed form: every pair exact, penetrating too
+        assert separated > 3000 and penetrating > 3000 and left == 0
+    else:
+        assert separated > 5000 and penetrating > 200 and left > 0
+        assert wrong_tight > 0
 
 
 def test_the_pass_gives_coals_depth_where_the_kernel_leaves_a_pair_and_the_mount_is_out(panda, panda_ellipsoids):
@@ -283,6 +295,8 @@ def _moving_box_scene(robot, rng, links, kind, turning=False):
         shapes = [random_convex_mesh(rng, scale) for scale in (1.0, 1.0, 3.0)]
     elif kind == ELLIPSOID:
         shapes = [SolidEllipsoid(tuple(s)) for s in sizes]
+    elif kind == HALF_SPACE:  # planes through points near the arm (only turning ones are primitives)
+        shapes = [HalfSpace(tuple(n)) for n in rng.normal(size=(3, 3))]
     else:
         shapes = [Box(tuple(s)) if kind == BOX else (Capsule if kind == CAPSULE else Cylinder)(s[0] / 2, s[1])
                   for s in sizes]
@@ -303,8 +317,8 @@ def _moving_box_scene(robot, rng, links, kind, turning=False):
     return at, a
 
 
-@pytest.mark.parametrize("turning", [False, True])
-@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID])
+@pytest.mark.parametrize("turning, kind", [(turning, kind) for kind in (BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID)
+                                            for turning in (False, True)] + [(True, HALF_SPACE)])
 @pytest.mark.parametrize("name", ["panda", "xarm7"])
 def test_primitive_barrier_derivatives_match_central_differences_on_every_feature(name, kind, turning, panda,
                                                                                   panda_ellipsoids, xarm7,
@@ -346,13 +360,15 @@ def test_primitive_barrier_derivatives_match_central_differences_on_every_featur
         assert checked[LINE] >= 20 and checked[PLANE] >= 10 and checked[CIRCLE] >= 20
     elif kind == ELLIPSOID:  # one smooth surface
         assert checked[SURFACE] >= 40 and checked[SURFACE] == sum(checked.values())
+    elif kind == HALF_SPACE:  # a turning plane
+        assert checked[PLANE] >= 40 and checked[PLANE] == sum(checked.values())
     else:
         assert checked[LINE] >= 20 and checked[POINT] >= 20 and (kind == CAPSULE or checked[PLANE] >= 20)
     assert near >= 5
 
 
-@pytest.mark.parametrize("turning", [False, True])
-@pytest.mark.parametrize("kind", [BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID])
+@pytest.mark.parametrize("turning, kind", [(turning, kind) for kind in (BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID)
+                                            for turning in (False, True)] + [(True, HALF_SPACE)])
 def test_the_compiled_rows_equal_the_numpy_rows(kind, turning, panda, panda_ellipsoids):
     """Every pair's row (select off), in the same order: Jacobian, bound, h, hdot and drift
     (translating shapes, and turning ones)."""
@@ -743,3 +759,42 @@ def test_as_a_person_walks_past_the_law_breaks_speed_limits_and_the_filter_keeps
     assert not law.metrics["collided"] and law.metrics["speed_violation_steps"] > 0
     assert np.any(law.log.measure_values["collidability"] > 0)
     _filter_keeps_clear_on_both_engines(lambda engine: bundled_config_data("panda_person", simulation__engine=engine))
+
+
+def _turning_wall_config(engine="pinocchio"):
+    """The wall scene with its wall (a half-space) turning about the world's z through its
+    origin at 0.05 rad/s, towards the arm: at the hand's reach it closes in by about 10 cm."""
+    data, parse = bundled_config_data("panda_wall", simulation__engine=engine)
+    wall = data["obstacles"][1]
+    assert wall["name"] == "wall"
+    wall.pop("pose")
+    wall["motion"] = {"type": "uniform", "start": [0.0, -0.4, 0.0], "velocity": [0.0, 0.0, 0.0],
+                      "angular_velocity": [0.0, 0.0, 0.05]}
+    return data, parse
+
+
+@pytest.mark.slow
+def test_a_turning_wall_runs_compiled_as_in_python_and_the_filter_keeps_clear_of_it():
+    """A turning half-space packs as a primitive: the compiled loop logs what the per-step Python
+    loop logs (1.5 s, every field, no step in Python); with the filter every link keeps clear of
+    the wall, the table and the crate on both engines, within every limit."""
+    from test_compiled_loop import _assert_same_log, _both
+
+    from collidability.experiment.run import build_experiment
+
+    data, parse = _turning_wall_config()
+    experiment = build_experiment(parse(data, "t.yaml"), duration=1.5)
+    assert experiment.obstacles.block_counts == (0, 1, 2)  # the table stays a half-space; the wall turns
+    python, compiled = _both(experiment, 1.5)
+    assert compiled.python_steps == 0 and compiled.safety_intervened.any()
+    _assert_same_log(python, compiled, tol=1e-9)
+    _filter_keeps_clear_on_both_engines(_turning_wall_config)
+    mujoco = pytest.importorskip("mujoco")
+    from collidability.engines.mujoco_engine import MujocoEngine
+
+    model = MujocoEngine(experiment.robot, experiment.obstacles, 1e-3).mj_model
+    data_mj = mujoco.MjData(model)
+    mujoco.mj_forward(model, data_mj)
+    planes = [g for g in range(model.ngeom) if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+    normals = sorted(data_mj.geom_xmat[g].reshape(3, 3)[:, 2].round(12).tolist() for g in planes)
+    assert normals == [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]]  # MuJoCo's planes: the table's and the wall's, as at t = 0

@@ -193,7 +193,8 @@ def test_spheres_read_the_same_bit_for_bit(panda, panda_ellipsoids):
 
 def _random_shape_scene(robot, state, rng, turning=False):
     """A box, a capsule, a half-space, a convex mesh, a cylinder and an ellipsoid near the hand
-    (``turning``: all but the half-space turn at random constant rates too)."""
+    (``turning``: all of them turn at random constant rates too; the turning half-space packs as
+    a primitive)."""
     ee = state.ee_position
     R = pin.exp3(rng.normal(size=3))
     normal = rng.normal(size=3)
@@ -215,7 +216,7 @@ def _random_shape_scene(robot, state, rng, turning=False):
         obstacles = [Obstacle(o.shape, UniformMotion(o.motion.start_world, o.motion.velocity_world,
                                                      angular_velocity_world=rng.normal(size=3) * 2.0,
                                                      start_rotation_world=o.motion.start_rotation_world), o.name)
-                     if o.name in ("box", "pole", "rock", "can", "head") else o for o in obstacles]
+                     if o.name in ("box", "pole", "wall", "rock", "can", "head") else o for o in obstacles]
     return obstacles
 
 

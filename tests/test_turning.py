@@ -10,6 +10,7 @@ import pytest
 from conftest import bundled_config_data
 
 from collidability.errors import CollidabilityError
+from collidability.geometry._primitive_kernel import HALF_SPACE
 from collidability.obstacles import Box, HalfSpace, Obstacle, Scene, SphereObstacle, StaticMotion, UniformMotion
 
 SPIN = np.array([0.0, 0.0, 3.0])  # rad/s about the world's z
@@ -22,7 +23,7 @@ def _turning_wall(**changes):
     return data, parse
 
 
-def test_a_turning_box_samples_its_frame_and_spin_and_a_half_space_may_not_turn():
+def test_a_turning_box_or_half_space_samples_its_frame_and_spin():
     R0 = pin.rpy.rpyToMatrix(0.1, 0.2, 0.3)
     box = Obstacle(Box((0.2, 0.1, 0.1)), UniformMotion([1.0, 0.0, 0.0], [0.0, 0.1, 0.0], angular_velocity_world=SPIN,
                                                        start_rotation_world=R0), "crate")
@@ -36,8 +37,12 @@ def test_a_turning_box_samples_its_frame_and_spin_and_a_half_space_may_not_turn(
     np.testing.assert_allclose(grid.row(1).primitives.frames[0], turned, atol=1e-15)
     logged = scene.at_poses(grid.poses[1])  # a log row: the frame from the pose's quaternion
     np.testing.assert_allclose(logged.primitives.frames[0], turned, atol=1e-12)
-    with pytest.raises(CollidabilityError, match="half-space 'floor' turns"):
-        Scene([Obstacle(HalfSpace(), UniformMotion([0, 0, 0], [0, 0, 0], angular_velocity_world=SPIN), "floor")])
+    floor = Scene([Obstacle(HalfSpace(), UniformMotion([0, 0, 0], [0, 0, 0], angular_velocity_world=SPIN), "floor")])
+    tilted = floor.sample(0.5).primitives  # a turning half-space is a primitive, its normal turned with its frame
+    assert floor.block_counts == (0, 0, 1) and tilted.kinds.tolist() == [HALF_SPACE]
+    np.testing.assert_allclose(tilted.frames[0] @ tilted.sizes[0, :3], pin.exp3(SPIN * 0.5)[:, 2], atol=1e-15)
+    np.testing.assert_allclose(floor.at_poses(floor.sample_grid([0.5]).poses[0]).primitives.frames[0],
+                               pin.exp3(SPIN * 0.5), atol=1e-12)
 
 
 def test_the_yaml_takes_an_angular_velocity():
@@ -49,10 +54,9 @@ def test_the_yaml_takes_an_angular_velocity():
     data["obstacles"][0]["pose"] = None
     data["obstacles"][0]["motion"] = {"type": "uniform", "start": [0, 0, 0], "velocity": [0, 0, 0],
                                       "angular_velocity": [1.0, 0.0, 0.0]}
-    from collidability.errors import ConfigError
-
-    with pytest.raises((ConfigError, CollidabilityError), match="half-space 'table' turns"):
-        build_obstacles(parse(data, "t.yaml"))
+    turning_table = build_obstacles(parse(data, "t.yaml"))  # a half-space may turn too: a primitive
+    assert turning_table.block_counts == (0, 1, 2)  # the wall stays a half-space; the table is a primitive
+    np.testing.assert_array_equal(turning_table.sample(0.2).primitives.angular_velocities[0], [1.0, 0.0, 0.0])
 
 
 @pytest.mark.slow

@@ -189,7 +189,10 @@ def build_model(robot, obstacle_radii: np.ndarray, obstacle_positions: np.ndarra
         geom = body.add_geom()
         geom.name = f"primitive_geom_{k}"
         kind_name, parameters = primitive_shape(int(kind), size).geometry()
-        if kind_name == "mesh":  # its hull's corners (MuJoCo collides with a mesh's hull)
+        if kind_name == "half_space":  # a turning one: MuJoCo's plane, its z turned onto the normal
+            geom.type, geom.size = mujoco.mjtGeom.mjGEOM_PLANE, [0.0, 0.0, 1.0]
+            geom.quat = _quat_wxyz(_rotation_from_z(np.asarray(parameters["normal"], float)))
+        elif kind_name == "mesh":  # its hull's corners (MuJoCo collides with a mesh's hull)
             mesh = spec.add_mesh()
             mesh.name = f"primitive_mesh_{k}"
             mesh.uservert = np.asarray(parameters["vertices"], float).ravel().tolist()

@@ -195,7 +195,7 @@ class UniformMotionConfig(_Oriented):
     velocity: Vec3
     """The velocity, world frame [m/s]."""
     angular_velocity: Vec3 = [0.0, 0.0, 0.0]
-    """The angular velocity about the frame's origin, world axes [rad/s] (a half-space may not turn)."""
+    """The angular velocity about the frame's origin, world axes [rad/s] (a half-space turns about it too: its plane through the origin)."""
 
 
 class WaypointMotionConfig(_Strict):

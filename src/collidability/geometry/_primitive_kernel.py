@@ -52,8 +52,8 @@ from ._hull_kernel import (
 
 # primitive kinds (PrimitiveBlock.kinds); sizes: a box's half extents, a capsule's (radius, half length, 0),
 # a polytope's packed row (collidability.geometry._hull_kernel), a cylinder's (radius, half length, 0), an
-# ellipsoid's semi-axes
-BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID = 0, 1, 2, 3, 4
+# ellipsoid's semi-axes, a turning half-space's outward unit normal (its frame; the plane through the origin)
+BOX, CAPSULE, POLYTOPE, CYLINDER, ELLIPSOID, HALF_SPACE = 0, 1, 2, 3, 4, 5
 PLANE, LINE, POINT, CIRCLE, SURFACE = 0, 1, 2, 3, 4  # witness features
 # a pair's record (PAIR_SIZE,): its distance, exact flag, feature, link witness and normal (link to
 # obstacle), the feature's point, axis (a plane's outward normal, a line's direction, a circle's normal) and
@@ -376,6 +376,24 @@ def _hessian_form_axes(b, s, bn0, bn1, bn2, x0, x1, x2, y0, y1, y2):
     """:func:`_hessian_form` for ``Sigma = diag(b^2)`` (``bn = Sigma n``)."""
     return (b[0] * b[0] * x0 * y0 + b[1] * b[1] * x1 * y1 + b[2] * b[2] * x2 * y2
             - (bn0 * x0 + bn1 * x1 + bn2 * x2) * (bn0 * y0 + bn1 * y1 + bn2 * y2) / (s * s)) / s
+
+
+@njit(cache=True, error_model="numpy")
+def _half_space(sigma, c, m, vec, out):
+    """The half-space ``m . x <= 0`` (``m`` its outward unit normal, obstacle frame): the pair
+    record in closed form, exact separated or not (see :func:`primitive_pair`): the link's deepest
+    point ``q = c - Sigma m / s``, ``s = sqrt(m^T Sigma m)``, ``d = m . c - s``, feature
+    :data:`PLANE` with the foot of ``q`` as its point."""
+    q, n, point, axis = vec[3], vec[4], vec[5], vec[6]
+    s = math.sqrt(_quadratic_form(sigma, m))
+    d = m[0] * c[0] + m[1] * c[1] + m[2] * c[2] - s
+    for i in range(3):
+        q[i] = c[i] - (sigma[i, 0] * m[0] + sigma[i, 1] * m[1] + sigma[i, 2] * m[2]) / s
+        n[i], axis[i] = -m[i], m[i]
+    height = m[0] * q[0] + m[1] * q[1] + m[2] * q[2]
+    for i in range(3):
+        point[i] = q[i] - height * m[i]
+    _record(out, d, 1.0, PLANE, q, n, point, axis, 0.0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -834,6 +852,8 @@ def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q,
         _cylinder(sigma, Q, radii, a2, c, size[0], size[1], iterations, vec, out)
     elif kind == ELLIPSOID:
         _ellipsoid(sigma, Q, radii, c, size[:3], vec, out)
+    elif kind == HALF_SPACE:
+        _half_space(sigma, c, size[:3], vec, out)
     else:
         _polytope(sigma, Q, radii, a2, c, size, iterations, vec, out)
     _to_world(out, WITNESS, frame, position, 1.0)

@@ -25,7 +25,7 @@ from .._kinematics_kernel import (
 )
 from ..geometry._distance_kernel import point_in_axes
 from ..geometry._hull_kernel import HULL_WORK_ROWS, active_feature, hull_nearest_point
-from ..geometry._primitive_kernel import BOX, CYLINDER, ELLIPSOID, POLYTOPE, PRIMITIVE_ITERATIONS
+from ..geometry._primitive_kernel import BOX, CYLINDER, ELLIPSOID, HALF_SPACE, POLYTOPE, PRIMITIVE_ITERATIONS
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
 SPHERES_ONLY, NEAREST_POINT = 0, 1  # the readings of shapes other than spheres (params[5]; docs/reading.md)
@@ -292,8 +292,8 @@ def nearest_shape_point(center, kind, normal, offset, size, position, frame, poi
 
     ``kind`` -1: the half-space ``normal . x <= offset``; ``BOX`` (half extents ``size``),
     ``CAPSULE`` or ``CYLINDER`` (``size = (radius, half length, 0)``, along its frame's z),
-    ``ELLIPSOID`` (``size`` its semi-axes) or ``POLYTOPE`` (``size`` its packed row,
-    :mod:`collidability.geometry._hull_kernel`) at
+    ``ELLIPSOID`` (``size`` its semi-axes), ``HALF_SPACE`` (a turning one: ``size`` its normal in
+    its frame) or ``POLYTOPE`` (``size`` its packed row, :mod:`collidability.geometry._hull_kernel`) at
     ``position`` with axes ``frame`` (columns, world). Writes ``point`` (3,), the centre of the
     sphere that stands for the shape (the nearest point of the solid, or of a capsule's axis), and
     ``projector`` (3, 3), ``d point / d center`` (symmetric: the projection on the free
@@ -320,6 +320,19 @@ def nearest_shape_point(center, kind, normal, offset, size, position, frame, poi
     f2 = frame[0, 2] * (center[0] - position[0]) + frame[1, 2] * (center[1] - position[1]) \
         + frame[2, 2] * (center[2] - position[2])
     radius = 0.0
+    if kind == HALF_SPACE:  # a turning half-space: its normal in its frame, the plane through its origin
+        h = size[0] * f0 + size[1] * f1 + size[2] * f2
+        nx = frame[0, 0] * size[0] + frame[0, 1] * size[1] + frame[0, 2] * size[2]
+        ny = frame[1, 0] * size[0] + frame[1, 1] * size[1] + frame[1, 2] * size[2]
+        nz = frame[2, 0] * size[0] + frame[2, 1] * size[1] + frame[2, 2] * size[2]
+        inside = h <= 0.0
+        for i in range(3):
+            ni = nx if i == 0 else (ny if i == 1 else nz)
+            point[i] = center[i] if inside else center[i] - h * ni
+            for j in range(3):
+                nj = nx if j == 0 else (ny if j == 1 else nz)
+                projector[i, j] = (1.0 if i == j else 0.0) - (0.0 if inside else ni * nj)
+        return 0.0
     if kind == CYLINDER:  # the radial and the axial clamps; on the side, d point / d center shrinks by r / rho
         rho = math.sqrt(f0 * f0 + f1 * f1)
         scale = 1.0 if rho <= size[0] else size[0] / rho

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry._hull_kernel import HULL_HEADER
-from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID, POLYTOPE
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID, HALF_SPACE, POLYTOPE
 from .base import soft_inverse
 
 ZERO, SPLINE, COLLISION, PENETRATION = 0, 1, 2, 3
@@ -194,6 +194,12 @@ def nearest_shape_points(centers: np.ndarray, half_spaces, primitives):
         local[:, k], free_p[:, k] = nearest_cylinder_points(sizes[k, 0], sizes[k, 1], raw_local[:, k])
     for k in np.nonzero(primitives.kinds == ELLIPSOID)[0]:
         local[:, k], free_p[:, k] = nearest_ellipsoid_points(sizes[k], raw_local[:, k])
+    for k in np.nonzero(primitives.kinds == HALF_SPACE)[0]:  # a turning half-space: the foot on its plane
+        m = sizes[k]
+        height = raw_local[:, k] @ m
+        above = height > 0.0
+        local[:, k] = raw_local[:, k] - np.where(above, height, 0.0)[:, None] * m
+        free_p[:, k] = np.eye(3) - above[:, None, None] * np.outer(m, m)[None]
     points_p = primitives.positions[None] + np.einsum("kia,lka->lki", frames, local)
     projectors_p = np.einsum("kia,lkab,kjb->lkij", frames, free_p, frames)
     radii = np.concatenate([np.zeros(len(normals)), np.where(primitives.kinds == CAPSULE, sizes[:, 0], 0.0)])

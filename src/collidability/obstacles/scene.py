@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import CollidabilityError
+from ..geometry._primitive_kernel import HALF_SPACE
 from ._motion_kernel import advance_linear
 from .meshes import ConvexMesh  # noqa: F401  (registers the convex mesh in PRIMITIVE_CLASSES)
 from .motion import Motion, StaticMotion, UniformMotion, quaternion_matrices, quaternion_xyzw
@@ -111,7 +112,8 @@ class HalfSpaceBlock(NamedTuple):
     ``{x : normals[k] . x <= offsets[k]}``, world frame.
 
     Attributes:
-        normals: (K_h, 3) outward unit normals (constant: a half-space may translate, not turn).
+        normals: (K_h, 3) outward unit normals (constant: a half-space that turns packs into the
+            primitive block instead).
         offsets: (K_h,) ``n . origin`` [m].
         velocities: (K_h, 3) the frame origin's velocity [m/s] (the plane moves at ``n . v``).
         accelerations: (K_h, 3) its acceleration [m/s^2].
@@ -170,7 +172,9 @@ class PrimitiveBlock(NamedTuple):
 
 def primitive_code(shape: Shape) -> tuple[int, np.ndarray]:
     """A convex primitive's kind code and sizes row (:class:`PrimitiveBlock`; the shape's own,
-    ``Shape.primitive_kind`` and ``Shape.packed_size``)."""
+    ``Shape.primitive_kind`` and ``Shape.packed_size``), or a turning half-space's."""
+    if isinstance(shape, HalfSpace):
+        return HALF_SPACE, np.asarray(shape.packed_size(), dtype=float)
     if shape.primitive_kind is None:
         shape.packed_size()  # raises, naming the primitives
     return int(shape.primitive_kind), np.asarray(shape.packed_size(), dtype=float)  # type: ignore[arg-type]
@@ -181,9 +185,10 @@ def primitive_shape(kind: int, size: np.ndarray) -> Shape:
     return PRIMITIVE_CLASSES[int(kind)].from_packed(size)
 
 
-def is_primitive(shape: Shape) -> bool:
-    """Whether ``shape`` packs into the primitive block."""
-    return shape.primitive_kind is not None
+def is_primitive(obstacle: Obstacle) -> bool:
+    """Whether the obstacle packs into the primitive block: a convex primitive, or a half-space
+    whose motion turns (the half-space block's normals do not)."""
+    return obstacle.shape.primitive_kind is not None or (isinstance(obstacle.shape, HalfSpace) and obstacle.motion.turns)
 
 
 def packed_sizes(rows: Sequence[np.ndarray]) -> np.ndarray:
@@ -300,20 +305,16 @@ class Scene:
             if not isinstance(o.shape, known):
                 raise CollidabilityError(f"Scene: obstacle {o.name!r} has shape {type(o.shape).__name__}, which has "
                                          f"no packed block; known: {[k.__name__ for k in known]}")
-            if isinstance(o.shape, HalfSpace) and o.motion.turns:
-                raise CollidabilityError(f"Scene: half-space {o.name!r} turns (angular velocity "
-                                         f"{o.motion.angular_velocity(0.0).tolist()} rad/s at t = 0); a half-space "
-                                         "may translate, not turn (spheres, boxes, capsules and meshes may turn)")
         K = len(self.obstacles)
         self._sphere_indices = np.array([i for i, o in enumerate(self.obstacles) if isinstance(o.shape, Sphere)],
                                         dtype=np.int64)
         self._half_space_indices = np.array([i for i, o in enumerate(self.obstacles)
-                                             if isinstance(o.shape, HalfSpace)], dtype=np.int64)
+                                             if isinstance(o.shape, HalfSpace) and not is_primitive(o)], dtype=np.int64)
         self.radii = np.array([self.obstacles[i].shape.radius for i in self._sphere_indices], dtype=float)  # type: ignore[attr-defined]
         normals = np.array([self.obstacles[i].motion.rotation(0.0) @ np.array(self.obstacles[i].shape.normal)  # type: ignore[attr-defined]
                             for i in self._half_space_indices], dtype=float).reshape(-1, 3)
         self._primitive_indices = np.array([i for i, o in enumerate(self.obstacles)
-                                            if is_primitive(o.shape)], dtype=np.int64)
+                                            if is_primitive(o)], dtype=np.int64)
         codes = [primitive_code(self.obstacles[i].shape) for i in self._primitive_indices]
         K_s, K_h, K_p = len(self._sphere_indices), len(self._half_space_indices), len(self._primitive_indices)
         self._primitive_constants = (

@@ -18,7 +18,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID
+from ..geometry._primitive_kernel import BOX, CAPSULE, CYLINDER, ELLIPSOID, HALF_SPACE
 
 #: The convex primitives by their kind code in the primitive block: each class with a
 #: ``primitive_kind`` registers itself (:class:`Shape`).
@@ -60,8 +60,9 @@ class Shape(ABC):
 
     def packed_size(self) -> np.ndarray:
         """A convex primitive's row of the primitive block's sizes."""
-        raise CollidabilityError(f"{type(self).__name__} is not a convex primitive; they are "
-                                 f"{', '.join(c.__name__ for c in PRIMITIVE_CLASSES.values())}")
+        names = [c.__name__ for c in PRIMITIVE_CLASSES.values() if c.primitive_kind is not None]
+        raise CollidabilityError(f"{type(self).__name__} is not a convex primitive; they are {', '.join(names)} "
+                                 "(and a HalfSpace whose motion turns)")
 
     @classmethod
     def from_packed(cls, size: np.ndarray) -> Shape:
@@ -134,6 +135,25 @@ class HalfSpace(Shape):
 
     def geometry(self) -> tuple[str, dict[str, Any]]:
         return "half_space", {"normal": np.array(self.normal)}
+
+    def packed_size(self) -> np.ndarray:
+        """Its normal (a turning half-space packs into the primitive block: :data:`HALF_SPACE`)."""
+        return np.array(self.normal)
+
+    @classmethod
+    def from_packed(cls, size: np.ndarray) -> HalfSpace:
+        return cls((float(size[0]), float(size[1]), float(size[2])))
+
+    def coal_shape(self) -> Any:
+        """coal's one-sided ``Halfspace`` (not its two-sided ``Plane``)."""
+        import coal
+
+        return coal.Halfspace(np.array(self.normal), 0.0)
+
+
+#: A half-space whose motion turns packs into the primitive block (``Scene``), where shapes turn;
+#: one that does not keeps the half-space block.
+PRIMITIVE_CLASSES[HALF_SPACE] = HalfSpace
 
 
 def _positive_lengths(values, count: int, what: str, allow_zero: bool = False) -> tuple[float, ...]:

@@ -273,6 +273,8 @@ def _boxes_crossed(a: np.ndarray, b: np.ndarray, boxes) -> int:
     crossed = 0
     for kind, size, position, frame in zip(boxes.kinds, boxes.sizes, boxes.positions, boxes.frames):
         half = primitive_shape(int(kind), size).bounding_half_extents
+        if not np.all(np.isfinite(half)):  # a turning half-space: not a box in the way
+            continue
         start, step = frame.T @ (a - position), frame.T @ (b - a)
         low, high = 0.0, 1.0
         for i in range(3):
