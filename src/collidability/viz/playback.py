@@ -22,7 +22,6 @@ from pinocchio.visualize import MeshcatVisualizer
 
 from ..errors import CollidabilityError
 from ..obstacles import ConvexMesh, Shape, as_scene
-from ..obstacles.scene import primitive_shape
 from .regions import region_faces
 
 HALF_SPACE_DRAWN_SIDE = 2.0  # [m]: the square drawn for a half-space (it is unbounded)
@@ -173,7 +172,8 @@ def build_scene(vis: meshcat.Visualizer, robot, ellipsoids, log, obstacles, fps:
     free = [c for c in corners if np.all(planes.normals @ c >= planes.offsets + HALF_SPACE_CAMERA_GAP)] or corners[:1]
     target = log.x_e[: log.steps].mean(axis=0) if log.steps else np.zeros(3)
     # the first view from the free side of every wall and floor with the fewest boxes in front of the arm
-    camera_world = min(free, key=lambda c: _boxes_crossed(c, target, start.primitives))
+    halves = [scene.obstacles[int(i)].shape.bounding_half_extents for i in start.primitives.indices]
+    camera_world = min(free, key=lambda c: _boxes_crossed(c, target, start.primitives, halves))
     for normal, offset in zip(planes.normals, planes.offsets):  # none: pushed onto the free sides
         camera_world = camera_world + max(0.0, offset + HALF_SPACE_CAMERA_GAP - float(normal @ camera_world)) * normal
     vis["/Cameras/default/rotated/<object>"].set_property(
@@ -267,12 +267,12 @@ def _draw_shape(node, shape: Shape, rgb: tuple[float, float, float], opacity: fl
     node["shape"].set_transform(T)
 
 
-def _boxes_crossed(a: np.ndarray, b: np.ndarray, boxes) -> int:
-    """How many of a sample's primitives (their bounding boxes, ``Shape.bounding_half_extents``)
-    the segment ``a`` to ``b`` crosses (the slab test in each shape's frame)."""
+def _boxes_crossed(a: np.ndarray, b: np.ndarray, boxes, halves: list[np.ndarray]) -> int:
+    """How many of a sample's primitives (their bounding boxes: ``halves``, each shape's
+    ``Shape.bounding_half_extents``) the segment ``a`` to ``b`` crosses (the slab test in each
+    shape's frame)."""
     crossed = 0
-    for kind, size, position, frame in zip(boxes.kinds, boxes.sizes, boxes.positions, boxes.frames):
-        half = primitive_shape(int(kind), size).bounding_half_extents
+    for half, position, frame in zip(halves, boxes.positions, boxes.frames):
         if not np.all(np.isfinite(half)):  # a turning half-space: not a box in the way
             continue
         start, step = frame.T @ (a - position), frame.T @ (b - a)
