@@ -19,7 +19,6 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import CollidabilityError
-from ..geometry._primitive_kernel import HALF_SPACE
 from ._motion_kernel import advance_linear
 from .meshes import ConvexMesh  # noqa: F401  (registers the convex mesh in PRIMITIVE_CLASSES)
 from .motion import Motion, StaticMotion, UniformMotion, quaternion_matrices, quaternion_xyzw
@@ -172,9 +171,7 @@ class PrimitiveBlock(NamedTuple):
 
 def primitive_code(shape: Shape) -> tuple[int, np.ndarray]:
     """A convex primitive's kind code and sizes row (:class:`PrimitiveBlock`; the shape's own,
-    ``Shape.primitive_kind`` and ``Shape.packed_size``), or a turning half-space's."""
-    if isinstance(shape, HalfSpace):
-        return HALF_SPACE, np.asarray(shape.packed_size(), dtype=float)
+    ``Shape.primitive_kind`` and ``Shape.packed_size``; a turning half-space's too)."""
     if shape.primitive_kind is None:
         shape.packed_size()  # raises, naming the primitives
     return int(shape.primitive_kind), np.asarray(shape.packed_size(), dtype=float)  # type: ignore[arg-type]
@@ -188,7 +185,8 @@ def primitive_shape(kind: int, size: np.ndarray) -> Shape:
 def is_primitive(obstacle: Obstacle) -> bool:
     """Whether the obstacle packs into the primitive block: a convex primitive, or a half-space
     whose motion turns (the half-space block's normals do not)."""
-    return obstacle.shape.primitive_kind is not None or (isinstance(obstacle.shape, HalfSpace) and obstacle.motion.turns)
+    shape = obstacle.shape
+    return shape.primitive_kind is not None and (shape.kind == "primitive" or obstacle.motion.turns)
 
 
 def packed_sizes(rows: Sequence[np.ndarray]) -> np.ndarray:

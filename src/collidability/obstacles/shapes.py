@@ -37,7 +37,7 @@ class Shape(ABC):
 
     #: The shape's kind: the block of :class:`~collidability.obstacles.scene.ObstacleSample` it packs into.
     kind: ClassVar[str]
-    #: Its kind code in the primitive block (a convex primitive), else ``None``.
+    #: Its kind code in the primitive block (a convex primitive; a half-space, when it turns), else ``None``.
     primitive_kind: ClassVar[int | None] = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -60,9 +60,9 @@ class Shape(ABC):
 
     def packed_size(self) -> np.ndarray:
         """A convex primitive's row of the primitive block's sizes."""
-        names = [c.__name__ for c in PRIMITIVE_CLASSES.values() if c.primitive_kind is not None]
-        raise CollidabilityError(f"{type(self).__name__} is not a convex primitive; they are {', '.join(names)} "
-                                 "(and a HalfSpace whose motion turns)")
+        names = [c.__name__ + ("" if c.kind == "primitive" else " (one that turns)")
+                 for _, c in sorted(PRIMITIVE_CLASSES.items())]
+        raise CollidabilityError(f"{type(self).__name__} is not a convex primitive; they are {', '.join(names)}")
 
     @classmethod
     def from_packed(cls, size: np.ndarray) -> Shape:
@@ -119,6 +119,9 @@ class HalfSpace(Shape):
     """
 
     kind: ClassVar[str] = "half_space"
+    #: Its code in the primitive block, which a half-space whose motion turns packs into
+    #: (``Scene``: shapes turn there); one that does not turn keeps the half-space block.
+    primitive_kind: ClassVar[int | None] = HALF_SPACE
     normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
     def __post_init__(self) -> None:
@@ -149,11 +152,6 @@ class HalfSpace(Shape):
         import coal
 
         return coal.Halfspace(np.array(self.normal), 0.0)
-
-
-#: A half-space whose motion turns packs into the primitive block (``Scene``), where shapes turn;
-#: one that does not keeps the half-space block.
-PRIMITIVE_CLASSES[HALF_SPACE] = HalfSpace
 
 
 def _positive_lengths(values, count: int, what: str, allow_zero: bool = False) -> tuple[float, ...]:
