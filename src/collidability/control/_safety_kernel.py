@@ -22,7 +22,9 @@ from ..geometry._primitive_kernel import (
     SURFACE,
     VEC_ROWS,
     WITNESS,
+    hessian_form,
     primitive_pair,
+    support_curvature,
     tangent_basis,
 )
 
@@ -427,35 +429,34 @@ def circle_sliding(R, radii, nx, ny, nz, sx, sy, sz, ex, ey, ez, ux, uy, uz, wx,
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _tangent_form(R, radii, nx, ny, nz, x0, x1, x2, y0, y1, y2):
-    """``x^T Hs y`` with ``Hs = (Sigma - Sigma n n^T Sigma / s^2) / s`` the Hessian of the support
-    ``s(n) = sqrt(n^T Sigma n)`` of the ellipsoid (axes ``R``, semi-axes ``radii``), world frame."""
-    snx, sny, snz = _sigma_times(R, radii, nx, ny, nz)
-    sx0, sx1, sx2 = _sigma_times(R, radii, x0, x1, x2)
-    s2 = nx * snx + ny * sny + nz * snz
-    return ((sx0 * y0 + sx1 * y1 + sx2 * y2) - (x0 * snx + x1 * sny + x2 * snz) * (y0 * snx + y1 * sny + y2 * snz) / s2
-            ) / math.sqrt(s2)
+def _fill_sigma(R, radii, sigma):
+    """``sigma = R diag(radii^2) R^T`` (3, 3): an ellipsoid's matrix, world frame."""
+    for i in range(3):
+        for j in range(3):
+            sigma[i, j] = (R[i, 0] * radii[0] * radii[0] * R[j, 0] + R[i, 1] * radii[1] * radii[1] * R[j, 1]
+                           + R[i, 2] * radii[2] * radii[2] * R[j, 2])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def surface_sliding(R, radii, F, b, nx, ny, nz, d, ux, uy, uz, wx, wy, wz):
+def surface_sliding(R, radii, F, b, nx, ny, nz, d, ux, uy, uz, wx, wy, wz, sigma_a, sigma_b):
     """The surface feature's term ``g^T K^-1 g`` (>= 0), world frame, added to the plane rows'
     ``hddot`` at the normal ``n``: the normal turns as the two ellipsoids' witnesses slide
     (:func:`collidability.control.primitive_barrier.primitive_rows` derives it). ``g = P u + Hs_A
-    (w x n)``, ``K = P (Hs_A + Hs_B + d I) P`` on the plane normal to ``n`` (:func:`_tangent_form`:
-    ``Hs_A`` the link's, axes ``R``, semi-axes ``radii``; ``Hs_B`` the obstacle's, axes ``F``, ``b``),
-    ``u`` the obstacle's point velocity less the link's at the link witness, ``w`` the link's
-    angular velocity relative to the obstacle."""
+    (w x n)``, ``K = P (Hs_A + Hs_B + d I) P`` on the plane normal to ``n``
+    (:func:`~collidability.geometry._primitive_kernel.support_curvature`; ``Hs_A`` the link's, axes
+    ``R``, semi-axes ``radii``; ``Hs_B`` the obstacle's, axes ``F``, ``b``), ``u`` the obstacle's
+    point velocity less the link's at the link witness, ``w`` the link's angular velocity relative
+    to the obstacle. Work: ``sigma_a``, ``sigma_b`` (3, 3)."""
+    _fill_sigma(R, radii, sigma_a)
+    _fill_sigma(F, b, sigma_b)
+    sa0, sa1, sa2 = _sigma_times(R, radii, nx, ny, nz)
+    sb0, sb1, sb2 = _sigma_times(F, b, nx, ny, nz)
+    sa, sb = math.sqrt(nx * sa0 + ny * sa1 + nz * sa2), math.sqrt(nx * sb0 + ny * sb1 + nz * sb2)
     t0, t1, t2, r0, r1, r2 = tangent_basis(nx, ny, nz)  # t and n x t span the plane normal to n
     mx, my, mz = wy * nz - wz * ny, wz * nx - wx * nz, wx * ny - wy * nx  # w x n
-    g1 = t0 * ux + t1 * uy + t2 * uz + _tangent_form(R, radii, nx, ny, nz, t0, t1, t2, mx, my, mz)
-    g2 = r0 * ux + r1 * uy + r2 * uz + _tangent_form(R, radii, nx, ny, nz, r0, r1, r2, mx, my, mz)
-    k11 = (_tangent_form(R, radii, nx, ny, nz, t0, t1, t2, t0, t1, t2)
-           + _tangent_form(F, b, nx, ny, nz, t0, t1, t2, t0, t1, t2) + d)
-    k12 = (_tangent_form(R, radii, nx, ny, nz, t0, t1, t2, r0, r1, r2)
-           + _tangent_form(F, b, nx, ny, nz, t0, t1, t2, r0, r1, r2))
-    k22 = (_tangent_form(R, radii, nx, ny, nz, r0, r1, r2, r0, r1, r2)
-           + _tangent_form(F, b, nx, ny, nz, r0, r1, r2, r0, r1, r2) + d)
+    g1 = t0 * ux + t1 * uy + t2 * uz + hessian_form(sigma_a, sa, sa0, sa1, sa2, t0, t1, t2, mx, my, mz)
+    g2 = r0 * ux + r1 * uy + r2 * uz + hessian_form(sigma_a, sa, sa0, sa1, sa2, r0, r1, r2, mx, my, mz)
+    k11, k12, k22 = support_curvature(sigma_a, sa, sa0, sa1, sa2, sigma_b, sb, sb0, sb1, sb2, t0, t1, t2, r0, r1, r2, d)
     det = k11 * k22 - k12 * k12
     if not det > 0.0:
         return 0.0
@@ -487,6 +488,7 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     twist = np.zeros(6)
     bias = np.zeros(6)
     Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((VEC_ROWS, 4))
+    sigma_a, sigma_b = np.empty((3, 3)), np.empty((3, 3))  # the surface rows' ellipsoids, world frame
     rec = np.empty(PAIR_SIZE)
     p_local, y_local, u_local, witness, t_local = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     count = start
@@ -557,7 +559,7 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
                 drift = nx * ox + ny * oy + nz * oz - plane_kappa(R, radii[l], nx, ny, nz, rwx, rwy, rwz)
                 if feature == SURFACE:
                     drift += surface_sliding(R, radii[l], frames[o], sizes[o], nx, ny, nz, d, ux, uy, uz, rwx, rwy,
-                                             rwz)
+                                             rwz, sigma_a, sigma_b)
                 if feature == LINE:
                     qx, qy, qz = cx - positions[o, 0], cy - positions[o, 1], cz - positions[o, 2]
                     drift += line_turning(R, radii[l], nx, ny, nz, rec[FEATURE_AXIS], rec[FEATURE_AXIS + 1],

@@ -187,11 +187,9 @@ ELLIPSOID_PAIR_ITERATIONS = 40
 
 
 @njit(cache=True, error_model="numpy")
-def ellipsoid_pair_distance(ca, Ra, ra, cb, Rb, rb, z, warm, extra_steps=0):
+def ellipsoid_pair_distance(ca, Ra, ra, cb, Rb, rb, z, warm):
     """Distance of two separated ellipsoids and its witness points, by Newton on the KKT system
-    of ``min |x - y|^2 / 2`` over ``x`` in ellipsoid a and ``y`` in b; ``extra_steps`` more
-    Newton steps once the residual is below its tolerance (each squares the error: one takes the
-    distance from about 1e-13 m to rounding, for the barrier rows' derivatives).
+    of ``min |x - y|^2 / 2`` over ``x`` in ellipsoid a and ``y`` in b.
 
     ``z`` (8,) holds ``(x, y, alpha, beta)`` (the witness points, world frame, and the
     multipliers of ``g_a(x) = 0``, ``g_b(y) = 0``); with ``warm`` it is the start, else the start
@@ -235,9 +233,7 @@ def ellipsoid_pair_distance(ca, Ra, ra, cb, Rb, rb, z, warm, extra_steps=0):
         for i in range(8):
             norm = max(norm, abs(F[i]))
         if norm <= 1e-12 * scale:  # quadratic convergence: the error in z is then about 1e-24
-            if extra_steps <= 0:
-                break
-            extra_steps -= 1
+            break
         for i in range(8):
             for j in range(8):
                 Jm[i, j] = 0.0

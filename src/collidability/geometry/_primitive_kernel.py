@@ -158,11 +158,8 @@ def _point(Q, radii, a2, c, px, py, pz, iterations, local, y, ny, q, n):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _quadratic_form(sigma, n):
-    """``n^T Sigma n``."""
-    s = 0.0
-    for r in range(3):
-        s += n[r] * (sigma[r, 0] * n[0] + sigma[r, 1] * n[1] + sigma[r, 2] * n[2])
-    return s
+    """``n^T Sigma n`` (:func:`_form`)."""
+    return _form(sigma, n[0], n[1], n[2], n[0], n[1], n[2])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -287,19 +284,25 @@ def _axes_support(b, n0, n1, n2):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _support_gap(sigma, c, b, n0, n1, n2):
+def _support_gap(sigma, c, sigma_b, n0, n1, n2):
     """The support gap along the unit ``n`` from the link ellipsoid (centre ``c``, ``sigma``) to
-    the obstacle's (semi-axes ``b`` on the frame's axes, centred): ``(g, s_A, s_B)``,
+    the obstacle's (``sigma_b``, centred on the frame's origin): ``(g, s_A, s_B)``,
     ``g = min_B n . x - max_E n . x = -n . c - s_A - s_B``, ``s_X = sqrt(n^T Sigma_X n)``."""
-    sa = math.sqrt(n0 * (sigma[0, 0] * n0 + sigma[0, 1] * n1 + sigma[0, 2] * n2)
-                   + n1 * (sigma[1, 0] * n0 + sigma[1, 1] * n1 + sigma[1, 2] * n2)
-                   + n2 * (sigma[2, 0] * n0 + sigma[2, 1] * n1 + sigma[2, 2] * n2))
-    sb = _axes_support(b, n0, n1, n2)
+    sa = math.sqrt(_form(sigma, n0, n1, n2, n0, n1, n2))
+    sb = math.sqrt(_form(sigma_b, n0, n1, n2, n0, n1, n2))
     return -(n0 * c[0] + n1 * c[1] + n2 * c[2]) - sa - sb, sa, sb
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _hessian_form(sigma, s, sn0, sn1, sn2, x0, x1, x2, y0, y1, y2):
+def _form(sigma, x0, x1, x2, y0, y1, y2):
+    """``x^T Sigma y``."""
+    return (x0 * (sigma[0, 0] * y0 + sigma[0, 1] * y1 + sigma[0, 2] * y2)
+            + x1 * (sigma[1, 0] * y0 + sigma[1, 1] * y1 + sigma[1, 2] * y2)
+            + x2 * (sigma[2, 0] * y0 + sigma[2, 1] * y1 + sigma[2, 2] * y2))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def hessian_form(sigma, s, sn0, sn1, sn2, x0, x1, x2, y0, y1, y2):
     """``x^T (Sigma - Sigma n n^T Sigma / s^2) y / s``: the support ``s(n)``'s Hessian, with
     ``sn = Sigma n``."""
     sx0 = sigma[0, 0] * x0 + sigma[0, 1] * x1 + sigma[0, 2] * x2
@@ -309,10 +312,25 @@ def _hessian_form(sigma, s, sn0, sn1, sn2, x0, x1, x2, y0, y1, y2):
             / (s * s)) / s
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def support_curvature(sigma_a, sa, sna0, sna1, sna2, sigma_b, sb, snb0, snb1, snb2, t0, t1, t2, r0, r1, r2, shift):
+    """``(k11, k12, k22)``: ``K = P (Hs_A + Hs_B) P + shift P`` on the tangent basis ``(t, r)`` of
+    the plane normal to ``n`` (:func:`hessian_form`, each ellipsoid's support Hessian at ``n``;
+    ``sn = Sigma n``, ``s = sqrt(n^T Sigma n)``): the support gap's curvature across ``n``, which
+    the ellipsoid solve steps with and the surface rows' sliding term reads."""
+    k11 = (hessian_form(sigma_a, sa, sna0, sna1, sna2, t0, t1, t2, t0, t1, t2)
+           + hessian_form(sigma_b, sb, snb0, snb1, snb2, t0, t1, t2, t0, t1, t2) + shift)
+    k12 = (hessian_form(sigma_a, sa, sna0, sna1, sna2, t0, t1, t2, r0, r1, r2)
+           + hessian_form(sigma_b, sb, snb0, snb1, snb2, t0, t1, t2, r0, r1, r2))
+    k22 = (hessian_form(sigma_a, sa, sna0, sna1, sna2, r0, r1, r2, r0, r1, r2)
+           + hessian_form(sigma_b, sb, snb0, snb1, snb2, r0, r1, r2, r0, r1, r2) + shift)
+    return k11, k12, k22
+
+
 @njit(cache=True, error_model="numpy")
-def ellipsoid_support_solve(sigma, c, b, n):
-    """The link ellipsoid (centre ``c``, ``sigma``) and the obstacle ellipsoid (semi-axes ``b``
-    on the frame's axes, centred), separated: the unit normal ``n`` (3,) that maximises the
+def ellipsoid_support_solve(sigma, c, sigma_b, n):
+    """The link ellipsoid (centre ``c``, ``sigma``) and the obstacle ellipsoid (``sigma_b``,
+    centred on the frame's origin), separated: the unit normal ``n`` (3,) that maximises the
     support gap ``g(n)`` (:func:`_support_gap`), which is then their distance (strong duality);
     returns ``g``, or -1 where the solve ends with ``g <= 0`` (not separated, or not found).
 
@@ -326,13 +344,15 @@ def ellipsoid_support_solve(sigma, c, b, n):
     if length == 0.0:
         return -1.0
     n0, n1, n2 = -c[0] / length, -c[1] / length, -c[2] / length
-    g, sa, sb = _support_gap(sigma, c, b, n0, n1, n2)
+    g, sa, sb = _support_gap(sigma, c, sigma_b, n0, n1, n2)
     done = False
     for _ in range(ELLIPSOID_SUPPORT_ITERATIONS):
         sn0 = sigma[0, 0] * n0 + sigma[0, 1] * n1 + sigma[0, 2] * n2
         sn1 = sigma[1, 0] * n0 + sigma[1, 1] * n1 + sigma[1, 2] * n2
         sn2 = sigma[2, 0] * n0 + sigma[2, 1] * n1 + sigma[2, 2] * n2
-        bn0, bn1, bn2 = b[0] * b[0] * n0, b[1] * b[1] * n1, b[2] * b[2] * n2
+        bn0 = sigma_b[0, 0] * n0 + sigma_b[0, 1] * n1 + sigma_b[0, 2] * n2
+        bn1 = sigma_b[1, 0] * n0 + sigma_b[1, 1] * n1 + sigma_b[1, 2] * n2
+        bn2 = sigma_b[2, 0] * n0 + sigma_b[2, 1] * n1 + sigma_b[2, 2] * n2
         grad0 = -c[0] - sn0 / sa - bn0 / sb  # the obstacle's support point less the link's
         grad1 = -c[1] - sn1 / sa - bn1 / sb
         grad2 = -c[2] - sn2 / sa - bn2 / sb
@@ -343,13 +363,8 @@ def ellipsoid_support_solve(sigma, c, b, n):
             break
         if math.sqrt(G1 * G1 + G2 * G2) <= 1e-13 * (1.0 + length):
             done = True  # one step more, then stop
-        floor = max(g, 0.0)
-        k11 = (_hessian_form(sigma, sa, sn0, sn1, sn2, t0, t1, t2, t0, t1, t2)
-               + _hessian_form_axes(b, sb, bn0, bn1, bn2, t0, t1, t2, t0, t1, t2) + floor)
-        k12 = (_hessian_form(sigma, sa, sn0, sn1, sn2, t0, t1, t2, r0, r1, r2)
-               + _hessian_form_axes(b, sb, bn0, bn1, bn2, t0, t1, t2, r0, r1, r2))
-        k22 = (_hessian_form(sigma, sa, sn0, sn1, sn2, r0, r1, r2, r0, r1, r2)
-               + _hessian_form_axes(b, sb, bn0, bn1, bn2, r0, r1, r2, r0, r1, r2) + floor)
+        k11, k12, k22 = support_curvature(sigma, sa, sn0, sn1, sn2, sigma_b, sb, bn0, bn1, bn2, t0, t1, t2, r0, r1, r2,
+                                          max(g, 0.0))
         det = k11 * k22 - k12 * k12
         if not det > 0.0:
             return -1.0
@@ -360,7 +375,7 @@ def ellipsoid_support_solve(sigma, c, b, n):
             m0, m1, m2 = n0 + alpha * step0, n1 + alpha * step1, n2 + alpha * step2
             norm = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
             m0, m1, m2 = m0 / norm, m1 / norm, m2 / norm
-            g_try, sa_try, sb_try = _support_gap(sigma, c, b, m0, m1, m2)
+            g_try, sa_try, sb_try = _support_gap(sigma, c, sigma_b, m0, m1, m2)
             if g_try >= g - 1e-15 * (1.0 + abs(g)):
                 break
             alpha *= 0.5
@@ -369,13 +384,6 @@ def ellipsoid_support_solve(sigma, c, b, n):
         n0, n1, n2, g, sa, sb = m0, m1, m2, g_try, sa_try, sb_try
     n[0], n[1], n[2] = n0, n1, n2
     return g if g > 0.0 else -1.0
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _hessian_form_axes(b, s, bn0, bn1, bn2, x0, x1, x2, y0, y1, y2):
-    """:func:`_hessian_form` for ``Sigma = diag(b^2)`` (``bn = Sigma n``)."""
-    return (b[0] * b[0] * x0 * y0 + b[1] * b[1] * x1 * y1 + b[2] * b[2] * x2 * y2
-            - (bn0 * x0 + bn1 * x1 + bn2 * x2) * (bn0 * y0 + bn1 * y1 + bn2 * y2) / (s * s)) / s
 
 
 @njit(cache=True, error_model="numpy")
@@ -405,7 +413,11 @@ def _ellipsoid(sigma, Q, radii, c, b, vec, out):
     is exact when the support gap along the normal closes on the witnesses' distance. Feature
     :data:`SURFACE`, its point the obstacle's witness."""
     q, n, point, axis = vec[3], vec[4], vec[5], vec[6]
-    g = ellipsoid_support_solve(sigma, c, b, n)
+    sigma_b = vec[LINE_AXES: LINE_AXES + 3, :3]  # diag(b^2): the obstacle on its own axes
+    for i in range(3):
+        for j in range(3):
+            sigma_b[i, j] = b[i] * b[i] if i == j else 0.0
+    g = ellipsoid_support_solve(sigma, c, sigma_b, n)
     if g > 0.0:
         sa, sb = math.sqrt(_quadratic_form(sigma, n)), _axes_support(b, n[0], n[1], n[2])
         for i in range(3):
@@ -423,7 +435,7 @@ def _ellipsoid(sigma, Q, radii, c, b, vec, out):
         origin[i] = 0.0
         for j in range(3):
             identity[i, j] = 1.0 if i == j else 0.0
-    d = ellipsoid_pair_distance(c[:3], Q, radii, origin, identity, b, z, False, 1)
+    d = ellipsoid_pair_distance(c[:3], Q, radii, origin, identity, b, z, False)
     if d > 0.0:
         for i in range(3):
             q[i], point[i], n[i] = z[i], z[3 + i], (z[3 + i] - z[i]) / d
