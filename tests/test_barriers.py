@@ -41,7 +41,7 @@ def test_the_kinds_come_from_the_registration(panda, panda_ellipsoids):
     state = RobotState(panda).update(panda.neutral(), np.zeros(panda.nv))
     far = SceneSample(0.0, np.array([[3.0, 3.0, 3.0]]), np.zeros((1, 3)), np.array([0.1]), np.zeros(3))
     assert len(filt.filter(state, far, state.N.copy()).active_rows) == 7
-    assert filt.kernel_bundles(1)[-1].shape == (7,)
+    assert filt.kernel_bundles(1).active_rows.shape == (7,)
 
 
 class _Constant(RowBarrier):

@@ -55,7 +55,8 @@ def test_the_compiled_link_link_rows_match_coal_and_finite_differences(panda, pa
     compared = worst_dot = worst_ddot = 0.0
 
     def kernel_rows(state):
-        links, _, pairs, _, chain, params = filt.kernel_bundles(0)[:6]
+        b = filt.kernel_bundles(0)
+        links, pairs, chain, params = b.links, b.pairs, b.chain, b.params
         filt.links.update(state)
         P = len(pairs[0])
         jac, lower, h, hdot, drift = np.zeros((P, panda.nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P)
@@ -126,9 +127,28 @@ def test_an_overlapping_link_pair_takes_the_python_step(panda, panda_ellipsoids)
     far = SceneSample(0.0, np.array([[3.0, 3.0, 3.0]]), np.zeros((1, 3)), np.array([0.1]), np.zeros(3))
     record = filt.filter(state, far, state.N.copy())
     assert record.min_self_distance == pytest.approx(d.min(), abs=1e-6)  # coal's, negative
-    links, joints, pairs, user, chain, params, rows, qp, out, active = filt.kernel_bundles(1)
+    b = filt.kernel_bundles(1)
     status = _filter_kernel.filter_step(
         (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot, state.joint_poses,
-         state.J), kernel_scene(far.obstacles), links,
-        joints, pairs, user, chain, params, state.N.copy(), True, True, rows, qp, np.zeros(panda.nv), out, active)
+         state.J), kernel_scene(far.obstacles), b.links, b.joints, b.pairs, b.user, b.chain, b.params, state.N.copy(),
+        True, True, b.rows, b.qp, b.filtered, b.record, b.active_rows)
     assert status == _filter_kernel.NEEDS_PYTHON
+
+
+def test_record_slots_are_the_records_fields(panda, panda_ellipsoids):
+    """The kernel's record slots are SafetyRecord's scalar fields, each once, and a record built
+    from the slots has each field's value at its slot, of its type; the params have their size."""
+    from collidability.control.safety import record_from_kernel
+    from collidability.control.safety_settings import RECORD_SLOT_TYPES, SafetyRecord
+
+    k = _filter_kernel
+    named = [k.INTERVENED, k.INFEASIBLE, k.SOLVER_FAILED, k.MAX_SLACK, k.TASK_SLACK, k.PAIR_ROWS, k.DROPPED_ROWS,
+             k.MIN_OBSTACLE_DISTANCE, k.MIN_SELF_DISTANCE, k.SOLVE_TIME_US]
+    assert sorted(named) == list(range(k.RECORD_SIZE))
+    out = np.arange(k.RECORD_SIZE, dtype=float) + 0.25
+    record = record_from_kernel(np.zeros(7), np.ones(7), out, np.arange(7))
+    for slot, (name, kind) in enumerate(RECORD_SLOT_TYPES.items()):
+        assert getattr(record, name) == kind(out[slot]) and type(getattr(record, name)) is kind, name
+    assert record.pair_rows == int(out[k.PAIR_ROWS]) and record.min_self_distance == out[k.MIN_SELF_DISTANCE]
+    assert set(RECORD_SLOT_TYPES) | {"tau", "tau_nominal", "active_rows"} == set(SafetyRecord.__dataclass_fields__)
+    assert len(SafetyFilter(panda, panda_ellipsoids).kernel_params) == k.PARAMS_SIZE

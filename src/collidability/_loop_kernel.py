@@ -16,15 +16,17 @@ into the log's preallocated arrays. :mod:`collidability.compiled_loop` drives it
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, types
+from numba import literal_unroll, njit, types
 from numba.experimental import structref
 
 from ._kinematics_kernel import damped_pseudo_inverse, manipulability_gradient, place_points, task_jacobian_derivative
 from .control import _filter_kernel
 from .control._control_kernel import control_torque
+from .control.safety_settings import RECORD_SLOTS
 from .engines._chain_kernel import integrate_chain, state_offsets, state_terms
 from .geometry._distance_kernel import half_space_pairs, polish_ellipsoid_sphere
 from .geometry._primitive_kernel import DISTANCE, EXACT, NORMAL, WITNESS, primitive_pairs
@@ -185,23 +187,27 @@ class LogRows(NamedTuple):
     tau_nominal: np.ndarray
 
 
-class SafetyLogRows(NamedTuple):
-    """The log's ``safety_*`` arrays the kernel writes from the filter's record (:func:`_log_filter`),
-    named as their :class:`~collidability.simulation_log.SimulationLog` fields."""
+class FilterLog(NamedTuple):
+    """The log's ``safety_*`` arrays the kernel copies the filter's record into (:func:`_log_filter`):
+    ``active_rows`` (n, R), and per logged scalar of the record, ``(slot, array)``: its slot in
+    the kernel's record (``control.safety_settings.RECORD_SLOTS``) and its ``safety_<name>`` array
+    (n,) of any dtype. The owner builds it by name (:func:`filter_log`), so a new logged field of
+    the record needs no change here."""
 
-    safety_intervened: np.ndarray
-    safety_infeasible: np.ndarray
-    safety_solver_failed: np.ndarray
-    safety_max_slack: np.ndarray
-    safety_task_slack: np.ndarray
-    safety_active_rows: np.ndarray
-    safety_pair_rows: np.ndarray
-    safety_solve_time_us: np.ndarray
-    safety_min_self_distance: np.ndarray
+    active_rows: np.ndarray
+    fields: tuple
 
 
-#: The names :class:`LogRows` and :class:`SafetyLogRows` are built by, in their order.
-LOG_ROW_FIELDS, SAFETY_LOG_FIELDS = tuple(LogRows.__annotations__), tuple(SafetyLogRows.__annotations__)
+#: The names :class:`LogRows` is built by, in their order.
+LOG_ROW_FIELDS = tuple(LogRows.__annotations__)
+
+
+def filter_log(arrays: Mapping[str, np.ndarray], logged: Sequence[str]) -> FilterLog:
+    """:class:`FilterLog` on ``arrays`` (the log's arrays by name) for the record fields ``logged``
+    (each with a ``safety_<name>`` array)."""
+    return FilterLog(arrays["safety_active_rows"],
+                     tuple((RECORD_SLOTS.index(name), arrays["safety_" + name]) for name in logged
+                           if name in RECORD_SLOTS))
 
 
 @njit(cache=True, error_model="numpy")
@@ -230,7 +236,8 @@ def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain,
     :data:`SOLVE_FILTER` (the filter's whole step here), :data:`TEST_FILTER` (its QP in Python) or
     :data:`PYTHON_FILTER` (all of it in Python: the filter has a user's barriers; every step then
     returns :data:`FILTER_STEP`);
-    ``safety``: :meth:`SafetyFilter.kernel_bundles` and the filtered torque's buffer;
+    ``safety``: the filter's :class:`~collidability.control._filter_kernel.FilterBundles`
+    (:meth:`SafetyFilter.kernel_bundles`);
     ``half_spaces = (normals (K_h, 3), offsets (n, K_h), velocities (n, K_h, 3), accelerations
     (n, K_h, 3))``: the scene's half-spaces on the grid (the min-distance measure, the filter
     and, in its nearest-point reading, the collidability measure read them); ``primitives = (kinds (K_p,), sizes
@@ -241,7 +248,7 @@ def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain,
     spheres, then half-spaces, then primitives;
     ``keep_task``: the controller has a task (the hold law keeps none); ``stop_when_filtered``:
     return :data:`RUNNING` after the first step where the filter changed the torque (integrated;
-    the look-ahead's check is armed by it); ``safety_log``: the log's ``safety_*`` arrays (:class:`SafetyLogRows`).
+    the look-ahead's check is armed by it); ``safety_log``: the log's ``safety_*`` arrays (:class:`FilterLog`).
 
     The other arguments are named bundles, one per owner: ``chain`` (:class:`ChainArrays`), ``task``
     (:class:`TaskTerms`), ``desired`` (:class:`DesiredGrid`), ``spheres`` (:class:`SphereGrid`),
@@ -437,7 +444,7 @@ def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain,
                   box_bounding, box_spins[k])), links,
                 joints, pairs, user, chain, params, log_tau_nominal[k], keep_task and hold_damping < 0.0,
                 safety_mode == SOLVE_FILTER, rows, qp, filtered, out, active)
-            _log_filter(safety_log, k, filter_status, out, active)
+            _log_filter(safety_log, k, out, active)
             if filter_status == _filter_kernel.FILTERED:
                 for j in range(nv):
                     tau[j] = filtered[j]
@@ -501,20 +508,13 @@ def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain,
 
 
 @njit(cache=True, error_model="numpy")
-def _log_filter(safety_log, k, status, out, active):
-    """The filter's record at step k (:meth:`SimulationLog.record_safety` but ``tau``)."""
-    intervened, infeasible, failed, max_slack, task_slack, active_rows, pair_rows, solve_time, min_self = safety_log
-    fk = _filter_kernel
-    intervened[k] = out[fk.INTERVENED] > 0.5
-    infeasible[k] = out[fk.INFEASIBLE] > 0.5
-    failed[k] = out[fk.SOLVER_FAILED] > 0.5
-    max_slack[k] = out[fk.MAX_SLACK]
-    task_slack[k] = out[fk.TASK_SLACK]
+def _log_filter(safety_log, k, out, active):
+    """The filter's record at step k (:meth:`SimulationLog.record_safety` but ``tau``): each
+    logged slot into its array (a bool array takes ``slot != 0``, an int array the integer)."""
     for i in range(active.shape[0]):
-        active_rows[k, i] = active[i]
-    pair_rows[k] = int(out[fk.PAIR_ROWS])
-    solve_time[k] = out[fk.SOLVE_TIME_US]
-    min_self[k] = out[fk.MIN_SELF_DISTANCE]
+        safety_log.active_rows[k, i] = active[i]
+    for entry in literal_unroll(safety_log.fields):
+        entry[1][k] = out[entry[0]]
 
 
 @njit(cache=True)

@@ -33,7 +33,7 @@ from .control import _filter_kernel
 from .control.hold import HoldController
 from .control.lookahead_settings import BACKUP
 from .control.redundancy import RedundancyController, StepRecord
-from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord, no_user_rows
+from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
 from .engines import PinocchioEngine
 from .errors import DIVERGENCE_SPEED, CollidabilityError, SimulationDiverged, check_finite
 from .geometry._primitive_kernel import PAIR_SIZE
@@ -202,25 +202,13 @@ class StepKernel:
         in Python; ``PYTHON_FILTER``: the filter has a user's barriers, and runs in Python) and the filter's bundles for ``K`` obstacles (:meth:`SafetyFilter.kernel_bundles`,
         then the filtered torque's buffer)."""
         if safety is None:
-            empty = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 0)),
-                     np.zeros(0, np.int64), np.zeros((0, 0)), np.zeros((0, 3)))
-            joints = (np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0))
-            chain = (np.zeros((3, 0), np.int64), np.zeros((0, 0)), np.zeros((0, 0)))
-            rows = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)),
-                    np.zeros((0, 0), np.bool_), np.zeros((0, 0)), np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), np.zeros((0, 0)), np.zeros(0),
-                    np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64),
-                    np.zeros(0, np.int64))
-            qp = (np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
-                  np.zeros(2, np.int64))
-            bundles = (empty, joints, (np.zeros(0, np.int64), np.zeros(0, np.int64)), no_user_rows(0), chain,
-                       np.zeros(16), rows, qp, np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(ROW_KINDS), np.int64),
-                       np.zeros(0))
+            bundles = _filter_kernel.FilterBundles.empty(len(ROW_KINDS), _filter_kernel.PARAMS_SIZE)
             return _loop_kernel.NO_FILTER, bundles
         if safety.user_rows_in_python:  # a user's rows are Python's: each step's filter runs there
             mode = _loop_kernel.PYTHON_FILTER
         else:
             mode = _loop_kernel.SOLVE_FILTER if safety.compiled else _loop_kernel.TEST_FILTER
-        return mode, (*safety.kernel_bundles(K, K_h, K_p), np.zeros(safety.robot.nv))
+        return mode, safety.kernel_bundles(K, K_h, K_p)
 
     @property
     def tau(self) -> np.ndarray:
@@ -265,7 +253,7 @@ class StepKernel:
                 self.safety[0], self.safety[1], self.controller.has_task, stop_when_filtered,
                 k.CarriedState(q, v, g_prev, memory), self.buffers,
                 k.LogRows(*(measures if name == "measures" else getattr(log, name) for name in k.LOG_ROW_FIELDS)),
-                k.SafetyLogRows(*(getattr(log, name) for name in k.SAFETY_LOG_FIELDS)))
+                k.filter_log(vars(log), SAFETY_RECORD_FIELDS))
 
 
 def bundled(arguments: tuple) -> tuple:

@@ -25,6 +25,7 @@ preemption.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
@@ -43,14 +44,184 @@ from ._safety_kernel import (
 )
 from .barriers import OBSTACLE_KIND, POSITION_KIND, SELF_KIND, SPEED_KIND, TASK_KIND, TORQUE_KIND
 from .safety_qp import ACTIVE_TOLERANCE, CAP_MARGIN, INFINITE_BOUND, SLACK_CURVATURE
-from .safety_settings import SLACK_TOLERANCE
+from .safety_settings import RECORD_SLOTS, SLACK_TOLERANCE
 
 TRANSPARENT, FILTERED, NEEDS_PYTHON = 0, 1, 2  # what filter_step returns
-# the record's slots (SafetyRecord's fields)
+# the record's slots: SafetyRecord's scalar fields, in their order (RECORD_SLOTS)
 INTERVENED, INFEASIBLE, SOLVER_FAILED, MAX_SLACK, TASK_SLACK, PAIR_ROWS, DROPPED_ROWS, MIN_OBSTACLE_DISTANCE, \
-    MIN_SELF_DISTANCE, SOLVE_TIME_US = range(10)
-RECORD_SIZE = 10
-# params: SafetyFilter.kernel_params; the QP's constants are the Python QP's (safety_qp)
+    MIN_SELF_DISTANCE, SOLVE_TIME_US = (RECORD_SLOTS.index(name) for name in (
+        "intervened", "infeasible", "solver_failed", "max_slack", "task_slack", "pair_rows", "dropped_rows",
+        "min_obstacle_distance", "min_self_distance", "solve_time_us"))
+RECORD_SIZE = len(RECORD_SLOTS)
+PARAMS_SIZE = 16  # SafetyFilter.kernel_params' length; the QP's constants are the Python QP's (safety_qp)
+
+
+class FilterLinks(NamedTuple):
+    """The filter's links (owner: :class:`~collidability.control.safety.SafetyFilter`): the L
+    links with an ellipsoid, and the Lm of them that move."""
+
+    joints: np.ndarray  # (L,) int64, each link's joint
+    center_joint: np.ndarray  # (L, 3) the ellipsoid's centre in its joint's frame [m]
+    rotation_joint: np.ndarray  # (L, 3, 3) joint frame from the ellipsoid's axes
+    radii: np.ndarray  # (L, 3) semi-axes [m]
+    support: np.ndarray  # (L, nv) 0/1, the DoFs that move each link
+    moving: np.ndarray  # (Lm,) int64, the moving links' indices into the L
+    moving_support: np.ndarray  # (Lm, nv)
+    moving_radii: np.ndarray  # (Lm, 3) [m]
+
+
+class JointLimits(NamedTuple):
+    """The joint rows' bounds (:class:`~collidability.control.safety.FilterConstants`), per DoF."""
+
+    position_limited: np.ndarray  # (nv,) bool
+    q_min: np.ndarray  # (nv,) [rad or m]
+    q_max: np.ndarray
+    v_max: np.ndarray  # (nv,) [rad/s or m/s]
+    idx_q: np.ndarray  # (nv,) int64, each DoF's index into q
+    torque_limits: np.ndarray  # (nv,) [N m or N]
+
+
+class SelfPairs(NamedTuple):
+    """The checked link-link pairs, as indices into :class:`FilterLinks`."""
+
+    first: np.ndarray  # (P,) int64
+    second: np.ndarray  # (P,) int64
+
+
+class PointBoundArrays(NamedTuple):
+    """B points fixed to joint frames and R bounds on them
+    (:func:`~collidability.control._safety_kernel.point_bound_rows`); the last four are work arrays."""
+
+    joint: np.ndarray  # (B,) int64
+    local: np.ndarray  # (B, 3) the point in its joint's frame [m]
+    mask: np.ndarray  # (B, nv) 0/1
+    row_point: np.ndarray  # (R,) int64, the bound's point
+    axis: np.ndarray  # (R,) int64, 0-2: the world axis it bounds
+    sign: np.ndarray  # (R,) +1 a lower bound, -1 an upper one
+    bound: np.ndarray  # (R,) [m]
+    margin: np.ndarray  # (R,) [m]
+    weight: np.ndarray  # (R,) the slack's weight
+    kind: np.ndarray  # (R,) int64, the row kind's index
+    position: np.ndarray  # (B, 3) world [m]
+    velocity: np.ndarray  # (B, 3) world [m/s]
+    drift: np.ndarray  # (B, 3) world [m/s^2]
+    jacobian: np.ndarray  # (B, 3, nv)
+
+    @staticmethod
+    def empty(nv: int) -> PointBoundArrays:
+        """No point bound, for ``nv`` DoFs."""
+        return PointBoundArrays(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, nv)), np.zeros(0, np.int64),
+                                np.zeros(0, np.int64), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
+                                np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+                                np.zeros((0, 3, nv)))
+
+
+class UserRows(NamedTuple):
+    """A user's barrier rows at this step, E of them (:meth:`SafetyFilter.user_rows`), stacked
+    after the link-link rows; where ``points`` holds bounds, the compiled step computes those
+    rows itself into these arrays."""
+
+    jacobian: np.ndarray  # (E, nv)
+    lower: np.ndarray  # (E,)
+    h: np.ndarray  # (E,)
+    hdot: np.ndarray  # (E,)
+    weight: np.ndarray  # (E,)
+    kind: np.ndarray  # (E,) int64
+    points: PointBoundArrays
+
+    @staticmethod
+    def empty(nv: int) -> UserRows:
+        """No row and no point bound, for ``nv`` DoFs."""
+        return UserRows(np.zeros((0, nv)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64),
+                        PointBoundArrays.empty(nv))
+
+
+class FilterChain(NamedTuple):
+    """The compiled chain (:mod:`collidability.engines._chain_kernel`), for the link-link drift."""
+
+    model_int: np.ndarray
+    model_float: np.ndarray
+    work: np.ndarray
+
+
+class FilterRows(NamedTuple):
+    """Work arrays: the links placed, the link-sphere pairs (Lm, K), and the stacked rows (P:
+    ``Lm (K + K_h + K_p)`` obstacle rows, then the link-link pairs')."""
+
+    centers: np.ndarray  # (L, 3) world [m]
+    rotations: np.ndarray  # (L, 3, 3) world from the ellipsoid's axes
+    moving_centers: np.ndarray  # (Lm, 3)
+    moving_rotations: np.ndarray  # (Lm, 3, 3)
+    solved: np.ndarray  # (Lm, K) bool
+    distance: np.ndarray  # (Lm, K) [m]
+    witness: np.ndarray  # (Lm, K, 3) the link's witness point, world [m]
+    normal: np.ndarray  # (Lm, K, 3) unit, link to obstacle, world
+    jacobian: np.ndarray  # (P, nv)
+    lower: np.ndarray  # (P,)
+    h: np.ndarray  # (P,)
+    hdot: np.ndarray  # (P,)
+    drift: np.ndarray  # (P,)
+    link: np.ndarray  # (P,) int64
+    obstacle: np.ndarray  # (P,) int64
+    kind: np.ndarray  # (P,) int64
+
+    @staticmethod
+    def zeros(L: int, Lm: int, K: int, P: int, nv: int) -> FilterRows:
+        """The arrays for these counts, zero."""
+        return FilterRows(np.zeros((L, 3)), np.zeros((L, 3, 3)), np.zeros((Lm, 3)), np.zeros((Lm, 3, 3)),
+                          np.zeros((Lm, K), np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
+                          np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, np.int64),
+                          np.zeros(P, np.int64), np.zeros(P, np.int64))
+
+
+class QPBuffers(NamedTuple):
+    """The last QP solved, in :func:`~collidability.control._qp_kernel.solve_qp`'s form
+    (:meth:`SafetyFilter.qp_problem` reads it): ``min 1/2 x^T H x + g^T x``, ``l <= C x <= u``."""
+
+    H: np.ndarray  # (n, n)
+    g: np.ndarray  # (n,)
+    C: np.ndarray  # (n_in, n)
+    l: np.ndarray  # noqa: E741  (n_in,)
+    u: np.ndarray  # (n_in,)
+    x: np.ndarray  # (n,) the solution
+    z: np.ndarray  # (n_in,) the multipliers
+    sizes: np.ndarray  # (2,) int64: n, n_in of the last solve
+
+    @staticmethod
+    def zeros(n: int, n_in: int) -> QPBuffers:
+        """The buffers for up to ``n`` variables and ``n_in`` constraints, zero."""
+        return QPBuffers(np.zeros((n, n)), np.zeros(n), np.zeros((n_in, n)), np.zeros(n_in), np.zeros(n_in),
+                         np.zeros(n), np.zeros(n_in), np.zeros(2, np.int64))
+
+
+class FilterBundles(NamedTuple):
+    """Everything :func:`filter_step` reads and writes but the state and the scene
+    (:meth:`SafetyFilter.kernel_bundles`); the compiled loop's ``safety`` bundle."""
+
+    links: FilterLinks
+    joints: JointLimits
+    pairs: SelfPairs
+    user: UserRows
+    chain: FilterChain
+    params: np.ndarray  # SafetyFilter.kernel_params
+    rows: FilterRows
+    qp: QPBuffers
+    record: np.ndarray  # (RECORD_SIZE,) the record's scalars, at RECORD_SLOTS' indices
+    active_rows: np.ndarray  # (R,) int64, binding rows per kind
+    filtered: np.ndarray  # (nv,) the filtered torque
+
+    @staticmethod
+    def empty(kinds: int, params: int) -> FilterBundles:
+        """No filter: empty arrays of the same types (the compiled loop's bundle without a filter)."""
+        return FilterBundles(
+            FilterLinks(np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros((0, 3)),
+                        np.zeros((0, 0)), np.zeros(0, np.int64), np.zeros((0, 0)), np.zeros((0, 3))),
+            JointLimits(np.zeros(0, np.bool_), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64),
+                        np.zeros(0)),
+            SelfPairs(np.zeros(0, np.int64), np.zeros(0, np.int64)), UserRows.empty(0),
+            FilterChain(np.zeros((3, 0), np.int64), np.zeros((0, 0)), np.zeros((0, 0))), np.zeros(params),
+            FilterRows.zeros(0, 0, 0, 0, 0), QPBuffers.zeros(0, 0), np.zeros(RECORD_SIZE), np.zeros(kinds, np.int64),
+            np.zeros(0))
 
 
 _clock = types.ExternalFunction("clock", types.int64())  # libc; CLOCKS_PER_SEC is 1e6 on POSIX
@@ -288,37 +459,20 @@ def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom
     :data:`NEEDS_PYTHON` where the QP must run or a link-link row entered (whose Python rows use
     coal's distances).
 
-    Bundles (tuples of arrays):
+    Bundles: ``state = (M, N, q, v, J_world, dJ_world, joint_poses, J_task)``, :class:`RobotState`'s
+    arrays at (q, v) (joint Jacobians (6, nv) and their rates, joint poses (njoints, 4, 4), the
+    task Jacobian (m, nv)); ``scene = (spheres, half_spaces, primitives)``
+    (:func:`collidability.control.safety.kernel_scene`): ``(positions, velocities, accelerations,
+    radii)`` of the spheres (K, 3), (K,), ``(normals, offsets, velocities, accelerations)`` of the
+    half-spaces (K_h, 3), (K_h,), ``(kinds, sizes, positions, frames, velocities, accelerations,
+    bounding, angular velocities)`` of the primitives (:class:`collidability.obstacles.PrimitiveBlock`);
+    then the fields of :class:`FilterBundles` (``links`` :class:`FilterLinks`, ``joints``
+    :class:`JointLimits`, ``pairs`` :class:`SelfPairs`, ``user`` :class:`UserRows`, ``chain``
+    :class:`FilterChain`, ``params`` :meth:`SafetyFilter.kernel_params`, ``rows``
+    :class:`FilterRows`, ``qp`` :class:`QPBuffers`), ``tau_nom`` and ``tau`` (nv,).
 
-    - ``state = (M, N, q, v, J_world, dJ_world, joint_poses, J_task)``: :class:`RobotState`'s
-      arrays at (q, v) (joint Jacobians (6, nv) and their rates, joint poses (njoints, 4, 4),
-      the task Jacobian (m, nv));
-    - ``scene = (spheres, half_spaces, primitives)`` (:func:`collidability.control.safety.kernel_scene`):
-      ``(positions, velocities, accelerations, radii)`` of the spheres (K, 3), (K,);
-      ``(normals, offsets, velocities, accelerations)`` of the half-spaces (K_h, 3), (K_h,);
-      ``(kinds, sizes, positions, frames, velocities, accelerations, bounding, angular velocities)``
-      of the boxes, capsules and meshes (:class:`collidability.obstacles.PrimitiveBlock`);
-    - ``links = (joints, center_joint, rotation_joint, radii, support, moving, moving_support,
-      moving_radii)``: the filter's links (:class:`FilterConstants`);
-    - ``joints = (position_limited, q_min, q_max, v_max, idx_q, torque limits)``;
-    - ``pairs = (first, second)``: the checked link-link pairs;
-    - ``user = (jacobian (E, nv), lower, h, hdot, weight, kind, points)``: the user barriers' rows
-      at this step (:meth:`SafetyFilter.user_rows`), stacked after the link-link rows; or, where
-      ``points`` holds bounds (:func:`collidability.control._safety_kernel.point_bound_rows`, the
-      filter's ``PointBounds``), the rows of those computed here into these arrays;
-    - ``chain = (model_int, model_float, work)``: the compiled chain, for the link-link drift;
-    - ``params``: :meth:`SafetyFilter.kernel_params`;
-    - ``rows = (centers, rotations, moving_centers, moving_rotations, solved, distance, witness,
-      normal, jacobian, lower, h, hdot, drift, link, obstacle, kind)``: work arrays for the
-      link-sphere pairs (Lm, K) and the stacked rows (Lm (K + K_h + K_p) + pairs): the spheres',
-      the half-spaces' (:func:`collidability.control._safety_kernel.half_space_barrier_rows`),
-      the primitives' (:func:`collidability.control._safety_kernel.primitive_barrier_rows`), the
-      link-link rows;
-    - ``qp = (H, g, C, l, u, x, z, sizes)``: the last QP solved (sizes: n, rows) for
-      :meth:`SafetyFilter.qp_problem`.
-
-    ``record`` (:data:`RECORD_SIZE`,) gets the record's scalars in the slots :data:`INTERVENED`,
-    ...; ``active_rows`` the binding rows per kind (``SafetyFilter.row_kinds``: the registered
+    ``record`` (:data:`RECORD_SIZE`,) gets the record's scalars in their slots (:data:`INTERVENED`,
+    ..., in ``RECORD_SLOTS``' order); ``active_rows`` the binding rows per kind (``SafetyFilter.row_kinds``: the registered
     kinds at their indices in ``ROW_KINDS``, then the user's).
     """
     M, N, q, v, J_world, dJ_world, poses, J_task = state

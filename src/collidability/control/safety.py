@@ -139,6 +139,7 @@ from .barriers import (
 from .safety_qp import INFINITE_BOUND, SlotQP, slot_sizes, strict_safety
 from .safety_settings import (  # noqa: F401 - ROW_KINDS, PRIORITY_STEP: this module's interface too
     PRIORITY_STEP,
+    RECORD_SLOT_TYPES,
     ROW_KINDS,
     SLACK_TOLERANCE,
     SafetyRecord,
@@ -246,7 +247,7 @@ class SafetyFilter:
         # linear (exact-penalty) weights of the clearance and joint slacks; the task's is quadratic
         self._task_weight, self._pair_weight, self._joint_weight = priority_weights(settings)
         self._level_weights = {"clearance": self._pair_weight, "limit": self._joint_weight}
-        self._no_points = no_point_bounds(robot.nv)
+        self._no_points = _filter_kernel.PointBoundArrays.empty(robot.nv)
         # a user's barriers whose rows the compiled step computes itself: every one a PointBounds
         # (a subclass may compute its rows otherwise: it runs in Python)
         bounds = [(i, b, self._level_weights[b.level]) for i, b in enumerate(self.barriers)
@@ -254,7 +255,7 @@ class SafetyFilter:
         self._point_bounds = bounds if bounds and len(bounds) == len(user) else None
         # the compiled step (_filter_kernel.filter_step): the chain for the link-link rows' drift
         self._chain = ChainDynamics(robot.model) if unsupported_reason(robot.model) is None else None
-        self._kernel_arrays: dict[tuple[int, int, int], tuple] = {}  # per (sphere, half-space, primitive) count
+        self._kernel_arrays: dict[tuple[int, int, int], _filter_kernel.FilterBundles] = {}  # per (sphere, half-space, primitive) count
         self._filter_runners: dict[tuple[int, int, int], Callable] = {}  # filter_step's overload, per count
         self._kernel_qp: tuple | None = None
         self._qps: dict[int, SlotQP] = {}  # one warm-started QP per number of pair slots
@@ -299,11 +300,12 @@ class SafetyFilter:
                          s.self_clearance_margin, SELF_DRIFT_STEP, 0.0, self._task_weight, self._pair_weight,
                          self._joint_weight, float(s.priority == "safety"), float(NEWTON_ITERATIONS)])
 
-    def kernel_bundles(self, obstacle_count: int, half_space_count: int = 0, primitive_count: int = 0) -> tuple:
-        """``(links, joints, pairs, user_rows, chain, params, rows, qp, record, active_rows)``: the
-        compiled step's bundles and buffers for ``obstacle_count`` spheres, ``half_space_count``
-        half-spaces and ``primitive_count`` boxes and capsules (made once per set of counts; see
-        :func:`collidability.control._filter_kernel.filter_step`). ``user_rows`` holds no row:
+    def kernel_bundles(self, obstacle_count: int, half_space_count: int = 0,
+                       primitive_count: int = 0) -> _filter_kernel.FilterBundles:
+        """The compiled step's bundles and buffers (:class:`~collidability.control._filter_kernel.FilterBundles`)
+        for ``obstacle_count`` spheres, ``half_space_count`` half-spaces and ``primitive_count``
+        primitives (made once per set of counts; see
+        :func:`collidability.control._filter_kernel.filter_step`). Its ``user`` rows hold no row:
         :meth:`filter` hands each step's user rows over."""
         counts = (obstacle_count, half_space_count, primitive_count)
         entry = self._kernel_arrays.get(counts)
@@ -313,26 +315,23 @@ class SafetyFilter:
                                          f"continuous joints: {unsupported_reason(self.robot.model)}")
             links, c, nv, K = self.links, self.constants, self.robot.nv, obstacle_count
             L, Lm = len(links), len(c.moving)
-            link_arrays = (links.joint_ids.astype(np.int64), np.ascontiguousarray(links.center_joint),
-                           np.ascontiguousarray(links.rotation_joint), np.ascontiguousarray(links.radii),
-                           np.ascontiguousarray(c.support, dtype=float), c.moving.astype(np.int64), c.moving_support,
-                           c.moving_radii)
-            joints = (c.position_limited, c.q_min, c.q_max, c.v_max, c.idx_q.astype(np.int64), self.torque_limits)
-            pairs = (self.self_pairs.first.astype(np.int64), self.self_pairs.second.astype(np.int64))
-            chain = (self._chain.model_int, self._chain.model_float, self._chain.work)
-            P = Lm * (K + half_space_count + primitive_count) + len(pairs[0])
-            rows = (np.zeros((L, 3)), np.zeros((L, 3, 3)), np.zeros((Lm, 3)), np.zeros((Lm, 3, 3)),
-                    np.zeros((Lm, K), np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
-                    np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, np.int64),
-                    np.zeros(P, np.int64), np.zeros(P, np.int64))
-            n, n_in = 2 * nv + self.n_rows, 4 * nv + 2 * self.n_rows
-            qp = (np.zeros((n, n)), np.zeros(n), np.zeros((n_in, n)), np.zeros(n_in), np.zeros(n_in), np.zeros(n),
-                  np.zeros(n_in), np.zeros(2, np.int64))
-            entry = self._kernel_arrays[counts] = (
-                link_arrays, joints, pairs,
-                point_bounds_rows(self._point_bounds, nv) if self._point_bounds else no_user_rows(nv), chain,
-                self.kernel_params, rows, qp,
-                np.zeros(_filter_kernel.RECORD_SIZE), np.zeros(len(self.row_kinds), np.int64))
+            fk = _filter_kernel
+            pairs = fk.SelfPairs(self.self_pairs.first.astype(np.int64), self.self_pairs.second.astype(np.int64))
+            P = Lm * (K + half_space_count + primitive_count) + len(pairs.first)
+            entry = self._kernel_arrays[counts] = fk.FilterBundles(
+                links=fk.FilterLinks(links.joint_ids.astype(np.int64), np.ascontiguousarray(links.center_joint),
+                                     np.ascontiguousarray(links.rotation_joint), np.ascontiguousarray(links.radii),
+                                     np.ascontiguousarray(c.support, dtype=float), c.moving.astype(np.int64),
+                                     c.moving_support, c.moving_radii),
+                joints=fk.JointLimits(c.position_limited, c.q_min, c.q_max, c.v_max, c.idx_q.astype(np.int64),
+                                      self.torque_limits),
+                pairs=pairs,
+                user=point_bounds_rows(self._point_bounds, nv) if self._point_bounds else fk.UserRows.empty(nv),
+                chain=fk.FilterChain(self._chain.model_int, self._chain.model_float, self._chain.work),
+                params=self.kernel_params, rows=fk.FilterRows.zeros(L, Lm, K, P, nv),
+                qp=fk.QPBuffers.zeros(2 * nv + self.n_rows, 4 * nv + 2 * self.n_rows),
+                record=np.zeros(fk.RECORD_SIZE), active_rows=np.zeros(len(self.row_kinds), np.int64),
+                filtered=np.zeros(nv))
         return entry
 
     # ---- rows -------------------------------------------------------------------------------
@@ -412,17 +411,18 @@ class SafetyFilter:
         the playback and the plots draw of the filter (``controller.safety.workspace``'s box)."""
         return [region for barrier in self.barriers for region in barrier.regions()]
 
-    def user_rows(self, state: RobotState, scene: SceneSample) -> tuple:
-        """The user barriers' rows at ``state``, stacked, as the compiled step reads them:
-        ``(jacobian (E, nv), lower, h, hdot, weight, kind, points)`` with no point bound in
-        ``points`` (:func:`no_user_rows` without any barrier)."""
+    def user_rows(self, state: RobotState, scene: SceneSample) -> _filter_kernel.UserRows:
+        """The user barriers' rows at ``state``, stacked, as the compiled step reads them
+        (:class:`~collidability.control._filter_kernel.UserRows`, no point bound in its ``points``;
+        none at all without a barrier)."""
         if not self.user_barriers:
-            return no_user_rows(self.robot.nv)
+            return _filter_kernel.UserRows.empty(self.robot.nv)
         rows, weights = self._stacked_rows(self._rows[len(self._rows) - len(self.user_barriers):], state, scene)
-        return (np.ascontiguousarray(rows.jacobian, dtype=float), np.ascontiguousarray(rows.lower, dtype=float),
-                np.ascontiguousarray(rows.h, dtype=float), np.ascontiguousarray(rows.hdot, dtype=float),
-                np.ascontiguousarray(weights, dtype=float), np.ascontiguousarray(rows.kind, dtype=np.int64),
-                self._no_points)
+        return _filter_kernel.UserRows(
+            np.ascontiguousarray(rows.jacobian, dtype=float), np.ascontiguousarray(rows.lower, dtype=float),
+            np.ascontiguousarray(rows.h, dtype=float), np.ascontiguousarray(rows.hdot, dtype=float),
+            np.ascontiguousarray(weights, dtype=float), np.ascontiguousarray(rows.kind, dtype=np.int64),
+            self._no_points)
 
     # ---- the filter -------------------------------------------------------------------------
 
@@ -511,16 +511,16 @@ class SafetyFilter:
     def _filter_compiled(self, state: RobotState, scene: SceneSample, tau_nom: np.ndarray,
                          keep_task: bool) -> SafetyRecord | None:
         """:meth:`filter` by the compiled step; ``None`` where a link-link pair overlaps (coal's case)."""
-        links, joints, pairs, user, chain, params, rows, qp, out, active = self.kernel_bundles(
-            len(scene.spheres.radii), len(scene.half_spaces.offsets), len(scene.primitives.indices))
+        bundles = self.kernel_bundles(len(scene.spheres.radii), len(scene.half_spaces.offsets),
+                                      len(scene.primitives.indices))
+        user, qp, out, active, tau = bundles.user, bundles.qp, bundles.record, bundles.active_rows, bundles.filtered
         if self.user_rows_in_python:
             user = self.user_rows(state, scene)
         scene_arrays = kernel_scene(scene.obstacles)
         state_arrays = (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot,
                         state.joint_poses, self._task.jacobian(state))
-        tau = np.empty(self.robot.nv)
-        arguments = (state_arrays, scene_arrays, links, joints, pairs, user, chain, params, tau_nom, bool(keep_task),
-                     True, rows, qp, tau, out, active)
+        arguments = (state_arrays, scene_arrays, bundles.links, bundles.joints, bundles.pairs, user, bundles.chain,
+                     bundles.params, tau_nom, bool(keep_task), True, bundles.rows, qp, tau, out, active)
         # numba types the nested tuples at every call through its dispatcher (about half the call);
         # the overload itself is safe while every argument keeps its type: the scene's and the
         # user's arrays are packed contiguous here, the filter's own are fixed, the state's checked
@@ -584,21 +584,7 @@ class SafetyFilter:
         return qp.H.copy(), qp.g.copy(), qp.C.copy(), qp.l.copy(), qp.u.copy(), qp.x.copy(), qp.z.copy()
 
 
-def no_user_rows(nv: int) -> tuple:
-    """The compiled step's ``user_rows`` bundle with no row, for ``nv`` joints."""
-    return (np.zeros((0, nv)), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64),
-            no_point_bounds(nv))
-
-
-def no_point_bounds(nv: int) -> tuple:
-    """The ``user_rows`` bundle's ``points`` with no point bound
-    (:func:`collidability.control._safety_kernel.point_bound_rows`)."""
-    return (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, nv)), np.zeros(0, np.int64), np.zeros(0, np.int64),
-            np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)),
-            np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3, nv)))
-
-
-def point_bounds_rows(barriers: Sequence[tuple[int, PointBounds, float]], nv: int) -> tuple:
+def point_bounds_rows(barriers: Sequence[tuple[int, PointBounds, float]], nv: int) -> _filter_kernel.UserRows:
     """The compiled step's ``user_rows`` bundle that computes the rows of ``barriers``
     (``(kind index, bound barrier, slack weight)``) itself: buffers for every bound, and its
     ``points``."""
@@ -616,12 +602,14 @@ def point_bounds_rows(barriers: Sequence[tuple[int, PointBounds, float]], nv: in
         weights += [weight] * len(axis)
         kinds += [index] * len(axis)
     B, R = len(joints), len(axes)
-    points = (np.array(joints, dtype=np.int64), np.array(local, dtype=float).reshape(B, 3),
-              np.ascontiguousarray(np.array(masks, dtype=float).reshape(B, nv)), np.array(row_point, dtype=np.int64),
-              np.array(axes, dtype=np.int64), np.array(signs, dtype=float), np.array(bounds, dtype=float),
-              np.array(margins, dtype=float), np.array(weights, dtype=float), np.array(kinds, dtype=np.int64),
-              np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3, nv)))
-    return (np.zeros((R, nv)), np.zeros(R), np.zeros(R), np.zeros(R), np.zeros(R), np.zeros(R, np.int64), points)
+    points = _filter_kernel.PointBoundArrays(
+        np.array(joints, dtype=np.int64), np.array(local, dtype=float).reshape(B, 3),
+        np.ascontiguousarray(np.array(masks, dtype=float).reshape(B, nv)), np.array(row_point, dtype=np.int64),
+        np.array(axes, dtype=np.int64), np.array(signs, dtype=float), np.array(bounds, dtype=float),
+        np.array(margins, dtype=float), np.array(weights, dtype=float), np.array(kinds, dtype=np.int64),
+        np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3, nv)))
+    return _filter_kernel.UserRows(np.zeros((R, nv)), np.zeros(R), np.zeros(R), np.zeros(R), np.zeros(R),
+                                   np.zeros(R, np.int64), points)
 
 
 def kernel_scene(obstacles: ObstacleSample) -> tuple:
@@ -640,12 +628,7 @@ def kernel_scene(obstacles: ObstacleSample) -> tuple:
 
 
 def record_from_kernel(tau_nominal: np.ndarray, tau: np.ndarray, out: np.ndarray, active: np.ndarray) -> SafetyRecord:
-    """The :class:`SafetyRecord` of the compiled step's outputs (its ``record`` and ``active_rows``)."""
-    k = _filter_kernel
-    return SafetyRecord(tau.copy(), tau_nominal.copy(), intervened=bool(out[k.INTERVENED]),
-                        active_rows=active.astype(int), max_slack=float(out[k.MAX_SLACK]),
-                        task_slack=float(out[k.TASK_SLACK]), infeasible=bool(out[k.INFEASIBLE]),
-                        solver_failed=bool(out[k.SOLVER_FAILED]), solve_time_us=float(out[k.SOLVE_TIME_US]),
-                        pair_rows=int(out[k.PAIR_ROWS]), dropped_rows=int(out[k.DROPPED_ROWS]),
-                        min_obstacle_distance=float(out[k.MIN_OBSTACLE_DISTANCE]),
-                        min_self_distance=float(out[k.MIN_SELF_DISTANCE]))
+    """The :class:`SafetyRecord` of the compiled step's outputs (its ``record``, whose slots are
+    :data:`~collidability.control.safety_settings.RECORD_SLOTS`, and ``active_rows``)."""
+    return SafetyRecord(tau.copy(), tau_nominal.copy(), active_rows=active.astype(int),
+                        **{name: kind(out[slot]) for slot, (name, kind) in enumerate(RECORD_SLOT_TYPES.items())})

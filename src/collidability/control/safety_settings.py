@@ -6,7 +6,7 @@ outcome; :func:`priority_weights` turns ``priority`` into the QP's weights.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Literal
 
 import numpy as np
@@ -127,6 +127,13 @@ class SafetyRecord:
     dropped_rows: int = 0
     min_obstacle_distance: float = np.inf
     min_self_distance: float = np.inf
+
+
+_SCALAR_TYPES = {"bool": bool, "int": int, "float": float}
+#: :class:`SafetyRecord`'s scalar fields and their types, in their order: the compiled step's
+#: record slots (``control/_filter_kernel.py``), its record and its log are read by these names.
+RECORD_SLOT_TYPES = {f.name: _SCALAR_TYPES[str(f.type)] for f in fields(SafetyRecord) if str(f.type) in _SCALAR_TYPES}
+RECORD_SLOTS = tuple(RECORD_SLOT_TYPES)
 
 
 def priority_weights(settings: SafetySettings) -> tuple[float, float, float]:
