@@ -11,6 +11,8 @@ spheres, as ratios measured in one run.
   moving spheres; with the same 10 spheres plus a table and a wall (two half-spaces); with them
   plus a table and 6 boxes (issue 25's scene); and with the same boards as convex meshes of their
   corners, against ``computeAllTerms``.
+- ``compute`` with the min-distance measure and the filter (10 spheres, a table, 6 boxes), its
+  pairs solved once a step (the filter reading the measure's pass) and solved twice.
 - The look-ahead's distances to 3 moving shapes (a box, a capsule, a mesh) along 50 predicted
   poses: one compiled call against the proximity pass pose by pose.
 - The compiled solve of one convex mesh against 7 link ellipsoids, by its corner count (geodesic
@@ -180,8 +182,41 @@ def main() -> None:
     for name in ("a table and a wall", "a table and 6 boxes", "a table and 6 boxes as meshes"):
         print(f"\nwith {name} / with the spheres alone: "
               f"{base[f'compute + filter, 10 spheres, {name}'] / base['compute + filter, 10 spheres']:.2f}")
+    _shared_pass(robot, ellipsoids, scene, v)
     _lookahead_distances(rng)
     _mesh_corners(box_pair_us)
+
+
+def _shared_pass(robot, ellipsoids, scene, v) -> None:
+    """``compute`` with the min-distance measure and the filter, 10 moving spheres, a table and 6
+    boxes: the filter's rows reading the measure's pass (each pair solved once a step) against
+    the same step with the sharing turned off (the rows solve their pairs again)."""
+    from collidability.compiled_loop import StepKernel
+    from collidability.measures import MinDistanceMeasure
+
+    rows = []
+    share = StepKernel._share_the_pass
+    for name, sharing in (("compute + filter + min-distance, pass shared", share),
+                          ("compute + filter + min-distance, solved twice", lambda self: None)):
+        StepKernel._share_the_pass = sharing  # type: ignore[method-assign]
+        try:
+            measure = MinDistanceMeasure(robot, ellipsoids)
+            law = RedundancyController(robot, [Subtask(measure, -0.05)])
+            path = MinimumJerkLine(RobotState(robot).update(PANDA_Q, v).ee_position, [0.0, 0.1, 0.0], 2.0)
+            ctrl = ReactiveController(robot, law, path, Scene(_spheres(scene, 10) + _shelf()),
+                                      SafetyFilter(robot, ellipsoids))
+            assert ctrl.compiled_step() is not None, ctrl.compiled_reason
+            calls = [0]
+
+            def step(ctrl=ctrl, calls=calls):
+                calls[0] += 1
+                ctrl.compute(1e-3 * (calls[0] % 50), PANDA_Q, v)
+
+            rows.append((name, per_call_us(step, number=200)))
+        finally:
+            StepKernel._share_the_pass = share  # type: ignore[method-assign]
+    print_table("One solve per pair and step: the min-distance measure's pass read by the filter", rows,
+                "compute + filter + min-distance, solved twice")
 
 
 def _mesh_corners(box_pair_us: float) -> None:

@@ -324,3 +324,32 @@ def test_an_interrupt_between_chunks_keeps_every_step_computed():
     full = build_experiment(_config("choi_kim_4link"), duration=2.0, loop="python")
     reference = full.simulator.run(full.q0, full.v0, 2.0)
     _assert_same_log(reference.truncated_to(log.steps), log)
+
+
+@pytest.mark.parametrize("stem", ["panda_crossing", "panda_shelf"])
+def test_the_min_distance_pass_serves_the_filters_rows_and_the_run_matches(stem):
+    """With the min-distance measure and the filter, the compiled step solves each link-obstacle
+    pair once: the filter's moving links that the measure holds read the measure's pass (spheres'
+    pairs, and the shelf's boxes' records), and the run matches the Python loop's, which solves
+    them twice. With the collidability measure there is no pass to share."""
+    from collidability.compiled_loop import StepKernel
+
+    experiment = build_experiment(_config(stem), measure="min_distance", safety=True, duration=1.5)
+    reactive = experiment.simulator.reactive
+    sample = reactive.obstacles.sample(0.0)
+    counts = (len(sample.spheres.radii), len(sample.half_spaces.offsets), len(sample.primitives.indices))
+    kernel = StepKernel(reactive, reactive.state.chain, *counts)
+    shared = kernel.safety[1].shared
+    measure_links = next(s.measure for s in reactive.controller.subtasks if s.measure.name == "min_distance").links
+    filter_links = reactive.safety.links
+    for i, li in enumerate(reactive.safety.constants.moving):
+        name = filter_links.names[li]
+        assert shared.link[i] == (measure_links.names.index(name) if name in measure_links.names else -1)
+    assert (shared.link >= 0).sum() >= 7
+    assert shared.distance is kernel.buffers.distances and shared.records is kernel.primitive_records
+    a, b = _both(experiment, experiment.duration)
+    assert b.safety_intervened.any()
+    _assert_same_log(a, b)
+    other = build_experiment(_config(stem), measure="collidability", safety=True)
+    reactive = other.simulator.reactive
+    assert (StepKernel(reactive, reactive.state.chain, *counts).safety[1].shared.link == -1).all()

@@ -131,7 +131,7 @@ def test_an_overlapping_link_pair_takes_the_python_step(panda, panda_ellipsoids)
     status = _filter_kernel.filter_step(
         (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot, state.joint_poses,
          state.J), kernel_scene(far.obstacles), b.links, b.joints, b.pairs, b.user, b.chain, b.params, state.N.copy(),
-        True, True, b.rows, b.qp, b.filtered, b.record, b.active_rows)
+        True, True, b.rows, b.qp, b.filtered, b.record, b.active_rows, b.shared)
     assert status == _filter_kernel.NEEDS_PYTHON
 
 

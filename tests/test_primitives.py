@@ -372,7 +372,7 @@ def test_primitive_barrier_derivatives_match_central_differences_on_every_featur
 def test_the_compiled_rows_equal_the_numpy_rows(kind, turning, panda, panda_ellipsoids):
     """Every pair's row (select off), in the same order: Jacobian, bound, h, hdot and drift
     (translating shapes, and turning ones)."""
-    from collidability.control._safety_kernel import primitive_barrier_rows
+    from collidability.control._safety_kernel import SharedPairs, primitive_barrier_rows
     from collidability.control.safety import kernel_scene
 
     filt = SafetyFilter(panda, panda_ellipsoids)
@@ -389,15 +389,38 @@ def test_the_compiled_rows_equal_the_numpy_rows(kind, turning, panda, panda_elli
         link, obstacle, smallest = np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros(1)
         params = np.array([filt.settings.clearance_margin, filt.settings.barrier_gain,
                            filt.settings.activation_distance, filt.settings.horizon, 0.0])
-        count = primitive_barrier_rows(state.joint_jacobians, state.joint_jacobians_dot, state.v,
-                                       filt.constants.moving_support, np.ascontiguousarray(filt.links.centers[moving]),
-                                       np.ascontiguousarray(filt.links.rotations[moving]), filt.constants.moving_radii,
-                                       *boxes, params, 40, 0, jacobian, lower, h, hdot, drift, link, obstacle, smallest)
+        centers = np.ascontiguousarray(filt.links.centers[moving])
+        rotations = np.ascontiguousarray(filt.links.rotations[moving])
+
+        buffers = (jacobian, lower, h, hdot, drift, link, obstacle, smallest)
+
+        def rows(shared, centers=centers, rotations=rotations, state=state, boxes=boxes, params=params,
+                 buffers=buffers):
+            count = primitive_barrier_rows(state.joint_jacobians, state.joint_jacobians_dot, state.v,
+                                           filt.constants.moving_support, centers, rotations,
+                                           filt.constants.moving_radii, *boxes, params, 40, 0, *buffers, shared)
+            return count, [a[:count].copy() for a in buffers[:6]]
+
+        count, solved = rows(SharedPairs.none(len(moving)))
         assert count == P == len(reference.h)
-        for ours, theirs in ((jacobian, reference.jacobian), (lower, reference.lower), (h, reference.h),
-                             (hdot, reference.hdot), (drift, reference.drift)):
+        for ours, theirs in zip(solved, (reference.jacobian, reference.lower, reference.h, reference.hdot,
+                                         reference.drift)):
             assert np.allclose(ours, theirs, rtol=1e-12, atol=1e-12)
         assert np.array_equal(link, reference.pairs[:, 0]) and smallest[0] == pytest.approx(least, abs=1e-15)
+        # the step's pass (the min-distance measure's records, links in reverse order) read in place of
+        # the solve: the same rows, bit for bit; and read indeed (a record moved 1 mm moves h by 1 mm)
+        order = np.arange(len(moving))[::-1]
+        records = np.zeros((len(moving), len(boxes[0]), PAIR_SIZE))
+        primitive_pairs(np.ascontiguousarray(centers[order]), np.ascontiguousarray(rotations[order]),
+                        np.ascontiguousarray(filt.constants.moving_radii[order]), np.ones(len(moving), np.int64),
+                        boxes[0], boxes[1], boxes[2], boxes[3], 40, records)
+        shared = SharedPairs(order.copy(), np.ones(1, np.bool_), np.zeros((0, 0), np.bool_), np.zeros((0, 0)),
+                             np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), records)
+        count_shared, read = rows(shared)
+        assert count_shared == count and all(np.array_equal(a, b) for a, b in zip(read, solved))
+        records[0, 0, DISTANCE] += 1e-3
+        moved = (len(moving) - 1) * len(boxes[0])  # the row of the last moving link and the first shape
+        assert rows(shared)[1][2][moved] == pytest.approx(solved[2][moved] + 1e-3, abs=1e-12)
 
 
 def test_the_compiled_filter_step_keeps_the_references_box_rows(panda, panda_ellipsoids):

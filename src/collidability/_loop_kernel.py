@@ -313,6 +313,8 @@ def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain,
         # g = sum_s alpha_s grad m_s (Section 4); the hold law has no subtasks
         for j in range(nv):
             g[j] = 0.0
+        shared_fresh = safety.shared.fresh
+        shared_fresh[0] = False  # the min-distance measure's pass, once solved this step, serves the filter
         penetrating = 0
         speed_limited = False
         if hold_damping >= 0.0:  # as HoldController: no g, no gdot; the paper's law resumes afresh
@@ -375,6 +377,7 @@ def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain,
                                     witness[li, col, i] = records[li, o, WITNESS + i]
                                     normals[li, col, i] = records[li, o, NORMAL + i]
                     if L > 0 and K + K_h + K_p > 0:
+                        shared_fresh[0] = True
                         for li in range(L):
                             for o in range(K + K_h + K_p):
                                 if distances[li, o] <= 0.0:
@@ -429,7 +432,7 @@ def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain,
         if not math.isfinite(total):
             return k, BAD_TORQUE
         filter_status = _filter_kernel.TRANSPARENT
-        links, joints, pairs, user, chain, params, rows, qp, out, active, filtered = safety
+        links, joints, pairs, user, chain, params, rows, qp, out, active, filtered, shared = safety
         if safety_mode != NO_FILTER:
             for j in range(nv):
                 log_tau_nominal[k, j] = tau[j]
@@ -443,7 +446,7 @@ def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain,
                  (box_kinds, box_sizes, box_positions[k], box_frames[k], box_velocities[k], box_accelerations[k],
                   box_bounding, box_spins[k])), links,
                 joints, pairs, user, chain, params, log_tau_nominal[k], keep_task and hold_damping < 0.0,
-                safety_mode == SOLVE_FILTER, rows, qp, filtered, out, active)
+                safety_mode == SOLVE_FILTER, rows, qp, filtered, out, active, shared)
             _log_filter(safety_log, k, out, active)
             if filter_status == _filter_kernel.FILTERED:
                 for j in range(nv):

@@ -30,6 +30,8 @@ import numpy as np
 from . import _loop_kernel
 from ._kernel_cache import call_cached
 from .control import _filter_kernel
+from .control._filter_kernel import FilterLinks
+from .control._safety_kernel import SharedPairs
 from .control.hold import HoldController
 from .control.lookahead_settings import BACKUP
 from .control.redundancy import RedundancyController, StepRecord
@@ -194,6 +196,23 @@ class StepKernel:
             np.zeros(nv), np.zeros(nv), np.zeros(m), np.zeros(nv), np.zeros(nv), np.zeros(nv), np.zeros(nv),
             np.zeros(robot.nq), np.zeros(nv))  # ..., tau, q_next (nq: a continuous joint takes two), v_next
         self.safety = self._safety_arrays(reactive.safety, K, K_h, K_p)
+        if isinstance(obstacle_measure, MinDistanceMeasure):
+            self._share_the_pass()
+
+    def _share_the_pass(self) -> None:
+        """The min-distance measure's pass serves the filter's rows (one solve per pair and step):
+        each moving filter link whose ellipsoid is one of the measure's reads that link's pairs
+        (:class:`~collidability.control._safety_kernel.SharedPairs`)."""
+        mode, bundles = self.safety
+        if mode not in (_loop_kernel.SOLVE_FILTER, _loop_kernel.TEST_FILTER) or \
+                int(bundles.params[_filter_kernel.NEWTON_ITERATIONS_PARAM]) != NEWTON_ITERATIONS:
+            return
+        link = shared_links(bundles.links, self.links)
+        if (link >= 0).any():
+            b = self.buffers
+            shared = SharedPairs(link, np.zeros(1, np.bool_), b.solved, b.distances, b.witness, b.normals,
+                                 self.primitive_records)
+            self.safety = mode, bundles.reading(shared)
 
     @staticmethod
     def _safety_arrays(safety: SafetyFilter | None, K: int, K_h: int, K_p: int) -> tuple:
@@ -265,6 +284,22 @@ def bundled(arguments: tuple) -> tuple:
     return (safety_mode, keep_task, stop_when_filtered,
             _loop_kernel.StepBundles(chain, task, desired, spheres, half_spaces, primitives, subtasks, law, at, safety,
                                      carried, buffers, log, safety_log))
+
+
+def shared_links(filter_links: FilterLinks, measure_links: tuple) -> np.ndarray:
+    """(Lm,) for each moving link of the filter, the index of the same ellipsoid (its joint, centre,
+    axes and semi-axes, exactly) among the measure's links ``(joints, center_joint, rotation_joint,
+    radii, ...)``, or -1."""
+    joints, centers, rotations, radii = measure_links[:4]
+    link = np.full(len(filter_links.moving), -1, np.int64)
+    for i, li in enumerate(filter_links.moving):
+        for j in range(len(joints)):
+            if joints[j] == filter_links.joints[li] and np.array_equal(centers[j], filter_links.center_joint[li]) \
+                    and np.array_equal(rotations[j], filter_links.rotation_joint[li]) \
+                    and np.array_equal(radii[j], filter_links.radii[li]):
+                link[i] = j
+                break
+    return link
 
 
 def primitive_grid(block: PrimitiveBlock) -> tuple:

@@ -17,8 +17,10 @@ box or a capsule is solved by the compiled active-set iteration with a duality c
 (:mod:`collidability.geometry._primitive_kernel`); a pair it does not certify (penetration)
 goes to coal, at coal's default EPA tolerance (the tight one returns wrong depths for boxes
 without failing), or keeps the kernel's conservative plane bound with ``push_out``. The links'
-real collision geometry (meshes as convex hulls) is always coal's. The compiled loop and the filter kernel call
-the same per-pair solver (:func:`collidability.geometry._distance_kernel.polish_pair`).
+real collision geometry (meshes as convex hulls) is always coal's. The compiled step and the filter kernel call
+the same per-pair solver (:func:`collidability.geometry._distance_kernel.polish_pair`), and in
+the compiled step the min-distance measure's pairs serve the filter's rows
+(:class:`collidability.control._safety_kernel.SharedPairs`): one solve per pair and step.
 """
 
 from __future__ import annotations

@@ -35,6 +35,7 @@ from ..engines._chain_kernel import integrate_configuration, joint_placements
 from ..geometry._distance_kernel import ellipsoid_pair_distance
 from ._qp_kernel import SOLVED, solve_qp
 from ._safety_kernel import (
+    SharedPairs,
     half_space_barrier_rows,
     obstacle_barrier_rows,
     point_bound_rows,
@@ -54,6 +55,7 @@ INTERVENED, INFEASIBLE, SOLVER_FAILED, MAX_SLACK, TASK_SLACK, PAIR_ROWS, DROPPED
         "min_obstacle_distance", "min_self_distance", "solve_time_us"))
 RECORD_SIZE = len(RECORD_SLOTS)
 PARAMS_SIZE = 16  # SafetyFilter.kernel_params' length; the QP's constants are the Python QP's (safety_qp)
+NEWTON_ITERATIONS_PARAM = 15  # its slot of the pair solver's iterations
 
 
 class FilterLinks(NamedTuple):
@@ -209,6 +211,11 @@ class FilterBundles(NamedTuple):
     record: np.ndarray  # (RECORD_SIZE,) the record's scalars, at RECORD_SLOTS' indices
     active_rows: np.ndarray  # (R,) int64, binding rows per kind
     filtered: np.ndarray  # (nv,) the filtered torque
+    shared: SharedPairs  # the step's pass, where the compiled step shares it (SharedPairs.none: not)
+
+    def reading(self, shared: SharedPairs) -> FilterBundles:
+        """The same bundles, their rows reading the step's pass ``shared``."""
+        return self._replace(shared=shared)
 
     @staticmethod
     def empty(kinds: int, params: int) -> FilterBundles:
@@ -221,7 +228,7 @@ class FilterBundles(NamedTuple):
             SelfPairs(np.zeros(0, np.int64), np.zeros(0, np.int64)), UserRows.empty(0),
             FilterChain(np.zeros((3, 0), np.int64), np.zeros((0, 0)), np.zeros((0, 0))), np.zeros(params),
             FilterRows.zeros(0, 0, 0, 0, 0), QPBuffers.zeros(0, 0), np.zeros(RECORD_SIZE), np.zeros(kinds, np.int64),
-            np.zeros(0))
+            np.zeros(0), SharedPairs.none(0))
 
 
 _clock = types.ExternalFunction("clock", types.int64())  # libc; CLOCKS_PER_SEC is 1e6 on POSIX
@@ -451,7 +458,7 @@ def _solve(M, J_task, use_task, task_weight, a_nom, N, limit, lo, hi, jacobian, 
 
 @njit(cache=True, error_model="numpy")
 def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom, keep_task, solve, rows, qp, tau,
-                record, active_rows):
+                record, active_rows, shared):
     """One step of :meth:`SafetyFilter.filter`; returns :data:`TRANSPARENT` (``tau = tau_nom``),
     :data:`FILTERED` (the QP ran) or :data:`NEEDS_PYTHON` (a link-link pair overlaps: coal's case;
     nothing is written then but ``record``'s distances). Without ``solve`` (a filter whose QP
@@ -469,7 +476,8 @@ def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom
     then the fields of :class:`FilterBundles` (``links`` :class:`FilterLinks`, ``joints``
     :class:`JointLimits`, ``pairs`` :class:`SelfPairs`, ``user`` :class:`UserRows`, ``chain``
     :class:`FilterChain`, ``params`` :meth:`SafetyFilter.kernel_params`, ``rows``
-    :class:`FilterRows`, ``qp`` :class:`QPBuffers`), ``tau_nom`` and ``tau`` (nv,).
+    :class:`FilterRows`, ``qp`` :class:`QPBuffers`), ``tau_nom`` and ``tau`` (nv,), and
+    ``shared`` (:class:`SharedPairs`): the step's pass, whose pairs the rows read where it is fresh.
 
     ``record`` (:data:`RECORD_SIZE`,) gets the record's scalars in their slots (:data:`INTERVENED`,
     ..., in ``RECORD_SLOTS``' order); ``active_rows`` the binding rows per kind (``SafetyFilter.row_kinds``: the registered
@@ -514,8 +522,8 @@ def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom
     if K > 0 and Lm > 0:
         count = obstacle_barrier_rows(J_world, dJ_world, v, moving_support, moving_centers, moving_rotations,
                                       moving_radii, positions, velocities, accelerations, obstacle_radii, row_params,
-                                      int(params[15]), solved, distance, witness, normal, jacobian, lower, h, hdot,
-                                      drift, link_out, obstacle_out)
+                                      int(params[NEWTON_ITERATIONS_PARAM]), solved, distance, witness, normal, jacobian, lower, h, hdot,
+                                      drift, link_out, obstacle_out, shared)
         best = np.inf
         for i in range(Lm):
             for o in range(K):
@@ -532,8 +540,8 @@ def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom
         least = np.empty(1)
         count = primitive_barrier_rows(J_world, dJ_world, v, moving_support, moving_centers, moving_rotations,
                                        moving_radii, box_kinds, box_sizes, box_positions, frames, box_velocities,
-                                       box_accelerations, bounding, box_spins, row_params, int(params[15]), count,
-                                       jacobian, lower, h, hdot, drift, link_out, obstacle_out, least)
+                                       box_accelerations, bounding, box_spins, row_params, int(params[NEWTON_ITERATIONS_PARAM]), count,
+                                       jacobian, lower, h, hdot, drift, link_out, obstacle_out, least, shared)
         record[MIN_OBSTACLE_DISTANCE] = min(record[MIN_OBSTACLE_DISTANCE], least[0])
     for r in range(count):
         kind[r] = OBSTACLE_KIND

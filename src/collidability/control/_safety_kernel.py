@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -27,6 +28,28 @@ from ..geometry._primitive_kernel import (
     support_curvature,
     tangent_basis,
 )
+
+
+class SharedPairs(NamedTuple):
+    """The step's proximity pass, where the min-distance measure solved it this step: the filter's
+    sphere and primitive rows read its pairs in place of solving them again, so each pair is
+    solved once per step (:func:`obstacle_barrier_rows`,
+    :func:`primitive_barrier_rows`). The pass holds the
+    measure's L_s links; the half-spaces' closed form is evaluated where it is read."""
+
+    link: np.ndarray  # (Lm,) int64: each moving filter link's row in the pass (the same ellipsoid), or -1
+    fresh: np.ndarray  # (1,) bool: the pass holds this step's pairs (the step sets it)
+    solved: np.ndarray  # (L_s, K_all) bool, the spheres' columns first
+    distance: np.ndarray  # (L_s, K_all) [m]
+    witness: np.ndarray  # (L_s, K_all, 3) the link's witness point, world [m]
+    normal: np.ndarray  # (L_s, K_all, 3) unit, link to obstacle, world
+    records: np.ndarray  # (L_s, K_p, PAIR_SIZE) the primitives' pair records (geometry._primitive_kernel)
+
+    @staticmethod
+    def none(Lm: int) -> SharedPairs:
+        """No pass to read: every pair is solved where its row is built."""
+        return SharedPairs(np.full(Lm, -1, np.int64), np.zeros(1, np.bool_), np.zeros((0, 0), np.bool_),
+                           np.zeros((0, 0)), np.zeros((0, 0, 3)), np.zeros((0, 0, 3)), np.zeros((0, 0, PAIR_SIZE)))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -63,7 +86,7 @@ def point_drift(twist, bias, px, py, pz, vx, vy, vz):
 @njit(cache=True, error_model="numpy")
 def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle_positions, obstacle_velocities,
                           obstacle_accelerations, obstacle_radii, params, iterations, solved, distance, witness,
-                          normal, jacobian, lower, h_out, hdot_out, drift_out, link_out, obstacle_out):
+                          normal, jacobian, lower, h_out, hdot_out, drift_out, link_out, obstacle_out, shared):
     """Every pair's distance, then the rows of the pairs that enter; returns how many entered.
 
     With ``select``, a broad phase first bounds each pair: the centre distance less the largest
@@ -77,6 +100,10 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     support (L, nv); centers, radii (L, 3); rotations (L, 3, 3); obstacles (K, 3) and (K,);
     buffers solved, distance (L, K), witness, normal (L, K, 3); rows jacobian (L K, nv), the
     rest (L K,). A pair's row: ``jacobian qddot >= lower``, with ``hddot = drift + jacobian qddot``.
+
+    ``shared`` (:class:`SharedPairs`): where it is fresh,
+    a link it holds (``shared.link[l] >= 0``) takes its pairs from it, the same solver's result,
+    with no broad phase and no solve (its distances are then exact at every range).
     """
     margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
     L, K = centers.shape[0], obstacle_positions.shape[0]
@@ -87,26 +114,33 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     u_local = np.zeros(3)
     scratch = np.empty((4, 3))
     count = 0
+    use_shared = shared.fresh[0]
     for l in range(L):
         masked_twist(J, dJ, v, support[l], twist, bias)
         wx, wy, wz = twist[3], twist[4], twist[5]
         R = rotations[l]
         reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
+        row = shared.link[l] if use_shared else -1
         for o in range(K):
             cx, cy, cz = obstacle_positions[o, 0], obstacle_positions[o, 1], obstacle_positions[o, 2]
-            if select:  # broad phase: a pair whose distance bound keeps it out costs no Newton solve
-                ex, ey, ez = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
-                bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - obstacle_radii[o] - margin
-                if bound > activation:
-                    ux = obstacle_velocities[o, 0] - (twist[0] + wy * cz - wz * cy)
-                    uy = obstacle_velocities[o, 1] - (twist[1] + wz * cx - wx * cz)
-                    uz = obstacle_velocities[o, 2] - (twist[2] + wx * cy - wy * cx)
-                    if bound > math.sqrt(ux * ux + uy * uy + uz * uz) * horizon:  # |hdot| <= |u|
-                        solved[l, o] = True
-                        distance[l, o] = bound + margin  # a lower bound of the distance
-                        continue
-            polish_pair(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, l, o, scratch,
-                        solved, distance, witness, normal)
+            if row >= 0:  # the step's pass solved it
+                solved[l, o], distance[l, o] = shared.solved[row, o], shared.distance[row, o]
+                for i in range(3):
+                    witness[l, o, i], normal[l, o, i] = shared.witness[row, o, i], shared.normal[row, o, i]
+            else:
+                if select:  # broad phase: a pair whose distance bound keeps it out costs no Newton solve
+                    ex, ey, ez = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
+                    bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - obstacle_radii[o] - margin
+                    if bound > activation:
+                        ux = obstacle_velocities[o, 0] - (twist[0] + wy * cz - wz * cy)
+                        uy = obstacle_velocities[o, 1] - (twist[1] + wz * cx - wx * cz)
+                        uz = obstacle_velocities[o, 2] - (twist[2] + wx * cy - wy * cx)
+                        if bound > math.sqrt(ux * ux + uy * uy + uz * uz) * horizon:  # |hdot| <= |u|
+                            solved[l, o] = True
+                            distance[l, o] = bound + margin  # a lower bound of the distance
+                            continue
+                polish_pair(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, l, o, scratch,
+                            solved, distance, witness, normal)
             if not solved[l, o]:  # a centre on the medial axis, deep inside: push straight out
                 dx, dy, dz = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
                 length = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -466,7 +500,7 @@ def surface_sliding(R, radii, F, b, nx, ny, nz, d, ux, uy, uz, wx, wy, wz, sigma
 @njit(cache=True, error_model="numpy")
 def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, sizes, positions, frames, velocities,
                            accelerations, bounding, spins, params, iterations, start, jacobian, lower, h_out, hdot_out,
-                           drift_out, link_out, obstacle_out, least):
+                           drift_out, link_out, obstacle_out, least, shared):
     """The rows of the (moving link, box or capsule) pairs that enter, written from row
     ``start``; returns the row count after them, and ``least[0]`` the least distance [m] (a
     pair the broad phase keeps out counts with its lower bound).
@@ -482,7 +516,8 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     docstring). With ``select``, a broad phase first bounds each pair: the centre distance less
     the link's largest semi-axis and the shape's bounding radius bounds ``d``, and ``|v_o - v(c)|
     + |w| a_max + |W| r_o`` bounds ``|hdot|``. ``params`` as :func:`obstacle_barrier_rows`';
-    ``obstacle_out`` gets the primitive's index in its block."""
+    ``obstacle_out`` gets the primitive's index in its block. Where ``shared`` is fresh, a link it
+    holds takes each pair's record from its ``records`` (:func:`obstacle_barrier_rows`)."""
     margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
     L, K = centers.shape[0], kinds.shape[0]
     twist = np.zeros(6)
@@ -493,6 +528,7 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     p_local, y_local, u_local, witness, t_local = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     count = start
     least[0] = math.inf
+    use_shared = shared.fresh[0]
     for l in range(L):
         masked_twist(J, dJ, v, support[l], twist, bias)
         wx, wy, wz = twist[3], twist[4], twist[5]
@@ -503,19 +539,24 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
         vcy = twist[1] + wz * cx - wx * cz
         vcz = twist[2] + wx * cy - wy * cx
         spin = math.sqrt(wx * wx + wy * wy + wz * wz)
+        row = shared.link[l] if use_shared else -1
         for o in range(K):
             Wx, Wy, Wz = spins[o, 0], spins[o, 1], spins[o, 2]  # the shape's angular velocity
-            if select:
-                ex, ey, ez = positions[o, 0] - cx, positions[o, 1] - cy, positions[o, 2] - cz
-                bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - bounding[o] - margin
-                if bound > activation:
-                    ux, uy, uz = velocities[o, 0] - vcx, velocities[o, 1] - vcy, velocities[o, 2] - vcz
-                    turn = math.sqrt(Wx * Wx + Wy * Wy + Wz * Wz) * bounding[o]
-                    if bound > (math.sqrt(ux * ux + uy * uy + uz * uz) + spin * reach + turn) * horizon:
-                        least[0] = min(least[0], bound + margin)
-                        continue
-            primitive_pair(centers[l], R, radii[l], kinds[o], sizes[o], positions[o], frames[o], iterations, Q, sigma,
-                           vec, rec)
+            if row >= 0:  # the step's pass solved it
+                for i in range(PAIR_SIZE):
+                    rec[i] = shared.records[row, o, i]
+            else:
+                if select:
+                    ex, ey, ez = positions[o, 0] - cx, positions[o, 1] - cy, positions[o, 2] - cz
+                    bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - bounding[o] - margin
+                    if bound > activation:
+                        ux, uy, uz = velocities[o, 0] - vcx, velocities[o, 1] - vcy, velocities[o, 2] - vcz
+                        turn = math.sqrt(Wx * Wx + Wy * Wy + Wz * Wz) * bounding[o]
+                        if bound > (math.sqrt(ux * ux + uy * uy + uz * uz) + spin * reach + turn) * horizon:
+                            least[0] = min(least[0], bound + margin)
+                            continue
+                primitive_pair(centers[l], R, radii[l], kinds[o], sizes[o], positions[o], frames[o], iterations, Q,
+                               sigma, vec, rec)
             d = rec[DISTANCE]
             least[0] = min(least[0], d)
             feature = int(rec[FEATURE])

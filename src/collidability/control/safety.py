@@ -331,7 +331,7 @@ class SafetyFilter:
                 params=self.kernel_params, rows=fk.FilterRows.zeros(L, Lm, K, P, nv),
                 qp=fk.QPBuffers.zeros(2 * nv + self.n_rows, 4 * nv + 2 * self.n_rows),
                 record=np.zeros(fk.RECORD_SIZE), active_rows=np.zeros(len(self.row_kinds), np.int64),
-                filtered=np.zeros(nv))
+                filtered=np.zeros(nv), shared=fk.SharedPairs.none(Lm))
         return entry
 
     # ---- rows -------------------------------------------------------------------------------
@@ -520,7 +520,8 @@ class SafetyFilter:
         state_arrays = (state.M, state.N, state.q, state.v, state.joint_jacobians, state.joint_jacobians_dot,
                         state.joint_poses, self._task.jacobian(state))
         arguments = (state_arrays, scene_arrays, bundles.links, bundles.joints, bundles.pairs, user, bundles.chain,
-                     bundles.params, tau_nom, bool(keep_task), True, bundles.rows, qp, tau, out, active)
+                     bundles.params, tau_nom, bool(keep_task), True, bundles.rows, qp, tau, out, active,
+                     bundles.shared)
         # numba types the nested tuples at every call through its dispatcher (about half the call);
         # the overload itself is safe while every argument keeps its type: the scene's and the
         # user's arrays are packed contiguous here, the filter's own are fixed, the state's checked

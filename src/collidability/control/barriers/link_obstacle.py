@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ...geometry.distance import NEWTON_ITERATIONS
-from .._safety_kernel import obstacle_barrier_rows
+from .._safety_kernel import SharedPairs, obstacle_barrier_rows
 from ..barrier_rows import BarrierRows, empty_rows, stack_rows
 from ..half_space_barrier import half_space_rows
 from ..primitive_barrier import primitive_rows
@@ -71,7 +71,7 @@ class LinkObstacleBarrier(RowBarrier):
             buffers = self._buffers = (
                 np.zeros((Lm, K), dtype=np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
                 np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P),
-                np.zeros(P, dtype=np.int64), np.zeros(P, dtype=np.int64))
+                np.zeros(P, dtype=np.int64), np.zeros(P, dtype=np.int64), SharedPairs.none(Lm))
         spheres = scene.spheres
         params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, float(select)])
         count = obstacle_barrier_rows(
@@ -82,6 +82,6 @@ class LinkObstacleBarrier(RowBarrier):
             np.ascontiguousarray(spheres.accelerations, dtype=float), np.ascontiguousarray(spheres.radii, dtype=float),
             params, NEWTON_ITERATIONS, *buffers)
         self.least_distance = float(buffers[1].min())
-        jac, lower, h, hdot, drift, li, ki = (b[:count] for b in buffers[4:])
+        jac, lower, h, hdot, drift, li, ki = (b[:count] for b in buffers[4:11])
         return BarrierRows(jac.copy(), lower.copy(), h.copy(), hdot.copy(), drift.copy(), np.zeros(count, dtype=int),
                            np.stack([li, spheres.indices[ki]], axis=1))
