@@ -231,3 +231,18 @@ def manipulability_gradient(JJt_inv, J, dJ, H, out):
             for j in range(nv):
                 acc += weights[r, j] * dJ[r, j, k]
         out[k] = H * acc
+
+
+@njit(cache=True)
+def adopt_step(q_row, v_row, frame_pose, frame_drift, task_rows, q, v, ee_rotation, task_drift):
+    """:meth:`RobotState.adopt_compiled_step`'s copies in one call: ``q``, ``v`` from the step's
+    rows, the frame's rotation (world from frame) and the task rows' drift ``dJ v`` from its pass."""
+    for i in range(q.shape[0]):
+        q[i] = q_row[i]
+    for i in range(v.shape[0]):
+        v[i] = v_row[i]
+    for r in range(3):
+        for c in range(3):
+            ee_rotation[r, c] = frame_pose[r, c]
+    for r in range(task_rows.shape[0]):
+        task_drift[r] = frame_drift[task_rows[r]]

@@ -210,7 +210,7 @@ def filter_log(arrays: Mapping[str, np.ndarray], logged: Sequence[str]) -> Filte
                            if name in RECORD_SLOTS))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")  # inlined in run_bundled: no call across ~150 arrays
 def run_steps(k_start, k_stop, n_steps, dt, integrator, divergence_speed, chain, task, desired, spheres, half_spaces,
               primitives, subtasks, law, python_at, safety_mode, safety, keep_task, stop_when_filtered, carried,
               buffers, log, safety_log):

@@ -9,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from ._kinematics_kernel import damped_pseudo_inverse, task_jacobian_derivative
+from ._kinematics_kernel import adopt_step, damped_pseudo_inverse, task_jacobian_derivative
 from .engines._chain_kernel import joint_placements, state_terms
 from .errors import CollidabilityError, check_finite
 from .robot import Robot
@@ -197,10 +197,8 @@ class RobotState:
         (q, v): it fills the pass's outputs, ``J``, ``J_pinv``, ``JJt_inv`` and ``ee_position``
         directly (:class:`collidability.compiled_loop.CompiledLoop`); this sets the rest as
         :meth:`update` would (``q``, ``v``, ``ee_rotation``, ``task_drift``, the damping)."""
-        self.q[:] = q
-        self.v[:] = v
-        self.ee_rotation[:] = self._frame_pose[:3, :3]
-        self.task_drift[:] = self._frame_drift[self._task_rows]
+        adopt_step(q, v, self._frame_pose, self._frame_drift, self._task_rows_array, self.q, self.v, self.ee_rotation,
+                   self.task_drift)
         policy = self.damping
         self.manipulability = float(manipulability)
         self.damped = self.manipulability < policy.threshold

@@ -136,12 +136,17 @@ class ReactiveController:
     def compiled_step(self) -> CompiledStep | None:
         """The compiled step for the current owners (made on first use, again when one is replaced),
         or ``None`` with ``compiled_reason`` set."""
-        owners = (self.controller, self.safety, self.lookahead, self.state, self.trajectory)
-        if self._compiled is None or any(a is not b for a, b in zip(self._compiled[0], owners)):
-            from ..compiled_loop import CompiledStep, step_unsupported_reason  # the kernels' layer
+        made = self._compiled
+        if made is not None:
+            controller, safety, lookahead, state, trajectory = made[0]
+            if controller is self.controller and safety is self.safety and lookahead is self.lookahead \
+                    and state is self.state and trajectory is self.trajectory:
+                return made[1]
+        from ..compiled_loop import CompiledStep, step_unsupported_reason  # the kernels' layer
 
-            self.compiled_reason = step_unsupported_reason(self)
-            self._compiled = (owners, CompiledStep(self) if self.compiled_reason is None else None)
+        owners = (self.controller, self.safety, self.lookahead, self.state, self.trajectory)
+        self.compiled_reason = step_unsupported_reason(self)
+        self._compiled = (owners, CompiledStep(self) if self.compiled_reason is None else None)
         return self._compiled[1]
 
     def reset(self) -> None:
