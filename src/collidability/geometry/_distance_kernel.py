@@ -15,9 +15,8 @@ def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_ra
                             solved, distance, witness, normal):
     """Loop form of :func:`collidability.reference.geometry.polish_ellipsoid_sphere`.
 
-    Newton on ``sum (a_i p_i / (a_i^2 + t))^2 = 1`` per pair, from ``t = 0`` outside and from
-    ``max_i (a_i |p_i| - a_i^2)`` inside (the same iteration), stopping early once the step is
-    below round-off. Fills ``solved`` (L, K), ``distance`` (L, K), ``witness`` (L, K, 3) and
+    Newton on ``sum (a_i p_i / (a_i^2 + t))^2 = 1`` per pair, from a lower bound of the root
+    (:func:`point_in_axes`), stopping early once the step is below round-off. Fills ``solved`` (L, K), ``distance`` (L, K), ``witness`` (L, K, 3) and
     ``normal`` (L, K, 3), world frame; medial-axis centres are left unsolved.
     """
     L, K = centers.shape[0], sphere_centers.shape[0]
@@ -39,7 +38,7 @@ def polish_pair(radii, rotations, centers, sphere_centers, sphere_radii, iterati
     for i in range(3):  # sphere centre in the ellipsoid's axes
         p[i] = (R[0, i] * (sphere_centers[k, 0] - centers[l, 0]) + R[1, i] * (sphere_centers[k, 1] - centers[l, 1])
                 + R[2, i] * (sphere_centers[k, 2] - centers[l, 2]))
-    ok, signed = point_in_axes(radii[l], a2, p, iterations, y, n, False)
+    ok, signed = point_in_axes(radii[l], a2, p, iterations, y, n)
     solved[l, k] = ok
     if not ok:
         return
@@ -50,27 +49,27 @@ def polish_pair(radii, rotations, centers, sphere_centers, sphere_radii, iterati
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def point_in_axes(radii, a2, p, iterations, y, n, near_start):
+def point_in_axes(radii, a2, p, iterations, y, n):
     """The point ``p`` (3,) against the ellipsoid of semi-axes ``radii`` (``a2`` their squares),
     in its axes: ``(solved, signed distance)``, with ``y`` the nearest surface point and ``n``
     the outward unit normal there (3,); the method of :func:`polish_ellipsoid_sphere`. Unsolved
     (a point deep inside, on the medial axis): ``y`` and ``n`` are not written.
 
-    ``near_start``: outside, Newton starts at ``t_0 = max(0, sqrt(sum a_i^2 p_i^2) - max a_i^2)``
-    instead of 0. It is a lower bound of the root (there ``(max a^2 + t)^2 >= sum a_i^2 p_i^2``),
-    so the iteration stays monotone, and near the root for a far point, where the start at 0
-    takes about 15 more steps (the sphere solve keeps 0: its values stay as they were)."""
+    Newton starts at ``t_0 = max_i (a_i |p_i| - a_i^2)``, and outside at the largest of that, 0
+    and ``sqrt(sum a_i^2 p_i^2) - max a_i^2``: each a lower bound of the root (there one term
+    alone, or the sum with every denominator raised to ``max a^2 + t``, is at least 1), so the
+    iteration stays monotone. For semi-axes of 6, 5 and 12 cm, points 0.3 m from the centre take
+    5.6 steps on average from it where the start at 0 took 10.1, 0.8 m away 5.3 where it took
+    12.7, 0.1 m away 5.8 where it took 7.0 (``benchmarks/bench_sphere_solve.py``)."""
     pole = -min(a2[0], min(a2[1], a2[2]))  # f's pole nearest the inside roots
     level = p[0] * p[0] / a2[0] + p[1] * p[1] / a2[1] + p[2] * p[2] / a2[2]
     outside = level > 1.0
-    t = 0.0
-    if outside and near_start:
+    t = radii[0] * abs(p[0]) - a2[0]
+    for i in range(1, 3):
+        t = max(t, radii[i] * abs(p[i]) - a2[i])
+    if outside:
         spread = math.sqrt(a2[0] * p[0] * p[0] + a2[1] * p[1] * p[1] + a2[2] * p[2] * p[2])
-        t = max(0.0, spread - max(a2[0], max(a2[1], a2[2])))
-    if not outside:
-        t = radii[0] * abs(p[0]) - a2[0]
-        for i in range(1, 3):
-            t = max(t, radii[i] * abs(p[i]) - a2[i])
+        t = max(t, max(0.0, spread - max(a2[0], max(a2[1], a2[2]))))
     ok = outside or t > pole * (1.0 - MEDIAL_MARGIN)
     if not ok:
         return False, 0.0

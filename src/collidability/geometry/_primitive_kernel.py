@@ -147,7 +147,7 @@ def _point(Q, radii, a2, c, px, py, pz, iterations, local, y, ny, q, n):
     unit normal from ellipsoid to point (obstacle frame); ``Q`` the ellipsoid's axes there."""
     for i in range(3):
         local[i] = Q[0, i] * (px - c[0]) + Q[1, i] * (py - c[1]) + Q[2, i] * (pz - c[2])
-    ok, signed = point_in_axes(radii, a2, local, iterations, y, ny, True)
+    ok, signed = point_in_axes(radii, a2, local, iterations, y, ny)
     if not (ok and signed > 0.0):
         return False, 0.0
     for i in range(3):

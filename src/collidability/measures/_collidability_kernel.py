@@ -355,7 +355,7 @@ def nearest_shape_point(center, kind, normal, offset, size, position, frame, poi
         b2 = work[0, :3]
         for i in range(3):
             b2[i] = size[i] * size[i]
-        ok, signed = point_in_axes(size[:3], b2, local, PRIMITIVE_ITERATIONS, y, normal_local, True)
+        ok, signed = point_in_axes(size[:3], b2, local, PRIMITIVE_ITERATIONS, y, normal_local)
         if not (ok and signed > 0.0):  # inside: the centre itself
             for i in range(3):
                 point[i] = center[i]

@@ -15,10 +15,11 @@ def polish_ellipsoid_sphere(radii: np.ndarray, rotations: np.ndarray, centers: n
 
     The closest point of ellipsoid ``(a, R, x)`` to ``p`` is ``y_i = a_i^2 p_i / (a_i^2 + t)`` in
     its axes, with ``t`` the root of ``f(t) = sum (a_i p_i / (a_i^2 + t))^2 - 1`` on
-    ``(-min a_i^2, inf)``, where ``f`` is convex and decreasing. Outside (``f(0) > 0``) the root
-    is positive and Newton starts at ``t = 0``; inside it is negative and Newton starts at
+    ``(-min a_i^2, inf)``, where ``f`` is convex and decreasing. Newton starts at
     ``t_0 = max_i (a_i |p_i| - a_i^2)``, where the largest term alone equals 1, so
-    ``f(t_0) >= 0``. From a start left of the root, Newton converges monotonically. This
+    ``f(t_0) >= 0``; outside (``f(0) > 0``, a positive root) at the largest of 0, that and
+    ``sqrt(sum a_i^2 p_i^2) - max a_i^2`` (where ``f >= 0`` too: every denominator is at most
+    ``max a_i^2 + t``). From a start left of the root, Newton converges monotonically. This
     refines coal's GJK/EPA result (about 1e-6 on curved shapes, and EPA can fail inside) to
     round-off. A centre on the medial axis (``t_0`` at the pole ``-min a_i^2``, e.g. exactly on
     a spheroid's long axis) is left to coal: ``solved`` is False there.
@@ -34,7 +35,9 @@ def polish_ellipsoid_sphere(radii: np.ndarray, rotations: np.ndarray, centers: n
     t_inside = np.max(a * np.abs(local) - a2, axis=-1)
     pole = -np.min(a2, axis=-1)
     solved = outside | (t_inside > pole * (1.0 - MEDIAL_MARGIN))
-    t = np.where(outside, 0.0, np.where(solved, t_inside, 0.0))
+    spread = np.sqrt(np.sum(a2 * local**2, axis=-1)) - np.max(a2, axis=-1)
+    t_outside = np.maximum(np.maximum(t_inside, spread), 0.0)
+    t = np.where(outside, t_outside, np.where(solved, t_inside, 0.0))
     for _ in range(NEWTON_ITERATIONS):
         q = local / (a2 + t[..., None])
         f = np.sum(a2 * q * q, axis=-1) - 1.0
