@@ -141,6 +141,40 @@ def test_ellipsoid_sphere_polish_kernel_equals_reference():
         assert np.allclose(a[solved], b[solved], rtol=1e-10, atol=1e-12)
 
 
+def test_the_sphere_solves_start_is_a_lower_bound_of_its_root():
+    """Newton's start (``root_lower_bound``) lies left of the root, where ``f >= 0``, for points
+    outside and inside; from it and from 0 Newton reaches the same root for points outside, in
+    fewer steps far away; and the distance it gives is the brute-force nearest surface point's."""
+    from collidability.geometry._distance_kernel import newton_root, point_in_axes, root_lower_bound
+
+    rng = np.random.default_rng(38)
+    far_steps = zero_steps = 0
+    for _ in range(2000):
+        radii = rng.uniform(0.02, 0.3, 3)
+        a2 = radii * radii
+        p = rng.normal(size=3) * rng.choice([0.05, 0.3, 1.5])
+        outside = float(np.sum(p**2 / a2)) > 1.0
+        start = root_lower_bound(radii, a2, p, outside)
+        if outside or start > -a2.min():
+            assert float(np.sum(a2 * p**2 / (a2 + start) ** 2)) - 1.0 >= -1e-12
+        if not outside:
+            continue
+        root, steps = newton_root(a2, p, start, 40)
+        root_zero, steps_zero = newton_root(a2, p, 0.0, 40)
+        assert root == pytest.approx(root_zero, rel=1e-12, abs=1e-15) and start <= root + 1e-15
+        if np.linalg.norm(p) > 4 * radii.max():
+            far_steps, zero_steps = far_steps + steps, zero_steps + steps_zero
+    assert far_steps < 0.7 * zero_steps
+    # one case by brute force: the nearest of 200 000 surface points
+    radii, p = np.array([0.06, 0.05, 0.12]), np.array([0.2, -0.1, 0.15])
+    y, n = np.empty(3), np.empty(3)
+    ok, signed = point_in_axes(radii, radii**2, p, 40, y, n)
+    u = rng.normal(size=(200_000, 3))
+    surface = radii * u / np.linalg.norm(u, axis=1, keepdims=True)
+    assert ok and signed == pytest.approx(np.linalg.norm(surface - p, axis=1).min(), abs=2e-4)
+    assert np.linalg.norm(p - y) == pytest.approx(signed, rel=1e-12)
+
+
 def test_pair_kernel_is_bitwise_the_same_for_strided_inputs():
     """Another specialisation (strided arrays) must round exactly alike: sweeps compare tables bit for bit."""
     from collidability.measures._collidability_kernel import collidability_pairs

@@ -218,8 +218,9 @@ class StepKernel:
     def _safety_arrays(safety: SafetyFilter | None, K: int, K_h: int, K_p: int) -> tuple:
         """``(mode, bundles)``: how the kernel runs the filter (:data:`_loop_kernel.NO_FILTER`,
         ``SOLVE_FILTER``: the whole compiled step; ``TEST_FILTER``: its transparency test, the QP
-        in Python; ``PYTHON_FILTER``: the filter has a user's barriers, and runs in Python) and the filter's bundles for ``K`` obstacles (:meth:`SafetyFilter.kernel_bundles`,
-        then the filtered torque's buffer)."""
+        in Python; ``PYTHON_FILTER``: the filter has a user's barriers, and runs in Python) and the
+        filter's bundles for these counts (:meth:`SafetyFilter.kernel_bundles`; without a filter,
+        empty ones of the same types)."""
         if safety is None:
             bundles = _filter_kernel.FilterBundles.empty(len(ROW_KINDS), _filter_kernel.PARAMS_SIZE)
             return _loop_kernel.NO_FILTER, bundles

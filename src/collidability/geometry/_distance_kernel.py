@@ -49,6 +49,41 @@ def polish_pair(radii, rotations, centers, sphere_centers, sphere_radii, iterati
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def root_lower_bound(radii, a2, p, outside):
+    """Where :func:`point_in_axes` starts Newton: ``max_i (a_i |p_i| - a_i^2)``, and for a point
+    ``outside`` the largest of that, 0 and ``sqrt(sum a_i^2 p_i^2) - max a_i^2``."""
+    t = radii[0] * abs(p[0]) - a2[0]
+    for i in range(1, 3):
+        t = max(t, radii[i] * abs(p[i]) - a2[i])
+    if outside:
+        spread = math.sqrt(a2[0] * p[0] * p[0] + a2[1] * p[1] * p[1] + a2[2] * p[2] * p[2])
+        t = max(t, max(0.0, spread - max(a2[0], max(a2[1], a2[2]))))
+    return t
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def newton_root(a2, p, t, iterations):
+    """Newton on ``f(t) = sum a_i^2 p_i^2 / (a_i^2 + t)^2 - 1`` from ``t`` (left of the root):
+    ``(the root, the steps taken)``, stopping once a step is below round-off."""
+    steps = 0
+    for _ in range(iterations):
+        f = -1.0
+        df = 0.0
+        for i in range(3):
+            q = p[i] / (a2[i] + t)
+            f += a2[i] * q * q
+            df -= 2.0 * a2[i] * q * q / (a2[i] + t)
+        if not df < 0.0:
+            break
+        step = f / df
+        t -= step
+        steps += 1
+        if abs(step) <= 1e-16 * (1.0 + abs(t)):
+            break
+    return t, steps
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def point_in_axes(radii, a2, p, iterations, y, n):
     """The point ``p`` (3,) against the ellipsoid of semi-axes ``radii`` (``a2`` their squares),
     in its axes: ``(solved, signed distance)``, with ``y`` the nearest surface point and ``n``
@@ -64,28 +99,11 @@ def point_in_axes(radii, a2, p, iterations, y, n):
     pole = -min(a2[0], min(a2[1], a2[2]))  # f's pole nearest the inside roots
     level = p[0] * p[0] / a2[0] + p[1] * p[1] / a2[1] + p[2] * p[2] / a2[2]
     outside = level > 1.0
-    t = radii[0] * abs(p[0]) - a2[0]
-    for i in range(1, 3):
-        t = max(t, radii[i] * abs(p[i]) - a2[i])
-    if outside:
-        spread = math.sqrt(a2[0] * p[0] * p[0] + a2[1] * p[1] * p[1] + a2[2] * p[2] * p[2])
-        t = max(t, max(0.0, spread - max(a2[0], max(a2[1], a2[2]))))
+    t = root_lower_bound(radii, a2, p, outside)
     ok = outside or t > pole * (1.0 - MEDIAL_MARGIN)
     if not ok:
         return False, 0.0
-    for _ in range(iterations):
-        f = -1.0
-        df = 0.0
-        for i in range(3):
-            q = p[i] / (a2[i] + t)
-            f += a2[i] * q * q
-            df -= 2.0 * a2[i] * q * q / (a2[i] + t)
-        if not df < 0.0:
-            break
-        step = f / df
-        t -= step
-        if abs(step) <= 1e-16 * (1.0 + abs(t)):
-            break
+    t = newton_root(a2, p, t, iterations)[0]
     norm2 = 0.0
     for i in range(3):
         y[i] = a2[i] * p[i] / (a2[i] + t)
