@@ -16,8 +16,9 @@ def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_ra
     """Loop form of :func:`collidability.reference.geometry.polish_ellipsoid_sphere`.
 
     Newton on ``sum (a_i p_i / (a_i^2 + t))^2 = 1`` per pair, from a lower bound of the root
-    (:func:`point_in_axes`), stopping early once the step is below round-off. Fills ``solved`` (L, K), ``distance`` (L, K), ``witness`` (L, K, 3) and
-    ``normal`` (L, K, 3), world frame; medial-axis centres are left unsolved.
+    (:func:`point_in_axes`), stopping early once the step is below round-off. Fills ``solved``
+    (L, K), ``distance`` (L, K), ``witness`` (L, K, 3) and ``normal`` (L, K, 3), world frame;
+    medial-axis centres are left unsolved.
     """
     L, K = centers.shape[0], sphere_centers.shape[0]
     scratch = np.empty((4, 3))
