@@ -453,7 +453,7 @@ def _ellipsoid(sigma, Q, radii, c, b, vec, out):
         m0, m1, m2 = 1.0, 0.0, 0.0
     offset = _axes_support(b, m0, m1, m2)  # max over the obstacle of m . x
     n[0], n[1], n[2] = -m0, -m1, -m2
-    s = _support(sigma, c, n) + (m0 * c[0] + m1 * c[1] + m2 * c[2])  # sqrt(n^T Sigma n)
+    s = math.sqrt(_quadratic_form(sigma, n))
     for i in range(3):
         q[i] = c[i] + (sigma[i, 0] * n[0] + sigma[i, 1] * n[1] + sigma[i, 2] * n[2]) / s
     point[0], point[1], point[2] = b[0] * b[0] * m0 / offset, b[1] * b[1] * m1 / offset, b[2] * b[2] * m2 / offset
@@ -495,7 +495,7 @@ def _capsule(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
     for i in range(3):
         n[i] = 0.0
     n[0], n[1], n[2] = -m0, -m1, -m2
-    s = _support(sigma, c, n) + (m0 * c[0] + m1 * c[1] + m2 * c[2])  # sqrt(n^T Sigma n)
+    s = math.sqrt(_quadratic_form(sigma, n))
     for i in range(3):
         q[i] = c[i] + (sigma[i, 0] * n[0] + sigma[i, 1] * n[1] + sigma[i, 2] * n[2]) / s
     point[0], point[1], point[2] = offset * m0, offset * m1, offset * m2
