@@ -316,7 +316,7 @@ class ConeShapeConfig(_RoundShapeConfig):
 
 class EllipsoidShapeConfig(_Strict):
     type: Literal["ellipsoid"]
-    """`ellipsoid`: semi-axes `radii` along the obstacle frame's axes, centred on its origin; exact (the two ellipsoids' pair solve)."""
+    """`ellipsoid`: semi-axes `radii` along the obstacle frame's axes, centred on its origin; exact (the support-gap Newton solve, certified; docs/shapes.md)."""
     radii: Annotated[list[Annotated[float, Field(gt=0)]], Field(min_length=3, max_length=3)]
     """Its semi-axes [m]."""
     subdivisions: int | None = Field(None, ge=1, le=3)

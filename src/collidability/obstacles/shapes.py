@@ -310,9 +310,10 @@ class SolidEllipsoid(Shape):
     """The solid ellipsoid of semi-axes ``radii`` along the frame's x, y and z axes, centred on
     its origin (coal's ``Ellipsoid(rx, ry, rz)``, MuJoCo's ``ellipsoid`` geom of size ``radii``).
 
-    Its distances are exact: the link ellipsoid's pair solve
-    (:func:`collidability.geometry._distance_kernel.ellipsoid_pair_distance`), certified by the
-    support-function gap (:mod:`collidability.geometry._primitive_kernel`). (A link's own bounding
+    Its distances are exact: Newton's method on the unit sphere for the normal of the largest
+    support gap (:func:`collidability.geometry._primitive_kernel.ellipsoid_support_solve`),
+    certified by the witnesses' distance, and where it does not certify the two ellipsoids' KKT
+    solve (:func:`collidability.geometry._distance_kernel.ellipsoid_pair_distance`). (A link's own bounding
     ellipsoid is :class:`collidability.geometry.Ellipsoid`.)
 
     Attributes:
