@@ -4,7 +4,7 @@ spheres, as ratios measured in one run.
 - The proximity pass (``ProximityPass.compute``) for the Panda's 7 arm links and 20 obstacles:
   20 spheres, 20 half-spaces, 20 boxes, 20 capsules, 10 spheres with 10 half-spaces, 20 boxes
   none of which penetrates a link (no pair goes to coal), 20 convex meshes (hulls of 12 random
-  points), 20 exact cylinders and 20 exact ellipsoids, none of which penetrates; and the compiled
+  points), 20 capsules, 20 exact cylinders and 20 exact ellipsoids, none of which penetrates; and the compiled
   primitive solve alone (``primitive_pairs``) for the boxes, the meshes, the cylinders and the
   ellipsoids against the compiled sphere solve.
 - ``ReactiveController.compute`` with the safety filter (the compiled step) on the Panda with 10
@@ -80,7 +80,7 @@ def _primitives(rng, n: int, around: np.ndarray, kind: str) -> list[Obstacle]:
 
 
 def _separated(proximity, state, rng, n: int, around: np.ndarray, kind: str) -> list[Obstacle]:
-    """``n`` boxes or capsules drawn as :func:`_primitives` does, each drawn again until it is
+    """``n`` primitives of ``kind`` drawn as :func:`_primitives` does, each drawn again until it is
     at least 1 cm from every link (no pair penetrates, so none goes to coal)."""
     kept: list[Obstacle] = []
     while len(kept) < n:
@@ -122,6 +122,9 @@ def main() -> None:
                                                                 "cylinder"))
     scenes["20 ellipsoids, none penetrating"] = Scene(_separated(proximity, state, rng, 20, state.ee_position,
                                                                  "ellipsoid"))
+    # drawn last, so the scenes above are the ones earlier sessions measured
+    scenes["20 capsules, none penetrating"] = Scene(_separated(proximity, state, rng, 20, state.ee_position,
+                                                               "capsule"))
     rows = []
     for name, obstacles in scenes.items():
         sample = obstacles.sample(0.0)

@@ -13,6 +13,7 @@ from test_safety import central_differences
 from collidability.control.primitive_barrier import primitive_records, primitive_rows
 from collidability.control.safety import SafetyFilter
 from collidability.errors import CollidabilityError
+from collidability.geometry._hull_kernel import HULL_HEADER
 from collidability.geometry._primitive_kernel import (
     BOX,
     CAPSULE,
@@ -34,6 +35,7 @@ from collidability.geometry._primitive_kernel import (
     WITNESS,
     primitive_pairs,
 )
+from collidability.geometry.distance import polish_ellipsoid_sphere
 from collidability.measures import SceneSample
 from collidability.obstacles import (
     Box,
@@ -257,6 +259,47 @@ def test_the_compiled_distance_equals_coal_on_ten_thousand_random_pairs(kind):
     else:
         assert separated > 5000 and penetrating > 200 and left > 0
         assert wrong_tight > 0
+
+
+def _point_distance(center, radii, rotation, point):
+    """The signed distance of ``point`` from the ellipsoid and its nearest point, by the sphere solve (a sphere
+    of radius 0)."""
+    solved, d, witness, _ = polish_ellipsoid_sphere(np.array([radii]), np.array([rotation]), np.array([center]),
+                                                    np.array([point]), np.zeros(1))
+    assert solved[0, 0]
+    return d[0, 0], witness[0, 0]
+
+
+def test_a_rim_or_a_corner_record_is_the_point_distance_of_its_own_point():
+    """A cylinder pair on its rim (the circle's solve ends in closed form from its multiplier, not
+    a point solve) and a mesh pair at a corner (certified without the polytope's nearest point):
+    the record's distance is the point-ellipsoid distance of the rim's point, or of the corner,
+    to 1e-12, that point lies on the rim, or is one of the hull's corners, and the witness is the
+    ellipsoid's nearest point to it."""
+    rng = np.random.default_rng(31)
+    circles = corners = 0
+    for kind in (CYLINDER, POLYTOPE):
+        for _ in range(3000):
+            radii, rotation, frame, position, size, _, center = _random_pair(rng, kind)
+            rec = _record(center, radii, kind, size, position, frame, rotation)
+            if rec[EXACT] != 1.0 or rec[FEATURE] not in (CIRCLE, POINT):
+                continue
+            d, normal, witness = rec[DISTANCE], rec[NORMAL:NORMAL + 3], rec[WITNESS:WITNESS + 3]
+            point = witness + d * normal
+            local = frame.T @ (point - position)
+            if rec[FEATURE] == CIRCLE:
+                circles += 1
+                assert np.hypot(local[0], local[1]) == pytest.approx(size[0], abs=1e-12)
+                assert abs(local[2]) == pytest.approx(size[1], abs=1e-12)
+            else:
+                corners += 1
+                count = int(size[0])
+                vertices = size[HULL_HEADER:HULL_HEADER + 3 * count].reshape(count, 3)
+                assert np.min(np.linalg.norm(vertices - local, axis=1)) < 1e-12
+            expected, nearest = _point_distance(center, radii, rotation, point)
+            assert d == pytest.approx(expected, abs=1e-12)
+            assert np.allclose(witness, nearest, atol=1e-12)
+    assert circles > 300 and corners > 300
 
 
 def test_the_pass_gives_coals_depth_where_the_kernel_leaves_a_pair_and_the_mount_is_out(panda, panda_ellipsoids):

@@ -233,7 +233,7 @@ def _pattern(value, bound):
     return 1 if value > bound else (-1 if value < -bound else 0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _box(sigma, Q, radii, a2, c, h, iterations, vec, out):
     """A box of half extents ``h``: the pair record in the obstacle frame (see :func:`primitive_pair`)."""
     local, y, ny, q, n, point, axis = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
@@ -386,7 +386,7 @@ def ellipsoid_support_solve(sigma, c, sigma_b, n):
     return g if g > 0.0 else -1.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _half_space(sigma, c, m, vec, out):
     """The half-space ``m . x <= 0`` (``m`` its outward unit normal, obstacle frame): the pair
     record in closed form, exact separated or not (see :func:`primitive_pair`): the link's deepest
@@ -404,7 +404,7 @@ def _half_space(sigma, c, m, vec, out):
     _record(out, d, 1.0, PLANE, q, n, point, axis, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _ellipsoid(sigma, Q, radii, c, b, vec, out):
     """An ellipsoid of semi-axes ``b`` on the frame's axes: the pair record in the obstacle frame
     (see :func:`primitive_pair`). The normal comes from :func:`ellipsoid_support_solve`, the
@@ -461,7 +461,7 @@ def _ellipsoid(sigma, Q, radii, c, b, vec, out):
     _record(out, m0 * c[0] + m1 * c[1] + m2 * c[2] - s - offset, 0.0, PLANE, q, n, point, axis, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _capsule(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
     """A capsule along z: the pair record in the obstacle frame (see :func:`primitive_pair`)."""
     local, y, ny, q, n, point, axis = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
@@ -586,14 +586,17 @@ def _polytope(sigma, Q, radii, a2, c, row, iterations, vec, out):
     """A convex polytope (a packed row, :mod:`collidability.geometry._hull_kernel`): the pair
     record in the obstacle frame (see :func:`primitive_pair`). A pair known to penetrate (the
     centre inside the polytope, or the polytope's point nearest the centre inside the ellipsoid)
-    goes straight to the face-plane bound: trying every feature there would find none."""
+    goes straight to the face-plane bound: trying every feature there would find none. A corner's
+    certificate needs no nearest point of the polytope: the corner is in it, so ``d`` bounds the
+    distance above; a face's or an edge's takes ``|q - P(q)|``, which the next round starts from."""
     q, n, point, axis, near = vec[3], vec[4], vec[5], vec[6], vec[NEAR]
     work = vec[HULL_ROWS:]
     for i in range(3):
         q[i] = c[i]
     penetrating = False
+    separation = hull_nearest_point(row, q, work, near)  # near = P(q), each round's start
     for round_ in range(ACTIVE_SET_ROUNDS):
-        if not hull_nearest_point(row, q, work, near) > 0.0:
+        if not separation > 0.0:
             penetrating = round_ == 0  # the centre inside the polytope
             break
         if round_ == 0 and _inside_ellipsoid(Q, radii, c, near):
@@ -605,7 +608,12 @@ def _polytope(sigma, Q, radii, a2, c, row, iterations, vec, out):
         ok, d = _hull_feature(sigma, Q, radii, a2, c, row, feature, index, iterations, vec, q, n, point, axis)
         if not ok:
             break
-        if _hull_gap(sigma, c, row, q, n, vec) <= CERTIFICATE_TOLERANCE * (1.0 + d):
+        lower = support_min(row, n[0], n[1], n[2]) - _support(sigma, c, n)
+        if feature == POINT and d - lower <= CERTIFICATE_TOLERANCE * (1.0 + d):
+            _record(out, d, 1.0, feature, q, n, point, axis, 0.0)  # the corner is in P: d bounds above
+            return
+        separation = hull_nearest_point(row, q, work, near)  # the gap's upper bound |q - P(q)|
+        if separation - lower <= CERTIFICATE_TOLERANCE * (1.0 + d):
             _record(out, d, 1.0, feature, q, n, point, axis, 0.0)
             return
     n_vertices, n_planes, n_edges = hull_counts(row)
@@ -648,6 +656,26 @@ def _polytope(sigma, Q, radii, a2, c, row, iterations, vec, out):
             _record(out, d, 0.0, PLANE, q, n, point, axis, 0.0)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _point_from_multiplier(Q, a2, centre, radius, co, si, t, c, local, y, q, n):
+    """The circle's point at ``(co, si)`` against the ellipsoid, from the converged multiplier ``t > 0``
+    of :func:`_circle`, with no point solve: ``y_i = a_i^2 p_i / (a_i^2 + t)`` is its nearest
+    point (F = 0 puts it on the surface; ``t > 0`` makes it the outside root); ``(outside, d)``,
+    ``q``, ``n`` as :func:`_point` gives them. The caller's certificate checks the pair."""
+    norm2 = 0.0
+    for i in range(3):
+        local[i] = centre[i] + radius * (co * Q[0, i] + si * Q[1, i])
+        y[i] = a2[i] * local[i] / (a2[i] + t)
+        norm2 += (local[i] - y[i]) ** 2
+    norm = math.sqrt(norm2)
+    if not norm > 0.0:
+        return False, 0.0
+    for i in range(3):
+        q[i] = c[i] + Q[i, 0] * y[0] + Q[i, 1] * y[1] + Q[i, 2] * y[2]
+        n[i] = (Q[i, 0] * (local[0] - y[0]) + Q[i, 1] * (local[1] - y[1]) + Q[i, 2] * (local[2] - y[2])) / norm
+    return True, norm
+
+
 @njit(cache=True, error_model="numpy")
 def _circle(Q, radii, a2, c, radius, height, phi, iterations, vec):
     """The circle of ``radius`` about the frame's z axis at ``z = height``, from the angle ``phi``:
@@ -660,7 +688,8 @@ def _circle(Q, radii, a2, c, radius, height, phi, iterations, vec):
         F = sum a_i^2 p_i^2 / (a_i^2 + t)^2 - 1 = 0       (y on the ellipsoid),
         G = sum p_i p'_i / (a_i^2 + t) = 0                 ((p - y) . p' = 0: stationary in phi),
 
-    from the point solve at ``phi``; a final point solve gives the record. Where that iteration
+    from the point solve at ``phi``; the converged multiplier gives the record (the nearest point
+    in closed form, :func:`_point_from_multiplier`), a point solve where the iteration ran out. Where that iteration
     leaves its bounds (a step over :data:`CIRCLE_STEP`, ``t <= 0``) or ends farther than it
     started (a stationary point that is no minimum), :func:`_circle_by_angle` takes over from
     ``phi``. A local minimum: the caller's certificate decides."""
@@ -704,8 +733,10 @@ def _circle(Q, radii, a2, c, radius, height, phi, iterations, vec):
         t += step_t
         co, si = math.cos(phi), math.sin(phi)
         if abs(step_phi) <= 1e-15 and abs(step_t) <= 1e-15 * (1.0 + t):
+            ok, d = _point_from_multiplier(Q, a2, centre, radius, co, si, t, c, local, y, q, n)
             break
-    ok, d = _point(Q, radii, a2, c, radius * co, radius * si, height, iterations, local, y, ny, q, n)
+    else:
+        ok, d = _point(Q, radii, a2, c, radius * co, radius * si, height, iterations, local, y, ny, q, n)
     if not (ok and d <= d_start):  # uphill: a stationary point that is no minimum
         return _circle_by_angle(Q, radii, a2, c, radius, height, start, iterations, vec)
     return ok, d, phi
@@ -777,7 +808,7 @@ def _cylinder_feature(sigma, Q, radii, a2, c, radius, half_length, side, rim, ph
     return ok, d, CIRCLE, radius
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _cylinder(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
     """A cylinder of ``radius`` along z from ``-half_length`` to ``half_length``: the pair record
     in the obstacle frame (see :func:`primitive_pair`). Its features: the side (the axis line
@@ -839,8 +870,8 @@ def _record(out, d, exact, feature, q, n, point, axis, radius):
         out[FEATURE_AXIS + i] = axis[i]
 
 
-@njit(cache=True, error_model="numpy")
-def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q, sigma, vec, out):
+@njit(cache=True, inline="always", error_model="numpy")
+def _primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q, sigma, vec, out):
     """One link ellipsoid (centre (3,), world from ellipsoid axes ``R`` (3, 3), semi-axes (3,))
     and one primitive (``kind``, ``size`` (a row of the block's sizes), frame origin ``position``
     and world from frame ``frame``): its record ``out`` (:data:`PAIR_SIZE`,), world frame. Work:
@@ -874,6 +905,14 @@ def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q,
     _to_world(out, FEATURE_AXIS, frame, position, 0.0)
 
 
+@njit(cache=True, error_model="numpy")
+def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q, sigma, vec, out):
+    """:func:`_primitive_pair` as a call, for a caller that solves one pair at a time (the filter's
+    rows); :func:`primitive_pairs` inlines it, which saves handing its ten arrays over per pair
+    (``benchmarks/README.md``, session 22)."""
+    _primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q, sigma, vec, out)
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def _to_world(out, base, frame, position, shift):
     """``out[base:base + 3]`` from the obstacle frame to the world (a point with ``shift = 1``)."""
@@ -898,5 +937,5 @@ def primitive_pairs(centers, rotations, radii, joint_ids, kinds, sizes, position
                 for i in range(3):
                     out[WITNESS + i] = centers[l, i]
                 continue
-            primitive_pair(centers[l], rotations[l], radii[l], kinds[k], sizes[k], positions[k], frames[k],
-                           iterations, Q, sigma, vec, out)
+            _primitive_pair(centers[l], rotations[l], radii[l], kinds[k], sizes[k], positions[k], frames[k],
+                            iterations, Q, sigma, vec, out)

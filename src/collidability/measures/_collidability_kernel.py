@@ -40,7 +40,7 @@ def _soft_inverse(d, floor):
     return 2.0 / floor - d / (floor * floor), -1.0 / (floor * floor)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def pair_with_gradient(X, V, D, phi_max, floor, still_speed, eps, grad):
     """``(c_ij, label, phi)`` and ``grad`` (6,) = ``(dc/dX, dc/dV)`` for one pair (unit-sphere X, V).
 
@@ -219,7 +219,7 @@ def _pair_scratch():
             np.empty(3))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _pair_into_sums(l, R, radii, xc, vc, obstacle_radius, phi_max, floor, still_speed, eps, grad, X, V, D, gx, gv,
                     sum_gx, sum_gv, sum_rot):
     """One pair of link ``l`` (its rotation ``R``) and a sphere of ``obstacle_radius`` at ``x_c``
