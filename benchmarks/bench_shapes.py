@@ -17,21 +17,24 @@ spheres, as ratios measured in one run.
   poses: one compiled call against the proximity pass pose by pose.
 - The compiled solve of one convex mesh against 7 link ellipsoids, by its corner count (geodesic
   spheres of 162, 642 and 2 562 corners), separated and penetrating, against the 20-box solve.
+- The Newton steps of the ellipsoid-ellipsoid solve over random pairs 1 cm apart or more.
 
     python benchmarks/bench_shapes.py
 """
 
 from __future__ import annotations
 
+import coal
 import numpy as np
 import pinocchio as pin
 from _common import PANDA_ARM_LINKS, PANDA_Q, panda_scene, per_call_us, print_table
+from scipy.spatial.transform import Rotation
 
 from collidability.control import MinimumJerkLine, RedundancyController, Subtask
 from collidability.control.reactive import ReactiveController
 from collidability.control.safety import SafetyFilter
 from collidability.geometry._distance_kernel import polish_ellipsoid_sphere
-from collidability.geometry._primitive_kernel import PAIR_SIZE, primitive_pairs
+from collidability.geometry._primitive_kernel import PAIR_SIZE, ellipsoid_support_solve, primitive_pairs
 from collidability.geometry.distance import NEWTON_ITERATIONS
 from collidability.measures import CollidabilityMeasure
 from collidability.obstacles import (
@@ -188,6 +191,26 @@ def main() -> None:
     _shared_pass(robot, ellipsoids, scene, v)
     _lookahead_distances(rng)
     _mesh_corners(box_pair_us)
+    _ellipsoid_steps()
+
+
+def _ellipsoid_steps(draws: int = 20_000) -> None:
+    """The Newton steps of the ellipsoid-ellipsoid solve (``ellipsoid_support_solve``) over random pairs 1 cm
+    apart or more (by coal): semi-axes 2-15 cm and 1-20 cm, turned at random, centres 0.3 m apart at random."""
+    rng = np.random.default_rng(5)
+    steps, result, request = [], coal.DistanceResult(), coal.DistanceRequest()
+    for _ in range(draws):
+        radii, b = rng.uniform(0.02, 0.15, 3), rng.uniform(0.01, 0.2, 3)
+        rotation = Rotation.random(random_state=rng).as_matrix()
+        center = rng.normal(size=3) * 0.3
+        result.clear()
+        if coal.distance(coal.Ellipsoid(*radii), coal.Transform3s(rotation, center), coal.Ellipsoid(*b),
+                         coal.Transform3s(), request, result) < 0.01:
+            continue
+        sigma = rotation @ np.diag(radii**2) @ rotation.T
+        steps.append(ellipsoid_support_solve(sigma, center, np.diag(b**2), np.zeros(3))[1])
+    print(f"\nellipsoid_support_solve over {len(steps)} random pairs 1 cm apart or more: "
+          f"{np.median(steps):.0f} Newton steps at the median, {max(steps)} at most")
 
 
 def _shared_pass(robot, ellipsoids, scene, v) -> None:

@@ -64,7 +64,7 @@ PAIR_SIZE = 16
 CERTIFICATE_TOLERANCE = 1e-10  # [m, relative to 1 + d]: the duality gap of an exact pair
 ACTIVE_SET_ROUNDS = 6
 PRIMITIVE_ITERATIONS = 40
-ELLIPSOID_SUPPORT_ITERATIONS = 60  # Newton steps of ellipsoid_support_solve (5 at the median, 11 at most: docs/shapes.md)
+ELLIPSOID_SUPPORT_ITERATIONS = 60  # Newton steps of ellipsoid_support_solve (4 at the median, 11 at most: docs/shapes.md)
 CIRCLE_STEP = 0.5  # [rad] the largest step of the circle's Newton iteration on its angle
 CIRCLE_STARTS = 4  # the angles, evenly spaced, the all-features round starts a circle from
 # the scratch ``vec`` (VEC_ROWS, 4) of primitive_pair: rows 0-8 the solves' 3-vectors; a polytope's nearest
@@ -332,20 +332,25 @@ def ellipsoid_support_solve(sigma, c, sigma_b, n):
     """The link ellipsoid (centre ``c``, ``sigma``) and the obstacle ellipsoid (``sigma_b``,
     centred on the frame's origin), separated: the unit normal ``n`` (3,) that maximises the
     support gap ``g(n)`` (:func:`_support_gap`), which is then their distance (strong duality);
-    returns ``g``, or -1 where the solve ends with ``g <= 0`` (not separated, or not found).
+    returns ``(g, steps)``, ``g`` -1 where the solve ends with ``g <= 0`` (not separated, or not
+    found), ``steps`` the Newton steps taken.
 
     ``g`` is concave and positively homogeneous, so its positive superlevel sets on the unit
     sphere are geodesically convex: no local maximum but the distance. Newton's method on the
     sphere: the step solves ``K delta = P grad g`` on the tangent plane, ``K = P (Hs_A + Hs_B)
     P + max(g, 0) P`` (``-K`` is ``g``'s Hessian on the sphere where ``g > 0``; positive definite,
     so an ascent direction), halved until ``g`` does not fall. It starts along the centres' line
-    and takes one step more once the tangent gradient is below 1e-13, then stops."""
+    and takes one step more once the tangent gradient is below 1e-8 (Newton's quadratic convergence
+    takes it to round-off there), then stops; the caller's certificate checks the pair. Until
+    session 22 it stopped one step after 1e-13: one step more for the same distances to 4.4e-16 m
+    (``benchmarks/bench_shapes.py`` counts the steps; ``benchmarks/README.md``)."""
     length = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
     if length == 0.0:
-        return -1.0
+        return -1.0, 0
     n0, n1, n2 = -c[0] / length, -c[1] / length, -c[2] / length
     g, sa, sb = _support_gap(sigma, c, sigma_b, n0, n1, n2)
     done = False
+    steps = 0
     for _ in range(ELLIPSOID_SUPPORT_ITERATIONS):
         sn0 = sigma[0, 0] * n0 + sigma[0, 1] * n1 + sigma[0, 2] * n2
         sn1 = sigma[1, 0] * n0 + sigma[1, 1] * n1 + sigma[1, 2] * n2
@@ -361,13 +366,13 @@ def ellipsoid_support_solve(sigma, c, sigma_b, n):
         G2 = r0 * grad0 + r1 * grad1 + r2 * grad2
         if done:
             break
-        if math.sqrt(G1 * G1 + G2 * G2) <= 1e-13 * (1.0 + length):
-            done = True  # one step more, then stop
+        if math.sqrt(G1 * G1 + G2 * G2) <= 1e-8 * (1.0 + length):
+            done = True  # one step more (quadratic: to round-off), then stop
         k11, k12, k22 = support_curvature(sigma, sa, sn0, sn1, sn2, sigma_b, sb, bn0, bn1, bn2, t0, t1, t2, r0, r1, r2,
                                           max(g, 0.0))
         det = k11 * k22 - k12 * k12
         if not det > 0.0:
-            return -1.0
+            return -1.0, steps
         d1, d2 = (k22 * G1 - k12 * G2) / det, (k11 * G2 - k12 * G1) / det
         step0, step1, step2 = d1 * t0 + d2 * r0, d1 * t1 + d2 * r1, d1 * t2 + d2 * r2
         alpha = 1.0
@@ -382,8 +387,9 @@ def ellipsoid_support_solve(sigma, c, sigma_b, n):
         else:
             break  # no rise along the step: at the optimum to rounding
         n0, n1, n2, g, sa, sb = m0, m1, m2, g_try, sa_try, sb_try
+        steps += 1
     n[0], n[1], n[2] = n0, n1, n2
-    return g if g > 0.0 else -1.0
+    return (g if g > 0.0 else -1.0), steps
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -417,7 +423,7 @@ def _ellipsoid(sigma, Q, radii, c, b, vec, out):
     for i in range(3):
         for j in range(3):
             sigma_b[i, j] = b[i] * b[i] if i == j else 0.0
-    g = ellipsoid_support_solve(sigma, c, sigma_b, n)
+    g, _ = ellipsoid_support_solve(sigma, c, sigma_b, n)
     if g > 0.0:
         sa, sb = math.sqrt(_quadratic_form(sigma, n)), _axes_support(b, n[0], n[1], n[2])
         for i in range(3):
