@@ -410,7 +410,7 @@ def _half_space(sigma, c, m, vec, out):
     _record(out, d, 1.0, PLANE, q, n, point, axis, 0.0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _ellipsoid(sigma, Q, radii, c, b, vec, out):
     """An ellipsoid of semi-axes ``b`` on the frame's axes: the pair record in the obstacle frame
     (see :func:`primitive_pair`). The normal comes from :func:`ellipsoid_support_solve`, the
@@ -467,7 +467,7 @@ def _ellipsoid(sigma, Q, radii, c, b, vec, out):
     _record(out, m0 * c[0] + m1 * c[1] + m2 * c[2] - s - offset, 0.0, PLANE, q, n, point, axis, 0.0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _capsule(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
     """A capsule along z: the pair record in the obstacle frame (see :func:`primitive_pair`)."""
     local, y, ny, q, n, point, axis = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
@@ -814,7 +814,7 @@ def _cylinder_feature(sigma, Q, radii, a2, c, radius, half_length, side, rim, ph
     return ok, d, CIRCLE, radius
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _cylinder(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
     """A cylinder of ``radius`` along z from ``-half_length`` to ``half_length``: the pair record
     in the obstacle frame (see :func:`primitive_pair`). Its features: the side (the axis line
