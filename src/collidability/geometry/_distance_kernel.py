@@ -104,7 +104,14 @@ def point_in_axes(radii, a2, p, iterations, y, n):
     ok = outside or t > pole * (1.0 - MEDIAL_MARGIN)
     if not ok:
         return False, 0.0
-    t = newton_root(a2, p, t, iterations)[0]
+    return True, nearest_at_root(a2, p, newton_root(a2, p, t, iterations)[0], outside, y, n)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def nearest_at_root(a2, p, t, outside, y, n):
+    """The signed distance of ``p`` (ellipsoid axes) from its root ``t`` of the point-ellipsoid
+    equation (:func:`point_in_axes`): the nearest surface point ``y_i = a_i^2 p_i / (a_i^2 + t)``
+    and the outward unit normal ``n`` there."""
     norm2 = 0.0
     for i in range(3):
         y[i] = a2[i] * p[i] / (a2[i] + t)
@@ -121,7 +128,7 @@ def point_in_axes(radii, a2, p, iterations, y, n):
             g2 += n[i] * n[i]
         for i in range(3):
             n[i] /= math.sqrt(g2)
-    return True, (norm if outside else -norm)
+    return norm if outside else -norm
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -38,7 +38,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._distance_kernel import distance_hessian_form, ellipsoid_pair_distance, point_in_axes
+from ._distance_kernel import distance_hessian_form, ellipsoid_pair_distance, nearest_at_root, point_in_axes
 from ._hull_kernel import (
     HULL_WORK_ROWS,
     active_feature,
@@ -150,10 +150,16 @@ def _point(Q, radii, a2, c, px, py, pz, iterations, local, y, ny, q, n):
     ok, signed = point_in_axes(radii, a2, local, iterations, y, ny)
     if not (ok and signed > 0.0):
         return False, 0.0
+    _from_axes(Q, c, y, ny, q, n)
+    return True, signed
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _from_axes(Q, c, y, ny, q, n):
+    """The nearest point ``y`` and normal ``ny`` in the ellipsoid's axes into the obstacle frame, ``q`` and ``n``."""
     for i in range(3):
         q[i] = c[i] + Q[i, 0] * y[0] + Q[i, 1] * y[1] + Q[i, 2] * y[2]
         n[i] = Q[i, 0] * ny[0] + Q[i, 1] * ny[1] + Q[i, 2] * ny[2]
-    return True, signed
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -663,23 +669,18 @@ def _polytope(sigma, Q, radii, a2, c, row, iterations, vec, out):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _point_from_multiplier(Q, a2, centre, radius, co, si, t, c, local, y, q, n):
+def _point_from_multiplier(Q, a2, centre, radius, co, si, t, c, local, y, ny, q, n):
     """The circle's point at ``(co, si)`` against the ellipsoid, from the converged multiplier ``t > 0``
     of :func:`_circle`, with no point solve: ``y_i = a_i^2 p_i / (a_i^2 + t)`` is its nearest
     point (F = 0 puts it on the surface; ``t > 0`` makes it the outside root); ``(outside, d)``,
     ``q``, ``n`` as :func:`_point` gives them. The caller's certificate checks the pair."""
-    norm2 = 0.0
     for i in range(3):
         local[i] = centre[i] + radius * (co * Q[0, i] + si * Q[1, i])
-        y[i] = a2[i] * local[i] / (a2[i] + t)
-        norm2 += (local[i] - y[i]) ** 2
-    norm = math.sqrt(norm2)
-    if not norm > 0.0:
+    d = nearest_at_root(a2, local, t, True, y, ny)
+    if not d > 0.0:
         return False, 0.0
-    for i in range(3):
-        q[i] = c[i] + Q[i, 0] * y[0] + Q[i, 1] * y[1] + Q[i, 2] * y[2]
-        n[i] = (Q[i, 0] * (local[0] - y[0]) + Q[i, 1] * (local[1] - y[1]) + Q[i, 2] * (local[2] - y[2])) / norm
-    return True, norm
+    _from_axes(Q, c, y, ny, q, n)
+    return True, d
 
 
 @njit(cache=True, error_model="numpy")
@@ -739,7 +740,7 @@ def _circle(Q, radii, a2, c, radius, height, phi, iterations, vec):
         t += step_t
         co, si = math.cos(phi), math.sin(phi)
         if abs(step_phi) <= 1e-15 and abs(step_t) <= 1e-15 * (1.0 + t):
-            ok, d = _point_from_multiplier(Q, a2, centre, radius, co, si, t, c, local, y, q, n)
+            ok, d = _point_from_multiplier(Q, a2, centre, radius, co, si, t, c, local, y, ny, q, n)
             break
     else:
         ok, d = _point(Q, radii, a2, c, radius * co, radius * si, height, iterations, local, y, ny, q, n)
