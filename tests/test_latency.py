@@ -88,3 +88,39 @@ def test_the_latency_command_prints_the_table_and_names_bad_options():
     assert result.exit_code == 2 and "--rate must be a finite number of Hz > 0" in result.output
     with pytest.raises(ConfigError, match="give at least"):
         measure_latency(load_config(), duration=0.005)
+
+
+def test_a_paced_run_after_a_late_step_keeps_its_period_and_does_not_burst(monkeypatch):
+    """On a fake clock: each call takes 0.1 ms, and the one at step 30 takes 12 periods. The
+    step after it starts at once, and the ones after keep the period from there, as a robot's
+    next ticks would; the loop does not run 11 steps back to back to catch up."""
+    from collidability.control.reactive import ReactiveController
+    from collidability.experiment import latency
+
+    class Clock:
+        now = 0.0
+
+        def perf_counter(self):  # each read takes 1 us, so the loop's last 0.2 ms spin ends
+            self.now += 1e-6
+            return self.now
+
+        def sleep(self, seconds):
+            self.now += seconds
+
+    clock = Clock()
+    monkeypatch.setattr(latency, "time", clock)
+    period, starts = 1.0 / 200.0, []
+    real_compute = ReactiveController.compute
+
+    def compute(self, t, q, v):
+        starts.append(clock.now)
+        clock.now += 12 * period if len(starts) == 31 else 1e-4
+        return real_compute(self, t, q, v)
+
+    monkeypatch.setattr(ReactiveController, "compute", compute)
+    latency.measure_latency(load_config(), rate_hz=200.0, duration=0.05, paced=True)
+    gaps = np.diff(starts)
+    assert len(gaps) > 35
+    assert gaps[:30] == pytest.approx(period, abs=1e-5)  # paced: one period apart
+    assert gaps[30] == pytest.approx(12 * period, abs=1e-5)  # the late step, and the next at once
+    assert gaps[31:] == pytest.approx(period, abs=1e-5)  # then one period apart again

@@ -466,6 +466,38 @@ def test_a_concurrent_prediction_decides_one_period_late_alike_in_a_process_and_
     assert np.array_equal(again.log.q[: again.log.steps], log.q[: log.steps])
 
 
+def test_a_concurrent_lookahead_hands_its_worker_one_prediction_when_it_warms_up(monkeypatch):
+    """``load_controller``: the forked worker answers one prediction of the scene at its start
+    before the loop (so the first check's step does not pay for the route's first use), and the
+    supervisor's own state is as if none had run."""
+    import warnings
+
+    from collidability import load_controller
+    from collidability.control.prediction_worker import PredictionWorker
+
+    sent = []
+    real_submit = PredictionWorker.submit
+
+    def submit(self, arguments):
+        sent.append(arguments)
+        real_submit(self, arguments)
+
+    monkeypatch.setattr(PredictionWorker, "submit", submit)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        controller = load_controller(_trap_scene({"enabled": True, "concurrent": True}), measure="min_distance",
+                                     safety=True)
+    supervisor = controller.lookahead
+    worker = supervisor._worker
+    try:
+        assert worker.kind == "process" and worker.process.is_alive() and not worker.pending and len(sent) == 1
+        assert supervisor.checks == 0 and supervisor.mode == NOMINAL and supervisor.prediction_time_s == 0.0
+        start = controller.obstacles.sample(0.0).spheres
+        assert np.array_equal(sent[0][2], start.positions) and np.array_equal(sent[0][4], start.radii)
+    finally:
+        supervisor.close()
+
+
 def test_a_concurrent_prediction_runs_alike_in_both_loops(monkeypatch):
     """The compiled loop returns to Python where a decision is due, and gives the Python loop's run."""
     import multiprocessing

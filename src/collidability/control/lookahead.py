@@ -44,7 +44,7 @@ from its base (:func:`collidability.proximity.reach_radius` bounds the reach fro
 
 **Where the prediction runs.** Whole, in the step where it is due (the default); spread over the
 following control steps (``spread_steps``); or beside the loop in a worker process
-(``concurrent``, :class:`PredictionWorker`), its decision applied exactly one period after its
+(``concurrent``, :class:`~collidability.control.prediction_worker.PredictionWorker`), its decision applied exactly one period after its
 check (:class:`LookaheadSettings` says how each times its decision).
 
 What it does not guarantee: the prediction starts from the state of the check, and the nominal
@@ -65,7 +65,7 @@ from collections.abc import Generator, Sequence
 
 import numpy as np
 
-from ..errors import CollidabilityError, SimulationDiverged
+from ..errors import SimulationDiverged
 from ..geometry._primitive_kernel import PRIMITIVE_ITERATIONS
 from ..geometry.distance import NEWTON_ITERATIONS
 from ..geometry.ellipsoid import Ellipsoid
@@ -73,13 +73,14 @@ from ..measures._min_distance_kernel import distances_along, primitive_distances
 from ..measures.base import SceneSample
 from ..measures.min_distance import MinDistanceMeasure
 from ..obstacles import HalfSpace, HalfSpaceBlock, Obstacle, PrimitiveBlock, Scene, SphereObstacle, UniformMotion
-from ..obstacles.scene import primitive_obstacles
+from ..obstacles.scene import ObstacleSample, primitive_obstacles
 from ..proximity import reach_radius
 from ..robot import Robot
 from ..state import RobotState
 from .barriers import Barrier
 from .hold import HoldController
 from .lookahead_settings import BACKUP, NOMINAL, LookaheadSettings
+from .prediction_worker import PredictionWorker
 from .safety import SafetyFilter, SafetySettings
 from .trajectories import Trajectory
 
@@ -102,102 +103,6 @@ def auto_spread_steps(horizon_steps: int, check_period: float, dt: float) -> int
     prediction (``horizon_steps``) within one check period of control steps."""
     period_steps = max(1, int(math.floor(check_period / dt + 1e-9)))
     return max(1, int(math.ceil(horizon_steps / period_steps)))
-
-
-class PredictionWorker:
-    """Runs ``supervisor``'s predictions for ``concurrent: true``: in a forked process (``process``,
-    a copy of the supervisor as it was at the fork, compiled kernels included), or, where a
-    process cannot be forked (no ``fork`` start method, or this process is a daemon such as a
-    pool's worker), in this process at :meth:`submit` (``inline``). The decisions are the same
-    either way: they apply one period after the check. :meth:`result` returns ``(clearance [m],
-    its wall time [s], whether the backup's run failed)``. The process exits with its parent, at
-    :meth:`close`, or when the supervisor is collected."""
-
-    def __init__(self, supervisor: LookaheadSupervisor) -> None:
-        import multiprocessing
-
-        global _FORKED_SUPERVISOR
-        self.pending = False
-        self._answer: tuple[float, float, bool] | None = None
-        self.process = None
-        if "fork" not in multiprocessing.get_all_start_methods() or multiprocessing.current_process().daemon:
-            self.kind = "inline"
-            self._supervisor: LookaheadSupervisor | None = supervisor
-            return
-        self.kind = "process"
-        self._supervisor = None
-        context = multiprocessing.get_context("fork")
-        self._conn, child = context.Pipe()
-        _FORKED_SUPERVISOR = supervisor  # the child finds it in its copy of this module
-        try:
-            self.process = context.Process(target=_serve_predictions, args=(child,), daemon=True,
-                                           name="collidability-lookahead")
-            self.process.start()
-        finally:
-            _FORKED_SUPERVISOR = None
-        child.close()
-
-    def submit(self, arguments: tuple) -> None:
-        """Start one prediction (:meth:`LookaheadSupervisor.predicted_clearance`'s arguments)."""
-        if self._supervisor is not None:
-            self._answer = _predict(self._supervisor, arguments)
-        else:
-            self._conn.send(arguments)
-        self.pending = True
-
-    def result(self) -> tuple[float, float, bool]:
-        """The submitted prediction's outcome; waits for it if the process has not answered yet."""
-        if self._supervisor is not None:
-            assert self._answer is not None
-            out, self._answer = self._answer, None
-        else:
-            try:
-                out = self._conn.recv()
-            except EOFError as error:
-                code = self.process.exitcode if self.process is not None else None
-                raise CollidabilityError(f"the look-ahead's worker process ended (exit code {code})") from error
-        self.pending = False
-        return out
-
-    def close(self) -> None:
-        """Stop the process (after it answers what is pending)."""
-        if self.process is None:
-            return
-        if self.process.is_alive():
-            try:
-                self._conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
-            self.process.join(timeout=5.0)
-            if self.process.is_alive():
-                self.process.kill()
-        self._conn.close()
-        self.process = None
-
-
-_FORKED_SUPERVISOR: LookaheadSupervisor | None = None  # set only while a worker is forked
-
-
-def _predict(supervisor: LookaheadSupervisor, arguments: tuple) -> tuple[float, float, bool]:
-    """One prediction: ``(clearance, wall time, whether the backup's run failed)``."""
-    failed = supervisor.failed_predictions
-    start = time.perf_counter()
-    clearance = supervisor.predicted_clearance(*arguments)
-    return clearance, time.perf_counter() - start, supervisor.failed_predictions > failed
-
-
-def _serve_predictions(conn) -> None:
-    """The forked worker's loop: predict on every request until ``None``."""
-    supervisor = _FORKED_SUPERVISOR
-    assert supervisor is not None
-    while True:
-        try:
-            arguments = conn.recv()
-        except EOFError:
-            return
-        if arguments is None:
-            return
-        conn.send(_predict(supervisor, arguments))
 
 
 class LookaheadSupervisor:
@@ -283,19 +188,25 @@ class LookaheadSupervisor:
         self.prediction_time_s = 0.0
         self.last_clearance = np.inf
 
-    def warm_up(self, q: np.ndarray, v: np.ndarray) -> None:
+    def warm_up(self, q: np.ndarray, v: np.ndarray, obstacles: ObstacleSample | None = None) -> None:
         """Compile (or load from numba's disk cache) what a prediction runs, by a one-step
         prediction from ``(q, v)`` with a far sphere, so that the first real check does not pay
         for it inside a control step; then :meth:`reset`, and with ``concurrent`` fork the
-        worker. ``load_controller`` calls it."""
+        worker, and with ``obstacles`` (the scene's sample at the start) hand it one prediction
+        of them, so that the first check's step does not pay for the route's first use (its
+        layout, and the pages the fork shares, about 0.3 ms on the Panda crossing scene).
+        ``load_controller`` calls it."""
         far = np.array([[1e3, 1e3, 1e3]])
-        _finish(self._prediction(np.asarray(q, dtype=float), np.asarray(v, dtype=float), far,
-                                 np.array([[0.0, 0.0, 1.0]]), np.array([0.05]), -np.inf, 1))
+        q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
+        _finish(self._prediction(q, v, far, np.array([[0.0, 0.0, 1.0]]), np.array([0.05]), -np.inf, 1))
         if self._distances is not None:
-            self._sampled_distances(np.asarray(q, dtype=float)[None], far[None], np.array([0.05]))
+            self._sampled_distances(q[None], far[None], np.array([0.05]))
         self.reset()
         if self.settings.concurrent:  # fork now, with the kernels compiled, not inside the first check
-            self._start_worker()
+            worker = self._start_worker()
+            if obstacles is not None and worker.kind == "process":  # (inline has no route to prime)
+                worker.submit(self._worker_arguments(q, v, obstacles, self._settled_below()))
+                worker.result()
 
     def check_due(self, t: float) -> bool:
         """Whether :meth:`before_step` at time ``t`` [s] runs (part of) a prediction, or (concurrent)
@@ -368,15 +279,17 @@ class LookaheadSupervisor:
             self._next_check = t  # the next prediction leaves now, if one is due
         if (self.mode == BACKUP or self._armed) and t >= self._next_check - 1e-9:
             self._armed = False
-            worker = self._start_worker()
-            settled = self._settled_below()
-            s = scene.spheres
-            planes, boxes = scene.half_spaces, scene.primitives  # the blocks go only when they hold shapes
-            worker.submit((np.array(q, dtype=float), np.array(v, dtype=float), s.positions.copy(),
-                           s.velocities.copy(), s.radii.copy(), settled, planes if len(planes.offsets) else None,
-                           boxes if len(boxes.indices) else None))
+            self._start_worker().submit(self._worker_arguments(q, v, scene, self._settled_below()))
             self._decision_time = t + self._check_period()
         return change
+
+    @staticmethod
+    def _worker_arguments(q: np.ndarray, v: np.ndarray, scene: ObstacleSample | SceneSample, settled: float) -> tuple:
+        """:meth:`predicted_clearance`'s arguments for the worker (copied on their way to its process,
+        or predicted at once, inline); the half-space and primitive blocks go only when they hold shapes."""
+        s, planes, boxes = scene.spheres, scene.half_spaces, scene.primitives
+        return (np.asarray(q, dtype=float), np.asarray(v, dtype=float), s.positions, s.velocities, s.radii, settled,
+                planes if len(planes.offsets) else None, boxes if len(boxes.indices) else None)
 
     def _start_worker(self) -> PredictionWorker:
         """The concurrent predictions' worker, forked on first use."""

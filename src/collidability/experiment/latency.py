@@ -82,9 +82,11 @@ def measure_latency(config: ExperimentConfig, rate_hz: float | None = None, safe
 
     The loop runs at the config's ``simulation.dt`` and integrates with its integrator; ``rate_hz``
     (default ``1 / dt``) sets the deadline. ``paced``: each step starts at its deadline, as on a
-    robot (without it, steps follow one another at once, so the loop runs faster than real time;
-    a concurrent look-ahead's worker then has less than its period to answer, and the step that
-    applies its decision waits for it). ``safety``, ``lookahead`` and ``measure`` override the
+    robot; after a step that overran its period the next starts at once, and the periods count
+    from there, as a robot's next tick would (no burst of steps to catch up). Without ``paced``,
+    steps follow one another at once, so the loop runs faster than real time; a concurrent
+    look-ahead's worker then has less than its period to answer, and the step that applies its
+    decision waits for it. ``safety``, ``lookahead`` and ``measure`` override the
     config as ``collidability run`` does. A run that diverges stops there and reports the steps
     timed so far (``notes`` says so).
     """
@@ -101,7 +103,7 @@ def measure_latency(config: ExperimentConfig, rate_hz: float | None = None, safe
     data = robot.model.createData()
     q, v = experiment.q0.copy(), experiment.v0.copy()
     if controller.lookahead is not None:  # as load_controller: the prediction compiled before the loop
-        controller.lookahead.warm_up(q, v)
+        controller.lookahead.warm_up(q, v, controller.obstacles.sample(0.0))
     controller.reset()
     times = np.zeros(steps)
     notes = own_loop_warnings(controller)
@@ -112,17 +114,18 @@ def measure_latency(config: ExperimentConfig, rate_hz: float | None = None, safe
         bar = tqdm(total=steps, unit="step", desc="latency", leave=False)
     done = 0
     period = 1.0 / rate
-    begin = time.perf_counter()
+    due = time.perf_counter()
     try:
         for k in range(steps):
             if paced:  # sleep to the step's start, the last 0.2 ms spun (sleep wakes late)
-                due = begin + k * period
                 while (left := due - time.perf_counter()) > 0:
                     if left > 2e-4:
                         time.sleep(left - 2e-4)
             start = time.perf_counter()
             tau = controller.compute(k * dt, q, v)
             times[k] = time.perf_counter() - start
+            # a robot's next tick: one period on, or at once after a late step (no burst of catch-up steps)
+            due = max(due + period, time.perf_counter())
             done = k + 1
             q, v = integrate_step(robot.model, data, q, v, tau, dt, integrator)
             if not (np.all(np.isfinite(q)) and np.abs(v).max() < 1e3):

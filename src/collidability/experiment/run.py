@@ -714,7 +714,7 @@ def load_controller(config: str | os.PathLike | ExperimentConfig | None = None, 
     for warning in experiment.warnings + own_loop_warnings(controller):
         warnings.warn(warning, CollidabilityWarning, stacklevel=2)
     if controller.lookahead is not None:  # its prediction compiled now, not in the first check's step
-        controller.lookahead.warm_up(experiment.q0, experiment.v0)
+        controller.lookahead.warm_up(experiment.q0, experiment.v0, controller.obstacles.sample(0.0))
     return controller
 
 
