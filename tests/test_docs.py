@@ -165,6 +165,29 @@ def test_a_log_array_declares_its_metric_once():
         RunMetric("median_speed", "median", "The median speed.")
 
 
+def test_a_filter_record_field_declared_logged_is_the_logs_array_with_that_declaration():
+    """The filter's ``safety_<name>`` arrays are made from ``SafetyRecord``'s ``logged``
+    declarations (declared once, there): the same metadata, at their place after
+    ``speed_limited``, filled with the declared value; a bad ``axes`` is refused by name."""
+    from dataclasses import fields
+
+    from collidability.control.safety_settings import SafetyRecord
+    from collidability.log_schema import logged
+    from collidability.simulation_log import SimulationLog
+
+    declared = {f.name: f.metadata["log"] for f in fields(SafetyRecord) if "log" in f.metadata}
+    log_fields = {f.name: f for f in fields(SimulationLog)}
+    assert declared and all(log_fields["safety_" + name].metadata == meta for name, meta in declared.items())
+    order = SimulationLog.per_step_fields()
+    start = order.index("speed_limited") + 1
+    assert order[start: start + len(declared)] == ["safety_" + name for name in declared]
+    log = SimulationLog.allocate(3, 2, 2, 3, 1, [], 0.01)
+    assert np.all(log.safety_min_self_distance == np.inf) and not log.safety_intervened.any()
+    assert log.safety_active_rows.shape == (3, len(log.row_kinds)) and log.safety_active_rows.dtype == int
+    with pytest.raises(CollidabilityError, match=r"axes 'k5' is not one of"):
+        logged(0.0, axes="k5")
+
+
 def test_every_output_has_a_unit_column_and_a_meaning():
     for output in METRICS + TRAJECTORY_ARRAYS:
         assert output.meaning.strip().endswith((".", ")")), output.name

@@ -2,21 +2,23 @@
 
 The last stage of a step's data flow (state, proximity, measures, controller, filter, engine,
 recorder). The simulator's loops and :func:`collidability.experiment.run.save_log` read it;
-``trajectory.npz`` is its arrays. Each per-step array is declared once, here: its shape, unit,
-meaning and the ``metrics.json`` fields that reduce it (:class:`RunMetric`);
+``trajectory.npz`` is its arrays. Each per-step array is declared once: its shape, unit,
+meaning and the ``metrics.json`` fields that reduce it (:mod:`collidability.log_schema`), here
+or, for the filter's ``safety_<name>`` arrays, on :class:`SafetyRecord`'s fields;
 :mod:`collidability.experiment.outputs` and the compiled step's log bundle read the declarations.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .control.redundancy import StepRecord
 from .control.safety_settings import ROW_KINDS, SafetyRecord
 from .errors import CollidabilityError
+from .log_schema import REDUCTIONS, RunMetric, per_step
 from .state import RobotState
 
 #: The largest log a run may allocate [bytes]: it is allocated whole before the first step (every
@@ -24,46 +26,31 @@ from .state import RobotState
 #: running the machine out of memory. 2 GiB is about 45 min of a 7-joint arm at 1 kHz.
 MAX_LOG_BYTES = 2 * 2**30
 
-#: How a per-step array's run metric reduces its filled rows (:meth:`SimulationLog.run_metrics`),
-#: and what it gives for a run of no step: ``steps`` counts the rows where it is set (non-zero),
-#: ``max`` / ``min`` / ``mean`` take its extreme or mean.
-REDUCTIONS = {"steps": 0, "max": 0.0, "min": None, "mean": None}
-
-
-@dataclass(frozen=True)
-class RunMetric:
-    """A ``metrics.json`` field that reduces one per-step array of :class:`SimulationLog`
-    (``reduce``: a key of :data:`REDUCTIONS`)."""
-
-    name: str
-    reduce: str
-    meaning: str
-
-    def __post_init__(self) -> None:
-        if self.reduce not in REDUCTIONS:
-            raise CollidabilityError(f"run metric {self.name!r}: reduce {self.reduce!r} is not one of {sorted(REDUCTIONS)}")
-
-
-def _per_step(axes: str = "", dtype: type = float, unit: str = "", meaning: str = "",
-              metrics: tuple[RunMetric, ...] = ()) -> Any:
-    """A per-step array of :class:`SimulationLog`, declared once: ``axes`` names its trailing
-    shape (``nq``, ``nv``, ``m`` task rows, ``3``, ``k3`` obstacles x 3, ``k4`` obstacles x 4,
-    ``kinds`` safety row kinds; empty: one value), ``unit`` and ``meaning`` are its
-    ``trajectory.npz`` entry, and ``metrics`` the ``metrics.json`` fields that reduce it.
-
-    A field named as a :class:`StepRecord` field is copied from the law's record each step (but
-    ``tau``, which goes to ``tau_nominal``); ``safety_<name>`` from the filter's
-    :class:`SafetyRecord` field ``<name>``."""
-    return field(metadata={"axes": axes, "dtype": dtype, "unit": unit, "meaning": meaning, "metrics": metrics})
+def _with_filter_arrays(cls: type) -> type:
+    """Insert the filter's per-step arrays into ``cls``'s declarations after ``speed_limited``:
+    ``safety_<name>`` for each :class:`SafetyRecord` field declared with
+    :func:`~collidability.log_schema.logged`, with its declaration (run before ``@dataclass``)."""
+    annotations: dict[str, Any] = {}
+    for name, annotation in cls.__dict__["__annotations__"].items():
+        annotations[name] = annotation
+        if name == "speed_limited":
+            for record_field in fields(SafetyRecord):
+                if "log" in record_field.metadata:
+                    annotations["safety_" + record_field.name] = "np.ndarray"
+                    setattr(cls, "safety_" + record_field.name, field(metadata=record_field.metadata["log"]))
+    cls.__annotations__ = annotations
+    return cls
 
 
 @dataclass
+@_with_filter_arrays
 class SimulationLog:
     """Every step's data in preallocated arrays; ``steps`` rows are filled.
 
     Row k holds the state at ``t[k]`` and the torque applied over ``[t[k], t[k] + dt)``: ``tau``
     is the applied torque, ``tau_nominal`` the controller's (they differ only where the safety
-    filter changed it). The ``safety_*`` arrays are :class:`SafetyRecord` fields per step
+    filter changed it). The ``safety_*`` arrays are :class:`SafetyRecord` fields per step, declared
+    there (:func:`~collidability.log_schema.logged`)
     (``safety_active_rows`` (n, R): binding rows per kind in ``row_kinds`` order, the filter's
     :attr:`~collidability.control.safety.SafetyFilter.row_kinds`); all zero
     without a filter. ``engine_contacts`` and ``engine_penetration_m`` are the link-obstacle
@@ -88,86 +75,59 @@ class SimulationLog:
         engine: ``pinocchio`` or ``mujoco``.
     """
 
-    t: np.ndarray = _per_step("", unit="s", meaning="The time of each logged step.")
-    q: np.ndarray = _per_step("nq", unit="rad or m", meaning="Joint positions.")
-    dq: np.ndarray = _per_step("nv", unit="rad/s or m/s", meaning="Joint velocities.")
-    tau: np.ndarray = _per_step("nv", unit="N m or N", meaning="The applied torque (after the safety filter).")
-    tau_nominal: np.ndarray = _per_step(
+    t: np.ndarray = per_step("", unit="s", meaning="The time of each logged step.")
+    q: np.ndarray = per_step("nq", unit="rad or m", meaning="Joint positions.")
+    dq: np.ndarray = per_step("nv", unit="rad/s or m/s", meaning="Joint velocities.")
+    tau: np.ndarray = per_step("nv", unit="N m or N", meaning="The applied torque (after the safety filter).")
+    tau_nominal: np.ndarray = per_step(
         "nv", unit="N m or N",
         meaning="The paper's law's torque, before the filter; equal to tau where the filter did not act.")
-    tau_R: np.ndarray = _per_step("nv", unit="N m or N", meaning="The primary task's torque (Eq. 41's tau_R).")
-    tau_N: np.ndarray = _per_step("nv", unit="N m or N", meaning="The null-space torque before saturation.")
-    tau_N_applied: np.ndarray = _per_step(
+    tau_R: np.ndarray = per_step("nv", unit="N m or N", meaning="The primary task's torque (Eq. 41's tau_R).")
+    tau_N: np.ndarray = per_step("nv", unit="N m or N", meaning="The null-space torque before saturation.")
+    tau_N_applied: np.ndarray = per_step(
         "nv", unit="N m or N", meaning="The null-space torque after saturation (alpha_tau tau_N).")
-    x_e: np.ndarray = _per_step("3", unit="m", meaning="The end-effector position, world frame.")
-    x_d: np.ndarray = _per_step("3", unit="m", meaning="The desired end-effector position, world frame.")
-    error: np.ndarray = _per_step(
+    x_e: np.ndarray = per_step("3", unit="m", meaning="The end-effector position, world frame.")
+    x_d: np.ndarray = per_step("3", unit="m", meaning="The desired end-effector position, world frame.")
+    error: np.ndarray = per_step(
         "m", unit="m (and rad for a pose task)", meaning="The task error x_d - x_e (world frame).")
-    edot_N: np.ndarray = _per_step("nv", unit="rad/s", meaning="The null-space velocity error P g - P dq (Eq. 42).")
-    g: np.ndarray = _per_step(
+    edot_N: np.ndarray = per_step("nv", unit="rad/s", meaning="The null-space velocity error P g - P dq (Eq. 42).")
+    g: np.ndarray = per_step(
         "nv", unit="rad/s", meaning="The subtask's reference joint velocity (the weighted measure gradients).")
-    gdot: np.ndarray = _per_step("nv", unit="rad/s^2", meaning="Its time derivative.")
-    alpha_tau: np.ndarray = _per_step("", meaning="The saturation scale of the null-space torque (Eq. 41), in [0, 1].")
-    scale: np.ndarray = _per_step("", meaning="The subtask speed-limit scale of g (1 when unlimited).")
-    manipulability: np.ndarray = _per_step(
+    gdot: np.ndarray = per_step("nv", unit="rad/s^2", meaning="Its time derivative.")
+    alpha_tau: np.ndarray = per_step("", meaning="The saturation scale of the null-space torque (Eq. 41), in [0, 1].")
+    scale: np.ndarray = per_step("", meaning="The subtask speed-limit scale of g (1 when unlimited).")
+    manipulability: np.ndarray = per_step(
         "", meaning="The manipulability H.",
         metrics=(RunMetric("mean_manipulability", "mean", "The mean of the manipulability H over the run."),
                  RunMetric("min_manipulability", "min", "The smallest H over the run."),))
-    obstacle_centers: np.ndarray = _per_step(
+    obstacle_centers: np.ndarray = per_step(
         "k3", unit="m", meaning="Obstacle frame origins (sphere centres), world frame.")
-    obstacle_quaternions: np.ndarray = _per_step(
+    obstacle_quaternions: np.ndarray = per_step(
         "k4", meaning="Obstacle orientations as unit quaternions [qx, qy, qz, qw], world frame.")
-    saturated: np.ndarray = _per_step(
+    saturated: np.ndarray = per_step(
         "", bool, meaning="Saturation scaled tau_N at this step.",
         metrics=(RunMetric("saturated_steps", "steps", "Steps where the torque saturation of "
                                                        "Eq. 41 scaled the null-space torque."),))
-    infeasible: np.ndarray = _per_step(
+    infeasible: np.ndarray = per_step(
         "", bool, meaning="The primary task alone broke a bound at this step.",
         metrics=(RunMetric("infeasible_steps", "steps", "Steps where the primary task alone broke "
                                                         "a torque bound, so torques were clipped."),))
-    damped: np.ndarray = _per_step(
+    damped: np.ndarray = per_step(
         "", bool, meaning="The damped pseudo-inverse acted at this step.",
         metrics=(RunMetric("damped_steps", "steps", "Steps where the damped pseudo-inverse "
                                                     "acted (manipulability below its threshold)."),))
-    penetration: np.ndarray = _per_step(
+    penetration: np.ndarray = per_step(
         "", bool, meaning="The measure saw a link inside an obstacle at this step.",
         metrics=(RunMetric("penetration_steps", "steps", "Steps where the avoidance measure saw "
                                                          "a link ellipsoid inside an obstacle."),))
-    speed_limited: np.ndarray = _per_step(
+    speed_limited: np.ndarray = per_step(
         "", bool, meaning="subtask_speed_limit scaled g at this step.",
         metrics=(RunMetric("speed_limited_steps", "steps", "Steps where controller.subtask_speed_limit scaled "
                                                            "the subtask velocity g."),))
-    safety_intervened: np.ndarray = _per_step(
-        "", bool, meaning="The safety filter changed the torque.",
-        metrics=(RunMetric("safety_active_steps", "steps", "Steps where the safety filter changed the torque."),))
-    safety_infeasible: np.ndarray = _per_step(
-        "", bool, meaning="Some filter row gave way.",
-        metrics=(RunMetric("safety_infeasible_steps", "steps", "Steps where some filter row "
-                                                               "had to give way (non-zero slack)."),))
-    safety_solver_failed: np.ndarray = _per_step(
-        "", bool, meaning="The filter's QP solver failed.",
-        metrics=(RunMetric("safety_solver_failures", "steps", "Steps where the filter's QP solver reported a failure "
-                                                              "(its last iterate, clipped to the torque bounds, was applied)."),))
-    safety_max_slack: np.ndarray = _per_step(
-        "", meaning="The largest safety-row slack.",
-        metrics=(RunMetric("max_safety_slack", "max", "The largest slack of a safety row over the run."),))
-    safety_task_slack: np.ndarray = _per_step(
-        "", meaning="The task row's slack.",
-        metrics=(RunMetric("max_task_slack", "max", "The largest slack of the task row (how far the task gave way)."),))
-    safety_active_rows: np.ndarray = _per_step(
-        "kinds", int, meaning=("Binding filter rows per kind, in safety_row_kinds' order: obstacle, self, position, velocity, "
-                 "torque, task, then any of the user's (workspace)."))
-    safety_pair_rows: np.ndarray = _per_step("", int, meaning="Link-obstacle rows in the filter's QP.")
-    safety_solve_time_us: np.ndarray = _per_step(
-        "", unit="us",
-        meaning=("The QP's solve time (0 where no QP ran): the process's CPU time in the compiled step, the wall "
-                 "time in the Python one."))
-    safety_min_self_distance: np.ndarray = _per_step(
-        "", unit="m", meaning="The smallest link-link ellipsoid distance the filter saw (inf where it checked none).")
-    engine_contacts: np.ndarray = _per_step("", int, meaning="Link-obstacle contacts in MuJoCo (0 with Pinocchio).")
-    engine_penetration_m: np.ndarray = _per_step(
+    engine_contacts: np.ndarray = per_step("", int, meaning="Link-obstacle contacts in MuJoCo (0 with Pinocchio).")
+    engine_penetration_m: np.ndarray = per_step(
         "", unit="m", meaning="The deepest contact in MuJoCo (0 with Pinocchio).")
-    lookahead_backup: np.ndarray = _per_step(
+    lookahead_backup: np.ndarray = per_step(
         "", bool, meaning="The look-ahead's backup drove the arm at this step.",
         metrics=(RunMetric("lookahead_backup_steps", "steps", "Steps where the look-ahead's "
                                                               "hold-still backup drove the arm."),))
@@ -183,6 +143,9 @@ class SimulationLog:
     lookahead_checks: int = 0
     lookahead_time_s: float = 0.0
     row_kinds: tuple[str, ...] = ROW_KINDS
+
+    if TYPE_CHECKING:  # the safety_<name> arrays, inserted from SafetyRecord's declarations
+        def __getattr__(self, name: str) -> np.ndarray: ...
 
     @classmethod
     def per_step_fields(cls) -> list[str]:
@@ -218,9 +181,9 @@ class SimulationLog:
         cls.check_size(n, nq, nv, m, k, len(measure_names), dt, len(row_kinds))
         axes = {"": (), "nq": (nq,), "nv": (nv,), "m": (m,), "3": (3,), "k3": (k, 3), "k4": (k, 4),
                 "kinds": (len(row_kinds),)}
-        arrays: dict[str, Any] = {f.name: np.zeros((n, *axes[f.metadata["axes"]]), dtype=f.metadata["dtype"])
+        arrays: dict[str, Any] = {f.name: np.full((n, *axes[f.metadata["axes"]]), f.metadata["fill"],
+                                                  dtype=f.metadata["dtype"])
                                   for f in fields(cls) if "axes" in f.metadata}
-        arrays["safety_min_self_distance"][:] = np.inf
         arrays["obstacle_quaternions"][..., 3] = 1.0
         return cls(**arrays, measure_values={name: np.zeros(n) for name in measure_names}, dt=dt,
                    row_kinds=tuple(row_kinds))

@@ -6,12 +6,13 @@ outcome; :func:`priority_weights` turns ``priority`` into the QP's weights.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Literal
 
 import numpy as np
 
 from ..errors import CollidabilityError
+from ..log_schema import RunMetric, logged
 from .barriers import ROW_KINDS  # noqa: F401 - the registered kinds; this module's interface too
 
 SOLVERS = ("active_set", "quadprog", "proxsuite")
@@ -112,21 +113,44 @@ class SafetyRecord:
             :func:`~collidability.control._safety_kernel.obstacle_barrier_rows`).
         min_self_distance: the smallest link-link distance of the pairs checked this step [m]
             (``inf`` if none was near).
+
+    A field declared with :func:`~collidability.log_schema.logged` is the log's
+    ``safety_<name>`` array, with the unit, meaning and ``metrics.json`` fields it declares.
     """
 
     tau: np.ndarray
     tau_nominal: np.ndarray
-    intervened: bool = False
-    active_rows: np.ndarray = field(default_factory=lambda: np.zeros(len(ROW_KINDS), dtype=int))
-    max_slack: float = 0.0
-    task_slack: float = 0.0
-    infeasible: bool = False
-    solver_failed: bool = False
-    solve_time_us: float = 0.0
-    pair_rows: int = 0
+    intervened: bool = logged(
+        False, dtype=bool, meaning="The safety filter changed the torque.",
+        metrics=(RunMetric("safety_active_steps", "steps", "Steps where the safety filter changed the torque."),))
+    active_rows: np.ndarray = logged(
+        default_factory=lambda: np.zeros(len(ROW_KINDS), dtype=int), axes="kinds", dtype=int,
+        meaning=("Binding filter rows per kind, in safety_row_kinds' order: obstacle, self, position, velocity, "
+                 "torque, task, then any of the user's (workspace)."))
+    max_slack: float = logged(
+        0.0, meaning="The largest safety-row slack.",
+        metrics=(RunMetric("max_safety_slack", "max", "The largest slack of a safety row over the run."),))
+    task_slack: float = logged(
+        0.0, meaning="The task row's slack.",
+        metrics=(RunMetric("max_task_slack", "max", "The largest slack of the task row (how far the task gave way)."),))
+    infeasible: bool = logged(
+        False, dtype=bool, meaning="Some filter row gave way.",
+        metrics=(RunMetric("safety_infeasible_steps", "steps", "Steps where some filter row "
+                                                               "had to give way (non-zero slack)."),))
+    solver_failed: bool = logged(
+        False, dtype=bool, meaning="The filter's QP solver failed.",
+        metrics=(RunMetric("safety_solver_failures", "steps", "Steps where the filter's QP solver reported a failure "
+                                                              "(its last iterate, clipped to the torque bounds, was applied)."),))
+    solve_time_us: float = logged(
+        0.0, unit="us",
+        meaning=("The QP's solve time (0 where no QP ran): the process's CPU time in the compiled step, the wall "
+                 "time in the Python one."))
+    pair_rows: int = logged(0, dtype=int, meaning="Link-obstacle rows in the filter's QP.")
     dropped_rows: int = 0
     min_obstacle_distance: float = np.inf
-    min_self_distance: float = np.inf
+    min_self_distance: float = logged(
+        np.inf, unit="m", fill=np.inf,
+        meaning="The smallest link-link ellipsoid distance the filter saw (inf where it checked none).")
 
 
 _SCALAR_TYPES = {"bool": bool, "int": int, "float": float}
