@@ -5,7 +5,9 @@ measured in one run.
   table top under the arm, and points on the arm itself, as a depth camera sees them): crop,
   self-filter, voxel cover (3 cm) and the near-link selection, against ``computeAllTerms``.
 - ``ReactiveController.compute`` with the filter (the compiled step) with the cloud's spheres,
-  against the same step with 10 moving spheres (the Panda crossing scene's law, min-distance).
+  against the same step with 10 moving spheres (the Panda crossing scene's law), with the
+  min-distance measure (whose distance pass the filter's rows share) and with the collidability
+  measure (the filter then solves its own pairs).
 
     python benchmarks/bench_point_cloud.py
 """
@@ -33,10 +35,11 @@ def _frame(rng, hand: np.ndarray, link_centers: np.ndarray, n: int = 50_000) -> 
     return np.vstack([crate, table, arm])
 
 
-def main() -> None:
+def _cloud_step_ratio(config, measure: str) -> float:
+    """Print the table for ``measure``; the cloud's step over the 10 spheres' step (the same draws
+    for each measure)."""
     rng = np.random.default_rng(3)
-    config = load_config(next(p for p in bundled_configs() if p.stem == "panda_crossing"))
-    experiment = build_experiment(config, measure="min_distance", safety=True)
+    experiment = build_experiment(config, measure=measure, safety=True)
     reactive = experiment.simulator.reactive
     robot = experiment.robot
     v = np.zeros(robot.nv)
@@ -44,9 +47,10 @@ def main() -> None:
     centers, _ = reactive.safety.links.placed_at(reactive.state)
     frame = _frame(rng, reactive.state.ee_position.copy(), centers)
     model, data = robot.model, robot.model.createData()
-    rows = [("computeAllTerms", per_call_us(lambda: pin.computeAllTerms(model, data, PANDA_Q, v))),
-            ("set_point_cloud, 50 000 points", per_call_us(lambda: reactive.set_point_cloud(frame, voxel=0.03),
-                                                          repeat=5))]
+    rows = [("computeAllTerms", per_call_us(lambda: pin.computeAllTerms(model, data, PANDA_Q, v)))]
+    if measure == "min_distance":
+        rows.append(("set_point_cloud, 50 000 points", per_call_us(lambda: reactive.set_point_cloud(frame, voxel=0.03),
+                                                                   repeat=5)))
     count = reactive.set_point_cloud(frame, voxel=0.03)
     calls = [0]
 
@@ -54,16 +58,23 @@ def main() -> None:
         calls[0] += 1
         reactive.compute(1e-3 * (calls[0] % 50), PANDA_Q, v)
 
-    cloud_row = f"compute + filter, the cloud's {count} spheres"
+    cloud_row = f"compute + filter ({measure}), the cloud's {count} spheres"
     rows.append((cloud_row, per_call_us(step, number=200)))
     reactive.set_point_cloud(None)
     sphere_positions = reactive.state.ee_position + rng.normal(size=(10, 3)) * 0.3
     reactive.set_obstacles(sphere_positions, rng.normal(size=(10, 3)) * 0.3, radii=0.05)
-    rows.append(("compute + filter, 10 moving spheres", per_call_us(step, number=200)))
-    print_table("Point clouds: the camera frame and the control step", rows, "computeAllTerms")
+    sphere_row = f"compute + filter ({measure}), 10 moving spheres"
+    rows.append((sphere_row, per_call_us(step, number=200)))
+    print_table(f"Point clouds: the camera frame and the control step ({measure})", rows, "computeAllTerms")
     base = dict(rows)
-    print(f"\nthe cloud's step / the 10 spheres' step: "
-          f"{base[cloud_row] / base['compute + filter, 10 moving spheres']:.2f}")
+    return base[cloud_row] / base[sphere_row]
+
+
+def main() -> None:
+    config = load_config(next(p for p in bundled_configs() if p.stem == "panda_crossing"))
+    ratios = {measure: _cloud_step_ratio(config, measure) for measure in ("min_distance", "collidability")}
+    for measure, ratio in ratios.items():
+        print(f"the cloud's step / the 10 spheres' step, {measure}: {ratio:.2f}")
 
 
 if __name__ == "__main__":

@@ -44,6 +44,77 @@ def test_the_compiled_step_is_the_reference_without_link_link_rows(name, request
     assert solved >= 30 and strict >= 3  # the lexicographic solve is exercised
 
 
+def test_the_compiled_step_builds_only_the_pair_rows_it_could_keep_and_stays_the_reference(panda, panda_ellipsoids):
+    """Many spheres, few rows (``max_pair_rows: 3``, as a point cloud's spheres against 24): the
+    compiled step builds only the 3 most urgent sphere rows, and its rows, record (the dropped
+    count of every entering pair) and torque are still the Python reference's, which builds
+    every row and then selects."""
+    settings = dict(self_collision=False, max_pair_rows=3)
+    compiled = SafetyFilter(panda, panda_ellipsoids, SafetySettings(**settings))
+    reference = SafetyFilter(panda, panda_ellipsoids, SafetySettings(**settings, solver="quadprog"))
+    rng = np.random.default_rng(52)
+    pruned = 0
+    for _ in range(30):
+        at, _ = _moving_scene(panda, rng, K=16)
+        state, scene = at(0.0)
+        nominal = _nominal(state, panda, rng)
+        a, b = compiled.filter(state, scene, nominal, True), reference.filter(state, scene, nominal, True)
+        assert np.abs(a.tau - b.tau).max() <= 1e-9 * (1.0 + np.abs(b.tau).max())
+        assert (a.intervened, a.pair_rows, a.dropped_rows) == (b.intervened, b.pair_rows, b.dropped_rows)
+        assert np.array_equal(a.active_rows, b.active_rows)
+        pruned += a.dropped_rows > 0
+    assert pruned >= 10  # the scenes do enter more pairs than rows
+
+
+def _pair_rows(filt, state, scene, cap):
+    """``obstacle_barrier_rows`` on the filter's moving links with ``cap``: ``(rows built, pairs
+    entered, [jacobian, lower, h, hdot, drift, link, obstacle] of the rows built, least distance)``."""
+    from collidability.control._safety_kernel import SharedPairs, obstacle_barrier_rows
+    from collidability.geometry.distance import NEWTON_ITERATIONS
+
+    links, constants, s = filt.links, filt.constants, filt.settings
+    moving = constants.moving
+    Lm, K, nv = len(moving), len(scene.spheres.radii), filt.robot.nv
+    P = Lm * K
+    buffers = (np.zeros((Lm, K), dtype=np.bool_), np.zeros((Lm, K)), np.zeros((Lm, K, 3)), np.zeros((Lm, K, 3)),
+               np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P, dtype=np.int64),
+               np.zeros(P, dtype=np.int64), SharedPairs.none(Lm))
+    params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, 1.0, float(cap)])
+    sp = scene.spheres
+    count, entered = obstacle_barrier_rows(
+        state.joint_jacobians, state.joint_jacobians_dot, state.v, constants.moving_support,
+        np.ascontiguousarray(links.centers[moving]), np.ascontiguousarray(links.rotations[moving]),
+        constants.moving_radii, sp.positions, sp.velocities, sp.accelerations, sp.radii, params, NEWTON_ITERATIONS,
+        *buffers)
+    return count, entered, [b[:count].copy() for b in buffers[4:11]], float(buffers[1].min())
+
+
+def test_a_capped_pair_pass_builds_the_most_urgent_rows_bit_for_bit(panda, panda_ellipsoids):
+    """``obstacle_barrier_rows`` with a cap: the rows it builds are, bit for bit and in pair
+    order, the uncapped pass's rows of its ``cap`` most urgent pairs (a stable sort); it counts
+    every entering pair, and its least distance is the uncapped pass's."""
+    filt = SafetyFilter(panda, panda_ellipsoids, SafetySettings(self_collision=False))
+    rng = np.random.default_rng(53)
+    checked = 0
+    for _ in range(10):
+        at, _ = _moving_scene(panda, rng, K=12)
+        state, scene = at(0.0)
+        filt.links.update(state)
+        full_count, full_entered, full, full_least = _pair_rows(filt, state, scene, 10**6)
+        assert full_count == full_entered
+        if full_entered < 5:
+            continue
+        cap = full_entered // 4
+        count, entered, capped, least = _pair_rows(filt, state, scene, cap)
+        assert (count, entered) == (cap, full_entered) and least == full_least
+        urgency = full[2] + np.minimum(full[3], 0.0) * filt.settings.horizon
+        kept = np.sort(np.argsort(urgency, kind="stable")[:cap])
+        for got, want in zip(capped, full):
+            assert np.array_equal(got, want[kept])
+        checked += 1
+    assert checked >= 5
+
+
 def test_the_compiled_link_link_rows_match_coal_and_finite_differences(panda, panda_ellipsoids):
     """:func:`self_barrier_rows` (the compiled distance) against the Python rows (coal's GJK):
     distances to 1e-7 m, rows' Jacobians to 1e-5 and hdot to 5e-5 (coal's witness points are about

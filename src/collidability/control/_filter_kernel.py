@@ -518,12 +518,14 @@ def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom
     for i in range(Lm):
         moving_centers[i] = centers[moving[i]]
         moving_rotations[i] = rotations[moving[i]]
-    row_params = np.array([margin, gain, activation, horizon, 1.0])
+    row_params = np.array([margin, gain, activation, horizon, 1.0, float(max_rows)])
+    pruned = 0  # sphere pairs that entered but could not be among the max_rows most urgent: not built
     if K > 0 and Lm > 0:
-        count = obstacle_barrier_rows(J_world, dJ_world, v, moving_support, moving_centers, moving_rotations,
+        count, entered = obstacle_barrier_rows(J_world, dJ_world, v, moving_support, moving_centers, moving_rotations,
                                       moving_radii, positions, velocities, accelerations, obstacle_radii, row_params,
                                       int(params[NEWTON_ITERATIONS_PARAM]), solved, distance, witness, normal, jacobian, lower, h, hdot,
                                       drift, link_out, obstacle_out, shared)
+        pruned = entered - count
         best = np.inf
         for i in range(Lm):
             for o in range(K):
@@ -558,14 +560,14 @@ def filter_step(state, scene, links, joints, pairs, user, chain, params, tau_nom
     built_in = count + own
     total = built_in + E
     selected = np.arange(total)
-    if total > max_rows:  # the most urgent first (a stable sort, as the Python filter's)
+    if total + pruned > max_rows:  # the most urgent first (a stable sort, as the Python filter's)
         urgency = np.empty(total)
         for r in range(built_in):
             urgency[r] = h[r] + min(hdot[r], 0.0) * horizon
         for e in range(E):
             urgency[built_in + e] = user_h[e] + min(user_hdot[e], 0.0) * horizon
         selected = np.argsort(urgency, kind="mergesort")[:max_rows]
-        record[DROPPED_ROWS] = total - max_rows
+        record[DROPPED_ROWS] = total + pruned - max_rows
     P = selected.shape[0]
     record[PAIR_ROWS] = P
     jac = np.empty((P, nv))

@@ -87,7 +87,8 @@ def point_drift(twist, bias, px, py, pz, vx, vy, vz):
 def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle_positions, obstacle_velocities,
                           obstacle_accelerations, obstacle_radii, params, iterations, solved, distance, witness,
                           normal, jacobian, lower, h_out, hdot_out, drift_out, link_out, obstacle_out, shared):
-    """Every pair's distance, then the rows of the pairs that enter; returns how many entered.
+    """Every pair's distance, then the rows of the pairs that enter: ``(rows built, pairs that
+    entered)``.
 
     With ``select``, a broad phase first bounds each pair: the centre distance less the largest
     semi-axis and the sphere's radius is a lower bound of ``d``, and ``|v_o - v(c)|`` one of
@@ -96,7 +97,11 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     is at most ``activation_distance + margin`` (the nearest pair is then always solved), and
     beyond that a lower bound of the least distance.
 
-    ``params = (margin, gain k, activation_distance, horizon, select)``. Shapes: J, dJ (6, nv);
+    ``params = (margin, gain k, activation_distance, horizon, select, cap)``: of more than
+    ``cap`` entering pairs only the ``cap`` most urgent (least ``h + min(hdot, 0) horizon``, ties
+    in pair order, as the filter's stable sort) get their rows, in pair order: the filter keeps
+    at most ``max_pair_rows`` rows of all kinds by that order, so no other pair's row could be
+    kept (a point cloud's spheres enter by the hundred). Shapes: J, dJ (6, nv);
     support (L, nv); centers, radii (L, 3); rotations (L, 3, 3); obstacles (K, 3) and (K,);
     buffers solved, distance (L, K), witness, normal (L, K, 3); rows jacobian (L K, nv), the
     rest (L K,). A pair's row: ``jacobian qddot >= lower``, with ``hddot = drift + jacobian qddot``.
@@ -106,19 +111,17 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     with no broad phase and no solve (its distances are then exact at every range).
     """
     margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
+    cap = int(params[5])
     L, K = centers.shape[0], obstacle_positions.shape[0]
-    twist = np.zeros(6)
-    bias = np.zeros(6)
-    p_local = np.zeros(3)
-    y_local = np.zeros(3)
-    u_local = np.zeros(3)
+    twists = np.zeros((L, 6))
+    biases = np.zeros((L, 6))
     scratch = np.empty((4, 3))
-    count = 0
+    entered = 0  # the entering pairs: (h, hdot, link, obstacle) in the row buffers, in pair order
     use_shared = shared.fresh[0]
     for l in range(L):
+        twist, bias = twists[l], biases[l]
         masked_twist(J, dJ, v, support[l], twist, bias)
         wx, wy, wz = twist[3], twist[4], twist[5]
-        R = rotations[l]
         reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
         row = shared.link[l] if use_shared else -1
         for o in range(K):
@@ -152,36 +155,60 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                 for i in range(3):
                     witness[l, o, i] = centers[l, i]
             nx, ny, nz = normal[l, o, 0], normal[l, o, 1], normal[l, o, 2]
-            # velocity of the link point at c, and u = v_o - v(c)
-            pvx = twist[0] + wy * cz - wz * cy
-            pvy = twist[1] + wz * cx - wx * cz
-            pvz = twist[2] + wx * cy - wy * cx
-            ux, uy, uz = obstacle_velocities[o, 0] - pvx, obstacle_velocities[o, 1] - pvy, obstacle_velocities[o, 2] - pvz
+            # u = v_o - v(c), v(c) the velocity of the link point at c
+            ux = obstacle_velocities[o, 0] - (twist[0] + wy * cz - wz * cy)
+            uy = obstacle_velocities[o, 1] - (twist[1] + wz * cx - wx * cz)
+            uz = obstacle_velocities[o, 2] - (twist[2] + wx * cy - wy * cx)
             h = distance[l, o] - margin
             hdot = nx * ux + ny * uy + nz * uz
             if select and not enters(h, hdot, activation, horizon):
                 continue
-            # drift acceleration of the link point at c: A_lin + A_ang x c + w x v(c)
-            dx = bias[0] + bias[4] * cz - bias[5] * cy + wy * pvz - wz * pvy
-            dy = bias[1] + bias[5] * cx - bias[3] * cz + wz * pvx - wx * pvz
-            dz = bias[2] + bias[3] * cy - bias[4] * cx + wx * pvy - wy * pvx
-            # curvature u^T H u in the ellipsoid's axes (geometry.distance.point_distance_hessian)
-            curvature = 0.0
-            if solved[l, o]:
-                curvature = point_curvature(R, radii[l], centers[l], cx, cy, cz, witness[l, o], ux, uy, uz, p_local,
-                                            y_local, u_local)
-            # n . (a_o - drift - 2 w x u)
-            cwx = wy * uz - wz * uy
-            cwy = wz * ux - wx * uz
-            cwz = wx * uy - wy * ux
-            drift = curvature + (nx * (obstacle_accelerations[o, 0] - dx - 2.0 * cwx)
-                                 + ny * (obstacle_accelerations[o, 1] - dy - 2.0 * cwy)
-                                 + nz * (obstacle_accelerations[o, 2] - dz - 2.0 * cwz))
-            # -n^T J_c: J_lin column plus J_ang column x c, on the link's supporting joints
-            write_pair_row(J, support, l, o, count, nx, ny, nz, cx, cy, cz, h, hdot, drift, k, jacobian, lower,
-                           h_out, hdot_out, drift_out, link_out, obstacle_out)
-            count += 1
-    return count
+            h_out[entered], hdot_out[entered], link_out[entered], obstacle_out[entered] = h, hdot, l, o
+            entered += 1
+    keep = np.ones(entered, dtype=np.bool_)
+    if entered > cap:  # only the cap most urgent can be kept (the filter's stable sort)
+        urgency = np.empty(entered)
+        for r in range(entered):
+            urgency[r] = h_out[r] + min(hdot_out[r], 0.0) * horizon
+        keep[:] = False
+        keep[np.argsort(urgency, kind="mergesort")[:cap]] = True
+    p_local = np.zeros(3)
+    y_local = np.zeros(3)
+    u_local = np.zeros(3)
+    count = 0
+    for r in range(entered):  # row count <= r: candidate r is read before its slot is written
+        if not keep[r]:
+            continue
+        l, o, h, hdot = link_out[r], obstacle_out[r], h_out[r], hdot_out[r]
+        twist, bias = twists[l], biases[l]
+        wx, wy, wz = twist[3], twist[4], twist[5]
+        cx, cy, cz = obstacle_positions[o, 0], obstacle_positions[o, 1], obstacle_positions[o, 2]
+        nx, ny, nz = normal[l, o, 0], normal[l, o, 1], normal[l, o, 2]
+        pvx = twist[0] + wy * cz - wz * cy
+        pvy = twist[1] + wz * cx - wx * cz
+        pvz = twist[2] + wx * cy - wy * cx
+        ux, uy, uz = obstacle_velocities[o, 0] - pvx, obstacle_velocities[o, 1] - pvy, obstacle_velocities[o, 2] - pvz
+        # drift acceleration of the link point at c: A_lin + A_ang x c + w x v(c)
+        dx = bias[0] + bias[4] * cz - bias[5] * cy + wy * pvz - wz * pvy
+        dy = bias[1] + bias[5] * cx - bias[3] * cz + wz * pvx - wx * pvz
+        dz = bias[2] + bias[3] * cy - bias[4] * cx + wx * pvy - wy * pvx
+        # curvature u^T H u in the ellipsoid's axes (geometry.distance.point_distance_hessian)
+        curvature = 0.0
+        if solved[l, o]:
+            curvature = point_curvature(rotations[l], radii[l], centers[l], cx, cy, cz, witness[l, o], ux, uy, uz,
+                                        p_local, y_local, u_local)
+        # n . (a_o - drift - 2 w x u)
+        cwx = wy * uz - wz * uy
+        cwy = wz * ux - wx * uz
+        cwz = wx * uy - wy * ux
+        drift = curvature + (nx * (obstacle_accelerations[o, 0] - dx - 2.0 * cwx)
+                             + ny * (obstacle_accelerations[o, 1] - dy - 2.0 * cwy)
+                             + nz * (obstacle_accelerations[o, 2] - dz - 2.0 * cwz))
+        # -n^T J_c: J_lin column plus J_ang column x c, on the link's supporting joints
+        write_pair_row(J, support, l, o, count, nx, ny, nz, cx, cy, cz, h, hdot, drift, k, jacobian, lower,
+                       h_out, hdot_out, drift_out, link_out, obstacle_out)
+        count += 1
+    return count, entered
 
 
 @njit(cache=True, inline="always", error_model="numpy")

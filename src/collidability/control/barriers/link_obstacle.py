@@ -73,8 +73,9 @@ class LinkObstacleBarrier(RowBarrier):
                 np.zeros((P, nv)), np.zeros(P), np.zeros(P), np.zeros(P), np.zeros(P),
                 np.zeros(P, dtype=np.int64), np.zeros(P, dtype=np.int64), SharedPairs.none(Lm))
         spheres = scene.spheres
-        params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, float(select)])
-        count = obstacle_barrier_rows(
+        params = np.array([s.clearance_margin, s.barrier_gain, s.activation_distance, s.horizon, float(select),
+                           float(Lm * K)])  # every entering pair's row: the filter selects
+        count, _ = obstacle_barrier_rows(
             state.joint_jacobians, state.joint_jacobians_dot, state.v, constants.moving_support,
             np.ascontiguousarray(links.centers[moving]), np.ascontiguousarray(links.rotations[moving]),
             constants.moving_radii, np.ascontiguousarray(spheres.positions, dtype=float),
