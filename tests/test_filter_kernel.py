@@ -8,6 +8,7 @@ from test_safety import _moving_scene
 
 from collidability.control import _filter_kernel
 from collidability.control.safety import SafetyFilter, SafetySettings
+from collidability.measures import SceneSample
 from collidability.state import RobotState
 
 
@@ -68,7 +69,7 @@ def test_the_compiled_step_builds_only_the_pair_rows_it_could_keep_and_stays_the
 
 def _pair_rows(filt, state, scene, cap):
     """``obstacle_barrier_rows`` on the filter's moving links with ``cap``: ``(rows built, pairs
-    entered, [jacobian, lower, h, hdot, drift, link, obstacle] of the rows built, least distance)``."""
+    entered, [jacobian, lower, h, hdot, drift, link, obstacle] of the rows built, distances (L, K))``."""
     from collidability.control._safety_kernel import SharedPairs, obstacle_barrier_rows
     from collidability.geometry.distance import NEWTON_ITERATIONS
 
@@ -86,33 +87,41 @@ def _pair_rows(filt, state, scene, cap):
         np.ascontiguousarray(links.centers[moving]), np.ascontiguousarray(links.rotations[moving]),
         constants.moving_radii, sp.positions, sp.velocities, sp.accelerations, sp.radii, params, NEWTON_ITERATIONS,
         *buffers)
-    return count, entered, [b[:count].copy() for b in buffers[4:11]], float(buffers[1].min())
+    return count, entered, [b[:count].copy() for b in buffers[4:11]], buffers[1].copy()
 
 
 def test_a_capped_pair_pass_builds_the_most_urgent_rows_bit_for_bit(panda, panda_ellipsoids):
     """``obstacle_barrier_rows`` with a cap: the rows it builds are, bit for bit and in pair
     order, the uncapped pass's rows of its ``cap`` most urgent pairs (a stable sort); it counts
-    every entering pair, and its least distance is the uncapped pass's."""
+    every entering pair, and its least distance is the uncapped pass's; the pairs it left unsolved
+    (behind cap more urgent ones, by their bounds) hold lower bounds of their distances."""
     filt = SafetyFilter(panda, panda_ellipsoids, SafetySettings(self_collision=False))
     rng = np.random.default_rng(53)
-    checked = 0
-    for _ in range(10):
+    checked = unsolved = 0
+    for trial in range(20):
         at, _ = _moving_scene(panda, rng, K=12)
         state, scene = at(0.0)
+        if trial % 2:  # at rest among still spheres (a point cloud's): bounds leave pairs unsolved
+            state = RobotState(panda).update(state.q, np.zeros(panda.nv))
+            scene = SceneSample(0.0, scene.spheres.positions, np.zeros_like(scene.spheres.positions),
+                                scene.spheres.radii, np.zeros(panda.task_dim), np.zeros_like(scene.spheres.positions))
         filt.links.update(state)
-        full_count, full_entered, full, full_least = _pair_rows(filt, state, scene, 10**6)
+        full_count, full_entered, full, full_distance = _pair_rows(filt, state, scene, 10**6)
         assert full_count == full_entered
         if full_entered < 5:
             continue
         cap = full_entered // 4
-        count, entered, capped, least = _pair_rows(filt, state, scene, cap)
-        assert (count, entered) == (cap, full_entered) and least == full_least
+        count, entered, capped, distance = _pair_rows(filt, state, scene, cap)
+        assert (count, entered) == (cap, full_entered) and distance.min() == full_distance.min()
+        bounds = distance != full_distance
+        assert np.all(distance[bounds] < full_distance[bounds])
+        unsolved += int(bounds.sum())
         urgency = full[2] + np.minimum(full[3], 0.0) * filt.settings.horizon
         kept = np.sort(np.argsort(urgency, kind="stable")[:cap])
         for got, want in zip(capped, full):
             assert np.array_equal(got, want[kept])
         checked += 1
-    assert checked >= 5
+    assert checked >= 10 and unsolved >= 10
 
 
 def test_the_compiled_link_link_rows_match_coal_and_finite_differences(panda, panda_ellipsoids):

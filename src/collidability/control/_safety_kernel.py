@@ -101,7 +101,14 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     ``cap`` entering pairs only the ``cap`` most urgent (least ``h + min(hdot, 0) horizon``, ties
     in pair order, as the filter's stable sort) get their rows, in pair order: the filter keeps
     at most ``max_pair_rows`` rows of all kinds by that order, so no other pair's row could be
-    kept (a point cloud's spheres enter by the hundred). Shapes: J, dJ (6, nv);
+    kept (a point cloud's spheres enter by the hundred). Nor is such a pair solved where bounds
+    show it: ``h`` lies between the centre distance less the largest semi-axis and less the
+    smallest (the ellipsoid holds the ball of its smallest semi-axis), less the sphere's radius
+    and the margin, so the urgency lies between ``h_low - |u| horizon`` and ``h_high``; a pair
+    with ``h_high <= activation`` enters, and one whose lower urgency bound exceeds the
+    ``cap``-th least upper bound of those is counted as entered, not solved, and holds ``h_low +
+    margin``. The least distance is still exact: where it is such a bound, that pair is solved.
+    Shapes: J, dJ (6, nv);
     support (L, nv); centers, radii (L, 3); rotations (L, 3, 3); obstacles (K, 3) and (K,);
     buffers solved, distance (L, K), witness, normal (L, K, 3); rows jacobian (L K, nv), the
     rest (L K,). A pair's row: ``jacobian qddot >= lower``, with ``hddot = drift + jacobian qddot``.
@@ -116,13 +123,35 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     twists = np.zeros((L, 6))
     biases = np.zeros((L, 6))
     scratch = np.empty((4, 3))
-    entered = 0  # the entering pairs: (h, hdot, link, obstacle) in the row buffers, in pair order
     use_shared = shared.fresh[0]
     for l in range(L):
-        twist, bias = twists[l], biases[l]
-        masked_twist(J, dJ, v, support[l], twist, bias)
+        masked_twist(J, dJ, v, support[l], twists[l], biases[l])
+    # the cap-th least upper urgency bound of the pairs that surely enter (inf: no pair is left unsolved)
+    threshold = np.inf
+    if select and cap < L * K:
+        upper = np.empty(L * K)
+        sure = 0
+        for l in range(L):
+            if use_shared and shared.link[l] >= 0:
+                continue
+            low_axis = min(radii[l, 0], min(radii[l, 1], radii[l, 2]))
+            for o in range(K):
+                ex, ey, ez = (obstacle_positions[o, 0] - centers[l, 0], obstacle_positions[o, 1] - centers[l, 1],
+                              obstacle_positions[o, 2] - centers[l, 2])
+                h_high = math.sqrt(ex * ex + ey * ey + ez * ez) - low_axis - obstacle_radii[o] - margin
+                if h_high <= activation:
+                    upper[sure] = h_high
+                    sure += 1
+        if sure >= cap:
+            threshold = np.sort(upper[:sure])[cap - 1]
+    bounded = np.zeros((L, K), dtype=np.bool_)  # holds h_low + margin, not its solve
+    entered = 0  # the entering pairs: (h, hdot, link, obstacle) in the row buffers, in pair order
+    skipped = 0
+    for l in range(L):
+        twist = twists[l]
         wx, wy, wz = twist[3], twist[4], twist[5]
         reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
+        low_axis = min(radii[l, 0], min(radii[l, 1], radii[l, 2]))
         row = shared.link[l] if use_shared else -1
         for o in range(K):
             cx, cy, cz = obstacle_positions[o, 0], obstacle_positions[o, 1], obstacle_positions[o, 2]
@@ -130,30 +159,29 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                 solved[l, o], distance[l, o] = shared.solved[row, o], shared.distance[row, o]
                 for i in range(3):
                     witness[l, o, i], normal[l, o, i] = shared.witness[row, o, i], shared.normal[row, o, i]
+                if not solved[l, o]:
+                    _push_out(radii, centers, obstacle_positions, obstacle_radii, l, o, distance, witness, normal)
             else:
                 if select:  # broad phase: a pair whose distance bound keeps it out costs no Newton solve
                     ex, ey, ez = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
-                    bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - obstacle_radii[o] - margin
-                    if bound > activation:
-                        ux = obstacle_velocities[o, 0] - (twist[0] + wy * cz - wz * cy)
-                        uy = obstacle_velocities[o, 1] - (twist[1] + wz * cx - wx * cz)
-                        uz = obstacle_velocities[o, 2] - (twist[2] + wx * cy - wy * cx)
-                        if bound > math.sqrt(ux * ux + uy * uy + uz * uz) * horizon:  # |hdot| <= |u|
-                            solved[l, o] = True
-                            distance[l, o] = bound + margin  # a lower bound of the distance
-                            continue
-                polish_pair(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, l, o, scratch,
+                    centre_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
+                    bound = centre_distance - reach - obstacle_radii[o] - margin
+                    ux = obstacle_velocities[o, 0] - (twist[0] + wy * cz - wz * cy)
+                    uy = obstacle_velocities[o, 1] - (twist[1] + wz * cx - wx * cz)
+                    uz = obstacle_velocities[o, 2] - (twist[2] + wx * cy - wy * cx)
+                    speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+                    if bound > activation and bound > speed * horizon:  # |hdot| <= |u|: it cannot enter
+                        solved[l, o] = True
+                        distance[l, o] = bound + margin  # a lower bound of the distance
+                        continue
+                    if (centre_distance - low_axis - obstacle_radii[o] - margin <= activation
+                            and bound - speed * horizon > threshold):  # it enters, behind cap more urgent ones
+                        solved[l, o], bounded[l, o] = True, True
+                        distance[l, o] = bound + margin
+                        skipped += 1
+                        continue
+                _solve_pair(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, l, o, scratch,
                             solved, distance, witness, normal)
-            if not solved[l, o]:  # a centre on the medial axis, deep inside: push straight out
-                dx, dy, dz = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
-                length = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if length > 0.0:
-                    normal[l, o, 0], normal[l, o, 1], normal[l, o, 2] = dx / length, dy / length, dz / length
-                else:
-                    normal[l, o, 0], normal[l, o, 1], normal[l, o, 2] = 1.0, 0.0, 0.0
-                distance[l, o] = -(min(radii[l, 0], min(radii[l, 1], radii[l, 2])) + obstacle_radii[o])
-                for i in range(3):
-                    witness[l, o, i] = centers[l, i]
             nx, ny, nz = normal[l, o, 0], normal[l, o, 1], normal[l, o, 2]
             # u = v_o - v(c), v(c) the velocity of the link point at c
             ux = obstacle_velocities[o, 0] - (twist[0] + wy * cz - wz * cy)
@@ -165,6 +193,17 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                 continue
             h_out[entered], hdot_out[entered], link_out[entered], obstacle_out[entered] = h, hdot, l, o
             entered += 1
+    while skipped > 0:  # the least distance exact: solve a bound that is the least
+        best_l, best_o, best = 0, 0, np.inf
+        for l in range(L):
+            for o in range(K):
+                if distance[l, o] < best:
+                    best_l, best_o, best = l, o, distance[l, o]
+        if not bounded[best_l, best_o]:
+            break
+        bounded[best_l, best_o] = False
+        _solve_pair(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, best_l, best_o, scratch,
+                    solved, distance, witness, normal)
     keep = np.ones(entered, dtype=np.bool_)
     if entered > cap:  # only the cap most urgent can be kept (the filter's stable sort)
         urgency = np.empty(entered)
@@ -208,7 +247,34 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
         write_pair_row(J, support, l, o, count, nx, ny, nz, cx, cy, cz, h, hdot, drift, k, jacobian, lower,
                        h_out, hdot_out, drift_out, link_out, obstacle_out)
         count += 1
-    return count, entered
+    return count, entered + skipped
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _solve_pair(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, l, o, scratch, solved,
+                distance, witness, normal):
+    """Pair ``(l, o)``'s distance, witness and normal by the point solve (``polish_pair``), or
+    :func:`_push_out` where it does not solve."""
+    polish_pair(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, l, o, scratch, solved,
+                distance, witness, normal)
+    if not solved[l, o]:
+        _push_out(radii, centers, obstacle_positions, obstacle_radii, l, o, distance, witness, normal)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _push_out(radii, centers, obstacle_positions, obstacle_radii, l, o, distance, witness, normal):
+    """A sphere centre on the medial axis, deep inside link ``l``: pushed straight out from the
+    centre, at the depth of the smallest semi-axis."""
+    dx, dy, dz = (obstacle_positions[o, 0] - centers[l, 0], obstacle_positions[o, 1] - centers[l, 1],
+                  obstacle_positions[o, 2] - centers[l, 2])
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if length > 0.0:
+        normal[l, o, 0], normal[l, o, 1], normal[l, o, 2] = dx / length, dy / length, dz / length
+    else:
+        normal[l, o, 0], normal[l, o, 1], normal[l, o, 2] = 1.0, 0.0, 0.0
+    distance[l, o] = -(min(radii[l, 0], min(radii[l, 1], radii[l, 2])) + obstacle_radii[o])
+    for i in range(3):
+        witness[l, o, i] = centers[l, i]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
