@@ -16,6 +16,21 @@ def _nominal(state, robot, rng, spread=20.0):
     return np.clip(state.N + rng.normal(size=robot.nv) * spread, -robot.torque_limits, robot.torque_limits)
 
 
+def _both_filters(compiled, reference, robot, rng, K, keep_tasks):
+    """``(compiled record, reference record, keep_task)`` for each of ``keep_tasks`` on one random
+    moving scene of ``K`` spheres and one nominal torque, their torques held to each other at
+    1e-9 of the largest."""
+    at, _ = _moving_scene(robot, rng, K=K)
+    state, scene = at(0.0)
+    nominal = _nominal(state, robot, rng)
+    out = []
+    for keep in keep_tasks:
+        a, b = compiled.filter(state, scene, nominal, keep), reference.filter(state, scene, nominal, keep)
+        assert np.abs(a.tau - b.tau).max() <= 1e-9 * (1.0 + np.abs(b.tau).max())
+        out.append((a, b, keep))
+    return out
+
+
 @pytest.mark.parametrize("name", ["panda", "xarm7"])
 def test_the_compiled_step_is_the_reference_without_link_link_rows(name, request):
     """Link-obstacle, joint and torque rows: the same rows, the same QP, quadprog's solution to
@@ -27,13 +42,7 @@ def test_the_compiled_step_is_the_reference_without_link_link_rows(name, request
     rng = np.random.default_rng(50)
     solved = strict = 0
     for _ in range(40):
-        at, _ = _moving_scene(robot, rng, K=8)
-        state, scene = at(0.0)
-        nominal = _nominal(state, robot, rng)
-        for keep_task in (True, False):
-            a, b = compiled.filter(state, scene, nominal, keep_task), reference.filter(state, scene, nominal, keep_task)
-            scale = 1.0 + np.abs(b.tau).max()
-            assert np.abs(a.tau - b.tau).max() <= 1e-9 * scale
+        for a, b, keep_task in _both_filters(compiled, reference, robot, rng, 8, (True, False)):
             assert (a.intervened, a.infeasible, a.solver_failed, a.pair_rows, a.dropped_rows) == \
                    (b.intervened, b.infeasible, b.solver_failed, b.pair_rows, b.dropped_rows)
             assert np.array_equal(a.active_rows, b.active_rows)
@@ -56,11 +65,7 @@ def test_the_compiled_step_builds_only_the_pair_rows_it_could_keep_and_stays_the
     rng = np.random.default_rng(52)
     pruned = 0
     for _ in range(30):
-        at, _ = _moving_scene(panda, rng, K=16)
-        state, scene = at(0.0)
-        nominal = _nominal(state, panda, rng)
-        a, b = compiled.filter(state, scene, nominal, True), reference.filter(state, scene, nominal, True)
-        assert np.abs(a.tau - b.tau).max() <= 1e-9 * (1.0 + np.abs(b.tau).max())
+        ((a, b, _),) = _both_filters(compiled, reference, panda, rng, 16, (True,))
         assert (a.intervened, a.pair_rows, a.dropped_rows) == (b.intervened, b.pair_rows, b.dropped_rows)
         assert np.array_equal(a.active_rows, b.active_rows)
         pruned += a.dropped_rows > 0
