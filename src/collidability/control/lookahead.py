@@ -44,8 +44,9 @@ from its base (:func:`collidability.proximity.reach_radius` bounds the reach fro
 
 **Where the prediction runs.** Whole, in the step where it is due (the default); spread over the
 following control steps (``spread_steps``); or beside the loop in a worker process
-(``concurrent``, :class:`~collidability.control.prediction_worker.PredictionWorker`), its decision applied exactly one period after its
-check (:class:`LookaheadSettings` says how each times its decision).
+(``concurrent``, :class:`~collidability.control.prediction_worker.PredictionWorker`), its
+decision applied exactly one period after its check (:class:`LookaheadSettings` says how each
+times its decision).
 
 What it does not guarantee: the prediction starts from the state of the check, and the nominal
 law runs between checks (at most ``check_period``), so a trap that closes faster than that is
@@ -193,8 +194,9 @@ class LookaheadSupervisor:
         prediction from ``(q, v)`` with a far sphere, so that the first real check does not pay
         for it inside a control step; then :meth:`reset`, and with ``concurrent`` fork the
         worker, and with ``obstacles`` (the scene's sample at the start) hand it one prediction
-        of them, so that the first check's step does not pay for the route's first use (its
-        layout, and the pages the fork shares, about 0.3 ms on the Panda crossing scene).
+        of them, so that the first check's step does not pay for the hand-over's first use (about
+        0.3 ms on the Panda crossing scene, where later hand-overs take 0.03-0.1 ms; most likely
+        the first pickling of each block type and the first writes after the fork).
         ``load_controller`` calls it."""
         far = np.array([[1e3, 1e3, 1e3]])
         q, v = np.asarray(q, dtype=float), np.asarray(v, dtype=float)
@@ -204,7 +206,7 @@ class LookaheadSupervisor:
         self.reset()
         if self.settings.concurrent:  # fork now, with the kernels compiled, not inside the first check
             worker = self._start_worker()
-            if obstacles is not None and worker.kind == "process":  # (inline has no route to prime)
+            if obstacles is not None and worker.kind == "process":  # (inline hands nothing over)
                 worker.submit(self._worker_arguments(q, v, obstacles, self._settled_below()))
                 worker.result()
 

@@ -7,7 +7,7 @@ look-ahead adds to the steps that send or apply a prediction: about 30-100 us ea
 crossing scene, most of it the cold caches of a path that runs once per check period (a shared
 buffer in place of the pickling was tried, session 23: the same time in the loop, so not kept).
 The supervisor hands the worker one prediction when it warms up, so that the first check's
-step does not pay for the route's first use.
+step does not pay for the hand-over's first use.
 """
 
 from __future__ import annotations
