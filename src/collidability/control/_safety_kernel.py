@@ -21,12 +21,11 @@ from ..geometry._primitive_kernel import (
     PAIR_SIZE,
     POINT,
     SURFACE,
-    VEC_ROWS,
     WITNESS,
     hessian_form,
-    primitive_pair,
     support_curvature,
     tangent_basis,
+    wanted_primitive_pairs,
 )
 
 
@@ -599,8 +598,8 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     pair the broad phase keeps out counts with its lower bound).
 
     The loop form of :func:`collidability.control.primitive_barrier.primitive_rows` (its
-    docstring has the derivation). Each pair is solved by
-    :func:`collidability.geometry._primitive_kernel.primitive_pair`; its witness feature picks
+    docstring has the derivation). The pairs its broad phase keeps are solved in one call of
+    :func:`collidability.geometry._primitive_kernel.wanted_primitive_pairs`; a pair's witness feature picks
     the row: a plane's as the half-space rows, a point's as the sphere rows, a line's with its
     turning term, an ellipsoid's surface as a plane's with its sliding term. A turning shape (``spins``: its angular velocity ``W``, constant) is read in its
     own frame, where it is still: the link's twist relative to it (``w - W``, the point velocity
@@ -615,41 +614,56 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     L, K = centers.shape[0], kinds.shape[0]
     twist = np.zeros(6)
     bias = np.zeros(6)
-    Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((VEC_ROWS, 4))
     sigma_a, sigma_b = np.empty((3, 3)), np.empty((3, 3))  # the surface rows' ellipsoids, world frame
-    rec = np.empty(PAIR_SIZE)
     p_local, y_local, u_local, witness, t_local = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     count = start
     least[0] = math.inf
     use_shared = shared.fresh[0]
+    # the broad phase first, then one solve of the pairs it keeps (the pair's one compiled copy)
+    wanted = np.zeros((L, K), dtype=np.bool_)
     for l in range(L):
+        if use_shared and shared.link[l] >= 0:
+            continue  # the step's pass solved its pairs
         masked_twist(J, dJ, v, support[l], twist, bias)
         wx, wy, wz = twist[3], twist[4], twist[5]
-        R = rotations[l]
         reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
         cx, cy, cz = centers[l, 0], centers[l, 1], centers[l, 2]
         vcx = twist[0] + wy * cz - wz * cy  # the link point at the centre
         vcy = twist[1] + wz * cx - wx * cz
         vcz = twist[2] + wx * cy - wy * cx
         spin = math.sqrt(wx * wx + wy * wy + wz * wz)
+        for o in range(K):
+            if select:
+                Wx, Wy, Wz = spins[o, 0], spins[o, 1], spins[o, 2]  # the shape's angular velocity
+                ex, ey, ez = positions[o, 0] - cx, positions[o, 1] - cy, positions[o, 2] - cz
+                bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - bounding[o] - margin
+                if bound > activation:
+                    ux, uy, uz = velocities[o, 0] - vcx, velocities[o, 1] - vcy, velocities[o, 2] - vcz
+                    turn = math.sqrt(Wx * Wx + Wy * Wy + Wz * Wz) * bounding[o]
+                    if bound > (math.sqrt(ux * ux + uy * uy + uz * uz) + spin * reach + turn) * horizon:
+                        least[0] = min(least[0], bound + margin)
+                        continue
+            wanted[l, o] = True
+    records = np.empty((L, K, PAIR_SIZE))
+    wanted_primitive_pairs(centers, rotations, radii, np.ones(L, dtype=np.int64), kinds, sizes, positions, frames,
+                           iterations, wanted, records)
+    for l in range(L):
+        masked_twist(J, dJ, v, support[l], twist, bias)
+        wx, wy, wz = twist[3], twist[4], twist[5]
+        R = rotations[l]
+        cx, cy, cz = centers[l, 0], centers[l, 1], centers[l, 2]
+        vcx = twist[0] + wy * cz - wz * cy  # the link point at the centre
+        vcy = twist[1] + wz * cx - wx * cz
+        vcz = twist[2] + wx * cy - wy * cx
         row = shared.link[l] if use_shared else -1
         for o in range(K):
             Wx, Wy, Wz = spins[o, 0], spins[o, 1], spins[o, 2]  # the shape's angular velocity
             if row >= 0:  # the step's pass solved it
-                for i in range(PAIR_SIZE):
-                    rec[i] = shared.records[row, o, i]
+                rec = shared.records[row, o]
+            elif wanted[l, o]:
+                rec = records[l, o]
             else:
-                if select:
-                    ex, ey, ez = positions[o, 0] - cx, positions[o, 1] - cy, positions[o, 2] - cz
-                    bound = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - bounding[o] - margin
-                    if bound > activation:
-                        ux, uy, uz = velocities[o, 0] - vcx, velocities[o, 1] - vcy, velocities[o, 2] - vcz
-                        turn = math.sqrt(Wx * Wx + Wy * Wy + Wz * Wz) * bounding[o]
-                        if bound > (math.sqrt(ux * ux + uy * uy + uz * uz) + spin * reach + turn) * horizon:
-                            least[0] = min(least[0], bound + margin)
-                            continue
-                primitive_pair(centers[l], R, radii[l], kinds[o], sizes[o], positions[o], frames[o], iterations, Q,
-                               sigma, vec, rec)
+                continue
             d = rec[DISTANCE]
             least[0] = min(least[0], d)
             feature = int(rec[FEATURE])

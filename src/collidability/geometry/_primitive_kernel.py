@@ -67,7 +67,7 @@ PRIMITIVE_ITERATIONS = 40
 ELLIPSOID_SUPPORT_ITERATIONS = 60  # Newton steps of ellipsoid_support_solve (4 at the median, 11 at most: docs/shapes.md)
 CIRCLE_STEP = 0.5  # [rad] the largest step of the circle's Newton iteration on its angle
 CIRCLE_STARTS = 4  # the angles, evenly spaced, the all-features round starts a circle from
-# the scratch ``vec`` (VEC_ROWS, 4) of primitive_pair: rows 0-8 the solves' 3-vectors; a polytope's nearest
+# the scratch ``vec`` (VEC_ROWS, 4) of _primitive_pair: rows 0-8 the solves' 3-vectors; a polytope's nearest
 # point (9), a line frame's Sigma (10-12) and axes (13-15), the centre, witness and normal there (16-18), and
 # the hull solve's own scratch (HULL_ROWS on)
 NEAR, LINE_SIGMA, LINE_AXES, LINE_CENTER, LINE_WITNESS, LINE_NORMAL, HULL_ROWS = 9, 10, 13, 16, 17, 18, 20
@@ -241,7 +241,7 @@ def _pattern(value, bound):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _box(sigma, Q, radii, a2, c, h, iterations, vec, out):
-    """A box of half extents ``h``: the pair record in the obstacle frame (see :func:`primitive_pair`)."""
+    """A box of half extents ``h``: the pair record in the obstacle frame (see :func:`_primitive_pair`)."""
     local, y, ny, q, n, point, axis = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
     for i in range(3):
         q[i] = c[i]
@@ -401,7 +401,7 @@ def ellipsoid_support_solve(sigma, c, sigma_b, n):
 @njit(cache=True, inline="always", error_model="numpy")
 def _half_space(sigma, c, m, vec, out):
     """The half-space ``m . x <= 0`` (``m`` its outward unit normal, obstacle frame): the pair
-    record in closed form, exact separated or not (see :func:`primitive_pair`): the link's deepest
+    record in closed form, exact separated or not (see :func:`_primitive_pair`): the link's deepest
     point ``q = c - Sigma m / s``, ``s = sqrt(m^T Sigma m)``, ``d = m . c - s``, feature
     :data:`PLANE` with the foot of ``q`` as its point."""
     q, n, point, axis = vec[3], vec[4], vec[5], vec[6]
@@ -419,7 +419,7 @@ def _half_space(sigma, c, m, vec, out):
 @njit(cache=True, error_model="numpy")
 def _ellipsoid(sigma, Q, radii, c, b, vec, out):
     """An ellipsoid of semi-axes ``b`` on the frame's axes: the pair record in the obstacle frame
-    (see :func:`primitive_pair`). The normal comes from :func:`ellipsoid_support_solve`, the
+    (see :func:`_primitive_pair`). The normal comes from :func:`ellipsoid_support_solve`, the
     witnesses from it (each ellipsoid's support point); where it fails, from the two ellipsoids'
     KKT solve (:func:`collidability.geometry._distance_kernel.ellipsoid_pair_distance`). The pair
     is exact when the support gap along the normal closes on the witnesses' distance. Feature
@@ -475,7 +475,7 @@ def _ellipsoid(sigma, Q, radii, c, b, vec, out):
 
 @njit(cache=True, error_model="numpy")
 def _capsule(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
-    """A capsule along z: the pair record in the obstacle frame (see :func:`primitive_pair`)."""
+    """A capsule along z: the pair record in the obstacle frame (see :func:`_primitive_pair`)."""
     local, y, ny, q, n, point, axis = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
     for i in range(3):
         q[i] = c[i]
@@ -596,7 +596,7 @@ def _inside_ellipsoid(Q, radii, c, x):
 @njit(cache=True, error_model="numpy")
 def _polytope(sigma, Q, radii, a2, c, row, iterations, vec, out):
     """A convex polytope (a packed row, :mod:`collidability.geometry._hull_kernel`): the pair
-    record in the obstacle frame (see :func:`primitive_pair`). A pair known to penetrate (the
+    record in the obstacle frame (see :func:`_primitive_pair`). A pair known to penetrate (the
     centre inside the polytope, or the polytope's point nearest the centre inside the ellipsoid)
     goes straight to the face-plane bound: trying every feature there would find none. A corner's
     certificate needs no nearest point of the polytope: the corner is in it, so ``d`` bounds the
@@ -818,7 +818,7 @@ def _cylinder_feature(sigma, Q, radii, a2, c, radius, half_length, side, rim, ph
 @njit(cache=True, error_model="numpy")
 def _cylinder(sigma, Q, radii, a2, c, radius, half_length, iterations, vec, out):
     """A cylinder of ``radius`` along z from ``-half_length`` to ``half_length``: the pair record
-    in the obstacle frame (see :func:`primitive_pair`). Its features: the side (the axis line
+    in the obstacle frame (see :func:`_primitive_pair`). Its features: the side (the axis line
     with the radius, as a capsule's), the caps (planes) and their rims (circles)."""
     q, n, point, axis = vec[3], vec[4], vec[5], vec[6]
     for i in range(3):
@@ -912,14 +912,6 @@ def _primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q
     _to_world(out, FEATURE_AXIS, frame, position, 0.0)
 
 
-@njit(cache=True, error_model="numpy")
-def primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q, sigma, vec, out):
-    """:func:`_primitive_pair` as a call, for a caller that solves one pair at a time (the filter's
-    rows); :func:`primitive_pairs` inlines it, which saves handing its ten arrays over per pair
-    (``benchmarks/README.md``, session 22)."""
-    _primitive_pair(center, R, radii, kind, size, position, frame, iterations, Q, sigma, vec, out)
-
-
 @njit(cache=True, inline="always", error_model="numpy")
 def _to_world(out, base, frame, position, shift):
     """``out[base:base + 3]`` from the obstacle frame to the world (a point with ``shift = 1``)."""
@@ -930,13 +922,27 @@ def _to_world(out, base, frame, position, shift):
 
 @njit(cache=True, error_model="numpy")
 def primitive_pairs(centers, rotations, radii, joint_ids, kinds, sizes, positions, frames, iterations, records):
-    """Every (link, primitive) pair's record into ``records`` (L, K_p, :data:`PAIR_SIZE`); a link
+    """Every (link, primitive) pair's record into ``records`` (L, K_p, :data:`PAIR_SIZE`): a link
     on the world (joint 0) and an obstacle other than a sphere are the robot's mount: distance
-    ``inf``, exact, its centre as the witness."""
+    ``inf``, exact, its centre as the witness (:func:`wanted_primitive_pairs` of every pair)."""
+    wanted_primitive_pairs(centers, rotations, radii, joint_ids, kinds, sizes, positions, frames, iterations,
+                           np.ones((centers.shape[0], kinds.shape[0]), dtype=np.bool_), records)
+
+
+@njit(cache=True, error_model="numpy")
+def wanted_primitive_pairs(centers, rotations, radii, joint_ids, kinds, sizes, positions, frames, iterations, wanted,
+                           records):
+    """:func:`primitive_pairs` of the pairs where ``wanted`` (L, K_p) is set (the filter's rows:
+    those its broad phase keeps); the other records are left as they are. The one compiled copy
+    of the pair: it inlines :func:`_primitive_pair`, which saves handing its ten arrays over per
+    pair (``benchmarks/README.md``, session 22), and a second copy cost about 30 s of the first
+    run's compile (session 23)."""
     L, K = centers.shape[0], kinds.shape[0]
     Q, sigma, vec = np.empty((3, 3)), np.empty((3, 3)), np.empty((VEC_ROWS, 4))
     for l in range(L):
         for k in range(K):
+            if not wanted[l, k]:
+                continue
             out = records[l, k]
             if joint_ids[l] == 0:
                 out[:] = 0.0
