@@ -612,8 +612,8 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     holds takes each pair's record from its ``records`` (:func:`obstacle_barrier_rows`)."""
     margin, k, activation, horizon, select = params[0], params[1], params[2], params[3], params[4] > 0.5
     L, K = centers.shape[0], kinds.shape[0]
-    twist = np.zeros(6)
-    bias = np.zeros(6)
+    twists = np.zeros((L, 6))
+    biases = np.zeros((L, 6))
     sigma_a, sigma_b = np.empty((3, 3)), np.empty((3, 3))  # the surface rows' ellipsoids, world frame
     p_local, y_local, u_local, witness, t_local = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
     count = start
@@ -622,9 +622,10 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     # the broad phase first, then one solve of the pairs it keeps (the pair's one compiled copy)
     wanted = np.zeros((L, K), dtype=np.bool_)
     for l in range(L):
+        twist = twists[l]
+        masked_twist(J, dJ, v, support[l], twist, biases[l])
         if use_shared and shared.link[l] >= 0:
             continue  # the step's pass solved its pairs
-        masked_twist(J, dJ, v, support[l], twist, bias)
         wx, wy, wz = twist[3], twist[4], twist[5]
         reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
         cx, cy, cz = centers[l, 0], centers[l, 1], centers[l, 2]
@@ -648,7 +649,7 @@ def primitive_barrier_rows(J, dJ, v, support, centers, rotations, radii, kinds, 
     wanted_primitive_pairs(centers, rotations, radii, np.ones(L, dtype=np.int64), kinds, sizes, positions, frames,
                            iterations, wanted, records)
     for l in range(L):
-        masked_twist(J, dJ, v, support[l], twist, bias)
+        twist, bias = twists[l], biases[l]  # the first pass's
         wx, wy, wz = twist[3], twist[4], twist[5]
         R = rotations[l]
         cx, cy, cz = centers[l, 0], centers[l, 1], centers[l, 2]
