@@ -237,3 +237,41 @@ def test_record_slots_are_the_records_fields(panda, panda_ellipsoids):
     assert record.pair_rows == int(out[k.PAIR_ROWS]) and record.min_self_distance == out[k.MIN_SELF_DISTANCE]
     assert set(RECORD_SLOT_TYPES) | {"tau", "tau_nominal", "active_rows"} == set(SafetyRecord.__dataclass_fields__)
     assert len(SafetyFilter(panda, panda_ellipsoids).kernel_params) == k.PARAMS_SIZE
+
+
+def test_the_broad_phase_bounds_hold_the_exact_distance_and_are_exact_on_the_axes():
+    """:func:`sphere_centre_bounds` against the exact point solve (``polish_ellipsoid_sphere``
+    with a zero radius), on random ellipsoids and points inside and outside: ``low <= d <=
+    high`` always, never looser than the centre distance less the largest and the smallest
+    semi-axis, equal to ``d`` (1e-10 m) for a point outside on an axis, and much tighter than
+    those on most points outside."""
+    from scipy.spatial.transform import Rotation
+
+    from collidability.control._safety_kernel import sphere_centre_bounds
+    from collidability.geometry.distance import polish_ellipsoid_sphere
+
+    rng = np.random.default_rng(54)
+    tighter = outside = 0
+    for trial in range(400):
+        radii = rng.uniform(0.02, 0.2, 3)
+        R = Rotation.random(random_state=trial).as_matrix()
+        center = rng.normal(size=3)
+        if trial % 4 == 0:  # on an axis, outside
+            axis = rng.integers(3)
+            point = center + R[:, axis] * radii[axis] * rng.uniform(1.01, 8.0) * rng.choice([-1.0, 1.0])
+        else:
+            point = center + R @ (radii * rng.normal(size=3) * rng.choice([0.3, 1.0, 4.0]))
+        solved, distance, _, _ = polish_ellipsoid_sphere(radii[None], R[None], center[None], point[None], np.zeros(1))
+        if not solved[0, 0]:
+            continue
+        d = distance[0, 0]
+        low, high = sphere_centre_bounds(R, radii, center, *point)
+        far = np.linalg.norm(point - center)
+        assert far - radii.max() - 1e-12 <= low <= d <= high <= far - radii.min() + 1e-12
+        if trial % 4 == 0:
+            assert low == pytest.approx(d, abs=1e-10) and high == pytest.approx(d, abs=1e-10)
+        if d > 0:
+            outside += 1
+            gap_old, gap_new = radii.max() - radii.min(), high - low
+            tighter += gap_new < 0.5 * gap_old
+    assert outside >= 200 and tighter >= 0.6 * outside

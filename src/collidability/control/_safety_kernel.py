@@ -82,6 +82,44 @@ def point_drift(twist, bias, px, py, pz, vx, vy, vz):
             bias[2] + bias[3] * py - bias[4] * px + wx * vy - wy * vx)
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def sphere_centre_bounds(R, radii, center, cx, cy, cz):
+    """Bounds of the signed distance from the ellipsoid (rotation ``R``, semi-axes ``radii``,
+    ``center``) to the point ``c``, with no root solve: ``(low, high)`` [m].
+
+    With ``p`` the point in the ellipsoid's axes, ``|p|`` its distance, ``s = |A^-1 p|`` its
+    level (``A = diag(radii)``) and ``r = |p| (1 - 1/s)`` the signed distance to the surface
+    point ``p / s`` on its ray: ``low`` is the largest of ``|p| - h(p / |p|)`` (``h`` the support
+    function: the ellipsoid lies behind its support plane), and outside (``s > 1``) ``a_min (s -
+    1)`` (``A^-1`` shrinks lengths by at most ``1 / a_min``), inside ``r``; ``high`` is the least
+    of ``|p| - a_min`` (the ball of the smallest semi-axis lies inside), and outside ``r``,
+    inside ``a_min (s - 1)``. Outside, each is exact for a point on an axis; 1e-12 m of slack
+    covers rounding. They replace ``|p| - a_max`` and ``|p| - a_min``: among a point cloud's
+    spheres far fewer pairs are left to the solve (``tests/test_filter_kernel.py``)."""
+    ex, ey, ez = cx - center[0], cy - center[1], cz - center[2]
+    centre_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
+    a_min = min(radii[0], min(radii[1], radii[2]))
+    a_max = max(radii[0], max(radii[1], radii[2]))
+    low, high = centre_distance - a_max, centre_distance - a_min
+    if centre_distance > 1e-9 * a_min:
+        support2 = 0.0
+        level2 = 0.0
+        for i in range(3):
+            p = R[0, i] * ex + R[1, i] * ey + R[2, i] * ez
+            support2 += radii[i] * radii[i] * p * p
+            level2 += p * p / (radii[i] * radii[i])
+        level = math.sqrt(level2)
+        low = max(low, centre_distance - math.sqrt(support2) / centre_distance)
+        radial = centre_distance * (1.0 - 1.0 / level)  # signed: the surface point on the ray
+        if level > 1.0:
+            low = max(low, a_min * (level - 1.0))
+            high = min(high, radial)
+        else:
+            low = max(low, radial)
+            high = min(high, a_min * (level - 1.0))
+    return low - 1e-12, high + 1e-12
+
+
 @njit(cache=True, error_model="numpy")
 def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle_positions, obstacle_velocities,
                           obstacle_accelerations, obstacle_radii, params, iterations, solved, distance, witness,
@@ -89,9 +127,9 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     """Every pair's distance, then the rows of the pairs that enter: ``(rows built, pairs that
     entered)``.
 
-    With ``select``, a broad phase first bounds each pair: the centre distance less the largest
-    semi-axis and the sphere's radius is a lower bound of ``d``, and ``|v_o - v(c)|`` one of
-    ``|hdot|``; a pair that these keep out of both entry tests is not solved, and its
+    With ``select``, a broad phase first bounds each pair: :func:`sphere_centre_bounds` less the
+    sphere's radius bounds ``d`` below and above, and ``|v_o - v(c)|`` bounds ``|hdot|``; a pair
+    that these keep out of both entry tests is not solved, and its
     ``distance`` holds the lower bound. The rows are exact; ``distance.min()`` is exact where it
     is at most ``activation_distance + margin`` (the nearest pair is then always solved), and
     beyond that a lower bound of the least distance.
@@ -101,9 +139,8 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     in pair order, as the filter's stable sort) get their rows, in pair order: the filter keeps
     at most ``max_pair_rows`` rows of all kinds by that order, so no other pair's row could be
     kept (a point cloud's spheres enter by the hundred). Nor is such a pair solved where bounds
-    show it: ``h`` lies between the centre distance less the largest semi-axis and less the
-    smallest (the ellipsoid holds the ball of its smallest semi-axis), less the sphere's radius
-    and the margin, so the urgency lies between ``h_low - |u| horizon`` and ``h_high``; a pair
+    show it: ``h`` lies between those bounds less the sphere's radius and the margin,
+    ``h_low`` and ``h_high``, so the urgency lies between ``h_low - |u| horizon`` and ``h_high``; a pair
     with ``h_high <= activation`` enters, and one whose lower urgency bound exceeds the
     ``cap``-th least upper bound of those is counted as entered, not solved, and holds ``h_low +
     margin``. The least distance is still exact: where it is such a bound, that pair is solved.
@@ -125,23 +162,43 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     use_shared = shared.fresh[0]
     for l in range(L):
         masked_twist(J, dJ, v, support[l], twists[l], biases[l])
-    # the cap-th least upper urgency bound of the pairs that surely enter (inf: no pair is left unsolved)
+    # broad phase, once per pair: h's bounds and |u|, and the cap-th least upper urgency bound of
+    # the pairs that surely enter (inf: no pair is left unsolved)
     threshold = np.inf
-    if select and cap < L * K:
+    out = np.zeros((L, K), dtype=np.bool_)  # kept out by its bounds: not solved
+    h_low = np.empty((L, K))
+    h_high = np.empty((L, K))
+    speeds = np.empty((L, K))
+    if select:
         upper = np.empty(L * K)
         sure = 0
         for l in range(L):
             if use_shared and shared.link[l] >= 0:
                 continue
-            low_axis = min(radii[l, 0], min(radii[l, 1], radii[l, 2]))
+            twist = twists[l]
+            wx, wy, wz = twist[3], twist[4], twist[5]
+            reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
             for o in range(K):
-                ex, ey, ez = (obstacle_positions[o, 0] - centers[l, 0], obstacle_positions[o, 1] - centers[l, 1],
-                              obstacle_positions[o, 2] - centers[l, 2])
-                h_high = math.sqrt(ex * ex + ey * ey + ez * ez) - low_axis - obstacle_radii[o] - margin
-                if h_high <= activation:
-                    upper[sure] = h_high
-                    sure += 1
-        if sure >= cap:
+                cx, cy, cz = obstacle_positions[o, 0], obstacle_positions[o, 1], obstacle_positions[o, 2]
+                ux = obstacle_velocities[o, 0] - (twist[0] + wy * cz - wz * cy)
+                uy = obstacle_velocities[o, 1] - (twist[1] + wz * cx - wx * cz)
+                uz = obstacle_velocities[o, 2] - (twist[2] + wx * cy - wy * cx)
+                speed = math.sqrt(ux * ux + uy * uy + uz * uz)
+                ex, ey, ez = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
+                # first the centre distance less the largest semi-axis: most far pairs end here
+                low = math.sqrt(ex * ex + ey * ey + ez * ez) - reach - obstacle_radii[o] - margin
+                if not (low > activation and low > speed * horizon):
+                    low, high = sphere_centre_bounds(rotations[l], radii[l], centers[l], cx, cy, cz)
+                    low -= obstacle_radii[o] + margin
+                    h_high[l, o] = high - obstacle_radii[o] - margin
+                    if h_high[l, o] <= activation:
+                        upper[sure] = h_high[l, o]
+                        sure += 1
+                else:
+                    h_high[l, o] = np.inf
+                h_low[l, o], speeds[l, o] = low, speed
+                out[l, o] = low > activation and low > speed * horizon  # |hdot| <= |u|: it cannot enter
+        if cap < L * K and sure >= cap:
             threshold = np.sort(upper[:sure])[cap - 1]
     bounded = np.zeros((L, K), dtype=np.bool_)  # holds h_low + margin, not its solve
     entered = 0  # the entering pairs: (h, hdot, link, obstacle) in the row buffers, in pair order
@@ -149,8 +206,6 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     for l in range(L):
         twist = twists[l]
         wx, wy, wz = twist[3], twist[4], twist[5]
-        reach = max(radii[l, 0], max(radii[l, 1], radii[l, 2]))
-        low_axis = min(radii[l, 0], min(radii[l, 1], radii[l, 2]))
         row = shared.link[l] if use_shared else -1
         for o in range(K):
             cx, cy, cz = obstacle_positions[o, 0], obstacle_positions[o, 1], obstacle_positions[o, 2]
@@ -161,22 +216,14 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                 if not solved[l, o]:
                     _push_out(radii, centers, obstacle_positions, obstacle_radii, l, o, distance, witness, normal)
             else:
-                if select:  # broad phase: a pair whose distance bound keeps it out costs no Newton solve
-                    ex, ey, ez = cx - centers[l, 0], cy - centers[l, 1], cz - centers[l, 2]
-                    centre_distance = math.sqrt(ex * ex + ey * ey + ez * ez)
-                    bound = centre_distance - reach - obstacle_radii[o] - margin
-                    ux = obstacle_velocities[o, 0] - (twist[0] + wy * cz - wz * cy)
-                    uy = obstacle_velocities[o, 1] - (twist[1] + wz * cx - wx * cz)
-                    uz = obstacle_velocities[o, 2] - (twist[2] + wx * cy - wy * cx)
-                    speed = math.sqrt(ux * ux + uy * uy + uz * uz)
-                    if bound > activation and bound > speed * horizon:  # |hdot| <= |u|: it cannot enter
+                if select:  # a pair whose bounds keep it out costs no Newton solve
+                    if out[l, o]:
                         solved[l, o] = True
-                        distance[l, o] = bound + margin  # a lower bound of the distance
+                        distance[l, o] = h_low[l, o] + margin  # a lower bound of the distance
                         continue
-                    if (centre_distance - low_axis - obstacle_radii[o] - margin <= activation
-                            and bound - speed * horizon > threshold):  # it enters, behind cap more urgent ones
-                        solved[l, o], bounded[l, o] = True, True
-                        distance[l, o] = bound + margin
+                    if h_high[l, o] <= activation and h_low[l, o] - speeds[l, o] * horizon > threshold:
+                        solved[l, o], bounded[l, o] = True, True  # it enters, behind cap more urgent ones
+                        distance[l, o] = h_low[l, o] + margin
                         skipped += 1
                         continue
                 _solve_pair(radii, rotations, centers, obstacle_positions, obstacle_radii, iterations, l, o, scratch,
