@@ -141,6 +141,43 @@ def test_ellipsoid_sphere_polish_kernel_equals_reference():
         assert np.allclose(a[solved], b[solved], rtol=1e-10, atol=1e-12)
 
 
+def test_the_lockstep_sphere_solve_is_the_one_pair_solve_bit_for_bit():
+    """``polish_ellipsoid_sphere`` solves a link's spheres four at a time in lockstep; each record
+    is ``polish_pair``'s (the filter's one-pair solve) to the bit, for sphere counts that fill
+    and do not fill the last block, points inside, outside, far, on the medial axis and NaN."""
+    from numba import njit
+
+    from collidability.geometry._distance_kernel import SOLVE_LANES, polish_pair
+    from collidability.geometry.distance import polish_ellipsoid_sphere
+
+    @njit(cache=False)
+    def one_by_one(radii, rotations, centers, spheres, sphere_radii, solved, distance, witness, normal):
+        scratch = np.empty((4, 3))
+        for l in range(centers.shape[0]):
+            for k in range(spheres.shape[0]):
+                polish_pair(radii, rotations, centers, spheres, sphere_radii, 40, l, k, scratch, solved, distance,
+                            witness, normal)
+
+    rng = np.random.default_rng(39)
+    for K in (1, SOLVE_LANES - 1, SOLVE_LANES, 4 * SOLVE_LANES + 1, 29):
+        L = 6
+        radii = rng.uniform(0.02, 0.3, (L, 3))
+        rotations = np.array([pin.exp3(rng.normal(size=3)) for _ in range(L)])
+        centers = rng.normal(size=(L, 3)) * 0.2
+        spheres = centers[rng.integers(L, size=K)] + rng.normal(size=(K, 3)) * rng.choice([0.01, 0.1, 2.0], (K, 1))
+        spheres[0] = centers[0] + rotations[0] @ [0.01 * radii[0, 0], 0.0, 0.0]  # near the centre, on an axis
+        if K > 2:
+            spheres[2] = np.nan
+        sphere_radii = rng.uniform(0.0, 0.05, K)
+        fast = polish_ellipsoid_sphere(radii, rotations, centers, spheres, sphere_radii)
+        slow = (np.zeros((L, K), np.bool_), np.full((L, K), -7.0), np.full((L, K, 3), -7.0), np.full((L, K, 3), -7.0))
+        one_by_one(radii, rotations, centers, spheres, sphere_radii, *slow)
+        solved = slow[0]
+        assert np.array_equal(fast[0], solved) and solved.sum() >= L * K - 2 * L
+        for a, b in zip(fast[1:], slow[1:]):
+            assert np.array_equal(a[solved], b[solved])
+
+
 def test_the_sphere_solves_start_is_a_lower_bound_of_its_root():
     """Newton's start (``root_lower_bound``) lies left of the root, where ``f >= 0``, for points
     outside and inside; from it and from 0 Newton reaches the same root for points outside, in

@@ -8,6 +8,7 @@ import numpy as np
 from numba import njit
 
 MEDIAL_MARGIN = 1e-9  # inside starts this close (relative) to f's pole are left to coal (ellipsoid polish)
+SOLVE_LANES = 4  # pairs whose Newton steps run in lockstep (polish_ellipsoid_sphere)
 
 
 @njit(cache=True, error_model="numpy")
@@ -19,13 +20,68 @@ def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_ra
     (:func:`point_in_axes`), stopping early once the step is below round-off. Fills ``solved``
     (L, K), ``distance`` (L, K), ``witness`` (L, K, 3) and ``normal`` (L, K, 3), world frame;
     medial-axis centres are left unsolved.
+
+    A link's spheres are solved :data:`SOLVE_LANES` at a time, their Newton steps in lockstep
+    (each lane stops on its own test): one pair's steps wait on each other's divisions, several
+    pairs' do not. Each pair's arithmetic is :func:`polish_pair`'s, so the records are its bits
+    (``tests/test_geometry.py``); ``benchmarks/bench_sphere_solve.py`` times the two.
     """
     L, K = centers.shape[0], sphere_centers.shape[0]
-    scratch = np.empty((4, 3))
+    a2, y, n = np.empty(3), np.empty(3), np.empty(3)
+    p = np.empty((SOLVE_LANES, 3))
+    t = np.empty(SOLVE_LANES)
+    active = np.zeros(SOLVE_LANES, dtype=np.bool_)
+    outside = np.zeros(SOLVE_LANES, dtype=np.bool_)
     for l in range(L):
-        for k in range(K):
-            polish_pair(radii, rotations, centers, sphere_centers, sphere_radii, iterations, l, k, scratch,
-                        solved, distance, witness, normal)
+        R = rotations[l]
+        for i in range(3):
+            a2[i] = radii[l, i] * radii[l, i]
+        pole = -min(a2[0], min(a2[1], a2[2]))  # as point_in_axes
+        for first in range(0, K, SOLVE_LANES):
+            lanes = min(SOLVE_LANES, K - first)
+            for j in range(SOLVE_LANES):
+                active[j] = False
+            for j in range(lanes):
+                k = first + j
+                for i in range(3):  # sphere centre in the ellipsoid's axes
+                    p[j, i] = (R[0, i] * (sphere_centers[k, 0] - centers[l, 0])
+                               + R[1, i] * (sphere_centers[k, 1] - centers[l, 1])
+                               + R[2, i] * (sphere_centers[k, 2] - centers[l, 2]))
+                level = p[j, 0] * p[j, 0] / a2[0] + p[j, 1] * p[j, 1] / a2[1] + p[j, 2] * p[j, 2] / a2[2]
+                outside[j] = level > 1.0
+                t[j] = root_lower_bound(radii[l], a2, p[j], outside[j])
+                solved[l, k] = active[j] = outside[j] or t[j] > pole * (1.0 - MEDIAL_MARGIN)
+            for _ in range(iterations):  # newton_root, lane by lane
+                going = False
+                for j in range(lanes):
+                    if not active[j]:
+                        continue
+                    tj = t[j]
+                    f = -1.0
+                    df = 0.0
+                    for i in range(3):
+                        q = p[j, i] / (a2[i] + tj)
+                        f += a2[i] * q * q
+                        df -= 2.0 * a2[i] * q * q / (a2[i] + tj)
+                    if not df < 0.0:
+                        active[j] = False
+                        continue
+                    step = f / df
+                    tj -= step
+                    t[j] = tj
+                    active[j] = not abs(step) <= 1e-16 * (1.0 + abs(tj))
+                    going = going or active[j]
+                if not going:
+                    break
+            for j in range(lanes):
+                k = first + j
+                if not solved[l, k]:
+                    continue
+                signed = nearest_at_root(a2, p[j], t[j], outside[j], y, n)
+                for i in range(3):
+                    witness[l, k, i] = centers[l, i] + R[i, 0] * y[0] + R[i, 1] * y[1] + R[i, 2] * y[2]
+                    normal[l, k, i] = R[i, 0] * n[0] + R[i, 1] * n[1] + R[i, 2] * n[2]
+                distance[l, k] = signed - sphere_radii[k]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
