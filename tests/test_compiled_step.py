@@ -2,6 +2,8 @@
 path) is its reference. Driven as a user's own loop drives it: ``integrate_step`` between calls,
 the same state sequence fed to both."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -45,6 +47,21 @@ def _drive(controllers, experiment_q0, experiment_v0, steps: int, dt: float, liv
         q, v = integrate_step(model, data, q, v, tau_r, dt)
 
 
+def _same_safety_records(a, b) -> None:
+    """Two filter records of one step: the same decision and counts, the same numbers to
+    rounding (the solve time aside)."""
+    for name in (f.name for f in dataclasses.fields(b)):
+        x, y = getattr(a, name), getattr(b, name)
+        if name == "solve_time_us":
+            continue
+        if isinstance(y, np.ndarray):
+            np.testing.assert_allclose(x, y, rtol=1e-8, atol=1e-9, err_msg=name)
+        elif isinstance(y, float):
+            assert x == pytest.approx(y, rel=1e-9, abs=1e-9), name
+        else:
+            assert x == y, name
+
+
 @pytest.mark.parametrize("stem, kwargs", [("choi_kim_4link", {}), ("panda_crossing", {}),
                                           ("panda_crossing", {"measure": "min_distance"}),
                                           ("panda_crossing", {"safety": True}),
@@ -65,6 +82,8 @@ def test_compute_is_the_compiled_step_and_matches_the_python_step(stem, kwargs):
             np.testing.assert_allclose(a.tau_N_applied, b.tau_N_applied, atol=1e-8 * (1 + np.abs(b.tau).max()))
             assert a.measure_values.keys() == b.measure_values.keys()
             assert (compiled.last_safety is None) == (reference.last_safety is None)
+            if reference.last_safety is not None:  # every field, the ones the log does not keep too
+                _same_safety_records(compiled.last_safety, reference.last_safety)
     assert worst <= 1e-9
     assert compiled.compiled_reason is None and isinstance(compiled.compiled_step(), CompiledStep)
     assert reference._compiled is None  # the reference never built it

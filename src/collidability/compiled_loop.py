@@ -35,7 +35,7 @@ from .control._safety_kernel import SharedPairs
 from .control.hold import HoldController
 from .control.lookahead_settings import BACKUP
 from .control.redundancy import RedundancyController, StepRecord
-from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord
+from .control.safety import ROW_KINDS, SafetyFilter, SafetyRecord, record_from_kernel
 from .engines import PinocchioEngine
 from .errors import DIVERGENCE_SPEED, CollidabilityError, SimulationDiverged, check_finite
 from .geometry._primitive_kernel import PAIR_SIZE
@@ -599,8 +599,9 @@ class CompiledStep:
         return tau, self._filtered, False
 
     def last_records(self) -> tuple[StepRecord, SafetyRecord | None]:
-        """The controller's and the filter's records of the last :meth:`compute`, built from its
-        log row (copies)."""
+        """The controller's and the filter's records of the last :meth:`compute` (copies): the
+        controller's from its log row, the filter's from the compiled filter's own record (every
+        field, the ones the log does not keep too: ``min_obstacle_distance``, ``dropped_rows``)."""
         kernel, log, measures = self._kernel_for(*self._last_counts)[:3]
         record = StepRecord(time=float(log.t[1]), tau=log.tau_nominal[1].copy(),
                             measure_values={name: float(measures[s, 1]) for s, name in enumerate(kernel.names)},
@@ -609,9 +610,8 @@ class CompiledStep:
             return record, None
         if self._filtered is not None:
             return record, self._filtered
-        return record, SafetyRecord(log.tau[1].copy(), log.tau_nominal[1].copy(),
-                                    **{name: _row_value(getattr(log, "safety_" + name)[1])
-                                       for name in SAFETY_RECORD_FIELDS})
+        bundles = kernel.safety[1]  # the buffers the step's filter wrote
+        return record, record_from_kernel(log.tau_nominal[1], log.tau[1], bundles.record, bundles.active_rows)
 
 
 def _row_value(value: Any) -> Any:
