@@ -47,17 +47,18 @@ def _drive(controllers, experiment_q0, experiment_v0, steps: int, dt: float, liv
         q, v = integrate_step(model, data, q, v, tau_r, dt)
 
 
-def _same_safety_records(a, b) -> None:
-    """Two filter records of one step: the same decision and counts, the same numbers to
-    rounding (the solve time aside)."""
+def _same_records(a, b, scale: float) -> None:
+    """Two records (``StepRecord`` or ``SafetyRecord``) of one step, field by field: the same
+    flags and counts, the same numbers to rounding (torques relative to ``scale``), the solve
+    time aside."""
     for name in (f.name for f in dataclasses.fields(b)):
         x, y = getattr(a, name), getattr(b, name)
-        if name == "solve_time_us":
+        if name in ("solve_time_us", "measure_values"):
             continue
         if isinstance(y, np.ndarray):
-            np.testing.assert_allclose(x, y, rtol=1e-8, atol=1e-9, err_msg=name)
+            np.testing.assert_allclose(x, y, rtol=1e-8, atol=1e-8 * scale, err_msg=name)
         elif isinstance(y, float):
-            assert x == pytest.approx(y, rel=1e-9, abs=1e-9), name
+            assert x == pytest.approx(y, rel=1e-8, abs=1e-8 * scale), name
         else:
             assert x == y, name
 
@@ -81,9 +82,11 @@ def test_compute_is_the_compiled_step_and_matches_the_python_step(stem, kwargs):
             np.testing.assert_allclose(a.error, b.error, atol=1e-10)
             np.testing.assert_allclose(a.tau_N_applied, b.tau_N_applied, atol=1e-8 * (1 + np.abs(b.tau).max()))
             assert a.measure_values.keys() == b.measure_values.keys()
+            assert a.measure_values == pytest.approx(b.measure_values, rel=1e-8, abs=1e-9)
+            _same_records(a, b, scale=1.0 + np.abs(b.tau).max())
             assert (compiled.last_safety is None) == (reference.last_safety is None)
             if reference.last_safety is not None:  # every field, the ones the log does not keep too
-                _same_safety_records(compiled.last_safety, reference.last_safety)
+                _same_records(compiled.last_safety, reference.last_safety, scale=1.0 + np.abs(b.tau).max())
     assert worst <= 1e-9
     assert compiled.compiled_reason is None and isinstance(compiled.compiled_step(), CompiledStep)
     assert reference._compiled is None  # the reference never built it
