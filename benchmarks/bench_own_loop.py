@@ -8,7 +8,8 @@ Goals (issue 23): the paper's law p50 <= 10x computeAllTerms; with the filter p5
 p99 <= 100x and p50 <= 0.2x pink's barrier step; with the look-ahead, the max step <= 1.5x the
 filter's own p99 (the spread look-ahead's rows: ``lookahead.spread_steps: 4`` and ``auto``; the
 concurrent one's: ``lookahead.concurrent``, its predictions in a worker process, timed with the
-loop paced in real time, as on a robot, beside the filter paced alike).
+loop paced in real time, as on a robot, beside the filter paced alike; both paced runs pin the
+loop's process to one CPU, as a robot's control thread is, so the worker keeps to the others).
 The workspace box's row (``controller.safety.workspace``, a ceiling 3.7 cm above the start) is
 what a user's barrier costs: its rows in Python, each step's filter handed over to Python.
 
@@ -18,6 +19,8 @@ Run: python benchmarks/bench_own_loop.py [--duration S]
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 
 from _common import panda_scene
 from bench_control_step import pink_step_us
@@ -25,6 +28,21 @@ from bench_control_step import pink_step_us
 from collidability.experiment.config import WorkspaceConfig, load_config
 from collidability.experiment.latency import measure_latency
 from collidability.robot_registry import bundled_data_dir
+
+
+@contextlib.contextmanager
+def _one_cpu():
+    """This process on its lowest CPU while inside (as a robot's control thread is pinned), where
+    it may run on two or more; as it was after."""
+    allowed = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else set()
+    if len(allowed) < 2:
+        yield
+        return
+    os.sched_setaffinity(0, {min(allowed)})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, allowed)
 
 
 def main() -> None:
@@ -38,10 +56,11 @@ def main() -> None:
                                                                 duration=duration))]
     concurrent = config.model_copy(deep=True)  # the prediction in a worker process, decided one period late
     concurrent.controller.safety.lookahead.concurrent = True
-    rows.append(("compute, look-ahead concurrent (paced)", measure_latency(concurrent, safety=True, lookahead=True,
-                                                                           duration=duration, paced=True)))
-    rows.append(("compute, with the filter (paced)", measure_latency(config, safety=True, lookahead=False,
-                                                                     duration=duration, paced=True)))
+    with _one_cpu():
+        rows.append(("compute, look-ahead concurrent (paced)", measure_latency(
+            concurrent, safety=True, lookahead=True, duration=duration, paced=True)))
+        rows.append(("compute, with the filter (paced)", measure_latency(config, safety=True, lookahead=False,
+                                                                         duration=duration, paced=True)))
     workcell = config.model_copy(deep=True)  # a user's barrier: its rows in Python, the rest compiled
     workcell.controller.safety.workspace = WorkspaceConfig(upper=[None, None, 0.45], margin=0.005)
     rows.append(("compute, filter and a workspace box", measure_latency(workcell, safety=True, lookahead=False,
@@ -70,7 +89,8 @@ def main() -> None:
               "(goal <= 1.5)")
     paced = rows[4][1]
     print(f"{rows[3][0]}: max / paced filter p99: {float(rows[3][1].step_us.max()) / paced.percentile(99):.1f}, "
-          f"p99 / paced filter p99: {rows[3][1].percentile(99) / paced.percentile(99):.2f} (goal: max <= 1.5)")
+          f"p99 / paced filter p99: {rows[3][1].percentile(99) / paced.percentile(99):.2f} (goal: max <= 1.5); "
+          f"the paced filter's own max / its p99: {float(paced.step_us.max()) / paced.percentile(99):.1f}")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """The look-ahead supervisor (control/lookahead.py): its prediction, its switch, and in the loops."""
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -515,3 +516,65 @@ def test_concurrent_and_spread_steps_do_not_go_together():
         LookaheadSettings(concurrent=True, spread_steps=4)
     with pytest.raises(ConfigError, match="leave spread_steps null"):
         _trap_scene({"enabled": True, "concurrent": True, "spread_steps": "auto"})
+
+
+def test_the_workers_requests_and_answers_travel_as_raw_bytes_and_come_back_the_same():
+    """``encode_arguments`` / ``decode_arguments``: a request without half-spaces and primitives
+    goes as raw float64 (no pickle; the buffer reused, grown for more spheres), one with them
+    pickled; both come back equal to the bit (a continuous joint's q longer than v included)."""
+    from collidability.control.prediction_worker import decode_arguments, encode_arguments
+    from collidability.obstacles.scene import HalfSpaceBlock
+
+    rng = np.random.default_rng(70)
+    buffer = bytearray(8)
+    for K in (0, 3, 11, 2):
+        args = (rng.normal(size=9), rng.normal(size=8), rng.normal(size=(K, 3)), rng.normal(size=(K, 3)),
+                rng.uniform(0.01, 0.1, K), 0.02, None, None)
+        message, buffer = encode_arguments(args, buffer)
+        assert bytes(message[:1]) == b"R" and len(message) == 8 + 8 * (4 + 17 + 7 * K)
+        back = decode_arguments(bytes(message))
+        for got, want in zip(back, args):
+            if want is None or isinstance(want, float):
+                assert got == want
+            else:
+                assert got.shape == want.shape and np.array_equal(got, want)
+    assert len(buffer) == 8 + 8 * (4 + 17 + 77)  # grown once, to the largest
+    planes = HalfSpaceBlock(np.array([[0.0, 0.0, 1.0]]), np.zeros(1), np.zeros((1, 3)), np.zeros((1, 3)),
+                            np.zeros(1, dtype=int))
+    args = (np.zeros(7), np.zeros(7), np.zeros((1, 3)), np.zeros((1, 3)), np.ones(1), 0.0, planes, None)
+    message, _ = encode_arguments(args, buffer)
+    assert bytes(message[:1]) == b"P"
+    back = decode_arguments(bytes(message))
+    assert np.array_equal(back[6].normals, planes.normals) and back[7] is None
+    assert decode_arguments(b"S") is None
+    with pytest.raises(CollidabilityError, match="cannot read"):
+        decode_arguments(b"X" + bytes(7))
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2
+                    or os.sched_getaffinity(0) != set(range(os.cpu_count() or 1)),
+                    reason="needs every CPU of the machine, two or more, for this process")
+def test_the_worker_keeps_off_a_pinned_loops_cpus():
+    """A control loop pinned to one CPU: the forked worker runs on the others; unpinned, the
+    worker keeps every CPU."""
+    import multiprocessing
+
+    from collidability.control.prediction_worker import _keep_off_the_loop_cpus
+
+    def child(conn):
+        _keep_off_the_loop_cpus()
+        conn.send(os.sched_getaffinity(0))
+
+    allowed = os.sched_getaffinity(0)
+    context = multiprocessing.get_context("fork")
+    try:
+        for parent in ({min(allowed)}, allowed):
+            os.sched_setaffinity(0, parent)
+            ours, theirs = context.Pipe()
+            process = context.Process(target=child, args=(theirs,))
+            process.start()
+            got = ours.recv()
+            process.join()
+            assert got == (allowed - parent if parent != allowed else allowed)
+    finally:
+        os.sched_setaffinity(0, allowed)

@@ -49,7 +49,8 @@ class LookaheadSettings:
             ``resume_check_period`` in backup mode), at the step where the next check would be
             due, and the next prediction leaves then. So a control step only hands the state
             over and reads the answer, and the run is the same on every machine (a step waits
-            for the worker only where it has not answered within the period). Not with
+            for the worker only where it has not answered within the period). Where the
+            loop's process is pinned to some CPUs, the worker runs on the others. Not with
             ``spread_steps``. Needs the ``fork`` start method (Linux, macOS).
     """
 

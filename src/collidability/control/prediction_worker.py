@@ -1,21 +1,32 @@
 """The concurrent look-ahead's worker process: :class:`PredictionWorker`.
 
 ``lookahead.concurrent: true`` runs each prediction in a process forked once from the control
-loop's. A control step only hands the prediction's arguments over (the state and the obstacle
-blocks, pickled through a pipe) and a later one reads the answer, so that hand-over is what the
-look-ahead adds to the steps that send or apply a prediction: about 30-100 us each on the Panda
-crossing scene, most of it the cold caches of a path that runs once per check period (a shared
-buffer in place of the pickling was tried, session 23: the same time in the loop, so not kept).
-The supervisor hands the worker one prediction when it warms up, so that the first check's
-step does not pay for the hand-over's first use.
+loop's. A control step only hands the prediction's arguments over and a later one reads the
+answer, so that hand-over is what the look-ahead adds to the steps that send or apply a
+prediction. It goes as raw bytes through a pipe, with no pickling (:func:`encode_arguments`: the
+state and the sphere block as float64 in one reused buffer; the answer as three numbers): on the
+Panda crossing scene, paced at 1 kHz, pickling alone took 80-130 us a check, its cold code paths
+run once per period (session 24; a scene with half-spaces or primitives still pickles those
+blocks). Where the control loop's process is pinned to some CPUs (a robot's control thread
+usually is), the worker keeps to the others. The supervisor hands the worker one prediction when
+it warms up, so that the first check's step does not pay for the hand-over's first use.
 """
 
 from __future__ import annotations
 
+import os
+import pickle
+import struct
 import time
 from typing import Any, Protocol
 
+import numpy as np
+
 from ..errors import CollidabilityError
+
+_RAW, _PICKLED, _STOP = b"R", b"P", b"S"  # a request's first byte
+_HEADER = 4  # a raw request's leading float64s: nq, nv, K, settled (after 8 bytes of kind and padding)
+_ANSWER = struct.Struct("<dd?")  # clearance [m], its wall time [s], whether the backup's run failed
 
 
 class Predictor(Protocol):
@@ -41,6 +52,8 @@ class PredictionWorker:
         global _FORKED_SUPERVISOR
         self.pending = False
         self._answer: tuple[float, float, bool] | None = None
+        self._request = bytearray(8)  # the raw request's buffer, grown to the largest request
+        self._reply = bytearray(_ANSWER.size)
         self.process = None
         if "fork" not in multiprocessing.get_all_start_methods() or multiprocessing.current_process().daemon:
             self.kind = "inline"
@@ -64,7 +77,8 @@ class PredictionWorker:
         if self._supervisor is not None:
             self._answer = _predict(self._supervisor, arguments)
         else:
-            self._conn.send(arguments)
+            message, self._request = encode_arguments(arguments, self._request)
+            self._conn.send_bytes(message)
         self.pending = True
 
     def result(self) -> tuple[float, float, bool]:
@@ -74,7 +88,8 @@ class PredictionWorker:
             out, self._answer = self._answer, None
         else:
             try:
-                out = self._conn.recv()
+                self._conn.recv_bytes_into(self._reply)
+                out = _ANSWER.unpack_from(self._reply)
             except EOFError as error:
                 code = self.process.exitcode if self.process is not None else None
                 raise CollidabilityError(f"the look-ahead's worker process ended (exit code {code})") from error
@@ -87,7 +102,7 @@ class PredictionWorker:
             return
         if self.process.is_alive():
             try:
-                self._conn.send(None)
+                self._conn.send_bytes(_STOP)
             except (BrokenPipeError, OSError):
                 pass
             self.process.join(timeout=5.0)
@@ -108,15 +123,70 @@ def _predict(supervisor: Predictor, arguments: tuple) -> tuple[float, float, boo
     return clearance, time.perf_counter() - start, supervisor.failed_predictions > failed
 
 
+def encode_arguments(arguments: tuple, buffer: bytearray) -> tuple[memoryview | bytes, bytearray]:
+    """A prediction request as bytes: ``(message, the buffer)``. Without half-spaces and primitives
+    (the last two arguments ``None``) the state and the spheres go as float64 into ``buffer``
+    (grown where too small, and returned), with no pickling; otherwise the whole tuple is
+    pickled. :func:`decode_arguments` reads either."""
+    q, v, positions, velocities, radii, settled, planes, boxes = arguments
+    if planes is not None or boxes is not None:
+        return _PICKLED + pickle.dumps(arguments, protocol=pickle.HIGHEST_PROTOCOL), buffer
+    nq, nv, K = len(q), len(v), len(radii)
+    count = _HEADER + nq + nv + 7 * K
+    if len(buffer) < 8 + 8 * count:
+        buffer = bytearray(8 + 8 * count)
+    buffer[0:1] = _RAW
+    floats = np.frombuffer(buffer, dtype=np.float64, count=count, offset=8)
+    floats[0], floats[1], floats[2], floats[3] = nq, nv, K, settled
+    o = _HEADER
+    floats[o:o + nq] = q
+    floats[o + nq:o + nq + nv] = v
+    o += nq + nv
+    floats[o:o + 3 * K].reshape(K, 3)[:] = positions
+    floats[o + 3 * K:o + 6 * K].reshape(K, 3)[:] = velocities
+    floats[o + 6 * K:o + 7 * K] = radii
+    return memoryview(buffer)[:8 + 8 * count], buffer
+
+
+def decode_arguments(message: bytes) -> tuple | None:
+    """The arguments of a request :func:`encode_arguments` made (``None``: the request to stop)."""
+    kind = message[:1]
+    if kind == _STOP:
+        return None
+    if kind == _PICKLED:
+        return pickle.loads(message[1:])
+    if kind != _RAW:
+        raise CollidabilityError(f"the look-ahead's worker got a request it cannot read (kind {kind!r})")
+    floats = np.frombuffer(message, dtype=np.float64, offset=8)
+    nq, nv, K = int(floats[0]), int(floats[1]), int(floats[2])
+    o = _HEADER + nq + nv
+    return (floats[_HEADER:_HEADER + nq].copy(), floats[_HEADER + nq:o].copy(),
+            floats[o:o + 3 * K].reshape(K, 3).copy(), floats[o + 3 * K:o + 6 * K].reshape(K, 3).copy(),
+            floats[o + 6 * K:o + 7 * K].copy(), float(floats[3]), None, None)
+
+
+def _keep_off_the_loop_cpus() -> None:
+    """Where the control loop's process is pinned to some CPUs, run on the others (the forked
+    worker inherits the loop's set); unpinned, or where that fails, as it is."""
+    try:
+        loop = os.sched_getaffinity(0)
+        others = set(range(os.cpu_count() or 1)) - loop
+        if others:
+            os.sched_setaffinity(0, others)
+    except (AttributeError, OSError):  # no affinity on this platform, or CPUs this process may not use
+        pass
+
+
 def _serve_predictions(conn) -> None:
-    """The forked worker's loop: predict on every request until ``None``."""
+    """The forked worker's loop: predict on every request until the request to stop."""
     supervisor = _FORKED_SUPERVISOR
     assert supervisor is not None
+    _keep_off_the_loop_cpus()
     while True:
         try:
-            arguments = conn.recv()
+            arguments = decode_arguments(conn.recv_bytes())
         except EOFError:
             return
         if arguments is None:
             return
-        conn.send(_predict(supervisor, arguments))
+        conn.send_bytes(_ANSWER.pack(*_predict(supervisor, arguments)))
