@@ -4,12 +4,11 @@
 loop's. A control step only hands the prediction's arguments over and a later one reads the
 answer, so that hand-over is what the look-ahead adds to the steps that send or apply a
 prediction. It goes as raw bytes through a pipe, with no pickling (:func:`encode_arguments`: the
-state and the sphere block as float64 in one reused buffer; the answer as three numbers): on the
-Panda crossing scene, paced at 1 kHz, pickling alone took 80-130 us a check, its cold code paths
-run once per period (session 24; a scene with half-spaces or primitives still pickles those
-blocks). Where the control loop's process is pinned to some CPUs (a robot's control thread
-usually is), the worker keeps to the others. The supervisor hands the worker one prediction when
-it warms up, so that the first check's step does not pay for the hand-over's first use.
+state and the sphere block as float64 in one reused buffer, half-spaces and primitives pickled;
+the answer as three numbers); docs/safety.md gives its time. Where the control loop's process is
+pinned to some CPUs (a robot's control thread usually is), the worker keeps to the others. The
+supervisor hands the worker one prediction when it warms up, so that the first check's step
+does not pay for the hand-over's first use.
 """
 
 from __future__ import annotations
