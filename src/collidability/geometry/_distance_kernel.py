@@ -24,7 +24,7 @@ def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_ra
     A link's spheres are solved :data:`SOLVE_LANES` at a time, their Newton steps in lockstep
     (each lane stops on its own test): one pair's steps wait on each other's divisions, several
     pairs' do not. Each pair's arithmetic is :func:`polish_pair`'s, so the records are its bits
-    (``tests/test_geometry.py``); ``benchmarks/bench_sphere_solve.py`` times the two.
+    (``tests/test_kernels.py``); ``benchmarks/bench_sphere_solve.py`` times the two.
     """
     L, K = centers.shape[0], sphere_centers.shape[0]
     a2, y, n = np.empty(3), np.empty(3), np.empty(3)
