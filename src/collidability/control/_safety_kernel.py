@@ -165,7 +165,6 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
     # broad phase, once per pair: h's bounds and |u|, and the cap-th least upper urgency bound of
     # the pairs that surely enter (inf: no pair is left unsolved)
     threshold = np.inf
-    out = np.zeros((L, K), dtype=np.bool_)  # kept out by its bounds: not solved
     h_low = np.empty((L, K))
     h_high = np.empty((L, K))
     speeds = np.empty((L, K))
@@ -197,7 +196,6 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                 else:
                     h_high[l, o] = np.inf
                 h_low[l, o], speeds[l, o] = low, speed
-                out[l, o] = low > activation and low > speed * horizon  # |hdot| <= |u|: it cannot enter
         if cap < L * K and sure >= cap:
             threshold = np.sort(upper[:sure])[cap - 1]
     bounded = np.zeros((L, K), dtype=np.bool_)  # holds h_low + margin, not its solve
@@ -217,7 +215,7 @@ def obstacle_barrier_rows(J, dJ, v, support, centers, rotations, radii, obstacle
                     _push_out(radii, centers, obstacle_positions, obstacle_radii, l, o, distance, witness, normal)
             else:
                 if select:  # a pair whose bounds keep it out costs no Newton solve
-                    if out[l, o]:
+                    if h_low[l, o] > activation and h_low[l, o] > speeds[l, o] * horizon:  # |hdot| <= |u|
                         solved[l, o] = True
                         distance[l, o] = h_low[l, o] + margin  # a lower bound of the distance
                         continue
