@@ -57,12 +57,7 @@ def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_ra
                     if not active[j]:
                         continue
                     tj = t[j]
-                    f = -1.0
-                    df = 0.0
-                    for i in range(3):
-                        q = p[j, i] / (a2[i] + tj)
-                        f += a2[i] * q * q
-                        df -= 2.0 * a2[i] * q * q / (a2[i] + tj)
+                    f, df = _secular(a2, p[j], tj)
                     if not df < 0.0:
                         active[j] = False
                         continue
@@ -119,17 +114,25 @@ def root_lower_bound(radii, a2, p, outside):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _secular(a2, p, t):
+    """``f(t) = sum a_i^2 p_i^2 / (a_i^2 + t)^2 - 1`` and ``f'(t)``: one Newton step's terms of
+    :func:`newton_root` (and of :func:`polish_ellipsoid_sphere`'s lockstep lanes)."""
+    f = -1.0
+    df = 0.0
+    for i in range(3):
+        q = p[i] / (a2[i] + t)
+        f += a2[i] * q * q
+        df -= 2.0 * a2[i] * q * q / (a2[i] + t)
+    return f, df
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def newton_root(a2, p, t, iterations):
     """Newton on ``f(t) = sum a_i^2 p_i^2 / (a_i^2 + t)^2 - 1`` from ``t`` (left of the root):
     ``(the root, the steps taken)``, stopping once a step is below round-off."""
     steps = 0
     for _ in range(iterations):
-        f = -1.0
-        df = 0.0
-        for i in range(3):
-            q = p[i] / (a2[i] + t)
-            f += a2[i] * q * q
-            df -= 2.0 * a2[i] * q * q / (a2[i] + t)
+        f, df = _secular(a2, p, t)
         if not df < 0.0:
             break
         step = f / df
