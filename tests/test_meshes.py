@@ -13,7 +13,16 @@ from test_primitives import _record, random_convex_mesh
 
 from collidability.errors import CollidabilityError, ConfigError
 from collidability.geometry._hull_kernel import HULL_WORK_ROWS, hull_nearest_point
-from collidability.geometry._primitive_kernel import BOX, DISTANCE, EXACT, FEATURE, NORMAL, POLYTOPE, WITNESS
+from collidability.geometry._primitive_kernel import (
+    BOX,
+    CERTIFICATE_TOLERANCE,
+    DISTANCE,
+    EXACT,
+    FEATURE,
+    NORMAL,
+    POLYTOPE,
+    WITNESS,
+)
 from collidability.measures._collidability_kernel import nearest_shape_point
 from collidability.measures._collidability_numpy import nearest_hull_point
 from collidability.obstacles import ConvexMesh, Cylinder, SolidEllipsoid, convex_pieces, load_mesh
@@ -78,12 +87,14 @@ def test_the_compiled_nearest_point_equals_every_feature_tried():
 
 def test_a_box_read_as_its_corners_is_the_box():
     """The pair records of a box and of the convex mesh of its corners, over random ellipsoids
-    and poses: every separated pair has the same distance (to 1e-12 m), witness and normal, and
-    a penetrating one gets a plane bound (not exact) with either."""
+    and poses: every separated pair has the same feature, distance (to 1e-12 m), witness and
+    normal, except where the witness lies on the border of two features (a face and its edge),
+    where either certifies: there the distances agree to the certificate's duality gap, and such
+    pairs are rare. A penetrating pair gets a plane bound (not exact) with either."""
     rng = np.random.default_rng(2)
     half = np.array([0.1, 0.2, 0.3])
     row = ConvexMesh(BOX_CORNERS).packed()
-    separated = 0
+    separated, borders = 0, 0
     for _ in range(2000):
         radii = rng.uniform(0.02, 0.15, 3)
         rotation, frame = Rotation.random(2, random_state=rng).as_matrix()
@@ -93,13 +104,18 @@ def test_a_box_read_as_its_corners_is_the_box():
         assert box[EXACT] == mesh[EXACT]
         if box[EXACT] == 1.0:
             separated += 1
+            if mesh[FEATURE] != box[FEATURE]:
+                borders += 1
+                gap = CERTIFICATE_TOLERANCE * (1.0 + box[DISTANCE])
+                assert mesh[DISTANCE] == pytest.approx(box[DISTANCE], abs=gap)
+                np.testing.assert_allclose(mesh[WITNESS:WITNESS + 3], box[WITNESS:WITNESS + 3], atol=1e-5)
+                continue
             assert mesh[DISTANCE] == pytest.approx(box[DISTANCE], abs=1e-12)
-            assert mesh[FEATURE] == box[FEATURE]
             np.testing.assert_allclose(mesh[WITNESS:WITNESS + 3], box[WITNESS:WITNESS + 3], atol=1e-9)
             np.testing.assert_allclose(mesh[NORMAL:NORMAL + 3], box[NORMAL:NORMAL + 3], atol=1e-9)
         else:
             assert mesh[DISTANCE] == pytest.approx(box[DISTANCE], abs=1e-12)  # the same best face plane
-    assert separated > 1000
+    assert separated > 1000 and borders <= 0.005 * separated
 
 
 def _gaps_to_the_exact_shape(mesh, exact, rng, count):

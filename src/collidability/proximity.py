@@ -35,13 +35,10 @@ from ._kinematics_kernel import place_points
 from .errors import CollidabilityError, InvalidFrame
 from .geometry._distance_kernel import half_space_pairs
 from .geometry._primitive_kernel import (
-    DISTANCE,
-    EXACT,
-    NORMAL,
     PAIR_SIZE,
     PRIMITIVE_ITERATIONS,
-    WITNESS,
     primitive_pairs,
+    scatter_records,
 )
 from .geometry.distance import polish_ellipsoid_sphere
 from .geometry.ellipsoid import Ellipsoid
@@ -308,11 +305,12 @@ class ProximityPass:
             out = self.result = self._allocate(K, K_p)
         if not (len(links) and K):
             return out
-        mount = self._mount(obstacles, K)
         if self.geometry == "collision":
+            mount = self._mount(obstacles, K)
             out.exact[:] = False
             self._coal_pairs(state, obstacles, ~mount)
-            self._leave_out(mount)
+            out.distance[mount] = np.inf
+            out.exact[mount] = True
             return out
         index = spheres.indices
         if len(index):
@@ -333,9 +331,7 @@ class ProximityPass:
             self._half_space_pairs(planes)
         if K_p:
             self._primitive_pairs(state, obstacles)
-        if len(planes.indices) or K_p:
-            self._leave_out(mount)
-        return out
+        return out  # the compiled solvers leave the mount's pairs out themselves
 
     def _mount(self, obstacles: ObstacleSample, K: int) -> np.ndarray:
         """(L, K) the pairs of a link fixed to the world and an obstacle other than a sphere: the
@@ -345,11 +341,6 @@ class ProximityPass:
         mount[np.ix_(self._fixed, obstacles.half_spaces.indices)] = True
         mount[np.ix_(self._fixed, obstacles.primitives.indices)] = True
         return mount
-
-    def _leave_out(self, mount: np.ndarray) -> None:
-        out = self.result
-        out.distance[mount] = np.inf
-        out.exact[mount] = True
 
     def _half_space_pairs(self, planes) -> None:
         """Ellipsoid to half-space in closed form, compiled
@@ -379,16 +370,10 @@ class ProximityPass:
                         np.ascontiguousarray(boxes.sizes, dtype=float), np.ascontiguousarray(boxes.positions, dtype=float),
                         np.ascontiguousarray(boxes.frames, dtype=float), PRIMITIVE_ITERATIONS, records)
         index = boxes.indices
-        out.distance[:, index] = records[..., DISTANCE]
-        out.witness_link[:, index] = records[..., WITNESS:WITNESS + 3]
-        out.normal[:, index] = records[..., NORMAL:NORMAL + 3]
-        exact = records[..., EXACT] > 0.5
-        out.exact[:, index] = exact
-        depth = np.where(np.isfinite(records[..., DISTANCE]), records[..., DISTANCE], 0.0)
-        out.witness_obstacle[:, index] = out.witness_link[:, index] + depth[..., None] * out.normal[:, index]
-        if not exact.all() and self.medial_axis == "coal":
+        if not scatter_records(records, index, out.distance, out.witness_link, out.witness_obstacle, out.normal,
+                               out.exact) and self.medial_axis == "coal":
             left = np.zeros(out.distance.shape, dtype=bool)
-            left[:, index] = ~exact
+            left[:, index] = ~out.exact[:, index]
             self._coal_pairs(state, obstacles, left)
 
     def _push_out(self, positions: np.ndarray, radii: np.ndarray, index: np.ndarray, left: np.ndarray) -> None:

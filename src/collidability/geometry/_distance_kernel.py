@@ -36,38 +36,17 @@ def polish_ellipsoid_sphere(radii, rotations, centers, sphere_centers, sphere_ra
         R = rotations[l]
         for i in range(3):
             a2[i] = radii[l, i] * radii[l, i]
-        pole = -min(a2[0], min(a2[1], a2[2]))  # as point_in_axes
         for first in range(0, K, SOLVE_LANES):
             lanes = min(SOLVE_LANES, K - first)
-            for j in range(SOLVE_LANES):
-                active[j] = False
             for j in range(lanes):
                 k = first + j
                 for i in range(3):  # sphere centre in the ellipsoid's axes
                     p[j, i] = (R[0, i] * (sphere_centers[k, 0] - centers[l, 0])
                                + R[1, i] * (sphere_centers[k, 1] - centers[l, 1])
                                + R[2, i] * (sphere_centers[k, 2] - centers[l, 2]))
-                level = p[j, 0] * p[j, 0] / a2[0] + p[j, 1] * p[j, 1] / a2[1] + p[j, 2] * p[j, 2] / a2[2]
-                outside[j] = level > 1.0
-                t[j] = root_lower_bound(radii[l], a2, p[j], outside[j])
-                solved[l, k] = active[j] = outside[j] or t[j] > pole * (1.0 - MEDIAL_MARGIN)
-            for _ in range(iterations):  # newton_root, lane by lane
-                going = False
-                for j in range(lanes):
-                    if not active[j]:
-                        continue
-                    tj = t[j]
-                    f, df = _secular(a2, p[j], tj)
-                    if not df < 0.0:
-                        active[j] = False
-                        continue
-                    step = f / df
-                    tj -= step
-                    t[j] = tj
-                    active[j] = not abs(step) <= 1e-16 * (1.0 + abs(tj))
-                    going = going or active[j]
-                if not going:
-                    break
+                outside[j], t[j], active[j] = root_start(radii[l], a2, p[j])
+                solved[l, k] = active[j]
+            lockstep_roots(a2, p, t, active, lanes, iterations)
             for j in range(lanes):
                 k = first + j
                 if not solved[l, k]:
@@ -156,14 +135,46 @@ def point_in_axes(radii, a2, p, iterations, y, n):
     iteration stays monotone. For semi-axes of 6, 5 and 12 cm, points 0.3 m from the centre take
     5.6 steps on average from it where the start at 0 took 10.1, 0.8 m away 5.3 where it took
     12.7, 0.1 m away 5.8 where it took 7.0 (``benchmarks/bench_sphere_solve.py``)."""
-    pole = -min(a2[0], min(a2[1], a2[2]))  # f's pole nearest the inside roots
-    level = p[0] * p[0] / a2[0] + p[1] * p[1] / a2[1] + p[2] * p[2] / a2[2]
-    outside = level > 1.0
-    t = root_lower_bound(radii, a2, p, outside)
-    ok = outside or t > pole * (1.0 - MEDIAL_MARGIN)
+    outside, t, ok = root_start(radii, a2, p)
     if not ok:
         return False, 0.0
     return True, nearest_at_root(a2, p, newton_root(a2, p, t, iterations)[0], outside, y, n)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def root_start(radii, a2, p):
+    """Where :func:`point_in_axes` starts Newton for the point ``p`` (ellipsoid axes):
+    ``(outside, t_0, solvable)`` (:func:`root_lower_bound`); a start this close (relative,
+    :data:`MEDIAL_MARGIN`) to ``f``'s pole nearest the inside roots (a point on the medial axis)
+    is not solvable."""
+    pole = -min(a2[0], min(a2[1], a2[2]))
+    outside = p[0] * p[0] / a2[0] + p[1] * p[1] / a2[1] + p[2] * p[2] / a2[2] > 1.0
+    t = root_lower_bound(radii, a2, p, outside)
+    return outside, t, outside or t > pole * (1.0 - MEDIAL_MARGIN)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def lockstep_roots(a2, p, t, active, lanes, iterations):
+    """:func:`newton_root` for the points ``p[:lanes]`` (``SOLVE_LANES``, 3) of one ellipsoid, their
+    Newton steps in lockstep: ``t`` holds the starts and is left holding the roots; a lane runs
+    while ``active`` (cleared as each lane stops on :func:`newton_root`'s own test)."""
+    for _ in range(iterations):
+        going = False
+        for j in range(lanes):
+            if not active[j]:
+                continue
+            tj = t[j]
+            f, df = _secular(a2, p[j], tj)
+            if not df < 0.0:
+                active[j] = False
+                continue
+            step = f / df
+            tj -= step
+            t[j] = tj
+            active[j] = not abs(step) <= 1e-16 * (1.0 + abs(tj))
+            going = going or active[j]
+        if not going:
+            break
 
 
 @njit(cache=True, inline="always", error_model="numpy")

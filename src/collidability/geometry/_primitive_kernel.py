@@ -109,15 +109,19 @@ def _line(sigma, c, axis, a_i, a_j, iterations, q, n):
     ellipsoid to line (obstacle frame). False where the line pierces the ellipsoid."""
     i, j = (axis + 1) % 3, (axis + 2) % 3
     sii, sij, sjj = sigma[i, i], sigma[i, j], sigma[j, j]
-    theta = 0.5 * math.atan2(2.0 * sij, sii - sjj)  # the shadow ellipse's axes
-    co, si = math.cos(theta), math.sin(theta)
-    l1 = co * co * sii + 2.0 * co * si * sij + si * si * sjj
-    l2 = si * si * sii - 2.0 * co * si * sij + co * co * sjj
+    half = 0.5 * (sii - sjj)  # the shadow ellipse's axes: the 2 x 2 block's eigenvectors, in closed form
+    spread = math.sqrt(half * half + sij * sij)
+    l1, l2 = 0.5 * (sii + sjj) + spread, 0.5 * (sii + sjj) - spread
+    co, si = (half + spread, sij) if half >= 0.0 else (sij, spread - half)  # the major axis (l1's)
+    length = math.sqrt(co * co + si * si)
+    co, si = (co / length, si / length) if length > 0.0 else (1.0, 0.0)
     z0, z1 = a_i - c[i], a_j - c[j]
     w1, w2 = co * z0 + si * z1, -si * z0 + co * z1
     if not w1 * w1 / l1 + w2 * w2 / l2 > 1.0:
         return False, 0.0
-    t = max(0.0, math.sqrt(l1 * w1 * w1 + l2 * w2 * w2) - max(l1, l2))  # a lower bound of the root (point_in_axes)
+    # a lower bound of the root, as root_lower_bound's for a point outside
+    t = max(0.0, math.sqrt(l1 * w1 * w1 + l2 * w2 * w2) - l1)
+    t = max(t, max(math.sqrt(l1) * abs(w1) - l1, math.sqrt(l2) * abs(w2) - l2))
     for _ in range(iterations):
         e1, e2 = w1 / (l1 + t), w2 / (l2 + t)
         f = l1 * e1 * e1 + l2 * e2 * e2 - 1.0
@@ -240,11 +244,35 @@ def _pattern(value, bound):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _box_start(sigma, c, h, q):
+    """Where the box's active set starts, ``q``: the ellipsoid's support point along ``m``, from its
+    centre ``c`` to the box's point nearest it (``c + Sigma m / sqrt(m^T Sigma m)``); ``c`` itself
+    where that point is the centre (inside the box) or the support point lies in the box. Its
+    feature is the witness's in 111 of the 120 moving-link pairs of ``benchmarks/bench_shapes.py``'s
+    20 boxes, the centre's in 97 (one scratch count, not kept)."""
+    norm2 = 0.0
+    for i in range(3):
+        n = min(h[i], max(-h[i], c[i])) - c[i]
+        q[i] = n
+        norm2 += n * n
+    inside = norm2 == 0.0
+    if not inside:
+        s = math.sqrt(_form(sigma, q[0], q[1], q[2], q[0], q[1], q[2]))
+        m0, m1, m2 = q[0] / s, q[1] / s, q[2] / s
+        inside = True
+        for i in range(3):
+            q[i] = c[i] + sigma[i, 0] * m0 + sigma[i, 1] * m1 + sigma[i, 2] * m2
+            inside = inside and abs(q[i]) <= h[i]
+    if inside:
+        for i in range(3):
+            q[i] = c[i]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _box(sigma, Q, radii, a2, c, h, iterations, vec, out):
     """A box of half extents ``h``: the pair record in the obstacle frame (see :func:`_primitive_pair`)."""
     local, y, ny, q, n, point, axis = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
-    for i in range(3):
-        q[i] = c[i]
+    _box_start(sigma, c, h, q)
     for _ in range(ACTIVE_SET_ROUNDS):
         sx, sy, sz = _pattern(q[0], h[0]), _pattern(q[1], h[1]), _pattern(q[2], h[2])
         if sx == 0 and sy == 0 and sz == 0:
@@ -952,3 +980,25 @@ def wanted_primitive_pairs(centers, rotations, radii, joint_ids, kinds, sizes, p
                 continue
             _primitive_pair(centers[l], rotations[l], radii[l], kinds[k], sizes[k], positions[k], frames[k],
                             iterations, Q, sigma, vec, out)
+
+
+@njit(cache=True, error_model="numpy")
+def scatter_records(records, columns, distance, witness_link, witness_obstacle, normal, exact):
+    """The records (L, K_p, :data:`PAIR_SIZE`) into a pass's columns ``columns`` (K_p,) of
+    ``distance``, ``exact`` (L, K) and ``witness_link``, ``witness_obstacle``, ``normal`` (L, K, 3):
+    the obstacle's witness is the link's moved by the distance along the normal (none for a pair
+    left out, distance ``inf``). Whether every pair is exact."""
+    every = True
+    for l in range(records.shape[0]):
+        for k in range(records.shape[1]):
+            record, column = records[l, k], columns[k]
+            d = record[DISTANCE]
+            depth = d if math.isfinite(d) else 0.0
+            distance[l, column] = d
+            exact[l, column] = record[EXACT] > 0.5
+            every = every and exact[l, column]
+            for i in range(3):
+                witness_link[l, column, i] = record[WITNESS + i]
+                normal[l, column, i] = record[NORMAL + i]
+                witness_obstacle[l, column, i] = record[WITNESS + i] + depth * record[NORMAL + i]
+    return every
