@@ -13,6 +13,11 @@ loop's process to one CPU, as a robot's control thread is, so the worker keeps t
 The workspace box's row (``controller.safety.workspace``, a ceiling 3.7 cm above the start) is
 what a user's barrier costs: its rows in Python, each step's filter handed over to Python.
 
+The worker's hand-over alone: :class:`PredictionWorker`'s ``submit`` (a request of 7 joints and 4
+spheres, encoded) and ``result`` (its answer, there already), 200 times 20 ms apart, against the
+same request encoded and carried by ``multiprocessing``'s ``Connection`` to an echoing process
+(what the worker used before its raw pipes).
+
 Run: python benchmarks/bench_own_loop.py [--duration S]
 """
 
@@ -20,8 +25,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import multiprocessing
 import os
+import struct
+import time
 
+import numpy as np
 from _common import panda_scene
 from bench_control_step import pink_step_us
 
@@ -43,6 +52,60 @@ def _one_cpu():
         yield
     finally:
         os.sched_setaffinity(0, allowed)
+
+
+class _AnsweringPredictor:
+    """A stand-in supervisor that answers at once: the hand-over alone is timed."""
+
+    failed_predictions = 0
+
+    def predicted_clearance(self, *arguments) -> float:
+        return 0.0
+
+
+def _echo(conn) -> None:
+    answer = struct.pack("<dd?", 0.0, 0.0, False)
+    while conn.recv_bytes()[:1] != b"S":
+        conn.send_bytes(answer)
+
+
+def _handover_us(count: int = 200, pause_s: float = 0.02) -> list[tuple[str, float, float]]:
+    """``(what, p50 [us], max [us])`` of the worker's submit and result, and of ``Connection``'s
+    send_bytes and recv_bytes_into for the same bytes, the loop's process on one CPU."""
+    from collidability.control.prediction_worker import PredictionWorker, encode_arguments
+
+    rng = np.random.default_rng(0)
+    arguments = (rng.normal(size=7), rng.normal(size=7), rng.normal(size=(4, 3)), rng.normal(size=(4, 3)),
+                 np.full(4, 0.05), 0.0, None, None)
+    worker = PredictionWorker(_AnsweringPredictor())
+    ours, theirs = multiprocessing.get_context("fork").Pipe()
+    echo = multiprocessing.get_context("fork").Process(target=_echo, args=(theirs,), daemon=True)
+    echo.start()
+    buffer = bytearray(8)
+    reply = bytearray(struct.calcsize("<dd?"))
+    times: dict[str, list[float]] = {"submit": [], "result": [], "send_bytes": [], "recv_bytes_into": []}
+
+    def timed(name, fn):
+        start = time.perf_counter()
+        fn()
+        times[name].append((time.perf_counter() - start) * 1e6)
+
+    try:
+        for _ in range(count):
+            timed("submit", lambda: worker.submit(arguments))
+            time.sleep(pause_s)
+            timed("result", worker.result)
+            timed("send_bytes", lambda: ours.send_bytes(encode_arguments(arguments, buffer)[0]))
+            time.sleep(pause_s)
+            timed("recv_bytes_into", lambda: (ours.recv_bytes_into(reply), struct.unpack_from("<dd?", reply)))
+    finally:
+        worker.close()
+        ours.send_bytes(b"S")
+        echo.join(timeout=5.0)
+    labels = {"submit": "worker submit (raw pipe)", "result": "worker result (raw pipe)",
+              "send_bytes": "encode_arguments + Connection.send_bytes",
+              "recv_bytes_into": "Connection.recv_bytes_into + unpack"}
+    return [(labels[name], float(np.median(t)), float(np.max(t))) for name, t in times.items()]
 
 
 def main() -> None:
@@ -90,7 +153,13 @@ def main() -> None:
     paced = rows[4][1]
     print(f"{rows[3][0]}: max / paced filter p99: {float(rows[3][1].step_us.max()) / paced.percentile(99):.1f}, "
           f"p99 / paced filter p99: {rows[3][1].percentile(99) / paced.percentile(99):.2f} (goal: max <= 1.5); "
-          f"the paced filter's own max / its p99: {float(paced.step_us.max()) / paced.percentile(99):.1f}")
+          f"the paced filter's own max / its p99: {float(paced.step_us.max()) / paced.percentile(99):.1f}; "
+          f"max / the paced filter's own max: {float(rows[3][1].step_us.max()) / float(paced.step_us.max()):.2f}")
+    with _one_cpu():
+        handover = _handover_us()
+    print("\nThe worker's hand-over alone (200 times, 20 ms apart)\n| call | p50 [us] | max [us] |\n|---|---|---|")
+    for name, p50, top in handover:
+        print(f"| {name} | {p50:.1f} | {top:.1f} |")
 
 
 if __name__ == "__main__":

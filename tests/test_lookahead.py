@@ -521,7 +521,10 @@ def test_concurrent_and_spread_steps_do_not_go_together():
 def test_the_workers_requests_and_answers_travel_as_raw_bytes_and_come_back_the_same():
     """``encode_arguments`` / ``decode_arguments``: a request without half-spaces and primitives
     goes as raw float64 (no pickle; the buffer reused, grown for more spheres), one with them
-    pickled; both come back equal to the bit (a continuous joint's q longer than v included)."""
+    pickled, each framed with its kind and length; both come back equal to the bit (a continuous
+    joint's q longer than v included)."""
+    import struct
+
     from collidability.control.prediction_worker import decode_arguments, encode_arguments
     from collidability.obstacles.scene import HalfSpaceBlock
 
@@ -532,6 +535,7 @@ def test_the_workers_requests_and_answers_travel_as_raw_bytes_and_come_back_the_
                 rng.uniform(0.01, 0.1, K), 0.02, None, None)
         message, buffer = encode_arguments(args, buffer)
         assert bytes(message[:1]) == b"R" and len(message) == 8 + 8 * (4 + 17 + 7 * K)
+        assert struct.unpack_from("<I", message, 4)[0] == len(message)  # the frame's length: the reader's
         back = decode_arguments(bytes(message))
         for got, want in zip(back, args):
             if want is None or isinstance(want, float):
@@ -543,12 +547,55 @@ def test_the_workers_requests_and_answers_travel_as_raw_bytes_and_come_back_the_
                             np.zeros(1, dtype=int))
     args = (np.zeros(7), np.zeros(7), np.zeros((1, 3)), np.zeros((1, 3)), np.ones(1), 0.0, planes, None)
     message, _ = encode_arguments(args, buffer)
-    assert bytes(message[:1]) == b"P"
+    assert bytes(message[:1]) == b"P" and struct.unpack_from("<I", message, 4)[0] == len(message)
     back = decode_arguments(bytes(message))
     assert np.array_equal(back[6].normals, planes.normals) and back[7] is None
     assert decode_arguments(b"S") is None
     with pytest.raises(CollidabilityError, match="cannot read"):
         decode_arguments(b"X" + bytes(7))
+
+
+class _SummingPredictor:
+    """A stand-in supervisor: the clearance is the sum of everything it is sent; ``exit_at`` a
+    number of spheres at which the worker process dies instead."""
+
+    failed_predictions = 0
+
+    def __init__(self, exit_at: int = -1) -> None:
+        self.exit_at = exit_at
+
+    def predicted_clearance(self, q, v, positions, velocities, radii, settled, planes, boxes):
+        if len(radii) == self.exit_at:
+            os._exit(3)
+        extra = 0.0 if planes is None else float(planes.offsets.sum())
+        return float(q.sum() + v.sum() + positions.sum() + velocities.sum() + radii.sum() + settled) + extra
+
+
+@pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(), reason="needs fork")
+def test_the_worker_process_answers_through_its_pipes_and_says_when_it_died():
+    """The forked worker reads each framed request whole (a 22 kB one, more than a pipe takes at
+    once, included), raw or pickled, and answers it; a worker that dies is an error naming its
+    exit code, not a hang."""
+    from collidability.control.prediction_worker import PredictionWorker
+    from collidability.obstacles.scene import HalfSpaceBlock
+
+    rng = np.random.default_rng(71)
+    worker = PredictionWorker(_SummingPredictor(exit_at=5))
+    assert worker.kind == "process"
+    try:
+        planes = HalfSpaceBlock(np.array([[0.0, 0.0, 1.0]]), np.array([0.25]), np.zeros((1, 3)), np.zeros((1, 3)),
+                                np.zeros(1, dtype=int))
+        for K, plane in ((3, None), (400, None), (2, planes)):
+            args = (rng.normal(size=7), rng.normal(size=7), rng.normal(size=(K, 3)), rng.normal(size=(K, 3)),
+                    rng.uniform(0.01, 0.1, K), 0.5, plane, None)
+            worker.submit(args)
+            clearance, elapsed, failed = worker.result()
+            assert clearance == _SummingPredictor().predicted_clearance(*args) and elapsed >= 0.0 and not failed
+        worker.submit((np.zeros(7), np.zeros(7), np.zeros((5, 3)), np.zeros((5, 3)), np.ones(5), 0.0, None, None))
+        with pytest.raises(CollidabilityError, match=r"worker process ended \(exit code 3\)"):
+            worker.result()
+    finally:
+        worker.close()
 
 
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2

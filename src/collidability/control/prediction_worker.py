@@ -3,9 +3,10 @@
 ``lookahead.concurrent: true`` runs each prediction in a process forked once from the control
 loop's. A control step only hands the prediction's arguments over and a later one reads the
 answer, so that hand-over is what the look-ahead adds to the steps that send or apply a
-prediction. It goes as raw bytes through a pipe, with no pickling (:func:`encode_arguments`: the
-state and the sphere block as float64 in one reused buffer, half-spaces and primitives pickled;
-the answer as three numbers); docs/safety.md gives its time. Where the control loop's process is
+prediction. It goes as raw bytes through two OS pipes, one ``os.write`` and one ``os.readv`` a
+hand-over, with no pickling (:func:`encode_arguments`: the state and the sphere block as float64
+in one reused buffer, half-spaces and primitives pickled; the answer as three numbers);
+docs/safety.md gives its time. Where the control loop's process is
 pinned to some CPUs (a robot's control thread usually is), the worker keeps to the others. The
 supervisor hands the worker one prediction when it warms up, so that the first check's step
 does not pay for the hand-over's first use.
@@ -23,8 +24,9 @@ import numpy as np
 
 from ..errors import CollidabilityError
 
-_RAW, _PICKLED, _STOP = b"R", b"P", b"S"  # a request's first byte
-_HEADER = 4  # a raw request's leading float64s: nq, nv, K, settled (after 8 bytes of kind and padding)
+_RAW, _PICKLED, _STOP = b"R", b"P", b"S"  # a request's kind, its first byte
+_FRAME = struct.Struct("<c3xI")  # a request's first 8 bytes: its kind and its whole length [bytes]
+_HEADER = 4  # a raw request's leading float64s (after its frame): nq, nv, K, settled
 _ANSWER = struct.Struct("<dd?")  # clearance [m], its wall time [s], whether the backup's run failed
 
 
@@ -61,15 +63,17 @@ class PredictionWorker:
         self.kind = "process"
         self._supervisor = None
         context = multiprocessing.get_context("fork")
-        self._conn, child = context.Pipe()
+        requests_in, self._requests = os.pipe()
+        self._answers, answers_out = os.pipe()
         _FORKED_SUPERVISOR = supervisor  # the child finds it in its copy of this module
         try:
-            self.process = context.Process(target=_serve_predictions, args=(child,), daemon=True,
-                                           name="collidability-lookahead")
+            self.process = context.Process(target=_serve_predictions, daemon=True, name="collidability-lookahead",
+                                           args=(requests_in, answers_out, (self._requests, self._answers)))
             self.process.start()
         finally:
             _FORKED_SUPERVISOR = None
-        child.close()
+            os.close(requests_in)  # the child's ends: its exit is then this process's end of file
+            os.close(answers_out)
 
     def submit(self, arguments: tuple) -> None:
         """Start one prediction (:meth:`LookaheadSupervisor.predicted_clearance`'s arguments)."""
@@ -77,7 +81,7 @@ class PredictionWorker:
             self._answer = _predict(self._supervisor, arguments)
         else:
             message, self._request = encode_arguments(arguments, self._request)
-            self._conn.send_bytes(message)
+            _write_all(self._requests, message)
         self.pending = True
 
     def result(self) -> tuple[float, float, bool]:
@@ -86,12 +90,13 @@ class PredictionWorker:
             assert self._answer is not None
             out, self._answer = self._answer, None
         else:
-            try:
-                self._conn.recv_bytes_into(self._reply)
-                out = _ANSWER.unpack_from(self._reply)
-            except EOFError as error:
-                code = self.process.exitcode if self.process is not None else None
-                raise CollidabilityError(f"the look-ahead's worker process ended (exit code {code})") from error
+            if not _read_exactly(self._answers, memoryview(self._reply)):
+                code = None
+                if self.process is not None:
+                    self.process.join(timeout=1.0)  # its pipe closes as it exits: wait for the code
+                    code = self.process.exitcode
+                raise CollidabilityError(f"the look-ahead's worker process ended (exit code {code})")
+            out = _ANSWER.unpack_from(self._reply)
         self.pending = False
         return out
 
@@ -101,13 +106,14 @@ class PredictionWorker:
             return
         if self.process.is_alive():
             try:
-                self._conn.send_bytes(_STOP)
-            except (BrokenPipeError, OSError):
+                _write_all(self._requests, _FRAME.pack(_STOP, _FRAME.size))
+            except OSError:  # (a broken pipe included)
                 pass
             self.process.join(timeout=5.0)
             if self.process.is_alive():
                 self.process.kill()
-        self._conn.close()
+        os.close(self._requests)
+        os.close(self._answers)
         self.process = None
 
 
@@ -129,12 +135,13 @@ def encode_arguments(arguments: tuple, buffer: bytearray) -> tuple[memoryview | 
     pickled. :func:`decode_arguments` reads either."""
     q, v, positions, velocities, radii, settled, planes, boxes = arguments
     if planes is not None or boxes is not None:
-        return _PICKLED + pickle.dumps(arguments, protocol=pickle.HIGHEST_PROTOCOL), buffer
+        body = pickle.dumps(arguments, protocol=pickle.HIGHEST_PROTOCOL)
+        return _FRAME.pack(_PICKLED, _FRAME.size + len(body)) + body, buffer
     nq, nv, K = len(q), len(v), len(radii)
     count = _HEADER + nq + nv + 7 * K
     if len(buffer) < 8 + 8 * count:
         buffer = bytearray(8 + 8 * count)
-    buffer[0:1] = _RAW
+    _FRAME.pack_into(buffer, 0, _RAW, 8 + 8 * count)
     floats = np.frombuffer(buffer, dtype=np.float64, count=count, offset=8)
     floats[0], floats[1], floats[2], floats[3] = nq, nv, K, settled
     o = _HEADER
@@ -147,16 +154,16 @@ def encode_arguments(arguments: tuple, buffer: bytearray) -> tuple[memoryview | 
     return memoryview(buffer)[:8 + 8 * count], buffer
 
 
-def decode_arguments(message: bytes) -> tuple | None:
+def decode_arguments(message: bytes | bytearray) -> tuple | None:
     """The arguments of a request :func:`encode_arguments` made (``None``: the request to stop)."""
     kind = message[:1]
     if kind == _STOP:
         return None
     if kind == _PICKLED:
-        return pickle.loads(message[1:])
+        return pickle.loads(message[_FRAME.size:])
     if kind != _RAW:
         raise CollidabilityError(f"the look-ahead's worker got a request it cannot read (kind {kind!r})")
-    floats = np.frombuffer(message, dtype=np.float64, offset=8)
+    floats = np.frombuffer(message, dtype=np.float64, offset=_FRAME.size)
     nq, nv, K = int(floats[0]), int(floats[1]), int(floats[2])
     o = _HEADER + nq + nv
     return (floats[_HEADER:_HEADER + nq].copy(), floats[_HEADER + nq:o].copy(),
@@ -176,16 +183,41 @@ def _keep_off_the_loop_cpus() -> None:
         pass
 
 
-def _serve_predictions(conn) -> None:
-    """The forked worker's loop: predict on every request until the request to stop."""
+def _write_all(fd: int, message) -> None:
+    """``message`` into the pipe ``fd`` (one ``os.write`` unless the pipe takes it in parts)."""
+    view = memoryview(message)
+    while len(view):
+        view = view[os.write(fd, view):]
+
+
+def _read_exactly(fd: int, view: memoryview) -> bool:
+    """Fill ``view`` from the pipe ``fd`` (one ``os.readv`` unless it comes in parts); False at
+    the end of file (the writer gone)."""
+    while len(view):
+        got = os.readv(fd, [view])
+        if got == 0:
+            return False
+        view = view[got:]
+    return True
+
+
+def _serve_predictions(requests: int, answers: int, parents: tuple[int, int]) -> None:
+    """The forked worker's loop: predict on every request read from the pipe ``requests`` and
+    write its answer into ``answers``, until the request to stop or the end of file."""
     supervisor = _FORKED_SUPERVISOR
     assert supervisor is not None
+    for fd in parents:  # the parent's ends: its exit is then this end of file
+        os.close(fd)
     _keep_off_the_loop_cpus()
+    frame = bytearray(_FRAME.size)
     while True:
-        try:
-            arguments = decode_arguments(conn.recv_bytes())
-        except EOFError:
+        if not _read_exactly(requests, memoryview(frame)):
             return
+        message = bytearray(_FRAME.unpack_from(frame)[1])
+        message[:_FRAME.size] = frame
+        if not _read_exactly(requests, memoryview(message)[_FRAME.size:]):
+            return
+        arguments = decode_arguments(message)
         if arguments is None:
             return
-        conn.send_bytes(_ANSWER.pack(*_predict(supervisor, arguments)))
+        _write_all(answers, _ANSWER.pack(*_predict(supervisor, arguments)))
