@@ -1,6 +1,7 @@
 """The look-ahead supervisor (control/lookahead.py): its prediction, its switch, and in the loops."""
 
 import json
+import multiprocessing
 import os
 from pathlib import Path
 
@@ -571,7 +572,7 @@ class _SummingPredictor:
         return float(q.sum() + v.sum() + positions.sum() + velocities.sum() + radii.sum() + settled) + extra
 
 
-@pytest.mark.skipif("fork" not in __import__("multiprocessing").get_all_start_methods(), reason="needs fork")
+@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="needs fork")
 def test_the_worker_process_answers_through_its_pipes_and_says_when_it_died():
     """The forked worker reads each framed request whole (a 22 kB one, more than a pipe takes at
     once, included), raw or pickled, and answers it; a worker that dies is an error naming its
