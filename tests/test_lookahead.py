@@ -599,6 +599,33 @@ def test_the_worker_process_answers_through_its_pipes_and_says_when_it_died():
         worker.close()
 
 
+@pytest.mark.skipif("fork" not in multiprocessing.get_all_start_methods(), reason="needs fork")
+def test_a_worker_that_cannot_start_leaves_no_pipe_open(monkeypatch):
+    """``Process.start`` failing (no memory to fork, say): the error reaches the caller and the
+    four pipe ends are closed, none leaked."""
+    from collidability.control import prediction_worker
+
+    opened: list[int] = []
+    real_pipe = os.pipe
+
+    def pipe():
+        ends = real_pipe()
+        opened.extend(ends)
+        return ends
+
+    def refuse(self):
+        raise OSError("no fork today")
+
+    monkeypatch.setattr(prediction_worker.os, "pipe", pipe)
+    monkeypatch.setattr(multiprocessing.get_context("fork").Process, "start", refuse)
+    with pytest.raises(OSError, match="no fork today"):
+        prediction_worker.PredictionWorker(_SummingPredictor())
+    assert len(opened) == 4
+    for fd in opened:
+        with pytest.raises(OSError):
+            os.fstat(fd)
+
+
 @pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2
                     or os.sched_getaffinity(0) != set(range(os.cpu_count() or 1)),
                     reason="needs every CPU of the machine, two or more, for this process")

@@ -70,6 +70,10 @@ class PredictionWorker:
             self.process = context.Process(target=_serve_predictions, daemon=True, name="collidability-lookahead",
                                            args=(requests_in, answers_out, (self._requests, self._answers)))
             self.process.start()
+        except BaseException:
+            os.close(self._requests)  # no worker: this process's ends too
+            os.close(self._answers)
+            raise
         finally:
             _FORKED_SUPERVISOR = None
             os.close(requests_in)  # the child's ends: its exit is then this process's end of file
