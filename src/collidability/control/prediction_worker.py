@@ -143,10 +143,11 @@ def encode_arguments(arguments: tuple, buffer: bytearray) -> tuple[memoryview | 
         return _FRAME.pack(_PICKLED, _FRAME.size + len(body)) + body, buffer
     nq, nv, K = len(q), len(v), len(radii)
     count = _HEADER + nq + nv + 7 * K
-    if len(buffer) < 8 + 8 * count:
-        buffer = bytearray(8 + 8 * count)
-    _FRAME.pack_into(buffer, 0, _RAW, 8 + 8 * count)
-    floats = np.frombuffer(buffer, dtype=np.float64, count=count, offset=8)
+    size = _FRAME.size + 8 * count
+    if len(buffer) < size:
+        buffer = bytearray(size)
+    _FRAME.pack_into(buffer, 0, _RAW, size)
+    floats = np.frombuffer(buffer, dtype=np.float64, count=count, offset=_FRAME.size)
     floats[0], floats[1], floats[2], floats[3] = nq, nv, K, settled
     o = _HEADER
     floats[o:o + nq] = q
@@ -155,7 +156,7 @@ def encode_arguments(arguments: tuple, buffer: bytearray) -> tuple[memoryview | 
     floats[o:o + 3 * K].reshape(K, 3)[:] = positions
     floats[o + 3 * K:o + 6 * K].reshape(K, 3)[:] = velocities
     floats[o + 6 * K:o + 7 * K] = radii
-    return memoryview(buffer)[:8 + 8 * count], buffer
+    return memoryview(buffer)[:size], buffer
 
 
 def decode_arguments(message: bytes | bytearray) -> tuple | None:

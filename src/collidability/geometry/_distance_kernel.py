@@ -95,7 +95,7 @@ def root_lower_bound(radii, a2, p, outside):
 @njit(cache=True, inline="always", error_model="numpy")
 def _secular(a2, p, t):
     """``f(t) = sum a_i^2 p_i^2 / (a_i^2 + t)^2 - 1`` and ``f'(t)``: one Newton step's terms of
-    :func:`newton_root` (and of :func:`polish_ellipsoid_sphere`'s lockstep lanes)."""
+    :func:`newton_root` and of :func:`lockstep_roots`."""
     f = -1.0
     df = 0.0
     for i in range(3):

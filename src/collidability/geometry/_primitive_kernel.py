@@ -244,35 +244,28 @@ def _pattern(value, bound):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _box_start(sigma, c, h, q):
+def _box_start(sigma, c, h, q, n):
     """Where the box's active set starts, ``q``: the ellipsoid's support point along ``m``, from its
-    centre ``c`` to the box's point nearest it (``c + Sigma m / sqrt(m^T Sigma m)``); ``c`` itself
-    where that point is the centre (inside the box) or the support point lies in the box. Its
-    feature is the witness's in 111 of the 120 moving-link pairs of ``benchmarks/bench_shapes.py``'s
-    20 boxes, the centre's in 97 (one scratch count, not kept)."""
-    norm2 = 0.0
+    centre ``c`` to the box's point nearest it (the deepest point of :func:`_general_plane` for the
+    normal ``-m``; ``n`` its scratch); ``c`` itself where that point is the centre (inside the box)
+    or the support point lies in the box. Its feature is the witness's in 111 of the 120
+    moving-link pairs of ``benchmarks/bench_shapes.py``'s 20 boxes, the centre's in 97 (one scratch
+    count, not kept)."""
+    m0, m1, m2 = (min(h[0], max(-h[0], c[0])) - c[0], min(h[1], max(-h[1], c[1])) - c[1],
+                  min(h[2], max(-h[2], c[2])) - c[2])
+    if m0 != 0.0 or m1 != 0.0 or m2 != 0.0:
+        _general_plane(sigma, c, -m0, -m1, -m2, 0.0, q, n)
+        if not (abs(q[0]) <= h[0] and abs(q[1]) <= h[1] and abs(q[2]) <= h[2]):
+            return
     for i in range(3):
-        n = min(h[i], max(-h[i], c[i])) - c[i]
-        q[i] = n
-        norm2 += n * n
-    inside = norm2 == 0.0
-    if not inside:
-        s = math.sqrt(_form(sigma, q[0], q[1], q[2], q[0], q[1], q[2]))
-        m0, m1, m2 = q[0] / s, q[1] / s, q[2] / s
-        inside = True
-        for i in range(3):
-            q[i] = c[i] + sigma[i, 0] * m0 + sigma[i, 1] * m1 + sigma[i, 2] * m2
-            inside = inside and abs(q[i]) <= h[i]
-    if inside:
-        for i in range(3):
-            q[i] = c[i]
+        q[i] = c[i]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _box(sigma, Q, radii, a2, c, h, iterations, vec, out):
     """A box of half extents ``h``: the pair record in the obstacle frame (see :func:`_primitive_pair`)."""
     local, y, ny, q, n, point, axis = vec[0], vec[1], vec[2], vec[3], vec[4], vec[5], vec[6]
-    _box_start(sigma, c, h, q)
+    _box_start(sigma, c, h, q, n)
     for _ in range(ACTIVE_SET_ROUNDS):
         sx, sy, sz = _pattern(q[0], h[0]), _pattern(q[1], h[1]), _pattern(q[2], h[2])
         if sx == 0 and sy == 0 and sz == 0:
